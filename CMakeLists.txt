@@ -1,0 +1,85 @@
+cmake_minimum_required(VERSION 3.16)
+project(kappa LANGUAGES CXX)
+
+# Simbody 3.7's headers do not compile as C++20 with GCC 12 (shared/notes/simbody-urdfdom.md).
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(KAPPA_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(KAPPA_BUILD_BENCH "Build the benchmarks" ON)
+option(KAPPA_BUILD_EXAMPLES "Build the examples" ON)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(fmt REQUIRED)
+find_package(Simbody REQUIRED)
+find_package(urdfdom REQUIRED)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+
+# kappa_framework: ports, systems, contexts, diagrams, simulator, integrators, events.
+add_library(kappa_framework
+  framework/value.cc
+  framework/system.cc
+  framework/leaf_system.cc
+  framework/context.cc
+  framework/diagram.cc
+  framework/diagram_builder.cc
+  framework/integrators.cc
+  framework/simulator.cc
+)
+target_include_directories(kappa_framework PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(kappa_framework PUBLIC Eigen3::Eigen fmt::fmt)
+
+# kappa_models: the manipulator-model interface and the analytic arm (no Simbody).
+add_library(kappa_models
+  models/manipulator_model.cc
+  models/two_link_arm.cc
+)
+target_link_libraries(kappa_models PUBLIC kappa_framework)
+
+# kappa_systems: reusable blocks.
+add_library(kappa_systems
+  systems/sources.cc
+  systems/primitives.cc
+  systems/saturation.cc
+  systems/vector_logger.cc
+  systems/norm_monitor.cc
+  systems/manipulator_plant.cc
+  systems/blf_adaptive_controller.cc
+  systems/classical_adaptive_controller.cc
+  systems/design_check.cc
+)
+target_link_libraries(kappa_systems PUBLIC kappa_framework kappa_models)
+
+# kappa_simbody: everything that includes Simbody headers. Debian's libSimTK* are built without NDEBUG and
+# StateImpl.h changes layout with it, so these sources must see NDEBUG undefined; the public headers are
+# Simbody-free so that the rest of the library keeps its Release flags.
+add_library(kappa_simbody
+  models/urdf_loader.cc
+  models/simbody_manipulator.cc
+  systems/simbody_plant.cc
+)
+target_compile_options(kappa_simbody PRIVATE -UNDEBUG)
+target_link_libraries(kappa_simbody
+  PUBLIC kappa_systems kappa_models
+  PRIVATE SimTKsimbody SimTKmath SimTKcommon urdfdom::urdfdom_model)
+
+add_subdirectory(diagrams)
+
+if(KAPPA_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(KAPPA_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(KAPPA_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,38 @@
+#include "models/manipulator_model.h"
+
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa::models {
+
+namespace {
+constexpr int kMaxDofs = 8;
+constexpr int kMaxParams = 16;
+}  // namespace
+
+void ManipulatorModel::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                           const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                                           const Eigen::Ref<const Eigen::VectorXd>& tau,
+                                           Eigen::Ref<Eigen::VectorXd> qddot) const {
+  const int n = num_dofs();
+  const int m = num_parameters();
+  if (n > kMaxDofs || m > kMaxParams) {
+    throw std::invalid_argument(fmt::format(
+        "ManipulatorModel '{}': the default CalcForwardDynamics supports n <= {} and m <= {}, got n={}, "
+        "m={}; override it",
+        name(), kMaxDofs, kMaxParams, n, m));
+  }
+  // Fixed-capacity storage keeps the hot path free of heap allocation.
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDofs, kMaxDofs> M(n, n);
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDofs, kMaxParams> W(n, m);
+  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDofs, 1> h(n);
+  CalcMassMatrix(q, M);
+  CalcKnownForces(q, qdot, h);
+  CalcForceRegressor(q, qdot, W);
+  h.noalias() += W * true_parameters();
+  h = tau - h;
+  qddot = M.llt().solve(h);
+}
+
+}  // namespace kappa::models
