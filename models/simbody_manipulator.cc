@@ -1,0 +1,227 @@
+#include "models/simbody_manipulator.h"
+
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "models/urdf_loader_internal.h"
+
+namespace kappa::models {
+
+namespace sb = SimTK;
+
+/// The State and the Simbody-side buffers, sized once so that evaluations do not allocate.
+struct SimbodyDynamics::Workspace {
+  explicit Workspace(const UrdfModel::Impl& impl)
+      : system(impl), state(impl.system.getDefaultState()) {
+    const int n = static_cast<int>(impl.joints.size());
+    mobility_forces.resize(n);
+    residual.resize(n);
+    udot.resize(n);
+    mass_matrix.resize(n, n);
+    dampings.resize(n);
+    for (int i = 0; i < n; ++i) dampings[i] = impl.joints[i].damping;
+    impl.system.realize(state, sb::Stage::Position);
+  }
+
+  // Writes q and q̇ only where they differ: Simbody invalidates every stage above Position (for q) or
+  // Velocity (for u) on any write, however small.
+  void SetPositions(const double* q) {
+    const sb::Vector& current = state.getQ();
+    const int n = current.size();
+    for (int i = 0; i < n; ++i) {
+      if (current[i] != q[i]) {
+        sb::Vector& Q = state.updQ();
+        for (int j = 0; j < n; ++j) Q[j] = q[j];
+        return;
+      }
+    }
+  }
+  void SetVelocities(const double* qdot) {
+    const sb::Vector& current = state.getU();
+    const int n = current.size();
+    for (int i = 0; i < n; ++i) {
+      if (current[i] != qdot[i]) {
+        sb::Vector& U = state.updU();
+        for (int j = 0; j < n; ++j) U[j] = qdot[j];
+        return;
+      }
+    }
+  }
+
+  const UrdfModel::Impl& system;
+  sb::State state;
+  sb::Vector mobility_forces;
+  sb::Vector residual;
+  sb::Vector udot;
+  sb::Vector empty;  // "all zero" for Simbody's operators
+  sb::Matrix mass_matrix;
+  sb::Vector dampings;
+};
+
+SimbodyDynamics::SimbodyDynamics(UrdfModel model)
+    : model_(std::move(model)), n_(model_.num_dofs()), dampings_(n_),
+      work_(std::make_unique<Workspace>(*model_.impl())) {
+  for (int i = 0; i < n_; ++i) dampings_[i] = model_.joints()[i].damping;
+}
+
+SimbodyDynamics::~SimbodyDynamics() = default;
+SimbodyDynamics::SimbodyDynamics(SimbodyDynamics&&) noexcept = default;
+SimbodyDynamics& SimbodyDynamics::operator=(SimbodyDynamics&&) noexcept = default;
+
+void SimbodyDynamics::CheckSize(const char* method, const char* argument, Eigen::Index size) const {
+  if (size != n_) {
+    throw std::invalid_argument(fmt::format("SimbodyDynamics({})::{}: '{}' has size {}, expected {} (the number of "
+                                            "movable joints)",
+                                            model_.robot_name(), method, argument, size, n_));
+  }
+}
+
+void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, const double* tau, double* qddot) {
+  Workspace& w = *work_;
+  const UrdfModel::Impl& sys = w.system;
+  w.SetPositions(q);
+  w.SetVelocities(qdot);
+  sys.system.realize(w.state, sb::Stage::Velocity);
+  for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i] - w.dampings[i] * qdot[i];
+  // residual = M·0 + C q̇ − (gravity + τ − D q̇) = −M q̈, so q̈ = −M⁻¹ residual.
+  sys.matter.calcResidualForceIgnoringConstraints(w.state, w.mobility_forces, sys.gravity.getBodyForces(w.state),
+                                                  w.empty, w.residual);
+  sys.matter.multiplyByMInv(w.state, w.residual, w.udot);
+  for (int i = 0; i < n_; ++i) qddot[i] = -w.udot[i];
+}
+
+void SimbodyDynamics::CalcAcceleration(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                       const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                                       const Eigen::Ref<const Eigen::VectorXd>& tau,
+                                       Eigen::Ref<Eigen::VectorXd> qddot) {
+  CheckSize("CalcAcceleration", "q", q.size());
+  CheckSize("CalcAcceleration", "qdot", qdot.size());
+  CheckSize("CalcAcceleration", "tau", tau.size());
+  CheckSize("CalcAcceleration", "qddot", qddot.size());
+  CalcAcceleration(q.data(), qdot.data(), tau.data(), qddot.data());
+}
+
+void SimbodyDynamics::CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                                  const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                                                  const Eigen::Ref<const Eigen::VectorXd>& tau,
+                                                  Eigen::Ref<Eigen::VectorXd> qddot) {
+  CheckSize("CalcAccelerationByRealizing", "q", q.size());
+  CheckSize("CalcAccelerationByRealizing", "qdot", qdot.size());
+  CheckSize("CalcAccelerationByRealizing", "tau", tau.size());
+  CheckSize("CalcAccelerationByRealizing", "qddot", qddot.size());
+  Workspace& w = *work_;
+  const UrdfModel::Impl& sys = w.system;
+  w.SetPositions(q.data());
+  w.SetVelocities(qdot.data());
+  for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i];
+  sys.applied_forces.setAllMobilityForces(w.state, w.mobility_forces);
+  sys.system.realize(w.state, sb::Stage::Acceleration);
+  const sb::Vector& udot = w.state.getUDot();
+  for (int i = 0; i < n_; ++i) qddot[i] = udot[i];
+}
+
+void SimbodyDynamics::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M) {
+  CheckSize("CalcMassMatrix", "q", q.size());
+  CheckSize("CalcMassMatrix", "M (rows)", M.rows());
+  CheckSize("CalcMassMatrix", "M (columns)", M.cols());
+  Workspace& w = *work_;
+  w.SetPositions(q.data());
+  w.system.system.realize(w.state, sb::Stage::Position);
+  w.system.matter.calcM(w.state, w.mass_matrix);
+  for (int j = 0; j < n_; ++j)
+    for (int i = 0; i < n_; ++i) M(i, j) = w.mass_matrix(i, j);
+}
+
+void SimbodyDynamics::CalcCoriolisAndGravity(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                             const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                                             Eigen::Ref<Eigen::VectorXd> b) {
+  CheckSize("CalcCoriolisAndGravity", "q", q.size());
+  CheckSize("CalcCoriolisAndGravity", "qdot", qdot.size());
+  CheckSize("CalcCoriolisAndGravity", "b", b.size());
+  Workspace& w = *work_;
+  const UrdfModel::Impl& sys = w.system;
+  w.SetPositions(q.data());
+  w.SetVelocities(qdot.data());
+  sys.system.realize(w.state, sb::Stage::Velocity);
+  sys.matter.calcResidualForceIgnoringConstraints(w.state, w.empty, sys.gravity.getBodyForces(w.state), w.empty,
+                                                  w.residual);
+  for (int i = 0; i < n_; ++i) b[i] = w.residual[i];
+}
+
+double SimbodyDynamics::CalcKineticEnergy(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                          const Eigen::Ref<const Eigen::VectorXd>& qdot) {
+  CheckSize("CalcKineticEnergy", "q", q.size());
+  CheckSize("CalcKineticEnergy", "qdot", qdot.size());
+  Workspace& w = *work_;
+  w.SetPositions(q.data());
+  w.SetVelocities(qdot.data());
+  w.system.system.realize(w.state, sb::Stage::Velocity);
+  return w.system.matter.calcKineticEnergy(w.state);
+}
+
+double SimbodyDynamics::CalcPotentialEnergy(const Eigen::Ref<const Eigen::VectorXd>& q) {
+  CheckSize("CalcPotentialEnergy", "q", q.size());
+  Workspace& w = *work_;
+  w.SetPositions(q.data());
+  w.system.system.realize(w.state, sb::Stage::Position);
+  return w.system.gravity.getPotentialEnergy(w.state);
+}
+
+SimbodyManipulator::SimbodyManipulator(const std::string& urdf_path, const Eigen::Vector3d& gravity)
+    : SimbodyManipulator(UrdfModel::FromFile(urdf_path, gravity)) {}
+
+SimbodyManipulator::SimbodyManipulator(UrdfModel model)
+    : dynamics_(std::move(model)), theta_(dynamics_.num_dofs() + 1) {
+  theta_[0] = 1.0;
+  theta_.tail(dynamics_.num_dofs()) = dynamics_.dampings();
+}
+
+std::string SimbodyManipulator::name() const { return fmt::format("SimbodyManipulator({})", model().robot_name()); }
+
+void SimbodyManipulator::CheckSize(const char* method, const char* argument, Eigen::Index rows, Eigen::Index cols,
+                                   Eigen::Index want_rows, Eigen::Index want_cols) const {
+  if (rows != want_rows || cols != want_cols) {
+    throw std::invalid_argument(fmt::format("{}::{}: '{}' is {}x{}, expected {}x{}", name(), method, argument, rows,
+                                            cols, want_rows, want_cols));
+  }
+}
+
+void SimbodyManipulator::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                        Eigen::Ref<Eigen::MatrixXd> M) const {
+  const int n = num_dofs();
+  CheckSize("CalcMassMatrix", "q", q.rows(), 1, n, 1);
+  CheckSize("CalcMassMatrix", "M", M.rows(), M.cols(), n, n);
+  dynamics_.CalcMassMatrix(q, M);
+}
+
+void SimbodyManipulator::CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                         const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                                         Eigen::Ref<Eigen::VectorXd> h) const {
+  const int n = num_dofs();
+  CheckSize("CalcKnownForces", "q", q.rows(), 1, n, 1);
+  CheckSize("CalcKnownForces", "qdot", qdot.rows(), 1, n, 1);
+  CheckSize("CalcKnownForces", "h", h.rows(), 1, n, 1);
+  h.setZero();
+}
+
+void SimbodyManipulator::CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                            const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                                            Eigen::Ref<Eigen::MatrixXd> W) const {
+  const int n = num_dofs();
+  CheckSize("CalcForceRegressor", "q", q.rows(), 1, n, 1);
+  CheckSize("CalcForceRegressor", "qdot", qdot.rows(), 1, n, 1);
+  CheckSize("CalcForceRegressor", "W", W.rows(), W.cols(), n, n + 1);
+  dynamics_.CalcCoriolisAndGravity(q, qdot, W.col(0));
+  W.rightCols(n).setZero();
+  W.rightCols(n).diagonal() = qdot;
+}
+
+void SimbodyManipulator::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                             const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                                             const Eigen::Ref<const Eigen::VectorXd>& tau,
+                                             Eigen::Ref<Eigen::VectorXd> qddot) const {
+  dynamics_.CalcAcceleration(q, qdot, tau, qddot);
+}
+
+}  // namespace kappa::models

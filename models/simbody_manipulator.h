@@ -1,0 +1,133 @@
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+
+#include "models/manipulator_model.h"
+#include "models/urdf_loader.h"
+
+namespace kappa::models {
+
+/// Rigid-body dynamics of a UrdfModel evaluated by Simbody in ONE SimTK::State owned by this object and
+/// reused by every call (copying a State costs tens of µs; shared/notes/simbody-urdfdom.md).
+///
+/// Equations: M(q) q̈ + b(q, q̇) + D q̇ = τ, where b = C(q, q̇) q̇ + G(q) (Coriolis, centrifugal, gyroscopic and
+/// gravity forces) and D = diag(joint dampings). Coordinates follow `model().joints()`; units are SI
+/// (rad, m, s, kg; τ in N·m for revolute and N for prismatic joints).
+///
+/// Each call writes q (and q̇) into the State only if they differ from what it holds, so successive calls
+/// at one configuration (mass matrix, then b, then q̈) share Simbody's position and velocity
+/// computations. Costs below were measured on the two-link arm (bench/simbody_bench.cc).
+///
+/// Not thread-safe: every method, const or not, mutates the State. Use one instance per thread.
+class SimbodyDynamics {
+ public:
+  /// Makes the State (one copy of the model's default State, at construction only).
+  explicit SimbodyDynamics(UrdfModel model);
+  ~SimbodyDynamics();
+  SimbodyDynamics(SimbodyDynamics&&) noexcept;
+  SimbodyDynamics& operator=(SimbodyDynamics&&) noexcept;
+  SimbodyDynamics(const SimbodyDynamics&) = delete;
+  SimbodyDynamics& operator=(const SimbodyDynamics&) = delete;
+
+  const UrdfModel& model() const { return model_; }
+  /// Number of generalized coordinates n.
+  int num_dofs() const { return n_; }
+  /// Joint damping D (n), in the units of τ / q̇.
+  const Eigen::VectorXd& dampings() const { return dampings_; }
+
+  /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇) through Simbody's O(n) operators (inverse dynamics for the
+  /// velocity-dependent and gravity forces, then the articulated-body M⁻¹ operator), which the benchmark
+  /// found cheaper than realizing the State to Stage::Acceleration. Each pointer addresses n doubles;
+  /// sizes are not checked. Allocates nothing.
+  void CalcAcceleration(const double* q, const double* qdot, const double* tau, double* qddot);
+  /// Same with size checks: throws std::invalid_argument naming the argument and both sizes.
+  void CalcAcceleration(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                        const Eigen::Ref<const Eigen::VectorXd>& tau, Eigen::Ref<Eigen::VectorXd> qddot);
+  /// The same q̈ through Simbody's force elements (Force::Gravity, the MobilityLinearDampers, τ through a
+  /// Force::DiscreteForces) and a full realize(Stage::Acceleration). Slower; a cross-check of
+  /// CalcAcceleration and the baseline of the benchmark. Throws like CalcAcceleration.
+  void CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                   const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                                   const Eigen::Ref<const Eigen::VectorXd>& tau,
+                                   Eigen::Ref<Eigen::VectorXd> qddot);
+
+  /// Writes the generalized inertia M(q) (n×n, kg·m², kg·m or kg) into `M`. Simbody's calcM, O(n²).
+  /// Throws std::invalid_argument if a size is wrong.
+  void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M);
+  /// Writes b(q, q̇) = C(q, q̇) q̇ + G(q) (n, units of τ) into `b`: Simbody's inverse dynamics with q̈ = 0,
+  /// gravity as the only applied force, dampers excluded. Throws std::invalid_argument if a size is wrong.
+  void CalcCoriolisAndGravity(const Eigen::Ref<const Eigen::VectorXd>& q,
+                              const Eigen::Ref<const Eigen::VectorXd>& qdot, Eigen::Ref<Eigen::VectorXd> b);
+  /// Kinetic energy ½ q̇ᵀ M(q) q̇, J. Throws std::invalid_argument if a size is wrong.
+  double CalcKineticEnergy(const Eigen::Ref<const Eigen::VectorXd>& q,
+                           const Eigen::Ref<const Eigen::VectorXd>& qdot);
+  /// Gravitational potential energy −Σ mᵢ g·pᵢ (pᵢ the mass centres in Ground; zero at the Ground origin),
+  /// J, from Simbody's Force::Gravity. Throws std::invalid_argument if a size is wrong.
+  double CalcPotentialEnergy(const Eigen::Ref<const Eigen::VectorXd>& q);
+
+ private:
+  struct Workspace;
+  void CheckSize(const char* method, const char* argument, Eigen::Index size) const;
+
+  UrdfModel model_;
+  int n_ = 0;
+  Eigen::VectorXd dampings_;
+  std::unique_ptr<Workspace> work_;
+};
+
+/// A ManipulatorModel of a fixed-base arm read from a URDF and evaluated by Simbody.
+///
+/// Split of M(q) q̈ + h₀ + W θ = τ: M(q) is known (Simbody's calcM); h₀ = 0; the unknown parameters are
+/// θ = [β, d₁, …, dₙ] (m = n + 1) with force regressor W = [b(q, q̇), diag(q̇)], where b = C(q, q̇) q̇ + G(q)
+/// (see SimbodyDynamics) and β a scale on it. The true θ is [1, the URDF's joint dampings]
+/// (0 for a joint without `<dynamics>`).
+///
+/// Not thread-safe: every method, const included, uses one internal SimTK::State.
+class SimbodyManipulator final : public ManipulatorModel {
+ public:
+  /// Loads `urdf_path` with `gravity` (m/s², Ground frame). Throws what UrdfModel::FromFile throws.
+  explicit SimbodyManipulator(const std::string& urdf_path,
+                              const Eigen::Vector3d& gravity = UrdfModel::DefaultGravity());
+  /// Uses an already loaded model.
+  explicit SimbodyManipulator(UrdfModel model);
+
+  int num_dofs() const override { return dynamics_.num_dofs(); }
+  int num_parameters() const override { return dynamics_.num_dofs() + 1; }
+  /// "SimbodyManipulator(<robot name>)".
+  std::string name() const override;
+  const Eigen::VectorXd& true_parameters() const override { return theta_; }
+
+  /// Throws std::invalid_argument if a size is wrong (this applies to every Calc method below).
+  void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M) const override;
+  /// Sets `h` to zero.
+  void CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                       Eigen::Ref<Eigen::VectorXd> h) const override;
+  /// W = [b(q, q̇), diag(q̇)] (n×(n+1)).
+  void CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                          Eigen::Ref<Eigen::MatrixXd> W) const override;
+  /// q̈ of the true system through SimbodyDynamics::CalcAcceleration.
+  void CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                           const Eigen::Ref<const Eigen::VectorXd>& tau,
+                           Eigen::Ref<Eigen::VectorXd> qddot) const override;
+
+  /// Names of the joints, in coordinate order.
+  std::vector<std::string> joint_names() const { return dynamics_.model().joint_names(); }
+  /// Gravitational acceleration, m/s², Ground frame.
+  const Eigen::Vector3d& gravity() const { return dynamics_.model().gravity(); }
+  const UrdfModel& model() const { return dynamics_.model(); }
+  /// The evaluator this model uses (for energies and b). Using it changes no result of this model.
+  SimbodyDynamics& dynamics() const { return dynamics_; }
+
+ private:
+  void CheckSize(const char* method, const char* argument, Eigen::Index rows, Eigen::Index cols,
+                 Eigen::Index want_rows, Eigen::Index want_cols) const;
+
+  mutable SimbodyDynamics dynamics_;
+  Eigen::VectorXd theta_;
+};
+
+}  // namespace kappa::models

@@ -1,0 +1,483 @@
+#include "models/urdf_loader.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+
+#include <console_bridge/console.h>
+#include <fmt/format.h>
+#include <tinyxml.h>
+#include <urdf_parser/urdf_parser.h>
+
+#include "models/urdf_loader_internal.h"
+
+namespace kappa::models {
+
+namespace {
+
+namespace sb = SimTK;
+
+// urdfdom never throws: it logs its diagnosis through console_bridge and returns nullptr. This handler
+// collects the messages so that they end up in the exception instead of on stderr.
+class CapturingOutputHandler final : public console_bridge::OutputHandler {
+ public:
+  void log(const std::string& text, console_bridge::LogLevel level, const char*, int) override {
+    if (level < console_bridge::CONSOLE_BRIDGE_LOG_WARN) return;
+    if (!messages_.empty()) messages_ += "; ";
+    messages_ += text;
+  }
+  const std::string& messages() const { return messages_; }
+
+ private:
+  std::string messages_;
+};
+
+// console_bridge's output handler is process-global: parses are serialized so that two threads loading
+// URDFs do not steal each other's messages, and the previous handler is always restored.
+std::mutex& UrdfdomMutex() {
+  static std::mutex mutex;
+  return mutex;
+}
+
+struct UrdfdomResult {
+  urdf::ModelInterfaceSharedPtr model;
+  std::string messages;
+};
+
+UrdfdomResult ParseWithUrdfdom(const std::string& xml) {
+  std::lock_guard<std::mutex> lock(UrdfdomMutex());
+  CapturingOutputHandler handler;
+  console_bridge::useOutputHandler(&handler);
+  struct Restore {
+    ~Restore() { console_bridge::restorePreviousOutputHandler(); }
+  } restore;
+  UrdfdomResult result;
+  result.model = urdf::parseURDF(xml);
+  result.messages = handler.messages();
+  return result;
+}
+
+// The checks below read the XML text themselves where urdfdom is silent or lossy: it reads mass="abc" as
+// 0, accepts a link that is the child of two joints, and sorts child joints by name.
+class Checker {
+ public:
+  explicit Checker(std::string source) : source_(std::move(source)) {}
+
+  [[noreturn]] void Fail(const std::string& what) const {
+    throw std::invalid_argument(fmt::format("URDF '{}': {}", source_, what));
+  }
+
+  // Parses a whole attribute as one number; returns false if it is not a number. "nan" and "inf" count
+  // as numbers here so that the caller can say "not finite" instead of "not a number".
+  static bool ParseNumber(const std::string& text, double* value) {
+    const char* begin = text.c_str();
+    char* end = nullptr;
+    errno = 0;
+    *value = std::strtod(begin, &end);
+    if (end == begin) return false;
+    while (*end == ' ' || *end == '\t' || *end == '\n' || *end == '\r') ++end;
+    return *end == '\0';
+  }
+
+  static bool ParseVector3(const std::string& text, Eigen::Vector3d* v) {
+    std::istringstream in(text);
+    std::string token;
+    int count = 0;
+    while (in >> token) {
+      if (count == 3 || !ParseNumber(token, &(*v)[count])) return false;
+      ++count;
+    }
+    return count == 3;
+  }
+
+  // Reads attribute `attribute` of `element` (a child of the link or joint `owner`) as a number.
+  double Number(const TiXmlElement& element, const char* attribute, const std::string& owner_kind,
+                const std::string& owner, const std::string& field) const {
+    const char* text = element.Attribute(attribute);
+    if (text == nullptr) Fail(fmt::format("{} '{}': field {} is missing", owner_kind, owner, field));
+    double value = 0;
+    if (!ParseNumber(text, &value)) {
+      Fail(fmt::format("{} '{}': field {} is \"{}\", not a number", owner_kind, owner, field, text));
+    }
+    if (!std::isfinite(value)) {
+      Fail(fmt::format("{} '{}': field {} is {}, not finite", owner_kind, owner, field, text));
+    }
+    return value;
+  }
+
+  // Reads a "x y z" attribute; `fallback` if it is absent.
+  Eigen::Vector3d Vector(const TiXmlElement& element, const char* attribute, const Eigen::Vector3d& fallback,
+                         const std::string& owner_kind, const std::string& owner, const std::string& field) const {
+    const char* text = element.Attribute(attribute);
+    if (text == nullptr) return fallback;
+    Eigen::Vector3d v;
+    if (!ParseVector3(text, &v)) {
+      Fail(fmt::format("{} '{}': field {} is \"{}\", not three numbers", owner_kind, owner, field, text));
+    }
+    if (!v.allFinite()) {
+      Fail(fmt::format("{} '{}': field {} is \"{}\", not finite", owner_kind, owner, field, text));
+    }
+    return v;
+  }
+
+ private:
+  std::string source_;
+};
+
+struct RawInertial {
+  double mass = 0;
+  Eigen::Vector3d com = Eigen::Vector3d::Zero();  // in the link frame
+  Eigen::Vector3d rpy = Eigen::Vector3d::Zero();  // of the inertial frame in the link frame
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();  // about the mass centre, in the inertial frame
+};
+
+struct RawLink {
+  std::string name;
+  bool has_inertial = false;
+  RawInertial inertial;
+};
+
+struct RawJoint {
+  std::string name;
+  std::string type;
+  std::string parent;
+  std::string child;
+  bool has_axis = false;
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitX();  // URDF's default
+  double damping = 0;
+};
+
+struct RawRobot {
+  std::vector<RawLink> links;    // document order
+  std::vector<RawJoint> joints;  // document order
+};
+
+const char* const kInertiaFields[6] = {"ixx", "ixy", "ixz", "iyy", "iyz", "izz"};
+
+RawInertial ReadInertial(const Checker& check, const TiXmlElement& inertial, const std::string& link) {
+  RawInertial out;
+  if (const TiXmlElement* origin = inertial.FirstChildElement("origin")) {
+    out.com = check.Vector(*origin, "xyz", Eigen::Vector3d::Zero(), "link", link, "<inertial><origin xyz>");
+    out.rpy = check.Vector(*origin, "rpy", Eigen::Vector3d::Zero(), "link", link, "<inertial><origin rpy>");
+  }
+  const TiXmlElement* mass = inertial.FirstChildElement("mass");
+  if (mass == nullptr) check.Fail(fmt::format("link '{}': field <inertial><mass> is missing", link));
+  out.mass = check.Number(*mass, "value", "link", link, "<inertial><mass value>");
+  if (!(out.mass > 0)) {
+    check.Fail(fmt::format("link '{}': field <inertial><mass value> is {}, must be > 0 kg", link, out.mass));
+  }
+  const TiXmlElement* inertia = inertial.FirstChildElement("inertia");
+  if (inertia == nullptr) check.Fail(fmt::format("link '{}': field <inertial><inertia> is missing", link));
+  double i[6];
+  for (int k = 0; k < 6; ++k) {
+    i[k] = check.Number(*inertia, kInertiaFields[k], "link", link,
+                        fmt::format("<inertial><inertia {}>", kInertiaFields[k]));
+  }
+  out.inertia << i[0], i[1], i[2], i[1], i[3], i[4], i[2], i[4], i[5];
+
+  // A rigid body's central inertia has principal moments λ ≥ 0 with λa + λb ≥ λc for every ordering
+  // (Simbody refuses anything else, without saying which body). The tolerance absorbs rounding in files
+  // that state a thin rod or a flat plate exactly.
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(out.inertia);
+  const Eigen::Vector3d lambda = eig.eigenvalues();  // ascending
+  const double tol = 1e-9 * std::max(1.0, lambda.cwiseAbs().maxCoeff());
+  const std::string tensor = fmt::format("ixx={} ixy={} ixz={} iyy={} iyz={} izz={}", i[0], i[1], i[2], i[3], i[4],
+                                         i[5]);
+  if (lambda[0] < -tol) {
+    check.Fail(fmt::format(
+        "link '{}': field <inertial><inertia> is not physical: not positive semi-definite (principal moments "
+        "{}, {}, {} kg m^2) for {}",
+        link, lambda[0], lambda[1], lambda[2], tensor));
+  }
+  if (lambda[0] + lambda[1] < lambda[2] - tol) {
+    check.Fail(fmt::format(
+        "link '{}': field <inertial><inertia> is not physical: principal moments {}, {}, {} kg m^2 violate the "
+        "triangle inequality ({} + {} < {}) for {}",
+        link, lambda[0], lambda[1], lambda[2], lambda[0], lambda[1], lambda[2], tensor));
+  }
+  return out;
+}
+
+RawRobot ReadRaw(const Checker& check, const TiXmlElement& robot) {
+  RawRobot raw;
+  for (const TiXmlElement* e = robot.FirstChildElement("link"); e; e = e->NextSiblingElement("link")) {
+    RawLink link;
+    const char* name = e->Attribute("name");
+    if (name == nullptr) check.Fail("a <link> has no name");
+    link.name = name;
+    if (const TiXmlElement* inertial = e->FirstChildElement("inertial")) {
+      link.has_inertial = true;
+      link.inertial = ReadInertial(check, *inertial, link.name);
+    }
+    raw.links.push_back(std::move(link));
+  }
+  std::map<std::string, std::string> parent_joint_of;
+  for (const TiXmlElement* e = robot.FirstChildElement("joint"); e; e = e->NextSiblingElement("joint")) {
+    RawJoint joint;
+    const char* name = e->Attribute("name");
+    if (name == nullptr) check.Fail("a <joint> has no name");
+    joint.name = name;
+    const char* type = e->Attribute("type");
+    if (type == nullptr) check.Fail(fmt::format("joint '{}': field type is missing", joint.name));
+    joint.type = type;
+    if (joint.type == "floating" || joint.type == "planar") {
+      check.Fail(fmt::format(
+          "joint '{}': field type is \"{}\", which is not supported (a fixed-base manipulator uses revolute, "
+          "continuous, prismatic or fixed joints)",
+          joint.name, joint.type));
+    }
+    if (joint.type != "revolute" && joint.type != "continuous" && joint.type != "prismatic" &&
+        joint.type != "fixed") {
+      check.Fail(fmt::format(
+          "joint '{}': field type is \"{}\", an unknown joint type (supported: revolute, continuous, prismatic, "
+          "fixed)",
+          joint.name, joint.type));
+    }
+    if (const TiXmlElement* mimic = e->FirstChildElement("mimic")) {
+      const char* of = mimic->Attribute("joint");
+      check.Fail(fmt::format("joint '{}': field <mimic joint=\"{}\"> is not supported (mimic joints are constraints)",
+                             joint.name, of ? of : ""));
+    }
+    const TiXmlElement* parent = e->FirstChildElement("parent");
+    const TiXmlElement* child = e->FirstChildElement("child");
+    if (parent == nullptr || parent->Attribute("link") == nullptr) {
+      check.Fail(fmt::format("joint '{}': field <parent link> is missing", joint.name));
+    }
+    if (child == nullptr || child->Attribute("link") == nullptr) {
+      check.Fail(fmt::format("joint '{}': field <child link> is missing", joint.name));
+    }
+    joint.parent = parent->Attribute("link");
+    joint.child = child->Attribute("link");
+    if (joint.parent == joint.child) {
+      check.Fail(fmt::format("closed kinematic loop: joint '{}' has link '{}' as both parent and child", joint.name,
+                             joint.child));
+    }
+    const auto [it, inserted] = parent_joint_of.emplace(joint.child, joint.name);
+    if (!inserted) {
+      check.Fail(fmt::format(
+          "closed kinematic loop: link '{}' is the child of both joint '{}' and joint '{}' (a tree gives each link "
+          "one parent joint)",
+          joint.child, it->second, joint.name));
+    }
+    if (joint.type != "fixed") {
+      if (const TiXmlElement* axis = e->FirstChildElement("axis")) {
+        joint.has_axis = true;
+        joint.axis = check.Vector(*axis, "xyz", Eigen::Vector3d::UnitX(), "joint", joint.name, "<axis xyz>");
+        if (!(joint.axis.norm() > 1e-12)) {
+          check.Fail(fmt::format("joint '{}': field <axis xyz> is \"{}\", a zero vector (need a direction)",
+                                 joint.name, axis->Attribute("xyz")));
+        }
+      }
+      if (const TiXmlElement* dynamics = e->FirstChildElement("dynamics")) {
+        if (dynamics->Attribute("damping") != nullptr) {
+          joint.damping = check.Number(*dynamics, "damping", "joint", joint.name, "<dynamics damping>");
+          if (joint.damping < 0) {
+            check.Fail(fmt::format("joint '{}': field <dynamics damping> is {}, must be >= 0", joint.name,
+                                   joint.damping));
+          }
+        }
+      }
+    }
+    raw.joints.push_back(std::move(joint));
+  }
+  return raw;
+}
+
+sb::Vec3 ToVec3(const Eigen::Vector3d& v) { return sb::Vec3(v.x(), v.y(), v.z()); }
+
+sb::Rotation ToRotation(const urdf::Rotation& r) {
+  // urdfdom stores (x, y, z, w); Simbody's Quaternion takes (w, x, y, z).
+  return sb::Rotation(sb::Quaternion(r.w, r.x, r.y, r.z));
+}
+
+sb::Transform ToTransform(const urdf::Pose& pose) {
+  return sb::Transform(ToRotation(pose.rotation), sb::Vec3(pose.position.x, pose.position.y, pose.position.z));
+}
+
+sb::MassProperties ToMassProperties(const RawInertial& in) {
+  urdf::Rotation r;
+  r.setFromRPY(in.rpy.x(), in.rpy.y(), in.rpy.z());
+  const sb::Rotation R_LI = ToRotation(r);  // inertial frame I in link frame L
+  sb::Mat33 I_I;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) I_I(a, b) = in.inertia(a, b);
+  const sb::Mat33 I_L = R_LI * I_I * ~R_LI;
+  // Symmetrize exactly: the rotation leaves rounding-level asymmetry that Inertia would reject.
+  const sb::Inertia central(sb::Vec3(I_L(0, 0), I_L(1, 1), I_L(2, 2)),
+                            sb::Vec3(0.5 * (I_L(0, 1) + I_L(1, 0)), 0.5 * (I_L(0, 2) + I_L(2, 0)),
+                                     0.5 * (I_L(1, 2) + I_L(2, 1))));
+  const sb::Vec3 com = ToVec3(in.com);
+  return sb::MassProperties(in.mass, com, central.shiftFromMassCenter(-com, in.mass));
+}
+
+class Builder {
+ public:
+  Builder(const Checker& check, const RawRobot& raw, const urdf::ModelInterface& model, UrdfModel::Impl& impl)
+      : check_(check), raw_(raw), model_(model), impl_(impl) {
+    for (const RawLink& link : raw_.links) links_[link.name] = &link;
+    for (const RawJoint& joint : raw_.joints) children_[joint.parent].push_back(&joint);
+  }
+
+  void Build() {
+    const urdf::LinkConstSharedPtr root = model_.getRoot();
+    if (!root) check_.Fail("no root link");
+    std::size_t reached = 1;
+    AddChildren(root->name, impl_.matter.Ground(), &reached);
+    if (reached != raw_.links.size()) {
+      for (const RawLink& link : raw_.links) {
+        if (!visited_.count(link.name) && link.name != root->name) {
+          check_.Fail(fmt::format("closed kinematic loop: link '{}' cannot be reached from the root link '{}'",
+                                  link.name, root->name));
+        }
+      }
+    }
+  }
+
+ private:
+  void AddChildren(const std::string& parent_name, sb::MobilizedBody& parent, std::size_t* reached) {
+    const auto it = children_.find(parent_name);
+    if (it == children_.end()) return;
+    for (const RawJoint* joint : it->second) {
+      visited_.insert(joint->child);
+      ++*reached;
+      sb::MobilizedBody body = AddJoint(*joint, parent);
+      AddChildren(joint->child, body, reached);
+    }
+  }
+
+  sb::MobilizedBody AddJoint(const RawJoint& joint, sb::MobilizedBody& parent) {
+    const urdf::JointConstSharedPtr parsed = model_.getJoint(joint.name);
+    if (!parsed) check_.Fail(fmt::format("joint '{}' was not read by urdfdom", joint.name));
+    const auto link_it = links_.find(joint.child);
+    if (link_it == links_.end()) {
+      check_.Fail(fmt::format("joint '{}': field <child link> names link '{}', which does not exist", joint.name,
+                              joint.child));
+    }
+    const RawLink& link = *link_it->second;
+    if (!link.has_inertial && joint.type != "fixed") {
+      check_.Fail(fmt::format(
+          "link '{}': field <inertial> is missing (only a link attached by a fixed joint may be massless)",
+          link.name));
+    }
+    const sb::MassProperties mass = link.has_inertial ? ToMassProperties(link.inertial)
+                                                      : sb::MassProperties(0, sb::Vec3(0), sb::Inertia(0));
+    const sb::Body::Rigid body(mass);
+    const sb::Transform X_PJ = ToTransform(parsed->parent_to_joint_origin_transform);
+
+    if (joint.type == "fixed") return sb::MobilizedBody::Weld(parent, X_PJ, body, sb::Transform());
+
+    const sb::UnitVec3 axis(ToVec3(joint.axis));
+    sb::MobilizedBody mobod;
+    if (joint.type == "prismatic") {
+      // A Slider translates along the common X of its inboard and outboard frames.
+      const sb::Transform X_JM(sb::Rotation(axis, sb::XAxis));
+      mobod = sb::MobilizedBody::Slider(parent, X_PJ * X_JM, body, X_JM);
+    } else {
+      // A Pin turns about the common Z of its inboard and outboard frames.
+      const sb::Transform X_JM(sb::Rotation(axis, sb::ZAxis));
+      mobod = sb::MobilizedBody::Pin(parent, X_PJ * X_JM, body, X_JM);
+    }
+    impl_.joint_bodies.push_back(mobod.getMobilizedBodyIndex());
+    impl_.joints.push_back(UrdfJoint{joint.name, joint.type, joint.damping});
+    if (joint.damping > 0) {
+      sb::Force::MobilityLinearDamper(impl_.forces, mobod, sb::MobilizerUIndex(0), joint.damping);
+      impl_.has_dampers = true;
+    }
+    return mobod;
+  }
+
+  const Checker& check_;
+  const RawRobot& raw_;
+  const urdf::ModelInterface& model_;
+  UrdfModel::Impl& impl_;
+  std::map<std::string, const RawLink*> links_;
+  std::map<std::string, std::vector<const RawJoint*>> children_;  // document order
+  std::set<std::string> visited_;
+};
+
+}  // namespace
+
+UrdfModel::UrdfModel(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
+
+UrdfModel UrdfModel::FromFile(const std::string& path, const Eigen::Vector3d& gravity) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    throw std::runtime_error(fmt::format("URDF file '{}': no such file", path));
+  }
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    throw std::runtime_error(fmt::format("URDF file '{}': not a regular file", path));
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(fmt::format("URDF file '{}': cannot open it: {}", path, std::strerror(errno)));
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw std::runtime_error(fmt::format("URDF file '{}': read error: {}", path, std::strerror(errno)));
+  return FromString(text.str(), path, gravity);
+}
+
+UrdfModel UrdfModel::FromString(const std::string& urdf_xml, const std::string& source_name,
+                                const Eigen::Vector3d& gravity) {
+  const Checker check(source_name);
+  if (!gravity.allFinite()) {
+    throw std::invalid_argument(fmt::format("URDF '{}': gravity ({}, {}, {}) m/s^2 is not finite", source_name,
+                                            gravity.x(), gravity.y(), gravity.z()));
+  }
+  const UrdfdomResult parsed = ParseWithUrdfdom(urdf_xml);
+
+  TiXmlDocument doc;
+  doc.Parse(urdf_xml.c_str());
+  const TiXmlElement* robot = doc.Error() ? nullptr : doc.FirstChildElement("robot");
+  if (robot == nullptr || !parsed.model) {
+    // Let the file's own checks speak first: they name the field, where urdfdom often does not.
+    if (robot != nullptr) ReadRaw(check, *robot);
+    std::string xml_error;
+    if (doc.Error()) {
+      xml_error = fmt::format(" (XML error at line {}, column {}: {})", doc.ErrorRow(), doc.ErrorCol(), doc.ErrorDesc());
+    }
+    check.Fail(fmt::format("not a valid URDF: urdfdom says: {}{}",
+                           parsed.messages.empty() ? "(no message)" : parsed.messages, xml_error));
+  }
+  const RawRobot raw = ReadRaw(check, *robot);
+
+  auto impl = std::make_shared<Impl>();
+  impl->robot_name = parsed.model->getName();
+  impl->source = source_name;
+  impl->gravity_vector = gravity;
+  Builder(check, raw, *parsed.model, *impl).Build();
+
+  impl->gravity = sb::Force::Gravity(impl->forces, impl->matter, ToVec3(gravity));
+  impl->applied_forces = sb::Force::DiscreteForces(impl->forces, impl->matter);
+  impl->system.realizeTopology();
+  for (std::size_t i = 0; i < impl->joint_bodies.size(); ++i) {
+    const sb::MobilizedBody& mobod = impl->matter.getMobilizedBody(impl->joint_bodies[i]);
+    const sb::State& s = impl->system.getDefaultState();
+    if (mobod.getFirstQIndex(s) != static_cast<int>(i) || mobod.getFirstUIndex(s) != static_cast<int>(i)) {
+      throw std::logic_error(fmt::format("URDF '{}': joint '{}' did not get coordinate {}", source_name,
+                                         impl->joints[i].name, i));
+    }
+  }
+  return UrdfModel(std::move(impl));
+}
+
+const std::string& UrdfModel::robot_name() const { return impl_->robot_name; }
+const std::string& UrdfModel::source() const { return impl_->source; }
+int UrdfModel::num_dofs() const { return static_cast<int>(impl_->joints.size()); }
+const std::vector<UrdfJoint>& UrdfModel::joints() const { return impl_->joints; }
+const Eigen::Vector3d& UrdfModel::gravity() const { return impl_->gravity_vector; }
+
+std::vector<std::string> UrdfModel::joint_names() const {
+  std::vector<std::string> names;
+  names.reserve(impl_->joints.size());
+  for (const UrdfJoint& joint : impl_->joints) names.push_back(joint.name);
+  return names;
+}
+
+}  // namespace kappa::models

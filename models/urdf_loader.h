@@ -1,0 +1,84 @@
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+
+namespace kappa::models {
+
+/// One movable joint of a loaded URDF, i.e. one generalized coordinate.
+struct UrdfJoint {
+  /// The joint's `name` attribute.
+  std::string name;
+  /// "revolute", "continuous" or "prismatic".
+  std::string type;
+  /// Viscous damping from `<dynamics damping>`, N·m·s/rad (revolute, continuous) or N·s/m (prismatic);
+  /// 0 when the joint has no `<dynamics>`.
+  double damping = 0;
+};
+
+/// A fixed-base manipulator read from a URDF and built as a Simbody MultibodySystem: a
+/// SimbodyMatterSubsystem, a GeneralForceSubsystem with uniform gravity, one
+/// MobilityLinearDamper per damped joint, and a DiscreteForces element through which callers apply
+/// joint forces.
+///
+/// Mapping (shared/notes/simbody-urdfdom.md): revolute and continuous joints become Pin mobilizers,
+/// prismatic joints Slider mobilizers, fixed joints Weld; q = 0 is the URDF's zero configuration and each
+/// body frame is its link frame. The root link is Ground (a fixed base): its `<inertial>`, if any, is
+/// ignored. A link attached by a fixed joint may omit `<inertial>` (a massless frame); every other link
+/// must have `<mass>` and `<inertia>`. Joint limits, `friction`, visuals and collisions are not modeled.
+/// Floating, planar and mimic joints, and closed loops, are refused.
+///
+/// Coordinate order: depth-first from the root; the children of a link are visited in the document order
+/// of their joints (not urdfdom's order, which sorts by name). `joints()` lists the movable joints in that
+/// order; coordinate i of q, q̇ and τ belongs to `joints()[i]`.
+///
+/// A UrdfModel is an immutable, cheaply copyable handle (copies share one system). Loading is serialized
+/// by a process-wide lock because urdfdom reports through console_bridge's global output handler.
+class UrdfModel {
+ public:
+  /// The gravity of a model whose caller gives none: 9.81 m/s² along −z.
+  static Eigen::Vector3d DefaultGravity() { return Eigen::Vector3d(0, 0, -9.81); }
+
+  /// Reads and builds the URDF file at `path`. `gravity` is the gravitational acceleration in the root
+  /// (Ground) frame, m/s².
+  /// Throws std::runtime_error if the file is missing or unreadable, and std::invalid_argument with a
+  /// message naming the file, the link or joint, the field and the offending value if the URDF is
+  /// malformed (urdfdom's own diagnosis is included), uses an unsupported joint type, has a zero or
+  /// non-finite axis, a missing, non-numeric, non-positive or non-finite mass, a missing or non-physical
+  /// inertia (not positive semi-definite or violating the triangle inequality), or if `gravity` is not
+  /// finite.
+  static UrdfModel FromFile(const std::string& path, const Eigen::Vector3d& gravity = DefaultGravity());
+
+  /// Same as FromFile for URDF text held in memory; `source_name` stands for the file name in messages.
+  static UrdfModel FromString(const std::string& urdf_xml, const std::string& source_name,
+                              const Eigen::Vector3d& gravity = DefaultGravity());
+
+  /// The `<robot name>`.
+  const std::string& robot_name() const;
+  /// The file name (or `source_name`) the model came from.
+  const std::string& source() const;
+  /// Number of generalized coordinates n (= number of movable joints).
+  int num_dofs() const;
+  /// The movable joints in coordinate order (see the class comment).
+  const std::vector<UrdfJoint>& joints() const;
+  /// Names of the movable joints in coordinate order.
+  std::vector<std::string> joint_names() const;
+  /// Gravitational acceleration in the Ground frame, m/s².
+  const Eigen::Vector3d& gravity() const;
+
+  /// The Simbody objects; defined in models/urdf_loader_internal.h, which only Simbody-compiled sources
+  /// (built with NDEBUG undefined) may include.
+  struct Impl;
+  /// The shared Simbody system, for Simbody-compiled code.
+  const std::shared_ptr<const Impl>& impl() const { return impl_; }
+
+ private:
+  explicit UrdfModel(std::shared_ptr<const Impl> impl);
+
+  std::shared_ptr<const Impl> impl_;
+};
+
+}  // namespace kappa::models

@@ -1,0 +1,324 @@
+#include "models/simbody_manipulator.h"
+
+#include <cmath>
+#include <functional>
+#include <random>
+#include <stdexcept>
+#include <string>
+
+#include <fmt/format.h>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "models/two_link_arm.h"
+
+namespace kappa::models {
+namespace {
+
+using Eigen::Matrix3d;
+using Eigen::MatrixXd;
+using Eigen::Vector3d;
+using Eigen::VectorXd;
+using ::testing::AllOf;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+
+const std::string kUrdfDir = KAPPA_URDF_DIR;
+
+VectorXd Uniform(std::mt19937& rng, int n, double bound) {
+  std::uniform_real_distribution<double> u(-bound, bound);
+  VectorXd v(n);
+  for (int i = 0; i < n; ++i) v[i] = u(rng);
+  return v;
+}
+
+TEST(SimbodyManipulatorTest, PaperArmShape) {
+  const SimbodyManipulator arm(kUrdfDir + "/two_link_arm.urdf");
+  EXPECT_EQ(arm.num_dofs(), 2);
+  EXPECT_EQ(arm.num_parameters(), 3);
+  EXPECT_EQ(arm.name(), "SimbodyManipulator(two_link_arm)");
+  EXPECT_THAT(arm.joint_names(), ElementsAre("shoulder", "elbow"));
+  EXPECT_EQ(arm.gravity(), Vector3d(0, 0, -9.81));
+  EXPECT_EQ(arm.true_parameters(), Eigen::Vector3d(1.0, 5.3, 1.1));
+}
+
+// The URDF's physical parameters reproduce the paper's p1, p2, p3 (shared/notes/simbody-urdfdom.md), so the
+// Simbody model and the closed form must agree to rounding.
+TEST(SimbodyManipulatorTest, PaperArmMatchesTheAnalyticModel) {
+  const SimbodyManipulator sim(kUrdfDir + "/two_link_arm.urdf");
+  const TwoLinkArm analytic;
+  std::mt19937 rng(7);
+  MatrixXd M_sim(2, 2), M_ana(2, 2), W_sim(2, 3), W_ana(2, 3);
+  VectorXd qddot_sim(2), qddot_realized(2), qddot_ana(2), b(2);
+  for (int k = 0; k < 200; ++k) {
+    const VectorXd q = Uniform(rng, 2, M_PI);
+    const VectorXd qdot = Uniform(rng, 2, 3.0);
+    const VectorXd tau = Uniform(rng, 2, 5.0);
+    sim.CalcMassMatrix(q, M_sim);
+    analytic.CalcMassMatrix(q, M_ana);
+    EXPECT_LT((M_sim - M_ana).cwiseAbs().maxCoeff(), 1e-10) << "q = " << q.transpose();
+
+    // C(q, q̇) q̇ alone: Simbody's b against p3 w(q, q̇).
+    sim.dynamics().CalcCoriolisAndGravity(q, qdot, b);
+    analytic.CalcForceRegressor(q, qdot, W_ana);
+    EXPECT_LT((b - analytic.parameters().p3 * W_ana.col(0)).cwiseAbs().maxCoeff(), 1e-10);
+
+    // W θ = V_m q̇ + F_d q̇ in both splits of the parameters.
+    sim.CalcForceRegressor(q, qdot, W_sim);
+    EXPECT_LT((W_sim * sim.true_parameters() - W_ana * analytic.true_parameters()).cwiseAbs().maxCoeff(), 1e-10)
+        << "q = " << q.transpose() << ", qdot = " << qdot.transpose();
+
+    sim.CalcForwardDynamics(q, qdot, tau, qddot_sim);
+    sim.dynamics().CalcAccelerationByRealizing(q, qdot, tau, qddot_realized);
+    analytic.CalcForwardDynamics(q, qdot, tau, qddot_ana);
+    EXPECT_LT((qddot_sim - qddot_ana).cwiseAbs().maxCoeff(), 1e-10) << "q = " << q.transpose();
+    EXPECT_LT((qddot_realized - qddot_ana).cwiseAbs().maxCoeff(), 1e-10) << "q = " << q.transpose();
+  }
+}
+
+TEST(SimbodyManipulatorTest, KnownForcesAreZeroAndSizesAreChecked) {
+  const SimbodyManipulator arm(kUrdfDir + "/two_link_arm.urdf");
+  VectorXd h = VectorXd::Constant(2, 7.0);
+  arm.CalcKnownForces(VectorXd::Zero(2), VectorXd::Ones(2), h);
+  EXPECT_EQ(h, VectorXd::Zero(2));
+
+  MatrixXd W(2, 2);
+  try {
+    arm.CalcForceRegressor(VectorXd::Zero(2), VectorXd::Zero(2), W);
+    ADD_FAILURE() << "accepted a 2x2 regressor";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), AllOf(HasSubstr("SimbodyManipulator(two_link_arm)"), HasSubstr("CalcForceRegressor"),
+                                HasSubstr("'W' is 2x2, expected 2x3")));
+  }
+  VectorXd qddot(2);
+  try {
+    arm.CalcForwardDynamics(VectorXd::Zero(3), VectorXd::Zero(2), VectorXd::Zero(2), qddot);
+    ADD_FAILURE() << "accepted q of size 3";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), AllOf(HasSubstr("two_link_arm"), HasSubstr("'q' has size 3, expected 2")));
+  }
+}
+
+// The planar three-link arm of models/urdf/planar_three_link.urdf, by hand: link i at absolute angle
+// φᵢ = q1 + … + qᵢ, mass centre pᵢ = Σ_{k<i} l_k u(φ_k) + lcᵢ u(φᵢ) with u(φ) = (cos φ, sin φ), so
+// ∂pᵢ/∂q_j = Σ_{j≤k<i} l_k u'(φ_k) + lcᵢ u'(φᵢ) for j ≤ i (0 otherwise), and ∂φᵢ/∂q_j = 1 for j ≤ i.
+// M = Σᵢ mᵢ Jᵢᵀ Jᵢ + Izzᵢ jᵢ jᵢᵀ; G_j = Σᵢ mᵢ g ∂yᵢ/∂q_j (gravity g along −y); PE = Σᵢ mᵢ g yᵢ.
+struct PlanarThreeLink {
+  double m[3] = {1.0, 0.8, 0.5};
+  double l[3] = {0.4, 0.3, 0.25};
+  double lc[3] = {0.2, 0.15, 0.125};
+  double izz[3] = {0.02, 0.01, 0.005};
+  double g = 9.81;
+
+  // ∂(x, y) of mass centre i / ∂q_j.
+  Eigen::Vector2d Jacobian(const VectorXd& q, int i, int j) const {
+    Eigen::Vector2d d = Eigen::Vector2d::Zero();
+    if (j > i) return d;
+    double phi = 0;
+    for (int k = 0; k <= i; ++k) {
+      phi += q[k];
+      const double length = k < i ? l[k] : lc[k];
+      if (k >= j) d += length * Eigen::Vector2d(-std::sin(phi), std::cos(phi));
+    }
+    return d;
+  }
+  MatrixXd MassMatrix(const VectorXd& q) const {
+    MatrixXd M = MatrixXd::Zero(3, 3);
+    for (int i = 0; i < 3; ++i) {
+      for (int a = 0; a <= i; ++a) {
+        for (int b = 0; b <= i; ++b) M(a, b) += m[i] * Jacobian(q, i, a).dot(Jacobian(q, i, b)) + izz[i];
+      }
+    }
+    return M;
+  }
+  VectorXd Gravity(const VectorXd& q) const {
+    VectorXd G = VectorXd::Zero(3);
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j <= i; ++j) G[j] += m[i] * g * Jacobian(q, i, j).y();
+    return G;
+  }
+};
+
+TEST(SimbodyManipulatorTest, PlanarThreeLinkMatchesHandDerivedMassMatrixAndGravity) {
+  SimbodyManipulator sim(kUrdfDir + "/planar_three_link.urdf", Vector3d(0, -9.81, 0));
+  const PlanarThreeLink hand;
+  EXPECT_EQ(sim.true_parameters(), Eigen::Vector4d(1.0, 0.5, 0.3, 0.2));
+  MatrixXd M(3, 3);
+  VectorXd b(3);
+  const std::vector<VectorXd> configurations = {
+      Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(M_PI / 2, 0, 0), Eigen::Vector3d(0.3, -1.1, 2.0),
+      Eigen::Vector3d(-2.5, M_PI, 0.7), Eigen::Vector3d(1.0, 0.5, -M_PI / 2)};
+  for (const VectorXd& q : configurations) {
+    sim.CalcMassMatrix(q, M);
+    EXPECT_LT((M - hand.MassMatrix(q)).cwiseAbs().maxCoeff(), 1e-12) << "q = " << q.transpose();
+    sim.dynamics().CalcCoriolisAndGravity(q, VectorXd::Zero(3), b);
+    EXPECT_LT((b - hand.Gravity(q)).cwiseAbs().maxCoeff(), 1e-12) << "q = " << q.transpose();
+  }
+  // At q = 0 the arm is straight along x: M11 = Σ mᵢ xᵢ² + Σ Izz, worked out in numbers.
+  sim.CalcMassMatrix(VectorXd::Zero(3), M);
+  const double m11 = 1.0 * 0.2 * 0.2 + 0.8 * 0.55 * 0.55 + 0.5 * 0.825 * 0.825 + 0.02 + 0.01 + 0.005;
+  EXPECT_NEAR(M(0, 0), m11, 1e-12);
+  EXPECT_NEAR(M(2, 2), 0.5 * 0.125 * 0.125 + 0.005, 1e-12);
+}
+
+// One link on one joint at the origin, with a skew axis and a rotated, off-centre inertial frame: the
+// mapping of <axis> and <inertial><origin rpy> checked against the parallel-axis theorem by hand.
+TEST(SimbodyManipulatorTest, SingleLinkMappingOfAxisAndInertialFrame) {
+  const Vector3d axis = Vector3d(1, 2, 2) / 3.0;
+  const Vector3d com(0.3, -0.1, 0.2);
+  const Vector3d rpy(0.4, -0.7, 1.1);
+  const double mass = 2.5;
+  Matrix3d I_c;  // about the mass centre, in the inertial frame
+  I_c << 0.04, 0.002, -0.001, 0.002, 0.05, 0.003, -0.001, 0.003, 0.06;
+  const std::string inertial = fmt::format(
+      R"(<inertial><origin xyz="{} {} {}" rpy="{} {} {}"/><mass value="{}"/>
+         <inertia ixx="{}" ixy="{}" ixz="{}" iyy="{}" iyz="{}" izz="{}"/></inertial>)",
+      com.x(), com.y(), com.z(), rpy.x(), rpy.y(), rpy.z(), mass, I_c(0, 0), I_c(0, 1), I_c(0, 2), I_c(1, 1),
+      I_c(1, 2), I_c(2, 2));
+  const auto robot = [&](const std::string& type) {
+    return fmt::format(R"(<robot name="one"><link name="world"/>
+        <joint name="j" type="{}"><parent link="world"/><child link="body"/><axis xyz="1 2 2"/>
+        <limit lower="-1" upper="1" effort="1" velocity="1"/></joint><link name="body">{}</link></robot>)",
+                       type, inertial);
+  };
+  // URDF's rpy is fixed-axis roll, pitch, yaw: R = Rz(yaw) Ry(pitch) Rx(roll).
+  const Matrix3d R = (Eigen::AngleAxisd(rpy.z(), Vector3d::UnitZ()) * Eigen::AngleAxisd(rpy.y(), Vector3d::UnitY()) *
+                      Eigen::AngleAxisd(rpy.x(), Vector3d::UnitX()))
+                         .toRotationMatrix();
+  const Matrix3d I_o = R * I_c * R.transpose() + mass * (com.squaredNorm() * Matrix3d::Identity() - com * com.transpose());
+  const Vector3d g(0, 0, -9.81);
+
+  SimbodyManipulator pin(UrdfModel::FromString(robot("revolute"), "one.urdf", g));
+  MatrixXd M(1, 1);
+  VectorXd b(1);
+  const double q = 0.8;
+  pin.CalcMassMatrix(VectorXd::Constant(1, q), M);
+  EXPECT_NEAR(M(0, 0), axis.dot(I_o * axis), 1e-12);
+  // Gravity's torque about the axis at angle q, with the mass centre rotated about the axis by q.
+  const Vector3d p = Eigen::AngleAxisd(q, axis) * com;
+  pin.dynamics().CalcCoriolisAndGravity(VectorXd::Constant(1, q), VectorXd::Zero(1), b);
+  EXPECT_NEAR(b[0], -axis.dot(p.cross(mass * g)), 1e-12);
+  EXPECT_NEAR(pin.dynamics().CalcPotentialEnergy(VectorXd::Constant(1, q)), -mass * g.dot(p), 1e-12);
+
+  SimbodyManipulator slider(UrdfModel::FromString(robot("prismatic"), "one.urdf", g));
+  slider.CalcMassMatrix(VectorXd::Constant(1, q), M);
+  EXPECT_NEAR(M(0, 0), mass, 1e-12);
+  slider.dynamics().CalcCoriolisAndGravity(VectorXd::Constant(1, q), VectorXd::Zero(1), b);
+  EXPECT_NEAR(b[0], -mass * g.dot(axis), 1e-12);
+  EXPECT_NEAR(slider.dynamics().CalcPotentialEnergy(VectorXd::Constant(1, q)), -mass * g.dot(com + q * axis), 1e-12);
+}
+
+// Integrates [q, q̇, w] with ẇ = q̇ᵀ(τ − D q̇), the power of the joint forces and dampers, by classical RK4
+// and checks KE + PE − w stays at its initial value: d/dt (KE + PE) = q̇ᵀ (τ − D q̇) for any correct
+// M, C, G, D. Returns the largest drift and, in `energy_change`, |ΔE| over the run (so that the test can
+// show that energy did move).
+double EnergyDrift(SimbodyManipulator& arm, const VectorXd& q0, const VectorXd& qdot0,
+                   const std::function<VectorXd(double)>& tau, double horizon, double step, double* energy_change) {
+  const int n = arm.num_dofs();
+  SimbodyDynamics& dyn = arm.dynamics();
+  const VectorXd& D = dyn.dampings();
+  const auto f = [&](double t, const VectorXd& x) {
+    VectorXd dx(2 * n + 1);
+    const VectorXd q = x.head(n), qdot = x.segment(n, n), u = tau(t);
+    VectorXd qddot(n);
+    arm.CalcForwardDynamics(q, qdot, u, qddot);
+    dx << qdot, qddot, qdot.dot(u - D.cwiseProduct(qdot));
+    return dx;
+  };
+  const auto energy = [&](const VectorXd& x) {
+    return dyn.CalcKineticEnergy(x.head(n), x.segment(n, n)) + dyn.CalcPotentialEnergy(x.head(n));
+  };
+  VectorXd x(2 * n + 1);
+  x << q0, qdot0, 0.0;
+  const double e0 = energy(x);
+  double drift = 0;
+  double t = 0;
+  *energy_change = 0;
+  const int steps = static_cast<int>(std::lround(horizon / step));
+  for (int k = 0; k < steps; ++k) {
+    const VectorXd k1 = f(t, x);
+    const VectorXd k2 = f(t + step / 2, x + step / 2 * k1);
+    const VectorXd k3 = f(t + step / 2, x + step / 2 * k2);
+    const VectorXd k4 = f(t + step, x + step * k3);
+    x += step / 6 * (k1 + 2 * k2 + 2 * k3 + k4);
+    t += step;
+    const double e = energy(x);
+    drift = std::max(drift, std::abs(e - x[2 * n] - e0));
+    *energy_change = std::max(*energy_change, std::abs(e - e0));
+  }
+  return drift;
+}
+
+TEST(SimbodyManipulatorTest, PlanarThreeLinkEnergyBalance) {
+  SimbodyManipulator arm(kUrdfDir + "/planar_three_link.urdf", Vector3d(0, -9.81, 0));
+  const auto tau = [](double t) { return VectorXd(Eigen::Vector3d(2 * std::sin(3 * t), -1 + std::cos(t), 0.5)); };
+  double change = 0;
+  const double drift = EnergyDrift(arm, Eigen::Vector3d(0.3, -0.5, 1.0), Eigen::Vector3d(1.0, -2.0, 0.5), tau, 1.0,
+                                   1e-3, &change);
+  EXPECT_GT(change, 0.5);  // J: gravity, τ and damping all did work
+  EXPECT_LT(drift, 1e-9 * std::max(1.0, change));
+}
+
+TEST(SimbodyManipulatorTest, SpatialArmEnergyBalance) {
+  SimbodyManipulator arm(kUrdfDir + "/spatial_arm.urdf");
+  ASSERT_EQ(arm.num_dofs(), 4);
+  const auto tau = [](double t) {
+    return VectorXd(Eigen::Vector4d(0.5 * std::sin(2 * t), 8 + std::cos(t), 3 * std::sin(t), 0.05));
+  };
+  double change = 0;
+  const double drift = EnergyDrift(arm, Eigen::Vector4d(0.2, 0.4, 0.05, -0.3), Eigen::Vector4d(1.5, -0.5, 0.2, 2.0),
+                                   tau, 1.0, 1e-3, &change);
+  EXPECT_GT(change, 0.5);
+  EXPECT_LT(drift, 1e-9 * std::max(1.0, change));
+}
+
+// For the spatial arm, three different Simbody computations must agree: M from calcM, b from inverse
+// dynamics and q̈ from the articulated-body operator (and from a full realize), through
+// M q̈ + b + D q̇ = τ; KE from Simbody's body velocities equals ½ q̇ᵀ M q̇; and G = ∂PE/∂q.
+TEST(SimbodyManipulatorTest, SpatialArmIsSelfConsistent) {
+  SimbodyManipulator arm(kUrdfDir + "/spatial_arm.urdf");
+  SimbodyDynamics& dyn = arm.dynamics();
+  std::mt19937 rng(11);
+  MatrixXd M(4, 4);
+  VectorXd b(4), g(4), qddot(4), qddot_realized(4);
+  for (int k = 0; k < 100; ++k) {
+    const VectorXd q = Uniform(rng, 4, 2.0);
+    const VectorXd qdot = Uniform(rng, 4, 2.0);
+    const VectorXd tau = Uniform(rng, 4, 10.0);
+    arm.CalcMassMatrix(q, M);
+    EXPECT_LT((M - M.transpose()).cwiseAbs().maxCoeff(), 1e-14);
+    EXPECT_GT(Eigen::SelfAdjointEigenSolver<MatrixXd>(M).eigenvalues().minCoeff(), 0);
+    dyn.CalcCoriolisAndGravity(q, qdot, b);
+    arm.CalcForwardDynamics(q, qdot, tau, qddot);
+    dyn.CalcAccelerationByRealizing(q, qdot, tau, qddot_realized);
+    EXPECT_LT((M * qddot + b + dyn.dampings().cwiseProduct(qdot) - tau).cwiseAbs().maxCoeff(), 1e-10);
+    EXPECT_LT((qddot - qddot_realized).cwiseAbs().maxCoeff(), 1e-10);
+    EXPECT_NEAR(dyn.CalcKineticEnergy(q, qdot), 0.5 * qdot.dot(M * qdot), 1e-12);
+
+    dyn.CalcCoriolisAndGravity(q, VectorXd::Zero(4), g);
+    for (int j = 0; j < 4; ++j) {
+      const double h = 1e-6;
+      VectorXd qp = q, qm = q;
+      qp[j] += h;
+      qm[j] -= h;
+      const double dpe = (dyn.CalcPotentialEnergy(qp) - dyn.CalcPotentialEnergy(qm)) / (2 * h);
+      EXPECT_NEAR(g[j], dpe, 1e-7) << "coordinate " << j;
+    }
+  }
+}
+
+TEST(SimbodyManipulatorTest, RawPointerAccelerationMatchesEigenOverload) {
+  SimbodyDynamics dyn(UrdfModel::FromFile(kUrdfDir + "/spatial_arm.urdf"));
+  const double q[4] = {0.1, -0.2, 0.03, 0.4};
+  const double qdot[4] = {0.5, 0.1, -0.1, 1.0};
+  const double tau[4] = {1, 9, 2, 0.1};
+  double qddot[4];
+  dyn.CalcAcceleration(q, qdot, tau, qddot);
+  VectorXd expected(4);
+  dyn.CalcAccelerationByRealizing(Eigen::Map<const VectorXd>(q, 4), Eigen::Map<const VectorXd>(qdot, 4),
+                                  Eigen::Map<const VectorXd>(tau, 4), expected);
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(qddot[i], expected[i], 1e-12);
+}
+
+}  // namespace
+}  // namespace kappa::models

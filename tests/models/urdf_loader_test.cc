@@ -1,0 +1,329 @@
+#include "models/urdf_loader.h"
+
+#include <cmath>
+#include <fstream>
+#include <stdexcept>
+#include <string>
+
+#include <fmt/format.h>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+namespace kappa::models {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+
+const std::string kUrdfDir = KAPPA_URDF_DIR;
+
+// Writes `xml` to a fresh file in the test's temporary directory and returns its path.
+std::string WriteTemp(const std::string& xml) {
+  static int counter = 0;
+  const std::string path = fmt::format("{}/kappa_urdf_loader_test_{}.urdf", ::testing::TempDir(), counter++);
+  std::ofstream(path) << xml;
+  return path;
+}
+
+struct OneJoint {
+  std::string type = "revolute";
+  std::string axis = "<axis xyz=\"0 0 1\"/>";
+  std::string extra = "<limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/><dynamics damping=\"0.5\"/>";
+  std::string inertial =
+      "<inertial><origin xyz=\"0.1 0 0\"/><mass value=\"1.5\"/>"
+      "<inertia ixx=\"0.01\" ixy=\"0\" ixz=\"0\" iyy=\"0.02\" iyz=\"0\" izz=\"0.02\"/></inertial>";
+
+  // A robot "probe": world --joint "hinge"--> link "arm".
+  std::string Xml() const {
+    return fmt::format(
+        R"(<?xml version="1.0"?>
+<robot name="probe">
+  <link name="world"/>
+  <joint name="hinge" type="{}">
+    <parent link="world"/><child link="arm"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    {}
+    {}
+  </joint>
+  <link name="arm">{}</link>
+</robot>)",
+        type, axis, extra, inertial);
+  }
+};
+
+// Loads the URDF text from a temporary file and returns the exception's message (or "" if none).
+template <typename Exception>
+std::string LoadError(const std::string& xml, std::string* path_out) {
+  *path_out = WriteTemp(xml);
+  try {
+    UrdfModel::FromFile(*path_out);
+  } catch (const Exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+std::string InvalidArgument(const OneJoint& robot, std::string* path) {
+  return LoadError<std::invalid_argument>(robot.Xml(), path);
+}
+
+TEST(UrdfLoaderTest, LoadsThePaperArm) {
+  const UrdfModel model = UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf");
+  EXPECT_EQ(model.robot_name(), "two_link_arm");
+  EXPECT_EQ(model.num_dofs(), 2);
+  EXPECT_THAT(model.joint_names(), ElementsAre("shoulder", "elbow"));
+  ASSERT_EQ(model.joints().size(), 2u);
+  EXPECT_EQ(model.joints()[0].type, "revolute");
+  EXPECT_DOUBLE_EQ(model.joints()[0].damping, 5.3);
+  EXPECT_DOUBLE_EQ(model.joints()[1].damping, 1.1);
+  EXPECT_EQ(model.gravity(), Eigen::Vector3d(0, 0, -9.81));
+  EXPECT_THAT(model.source(), HasSubstr("two_link_arm.urdf"));
+}
+
+TEST(UrdfLoaderTest, LoadsThePlanarAndSpatialArms) {
+  const UrdfModel planar = UrdfModel::FromFile(kUrdfDir + "/planar_three_link.urdf", Eigen::Vector3d(0, -9.81, 0));
+  EXPECT_THAT(planar.joint_names(), ElementsAre("joint1", "joint2", "joint3"));
+  EXPECT_EQ(planar.joints()[2].type, "continuous");
+  EXPECT_EQ(planar.gravity(), Eigen::Vector3d(0, -9.81, 0));
+
+  // The fixed tool mount gives no coordinate; "wrist" has no <dynamics>.
+  const UrdfModel spatial = UrdfModel::FromFile(kUrdfDir + "/spatial_arm.urdf");
+  EXPECT_THAT(spatial.joint_names(), ElementsAre("yaw", "pitch", "extend", "wrist"));
+  EXPECT_EQ(spatial.joints()[2].type, "prismatic");
+  EXPECT_DOUBLE_EQ(spatial.joints()[2].damping, 4.0);
+  EXPECT_DOUBLE_EQ(spatial.joints()[3].damping, 0.0);
+}
+
+TEST(UrdfLoaderTest, CoordinatesFollowDocumentOrderDepthFirst) {
+  // urdfdom sorts child joints by name ("a_..." before "z_..."); the coordinates must not.
+  const std::string link = R"(<inertial><mass value="1"/>
+      <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>)";
+  const auto joint = [](const std::string& name, const std::string& type, const std::string& parent,
+                        const std::string& child) {
+    return fmt::format(R"(<joint name="{}" type="{}"><parent link="{}"/><child link="{}"/><axis xyz="0 0 1"/>
+        <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>)",
+                       name, type, parent, child);
+  };
+  const std::string xml = fmt::format(
+      R"(<robot name="tree"><link name="world"/><link name="a">{0}</link><link name="b">{0}</link>
+         <link name="c">{0}</link><link name="d">{0}</link><link name="e">{0}</link>{1}{2}{3}{4}{5}</robot>)",
+      link, joint("z_first", "revolute", "world", "a"), joint("m_branch2", "continuous", "world", "d"),
+      joint("b_under_a", "prismatic", "a", "b"), joint("a_weld", "fixed", "b", "c"),
+      joint("c_under_c", "revolute", "c", "e"));
+  const UrdfModel model = UrdfModel::FromString(xml, "tree.urdf");
+  EXPECT_THAT(model.joint_names(), ElementsAre("z_first", "b_under_a", "c_under_c", "m_branch2"));
+}
+
+TEST(UrdfLoaderTest, MissingFile) {
+  const std::string path = ::testing::TempDir() + "/kappa_no_such_robot.urdf";
+  EXPECT_THROW(
+      {
+        try {
+          UrdfModel::FromFile(path);
+        } catch (const std::runtime_error& e) {
+          EXPECT_THAT(e.what(), AllOf(HasSubstr(path), HasSubstr("no such file")));
+          throw;
+        }
+      },
+      std::runtime_error);
+}
+
+TEST(UrdfLoaderTest, UnreadableFile) {
+  const std::string path = ::testing::TempDir();  // a directory
+  try {
+    UrdfModel::FromFile(path);
+    ADD_FAILURE() << "loaded a directory";
+  } catch (const std::runtime_error& e) {
+    EXPECT_THAT(e.what(), AllOf(HasSubstr(path), HasSubstr("not a regular file")));
+  }
+}
+
+TEST(UrdfLoaderTest, MalformedXmlCarriesUrdfdomsMessageAndPrintsNothing) {
+  std::string path;
+  ::testing::internal::CaptureStderr();
+  const std::string message = LoadError<std::invalid_argument>("<robot name=\"x\"><link name=", &path);
+  const std::string printed = ::testing::internal::GetCapturedStderr();
+  EXPECT_THAT(message, AllOf(HasSubstr(path), HasSubstr("not a valid URDF"), HasSubstr("urdfdom says: "),
+                             HasSubstr("XML error")));
+  EXPECT_EQ(printed, "");
+}
+
+TEST(UrdfLoaderTest, UrdfdomDiagnosisIsPassedOn) {
+  // A revolute joint without <limit> is refused by urdfdom itself.
+  OneJoint robot;
+  robot.extra = "";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path),
+              AllOf(HasSubstr(path), HasSubstr("urdfdom says"), HasSubstr("hinge"), HasSubstr("limit")));
+}
+
+TEST(UrdfLoaderTest, ZeroAxis) {
+  OneJoint robot;
+  robot.axis = "<axis xyz=\"0 0 0\"/>";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path),
+              AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"), HasSubstr("<axis xyz>"), HasSubstr("0 0 0"),
+                    HasSubstr("zero vector")));
+}
+
+TEST(UrdfLoaderTest, NanAxis) {
+  OneJoint robot;
+  robot.axis = "<axis xyz=\"nan 0 1\"/>";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"),
+                                                   HasSubstr("<axis xyz>"), HasSubstr("nan 0 1"),
+                                                   HasSubstr("not finite")));
+}
+
+TEST(UrdfLoaderTest, MissingMass) {
+  OneJoint robot;
+  robot.inertial = R"(<inertial><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>)";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("link 'arm'"),
+                                                   HasSubstr("<inertial><mass>"), HasSubstr("missing")));
+}
+
+TEST(UrdfLoaderTest, NonPositiveMass) {
+  for (const std::string value : {"-1.5", "0"}) {
+    OneJoint robot;
+    robot.inertial = fmt::format(
+        R"(<inertial><mass value="{}"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>)",
+        value);
+    std::string path;
+    EXPECT_THAT(InvalidArgument(robot, &path),
+                AllOf(HasSubstr(path), HasSubstr("link 'arm'"), HasSubstr("<inertial><mass value>"),
+                      HasSubstr(fmt::format("is {},", std::stod(value))), HasSubstr("must be > 0")));
+  }
+}
+
+TEST(UrdfLoaderTest, NanMass) {
+  OneJoint robot;
+  robot.inertial =
+      R"(<inertial><mass value="nan"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>)";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("link 'arm'"),
+                                                   HasSubstr("<inertial><mass value>"), HasSubstr("nan"),
+                                                   HasSubstr("not finite")));
+}
+
+TEST(UrdfLoaderTest, NonNumericMass) {
+  // urdfdom reads this as mass 0 and returns a model.
+  OneJoint robot;
+  robot.inertial =
+      R"(<inertial><mass value="abc"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>)";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("link 'arm'"),
+                                                   HasSubstr("<inertial><mass value>"), HasSubstr("\"abc\""),
+                                                   HasSubstr("not a number")));
+}
+
+TEST(UrdfLoaderTest, MissingInertia) {
+  OneJoint robot;
+  robot.inertial = R"(<inertial><mass value="1"/></inertial>)";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("link 'arm'"),
+                                                   HasSubstr("<inertial><inertia>"), HasSubstr("missing")));
+}
+
+TEST(UrdfLoaderTest, MissingInertiaComponent) {
+  OneJoint robot;
+  robot.inertial = R"(<inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0"/></inertial>)";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("link 'arm'"),
+                                                   HasSubstr("<inertial><inertia izz>"), HasSubstr("missing")));
+}
+
+TEST(UrdfLoaderTest, MissingInertialOnAMovingLink) {
+  OneJoint robot;
+  robot.inertial = "";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path),
+              AllOf(HasSubstr(path), HasSubstr("link 'arm'"), HasSubstr("<inertial>"), HasSubstr("missing")));
+}
+
+TEST(UrdfLoaderTest, InertiaNotPositiveSemiDefinite) {
+  // Diagonal 1, 1, 1 with ixy = 2: principal moments −1, 1, 3.
+  OneJoint robot;
+  robot.inertial = R"(<inertial><mass value="1"/><inertia ixx="1" ixy="2" ixz="0" iyy="1" iyz="0" izz="1"/>
+                      </inertial>)";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path),
+              AllOf(HasSubstr(path), HasSubstr("link 'arm'"), HasSubstr("<inertial><inertia>"),
+                    HasSubstr("not positive semi-definite"), HasSubstr("ixy=2")));
+}
+
+TEST(UrdfLoaderTest, InertiaViolatesTriangleInequality) {
+  // The paper arm's link 1 with the "small" x and y moments: 0.01 + 0.01 < 2.422.
+  OneJoint robot;
+  robot.inertial = R"(<inertial><mass value="4"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="2.422"/></inertial>)";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path),
+              AllOf(HasSubstr(path), HasSubstr("link 'arm'"), HasSubstr("<inertial><inertia>"),
+                    HasSubstr("triangle inequality"), HasSubstr("izz=2.422")));
+}
+
+TEST(UrdfLoaderTest, UnknownJointType) {
+  OneJoint robot;
+  robot.type = "ball";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"),
+                                                   HasSubstr("field type"), HasSubstr("\"ball\""),
+                                                   HasSubstr("unknown joint type")));
+}
+
+TEST(UrdfLoaderTest, FloatingAndPlanarJointsAreRefused) {
+  for (const std::string type : {"floating", "planar"}) {
+    OneJoint robot;
+    robot.type = type;
+    std::string path;
+    EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"),
+                                                     HasSubstr("field type"), HasSubstr('"' + type + '"'),
+                                                     HasSubstr("not supported")));
+  }
+}
+
+TEST(UrdfLoaderTest, MimicJointIsRefused) {
+  OneJoint robot;
+  robot.extra += "<mimic joint=\"other\" multiplier=\"2\"/>";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"),
+                                                   HasSubstr("<mimic joint=\"other\">"), HasSubstr("not supported")));
+}
+
+TEST(UrdfLoaderTest, NegativeDamping) {
+  OneJoint robot;
+  robot.extra = "<limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/><dynamics damping=\"-0.5\"/>";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"),
+                                                   HasSubstr("<dynamics damping>"), HasSubstr("-0.5")));
+}
+
+TEST(UrdfLoaderTest, ClosedLoopIsRefused) {
+  // urdfdom accepts this (the second joint silently re-parents link "c").
+  const std::string inertial = R"(<inertial><mass value="1"/>
+      <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>)";
+  const std::string xml = fmt::format(R"(<robot name="loop">
+      <link name="world"/><link name="b">{0}</link><link name="c">{0}</link>
+      <joint name="j_ab" type="fixed"><parent link="world"/><child link="b"/></joint>
+      <joint name="j_bc" type="fixed"><parent link="b"/><child link="c"/></joint>
+      <joint name="j_ac" type="fixed"><parent link="world"/><child link="c"/></joint></robot>)",
+                                      inertial);
+  std::string path;
+  EXPECT_THAT(LoadError<std::invalid_argument>(xml, &path),
+              AllOf(HasSubstr(path), HasSubstr("closed kinematic loop"), HasSubstr("link 'c'"),
+                    HasSubstr("joint 'j_bc'"), HasSubstr("joint 'j_ac'")));
+}
+
+TEST(UrdfLoaderTest, NonFiniteGravity) {
+  try {
+    UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf", Eigen::Vector3d(0, 0, std::nan("")));
+    ADD_FAILURE() << "accepted NaN gravity";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), AllOf(HasSubstr("two_link_arm.urdf"), HasSubstr("gravity"), HasSubstr("nan")));
+  }
+}
+
+}  // namespace
+}  // namespace kappa::models
