@@ -1,0 +1,137 @@
+#include "framework/context.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "framework/leaf_system.h"
+#include "framework/system.h"
+
+namespace kappa {
+
+Context::Context(const System* system, Context* root, double* xc, int nxc)
+    : system_(system), root_(root == nullptr ? this : root), nxc_(nxc) {
+  if (root == nullptr) {
+    time_ = &own_time_;
+    xc_storage_ = Eigen::VectorXd::Zero(nxc);
+    xc_ = xc_storage_.data();
+  } else {
+    time_ = root->time_;
+    xc_ = xc;
+  }
+}
+
+Context::~Context() = default;
+
+void Context::SetTime(double t) {
+  if (!std::isfinite(t)) {
+    throw std::invalid_argument(fmt::format("Context of system '{}': time must be finite, got {}",
+                                            system_->GetDescription(), t));
+  }
+  *time_ = t;
+  Invalidate();
+}
+
+Context::VectorMap Context::get_mutable_continuous_state() {
+  Invalidate();
+  return VectorMap(xc_, nxc_);
+}
+
+void Context::SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
+  if (x.size() != nxc_) {
+    throw std::invalid_argument(fmt::format("Context of system '{}': continuous state has size {}, got a vector of size {}",
+                                            system_->GetDescription(), nxc_, x.size()));
+  }
+  VectorMap(xc_, nxc_) = x;
+  Invalidate();
+}
+
+void Context::SetTimeAndContinuousState(double t, const Eigen::Ref<const Eigen::VectorXd>& x) {
+  *time_ = t;
+  VectorMap(xc_, nxc_) = x;
+  Invalidate();
+}
+
+const Eigen::VectorXd& Context::get_discrete_state(int i) const {
+  if (i < 0 || i >= num_discrete_state_groups()) {
+    throw std::out_of_range(fmt::format("system '{}' has {} discrete-state groups; there is no group {}",
+                                        system_->GetDescription(), num_discrete_state_groups(), i));
+  }
+  return discrete_[i];
+}
+
+Eigen::VectorXd& Context::get_mutable_discrete_state(int i) {
+  get_discrete_state(i);
+  Invalidate();
+  return discrete_[i];
+}
+
+const AbstractValue& Context::abstract_at(int i) const {
+  if (i < 0 || i >= num_abstract_states()) {
+    throw std::out_of_range(fmt::format("system '{}' has {} abstract states; there is no abstract state {}",
+                                        system_->GetDescription(), num_abstract_states(), i));
+  }
+  return *abstract_[i];
+}
+
+AbstractValue& Context::mutable_abstract_at(int i) {
+  abstract_at(i);
+  return *abstract_[i];
+}
+
+const Eigen::VectorXd& Context::get_numeric_parameter(int i) const {
+  if (i < 0 || i >= num_numeric_parameters()) {
+    throw std::out_of_range(fmt::format("system '{}' has {} numeric parameters; there is no parameter {}",
+                                        system_->GetDescription(), num_numeric_parameters(), i));
+  }
+  return parameters_[i];
+}
+
+void Context::SetNumericParameter(int i, const Eigen::Ref<const Eigen::VectorXd>& value) {
+  get_numeric_parameter(i);
+  const auto& leaf = static_cast<const LeafSystem&>(*system_);
+  const Eigen::VectorXd candidate = value;
+  leaf.ValidateNumericParameter(i, candidate);
+  parameters_[i] = candidate;
+  Invalidate();
+}
+
+void Context::FixInputPortValue(int i, const Eigen::Ref<const Eigen::VectorXd>& value) {
+  const InputPortBase& port = system_->get_input_port(i);
+  if (port.get_kind() != PortKind::kVector) {
+    throw std::invalid_argument(fmt::format("cannot fix {} to a vector: it carries {}", port.Describe(),
+                                            port.DescribeType()));
+  }
+  if (value.size() != port.size()) {
+    throw std::invalid_argument(fmt::format("cannot fix {} ({}) to a vector of size {}", port.Describe(),
+                                            port.DescribeType(), value.size()));
+  }
+  FixInputPortAbstractValue(i, Value<Eigen::VectorXd>(value));
+}
+
+void Context::FixInputPortAbstractValue(int i, const AbstractValue& value) {
+  const InputPortBase& port = system_->get_input_port(i);
+  if (value.type() != port.value_type()) {
+    throw std::invalid_argument(fmt::format("cannot fix {} ({}) to a value of type '{}'", port.Describe(),
+                                            port.DescribeType(), value.type_name()));
+  }
+  if (port.get_kind() == PortKind::kVector && value.get_value<Eigen::VectorXd>().size() != port.size()) {
+    throw std::invalid_argument(fmt::format("cannot fix {} ({}) to a vector of size {}", port.Describe(),
+                                            port.DescribeType(), value.get_value<Eigen::VectorXd>().size()));
+  }
+  if (fixed_inputs_[i]) {
+    fixed_inputs_[i]->SetFrom(value);
+  } else {
+    fixed_inputs_[i] = value.Clone();
+  }
+  SetInputSource(i, fixed_inputs_[i].get());
+}
+
+void Context::SetInputSource(int i, const AbstractValue* source) {
+  inputs_[i] = source;
+  Invalidate();
+  system_->DoSetInputSource(*this, i, source);
+}
+
+}  // namespace kappa

@@ -1,0 +1,134 @@
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "framework/value.h"
+
+namespace kappa {
+
+class System;
+class LeafSystem;
+class Diagram;
+
+/// Everything that changes during a simulation of one system: time, continuous state, discrete state,
+/// abstract state, numeric parameters, fixed input values, and the storage of computed outputs.
+///
+/// A diagram's context holds one contiguous continuous-state vector; the context of each subsystem sees
+/// its segment of it through an Eigen::Map (no copy). Contexts are created by System::CreateDefaultContext
+/// and are tied to the system that made them. Mutating accessors mark computed outputs out of date.
+class Context {
+ public:
+  using VectorMap = Eigen::Map<Eigen::VectorXd>;
+  using ConstVectorMap = Eigen::Map<const Eigen::VectorXd>;
+
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+  ~Context();
+
+  /// The system this context belongs to.
+  const System& get_system() const { return *system_; }
+
+  /// Simulated time in seconds.
+  double get_time() const { return *time_; }
+  void SetTime(double t);
+
+  /// This system's continuous state (a segment of the root context's vector).
+  ConstVectorMap get_continuous_state() const { return ConstVectorMap(xc_, nxc_); }
+  VectorMap get_mutable_continuous_state();
+  int num_continuous_states() const { return nxc_; }
+  /// Copies `x` into the continuous state; throws std::invalid_argument if the size differs.
+  void SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x);
+  /// Sets time and the whole continuous state at once (what integrators do between stages).
+  void SetTimeAndContinuousState(double t, const Eigen::Ref<const Eigen::VectorXd>& x);
+
+  /// Discrete state group `i` of a leaf system.
+  int num_discrete_state_groups() const { return static_cast<int>(discrete_.size()); }
+  const Eigen::VectorXd& get_discrete_state(int i) const;
+  Eigen::VectorXd& get_mutable_discrete_state(int i);
+
+  /// Abstract state `i` of a leaf system, as a T. Throws std::logic_error on a type mismatch.
+  int num_abstract_states() const { return static_cast<int>(abstract_.size()); }
+  template <class T>
+  const T& get_abstract_state(int i) const {
+    return abstract_at(i).get_value<T>();
+  }
+  template <class T>
+  T& get_mutable_abstract_state(int i) {
+    return mutable_abstract_at(i).get_mutable_value<T>();
+  }
+
+  /// Numeric parameter `i` of a leaf system.
+  int num_numeric_parameters() const { return static_cast<int>(parameters_.size()); }
+  const Eigen::VectorXd& get_numeric_parameter(int i) const;
+  /// Sets numeric parameter `i`; throws std::invalid_argument naming the parameter if the size differs or
+  /// a value is not finite, and whatever the system's own validation throws.
+  void SetNumericParameter(int i, const Eigen::Ref<const Eigen::VectorXd>& value);
+
+  /// Gives input port `i` of this context's system a fixed vector value, so that it can be evaluated
+  /// without a diagram. Throws std::invalid_argument naming the port on a size or kind mismatch.
+  void FixInputPortValue(int i, const Eigen::Ref<const Eigen::VectorXd>& value);
+  /// Gives input port `i` a fixed value of any type. Throws std::invalid_argument on a type mismatch.
+  void FixInputPortAbstractValue(int i, const AbstractValue& value);
+  template <class T>
+  void FixInputPortTypedValue(int i, const T& value) {
+    FixInputPortAbstractValue(i, Value<T>(value));
+  }
+  /// The value feeding input port `i`, or nullptr when there is none.
+  const AbstractValue* input_value(int i) const { return inputs_[i]; }
+
+  /// Storage of output port `i` of a leaf system (computed by the system, not by callers).
+  AbstractValue& output_storage(int i) { return *outputs_[i]; }
+  const AbstractValue& output_storage(int i) const { return *outputs_[i]; }
+  int num_outputs() const { return static_cast<int>(outputs_.size()); }
+
+  /// Subcontexts of a diagram's subsystems, in the order they were added.
+  int num_subcontexts() const { return static_cast<int>(children_.size()); }
+  Context& subcontext(int i) { return *children_[i]; }
+  const Context& subcontext(int i) const { return *children_[i]; }
+
+  /// True when the cached outputs of the whole (root) context reflect the current time, state, parameters
+  /// and inputs.
+  bool outputs_current() const { return root_->outputs_current_; }
+  void set_outputs_current(bool current) const { root_->outputs_current_ = current; }
+  /// Marks every cached output of the root context out of date.
+  void Invalidate() const { root_->outputs_current_ = false; }
+
+  /// The root context's flat list of leaf contexts (in the root diagram's leaf order); for a leaf root it
+  /// holds just itself.
+  const std::vector<Context*>& leaf_contexts() const { return root_->leaves_; }
+  bool is_root() const { return root_ == this; }
+
+ private:
+  friend class System;
+  friend class LeafSystem;
+  friend class Diagram;
+
+  Context(const System* system, Context* root, double* xc, int nxc);
+  const AbstractValue& abstract_at(int i) const;
+  AbstractValue& mutable_abstract_at(int i);
+  void SetInputSource(int i, const AbstractValue* source);
+
+  const System* system_;
+  Context* root_;
+  double own_time_ = 0.0;
+  double* time_;
+  Eigen::VectorXd xc_storage_;  // only the root owns storage
+  double* xc_;
+  int nxc_;
+  std::vector<Eigen::VectorXd> discrete_;
+  std::vector<std::unique_ptr<AbstractValue>> abstract_;
+  std::vector<Eigen::VectorXd> parameters_;
+  std::vector<const AbstractValue*> inputs_;
+  std::vector<std::unique_ptr<AbstractValue>> fixed_inputs_;
+  std::vector<std::unique_ptr<AbstractValue>> owned_outputs_;
+  std::vector<AbstractValue*> outputs_;  // a leaf's own storage, or a diagram's exported leaf outputs
+  std::vector<std::unique_ptr<Context>> children_;
+  std::vector<Context*> leaves_;  // root only
+  mutable bool outputs_current_ = false;
+};
+
+}  // namespace kappa

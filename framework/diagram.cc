@@ -1,0 +1,347 @@
+#include "framework/diagram.h"
+
+#include <functional>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa {
+
+Diagram::Diagram(std::string name, std::vector<std::unique_ptr<System>> systems,
+                 std::vector<std::pair<PortRef, PortRef>> connections, std::vector<std::pair<std::string, PortRef>> inputs,
+                 std::vector<std::pair<std::string, PortRef>> outputs)
+    : systems_(std::move(systems)), connections_(std::move(connections)) {
+  set_name(std::move(name));
+  for (auto& [port_name, ref] : inputs) {
+    AddInputPortLike(port_name, systems_[ref.system]->get_input_port(ref.port));
+    input_exports_.push_back(ref);
+  }
+  for (auto& [port_name, ref] : outputs) {
+    AddOutputPortLike(port_name, systems_[ref.system]->get_output_port(ref.port));
+    output_exports_.push_back(ref);
+  }
+  Flatten();
+  ComputeEvaluationOrder();
+}
+
+Diagram::~Diagram() = default;
+
+Diagram::Source Diagram::ResolveOutput(int system, int port) const {
+  const System& s = *systems_[system];
+  if (!s.is_diagram()) return {Source::Kind::kLeafOutput, leaf_begin_[system], port};
+  Source inner = static_cast<const Diagram&>(s).output_sources_[port];
+  inner.index += leaf_begin_[system];
+  return inner;
+}
+
+void Diagram::Flatten() {
+  int offset = 0;
+  for (const auto& system : systems_) {
+    state_offsets_.push_back(offset);
+    leaf_begin_.push_back(static_cast<int>(leaves_.size()));
+    if (system->is_diagram()) {
+      const auto& child = static_cast<const Diagram&>(*system);
+      for (const Leaf& leaf : child.leaves_) {
+        leaves_.push_back({leaf.system, system->get_name() + "/" + leaf.path, offset + leaf.state_offset});
+      }
+    } else {
+      leaves_.push_back({static_cast<const LeafSystem*>(system.get()), system->get_name(), offset});
+    }
+    leaf_count_.push_back(static_cast<int>(leaves_.size()) - leaf_begin_.back());
+    offset += system->num_continuous_states();
+  }
+  set_num_continuous_states(offset);
+
+  // Where each input of subsystem `k` comes from, in this diagram's terms.
+  auto source_of_subsystem_input = [this](int k, int port) -> Source {
+    for (const auto& [out, in] : connections_) {
+      if (in.system == k && in.port == port) return ResolveOutput(out.system, out.port);
+    }
+    for (size_t j = 0; j < input_exports_.size(); ++j) {
+      if (input_exports_[j].system == k && input_exports_[j].port == port) {
+        return {Source::Kind::kDiagramInput, static_cast<int>(j), -1};
+      }
+    }
+    return {};
+  };
+
+  leaf_inputs_.resize(leaves_.size());
+  for (size_t k = 0; k < systems_.size(); ++k) {
+    const System& system = *systems_[k];
+    if (!system.is_diagram()) {
+      auto& sources = leaf_inputs_[leaf_begin_[k]];
+      for (int p = 0; p < system.num_input_ports(); ++p) sources.push_back(source_of_subsystem_input(k, p));
+      continue;
+    }
+    const auto& child = static_cast<const Diagram&>(system);
+    for (size_t l = 0; l < child.leaves_.size(); ++l) {
+      auto& sources = leaf_inputs_[leaf_begin_[k] + l];
+      for (Source s : child.leaf_inputs_[l]) {
+        if (s.kind == Source::Kind::kLeafOutput) {
+          s.index += leaf_begin_[k];
+        } else if (s.kind == Source::Kind::kDiagramInput) {
+          s = source_of_subsystem_input(static_cast<int>(k), s.index);
+        }
+        sources.push_back(s);
+      }
+    }
+  }
+
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    for (size_t p = 0; p < leaf_inputs_[l].size(); ++p) {
+      const InputPortBase& port = leaves_[l].system->get_input_port(static_cast<int>(p));
+      if (leaf_inputs_[l][p].kind == Source::Kind::kNone && !port.is_optional()) {
+        throw std::invalid_argument(fmt::format(
+            "DiagramBuilder::Build('{}'): input port '{}' of system '{}' is not connected (connect it, export it, "
+            "or declare it optional)",
+            get_name(), port.get_name(), leaves_[l].path));
+      }
+    }
+  }
+
+  fanout_.resize(input_exports_.size());
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    for (size_t p = 0; p < leaf_inputs_[l].size(); ++p) {
+      const Source& s = leaf_inputs_[l][p];
+      if (s.kind == Source::Kind::kDiagramInput) fanout_[s.index].push_back({static_cast<int>(l), static_cast<int>(p)});
+    }
+  }
+  for (const PortRef& ref : output_exports_) output_sources_.push_back(ResolveOutput(ref.system, ref.port));
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    if (leaves_[l].system->num_continuous_states() > 0) leaves_with_state_.push_back(static_cast<int>(l));
+  }
+}
+
+std::string Diagram::DescribeLeafPort(int leaf, int port, bool input) const {
+  const LeafSystem& s = *leaves_[leaf].system;
+  return fmt::format("'{}' {} '{}'", leaves_[leaf].path, input ? "input" : "output",
+                     input ? s.get_input_port(port).get_name() : s.get_output_port(port).get_name());
+}
+
+void Diagram::ComputeEvaluationOrder() {
+  // Nodes are leaf output ports. Output (l, o) waits for every output feeding an input it depends on
+  // directly; a cycle of such waits is an algebraic loop.
+  std::vector<int> first_node(leaves_.size() + 1, 0);
+  for (size_t l = 0; l < leaves_.size(); ++l) first_node[l + 1] = first_node[l] + leaves_[l].system->num_output_ports();
+  const int num_nodes = first_node.back();
+  enum class Mark { kNew, kActive, kDone };
+  std::vector<Mark> mark(num_nodes, Mark::kNew);
+  struct Frame {
+    int leaf, output, via_input;  // via_input: the input through which we went deeper
+  };
+  std::vector<Frame> stack;
+
+  std::function<void(int, int)> visit = [&](int l, int o) {
+    const int node = first_node[l] + o;
+    if (mark[node] == Mark::kDone) return;
+    if (mark[node] == Mark::kActive) {
+      size_t start = 0;
+      while (stack[start].leaf != l || stack[start].output != o) ++start;
+      // In dataflow order: (l, o) feeds the input of the newest frame, whose output feeds the one before...
+      std::string cycle = DescribeLeafPort(l, o, false);
+      for (size_t i = stack.size(); i-- > start;) {
+        cycle += " -> " + DescribeLeafPort(stack[i].leaf, stack[i].via_input, true) + " -> " +
+                 DescribeLeafPort(stack[i].leaf, stack[i].output, false);
+      }
+      throw std::invalid_argument(fmt::format(
+          "DiagramBuilder::Build('{}'): algebraic loop: {} (each output depends directly on the input before it; "
+          "break the loop with state or declare narrower output dependencies)",
+          get_name(), cycle));
+    }
+    mark[node] = Mark::kActive;
+    stack.push_back({l, o, -1});
+    for (int input : leaves_[l].system->GetDirectFeedthroughInputs(o)) {
+      const Source& s = leaf_inputs_[l][input];
+      if (s.kind != Source::Kind::kLeafOutput) continue;
+      stack.back().via_input = input;
+      visit(s.index, s.port);
+    }
+    stack.pop_back();
+    mark[node] = Mark::kDone;
+    order_.push_back({l, o});
+  };
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    for (int o = 0; o < leaves_[l].system->num_output_ports(); ++o) visit(static_cast<int>(l), o);
+  }
+}
+
+bool Diagram::HasDirectFeedthrough(int input, int output) const {
+  get_input_port(input);
+  get_output_port(output);
+  std::vector<std::vector<bool>> seen(leaves_.size());
+  for (size_t l = 0; l < leaves_.size(); ++l) seen[l].assign(leaves_[l].system->num_output_ports(), false);
+  std::function<bool(const Source&)> reaches = [&](const Source& s) -> bool {
+    if (s.kind == Source::Kind::kDiagramInput) return s.index == input;
+    if (s.kind != Source::Kind::kLeafOutput || seen[s.index][s.port]) return false;
+    seen[s.index][s.port] = true;
+    for (int i : leaves_[s.index].system->GetDirectFeedthroughInputs(s.port)) {
+      if (reaches(leaf_inputs_[s.index][i])) return true;
+    }
+    return false;
+  };
+  return reaches(output_sources_[output]);
+}
+
+const System& Diagram::GetSubsystemByName(const std::string& name) const {
+  std::string names;
+  for (const auto& s : systems_) {
+    if (s->get_name() == name) return *s;
+    names += (names.empty() ? "'" : ", '") + s->get_name() + "'";
+  }
+  throw std::invalid_argument(
+      fmt::format("diagram '{}' has no subsystem named '{}' (its subsystems: {})", get_name(), name, names));
+}
+
+const Context* Diagram::FindSubsystemContext(const System& subsystem, const Context& context) const {
+  for (size_t k = 0; k < systems_.size(); ++k) {
+    if (systems_[k].get() == &subsystem) return &context.subcontext(static_cast<int>(k));
+  }
+  for (size_t k = 0; k < systems_.size(); ++k) {
+    if (!systems_[k]->is_diagram()) continue;
+    const auto& child = static_cast<const Diagram&>(*systems_[k]);
+    if (const Context* found = child.FindSubsystemContext(subsystem, context.subcontext(static_cast<int>(k)))) {
+      return found;
+    }
+  }
+  return nullptr;
+}
+
+const Context& Diagram::GetSubsystemContext(const System& subsystem, const Context& root) const {
+  if (&root.get_system() != this) {
+    throw std::invalid_argument(fmt::format("diagram '{}': GetSubsystemContext was given a context of system '{}'",
+                                            get_name(), root.get_system().GetDescription()));
+  }
+  const Context* found = FindSubsystemContext(subsystem, root);
+  if (found == nullptr) {
+    throw std::invalid_argument(
+        fmt::format("system '{}' is not a subsystem of diagram '{}'", subsystem.GetDescription(), get_name()));
+  }
+  return *found;
+}
+
+Context& Diagram::GetMutableSubsystemContext(const System& subsystem, Context& root) const {
+  root.Invalidate();
+  return const_cast<Context&>(GetSubsystemContext(subsystem, root));
+}
+
+void Diagram::DoBuildContext(Context& context) const {
+  context.inputs_.assign(num_input_ports(), nullptr);
+  context.fixed_inputs_.resize(num_input_ports());
+  context.outputs_.assign(num_output_ports(), nullptr);
+  for (size_t k = 0; k < systems_.size(); ++k) {
+    context.children_.push_back(MakeSubcontext(*systems_[k], *context.root_, context.xc_ + state_offsets_[k]));
+  }
+}
+
+void Diagram::DoFinalizeRootContext(Context& root) const {
+  std::function<void(Context&)> collect = [&](Context& c) {
+    if (!c.get_system().is_diagram()) {
+      root.leaves_.push_back(&c);
+      return;
+    }
+    for (auto& child : c.children_) collect(*child);
+  };
+  collect(root);
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    for (size_t p = 0; p < leaf_inputs_[l].size(); ++p) {
+      const Source& s = leaf_inputs_[l][p];
+      if (s.kind == Source::Kind::kLeafOutput) root.leaves_[l]->inputs_[p] = root.leaves_[s.index]->outputs_[s.port];
+    }
+  }
+  for (size_t j = 0; j < output_sources_.size(); ++j) {
+    const Source& s = output_sources_[j];
+    root.outputs_[j] = root.leaves_[s.index]->outputs_[s.port];
+  }
+}
+
+void Diagram::DoSetInputSource(Context& context, int i, const AbstractValue* source) const {
+  if (!context.is_root()) {
+    throw std::logic_error(fmt::format("diagram '{}' is nested: its input '{}' is fed by its parent diagram and "
+                                       "cannot be fixed",
+                                       get_name(), get_input_port(i).get_name()));
+  }
+  for (const auto& [leaf, port] : fanout_[i]) context.leaves_[leaf]->inputs_[port] = source;
+}
+
+void Diagram::EvalAllOutputs(const Context& context) const {
+  if (context.outputs_current()) return;
+  if (!context.is_root()) {
+    throw std::logic_error(fmt::format("diagram '{}' is nested: evaluate it through its root diagram's context",
+                                       get_name()));
+  }
+  const auto& leaf_contexts = context.leaf_contexts();
+  for (const auto& [l, o] : order_) leaves_[l].system->CalcOutputInPlace(*leaf_contexts[l], o);
+  context.set_outputs_current(true);
+}
+
+void Diagram::DoEvalOutput(const Context& context, int) const { EvalAllOutputs(context); }
+
+void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+  EvalAllOutputs(context);
+  const auto& leaf_contexts = context.leaf_contexts();
+  for (int l : leaves_with_state_) {
+    const Leaf& leaf = leaves_[l];
+    leaf.system->CalcLeafTimeDerivatives(*leaf_contexts[l],
+                                         derivatives.segment(leaf.state_offset, leaf.system->num_continuous_states()));
+  }
+}
+
+namespace {
+std::string EscapeRecord(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    if (c == '{' || c == '}' || c == '|' || c == '<' || c == '>' || c == '"' || c == '\\' || c == ' ') out += '\\';
+    out += c;
+  }
+  return out;
+}
+}  // namespace
+
+void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& indent) const {
+  for (size_t k = 0; k < systems_.size(); ++k) {
+    const System& s = *systems_[k];
+    const int first = leaf_begin + leaf_begin_[k];
+    if (s.is_diagram()) {
+      *out += fmt::format("{}subgraph cluster_{} {{\n{}  label=\"{}\";\n", indent, first, indent, s.get_name());
+      static_cast<const Diagram&>(s).EmitDot(out, first, indent + "  ");
+      *out += indent + "}\n";
+      continue;
+    }
+    std::string ins, outs;
+    for (int p = 0; p < s.num_input_ports(); ++p) {
+      ins += fmt::format("{}<i{}> {}", p ? "|" : "", p, EscapeRecord(s.get_input_port(p).get_name()));
+    }
+    for (int p = 0; p < s.num_output_ports(); ++p) {
+      outs += fmt::format("{}<o{}> {}", p ? "|" : "", p, EscapeRecord(s.get_output_port(p).get_name()));
+    }
+    std::string label = "{";
+    if (!ins.empty()) label += "{" + ins + "}|";
+    label += EscapeRecord(s.get_name());
+    if (!outs.empty()) label += "|{" + outs + "}";
+    label += "}";
+    *out += fmt::format("{}L{} [label=\"{}\"];\n", indent, first, label);
+  }
+}
+
+std::string Diagram::ToDot() const {
+  std::string out = fmt::format("digraph \"{}\" {{\n  rankdir=LR;\n  node [shape=record, fontsize=10];\n", get_name());
+  EmitDot(&out, 0, "  ");
+  for (int j = 0; j < num_input_ports(); ++j) {
+    out += fmt::format("  in{} [shape=plaintext, label=\"{}\"];\n", j, get_input_port(j).get_name());
+    for (const auto& [l, p] : fanout_[j]) out += fmt::format("  in{} -> L{}:i{};\n", j, l, p);
+  }
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    for (size_t p = 0; p < leaf_inputs_[l].size(); ++p) {
+      const Source& s = leaf_inputs_[l][p];
+      if (s.kind == Source::Kind::kLeafOutput) out += fmt::format("  L{}:o{} -> L{}:i{};\n", s.index, s.port, l, p);
+    }
+  }
+  for (int j = 0; j < num_output_ports(); ++j) {
+    out += fmt::format("  out{} [shape=plaintext, label=\"{}\"];\n", j, get_output_port(j).get_name());
+    out += fmt::format("  L{}:o{} -> out{};\n", output_sources_[j].index, output_sources_[j].port, j);
+  }
+  out += "}\n";
+  return out;
+}
+
+}  // namespace kappa

@@ -1,0 +1,150 @@
+#include "framework/diagram_builder.h"
+
+#include <algorithm>
+#include <cctype>
+#include <map>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa {
+
+namespace {
+std::string ShortTypeName(const System& system) {
+  std::string name = DemangledTypeName(typeid(system));
+  const auto colon = name.rfind("::");
+  if (colon != std::string::npos) name = name.substr(colon + 2);
+  std::string snake;
+  for (size_t i = 0; i < name.size(); ++i) {
+    const char c = name[i];
+    if (std::isupper(static_cast<unsigned char>(c))) {
+      if (i > 0) snake += '_';
+      snake += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    } else if (std::isalnum(static_cast<unsigned char>(c))) {
+      snake += c;
+    }
+  }
+  return snake;
+}
+}  // namespace
+
+void DiagramBuilder::CheckNotBuilt() const {
+  if (built_) throw std::logic_error("DiagramBuilder: Build() was already called; make a new builder");
+}
+
+void DiagramBuilder::AddSystemImpl(std::unique_ptr<System> system) {
+  CheckNotBuilt();
+  if (!system) throw std::invalid_argument("DiagramBuilder::AddSystem: the system is null");
+  if (IsAdded(*system)) {
+    throw std::invalid_argument(
+        fmt::format("DiagramBuilder::AddSystem: system '{}' was already added", system->GetDescription()));
+  }
+  if (system->get_name().empty()) {
+    system->set_name(fmt::format("{}_{}", ShortTypeName(*system), systems_.size()));
+  }
+  systems_.push_back(std::move(system));
+}
+
+bool DiagramBuilder::IsAdded(const System& system) const {
+  return std::any_of(systems_.begin(), systems_.end(), [&](const auto& s) { return s.get() == &system; });
+}
+
+int DiagramBuilder::IndexOf(const System& system, const PortBase& port, const char* what) const {
+  for (size_t i = 0; i < systems_.size(); ++i) {
+    if (systems_[i].get() == &system) return static_cast<int>(i);
+  }
+  throw std::invalid_argument(fmt::format("DiagramBuilder::{}: {} belongs to system '{}', which was not added to "
+                                          "this builder",
+                                          what, port.Describe(), system.GetDescription()));
+}
+
+void DiagramBuilder::ConnectImpl(const OutputPortBase& source, const InputPortBase& destination) {
+  CheckNotBuilt();
+  const int from = IndexOf(source.get_system(), source, "Connect");
+  const int to = IndexOf(destination.get_system(), destination, "Connect");
+  if (source.get_kind() != destination.get_kind() || source.value_type() != destination.value_type()) {
+    throw std::invalid_argument(fmt::format("DiagramBuilder::Connect: type mismatch: {} carries {} but {} expects {}",
+                                            source.Describe(), source.DescribeType(), destination.Describe(),
+                                            destination.DescribeType()));
+  }
+  if (source.get_kind() == PortKind::kVector && source.size() != destination.size()) {
+    throw std::invalid_argument(fmt::format("DiagramBuilder::Connect: size mismatch: {} has size {} but {} has size {}",
+                                            source.Describe(), source.size(), destination.Describe(),
+                                            destination.size()));
+  }
+  for (const auto& [out, in] : connections_) {
+    if (in.system == to && in.port == destination.get_index()) {
+      throw std::invalid_argument(fmt::format(
+          "DiagramBuilder::Connect: {} is already connected to {}; an input can have only one source",
+          destination.Describe(), systems_[out.system]->get_output_port(out.port).Describe()));
+    }
+  }
+  for (const auto& [name, in] : inputs_) {
+    if (in.system == to && in.port == destination.get_index()) {
+      throw std::invalid_argument(fmt::format(
+          "DiagramBuilder::Connect: {} is already exported as diagram input '{}'; it cannot also be connected",
+          destination.Describe(), name));
+    }
+  }
+  connections_.push_back({{from, source.get_index()}, {to, destination.get_index()}});
+}
+
+int DiagramBuilder::ExportInput(const InputPortBase& port, std::string name) {
+  CheckNotBuilt();
+  const int system = IndexOf(port.get_system(), port, "ExportInput");
+  if (name.empty()) name = port.get_name();
+  for (const auto& [existing, in] : inputs_) {
+    if (existing == name) {
+      throw std::invalid_argument(fmt::format("DiagramBuilder::ExportInput: the diagram already has an input named "
+                                              "'{}'",
+                                              name));
+    }
+    if (in.system == system && in.port == port.get_index()) {
+      throw std::invalid_argument(
+          fmt::format("DiagramBuilder::ExportInput: {} is already exported as '{}'", port.Describe(), existing));
+    }
+  }
+  for (const auto& [out, in] : connections_) {
+    if (in.system == system && in.port == port.get_index()) {
+      throw std::invalid_argument(fmt::format("DiagramBuilder::ExportInput: {} is already connected to {}",
+                                              port.Describe(),
+                                              systems_[out.system]->get_output_port(out.port).Describe()));
+    }
+  }
+  inputs_.push_back({std::move(name), {system, port.get_index()}});
+  return static_cast<int>(inputs_.size()) - 1;
+}
+
+int DiagramBuilder::ExportOutput(const OutputPortBase& port, std::string name) {
+  CheckNotBuilt();
+  const int system = IndexOf(port.get_system(), port, "ExportOutput");
+  if (name.empty()) name = port.get_name();
+  for (const auto& [existing, out] : outputs_) {
+    if (existing == name) {
+      throw std::invalid_argument(
+          fmt::format("DiagramBuilder::ExportOutput: the diagram already has an output named '{}'", name));
+    }
+  }
+  outputs_.push_back({std::move(name), {system, port.get_index()}});
+  return static_cast<int>(outputs_.size()) - 1;
+}
+
+std::unique_ptr<Diagram> DiagramBuilder::Build(std::string name) {
+  CheckNotBuilt();
+  if (systems_.empty()) throw std::invalid_argument(fmt::format("DiagramBuilder::Build('{}'): no systems were added", name));
+  std::map<std::string, int> names;
+  for (size_t i = 0; i < systems_.size(); ++i) {
+    auto [it, inserted] = names.emplace(systems_[i]->get_name(), static_cast<int>(i));
+    if (!inserted) {
+      throw std::invalid_argument(fmt::format(
+          "DiagramBuilder::Build('{}'): duplicate system name '{}' (systems {} and {}); names must be unique", name,
+          systems_[i]->get_name(), it->second, i));
+    }
+  }
+  built_ = true;
+  // Diagram's constructor is private: std::make_unique cannot reach it.
+  return std::unique_ptr<Diagram>(new Diagram(std::move(name), std::move(systems_), std::move(connections_),
+                                              std::move(inputs_), std::move(outputs_)));
+}
+
+}  // namespace kappa

@@ -1,0 +1,78 @@
+#pragma once
+
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "framework/diagram.h"
+
+namespace kappa {
+
+/// Assembles a Diagram: add systems, connect output → input, export ports, Build().
+///
+/// Connect() checks kinds, sizes and value types at once; connecting typed ports whose value types differ
+/// does not compile. Build() checks the whole: names, unconnected inputs, algebraic loops. Every error is
+/// a std::invalid_argument (std::logic_error for a builder used after Build) naming systems and ports.
+class DiagramBuilder {
+ public:
+  DiagramBuilder() = default;
+  DiagramBuilder(const DiagramBuilder&) = delete;
+  DiagramBuilder& operator=(const DiagramBuilder&) = delete;
+
+  /// Takes ownership of `system` and returns it as its own type. A system without a name is given
+  /// "<type>_<k>"; names must be unique within a diagram.
+  template <class S>
+  S* AddSystem(std::unique_ptr<S> system) {
+    S* raw = system.get();
+    AddSystemImpl(std::unique_ptr<System>(std::move(system)));
+    return raw;
+  }
+  /// Constructs a S from `args` in place and adds it.
+  template <class S, class... Args>
+  S* AddSystem(Args&&... args) {
+    return AddSystem(std::make_unique<S>(std::forward<Args>(args)...));
+  }
+  /// Sets `system`'s name to `name` and adds it.
+  template <class S>
+  S* AddNamedSystem(std::string name, std::unique_ptr<S> system) {
+    system->set_name(std::move(name));
+    return AddSystem(std::move(system));
+  }
+
+  /// Connects ports of the same static value type.
+  template <class T>
+  void Connect(const OutputPort<T>& source, const InputPort<T>& destination) {
+    ConnectImpl(source, destination);
+  }
+  /// Typed ports of different value types cannot be connected: this overload is chosen, and deleted.
+  template <class A, class B>
+  void Connect(const OutputPort<A>& source, const InputPort<B>& destination) = delete;
+  /// Connects ports whose types are checked at run time (e.g. a diagram's exported ports).
+  void Connect(const OutputPortBase& source, const InputPortBase& destination) { ConnectImpl(source, destination); }
+
+  /// Makes `port` an input of the diagram, named `name` (default: the port's name). Returns its index.
+  int ExportInput(const InputPortBase& port, std::string name = "");
+  /// Makes `port` an output of the diagram, named `name` (default: the port's name). Returns its index.
+  int ExportOutput(const OutputPortBase& port, std::string name = "");
+
+  /// True once `system` has been added to this builder.
+  bool IsAdded(const System& system) const;
+
+  /// Checks the diagram and builds it. The builder is empty afterwards.
+  std::unique_ptr<Diagram> Build(std::string name = "diagram");
+
+ private:
+  void AddSystemImpl(std::unique_ptr<System> system);
+  void ConnectImpl(const OutputPortBase& source, const InputPortBase& destination);
+  int IndexOf(const System& system, const PortBase& port, const char* what) const;
+  void CheckNotBuilt() const;
+
+  std::vector<std::unique_ptr<System>> systems_;
+  std::vector<std::pair<Diagram::PortRef, Diagram::PortRef>> connections_;
+  std::vector<std::pair<std::string, Diagram::PortRef>> inputs_;
+  std::vector<std::pair<std::string, Diagram::PortRef>> outputs_;
+  bool built_ = false;
+};
+
+}  // namespace kappa

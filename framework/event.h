@@ -1,0 +1,65 @@
+#pragma once
+
+#include <functional>
+#include <string>
+#include <utility>
+
+namespace kappa {
+
+class Context;
+
+/// What an event handler reports back to the simulator.
+class EventStatus {
+ public:
+  enum class Severity { kSucceeded, kReachedTermination, kFailed };
+
+  /// The handler did its job; the simulation goes on.
+  static EventStatus Succeeded() { return EventStatus(Severity::kSucceeded, {}); }
+  /// The simulation should stop normally after this event (a goal reached, a monitor's bound crossed);
+  /// the reason is reported in SimulatorStatus.
+  static EventStatus ReachedTermination(std::string reason) {
+    return EventStatus(Severity::kReachedTermination, std::move(reason));
+  }
+  /// The simulation cannot go on: the simulator throws std::runtime_error with the reason and the time.
+  static EventStatus Failed(std::string reason) { return EventStatus(Severity::kFailed, std::move(reason)); }
+
+  Severity severity() const { return severity_; }
+  const std::string& message() const { return message_; }
+  bool succeeded() const { return severity_ == Severity::kSucceeded; }
+
+ private:
+  EventStatus(Severity severity, std::string message) : severity_(severity), message_(std::move(message)) {}
+  Severity severity_;
+  std::string message_;
+};
+
+/// A publish handler: reads the context and may change abstract state only (logs, monitor records).
+using PublishHandler = std::function<EventStatus(Context&)>;
+/// A discrete-update handler: replaces the system's discrete (and abstract) state in place. All handlers
+/// due at one time read the outputs computed before any of them ran.
+using DiscreteUpdateHandler = std::function<EventStatus(Context&)>;
+
+/// Periodic event times are offset + k·period for integer k ≥ 0, computed by multiplication (never by
+/// accumulation), so that they stay exact over long horizons.
+struct PeriodicEventDeclaration {
+  enum class Kind { kPublish, kDiscreteUpdate };
+  Kind kind;
+  double period;
+  double offset;
+  PublishHandler handler;
+};
+
+/// Which sign changes of a witness function trigger it.
+enum class WitnessDirection { kCrossesZero, kPositiveThenNonPositive, kNegativeThenNonNegative };
+
+/// A scalar function of a context whose zero crossings the simulator localizes: the step in which it
+/// changes sign is shortened to end within the witness tolerance after the crossing, and the optional
+/// handler then runs.
+struct WitnessDeclaration {
+  std::string name;
+  WitnessDirection direction;
+  std::function<double(const Context&)> function;
+  PublishHandler handler;  ///< may be empty: the step boundary alone is what is wanted
+};
+
+}  // namespace kappa

@@ -1,0 +1,235 @@
+#include "framework/integrators.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa {
+
+namespace {
+
+Integrator::Tableau Euler() {
+  Integrator::Tableau t{"euler", 1, 0, Eigen::MatrixXd::Zero(1, 1), Eigen::VectorXd::Ones(1), {}, Eigen::VectorXd::Zero(1)};
+  return t;
+}
+
+Integrator::Tableau Rk4() {
+  Integrator::Tableau t{"rk4", 4, 0, Eigen::MatrixXd::Zero(4, 4), Eigen::VectorXd(4), {}, Eigen::VectorXd(4)};
+  t.a(1, 0) = 0.5;
+  t.a(2, 1) = 0.5;
+  t.a(3, 2) = 1.0;
+  t.b << 1.0 / 6, 1.0 / 3, 1.0 / 3, 1.0 / 6;
+  t.c << 0, 0.5, 0.5, 1;
+  return t;
+}
+
+Integrator::Tableau BogackiShampine32() {
+  Integrator::Tableau t{"bs3", 3, 2, Eigen::MatrixXd::Zero(4, 4), Eigen::VectorXd(4), Eigen::VectorXd(4),
+                        Eigen::VectorXd(4)};
+  t.a(1, 0) = 0.5;
+  t.a(2, 1) = 0.75;
+  t.a(3, 0) = 2.0 / 9;
+  t.a(3, 1) = 1.0 / 3;
+  t.a(3, 2) = 4.0 / 9;
+  t.b << 2.0 / 9, 1.0 / 3, 4.0 / 9, 0;
+  t.b_hat << 7.0 / 24, 1.0 / 4, 1.0 / 3, 1.0 / 8;
+  t.c << 0, 0.5, 0.75, 1;
+  return t;
+}
+
+Integrator::Tableau DormandPrince54() {
+  Integrator::Tableau t{"dopri5", 5, 4, Eigen::MatrixXd::Zero(7, 7), Eigen::VectorXd(7), Eigen::VectorXd(7),
+                        Eigen::VectorXd(7)};
+  t.c << 0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1;
+  t.a(1, 0) = 1.0 / 5;
+  t.a(2, 0) = 3.0 / 40;
+  t.a(2, 1) = 9.0 / 40;
+  t.a(3, 0) = 44.0 / 45;
+  t.a(3, 1) = -56.0 / 15;
+  t.a(3, 2) = 32.0 / 9;
+  t.a(4, 0) = 19372.0 / 6561;
+  t.a(4, 1) = -25360.0 / 2187;
+  t.a(4, 2) = 64448.0 / 6561;
+  t.a(4, 3) = -212.0 / 729;
+  t.a(5, 0) = 9017.0 / 3168;
+  t.a(5, 1) = -355.0 / 33;
+  t.a(5, 2) = 46732.0 / 5247;
+  t.a(5, 3) = 49.0 / 176;
+  t.a(5, 4) = -5103.0 / 18656;
+  t.a(6, 0) = 35.0 / 384;
+  t.a(6, 2) = 500.0 / 1113;
+  t.a(6, 3) = 125.0 / 192;
+  t.a(6, 4) = -2187.0 / 6784;
+  t.a(6, 5) = 11.0 / 84;
+  t.b << 35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84, 0;
+  t.b_hat << 5179.0 / 57600, 0, 7571.0 / 16695, 393.0 / 640, -92097.0 / 339200, 187.0 / 2100, 1.0 / 40;
+  return t;
+}
+
+void RequirePositive(const std::string& method, const char* field, double value) {
+  if (!(value > 0) || std::isnan(value)) {
+    throw std::invalid_argument(fmt::format("integrator '{}': {} must be > 0, got {}", method, field, value));
+  }
+}
+
+}  // namespace
+
+Integrator::Integrator(Tableau tableau, const IntegratorConfig& config) : tableau_(std::move(tableau)), config_(config) {
+  const int s = static_cast<int>(tableau_.b.size());
+  if (is_error_controlled()) {
+    RequirePositive(name(), "rtol", config.rtol);
+    RequirePositive(name(), "atol", config.atol);
+    RequirePositive(name(), "max_step", config.max_step);
+    RequirePositive(name(), "min_step", config.min_step);
+    if (config.initial_step < 0 || std::isnan(config.initial_step)) {
+      throw std::invalid_argument(
+          fmt::format("integrator '{}': initial_step must be >= 0 (0 = automatic), got {}", name(), config.initial_step));
+    }
+    if (config.min_step > config.max_step) {
+      throw std::invalid_argument(fmt::format("integrator '{}': min_step {} exceeds max_step {}", name(),
+                                              config.min_step, config.max_step));
+    }
+  } else {
+    RequirePositive(name(), "fixed_step", config.fixed_step);
+    if (!std::isfinite(config.fixed_step)) {
+      throw std::invalid_argument(fmt::format("integrator '{}': fixed_step must be finite, got {}", name(), config.fixed_step));
+    }
+  }
+  // First same as last: the last stage is evaluated at the solution, so it starts the next step.
+  fsal_ = s > 1 && tableau_.c[s - 1] == 1.0 && tableau_.a.row(s - 1).head(s - 1).transpose() == tableau_.b.head(s - 1) &&
+          tableau_.b[s - 1] == 0.0;
+}
+
+void Integrator::Initialize(int n, DerivativeFunction f) {
+  f_ = std::move(f);
+  k_.assign(tableau_.b.size(), Eigen::VectorXd::Zero(n));
+  stage_x_ = Eigen::VectorXd::Zero(n);
+  x_new_ = Eigen::VectorXd::Zero(n);
+  error_ = Eigen::VectorXd::Zero(n);
+  have_first_derivative_ = false;
+  h_next_ = is_error_controlled() ? config_.initial_step : config_.fixed_step;
+}
+
+void Integrator::Evaluate(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot) {
+  ++num_evaluations_;
+  f_(t, x, xdot);
+}
+
+void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
+  const int s = static_cast<int>(tableau_.b.size());
+  for (int i = 1; i < s; ++i) {
+    stage_x_ = x;
+    for (int j = 0; j < i; ++j) {
+      if (tableau_.a(i, j) != 0.0) stage_x_.noalias() += (h * tableau_.a(i, j)) * k_[j];
+    }
+    Evaluate(t + tableau_.c[i] * h, stage_x_, &k_[i]);
+  }
+  if (fsal_) {
+    x_out = stage_x_;  // the last stage is the solution
+  } else {
+    x_out = x;
+    for (int j = 0; j < s; ++j) {
+      if (tableau_.b[j] != 0.0) x_out.noalias() += (h * tableau_.b[j]) * k_[j];
+    }
+  }
+  if (is_error_controlled()) {
+    error_.setZero();
+    for (int j = 0; j < s; ++j) {
+      const double w = tableau_.b[j] - tableau_.b_hat[j];
+      if (w != 0.0) error_.noalias() += (h * w) * k_[j];
+    }
+  }
+}
+
+void Integrator::RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
+  Evaluate(t, x, &k_[0]);
+  Stages(t, x, h, x_out);
+  have_first_derivative_ = false;
+}
+
+double Integrator::ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const {
+  const Eigen::Index n = x.size();
+  if (n == 0) return 0.0;
+  double sum = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double scale = config_.atol + config_.rtol * std::max(std::abs(x[i]), std::abs(x_new[i]));
+    const double e = error_[i] / scale;
+    sum += e * e;
+  }
+  return std::sqrt(sum / static_cast<double>(n));
+}
+
+double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
+  if (!have_first_derivative_) {
+    Evaluate(t, x, &k_[0]);
+    have_first_derivative_ = true;
+  }
+  const double remaining = t_limit - t;
+  // A step that would end within this distance of t_limit ends exactly on it, so that no sliver remains.
+  const double snap = 1e-10 * std::max(1.0, std::abs(t_limit));
+  if (!is_error_controlled()) {
+    double h = config_.fixed_step;
+    const bool last = h >= remaining - snap;
+    if (last) h = remaining;
+    Stages(t, x, h, x_new_);
+    x.swap(x_new_);
+    t = last ? t_limit : t + h;
+    if (fsal_) {
+      std::swap(k_[0], k_.back());
+    } else {
+      have_first_derivative_ = false;
+    }
+    return h;
+  }
+  if (h_next_ <= 0) {
+    // Start from a step that changes the state by about 1% (Hairer, Nørsett & Wanner, II.4).
+    const double d0 = x.norm(), d1 = k_[0].norm();
+    h_next_ = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+  }
+  double h = std::min(h_next_, config_.max_step);
+  const double exponent = -1.0 / (std::min(tableau_.order, tableau_.embedded_order) + 1);
+  while (true) {
+    const bool last = h >= remaining - snap;
+    const double h_try = last ? remaining : h;
+    Stages(t, x, h_try, x_new_);
+    const double err = ErrorNorm(x, x_new_);
+    if (err <= 1.0) {
+      const double factor = err == 0.0 ? 5.0 : std::clamp(0.9 * std::pow(err, exponent), 0.2, 5.0);
+      // A step shortened to land on t_limit says nothing about the next step's size.
+      h_next_ = last && h_try < h ? h : std::min(h_try * factor, config_.max_step);
+      x.swap(x_new_);
+      t = last ? t_limit : t + h_try;
+      if (fsal_) {
+        std::swap(k_[0], k_.back());
+      } else {
+        have_first_derivative_ = false;
+      }
+      return h_try;
+    }
+    ++num_rejected_;
+    const double factor = std::isfinite(err) ? std::clamp(0.9 * std::pow(err, exponent), 0.2, 1.0) : 0.2;
+    h = h_try * factor;
+    if (h < config_.min_step) {
+      throw std::runtime_error(fmt::format(
+          "integrator '{}' cannot meet its tolerance (rtol {}, atol {}) at t = {}: error control needs a step of {} s, "
+          "below min_step {} s",
+          name(), config_.rtol, config_.atol, t, h, config_.min_step));
+    }
+  }
+}
+
+std::vector<std::string> IntegratorNames() { return {"euler", "rk4", "bs3", "dopri5"}; }
+
+std::unique_ptr<Integrator> MakeIntegrator(const std::string& name, const IntegratorConfig& config) {
+  if (name == "euler") return std::make_unique<Integrator>(Euler(), config);
+  if (name == "rk4") return std::make_unique<Integrator>(Rk4(), config);
+  if (name == "bs3") return std::make_unique<Integrator>(BogackiShampine32(), config);
+  if (name == "dopri5") return std::make_unique<Integrator>(DormandPrince54(), config);
+  std::string names;
+  for (const auto& n : IntegratorNames()) names += (names.empty() ? "" : ", ") + n;
+  throw std::invalid_argument(fmt::format("unknown integrator '{}' (known: {})", name, names));
+}
+
+}  // namespace kappa

@@ -1,0 +1,86 @@
+#pragma once
+
+#include <functional>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace kappa {
+
+/// Settings shared by the integrators. Fixed-step methods use `fixed_step`; error-controlled ones the rest.
+struct IntegratorConfig {
+  double fixed_step = 1e-3;  ///< s, for fixed-step methods
+  double rtol = 1e-6;        ///< relative tolerance (error-controlled methods)
+  double atol = 1e-9;        ///< absolute tolerance (error-controlled methods)
+  double max_step = std::numeric_limits<double>::infinity();  ///< s
+  double min_step = 1e-12;   ///< s: error control needing a smaller step is an error
+  double initial_step = 0;   ///< s; 0 picks one from the derivative at the start
+};
+
+/// An explicit Runge–Kutta method given by its Butcher tableau, with an optional embedded lower-order
+/// solution for error control. Integrates ẋ = f(t, x); `Step` takes one accepted step, `RawStep` one step
+/// of a given size without error control (used to locate witness crossings inside an accepted step).
+/// After Initialize(), neither allocates.
+class Integrator {
+ public:
+  using DerivativeFunction = std::function<void(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot)>;
+
+  /// Butcher tableau: a (s×s, strictly lower), b (s), c (s), and b_hat (s, or empty for fixed-step).
+  struct Tableau {
+    std::string name;
+    int order;           ///< order of the propagated solution b
+    int embedded_order;  ///< order of b_hat (0 for none)
+    Eigen::MatrixXd a;
+    Eigen::VectorXd b, b_hat, c;
+  };
+
+  /// Throws std::invalid_argument naming the field if `config` is not usable for this method.
+  Integrator(Tableau tableau, const IntegratorConfig& config);
+
+  const std::string& name() const { return tableau_.name; }
+  bool is_error_controlled() const { return tableau_.embedded_order > 0; }
+  const IntegratorConfig& config() const { return config_; }
+
+  /// Allocates scratch for a state of size n and sets the right-hand side.
+  void Initialize(int n, DerivativeFunction f);
+  /// Takes one accepted step from (t, x), ending exactly at t_limit if it would reach it. Updates t and x;
+  /// returns the step taken. Throws std::runtime_error (with t and the step) if error control needs a
+  /// step below min_step.
+  double Step(double& t, Eigen::VectorXd& x, double t_limit);
+  /// One step of exactly h from (t, x) into x_out, without error control.
+  void RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);
+  /// Forgets the derivative carried from the end of the last step (after an event changed the system).
+  void Reset() { have_first_derivative_ = false; }
+
+  long num_derivative_evaluations() const { return num_evaluations_; }
+  long num_rejected_steps() const { return num_rejected_; }
+
+ private:
+  // Stages from (t, x) with step h; k_[0] must hold f(t, x). Writes the solution and, if error controlled,
+  // the error estimate.
+  void Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);
+  void Evaluate(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot);
+  double ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const;
+
+  Tableau tableau_;
+  IntegratorConfig config_;
+  bool fsal_ = false;
+  DerivativeFunction f_;
+  std::vector<Eigen::VectorXd> k_;
+  Eigen::VectorXd stage_x_, x_new_, error_;
+  bool have_first_derivative_ = false;
+  double h_next_ = 0;
+  long num_evaluations_ = 0;
+  long num_rejected_ = 0;
+};
+
+/// The integrators by name: "euler" (1), "rk4" (4), "bs3" (Bogacki–Shampine 3(2)), "dopri5"
+/// (Dormand–Prince 5(4)). Throws std::invalid_argument listing the names for an unknown one.
+std::unique_ptr<Integrator> MakeIntegrator(const std::string& name, const IntegratorConfig& config = {});
+/// The names MakeIntegrator accepts.
+std::vector<std::string> IntegratorNames();
+
+}  // namespace kappa

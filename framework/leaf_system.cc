@@ -1,0 +1,221 @@
+#include "framework/leaf_system.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa {
+
+LeafSystem::~LeafSystem() = default;
+
+const InputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorInputPort(std::string name, int size, bool optional) {
+  if (size < 0) {
+    throw std::invalid_argument(
+        fmt::format("system '{}': vector input port '{}' needs a size >= 0, got {}", GetDescription(), name, size));
+  }
+  return AddInputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size, optional);
+}
+
+const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::string name, int size, VectorCalc calc,
+                                                                       Dependencies depends_on) {
+  if (size < 0) {
+    throw std::invalid_argument(
+        fmt::format("system '{}': vector output port '{}' needs a size >= 0, got {}", GetDescription(), name, size));
+  }
+  if (depends_on) {
+    for (int i : *depends_on) {
+      if (i < 0 || i >= num_input_ports()) {
+        throw std::invalid_argument(fmt::format(
+            "system '{}': output port '{}' is declared to depend on input port {}, which does not exist (declare "
+            "inputs before the outputs that depend on them)",
+            GetDescription(), name, i));
+      }
+    }
+  }
+  const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
+  const int index = port.get_index();
+  output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
+  output_calcs_.push_back([calc = std::move(calc), index](const Context& c) {
+    calc(c, &const_cast<Context&>(c).output_storage(index).get_mutable_value<Eigen::VectorXd>());
+  });
+  output_dependencies_.push_back(std::move(depends_on));
+  return port;
+}
+
+void LeafSystem::DeclareContinuousState(const Eigen::VectorXd& initial, std::vector<std::string> names) {
+  if (!names.empty() && static_cast<int>(names.size()) != initial.size()) {
+    throw std::invalid_argument(fmt::format("system '{}': {} continuous-state names given for {} states",
+                                            GetDescription(), names.size(), initial.size()));
+  }
+  initial_continuous_state_ = initial;
+  continuous_state_names_ = std::move(names);
+  set_num_continuous_states(static_cast<int>(initial.size()));
+}
+
+int LeafSystem::DeclareDiscreteState(const Eigen::VectorXd& initial) {
+  initial_discrete_state_.push_back(initial);
+  return static_cast<int>(initial_discrete_state_.size()) - 1;
+}
+
+int LeafSystem::DeclareNumericParameter(std::string name, const Eigen::VectorXd& default_value,
+                                        std::function<void(const Eigen::VectorXd&)> validate) {
+  for (const auto& existing : parameter_names_) {
+    if (existing == name) {
+      throw std::invalid_argument(
+          fmt::format("system '{}' already has a numeric parameter named '{}'", GetDescription(), name));
+    }
+  }
+  parameter_names_.push_back(std::move(name));
+  parameter_defaults_.push_back(default_value);
+  parameter_validators_.push_back(std::move(validate));
+  const int index = static_cast<int>(parameter_names_.size()) - 1;
+  ValidateNumericParameter(index, default_value);
+  return index;
+}
+
+void LeafSystem::ValidateNumericParameter(int i, const Eigen::VectorXd& value) const {
+  if (value.size() != parameter_defaults_[i].size()) {
+    throw std::invalid_argument(fmt::format("system '{}': parameter '{}' has size {}, got a value of size {}",
+                                            GetDescription(), parameter_names_[i], parameter_defaults_[i].size(),
+                                            value.size()));
+  }
+  for (Eigen::Index k = 0; k < value.size(); ++k) {
+    if (!std::isfinite(value[k])) {
+      throw std::invalid_argument(fmt::format("system '{}': parameter '{}' entry {} must be finite, got {}",
+                                              GetDescription(), parameter_names_[i], k, value[k]));
+    }
+  }
+  if (parameter_validators_[i]) parameter_validators_[i](value);
+}
+
+int LeafSystem::GetNumericParameterIndex(const std::string& name) const {
+  for (size_t i = 0; i < parameter_names_.size(); ++i) {
+    if (parameter_names_[i] == name) return static_cast<int>(i);
+  }
+  std::string names;
+  for (const auto& n : parameter_names_) names += (names.empty() ? "'" : ", '") + n + "'";
+  throw std::invalid_argument(fmt::format("system '{}' has no numeric parameter '{}' (its parameters: {})",
+                                          GetDescription(), name, names.empty() ? "none" : names));
+}
+
+namespace {
+void CheckPeriod(const LeafSystem& system, double period, double offset) {
+  if (!(period > 0) || !std::isfinite(period)) {
+    throw std::invalid_argument(
+        fmt::format("system '{}': an event period must be positive and finite, got {}", system.GetDescription(), period));
+  }
+  if (!(offset >= 0) || !std::isfinite(offset)) {
+    throw std::invalid_argument(fmt::format("system '{}': an event offset must be >= 0 and finite, got {}",
+                                            system.GetDescription(), offset));
+  }
+}
+}  // namespace
+
+void LeafSystem::DeclarePeriodicPublishEvent(double period, double offset, PublishHandler handler) {
+  CheckPeriod(*this, period, offset);
+  periodic_events_.push_back({PeriodicEventDeclaration::Kind::kPublish, period, offset, std::move(handler)});
+}
+
+void LeafSystem::DeclarePeriodicDiscreteUpdateEvent(double period, double offset, DiscreteUpdateHandler handler) {
+  CheckPeriod(*this, period, offset);
+  periodic_events_.push_back({PeriodicEventDeclaration::Kind::kDiscreteUpdate, period, offset, std::move(handler)});
+}
+
+void LeafSystem::DeclareInitializationEvent(PublishHandler handler) {
+  initialization_events_.push_back(std::move(handler));
+}
+
+void LeafSystem::DeclarePerStepPublishEvent(PublishHandler handler) { per_step_events_.push_back(std::move(handler)); }
+
+void LeafSystem::DeclareWitnessFunction(std::string name, WitnessDirection direction,
+                                        std::function<double(const Context&)> function, PublishHandler handler) {
+  witnesses_.push_back({std::move(name), direction, std::move(function), std::move(handler)});
+}
+
+const Eigen::VectorXd& LeafSystem::EvalVectorInput(const Context& context, int i) const {
+  const AbstractValue* value = context.input_value(i);
+  if (value == nullptr) ThrowInputHasNoValue(get_input_port(i));
+  return static_cast<const Value<Eigen::VectorXd>*>(value)->get();
+}
+
+std::string LeafSystem::GetContinuousStateName(int i) const {
+  if (i >= 0 && i < static_cast<int>(continuous_state_names_.size())) return continuous_state_names_[i];
+  return fmt::format("x[{}]", i);
+}
+
+bool LeafSystem::HasDirectFeedthrough(int input, int output) const {
+  get_input_port(input);
+  get_output_port(output);
+  const auto& deps = output_dependencies_[output];
+  return !deps || std::find(deps->begin(), deps->end(), input) != deps->end();
+}
+
+std::vector<int> LeafSystem::GetDirectFeedthroughInputs(int output) const {
+  get_output_port(output);
+  const auto& deps = output_dependencies_[output];
+  if (deps) return *deps;
+  std::vector<int> all(num_input_ports());
+  for (int i = 0; i < num_input_ports(); ++i) all[i] = i;
+  return all;
+}
+
+void LeafSystem::DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+  if (derivatives.size() != 0) {
+    throw std::logic_error(fmt::format("system '{}' declares {} continuous states but does not override "
+                                       "DoCalcTimeDerivatives",
+                                       GetDescription(), derivatives.size()));
+  }
+}
+
+void LeafSystem::CalcLeafTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+  DoCalcTimeDerivatives(context, derivatives);
+  for (Eigen::Index k = 0; k < derivatives.size(); ++k) {
+    if (!std::isfinite(derivatives[k])) {
+      throw std::runtime_error(fmt::format("system '{}': the derivative of continuous state {} is {} at t = {}",
+                                           GetDescription(), GetContinuousStateName(static_cast<int>(k)),
+                                           derivatives[k], context.get_time()));
+    }
+  }
+}
+
+void LeafSystem::DoBuildContext(Context& context) const {
+  Context::VectorMap(context.xc_, context.nxc_) = initial_continuous_state_;
+  context.discrete_ = initial_discrete_state_;
+  context.abstract_.clear();
+  for (const auto& model : abstract_models_) context.abstract_.push_back(model->Clone());
+  context.parameters_ = parameter_defaults_;
+  context.inputs_.assign(num_input_ports(), nullptr);
+  context.fixed_inputs_.resize(num_input_ports());
+  context.owned_outputs_.clear();
+  context.outputs_.clear();
+  for (const auto& model : output_models_) {
+    context.owned_outputs_.push_back(model->Clone());
+    context.outputs_.push_back(context.owned_outputs_.back().get());
+  }
+}
+
+void LeafSystem::CheckFiniteOutput(const Context& context, int i) const {
+  if (get_output_port(i).get_kind() != PortKind::kVector) return;
+  const auto& y = context.output_storage(i).get_value<Eigen::VectorXd>();
+  for (Eigen::Index k = 0; k < y.size(); ++k) {
+    if (!std::isfinite(y[k])) {
+      throw std::runtime_error(fmt::format("system '{}' output port '{}' entry {} is {} at t = {}", GetDescription(),
+                                           get_output_port(i).get_name(), k, y[k], context.get_time()));
+    }
+  }
+}
+
+void LeafSystem::DoEvalOutput(const Context& context, int i) const {
+  output_calcs_[i](context);
+  CheckFiniteOutput(context, i);
+}
+
+void LeafSystem::EvalAllOutputs(const Context& context) const {
+  if (context.outputs_current()) return;
+  for (int i = 0; i < num_output_ports(); ++i) DoEvalOutput(context, i);
+  context.set_outputs_current(true);
+}
+
+}  // namespace kappa

@@ -1,0 +1,283 @@
+#include "framework/simulator.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "framework/diagram.h"
+
+namespace kappa {
+
+Simulator::Simulator(const System& system, std::unique_ptr<Context> context)
+    : system_(system), context_(context ? std::move(context) : system.CreateDefaultContext()) {
+  if (&context_->get_system() != &system_) {
+    throw std::invalid_argument(fmt::format("Simulator of system '{}' was given a context of system '{}'",
+                                            system_.GetDescription(), context_->get_system().GetDescription()));
+  }
+  if (!context_->is_root()) {
+    throw std::invalid_argument(fmt::format("Simulator of system '{}' needs a root context", system_.GetDescription()));
+  }
+  integrator_ = MakeIntegrator("rk4");
+}
+
+void Simulator::set_integrator(std::unique_ptr<Integrator> integrator) {
+  if (!integrator) throw std::invalid_argument("Simulator::set_integrator: the integrator is null");
+  integrator_ = std::move(integrator);
+  initialized_ = false;
+}
+
+void Simulator::set_witness_time_tolerance(double tolerance) {
+  if (!(tolerance > 0) || !std::isfinite(tolerance)) {
+    throw std::invalid_argument(fmt::format("Simulator: the witness time tolerance must be > 0, got {}", tolerance));
+  }
+  witness_tolerance_ = tolerance;
+}
+
+void Simulator::Derivatives(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot) {
+  context_->SetTimeAndContinuousState(t, x);
+  system_.CalcTimeDerivatives(*context_, *xdot);
+}
+
+bool Simulator::HandleStatus(const EventStatus& status, int leaf) {
+  switch (status.severity()) {
+    case EventStatus::Severity::kSucceeded:
+      return false;
+    case EventStatus::Severity::kReachedTermination:
+      if (!stop_requested_) {
+        stop_requested_ = true;
+        pending_stop_.reason = SimulatorStatus::Reason::kReachedTermination;
+        pending_stop_.time = context_->get_time();
+        pending_stop_.system = leaves_[leaf]->get_name();
+        pending_stop_.message = status.message();
+      }
+      return true;
+    case EventStatus::Severity::kFailed:
+      break;
+  }
+  throw std::runtime_error(fmt::format("system '{}' failed at t = {}: {}", leaves_[leaf]->GetDescription(),
+                                       context_->get_time(), status.message()));
+}
+
+void Simulator::CheckDiscreteStateFinite(int leaf) const {
+  const Context& c = *context_->leaf_contexts()[leaf];
+  for (int g = 0; g < c.num_discrete_state_groups(); ++g) {
+    const Eigen::VectorXd& xd = c.get_discrete_state(g);
+    for (Eigen::Index k = 0; k < xd.size(); ++k) {
+      if (!std::isfinite(xd[k])) {
+        throw std::runtime_error(fmt::format("system '{}': discrete state group {} entry {} is {} at t = {}",
+                                             leaves_[leaf]->GetDescription(), g, k, xd[k], c.get_time()));
+      }
+    }
+  }
+}
+
+void Simulator::Initialize() {
+  leaves_.clear();
+  if (system_.is_diagram()) {
+    for (const auto& leaf : static_cast<const Diagram&>(system_).leaves()) leaves_.push_back(leaf.system);
+  } else {
+    leaves_.push_back(&static_cast<const LeafSystem&>(system_));
+  }
+  for (int i = 0; i < system_.num_input_ports(); ++i) {
+    const InputPortBase& port = system_.get_input_port(i);
+    if (!port.is_optional() && !port.HasValue(*context_)) {
+      throw std::invalid_argument(fmt::format("Simulator: {} has no value; fix it in the context before simulating",
+                                              port.Describe()));
+    }
+  }
+  const auto& leaf_contexts = context_->leaf_contexts();
+  for (size_t l = 0; l < leaves_.size(); ++l) leaves_[l]->ValidateContext(*leaf_contexts[l]);
+
+  const double t0 = context_->get_time();
+  periodic_.clear();
+  per_step_.clear();
+  witnesses_.clear();
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    const int leaf = static_cast<int>(l);
+    for (const auto& e : leaves_[l]->periodic_events()) {
+      // The first k with offset + k·period >= t0 (within rounding).
+      const double k = std::ceil((t0 - e.offset) / e.period - 1e-9);
+      periodic_.push_back({leaf, &e, std::max(0LL, static_cast<long long>(k))});
+    }
+    for (const auto& h : leaves_[l]->per_step_publish_events()) per_step_.push_back({leaf, &h});
+    for (const auto& w : leaves_[l]->witness_functions()) witnesses_.push_back({leaf, &w});
+  }
+  w_before_.assign(witnesses_.size(), 0.0);
+  w_after_.assign(witnesses_.size(), 0.0);
+  w_mid_.assign(witnesses_.size(), 0.0);
+  const int n = system_.num_continuous_states();
+  x_ = context_->get_continuous_state();
+  x0_ = x_;
+  x_mid_ = x_;
+  x_hi_ = x_;
+  integrator_->Initialize(n, [this](double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot) { Derivatives(t, x, xdot); });
+  stats_ = {};
+  stop_requested_ = false;
+  pending_stop_ = {};
+
+  system_.EvalAllOutputs(*context_);
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    for (const auto& h : leaves_[l]->initialization_events()) HandleStatus(h(*leaf_contexts[l]), static_cast<int>(l));
+  }
+  Eigen::VectorXd xdot(n);
+  system_.CalcTimeDerivatives(*context_, xdot);
+  RunPeriodicEventsDueAt(t0);
+  RunPerStepEvents();
+  EvaluateWitnesses(&w_before_);
+  initialized_ = true;
+}
+
+void Simulator::EvaluateWitnesses(std::vector<double>* values) {
+  if (witnesses_.empty()) return;
+  system_.EvalAllOutputs(*context_);
+  const auto& leaf_contexts = context_->leaf_contexts();
+  for (size_t i = 0; i < witnesses_.size(); ++i) {
+    (*values)[i] = witnesses_[i].declaration->function(*leaf_contexts[witnesses_[i].leaf]);
+  }
+}
+
+bool Simulator::Triggered(int i, double before, double after) const {
+  switch (witnesses_[i].declaration->direction) {
+    case WitnessDirection::kPositiveThenNonPositive:
+      return before > 0 && after <= 0;
+    case WitnessDirection::kNegativeThenNonNegative:
+      return before < 0 && after >= 0;
+    case WitnessDirection::kCrossesZero:
+      break;
+  }
+  return (before > 0 && after <= 0) || (before < 0 && after >= 0);
+}
+
+void Simulator::LocateWitnessCrossing(double t0) {
+  // Bisection on "some witness has crossed by tm", re-integrating from the step's start (t0, x0_): it finds
+  // the earliest crossing of any witness. x_hi_ and w_after_ always hold the state and witnesses at hi.
+  double lo = t0;
+  double hi = context_->get_time();
+  x_hi_ = x_;
+  while (hi - lo > witness_tolerance_) {
+    const double tm = 0.5 * (lo + hi);
+    integrator_->RawStep(t0, x0_, tm - t0, x_mid_);
+    context_->SetTimeAndContinuousState(tm, x_mid_);
+    EvaluateWitnesses(&w_mid_);
+    bool any = false;
+    for (size_t i = 0; i < witnesses_.size() && !any; ++i) any = Triggered(static_cast<int>(i), w_before_[i], w_mid_[i]);
+    if (any) {
+      hi = tm;
+      x_hi_.swap(x_mid_);
+      w_after_.swap(w_mid_);
+    } else {
+      lo = tm;
+    }
+  }
+  x_.swap(x_hi_);
+  context_->SetTimeAndContinuousState(hi, x_);
+  integrator_->Reset();
+  system_.EvalAllOutputs(*context_);
+  const auto& leaf_contexts = context_->leaf_contexts();
+  for (size_t i = 0; i < witnesses_.size(); ++i) {
+    if (!Triggered(static_cast<int>(i), w_before_[i], w_after_[i])) continue;
+    ++stats_.witness_triggers;
+    const auto& handler = witnesses_[i].declaration->handler;
+    if (handler) HandleStatus(handler(*leaf_contexts[witnesses_[i].leaf]), witnesses_[i].leaf);
+  }
+}
+
+bool Simulator::RunPerStepEvents() {
+  if (per_step_.empty()) return false;
+  system_.EvalAllOutputs(*context_);
+  const auto& leaf_contexts = context_->leaf_contexts();
+  bool stop = false;
+  for (const auto& e : per_step_) {
+    ++stats_.publishes;
+    stop |= HandleStatus((*e.handler)(*leaf_contexts[e.leaf]), e.leaf);
+  }
+  return stop;
+}
+
+double Simulator::NextPeriodicEventTime() const {
+  double next = std::numeric_limits<double>::infinity();
+  for (const auto& e : periodic_) next = std::min(next, e.next_time());
+  return next;
+}
+
+bool Simulator::RunPeriodicEventsDueAt(double t) {
+  const double due = t + 1e-12 * std::max(1.0, std::abs(t));
+  bool any_due = false;
+  for (const auto& e : periodic_) any_due |= e.next_time() <= due;
+  if (!any_due) return false;
+  const auto& leaf_contexts = context_->leaf_contexts();
+  bool stop = false;
+  // Discrete updates first, all from the outputs computed before any of them ran; publishes then see the
+  // updated state.
+  system_.EvalAllOutputs(*context_);
+  bool updated = false;
+  for (auto& e : periodic_) {
+    if (e.declaration->kind != PeriodicEventDeclaration::Kind::kDiscreteUpdate || e.next_time() > due) continue;
+    ++stats_.discrete_updates;
+    stop |= HandleStatus(e.declaration->handler(*leaf_contexts[e.leaf]), e.leaf);
+    CheckDiscreteStateFinite(e.leaf);
+    updated = true;
+  }
+  if (updated) {
+    context_->Invalidate();
+    integrator_->Reset();
+  }
+  system_.EvalAllOutputs(*context_);
+  for (auto& e : periodic_) {
+    if (e.next_time() > due) continue;
+    if (e.declaration->kind == PeriodicEventDeclaration::Kind::kPublish) {
+      ++stats_.publishes;
+      stop |= HandleStatus(e.declaration->handler(*leaf_contexts[e.leaf]), e.leaf);
+    }
+    ++e.next_k;
+  }
+  return stop;
+}
+
+SimulatorStatus Simulator::AdvanceTo(double t_final) {
+  if (!initialized_) Initialize();
+  double t = context_->get_time();
+  if (!std::isfinite(t_final) || t_final < t) {
+    throw std::invalid_argument(
+        fmt::format("Simulator::AdvanceTo: the final time must be finite and >= the current time {}, got {}", t, t_final));
+  }
+  if (stop_requested_) return pending_stop_;
+  // The caller may have changed the state between calls.
+  x_ = context_->get_continuous_state();
+  integrator_->Reset();
+  const long evaluations_before = integrator_->num_derivative_evaluations();
+  const long rejected_before = integrator_->num_rejected_steps();
+  while (t < t_final && !stop_requested_) {
+    const double t_event = NextPeriodicEventTime();
+    const double t_limit = std::min(t_event, t_final);
+    const double t0 = t;
+    if (!witnesses_.empty()) x0_ = x_;
+    integrator_->Step(t, x_, t_limit);
+    context_->SetTimeAndContinuousState(t, x_);
+    ++stats_.steps;
+    if (!witnesses_.empty()) {
+      EvaluateWitnesses(&w_after_);
+      bool any = false;
+      for (size_t i = 0; i < witnesses_.size() && !any; ++i) any = Triggered(static_cast<int>(i), w_before_[i], w_after_[i]);
+      if (any) {
+        LocateWitnessCrossing(t0);
+        t = context_->get_time();
+      }
+      w_before_.swap(w_after_);
+    }
+    RunPerStepEvents();
+    if (t == t_event) RunPeriodicEventsDueAt(t);
+    if (!witnesses_.empty()) EvaluateWitnesses(&w_before_);
+  }
+  stats_.derivative_evaluations += integrator_->num_derivative_evaluations() - evaluations_before;
+  stats_.rejected_steps += integrator_->num_rejected_steps() - rejected_before;
+  if (stop_requested_) return pending_stop_;
+  SimulatorStatus status;
+  status.time = t;
+  return status;
+}
+
+}  // namespace kappa

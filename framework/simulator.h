@@ -1,0 +1,112 @@
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "framework/context.h"
+#include "framework/event.h"
+#include "framework/integrators.h"
+#include "framework/leaf_system.h"
+#include "framework/system.h"
+
+namespace kappa {
+
+/// Counters of a simulation, accumulated from Initialize().
+struct SimulatorStatistics {
+  long steps = 0;                   ///< accepted integrator steps (including steps shortened by witnesses)
+  long rejected_steps = 0;          ///< steps rejected by error control
+  long derivative_evaluations = 0;  ///< evaluations of the diagram's ẋ
+  long discrete_updates = 0;        ///< discrete-update events handled
+  long publishes = 0;               ///< publish events handled (per-step and periodic)
+  long witness_triggers = 0;        ///< witness crossings located
+};
+
+/// Why AdvanceTo returned.
+struct SimulatorStatus {
+  enum class Reason { kReachedBoundaryTime, kReachedTermination };
+  Reason reason = Reason::kReachedBoundaryTime;
+  double time = 0;        ///< s, the time the simulation stopped at
+  std::string system;     ///< the system that asked to stop (empty at the boundary time)
+  std::string message;    ///< its reason
+  bool reached_termination() const { return reason == Reason::kReachedTermination; }
+};
+
+/// Advances a system's context through time: integrates its continuous state with an Integrator, handles
+/// periodic events at exact times offset + k·period, per-step publish events after every step, and
+/// localizes witness-function crossings. After Initialize(), AdvanceTo performs no heap allocation (a
+/// logger's amortized storage growth aside).
+///
+/// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, derivative or
+/// discrete state, a handler that failed, an integrator that cannot meet its tolerance. The context keeps
+/// everything up to the failure (e.g. what loggers recorded).
+class Simulator {
+ public:
+  /// Simulates `system` from `context` (default: a default context). The system must outlive the simulator.
+  explicit Simulator(const System& system, std::unique_ptr<Context> context = nullptr);
+
+  /// Replaces the integrator (default: rk4 with a 1 ms step). Resets initialization.
+  void set_integrator(std::unique_ptr<Integrator> integrator);
+  Integrator& get_mutable_integrator() { return *integrator_; }
+  const Integrator& get_integrator() const { return *integrator_; }
+  /// Witness crossings are located to within this many seconds (default 1e-10). Throws std::invalid_argument
+  /// for a value that is not positive.
+  void set_witness_time_tolerance(double tolerance);
+
+  const Context& get_context() const { return *context_; }
+  Context& get_mutable_context() { return *context_; }
+  const System& get_system() const { return system_; }
+
+  /// Checks the context (inputs have values, parameters are valid), runs initialization events, the
+  /// periodic events due at the initial time and the per-step publish events once. Throws on any failure.
+  void Initialize();
+  /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed.
+  SimulatorStatus AdvanceTo(double t_final);
+
+  const SimulatorStatistics& get_statistics() const { return stats_; }
+
+ private:
+  struct PeriodicEvent {
+    int leaf;
+    const PeriodicEventDeclaration* declaration;
+    long long next_k;
+    double next_time() const { return declaration->offset + static_cast<double>(next_k) * declaration->period; }
+  };
+  struct PerStepEvent {
+    int leaf;
+    const PublishHandler* handler;
+  };
+  struct Witness {
+    int leaf;
+    const WitnessDeclaration* declaration;
+  };
+
+  void Derivatives(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot);
+  void EvaluateWitnesses(std::vector<double>* values);
+  bool Triggered(int i, double before, double after) const;
+  void LocateWitnessCrossing(double t0);
+  bool HandleStatus(const EventStatus& status, int leaf);
+  bool RunPerStepEvents();
+  bool RunPeriodicEventsDueAt(double t);
+  double NextPeriodicEventTime() const;
+  void CheckDiscreteStateFinite(int leaf) const;
+
+  const System& system_;
+  std::unique_ptr<Context> context_;
+  std::unique_ptr<Integrator> integrator_;
+  double witness_tolerance_ = 1e-10;
+  bool initialized_ = false;
+  std::vector<const LeafSystem*> leaves_;
+  std::vector<PeriodicEvent> periodic_;
+  std::vector<PerStepEvent> per_step_;
+  std::vector<Witness> witnesses_;
+  std::vector<double> w_before_, w_after_, w_mid_;
+  Eigen::VectorXd x_, x0_, x_mid_, x_hi_;
+  SimulatorStatistics stats_;
+  SimulatorStatus pending_stop_;
+  bool stop_requested_ = false;
+};
+
+}  // namespace kappa

@@ -1,0 +1,161 @@
+#include "framework/system.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "framework/value.h"
+
+namespace kappa {
+
+std::string PortBase::DescribeType() const {
+  return kind_ == PortKind::kVector ? fmt::format("vector({})", size_) : DemangledTypeName(*type_);
+}
+
+std::string InputPortBase::Describe() const {
+  return fmt::format("input port '{}' of system '{}'", get_name(), get_system().GetDescription());
+}
+
+std::string OutputPortBase::Describe() const {
+  return fmt::format("output port '{}' of system '{}'", get_name(), get_system().GetDescription());
+}
+
+bool InputPortBase::HasValue(const Context& context) const { return context.input_value(get_index()) != nullptr; }
+
+void ThrowInputHasNoValue(const InputPortBase& port) {
+  throw std::logic_error(fmt::format("{} has no value: connect it in a diagram or fix it in the context",
+                                     port.Describe()));
+}
+
+System::~System() = default;
+
+std::string System::GetDescription() const {
+  return name_.empty() ? fmt::format("<unnamed {}>", DemangledTypeName(typeid(*this))) : name_;
+}
+
+const InputPortBase& System::get_input_port(int i) const {
+  if (i < 0 || i >= num_input_ports()) {
+    throw std::out_of_range(fmt::format("system '{}' has {} input ports; there is no input port {}",
+                                        GetDescription(), num_input_ports(), i));
+  }
+  return *inputs_[i];
+}
+
+const OutputPortBase& System::get_output_port(int i) const {
+  if (i < 0 || i >= num_output_ports()) {
+    throw std::out_of_range(fmt::format("system '{}' has {} output ports; there is no output port {}",
+                                        GetDescription(), num_output_ports(), i));
+  }
+  return *outputs_[i];
+}
+
+namespace {
+template <class Ports>
+std::string PortNames(const Ports& ports) {
+  std::string names;
+  for (const auto& p : ports) names += (names.empty() ? "'" : ", '") + p->get_name() + "'";
+  return names.empty() ? "none" : names;
+}
+}  // namespace
+
+const InputPortBase& System::GetInputPort(const std::string& name) const {
+  for (const auto& p : inputs_) {
+    if (p->get_name() == name) return *p;
+  }
+  throw std::invalid_argument(fmt::format("system '{}' has no input port '{}' (its input ports: {})",
+                                          GetDescription(), name, PortNames(inputs_)));
+}
+
+const OutputPortBase& System::GetOutputPort(const std::string& name) const {
+  for (const auto& p : outputs_) {
+    if (p->get_name() == name) return *p;
+  }
+  throw std::invalid_argument(fmt::format("system '{}' has no output port '{}' (its output ports: {})",
+                                          GetDescription(), name, PortNames(outputs_)));
+}
+
+void System::CheckNewPortName(const std::string& name, bool input) const {
+  if (name.empty()) {
+    throw std::invalid_argument(fmt::format("system '{}': a port name must not be empty", GetDescription()));
+  }
+  const auto& ports_in = inputs_;
+  const auto& ports_out = outputs_;
+  if (input) {
+    for (const auto& p : ports_in) {
+      if (p->get_name() == name) {
+        throw std::invalid_argument(
+            fmt::format("system '{}' already has an input port named '{}'", GetDescription(), name));
+      }
+    }
+  } else {
+    for (const auto& p : ports_out) {
+      if (p->get_name() == name) {
+        throw std::invalid_argument(
+            fmt::format("system '{}' already has an output port named '{}'", GetDescription(), name));
+      }
+    }
+  }
+}
+
+const InputPortBase& System::AddInputPortLike(std::string name, const InputPortBase& like) {
+  CheckNewPortName(name, true);
+  inputs_.push_back(std::make_unique<InputPortBase>(this, num_input_ports(), std::move(name), like.get_kind(),
+                                                    like.size(), &like.value_type(), like.is_optional()));
+  return *inputs_.back();
+}
+
+const OutputPortBase& System::AddOutputPortLike(std::string name, const OutputPortBase& like) {
+  CheckNewPortName(name, false);
+  outputs_.push_back(std::make_unique<OutputPortBase>(this, num_output_ports(), std::move(name), like.get_kind(),
+                                                      like.size(), &like.value_type()));
+  return *outputs_.back();
+}
+
+std::unique_ptr<Context> System::CreateDefaultContext() const {
+  std::unique_ptr<Context> root(new Context(this, nullptr, nullptr, num_continuous_states()));
+  DoBuildContext(*root);
+  DoFinalizeRootContext(*root);
+  return root;
+}
+
+void System::DoFinalizeRootContext(Context& root) const { root.leaves_.assign(1, &root); }
+
+std::unique_ptr<Context> System::MakeSubcontext(const System& system, Context& root, double* xc) {
+  std::unique_ptr<Context> context(new Context(&system, &root, xc, system.num_continuous_states()));
+  system.DoBuildContext(*context);
+  return context;
+}
+
+void System::CalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+  if (&context.get_system() != this) {
+    throw std::invalid_argument(fmt::format("CalcTimeDerivatives of system '{}' was given a context of system '{}'",
+                                            GetDescription(), context.get_system().GetDescription()));
+  }
+  if (derivatives.size() != num_continuous_states()) {
+    throw std::invalid_argument(fmt::format("CalcTimeDerivatives of system '{}': derivatives have size {}, the state {}",
+                                            GetDescription(), derivatives.size(), num_continuous_states()));
+  }
+  DispatchTimeDerivatives(context, derivatives);
+}
+
+const AbstractValue& System::EvalOutput(const Context& context, int i) const {
+  get_output_port(i);
+  if (&context.get_system() != this) {
+    throw std::invalid_argument(fmt::format("EvalOutput of system '{}' was given a context of system '{}'",
+                                            GetDescription(), context.get_system().GetDescription()));
+  }
+  DoEvalOutput(context, i);
+  return context.output_storage(i);
+}
+
+const Eigen::VectorXd& System::EvalVectorOutput(const Context& context, int i) const {
+  const AbstractValue& value = EvalOutput(context, i);
+  if (get_output_port(i).get_kind() != PortKind::kVector) {
+    throw std::logic_error(fmt::format("{} is not a vector port (it carries {})", get_output_port(i).Describe(),
+                                       get_output_port(i).DescribeType()));
+  }
+  return value.get_value<Eigen::VectorXd>();
+}
+
+}  // namespace kappa

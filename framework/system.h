@@ -1,0 +1,125 @@
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "framework/context.h"
+#include "framework/port.h"
+
+namespace kappa {
+
+/// The interface shared by leaf systems and diagrams: named ports, continuous state, outputs and
+/// derivatives evaluated on a Context. Public methods check their arguments and throw; subclasses
+/// implement the protected Do* hooks.
+class System {
+ public:
+  System(const System&) = delete;
+  System& operator=(const System&) = delete;
+  virtual ~System();
+
+  /// The system's name, unique within its diagram. Empty until set; a DiagramBuilder names unnamed systems.
+  const std::string& get_name() const { return name_; }
+  void set_name(std::string name) { name_ = std::move(name); }
+  /// "leaf 'name'" style description for error messages: the name, or the C++ type if unnamed.
+  std::string GetDescription() const;
+
+  int num_input_ports() const { return static_cast<int>(inputs_.size()); }
+  int num_output_ports() const { return static_cast<int>(outputs_.size()); }
+  /// Port `i`; throws std::out_of_range naming the system and the index.
+  const InputPortBase& get_input_port(int i) const;
+  const OutputPortBase& get_output_port(int i) const;
+  /// Port by name; throws std::invalid_argument listing the system's port names if there is none.
+  const InputPortBase& GetInputPort(const std::string& name) const;
+  const OutputPortBase& GetOutputPort(const std::string& name) const;
+
+  /// Size of the continuous state.
+  int num_continuous_states() const { return num_continuous_states_; }
+
+  /// A context holding this system's default state, parameters and no input values.
+  std::unique_ptr<Context> CreateDefaultContext() const;
+
+  /// Writes ẋ at `context` into `derivatives` (size num_continuous_states()). Throws std::runtime_error
+  /// naming the system, the state entry and the time if an entry is NaN or infinite.
+  void CalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const;
+
+  /// Computes output port `i` at `context` and returns a reference to its storage in the context.
+  const AbstractValue& EvalOutput(const Context& context, int i) const;
+  /// EvalOutput for a vector port.
+  const Eigen::VectorXd& EvalVectorOutput(const Context& context, int i) const;
+
+  /// Brings every output of `context` (a root context) up to date, in dependency order. Throws
+  /// std::runtime_error naming the system, port and entry if a vector output is NaN or infinite.
+  virtual void EvalAllOutputs(const Context& context) const = 0;
+
+  /// True when output `output` depends directly on input `input` (not only through state).
+  virtual bool HasDirectFeedthrough(int input, int output) const = 0;
+
+  virtual bool is_diagram() const { return false; }
+
+ protected:
+  System() = default;
+
+  template <class T>
+  const InputPort<T>& AddInputPort(std::string name, PortKind kind, int size, bool optional) {
+    CheckNewPortName(name, true);
+    auto port = std::make_unique<InputPort<T>>(this, num_input_ports(), std::move(name), kind, size, &typeid(T),
+                                               optional);
+    const InputPort<T>& ref = *port;
+    inputs_.push_back(std::move(port));
+    return ref;
+  }
+  template <class T>
+  const OutputPort<T>& AddOutputPort(std::string name, PortKind kind, int size) {
+    CheckNewPortName(name, false);
+    auto port = std::make_unique<OutputPort<T>>(this, num_output_ports(), std::move(name), kind, size, &typeid(T));
+    const OutputPort<T>& ref = *port;
+    outputs_.push_back(std::move(port));
+    return ref;
+  }
+  /// An untyped port with the kind, size and type of `like` (a diagram's exported ports).
+  const InputPortBase& AddInputPortLike(std::string name, const InputPortBase& like);
+  const OutputPortBase& AddOutputPortLike(std::string name, const OutputPortBase& like);
+  void set_num_continuous_states(int n) { num_continuous_states_ = n; }
+
+  /// Fills a freshly made context (its xc_ already points at its segment of the root vector).
+  virtual void DoBuildContext(Context& context) const = 0;
+  /// Computes and checks derivatives (leaf: the block's math; diagram: every leaf's segment).
+  virtual void DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const = 0;
+  virtual void DoEvalOutput(const Context& context, int i) const = 0;
+  /// Hook run once the whole root context exists (a diagram wires its leaves here).
+  virtual void DoFinalizeRootContext(Context& root) const;
+  /// Hook run when input `i` of `context` gets a new source (a diagram forwards it to its leaves).
+  virtual void DoSetInputSource(Context&, int, const AbstractValue*) const {}
+
+  // Context construction helpers for subclasses (Context's constructor is private to System).
+  static std::unique_ptr<Context> MakeSubcontext(const System& system, Context& root, double* xc);
+  static void BuildContext(const System& system, Context& context) { system.DoBuildContext(context); }
+
+ private:
+  friend class Context;
+  void CheckNewPortName(const std::string& name, bool input) const;
+
+  std::string name_;
+  std::vector<std::unique_ptr<InputPortBase>> inputs_;
+  std::vector<std::unique_ptr<OutputPortBase>> outputs_;
+  int num_continuous_states_ = 0;
+};
+
+[[noreturn]] void ThrowInputHasNoValue(const InputPortBase& port);
+
+template <class T>
+const T& InputPort<T>::Eval(const Context& context) const {
+  const AbstractValue* value = context.input_value(get_index());
+  if (value == nullptr) ThrowInputHasNoValue(*this);
+  return static_cast<const Value<T>*>(value)->get();
+}
+
+template <class T>
+const T& OutputPort<T>::Eval(const Context& context) const {
+  return get_system().EvalOutput(context, get_index()).template get_value<T>();
+}
+
+}  // namespace kappa

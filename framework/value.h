@@ -1,0 +1,65 @@
+#pragma once
+
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <typeinfo>
+#include <utility>
+
+namespace kappa {
+
+/// Human-readable (demangled) name of a C++ type, for error messages.
+std::string DemangledTypeName(const std::type_info& type);
+
+/// A type-erased, copyable value: what an abstract port carries and what abstract state holds.
+class AbstractValue {
+ public:
+  virtual ~AbstractValue() = default;
+  /// A deep copy of this value.
+  virtual std::unique_ptr<AbstractValue> Clone() const = 0;
+  /// Copies `other`'s value into this one. Throws std::invalid_argument if the types differ.
+  virtual void SetFrom(const AbstractValue& other) = 0;
+  /// The type of the held value.
+  virtual const std::type_info& type() const = 0;
+  std::string type_name() const { return DemangledTypeName(type()); }
+
+  /// The held value; throws std::logic_error naming both types if it is not a T.
+  template <class T>
+  const T& get_value() const;
+  /// The held value, mutable; throws std::logic_error naming both types if it is not a T.
+  template <class T>
+  T& get_mutable_value();
+
+ protected:
+  [[noreturn]] void ThrowTypeMismatch(const std::type_info& requested) const;
+};
+
+/// An AbstractValue holding a T (T must be copy-constructible).
+template <class T>
+class Value final : public AbstractValue {
+ public:
+  Value() = default;
+  explicit Value(T value) : value_(std::move(value)) {}
+  std::unique_ptr<AbstractValue> Clone() const override { return std::make_unique<Value<T>>(value_); }
+  void SetFrom(const AbstractValue& other) override { value_ = other.get_value<T>(); }
+  const std::type_info& type() const override { return typeid(T); }
+  const T& get() const { return value_; }
+  T& get_mutable() { return value_; }
+
+ private:
+  T value_{};
+};
+
+template <class T>
+const T& AbstractValue::get_value() const {
+  if (type() != typeid(T)) ThrowTypeMismatch(typeid(T));
+  return static_cast<const Value<T>&>(*this).get();
+}
+
+template <class T>
+T& AbstractValue::get_mutable_value() {
+  if (type() != typeid(T)) ThrowTypeMismatch(typeid(T));
+  return static_cast<Value<T>&>(*this).get_mutable();
+}
+
+}  // namespace kappa
