@@ -20,9 +20,13 @@ namespace kappa::models {
 ///
 /// Each call writes q (and q̇) into the State only if they differ from what it holds, so successive calls
 /// at one configuration (mass matrix, then b, then q̈) share Simbody's position and velocity
-/// computations. Costs below were measured on the two-link arm (bench/simbody_bench.cc).
+/// computations. Costs below were measured on the two-link arm on the project machine
+/// (bench/simbody_bench.cc; ±30% from run to run); the closed-form TwoLinkArm takes 25-40 ns.
 ///
-/// Not thread-safe: every method, const or not, mutates the State. Use one instance per thread.
+/// Not thread-safe: the Calc methods mutate the State (hence they are not const). Use one instance per
+/// thread. Instances made from copies of one UrdfModel share its Simbody system, which they only read
+/// (Simbody keeps results in the State); Simbody does not document concurrent use of one System, so
+/// threads should load their own UrdfModel.
 class SimbodyDynamics {
  public:
   /// Makes the State (one copy of the model's default State, at construction only).
@@ -39,27 +43,33 @@ class SimbodyDynamics {
   /// Joint damping D (n), in the units of τ / q̇.
   const Eigen::VectorXd& dampings() const { return dampings_; }
 
-  /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇) through Simbody's O(n) operators (inverse dynamics for the
-  /// velocity-dependent and gravity forces, then the articulated-body M⁻¹ operator), which the benchmark
-  /// found cheaper than realizing the State to Stage::Acceleration. Each pointer addresses n doubles;
-  /// sizes are not checked. Allocates nothing.
+  /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇) through Simbody's O(n) operators: realize(Velocity), inverse
+  /// dynamics with q̈ = 0 under gravity and τ − D q̇ (calcResidualForceIgnoringConstraints), then the
+  /// articulated-body M⁻¹ operator (multiplyByMInv). bench/simbody_bench.cc measured this as the cheapest
+  /// Simbody sequence: 5-8 µs on the two-link arm, against 1.05-1.4× that for a full
+  /// realize(Stage::Acceleration). Each pointer addresses n doubles; sizes are not checked.
+  /// Not allocation-free: Simbody's operators allocate temporaries internally (17 small blocks per call
+  /// measured on models/urdf/spatial_arm.urdf); CalcAccelerationByRealizing allocates 2.
   void CalcAcceleration(const double* q, const double* qdot, const double* tau, double* qddot);
   /// Same with size checks: throws std::invalid_argument naming the argument and both sizes.
   void CalcAcceleration(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                         const Eigen::Ref<const Eigen::VectorXd>& tau, Eigen::Ref<Eigen::VectorXd> qddot);
   /// The same q̈ through Simbody's force elements (Force::Gravity, the MobilityLinearDampers, τ through a
-  /// Force::DiscreteForces) and a full realize(Stage::Acceleration). Slower; a cross-check of
-  /// CalcAcceleration and the baseline of the benchmark. Throws like CalcAcceleration.
+  /// Force::DiscreteForces) and a full realize(Stage::Acceleration). 1.05-1.4× slower than
+  /// CalcAcceleration but allocates less (2 blocks per call); a cross-check of CalcAcceleration and the
+  /// baseline of the benchmark. Throws like the checked CalcAcceleration.
   void CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::VectorXd>& q,
                                    const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                    const Eigen::Ref<const Eigen::VectorXd>& tau,
                                    Eigen::Ref<Eigen::VectorXd> qddot);
 
-  /// Writes the generalized inertia M(q) (n×n, kg·m², kg·m or kg) into `M`. Simbody's calcM, O(n²).
+  /// Writes the generalized inertia M(q) (n×n, kg·m², kg·m or kg) into `M`. Simbody's calcM, O(n²);
+  /// about 2.4 µs on the two-link arm at a new q.
   /// Throws std::invalid_argument if a size is wrong.
   void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M);
   /// Writes b(q, q̇) = C(q, q̇) q̇ + G(q) (n, units of τ) into `b`: Simbody's inverse dynamics with q̈ = 0,
-  /// gravity as the only applied force, dampers excluded. Throws std::invalid_argument if a size is wrong.
+  /// gravity as the only applied force, dampers excluded; about 4 µs on the two-link arm at a new (q, q̇).
+  /// Throws std::invalid_argument if a size is wrong.
   void CalcCoriolisAndGravity(const Eigen::Ref<const Eigen::VectorXd>& q,
                               const Eigen::Ref<const Eigen::VectorXd>& qdot, Eigen::Ref<Eigen::VectorXd> b);
   /// Kinetic energy ½ q̇ᵀ M(q) q̇, J. Throws std::invalid_argument if a size is wrong.
@@ -109,7 +119,7 @@ class SimbodyManipulator final : public ManipulatorModel {
   /// W = [b(q, q̇), diag(q̇)] (n×(n+1)).
   void CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                           Eigen::Ref<Eigen::MatrixXd> W) const override;
-  /// q̈ of the true system through SimbodyDynamics::CalcAcceleration.
+  /// q̈ of the true system through SimbodyDynamics::CalcAcceleration (which allocates inside Simbody).
   void CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                            const Eigen::Ref<const Eigen::VectorXd>& tau,
                            Eigen::Ref<Eigen::VectorXd> qddot) const override;
