@@ -1,0 +1,204 @@
+#include "systems/blf_adaptive_controller.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <fmt/format.h>
+
+#include "systems/adaptive_tracking.h"
+
+namespace kappa::systems {
+
+using internal::MatNM;
+using internal::MatNN;
+using internal::TrackingTerms;
+using internal::VecM;
+using internal::VecN;
+
+double BlfAlphaUpperLimit() { return (std::sqrt(5.0) - 1.0) / 2.0; }
+
+void RequireSpdMatrix(const char* block, const char* name, const Eigen::MatrixXd& value, int rows) {
+  if (value.rows() != rows || value.cols() != rows) {
+    throw std::invalid_argument(fmt::format("{}: parameter '{}' must be {}x{}, got {}x{}", block, name, rows, rows,
+                                            value.rows(), value.cols()));
+  }
+  for (Eigen::Index i = 0; i < value.size(); ++i) {
+    if (!std::isfinite(value.data()[i])) {
+      throw std::invalid_argument(fmt::format("{}: parameter '{}' has a non-finite entry {}", block, name, value.data()[i]));
+    }
+  }
+  if (!value.isApprox(value.transpose(), 1e-12)) {
+    throw std::invalid_argument(fmt::format("{}: parameter '{}' must be symmetric", block, name));
+  }
+  Eigen::LLT<Eigen::MatrixXd> llt(value);
+  if (llt.info() != Eigen::Success) {
+    throw std::invalid_argument(fmt::format("{}: parameter '{}' must be positive definite (smallest eigenvalue {})",
+                                            block, name, Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(value).eigenvalues()[0]));
+  }
+}
+
+namespace {
+constexpr const char* kBlock = "BlfAdaptiveController";
+
+Eigen::VectorXd Flatten(const Eigen::MatrixXd& m) { return Eigen::Map<const Eigen::VectorXd>(m.data(), m.size()); }
+
+std::function<void(const Eigen::VectorXd&)> SpdValidator(const char* name, int rows) {
+  return [name, rows](const Eigen::VectorXd& v) {
+    RequireSpdMatrix(kBlock, name, Eigen::Map<const Eigen::MatrixXd>(v.data(), rows, rows), rows);
+  };
+}
+
+void ValidateAlpha(const Eigen::VectorXd& v) {
+  if (!(v[0] > 0 && v[0] < BlfAlphaUpperLimit())) {
+    throw std::invalid_argument(fmt::format("{}: parameter 'alpha' must lie in (0, {:.6f}) ((sqrt(5)-1)/2), got {}",
+                                            kBlock, BlfAlphaUpperLimit(), v[0]));
+  }
+}
+
+void ValidateKappa(const Eigen::VectorXd& v) {
+  if (!(v[0] > 0) || !std::isfinite(v[0])) {
+    throw std::invalid_argument(fmt::format("{}: parameter 'kappa' must be > 0, got {}", kBlock, v[0]));
+  }
+}
+
+std::vector<std::string> StateNames(int n, int m) {
+  std::vector<std::string> names;
+  for (int i = 0; i < m; ++i) names.push_back(fmt::format("theta_hat[{}]", i));
+  for (int i = 0; i < n; ++i) names.push_back(fmt::format("r1[{}]", i));
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) names.push_back(fmt::format("K_d({},{})", i, j));
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) names.push_back(fmt::format("K_2({},{})", i, j));
+  return names;
+}
+}  // namespace
+
+BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::ManipulatorModel> model, BlfGains gains)
+    : model_(std::move(model)), gains_(std::move(gains)) {
+  if (!model_) throw std::invalid_argument(fmt::format("{}: the model is null", kBlock));
+  n_ = model_->num_dofs();
+  m_ = model_->num_parameters();
+  if (n_ > internal::kMaxDofs || m_ > internal::kMaxParams) {
+    throw std::invalid_argument(fmt::format("{}: supports up to {} joints and {} parameters; model '{}' has {} and {}",
+                                            kBlock, internal::kMaxDofs, internal::kMaxParams, model_->name(), n_, m_));
+  }
+  if (gains_.K1.size() == 0) gains_.K1 = 10.0 * Eigen::MatrixXd::Identity(n_, n_);
+  if (gains_.Gamma.size() == 0) gains_.Gamma = 10.0 * Eigen::MatrixXd::Identity(m_, m_);
+  if (gains_.Gamma_d.size() == 0) gains_.Gamma_d = 5.0 * Eigen::MatrixXd::Identity(n_, n_);
+  if (gains_.Gamma_2.size() == 0) gains_.Gamma_2 = 5.0 * Eigen::MatrixXd::Identity(n_, n_);
+  if (std::isnan(gains_.alpha)) throw std::invalid_argument(fmt::format("{}: parameter 'alpha' is NaN", kBlock));
+  ValidateAlpha(Eigen::VectorXd::Constant(1, gains_.alpha));
+  ValidateKappa(Eigen::VectorXd::Constant(1, gains_.kappa));
+
+  q_ = &DeclareVectorInputPort("q", n_);
+  qdot_ = &DeclareVectorInputPort("qdot", n_);
+  q_d_ = &DeclareVectorInputPort("q_d", n_);
+  qdot_d_ = &DeclareVectorInputPort("qdot_d", n_);
+  qddot_d_ = &DeclareVectorInputPort("qddot_d", n_);
+  tau_ = &DeclareVectorInputPort("tau", n_);
+
+  DeclareContinuousState(Eigen::VectorXd::Zero(m_ + n_ + 2 * n_ * n_), StateNames(n_, m_));
+
+  alpha_ = DeclareNumericParameter("alpha", Eigen::VectorXd::Constant(1, gains_.alpha), ValidateAlpha);
+  kappa_ = DeclareNumericParameter("kappa", Eigen::VectorXd::Constant(1, gains_.kappa), ValidateKappa);
+  K1_ = DeclareNumericParameter("K1", Flatten(gains_.K1), SpdValidator("K1", n_));
+  Gamma_ = DeclareNumericParameter("Gamma", Flatten(gains_.Gamma), SpdValidator("Gamma", m_));
+  Gamma_d_ = DeclareNumericParameter("Gamma_d", Flatten(gains_.Gamma_d), SpdValidator("Gamma_d", n_));
+  Gamma_2_ = DeclareNumericParameter("Gamma_2", Flatten(gains_.Gamma_2), SpdValidator("Gamma_2", n_));
+
+  const std::vector<int> reference_and_state{0, 1, 2, 3, 4};
+  v_ = &DeclareVectorOutputPort("v", n_, &BlfAdaptiveController::CalcV, reference_and_state);
+  r_ = &DeclareVectorOutputPort(
+      "r", n_,
+      [this](const Context& c, Eigen::VectorXd* r) {
+        const double alpha = c.get_numeric_parameter(alpha_)[0];
+        *r = q_->Eval(c) - q_d_->Eval(c);
+        *r *= alpha;
+        *r += qdot_->Eval(c) - qdot_d_->Eval(c);
+      },
+      std::vector<int>{0, 1, 2, 3});
+  e_ = &DeclareVectorOutputPort(
+      "e", n_, [this](const Context& c, Eigen::VectorXd* e) { *e = q_->Eval(c) - q_d_->Eval(c); },
+      std::vector<int>{0, 2});
+  barrier_ = &DeclareVectorOutputPort(
+      "barrier", 1,
+      [this](const Context& c, Eigen::VectorXd* b) {
+        const double alpha = c.get_numeric_parameter(alpha_)[0];
+        const double kappa = c.get_numeric_parameter(kappa_)[0];
+        VecN r = (qdot_->Eval(c) - qdot_d_->Eval(c)) + alpha * (q_->Eval(c) - q_d_->Eval(c));
+        (*b)[0] = kappa * kappa - r.squaredNorm();
+      },
+      std::vector<int>{0, 1, 2, 3});
+  theta_hat_ = &DeclareVectorOutputPort(
+      "theta_hat", m_, [this](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().head(m_); },
+      std::vector<int>{});
+  DeclareInitializationEvent([this](Context& c) { return CheckInitialBarrier(c); });
+}
+
+EventStatus BlfAdaptiveController::CheckInitialBarrier(const Context& c) const {
+  const double alpha = c.get_numeric_parameter(alpha_)[0];
+  const double kappa = c.get_numeric_parameter(kappa_)[0];
+  const VecN r = (qdot_->Eval(c) - qdot_d_->Eval(c)) + alpha * (q_->Eval(c) - q_d_->Eval(c));
+  if (r.norm() < kappa) return EventStatus::Succeeded();
+  return EventStatus::Failed(fmt::format(
+      "the initial filtered tracking error ||r(0)|| = {:.6g} is not inside the barrier set ||r|| < kappa = {:.6g}; "
+      "the BLF laws are undefined there, so the simulation cannot start (move q(0), qdot(0) closer to the "
+      "reference)",
+      r.norm(), kappa));
+}
+
+void BlfAdaptiveController::CalcV(const Context& c, Eigen::VectorXd* v) const {
+  const double alpha = c.get_numeric_parameter(alpha_)[0];
+  const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
+  TrackingTerms terms;
+  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
+  terms.CertaintyEquivalenceInput(c.get_continuous_state().head(m_), qddot_d_->Eval(c), alpha, K1, v);
+}
+
+void BlfAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {
+  const double alpha = c.get_numeric_parameter(alpha_)[0];
+  const double kappa = c.get_numeric_parameter(kappa_)[0];
+  const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
+  const Eigen::Map<const Eigen::MatrixXd> Gamma(c.get_numeric_parameter(Gamma_).data(), m_, m_);
+  const Eigen::Map<const Eigen::MatrixXd> Gamma_d(c.get_numeric_parameter(Gamma_d_).data(), n_, n_);
+  const Eigen::Map<const Eigen::MatrixXd> Gamma_2(c.get_numeric_parameter(Gamma_2_).data(), n_, n_);
+  const auto x = c.get_continuous_state();
+  const auto theta_hat = x.segment(theta_hat_offset(), m_);
+  const auto r1 = x.segment(r1_offset(), n_);
+  const Eigen::Map<const Eigen::MatrixXd> K2(x.data() + K2_offset(), n_, n_);
+
+  TrackingTerms terms;
+  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
+  const double barrier = kappa * kappa - terms.r.squaredNorm();
+  if (!(barrier > 0)) {
+    throw std::runtime_error(fmt::format(
+        "{} '{}': the barrier is breached at t = {:.9g} s: r^T r = {:.9g} >= kappa^2 = {:.9g} (||r|| = {:.9g}, kappa = "
+        "{:.9g}); the BLF laws are undefined beyond it",
+        kBlock, GetDescription(), c.get_time(), terms.r.squaredNorm(), kappa * kappa, terms.r.norm(), kappa));
+  }
+  VecN v(n_);
+  terms.CertaintyEquivalenceInput(theta_hat, qddot_d_->Eval(c), alpha, K1, &v);
+  const VecN delta_tau = tau_->Eval(c) - v;
+  const VecN r_d = terms.r - r1;
+
+  // Y = −M⁻¹ W, so Yᵀ x = −Wᵀ M⁻¹ x.
+  const Eigen::LLT<MatNN> llt(terms.M);
+  const VecN weighted = terms.r / barrier + r_d;
+  const VecN Minv_weighted = llt.solve(weighted);
+  VecM YT_weighted = -(terms.W.transpose() * Minv_weighted);
+  xdot.segment(theta_hat_offset(), m_).noalias() = Gamma * YT_weighted;
+
+  xdot.segment(r1_offset(), n_).noalias() = -K1 * r1;
+  xdot.segment(r1_offset(), n_).noalias() += K2 * delta_tau;
+
+  Eigen::Map<Eigen::MatrixXd> Kd_dot(xdot.data() + Kd_offset(), n_, n_);
+  Eigen::Map<Eigen::MatrixXd> K2_dot(xdot.data() + K2_offset(), n_, n_);
+  const VecN Gd_weighted = Gamma_d * weighted;
+  Kd_dot.noalias() = -Gd_weighted * delta_tau.transpose();
+  const VecN G2_r = Gamma_2 * terms.r;
+  K2_dot.noalias() = -(G2_r / barrier) * delta_tau.transpose();
+}
+
+}  // namespace kappa::systems

@@ -1,0 +1,97 @@
+#pragma once
+
+#include <memory>
+
+#include <Eigen/Core>
+
+#include "framework/leaf_system.h"
+#include "models/manipulator_model.h"
+
+namespace kappa::systems {
+
+/// Gains and bounds of the paper's proposed controller (Section III, shared/notes/paper.md). Empty
+/// matrices mean the paper's values: K1 = 10 I, Γ = 10 I, Γ_d = 5 I, Γ₂ = 5 I.
+struct BlfGains {
+  double alpha = 0.6;      ///< filtered-error gain, 0 < α < (√5 − 1)/2
+  double kappa = 0.5625;   ///< barrier on ‖r‖ (κ = α δ /(1 + α))
+  Eigen::MatrixXd K1;      ///< n×n, positive definite
+  Eigen::MatrixXd Gamma;   ///< m×m, symmetric positive definite
+  Eigen::MatrixXd Gamma_d; ///< n×n, symmetric positive definite
+  Eigen::MatrixXd Gamma_2; ///< n×n, symmetric positive definite
+};
+
+/// The paper's Barrier-Lyapunov-Function adaptive controller with input saturation.
+///
+/// Inputs: "q", "qdot" (n), "q_d", "qdot_d", "qddot_d" (n), "tau" (n: the applied, saturated torque).
+/// Outputs: "v" (n, the auxiliary input; depends on the first five inputs, *not* on "tau", so feeding the
+/// saturated torque back is no algebraic loop), "r" (n), "e" (n), "barrier" (1: κ² − rᵀr), "theta_hat" (m).
+/// State: θ̂ (m), r₁ (n), K_d (n×n, column-major), K₂ (n×n), all starting at zero.
+/// Numeric parameters: "alpha", "kappa", "K1", "Gamma", "Gamma_d", "Gamma_2" (matrices column-major).
+///
+///   v = W θ̂ + h₀ + M (q̈_d − α ė − K₁ r)         (= g⁻¹(−Yθ̂ − f₀ − K₁ r))
+///   Δτ = τ − v,  r_d = r − r₁,  b = κ² − rᵀr
+///   θ̂̇ = Γ Yᵀ r / b + Γ Yᵀ r_d,   ṙ₁ = −K₁ r₁ + K₂ Δτ
+///   K̇_d = −(Γ_d r Δτᵀ / b + Γ_d r_d Δτᵀ),   K̇₂ = −Γ₂ r Δτᵀ / b
+///
+/// The laws are undefined for rᵀr ≥ κ²: a simulation whose initial r lies outside the barrier set refuses
+/// to start (Simulator::Initialize throws with ‖r(0)‖ and κ), and one whose rᵀr reaches κ² throws with the
+/// time and the values.
+class BlfAdaptiveController final : public LeafSystem {
+ public:
+  /// Throws std::invalid_argument naming the parameter and the value for a null model, α outside
+  /// (0, (√5−1)/2), κ not > 0, a matrix of the wrong size or not positive definite, or any NaN.
+  BlfAdaptiveController(std::shared_ptr<const models::ManipulatorModel> model, BlfGains gains = {});
+
+  const models::ManipulatorModel& model() const { return *model_; }
+  const BlfGains& gains() const { return gains_; }
+  int num_dofs() const { return n_; }
+  int num_parameters() const { return m_; }
+
+  const InputPort<Eigen::VectorXd>& get_q_input() const { return *q_; }
+  const InputPort<Eigen::VectorXd>& get_qdot_input() const { return *qdot_; }
+  const InputPort<Eigen::VectorXd>& get_q_d_input() const { return *q_d_; }
+  const InputPort<Eigen::VectorXd>& get_qdot_d_input() const { return *qdot_d_; }
+  const InputPort<Eigen::VectorXd>& get_qddot_d_input() const { return *qddot_d_; }
+  const InputPort<Eigen::VectorXd>& get_tau_input() const { return *tau_; }
+  const OutputPort<Eigen::VectorXd>& get_v_output() const { return *v_; }
+  const OutputPort<Eigen::VectorXd>& get_r_output() const { return *r_; }
+  const OutputPort<Eigen::VectorXd>& get_e_output() const { return *e_; }
+  const OutputPort<Eigen::VectorXd>& get_barrier_output() const { return *barrier_; }
+  const OutputPort<Eigen::VectorXd>& get_theta_hat_output() const { return *theta_hat_; }
+
+  /// Offsets of θ̂, r₁, K_d, K₂ in the continuous state.
+  int theta_hat_offset() const { return 0; }
+  int r1_offset() const { return m_; }
+  int Kd_offset() const { return m_ + n_; }
+  int K2_offset() const { return m_ + n_ + n_ * n_; }
+
+ private:
+  void CalcV(const Context& context, Eigen::VectorXd* v) const;
+  void DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;
+  EventStatus CheckInitialBarrier(const Context& context) const;
+
+  std::shared_ptr<const models::ManipulatorModel> model_;
+  BlfGains gains_;
+  int n_, m_;
+  int alpha_, kappa_, K1_, Gamma_, Gamma_d_, Gamma_2_;  // parameter indices
+  const InputPort<Eigen::VectorXd>* q_;
+  const InputPort<Eigen::VectorXd>* qdot_;
+  const InputPort<Eigen::VectorXd>* q_d_;
+  const InputPort<Eigen::VectorXd>* qdot_d_;
+  const InputPort<Eigen::VectorXd>* qddot_d_;
+  const InputPort<Eigen::VectorXd>* tau_;
+  const OutputPort<Eigen::VectorXd>* v_;
+  const OutputPort<Eigen::VectorXd>* r_;
+  const OutputPort<Eigen::VectorXd>* e_;
+  const OutputPort<Eigen::VectorXd>* barrier_;
+  const OutputPort<Eigen::VectorXd>* theta_hat_;
+};
+
+/// Upper limit (√5 − 1)/2 of α in the paper's theorem.
+double BlfAlphaUpperLimit();
+
+/// Checks that `value` is an `rows`×`rows` symmetric positive-definite matrix; throws std::invalid_argument
+/// "<block>: parameter '<name>' ..." otherwise.
+void RequireSpdMatrix(const char* block, const char* name, const Eigen::MatrixXd& value, int rows);
+
+}  // namespace kappa::systems

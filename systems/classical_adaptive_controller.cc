@@ -1,0 +1,99 @@
+#include "systems/classical_adaptive_controller.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <Eigen/Cholesky>
+#include <fmt/format.h>
+
+#include "systems/adaptive_tracking.h"
+#include "systems/blf_adaptive_controller.h"
+
+namespace kappa::systems {
+
+using internal::MatNN;
+using internal::TrackingTerms;
+using internal::VecM;
+using internal::VecN;
+
+namespace {
+constexpr const char* kBlock = "ClassicalAdaptiveController";
+
+Eigen::VectorXd Flatten(const Eigen::MatrixXd& m) { return Eigen::Map<const Eigen::VectorXd>(m.data(), m.size()); }
+
+void ValidateAlpha(const Eigen::VectorXd& v) {
+  if (!(v[0] > 0) || !std::isfinite(v[0])) {
+    throw std::invalid_argument(fmt::format("{}: parameter 'alpha' must be > 0, got {}", kBlock, v[0]));
+  }
+}
+}  // namespace
+
+ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const models::ManipulatorModel> model,
+                                                         ClassicalGains gains)
+    : model_(std::move(model)), gains_(std::move(gains)) {
+  if (!model_) throw std::invalid_argument(fmt::format("{}: the model is null", kBlock));
+  n_ = model_->num_dofs();
+  m_ = model_->num_parameters();
+  if (n_ > internal::kMaxDofs || m_ > internal::kMaxParams) {
+    throw std::invalid_argument(fmt::format("{}: supports up to {} joints and {} parameters; model '{}' has {} and {}",
+                                            kBlock, internal::kMaxDofs, internal::kMaxParams, model_->name(), n_, m_));
+  }
+  if (gains_.K1.size() == 0) gains_.K1 = 10.0 * Eigen::MatrixXd::Identity(n_, n_);
+  if (gains_.Gamma.size() == 0) gains_.Gamma = 100.0 * Eigen::MatrixXd::Identity(m_, m_);
+  if (std::isnan(gains_.alpha)) throw std::invalid_argument(fmt::format("{}: parameter 'alpha' is NaN", kBlock));
+  ValidateAlpha(Eigen::VectorXd::Constant(1, gains_.alpha));
+
+  q_ = &DeclareVectorInputPort("q", n_);
+  qdot_ = &DeclareVectorInputPort("qdot", n_);
+  q_d_ = &DeclareVectorInputPort("q_d", n_);
+  qdot_d_ = &DeclareVectorInputPort("qdot_d", n_);
+  qddot_d_ = &DeclareVectorInputPort("qddot_d", n_);
+
+  std::vector<std::string> names;
+  for (int i = 0; i < m_; ++i) names.push_back(fmt::format("theta_hat[{}]", i));
+  DeclareContinuousState(Eigen::VectorXd::Zero(m_), names);
+
+  alpha_ = DeclareNumericParameter("alpha", Eigen::VectorXd::Constant(1, gains_.alpha), ValidateAlpha);
+  const int n = n_, m = m_;
+  K1_ = DeclareNumericParameter("K1", Flatten(gains_.K1), [n](const Eigen::VectorXd& v) {
+    RequireSpdMatrix(kBlock, "K1", Eigen::Map<const Eigen::MatrixXd>(v.data(), n, n), n);
+  });
+  Gamma_ = DeclareNumericParameter("Gamma", Flatten(gains_.Gamma), [m](const Eigen::VectorXd& v) {
+    RequireSpdMatrix(kBlock, "Gamma", Eigen::Map<const Eigen::MatrixXd>(v.data(), m, m), m);
+  });
+
+  tau_ = &DeclareVectorOutputPort("tau", n_, &ClassicalAdaptiveController::CalcTau);
+  r_ = &DeclareVectorOutputPort(
+      "r", n_,
+      [this](const Context& c, Eigen::VectorXd* r) {
+        *r = (qdot_->Eval(c) - qdot_d_->Eval(c)) + c.get_numeric_parameter(alpha_)[0] * (q_->Eval(c) - q_d_->Eval(c));
+      },
+      std::vector<int>{0, 1, 2, 3});
+  e_ = &DeclareVectorOutputPort(
+      "e", n_, [this](const Context& c, Eigen::VectorXd* e) { *e = q_->Eval(c) - q_d_->Eval(c); },
+      std::vector<int>{0, 2});
+  theta_hat_ = &DeclareVectorOutputPort(
+      "theta_hat", m_, [this](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); },
+      std::vector<int>{});
+}
+
+void ClassicalAdaptiveController::CalcTau(const Context& c, Eigen::VectorXd* tau) const {
+  const double alpha = c.get_numeric_parameter(alpha_)[0];
+  const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
+  TrackingTerms terms;
+  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
+  terms.CertaintyEquivalenceInput(c.get_continuous_state(), qddot_d_->Eval(c), alpha, K1, tau);
+}
+
+void ClassicalAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {
+  const double alpha = c.get_numeric_parameter(alpha_)[0];
+  const Eigen::Map<const Eigen::MatrixXd> Gamma(c.get_numeric_parameter(Gamma_).data(), m_, m_);
+  TrackingTerms terms;
+  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
+  // θ̂̇ = Γ Yᵀ r with Y = −M⁻¹ W.
+  const VecN Minv_r = Eigen::LLT<MatNN>(terms.M).solve(terms.r);
+  const VecM YT_r = -(terms.W.transpose() * Minv_r);
+  xdot.noalias() = Gamma * YT_r;
+}
+
+}  // namespace kappa::systems

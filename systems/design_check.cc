@@ -1,0 +1,78 @@
+#include "systems/design_check.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "systems/blf_adaptive_controller.h"
+
+namespace kappa::systems {
+
+void ConstraintDesign::Validate() const {
+  for (auto [name, value] : {std::pair{"alpha", alpha}, {"alpha1", alpha1}, {"alpha2", alpha2}, {"beta1", beta1},
+                             {"beta2", beta2}, {"tau_max", tau_max}}) {
+    if (!(value > 0) || !std::isfinite(value)) {
+      throw std::invalid_argument(fmt::format("design: '{}' must be > 0 and finite, got {}", name, value));
+    }
+  }
+}
+
+double ConstraintDesign::delta() const { return std::min(delta1(), delta2()); }
+
+bool DesignReport::all_ok() const {
+  return std::all_of(checks.begin(), checks.end(), [](const DesignCheck& c) { return c.ok; });
+}
+
+const DesignCheck* DesignReport::Find(const std::string& name) const {
+  for (const auto& c : checks) {
+    if (c.name.rfind(name, 0) == 0) return &c;
+  }
+  return nullptr;
+}
+
+DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource& reference, const Eigen::VectorXd& q0,
+                         const Eigen::VectorXd& qdot0, double t_final, double sample_dt) {
+  design.Validate();
+  const int n = reference.size();
+  if (q0.size() != n || qdot0.size() != n) {
+    throw std::invalid_argument(fmt::format("design check: q0 has {} and qdot0 {} entries; the reference has {}",
+                                            q0.size(), qdot0.size(), n));
+  }
+  if (!(t_final > 0) || !std::isfinite(t_final) || !(sample_dt > 0)) {
+    throw std::invalid_argument(
+        fmt::format("design check: t_final ({}) and sample_dt ({}) must be > 0 and finite", t_final, sample_dt));
+  }
+  DesignReport report{design.delta1(), design.delta2(), design.delta(), design.kappa(), {}};
+  auto add = [&](std::string name, double value, double bound, bool ok) {
+    report.checks.push_back({std::move(name), value, bound, ok});
+  };
+  add("0 < alpha < (sqrt(5)-1)/2", design.alpha, BlfAlphaUpperLimit(),
+      design.alpha > 0 && design.alpha < BlfAlphaUpperLimit());
+  add("alpha1 < beta1", design.alpha1, design.beta1, design.alpha1 < design.beta1);
+  add("alpha2 < beta2", design.alpha2, design.beta2, design.alpha2 < design.beta2);
+
+  Eigen::VectorXd q(n), qd(n), qdd(n);
+  double max_q = 0, max_qd = 0;
+  const long samples = static_cast<long>(std::ceil(t_final / sample_dt));
+  for (long k = 0; k <= samples; ++k) {
+    const double t = std::min(t_final, static_cast<double>(k) * sample_dt);
+    reference.Evaluate(t, q, qd, qdd);
+    max_q = std::max(max_q, q.norm());
+    max_qd = std::max(max_qd, qd.norm());
+  }
+  add("Assumption 1: max ||q_d|| <= alpha1", max_q, design.alpha1, max_q <= design.alpha1);
+  add("Assumption 1: max ||qdot_d|| <= alpha2", max_qd, design.alpha2, max_qd <= design.alpha2);
+
+  reference.Evaluate(0.0, q, qd, qdd);
+  const Eigen::VectorXd e0 = q0 - q;
+  const Eigen::VectorXd edot0 = qdot0 - qd;
+  const Eigen::VectorXd r0 = edot0 + design.alpha * e0;
+  add("Assumption 3: ||e(0)|| < kappa", e0.norm(), report.kappa, e0.norm() < report.kappa);
+  add("Assumption 3: ||edot(0)|| < delta2", edot0.norm(), report.delta2, edot0.norm() < report.delta2);
+  add("Lemma 1: ||r(0)|| < kappa", r0.norm(), report.kappa, r0.norm() < report.kappa);
+  return report;
+}
+
+}  // namespace kappa::systems

@@ -1,0 +1,55 @@
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "systems/sources.h"
+
+namespace kappa::systems {
+
+/// The user-specified constraints and the filtered-error gain of the paper's design (Section II–III):
+/// ‖q‖ < β₁, ‖q̇‖ < β₂, ‖τ‖ ≤ τ_max, with the reference bounded by ‖q_d‖ ≤ α₁, ‖q̇_d‖ ≤ α₂.
+struct ConstraintDesign {
+  double alpha = 0.6;   ///< filtered-error gain α
+  double alpha1 = 2.0;  ///< bound on ‖q_d‖ (rad)
+  double alpha2 = 0.6;  ///< bound on ‖q̇_d‖ (rad/s)
+  double beta1 = 3.6;   ///< bound on ‖q‖ (rad)
+  double beta2 = 2.1;   ///< bound on ‖q̇‖ (rad/s)
+  double tau_max = 5.0; ///< bound on ‖τ‖ (N·m)
+
+  /// Throws std::invalid_argument naming the field for a NaN or non-positive value.
+  void Validate() const;
+  double delta1() const { return beta1 - alpha1; }
+  double delta2() const { return beta2 - alpha2; }
+  double delta() const;
+  /// κ = α δ /(1 + α).
+  double kappa() const { return alpha * delta() / (1 + alpha); }
+};
+
+/// One checkable fact about a scenario: `value` compared against `bound`.
+struct DesignCheck {
+  std::string name;
+  double value;
+  double bound;
+  bool ok;
+};
+
+/// Every condition the paper's theorem rests on, evaluated for a scenario before simulating.
+struct DesignReport {
+  double delta1, delta2, delta, kappa;
+  std::vector<DesignCheck> checks;
+  bool all_ok() const;
+  /// The first failed check whose name starts with `prefix`, or nullptr.
+  const DesignCheck* Find(const std::string& name) const;
+};
+
+/// Evaluates: α within (0, (√5−1)/2); α₁ < β₁, α₂ < β₂ (so δ₁, δ₂ > 0); Assumption 1 sampled over
+/// [0, t_final] every `sample_dt` s (max ‖q_d‖ ≤ α₁, max ‖q̇_d‖ ≤ α₂); Assumption 3 (‖e(0)‖ < κ,
+/// ‖ė(0)‖ < δ₂); and the lemma's ‖r(0)‖ < κ at the initial state. Throws std::invalid_argument for an
+/// invalid design, mismatched sizes, or t_final/sample_dt not positive.
+DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource& reference, const Eigen::VectorXd& q0,
+                         const Eigen::VectorXd& qdot0, double t_final, double sample_dt = 1e-3);
+
+}  // namespace kappa::systems

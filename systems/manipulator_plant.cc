@@ -1,0 +1,63 @@
+#include "systems/manipulator_plant.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa::systems {
+
+std::vector<std::string> JointStateNames(int n) {
+  std::vector<std::string> names;
+  for (int i = 0; i < n; ++i) names.push_back(fmt::format("q[{}]", i));
+  for (int i = 0; i < n; ++i) names.push_back(fmt::format("qdot[{}]", i));
+  return names;
+}
+
+namespace {
+std::shared_ptr<const models::ManipulatorModel> Require(std::shared_ptr<const models::ManipulatorModel> model) {
+  if (!model) throw std::invalid_argument("ManipulatorPlant: the model is null");
+  return model;
+}
+
+void CheckInitial(const models::ManipulatorModel& model, const char* field, const Eigen::VectorXd& v) {
+  if (v.size() != model.num_dofs()) {
+    throw std::invalid_argument(fmt::format("ManipulatorPlant ({}): {} has {} entries, the model has {} joints",
+                                            model.name(), field, v.size(), model.num_dofs()));
+  }
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) {
+      throw std::invalid_argument(fmt::format("ManipulatorPlant ({}): {}[{}] is {}", model.name(), field, i, v[i]));
+    }
+  }
+}
+}  // namespace
+
+ManipulatorPlant::ManipulatorPlant(std::shared_ptr<const models::ManipulatorModel> model)
+    : ManipulatorPlant(model, Eigen::VectorXd::Zero(Require(model)->num_dofs()),
+                       Eigen::VectorXd::Zero(model->num_dofs())) {}
+
+ManipulatorPlant::ManipulatorPlant(std::shared_ptr<const models::ManipulatorModel> model, const Eigen::VectorXd& q0,
+                                   const Eigen::VectorXd& qdot0)
+    : model_(Require(std::move(model))), n_(model_->num_dofs()) {
+  CheckInitial(*model_, "q0", q0);
+  CheckInitial(*model_, "qdot0", qdot0);
+  tau_ = &DeclareVectorInputPort("tau", n_);
+  Eigen::VectorXd x0(2 * n_);
+  x0 << q0, qdot0;
+  DeclareContinuousState(x0, JointStateNames(n_));
+  const int n = n_;
+  q_ = &DeclareVectorOutputPort(
+      "q", n, [n](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().head(n); }, std::vector<int>{});
+  qdot_ = &DeclareVectorOutputPort(
+      "qdot", n, [n](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().tail(n); },
+      std::vector<int>{});
+}
+
+void ManipulatorPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+  const auto x = context.get_continuous_state();
+  derivatives.head(n_) = x.tail(n_);
+  model_->CalcForwardDynamics(x.head(n_), x.tail(n_), tau_->Eval(context), derivatives.tail(n_));
+}
+
+}  // namespace kappa::systems

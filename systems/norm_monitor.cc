@@ -1,0 +1,51 @@
+#include "systems/norm_monitor.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa::systems {
+
+NormMonitor::NormMonitor(int n, double bound, bool strict, bool stop_on_violation, std::string signal_name)
+    : bound_(bound), strict_(strict), stop_(stop_on_violation), signal_(std::move(signal_name)) {
+  if (n < 1) throw std::invalid_argument(fmt::format("NormMonitor: the size must be >= 1, got {}", n));
+  if (!(bound > 0)) {
+    throw std::invalid_argument(fmt::format("NormMonitor: the bound on ||{}|| must be > 0, got {}", signal_, bound));
+  }
+  u_ = &DeclareVectorInputPort("u", n);
+  DeclareAbstractState(NormRecord{});
+  DeclarePerStepPublishEvent([this](Context& c) { return Observe(c); });
+}
+
+const NormRecord& NormMonitor::GetRecord(const Context& context) const {
+  if (&context.get_system() != this) {
+    throw std::invalid_argument(fmt::format("NormMonitor '{}': GetRecord was given the context of system '{}'",
+                                            GetDescription(), context.get_system().GetDescription()));
+  }
+  return context.get_abstract_state<NormRecord>(0);
+}
+
+EventStatus NormMonitor::Observe(Context& context) const {
+  auto& record = context.get_mutable_abstract_state<NormRecord>(0);
+  const double t = context.get_time();
+  const double norm = u_->Eval(context).norm();
+  const bool violated = strict_ ? !(norm < bound_) : !(norm <= bound_);
+  if (record.samples == 0 || norm > record.max_norm) {
+    record.max_norm = norm;
+    record.time_of_max = t;
+  }
+  if (violated) {
+    if (!record.violated()) record.first_violation = t;
+    if (record.samples > 0) record.violation_duration += t - record.last_time;
+  }
+  record.last_time = t;
+  ++record.samples;
+  if (violated && stop_) {
+    return EventStatus::ReachedTermination(fmt::format("||{}|| = {:.6g} {} the bound {:.6g} at t = {:.6g} s", signal_,
+                                                       norm, strict_ ? ">=" : ">", bound_, t));
+  }
+  return EventStatus::Succeeded();
+}
+
+}  // namespace kappa::systems

@@ -1,0 +1,46 @@
+#pragma once
+
+#include <limits>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "framework/leaf_system.h"
+
+namespace kappa::systems {
+
+/// What a NormMonitor saw.
+struct NormRecord {
+  double max_norm = 0;            ///< largest ‖u‖ seen
+  double time_of_max = 0;         ///< s
+  double first_violation = std::numeric_limits<double>::quiet_NaN();  ///< s; NaN if never violated
+  double violation_duration = 0;  ///< s, summed over the steps that ended in violation
+  long samples = 0;
+  double last_time = std::numeric_limits<double>::quiet_NaN();
+  bool violated() const { return first_violation == first_violation; }
+};
+
+/// Watches ‖u‖ (Euclidean) against a bound at every integrator step: records the maximum, when the bound
+/// was first exceeded and for how long. A strict monitor requires ‖u‖ < bound, a non-strict one ‖u‖ ≤ bound.
+/// With `stop_on_violation`, the first violation stops the simulation (SimulatorStatus says why).
+/// Input "u" (n); no outputs; the record is abstract state 0.
+class NormMonitor final : public LeafSystem {
+ public:
+  /// Throws std::invalid_argument for n < 1 or a bound that is not > 0 (NaN included).
+  NormMonitor(int n, double bound, bool strict, bool stop_on_violation = false, std::string signal_name = "u");
+
+  const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  double bound() const { return bound_; }
+  bool strict() const { return strict_; }
+  const NormRecord& GetRecord(const Context& context) const;
+
+ private:
+  EventStatus Observe(Context& context) const;
+  const InputPort<Eigen::VectorXd>* u_;
+  double bound_;
+  bool strict_;
+  bool stop_;
+  std::string signal_;
+};
+
+}  // namespace kappa::systems

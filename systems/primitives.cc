@@ -1,0 +1,116 @@
+#include "systems/primitives.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa::systems {
+
+namespace {
+void RequireFinite(const char* block, const char* what, const Eigen::Ref<const Eigen::MatrixXd>& m) {
+  for (Eigen::Index i = 0; i < m.size(); ++i) {
+    if (!std::isfinite(m.data()[i])) {
+      throw std::invalid_argument(fmt::format("{}: {} has a non-finite entry {}", block, what, m.data()[i]));
+    }
+  }
+}
+}  // namespace
+
+Gain::Gain(int n, double k) : Gain([&] {
+  if (n < 1) throw std::invalid_argument(fmt::format("Gain: the size must be >= 1, got {}", n));
+  if (!std::isfinite(k)) throw std::invalid_argument(fmt::format("Gain: the gain must be finite, got {}", k));
+  return Eigen::MatrixXd(k * Eigen::MatrixXd::Identity(n, n));
+}()) {}
+
+Gain::Gain(const Eigen::MatrixXd& K) : K_(K) {
+  if (K.size() == 0) throw std::invalid_argument("Gain: the gain matrix is empty");
+  RequireFinite("Gain", "the gain matrix", K);
+  u_ = &DeclareVectorInputPort("u", static_cast<int>(K.cols()));
+  y_ = &DeclareVectorOutputPort("y", static_cast<int>(K.rows()), &Gain::CalcOutput);
+}
+
+void Gain::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
+  y->noalias() = K_ * u_->Eval(context);
+}
+
+Adder::Adder(int n, std::vector<double> signs) : signs_(std::move(signs)) {
+  if (n < 1) throw std::invalid_argument(fmt::format("Adder: the size must be >= 1, got {}", n));
+  if (signs_.empty()) throw std::invalid_argument("Adder: needs at least one input");
+  for (size_t i = 0; i < signs_.size(); ++i) {
+    if (signs_[i] != 1.0 && signs_[i] != -1.0) {
+      throw std::invalid_argument(fmt::format("Adder: the sign of input u{} must be +1 or -1, got {}", i, signs_[i]));
+    }
+    DeclareVectorInputPort(fmt::format("u{}", i), n);
+  }
+  y_ = &DeclareVectorOutputPort("y", n, &Adder::CalcOutput);
+}
+
+void Adder::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
+  y->setZero();
+  for (size_t i = 0; i < signs_.size(); ++i) *y += signs_[i] * EvalVectorInput(context, static_cast<int>(i));
+}
+
+Multiplexer::Multiplexer(std::vector<int> sizes) : sizes_(std::move(sizes)) {
+  if (sizes_.empty()) throw std::invalid_argument("Multiplexer: needs at least one input");
+  int total = 0;
+  for (size_t i = 0; i < sizes_.size(); ++i) {
+    if (sizes_[i] < 1) throw std::invalid_argument(fmt::format("Multiplexer: input u{} has size {}; need >= 1", i, sizes_[i]));
+    DeclareVectorInputPort(fmt::format("u{}", i), sizes_[i]);
+    total += sizes_[i];
+  }
+  y_ = &DeclareVectorOutputPort("y", total, &Multiplexer::CalcOutput);
+}
+
+void Multiplexer::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
+  int offset = 0;
+  for (size_t i = 0; i < sizes_.size(); ++i) {
+    y->segment(offset, sizes_[i]) = EvalVectorInput(context, static_cast<int>(i));
+    offset += sizes_[i];
+  }
+}
+
+Demultiplexer::Demultiplexer(std::vector<int> sizes) {
+  if (sizes.empty()) throw std::invalid_argument("Demultiplexer: needs at least one output");
+  int total = 0;
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    if (sizes[i] < 1) throw std::invalid_argument(fmt::format("Demultiplexer: output y{} has size {}; need >= 1", i, sizes[i]));
+    offsets_.push_back(total);
+    total += sizes[i];
+  }
+  u_ = &DeclareVectorInputPort("u", total);
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    const int offset = offsets_[i], size = sizes[i];
+    DeclareVectorOutputPort(fmt::format("y{}", i), size, [this, offset, size](const Context& c, Eigen::VectorXd* y) {
+      *y = u_->Eval(c).segment(offset, size);
+    });
+  }
+}
+
+Integrator::Integrator(const Eigen::VectorXd& x0) {
+  if (x0.size() == 0) throw std::invalid_argument("Integrator: the state size must be >= 1");
+  RequireFinite("Integrator", "the initial state", x0);
+  const int n = static_cast<int>(x0.size());
+  u_ = &DeclareVectorInputPort("u", n);
+  DeclareContinuousState(x0);
+  y_ = &DeclareVectorOutputPort(
+      "y", n, [](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); }, std::vector<int>{});
+}
+
+void Integrator::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+  derivatives = u_->Eval(context);
+}
+
+ZeroOrderHold::ZeroOrderHold(int n, double period, double offset) : period_(period) {
+  if (n < 1) throw std::invalid_argument(fmt::format("ZeroOrderHold: the size must be >= 1, got {}", n));
+  u_ = &DeclareVectorInputPort("u", n);
+  const int held = DeclareDiscreteState(Eigen::VectorXd::Zero(n));
+  y_ = &DeclareVectorOutputPort(
+      "y", n, [held](const Context& c, Eigen::VectorXd* y) { *y = c.get_discrete_state(held); }, std::vector<int>{});
+  DeclarePeriodicDiscreteUpdateEvent(period, offset, [this, held](Context& c) {
+    c.get_mutable_discrete_state(held) = u_->Eval(c);
+    return EventStatus::Succeeded();
+  });
+}
+
+}  // namespace kappa::systems

@@ -1,0 +1,58 @@
+#include "systems/simbody_plant.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "systems/manipulator_plant.h"
+
+namespace kappa::systems {
+
+namespace {
+Eigen::VectorXd InitialOrZero(const models::UrdfModel& model, const char* field, const Eigen::VectorXd& v) {
+  const int n = model.num_dofs();
+  if (v.size() == 0) return Eigen::VectorXd::Zero(n);
+  if (v.size() != n) {
+    throw std::invalid_argument(fmt::format("SimbodyPlant ('{}'): {} has {} entries, the URDF has {} movable joints",
+                                            model.source(), field, v.size(), n));
+  }
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) {
+      throw std::invalid_argument(fmt::format("SimbodyPlant ('{}'): {}[{}] is {}", model.source(), field, i, v[i]));
+    }
+  }
+  return v;
+}
+}  // namespace
+
+SimbodyPlant::SimbodyPlant(const std::string& urdf_path, const Eigen::Vector3d& gravity, const Eigen::VectorXd& q0,
+                           const Eigen::VectorXd& qdot0)
+    : SimbodyPlant(models::UrdfModel::FromFile(urdf_path, gravity), q0, qdot0) {}
+
+SimbodyPlant::SimbodyPlant(models::UrdfModel model, const Eigen::VectorXd& q0, const Eigen::VectorXd& qdot0) {
+  const Eigen::VectorXd q_init = InitialOrZero(model, "q0", q0);
+  const Eigen::VectorXd qdot_init = InitialOrZero(model, "qdot0", qdot0);
+  dynamics_ = std::make_unique<models::SimbodyDynamics>(std::move(model));
+  n_ = dynamics_->num_dofs();
+  tau_ = &DeclareVectorInputPort("tau", n_);
+  Eigen::VectorXd x0(2 * n_);
+  x0 << q_init, qdot_init;
+  DeclareContinuousState(x0, JointStateNames(n_));
+  const int n = n_;
+  q_ = &DeclareVectorOutputPort(
+      "q", n, [n](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().head(n); }, std::vector<int>{});
+  qdot_ = &DeclareVectorOutputPort(
+      "qdot", n, [n](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().tail(n); },
+      std::vector<int>{});
+}
+
+SimbodyPlant::~SimbodyPlant() = default;
+
+void SimbodyPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+  const auto x = context.get_continuous_state();
+  derivatives.head(n_) = x.tail(n_);
+  dynamics_->CalcAcceleration(x.data(), x.data() + n_, tau_->Eval(context).data(), derivatives.data() + n_);
+}
+
+}  // namespace kappa::systems

@@ -1,0 +1,61 @@
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "framework/leaf_system.h"
+
+namespace kappa::systems {
+
+/// Output "y" (size of `value`): a constant vector. No inputs, no state.
+class ConstantSource final : public LeafSystem {
+ public:
+  /// Throws std::invalid_argument naming the entry if `value` has a NaN or Inf.
+  explicit ConstantSource(const Eigen::VectorXd& value);
+  const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+
+ private:
+  void CalcOutput(const Context& context, Eigen::VectorXd* y) const;
+  const OutputPort<Eigen::VectorXd>* y_;
+  int value_index_;
+};
+
+/// A reference trajectory and its first two time derivatives, from a user function of time.
+/// Outputs "q_d", "qdot_d", "qddot_d" (n each). No inputs, no state.
+class TrajectorySource final : public LeafSystem {
+ public:
+  /// Writes q_d(t), q̇_d(t), q̈_d(t) into the three vectors (already of size n).
+  using Function = std::function<void(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
+                                      Eigen::Ref<Eigen::VectorXd> qddot)>;
+
+  /// Throws std::invalid_argument if n < 1 or `function` is empty.
+  TrajectorySource(int n, Function function);
+
+  int size() const { return n_; }
+  /// Evaluates the trajectory at time t (s) outside any diagram (design checks, plots).
+  void Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
+                Eigen::Ref<Eigen::VectorXd> qddot) const;
+
+  const OutputPort<Eigen::VectorXd>& get_q_d_output() const { return *q_; }
+  const OutputPort<Eigen::VectorXd>& get_qdot_d_output() const { return *qdot_; }
+  const OutputPort<Eigen::VectorXd>& get_qddot_d_output() const { return *qddot_; }
+
+ private:
+  const OutputPort<Eigen::VectorXd>* q_;
+  const OutputPort<Eigen::VectorXd>* qdot_;
+  const OutputPort<Eigen::VectorXd>* qddot_;
+  int n_;
+  Function function_;
+};
+
+/// The paper's reference, q_d(t) = [a1 sin(w1 t), a2 cos(w2 t)] with a1 = 0.5, w1 = 1, a2 = 2, w2 = 1/4
+/// (rad, rad/s), and its exact derivatives.
+struct SinusoidalReference {
+  double a1 = 0.5, w1 = 1.0, a2 = 2.0, w2 = 0.25;
+  /// Throws std::invalid_argument naming the field if a value is not finite.
+  TrajectorySource::Function AsFunction() const;
+};
+
+}  // namespace kappa::systems

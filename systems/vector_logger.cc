@@ -1,0 +1,93 @@
+#include "systems/vector_logger.h"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace kappa::systems {
+
+VectorLogger::VectorLogger(int n, double period, std::vector<std::string> column_names, double expected_horizon,
+                           double expected_step)
+    : names_(std::move(column_names)), period_(period) {
+  if (n < 1) throw std::invalid_argument(fmt::format("VectorLogger: the size must be >= 1, got {}", n));
+  if (!(period >= 0) || !std::isfinite(period)) {
+    throw std::invalid_argument(fmt::format("VectorLogger: the period must be >= 0 (0 = every step), got {}", period));
+  }
+  if (!(expected_horizon >= 0) || !std::isfinite(expected_horizon) || !(expected_step > 0)) {
+    throw std::invalid_argument(fmt::format("VectorLogger: expected_horizon must be >= 0 and expected_step > 0, got "
+                                            "{} and {}",
+                                            expected_horizon, expected_step));
+  }
+  if (names_.empty()) {
+    for (int i = 0; i < n; ++i) names_.push_back(fmt::format("u_{}", i + 1));
+  }
+  if (static_cast<int>(names_.size()) != n) {
+    throw std::invalid_argument(
+        fmt::format("VectorLogger: {} column names given for an input of size {}", names_.size(), n));
+  }
+  u_ = &DeclareVectorInputPort("u", n);
+  VectorLog log;
+  log.size = n;
+  const double dt = period > 0 ? period : expected_step;
+  const auto reserve = static_cast<size_t>(std::ceil(expected_horizon / dt)) + 2;
+  log.reserved_samples = reserve;
+  DeclareAbstractState(std::move(log));
+  if (period > 0) {
+    DeclarePeriodicPublishEvent(period, 0.0, [this](Context& c) { return Record(c); });
+  } else {
+    DeclarePerStepPublishEvent([this](Context& c) { return Record(c); });
+  }
+}
+
+EventStatus VectorLogger::Record(Context& context) const {
+  auto& log = context.get_mutable_abstract_state<VectorLog>(0);
+  const Eigen::VectorXd& u = u_->Eval(context);
+  log.times.push_back(context.get_time());
+  log.values.insert(log.values.end(), u.data(), u.data() + u.size());
+  return EventStatus::Succeeded();
+}
+
+const VectorLog& VectorLogger::GetLog(const Context& context) const {
+  if (&context.get_system() != this) {
+    throw std::invalid_argument(fmt::format("VectorLogger '{}': GetLog was given the context of system '{}'",
+                                            GetDescription(), context.get_system().GetDescription()));
+  }
+  return context.get_abstract_state<VectorLog>(0);
+}
+
+Eigen::VectorXd VectorLogger::GetTimes(const Context& context) const {
+  const VectorLog& log = GetLog(context);
+  return Eigen::Map<const Eigen::VectorXd>(log.times.data(), log.num_samples());
+}
+
+Eigen::MatrixXd VectorLogger::GetSamples(const Context& context) const {
+  const VectorLog& log = GetLog(context);
+  return Eigen::Map<const Eigen::MatrixXd>(log.values.data(), log.size, log.num_samples());
+}
+
+void VectorLogger::WriteCsv(const Context& context, const std::string& path) const {
+  const VectorLog& log = GetLog(context);
+  const std::string temporary = path + ".tmp";
+  {
+    std::ofstream out(temporary);
+    if (!out) throw std::runtime_error(fmt::format("VectorLogger '{}': cannot write '{}'", GetDescription(), temporary));
+    out << "t";
+    for (const auto& name : names_) out << ',' << name;
+    out << '\n';
+    for (int k = 0; k < log.num_samples(); ++k) {
+      out << fmt::format("{:.17g}", log.times[k]);
+      for (int i = 0; i < log.size; ++i) out << fmt::format(",{:.17g}", log.values[static_cast<size_t>(k) * log.size + i]);
+      out << '\n';
+    }
+    if (!out.flush()) throw std::runtime_error(fmt::format("VectorLogger '{}': writing '{}' failed", GetDescription(), temporary));
+  }
+  if (std::rename(temporary.c_str(), path.c_str()) != 0) {
+    std::remove(temporary.c_str());
+    throw std::runtime_error(fmt::format("VectorLogger '{}': cannot rename '{}' to '{}'", GetDescription(), temporary, path));
+  }
+}
+
+}  // namespace kappa::systems

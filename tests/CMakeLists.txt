@@ -1,0 +1,49 @@
+include(GoogleTest)
+
+# kappa_add_test(<name> SOURCES <files...> LIBS <targets...>): one GoogleTest binary whose tests ctest
+# discovers one by one.
+function(kappa_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gmock GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE KAPPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    KAPPA_URDF_DIR="${PROJECT_SOURCE_DIR}/models/urdf")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+kappa_add_test(framework_test
+  SOURCES
+    framework/context_test.cc
+    framework/diagram_test.cc
+    framework/integrators_test.cc
+    framework/simulator_test.cc
+  LIBS kappa_framework)
+
+# Counts heap allocations by replacing the global operator new: a binary of its own.
+kappa_add_test(framework_allocation_test SOURCES framework/allocation_test.cc LIBS kappa_systems)
+
+kappa_add_test(systems_test
+  SOURCES
+    systems/primitives_test.cc
+    systems/saturation_test.cc
+    systems/logger_monitor_test.cc
+    systems/controllers_test.cc
+    systems/closed_loop_test.cc
+  LIBS kappa_systems)
+
+kappa_add_test(models_test
+  SOURCES
+    models/two_link_arm_test.cc
+    models/urdf_loader_test.cc
+    models/simbody_manipulator_test.cc
+    systems/simbody_plant_test.cc
+  LIBS kappa_simbody kappa_diagrams)
+
+kappa_add_test(diagrams_test SOURCES diagrams/paper_loop_test.cc LIBS kappa_diagrams)
+
+if(KAPPA_BUILD_EXAMPLES)
+  kappa_add_test(examples_test SOURCES examples/paper_comparison_test.cc LIBS kappa_framework)
+  target_compile_definitions(examples_test PRIVATE
+    KAPPA_EXAMPLE_BINARY="$<TARGET_FILE:paper_comparison>")
+  add_dependencies(examples_test paper_comparison)
+endif()

@@ -1,0 +1,98 @@
+// AdvanceTo must not allocate after Initialize. This binary replaces the global operator new to count
+// allocations, so it holds this test alone.
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+
+#include <gtest/gtest.h>
+
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
+#include "models/two_link_arm.h"
+#include "systems/blf_adaptive_controller.h"
+#include "systems/manipulator_plant.h"
+#include "systems/norm_monitor.h"
+#include "systems/primitives.h"
+#include "systems/saturation.h"
+#include "systems/sources.h"
+#include "systems/vector_logger.h"
+#include "tests/framework/test_systems.h"
+
+namespace {
+std::atomic<long> g_allocations{0};
+std::atomic<bool> g_counting{false};
+}  // namespace
+
+void* operator new(std::size_t size) {
+  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+namespace kappa {
+namespace {
+
+long CountAllocationsDuring(Simulator& simulator, double t_final) {
+  g_allocations = 0;
+  g_counting = true;
+  simulator.AdvanceTo(t_final);
+  g_counting = false;
+  return g_allocations.load();
+}
+
+TEST(AllocationTest, AdvanceToAllocatesNothingWithStateEventsWitnessesAndALogger) {
+  // Oscillator → saturation (witnesses at ±0.5) → zero-order hold (periodic) → logger (every step).
+  DiagramBuilder builder;
+  auto* osc = builder.AddNamedSystem("osc", std::make_unique<test::Oscillator>(3.0));
+  auto* saturation = builder.AddNamedSystem("saturation", systems::Saturation::Symmetric(1, 0.5));
+  auto* hold = builder.AddNamedSystem("hold", std::make_unique<systems::ZeroOrderHold>(1, 0.01));
+  auto* logger = builder.AddNamedSystem("logger", std::make_unique<systems::VectorLogger>(1, 0.0, std::vector<std::string>{},
+                                                                                          10.0, 1e-3));
+  builder.Connect(osc->get_output_port(0), saturation->get_input_port());
+  builder.Connect(saturation->get_output_port(), hold->get_input_port());
+  builder.Connect(hold->get_output_port(), logger->get_input_port());
+  auto diagram = builder.Build();
+  for (const char* method : {"rk4", "dopri5"}) {
+    Simulator simulator(*diagram);
+    IntegratorConfig config;
+    config.fixed_step = 1e-3;
+    config.max_step = 1e-3;  // keeps the logger within its reservation
+    simulator.set_integrator(MakeIntegrator(method, config));
+    simulator.Initialize();
+    EXPECT_EQ(CountAllocationsDuring(simulator, 5.0), 0) << method;
+    // cos(3t) crosses ±0.5 four times per period 2π/3: 10 times in 5 s.
+    EXPECT_EQ(simulator.get_statistics().witness_triggers, 10) << method;
+    EXPECT_EQ(simulator.get_statistics().discrete_updates, 501) << method;
+  }
+}
+
+TEST(AllocationTest, PaperClosedLoopAllocatesNothing) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  DiagramBuilder builder;
+  auto* reference = builder.AddNamedSystem(
+      "reference", std::make_unique<systems::TrajectorySource>(2, systems::SinusoidalReference{}.AsFunction()));
+  auto* controller = builder.AddNamedSystem("controller", std::make_unique<systems::BlfAdaptiveController>(arm));
+  auto* saturation = builder.AddNamedSystem("saturation", systems::Saturation::PaperInput(2, 5.0));
+  auto* plant = builder.AddNamedSystem(
+      "plant", std::make_unique<systems::ManipulatorPlant>(arm, Eigen::Vector2d(0.2, 1.8), Eigen::Vector2d::Zero()));
+  auto* monitor = builder.AddNamedSystem("monitor", std::make_unique<systems::NormMonitor>(2, 5.0, false));
+  builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
+  builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
+  builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
+  builder.Connect(plant->get_q_output(), controller->get_q_input());
+  builder.Connect(plant->get_qdot_output(), controller->get_qdot_input());
+  builder.Connect(controller->get_v_output(), saturation->get_input_port());
+  builder.Connect(saturation->get_output_port(), plant->get_tau_input());
+  builder.Connect(saturation->get_output_port(), controller->get_tau_input());
+  builder.Connect(saturation->get_output_port(), monitor->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.Initialize();
+  EXPECT_EQ(CountAllocationsDuring(simulator, 2.0), 0);
+}
+
+}  // namespace
+}  // namespace kappa

@@ -1,0 +1,101 @@
+#include "framework/context.h"
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/leaf_system.h"
+#include "tests/framework/test_systems.h"
+
+namespace kappa {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+
+class Parametrized final : public LeafSystem {
+ public:
+  Parametrized() {
+    DeclareVectorInputPort("u", 2);
+    gain_ = DeclareNumericParameter("gain", Eigen::VectorXd::Constant(1, 2.0), [](const Eigen::VectorXd& v) {
+      if (v[0] <= 0) throw std::invalid_argument("Parametrized: parameter 'gain' must be > 0");
+    });
+    DeclareDiscreteState(Eigen::VectorXd::Constant(3, 7.0));
+    DeclareAbstractState(std::string("start"));
+    DeclareVectorOutputPort("y", 2, [this](const Context& c, Eigen::VectorXd* y) {
+      *y = c.get_numeric_parameter(gain_)[0] * EvalVectorInput(c, 0);
+    });
+  }
+  int gain_;
+};
+
+TEST(ContextTest, LeafEvaluatedAloneWithFixedInputs) {
+  Parametrized system;
+  system.set_name("p");
+  auto context = system.CreateDefaultContext();
+  context->FixInputPortValue(0, Eigen::Vector2d(1.5, -2.0));
+  const Eigen::VectorXd& y = system.EvalVectorOutput(*context, 0);
+  EXPECT_DOUBLE_EQ(y[0], 3.0);
+  EXPECT_DOUBLE_EQ(y[1], -4.0);
+  context->SetNumericParameter(0, Eigen::VectorXd::Constant(1, 0.5));
+  EXPECT_DOUBLE_EQ(system.EvalVectorOutput(*context, 0)[0], 0.75);
+  EXPECT_EQ(context->get_discrete_state(0), Eigen::VectorXd::Constant(3, 7.0));
+  EXPECT_EQ(context->get_abstract_state<std::string>(0), "start");
+  context->get_mutable_abstract_state<std::string>(0) = "changed";
+  EXPECT_EQ(context->get_abstract_state<std::string>(0), "changed");
+}
+
+TEST(ContextTest, ErrorsNameThePortOrParameter) {
+  Parametrized system;
+  system.set_name("p");
+  auto context = system.CreateDefaultContext();
+  EXPECT_THAT([&] { system.EvalVectorOutput(*context, 0); },
+              ::testing::ThrowsMessage<std::logic_error>(AllOf(HasSubstr("input port 'u'"), HasSubstr("'p'"), HasSubstr("no value"))));
+  EXPECT_THAT([&] { context->FixInputPortValue(0, Eigen::Vector3d::Zero()); },
+              ::testing::ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("input port 'u'"), HasSubstr("vector(2)"), HasSubstr("size 3"))));
+  EXPECT_THAT([&] { context->SetNumericParameter(0, Eigen::VectorXd::Constant(1, -1.0)); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'gain' must be > 0")));
+  EXPECT_THAT([&] { context->SetNumericParameter(0, Eigen::VectorXd::Constant(1, std::nan(""))); },
+              ::testing::ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("'gain'"), HasSubstr("finite"))));
+  EXPECT_THAT([&] { context->get_abstract_state<int>(0); },
+              ::testing::ThrowsMessage<std::logic_error>(AllOf(HasSubstr("std::__cxx11::basic_string"), HasSubstr("int"))));
+  EXPECT_THAT([&] { system.GetNumericParameterIndex("gian"); },
+              ::testing::ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("'gian'"), HasSubstr("'gain'"))));
+  EXPECT_THAT([&] { system.GetInputPort("v"); },
+              ::testing::ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("no input port 'v'"), HasSubstr("'u'"))));
+}
+
+TEST(ContextTest, NonFiniteOutputIsAnErrorNamingThePort) {
+  test::Scale scale(2, 1.0);
+  scale.set_name("scale");
+  auto context = scale.CreateDefaultContext();
+  context->FixInputPortValue(0, Eigen::Vector2d(0.0, std::numeric_limits<double>::infinity()));
+  context->SetTime(1.25);
+  EXPECT_THAT([&] { scale.EvalVectorOutput(*context, 0); },
+              ::testing::ThrowsMessage<std::runtime_error>(
+                  AllOf(HasSubstr("'scale'"), HasSubstr("output port 'y' entry 1"), HasSubstr("inf"), HasSubstr("t = 1.25"))));
+}
+
+TEST(ContextTest, NonFiniteDerivativeNamesTheStateEntry) {
+  test::Oscillator osc(1.0, std::numeric_limits<double>::quiet_NaN());
+  osc.set_name("osc");
+  auto context = osc.CreateDefaultContext();
+  Eigen::VectorXd d(2);
+  EXPECT_THAT([&] { osc.CalcTimeDerivatives(*context, d); },
+              ::testing::ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'osc'"), HasSubstr("continuous state v"))));
+}
+
+TEST(ContextTest, AbstractPortsCarryAnyType) {
+  test::Measurer measurer;
+  auto context = measurer.CreateDefaultContext();
+  context->FixInputPortTypedValue<std::string>(0, "four");
+  EXPECT_DOUBLE_EQ(measurer.EvalVectorOutput(*context, 0)[0], 4.0);
+  EXPECT_THAT([&] { context->FixInputPortTypedValue<int>(0, 4); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("input port 'label'")));
+}
+
+}  // namespace
+}  // namespace kappa

@@ -1,0 +1,243 @@
+#include "framework/diagram.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <utility>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
+#include "tests/framework/test_systems.h"
+
+namespace kappa {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+
+// Whether builder.Connect(out, in) compiles for these port types.
+template <class Out, class In, class = void>
+struct CanConnect : std::false_type {};
+template <class Out, class In>
+struct CanConnect<Out, In,
+                  std::void_t<decltype(std::declval<DiagramBuilder&>().Connect(std::declval<const Out&>(),
+                                                                               std::declval<const In&>()))>>
+    : std::true_type {};
+
+static_assert(CanConnect<OutputPort<std::string>, InputPort<std::string>>::value);
+static_assert(CanConnect<OutputPort<Eigen::VectorXd>, InputPort<Eigen::VectorXd>>::value);
+static_assert(!CanConnect<OutputPort<std::string>, InputPort<int>>::value,
+              "typed ports of different value types must not connect");
+static_assert(!CanConnect<OutputPort<Eigen::VectorXd>, InputPort<std::string>>::value);
+static_assert(CanConnect<OutputPortBase, InputPortBase>::value, "untyped ports are checked at connect time");
+
+TEST(DiagramBuilderTest, TypeMismatchOfUntypedPortsFailsAtConnect) {
+  DiagramBuilder builder;
+  auto* namer = builder.AddNamedSystem("namer", std::make_unique<test::Namer>());
+  auto* sink = builder.AddNamedSystem("sink", std::make_unique<test::IntSink>());
+  const OutputPortBase& out = namer->get_output_port(0);
+  const InputPortBase& in = sink->get_input_port(0);
+  EXPECT_THAT([&] { builder.Connect(out, in); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("type mismatch"), HasSubstr("output port 'label' of system 'namer'"),
+                                                         HasSubstr("input port 'count' of system 'sink'"), HasSubstr("int"))));
+}
+
+TEST(DiagramBuilderTest, SizeMismatchNamesBothPortsAndSizes) {
+  DiagramBuilder builder;
+  auto* a = builder.AddNamedSystem("a", std::make_unique<test::Scale>(2, 1.0));
+  auto* b = builder.AddNamedSystem("b", std::make_unique<test::Scale>(3, 1.0));
+  EXPECT_THAT([&] { builder.Connect(a->get_output_port(0), b->get_input_port(0)); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("size mismatch"), HasSubstr("'y' of system 'a' has size 2"),
+                                                         HasSubstr("'u' of system 'b' has size 3"))));
+}
+
+TEST(DiagramBuilderTest, InputConnectedTwice) {
+  DiagramBuilder builder;
+  auto* a = builder.AddNamedSystem("a", std::make_unique<test::Clock>());
+  auto* b = builder.AddNamedSystem("b", std::make_unique<test::Clock>());
+  auto* s = builder.AddNamedSystem("s", std::make_unique<test::Scale>(1, 1.0));
+  builder.Connect(a->get_output_port(0), s->get_input_port(0));
+  EXPECT_THAT([&] { builder.Connect(b->get_output_port(0), s->get_input_port(0)); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("input port 'u' of system 's' is already connected"),
+                                                         HasSubstr("output port 'clock' of system 'a'"))));
+}
+
+TEST(DiagramBuilderTest, SystemNotAddedToThisBuilder) {
+  DiagramBuilder builder;
+  test::Clock stranger;
+  stranger.set_name("stranger");
+  auto* s = builder.AddNamedSystem("s", std::make_unique<test::Scale>(1, 1.0));
+  EXPECT_THAT([&] { builder.Connect(stranger.get_output_port(0), s->get_input_port(0)); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("'stranger'"), HasSubstr("not added to this builder"))));
+}
+
+TEST(DiagramBuilderTest, DuplicateNames) {
+  DiagramBuilder builder;
+  builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  EXPECT_THAT([&] { builder.Build("d"); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("duplicate system name 'clock'"), HasSubstr("'d'"))));
+}
+
+TEST(DiagramBuilderTest, UnnamedSystemsGetUniqueNames) {
+  DiagramBuilder builder;
+  auto* a = builder.AddSystem<test::Clock>();
+  auto* b = builder.AddSystem<test::Clock>();
+  EXPECT_EQ(a->get_name(), "clock_0");
+  EXPECT_EQ(b->get_name(), "clock_1");
+  EXPECT_NO_THROW(builder.Build());
+}
+
+TEST(DiagramBuilderTest, UnconnectedInputIsRejectedUnlessOptional) {
+  DiagramBuilder builder;
+  builder.AddNamedSystem("scale", std::make_unique<test::Scale>(1, 1.0));
+  builder.AddNamedSystem("osc", std::make_unique<test::Oscillator>(1.0));  // its "force" input is optional
+  EXPECT_THAT([&] { builder.Build("d"); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("input port 'u' of system 'scale' is not connected"),
+                                                         ::testing::Not(HasSubstr("force")))));
+}
+
+TEST(DiagramBuilderTest, AlgebraicLoopIsPrintedPortByPort) {
+  DiagramBuilder builder;
+  auto* a = builder.AddNamedSystem("a", std::make_unique<test::Scale>(1, 2.0));
+  auto* b = builder.AddNamedSystem("b", std::make_unique<test::Scale>(1, 3.0));
+  builder.Connect(a->get_output_port(0), b->get_input_port(0));
+  builder.Connect(b->get_output_port(0), a->get_input_port(0));
+  EXPECT_THAT([&] { builder.Build("loop"); },
+              ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("algebraic loop: 'a' output 'y' -> 'b' input 'u' -> 'b' output 'y' -> 'a' input 'u' -> 'a' output 'y'")));
+}
+
+TEST(DiagramBuilderTest, FeedbackThroughStateIsNoLoop) {
+  DiagramBuilder builder;
+  auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, -1.0));
+  auto* integrator = builder.AddNamedSystem("integrator", std::make_unique<test::Accumulate>(1));
+  builder.Connect(gain->get_output_port(0), integrator->get_input_port(0));
+  builder.Connect(integrator->get_output_port(0), gain->get_input_port(0));
+  auto diagram = builder.Build();
+  EXPECT_EQ(diagram->num_continuous_states(), 1);
+  // The integrator's output comes first: the gain waits for it.
+  ASSERT_EQ(diagram->evaluation_order().size(), 2u);
+  EXPECT_EQ(diagram->evaluation_order()[0], std::make_pair(1, 0));
+}
+
+TEST(DiagramBuilderTest, ExportedPortsAndFeedthrough) {
+  DiagramBuilder builder;
+  auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, 4.0));
+  auto* integrator = builder.AddNamedSystem("integrator", std::make_unique<test::Accumulate>(1));
+  builder.Connect(gain->get_output_port(0), integrator->get_input_port(0));
+  builder.ExportInput(gain->get_input_port(0), "in");
+  builder.ExportOutput(gain->get_output_port(0), "scaled");
+  builder.ExportOutput(integrator->get_output_port(0), "integral");
+  auto diagram = builder.Build("d");
+  EXPECT_TRUE(diagram->HasDirectFeedthrough(0, 0));
+  EXPECT_FALSE(diagram->HasDirectFeedthrough(0, 1));
+  auto context = diagram->CreateDefaultContext();
+  context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 0.5));
+  EXPECT_DOUBLE_EQ(diagram->EvalVectorOutput(*context, 0)[0], 2.0);
+  // The diagram's state is the integrator's, seen without copying.
+  diagram->GetMutableSubsystemContext(*integrator, *context).get_mutable_continuous_state()[0] = 3.0;
+  EXPECT_DOUBLE_EQ(context->get_continuous_state()[0], 3.0);
+  EXPECT_DOUBLE_EQ(diagram->EvalVectorOutput(*context, 1)[0], 3.0);
+  Eigen::VectorXd xdot(1);
+  diagram->CalcTimeDerivatives(*context, xdot);
+  EXPECT_DOUBLE_EQ(xdot[0], 2.0);
+}
+
+// ẍ = −ω² x from two integrators and a gain, either flat or with {gain, velocity integrator} nested.
+std::unique_ptr<Diagram> OscillatorDiagram(bool nested, double omega) {
+  DiagramBuilder builder;
+  const System* position = nullptr;
+  if (nested) {
+    DiagramBuilder inner;
+    auto* gain = inner.AddNamedSystem("gain", std::make_unique<test::Scale>(1, -omega * omega));
+    auto* velocity = inner.AddNamedSystem("velocity", std::make_unique<test::Accumulate>(1));
+    inner.Connect(gain->get_output_port(0), velocity->get_input_port(0));
+    inner.ExportInput(gain->get_input_port(0), "x");
+    inner.ExportOutput(velocity->get_output_port(0), "v");
+    auto* sub = builder.AddSystem(inner.Build("acceleration"));
+    auto* pos = builder.AddNamedSystem("position", std::make_unique<test::Accumulate>(1));
+    builder.Connect(sub->get_output_port(0), pos->get_input_port(0));
+    builder.Connect(pos->get_output_port(0), sub->get_input_port(0));
+    position = pos;
+  } else {
+    auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, -omega * omega));
+    auto* velocity = builder.AddNamedSystem("velocity", std::make_unique<test::Accumulate>(1));
+    auto* pos = builder.AddNamedSystem("position", std::make_unique<test::Accumulate>(1));
+    builder.Connect(gain->get_output_port(0), velocity->get_input_port(0));
+    builder.Connect(velocity->get_output_port(0), pos->get_input_port(0));
+    builder.Connect(pos->get_output_port(0), gain->get_input_port(0));
+    position = pos;
+  }
+  builder.ExportOutput(position->get_output_port(0), "x");
+  return builder.Build(nested ? "nested" : "flat");
+}
+
+TEST(DiagramTest, NestedDiagramGivesTheSameResultAsTheFlatOne) {
+  const double omega = 2.0;
+  Eigen::Vector2d final_state[2];
+  for (int nested = 0; nested < 2; ++nested) {
+    auto diagram = OscillatorDiagram(nested == 1, omega);
+    Simulator simulator(*diagram);
+    // State order is [velocity, position] in both.
+    simulator.get_mutable_context().SetContinuousState(Eigen::Vector2d(0.0, 1.0));
+    simulator.AdvanceTo(3.0);
+    final_state[nested] = simulator.get_context().get_continuous_state();
+  }
+  EXPECT_EQ(final_state[0], final_state[1]);
+  EXPECT_NEAR(final_state[0][1], std::cos(omega * 3.0), 1e-9);
+  EXPECT_NEAR(final_state[0][0], -omega * std::sin(omega * 3.0), 1e-9);
+}
+
+TEST(DiagramTest, NestedLeavesAreNamedByPath) {
+  auto diagram = OscillatorDiagram(true, 1.0);
+  ASSERT_EQ(diagram->leaves().size(), 3u);
+  EXPECT_EQ(diagram->leaves()[0].path, "acceleration/gain");
+  EXPECT_EQ(diagram->leaves()[2].path, "position");
+}
+
+TEST(DiagramTest, AlgebraicLoopThroughANestedDiagramIsFound) {
+  DiagramBuilder inner;
+  auto* g = inner.AddNamedSystem("g", std::make_unique<test::Scale>(1, 2.0));
+  inner.ExportInput(g->get_input_port(0), "in");
+  inner.ExportOutput(g->get_output_port(0), "out");
+  DiagramBuilder outer;
+  auto* sub = outer.AddSystem(inner.Build("sub"));
+  auto* h = outer.AddNamedSystem("h", std::make_unique<test::Scale>(1, 3.0));
+  outer.Connect(sub->get_output_port(0), h->get_input_port(0));
+  outer.Connect(h->get_output_port(0), sub->get_input_port(0));
+  EXPECT_THAT([&] { outer.Build("outer"); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("algebraic loop"), HasSubstr("'sub/g' output 'y'"),
+                                                         HasSubstr("'h' input 'u'"))));
+}
+
+TEST(DiagramTest, ToDotListsPortsAndConnections) {
+  auto diagram = OscillatorDiagram(true, 1.0);
+  const std::string dot = diagram->ToDot();
+  EXPECT_THAT(dot, HasSubstr("digraph \"nested\""));
+  EXPECT_THAT(dot, HasSubstr("subgraph cluster_0"));
+  EXPECT_THAT(dot, HasSubstr("L0 [label=\"{{<i0> u}|gain|{<o0> y}}\"]"));
+  EXPECT_THAT(dot, HasSubstr("L0:o0 -> L1:i0;"));  // gain -> velocity
+  EXPECT_THAT(dot, HasSubstr("L1:o0 -> L2:i0;"));  // velocity -> position
+  EXPECT_THAT(dot, HasSubstr("L2:o0 -> L0:i0;"));  // position -> gain
+  EXPECT_THAT(dot, HasSubstr("L2:o0 -> out0;"));
+}
+
+TEST(DiagramTest, AbstractValuesFlowThroughConnections) {
+  DiagramBuilder builder;
+  auto* namer = builder.AddNamedSystem("namer", std::make_unique<test::Namer>());
+  auto* measurer = builder.AddNamedSystem("measurer", std::make_unique<test::Measurer>());
+  builder.Connect(namer->label(), measurer->label());
+  builder.ExportOutput(measurer->get_output_port(0), "length");
+  auto diagram = builder.Build();
+  auto context = diagram->CreateDefaultContext();
+  EXPECT_DOUBLE_EQ(diagram->EvalVectorOutput(*context, 0)[0], 5.0);
+}
+
+}  // namespace
+}  // namespace kappa

@@ -1,0 +1,121 @@
+#include "framework/integrators.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/simulator.h"
+#include "tests/framework/test_systems.h"
+
+namespace kappa {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+
+// Global error at t = 2 of the oscillator x'' = −x, x(0) = 1: exact solution cos t.
+double OscillatorError(const std::string& method, const IntegratorConfig& config) {
+  test::Oscillator osc(1.0);
+  Simulator simulator(osc);
+  simulator.set_integrator(MakeIntegrator(method, config));
+  simulator.AdvanceTo(2.0);
+  const auto x = simulator.get_context().get_continuous_state();
+  return std::hypot(x[0] - std::cos(2.0), x[1] + std::sin(2.0));
+}
+
+TEST(IntegratorsTest, Rk4ErrorFallsSixteenfoldWhenTheStepHalves) {
+  IntegratorConfig coarse, fine;
+  coarse.fixed_step = 0.1;
+  fine.fixed_step = 0.05;
+  const double ratio = OscillatorError("rk4", coarse) / OscillatorError("rk4", fine);
+  EXPECT_NEAR(ratio, 16.0, 1.0);
+}
+
+TEST(IntegratorsTest, EulerErrorHalvesWhenTheStepHalves) {
+  IntegratorConfig coarse, fine;
+  coarse.fixed_step = 1e-3;
+  fine.fixed_step = 5e-4;
+  EXPECT_NEAR(OscillatorError("euler", coarse) / OscillatorError("euler", fine), 2.0, 0.05);
+}
+
+class ErrorControlledTest : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(ErrorControlledTest, MeetsItsToleranceOnAKnownSolution) {
+  // ẋ = −3x, x(0) = 1 over [0, 2]: the global error stays within a small multiple of the tolerance.
+  for (double rtol : {1e-4, 1e-6, 1e-8}) {
+    test::Decay decay(3.0);
+    Simulator simulator(decay);
+    IntegratorConfig config;
+    config.rtol = rtol;
+    config.atol = rtol * 1e-3;
+    simulator.set_integrator(MakeIntegrator(GetParam(), config));
+    simulator.AdvanceTo(2.0);
+    const double exact = std::exp(-6.0);
+    const double error = std::abs(simulator.get_context().get_continuous_state()[0] - exact);
+    EXPECT_LT(error, 10 * rtol * 1.0) << GetParam() << " rtol " << rtol;
+    EXPECT_GT(simulator.get_statistics().steps, 2);
+  }
+}
+
+TEST_P(ErrorControlledTest, ErrorFallsWithTheTolerance) {
+  double previous = 1;
+  for (double rtol : {1e-3, 1e-6, 1e-9}) {
+    IntegratorConfig config;
+    config.rtol = rtol;
+    config.atol = rtol;
+    const double error = OscillatorError(GetParam(), config);
+    EXPECT_LT(error, previous);
+    previous = error;
+  }
+  EXPECT_LT(previous, 1e-7);
+}
+
+INSTANTIATE_TEST_SUITE_P(Methods, ErrorControlledTest, ::testing::Values("bs3", "dopri5"));
+
+TEST(IntegratorsTest, DormandPrinceTakesFarFewerStepsThanRk4ForTheSameAccuracy) {
+  test::Oscillator osc(1.0);
+  Simulator simulator(osc);
+  IntegratorConfig config;
+  config.rtol = 1e-8;
+  config.atol = 1e-10;
+  simulator.set_integrator(MakeIntegrator("dopri5", config));
+  simulator.AdvanceTo(10.0);
+  const auto x = simulator.get_context().get_continuous_state();
+  EXPECT_NEAR(x[0], std::cos(10.0), 1e-6);
+  EXPECT_LT(simulator.get_statistics().steps, 500);
+  // FSAL: about six evaluations per accepted or rejected step.
+  const auto& stats = simulator.get_statistics();
+  EXPECT_LE(stats.derivative_evaluations, 6 * (stats.steps + stats.rejected_steps) + 10);
+}
+
+TEST(IntegratorsTest, MinimumStepViolationIsAClearError) {
+  // ẋ = −λ x with λ = 1e9 is so stiff that an explicit method needs steps near 1e-9 s.
+  test::Decay decay(1e9);
+  decay.set_name("stiff");
+  Simulator simulator(decay);
+  IntegratorConfig config;
+  config.rtol = 1e-10;
+  config.atol = 1e-14;
+  config.min_step = 1e-6;
+  simulator.set_integrator(MakeIntegrator("dopri5", config));
+  EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'dopri5' cannot meet its tolerance"), HasSubstr("min_step 1e-06"))));
+}
+
+TEST(IntegratorsTest, BadConfigurationAndNamesAreRejected) {
+  IntegratorConfig config;
+  config.rtol = -1;
+  EXPECT_THAT([&] { MakeIntegrator("dopri5", config); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("rtol must be > 0, got -1")));
+  IntegratorConfig step;
+  step.fixed_step = 0;
+  EXPECT_THAT([&] { MakeIntegrator("rk4", step); }, ThrowsMessage<std::invalid_argument>(HasSubstr("fixed_step must be > 0")));
+  EXPECT_THAT([&] { MakeIntegrator("rk5"); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("unknown integrator 'rk5'"), HasSubstr("dopri5"))));
+}
+
+}  // namespace
+}  // namespace kappa

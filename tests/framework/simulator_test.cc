@@ -1,0 +1,218 @@
+#include "framework/simulator.h"
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/diagram_builder.h"
+#include "tests/framework/test_systems.h"
+
+namespace kappa {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+
+// ẋ = 1 with a witness x − crossing; records the times its handler ran.
+class Ramp final : public LeafSystem {
+ public:
+  explicit Ramp(double crossing) {
+    DeclareContinuousState(Eigen::VectorXd::Zero(1));
+    DeclareWitnessFunction("x = crossing", WitnessDirection::kNegativeThenNonNegative,
+                           [crossing](const Context& c) { return c.get_continuous_state()[0] - crossing; },
+                           [this](Context& c) {
+                             hits.push_back(c.get_time());
+                             return EventStatus::Succeeded();
+                           });
+  }
+  mutable std::vector<double> hits;
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+TEST(SimulatorTest, WitnessLocatesACrossingAtAKnownTime) {
+  for (const char* method : {"rk4", "dopri5"}) {
+    const double crossing = 0.123456789012;
+    Ramp ramp(crossing);
+    Simulator simulator(ramp);
+    IntegratorConfig config;
+    config.fixed_step = 0.01;
+    config.max_step = 0.05;
+    simulator.set_integrator(MakeIntegrator(method, config));
+    simulator.set_witness_time_tolerance(1e-12);
+    simulator.AdvanceTo(0.5);
+    ASSERT_EQ(ramp.hits.size(), 1u) << method;
+    EXPECT_NEAR(ramp.hits[0], crossing, 1e-10) << method;
+    EXPECT_GE(ramp.hits[0], crossing) << "the step ends just after the crossing";
+    EXPECT_EQ(simulator.get_statistics().witness_triggers, 1);
+  }
+}
+
+TEST(SimulatorTest, WitnessOnAnOscillatorFindsTheZerosOfCosine) {
+  // x = cos t crosses zero at π/2 + kπ.
+  class ZeroWatcher final : public LeafSystem {
+   public:
+    ZeroWatcher() {
+      DeclareVectorInputPort("x", 1);
+      DeclareWitnessFunction("x = 0", WitnessDirection::kCrossesZero,
+                             [this](const Context& c) { return EvalVectorInput(c, 0)[0]; },
+                             [this](Context& c) {
+                               hits.push_back(c.get_time());
+                               return EventStatus::Succeeded();
+                             });
+    }
+    mutable std::vector<double> hits;
+  };
+  DiagramBuilder builder;
+  auto* osc = builder.AddNamedSystem("osc", std::make_unique<test::Oscillator>(1.0));
+  auto* watcher = builder.AddNamedSystem("watcher", std::make_unique<ZeroWatcher>());
+  builder.Connect(osc->get_output_port(0), watcher->get_input_port(0));
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.rtol = 1e-12;
+  config.atol = 1e-14;
+  simulator.set_integrator(MakeIntegrator("dopri5", config));
+  simulator.AdvanceTo(10.0);
+  ASSERT_EQ(watcher->hits.size(), 3u);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(watcher->hits[k], M_PI / 2 + k * M_PI, 1e-9);
+}
+
+// Records the time of every periodic update and publish.
+class Sampler final : public LeafSystem {
+ public:
+  Sampler(double period, double offset) {
+    DeclarePeriodicDiscreteUpdateEvent(period, offset, [this](Context& c) {
+      updates.push_back(c.get_time());
+      return EventStatus::Succeeded();
+    });
+  }
+  mutable std::vector<double> updates;
+};
+
+TEST(SimulatorTest, PeriodicEventsHappenAtExactlyKTimesThePeriod) {
+  DiagramBuilder builder;
+  auto* fast = builder.AddNamedSystem("fast", std::make_unique<Sampler>(0.1, 0.0));
+  builder.AddNamedSystem("decay", std::make_unique<test::Decay>(1.0));
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;  // a step that does not divide the period
+  config.fixed_step = 0.03;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  simulator.AdvanceTo(100.0);
+  ASSERT_EQ(fast->updates.size(), 1001u);
+  for (size_t k = 0; k < fast->updates.size(); ++k) EXPECT_EQ(fast->updates[k], static_cast<double>(k) * 0.1);
+  EXPECT_EQ(simulator.get_statistics().discrete_updates, 1001);
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-100.0), 1e-12);
+}
+
+TEST(SimulatorTest, EventsOfDifferentPeriodsInterleaveAndCoincide) {
+  DiagramBuilder builder;
+  auto* fast = builder.AddNamedSystem("fast", std::make_unique<Sampler>(0.1, 0.0));
+  auto* offset = builder.AddNamedSystem("offset", std::make_unique<Sampler>(0.25, 0.05));
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(100.0);
+  // Times that agree to within rounding (0.05 + 0.25 and 3·0.1) are handled as one event time.
+  ASSERT_EQ(fast->updates.size(), 1001u);
+  for (size_t k = 0; k < fast->updates.size(); ++k) EXPECT_NEAR(fast->updates[k], static_cast<double>(k) * 0.1, 1e-12);
+  ASSERT_EQ(offset->updates.size(), 400u);
+  for (size_t k = 0; k < offset->updates.size(); ++k) EXPECT_EQ(offset->updates[k], 0.05 + static_cast<double>(k) * 0.25);
+  EXPECT_EQ(simulator.get_statistics().discrete_updates, 1401);
+}
+
+TEST(SimulatorTest, AnEventCanStopTheSimulationWithAReason) {
+  class Stopper final : public LeafSystem {
+   public:
+    Stopper() {
+      DeclareVectorInputPort("clock", 1);
+      DeclarePerStepPublishEvent([this](Context& c) {
+        return EvalVectorInput(c, 0)[0] >= 0.5 ? EventStatus::ReachedTermination("half a second is enough")
+                                               : EventStatus::Succeeded();
+      });
+    }
+  };
+  DiagramBuilder builder;
+  auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  auto* stopper = builder.AddNamedSystem("stopper", std::make_unique<Stopper>());
+  builder.Connect(clock->get_output_port(0), stopper->get_input_port(0));
+  builder.AddNamedSystem("decay", std::make_unique<test::Decay>(1.0));
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  const SimulatorStatus status = simulator.AdvanceTo(2.0);
+  EXPECT_TRUE(status.reached_termination());
+  EXPECT_EQ(status.system, "stopper");
+  EXPECT_EQ(status.message, "half a second is enough");
+  EXPECT_NEAR(status.time, 0.5, 1e-9);
+  EXPECT_NEAR(simulator.get_context().get_time(), 0.5, 1e-9);
+}
+
+TEST(SimulatorTest, FailedEventThrowsWithSystemAndTime) {
+  class Failer final : public LeafSystem {
+   public:
+    Failer() {
+      DeclarePeriodicDiscreteUpdateEvent(0.25, 0.0, [](Context& c) {
+        return c.get_time() > 0.6 ? EventStatus::Failed("sensor lost") : EventStatus::Succeeded();
+      });
+    }
+  };
+  Failer failer;
+  failer.set_name("failer");
+  Simulator simulator(failer);
+  EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'failer' failed at t = 0.75"), HasSubstr("sensor lost"))));
+}
+
+TEST(SimulatorTest, NanDerivativeMidRunNamesSystemStateAndTime) {
+  class Blowup final : public LeafSystem {
+   public:
+    Blowup() { DeclareContinuousState(Eigen::VectorXd::Zero(1), {"z"}); }
+
+   private:
+    void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+      d[0] = c.get_time() < 0.3 ? 1.0 : std::numeric_limits<double>::quiet_NaN();
+    }
+  };
+  Blowup blowup;
+  blowup.set_name("blowup");
+  Simulator simulator(blowup);
+  EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'blowup'"), HasSubstr("continuous state z"), HasSubstr("nan"),
+                                                      HasSubstr("at t = 0."))));
+  // What was integrated before the failure is kept.
+  EXPECT_NEAR(simulator.get_context().get_time(), 0.3, 2e-3);
+}
+
+TEST(SimulatorTest, UnfixedDiagramInputIsRefusedAtInitialize) {
+  DiagramBuilder builder;
+  auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, 1.0));
+  builder.ExportInput(gain->get_input_port(0), "command");
+  auto diagram = builder.Build("plant");
+  Simulator simulator(*diagram);
+  EXPECT_THAT([&] { simulator.Initialize(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("input port 'command' of system 'plant' has no value")));
+}
+
+TEST(SimulatorTest, StatisticsCountStepsAndEvaluations) {
+  test::Decay decay(1.0);
+  Simulator simulator(decay);
+  IntegratorConfig config;
+  config.fixed_step = 0.01;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  simulator.AdvanceTo(1.0);
+  EXPECT_EQ(simulator.get_statistics().steps, 100);
+  EXPECT_EQ(simulator.get_statistics().derivative_evaluations, 400);
+  EXPECT_NEAR(simulator.get_context().get_time(), 1.0, 0.0);
+  simulator.AdvanceTo(1.5);
+  EXPECT_EQ(simulator.get_statistics().steps, 150);
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-1.5), 1e-10);
+}
+
+}  // namespace
+}  // namespace kappa

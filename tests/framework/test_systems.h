@@ -1,0 +1,127 @@
+#pragma once
+
+// Small blocks used by the framework tests: each with math simple enough to check by hand.
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "framework/leaf_system.h"
+
+namespace kappa::test {
+
+/// ẋ = −λ x (scalar), output "x" = x (no feedthrough).
+class Decay final : public LeafSystem {
+ public:
+  explicit Decay(double lambda, double x0 = 1.0) : lambda_(lambda) {
+    DeclareContinuousState(Eigen::VectorXd::Constant(1, x0), {"x"});
+    DeclareVectorOutputPort(
+        "x", 1, [](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); }, std::vector<int>{});
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d[0] = -lambda_ * c.get_continuous_state()[0];
+  }
+  double lambda_;
+};
+
+/// Harmonic oscillator ẍ = −ω² x as state [x, v]; input "force" (optional, added to the acceleration),
+/// output "x".
+class Oscillator final : public LeafSystem {
+ public:
+  explicit Oscillator(double omega, double x0 = 1.0, double v0 = 0.0) : omega_(omega) {
+    DeclareVectorInputPort("force", 1, /*optional=*/true);
+    Eigen::VectorXd s(2);
+    s << x0, v0;
+    DeclareContinuousState(s, {"x", "v"});
+    DeclareVectorOutputPort(
+        "x", 1, [](const Context& c, Eigen::VectorXd* y) { (*y)[0] = c.get_continuous_state()[0]; },
+        std::vector<int>{});
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    const auto s = c.get_continuous_state();
+    const double force = get_input_port(0).HasValue(c) ? EvalVectorInput(c, 0)[0] : 0.0;
+    d[0] = s[1];
+    d[1] = -omega_ * omega_ * s[0] + force;
+  }
+  double omega_;
+};
+
+/// y = k u with a size chosen at construction (direct feedthrough).
+class Scale final : public LeafSystem {
+ public:
+  Scale(int n, double k) : k_(k) {
+    DeclareVectorInputPort("u", n);
+    DeclareVectorOutputPort("y", n, [this](const Context& c, Eigen::VectorXd* y) { *y = k_ * EvalVectorInput(c, 0); });
+  }
+
+ private:
+  double k_;
+};
+
+/// Integrates its input: ẋ = u, y = x (no feedthrough).
+class Accumulate final : public LeafSystem {
+ public:
+  explicit Accumulate(int n) {
+    DeclareVectorInputPort("u", n);
+    DeclareContinuousState(Eigen::VectorXd::Zero(n));
+    DeclareVectorOutputPort(
+        "y", n, [](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); }, std::vector<int>{});
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d = EvalVectorInput(c, 0);
+  }
+};
+
+/// Output "clock" = t.
+class Clock final : public LeafSystem {
+ public:
+  Clock() {
+    DeclareVectorOutputPort(
+        "clock", 1, [](const Context& c, Eigen::VectorXd* y) { (*y)[0] = c.get_time(); }, std::vector<int>{});
+  }
+};
+
+/// An abstract output of type std::string.
+class Namer final : public LeafSystem {
+ public:
+  Namer() {
+    DeclareAbstractOutputPort<std::string>(
+        "label", std::string(), [](const Context&, std::string* s) { *s = "hello"; }, std::vector<int>{});
+  }
+  const OutputPort<std::string>& label() const {
+    return static_cast<const OutputPort<std::string>&>(get_output_port(0));
+  }
+};
+
+/// An abstract input of type std::string whose length is its vector output.
+class Measurer final : public LeafSystem {
+ public:
+  Measurer() {
+    label_ = &DeclareAbstractInputPort<std::string>("label");
+    DeclareVectorOutputPort("length", 1, [this](const Context& c, Eigen::VectorXd* y) {
+      (*y)[0] = static_cast<double>(label_->Eval(c).size());
+    });
+  }
+  const InputPort<std::string>& label() const { return *label_; }
+
+ private:
+  const InputPort<std::string>* label_;
+};
+
+/// Abstract input of type int (to test type mismatches).
+class IntSink final : public LeafSystem {
+ public:
+  IntSink() { in_ = &DeclareAbstractInputPort<int>("count"); }
+  const InputPort<int>& count() const { return *in_; }
+
+ private:
+  const InputPort<int>* in_;
+};
+
+}  // namespace kappa::test
