@@ -1,0 +1,468 @@
+#include "systems/primitives.h"
+
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <stdexcept>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
+#include "systems/sources.h"
+#include "systems/vector_logger.h"
+
+namespace kappa::systems {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+Eigen::VectorXd Vec(std::initializer_list<double> values) {
+  Eigen::VectorXd v(static_cast<Eigen::Index>(values.size()));
+  Eigen::Index i = 0;
+  for (double x : values) v[i++] = x;
+  return v;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// ConstantSource
+
+TEST(ConstantSourceTest, PortsAndValue) {
+  ConstantSource source(Vec({1.5, -2.0, 0.25}));
+  EXPECT_EQ(source.num_input_ports(), 0);
+  ASSERT_EQ(source.num_output_ports(), 1);
+  EXPECT_EQ(source.get_output_port().get_name(), "y");
+  EXPECT_EQ(source.get_output_port().size(), 3);
+  EXPECT_EQ(source.num_continuous_states(), 0);
+  auto context = source.CreateDefaultContext();
+  const Eigen::VectorXd& y = source.get_output_port().Eval(*context);
+  EXPECT_EQ(y, Vec({1.5, -2.0, 0.25}));
+  // The value does not change with time.
+  context->SetTime(12.0);
+  EXPECT_EQ(source.get_output_port().Eval(*context), Vec({1.5, -2.0, 0.25}));
+}
+
+TEST(ConstantSourceTest, ValueIsANumericParameter) {
+  ConstantSource source(Vec({1.0, 2.0}));
+  auto context = source.CreateDefaultContext();
+  const int index = source.GetNumericParameterIndex("value");
+  context->SetNumericParameter(index, Vec({-3.0, 4.0}));
+  EXPECT_EQ(source.get_output_port().Eval(*context), Vec({-3.0, 4.0}));
+  EXPECT_THAT([&] { context->SetNumericParameter(index, Vec({1.0, kNaN})); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("'value'"), HasSubstr("entry 1"), HasSubstr("nan"))));
+}
+
+TEST(ConstantSourceTest, RejectsNonFiniteValues) {
+  EXPECT_THAT([] { ConstantSource source(Vec({1.0, kNaN})); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("ConstantSource: entry 1 of the value is nan")));
+  EXPECT_THAT([] { ConstantSource source(Vec({kInf})); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("ConstantSource: entry 0 of the value is inf")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// TrajectorySource and SinusoidalReference
+
+TEST(TrajectorySourceTest, PortsAndValuesFromTheFunction) {
+  // q = [t², 3], q̇ = [2t, 0], q̈ = [2, 0].
+  TrajectorySource source(2, [](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qd,
+                                Eigen::Ref<Eigen::VectorXd> qdd) {
+    q << t * t, 3.0;
+    qd << 2 * t, 0.0;
+    qdd << 2.0, 0.0;
+  });
+  EXPECT_EQ(source.size(), 2);
+  EXPECT_EQ(source.num_input_ports(), 0);
+  ASSERT_EQ(source.num_output_ports(), 3);
+  EXPECT_EQ(source.get_output_port(0).get_name(), "q_d");
+  EXPECT_EQ(source.get_output_port(1).get_name(), "qdot_d");
+  EXPECT_EQ(source.get_output_port(2).get_name(), "qddot_d");
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(source.get_output_port(i).size(), 2);
+
+  auto context = source.CreateDefaultContext();
+  context->SetTime(1.5);
+  EXPECT_EQ(source.get_q_d_output().Eval(*context), Vec({2.25, 3.0}));
+  EXPECT_EQ(source.get_qdot_d_output().Eval(*context), Vec({3.0, 0.0}));
+  EXPECT_EQ(source.get_qddot_d_output().Eval(*context), Vec({2.0, 0.0}));
+
+  Eigen::VectorXd q(2), qd(2), qdd(2);
+  source.Evaluate(-2.0, q, qd, qdd);
+  EXPECT_EQ(q, Vec({4.0, 3.0}));
+  EXPECT_EQ(qd, Vec({-4.0, 0.0}));
+  EXPECT_EQ(qdd, Vec({2.0, 0.0}));
+}
+
+TEST(TrajectorySourceTest, ConstructorAndEvaluateErrors) {
+  const auto f = SinusoidalReference{}.AsFunction();
+  EXPECT_THAT([&] { TrajectorySource s(0, f); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("TrajectorySource: the size must be >= 1, got 0")));
+  EXPECT_THAT([&] { TrajectorySource s(17, f); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("at most 16 entries are supported, got 17")));
+  EXPECT_THAT([] { TrajectorySource s(2, TrajectorySource::Function{}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the trajectory function is empty")));
+  TrajectorySource source(2, f);
+  Eigen::VectorXd q(3), qd(2), qdd(2);
+  EXPECT_THAT([&] { source.Evaluate(0.0, q, qd, qdd); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Evaluate needs vectors of size 2")));
+}
+
+TEST(SinusoidalReferenceTest, MatchesThePapersFormulas) {
+  // q_d = [0.5 sin t, 2 cos(t/4)], q̇_d = [0.5 cos t, −0.5 sin(t/4)], q̈_d = [−0.5 sin t, −0.125 cos(t/4)].
+  TrajectorySource source(2, SinusoidalReference{}.AsFunction());
+  Eigen::VectorXd q(2), qd(2), qdd(2);
+  for (double t : {0.0, 0.3, 1.0, 2.5, 7.0, 29.9}) {
+    source.Evaluate(t, q, qd, qdd);
+    EXPECT_NEAR(q[0], 0.5 * std::sin(t), 1e-15) << t;
+    EXPECT_NEAR(q[1], 2.0 * std::cos(t / 4), 1e-15) << t;
+    EXPECT_NEAR(qd[0], 0.5 * std::cos(t), 1e-15) << t;
+    EXPECT_NEAR(qd[1], -0.5 * std::sin(t / 4), 1e-15) << t;
+    EXPECT_NEAR(qdd[0], -0.5 * std::sin(t), 1e-15) << t;
+    EXPECT_NEAR(qdd[1], -0.125 * std::cos(t / 4), 1e-15) << t;
+  }
+  // Exact values at t = 0 and t = 2π.
+  source.Evaluate(0.0, q, qd, qdd);
+  EXPECT_EQ(q, Vec({0.0, 2.0}));
+  EXPECT_EQ(qd, Vec({0.5, 0.0}));
+  EXPECT_EQ(qdd, Vec({0.0, -0.125}));
+  source.Evaluate(2 * M_PI, q, qd, qdd);
+  EXPECT_NEAR(q[1], 0.0, 1e-15);
+  EXPECT_NEAR(qd[0], 0.5, 1e-15);
+  EXPECT_NEAR(qd[1], -0.5, 1e-15);
+}
+
+TEST(SinusoidalReferenceTest, OtherAmplitudesAndFrequencies) {
+  SinusoidalReference reference;
+  reference.a1 = 1.5;
+  reference.w1 = 3.0;
+  reference.a2 = -0.7;
+  reference.w2 = 2.0;
+  TrajectorySource source(2, reference.AsFunction());
+  Eigen::VectorXd q(2), qd(2), qdd(2);
+  const double t = 0.8;
+  source.Evaluate(t, q, qd, qdd);
+  EXPECT_NEAR(q[0], 1.5 * std::sin(3 * t), 1e-15);
+  EXPECT_NEAR(q[1], -0.7 * std::cos(2 * t), 1e-15);
+  EXPECT_NEAR(qd[0], 4.5 * std::cos(3 * t), 1e-14);
+  EXPECT_NEAR(qd[1], 1.4 * std::sin(2 * t), 1e-14);
+  EXPECT_NEAR(qdd[0], -13.5 * std::sin(3 * t), 1e-14);
+  EXPECT_NEAR(qdd[1], 2.8 * std::cos(2 * t), 1e-14);
+}
+
+TEST(SinusoidalReferenceTest, DerivativesAgreeWithCentralDifferences) {
+  SinusoidalReference reference;
+  reference.w2 = 0.7;  // the paper's values and a faster second joint
+  for (const SinusoidalReference& ref : {SinusoidalReference{}, reference}) {
+    TrajectorySource source(2, ref.AsFunction());
+    Eigen::VectorXd q(2), qd(2), qdd(2), qp(2), qdp(2), qddp(2), qm(2), qdm(2), qddm(2);
+    const double h = 1e-5;
+    for (double t = 0.0; t < 30.0; t += 0.73) {
+      source.Evaluate(t, q, qd, qdd);
+      source.Evaluate(t + h, qp, qdp, qddp);
+      source.Evaluate(t - h, qm, qdm, qddm);
+      // Central differences: truncation O(h²) ≈ 1e-10, rounding ≈ 1e-16 / h ≈ 1e-11.
+      EXPECT_LT(((qp - qm) / (2 * h) - qd).cwiseAbs().maxCoeff(), 1e-9) << t;
+      EXPECT_LT(((qdp - qdm) / (2 * h) - qdd).cwiseAbs().maxCoeff(), 1e-9) << t;
+    }
+  }
+}
+
+TEST(SinusoidalReferenceTest, RejectsNonFiniteFields) {
+  SinusoidalReference reference;
+  reference.w2 = kInf;
+  EXPECT_THAT([&] { reference.AsFunction(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("SinusoidalReference: field 'w2' must be finite, got inf")));
+  reference = {};
+  reference.a1 = kNaN;
+  EXPECT_THAT([&] { reference.AsFunction(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("field 'a1'")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Gain
+
+TEST(GainTest, ScalarGain) {
+  Gain gain(3, -2.5);
+  ASSERT_EQ(gain.num_input_ports(), 1);
+  ASSERT_EQ(gain.num_output_ports(), 1);
+  EXPECT_EQ(gain.get_input_port().get_name(), "u");
+  EXPECT_EQ(gain.get_output_port().get_name(), "y");
+  EXPECT_EQ(gain.get_input_port().size(), 3);
+  EXPECT_EQ(gain.get_output_port().size(), 3);
+  EXPECT_TRUE(gain.HasDirectFeedthrough(0, 0));
+  auto context = gain.CreateDefaultContext();
+  context->FixInputPortValue(0, Vec({1.0, -2.0, 0.5}));
+  EXPECT_EQ(gain.get_output_port().Eval(*context), Vec({-2.5, 5.0, -1.25}));
+}
+
+TEST(GainTest, MatrixGain) {
+  Eigen::MatrixXd K(2, 3);
+  K << 1, 2, 3, -1, 0, 4;
+  Gain gain(K);
+  EXPECT_EQ(gain.get_input_port().size(), 3);
+  EXPECT_EQ(gain.get_output_port().size(), 2);
+  EXPECT_TRUE(gain.HasDirectFeedthrough(0, 0));
+  auto context = gain.CreateDefaultContext();
+  context->FixInputPortValue(0, Vec({1.0, 1.0, 2.0}));
+  // [1 + 2 + 6, −1 + 0 + 8]
+  EXPECT_EQ(gain.get_output_port().Eval(*context), Vec({9.0, 7.0}));
+}
+
+TEST(GainTest, ConstructorErrors) {
+  EXPECT_THAT([] { Gain g(0, 1.0); }, ThrowsMessage<std::invalid_argument>(HasSubstr("Gain: the size must be >= 1, got 0")));
+  EXPECT_THAT([] { Gain g(2, kNaN); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Gain: the gain must be finite, got nan")));
+  EXPECT_THAT([] { Gain g(Eigen::MatrixXd(0, 0)); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Gain: the gain matrix is empty")));
+  Eigen::MatrixXd K = Eigen::MatrixXd::Identity(2, 2);
+  K(1, 0) = kInf;
+  EXPECT_THAT([&] { Gain g(K); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Gain: the gain matrix has a non-finite entry inf")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Adder
+
+TEST(AdderTest, SignedSum) {
+  Adder adder(2, {1.0, -1.0, 1.0});
+  ASSERT_EQ(adder.num_input_ports(), 3);
+  ASSERT_EQ(adder.num_output_ports(), 1);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(adder.get_input_port(i).get_name(), "u" + std::to_string(i));
+    EXPECT_EQ(adder.get_input_port(i).size(), 2);
+    EXPECT_TRUE(adder.HasDirectFeedthrough(i, 0));
+  }
+  EXPECT_EQ(adder.get_output_port().get_name(), "y");
+  EXPECT_EQ(adder.get_output_port().size(), 2);
+  auto context = adder.CreateDefaultContext();
+  context->FixInputPortValue(0, Vec({1.0, 2.0}));
+  context->FixInputPortValue(1, Vec({10.0, -20.0}));
+  context->FixInputPortValue(2, Vec({0.5, 0.25}));
+  // [1 − 10 + 0.5, 2 + 20 + 0.25]
+  EXPECT_EQ(adder.get_output_port().Eval(*context), Vec({-8.5, 22.25}));
+}
+
+TEST(AdderTest, AllPlus) {
+  Adder adder(2, 3);  // two inputs of size 3
+  ASSERT_EQ(adder.num_input_ports(), 2);
+  EXPECT_EQ(adder.get_output_port().size(), 3);
+  auto context = adder.CreateDefaultContext();
+  context->FixInputPortValue(0, Vec({1.0, 2.0, 3.0}));
+  context->FixInputPortValue(1, Vec({-1.0, 0.5, 4.0}));
+  EXPECT_EQ(adder.get_output_port().Eval(*context), Vec({0.0, 2.5, 7.0}));
+}
+
+TEST(AdderTest, ConstructorErrors) {
+  EXPECT_THAT([] { Adder a(0, std::vector<double>{1.0}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Adder: the size must be >= 1, got 0")));
+  EXPECT_THAT([] { Adder a(2, std::vector<double>{}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Adder: needs at least one input")));
+  EXPECT_THAT([] { Adder a(2, std::vector<double>{1.0, 0.5}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the sign of input u1 must be +1 or -1, got 0.5")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Multiplexer and Demultiplexer
+
+TEST(MultiplexerTest, Concatenates) {
+  Multiplexer mux({2, 1, 3});
+  ASSERT_EQ(mux.num_input_ports(), 3);
+  EXPECT_EQ(mux.get_input_port(0).size(), 2);
+  EXPECT_EQ(mux.get_input_port(1).size(), 1);
+  EXPECT_EQ(mux.get_input_port(2).size(), 3);
+  EXPECT_EQ(mux.get_input_port(2).get_name(), "u2");
+  EXPECT_EQ(mux.get_output_port().size(), 6);
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(mux.HasDirectFeedthrough(i, 0));
+  auto context = mux.CreateDefaultContext();
+  context->FixInputPortValue(0, Vec({1.0, 2.0}));
+  context->FixInputPortValue(1, Vec({3.0}));
+  context->FixInputPortValue(2, Vec({4.0, 5.0, 6.0}));
+  EXPECT_EQ(mux.get_output_port().Eval(*context), Vec({1.0, 2.0, 3.0, 4.0, 5.0, 6.0}));
+}
+
+TEST(MultiplexerTest, ConstructorErrors) {
+  EXPECT_THAT([] { Multiplexer m(std::vector<int>{}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Multiplexer: needs at least one input")));
+  EXPECT_THAT([] { Multiplexer m({2, 0}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Multiplexer: input u1 has size 0; need >= 1")));
+}
+
+TEST(DemultiplexerTest, Splits) {
+  Demultiplexer demux({1, 2, 1});
+  ASSERT_EQ(demux.num_input_ports(), 1);
+  ASSERT_EQ(demux.num_output_ports(), 3);
+  EXPECT_EQ(demux.get_input_port().get_name(), "u");
+  EXPECT_EQ(demux.get_input_port().size(), 4);
+  EXPECT_EQ(demux.get_output_port(0).get_name(), "y0");
+  EXPECT_EQ(demux.get_output_port(1).get_name(), "y1");
+  EXPECT_EQ(demux.get_output_port(0).size(), 1);
+  EXPECT_EQ(demux.get_output_port(1).size(), 2);
+  EXPECT_EQ(demux.get_output_port(2).size(), 1);
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(demux.HasDirectFeedthrough(0, i));
+  auto context = demux.CreateDefaultContext();
+  context->FixInputPortValue(0, Vec({7.0, 8.0, 9.0, 10.0}));
+  EXPECT_EQ(demux.EvalVectorOutput(*context, 0), Vec({7.0}));
+  EXPECT_EQ(demux.EvalVectorOutput(*context, 1), Vec({8.0, 9.0}));
+  EXPECT_EQ(demux.EvalVectorOutput(*context, 2), Vec({10.0}));
+}
+
+TEST(DemultiplexerTest, ConstructorErrors) {
+  EXPECT_THAT([] { Demultiplexer d(std::vector<int>{}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Demultiplexer: needs at least one output")));
+  EXPECT_THAT([] { Demultiplexer d({3, -1}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Demultiplexer: output y1 has size -1; need >= 1")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Integrator
+
+TEST(IntegratorTest, PortsStateAndDerivatives) {
+  Integrator integrator(Vec({1.0, -2.0}));
+  ASSERT_EQ(integrator.num_input_ports(), 1);
+  ASSERT_EQ(integrator.num_output_ports(), 1);
+  EXPECT_EQ(integrator.get_input_port().size(), 2);
+  EXPECT_EQ(integrator.get_output_port().size(), 2);
+  EXPECT_EQ(integrator.num_continuous_states(), 2);
+  EXPECT_FALSE(integrator.HasDirectFeedthrough(0, 0));
+  auto context = integrator.CreateDefaultContext();
+  // No input value is needed for the output: it is the state.
+  EXPECT_EQ(integrator.get_output_port().Eval(*context), Vec({1.0, -2.0}));
+  context->FixInputPortValue(0, Vec({0.5, 3.0}));
+  Eigen::VectorXd xdot(2);
+  integrator.CalcTimeDerivatives(*context, xdot);
+  EXPECT_EQ(xdot, Vec({0.5, 3.0}));
+  context->SetContinuousState(Vec({4.0, 5.0}));
+  EXPECT_EQ(integrator.get_output_port().Eval(*context), Vec({4.0, 5.0}));
+
+  Integrator zero(3);
+  auto zero_context = zero.CreateDefaultContext();
+  EXPECT_EQ(zero.get_output_port().Eval(*zero_context), Eigen::VectorXd::Zero(3));
+}
+
+TEST(IntegratorTest, IntegratesAConstantToARamp) {
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem("one", std::make_unique<ConstantSource>(Vec({2.0, -1.0})));
+  auto* integrator = builder.AddNamedSystem("int", std::make_unique<Integrator>(Vec({1.0, 0.0})));
+  builder.Connect(source->get_output_port(), integrator->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(1.5);
+  const auto& c = diagram->GetSubsystemContext(*integrator, simulator.get_context());
+  // x(t) = x0 + u t: [1 + 3, −1.5]
+  EXPECT_NEAR(c.get_continuous_state()[0], 4.0, 1e-12);
+  EXPECT_NEAR(c.get_continuous_state()[1], -1.5, 1e-12);
+}
+
+TEST(IntegratorTest, ConstructorErrors) {
+  EXPECT_THAT([] { Integrator i(Eigen::VectorXd(0)); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Integrator: the state size must be >= 1")));
+  EXPECT_THAT([] { Integrator i(Vec({0.0, kNaN})); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Integrator: the initial state has a non-finite entry nan")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// ZeroOrderHold
+
+TEST(ZeroOrderHoldTest, PortsAndFeedthrough) {
+  ZeroOrderHold hold(2, 0.1);
+  ASSERT_EQ(hold.num_input_ports(), 1);
+  ASSERT_EQ(hold.num_output_ports(), 1);
+  EXPECT_EQ(hold.get_input_port().size(), 2);
+  EXPECT_EQ(hold.get_output_port().size(), 2);
+  EXPECT_FALSE(hold.HasDirectFeedthrough(0, 0));
+  EXPECT_EQ(hold.period(), 0.1);
+  EXPECT_EQ(hold.num_continuous_states(), 0);
+  ASSERT_EQ(hold.periodic_events().size(), 1u);
+  EXPECT_EQ(hold.periodic_events()[0].period, 0.1);
+  EXPECT_EQ(hold.periodic_events()[0].offset, 0.0);
+  auto context = hold.CreateDefaultContext();
+  EXPECT_EQ(hold.get_output_port().Eval(*context), Eigen::VectorXd::Zero(2));
+}
+
+// u(t) = [t, t²]: the hold must show u(k·period) for t in [k·period, (k+1)·period).
+class TimeSquared {
+ public:
+  static TrajectorySource::Function Function() {
+    return [](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qd, Eigen::Ref<Eigen::VectorXd> qdd) {
+      q << t, t * t;
+      qd << 1.0, 2 * t;
+      qdd << 0.0, 2.0;
+    };
+  }
+};
+
+TEST(ZeroOrderHoldTest, HoldsTheSampleTakenAtMultiplesOfThePeriod) {
+  const double period = 0.1;
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem("u", std::make_unique<TrajectorySource>(2, TimeSquared::Function()));
+  auto* hold = builder.AddNamedSystem("zoh", std::make_unique<ZeroOrderHold>(2, period));
+  // Periodic publishes run after the discrete updates due at the same time; the per-step logger sees the
+  // held value between samples.
+  auto* on_grid = builder.AddNamedSystem("on_grid", std::make_unique<VectorLogger>(2, period));
+  auto* per_step = builder.AddNamedSystem("per_step", std::make_unique<VectorLogger>(2));
+  builder.Connect(source->get_q_d_output(), hold->get_input_port());
+  builder.Connect(hold->get_output_port(), on_grid->get_input_port());
+  builder.Connect(hold->get_output_port(), per_step->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 0.03;  // not a divisor of the period: steps end on the sample times
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  simulator.AdvanceTo(1.0);
+  EXPECT_EQ(simulator.get_statistics().discrete_updates, 11);
+
+  const auto& grid = on_grid->GetLog(diagram->GetSubsystemContext(*on_grid, simulator.get_context()));
+  ASSERT_EQ(grid.num_samples(), 11);
+  for (int k = 0; k < grid.num_samples(); ++k) {
+    const double tk = k * period;
+    EXPECT_EQ(grid.times[k], tk);
+    EXPECT_EQ(grid.sample(k)[0], tk) << k;
+    EXPECT_EQ(grid.sample(k)[1], tk * tk) << k;
+  }
+
+  const auto& steps = per_step->GetLog(diagram->GetSubsystemContext(*per_step, simulator.get_context()));
+  int checked = 0;
+  for (int k = 0; k < steps.num_samples(); ++k) {
+    const double t = steps.times[k];
+    const double j = std::floor(t / period + 1e-9);
+    if (std::abs(t - j * period) < 1e-9) continue;  // on a sample time the per-step publish precedes the update
+    const double tj = j * period;
+    EXPECT_NEAR(steps.sample(k)[0], tj, 1e-15) << "t = " << t;
+    EXPECT_NEAR(steps.sample(k)[1], tj * tj, 1e-15) << "t = " << t;
+    ++checked;
+  }
+  EXPECT_GT(checked, 20);
+}
+
+TEST(ZeroOrderHoldTest, OffsetDelaysTheFirstSample) {
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem("u", std::make_unique<TrajectorySource>(2, TimeSquared::Function()));
+  auto* hold = builder.AddNamedSystem("zoh", std::make_unique<ZeroOrderHold>(2, 0.2, 0.05));
+  builder.Connect(source->get_q_d_output(), hold->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(0.04);
+  const auto& c = diagram->GetSubsystemContext(*hold, simulator.get_context());
+  EXPECT_EQ(hold->get_output_port().Eval(c), Eigen::VectorXd::Zero(2)) << "initial value before the first sample";
+  simulator.AdvanceTo(0.3);  // samples at 0.05 and 0.25
+  EXPECT_NEAR(hold->get_output_port().Eval(c)[0], 0.25, 1e-15);
+  EXPECT_NEAR(hold->get_output_port().Eval(c)[1], 0.0625, 1e-15);
+}
+
+TEST(ZeroOrderHoldTest, ConstructorErrors) {
+  EXPECT_THAT([] { ZeroOrderHold z(0, 0.1); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("ZeroOrderHold: the size must be >= 1, got 0")));
+  EXPECT_THAT([] { ZeroOrderHold z(2, 0.0); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("an event period must be positive and finite, got 0")));
+  EXPECT_THAT([] { ZeroOrderHold z(2, kInf); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("an event period must be positive and finite, got inf")));
+  EXPECT_THAT([] { ZeroOrderHold z(2, 0.1, -0.5); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("an event offset must be >= 0 and finite, got -0.5")));
+}
+
+}  // namespace
+}  // namespace kappa::systems
