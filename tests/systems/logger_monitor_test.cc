@@ -1,0 +1,378 @@
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
+#include "systems/norm_monitor.h"
+#include "systems/sources.h"
+#include "systems/vector_logger.h"
+
+namespace kappa::systems {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+Eigen::VectorXd Vec(std::initializer_list<double> values) {
+  Eigen::VectorXd v(static_cast<Eigen::Index>(values.size()));
+  Eigen::Index i = 0;
+  for (double x : values) v[i++] = x;
+  return v;
+}
+
+// u(t) = [t, cos t]: a clock and a signal whose value at any time is known.
+TrajectorySource::Function ClockAndCosine() {
+  return [](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qd, Eigen::Ref<Eigen::VectorXd> qdd) {
+    q << t, std::cos(t);
+    qd << 1.0, -std::sin(t);
+    qdd << 0.0, -std::cos(t);
+  };
+}
+
+// u(t) = [sin t, 0]: ‖u‖ = |sin t|.
+TrajectorySource::Function SineAndZero() {
+  return [](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qd, Eigen::Ref<Eigen::VectorXd> qdd) {
+    q << std::sin(t), 0.0;
+    qd << std::cos(t), 0.0;
+    qdd << -std::sin(t), 0.0;
+  };
+}
+
+struct LoggedDiagram {
+  std::unique_ptr<Diagram> diagram;
+  const VectorLogger* logger;
+};
+
+LoggedDiagram LogSignal(TrajectorySource::Function f, std::unique_ptr<VectorLogger> logger) {
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem("source", std::make_unique<TrajectorySource>(2, std::move(f)));
+  auto* log = builder.AddNamedSystem("logger", std::move(logger));
+  builder.Connect(source->get_q_d_output(), log->get_input_port());
+  return {builder.Build(), log};
+}
+
+std::unique_ptr<Simulator> MakeSimulator(const System& system, double step) {
+  auto simulator = std::make_unique<Simulator>(system);
+  IntegratorConfig config;
+  config.fixed_step = step;
+  simulator->set_integrator(MakeIntegrator("rk4", config));
+  return simulator;
+}
+
+std::string TempPath(const std::string& name) {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  return (std::filesystem::path(::testing::TempDir()) / (std::string(info->name()) + "_" + name)).string();
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// VectorLogger
+
+TEST(VectorLoggerTest, PortsAndDefaults) {
+  VectorLogger logger(3);
+  ASSERT_EQ(logger.num_input_ports(), 1);
+  EXPECT_EQ(logger.num_output_ports(), 0);
+  EXPECT_EQ(logger.get_input_port().get_name(), "u");
+  EXPECT_EQ(logger.get_input_port().size(), 3);
+  EXPECT_EQ(logger.period(), 0.0);
+  EXPECT_EQ(logger.column_names(), (std::vector<std::string>{"u_1", "u_2", "u_3"}));
+  EXPECT_EQ(logger.per_step_publish_events().size(), 1u);
+  EXPECT_TRUE(logger.periodic_events().empty());
+  auto context = logger.CreateDefaultContext();
+  EXPECT_EQ(logger.GetLog(*context).num_samples(), 0);
+  EXPECT_EQ(logger.GetLog(*context).size, 3);
+
+  VectorLogger periodic(2, 0.25, {"a", "b"});
+  EXPECT_EQ(periodic.column_names(), (std::vector<std::string>{"a", "b"}));
+  EXPECT_TRUE(periodic.per_step_publish_events().empty());
+  ASSERT_EQ(periodic.periodic_events().size(), 1u);
+  EXPECT_EQ(periodic.periodic_events()[0].period, 0.25);
+  EXPECT_EQ(periodic.periodic_events()[0].offset, 0.0);
+}
+
+TEST(VectorLoggerTest, PerStepRecordsEveryStepAndTheInitialState) {
+  auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2, 0.0, std::vector<std::string>{}, 0.5));
+  auto simulator = MakeSimulator(*logged.diagram, 1e-3);
+  simulator->AdvanceTo(0.5);
+  const auto& context = logged.diagram->GetSubsystemContext(*logged.logger, simulator->get_context());
+  const Eigen::VectorXd times = logged.logger->GetTimes(context);
+  const Eigen::MatrixXd samples = logged.logger->GetSamples(context);
+  ASSERT_EQ(times.size(), 501);
+  EXPECT_EQ(simulator->get_statistics().steps + 1, times.size());
+  ASSERT_EQ(samples.rows(), 2);
+  ASSERT_EQ(samples.cols(), 501);
+  EXPECT_EQ(times[0], 0.0);
+  EXPECT_EQ(times[500], 0.5);
+  for (Eigen::Index k = 0; k < times.size(); ++k) {
+    EXPECT_NEAR(times[k], 1e-3 * static_cast<double>(k), 1e-12) << k;
+    // The sample is the input at the sample's own time.
+    EXPECT_EQ(samples(0, k), times[k]) << k;
+    EXPECT_EQ(samples(1, k), std::cos(times[k])) << k;
+  }
+  const VectorLog& log = logged.logger->GetLog(context);
+  EXPECT_EQ(log.sample(250)[1], std::cos(times[250]));
+}
+
+TEST(VectorLoggerTest, PeriodicRecordsAtExactMultiplesOfThePeriod) {
+  auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2, 0.1));
+  auto simulator = MakeSimulator(*logged.diagram, 3e-3);  // steps do not divide the period
+  simulator->AdvanceTo(1.0);
+  const auto& context = logged.diagram->GetSubsystemContext(*logged.logger, simulator->get_context());
+  const Eigen::VectorXd times = logged.logger->GetTimes(context);
+  const Eigen::MatrixXd samples = logged.logger->GetSamples(context);
+  ASSERT_EQ(times.size(), 11);
+  for (int k = 0; k <= 10; ++k) {
+    EXPECT_EQ(times[k], k * 0.1) << k;
+    EXPECT_EQ(samples(0, k), k * 0.1) << k;
+    EXPECT_EQ(samples(1, k), std::cos(k * 0.1)) << k;
+  }
+  // Continuing the run keeps the grid: 1.1, …, 2.0.
+  simulator->AdvanceTo(2.0);
+  const Eigen::VectorXd more = logged.logger->GetTimes(context);
+  ASSERT_EQ(more.size(), 21);
+  for (int k = 0; k <= 20; ++k) EXPECT_EQ(more[k], k * 0.1) << k;
+}
+
+TEST(VectorLoggerTest, WriteCsvHasAHeaderAndRoundTripsTheValues) {
+  auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2, 0.05, std::vector<std::string>{"clock", "c"}));
+  auto simulator = MakeSimulator(*logged.diagram, 1e-2);
+  simulator->AdvanceTo(0.5);
+  const auto& context = logged.diagram->GetSubsystemContext(*logged.logger, simulator->get_context());
+  const std::string path = TempPath("log.csv");
+  logged.logger->WriteCsv(context, path);
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp")) << "the temporary file is renamed into place";
+
+  std::ifstream in(path);
+  ASSERT_TRUE(in) << path;
+  std::string line;
+  ASSERT_TRUE(std::getline(in, line));
+  EXPECT_EQ(line, "t,clock,c");
+  int k = 0;
+  while (std::getline(in, line)) {
+    std::stringstream row(line);
+    std::string field;
+    std::vector<double> values;
+    while (std::getline(row, field, ',')) values.push_back(std::strtod(field.c_str(), nullptr));
+    ASSERT_EQ(values.size(), 3u) << line;
+    const double t = k * 0.05;
+    EXPECT_EQ(values[0], t) << line;  // full precision: the doubles come back bit for bit
+    EXPECT_EQ(values[1], t) << line;
+    EXPECT_EQ(values[2], std::cos(t)) << line;
+    ++k;
+  }
+  EXPECT_EQ(k, 11);
+  std::filesystem::remove(path);
+}
+
+TEST(VectorLoggerTest, WriteCsvOverwritesAnExistingFile) {
+  VectorLogger logger(1);
+  auto context = logger.CreateDefaultContext();
+  const std::string path = TempPath("existing.csv");
+  { std::ofstream(path) << "old contents that are longer than the new ones\n1,2,3\n"; }
+  logger.WriteCsv(*context, path);
+  std::ifstream in(path);
+  std::stringstream all;
+  all << in.rdbuf();
+  EXPECT_EQ(all.str(), "t,u_1\n");
+  std::filesystem::remove(path);
+}
+
+TEST(VectorLoggerTest, WriteCsvErrorsNameTheFile) {
+  auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2));
+  auto simulator = MakeSimulator(*logged.diagram, 1e-2);
+  simulator->AdvanceTo(0.1);
+  const auto& context = logged.diagram->GetSubsystemContext(*logged.logger, simulator->get_context());
+  const std::string missing_dir = "/nonexistent_kappa_directory/log.csv";
+  EXPECT_THAT([&] { logged.logger->WriteCsv(context, missing_dir); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'logger'"), HasSubstr(missing_dir))));
+
+  // The target is a directory: the temporary is written, the rename fails, and the temporary is removed.
+  const std::string directory = TempPath("a_directory");
+  std::filesystem::create_directories(directory);
+  EXPECT_THAT([&] { logged.logger->WriteCsv(context, directory); },
+              ThrowsMessage<std::runtime_error>(HasSubstr(directory)));
+  EXPECT_FALSE(std::filesystem::exists(directory + ".tmp"));
+  EXPECT_TRUE(std::filesystem::is_directory(directory));
+  std::filesystem::remove_all(directory);
+}
+
+TEST(VectorLoggerTest, GetLogNeedsTheLoggersOwnContext) {
+  auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2));
+  auto root = logged.diagram->CreateDefaultContext();
+  EXPECT_THAT([&] { logged.logger->GetLog(*root); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("GetLog was given the context of system")));
+}
+
+TEST(VectorLoggerTest, ConstructorErrors) {
+  EXPECT_THAT([] { VectorLogger l(0); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("VectorLogger: the size must be >= 1, got 0")));
+  EXPECT_THAT([] { VectorLogger l(2, -0.1); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the period must be >= 0 (0 = every step), got -0.1")));
+  EXPECT_THAT([] { VectorLogger l(2, kNaN); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the period must be >= 0 (0 = every step), got nan")));
+  EXPECT_THAT([] { VectorLogger l(2, 0.0, {"a", "b", "c"}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("3 column names given for an input of size 2")));
+  EXPECT_THAT([] { VectorLogger l(2, 0.0, {}, -1.0); },
+              ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("expected_horizon must be >= 0 and expected_step > 0, got -1 and 0.001")));
+  EXPECT_THAT([] { VectorLogger l(2, 0.0, {}, 1.0, 0.0); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("got 1 and 0")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// NormMonitor
+
+struct MonitoredDiagram {
+  std::unique_ptr<Diagram> diagram;
+  const NormMonitor* monitor;
+};
+
+MonitoredDiagram Monitor(TrajectorySource::Function f, std::unique_ptr<NormMonitor> monitor) {
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem("source", std::make_unique<TrajectorySource>(2, std::move(f)));
+  auto* m = builder.AddNamedSystem("monitor", std::move(monitor));
+  builder.Connect(source->get_q_d_output(), m->get_input_port());
+  return {builder.Build(), m};
+}
+
+TEST(NormMonitorTest, Ports) {
+  NormMonitor monitor(3, 2.0, true, false, "x");
+  ASSERT_EQ(monitor.num_input_ports(), 1);
+  EXPECT_EQ(monitor.num_output_ports(), 0);
+  EXPECT_EQ(monitor.get_input_port().get_name(), "u");
+  EXPECT_EQ(monitor.get_input_port().size(), 3);
+  EXPECT_EQ(monitor.bound(), 2.0);
+  EXPECT_TRUE(monitor.strict());
+  EXPECT_EQ(monitor.per_step_publish_events().size(), 1u);
+  auto context = monitor.CreateDefaultContext();
+  const NormRecord& record = monitor.GetRecord(*context);
+  EXPECT_EQ(record.samples, 0);
+  EXPECT_FALSE(record.violated());
+}
+
+TEST(NormMonitorTest, MaxFirstViolationAndDurationOfASine) {
+  // ‖[sin t, 0]‖ = |sin t| over [0, π] against 0.5: max 1 at π/2, above the bound on (π/6, 5π/6).
+  const double h = 1e-3;
+  auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 0.5, false, false, "x"));
+  auto simulator = MakeSimulator(*monitored.diagram, h);
+  const SimulatorStatus status = simulator->AdvanceTo(M_PI);
+  EXPECT_FALSE(status.reached_termination());
+  EXPECT_EQ(status.time, M_PI);
+  const NormRecord& record =
+      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+  EXPECT_EQ(record.samples, simulator->get_statistics().steps + 1);
+  // Sampled every h: the largest sample is within (h/2)²/2 of 1, at a sample within h/2 of π/2.
+  EXPECT_NEAR(record.max_norm, 1.0, 0.5 * 0.25 * h * h + 1e-15);
+  EXPECT_LE(record.max_norm, 1.0);
+  EXPECT_NEAR(record.time_of_max, M_PI / 2, 0.5 * h + 1e-12);
+  ASSERT_TRUE(record.violated());
+  // The first sample above the bound is the first step end after π/6.
+  EXPECT_GT(record.first_violation, M_PI / 6);
+  EXPECT_LE(record.first_violation, M_PI / 6 + h + 1e-12);
+  EXPECT_NEAR(record.violation_duration, 2 * M_PI / 3, h + 1e-12);
+  EXPECT_NEAR(record.last_time, M_PI, 1e-15);
+}
+
+TEST(NormMonitorTest, NeverViolated) {
+  auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 1.5, true));
+  auto simulator = MakeSimulator(*monitored.diagram, 1e-2);
+  simulator->AdvanceTo(2.0);
+  const NormRecord& record =
+      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+  EXPECT_FALSE(record.violated());
+  EXPECT_TRUE(std::isnan(record.first_violation));
+  EXPECT_EQ(record.violation_duration, 0.0);
+  EXPECT_EQ(record.samples, 201);
+}
+
+TEST(NormMonitorTest, StrictAndNonStrictAtTheBoundItself) {
+  // ‖[3, 4]‖ = 5 exactly: a strict monitor (‖u‖ < 5) is violated, a non-strict one (‖u‖ ≤ 5) is not.
+  for (bool strict : {true, false}) {
+    DiagramBuilder builder;
+    auto* source = builder.AddNamedSystem("five", std::make_unique<ConstantSource>(Vec({3.0, 4.0})));
+    auto* monitor = builder.AddNamedSystem("monitor", std::make_unique<NormMonitor>(2, 5.0, strict));
+    builder.Connect(source->get_output_port(), monitor->get_input_port());
+    auto diagram = builder.Build();
+    auto simulator = MakeSimulator(*diagram, 0.01);
+    simulator->AdvanceTo(1.0);
+    const NormRecord& record = monitor->GetRecord(diagram->GetSubsystemContext(*monitor, simulator->get_context()));
+    EXPECT_EQ(record.max_norm, 5.0);
+    EXPECT_EQ(record.time_of_max, 0.0) << "the first sample of a constant is its maximum";
+    EXPECT_EQ(record.violated(), strict);
+    if (strict) {
+      EXPECT_EQ(record.first_violation, 0.0);
+      EXPECT_NEAR(record.violation_duration, 1.0, 1e-12);
+    } else {
+      EXPECT_EQ(record.violation_duration, 0.0);
+    }
+  }
+}
+
+TEST(NormMonitorTest, StopOnViolationEndsTheSimulation) {
+  const double h = 1e-3;
+  auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 0.5, false, true, "x"));
+  auto simulator = MakeSimulator(*monitored.diagram, h);
+  const SimulatorStatus status = simulator->AdvanceTo(3.0);
+  ASSERT_TRUE(status.reached_termination());
+  EXPECT_EQ(status.system, "monitor");
+  EXPECT_THAT(status.message, AllOf(HasSubstr("||x|| = 0.50"), HasSubstr("> the bound 0.5"), HasSubstr("at t = 0.52")));
+  EXPECT_GT(status.time, M_PI / 6);
+  EXPECT_LE(status.time, M_PI / 6 + h + 1e-12);
+  EXPECT_EQ(simulator->get_context().get_time(), status.time);
+  const NormRecord& record =
+      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+  EXPECT_EQ(record.first_violation, status.time);
+  // Asking again does not advance.
+  const SimulatorStatus again = simulator->AdvanceTo(3.0);
+  EXPECT_TRUE(again.reached_termination());
+  EXPECT_EQ(again.time, status.time);
+  EXPECT_EQ(simulator->get_context().get_time(), status.time);
+}
+
+TEST(NormMonitorTest, StrictStopMessageSaysGreaterOrEqual) {
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem("five", std::make_unique<ConstantSource>(Vec({3.0, 4.0})));
+  auto* monitor = builder.AddNamedSystem("tau_monitor", std::make_unique<NormMonitor>(2, 5.0, true, true, "tau"));
+  builder.Connect(source->get_output_port(), monitor->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  const SimulatorStatus status = simulator.AdvanceTo(1.0);
+  ASSERT_TRUE(status.reached_termination());
+  EXPECT_EQ(status.system, "tau_monitor");
+  EXPECT_EQ(status.time, 0.0) << "violated at the initial state";
+  EXPECT_THAT(status.message, AllOf(HasSubstr("||tau|| = 5 >= the bound 5 at t = 0 s")));
+}
+
+TEST(NormMonitorTest, GetRecordNeedsTheMonitorsOwnContext) {
+  auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 0.5, false));
+  auto root = monitored.diagram->CreateDefaultContext();
+  EXPECT_THAT([&] { monitored.monitor->GetRecord(*root); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("GetRecord was given the context of system")));
+}
+
+TEST(NormMonitorTest, ConstructorErrors) {
+  EXPECT_THAT([] { NormMonitor m(0, 1.0, true); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("NormMonitor: the size must be >= 1, got 0")));
+  EXPECT_THAT([] { NormMonitor m(2, 0.0, true, false, "r"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("NormMonitor: the bound on ||r|| must be > 0, got 0")));
+  EXPECT_THAT([] { NormMonitor m(2, -1.0, false, false, "q"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the bound on ||q|| must be > 0, got -1")));
+  EXPECT_THAT([] { NormMonitor m(2, kNaN, false, false, "tau"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the bound on ||tau|| must be > 0, got nan")));
+}
+
+}  // namespace
+}  // namespace kappa::systems
