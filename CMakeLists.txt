@@ -18,11 +18,14 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)
 find_package(Simbody REQUIRED)
 find_package(urdfdom REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 
 # kappa_framework: ports, systems, contexts, diagrams, simulator, integrators, events.
 add_library(kappa_framework
+  framework/atomic_file.cc
   framework/value.cc
   framework/system.cc
   framework/leaf_system.cc

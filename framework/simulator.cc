@@ -103,7 +103,9 @@ void Simulator::Initialize() {
       periodic_.push_back({leaf, &e, std::max(0LL, static_cast<long long>(k))});
     }
     for (const auto& h : leaves_[l]->per_step_publish_events()) per_step_.push_back({leaf, &h});
-    for (const auto& w : leaves_[l]->witness_functions()) witnesses_.push_back({leaf, &w});
+    if (locate_witnesses_) {
+      for (const auto& w : leaves_[l]->witness_functions()) witnesses_.push_back({leaf, &w});
+    }
   }
   w_before_.assign(witnesses_.size(), 0.0);
   w_after_.assign(witnesses_.size(), 0.0);

@@ -55,6 +55,10 @@ class Simulator {
   /// for a value that is not positive.
   void set_witness_time_tolerance(double tolerance);
 
+  /// Turns witness localization off (steps then ignore witness functions) or back on (the default).
+  /// Off, a diagram takes exactly the integrator's steps: what benchmarks against hand-written loops need.
+  void set_witness_localization(bool enabled) { locate_witnesses_ = enabled; initialized_ = false; }
+
   const Context& get_context() const { return *context_; }
   Context& get_mutable_context() { return *context_; }
   const System& get_system() const { return system_; }
@@ -97,6 +101,7 @@ class Simulator {
   std::unique_ptr<Context> context_;
   std::unique_ptr<Integrator> integrator_;
   double witness_tolerance_ = 1e-10;
+  bool locate_witnesses_ = true;
   bool initialized_ = false;
   std::vector<const LeafSystem*> leaves_;
   std::vector<PeriodicEvent> periodic_;

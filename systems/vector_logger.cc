@@ -1,11 +1,11 @@
 #include "systems/vector_logger.h"
 
 #include <cmath>
-#include <cstdio>
-#include <fstream>
 #include <stdexcept>
 
 #include <fmt/format.h>
+
+#include "framework/atomic_file.h"
 
 namespace kappa::systems {
 
@@ -70,23 +70,19 @@ Eigen::MatrixXd VectorLogger::GetSamples(const Context& context) const {
 
 void VectorLogger::WriteCsv(const Context& context, const std::string& path) const {
   const VectorLog& log = GetLog(context);
-  const std::string temporary = path + ".tmp";
-  {
-    std::ofstream out(temporary);
-    if (!out) throw std::runtime_error(fmt::format("VectorLogger '{}': cannot write '{}'", GetDescription(), temporary));
-    out << "t";
-    for (const auto& name : names_) out << ',' << name;
-    out << '\n';
-    for (int k = 0; k < log.num_samples(); ++k) {
-      out << fmt::format("{:.17g}", log.times[k]);
-      for (int i = 0; i < log.size; ++i) out << fmt::format(",{:.17g}", log.values[static_cast<size_t>(k) * log.size + i]);
+  try {
+    WriteFileAtomically(path, [&](std::ostream& out) {
+      out << "t";
+      for (const auto& name : names_) out << ',' << name;
       out << '\n';
-    }
-    if (!out.flush()) throw std::runtime_error(fmt::format("VectorLogger '{}': writing '{}' failed", GetDescription(), temporary));
-  }
-  if (std::rename(temporary.c_str(), path.c_str()) != 0) {
-    std::remove(temporary.c_str());
-    throw std::runtime_error(fmt::format("VectorLogger '{}': cannot rename '{}' to '{}'", GetDescription(), temporary, path));
+      for (int k = 0; k < log.num_samples(); ++k) {
+        out << fmt::format("{:.17g}", log.times[k]);
+        for (int i = 0; i < log.size; ++i) out << fmt::format(",{:.17g}", log.values[static_cast<size_t>(k) * log.size + i]);
+        out << '\n';
+      }
+    });
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(fmt::format("VectorLogger '{}': {}", GetDescription(), e.what()));
   }
 }
 

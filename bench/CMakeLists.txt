@@ -1,0 +1,10 @@
+# Benchmarks print ratios against baselines measured in the same process (absolute times on a shared
+# machine vary; ratios hold). Run: ./build/bench/framework_bench and ./build/bench/simbody_bench.
+add_executable(framework_bench framework_bench.cc)
+target_link_libraries(framework_bench PRIVATE kappa_diagrams)
+
+add_executable(simbody_bench simbody_bench.cc)
+# Includes Simbody through models/urdf_loader_internal.h: NDEBUG must stay undefined (Simbody 3.7 layout).
+target_compile_options(simbody_bench PRIVATE -UNDEBUG)
+target_link_libraries(simbody_bench PRIVATE kappa_simbody SimTKsimbody SimTKmath SimTKcommon)
+target_compile_definitions(simbody_bench PRIVATE KAPPA_URDF_DIR="${PROJECT_SOURCE_DIR}/models/urdf")

@@ -1,0 +1,194 @@
+#include "diagrams/paper_loop.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "framework/atomic_file.h"
+#include "framework/diagram_builder.h"
+#include "models/two_link_arm.h"
+#include "systems/blf_adaptive_controller.h"
+#include "systems/classical_adaptive_controller.h"
+#include "systems/manipulator_plant.h"
+#include "systems/saturation.h"
+#include "systems/simbody_plant.h"
+#include "systems/sources.h"
+
+namespace kappa::diagrams {
+
+std::string ToString(ControllerKind kind) { return kind == ControllerKind::kBlf ? "blf" : "classical"; }
+
+namespace {
+
+std::vector<std::string> Columns(const std::string& name) { return {name + "_1", name + "_2"}; }
+
+std::unique_ptr<System> MakePlant(const Scenario& s, const std::shared_ptr<const models::TwoLinkArm>& arm) {
+  if (s.plant == PlantKind::kAnalytic) return std::make_unique<systems::ManipulatorPlant>(arm);
+  auto plant = std::make_unique<systems::SimbodyPlant>(s.ResolvedUrdf());
+  if (plant->num_dofs() != 2) {
+    throw std::invalid_argument(fmt::format("plant URDF '{}' has {} movable joints; the paper's loop needs 2",
+                                            s.ResolvedUrdf(), plant->num_dofs()));
+  }
+  return plant;
+}
+
+}  // namespace
+
+PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr<System> plant) {
+  s.Validate();
+  auto arm = std::make_shared<const models::TwoLinkArm>();
+  PaperLoop loop;
+  loop.controller_kind = kind;
+  DiagramBuilder builder;
+  auto* reference = builder.AddNamedSystem(
+      "reference", std::make_unique<systems::TrajectorySource>(2, s.reference.AsFunction()));
+  if (!plant) plant = MakePlant(s, arm);
+  plant->set_name("plant");
+  const System* p = builder.AddSystem(std::move(plant));
+  loop.plant = p;
+  const OutputPortBase& q = p->GetOutputPort("q");
+  const OutputPortBase& qdot = p->GetOutputPort("qdot");
+
+  const OutputPortBase* tau = nullptr;
+  const OutputPortBase* e = nullptr;
+  const OutputPortBase* r = nullptr;
+  if (kind == ControllerKind::kBlf) {
+    auto* controller = builder.AddNamedSystem(
+        "controller", std::make_unique<systems::BlfAdaptiveController>(arm, s.blf_gains()));
+    auto* saturation = builder.AddNamedSystem("saturation", systems::Saturation::PaperInput(2, s.design.tau_max));
+    builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
+    builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
+    builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
+    builder.Connect(q, controller->get_q_input());
+    builder.Connect(qdot, controller->get_qdot_input());
+    builder.Connect(controller->get_v_output(), saturation->get_input_port());
+    builder.Connect(saturation->get_output_port(), p->GetInputPort("tau"));
+    builder.Connect(saturation->get_output_port(), controller->get_tau_input());
+    loop.controller = controller;
+    tau = &saturation->get_output_port();
+    e = &controller->get_e_output();
+    r = &controller->get_r_output();
+  } else {
+    auto* controller = builder.AddNamedSystem(
+        "controller", std::make_unique<systems::ClassicalAdaptiveController>(arm, s.classical_gains()));
+    builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
+    builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
+    builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
+    builder.Connect(q, controller->get_q_input());
+    builder.Connect(qdot, controller->get_qdot_input());
+    builder.Connect(controller->get_tau_output(), p->GetInputPort("tau"));
+    loop.controller = controller;
+    tau = &controller->get_tau_output();
+    e = &controller->get_e_output();
+    r = &controller->get_r_output();
+  }
+
+  const double expected_step = s.log_period > 0 ? s.log_period : s.dt;
+  const std::pair<const char*, const OutputPortBase*> logged[] = {
+      {"q", &q}, {"qdot", &qdot}, {"q_d", &reference->get_q_d_output()}, {"qdot_d", &reference->get_qdot_d_output()},
+      {"e", e},  {"r", r},        {"tau", tau}};
+  for (const auto& [name, port] : logged) {
+    auto* logger = builder.AddNamedSystem(
+        fmt::format("log_{}", name),
+        std::make_unique<systems::VectorLogger>(2, s.log_period, Columns(name), s.t_final, expected_step));
+    builder.Connect(*port, logger->get_input_port());
+    loop.loggers.push_back(logger);
+  }
+  auto monitor = [&](const char* name, const OutputPortBase& port, double bound, bool strict) {
+    auto* m = builder.AddNamedSystem(fmt::format("monitor_{}", name),
+                                     std::make_unique<systems::NormMonitor>(2, bound, strict, false, name));
+    builder.Connect(port, m->get_input_port());
+    return m;
+  };
+  loop.monitor_r = monitor("r", *r, s.design.kappa(), true);
+  loop.monitor_q = monitor("q", q, s.design.beta1, true);
+  loop.monitor_qdot = monitor("qdot", qdot, s.design.beta2, true);
+  loop.monitor_tau = monitor("tau", *tau, s.design.tau_max, false);
+  loop.diagram = builder.Build(fmt::format("paper_loop_{}", ToString(kind)));
+  return loop;
+}
+
+bool RunResult::satisfied_r() const { return !r.violated() && completed; }
+bool RunResult::satisfied_q() const { return !q.violated() && completed; }
+bool RunResult::satisfied_qdot() const { return !qdot.violated() && completed; }
+bool RunResult::satisfied_tau() const { return !tau.violated() && completed; }
+
+RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<void(double)>& progress) {
+  RunResult result;
+  result.controller = loop.controller_kind;
+  const Diagram& diagram = *loop.diagram;
+  Simulator simulator(diagram);
+  simulator.set_integrator(MakeIntegrator(s.integrator, s.integrator_config()));
+  Context& context = simulator.get_mutable_context();
+  Eigen::VectorXd x0(4);
+  x0 << s.q0, s.qdot0;
+  diagram.GetMutableSubsystemContext(*loop.plant, context).SetContinuousState(x0);
+  diagram.GetMutableSubsystemContext(*loop.controller, context).get_mutable_continuous_state().head(3) = s.theta_hat0;
+
+  try {
+    simulator.Initialize();
+    constexpr int kChunks = 20;
+    for (int k = 1; k <= kChunks; ++k) {
+      const double t = k == kChunks ? s.t_final : s.t_final * k / kChunks;
+      const auto start = std::chrono::steady_clock::now();
+      const SimulatorStatus status = simulator.AdvanceTo(t);
+      result.wall_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      if (progress) progress(context.get_time());
+      if (status.reached_termination()) {
+        result.failure = fmt::format("stopped by '{}' at t = {}: {}", status.system, status.time, status.message);
+        break;
+      }
+    }
+    result.completed = result.failure.empty();
+  } catch (const std::exception& e) {
+    result.failure = e.what();
+  }
+  result.end_time = context.get_time();
+  result.stats = simulator.get_statistics();
+  result.r = loop.monitor_r->GetRecord(diagram.GetSubsystemContext(*loop.monitor_r, context));
+  result.q = loop.monitor_q->GetRecord(diagram.GetSubsystemContext(*loop.monitor_q, context));
+  result.qdot = loop.monitor_qdot->GetRecord(diagram.GetSubsystemContext(*loop.monitor_qdot, context));
+  result.tau = loop.monitor_tau->GetRecord(diagram.GetSubsystemContext(*loop.monitor_tau, context));
+
+  // Every logger samples at the same events, so their logs line up row by row.
+  std::vector<const systems::VectorLog*> logs;
+  result.columns = {"t"};
+  int samples = -1;
+  int e_column = -1;
+  for (const systems::VectorLogger* logger : loop.loggers) {
+    const systems::VectorLog& log = logger->GetLog(diagram.GetSubsystemContext(*logger, context));
+    logs.push_back(&log);
+    if (logger->get_name() == "log_e") e_column = static_cast<int>(result.columns.size());
+    for (const auto& name : logger->column_names()) result.columns.push_back(name);
+    samples = samples < 0 ? log.num_samples() : std::min(samples, log.num_samples());
+  }
+  double sum_e2 = 0;
+  for (int k = 0; k < samples; ++k) {
+    std::vector<double> row{logs[0]->times[k]};
+    for (const systems::VectorLog* log : logs) {
+      for (int i = 0; i < log->size; ++i) row.push_back(log->values[static_cast<size_t>(k) * log->size + i]);
+    }
+    const double e2 = row[e_column] * row[e_column] + row[e_column + 1] * row[e_column + 1];
+    sum_e2 += e2;
+    result.final_norm_e = std::sqrt(e2);
+    result.rows.push_back(std::move(row));
+  }
+  result.rms_norm_e = samples > 0 ? std::sqrt(sum_e2 / samples) : 0.0;
+  return result;
+}
+
+void WriteRunCsv(const RunResult& result, const std::string& path) {
+  WriteFileAtomically(path, [&](std::ostream& out) {
+    for (size_t i = 0; i < result.columns.size(); ++i) out << (i ? "," : "") << result.columns[i];
+    out << '\n';
+    for (const auto& row : result.rows) {
+      for (size_t i = 0; i < row.size(); ++i) out << (i ? "," : "") << fmt::format("{:.17g}", row[i]);
+      out << '\n';
+    }
+  });
+}
+
+}  // namespace kappa::diagrams

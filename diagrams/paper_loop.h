@@ -1,0 +1,75 @@
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "diagrams/scenario.h"
+#include "framework/diagram.h"
+#include "framework/simulator.h"
+#include "systems/norm_monitor.h"
+#include "systems/vector_logger.h"
+
+namespace kappa::diagrams {
+
+enum class ControllerKind { kBlf, kClassical };
+/// "blf" / "classical".
+std::string ToString(ControllerKind kind);
+
+/// The paper's closed loop as a diagram, with pointers to the blocks a caller reads after a run.
+///
+///   reference ─▶ controller ─▶ saturation ─▶ plant ─┐      (classical: no saturation, no τ feedback)
+///        ▲            ▲  ▲__________τ_______│       │
+///        │            └──────── q, q̇ ───────────────┘
+/// Loggers record r, e, q, q̇, τ, q_d, q̇_d; norm monitors watch ‖r‖ < κ, ‖q‖ < β₁, ‖q̇‖ < β₂, ‖τ‖ ≤ τ_max at
+/// every integrator step.
+struct PaperLoop {
+  ControllerKind controller_kind;
+  std::unique_ptr<Diagram> diagram;
+  const System* plant = nullptr;
+  const System* controller = nullptr;
+  /// Loggers in CSV column order: q, qdot, q_d, qdot_d, e, r, tau.
+  std::vector<const systems::VectorLogger*> loggers;
+  const systems::NormMonitor* monitor_r = nullptr;
+  const systems::NormMonitor* monitor_q = nullptr;
+  const systems::NormMonitor* monitor_qdot = nullptr;
+  const systems::NormMonitor* monitor_tau = nullptr;
+};
+
+/// Builds the loop for `scenario` (validated first: throws std::invalid_argument naming the field). The
+/// plant is the scenario's (Simbody from its URDF, or the analytic arm); pass `plant` to use another block
+/// with ports "tau" → "q", "qdot". The controllers' known model is the paper's analytic arm.
+PaperLoop BuildPaperLoop(const Scenario& scenario, ControllerKind controller,
+                         std::unique_ptr<System> plant = nullptr);
+
+/// The outcome of one simulated run.
+struct RunResult {
+  ControllerKind controller;
+  bool completed = false;     ///< reached t_final
+  std::string failure;        ///< why not, if not
+  double end_time = 0;        ///< s
+  systems::NormRecord r, q, qdot, tau;
+  double final_norm_e = 0, rms_norm_e = 0;
+  SimulatorStatistics stats;
+  double wall_s = 0;          ///< time spent in AdvanceTo alone
+  /// "t" then every logged column; rows at the loggers' sample times (kept up to a failure).
+  std::vector<std::string> columns;
+  std::vector<std::vector<double>> rows;
+  bool satisfied_r() const;
+  bool satisfied_q() const;
+  bool satisfied_qdot() const;
+  bool satisfied_tau() const;
+};
+
+/// Simulates `loop` for `scenario.t_final` seconds with the scenario's integrator. Failures (a refused
+/// initial state, a barrier breach, a NaN) do not throw: they end the run and are described in
+/// `failure`, with the logs kept. `progress` (optional) is called with the simulated time about every 5%.
+RunResult RunPaperLoop(const Scenario& scenario, PaperLoop& loop,
+                       const std::function<void(double t)>& progress = {});
+
+/// Writes a RunResult's rows as CSV (header row naming every column) through a temporary file renamed
+/// into place. Throws std::runtime_error naming the file.
+void WriteRunCsv(const RunResult& result, const std::string& path);
+
+}  // namespace kappa::diagrams

@@ -1,0 +1,308 @@
+#include "diagrams/scenario.h"
+
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#ifndef KAPPA_SOURCE_DIR
+#define KAPPA_SOURCE_DIR "."
+#endif
+
+namespace kappa::diagrams {
+
+using nlohmann::json;
+
+std::string ToString(PlantKind kind) { return kind == PlantKind::kSimbody ? "simbody" : "analytic"; }
+
+PlantKind ParsePlantKind(const std::string& name) {
+  if (name == "simbody") return PlantKind::kSimbody;
+  if (name == "analytic") return PlantKind::kAnalytic;
+  throw std::invalid_argument(fmt::format("unknown plant '{}' (known: simbody, analytic)", name));
+}
+
+namespace {
+
+void RequirePositive(const char* field, double value) {
+  if (!(value > 0) || !std::isfinite(value)) {
+    throw std::invalid_argument(fmt::format("scenario: '{}' must be > 0 and finite, got {}", field, value));
+  }
+}
+
+void RequireFiniteVector(const char* field, const Eigen::VectorXd& v, int size) {
+  if (v.size() != size) {
+    throw std::invalid_argument(fmt::format("scenario: '{}' must have {} entries, got {}", field, size, v.size()));
+  }
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) throw std::invalid_argument(fmt::format("scenario: '{}[{}]' is {}", field, i, v[i]));
+  }
+}
+
+void RequireSpd(const char* field, const Eigen::MatrixXd& m, int size) {
+  systems::RequireSpdMatrix("scenario", field, m, size);
+}
+
+}  // namespace
+
+void Scenario::Validate() const {
+  reference.AsFunction();
+  design.Validate();
+  if (!(design.alpha < systems::BlfAlphaUpperLimit())) {
+    throw std::invalid_argument(fmt::format("scenario: 'constraints.alpha' must lie in (0, {:.6f}), got {}",
+                                            systems::BlfAlphaUpperLimit(), design.alpha));
+  }
+  if (!(design.alpha1 < design.beta1) || !(design.alpha2 < design.beta2)) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: need alpha1 < beta1 and alpha2 < beta2 (got alpha1 = {}, beta1 = {}, alpha2 = {}, beta2 = {})",
+        design.alpha1, design.beta1, design.alpha2, design.beta2));
+  }
+  RequireSpd("blf.K1", blf_K1, 2);
+  RequireSpd("blf.Gamma", blf_Gamma, 3);
+  RequireSpd("blf.Gamma_d", blf_Gamma_d, 2);
+  RequireSpd("blf.Gamma_2", blf_Gamma_2, 2);
+  RequireSpd("classical.K1", classical_K1, 2);
+  RequireSpd("classical.Gamma", classical_Gamma, 3);
+  RequireFiniteVector("initial.q", q0, 2);
+  RequireFiniteVector("initial.qdot", qdot0, 2);
+  RequireFiniteVector("initial.theta_hat", theta_hat0, 3);
+  RequirePositive("simulation.t_final", t_final);
+  RequirePositive("simulation.dt", dt);
+  RequirePositive("simulation.rtol", rtol);
+  RequirePositive("simulation.atol", atol);
+  RequirePositive("simulation.max_step", max_step);
+  if (!(log_period >= 0) || !std::isfinite(log_period)) {
+    throw std::invalid_argument(fmt::format("scenario: 'simulation.log_period' must be >= 0 (0 = every step), got {}", log_period));
+  }
+  if (dt > t_final) {
+    throw std::invalid_argument(fmt::format("scenario: 'simulation.dt' ({}) exceeds 'simulation.t_final' ({})", dt, t_final));
+  }
+  MakeIntegrator(integrator, integrator_config());
+  if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
+}
+
+IntegratorConfig Scenario::integrator_config() const {
+  IntegratorConfig config;
+  config.fixed_step = dt;
+  config.rtol = rtol;
+  config.atol = atol;
+  config.max_step = max_step;
+  return config;
+}
+
+systems::BlfGains Scenario::blf_gains() const {
+  systems::BlfGains gains;
+  gains.alpha = design.alpha;
+  gains.kappa = design.kappa();
+  gains.K1 = blf_K1;
+  gains.Gamma = blf_Gamma;
+  gains.Gamma_d = blf_Gamma_d;
+  gains.Gamma_2 = blf_Gamma_2;
+  return gains;
+}
+
+systems::ClassicalGains Scenario::classical_gains() const {
+  systems::ClassicalGains gains;
+  gains.alpha = design.alpha;
+  gains.K1 = classical_K1;
+  gains.Gamma = classical_Gamma;
+  return gains;
+}
+
+std::string Scenario::ResolvedUrdf() const {
+  if (!urdf.empty() && urdf.front() == '/') return urdf;
+  std::ifstream here(urdf);
+  if (here.good()) return urdf;
+  return std::string(KAPPA_SOURCE_DIR) + "/" + urdf;
+}
+
+namespace {
+
+json MatrixToJson(const Eigen::MatrixXd& m) {
+  json rows = json::array();
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    json row = json::array();
+    for (Eigen::Index j = 0; j < m.cols(); ++j) row.push_back(m(i, j));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+json VectorToJson(const Eigen::VectorXd& v) {
+  json a = json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v[i]);
+  return a;
+}
+
+// Reads one JSON object against a table of known fields, so that unknown keys and wrong types name their
+// path.
+class Reader {
+ public:
+  Reader(std::string source) : source_(std::move(source)) {}
+
+  [[noreturn]] void Fail(const std::string& path, const std::string& what) const {
+    throw std::invalid_argument(fmt::format("scenario '{}': {}: {}", source_, path, what));
+  }
+
+  void CheckKeys(const json& object, const std::string& path, const std::set<std::string>& known) const {
+    if (!object.is_object()) Fail(path.empty() ? "(top level)" : path, fmt::format("must be an object, got {}", object.dump()));
+    for (auto it = object.begin(); it != object.end(); ++it) {
+      if (!known.count(it.key())) {
+        std::string names;
+        for (const auto& k : known) names += (names.empty() ? "" : ", ") + k;
+        Fail(Join(path, it.key()), fmt::format("unknown key (known here: {})", names));
+      }
+    }
+  }
+
+  static std::string Join(const std::string& path, const std::string& key) { return path.empty() ? key : path + "." + key; }
+
+  double Number(const json& value, const std::string& path) const {
+    if (!value.is_number()) Fail(path, fmt::format("must be a number, got {}", value.dump()));
+    const double x = value.get<double>();
+    if (!std::isfinite(x)) Fail(path, fmt::format("must be finite, got {}", x));
+    return x;
+  }
+
+  std::string String(const json& value, const std::string& path) const {
+    if (!value.is_string()) Fail(path, fmt::format("must be a string, got {}", value.dump()));
+    return value.get<std::string>();
+  }
+
+  Eigen::VectorXd Vector(const json& value, const std::string& path, int size) const {
+    if (!value.is_array()) Fail(path, fmt::format("must be an array of {} numbers, got {}", size, value.dump()));
+    if (static_cast<int>(value.size()) != size) Fail(path, fmt::format("must have {} entries, got {}", size, value.size()));
+    Eigen::VectorXd v(size);
+    for (int i = 0; i < size; ++i) v[i] = Number(value[i], fmt::format("{}[{}]", path, i));
+    return v;
+  }
+
+  Eigen::MatrixXd Matrix(const json& value, const std::string& path, int size) const {
+    if (value.is_number()) return Number(value, path) * Eigen::MatrixXd::Identity(size, size);
+    if (value.is_array() && !value.empty() && value[0].is_number()) return Vector(value, path, size).asDiagonal();
+    if (!value.is_array() || static_cast<int>(value.size()) != size) {
+      Fail(path, fmt::format("must be a number (times I), {} numbers (a diagonal) or {} rows of {}, got {}", size, size,
+                             size, value.dump()));
+    }
+    Eigen::MatrixXd m(size, size);
+    for (int i = 0; i < size; ++i) m.row(i) = Vector(value[i], fmt::format("{}[{}]", path, i), size).transpose();
+    return m;
+  }
+
+ private:
+  std::string source_;
+};
+
+}  // namespace
+
+std::string ScenarioToJson(const Scenario& s, int indent) {
+  json j;
+  j["reference"] = {{"a1", s.reference.a1}, {"w1", s.reference.w1}, {"a2", s.reference.a2}, {"w2", s.reference.w2}};
+  j["constraints"] = {{"alpha", s.design.alpha},   {"alpha1", s.design.alpha1}, {"alpha2", s.design.alpha2},
+                      {"beta1", s.design.beta1},   {"beta2", s.design.beta2},   {"tau_max", s.design.tau_max}};
+  j["blf"] = {{"K1", MatrixToJson(s.blf_K1)},
+              {"Gamma", MatrixToJson(s.blf_Gamma)},
+              {"Gamma_d", MatrixToJson(s.blf_Gamma_d)},
+              {"Gamma_2", MatrixToJson(s.blf_Gamma_2)}};
+  j["classical"] = {{"K1", MatrixToJson(s.classical_K1)}, {"Gamma", MatrixToJson(s.classical_Gamma)}};
+  j["initial"] = {{"q", VectorToJson(s.q0)}, {"qdot", VectorToJson(s.qdot0)}, {"theta_hat", VectorToJson(s.theta_hat0)}};
+  j["plant"] = {{"model", ToString(s.plant)}, {"urdf", s.urdf}};
+  j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
+                     {"rtol", s.rtol},       {"atol", s.atol},             {"max_step", s.max_step},
+                     {"log_period", s.log_period}};
+  return j.dump(indent);
+}
+
+Scenario ReadScenarioJson(const std::string& text, const std::string& source) {
+  json j;
+  try {
+    j = json::parse(text);
+  } catch (const json::parse_error& e) {
+    throw std::invalid_argument(fmt::format("scenario '{}': malformed JSON: {}", source, e.what()));
+  }
+  Reader r(source);
+  Scenario s;
+  r.CheckKeys(j, "", {"reference", "constraints", "blf", "classical", "initial", "plant", "simulation"});
+  auto section = [&](const char* name, const std::set<std::string>& keys,
+                     const std::function<void(const json&, const std::string&)>& read) {
+    if (!j.contains(name)) return;
+    r.CheckKeys(j[name], name, keys);
+    for (auto it = j[name].begin(); it != j[name].end(); ++it) read(it.value(), std::string(name) + "." + it.key());
+  };
+  auto field = [](const std::string& path) { return path.substr(path.find('.') + 1); };
+
+  section("reference", {"a1", "w1", "a2", "w2"}, [&](const json& v, const std::string& path) {
+    const std::map<std::string, double*> fields{{"a1", &s.reference.a1}, {"w1", &s.reference.w1},
+                                                {"a2", &s.reference.a2}, {"w2", &s.reference.w2}};
+    *fields.at(field(path)) = r.Number(v, path);
+  });
+  section("constraints", {"alpha", "alpha1", "alpha2", "beta1", "beta2", "tau_max"},
+          [&](const json& v, const std::string& path) {
+            const std::map<std::string, double*> fields{{"alpha", &s.design.alpha},   {"alpha1", &s.design.alpha1},
+                                                        {"alpha2", &s.design.alpha2}, {"beta1", &s.design.beta1},
+                                                        {"beta2", &s.design.beta2},   {"tau_max", &s.design.tau_max}};
+            *fields.at(field(path)) = r.Number(v, path);
+          });
+  section("blf", {"K1", "Gamma", "Gamma_d", "Gamma_2"}, [&](const json& v, const std::string& path) {
+    const std::string f = field(path);
+    if (f == "K1") s.blf_K1 = r.Matrix(v, path, 2);
+    if (f == "Gamma") s.blf_Gamma = r.Matrix(v, path, 3);
+    if (f == "Gamma_d") s.blf_Gamma_d = r.Matrix(v, path, 2);
+    if (f == "Gamma_2") s.blf_Gamma_2 = r.Matrix(v, path, 2);
+  });
+  section("classical", {"K1", "Gamma"}, [&](const json& v, const std::string& path) {
+    if (field(path) == "K1") s.classical_K1 = r.Matrix(v, path, 2);
+    if (field(path) == "Gamma") s.classical_Gamma = r.Matrix(v, path, 3);
+  });
+  section("initial", {"q", "qdot", "theta_hat"}, [&](const json& v, const std::string& path) {
+    const std::string f = field(path);
+    if (f == "q") s.q0 = r.Vector(v, path, 2);
+    if (f == "qdot") s.qdot0 = r.Vector(v, path, 2);
+    if (f == "theta_hat") s.theta_hat0 = r.Vector(v, path, 3);
+  });
+  section("plant", {"model", "urdf"}, [&](const json& v, const std::string& path) {
+    if (field(path) == "urdf") {
+      s.urdf = r.String(v, path);
+      return;
+    }
+    const std::string name = r.String(v, path);
+    try {
+      s.plant = ParsePlantKind(name);
+    } catch (const std::invalid_argument& e) {
+      r.Fail(path, e.what());
+    }
+  });
+  section("simulation", {"t_final", "integrator", "dt", "rtol", "atol", "max_step", "log_period"},
+          [&](const json& v, const std::string& path) {
+            const std::string f = field(path);
+            if (f == "integrator") {
+              s.integrator = r.String(v, path);
+              return;
+            }
+            const std::map<std::string, double*> fields{{"t_final", &s.t_final}, {"dt", &s.dt},
+                                                        {"rtol", &s.rtol},       {"atol", &s.atol},
+                                                        {"max_step", &s.max_step}, {"log_period", &s.log_period}};
+            *fields.at(f) = r.Number(v, path);
+          });
+  try {
+    s.Validate();
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(fmt::format("scenario '{}': {}", source, e.what()));
+  }
+  return s;
+}
+
+Scenario ReadScenarioFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(fmt::format("scenario file '{}' cannot be read", path));
+  std::stringstream text;
+  text << in.rdbuf();
+  return ReadScenarioJson(text.str(), path);
+}
+
+}  // namespace kappa::diagrams

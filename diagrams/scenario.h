@@ -1,0 +1,69 @@
+#pragma once
+
+#include <string>
+
+#include <Eigen/Core>
+
+#include "framework/integrators.h"
+#include "systems/blf_adaptive_controller.h"
+#include "systems/classical_adaptive_controller.h"
+#include "systems/design_check.h"
+#include "systems/sources.h"
+
+namespace kappa::diagrams {
+
+/// Which plant block integrates the arm.
+enum class PlantKind { kSimbody, kAnalytic };
+
+/// Everything the paper's comparison depends on (Section IV, shared/notes/paper.md), with the paper's
+/// values as defaults. Initial conditions and the horizon are not in the paper: the defaults
+/// q(0) = [0.2, 1.8] rad, q̇(0) = 0 satisfy Assumption 3 (‖e(0)‖ = 0.28 < κ, ‖ė(0)‖ = 0.5 < δ₂,
+/// ‖r(0)‖ = 0.40 < κ = 0.5625).
+struct Scenario {
+  systems::SinusoidalReference reference;
+  systems::ConstraintDesign design;  ///< alpha, alpha1, alpha2, beta1, beta2, tau_max
+  Eigen::MatrixXd blf_K1 = 10 * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::MatrixXd blf_Gamma = 10 * Eigen::MatrixXd::Identity(3, 3);
+  Eigen::MatrixXd blf_Gamma_d = 5 * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::MatrixXd blf_Gamma_2 = 5 * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::MatrixXd classical_K1 = 10 * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::MatrixXd classical_Gamma = 100 * Eigen::MatrixXd::Identity(3, 3);
+  Eigen::VectorXd q0 = Eigen::Vector2d(0.2, 1.8);
+  Eigen::VectorXd qdot0 = Eigen::Vector2d::Zero();
+  Eigen::VectorXd theta_hat0 = Eigen::Vector3d::Zero();  ///< both controllers' θ̂(0)
+  PlantKind plant = PlantKind::kSimbody;
+  std::string urdf = "models/urdf/two_link_arm.urdf";  ///< relative paths are taken from the source tree
+  double t_final = 30.0;                               ///< s
+  std::string integrator = "rk4";
+  double dt = 1e-3;          ///< s, fixed step (rk4, euler)
+  double rtol = 1e-8;        ///< error-controlled integrators
+  double atol = 1e-10;
+  double max_step = 1e-2;    ///< s, error-controlled integrators
+  double log_period = 1e-2;  ///< s; 0 logs every step
+
+  /// Throws std::invalid_argument naming the field and the value for anything out of range: sizes,
+  /// NaN, non-positive bounds, gains or horizon, an unknown integrator, α outside (0, (√5−1)/2).
+  void Validate() const;
+  /// The integrator settings this scenario asks for.
+  IntegratorConfig integrator_config() const;
+  systems::BlfGains blf_gains() const;
+  systems::ClassicalGains classical_gains() const;
+  /// The URDF path resolved against the source tree when relative.
+  std::string ResolvedUrdf() const;
+};
+
+/// The scenario as JSON, every field present (the schema ReadScenarioJson reads).
+std::string ScenarioToJson(const Scenario& scenario, int indent = 2);
+/// Reads a scenario: fields absent from `json` keep their defaults. Matrices may be given as a number
+/// (that multiple of I), a vector (a diagonal) or an array of rows. Throws std::invalid_argument naming
+/// `source`, the field path (e.g. "blf.Gamma[1][2]") and the offending value for malformed JSON, unknown
+/// keys, wrong types, wrong sizes and values that fail Validate().
+Scenario ReadScenarioJson(const std::string& json, const std::string& source);
+/// Reads a scenario file; throws std::invalid_argument naming the file if it cannot be read.
+Scenario ReadScenarioFile(const std::string& path);
+
+/// "simbody" / "analytic", and the inverse (throws std::invalid_argument for another name).
+std::string ToString(PlantKind kind);
+PlantKind ParsePlantKind(const std::string& name);
+
+}  // namespace kappa::diagrams

@@ -1,0 +1,298 @@
+// paper_comparison: the paper's closed loop (Ghosh & Bhasin, Section IV) with the proposed BLF controller
+// and the classical adaptive one, compared on the same scenario. Writes report.json, report.md, CSV logs,
+// the five figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed, 2 bad input.
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "diagrams/paper_loop.h"
+#include "diagrams/scenario.h"
+#include "framework/atomic_file.h"
+#include "models/two_link_arm.h"
+#include "systems/design_check.h"
+
+namespace {
+
+using kappa::diagrams::ControllerKind;
+using kappa::diagrams::RunResult;
+using kappa::diagrams::Scenario;
+using nlohmann::json;
+
+struct BadInput : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
+  std::vector<double> values;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    char* end = nullptr;
+    errno = 0;
+    const double v = std::strtod(item.c_str(), &end);
+    if (item.empty() || end == item.c_str() || *end != '\0' || errno != 0 || !std::isfinite(v)) {
+      throw BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
+    }
+    values.push_back(v);
+  }
+  if (values.size() != 2) {
+    throw BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
+  }
+  return Eigen::Vector2d(values[0], values[1]);
+}
+
+void RequirePositive(const std::string& option, double value) {
+  if (!(value > 0) || !std::isfinite(value)) throw BadInput(fmt::format("{}: must be > 0, got {}", option, value));
+}
+
+json ControllerJson(const RunResult& r) {
+  json c;
+  c["max_norm_r"] = r.r.max_norm;
+  c["max_norm_q"] = r.q.max_norm;
+  c["max_norm_qdot"] = r.qdot.max_norm;
+  c["max_norm_tau"] = r.tau.max_norm;
+  c["final_norm_e"] = r.final_norm_e;
+  c["rms_norm_e"] = r.rms_norm_e;
+  c["satisfied"] = {{"r", r.satisfied_r()}, {"q", r.satisfied_q()}, {"qdot", r.satisfied_qdot()}, {"tau", r.satisfied_tau()}};
+  c["stats"] = {{"steps", r.stats.steps},
+                {"derivative_evaluations", r.stats.derivative_evaluations},
+                {"rejected_steps", r.stats.rejected_steps},
+                {"witness_triggers", r.stats.witness_triggers},
+                {"wall_s", r.wall_s}};
+  c["completed"] = r.completed;
+  c["end_time"] = r.end_time;
+  if (!r.completed) c["failure"] = r.failure;
+  auto first = [](const kappa::systems::NormRecord& rec) { return rec.violated() ? json(rec.first_violation) : json(nullptr); };
+  c["first_violation"] = {{"r", first(r.r)}, {"q", first(r.q)}, {"qdot", first(r.qdot)}, {"tau", first(r.tau)}};
+  return c;
+}
+
+std::string Yes(bool b) { return b ? "yes" : "**no**"; }
+
+std::string ReportMarkdown(const Scenario& s, const kappa::systems::DesignReport& design,
+                           const std::vector<RunResult>& runs) {
+  const RunResult* blf = nullptr;
+  const RunResult* classical = nullptr;
+  for (const auto& r : runs) (r.controller == ControllerKind::kBlf ? blf : classical) = &r;
+  std::string md = "# Paper comparison: BLF adaptive controller with input saturation vs classical adaptive\n\n";
+  md += fmt::format("Plant: {} · integrator {} (dt {} s) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
+                    kappa::diagrams::ToString(s.plant), s.integrator, s.dt, s.t_final, s.q0[0], s.q0[1], s.qdot0[0],
+                    s.qdot0[1]);
+  md += "## Constraints (maxima over every integrator step)\n\n";
+  md += "| constraint | bound | BLF | held? | classical | held? |\n|---|---|---|---|---|---|\n";
+  auto row = [&](const char* name, const std::string& bound_text, const kappa::systems::NormRecord RunResult::*record,
+                 bool (RunResult::*held)() const) {
+    std::string line = fmt::format("| {} | {} |", name, bound_text);
+    for (const RunResult* r : {blf, classical}) {
+      if (r == nullptr) {
+        line += " – | – |";
+      } else {
+        line += fmt::format(" {:.4f} | {} |", (r->*record).max_norm, Yes((r->*held)()));
+      }
+    }
+    md += line + "\n";
+  };
+  const std::string kappa_text = fmt::format("< κ = {:.4f}", s.design.kappa());
+  const std::string beta1_text = fmt::format("< β₁ = {}", s.design.beta1);
+  const std::string beta2_text = fmt::format("< β₂ = {}", s.design.beta2);
+  const std::string tau_text = fmt::format("≤ τ_max = {}", s.design.tau_max);
+  row("‖r‖ (filtered error)", kappa_text, &RunResult::r, &RunResult::satisfied_r);
+  row("‖q‖ (rad)", beta1_text, &RunResult::q, &RunResult::satisfied_q);
+  row("‖q̇‖ (rad/s)", beta2_text, &RunResult::qdot, &RunResult::satisfied_qdot);
+  row("‖τ‖ (N·m)", tau_text, &RunResult::tau, &RunResult::satisfied_tau);
+  md += "\n| tracking | BLF | classical |\n|---|---|---|\n";
+  auto value = [](const RunResult* r, double RunResult::*field) {
+    return r ? fmt::format("{:.3e}", r->*field) : std::string("–");
+  };
+  md += fmt::format("| final ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::final_norm_e), value(classical, &RunResult::final_norm_e));
+  md += fmt::format("| RMS ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::rms_norm_e), value(classical, &RunResult::rms_norm_e));
+  md += "\n## Design checks (before simulating)\n\n";
+  md += fmt::format("δ₁ = {:.4f}, δ₂ = {:.4f}, δ = {:.4f}, κ = αδ/(1+α) = {:.4f}\n\n", design.delta1, design.delta2,
+                    design.delta, design.kappa);
+  md += "| check | value | bound | ok |\n|---|---|---|---|\n";
+  for (const auto& c : design.checks) md += fmt::format("| {} | {:.4f} | {:.4f} | {} |\n", c.name, c.value, c.bound, Yes(c.ok));
+  md += "\n## Runs\n\n";
+  for (const auto& r : runs) {
+    md += fmt::format("- **{}**: {} at t = {:.4f} s; {} steps, {} derivative evaluations, {} witness crossings, "
+                      "{:.3f} s in AdvanceTo{}\n",
+                      kappa::diagrams::ToString(r.controller), r.completed ? "completed" : "FAILED", r.end_time,
+                      r.stats.steps, r.stats.derivative_evaluations, r.stats.witness_triggers, r.wall_s,
+                      r.completed ? "" : " — " + r.failure);
+  }
+  return md;
+}
+
+int RunCommand(const std::string& command) {
+  const int status = std::system(command.c_str());
+  return status == -1 ? -1 : WEXITSTATUS(status);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"The paper's closed loop: BLF adaptive controller with input saturation vs classical adaptive control"};
+  std::string out_dir = "results/paper";
+  std::string scenario_file, q0_text, qdot0_text, plant, integrator, controller = "both";
+  std::optional<double> t_final, dt, rtol, atol;
+  bool print_scenario = false, no_plots = false;
+  app.add_option("--out", out_dir, "output folder")->capture_default_str();
+  app.add_option("--scenario", scenario_file, "scenario JSON (the schema --print-scenario prints)");
+  app.add_option("--t-final", t_final, "simulated horizon, s");
+  app.add_option("--q0", q0_text, "initial joint angles 'a,b' (rad)");
+  app.add_option("--qdot0", qdot0_text, "initial joint rates 'a,b' (rad/s)");
+  app.add_option("--plant", plant, "simbody|analytic");
+  app.add_option("--integrator", integrator, "rk4|dopri5|bs3|euler");
+  app.add_option("--dt", dt, "fixed step, s (rk4, euler)");
+  app.add_option("--rtol", rtol, "relative tolerance (dopri5, bs3)");
+  app.add_option("--atol", atol, "absolute tolerance (dopri5, bs3)");
+  app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
+  app.add_flag("--print-scenario", print_scenario, "print the scenario as JSON and exit");
+  app.add_flag("--no-plots", no_plots, "skip the figures and the diagram picture");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "paper_comparison: error: " << e.what() << "\n";
+    return 2;
+  }
+
+  Scenario scenario;
+  std::vector<ControllerKind> kinds;
+  try {
+    if (!scenario_file.empty()) scenario = kappa::diagrams::ReadScenarioFile(scenario_file);
+    const std::pair<const char*, std::pair<std::optional<double>*, double*>> numbers[] = {
+        {"--t-final", {&t_final, &scenario.t_final}},
+        {"--dt", {&dt, &scenario.dt}},
+        {"--rtol", {&rtol, &scenario.rtol}},
+        {"--atol", {&atol, &scenario.atol}}};
+    for (const auto& [option, target] : numbers) {
+      if (!*target.first) continue;
+      RequirePositive(option, **target.first);
+      *target.second = **target.first;
+    }
+    if (!q0_text.empty()) scenario.q0 = ParsePair("--q0", q0_text);
+    if (!qdot0_text.empty()) scenario.qdot0 = ParsePair("--qdot0", qdot0_text);
+    if (!plant.empty()) {
+      try {
+        scenario.plant = kappa::diagrams::ParsePlantKind(plant);
+      } catch (const std::invalid_argument& e) {
+        throw BadInput(fmt::format("--plant: {}", e.what()));
+      }
+    }
+    if (!integrator.empty()) {
+      try {
+        kappa::MakeIntegrator(integrator);
+      } catch (const std::invalid_argument& e) {
+        throw BadInput(fmt::format("--integrator: {}", e.what()));
+      }
+      scenario.integrator = integrator;
+    }
+    if (controller == "blf" || controller == "both") kinds.push_back(ControllerKind::kBlf);
+    if (controller == "classical" || controller == "both") kinds.push_back(ControllerKind::kClassical);
+    if (kinds.empty()) throw BadInput(fmt::format("--controller: expected blf, classical or both, got '{}'", controller));
+    scenario.Validate();
+  } catch (const std::exception& e) {
+    std::cerr << "paper_comparison: error: " << e.what() << "\n";
+    return 2;
+  }
+  if (print_scenario) {
+    std::cout << kappa::diagrams::ScenarioToJson(scenario) << "\n";
+    return 0;
+  }
+
+  namespace fs = std::filesystem;
+  try {
+    std::error_code ec;
+    fs::create_directories(out_dir, ec);
+    if (ec) throw BadInput(fmt::format("--out: cannot create folder '{}': {}", out_dir, ec.message()));
+    const std::string probe = (fs::path(out_dir) / ".write_test").string();
+    std::ofstream test(probe);
+    if (!test) throw BadInput(fmt::format("--out: folder '{}' is not writable", out_dir));
+    test.close();
+    fs::remove(probe);
+  } catch (const std::exception& e) {
+    std::cerr << "paper_comparison: error: " << e.what() << "\n";
+    return 2;
+  }
+  const auto path = [&](const std::string& name) { return (fs::path(out_dir) / name).string(); };
+
+  int exit_code = 0;
+  try {
+    kappa::systems::TrajectorySource reference(2, scenario.reference.AsFunction());
+    const auto design = kappa::systems::CheckDesign(scenario.design, reference, scenario.q0, scenario.qdot0, scenario.t_final);
+    for (const auto& c : design.checks) {
+      if (!c.ok) std::cerr << fmt::format("paper_comparison: design check failed: {}: {:.6g} vs bound {:.6g}\n", c.name, c.value, c.bound);
+    }
+
+    std::vector<RunResult> runs;
+    std::string dot;
+    for (ControllerKind kind : kinds) {
+      auto loop = kappa::diagrams::BuildPaperLoop(scenario, kind);
+      if (kind == kinds.front()) dot = loop.diagram->ToDot();
+      const std::string name = kappa::diagrams::ToString(kind);
+      double last_report = -1;
+      RunResult run = kappa::diagrams::RunPaperLoop(scenario, loop, [&](double t) {
+        if (t - last_report >= 0.25 * scenario.t_final || t >= scenario.t_final) {
+          std::cerr << fmt::format("paper_comparison: {}: t = {:.1f} / {} s\n", name, t, scenario.t_final);
+          last_report = t;
+        }
+      });
+      kappa::diagrams::WriteRunCsv(run, path(name + ".csv"));
+      if (!run.completed) {
+        std::cerr << fmt::format("paper_comparison: {} run failed at t = {:.6g} s: {}\n", name, run.end_time, run.failure);
+        exit_code = 1;
+      }
+      runs.push_back(std::move(run));
+    }
+
+    json report;
+    report["scenario"] = json::parse(kappa::diagrams::ScenarioToJson(scenario));
+    report["design"] = {{"delta", design.delta}, {"kappa", design.kappa}, {"delta1", design.delta1}, {"delta2", design.delta2}};
+    report["design"]["checks"] = json::array();
+    for (const auto& c : design.checks) {
+      report["design"]["checks"].push_back({{"name", c.name}, {"value", c.value}, {"bound", c.bound}, {"ok", c.ok}});
+    }
+    report["controllers"] = json::object();
+    for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
+    kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2) << "\n"; });
+    kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << ReportMarkdown(scenario, design, runs); });
+    kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
+
+    if (!no_plots) {
+      std::string args;
+      for (const auto& r : runs) args += fmt::format(" --{} '{}'", kappa::diagrams::ToString(r.controller), path(kappa::diagrams::ToString(r.controller) + ".csv"));
+      const std::string plot = fmt::format(
+          "/usr/bin/python3 '{}' --out '{}' --kappa {:.17g} --beta1 {:.17g} --beta2 {:.17g} --tau-max {:.17g}{}",
+          KAPPA_PLOT_SCRIPT, out_dir, scenario.design.kappa(), scenario.design.beta1, scenario.design.beta2,
+          scenario.design.tau_max, args);
+      if (RunCommand(plot) != 0) {
+        std::cerr << "paper_comparison: drawing the figures failed (command: " << plot << ")\n";
+        exit_code = 1;
+      }
+      if (RunCommand(fmt::format("dot -Tpng '{}' -o '{}'", path("diagram.dot"), path("diagram.png"))) != 0) {
+        std::cerr << "paper_comparison: graphviz 'dot' failed to draw diagram.png\n";
+        exit_code = 1;
+      }
+    }
+    std::cout << ReportMarkdown(scenario, design, runs);
+  } catch (const std::exception& e) {
+    std::cerr << "paper_comparison: error: " << e.what() << "\n";
+    return dynamic_cast<const std::invalid_argument*>(&e) ? 2 : 1;
+  }
+  return exit_code;
+}

@@ -1,0 +1,143 @@
+#!/usr/bin/python3
+"""Draws the paper's five figures from the CSV logs that paper_comparison writes.
+
+fig1 ||r|| with kappa, fig2 e, fig3 q with q_d, fig4 qdot with qdot_d and the velocity bound,
+fig5 tau with tau_max (and the per-joint limit tau_max/sqrt(n)). Both controllers on each figure.
+Uses matplotlib from Debian (python3-matplotlib), headless.
+"""
+import argparse
+import csv
+import math
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+STYLE = {"blf": ("BLF + saturation (proposed)", "tab:blue", "-"),
+         "classical": ("classical adaptive", "tab:red", "--")}
+
+
+def read(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise ValueError(f"{path}: empty file")
+    header, data = rows[0], rows[1:]
+    columns = {name: [float(r[i]) for r in data] for i, name in enumerate(header)}
+    if "t" not in columns:
+        raise ValueError(f"{path}: no 't' column (header: {header})")
+    return columns
+
+
+def joints(columns, name):
+    k, out = 1, []
+    while f"{name}_{k}" in columns:
+        out.append(columns[f"{name}_{k}"])
+        k += 1
+    if not out:
+        raise ValueError(f"no columns '{name}_1'..: header has {sorted(columns)}")
+    return out
+
+
+def norm(series):
+    return [math.sqrt(sum(v[i] ** 2 for v in series)) for i in range(len(series[0]))]
+
+
+def save(fig, out, name):
+    fig.tight_layout()
+    path = os.path.join(out, name)
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=120)
+    os.replace(tmp, path)
+    plt.close(fig)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--out", required=True)
+    p.add_argument("--blf")
+    p.add_argument("--classical")
+    p.add_argument("--kappa", type=float, required=True)
+    p.add_argument("--beta1", type=float, required=True)
+    p.add_argument("--beta2", type=float, required=True)
+    p.add_argument("--tau-max", type=float, required=True)
+    a = p.parse_args()
+    runs = {k: read(v) for k, v in (("blf", a.blf), ("classical", a.classical)) if v}
+    if not runs:
+        sys.exit("plot_figures: give --blf and/or --classical CSV files")
+
+    def each(draw):
+        for key, cols in runs.items():
+            label, color, ls = STYLE[key]
+            draw(cols, label, color, ls)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    each(lambda c, l, col, ls: ax.plot(c["t"], norm(joints(c, "r")), color=col, ls=ls, label=l))
+    ax.axhline(a.kappa, color="k", ls=":", label=f"barrier κ = {a.kappa:.4f}")
+    ax.set(xlabel="time (s)", ylabel="‖r‖ (rad/s)", title="Fig. 1 — filtered tracking error norm")
+    ax.legend()
+    save(fig, a.out, "fig1_filtered_error.png")
+
+    n = len(joints(next(iter(runs.values())), "q"))
+    fig, axes = plt.subplots(n, 1, figsize=(7, 2.6 * n), sharex=True)
+    for i, ax in enumerate(axes):
+        each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "e")[i], color=col, ls=ls, label=l))
+        ax.set(ylabel=f"e{i + 1} (rad)")
+        ax.axhline(0, color="0.6", lw=0.5)
+    axes[0].set_title("Fig. 2 — tracking error e = q − q_d")
+    axes[-1].set(xlabel="time (s)")
+    axes[0].legend()
+    save(fig, a.out, "fig2_tracking_error.png")
+
+    fig, axes = plt.subplots(n, 1, figsize=(7, 2.6 * n), sharex=True)
+    first = next(iter(runs.values()))
+    for i, ax in enumerate(axes):
+        each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "q")[i], color=col, ls=ls, label=l))
+        ax.plot(first["t"], joints(first, "q_d")[i], color="k", ls=":", label="reference q_d")
+        ax.set(ylabel=f"q{i + 1} (rad)")
+    axes[0].set_title(f"Fig. 3 — joint positions (bound ‖q‖ < β₁ = {a.beta1})")
+    axes[-1].set(xlabel="time (s)")
+    axes[0].legend(fontsize=8)
+    save(fig, a.out, "fig3_position.png")
+
+    fig, axes = plt.subplots(n + 1, 1, figsize=(7, 2.6 * (n + 1)), sharex=True)
+    for i in range(n):
+        ax = axes[i]
+        each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "qdot")[i], color=col, ls=ls, label=l))
+        ax.plot(first["t"], joints(first, "qdot_d")[i], color="k", ls=":", label="reference q̇_d")
+        ax.set(ylabel=f"q̇{i + 1} (rad/s)")
+    ax = axes[n]
+    each(lambda c, l, col, ls: ax.plot(c["t"], norm(joints(c, "qdot")), color=col, ls=ls, label=l))
+    ax.axhline(a.beta2, color="k", ls=":", label=f"bound β₂ = {a.beta2}")
+    ax.set(ylabel="‖q̇‖ (rad/s)", xlabel="time (s)")
+    ax.legend(fontsize=8)
+    axes[0].set_title("Fig. 4 — joint velocities")
+    axes[0].legend(fontsize=8)
+    save(fig, a.out, "fig4_velocity.png")
+
+    fig, axes = plt.subplots(n + 1, 1, figsize=(7, 2.6 * (n + 1)), sharex=True)
+    limit = a.tau_max / math.sqrt(n)
+    for i in range(n):
+        ax = axes[i]
+        each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "tau")[i], color=col, ls=ls, label=l))
+        for s in (1, -1):
+            ax.axhline(s * limit, color="0.4", ls=":", lw=0.8)
+        ax.set(ylabel=f"τ{i + 1} (N·m)")
+    ax = axes[n]
+    each(lambda c, l, col, ls: ax.plot(c["t"], norm(joints(c, "tau")), color=col, ls=ls, label=l))
+    ax.axhline(a.tau_max, color="k", ls=":", label=f"τ_max = {a.tau_max}")
+    ax.set(ylabel="‖τ‖ (N·m)", xlabel="time (s)")
+    ax.legend(fontsize=8)
+    axes[0].set_title(f"Fig. 5 — control input (per joint ±τ_max/√n = ±{limit:.3f})")
+    axes[0].legend(fontsize=8)
+    save(fig, a.out, "fig5_input.png")
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except (OSError, ValueError) as e:
+        sys.exit(f"plot_figures: {e}")

@@ -1,0 +1,137 @@
+#include "diagrams/paper_loop.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "diagrams/scenario.h"
+
+namespace kappa::diagrams {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+
+Scenario Short(double t_final) {
+  Scenario s;
+  s.plant = PlantKind::kAnalytic;
+  s.t_final = t_final;
+  return s;
+}
+
+TEST(PaperLoopTest, BothLoopsBuildWithTheExpectedBlocks) {
+  const Scenario s = Short(1.0);
+  auto blf = BuildPaperLoop(s, ControllerKind::kBlf);
+  auto classical = BuildPaperLoop(s, ControllerKind::kClassical);
+  EXPECT_NO_THROW(blf.diagram->GetSubsystemByName("saturation"));
+  EXPECT_THAT([&] { classical.diagram->GetSubsystemByName("saturation"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("no subsystem named 'saturation'")));
+  EXPECT_EQ(blf.loggers.size(), 7u);
+  // The BLF loop's state: controller θ̂ (3) + r₁ (2) + K_d (4) + K₂ (4), plant (4).
+  EXPECT_EQ(blf.diagram->num_continuous_states(), 17);
+  EXPECT_EQ(classical.diagram->num_continuous_states(), 7);
+  const std::string dot = blf.diagram->ToDot();
+  EXPECT_THAT(dot, AllOf(HasSubstr("saturation"), HasSubstr("controller"), HasSubstr("<i5> tau")));
+}
+
+TEST(PaperLoopTest, ShortRunsShowTheVerdictsOfThePaper) {
+  const Scenario s = Short(5.0);
+  auto blf_loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult blf = RunPaperLoop(s, blf_loop);
+  ASSERT_TRUE(blf.completed) << blf.failure;
+  EXPECT_TRUE(blf.satisfied_r() && blf.satisfied_q() && blf.satisfied_qdot() && blf.satisfied_tau());
+  EXPECT_LE(blf.tau.max_norm, 5.0 + 1e-12);
+  auto classical_loop = BuildPaperLoop(s, ControllerKind::kClassical);
+  const RunResult classical = RunPaperLoop(s, classical_loop);
+  ASSERT_TRUE(classical.completed) << classical.failure;
+  EXPECT_FALSE(classical.satisfied_tau());
+  EXPECT_GT(classical.tau.max_norm, 5.0);
+  // Logged rows every 10 ms, the header naming every column.
+  EXPECT_EQ(blf.rows.size(), 501u);
+  EXPECT_EQ(blf.columns.front(), "t");
+  EXPECT_THAT(blf.columns, ::testing::Contains("tau_2"));
+  EXPECT_EQ(blf.rows.back()[0], 5.0);
+}
+
+TEST(PaperLoopTest, InitialStateOutsideTheBarrierIsRefused) {
+  Scenario s = Short(1.0);
+  s.q0 = Eigen::Vector2d(0.5, 2.0);
+  s.qdot0 = Eigen::Vector2d(2.0, 0.0);
+  // q_d(0) = [0, 2], q̇_d(0) = [0.5, 0]: r(0) = ė(0) + α e(0) = [1.5, 0] + 0.6·[0.5, 0] = [1.8, 0], outside κ = 0.5625.
+  auto loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult run = RunPaperLoop(s, loop);
+  EXPECT_FALSE(run.completed);
+  EXPECT_THAT(run.failure, AllOf(HasSubstr("||r(0)|| = 1.8"), HasSubstr("kappa = 0.5625")));
+  EXPECT_EQ(run.end_time, 0.0);
+}
+
+TEST(PaperLoopTest, ABarrierBreachStopsTheRunAndKeepsItsLogs) {
+  // A saturation far below what the loop needs lets r drift out of its barrier.
+  Scenario s = Short(20.0);
+  s.design.tau_max = 0.05;
+  auto loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult run = RunPaperLoop(s, loop);
+  ASSERT_FALSE(run.completed);
+  EXPECT_THAT(run.failure, AllOf(HasSubstr("barrier is breached at t = "), HasSubstr("kappa^2 = 0.31640625")));
+  EXPECT_GT(run.rows.size(), 1u);
+  EXPECT_LT(run.end_time, 20.0);
+  EXPECT_NEAR(run.rows.back()[0], run.end_time, 0.011);
+}
+
+TEST(ScenarioTest, JsonRoundTripKeepsEveryField) {
+  Scenario s;
+  s.q0 = Eigen::Vector2d(0.1, 1.9);
+  s.blf_Gamma(0, 1) = s.blf_Gamma(1, 0) = 0.5;
+  s.integrator = "dopri5";
+  s.plant = PlantKind::kAnalytic;
+  s.log_period = 0;
+  const Scenario back = ReadScenarioJson(ScenarioToJson(s), "roundtrip");
+  EXPECT_EQ(back.q0, s.q0);
+  EXPECT_EQ(back.blf_Gamma, s.blf_Gamma);
+  EXPECT_EQ(back.integrator, "dopri5");
+  EXPECT_EQ(back.plant, PlantKind::kAnalytic);
+  EXPECT_EQ(back.log_period, 0.0);
+  EXPECT_EQ(ScenarioToJson(back), ScenarioToJson(s));
+}
+
+TEST(ScenarioTest, PartialFilesKeepDefaultsAndMatricesHaveShortForms) {
+  const Scenario s = ReadScenarioJson(R"({"blf": {"K1": 4, "Gamma": [1, 2, 3]}, "initial": {"q": [0.1, 1.9]}})", "partial");
+  EXPECT_EQ(s.blf_K1, 4 * Eigen::MatrixXd::Identity(2, 2));
+  EXPECT_EQ(s.blf_Gamma, Eigen::Vector3d(1, 2, 3).asDiagonal().toDenseMatrix());
+  EXPECT_EQ(s.q0, Eigen::Vector2d(0.1, 1.9));
+  EXPECT_EQ(s.design.tau_max, 5.0);
+  EXPECT_EQ(s.t_final, 30.0);
+}
+
+TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
+  const std::pair<const char*, const char*> cases[] = {
+      {R"({"blf": {"Gama": 1}})", "blf.Gama: unknown key"},
+      {R"({"simulatoin": {}})", "simulatoin: unknown key"},
+      {R"({"constraints": {"tau_max": "five"}})", "constraints.tau_max: must be a number, got \"five\""},
+      {R"({"initial": {"q": [0.1]}})", "initial.q: must have 2 entries, got 1"},
+      {R"({"initial": {"q": [0.1, "x"]}})", "initial.q[1]: must be a number"},
+      {R"({"blf": {"Gamma": [[1, 0, 0], [0, 1, 0]]}})", "blf.Gamma: must be a number"},
+      {R"({"blf": {"K1": [[1, 2], [2, 1]]}})", "'blf.K1' must be positive definite"},
+      {R"({"constraints": {"alpha": 0.7}})", "'constraints.alpha' must lie in (0, 0.618034)"},
+      {R"({"constraints": {"tau_max": -5}})", "'tau_max' must be > 0 and finite, got -5"},
+      {R"({"simulation": {"integrator": "rk45"}})", "unknown integrator 'rk45'"},
+      {R"({"plant": {"model": "mujoco"}})", "plant.model: unknown plant 'mujoco'"},
+      {R"({"simulation": {"dt": NaN}})", "malformed JSON"},
+      {R"({"simulation": )", "malformed JSON"},
+      {R"([1, 2])", "(top level): must be an object"},
+  };
+  for (const auto& [text, message] : cases) {
+    EXPECT_THAT([&] { ReadScenarioJson(text, "bad.json"); },
+                ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("'bad.json'"), HasSubstr(message))))
+        << text;
+  }
+  EXPECT_THAT([] { ReadScenarioFile("/nonexistent/scenario.json"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("'/nonexistent/scenario.json' cannot be read")));
+}
+
+}  // namespace
+}  // namespace kappa::diagrams

@@ -1,0 +1,164 @@
+// End-to-end: runs the paper_comparison binary as a user would and reads what it wrote.
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+using nlohmann::json;
+
+struct Outcome {
+  int exit_code;
+  std::string output;  // stdout and stderr
+};
+
+Outcome Execute(const std::string& args) {
+  const std::string command = std::string(KAPPA_EXAMPLE_BINARY) + " " + args + " 2>&1";
+  Outcome run{-1, {}};
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) return run;
+  char buffer[4096];
+  while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) run.output.append(buffer, n);
+  const int status = pclose(pipe);
+  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return run;
+}
+
+std::string Read(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("kappa_e2e_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  return dir;
+}
+
+class PaperComparisonTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    out_ = new fs::path(TempDir("default"));
+    run_ = new Outcome(Execute("--t-final 4 --out " + out_->string()));
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*out_);
+    delete out_;
+    delete run_;
+  }
+  static fs::path* out_;
+  static Outcome* run_;
+};
+fs::path* PaperComparisonTest::out_ = nullptr;
+Outcome* PaperComparisonTest::run_ = nullptr;
+
+TEST_F(PaperComparisonTest, ReportHasTheSchemaAndThePapersVerdicts) {
+  ASSERT_EQ(run_->exit_code, 0) << run_->output;
+  const json report = json::parse(Read(*out_ / "report.json"));
+  ASSERT_TRUE(report.contains("scenario"));
+  EXPECT_DOUBLE_EQ(report["design"]["kappa"].get<double>(), 0.5625);
+  EXPECT_DOUBLE_EQ(report["design"]["delta"].get<double>(), 1.5);
+  ASSERT_TRUE(report["design"]["checks"].is_array());
+  for (const auto& check : report["design"]["checks"]) {
+    for (const char* key : {"name", "value", "bound", "ok"}) EXPECT_TRUE(check.contains(key)) << key;
+  }
+  for (const char* c : {"blf", "classical"}) {
+    const json& r = report["controllers"][c];
+    for (const char* key : {"max_norm_r", "max_norm_q", "max_norm_qdot", "max_norm_tau", "final_norm_e", "rms_norm_e"}) {
+      EXPECT_TRUE(r[key].is_number()) << c << "." << key;
+    }
+    for (const char* key : {"r", "q", "qdot", "tau"}) EXPECT_TRUE(r["satisfied"][key].is_boolean()) << c << "." << key;
+    EXPECT_TRUE(r["stats"]["steps"].is_number_integer());
+    EXPECT_TRUE(r["stats"]["derivative_evaluations"].is_number_integer());
+    EXPECT_TRUE(r["stats"]["wall_s"].is_number());
+  }
+  const json& blf = report["controllers"]["blf"];
+  for (const char* key : {"r", "q", "qdot", "tau"}) EXPECT_TRUE(blf["satisfied"][key].get<bool>()) << key;
+  EXPECT_LE(blf["max_norm_tau"].get<double>(), 5.0);
+  EXPECT_FALSE(report["controllers"]["classical"]["satisfied"]["tau"].get<bool>());
+  EXPECT_GT(report["controllers"]["classical"]["max_norm_tau"].get<double>(), 5.0);
+  // 4 s at 1 ms: at least 4000 steps.
+  EXPECT_GE(blf["stats"]["steps"].get<long>(), 4000);
+}
+
+TEST_F(PaperComparisonTest, WritesCsvFiguresReportAndDiagram) {
+  ASSERT_EQ(run_->exit_code, 0) << run_->output;
+  std::ifstream csv(*out_ / "blf.csv");
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header, "t,q_1,q_2,qdot_1,qdot_2,q_d_1,q_d_2,qdot_d_1,qdot_d_2,e_1,e_2,r_1,r_2,tau_1,tau_2");
+  for (const char* file : {"classical.csv", "report.md", "diagram.dot", "diagram.png", "fig1_filtered_error.png",
+                           "fig2_tracking_error.png", "fig3_position.png", "fig4_velocity.png", "fig5_input.png"}) {
+    EXPECT_TRUE(fs::exists(*out_ / file)) << file;
+    EXPECT_GT(fs::file_size(*out_ / file), 100u) << file;
+  }
+  EXPECT_THAT(Read(*out_ / "report.md"), HasSubstr("| ‖τ‖ (N·m) | ≤ τ_max = 5 |"));
+  for (const auto& entry : fs::directory_iterator(*out_)) {
+    EXPECT_THAT(entry.path().string(), ::testing::Not(HasSubstr(".tmp"))) << "a temporary file was left";
+  }
+}
+
+TEST_F(PaperComparisonTest, PrintedScenarioReadBackGivesTheSameReport) {
+  ASSERT_EQ(run_->exit_code, 0) << run_->output;
+  const fs::path dir = TempDir("roundtrip");
+  fs::create_directories(dir);
+  const Outcome printed = Execute("--t-final 4 --print-scenario");
+  ASSERT_EQ(printed.exit_code, 0) << printed.output;
+  std::ofstream(dir / "scenario.json") << printed.output;
+  const Outcome again = Execute("--scenario " + (dir / "scenario.json").string() + " --no-plots --out " + (dir / "out").string());
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  json a = json::parse(Read(*out_ / "report.json"));
+  json b = json::parse(Read(dir / "out" / "report.json"));
+  for (json* j : {&a, &b}) {
+    for (const char* c : {"blf", "classical"}) (*j)["controllers"][c]["stats"].erase("wall_s");
+  }
+  EXPECT_EQ(a, b);
+  fs::remove_all(dir);
+}
+
+TEST(PaperComparisonOptionsTest, BadOptionsExitTwoWithAMessage) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"--dt -1", "--dt: must be > 0, got -1"},
+      {"--t-final abc", "--t-final"},
+      {"--q0 1", "--q0: expected two comma-separated finite numbers, got '1'"},
+      {"--qdot0 1,nan", "--qdot0: expected two comma-separated finite numbers"},
+      {"--plant mujoco", "--plant: unknown plant 'mujoco'"},
+      {"--integrator rk45", "--integrator: unknown integrator 'rk45'"},
+      {"--controller pid", "--controller: expected blf, classical or both, got 'pid'"},
+      {"--scenario /nonexistent.json", "'/nonexistent.json' cannot be read"},
+      {"--no-such-option", "no-such-option"},
+      {"--out /proc/kappa", "--out: cannot create folder '/proc/kappa'"},
+  };
+  for (const auto& [args, message] : cases) {
+    const Outcome run = Execute(args);
+    EXPECT_EQ(run.exit_code, 2) << args << "\n" << run.output;
+    EXPECT_THAT(run.output, HasSubstr(message)) << args;
+  }
+}
+
+TEST(PaperComparisonOptionsTest, AFailedRunExitsOneAndStillWritesItsReport) {
+  const fs::path dir = TempDir("failed");
+  const Outcome run = Execute("--q0 0.5,2 --qdot0 2,0 --controller blf --no-plots --t-final 1 --out " + dir.string());
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("blf run failed at t = 0"));
+  EXPECT_THAT(run.output, HasSubstr("||r(0)|| = 1.8"));
+  const json report = json::parse(Read(dir / "report.json"));
+  EXPECT_FALSE(report["controllers"]["blf"]["completed"].get<bool>());
+  EXPECT_THAT(report["controllers"]["blf"]["failure"].get<std::string>(), HasSubstr("barrier set"));
+  EXPECT_FALSE(report["controllers"].contains("classical"));
+  fs::remove_all(dir);
+}
+
+}  // namespace
