@@ -145,6 +145,11 @@ const AbstractValue& System::EvalOutput(const Context& context, int i) const {
     throw std::invalid_argument(fmt::format("EvalOutput of system '{}' was given a context of system '{}'",
                                             GetDescription(), context.get_system().GetDescription()));
   }
+  if (!context.is_root() && !context.outputs_current()) {
+    // A subsystem's inputs are other subsystems' outputs: bring the whole diagram up to date first, or this
+    // output would be computed from stale inputs.
+    context.root_->get_system().EvalAllOutputs(*context.root_);
+  }
   DoEvalOutput(context, i);
   return context.output_storage(i);
 }

@@ -91,6 +91,12 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   if (std::isnan(gains_.alpha)) throw std::invalid_argument(fmt::format("{}: parameter 'alpha' is NaN", kBlock));
   ValidateAlpha(Eigen::VectorXd::Constant(1, gains_.alpha));
   ValidateKappa(Eigen::VectorXd::Constant(1, gains_.kappa));
+  // The parameters are stored flattened: check the shapes here, or a matrix of the wrong shape would be
+  // read as an n×n one (or past its end).
+  RequireSpdMatrix(kBlock, "K1", gains_.K1, n_);
+  RequireSpdMatrix(kBlock, "Gamma", gains_.Gamma, m_);
+  RequireSpdMatrix(kBlock, "Gamma_d", gains_.Gamma_d, n_);
+  RequireSpdMatrix(kBlock, "Gamma_2", gains_.Gamma_2, n_);
 
   q_ = &DeclareVectorInputPort("q", n_);
   qdot_ = &DeclareVectorInputPort("qdot", n_);
@@ -100,6 +106,7 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   tau_ = &DeclareVectorInputPort("tau", n_);
 
   DeclareContinuousState(Eigen::VectorXd::Zero(m_ + n_ + 2 * n_ * n_), StateNames(n_, m_));
+  terms_ = DeclareCacheEntry(TrackingTerms{});
 
   alpha_ = DeclareNumericParameter("alpha", Eigen::VectorXd::Constant(1, gains_.alpha), ValidateAlpha);
   kappa_ = DeclareNumericParameter("kappa", Eigen::VectorXd::Constant(1, gains_.kappa), ValidateKappa);
@@ -152,9 +159,12 @@ EventStatus BlfAdaptiveController::CheckInitialBarrier(const Context& c) const {
 void BlfAdaptiveController::CalcV(const Context& c, Eigen::VectorXd* v) const {
   const double alpha = c.get_numeric_parameter(alpha_)[0];
   const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
-  TrackingTerms terms;
+  // The derivatives need the same terms at the same context: keep them for DoCalcTimeDerivatives.
+  TrackingTerms& terms = c.get_cache_entry<TrackingTerms>(terms_);
   terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
-  terms.CertaintyEquivalenceInput(c.get_continuous_state().head(m_), qddot_d_->Eval(c), alpha, K1, v);
+  terms.v.resize(n_);
+  terms.CertaintyEquivalenceInput(c.get_continuous_state().head(m_), qddot_d_->Eval(c), alpha, K1, &terms.v);
+  *v = terms.v;
 }
 
 void BlfAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {
@@ -169,8 +179,15 @@ void BlfAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<E
   const auto r1 = x.segment(r1_offset(), n_);
   const Eigen::Map<const Eigen::MatrixXd> K2(x.data() + K2_offset(), n_, n_);
 
-  TrackingTerms terms;
-  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
+  // After a sweep the output computation left exactly these terms in the cache; otherwise compute them.
+  TrackingTerms local;
+  const TrackingTerms* cached = c.outputs_current() ? &c.get_cache_entry<TrackingTerms>(terms_) : nullptr;
+  if (cached == nullptr) {
+    local.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
+    local.v.resize(n_);
+    local.CertaintyEquivalenceInput(theta_hat, qddot_d_->Eval(c), alpha, K1, &local.v);
+  }
+  const TrackingTerms& terms = cached ? *cached : local;
   const double barrier = kappa * kappa - terms.r.squaredNorm();
   if (!(barrier > 0)) {
     throw std::runtime_error(fmt::format(
@@ -178,26 +195,24 @@ void BlfAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<E
         "{:.9g}); the BLF laws are undefined beyond it",
         kBlock, GetDescription(), c.get_time(), terms.r.squaredNorm(), kappa * kappa, terms.r.norm(), kappa));
   }
-  VecN v(n_);
-  terms.CertaintyEquivalenceInput(theta_hat, qddot_d_->Eval(c), alpha, K1, &v);
-  const VecN delta_tau = tau_->Eval(c) - v;
+  const VecN delta_tau = tau_->Eval(c) - terms.v;
   const VecN r_d = terms.r - r1;
 
   // Y = −M⁻¹ W, so Yᵀ x = −Wᵀ M⁻¹ x.
   const Eigen::LLT<MatNN> llt(terms.M);
   const VecN weighted = terms.r / barrier + r_d;
   const VecN Minv_weighted = llt.solve(weighted);
-  VecM YT_weighted = -(terms.W.transpose() * Minv_weighted);
-  xdot.segment(theta_hat_offset(), m_).noalias() = Gamma * YT_weighted;
+  const VecM YT_weighted = -terms.W.transpose().lazyProduct(Minv_weighted);
+  xdot.segment(theta_hat_offset(), m_).noalias() = Gamma.lazyProduct(YT_weighted);
 
-  xdot.segment(r1_offset(), n_).noalias() = -K1 * r1;
-  xdot.segment(r1_offset(), n_).noalias() += K2 * delta_tau;
+  xdot.segment(r1_offset(), n_).noalias() = -K1.lazyProduct(r1);
+  xdot.segment(r1_offset(), n_).noalias() += K2.lazyProduct(delta_tau);
 
   Eigen::Map<Eigen::MatrixXd> Kd_dot(xdot.data() + Kd_offset(), n_, n_);
   Eigen::Map<Eigen::MatrixXd> K2_dot(xdot.data() + K2_offset(), n_, n_);
-  const VecN Gd_weighted = Gamma_d * weighted;
+  const VecN Gd_weighted = Gamma_d.lazyProduct(weighted);
   Kd_dot.noalias() = -Gd_weighted * delta_tau.transpose();
-  const VecN G2_r = Gamma_2 * terms.r;
+  const VecN G2_r = Gamma_2.lazyProduct(terms.r);
   K2_dot.noalias() = -(G2_r / barrier) * delta_tau.transpose();
 }
 

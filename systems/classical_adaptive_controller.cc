@@ -42,6 +42,10 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
   if (gains_.Gamma.size() == 0) gains_.Gamma = 100.0 * Eigen::MatrixXd::Identity(m_, m_);
   if (std::isnan(gains_.alpha)) throw std::invalid_argument(fmt::format("{}: parameter 'alpha' is NaN", kBlock));
   ValidateAlpha(Eigen::VectorXd::Constant(1, gains_.alpha));
+  // The parameters are stored flattened: check the shapes here, or a matrix of the wrong shape would be
+  // read as an n×n one (or past its end).
+  RequireSpdMatrix(kBlock, "K1", gains_.K1, n_);
+  RequireSpdMatrix(kBlock, "Gamma", gains_.Gamma, m_);
 
   q_ = &DeclareVectorInputPort("q", n_);
   qdot_ = &DeclareVectorInputPort("qdot", n_);
@@ -92,8 +96,8 @@ void ClassicalAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen:
   terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
   // θ̂̇ = Γ Yᵀ r with Y = −M⁻¹ W.
   const VecN Minv_r = Eigen::LLT<MatNN>(terms.M).solve(terms.r);
-  const VecM YT_r = -(terms.W.transpose() * Minv_r);
-  xdot.noalias() = Gamma * YT_r;
+  const VecM YT_r = -terms.W.transpose().lazyProduct(Minv_r);
+  xdot.noalias() = Gamma.lazyProduct(YT_r);
 }
 
 }  // namespace kappa::systems
