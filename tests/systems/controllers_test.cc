@@ -1,0 +1,588 @@
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <regex>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
+#include "models/two_link_arm.h"
+#include "systems/blf_adaptive_controller.h"
+#include "systems/classical_adaptive_controller.h"
+#include "systems/manipulator_plant.h"
+#include "systems/saturation.h"
+#include "systems/sources.h"
+#include "systems/vector_logger.h"
+
+namespace kappa::systems {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+using Vec2 = Eigen::Vector2d;
+using Vec3 = Eigen::Vector3d;
+using Mat2 = Eigen::Matrix2d;
+using Mat3 = Eigen::Matrix3d;
+using Mat23 = Eigen::Matrix<double, 2, 3>;
+
+Eigen::VectorXd Flat(const Eigen::MatrixXd& m) { return Eigen::Map<const Eigen::VectorXd>(m.data(), m.size()); }
+
+// ---------------------------------------------------------------------------------------------------------
+// The paper's arm and laws written out from shared/notes/paper.md, independently of systems/ and models/.
+
+struct PaperArm {
+  double p1 = 3.473, p2 = 0.196, p3 = 0.242, fd1 = 5.3, fd2 = 1.1;
+  Vec3 theta() const { return {p3, fd1, fd2}; }
+  Mat2 M(const Vec2& q) const {
+    const double c2 = std::cos(q[1]);
+    Mat2 m;
+    m << p1 + 2 * p3 * c2, p2 + p3 * c2, p2 + p3 * c2, p2;
+    return m;
+  }
+  // V_m q̇ + F_d q̇ = W θ with W = [w, (q̇1, 0)ᵀ, (0, q̇2)ᵀ].
+  static Mat23 W(const Vec2& q, const Vec2& qd) {
+    const double s2 = std::sin(q[1]);
+    Mat23 w;
+    w << -s2 * (2 * qd[0] * qd[1] + qd[1] * qd[1]), qd[0], 0.0, s2 * qd[0] * qd[0], 0.0, qd[1];
+    return w;
+  }
+};
+
+struct Signals {
+  Vec2 q, qdot, q_d, qdot_d, qddot_d, tau;
+};
+
+// A state well inside the barrier: e = [0.05, −0.1], ė = [0.1, −0.1], r = [0.13, −0.16], ‖r‖ ≈ 0.206.
+Signals TestSignals() {
+  Signals s;
+  s.q << 0.3, 1.2;
+  s.qdot << 0.2, -0.4;
+  s.q_d << 0.25, 1.3;
+  s.qdot_d << 0.1, -0.3;
+  s.qddot_d << -0.2, 0.05;
+  s.tau << 1.0, -0.5;
+  return s;
+}
+
+struct PaperTerms {
+  Vec2 e, edot, r, f0;
+  Mat2 M, g;
+  Mat23 Y;
+};
+
+PaperTerms Terms(const PaperArm& arm, double alpha, const Signals& s) {
+  PaperTerms t;
+  t.e = s.q - s.q_d;
+  t.edot = s.qdot - s.qdot_d;
+  t.r = t.edot + alpha * t.e;
+  t.M = arm.M(s.q);
+  t.g = t.M.inverse();
+  t.Y = -t.g * PaperArm::W(s.q, s.qdot);
+  t.f0 = -s.qddot_d + alpha * t.edot;
+  return t;
+}
+
+// Non-default gains (symmetric positive definite, with coupling) so that a transposed or swapped gain shows.
+BlfGains TestBlfGains() {
+  BlfGains g;
+  g.alpha = 0.5;
+  g.kappa = 0.4;
+  g.K1 = (Mat2() << 10.0, 1.0, 1.0, 8.0).finished();
+  g.Gamma = (Mat3() << 10.0, 1.0, 0.0, 1.0, 5.0, 0.5, 0.0, 0.5, 2.0).finished();
+  g.Gamma_d = (Mat2() << 5.0, 1.0, 1.0, 4.0).finished();
+  g.Gamma_2 = (Mat2() << 3.0, 0.5, 0.5, 2.0).finished();
+  return g;
+}
+
+void FixBlfInputs(const BlfAdaptiveController& c, Context& context, const Signals& s) {
+  context.FixInputPortValue(c.get_q_input().get_index(), s.q);
+  context.FixInputPortValue(c.get_qdot_input().get_index(), s.qdot);
+  context.FixInputPortValue(c.get_q_d_input().get_index(), s.q_d);
+  context.FixInputPortValue(c.get_qdot_d_input().get_index(), s.qdot_d);
+  context.FixInputPortValue(c.get_qddot_d_input().get_index(), s.qddot_d);
+  context.FixInputPortValue(c.get_tau_input().get_index(), s.tau);
+}
+
+void ExpectNear(const Eigen::MatrixXd& actual, const Eigen::MatrixXd& expected, double tolerance, const char* what) {
+  ASSERT_EQ(actual.rows(), expected.rows()) << what;
+  ASSERT_EQ(actual.cols(), expected.cols()) << what;
+  EXPECT_LE((actual - expected).cwiseAbs().maxCoeff(), tolerance) << what << "\nactual:\n"
+                                                                 << actual << "\nexpected:\n"
+                                                                 << expected;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// BlfAdaptiveController
+
+TEST(BlfAdaptiveControllerTest, PortsStateAndParameters) {
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>());
+  EXPECT_EQ(c.num_dofs(), 2);
+  EXPECT_EQ(c.num_parameters(), 3);
+  const std::vector<std::string> inputs{"q", "qdot", "q_d", "qdot_d", "qddot_d", "tau"};
+  ASSERT_EQ(c.num_input_ports(), 6);
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_EQ(c.get_input_port(i).get_name(), inputs[i]);
+    EXPECT_EQ(c.get_input_port(i).size(), 2);
+  }
+  const std::vector<std::string> outputs{"v", "r", "e", "barrier", "theta_hat"};
+  const std::vector<int> sizes{2, 2, 2, 1, 3};
+  ASSERT_EQ(c.num_output_ports(), 5);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_EQ(c.get_output_port(i).get_name(), outputs[i]);
+    EXPECT_EQ(c.get_output_port(i).size(), sizes[i]);
+  }
+  // θ̂ (3), r₁ (2), K_d (2×2), K₂ (2×2).
+  EXPECT_EQ(c.num_continuous_states(), 13);
+  EXPECT_EQ(c.theta_hat_offset(), 0);
+  EXPECT_EQ(c.r1_offset(), 3);
+  EXPECT_EQ(c.Kd_offset(), 5);
+  EXPECT_EQ(c.K2_offset(), 9);
+  EXPECT_EQ(c.GetContinuousStateName(0), "theta_hat[0]");
+  EXPECT_EQ(c.GetContinuousStateName(4), "r1[1]");
+  EXPECT_EQ(c.GetContinuousStateName(6), "K_d(1,0)");
+  EXPECT_EQ(c.GetContinuousStateName(11), "K_2(0,1)");
+
+  // The paper's gains by default (Section IV).
+  auto context = c.CreateDefaultContext();
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("alpha"))[0], 0.6);
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("kappa"))[0], 0.5625);
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("K1")), Flat(10.0 * Mat2::Identity()));
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("Gamma")), Flat(10.0 * Mat3::Identity()));
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("Gamma_d")), Flat(5.0 * Mat2::Identity()));
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("Gamma_2")), Flat(5.0 * Mat2::Identity()));
+  // Adaptive states start at zero.
+  EXPECT_EQ(context->get_continuous_state(), Eigen::VectorXd::Zero(13));
+}
+
+TEST(BlfAdaptiveControllerTest, DeclaredFeedthrough) {
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>());
+  enum { q, qdot, q_d, qdot_d, qddot_d, tau };
+  const int v = c.get_v_output().get_index(), r = c.get_r_output().get_index(), e = c.get_e_output().get_index();
+  const int barrier = c.get_barrier_output().get_index(), theta_hat = c.get_theta_hat_output().get_index();
+  // v uses everything but the applied torque: feeding the saturated torque back is no algebraic loop.
+  for (int i : {q, qdot, q_d, qdot_d, qddot_d}) EXPECT_TRUE(c.HasDirectFeedthrough(i, v)) << i;
+  EXPECT_FALSE(c.HasDirectFeedthrough(tau, v));
+  EXPECT_EQ(c.GetDirectFeedthroughInputs(v), (std::vector<int>{q, qdot, q_d, qdot_d, qddot_d}));
+  EXPECT_EQ(c.GetDirectFeedthroughInputs(r), (std::vector<int>{q, qdot, q_d, qdot_d}));
+  EXPECT_EQ(c.GetDirectFeedthroughInputs(e), (std::vector<int>{q, q_d}));
+  EXPECT_EQ(c.GetDirectFeedthroughInputs(barrier), (std::vector<int>{q, qdot, q_d, qdot_d}));
+  EXPECT_TRUE(c.GetDirectFeedthroughInputs(theta_hat).empty());
+  for (int output = 0; output < c.num_output_ports(); ++output) EXPECT_FALSE(c.HasDirectFeedthrough(tau, output));
+}
+
+TEST(BlfAdaptiveControllerTest, OutputsAndDerivativesMatchThePapersLaws) {
+  const PaperArm arm;
+  const BlfGains gains = TestBlfGains();
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>(), gains);
+  auto context = c.CreateDefaultContext();
+  const Signals s = TestSignals();
+  FixBlfInputs(c, *context, s);
+
+  const Vec3 theta_hat(0.1, 2.0, 0.5);
+  const Vec2 r1(0.01, -0.02);
+  const Mat2 Kd = (Mat2() << 0.2, -0.1, 0.3, 0.05).finished();
+  const Mat2 K2 = (Mat2() << 0.3, 0.1, -0.2, 0.4).finished();  // not symmetric: a transpose would show
+  Eigen::VectorXd x(13);
+  x << theta_hat, r1, Flat(Kd), Flat(K2);
+  context->SetContinuousState(x);
+
+  // The paper, written out.
+  const PaperTerms t = Terms(arm, gains.alpha, s);
+  const Vec2 v = t.g.inverse() * (-t.Y * theta_hat - t.f0 - gains.K1 * t.r);
+  const Vec2 delta_tau = s.tau - v;
+  const Vec2 r_d = t.r - r1;
+  const double b = gains.kappa * gains.kappa - t.r.dot(t.r);
+  const Vec3 theta_hat_dot = gains.Gamma * t.Y.transpose() * t.r / b + gains.Gamma * t.Y.transpose() * r_d;
+  const Vec2 r1_dot = -gains.K1 * r1 + K2 * delta_tau;
+  const Mat2 Kd_dot = -(gains.Gamma_d * t.r * delta_tau.transpose() / b + gains.Gamma_d * r_d * delta_tau.transpose());
+  const Mat2 K2_dot = -gains.Gamma_2 * t.r * delta_tau.transpose() / b;
+
+  // Hand check of the filtered error: e = [0.05, −0.1], ė = [0.1, −0.1], r = ė + 0.5 e.
+  ExpectNear(c.get_e_output().Eval(*context), Vec2(0.05, -0.1), 1e-15, "e");
+  ExpectNear(c.get_r_output().Eval(*context), Vec2(0.125, -0.15), 1e-15, "r");
+  ExpectNear(c.get_barrier_output().Eval(*context), Eigen::VectorXd::Constant(1, 0.16 - 0.125 * 0.125 - 0.0225), 1e-15,
+             "barrier");
+  ExpectNear(c.get_theta_hat_output().Eval(*context), theta_hat, 0.0, "theta_hat");
+  ExpectNear(c.get_v_output().Eval(*context), v, 1e-12, "v");
+
+  Eigen::VectorXd xdot(13);
+  c.CalcTimeDerivatives(*context, xdot);
+  ExpectNear(xdot.segment(c.theta_hat_offset(), 3), theta_hat_dot, 1e-11, "theta_hat_dot");
+  ExpectNear(xdot.segment(c.r1_offset(), 2), r1_dot, 1e-11, "r1_dot");
+  ExpectNear(Eigen::Map<const Eigen::MatrixXd>(xdot.data() + c.Kd_offset(), 2, 2), Kd_dot, 1e-11, "Kd_dot");
+  ExpectNear(Eigen::Map<const Eigen::MatrixXd>(xdot.data() + c.K2_offset(), 2, 2), K2_dot, 1e-11, "K2_dot");
+}
+
+TEST(BlfAdaptiveControllerTest, WithTheTrueParametersVCancelsTheDynamics) {
+  // With θ̂ = θ and τ = v, the closed loop is ṙ = −K₁ r (Δτ = 0): check it through the arm's own equation
+  // M q̈ + W θ = τ solved by hand.
+  const PaperArm arm;
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>());
+  auto context = c.CreateDefaultContext();
+  Signals s = TestSignals();
+  FixBlfInputs(c, *context, s);
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(13);
+  x.head(3) = arm.theta();
+  context->SetContinuousState(x);
+  const Vec2 v = c.get_v_output().Eval(*context);
+  const Vec2 qddot = arm.M(s.q).inverse() * (v - PaperArm::W(s.q, s.qdot) * arm.theta());
+  const Vec2 r = (s.qdot - s.qdot_d) + 0.6 * (s.q - s.q_d);
+  const Vec2 r_dot = (qddot - s.qddot_d) + 0.6 * (s.qdot - s.qdot_d);
+  ExpectNear(r_dot, -10.0 * r, 1e-12, "r_dot");
+}
+
+TEST(BlfAdaptiveControllerTest, DefaultGainDerivatives) {
+  // The paper's gains, zero adaptive state: θ̂̇ = Γ Yᵀ r (1/b + 1), ṙ₁ = 0, K̇_d = −Γ_d r Δτᵀ (1/b + 1),
+  // K̇₂ = −Γ₂ r Δτᵀ / b.
+  const PaperArm arm;
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>());
+  auto context = c.CreateDefaultContext();
+  const Signals s = TestSignals();
+  FixBlfInputs(c, *context, s);
+  const PaperTerms t = Terms(arm, 0.6, s);
+  const Vec2 v = t.M * (-t.f0 - 10.0 * t.r);
+  const Vec2 delta_tau = s.tau - v;
+  const double b = 0.5625 * 0.5625 - t.r.squaredNorm();
+  Eigen::VectorXd xdot(13);
+  c.CalcTimeDerivatives(*context, xdot);
+  ExpectNear(c.get_v_output().Eval(*context), v, 1e-12, "v");
+  ExpectNear(xdot.head(3), 10.0 * t.Y.transpose() * t.r * (1 / b + 1), 1e-11, "theta_hat_dot");
+  ExpectNear(xdot.segment(3, 2), Vec2::Zero(), 0.0, "r1_dot");
+  ExpectNear(Eigen::Map<const Eigen::MatrixXd>(xdot.data() + 5, 2, 2), -5.0 * t.r * delta_tau.transpose() * (1 / b + 1),
+             1e-11, "Kd_dot");
+  ExpectNear(Eigen::Map<const Eigen::MatrixXd>(xdot.data() + 9, 2, 2), -5.0 * t.r * delta_tau.transpose() / b, 1e-11,
+             "K2_dot");
+}
+
+TEST(BlfAdaptiveControllerTest, SetNumericParameterChangesTheLaws) {
+  const PaperArm arm;
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>());
+  auto context = c.CreateDefaultContext();
+  const Signals s = TestSignals();
+  FixBlfInputs(c, *context, s);
+  context->SetNumericParameter(c.GetNumericParameterIndex("alpha"), Eigen::VectorXd::Constant(1, 0.3));
+  context->SetNumericParameter(c.GetNumericParameterIndex("K1"), Flat(Mat2(Vec2(4.0, 6.0).asDiagonal())));
+  const PaperTerms t = Terms(arm, 0.3, s);
+  const Vec2 v = t.M * (-t.f0 - Mat2(Vec2(4.0, 6.0).asDiagonal()) * t.r);
+  ExpectNear(c.get_v_output().Eval(*context), v, 1e-12, "v");
+  ExpectNear(c.get_r_output().Eval(*context), t.r, 1e-15, "r");
+}
+
+TEST(BlfAdaptiveControllerTest, ClosedLoopWithSaturationFeedbackHasNoAlgebraicLoop) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  DiagramBuilder builder;
+  auto* reference = builder.AddNamedSystem("reference", std::make_unique<TrajectorySource>(2, SinusoidalReference{}.AsFunction()));
+  auto* controller = builder.AddNamedSystem("controller", std::make_unique<BlfAdaptiveController>(arm));
+  auto* saturation = builder.AddNamedSystem("saturation", Saturation::PaperInput(2, 5.0));
+  auto* plant = builder.AddNamedSystem("plant", std::make_unique<ManipulatorPlant>(arm, Vec2(0.2, 1.8), Vec2::Zero()));
+  builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
+  builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
+  builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
+  builder.Connect(plant->get_q_output(), controller->get_q_input());
+  builder.Connect(plant->get_qdot_output(), controller->get_qdot_input());
+  builder.Connect(controller->get_v_output(), saturation->get_input_port());
+  builder.Connect(saturation->get_output_port(), plant->get_tau_input());
+  builder.Connect(saturation->get_output_port(), controller->get_tau_input());
+  std::unique_ptr<Diagram> diagram;
+  ASSERT_NO_THROW(diagram = builder.Build());
+  EXPECT_EQ(diagram->num_continuous_states(), 13 + 4);
+  // The torque reaching the plant at t = 0 is the clipped v, worked out by hand from the paper.
+  auto context = diagram->CreateDefaultContext();
+  const PaperArm paper;
+  Signals s;
+  s.q << 0.2, 1.8;
+  s.qdot << 0.0, 0.0;
+  s.q_d << 0.0, 2.0;
+  s.qdot_d << 0.5, 0.0;
+  s.qddot_d << 0.0, -0.125;
+  const PaperTerms t = Terms(paper, 0.6, s);
+  const Vec2 v = t.M * (-t.f0 - 10.0 * t.r);
+  const double limit = 5.0 / std::sqrt(2.0);
+  const auto& tau = saturation->get_output_port().Eval(diagram->GetSubsystemContext(*saturation, *context));
+  EXPECT_NEAR(tau[0], std::clamp(v[0], -limit, limit), 1e-12);
+  EXPECT_NEAR(tau[1], std::clamp(v[1], -limit, limit), 1e-12);
+  EXPECT_GT(std::abs(v[0]), limit) << "the first joint starts saturated";
+}
+
+TEST(BlfAdaptiveControllerTest, ATorqueLoopThroughAFeedthroughBlockIsRejected) {
+  // The negative control for the test above: the saturation fed back into itself is a loop.
+  DiagramBuilder builder;
+  auto* saturation = builder.AddNamedSystem("saturation", Saturation::PaperInput(2, 5.0));
+  builder.Connect(saturation->get_output_port(), saturation->get_input_port());
+  EXPECT_THAT([&] { builder.Build(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("algebraic loop")));
+}
+
+TEST(BlfAdaptiveControllerTest, ConstructorRejectsBadParameters) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  auto make = [&](auto modify) {
+    return [arm, modify] {
+      BlfGains g;
+      modify(g);
+      BlfAdaptiveController c(arm, g);
+    };
+  };
+  using E = std::invalid_argument;
+  EXPECT_THAT([] { BlfAdaptiveController c(nullptr); },
+              ThrowsMessage<E>(HasSubstr("BlfAdaptiveController: the model is null")));
+  EXPECT_THAT(make([](BlfGains& g) { g.alpha = 0.7; }),
+              ThrowsMessage<E>(AllOf(HasSubstr("parameter 'alpha' must lie in (0, 0.618034)"), HasSubstr("got 0.7"))));
+  EXPECT_THAT(make([](BlfGains& g) { g.alpha = 0.0; }),
+              ThrowsMessage<E>(AllOf(HasSubstr("parameter 'alpha'"), HasSubstr("got 0"))));
+  EXPECT_THAT(make([](BlfGains& g) { g.alpha = -0.2; }),
+              ThrowsMessage<E>(AllOf(HasSubstr("parameter 'alpha'"), HasSubstr("got -0.2"))));
+  // Just above (√5 − 1)/2 ≈ 0.6180340.
+  EXPECT_THAT(make([](BlfGains& g) { g.alpha = 0.6181; }),
+              ThrowsMessage<E>(AllOf(HasSubstr("parameter 'alpha'"), HasSubstr("got 0.6181"))));
+  EXPECT_NO_THROW(make([](BlfGains& g) { g.alpha = 0.618; })());
+  EXPECT_THAT(make([](BlfGains& g) { g.alpha = kNaN; }), ThrowsMessage<E>(HasSubstr("parameter 'alpha' is NaN")));
+  EXPECT_THAT(make([](BlfGains& g) { g.kappa = 0.0; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got 0")));
+  EXPECT_THAT(make([](BlfGains& g) { g.kappa = -1.0; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got -1")));
+  EXPECT_THAT(make([](BlfGains& g) { g.kappa = kNaN; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got nan")));
+  EXPECT_THAT(make([](BlfGains& g) { g.kappa = kInf; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got inf")));
+  EXPECT_THAT(make([](BlfGains& g) { g.K1 = Vec2(2.0, -1.0).asDiagonal(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'K1' must be positive definite (smallest eigenvalue -1)")));
+  // Eigenvalues 3 and −1.
+  EXPECT_THAT(make([](BlfGains& g) { g.K1 = (Mat2() << 1.0, 2.0, 2.0, 1.0).finished(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'K1' must be positive definite (smallest eigenvalue -")));
+  EXPECT_THAT(make([](BlfGains& g) { g.K1 = (Mat2() << 1.0, 0.5, 0.0, 1.0).finished(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'K1' must be symmetric")));
+  EXPECT_THAT(make([](BlfGains& g) { g.K1 = 10.0 * Mat3::Identity(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'K1' must be 2x2, got 3x3")));
+  EXPECT_THAT(make([](BlfGains& g) { g.K1 = Eigen::MatrixXd::Constant(1, 1, 10.0); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'K1' must be 2x2, got 1x1")));
+  EXPECT_THAT(make([](BlfGains& g) { g.Gamma = 10.0 * Mat2::Identity(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma' must be 3x3, got 2x2")));
+  EXPECT_THAT(make([](BlfGains& g) { g.Gamma = -Mat3::Identity(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma' must be positive definite (smallest eigenvalue -1)")));
+  EXPECT_THAT(make([](BlfGains& g) { g.Gamma_d = (Mat2() << 1.0, 0.0, 0.0, -3.0).finished(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma_d' must be positive definite (smallest eigenvalue -3)")));
+  EXPECT_THAT(make([](BlfGains& g) { g.Gamma_d = Eigen::MatrixXd::Identity(2, 3); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma_d' must be 2x2, got 2x3")));
+  // Four entries that would read as 5 I if reshaped: the shape itself must be refused.
+  EXPECT_THAT(make([](BlfGains& g) { g.Gamma_2 = (Eigen::MatrixXd(4, 1) << 5.0, 0.0, 0.0, 5.0).finished(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma_2' must be 2x2, got 4x1")));
+  EXPECT_THAT(make([](BlfGains& g) { g.Gamma_2 = (Mat2() << 1.0, 0.0, 0.0, kNaN).finished(); }),
+              ThrowsMessage<E>(AllOf(HasSubstr("parameter 'Gamma_2'"), HasSubstr("nan"))));
+}
+
+TEST(BlfAdaptiveControllerTest, SetNumericParameterRejectsBadValues) {
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>());
+  auto context = c.CreateDefaultContext();
+  using E = std::invalid_argument;
+  const int alpha = c.GetNumericParameterIndex("alpha"), kappa = c.GetNumericParameterIndex("kappa");
+  const int K1 = c.GetNumericParameterIndex("K1"), Gamma = c.GetNumericParameterIndex("Gamma");
+  const int Gamma_d = c.GetNumericParameterIndex("Gamma_d"), Gamma_2 = c.GetNumericParameterIndex("Gamma_2");
+  EXPECT_THAT([&] { context->SetNumericParameter(alpha, Eigen::VectorXd::Constant(1, 0.65)); },
+              ThrowsMessage<E>(AllOf(HasSubstr("parameter 'alpha' must lie in (0, 0.618034)"), HasSubstr("got 0.65"))));
+  EXPECT_THAT([&] { context->SetNumericParameter(alpha, Eigen::VectorXd::Constant(1, kNaN)); },
+              ThrowsMessage<E>(AllOf(HasSubstr("parameter 'alpha'"), HasSubstr("nan"))));
+  EXPECT_THAT([&] { context->SetNumericParameter(kappa, Eigen::VectorXd::Constant(1, -0.1)); },
+              ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got -0.1")));
+  EXPECT_THAT([&] { context->SetNumericParameter(K1, Flat(Mat2(Vec2(-1.0, 2.0).asDiagonal()))); },
+              ThrowsMessage<E>(HasSubstr("parameter 'K1' must be positive definite (smallest eigenvalue -1)")));
+  EXPECT_THAT([&] { context->SetNumericParameter(K1, Flat(Mat3::Identity())); },
+              ThrowsMessage<E>(HasSubstr("parameter 'K1' has size 4, got a value of size 9")));
+  EXPECT_THAT([&] { context->SetNumericParameter(Gamma, Flat((Mat3() << 1, 0, 0, 0.5, 1, 0, 0, 0, 1).finished())); },
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma' must be symmetric")));
+  EXPECT_THAT([&] { context->SetNumericParameter(Gamma_d, Flat(-Mat2::Identity())); },
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma_d' must be positive definite")));
+  EXPECT_THAT([&] { context->SetNumericParameter(Gamma_2, Flat(Mat2::Zero())); },
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma_2' must be positive definite (smallest eigenvalue 0)")));
+  // A refused value leaves the old one in place.
+  EXPECT_EQ(context->get_numeric_parameter(alpha)[0], 0.6);
+  EXPECT_EQ(context->get_numeric_parameter(kappa)[0], 0.5625);
+  EXPECT_EQ(context->get_numeric_parameter(K1), Flat(10.0 * Mat2::Identity()));
+}
+
+// The BLF loop of the paper: reference, controller, saturation, plant, and a per-step logger of r.
+struct BlfLoop {
+  std::unique_ptr<Diagram> diagram;
+  const BlfAdaptiveController* controller;
+  const VectorLogger* r_log;
+};
+
+BlfLoop MakeBlfLoop(const Vec2& q0, const Vec2& qdot0, double tau_max, BlfGains gains = {}) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  DiagramBuilder builder;
+  auto* reference = builder.AddNamedSystem("reference", std::make_unique<TrajectorySource>(2, SinusoidalReference{}.AsFunction()));
+  auto* controller = builder.AddNamedSystem("controller", std::make_unique<BlfAdaptiveController>(arm, gains));
+  auto* saturation = builder.AddNamedSystem("saturation", Saturation::PaperInput(2, tau_max));
+  auto* plant = builder.AddNamedSystem("plant", std::make_unique<ManipulatorPlant>(arm, q0, qdot0));
+  auto* r_log = builder.AddNamedSystem("r_log", std::make_unique<VectorLogger>(2));
+  builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
+  builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
+  builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
+  builder.Connect(plant->get_q_output(), controller->get_q_input());
+  builder.Connect(plant->get_qdot_output(), controller->get_qdot_input());
+  builder.Connect(controller->get_v_output(), saturation->get_input_port());
+  builder.Connect(saturation->get_output_port(), plant->get_tau_input());
+  builder.Connect(saturation->get_output_port(), controller->get_tau_input());
+  builder.Connect(controller->get_r_output(), r_log->get_input_port());
+  return {builder.Build(), controller, r_log};
+}
+
+TEST(BlfAdaptiveControllerTest, RefusesAnInitialStateOutsideTheBarrier) {
+  // q(0) = [−0.5, 2], q̇(0) = 0 against q_d(0) = [0, 2], q̇_d(0) = [0.5, 0]: r(0) = [−0.5 − 0.3, 0], ‖r(0)‖ = 0.8.
+  BlfLoop loop = MakeBlfLoop(Vec2(-0.5, 2.0), Vec2::Zero(), 5.0);
+  Simulator simulator(*loop.diagram);
+  EXPECT_THAT([&] { simulator.Initialize(); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'controller'"), HasSubstr("||r(0)|| = 0.8"),
+                                                      HasSubstr("kappa = 0.5625"))));
+  // With κ just above ‖r(0)‖ the same state is inside, and the run starts.
+  BlfGains gains;
+  gains.kappa = 0.8000001;
+  BlfLoop inside = MakeBlfLoop(Vec2(-0.5, 2.0), Vec2::Zero(), 5.0, gains);
+  Simulator ok(*inside.diagram);
+  EXPECT_NO_THROW(ok.Initialize());
+}
+
+TEST(BlfAdaptiveControllerTest, ABarrierBreachDuringARunThrowsAndKeepsTheLog) {
+  // With τ_max = 0.05 the arm cannot follow the reference: r leaves the barrier set ‖r‖ < κ = 0.5625 (it
+  // starts at ‖r(0)‖ ≈ 0.3985).
+  const double h = 1e-3;
+  BlfLoop loop = MakeBlfLoop(Vec2(0.2, 1.8), Vec2::Zero(), 0.05);
+  Simulator simulator(*loop.diagram);
+  IntegratorConfig config;
+  config.fixed_step = h;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  std::string message;
+  try {
+    simulator.AdvanceTo(10.0);
+  } catch (const std::runtime_error& e) {
+    message = e.what();
+  }
+  ASSERT_FALSE(message.empty()) << "the run should have breached the barrier";
+  EXPECT_THAT(message, AllOf(HasSubstr("'controller'"), HasSubstr("the barrier is breached at t = "),
+                             HasSubstr(">= kappa^2 = 0.31640625"), HasSubstr("kappa = 0.5625")));
+  std::smatch match;
+  ASSERT_TRUE(std::regex_search(message, match, std::regex("breached at t = ([0-9.eE+-]+) s"))) << message;
+  const double t_breach = std::stod(match[1]);
+  ASSERT_TRUE(std::regex_search(message, match, std::regex("\\(\\|\\|r\\|\\| = ([0-9.eE+-]+)"))) << message;
+  EXPECT_GE(std::stod(match[1]), 0.5625);
+
+  // The log holds every accepted step up to the failure, all inside the barrier set.
+  const auto& log_context = loop.diagram->GetSubsystemContext(*loop.r_log, simulator.get_context());
+  const Eigen::VectorXd times = loop.r_log->GetTimes(log_context);
+  const Eigen::MatrixXd r = loop.r_log->GetSamples(log_context);
+  ASSERT_GT(times.size(), 10);
+  EXPECT_NEAR(r.col(0).norm(), std::hypot(0.38, 0.12), 1e-12) << "r(0) = q̇(0) − q̇_d(0) + α e(0) = [−0.38, −0.12]";
+  for (Eigen::Index k = 0; k < times.size(); ++k) EXPECT_LT(r.col(k).norm(), 0.5625) << times[k];
+  const double t_last = times[times.size() - 1];
+  EXPECT_GT(t_breach, t_last) << "the breach happened during the step after the last logged one";
+  EXPECT_LE(t_breach, t_last + h + 1e-8);  // the message prints 9 significant digits
+  // The last logged r is within one step's change of the barrier.
+  EXPECT_GT(r.col(r.cols() - 1).norm(), 0.5625 - 0.05);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// ClassicalAdaptiveController
+
+TEST(ClassicalAdaptiveControllerTest, PortsFeedthroughAndState) {
+  ClassicalAdaptiveController c(std::make_shared<models::TwoLinkArm>());
+  const std::vector<std::string> inputs{"q", "qdot", "q_d", "qdot_d", "qddot_d"};
+  ASSERT_EQ(c.num_input_ports(), 5);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_EQ(c.get_input_port(i).get_name(), inputs[i]);
+    EXPECT_EQ(c.get_input_port(i).size(), 2);
+  }
+  const std::vector<std::string> outputs{"tau", "r", "e", "theta_hat"};
+  const std::vector<int> sizes{2, 2, 2, 3};
+  ASSERT_EQ(c.num_output_ports(), 4);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_EQ(c.get_output_port(i).get_name(), outputs[i]);
+    EXPECT_EQ(c.get_output_port(i).size(), sizes[i]);
+  }
+  EXPECT_EQ(c.num_continuous_states(), 3);
+  EXPECT_EQ(c.GetDirectFeedthroughInputs(c.get_tau_output().get_index()), (std::vector<int>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(c.GetDirectFeedthroughInputs(c.get_r_output().get_index()), (std::vector<int>{0, 1, 2, 3}));
+  EXPECT_EQ(c.GetDirectFeedthroughInputs(c.get_e_output().get_index()), (std::vector<int>{0, 2}));
+  EXPECT_TRUE(c.GetDirectFeedthroughInputs(c.get_theta_hat_output().get_index()).empty());
+  auto context = c.CreateDefaultContext();
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("Gamma")), Flat(100.0 * Mat3::Identity()));
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("K1")), Flat(10.0 * Mat2::Identity()));
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("alpha"))[0], 0.6);
+}
+
+TEST(ClassicalAdaptiveControllerTest, OutputsAndDerivativesMatchThePapersLaws) {
+  const PaperArm arm;
+  for (bool default_gains : {true, false}) {
+    ClassicalGains gains;
+    if (!default_gains) {
+      gains.alpha = 1.3;  // the classical controller has no upper limit on α
+      gains.K1 = (Mat2() << 6.0, -1.0, -1.0, 9.0).finished();
+      gains.Gamma = (Mat3() << 50.0, 2.0, 0.0, 2.0, 20.0, 1.0, 0.0, 1.0, 80.0).finished();
+    }
+    ClassicalAdaptiveController c(std::make_shared<models::TwoLinkArm>(), gains);
+    auto context = c.CreateDefaultContext();
+    const Signals s = TestSignals();
+    for (int i = 0; i < 5; ++i) {
+      const Vec2* values[] = {&s.q, &s.qdot, &s.q_d, &s.qdot_d, &s.qddot_d};
+      context->FixInputPortValue(i, *values[i]);
+    }
+    const Vec3 theta_hat(0.3, 4.0, -0.2);
+    context->SetContinuousState(theta_hat);
+
+    const double alpha = default_gains ? 0.6 : gains.alpha;
+    const Mat2 K1 = default_gains ? Mat2(10.0 * Mat2::Identity()) : Mat2(gains.K1);
+    const Mat3 Gamma = default_gains ? Mat3(100.0 * Mat3::Identity()) : Mat3(gains.Gamma);
+    const PaperTerms t = Terms(arm, alpha, s);
+    const Vec2 tau = t.g.inverse() * (-t.Y * theta_hat - t.f0 - K1 * t.r);
+    const Vec3 theta_hat_dot = Gamma * t.Y.transpose() * t.r;
+
+    ExpectNear(c.get_tau_output().Eval(*context), tau, 1e-12, "tau");
+    ExpectNear(c.get_r_output().Eval(*context), t.r, 1e-15, "r");
+    ExpectNear(c.get_e_output().Eval(*context), Vec2(0.05, -0.1), 1e-15, "e");
+    ExpectNear(c.get_theta_hat_output().Eval(*context), theta_hat, 0.0, "theta_hat");
+    Eigen::VectorXd xdot(3);
+    c.CalcTimeDerivatives(*context, xdot);
+    ExpectNear(xdot, theta_hat_dot, 1e-10, "theta_hat_dot");
+  }
+}
+
+TEST(ClassicalAdaptiveControllerTest, ConstructorRejectsBadParameters) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  auto make = [&](auto modify) {
+    return [arm, modify] {
+      ClassicalGains g;
+      modify(g);
+      ClassicalAdaptiveController c(arm, g);
+    };
+  };
+  using E = std::invalid_argument;
+  EXPECT_THAT([] { ClassicalAdaptiveController c(nullptr); },
+              ThrowsMessage<E>(HasSubstr("ClassicalAdaptiveController: the model is null")));
+  EXPECT_THAT(make([](ClassicalGains& g) { g.alpha = 0.0; }),
+              ThrowsMessage<E>(HasSubstr("parameter 'alpha' must be > 0, got 0")));
+  EXPECT_THAT(make([](ClassicalGains& g) { g.alpha = kNaN; }), ThrowsMessage<E>(HasSubstr("parameter 'alpha' is NaN")));
+  EXPECT_THAT(make([](ClassicalGains& g) { g.alpha = kInf; }),
+              ThrowsMessage<E>(HasSubstr("parameter 'alpha' must be > 0, got inf")));
+  EXPECT_THAT(make([](ClassicalGains& g) { g.K1 = -Mat2::Identity(); }),
+              ThrowsMessage<E>(HasSubstr("ClassicalAdaptiveController: parameter 'K1' must be positive definite")));
+  EXPECT_THAT(make([](ClassicalGains& g) { g.K1 = Mat3::Identity(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'K1' must be 2x2, got 3x3")));
+  EXPECT_THAT(make([](ClassicalGains& g) { g.Gamma = (Eigen::MatrixXd(9, 1) << 1, 0, 0, 0, 1, 0, 0, 0, 1).finished(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma' must be 3x3, got 9x1")));
+  EXPECT_THAT(make([](ClassicalGains& g) { g.Gamma = (Mat3() << 1, 2, 0, 0, 1, 0, 0, 0, 1).finished(); }),
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma' must be symmetric")));
+
+  ClassicalAdaptiveController c(arm);
+  auto context = c.CreateDefaultContext();
+  EXPECT_THAT([&] { context->SetNumericParameter(c.GetNumericParameterIndex("alpha"), Eigen::VectorXd::Constant(1, -1.0)); },
+              ThrowsMessage<E>(HasSubstr("parameter 'alpha' must be > 0, got -1")));
+  EXPECT_THAT([&] { context->SetNumericParameter(c.GetNumericParameterIndex("Gamma"), Flat(-Mat3::Identity())); },
+              ThrowsMessage<E>(HasSubstr("parameter 'Gamma' must be positive definite (smallest eigenvalue -1)")));
+}
+
+}  // namespace
+}  // namespace kappa::systems
