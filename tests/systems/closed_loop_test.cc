@@ -1,0 +1,271 @@
+// The paper's closed loops (Section IV) with the analytic two-link arm: reference q_d = [0.5 sin t, 2 cos(t/4)],
+// paper gains, RK4 with h = 1 ms, NormMonitors on r, q, q̇ and τ. The scenario's initial state is
+// q(0) = [0.2, 1.8], q̇(0) = 0 (the paper does not give one).
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+#include <Eigen/Dense>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
+#include "models/two_link_arm.h"
+#include "systems/blf_adaptive_controller.h"
+#include "systems/classical_adaptive_controller.h"
+#include "systems/design_check.h"
+#include "systems/manipulator_plant.h"
+#include "systems/norm_monitor.h"
+#include "systems/saturation.h"
+#include "systems/sources.h"
+#include "systems/vector_logger.h"
+
+namespace kappa::systems {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+
+// The paper's constants (Section IV) and the derived ones, worked out by hand: δ₁ = 3.6 − 2 = 1.6,
+// δ₂ = 2.1 − 0.6 = 1.5, δ = 1.5, κ = 0.6 · 1.5 / 1.6 = 0.5625.
+constexpr double kAlpha = 0.6;
+constexpr double kKappa = 0.5625;
+constexpr double kBeta1 = 3.6;
+constexpr double kBeta2 = 2.1;
+constexpr double kTauMax = 5.0;
+constexpr double kHorizon = 30.0;
+constexpr double kStep = 1e-3;
+
+const Eigen::Vector2d kQ0(0.2, 1.8);
+const Eigen::Vector2d kQdot0(0.0, 0.0);
+
+// q_d(t) = [0.5 sin t, 2 cos(t/4)], written out here rather than taken from SinusoidalReference.
+Eigen::Vector2d ReferenceAt(double t) { return {0.5 * std::sin(t), 2.0 * std::cos(t / 4)}; }
+
+enum class Kind { kBlf, kClassical };
+
+struct Loop {
+  std::unique_ptr<Diagram> diagram;
+  const NormMonitor* r_monitor;
+  const NormMonitor* q_monitor;
+  const NormMonitor* qdot_monitor;
+  const NormMonitor* tau_monitor;
+  const ManipulatorPlant* plant;
+  const VectorLogger* e_log;
+};
+
+Loop MakeLoop(Kind kind, const Eigen::Vector2d& q0, const Eigen::Vector2d& qdot0) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  DiagramBuilder builder;
+  auto* reference = builder.AddNamedSystem("reference", std::make_unique<TrajectorySource>(2, SinusoidalReference{}.AsFunction()));
+  auto* plant = builder.AddNamedSystem("plant", std::make_unique<ManipulatorPlant>(arm, q0, qdot0));
+  auto* r_monitor = builder.AddNamedSystem("r_monitor", std::make_unique<NormMonitor>(2, kKappa, true, false, "r"));
+  auto* q_monitor = builder.AddNamedSystem("q_monitor", std::make_unique<NormMonitor>(2, kBeta1, true, false, "q"));
+  auto* qdot_monitor = builder.AddNamedSystem("qdot_monitor", std::make_unique<NormMonitor>(2, kBeta2, true, false, "qdot"));
+  auto* tau_monitor = builder.AddNamedSystem("tau_monitor", std::make_unique<NormMonitor>(2, kTauMax, false, false, "tau"));
+  auto* e_log = builder.AddNamedSystem("e_log", std::make_unique<VectorLogger>(2, 0.5));
+  const OutputPort<Eigen::VectorXd>* tau = nullptr;
+  const OutputPort<Eigen::VectorXd>* r = nullptr;
+  const OutputPort<Eigen::VectorXd>* e = nullptr;
+  if (kind == Kind::kBlf) {
+    auto* controller = builder.AddNamedSystem("controller", std::make_unique<BlfAdaptiveController>(arm));
+    auto* saturation = builder.AddNamedSystem("saturation", Saturation::PaperInput(2, kTauMax));
+    builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
+    builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
+    builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
+    builder.Connect(plant->get_q_output(), controller->get_q_input());
+    builder.Connect(plant->get_qdot_output(), controller->get_qdot_input());
+    builder.Connect(controller->get_v_output(), saturation->get_input_port());
+    builder.Connect(saturation->get_output_port(), controller->get_tau_input());
+    tau = &saturation->get_output_port();
+    r = &controller->get_r_output();
+    e = &controller->get_e_output();
+  } else {
+    auto* controller = builder.AddNamedSystem("controller", std::make_unique<ClassicalAdaptiveController>(arm));
+    builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
+    builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
+    builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
+    builder.Connect(plant->get_q_output(), controller->get_q_input());
+    builder.Connect(plant->get_qdot_output(), controller->get_qdot_input());
+    tau = &controller->get_tau_output();
+    r = &controller->get_r_output();
+    e = &controller->get_e_output();
+  }
+  builder.Connect(*tau, plant->get_tau_input());
+  builder.Connect(*tau, tau_monitor->get_input_port());
+  builder.Connect(*r, r_monitor->get_input_port());
+  builder.Connect(*e, e_log->get_input_port());
+  builder.Connect(plant->get_q_output(), q_monitor->get_input_port());
+  builder.Connect(plant->get_qdot_output(), qdot_monitor->get_input_port());
+  return {builder.Build(), r_monitor, q_monitor, qdot_monitor, tau_monitor, plant, e_log};
+}
+
+struct LoopRun {
+  SimulatorStatus status;
+  NormRecord r, q, qdot, tau;
+  double final_time;
+  double final_e;        // ‖q(T) − q_d(T)‖, from the plant's state and the hand-written reference
+  double late_max_e;     // max ‖e‖ over the last third of the horizon, from the periodic log
+};
+
+LoopRun Simulate(Kind kind, const Eigen::Vector2d& q0, const Eigen::Vector2d& qdot0) {
+  Loop loop = MakeLoop(kind, q0, qdot0);
+  Simulator simulator(*loop.diagram);
+  IntegratorConfig config;
+  config.fixed_step = kStep;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  LoopRun run;
+  run.status = simulator.AdvanceTo(kHorizon);
+  const Context& root = simulator.get_context();
+  auto record = [&](const NormMonitor* m) { return m->GetRecord(loop.diagram->GetSubsystemContext(*m, root)); };
+  run.r = record(loop.r_monitor);
+  run.q = record(loop.q_monitor);
+  run.qdot = record(loop.qdot_monitor);
+  run.tau = record(loop.tau_monitor);
+  run.final_time = root.get_time();
+  const auto x = loop.diagram->GetSubsystemContext(*loop.plant, root).get_continuous_state();
+  run.final_e = (Eigen::Vector2d(x.head(2)) - ReferenceAt(run.final_time)).norm();
+  const auto& log_context = loop.diagram->GetSubsystemContext(*loop.e_log, root);
+  const Eigen::VectorXd times = loop.e_log->GetTimes(log_context);
+  const Eigen::MatrixXd e = loop.e_log->GetSamples(log_context);
+  run.late_max_e = 0;
+  for (Eigen::Index k = 0; k < times.size(); ++k) {
+    if (times[k] >= 2 * kHorizon / 3) run.late_max_e = std::max(run.late_max_e, e.col(k).norm());
+  }
+  return run;
+}
+
+const DesignCheck& CheckNamed(const DesignReport& report, const std::string& name) {
+  for (const auto& check : report.checks) {
+    if (check.name == name) return check;
+  }
+  throw std::logic_error("no design check named '" + name + "'");
+}
+
+// e(0) = [0.2, −0.2], ė(0) = q̇(0) − q̇_d(0) = [−0.5, 0], r(0) = ė(0) + 0.6 e(0) = [−0.38, −0.12].
+const double kE0 = std::sqrt(0.08);
+const double kEdot0 = 0.5;
+const double kR0 = std::hypot(0.38, 0.12);
+
+TEST(ClosedLoopTest, TheScenarioSatisfiesAssumption3) {
+  TrajectorySource reference(2, SinusoidalReference{}.AsFunction());
+  const DesignReport report = CheckDesign(ConstraintDesign{}, reference, kQ0, kQdot0, kHorizon);
+  EXPECT_DOUBLE_EQ(report.delta1, 1.6);
+  EXPECT_DOUBLE_EQ(report.delta2, 1.5);
+  EXPECT_DOUBLE_EQ(report.delta, 1.5);
+  EXPECT_DOUBLE_EQ(report.kappa, kKappa);
+
+  const DesignCheck& e0 = CheckNamed(report, "Assumption 3: ||e(0)|| < kappa");
+  EXPECT_TRUE(e0.ok);
+  EXPECT_NEAR(e0.value, kE0, 1e-15);
+  EXPECT_DOUBLE_EQ(e0.bound, kKappa);
+  const DesignCheck& edot0 = CheckNamed(report, "Assumption 3: ||edot(0)|| < delta2");
+  EXPECT_TRUE(edot0.ok);
+  EXPECT_NEAR(edot0.value, kEdot0, 1e-15);
+  EXPECT_DOUBLE_EQ(edot0.bound, 1.5);
+  const DesignCheck& r0 = CheckNamed(report, "Lemma 1: ||r(0)|| < kappa");
+  EXPECT_TRUE(r0.ok);
+  EXPECT_NEAR(r0.value, kR0, 1e-15);
+  EXPECT_TRUE(CheckNamed(report, "0 < alpha < (sqrt(5)-1)/2").ok);
+  EXPECT_TRUE(CheckNamed(report, "alpha1 < beta1").ok);
+  EXPECT_TRUE(CheckNamed(report, "alpha2 < beta2").ok);
+
+  // Assumption 1: max ‖q_d‖ = 2 (at t = 0, 4π, 8π) meets α₁ = 2. But ‖q̇_d‖² = 0.25 cos² t + 0.25 sin²(t/4)
+  // reaches 0.5 at t = 2π: the paper's α₂ = 0.6 is below its own reference's √0.5 ≈ 0.707.
+  const DesignCheck& qd = CheckNamed(report, "Assumption 1: max ||q_d|| <= alpha1");
+  EXPECT_NEAR(qd.value, 2.0, 1e-12);
+  EXPECT_TRUE(qd.ok);
+  const DesignCheck& qdotd = CheckNamed(report, "Assumption 1: max ||qdot_d|| <= alpha2");
+  EXPECT_NEAR(qdotd.value, std::sqrt(0.5), 1e-6);
+  EXPECT_FALSE(qdotd.ok);
+}
+
+TEST(ClosedLoopTest, BlfLoopKeepsEveryConstraintAndTracks) {
+  const LoopRun run = Simulate(Kind::kBlf, kQ0, kQdot0);
+  EXPECT_FALSE(run.status.reached_termination());
+  EXPECT_EQ(run.final_time, kHorizon);
+  EXPECT_EQ(run.r.samples, run.q.samples);
+  EXPECT_GE(run.r.samples, static_cast<long>(kHorizon / kStep) + 1);
+
+  EXPECT_FALSE(run.r.violated()) << "first violation at t = " << run.r.first_violation;
+  EXPECT_LT(run.r.max_norm, kKappa);
+  // ‖r‖ never grows above its initial value here.
+  EXPECT_NEAR(run.r.max_norm, kR0, 1e-12);
+  EXPECT_EQ(run.r.time_of_max, 0.0);
+  EXPECT_FALSE(run.q.violated());
+  EXPECT_LT(run.q.max_norm, kBeta1);
+  EXPECT_FALSE(run.qdot.violated());
+  EXPECT_LT(run.qdot.max_norm, kBeta2);
+  EXPECT_FALSE(run.tau.violated());
+  EXPECT_LE(run.tau.max_norm, kTauMax);
+
+  // Tracking: the error left after 20 s is a small fraction of ‖e(0)‖.
+  EXPECT_LT(run.final_e, 0.1 * kE0);
+  EXPECT_LT(run.late_max_e, 0.15 * kE0);
+}
+
+TEST(ClosedLoopTest, ClassicalLoopExceedsTheInputBound) {
+  const LoopRun run = Simulate(Kind::kClassical, kQ0, kQdot0);
+  EXPECT_FALSE(run.status.reached_termination());
+  EXPECT_EQ(run.final_time, kHorizon);
+
+  // τ(0) = M(q0) (q̈_d(0) − α ė(0) − K₁ r(0)) with θ̂(0) = 0 (h₀ = 0 for this arm), by hand:
+  // q̈_d(0) = [0, −0.125], ė(0) = [−0.5, 0], r(0) = [−0.38, −0.12].
+  const double c2 = std::cos(1.8);
+  Eigen::Matrix2d M;
+  M << 3.473 + 2 * 0.242 * c2, 0.196 + 0.242 * c2, 0.196 + 0.242 * c2, 0.196;
+  const Eigen::Vector2d a(0.0 + kAlpha * 0.5 + 10 * 0.38, -0.125 + 10 * 0.12);
+  const double tau0 = (M * a).norm();
+  ASSERT_GT(tau0, kTauMax);
+
+  ASSERT_TRUE(run.tau.violated());
+  EXPECT_EQ(run.tau.first_violation, 0.0);
+  EXPECT_GE(run.tau.max_norm, tau0 - 1e-12);
+  EXPECT_GT(run.tau.violation_duration, 0.0);
+  // Unsaturated, it tracks (no state bound is at stake from this start).
+  EXPECT_LT(run.final_e, 0.1 * kE0);
+  EXPECT_FALSE(run.q.violated());
+  EXPECT_FALSE(run.qdot.violated());
+}
+
+TEST(ClosedLoopTest, BlfNeedsLessTorqueThanClassical) {
+  const LoopRun blf = Simulate(Kind::kBlf, kQ0, kQdot0);
+  const LoopRun classical = Simulate(Kind::kClassical, kQ0, kQdot0);
+  EXPECT_LT(blf.tau.max_norm, classical.tau.max_norm);
+  EXPECT_LE(blf.tau.max_norm, kTauMax);
+  EXPECT_GT(classical.tau.max_norm, 2 * kTauMax);
+}
+
+TEST(ClosedLoopTest, AnInitialStateOutsideTheBarrierSetIsRefused) {
+  // q(0) = [−0.5, 2]: e(0) = [−0.5, 0] and ė(0) = [−0.5, 0] meet Assumption 3 (0.5 < κ, 0.5 < δ₂), but
+  // r(0) = [−0.8, 0] lies outside ‖r‖ < κ.
+  const Eigen::Vector2d q0(-0.5, 2.0);
+  TrajectorySource reference(2, SinusoidalReference{}.AsFunction());
+  const DesignReport report = CheckDesign(ConstraintDesign{}, reference, q0, kQdot0, kHorizon);
+  EXPECT_TRUE(CheckNamed(report, "Assumption 3: ||e(0)|| < kappa").ok);
+  EXPECT_TRUE(CheckNamed(report, "Assumption 3: ||edot(0)|| < delta2").ok);
+  const DesignCheck& r0 = CheckNamed(report, "Lemma 1: ||r(0)|| < kappa");
+  EXPECT_FALSE(r0.ok);
+  EXPECT_NEAR(r0.value, 0.8, 1e-15);
+
+  Loop loop = MakeLoop(Kind::kBlf, q0, kQdot0);
+  Simulator simulator(*loop.diagram);
+  EXPECT_THAT([&] { simulator.AdvanceTo(kHorizon); },
+              ThrowsMessage<std::runtime_error>(
+                  AllOf(HasSubstr("'controller' failed at t = 0"), HasSubstr("||r(0)|| = 0.8"), HasSubstr("kappa = 0.5625"))));
+  EXPECT_EQ(simulator.get_context().get_time(), 0.0);
+
+  // The classical controller has no barrier: it starts, and r(0) is outside the set.
+  const LoopRun classical = Simulate(Kind::kClassical, q0, kQdot0);
+  EXPECT_TRUE(classical.r.violated());
+  EXPECT_EQ(classical.r.first_violation, 0.0);
+  EXPECT_NEAR(classical.r.max_norm, 0.8, 1e-12);
+}
+
+}  // namespace
+}  // namespace kappa::systems
