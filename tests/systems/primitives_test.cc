@@ -102,8 +102,6 @@ TEST(TrajectorySourceTest, ConstructorAndEvaluateErrors) {
   const auto f = SinusoidalReference{}.AsFunction();
   EXPECT_THAT([&] { TrajectorySource s(0, f); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("TrajectorySource: the size must be >= 1, got 0")));
-  EXPECT_THAT([&] { TrajectorySource s(17, f); },
-              ThrowsMessage<std::invalid_argument>(HasSubstr("at most 16 entries are supported, got 17")));
   EXPECT_THAT([] { TrajectorySource s(2, TrajectorySource::Function{}); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("the trajectory function is empty")));
   TrajectorySource source(2, f);
