@@ -1,7 +1,7 @@
 // Framework overhead: each diagram against a hand-written loop of the same equations with the same
 // integrator and steps, measured in this process and printed as ratios (medians of interleaved repeats).
 //
-//   ./build/bench/framework_bench [--repeats N]
+//   ./build/bench/framework_bench [--repeats N] [--only chain|paper]
 
 #include <algorithm>
 #include <chrono>
@@ -179,13 +179,13 @@ Eigen::VectorXd SimulateDiagram(const kappa::Diagram& diagram, const kappa::diag
   simulator.set_integrator(kappa::MakeIntegrator("rk4", config));
   simulator.set_witness_localization(false);
   auto& context = simulator.get_mutable_context();
-  // State order: controller (θ̂, r₁, K_d, K₂: 11) then plant (q, q̇: 4).
+  // State order: controller (θ̂, r₁, K_d, K₂: 13) then plant (q, q̇: 4).
   context.get_mutable_continuous_state().tail(4) << s.q0, s.qdot0;
   simulator.AdvanceTo(t_final);
   return simulator.get_context().get_continuous_state();
 }
 
-void PaperLoop(int repeats) {
+void PaperLoop(int repeats, bool with_simbody) {
   kappa::diagrams::Scenario s;
   const double t_final = 10.0;
   const int steps = static_cast<int>(std::lround(t_final / s.dt));
@@ -199,23 +199,29 @@ void PaperLoop(int repeats) {
   const double dq = (x_framework.tail(4).head(2) - x_hand.head(2)).cwiseAbs().maxCoeff();
   std::printf("paper loop (analytic arm, rk4 h=1e-3, 10 s)  framework %8.2f ms  hand %8.2f ms  ratio %5.2f  (max |dq| = %.1e)\n",
               tf * 1e3, th * 1e3, tf / th, dq);
+  if (!with_simbody) return;
   Eigen::VectorXd x_simbody;
   const auto [ts, ta] = Compare(
       std::max(3, repeats / 3), [&] { x_simbody = SimulateDiagram(*simbody, s, t_final); },
       [&] { x_framework = SimulateDiagram(*analytic, s, t_final); });
   std::printf("paper loop, Simbody plant vs analytic plant  simbody %8.2f ms  analytic %8.2f ms  ratio %5.2f  (max |dq| = %.1e)\n",
-              ts * 1e3, ta * 1e3, ts / ta, (x_simbody - x_framework).tail(4).head(2).cwiseAbs().maxCoeff());
+              ts * 1e3, ta * 1e3, ts / ta, (x_simbody.tail(4).head(2) - x_framework.tail(4).head(2)).cwiseAbs().maxCoeff());
+  std::printf("  final q: simbody [%.17g, %.17g], analytic [%.17g, %.17g]\n", x_simbody[13], x_simbody[14], x_framework[13], x_framework[14]);
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   int repeats = 15;
+  std::string only;
   for (int i = 1; i + 1 < argc; ++i) {
     if (std::strcmp(argv[i], "--repeats") == 0) repeats = std::max(1, std::atoi(argv[i + 1]));
+    if (std::strcmp(argv[i], "--only") == 0) only = argv[i + 1];  // chain | paper
   }
   std::printf("kappa framework overhead (median of %d interleaved runs; ratio = framework / hand-written)\n", repeats);
-  for (int k : {1, 10, 100}) GainChain(k, repeats);
-  PaperLoop(repeats);
+  if (only.empty() || only == "chain") {
+    for (int k : {1, 10, 100}) GainChain(k, repeats);
+  }
+  if (only.empty() || only == "paper") PaperLoop(repeats, only.empty());
   return 0;
 }

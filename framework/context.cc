@@ -80,12 +80,9 @@ AbstractValue& Context::mutable_abstract_at(int i) {
   return *abstract_[i];
 }
 
-const Eigen::VectorXd& Context::get_numeric_parameter(int i) const {
-  if (i < 0 || i >= num_numeric_parameters()) {
-    throw std::out_of_range(fmt::format("system '{}' has {} numeric parameters; there is no parameter {}",
-                                        system_->GetDescription(), num_numeric_parameters(), i));
-  }
-  return parameters_[i];
+void Context::ThrowNoParameter(int i) const {
+  throw std::out_of_range(fmt::format("system '{}' has {} numeric parameters; there is no parameter {}",
+                                      system_->GetDescription(), num_numeric_parameters(), i));
 }
 
 void Context::SetNumericParameter(int i, const Eigen::Ref<const Eigen::VectorXd>& value) {

@@ -61,9 +61,21 @@ class Context {
     return mutable_abstract_at(i).get_mutable_value<T>();
   }
 
+  /// Cache entry `i` of a leaf system: scratch a block fills while computing one output and reads back in
+  /// another computation at the same context (e.g. terms shared by an output and the derivatives). It is
+  /// trustworthy only while outputs_current() holds after a sweep that computed it. Mutable through a
+  /// const context on purpose: filling it changes no state.
+  template <class T>
+  T& get_cache_entry(int i) const {
+    return cache_[i]->get_mutable_value<T>();
+  }
+
   /// Numeric parameter `i` of a leaf system.
   int num_numeric_parameters() const { return static_cast<int>(parameters_.size()); }
-  const Eigen::VectorXd& get_numeric_parameter(int i) const;
+  const Eigen::VectorXd& get_numeric_parameter(int i) const {
+    if (static_cast<unsigned>(i) >= parameters_.size()) ThrowNoParameter(i);
+    return parameters_[i];
+  }
   /// Sets numeric parameter `i`; throws std::invalid_argument naming the parameter if the size differs or
   /// a value is not finite, and whatever the system's own validation throws.
   void SetNumericParameter(int i, const Eigen::Ref<const Eigen::VectorXd>& value);
@@ -108,6 +120,7 @@ class Context {
   friend class Diagram;
 
   Context(const System* system, Context* root, double* xc, int nxc);
+  [[noreturn]] void ThrowNoParameter(int i) const;
   const AbstractValue& abstract_at(int i) const;
   AbstractValue& mutable_abstract_at(int i);
   void SetInputSource(int i, const AbstractValue* source);
@@ -121,6 +134,7 @@ class Context {
   int nxc_;
   std::vector<Eigen::VectorXd> discrete_;
   std::vector<std::unique_ptr<AbstractValue>> abstract_;
+  std::vector<std::unique_ptr<AbstractValue>> cache_;
   std::vector<Eigen::VectorXd> parameters_;
   std::vector<const AbstractValue*> inputs_;
   std::vector<std::unique_ptr<AbstractValue>> fixed_inputs_;

@@ -35,11 +35,10 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::stri
     }
   }
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
-  const int index = port.get_index();
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
-  output_calcs_.push_back([calc = std::move(calc), index](const Context& c) {
-    calc(c, &const_cast<Context&>(c).output_storage(index).get_mutable_value<Eigen::VectorXd>());
-  });
+  output_is_vector_.push_back(1);
+  vector_calcs_.push_back(std::move(calc));
+  output_calcs_.emplace_back();
   output_dependencies_.push_back(std::move(depends_on));
   return port;
 }
@@ -171,6 +170,7 @@ void LeafSystem::DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorX
 
 void LeafSystem::CalcLeafTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   DoCalcTimeDerivatives(context, derivatives);
+  if (derivatives.allFinite()) return;
   for (Eigen::Index k = 0; k < derivatives.size(); ++k) {
     if (!std::isfinite(derivatives[k])) {
       throw std::runtime_error(fmt::format("system '{}': the derivative of continuous state {} is {} at t = {}",
@@ -185,6 +185,8 @@ void LeafSystem::DoBuildContext(Context& context) const {
   context.discrete_ = initial_discrete_state_;
   context.abstract_.clear();
   for (const auto& model : abstract_models_) context.abstract_.push_back(model->Clone());
+  context.cache_.clear();
+  for (const auto& model : cache_models_) context.cache_.push_back(model->Clone());
   context.parameters_ = parameter_defaults_;
   context.inputs_.assign(num_input_ports(), nullptr);
   context.fixed_inputs_.resize(num_input_ports());
@@ -196,20 +198,26 @@ void LeafSystem::DoBuildContext(Context& context) const {
   }
 }
 
-void LeafSystem::CheckFiniteOutput(const Context& context, int i) const {
-  if (get_output_port(i).get_kind() != PortKind::kVector) return;
-  const auto& y = context.output_storage(i).get_value<Eigen::VectorXd>();
+void LeafSystem::ThrowNonFiniteOutput(const Context& context, int i) const {
+  const auto& y = static_cast<const Value<Eigen::VectorXd>&>(context.output_storage(i)).get();
   for (Eigen::Index k = 0; k < y.size(); ++k) {
     if (!std::isfinite(y[k])) {
       throw std::runtime_error(fmt::format("system '{}' output port '{}' entry {} is {} at t = {}", GetDescription(),
                                            get_output_port(i).get_name(), k, y[k], context.get_time()));
     }
   }
+  throw std::logic_error(fmt::format("system '{}' output port '{}' was reported non-finite but is finite",
+                                     GetDescription(), get_output_port(i).get_name()));
 }
 
 void LeafSystem::DoEvalOutput(const Context& context, int i) const {
-  output_calcs_[i](context);
-  CheckFiniteOutput(context, i);
+  if (!output_is_vector_[i]) {
+    output_calcs_[i](context);
+    return;
+  }
+  auto& y = static_cast<Value<Eigen::VectorXd>&>(const_cast<Context&>(context).output_storage(i)).get_mutable();
+  vector_calcs_[i](context, &y);
+  if (!y.allFinite()) ThrowNonFiniteOutput(context, i);
 }
 
 void LeafSystem::EvalAllOutputs(const Context& context) const {

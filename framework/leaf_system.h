@@ -80,10 +80,12 @@ class LeafSystem : public System {
     const OutputPort<T>& port = AddOutputPort<T>(std::move(name), PortKind::kAbstract, 0);
     const int index = port.get_index();
     output_models_.push_back(std::make_unique<Value<T>>(std::move(model)));
+    vector_calcs_.emplace_back();
     output_calcs_.push_back([calc = std::move(calc), index](const Context& c) {
       calc(c, &const_cast<Context&>(c).output_storage(index).template get_mutable_value<T>());
     });
     output_dependencies_.push_back(std::move(depends_on));
+    output_is_vector_.push_back(0);
     return port;
   }
 
@@ -96,6 +98,12 @@ class LeafSystem : public System {
   int DeclareAbstractState(T initial) {
     abstract_models_.push_back(std::make_unique<Value<T>>(std::move(initial)));
     return static_cast<int>(abstract_models_.size()) - 1;
+  }
+  /// A cache entry of type T (see Context::get_cache_entry); returns its index.
+  template <class T>
+  int DeclareCacheEntry(T model) {
+    cache_models_.push_back(std::make_unique<Value<T>>(std::move(model)));
+    return static_cast<int>(cache_models_.size()) - 1;
   }
   /// A named numeric parameter with a default; `validate` (optional) throws std::invalid_argument naming
   /// the parameter for a bad value. Returns its index.
@@ -132,15 +140,18 @@ class LeafSystem : public System {
   }
   void DoBuildContext(Context& context) const override;
   void DoEvalOutput(const Context& context, int i) const override;
-  void CheckFiniteOutput(const Context& context, int i) const;
+  [[noreturn]] void ThrowNonFiniteOutput(const Context& context, int i) const;
 
-  std::vector<std::function<void(const Context&)>> output_calcs_;
+  std::vector<std::function<void(const Context&)>> output_calcs_;  // abstract outputs
+  std::vector<VectorCalc> vector_calcs_;                            // vector outputs
   std::vector<std::unique_ptr<AbstractValue>> output_models_;
   std::vector<Dependencies> output_dependencies_;
   Eigen::VectorXd initial_continuous_state_;
   std::vector<std::string> continuous_state_names_;
   std::vector<Eigen::VectorXd> initial_discrete_state_;
   std::vector<std::unique_ptr<AbstractValue>> abstract_models_;
+  std::vector<std::unique_ptr<AbstractValue>> cache_models_;
+  std::vector<char> output_is_vector_;
   std::vector<std::string> parameter_names_;
   std::vector<Eigen::VectorXd> parameter_defaults_;
   std::vector<std::function<void(const Eigen::VectorXd&)>> parameter_validators_;

@@ -17,9 +17,9 @@ using VecM = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxParams, 1>;
 using MatNN = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDofs, kMaxDofs>;
 using MatNM = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDofs, kMaxParams>;
 
-/// e = q − q_d, ė = q̇ − q̇_d, r = ė + α e; M(q), h₀(q, q̇), W(q, q̇).
+/// e = q − q_d, ė = q̇ − q̇_d, r = ė + α e; M(q), h₀(q, q̇), W(q, q̇); and, once filled, the input v.
 struct TrackingTerms {
-  VecN e, edot, r, h0;
+  VecN e, edot, r, h0, v;
   MatNN M;
   MatNM W;
 
@@ -43,11 +43,12 @@ struct TrackingTerms {
   template <class Out>
   void CertaintyEquivalenceInput(const Eigen::Ref<const Eigen::VectorXd>& theta_hat, const Eigen::VectorXd& qddot_d,
                                  double alpha, const Eigen::Ref<const Eigen::MatrixXd>& K1, Out* v) const {
+    // Coefficient-based (lazy) products: at these sizes Eigen's blocked kernels cost more than the math.
     VecN a = qddot_d - alpha * edot;
-    a.noalias() -= K1 * r;
-    v->noalias() = W * theta_hat;
+    a.noalias() -= K1.lazyProduct(r);
+    v->noalias() = W.lazyProduct(theta_hat);
     *v += h0;
-    v->noalias() += M * a;
+    v->noalias() += M.lazyProduct(a);
   }
 };
 

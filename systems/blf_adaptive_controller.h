@@ -73,6 +73,7 @@ class BlfAdaptiveController final : public LeafSystem {
   std::shared_ptr<const models::ManipulatorModel> model_;
   BlfGains gains_;
   int n_, m_;
+  int terms_;  // cache entry: the TrackingTerms and v of the last output sweep
   int alpha_, kappa_, K1_, Gamma_, Gamma_d_, Gamma_2_;  // parameter indices
   const InputPort<Eigen::VectorXd>* q_;
   const InputPort<Eigen::VectorXd>* qdot_;

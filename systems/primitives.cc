@@ -31,7 +31,12 @@ Gain::Gain(const Eigen::MatrixXd& K) : K_(K) {
 }
 
 void Gain::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
-  y->noalias() = K_ * u_->Eval(context);
+  // Small gains are multiplied coefficient by coefficient: Eigen's blocked kernel costs more at these sizes.
+  if (K_.rows() <= 8 && K_.cols() <= 8) {
+    y->noalias() = K_.lazyProduct(u_->Eval(context));
+  } else {
+    y->noalias() = K_ * u_->Eval(context);
+  }
 }
 
 Adder::Adder(int n, std::vector<double> signs) : signs_(std::move(signs)) {

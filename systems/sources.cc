@@ -1,6 +1,7 @@
 #include "systems/sources.h"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -24,30 +25,26 @@ void ConstantSource::CalcOutput(const Context& context, Eigen::VectorXd* y) cons
 
 TrajectorySource::TrajectorySource(int n, Function function) : n_(n), function_(std::move(function)) {
   if (n < 1) throw std::invalid_argument(fmt::format("TrajectorySource: the size must be >= 1, got {}", n));
-  if (n > 16) throw std::invalid_argument(fmt::format("TrajectorySource: at most 16 entries are supported, got {}", n));
   if (!function_) throw std::invalid_argument("TrajectorySource: the trajectory function is empty");
-  // The three outputs come from one call; each output evaluates it, which is cheap next to the rest.
+  // One call of the function gives all three outputs: whichever output is computed first at a new time
+  // fills the other two, and the cache entry remembers that time.
+  const int last_time = DeclareCacheEntry(std::numeric_limits<double>::quiet_NaN());
+  auto calc = [this, last_time](const Context& c) {
+    double& cached = c.get_cache_entry<double>(last_time);
+    const double t = c.get_time();
+    if (cached == t) return;
+    auto& mutable_context = const_cast<Context&>(c);
+    function_(t, mutable_context.output_storage(0).get_mutable_value<Eigen::VectorXd>(),
+              mutable_context.output_storage(1).get_mutable_value<Eigen::VectorXd>(),
+              mutable_context.output_storage(2).get_mutable_value<Eigen::VectorXd>());
+    cached = t;
+  };
   q_ = &DeclareVectorOutputPort(
-      "q_d", n,
-      [this](const Context& c, Eigen::VectorXd* y) {
-        Eigen::Matrix<double, Eigen::Dynamic, 2, 0, 16, 2> d(n_, 2);
-        function_(c.get_time(), *y, d.col(0), d.col(1));
-      },
-      std::vector<int>{});
+      "q_d", n, [calc](const Context& c, Eigen::VectorXd*) { calc(c); }, std::vector<int>{});
   qdot_ = &DeclareVectorOutputPort(
-      "qdot_d", n,
-      [this](const Context& c, Eigen::VectorXd* y) {
-        Eigen::Matrix<double, Eigen::Dynamic, 2, 0, 16, 2> d(n_, 2);
-        function_(c.get_time(), d.col(0), *y, d.col(1));
-      },
-      std::vector<int>{});
+      "qdot_d", n, [calc](const Context& c, Eigen::VectorXd*) { calc(c); }, std::vector<int>{});
   qddot_ = &DeclareVectorOutputPort(
-      "qddot_d", n,
-      [this](const Context& c, Eigen::VectorXd* y) {
-        Eigen::Matrix<double, Eigen::Dynamic, 2, 0, 16, 2> d(n_, 2);
-        function_(c.get_time(), d.col(0), d.col(1), *y);
-      },
-      std::vector<int>{});
+      "qddot_d", n, [calc](const Context& c, Eigen::VectorXd*) { calc(c); }, std::vector<int>{});
 }
 
 void TrajectorySource::Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,

@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <string>
 
+#include <unistd.h>
+
 #include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -18,10 +20,12 @@ using ::testing::HasSubstr;
 
 const std::string kUrdfDir = KAPPA_URDF_DIR;
 
-// Writes `xml` to a fresh file in the test's temporary directory and returns its path.
+// Writes `xml` to a fresh file in the test's temporary directory and returns its path. ctest runs each test
+// in its own process, in parallel: the process id keeps their files apart.
 std::string WriteTemp(const std::string& xml) {
   static int counter = 0;
-  const std::string path = fmt::format("{}/kappa_urdf_loader_test_{}.urdf", ::testing::TempDir(), counter++);
+  const std::string path =
+      fmt::format("{}/kappa_urdf_loader_test_{}_{}.urdf", ::testing::TempDir(), ::getpid(), counter++);
   std::ofstream(path) << xml;
   return path;
 }
