@@ -22,6 +22,9 @@ find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+if(KAPPA_BUILD_TESTS)
+  enable_testing()
+endif()
 
 # kappa_framework: ports, systems, contexts, diagrams, simulator, integrators, events.
 add_library(kappa_framework
@@ -78,7 +81,6 @@ if(KAPPA_BUILD_EXAMPLES)
   add_subdirectory(examples)
 endif()
 if(KAPPA_BUILD_TESTS)
-  enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
 endif()

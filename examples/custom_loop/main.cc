@@ -1,0 +1,42 @@
+// The README's "your own diagram" example, compiled and run by ctest so that it stays true.
+// Run from the source tree: ./build/examples/custom_loop [q.csv]
+
+#include <cstdio>
+#include <memory>
+
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
+#include "models/two_link_arm.h"
+#include "systems/blf_adaptive_controller.h"
+#include "systems/saturation.h"
+#include "systems/simbody_plant.h"
+#include "systems/sources.h"
+#include "systems/vector_logger.h"
+
+int main(int argc, char** argv) {
+  using namespace kappa;
+  auto arm = std::make_shared<models::TwoLinkArm>();  // the controller's model: known M(q), regressor
+  DiagramBuilder b;
+  auto* ref = b.AddNamedSystem("reference", std::make_unique<systems::TrajectorySource>(2, systems::SinusoidalReference{}.AsFunction()));
+  auto* ctrl = b.AddNamedSystem("controller", std::make_unique<systems::BlfAdaptiveController>(arm));
+  auto* sat = b.AddNamedSystem("saturation", systems::Saturation::PaperInput(2, /*tau_max=*/5.0));
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<systems::SimbodyPlant>("models/urdf/two_link_arm.urdf"));
+  auto* log = b.AddNamedSystem("log_q", std::make_unique<systems::VectorLogger>(2, /*period=*/0.01));
+  b.Connect(ref->get_q_d_output(), ctrl->get_q_d_input());
+  b.Connect(ref->get_qdot_d_output(), ctrl->get_qdot_d_input());
+  b.Connect(ref->get_qddot_d_output(), ctrl->get_qddot_d_input());
+  b.Connect(plant->get_q_output(), ctrl->get_q_input());
+  b.Connect(plant->get_qdot_output(), ctrl->get_qdot_input());
+  b.Connect(ctrl->get_v_output(), sat->get_input_port());
+  b.Connect(sat->get_output_port(), plant->get_tau_input());
+  b.Connect(sat->get_output_port(), ctrl->get_tau_input());  // saturated τ fed back: no algebraic loop
+  b.Connect(plant->get_q_output(), log->get_input_port());
+  auto diagram = b.Build("my_loop");
+  Simulator sim(*diagram);
+  diagram->GetMutableSubsystemContext(*plant, sim.get_mutable_context()).SetContinuousState(Eigen::Vector4d(0.2, 1.8, 0, 0));
+  sim.AdvanceTo(30.0);
+  log->WriteCsv(diagram->GetSubsystemContext(*log, sim.get_context()), argc > 1 ? argv[1] : "q.csv");
+  const auto& q = sim.get_context().get_continuous_state();
+  std::printf("q(30) = [%.4f, %.4f] rad after %ld steps\n", q[13], q[14], sim.get_statistics().steps);
+  return 0;
+}
