@@ -224,6 +224,72 @@ TEST(BlfAdaptiveControllerTest, OutputsAndDerivativesMatchThePapersLaws) {
   ExpectNear(Eigen::Map<const Eigen::MatrixXd>(xdot.data() + c.K2_offset(), 2, 2), K2_dot, 1e-11, "K2_dot");
 }
 
+// ẋ of the BLF controller from the paper's laws, for state x = [θ̂, r₁, vec K_d, vec K₂].
+Eigen::VectorXd PaperBlfDerivatives(const BlfGains& gains, const Signals& s, const Eigen::VectorXd& x) {
+  const PaperArm arm;
+  const Vec3 theta_hat = x.head(3);
+  const Vec2 r1 = x.segment(3, 2);
+  const Mat2 K2 = Eigen::Map<const Mat2>(x.data() + 9);
+  const PaperTerms t = Terms(arm, gains.alpha, s);
+  const Vec2 v = t.g.inverse() * (-t.Y * theta_hat - t.f0 - gains.K1 * t.r);
+  const Vec2 delta_tau = s.tau - v;
+  const Vec2 r_d = t.r - r1;
+  const double b = gains.kappa * gains.kappa - t.r.dot(t.r);
+  Eigen::VectorXd xdot(13);
+  xdot.head(3) = gains.Gamma * t.Y.transpose() * (t.r / b + r_d);
+  xdot.segment(3, 2) = -gains.K1 * r1 + K2 * delta_tau;
+  const Mat2 Kd_dot = -gains.Gamma_d * (t.r / b + r_d) * delta_tau.transpose();
+  const Mat2 K2_dot = -gains.Gamma_2 * t.r * delta_tau.transpose() / b;
+  xdot.segment(5, 4) = Flat(Kd_dot);
+  xdot.segment(9, 4) = Flat(K2_dot);
+  return xdot;
+}
+
+TEST(BlfAdaptiveControllerTest, DerivativesFollowChangesMadeAfterAnOutputSweep) {
+  // The derivatives may reuse what the output sweep computed: a change of state, input, time or parameter
+  // after the sweep must not leave them stale.
+  BlfGains gains = TestBlfGains();
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>(), gains);
+  auto context = c.CreateDefaultContext();
+  Signals s = TestSignals();
+  FixBlfInputs(c, *context, s);
+  Eigen::VectorXd x(13);
+  x << 0.1, 2.0, 0.5, 0.01, -0.02, 0.2, 0.3, -0.1, 0.05, 0.3, -0.2, 0.1, 0.4;
+  context->SetContinuousState(x);
+  Eigen::VectorXd xdot(13);
+
+  c.EvalAllOutputs(*context);
+  c.CalcTimeDerivatives(*context, xdot);
+  ExpectNear(xdot, PaperBlfDerivatives(gains, s, x), 1e-10, "after a sweep");
+
+  c.EvalAllOutputs(*context);
+  x.head(3) << -0.3, 1.0, 2.0;
+  context->SetContinuousState(x);
+  c.CalcTimeDerivatives(*context, xdot);
+  ExpectNear(xdot, PaperBlfDerivatives(gains, s, x), 1e-10, "state changed after the sweep");
+
+  c.EvalAllOutputs(*context);
+  s.q << 0.28, 1.25;
+  s.tau << -2.0, 0.7;
+  context->FixInputPortValue(c.get_q_input().get_index(), s.q);
+  context->FixInputPortValue(c.get_tau_input().get_index(), s.tau);
+  c.CalcTimeDerivatives(*context, xdot);
+  ExpectNear(xdot, PaperBlfDerivatives(gains, s, x), 1e-10, "inputs changed after the sweep");
+
+  c.EvalAllOutputs(*context);
+  gains.K1 = (Mat2() << 7.0, 0.5, 0.5, 9.0).finished();
+  context->SetNumericParameter(c.GetNumericParameterIndex("K1"), Flat(gains.K1));
+  c.CalcTimeDerivatives(*context, xdot);
+  ExpectNear(xdot, PaperBlfDerivatives(gains, s, x), 1e-10, "K1 changed after the sweep");
+
+  // Only v evaluated (no sweep), then the state changed.
+  c.get_v_output().Eval(*context);
+  x.segment(3, 2) << 0.05, 0.04;
+  context->SetContinuousState(x);
+  c.CalcTimeDerivatives(*context, xdot);
+  ExpectNear(xdot, PaperBlfDerivatives(gains, s, x), 1e-10, "state changed after evaluating v alone");
+}
+
 TEST(BlfAdaptiveControllerTest, WithTheTrueParametersVCancelsTheDynamics) {
   // With θ̂ = θ and τ = v, the closed loop is ṙ = −K₁ r (Δτ = 0): check it through the arm's own equation
   // M q̈ + W θ = τ solved by hand.
