@@ -1,9 +1,11 @@
 #pragma once
 
 // Terms shared by the paper's two adaptive controllers (shared/notes/paper.md): tracking errors, the known
-// inertia, the force regressor, and the certainty-equivalence input. Fixed-capacity Eigen types keep the
-// hot path free of heap allocation.
+// inertia, the force regressor, and the certainty-equivalence input. Templated on the sizes so that the
+// paper's arm (n = 2, m = 3) runs on fixed-size Eigen types; any other size runs on fixed-capacity dynamic
+// types. Neither allocates.
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include "models/manipulator_model.h"
@@ -12,43 +14,61 @@ namespace kappa::systems::internal {
 
 constexpr int kMaxDofs = 8;
 constexpr int kMaxParams = 16;
-using VecN = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDofs, 1>;
-using VecM = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxParams, 1>;
-using MatNN = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDofs, kMaxDofs>;
-using MatNM = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDofs, kMaxParams>;
 
-/// e = q − q_d, ė = q̇ − q̇_d, r = ė + α e; M(q), h₀(q, q̇), W(q, q̇); and, once filled, the input v.
+/// Eigen types for n joints and m parameters (Eigen::Dynamic for sizes known only at run time).
+template <int N, int M>
+struct Sized {
+  static constexpr int kN = N == Eigen::Dynamic ? kMaxDofs : N;
+  static constexpr int kM = M == Eigen::Dynamic ? kMaxParams : M;
+  using VecN = Eigen::Matrix<double, N, 1, 0, kN, 1>;
+  using VecM = Eigen::Matrix<double, M, 1, 0, kM, 1>;
+  using MatNN = Eigen::Matrix<double, N, N, 0, kN, kN>;
+  using MatMM = Eigen::Matrix<double, M, M, 0, kM, kM>;
+  using MatNM = Eigen::Matrix<double, N, M, 0, kN, kM>;
+  /// A read-only view of `rows`×`cols` doubles as a matrix of these compile-time sizes.
+  template <int R, int C>
+  static Eigen::Map<const Eigen::Matrix<double, R, C>> View(const double* data, int rows, int cols) {
+    return Eigen::Map<const Eigen::Matrix<double, R, C>>(data, rows, cols);
+  }
+};
+
+/// e = q − q_d, ė = q̇ − q̇_d, r = ė + α e; M(q), h₀(q, q̇), W(q, q̇); and the input
+/// v = g⁻¹(−Y θ̂ − f₀ − K₁ r) with g = M⁻¹, Y = −M⁻¹ W, f₀ = −q̈_d + α ė − M⁻¹ h₀, that is
+/// v = W θ̂ + h₀ + M (q̈_d − α ė − K₁ r): no inverse needed.
+template <int N, int M>
 struct TrackingTerms {
-  VecN e, edot, r, h0, v;
-  MatNN M;
-  MatNM W;
+  using S = Sized<N, M>;
+  typename S::VecN e, edot, r, h0, v;
+  typename S::MatNN Mq;
+  typename S::MatNM W;
 
+  template <class K1Type, class ThetaType>
   void Compute(const models::ManipulatorModel& model, double alpha, const Eigen::VectorXd& q,
-               const Eigen::VectorXd& qdot, const Eigen::VectorXd& q_d, const Eigen::VectorXd& qdot_d) {
+               const Eigen::VectorXd& qdot, const Eigen::VectorXd& q_d, const Eigen::VectorXd& qdot_d,
+               const Eigen::VectorXd& qddot_d, const K1Type& K1, const ThetaType& theta_hat) {
     const int n = model.num_dofs();
     const int m = model.num_parameters();
     e = q - q_d;
     edot = qdot - qdot_d;
     r = edot + alpha * e;
-    M.resize(n, n);
+    Mq.resize(n, n);
     W.resize(n, m);
     h0.resize(n);
-    model.CalcMassMatrix(q, M);
+    model.CalcMassMatrix(q, Mq);
     model.CalcKnownForces(q, qdot, h0);
     model.CalcForceRegressor(q, qdot, W);
+    // Coefficient-based (lazy) products: at these sizes Eigen's blocked kernels cost more than the math.
+    typename S::VecN a = qddot_d - alpha * edot;
+    a.noalias() -= K1.lazyProduct(r);
+    v.noalias() = W.lazyProduct(theta_hat);
+    v += h0;
+    v.noalias() += Mq.lazyProduct(a);
   }
 
-  /// v = g⁻¹(−Y θ̂ − f₀ − K₁ r) with g = M⁻¹, Y = −M⁻¹ W, f₀ = −q̈_d + α ė − M⁻¹ h₀, i.e.
-  /// v = W θ̂ + h₀ + M (q̈_d − α ė − K₁ r): no inverse needed.
-  template <class Out>
-  void CertaintyEquivalenceInput(const Eigen::Ref<const Eigen::VectorXd>& theta_hat, const Eigen::VectorXd& qddot_d,
-                                 double alpha, const Eigen::Ref<const Eigen::MatrixXd>& K1, Out* v) const {
-    // Coefficient-based (lazy) products: at these sizes Eigen's blocked kernels cost more than the math.
-    VecN a = qddot_d - alpha * edot;
-    a.noalias() -= K1.lazyProduct(r);
-    v->noalias() = W.lazyProduct(theta_hat);
-    *v += h0;
-    v->noalias() += M.lazyProduct(a);
+  /// Yᵀ x = −Wᵀ M⁻¹ x.
+  typename S::VecM RegressorTransposeTimes(const typename S::VecN& x) const {
+    const typename S::VecN Minv_x = Eigen::LLT<typename S::MatNN>(Mq).solve(x);
+    return -W.transpose().lazyProduct(Minv_x);
   }
 };
 

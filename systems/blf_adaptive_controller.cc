@@ -11,11 +11,14 @@
 
 namespace kappa::systems {
 
-using internal::MatNM;
-using internal::MatNN;
+using internal::Sized;
 using internal::TrackingTerms;
-using internal::VecM;
-using internal::VecN;
+using VecN = Sized<Eigen::Dynamic, Eigen::Dynamic>::VecN;
+
+namespace {
+// The paper's arm: n = 2 joints, m = 3 unknown parameters, run on fixed-size kernels.
+bool IsPaperSize(int n, int m) { return n == 2 && m == 3; }
+}  // namespace
 
 double BlfAlphaUpperLimit() { return (std::sqrt(5.0) - 1.0) / 2.0; }
 
@@ -106,7 +109,8 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   tau_ = &DeclareVectorInputPort("tau", n_);
 
   DeclareContinuousState(Eigen::VectorXd::Zero(m_ + n_ + 2 * n_ * n_), StateNames(n_, m_));
-  terms_ = DeclareCacheEntry(TrackingTerms{});
+  terms_ = IsPaperSize(n_, m_) ? DeclareCacheEntry(TrackingTerms<2, 3>{})
+                               : DeclareCacheEntry(TrackingTerms<Eigen::Dynamic, Eigen::Dynamic>{});
 
   alpha_ = DeclareNumericParameter("alpha", Eigen::VectorXd::Constant(1, gains_.alpha), ValidateAlpha);
   kappa_ = DeclareNumericParameter("kappa", Eigen::VectorXd::Constant(1, gains_.kappa), ValidateKappa);
@@ -157,37 +161,55 @@ EventStatus BlfAdaptiveController::CheckInitialBarrier(const Context& c) const {
 }
 
 void BlfAdaptiveController::CalcV(const Context& c, Eigen::VectorXd* v) const {
-  const double alpha = c.get_numeric_parameter(alpha_)[0];
-  const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
-  // The derivatives need the same terms at the same context: keep them for DoCalcTimeDerivatives.
-  TrackingTerms& terms = c.get_cache_entry<TrackingTerms>(terms_);
-  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
-  terms.v.resize(n_);
-  terms.CertaintyEquivalenceInput(c.get_continuous_state().head(m_), qddot_d_->Eval(c), alpha, K1, &terms.v);
-  *v = terms.v;
+  if (IsPaperSize(n_, m_)) {
+    CalcVFor<2, 3>(c, v);
+  } else {
+    CalcVFor<Eigen::Dynamic, Eigen::Dynamic>(c, v);
+  }
 }
 
 void BlfAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {
+  if (IsPaperSize(n_, m_)) {
+    CalcDerivativesFor<2, 3>(c, xdot);
+  } else {
+    CalcDerivativesFor<Eigen::Dynamic, Eigen::Dynamic>(c, xdot);
+  }
+}
+
+template <int N, int M>
+void BlfAdaptiveController::CalcVFor(const Context& c, Eigen::VectorXd* v) const {
+  using S = Sized<N, M>;
+  const double alpha = c.get_numeric_parameter(alpha_)[0];
+  const auto K1 = S::template View<N, N>(c.get_numeric_parameter(K1_).data(), n_, n_);
+  // The derivatives need the same terms at the same context: keep them for CalcDerivativesFor.
+  auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
+  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+                c.get_continuous_state().head(m_));
+  *v = terms.v;
+}
+
+template <int N, int M>
+void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {
+  using S = Sized<N, M>;
   const double alpha = c.get_numeric_parameter(alpha_)[0];
   const double kappa = c.get_numeric_parameter(kappa_)[0];
-  const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
-  const Eigen::Map<const Eigen::MatrixXd> Gamma(c.get_numeric_parameter(Gamma_).data(), m_, m_);
-  const Eigen::Map<const Eigen::MatrixXd> Gamma_d(c.get_numeric_parameter(Gamma_d_).data(), n_, n_);
-  const Eigen::Map<const Eigen::MatrixXd> Gamma_2(c.get_numeric_parameter(Gamma_2_).data(), n_, n_);
+  const auto K1 = S::template View<N, N>(c.get_numeric_parameter(K1_).data(), n_, n_);
+  const auto Gamma = S::template View<M, M>(c.get_numeric_parameter(Gamma_).data(), m_, m_);
+  const auto Gamma_d = S::template View<N, N>(c.get_numeric_parameter(Gamma_d_).data(), n_, n_);
+  const auto Gamma_2 = S::template View<N, N>(c.get_numeric_parameter(Gamma_2_).data(), n_, n_);
   const auto x = c.get_continuous_state();
-  const auto theta_hat = x.segment(theta_hat_offset(), m_);
-  const auto r1 = x.segment(r1_offset(), n_);
-  const Eigen::Map<const Eigen::MatrixXd> K2(x.data() + K2_offset(), n_, n_);
+  const typename S::VecM theta_hat = x.segment(theta_hat_offset(), m_);
+  const typename S::VecN r1 = x.segment(r1_offset(), n_);
+  const auto K2 = S::template View<N, N>(x.data() + K2_offset(), n_, n_);
 
   // After a sweep the output computation left exactly these terms in the cache; otherwise compute them.
-  TrackingTerms local;
-  const TrackingTerms* cached = c.outputs_current() ? &c.get_cache_entry<TrackingTerms>(terms_) : nullptr;
+  TrackingTerms<N, M> local;
+  const TrackingTerms<N, M>* cached = c.outputs_current() ? &c.get_cache_entry<TrackingTerms<N, M>>(terms_) : nullptr;
   if (cached == nullptr) {
-    local.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
-    local.v.resize(n_);
-    local.CertaintyEquivalenceInput(theta_hat, qddot_d_->Eval(c), alpha, K1, &local.v);
+    local.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+                  theta_hat);
   }
-  const TrackingTerms& terms = cached ? *cached : local;
+  const TrackingTerms<N, M>& terms = cached ? *cached : local;
   const double barrier = kappa * kappa - terms.r.squaredNorm();
   if (!(barrier > 0)) {
     throw std::runtime_error(fmt::format(
@@ -195,25 +217,22 @@ void BlfAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<E
         "{:.9g}); the BLF laws are undefined beyond it",
         kBlock, GetDescription(), c.get_time(), terms.r.squaredNorm(), kappa * kappa, terms.r.norm(), kappa));
   }
-  const VecN delta_tau = tau_->Eval(c) - terms.v;
-  const VecN r_d = terms.r - r1;
+  const typename S::VecN delta_tau = tau_->Eval(c) - terms.v;
+  const typename S::VecN r_d = terms.r - r1;
+  const typename S::VecN weighted = terms.r / barrier + r_d;
 
-  // Y = −M⁻¹ W, so Yᵀ x = −Wᵀ M⁻¹ x.
-  const Eigen::LLT<MatNN> llt(terms.M);
-  const VecN weighted = terms.r / barrier + r_d;
-  const VecN Minv_weighted = llt.solve(weighted);
-  const VecM YT_weighted = -terms.W.transpose().lazyProduct(Minv_weighted);
+  // θ̂̇ = Γ Yᵀ (r/b + r_d),  ṙ₁ = −K₁ r₁ + K₂ Δτ,  K̇_d = −Γ_d (r/b + r_d) Δτᵀ,  K̇₂ = −Γ₂ r Δτᵀ / b.
+  const typename S::VecM YT_weighted = terms.RegressorTransposeTimes(weighted);
   xdot.segment(theta_hat_offset(), m_).noalias() = Gamma.lazyProduct(YT_weighted);
-
-  xdot.segment(r1_offset(), n_).noalias() = -K1.lazyProduct(r1);
-  xdot.segment(r1_offset(), n_).noalias() += K2.lazyProduct(delta_tau);
-
-  Eigen::Map<Eigen::MatrixXd> Kd_dot(xdot.data() + Kd_offset(), n_, n_);
-  Eigen::Map<Eigen::MatrixXd> K2_dot(xdot.data() + K2_offset(), n_, n_);
-  const VecN Gd_weighted = Gamma_d.lazyProduct(weighted);
+  typename S::VecN r1_dot = -K1.lazyProduct(r1);
+  r1_dot.noalias() += K2.lazyProduct(delta_tau);
+  xdot.segment(r1_offset(), n_) = r1_dot;
+  Eigen::Map<typename S::MatNN> Kd_dot(xdot.data() + Kd_offset(), n_, n_);
+  Eigen::Map<typename S::MatNN> K2_dot(xdot.data() + K2_offset(), n_, n_);
+  const typename S::VecN Gd_weighted = Gamma_d.lazyProduct(weighted);
   Kd_dot.noalias() = -Gd_weighted * delta_tau.transpose();
-  const VecN G2_r = Gamma_2.lazyProduct(terms.r);
-  K2_dot.noalias() = -(G2_r / barrier) * delta_tau.transpose();
+  const typename S::VecN G2_r = Gamma_2.lazyProduct(terms.r) / barrier;
+  K2_dot.noalias() = -G2_r * delta_tau.transpose();
 }
 
 }  // namespace kappa::systems

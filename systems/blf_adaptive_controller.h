@@ -68,6 +68,11 @@ class BlfAdaptiveController final : public LeafSystem {
  private:
   void CalcV(const Context& context, Eigen::VectorXd* v) const;
   void DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;
+  // The math, for compile-time sizes N, M (the paper's 2, 3) or Eigen::Dynamic.
+  template <int N, int M>
+  void CalcVFor(const Context& context, Eigen::VectorXd* v) const;
+  template <int N, int M>
+  void CalcDerivativesFor(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const;
   EventStatus CheckInitialBarrier(const Context& context) const;
 
   std::shared_ptr<const models::ManipulatorModel> model_;

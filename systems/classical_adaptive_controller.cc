@@ -11,10 +11,7 @@
 
 namespace kappa::systems {
 
-using internal::MatNN;
-using internal::TrackingTerms;
-using internal::VecM;
-using internal::VecN;
+using Terms = internal::TrackingTerms<Eigen::Dynamic, Eigen::Dynamic>;
 
 namespace {
 constexpr const char* kBlock = "ClassicalAdaptiveController";
@@ -84,19 +81,21 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
 void ClassicalAdaptiveController::CalcTau(const Context& c, Eigen::VectorXd* tau) const {
   const double alpha = c.get_numeric_parameter(alpha_)[0];
   const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
-  TrackingTerms terms;
-  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
-  terms.CertaintyEquivalenceInput(c.get_continuous_state(), qddot_d_->Eval(c), alpha, K1, tau);
+  Terms terms;
+  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+                c.get_continuous_state());
+  *tau = terms.v;
 }
 
 void ClassicalAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {
   const double alpha = c.get_numeric_parameter(alpha_)[0];
+  const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
   const Eigen::Map<const Eigen::MatrixXd> Gamma(c.get_numeric_parameter(Gamma_).data(), m_, m_);
-  TrackingTerms terms;
-  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c));
-  // θ̂̇ = Γ Yᵀ r with Y = −M⁻¹ W.
-  const VecN Minv_r = Eigen::LLT<MatNN>(terms.M).solve(terms.r);
-  const VecM YT_r = -terms.W.transpose().lazyProduct(Minv_r);
+  Terms terms;
+  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+                c.get_continuous_state());
+  // θ̂̇ = Γ Yᵀ r.
+  const auto YT_r = terms.RegressorTransposeTimes(terms.r);
   xdot.noalias() = Gamma.lazyProduct(YT_r);
 }
 
