@@ -62,9 +62,9 @@ class Context {
   }
 
   /// Cache entry `i` of a leaf system: scratch a block fills while computing one output and reads back in
-  /// another computation at the same context (e.g. terms shared by an output and the derivatives). It is
-  /// trustworthy only while outputs_current() holds after a sweep that computed it. Mutable through a
-  /// const context on purpose: filling it changes no state.
+  /// another computation at the same context (e.g. terms shared by an output and the derivatives). Stamp
+  /// it with version() when filling it: it is fresh while version() is unchanged. Mutable through a const
+  /// context on purpose: filling it changes no state.
   template <class T>
   T& get_cache_entry(int i) const {
     return cache_[i]->get_mutable_value<T>();
@@ -107,7 +107,13 @@ class Context {
   bool outputs_current() const { return root_->outputs_current_; }
   void set_outputs_current(bool current) const { root_->outputs_current_ = current; }
   /// Marks every cached output of the root context out of date.
-  void Invalidate() const { root_->outputs_current_ = false; }
+  void Invalidate() const {
+    root_->outputs_current_ = false;
+    ++root_->version_;
+  }
+  /// A number that changes whenever time, state, parameters or inputs of the root context may have changed:
+  /// a cache entry stamped with it is fresh while it is unchanged.
+  unsigned long version() const { return root_->version_; }
 
   /// The root context's flat list of leaf contexts (in the root diagram's leaf order); for a leaf root it
   /// holds just itself.
@@ -143,6 +149,7 @@ class Context {
   std::vector<std::unique_ptr<Context>> children_;
   std::vector<Context*> leaves_;  // root only
   mutable bool outputs_current_ = false;
+  mutable unsigned long version_ = 0;
 };
 
 }  // namespace kappa

@@ -163,6 +163,24 @@ void Diagram::ComputeEvaluationOrder() {
   for (size_t l = 0; l < leaves_.size(); ++l) {
     for (int o = 0; o < leaves_[l].system->num_output_ports(); ++o) visit(static_cast<int>(l), o);
   }
+
+  // Derivatives need only the outputs that reach a leaf with state: mark its inputs' sources, then walk
+  // the order backwards (consumers before producers) through the direct feedthrough.
+  std::vector<char> needed(num_nodes, 0);
+  auto mark_source = [&](const Source& s) {
+    if (s.kind == Source::Kind::kLeafOutput) needed[first_node[s.index] + s.port] = 1;
+  };
+  for (int l : leaves_with_state_) {
+    for (const Source& s : leaf_inputs_[l]) mark_source(s);
+  }
+  for (auto it = order_.rbegin(); it != order_.rend(); ++it) {
+    const auto [l, o] = *it;
+    if (!needed[first_node[l] + o]) continue;
+    for (int input : leaves_[l].system->GetDirectFeedthroughInputs(o)) mark_source(leaf_inputs_[l][input]);
+  }
+  for (const auto& [l, o] : order_) {
+    if (needed[first_node[l] + o]) derivative_order_.push_back({l, o});
+  }
 }
 
 bool Diagram::HasDirectFeedthrough(int input, int output) const {
@@ -277,8 +295,14 @@ void Diagram::EvalAllOutputs(const Context& context) const {
 void Diagram::DoEvalOutput(const Context& context, int) const { EvalAllOutputs(context); }
 
 void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
-  EvalAllOutputs(context);
+  if (!context.is_root()) {
+    throw std::logic_error(fmt::format("diagram '{}' is nested: evaluate it through its root diagram's context",
+                                       get_name()));
+  }
   const auto& leaf_contexts = context.leaf_contexts();
+  if (!context.outputs_current()) {
+    for (const auto& [l, o] : derivative_order_) leaves_[l].system->CalcOutputInPlace(*leaf_contexts[l], o);
+  }
   for (int l : leaves_with_state_) {
     const Leaf& leaf = leaves_[l];
     leaf.system->CalcLeafTimeDerivatives(*leaf_contexts[l],

@@ -44,6 +44,9 @@ class Diagram final : public System {
   const std::vector<Leaf>& leaves() const { return leaves_; }
   /// Leaf outputs as (leaf index, output port) pairs, in evaluation order.
   const std::vector<std::pair<int, int>>& evaluation_order() const { return order_; }
+  /// The outputs a derivative evaluation computes: those that reach, through direct feedthrough, an input
+  /// of a leaf with continuous state (loggers' and monitors' inputs wait for the events that read them).
+  const std::vector<std::pair<int, int>>& derivative_evaluation_order() const { return derivative_order_; }
 
   /// Graphviz text of the diagram: each leaf a record node with its named input and output ports, each
   /// connection an edge, nested diagrams as clusters, exported ports as plain nodes.
@@ -90,6 +93,7 @@ class Diagram final : public System {
   std::vector<Source> output_sources_;                   // [diagram output]
   std::vector<std::vector<std::pair<int, int>>> fanout_;  // [diagram input] -> (leaf, input port)
   std::vector<std::pair<int, int>> order_;
+  std::vector<std::pair<int, int>> derivative_order_;  // the part of order_ that feeds leaves with state
   std::vector<int> leaves_with_state_;
 };
 

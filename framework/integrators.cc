@@ -97,6 +97,21 @@ Integrator::Integrator(Tableau tableau, const IntegratorConfig& config) : tablea
       throw std::invalid_argument(fmt::format("integrator '{}': fixed_step must be finite, got {}", name(), config.fixed_step));
     }
   }
+  if (s > kMaxStages) {
+    throw std::invalid_argument(fmt::format("integrator '{}': at most {} stages, got {}", name(), kMaxStages, s));
+  }
+  stage_weights_.resize(s);
+  for (int i = 0; i < s; ++i) {
+    for (int j = 0; j < i; ++j) {
+      if (tableau_.a(i, j) != 0.0) stage_weights_[i].push_back({j, tableau_.a(i, j)});
+    }
+  }
+  for (int j = 0; j < s; ++j) {
+    if (tableau_.b[j] != 0.0) solution_weights_.push_back({j, tableau_.b[j]});
+    if (is_error_controlled() && tableau_.b[j] != tableau_.b_hat[j]) {
+      error_weights_.push_back({j, tableau_.b[j] - tableau_.b_hat[j]});
+    }
+  }
   // First same as last: the last stage is evaluated at the solution, so it starts the next step.
   fsal_ = s > 1 && tableau_.c[s - 1] == 1.0 && tableau_.a.row(s - 1).head(s - 1).transpose() == tableau_.b.head(s - 1) &&
           tableau_.b[s - 1] == 0.0;
@@ -117,30 +132,32 @@ void Integrator::Evaluate(double t, const Eigen::VectorXd& x, Eigen::VectorXd* x
   f_(t, x, xdot);
 }
 
+// out = base + h Σ_j w_j k_j over the nonzero weights (base may be null: zero). Eigen's vectorized
+// passes beat a fused scalar loop here.
+void Integrator::Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h,
+                         double* out) const {
+  const Eigen::Index n = stage_x_.size();
+  Eigen::Map<Eigen::VectorXd> result(out, n);
+  if (base != nullptr) {
+    result = Eigen::Map<const Eigen::VectorXd>(base, n);
+  } else {
+    result.setZero();
+  }
+  for (const auto& [j, w] : weights) result.noalias() += (h * w) * k_[j];
+}
+
 void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
   const int s = static_cast<int>(tableau_.b.size());
   for (int i = 1; i < s; ++i) {
-    stage_x_ = x;
-    for (int j = 0; j < i; ++j) {
-      if (tableau_.a(i, j) != 0.0) stage_x_.noalias() += (h * tableau_.a(i, j)) * k_[j];
-    }
+    Combine(x.data(), stage_weights_[i], h, stage_x_.data());
     Evaluate(t + tableau_.c[i] * h, stage_x_, &k_[i]);
   }
   if (fsal_) {
     x_out = stage_x_;  // the last stage is the solution
   } else {
-    x_out = x;
-    for (int j = 0; j < s; ++j) {
-      if (tableau_.b[j] != 0.0) x_out.noalias() += (h * tableau_.b[j]) * k_[j];
-    }
+    Combine(x.data(), solution_weights_, h, x_out.data());
   }
-  if (is_error_controlled()) {
-    error_.setZero();
-    for (int j = 0; j < s; ++j) {
-      const double w = tableau_.b[j] - tableau_.b_hat[j];
-      if (w != 0.0) error_.noalias() += (h * w) * k_[j];
-    }
-  }
+  if (is_error_controlled()) Combine(nullptr, error_weights_, h, error_.data());
 }
 
 void Integrator::RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {

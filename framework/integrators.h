@@ -63,11 +63,16 @@ class Integrator {
   // the error estimate.
   void Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);
   void Evaluate(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot);
+  void Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h, double* out) const;
   double ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const;
 
   Tableau tableau_;
   IntegratorConfig config_;
+  static constexpr int kMaxStages = 16;
   bool fsal_ = false;
+  // The tableau's nonzero weights: per stage (a), of the solution (b), of the error estimate (b − b̂).
+  std::vector<std::vector<std::pair<int, double>>> stage_weights_;
+  std::vector<std::pair<int, double>> solution_weights_, error_weights_;
   DerivativeFunction f_;
   std::vector<Eigen::VectorXd> k_;
   Eigen::VectorXd stage_x_, x_new_, error_;

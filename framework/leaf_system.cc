@@ -8,6 +8,15 @@
 
 namespace kappa {
 
+namespace {
+// x·0 is 0 for every finite x and NaN for ±Inf and NaN: one multiply-add per entry, no overflow.
+bool AllFinite(const double* x, Eigen::Index n) {
+  double sum = 0;
+  for (Eigen::Index k = 0; k < n; ++k) sum += x[k] * 0.0;
+  return sum == 0.0;
+}
+}  // namespace
+
 LeafSystem::~LeafSystem() = default;
 
 const InputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorInputPort(std::string name, int size, bool optional) {
@@ -170,7 +179,7 @@ void LeafSystem::DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorX
 
 void LeafSystem::CalcLeafTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   DoCalcTimeDerivatives(context, derivatives);
-  if (derivatives.allFinite()) return;
+  if (AllFinite(derivatives.data(), derivatives.size())) return;
   for (Eigen::Index k = 0; k < derivatives.size(); ++k) {
     if (!std::isfinite(derivatives[k])) {
       throw std::runtime_error(fmt::format("system '{}': the derivative of continuous state {} is {} at t = {}",
@@ -217,7 +226,7 @@ void LeafSystem::DoEvalOutput(const Context& context, int i) const {
   }
   auto& y = static_cast<Value<Eigen::VectorXd>&>(const_cast<Context&>(context).output_storage(i)).get_mutable();
   vector_calcs_[i](context, &y);
-  if (!y.allFinite()) ThrowNonFiniteOutput(context, i);
+  if (!AllFinite(y.data(), y.size())) ThrowNonFiniteOutput(context, i);
 }
 
 void LeafSystem::EvalAllOutputs(const Context& context) const {

@@ -41,6 +41,7 @@ struct TrackingTerms {
   typename S::VecN e, edot, r, h0, v;
   typename S::MatNN Mq;
   typename S::MatNM W;
+  unsigned long version = ~0ul;  ///< Context::version() these terms were computed at
 
   template <class K1Type, class ThetaType>
   void Compute(const models::ManipulatorModel& model, double alpha, const Eigen::VectorXd& q,

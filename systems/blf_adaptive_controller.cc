@@ -185,6 +185,7 @@ void BlfAdaptiveController::CalcVFor(const Context& c, Eigen::VectorXd* v) const
   auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
   terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
                 c.get_continuous_state().head(m_));
+  terms.version = c.version();
   *v = terms.v;
 }
 
@@ -202,10 +203,11 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
   const typename S::VecN r1 = x.segment(r1_offset(), n_);
   const auto K2 = S::template View<N, N>(x.data() + K2_offset(), n_, n_);
 
-  // After a sweep the output computation left exactly these terms in the cache; otherwise compute them.
+  // Computing v at this very context left the same terms in the cache; otherwise compute them here.
   TrackingTerms<N, M> local;
-  const TrackingTerms<N, M>* cached = c.outputs_current() ? &c.get_cache_entry<TrackingTerms<N, M>>(terms_) : nullptr;
-  if (cached == nullptr) {
+  const TrackingTerms<N, M>* cached = &c.get_cache_entry<TrackingTerms<N, M>>(terms_);
+  if (cached->version != c.version()) {
+    cached = nullptr;
     local.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
                   theta_hat);
   }

@@ -126,6 +126,31 @@ TEST(DiagramBuilderTest, FeedbackThroughStateIsNoLoop) {
   EXPECT_EQ(diagram->evaluation_order()[0], std::make_pair(1, 0));
 }
 
+TEST(DiagramBuilderTest, DerivativesComputeOnlyWhatReachesState) {
+  // clock -> scale_a -> integrator (has state); clock -> scale_b -> (nothing with state).
+  DiagramBuilder builder;
+  auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  auto* a = builder.AddNamedSystem("a", std::make_unique<test::Scale>(1, 2.0));
+  auto* b = builder.AddNamedSystem("b", std::make_unique<test::Scale>(1, 3.0));
+  auto* integrator = builder.AddNamedSystem("integrator", std::make_unique<test::Accumulate>(1));
+  builder.Connect(clock->get_output_port(0), a->get_input_port(0));
+  builder.Connect(clock->get_output_port(0), b->get_input_port(0));
+  builder.Connect(a->get_output_port(0), integrator->get_input_port(0));
+  builder.ExportOutput(b->get_output_port(0), "b");
+  auto diagram = builder.Build();
+  EXPECT_EQ(diagram->evaluation_order().size(), 4u);
+  const auto& needed = diagram->derivative_evaluation_order();
+  ASSERT_EQ(needed.size(), 2u);  // clock and a; neither b nor the integrator's own output
+  EXPECT_EQ(needed[0], std::make_pair(0, 0));
+  EXPECT_EQ(needed[1], std::make_pair(1, 0));
+  auto context = diagram->CreateDefaultContext();
+  context->SetTime(1.5);
+  Eigen::VectorXd xdot(1);
+  diagram->CalcTimeDerivatives(*context, xdot);
+  EXPECT_DOUBLE_EQ(xdot[0], 3.0);
+  EXPECT_DOUBLE_EQ(diagram->EvalVectorOutput(*context, 0)[0], 4.5);
+}
+
 TEST(DiagramBuilderTest, ExportedPortsAndFeedthrough) {
   DiagramBuilder builder;
   auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, 4.0));
