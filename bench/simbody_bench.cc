@@ -22,6 +22,7 @@
 #include "models/simbody_manipulator.h"
 #include "models/two_link_arm.h"
 #include "models/urdf_loader_internal.h"
+#include "systems/simbody_plant.h"
 
 namespace {
 
@@ -93,6 +94,11 @@ int main() {
 
   SimbodyDynamics dynamics(model);
   const SimbodyManipulator manipulator(model);
+  // The plant block, evaluated as a simulator does: new state and input in its context, then ẋ.
+  const kappa::systems::SimbodyPlant plant(model);
+  auto plant_context = plant.CreateDefaultContext();
+  plant_context->FixInputPortValue(0, Eigen::Vector2d::Zero());
+  Eigen::VectorXd plant_x(4), plant_xdot(4);
   const TwoLinkArm analytic;
   Eigen::Vector2d out;
 
@@ -146,6 +152,15 @@ int main() {
        }},
       {"kappa: SimbodyDynamics::CalcAcceleration (pointers)", Kind::kWrapper,
        [&](const Sample& s, double* qddot) { dynamics.CalcAcceleration(s.q.data(), s.qdot.data(), s.tau.data(), qddot); }},
+      {"kappa: SimbodyPlant block (set state and tau, CalcTimeDerivatives)", Kind::kWrapper,
+       [&](const Sample& s, double* qddot) {
+         plant_x << s.q, s.qdot;
+         plant_context->SetContinuousState(plant_x);
+         plant_context->FixInputPortValue(0, s.tau);
+         plant.CalcTimeDerivatives(*plant_context, plant_xdot);
+         qddot[0] = plant_xdot[2];
+         qddot[1] = plant_xdot[3];
+       }},
       {"kappa: SimbodyDynamics::CalcAccelerationByRealizing", Kind::kWrapper,
        [&](const Sample& s, double* qddot) {
          dynamics.CalcAccelerationByRealizing(s.q, s.qdot, s.tau, out);
