@@ -36,7 +36,9 @@ struct SimulatorStatus {
 
 /// Advances a system's context through time: integrates its continuous state with an Integrator, handles
 /// periodic events at exact times offset + k·period, per-step publish events after every step, and
-/// localizes witness-function crossings. After Initialize(), AdvanceTo performs no heap allocation (a
+/// localizes witness-function crossings. At the end of a step that lands on a periodic event time, the
+/// per-step publishes run first (they see the state the step reached), then the discrete updates due then,
+/// then the periodic publishes (which see the updated discrete state). After Initialize(), AdvanceTo performs no heap allocation (a
 /// logger's amortized storage growth aside).
 ///
 /// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, derivative or

@@ -21,8 +21,8 @@ class TwoLinkArm final : public ManipulatorModel {
 
   /// The paper's arm.
   TwoLinkArm();
-  /// Throws std::invalid_argument naming the parameter if one is not finite, if p2 or p3 is not
-  /// positive, if a damping is negative, or if M(q) is not positive definite for every q
+  /// Throws std::invalid_argument naming the parameter if one is not finite, if p2 is not positive, if
+  /// p3 or a damping is negative, or if M(q) is not positive definite for every q
   /// (that needs p2 (p1 − p2) > p3²).
   explicit TwoLinkArm(const Parameters& parameters);
 

@@ -41,7 +41,7 @@ struct DesignReport {
   double delta1, delta2, delta, kappa;
   std::vector<DesignCheck> checks;
   bool all_ok() const;
-  /// The first failed check whose name starts with `prefix`, or nullptr.
+  /// The first check whose name starts with `name`, or nullptr.
   const DesignCheck* Find(const std::string& name) const;
 };
 
