@@ -5,6 +5,9 @@
 // paper's arm (n = 2, m = 3) runs on fixed-size Eigen types; any other size runs on fixed-capacity dynamic
 // types. Neither allocates.
 
+#include <stdexcept>
+#include <string>
+
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
@@ -14,6 +17,16 @@ namespace kappa::systems::internal {
 
 constexpr int kMaxDofs = 8;
 constexpr int kMaxParams = 16;
+
+/// Throws std::invalid_argument naming `block` if `model` is null or larger than the kernels support.
+inline void RequireSupportedModel(const char* block, const models::ManipulatorModel* model) {
+  if (model == nullptr) throw std::invalid_argument(std::string(block) + ": the model is null");
+  if (model->num_dofs() > kMaxDofs || model->num_parameters() > kMaxParams) {
+    throw std::invalid_argument(std::string(block) + ": supports up to " + std::to_string(kMaxDofs) + " joints and " +
+                                std::to_string(kMaxParams) + " parameters; model '" + model->name() + "' has " +
+                                std::to_string(model->num_dofs()) + " and " + std::to_string(model->num_parameters()));
+  }
+}
 
 /// Eigen types for n joints and m parameters (Eigen::Dynamic for sizes known only at run time).
 template <int N, int M>

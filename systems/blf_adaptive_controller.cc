@@ -80,13 +80,9 @@ std::vector<std::string> StateNames(int n, int m) {
 
 BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::ManipulatorModel> model, BlfGains gains)
     : model_(std::move(model)), gains_(std::move(gains)) {
-  if (!model_) throw std::invalid_argument(fmt::format("{}: the model is null", kBlock));
+  internal::RequireSupportedModel(kBlock, model_.get());
   n_ = model_->num_dofs();
   m_ = model_->num_parameters();
-  if (n_ > internal::kMaxDofs || m_ > internal::kMaxParams) {
-    throw std::invalid_argument(fmt::format("{}: supports up to {} joints and {} parameters; model '{}' has {} and {}",
-                                            kBlock, internal::kMaxDofs, internal::kMaxParams, model_->name(), n_, m_));
-  }
   if (gains_.K1.size() == 0) gains_.K1 = 10.0 * Eigen::MatrixXd::Identity(n_, n_);
   if (gains_.Gamma.size() == 0) gains_.Gamma = 10.0 * Eigen::MatrixXd::Identity(m_, m_);
   if (gains_.Gamma_d.size() == 0) gains_.Gamma_d = 5.0 * Eigen::MatrixXd::Identity(n_, n_);
