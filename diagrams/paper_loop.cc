@@ -111,10 +111,12 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   return loop;
 }
 
+// A run that failed breached the barrier or could not go on: ‖r‖ < κ is not shown. The other bounds are
+// judged on the interval simulated.
 bool RunResult::satisfied_r() const { return !r.violated() && completed; }
-bool RunResult::satisfied_q() const { return !q.violated() && completed; }
-bool RunResult::satisfied_qdot() const { return !qdot.violated() && completed; }
-bool RunResult::satisfied_tau() const { return !tau.violated() && completed; }
+bool RunResult::satisfied_q() const { return !q.violated(); }
+bool RunResult::satisfied_qdot() const { return !qdot.violated(); }
+bool RunResult::satisfied_tau() const { return !tau.violated(); }
 
 RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<void(double)>& progress) {
   RunResult result;

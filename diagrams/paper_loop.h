@@ -56,7 +56,9 @@ struct RunResult {
   /// "t" then every logged column; rows at the loggers' sample times (kept up to a failure).
   std::vector<std::string> columns;
   std::vector<std::vector<double>> rows;
+  /// ‖r‖ < κ at every step and the run completed (a failed run breached the barrier or could not go on).
   bool satisfied_r() const;
+  /// The other bounds at every step of the simulated interval.
   bool satisfied_q() const;
   bool satisfied_qdot() const;
   bool satisfied_tau() const;

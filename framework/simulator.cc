@@ -117,6 +117,8 @@ void Simulator::Initialize() {
   x_hi_ = x_;
   integrator_->Initialize(n, [this](double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot) { Derivatives(t, x, xdot); });
   stats_ = {};
+  evaluations_at_initialize_ = integrator_->num_derivative_evaluations();
+  rejections_at_initialize_ = integrator_->num_rejected_steps();
   stop_requested_ = false;
   pending_stop_ = {};
 
@@ -239,6 +241,13 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
   return stop;
 }
 
+SimulatorStatistics Simulator::get_statistics() const {
+  SimulatorStatistics stats = stats_;
+  stats.derivative_evaluations = integrator_->num_derivative_evaluations() - evaluations_at_initialize_;
+  stats.rejected_steps = integrator_->num_rejected_steps() - rejections_at_initialize_;
+  return stats;
+}
+
 SimulatorStatus Simulator::AdvanceTo(double t_final) {
   if (!initialized_) Initialize();
   double t = context_->get_time();
@@ -250,8 +259,6 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
   // The caller may have changed the state between calls.
   x_ = context_->get_continuous_state();
   integrator_->Reset();
-  const long evaluations_before = integrator_->num_derivative_evaluations();
-  const long rejected_before = integrator_->num_rejected_steps();
   while (t < t_final && !stop_requested_) {
     const double t_event = NextPeriodicEventTime();
     const double t_limit = std::min(t_event, t_final);
@@ -274,8 +281,6 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     if (t == t_event) RunPeriodicEventsDueAt(t);
     if (!witnesses_.empty()) EvaluateWitnesses(&w_before_);
   }
-  stats_.derivative_evaluations += integrator_->num_derivative_evaluations() - evaluations_before;
-  stats_.rejected_steps += integrator_->num_rejected_steps() - rejected_before;
   if (stop_requested_) return pending_stop_;
   SimulatorStatus status;
   status.time = t;

@@ -71,7 +71,8 @@ class Simulator {
   /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed.
   SimulatorStatus AdvanceTo(double t_final);
 
-  const SimulatorStatistics& get_statistics() const { return stats_; }
+  /// Counters since Initialize(), up to date even after AdvanceTo threw.
+  SimulatorStatistics get_statistics() const;
 
  private:
   struct PeriodicEvent {
@@ -112,6 +113,8 @@ class Simulator {
   std::vector<double> w_before_, w_after_, w_mid_;
   Eigen::VectorXd x_, x0_, x_mid_, x_hi_;
   SimulatorStatistics stats_;
+  long evaluations_at_initialize_ = 0;
+  long rejections_at_initialize_ = 0;
   SimulatorStatus pending_stop_;
   bool stop_requested_ = false;
 };
