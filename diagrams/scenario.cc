@@ -222,7 +222,8 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source) {
   json j;
   try {
     j = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
+    // Not only parse_error: a number too large for a double ("1e999") is json::out_of_range.
     throw std::invalid_argument(fmt::format("scenario '{}': malformed JSON: {}", source, e.what()));
   }
   Reader r(source);

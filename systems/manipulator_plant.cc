@@ -34,8 +34,9 @@ void CheckInitial(const models::ManipulatorModel& model, const char* field, cons
 }  // namespace
 
 ManipulatorPlant::ManipulatorPlant(std::shared_ptr<const models::ManipulatorModel> model)
+    // Function arguments are evaluated in no fixed order: each one checks the model before dereferencing it.
     : ManipulatorPlant(model, Eigen::VectorXd::Zero(Require(model)->num_dofs()),
-                       Eigen::VectorXd::Zero(model->num_dofs())) {}
+                       Eigen::VectorXd::Zero(Require(model)->num_dofs())) {}
 
 ManipulatorPlant::ManipulatorPlant(std::shared_ptr<const models::ManipulatorModel> model, const Eigen::VectorXd& q0,
                                    const Eigen::VectorXd& qdot0)

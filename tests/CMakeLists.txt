@@ -47,3 +47,13 @@ if(KAPPA_BUILD_EXAMPLES)
     KAPPA_EXAMPLE_BINARY="$<TARGET_FILE:paper_comparison>")
   add_dependencies(examples_test paper_comparison)
 endif()
+
+# The catalogue of bad inputs: one ctest test per row (tests/catalogue/bad_inputs_test.cc).
+kappa_add_test(catalogue_test SOURCES catalogue/bad_inputs_test.cc LIBS kappa_diagrams nlohmann_json::nlohmann_json)
+if(KAPPA_BUILD_EXAMPLES)
+  target_compile_definitions(catalogue_test PRIVATE KAPPA_EXAMPLE_BINARY="$<TARGET_FILE:paper_comparison>")
+  add_dependencies(catalogue_test paper_comparison)
+endif()
+
+# An hour of simulated time: memory bounded by the logging period, not by the number of steps.
+kappa_add_test(long_run_test SOURCES catalogue/long_run_test.cc LIBS kappa_diagrams)

@@ -173,6 +173,7 @@ int main(int argc, char** argv) {
 
   Scenario scenario;
   std::vector<ControllerKind> kinds;
+  std::vector<kappa::diagrams::PaperLoop> loops;
   try {
     if (!scenario_file.empty()) scenario = kappa::diagrams::ReadScenarioFile(scenario_file);
     const std::pair<const char*, std::pair<std::optional<double>*, double*>> numbers[] = {
@@ -206,6 +207,11 @@ int main(int argc, char** argv) {
     if (controller == "classical" || controller == "both") kinds.push_back(ControllerKind::kClassical);
     if (kinds.empty()) throw BadInput(fmt::format("--controller: expected blf, classical or both, got '{}'", controller));
     scenario.Validate();
+    // Building the loops loads the scenario's URDF: a missing or malformed one is bad input, refused before
+    // the output folder is touched.
+    if (!print_scenario) {
+      for (ControllerKind kind : kinds) loops.push_back(kappa::diagrams::BuildPaperLoop(scenario, kind));
+    }
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return 2;
@@ -241,8 +247,8 @@ int main(int argc, char** argv) {
 
     std::vector<RunResult> runs;
     std::string dot;
-    for (ControllerKind kind : kinds) {
-      auto loop = kappa::diagrams::BuildPaperLoop(scenario, kind);
+    for (auto& loop : loops) {
+      const ControllerKind kind = loop.controller_kind;
       if (kind == kinds.front()) dot = loop.diagram->ToDot();
       const std::string name = kappa::diagrams::ToString(kind);
       double last_report = -1;
@@ -284,7 +290,11 @@ int main(int argc, char** argv) {
         std::cerr << "paper_comparison: drawing the figures failed (command: " << plot << ")\n";
         exit_code = 1;
       }
-      if (RunCommand(fmt::format("dot -Tpng '{}' -o '{}'", path("diagram.dot"), path("diagram.png"))) != 0) {
+      // Like every other output, the picture appears whole or not at all: drawn into a temporary, then renamed.
+      const std::string png = path("diagram.png");
+      if (RunCommand(fmt::format("dot -Tpng '{}' -o '{}.tmp'", path("diagram.dot"), png)) != 0 ||
+          std::rename((png + ".tmp").c_str(), png.c_str()) != 0) {
+        std::remove((png + ".tmp").c_str());
         std::cerr << "paper_comparison: graphviz 'dot' failed to draw diagram.png\n";
         exit_code = 1;
       }

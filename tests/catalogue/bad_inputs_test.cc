@@ -1,0 +1,1288 @@
+// The catalogue of bad inputs: every input the library and the paper_comparison example are known to refuse,
+// one row each, with the exception type (or exit code) and the message text it must produce. Each row is a
+// test of its own (ctest runs it in its own process, under the sanitizers in ./scripts/test), so that a row
+// that crashes, leaks or trips a sanitizer fails by name. Rows print nothing when they pass.
+//
+// Four tables:
+//   ThrowRows()   a library call that must throw exactly the listed type with a message naming the thing;
+//   RunRows()     a paper-loop run that must end early, keep its logs up to the failure and say why;
+//   ExampleRows() a paper_comparison command line that must exit 2 (bad input) or 1 (a run failed), leave
+//                 no temporary or half-written file, and print the listed message;
+//   the row count, checked in CatalogueTest.HasEveryRowOnce.
+//
+// A crash found by the fuzzers (fuzz/) becomes a row here.
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <map>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <typeinfo>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <fmt/format.h>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "diagrams/paper_loop.h"
+#include "diagrams/scenario.h"
+#include "framework/atomic_file.h"
+#include "framework/diagram_builder.h"
+#include "framework/integrators.h"
+#include "framework/leaf_system.h"
+#include "framework/simulator.h"
+#include "framework/value.h"
+#include "models/two_link_arm.h"
+#include "models/urdf_loader.h"
+#include "systems/blf_adaptive_controller.h"
+#include "systems/classical_adaptive_controller.h"
+#include "systems/manipulator_plant.h"
+#include "systems/norm_monitor.h"
+#include "systems/primitives.h"
+#include "systems/saturation.h"
+#include "systems/simbody_plant.h"
+#include "systems/sources.h"
+#include "systems/vector_logger.h"
+
+namespace kappa {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+using ::testing::Not;
+using nlohmann::json;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+const std::string kUrdfDir = KAPPA_URDF_DIR;
+
+// ---------------------------------------------------------------------------------------------------------
+// Small blocks for framework misuse.
+
+/// Output "y" (n) = 0; no inputs.
+class Source final : public LeafSystem {
+ public:
+  explicit Source(int n = 1) {
+    DeclareVectorOutputPort("y", n, [](const Context&, Eigen::VectorXd* y) { y->setZero(); }, std::vector<int>{});
+  }
+};
+
+/// Input "u" (n), output "y" = u (direct feedthrough).
+class PassThrough final : public LeafSystem {
+ public:
+  explicit PassThrough(int n = 1) {
+    DeclareVectorInputPort("u", n);
+    DeclareVectorOutputPort("y", n, [this](const Context& c, Eigen::VectorXd* y) { *y = EvalVectorInput(c, 0); });
+  }
+};
+
+/// Abstract output "label" carrying a std::string.
+class Labeler final : public LeafSystem {
+ public:
+  Labeler() {
+    DeclareAbstractOutputPort<std::string>(
+        "label", std::string(), [](const Context&, std::string* s) { *s = "x"; }, std::vector<int>{});
+  }
+};
+
+/// Abstract input "count" carrying an int.
+class Counter final : public LeafSystem {
+ public:
+  Counter() { DeclareAbstractInputPort<int>("count"); }
+};
+
+/// Declares two input ports called "u".
+class TwoPortsOneName final : public LeafSystem {
+ public:
+  TwoPortsOneName() {
+    DeclareVectorInputPort("u", 1);
+    DeclareVectorInputPort("u", 1);
+  }
+};
+
+/// A user block whose output "y" (1) is t until t = 0.5 and NaN afterwards.
+class NanAfterHalfSecond final : public LeafSystem {
+ public:
+  NanAfterHalfSecond() {
+    DeclareVectorOutputPort(
+        "y", 1, [](const Context& c, Eigen::VectorXd* y) { (*y)[0] = c.get_time() > 0.5 ? kNaN : c.get_time(); },
+        std::vector<int>{});
+  }
+};
+
+/// ẋ = 1 until t = 0.5, NaN afterwards: a derivative that becomes NaN.
+class NanDerivative final : public LeafSystem {
+ public:
+  NanDerivative() { DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"}); }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d[0] = c.get_time() > 0.5 ? kNaN : 1.0;
+  }
+};
+
+/// ẋ = −λ x: stiff for large λ.
+class Decay final : public LeafSystem {
+ public:
+  explicit Decay(double lambda) : lambda_(lambda) { DeclareContinuousState(Eigen::VectorXd::Ones(1), {"x"}); }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d[0] = -lambda_ * c.get_continuous_state()[0];
+  }
+  double lambda_;
+};
+
+/// A periodic event handler that reports failure at t = 0.3.
+class FailsAtPointThree final : public LeafSystem {
+ public:
+  FailsAtPointThree() {
+    DeclarePeriodicPublishEvent(0.1, 0.0, [](Context& c) {
+      return c.get_time() > 0.25 ? EventStatus::Failed("the valve is stuck") : EventStatus::Succeeded();
+    });
+  }
+};
+
+/// A block that declares a continuous state but no derivatives.
+class StateWithoutDerivatives final : public LeafSystem {
+ public:
+  StateWithoutDerivatives() { DeclareContinuousState(Eigen::VectorXd::Zero(1)); }
+};
+
+/// A block with a zero-period event.
+class ZeroPeriodEvent final : public LeafSystem {
+ public:
+  ZeroPeriodEvent() { DeclarePeriodicPublishEvent(0.0, 0.0, [](Context&) { return EventStatus::Succeeded(); }); }
+};
+
+// ---------------------------------------------------------------------------------------------------------
+// Helpers.
+
+std::shared_ptr<const models::TwoLinkArm> Arm() { return std::make_shared<const models::TwoLinkArm>(); }
+
+/// Removes the scratch folders of this process when it exits.
+struct ScratchFolders {
+  std::vector<fs::path> made;
+  ~ScratchFolders() {
+    std::error_code ec;
+    for (const auto& dir : made) fs::remove_all(dir, ec);
+  }
+};
+
+/// A path `name` in a fresh scratch folder unique to this process (ctest runs rows in parallel, one process
+/// each).
+fs::path Scratch(const std::string& name) {
+  static ScratchFolders folders;
+  const fs::path dir =
+      fs::temp_directory_path() / fmt::format("kappa_catalogue_{}_{}", ::getpid(), folders.made.size());
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  folders.made.push_back(dir);
+  return dir / name;
+}
+
+std::string WriteScratch(const std::string& name, const std::string& text) {
+  const fs::path path = Scratch(name);
+  std::ofstream(path, std::ios::binary) << text;
+  return path.string();
+}
+
+/// Every file left under `dir` whose name contains ".tmp".
+std::vector<std::string> TemporariesIn(const fs::path& dir) {
+  std::vector<std::string> found;
+  std::error_code ec;
+  if (!fs::exists(dir, ec)) return found;
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    if (entry.path().filename().string().find(".tmp") != std::string::npos) found.push_back(entry.path().string());
+  }
+  return found;
+}
+
+// The paper's one-joint probe robot with replaceable parts (as in tests/models/urdf_loader_test.cc).
+struct Probe {
+  std::string type = "revolute";
+  std::string origin = R"(<origin xyz="0 0 0" rpy="0 0 0"/>)";
+  std::string axis = R"(<axis xyz="0 0 1"/>)";
+  std::string extra = R"(<limit lower="-1" upper="1" effort="1" velocity="1"/><dynamics damping="0.5"/>)";
+  std::string inertial = Inertial("1.5", R"(ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02")");
+
+  static std::string Inertial(const std::string& mass, const std::string& inertia,
+                              const std::string& origin = R"(<origin xyz="0.1 0 0"/>)") {
+    return fmt::format(R"(<inertial>{}<mass value="{}"/><inertia {}/></inertial>)", origin, mass, inertia);
+  }
+  std::string Xml() const {
+    return fmt::format(R"(<?xml version="1.0"?>
+<robot name="probe">
+  <link name="world"/>
+  <joint name="hinge" type="{}"><parent link="world"/><child link="arm"/>{}{}{}</joint>
+  <link name="arm">{}</link>
+</robot>)",
+                       type, origin, axis, extra, inertial);
+  }
+};
+
+const char* const kUnitInertia = R"(ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1")";
+
+void LoadProbe(const Probe& p) { models::UrdfModel::FromString(p.Xml(), "probe.urdf"); }
+
+/// A probe with one field changed.
+template <class F>
+std::function<void()> ProbeWith(F change) {
+  return [change] {
+    Probe p;
+    change(p);
+    LoadProbe(p);
+  };
+}
+
+diagrams::Scenario ReadScenario(const std::string& text) { return diagrams::ReadScenarioJson(text, "bad.json"); }
+
+std::function<void()> ScenarioText(std::string text) {
+  return [text] { ReadScenario(text); };
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Table 1: library calls that must throw.
+
+struct ThrowRow {
+  std::string name;
+  const std::type_info* type;
+  std::vector<std::string> message;  // substrings, all required
+  std::function<void()> run;
+};
+
+template <class E>
+ThrowRow Throws(std::string name, std::vector<std::string> message, std::function<void()> run) {
+  return {std::move(name), &typeid(E), std::move(message), std::move(run)};
+}
+using IA = std::invalid_argument;
+using RE = std::runtime_error;
+using LE = std::logic_error;
+using OOR = std::out_of_range;
+
+std::vector<ThrowRow> FrameworkRows() {
+  return {
+      // DiagramBuilder::Connect.
+      Throws<IA>("connect_kind_mismatch", {"type mismatch", "output port 'label' of system 'labeler'", "input port 'u' of system 'sink'"},
+                 [] {
+                   DiagramBuilder b;
+                   auto* a = b.AddNamedSystem("labeler", std::make_unique<Labeler>());
+                   auto* s = b.AddNamedSystem("sink", std::make_unique<PassThrough>());
+                   b.Connect(static_cast<const OutputPortBase&>(a->get_output_port(0)), s->get_input_port(0));
+                 }),
+      Throws<IA>("connect_value_type_mismatch", {"type mismatch", "'label'", "'count'", "int"}, [] {
+        DiagramBuilder b;
+        auto* a = b.AddNamedSystem("labeler", std::make_unique<Labeler>());
+        auto* s = b.AddNamedSystem("counter", std::make_unique<Counter>());
+        b.Connect(a->get_output_port(0), s->get_input_port(0));
+      }),
+      Throws<IA>("connect_size_mismatch", {"size mismatch", "output port 'y' of system 'three'", "size 3",
+                                           "input port 'u' of system 'two'", "size 2"},
+                 [] {
+                   DiagramBuilder b;
+                   auto* a = b.AddNamedSystem("three", std::make_unique<Source>(3));
+                   auto* s = b.AddNamedSystem("two", std::make_unique<PassThrough>(2));
+                   b.Connect(a->get_output_port(0), s->get_input_port(0));
+                 }),
+      Throws<IA>("connect_input_twice", {"input port 'u' of system 'sink' is already connected",
+                                         "output port 'y' of system 'first'", "only one source"},
+                 [] {
+                   DiagramBuilder b;
+                   auto* a = b.AddNamedSystem("first", std::make_unique<Source>());
+                   auto* a2 = b.AddNamedSystem("second", std::make_unique<Source>());
+                   auto* s = b.AddNamedSystem("sink", std::make_unique<PassThrough>());
+                   b.Connect(a->get_output_port(0), s->get_input_port(0));
+                   b.Connect(a2->get_output_port(0), s->get_input_port(0));
+                 }),
+      Throws<IA>("connect_system_not_in_builder", {"Connect", "'outsider'", "not added to this builder"}, [] {
+        DiagramBuilder b;
+        Source outsider;
+        outsider.set_name("outsider");
+        auto* s = b.AddNamedSystem("sink", std::make_unique<PassThrough>());
+        b.Connect(outsider.get_output_port(0), s->get_input_port(0));
+      }),
+      Throws<IA>("connect_input_already_exported", {"already exported as diagram input 'in'"}, [] {
+        DiagramBuilder b;
+        auto* a = b.AddNamedSystem("source", std::make_unique<Source>());
+        auto* s = b.AddNamedSystem("sink", std::make_unique<PassThrough>());
+        b.ExportInput(s->get_input_port(0), "in");
+        b.Connect(a->get_output_port(0), s->get_input_port(0));
+      }),
+      Throws<IA>("add_null_system", {"the system is null"},
+                 [] {
+                   DiagramBuilder b;
+                   b.AddSystem(std::unique_ptr<Source>());
+                 }),
+      // Exports.
+      Throws<IA>("export_input_twice", {"ExportInput", "input port 'u' of system 'sink' is already exported as 'a'"}, [] {
+        DiagramBuilder b;
+        auto* s = b.AddNamedSystem("sink", std::make_unique<PassThrough>());
+        b.ExportInput(s->get_input_port(0), "a");
+        b.ExportInput(s->get_input_port(0), "b");
+      }),
+      Throws<IA>("export_input_duplicate_name", {"already has an input named 'in'"}, [] {
+        DiagramBuilder b;
+        auto* s = b.AddNamedSystem("s1", std::make_unique<PassThrough>());
+        auto* s2 = b.AddNamedSystem("s2", std::make_unique<PassThrough>());
+        b.ExportInput(s->get_input_port(0), "in");
+        b.ExportInput(s2->get_input_port(0), "in");
+      }),
+      Throws<IA>("export_input_already_connected", {"ExportInput", "already connected to output port 'y' of system 'source'"},
+                 [] {
+                   DiagramBuilder b;
+                   auto* a = b.AddNamedSystem("source", std::make_unique<Source>());
+                   auto* s = b.AddNamedSystem("sink", std::make_unique<PassThrough>());
+                   b.Connect(a->get_output_port(0), s->get_input_port(0));
+                   b.ExportInput(s->get_input_port(0));
+                 }),
+      Throws<IA>("export_output_duplicate_name", {"already has an output named 'y'"}, [] {
+        DiagramBuilder b;
+        auto* a = b.AddNamedSystem("a", std::make_unique<Source>());
+        b.ExportOutput(a->get_output_port(0));
+        b.ExportOutput(a->get_output_port(0));
+      }),
+      Throws<IA>("export_system_not_in_builder", {"ExportOutput", "'outsider'", "not added"}, [] {
+        DiagramBuilder b;
+        Source outsider;
+        outsider.set_name("outsider");
+        b.ExportOutput(outsider.get_output_port(0));
+      }),
+      // Build.
+      Throws<IA>("build_empty", {"Build('empty')", "no systems were added"}, [] { DiagramBuilder().Build("empty"); }),
+      Throws<IA>("build_duplicate_names", {"duplicate system name 'twin'", "systems 0 and 1"}, [] {
+        DiagramBuilder b;
+        b.AddNamedSystem("twin", std::make_unique<Source>());
+        b.AddNamedSystem("twin", std::make_unique<Source>());
+        b.Build();
+      }),
+      Throws<IA>("build_unconnected_input", {"input port 'u' of system 'sink' is not connected", "optional"}, [] {
+        DiagramBuilder b;
+        b.AddNamedSystem("sink", std::make_unique<PassThrough>());
+        b.Build();
+      }),
+      Throws<IA>("build_algebraic_loop", {"algebraic loop", "'a' output 'y' -> 'b' input 'u' -> 'b' output 'y'",
+                                          "'a' input 'u'"},
+                 [] {
+                   DiagramBuilder b;
+                   auto* x = b.AddNamedSystem("a", std::make_unique<PassThrough>());
+                   auto* y = b.AddNamedSystem("b", std::make_unique<PassThrough>());
+                   b.Connect(x->get_output_port(0), y->get_input_port(0));
+                   b.Connect(y->get_output_port(0), x->get_input_port(0));
+                   b.Build();
+                 }),
+      Throws<IA>("build_self_loop", {"algebraic loop", "'self' output 'y' -> 'self' input 'u'"}, [] {
+        DiagramBuilder b;
+        auto* x = b.AddNamedSystem("self", std::make_unique<PassThrough>());
+        b.Connect(x->get_output_port(0), x->get_input_port(0));
+        b.Build();
+      }),
+      // A builder used after Build.
+      Throws<LE>("builder_add_after_build", {"Build() was already called"}, [] {
+        DiagramBuilder b;
+        b.AddSystem(std::make_unique<Source>());
+        b.Build();
+        b.AddSystem(std::make_unique<Source>());
+      }),
+      Throws<LE>("builder_connect_after_build", {"Build() was already called"}, [] {
+        DiagramBuilder b;
+        auto* a = b.AddSystem(std::make_unique<Source>());
+        auto* s = b.AddSystem(std::make_unique<PassThrough>());
+        b.Connect(a->get_output_port(0), s->get_input_port(0));
+        b.Build();
+        b.Connect(a->get_output_port(0), s->get_input_port(0));
+      }),
+      Throws<LE>("builder_export_after_build", {"Build() was already called"}, [] {
+        DiagramBuilder b;
+        auto* a = b.AddSystem(std::make_unique<Source>());
+        b.Build();
+        b.ExportOutput(a->get_output_port(0));
+      }),
+      Throws<LE>("builder_build_twice", {"Build() was already called"}, [] {
+        DiagramBuilder b;
+        b.AddSystem(std::make_unique<Source>());
+        b.Build();
+        b.Build();
+      }),
+      // Ports and leaf declarations.
+      Throws<IA>("port_name_twice", {"already has an input port named 'u'"}, [] { TwoPortsOneName(); }),
+      Throws<IA>("port_by_unknown_name", {"has no input port 'v'", "'u'"}, [] {
+        PassThrough p;
+        p.set_name("p");
+        p.GetInputPort("v");
+      }),
+      Throws<OOR>("port_index_out_of_range", {"has 1 output ports; there is no output port 3"}, [] {
+        PassThrough p;
+        p.set_name("p");
+        p.get_output_port(3);
+      }),
+      Throws<IA>("event_period_zero", {"an event period must be positive and finite, got 0"}, [] { ZeroPeriodEvent(); }),
+      Throws<IA>("numeric_parameter_unknown", {"has no numeric parameter 'beta'", "alpha"}, [] {
+        systems::ClassicalAdaptiveController c(Arm());
+        c.GetNumericParameterIndex("beta");
+      }),
+      Throws<IA>("numeric_parameter_invalid_value", {"parameter 'alpha' must be > 0, got -1"}, [] {
+        systems::ClassicalAdaptiveController c(Arm());
+        auto context = c.CreateDefaultContext();
+        context->SetNumericParameter(c.GetNumericParameterIndex("alpha"), Eigen::VectorXd::Constant(1, -1.0));
+      }),
+      // Contexts.
+      Throws<IA>("context_state_wrong_size", {"continuous state has size 1, got a vector of size 3"}, [] {
+        Decay d(1.0);
+        d.CreateDefaultContext()->SetContinuousState(Eigen::Vector3d::Zero());
+      }),
+      Throws<IA>("context_time_nan", {"time must be finite, got nan"}, [] {
+        Decay d(1.0);
+        d.CreateDefaultContext()->SetTime(kNaN);
+      }),
+      Throws<IA>("context_fix_input_wrong_size", {"cannot fix input port 'u'", "to a vector of size 2"}, [] {
+        PassThrough p;
+        p.CreateDefaultContext()->FixInputPortValue(0, Eigen::Vector2d::Zero());
+      }),
+      Throws<IA>("context_fix_abstract_input_to_vector", {"cannot fix input port 'count'", "to a vector"}, [] {
+        Counter c;
+        c.CreateDefaultContext()->FixInputPortValue(0, Eigen::VectorXd::Zero(1));
+      }),
+      Throws<LE>("eval_unfixed_input", {"input port 'u' of system 'p' has no value"}, [] {
+        PassThrough p;
+        p.set_name("p");
+        auto context = p.CreateDefaultContext();
+        p.EvalOutput(*context, 0);
+      }),
+      Throws<LE>("state_without_derivatives", {"declares 1 continuous states but does not override"}, [] {
+        StateWithoutDerivatives s;
+        auto context = s.CreateDefaultContext();
+        Eigen::VectorXd xdot(1);
+        s.CalcTimeDerivatives(*context, xdot);
+      }),
+      // Simulator.
+      Throws<IA>("simulator_input_without_value", {"Simulator", "has no value"}, [] {
+        DiagramBuilder b;
+        auto* s = b.AddNamedSystem("sink", std::make_unique<PassThrough>());
+        b.ExportInput(s->get_input_port(0), "in");
+        auto diagram = b.Build();
+        Simulator(*diagram).Initialize();
+      }),
+      Throws<IA>("simulator_foreign_context", {"was given a context of system 'other'"}, [] {
+        Decay a(1.0), other(1.0);
+        a.set_name("a");
+        other.set_name("other");
+        Simulator sim(a, other.CreateDefaultContext());
+      }),
+      Throws<IA>("simulator_null_integrator", {"the integrator is null"}, [] {
+        Decay a(1.0);
+        Simulator(a).set_integrator(nullptr);
+      }),
+      Throws<IA>("simulator_witness_tolerance_zero", {"witness time tolerance must be > 0, got 0"}, [] {
+        Decay a(1.0);
+        Simulator(a).set_witness_time_tolerance(0.0);
+      }),
+      // Integrator configuration.
+      Throws<IA>("integrator_unknown", {"unknown integrator 'rk45'", "euler, rk4, bs3, dopri5"}, [] { MakeIntegrator("rk45"); }),
+      Throws<IA>("integrator_fixed_step_zero", {"integrator 'rk4': fixed_step must be > 0, got 0"}, [] {
+        IntegratorConfig c;
+        c.fixed_step = 0;
+        MakeIntegrator("rk4", c);
+      }),
+      Throws<IA>("integrator_fixed_step_inf", {"integrator 'euler': fixed_step must be finite, got inf"}, [] {
+        IntegratorConfig c;
+        c.fixed_step = kInf;
+        MakeIntegrator("euler", c);
+      }),
+      Throws<IA>("integrator_rtol_zero", {"integrator 'dopri5': rtol must be > 0, got 0"}, [] {
+        IntegratorConfig c;
+        c.rtol = 0;
+        MakeIntegrator("dopri5", c);
+      }),
+      Throws<IA>("integrator_atol_negative", {"integrator 'bs3': atol must be > 0, got -1"}, [] {
+        IntegratorConfig c;
+        c.atol = -1;
+        MakeIntegrator("bs3", c);
+      }),
+      Throws<IA>("integrator_max_step_nan", {"max_step must be > 0, got nan"}, [] {
+        IntegratorConfig c;
+        c.max_step = kNaN;
+        MakeIntegrator("dopri5", c);
+      }),
+      Throws<IA>("integrator_min_step_above_max_step", {"min_step 0.1 exceeds max_step 0.01"}, [] {
+        IntegratorConfig c;
+        c.min_step = 0.1;
+        c.max_step = 0.01;
+        MakeIntegrator("dopri5", c);
+      }),
+      Throws<IA>("integrator_initial_step_negative", {"initial_step must be >= 0", "got -1"}, [] {
+        IntegratorConfig c;
+        c.initial_step = -1;
+        MakeIntegrator("dopri5", c);
+      }),
+  };
+}
+
+std::vector<ThrowRow> RunTimeRows() {
+  return {
+      // A user block whose output becomes NaN at t > 0.5: the simulator names the system, the port and the
+      // time, and a logger in the same diagram keeps what it recorded until then.
+      // The output is first read after t = 0.5 by the logger's sample at t = 0.6 (derivative evaluations
+      // compute only the outputs that reach state).
+      Throws<RE>("simulation_nan_output_mid_run", {"system 'nan_block' output port 'y' entry 0 is nan at t = 0.6"}, [] {
+        DiagramBuilder b;
+        auto* block = b.AddNamedSystem("nan_block", std::make_unique<NanAfterHalfSecond>());
+        auto* logger = b.AddNamedSystem("log", std::make_unique<systems::VectorLogger>(1, 0.1));
+        b.Connect(block->get_output_port(0), logger->get_input_port());
+        auto diagram = b.Build();
+        Simulator sim(*diagram);
+        try {
+          sim.AdvanceTo(1.0);
+        } catch (const std::runtime_error&) {
+          const Context& c = diagram->GetSubsystemContext(*logger, sim.get_context());
+          const systems::VectorLog& log = logger->GetLog(c);
+          // Samples at t = 0, 0.1, ..., 0.5, each equal to its time.
+          EXPECT_EQ(log.num_samples(), 6);
+          for (int k = 0; k < log.num_samples(); ++k) {
+            EXPECT_NEAR(log.times[k], 0.1 * k, 1e-12) << k;
+            EXPECT_NEAR(log.sample(k)[0], 0.1 * k, 1e-12) << k;
+          }
+          EXPECT_GT(sim.get_context().get_time(), 0.5);
+          EXPECT_LE(sim.get_context().get_time(), 0.6 + 1e-12);
+          throw;
+        }
+      }),
+      Throws<RE>("simulation_nan_derivative_mid_run", {"system 'nan_rate'", "derivative of continuous state", "is nan at t = 0.5"},
+                 [] {
+                   NanDerivative block;
+                   block.set_name("nan_rate");
+                   Simulator sim(block);
+                   sim.AdvanceTo(1.0);
+                 }),
+      Throws<RE>("simulation_event_handler_failed", {"system 'valve' failed at t = 0.3", "the valve is stuck"}, [] {
+        FailsAtPointThree block;
+        block.set_name("valve");
+        Simulator sim(block);
+        sim.AdvanceTo(1.0);
+      }),
+      Throws<RE>("integrator_cannot_meet_tolerance", {"integrator 'dopri5' cannot meet its tolerance", "below min_step 0.001"},
+                 [] {
+                   Decay stiff(1e5);
+                   Simulator sim(stiff);
+                   IntegratorConfig c;
+                   c.rtol = 1e-10;
+                   c.atol = 1e-12;
+                   c.min_step = 1e-3;
+                   c.max_step = 1e-2;
+                   sim.set_integrator(MakeIntegrator("dopri5", c));
+                   sim.AdvanceTo(1.0);
+                 }),
+      Throws<RE>("blf_initial_state_outside_barrier", {"system 'controller' failed at t = 0", "||r(0)|| = 1.8",
+                                                       "not inside the barrier set"},
+                 [] {
+                   diagrams::Scenario s;
+                   s.plant = diagrams::PlantKind::kAnalytic;
+                   s.q0 = Eigen::Vector2d(0.5, 2.0);
+                   s.qdot0 = Eigen::Vector2d(2.0, 0.0);
+                   auto loop = diagrams::BuildPaperLoop(s, diagrams::ControllerKind::kBlf);
+                   Simulator sim(*loop.diagram);
+                   Eigen::VectorXd x0(4);
+                   x0 << s.q0, s.qdot0;
+                   loop.diagram->GetMutableSubsystemContext(*loop.plant, sim.get_mutable_context()).SetContinuousState(x0);
+                   sim.Initialize();
+                 }),
+      // Files.
+      Throws<RE>("logger_csv_unwritable_folder", {"VectorLogger 'log'", "cannot write '/proc/kappa_no/q.csv'"}, [] {
+        systems::VectorLogger logger(1);
+        logger.set_name("log");
+        logger.WriteCsv(*logger.CreateDefaultContext(), "/proc/kappa_no/q.csv");
+      }),
+      Throws<RE>("run_csv_unwritable_folder", {"cannot write '/proc/kappa_no/blf.csv'"}, [] {
+        diagrams::RunResult result;
+        result.columns = {"t"};
+        diagrams::WriteRunCsv(result, "/proc/kappa_no/blf.csv");
+      }),
+      Throws<RE>("atomic_write_fails_midway_leaves_nothing", {"disk full (simulated)"}, [] {
+        const fs::path path = Scratch("report.json");
+        try {
+          WriteFileAtomically(path.string(), [](std::ostream& out) {
+            out << "{\"half\": ";
+            throw std::runtime_error("disk full (simulated)");
+          });
+        } catch (const std::runtime_error&) {
+          EXPECT_FALSE(fs::exists(path));
+          EXPECT_THAT(TemporariesIn(path.parent_path()), ::testing::IsEmpty());
+          throw;
+        }
+      }),
+      Throws<RE>("atomic_write_onto_a_folder", {"cannot move", "into place"}, [] {
+        const fs::path path = Scratch("occupied");
+        fs::create_directories(path / "inside");
+        try {
+          WriteFileAtomically(path.string(), [](std::ostream& out) { out << "x"; });
+        } catch (const std::runtime_error&) {
+          EXPECT_THAT(TemporariesIn(path.parent_path()), ::testing::IsEmpty());
+          throw;
+        }
+      }),
+  };
+}
+
+std::vector<ThrowRow> BlockRows() {
+  const auto gains = [](auto change) {
+    systems::BlfGains g;
+    change(g);
+    return g;
+  };
+  const auto classical = [](auto change) {
+    systems::ClassicalGains g;
+    change(g);
+    return g;
+  };
+  const auto arm = [](auto change) {
+    models::TwoLinkArm::Parameters p;
+    change(p);
+    return p;
+  };
+  return {
+      // Saturation.
+      Throws<IA>("saturation_box_sizes_differ", {"lower limits have size 2 and upper limits size 3"},
+                 [] { systems::Saturation::Box(Eigen::Vector2d(-1, -1), Eigen::Vector3d(1, 1, 1)); }),
+      Throws<IA>("saturation_box_lower_above_upper", {"entry 1 has lower limit 2 and upper limit 1"},
+                 [] { systems::Saturation::Box(Eigen::Vector2d(-1, 2), Eigen::Vector2d(1, 1)); }),
+      Throws<IA>("saturation_box_nan_limit", {"entry 0", "nan"},
+                 [] { systems::Saturation::Box(Eigen::Vector2d(kNaN, -1), Eigen::Vector2d(1, 1)); }),
+      Throws<IA>("saturation_symmetric_size_zero", {"Saturation: the size must be >= 1, got 0"},
+                 [] { systems::Saturation::Symmetric(0, 1.0); }),
+      Throws<IA>("saturation_symmetric_limit_zero", {"Saturation: the limit must be > 0, got 0"},
+                 [] { systems::Saturation::Symmetric(2, 0.0); }),
+      Throws<IA>("saturation_paper_tau_max_negative", {"tau_max must be > 0 and finite, got -5"},
+                 [] { systems::Saturation::PaperInput(2, -5.0); }),
+      Throws<IA>("saturation_paper_tau_max_inf", {"tau_max must be > 0 and finite, got inf"},
+                 [] { systems::Saturation::PaperInput(2, kInf); }),
+      Throws<IA>("saturation_norm_ball_radius_nan", {"the radius must be > 0 and finite, got nan"},
+                 [] { systems::Saturation::NormBall(2, kNaN); }),
+      // Gain, Adder, Mux, Demux, Integrator, ZeroOrderHold, ConstantSource.
+      Throws<IA>("gain_size_zero", {"Gain: the size must be >= 1, got 0"}, [] { systems::Gain(0, 1.0); }),
+      Throws<IA>("gain_nan", {"Gain: the gain must be finite, got nan"}, [] { systems::Gain(2, kNaN); }),
+      Throws<IA>("gain_matrix_empty", {"Gain: the gain matrix is empty"}, [] { systems::Gain(Eigen::MatrixXd()); }),
+      Throws<IA>("gain_matrix_inf", {"Gain", "non-finite entry inf"},
+                 [] { systems::Gain(Eigen::MatrixXd::Constant(2, 2, kInf)); }),
+      Throws<IA>("adder_size_zero", {"Adder: the size must be >= 1, got 0"}, [] { systems::Adder(0, std::vector<double>{1.0}); }),
+      Throws<IA>("adder_no_inputs", {"Adder: needs at least one input"}, [] { systems::Adder(2, std::vector<double>{}); }),
+      Throws<IA>("adder_bad_sign", {"the sign of input u1 must be +1 or -1, got 2"},
+                 [] { systems::Adder(2, std::vector<double>{1.0, 2.0}); }),
+      Throws<IA>("mux_no_inputs", {"Multiplexer: needs at least one input"}, [] { systems::Multiplexer(std::vector<int>{}); }),
+      Throws<IA>("mux_size_zero", {"Multiplexer: input u1 has size 0"}, [] { systems::Multiplexer(std::vector<int>{2, 0}); }),
+      Throws<IA>("demux_no_outputs", {"Demultiplexer: needs at least one output"},
+                 [] { systems::Demultiplexer(std::vector<int>{}); }),
+      Throws<IA>("demux_size_negative", {"Demultiplexer: output y0 has size -1"},
+                 [] { systems::Demultiplexer(std::vector<int>{-1}); }),
+      Throws<IA>("integrator_block_empty", {"Integrator: the state size must be >= 1"},
+                 [] { systems::Integrator(Eigen::VectorXd()); }),
+      Throws<IA>("integrator_block_nan_initial_state", {"Integrator: the initial state has a non-finite entry nan"},
+                 [] { systems::Integrator(Eigen::VectorXd::Constant(2, kNaN)); }),
+      Throws<IA>("zoh_size_zero", {"ZeroOrderHold: the size must be >= 1, got 0"}, [] { systems::ZeroOrderHold(0, 0.1); }),
+      Throws<IA>("zoh_period_zero", {"an event period must be positive and finite, got 0"},
+                 [] { systems::ZeroOrderHold(1, 0.0); }),
+      Throws<IA>("zoh_period_inf", {"an event period must be positive and finite, got inf"},
+                 [] { systems::ZeroOrderHold(1, kInf); }),
+      Throws<IA>("zoh_offset_negative", {"an event offset must be >= 0 and finite, got -1"},
+                 [] { systems::ZeroOrderHold(1, 0.1, -1.0); }),
+      Throws<IA>("constant_source_nan", {"ConstantSource: entry 1 of the value is nan"},
+                 [] { systems::ConstantSource(Eigen::Vector2d(0, kNaN)); }),
+      // VectorLogger, NormMonitor.
+      Throws<IA>("logger_size_zero", {"VectorLogger: the size must be >= 1, got 0"}, [] { systems::VectorLogger(0); }),
+      Throws<IA>("logger_period_negative", {"VectorLogger: the period must be >= 0", "got -1"},
+                 [] { systems::VectorLogger(1, -1.0); }),
+      Throws<IA>("logger_period_nan", {"VectorLogger: the period must be >= 0", "got nan"},
+                 [] { systems::VectorLogger(1, kNaN); }),
+      Throws<IA>("logger_column_names_count", {"VectorLogger: 1 column names given for an input of size 2"},
+                 [] { systems::VectorLogger(2, 0.0, {"only"}); }),
+      Throws<IA>("logger_expected_step_zero", {"expected_horizon must be >= 0 and expected_step > 0, got 10 and 0"},
+                 [] { systems::VectorLogger(1, 0.0, {}, 10.0, 0.0); }),
+      Throws<IA>("logger_expected_horizon_inf", {"expected_horizon must be >= 0", "got inf"},
+                 [] { systems::VectorLogger(1, 0.0, {}, kInf); }),
+      Throws<IA>("norm_monitor_size_zero", {"NormMonitor: the size must be >= 1, got 0"},
+                 [] { systems::NormMonitor(0, 1.0, true); }),
+      Throws<IA>("norm_monitor_bound_zero", {"NormMonitor: the bound on ||tau|| must be > 0, got 0"},
+                 [] { systems::NormMonitor(2, 0.0, false, false, "tau"); }),
+      Throws<IA>("norm_monitor_bound_nan", {"NormMonitor: the bound on ||u|| must be > 0, got nan"},
+                 [] { systems::NormMonitor(2, kNaN, true); }),
+      // Sources.
+      Throws<IA>("trajectory_size_zero", {"TrajectorySource: the size must be >= 1, got 0"},
+                 [] { systems::TrajectorySource(0, systems::SinusoidalReference{}.AsFunction()); }),
+      Throws<IA>("trajectory_empty_function", {"TrajectorySource: the trajectory function is empty"},
+                 [] { systems::TrajectorySource(2, systems::TrajectorySource::Function()); }),
+      Throws<IA>("trajectory_evaluate_wrong_size", {"Evaluate needs vectors of size 2"}, [] {
+        systems::TrajectorySource source(2, systems::SinusoidalReference{}.AsFunction());
+        Eigen::VectorXd q(3), qd(3), qdd(3);
+        source.Evaluate(0.0, q, qd, qdd);
+      }),
+      Throws<IA>("sinusoid_nan_field", {"SinusoidalReference: field 'w2' must be finite, got nan"}, [] {
+        systems::SinusoidalReference r;
+        r.w2 = kNaN;
+        r.AsFunction();
+      }),
+      // BLF controller gains.
+      Throws<IA>("blf_null_model", {"the model is null"}, [] { systems::BlfAdaptiveController(nullptr); }),
+      Throws<IA>("blf_alpha_zero", {"parameter 'alpha' must lie in (0, 0.618034)", "got 0"},
+                 [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.alpha = 0; })); }),
+      Throws<IA>("blf_alpha_above_limit", {"parameter 'alpha' must lie in (0, 0.618034)", "got 0.7"},
+                 [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.alpha = 0.7; })); }),
+      Throws<IA>("blf_alpha_nan", {"parameter 'alpha' is NaN"},
+                 [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.alpha = kNaN; })); }),
+      Throws<IA>("blf_kappa_negative", {"parameter 'kappa' must be > 0, got -1"},
+                 [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.kappa = -1; })); }),
+      Throws<IA>("blf_K1_wrong_size", {"parameter 'K1' must be 2x2, got 3x3"}, [=] {
+        systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.K1 = Eigen::Matrix3d::Identity(); }));
+      }),
+      Throws<IA>("blf_Gamma_not_spd", {"parameter 'Gamma' must be positive definite"}, [=] {
+        systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.Gamma = -Eigen::Matrix3d::Identity(); }));
+      }),
+      Throws<IA>("blf_Gamma_d_not_symmetric", {"parameter 'Gamma_d' must be symmetric"}, [=] {
+        systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.Gamma_d = (Eigen::Matrix2d() << 1, 0.5, 0, 1).finished(); }));
+      }),
+      Throws<IA>("blf_Gamma_2_nan", {"parameter 'Gamma_2' has a non-finite entry nan"}, [=] {
+        systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.Gamma_2 = Eigen::Matrix2d::Constant(kNaN); }));
+      }),
+      // Classical controller gains.
+      Throws<IA>("classical_null_model", {"the model is null"}, [] { systems::ClassicalAdaptiveController(nullptr); }),
+      Throws<IA>("classical_alpha_negative", {"parameter 'alpha' must be > 0, got -1"},
+                 [=] { systems::ClassicalAdaptiveController(Arm(), classical([](auto& g) { g.alpha = -1; })); }),
+      Throws<IA>("classical_alpha_nan", {"parameter 'alpha' is NaN"},
+                 [=] { systems::ClassicalAdaptiveController(Arm(), classical([](auto& g) { g.alpha = kNaN; })); }),
+      Throws<IA>("classical_K1_wrong_size", {"parameter 'K1' must be 2x2, got 1x1"}, [=] {
+        systems::ClassicalAdaptiveController(Arm(), classical([](auto& g) { g.K1 = Eigen::MatrixXd::Identity(1, 1); }));
+      }),
+      Throws<IA>("classical_Gamma_singular", {"parameter 'Gamma' must be positive definite"}, [=] {
+        systems::ClassicalAdaptiveController(Arm(), classical([](auto& g) { g.Gamma = Eigen::Matrix3d::Zero(); }));
+      }),
+      // TwoLinkArm parameters.
+      Throws<IA>("arm_p1_nan", {"TwoLinkArm: parameter 'p1' must be finite, got nan"},
+                 [=] { models::TwoLinkArm(arm([](auto& p) { p.p1 = kNaN; })); }),
+      Throws<IA>("arm_p2_zero", {"TwoLinkArm: parameter 'p2' must be > 0, got 0"},
+                 [=] { models::TwoLinkArm(arm([](auto& p) { p.p2 = 0; })); }),
+      Throws<IA>("arm_p3_negative", {"TwoLinkArm: parameter 'p3' must be >= 0, got -1"},
+                 [=] { models::TwoLinkArm(arm([](auto& p) { p.p3 = -1; })); }),
+      Throws<IA>("arm_fd1_negative", {"TwoLinkArm: parameter 'fd1' must be >= 0, got -5.3"},
+                 [=] { models::TwoLinkArm(arm([](auto& p) { p.fd1 = -5.3; })); }),
+      Throws<IA>("arm_fd2_inf", {"TwoLinkArm: parameter 'fd2' must be finite, got inf"},
+                 [=] { models::TwoLinkArm(arm([](auto& p) { p.fd2 = kInf; })); }),
+      Throws<IA>("arm_mass_matrix_not_pd", {"TwoLinkArm", "p3"},
+                 [=] { models::TwoLinkArm(arm([](auto& p) { p.p3 = 1.0; })); }),
+      // Plants.
+      Throws<IA>("manipulator_plant_null_model", {"ManipulatorPlant: the model is null"},
+                 [] { systems::ManipulatorPlant(nullptr); }),
+      Throws<IA>("manipulator_plant_q0_wrong_size", {"ManipulatorPlant (TwoLinkArm): q0 has 3 entries, the model has 2 joints"},
+                 [] { systems::ManipulatorPlant(Arm(), Eigen::Vector3d::Zero(), Eigen::Vector2d::Zero()); }),
+      Throws<IA>("manipulator_plant_qdot0_nan", {"ManipulatorPlant (TwoLinkArm): qdot0[1] is nan"},
+                 [] { systems::ManipulatorPlant(Arm(), Eigen::Vector2d::Zero(), Eigen::Vector2d(0, kNaN)); }),
+      Throws<RE>("simbody_plant_missing_urdf", {"URDF file '/nonexistent/arm.urdf': no such file"},
+                 [] { systems::SimbodyPlant("/nonexistent/arm.urdf"); }),
+      Throws<IA>("simbody_plant_q0_wrong_size", {"SimbodyPlant", "q0 has 1 entries, the URDF has 2 movable joints"}, [] {
+        systems::SimbodyPlant(kUrdfDir + "/two_link_arm.urdf", models::UrdfModel::DefaultGravity(), Eigen::VectorXd::Zero(1));
+      }),
+      Throws<IA>("simbody_plant_nan_gravity", {"gravity", "not finite"},
+                 [] { systems::SimbodyPlant(kUrdfDir + "/two_link_arm.urdf", Eigen::Vector3d(0, kNaN, 0)); }),
+  };
+}
+
+std::vector<ThrowRow> UrdfRows() {
+  return {
+      // Files.
+      Throws<RE>("urdf_missing_file", {"/nonexistent/robot.urdf", "no such file"},
+                 [] { models::UrdfModel::FromFile("/nonexistent/robot.urdf"); }),
+      Throws<RE>("urdf_directory", {"not a regular file"}, [] { models::UrdfModel::FromFile(kUrdfDir); }),
+      Throws<IA>("urdf_empty_file", {"empty.urdf", "not a valid URDF", "urdfdom says"},
+                 [] { models::UrdfModel::FromFile(WriteScratch("empty.urdf", "")); }),
+      Throws<IA>("urdf_empty_string", {"URDF 'mem.urdf'", "not a valid URDF"},
+                 [] { models::UrdfModel::FromString("", "mem.urdf"); }),
+      Throws<IA>("urdf_binary_garbage", {"not a valid URDF"},
+                 [] { models::UrdfModel::FromString(std::string("\x00\xff\xfe<\x01robot", 10), "garbage.urdf"); }),
+      Throws<IA>("urdf_malformed_xml", {"not a valid URDF", "XML error"},
+                 [] { models::UrdfModel::FromString("<robot name=\"x\"><link name=", "bad.urdf"); }),
+      Throws<IA>("urdf_not_a_robot", {"not a valid URDF"},
+                 [] { models::UrdfModel::FromString("<?xml version=\"1.0\"?><sdf version=\"1.6\"/>", "bad.urdf"); }),
+      Throws<IA>("urdf_robot_without_links", {"not a valid URDF"},
+                 [] { models::UrdfModel::FromString("<robot name=\"empty\"/>", "bad.urdf"); }),
+      Throws<IA>("urdf_nan_gravity", {"gravity", "nan", "not finite"}, [] {
+        models::UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf", Eigen::Vector3d(0, 0, kNaN));
+      }),
+      // Joints.
+      Throws<IA>("urdf_revolute_without_limit", {"urdfdom says", "hinge", "limit"},
+                 ProbeWith([](Probe& p) { p.extra = ""; })),
+      Throws<IA>("urdf_zero_axis", {"joint 'hinge'", "<axis xyz>", "0 0 0", "zero vector"},
+                 ProbeWith([](Probe& p) { p.axis = R"(<axis xyz="0 0 0"/>)"; })),
+      Throws<IA>("urdf_nan_axis", {"joint 'hinge'", "<axis xyz>", "nan 0 1", "not finite"},
+                 ProbeWith([](Probe& p) { p.axis = R"(<axis xyz="nan 0 1"/>)"; })),
+      Throws<IA>("urdf_axis_two_numbers", {"joint 'hinge'", "<axis xyz>", "\"1 0\""},
+                 ProbeWith([](Probe& p) { p.axis = R"(<axis xyz="1 0"/>)"; })),
+      Throws<IA>("urdf_nan_joint_origin", {"not a valid URDF", "[nan]", "origin element for joint [hinge]"},
+                 ProbeWith([](Probe& p) { p.origin = R"(<origin xyz="nan 0 0" rpy="0 0 0"/>)"; })),
+      Throws<IA>("urdf_inf_joint_rpy", {"not a valid URDF", "[inf]", "origin element for joint [hinge]"},
+                 ProbeWith([](Probe& p) { p.origin = R"(<origin xyz="0 0 0" rpy="0 inf 0"/>)"; })),
+      Throws<IA>("urdf_unknown_joint_type", {"joint 'hinge'", "field type", "\"ball\"", "unknown joint type"},
+                 ProbeWith([](Probe& p) { p.type = "ball"; })),
+      Throws<IA>("urdf_floating_joint", {"joint 'hinge'", "\"floating\"", "not supported"},
+                 ProbeWith([](Probe& p) { p.type = "floating"; })),
+      Throws<IA>("urdf_planar_joint", {"joint 'hinge'", "\"planar\"", "not supported"},
+                 ProbeWith([](Probe& p) { p.type = "planar"; })),
+      Throws<IA>("urdf_mimic_joint", {"joint 'hinge'", "<mimic joint=\"other\">", "not supported"},
+                 ProbeWith([](Probe& p) { p.extra += R"(<mimic joint="other" multiplier="2"/>)"; })),
+      Throws<IA>("urdf_negative_damping", {"joint 'hinge'", "<dynamics damping>", "-0.5"}, ProbeWith([](Probe& p) {
+                   p.extra = R"(<limit lower="-1" upper="1" effort="1" velocity="1"/><dynamics damping="-0.5"/>)";
+                 })),
+      Throws<IA>("urdf_inf_damping", {"joint 'hinge'", "<dynamics damping>", "not finite"}, ProbeWith([](Probe& p) {
+                   p.extra = R"(<limit lower="-1" upper="1" effort="1" velocity="1"/><dynamics damping="inf"/>)";
+                 })),
+      Throws<IA>("urdf_joint_without_name", {"a <joint> has no name"}, [] {
+        models::UrdfModel::FromString(R"(<robot name="r"><link name="a"/><link name="b"/>
+            <joint type="fixed"><parent link="a"/><child link="b"/></joint></robot>)",
+                                      "bad.urdf");
+      }),
+      Throws<IA>("urdf_joint_unknown_child", {"not a valid URDF"}, [] {
+        models::UrdfModel::FromString(R"(<robot name="r"><link name="a"/>
+            <joint name="j" type="fixed"><parent link="a"/><child link="ghost"/></joint></robot>)",
+                                      "bad.urdf");
+      }),
+      Throws<IA>("urdf_joint_own_parent", {"closed kinematic loop", "joint 'j'", "both parent and child"}, [] {
+        models::UrdfModel::FromString(R"(<robot name="r"><link name="a"/>
+            <joint name="j" type="fixed"><parent link="a"/><child link="a"/></joint></robot>)",
+                                      "bad.urdf");
+      }),
+      Throws<IA>("urdf_closed_loop", {"closed kinematic loop", "link 'c'", "joint 'j_bc'", "joint 'j_ac'"}, [] {
+        const std::string inertial = Probe::Inertial("1", R"(ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1")");
+        models::UrdfModel::FromString(fmt::format(R"(<robot name="loop">
+            <link name="world"/><link name="b">{0}</link><link name="c">{0}</link>
+            <joint name="j_ab" type="fixed"><parent link="world"/><child link="b"/></joint>
+            <joint name="j_bc" type="fixed"><parent link="b"/><child link="c"/></joint>
+            <joint name="j_ac" type="fixed"><parent link="world"/><child link="c"/></joint></robot>)",
+                                                  inertial),
+                                      "loop.urdf");
+      }),
+      // Links and inertia.
+      Throws<IA>("urdf_missing_inertial_on_moving_link", {"link 'arm'", "<inertial>", "missing"},
+                 ProbeWith([](Probe& p) { p.inertial = ""; })),
+      Throws<IA>("urdf_missing_mass", {"link 'arm'", "<inertial><mass>", "missing"}, ProbeWith([](Probe& p) {
+                   p.inertial = fmt::format("<inertial><inertia {}/></inertial>", kUnitInertia);
+                 })),
+      Throws<IA>("urdf_negative_mass", {"link 'arm'", "<inertial><mass value>", "is -1.5,", "must be > 0"},
+                 ProbeWith([](Probe& p) { p.inertial = Probe::Inertial("-1.5", kUnitInertia); })),
+      Throws<IA>("urdf_zero_mass", {"link 'arm'", "<inertial><mass value>", "is 0,", "must be > 0"},
+                 ProbeWith([](Probe& p) { p.inertial = Probe::Inertial("0", kUnitInertia); })),
+      Throws<IA>("urdf_nan_mass", {"link 'arm'", "<inertial><mass value>", "nan", "not finite"},
+                 ProbeWith([](Probe& p) { p.inertial = Probe::Inertial("nan", kUnitInertia); })),
+      Throws<IA>("urdf_non_numeric_mass", {"link 'arm'", "<inertial><mass value>", "\"abc\"", "not a number"},
+                 ProbeWith([](Probe& p) { p.inertial = Probe::Inertial("abc", kUnitInertia); })),
+      Throws<IA>("urdf_missing_inertia", {"link 'arm'", "<inertial><inertia>", "missing"},
+                 ProbeWith([](Probe& p) { p.inertial = R"(<inertial><mass value="1"/></inertial>)"; })),
+      Throws<IA>("urdf_missing_inertia_component", {"link 'arm'", "<inertial><inertia izz>", "missing"},
+                 ProbeWith([](Probe& p) {
+                   p.inertial = Probe::Inertial("1", R"(ixx="1" ixy="0" ixz="0" iyy="1" iyz="0")");
+                 })),
+      Throws<IA>("urdf_negative_inertia", {"link 'arm'", "not positive semi-definite", "ixx=-1"}, ProbeWith([](Probe& p) {
+                   p.inertial = Probe::Inertial("1", R"(ixx="-1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1")");
+                 })),
+      Throws<IA>("urdf_inertia_not_psd", {"link 'arm'", "not positive semi-definite", "ixy=2"}, ProbeWith([](Probe& p) {
+                   p.inertial = Probe::Inertial("1", R"(ixx="1" ixy="2" ixz="0" iyy="1" iyz="0" izz="1")");
+                 })),
+      Throws<IA>("urdf_inertia_triangle_inequality", {"link 'arm'", "triangle inequality", "izz=2.422"},
+                 ProbeWith([](Probe& p) {
+                   p.inertial = Probe::Inertial("4", R"(ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="2.422")");
+                 })),
+      Throws<IA>("urdf_nan_inertia", {"link 'arm'", "<inertial><inertia iyz>", "not finite"}, ProbeWith([](Probe& p) {
+                   p.inertial = Probe::Inertial("1", R"(ixx="1" ixy="0" ixz="0" iyy="1" iyz="nan" izz="1")");
+                 })),
+      Throws<IA>("urdf_nan_inertial_origin", {"link 'arm'", "<inertial><origin xyz>", "not finite"},
+                 ProbeWith([](Probe& p) {
+                   p.inertial = Probe::Inertial("1", kUnitInertia, R"(<origin xyz="0 nan 0"/>)");
+                 })),
+      Throws<IA>("urdf_link_without_name", {"a <link> has no name"},
+                 [] { models::UrdfModel::FromString(R"(<robot name="r"><link/></robot>)", "bad.urdf"); }),
+  };
+}
+
+std::vector<ThrowRow> ScenarioRows() {
+  return {
+      Throws<IA>("scenario_malformed_json", {"scenario 'bad.json': malformed JSON"}, ScenarioText("{\"blf\": ")),
+      Throws<IA>("scenario_nan_literal", {"malformed JSON"}, ScenarioText(R"({"constraints": {"alpha": NaN}})")),
+      Throws<IA>("scenario_empty_text", {"malformed JSON"}, ScenarioText("")),
+      Throws<IA>("scenario_top_level_array", {"(top level)", "must be an object"}, ScenarioText("[1, 2]")),
+      Throws<IA>("scenario_unknown_top_key", {"scenario 'bad.json': controller: unknown key", "known here"},
+                 ScenarioText(R"({"controller": {}})")),
+      Throws<IA>("scenario_unknown_nested_key", {"simulation.dtt: unknown key", "dt"},
+                 ScenarioText(R"({"simulation": {"dtt": 0.001}})")),
+      Throws<IA>("scenario_section_not_object", {"blf: must be an object, got 5"}, ScenarioText(R"({"blf": 5})")),
+      Throws<IA>("scenario_string_for_number", {"simulation.t_final: must be a number, got \"30\""},
+                 ScenarioText(R"({"simulation": {"t_final": "30"}})")),
+      Throws<IA>("scenario_bool_for_number", {"constraints.tau_max: must be a number, got true"},
+                 ScenarioText(R"({"constraints": {"tau_max": true}})")),
+      Throws<IA>("scenario_number_for_string", {"simulation.integrator: must be a string, got 4"},
+                 ScenarioText(R"({"simulation": {"integrator": 4}})")),
+      Throws<IA>("scenario_null_value", {"reference.a1: must be a number, got null"},
+                 ScenarioText(R"({"reference": {"a1": null}})")),
+      Throws<IA>("scenario_overflowing_number", {"scenario 'bad.json': malformed JSON", "number overflow", "1e999"},
+                 ScenarioText(R"({"constraints": {"beta1": 1e999}})")),
+      Throws<IA>("scenario_alpha_above_limit", {"'constraints.alpha' must lie in (0, 0.618034), got 0.7"},
+                 ScenarioText(R"({"constraints": {"alpha": 0.7}})")),
+      Throws<IA>("scenario_tau_max_zero", {"design: 'tau_max' must be > 0 and finite, got 0"},
+                 ScenarioText(R"({"constraints": {"tau_max": 0}})")),
+      Throws<IA>("scenario_alpha1_above_beta1", {"need alpha1 < beta1", "alpha1 = 4"},
+                 ScenarioText(R"({"constraints": {"alpha1": 4}})")),
+      Throws<IA>("scenario_t_final_negative", {"'simulation.t_final' must be > 0 and finite, got -1"},
+                 ScenarioText(R"({"simulation": {"t_final": -1}})")),
+      Throws<IA>("scenario_dt_above_t_final", {"'simulation.dt' (2) exceeds 'simulation.t_final' (1)"},
+                 ScenarioText(R"({"simulation": {"t_final": 1, "dt": 2}})")),
+      Throws<IA>("scenario_rtol_zero", {"'simulation.rtol' must be > 0 and finite, got 0"},
+                 ScenarioText(R"({"simulation": {"rtol": 0}})")),
+      Throws<IA>("scenario_log_period_negative", {"'simulation.log_period' must be >= 0", "got -0.01"},
+                 ScenarioText(R"({"simulation": {"log_period": -0.01}})")),
+      Throws<IA>("scenario_unknown_integrator", {"unknown integrator 'rk45'"},
+                 ScenarioText(R"({"simulation": {"integrator": "rk45"}})")),
+      Throws<IA>("scenario_unknown_plant", {"plant.model", "unknown plant 'mujoco'"},
+                 ScenarioText(R"({"plant": {"model": "mujoco"}})")),
+      Throws<IA>("scenario_empty_urdf", {"'plant.urdf' is empty"}, ScenarioText(R"({"plant": {"urdf": ""}})")),
+      Throws<IA>("scenario_q0_wrong_size", {"initial.q: must have 2 entries, got 3"},
+                 ScenarioText(R"({"initial": {"q": [0, 1, 2]}})")),
+      Throws<IA>("scenario_q0_string_entry", {"initial.q[1]: must be a number, got \"x\""},
+                 ScenarioText(R"({"initial": {"q": [0, "x"]}})")),
+      Throws<IA>("scenario_theta_hat_not_array", {"initial.theta_hat: must be an array of 3 numbers"},
+                 ScenarioText(R"({"initial": {"theta_hat": 0}})")),
+      Throws<IA>("scenario_matrix_wrong_size", {"blf.Gamma: must have 3 entries, got 2"},
+                 ScenarioText(R"({"blf": {"Gamma": [1, 2]}})")),
+      Throws<IA>("scenario_matrix_wrong_rows", {"blf.K1", "2 rows of 2"}, ScenarioText(R"({"blf": {"K1": [[1, 0]]}})")),
+      Throws<IA>("scenario_matrix_ragged_row", {"classical.Gamma[1]: must have 3 entries, got 2"},
+                 ScenarioText(R"({"classical": {"Gamma": [[1, 0, 0], [0, 1], [0, 0, 1]]}})")),
+      Throws<IA>("scenario_matrix_empty", {"blf.Gamma_d", "got []"}, ScenarioText(R"({"blf": {"Gamma_d": []}})")),
+      Throws<IA>("scenario_gain_not_spd", {"blf.K1", "positive definite"},
+                 ScenarioText(R"({"blf": {"K1": [[1, 2], [2, 1]]}})")),
+      Throws<IA>("scenario_gain_not_symmetric", {"classical.K1", "symmetric"},
+                 ScenarioText(R"({"classical": {"K1": [[1, 0.5], [0, 1]]}})")),
+      Throws<IA>("scenario_gain_negative_scalar", {"blf.Gamma_2", "positive definite"},
+                 ScenarioText(R"({"blf": {"Gamma_2": -5}})")),
+      Throws<IA>("scenario_file_missing", {"scenario file '/nonexistent/s.json' cannot be read"},
+                 [] { diagrams::ReadScenarioFile("/nonexistent/s.json"); }),
+      Throws<IA>("scenario_file_is_a_directory", {"scenario", "malformed JSON"},
+                 [] { diagrams::ReadScenarioFile(fs::temp_directory_path().string()); }),
+      Throws<IA>("scenario_plant_kind_unknown", {"unknown plant 'ode'"}, [] { diagrams::ParsePlantKind("ode"); }),
+      Throws<IA>("scenario_validate_nan_field", {"'simulation.max_step' must be > 0 and finite, got nan"}, [] {
+        diagrams::Scenario s;
+        s.max_step = kNaN;
+        s.Validate();
+      }),
+      Throws<IA>("paper_loop_invalid_scenario", {"'initial.qdot[0]' is inf"}, [] {
+        diagrams::Scenario s;
+        s.qdot0 = Eigen::Vector2d(kInf, 0);
+        diagrams::BuildPaperLoop(s, diagrams::ControllerKind::kBlf);
+      }),
+      Throws<IA>("paper_loop_urdf_with_three_joints", {"has 3 movable joints; the paper's loop needs 2"}, [] {
+        diagrams::Scenario s;
+        s.urdf = kUrdfDir + "/planar_three_link.urdf";
+        diagrams::BuildPaperLoop(s, diagrams::ControllerKind::kBlf);
+      }),
+      Throws<IA>("paper_loop_plant_without_ports", {"has no output port 'q'"}, [] {
+        diagrams::Scenario s;
+        diagrams::BuildPaperLoop(s, diagrams::ControllerKind::kBlf, std::make_unique<Source>(2));
+      }),
+  };
+}
+
+std::vector<ThrowRow> ThrowRows() {
+  std::vector<ThrowRow> rows;
+  for (auto table : {FrameworkRows, RunTimeRows, BlockRows, UrdfRows, ScenarioRows}) {
+    for (auto& row : table()) rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Table 2: paper-loop runs that must end early, say why and when, and keep their logs.
+
+struct RunRow {
+  std::string name;
+  diagrams::ControllerKind controller;
+  std::function<void(diagrams::Scenario&)> change;
+  std::vector<std::string> failure;  // substrings of RunResult::failure
+  bool fails_at_start;                // at t = 0 (no step taken)
+};
+
+std::vector<RunRow> RunRows() {
+  using diagrams::ControllerKind;
+  return {
+      {"run_initial_state_outside_barrier", ControllerKind::kBlf,
+       [](diagrams::Scenario& s) {
+         s.q0 = Eigen::Vector2d(0.5, 2.0);
+         s.qdot0 = Eigen::Vector2d(2.0, 0.0);
+       },
+       {"failed at t = 0", "||r(0)|| = 1.8", "barrier set"},
+       true},
+      {"run_barrier_breach", ControllerKind::kBlf, [](diagrams::Scenario& s) { s.design.tau_max = 1e-3; },
+       {"the barrier is breached at t = ", "kappa = 0.5625"},
+       false},
+      {"run_integrator_cannot_meet_tolerance", ControllerKind::kClassical,
+       [](diagrams::Scenario& s) {
+         s.integrator = "dopri5";
+         s.rtol = 1e-300;
+         s.atol = 1e-300;
+       },
+       {"integrator 'dopri5' cannot meet its tolerance", "below min_step"},
+       true},
+  };
+}
+
+#ifdef KAPPA_EXAMPLE_BINARY
+// ---------------------------------------------------------------------------------------------------------
+// Table 3: the example program.
+
+struct ExampleRow {
+  std::string name;
+  std::string args;  // "{out}": a fresh output folder; "{dir}": a folder holding `files`
+  int exit_code;     // 2: bad input; 1: a run failed
+  std::vector<std::string> message;  // substrings of stdout + stderr
+  std::map<std::string, std::string> files = {};
+  std::function<void(const fs::path& out)> check = {};
+};
+
+struct Outcome {
+  int exit_code = -1;  // -1: killed by a signal
+  std::string output;
+};
+
+Outcome Execute(const std::string& args) {
+  const std::string command = std::string(KAPPA_EXAMPLE_BINARY) + " " + args + " 2>&1";
+  Outcome run;
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) return run;
+  char buffer[4096];
+  while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) run.output.append(buffer, n);
+  const int status = pclose(pipe);
+  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return run;
+}
+
+std::string Read(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string Replace(std::string text, const std::string& from, const std::string& to) {
+  for (size_t at = text.find(from); at != std::string::npos; at = text.find(from, at + to.size())) {
+    text.replace(at, from.size(), to);
+  }
+  return text;
+}
+
+// A run that breaches the barrier midway keeps its CSV up to the failure and reports what failed and when.
+void CheckBreachReport(const fs::path& out) {
+  const json report = json::parse(Read(out / "report.json"));
+  const json& blf = report["controllers"]["blf"];
+  EXPECT_FALSE(blf["completed"].get<bool>());
+  EXPECT_THAT(blf["failure"].get<std::string>(), HasSubstr("the barrier is breached at t = "));
+  const double end = blf["end_time"].get<double>();
+  EXPECT_GT(end, 0.1);
+  EXPECT_LT(end, 5.0);
+  EXPECT_FALSE(blf["satisfied"]["r"].get<bool>());
+  EXPECT_EQ(report["scenario"]["constraints"]["tau_max"].get<double>(), 0.001);
+  const std::string md = Read(out / "report.md");
+  EXPECT_THAT(md, HasSubstr("**blf**: FAILED at t = "));
+  EXPECT_THAT(md, HasSubstr("the barrier is breached"));
+  std::ifstream csv(out / "blf.csv");
+  std::string header, line, last;
+  std::getline(csv, header);
+  EXPECT_EQ(header, "t,q_1,q_2,qdot_1,qdot_2,q_d_1,q_d_2,qdot_d_1,qdot_d_2,e_1,e_2,r_1,r_2,tau_1,tau_2");
+  int rows = 0;
+  while (std::getline(csv, line)) {
+    ++rows;
+    last = line;
+  }
+  // Logged every 10 ms from t = 0 until the breach.
+  const double last_t = std::stod(last.substr(0, last.find(',')));
+  EXPECT_LE(last_t, end);
+  EXPECT_GT(last_t, end - 0.011);
+  EXPECT_EQ(rows, static_cast<int>(std::floor(last_t / 0.01 + 0.5)) + 1);
+}
+
+void CheckRefusedAtStart(const fs::path& out) {
+  const json report = json::parse(Read(out / "report.json"));
+  EXPECT_FALSE(report["controllers"]["blf"]["completed"].get<bool>());
+  EXPECT_THAT(report["controllers"]["blf"]["failure"].get<std::string>(), HasSubstr("barrier set"));
+  EXPECT_EQ(report["controllers"]["blf"]["end_time"].get<double>(), 0.0);
+  EXPECT_TRUE(fs::exists(out / "blf.csv"));
+  EXPECT_THAT(Read(out / "report.md"), HasSubstr("FAILED"));
+}
+
+std::vector<ExampleRow> ExampleRows() {
+  const std::string tiny_tau = R"({"constraints": {"tau_max": 0.001}})";
+  return {
+      // Each option with a bad value.
+      {"cli_out_under_proc", "--out /proc/kappa_no/out", 2, {"--out: cannot create folder '/proc/kappa_no/out'"}},
+      {"cli_out_below_a_file", "--out {dir}/file/out", 2, {"--out: cannot create folder", "file/out"}, {{"file", "x"}}},
+      {"cli_out_is_a_file", "--out {dir}/file", 2, {"--out: cannot create folder"}, {{"file", "x"}}},
+      {"cli_scenario_missing", "--scenario /nonexistent.json --out {out}", 2, {"'/nonexistent.json' cannot be read"}},
+      {"cli_scenario_malformed", "--scenario {dir}/s.json --out {out}", 2, {"s.json': malformed JSON"}, {{"s.json", "{"}}},
+      {"cli_scenario_unknown_key", "--scenario {dir}/s.json --out {out}", 2, {"plant.mass: unknown key"},
+       {{"s.json", R"({"plant": {"mass": 1}})"}}},
+      {"cli_scenario_non_spd_gain", "--scenario {dir}/s.json --out {out}", 2, {"blf.Gamma", "positive definite"},
+       {{"s.json", R"({"blf": {"Gamma": [1, -1, 1]}})"}}},
+      {"cli_scenario_missing_urdf", "--scenario {dir}/s.json --no-plots --out {out}", 2,
+       {"URDF file '/nonexistent/arm.urdf': no such file"}, {{"s.json", R"({"plant": {"urdf": "/nonexistent/arm.urdf"}})"}}},
+      {"cli_scenario_bad_urdf", "--scenario {dir}/s.json --no-plots --out {out}", 2, {"not a valid URDF"},
+       {{"s.json", R"({"plant": {"urdf": "{dir}/arm.urdf"}})"}, {"arm.urdf", "<robot name=\"x\">"}}},
+      {"cli_t_final_text", "--t-final abc --out {out}", 2, {"--t-final"}},
+      {"cli_t_final_negative", "--t-final -1 --out {out}", 2, {"--t-final: must be > 0, got -1"}},
+      {"cli_t_final_zero", "--t-final 0 --out {out}", 2, {"--t-final: must be > 0, got 0"}},
+      {"cli_t_final_nan", "--t-final nan --out {out}", 2, {"--t-final"}},
+      {"cli_t_final_inf", "--t-final inf --out {out}", 2, {"--t-final"}},
+      {"cli_q0_one_number", "--q0 1 --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got '1'"}},
+      {"cli_q0_three_numbers", "--q0 1,2,3 --out {out}", 2, {"--q0: expected two comma-separated finite numbers"}},
+      {"cli_q0_text", "--q0 a,b --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got 'a,b'"}},
+      {"cli_q0_empty_entry", "--q0 1, --out {out}", 2, {"--q0: expected two"}},
+      {"cli_q0_trailing_junk", "--q0 1,2x --out {out}", 2, {"--q0: expected two"}},
+      {"cli_q0_overflow", "--q0 1e999,0 --out {out}", 2, {"--q0: expected two"}},
+      {"cli_qdot0_nan", "--qdot0 1,nan --out {out}", 2, {"--qdot0: expected two comma-separated finite numbers"}},
+      {"cli_plant_unknown", "--plant mujoco --out {out}", 2, {"--plant: unknown plant 'mujoco'"}},
+      {"cli_integrator_unknown", "--integrator rk45 --out {out}", 2, {"--integrator: unknown integrator 'rk45'"}},
+      {"cli_dt_negative", "--dt -1 --out {out}", 2, {"--dt: must be > 0, got -1"}},
+      {"cli_dt_above_t_final", "--dt 2 --t-final 1 --out {out}", 2, {"'simulation.dt' (2) exceeds"}},
+      {"cli_rtol_zero", "--rtol 0 --out {out}", 2, {"--rtol: must be > 0, got 0"}},
+      {"cli_atol_negative", "--atol -1e-9 --out {out}", 2, {"--atol: must be > 0, got -1e-09"}},
+      {"cli_controller_unknown", "--controller pid --out {out}", 2,
+       {"--controller: expected blf, classical or both, got 'pid'"}},
+      {"cli_unknown_option", "--no-such-option --out {out}", 2, {"no-such-option"}},
+      {"cli_missing_value", "--out {out} --dt", 2, {"--dt"}},
+      {"cli_flag_with_value", "--no-plots=maybe --out {out}", 2, {"no-plots"}},
+      // Runs that fail: exit 1, with the report and the logs kept.
+      {"cli_initial_state_outside_barrier", "--q0 0.5,2 --qdot0 2,0 --controller blf --no-plots --t-final 1 --out {out}", 1,
+       {"blf run failed at t = 0", "||r(0)|| = 1.8"}, {}, CheckRefusedAtStart},
+      {"cli_barrier_breach_mid_run", "--q0 0.2,1.8 --scenario {dir}/tiny_tau.json --controller blf --no-plots --t-final 5 --out {out}",
+       1, {"blf run failed at t = ", "the barrier is breached"}, {{"tiny_tau.json", tiny_tau}}, CheckBreachReport},
+  };
+}
+
+#endif  // KAPPA_EXAMPLE_BINARY
+
+// ---------------------------------------------------------------------------------------------------------
+// The tests.
+
+// gtest prints a failing row by its name.
+void PrintTo(const ThrowRow& row, std::ostream* os) { *os << row.name; }
+void PrintTo(const RunRow& row, std::ostream* os) { *os << row.name; }
+#ifdef KAPPA_EXAMPLE_BINARY
+void PrintTo(const ExampleRow& row, std::ostream* os) { *os << row.name; }
+#endif
+
+class ThrowsTest : public ::testing::TestWithParam<ThrowRow> {};
+
+TEST_P(ThrowsTest, RefusesWithTheDocumentedTypeAndMessage) {
+  const ThrowRow& row = GetParam();
+  try {
+    row.run();
+  } catch (const std::exception& e) {
+    EXPECT_EQ(std::string(typeid(e).name()), row.type->name())
+        << "threw " << DemangledTypeName(typeid(e)) << " instead of " << DemangledTypeName(*row.type) << ": " << e.what();
+    for (const auto& s : row.message) EXPECT_THAT(e.what(), HasSubstr(s));
+    return;
+  } catch (...) {
+    FAIL() << "threw something that is not a std::exception";
+  }
+  FAIL() << "did not throw";
+}
+
+INSTANTIATE_TEST_SUITE_P(Catalogue, ThrowsTest, ::testing::ValuesIn(ThrowRows()),
+                         [](const auto& info) { return info.param.name; });
+
+class RunTest : public ::testing::TestWithParam<RunRow> {};
+
+TEST_P(RunTest, EndsEarlySaysWhyAndKeepsItsLogs) {
+  const RunRow& row = GetParam();
+  diagrams::Scenario s;
+  s.plant = diagrams::PlantKind::kAnalytic;
+  s.t_final = 5.0;
+  row.change(s);
+  auto loop = diagrams::BuildPaperLoop(s, row.controller);
+  const diagrams::RunResult result = diagrams::RunPaperLoop(s, loop);
+  EXPECT_FALSE(result.completed);
+  for (const auto& text : row.failure) EXPECT_THAT(result.failure, HasSubstr(text));
+  if (row.fails_at_start) {
+    // No step was accepted; end_time is where the last derivative was evaluated.
+    EXPECT_EQ(result.stats.steps, 0);
+    EXPECT_LT(result.end_time, s.dt);
+  } else {
+    EXPECT_GT(result.end_time, 0.0);
+    EXPECT_LT(result.end_time, s.t_final);
+    ASSERT_FALSE(result.rows.empty());
+    // Logged from t = 0 every log_period until the failure, every value finite.
+    EXPECT_EQ(result.rows.front()[0], 0.0);
+    EXPECT_LE(result.rows.back()[0], result.end_time);
+    EXPECT_GT(result.rows.back()[0], result.end_time - s.log_period - 1e-9);
+    for (const auto& r : result.rows) {
+      for (double v : r) ASSERT_TRUE(std::isfinite(v));
+    }
+  }
+  // What was kept can be written.
+  const fs::path csv = Scratch("run.csv");
+  diagrams::WriteRunCsv(result, csv.string());
+  EXPECT_TRUE(fs::exists(csv));
+}
+
+INSTANTIATE_TEST_SUITE_P(Catalogue, RunTest, ::testing::ValuesIn(RunRows()),
+                         [](const auto& info) { return info.param.name; });
+
+#ifdef KAPPA_EXAMPLE_BINARY
+class ExampleTest : public ::testing::TestWithParam<ExampleRow> {};
+
+TEST_P(ExampleTest, ExitsWithTheCodeAndMessageAndLeavesNoPartialFile) {
+  const ExampleRow& row = GetParam();
+  const fs::path root = Scratch("run");
+  const fs::path dir = root / "in";
+  const fs::path out = root / "out";
+  fs::create_directories(dir);
+  for (const auto& [name, text] : row.files) std::ofstream(dir / name) << Replace(text, "{dir}", dir.string());
+  const std::string args = Replace(Replace(row.args, "{out}", out.string()), "{dir}", dir.string());
+  const Outcome run = Execute(args);
+
+  EXPECT_EQ(run.exit_code, row.exit_code) << args << "\n" << run.output;
+  for (const auto& text : row.message) EXPECT_THAT(run.output, HasSubstr(text)) << args;
+  EXPECT_THAT(run.output, Not(HasSubstr("Sanitizer"))) << args;
+  EXPECT_THAT(run.output, Not(HasSubstr("runtime error:"))) << args;
+  EXPECT_THAT(TemporariesIn(root), ::testing::IsEmpty()) << args;
+  if (row.exit_code == 2) {
+    // Bad input is refused before anything is written.
+    for (const char* file : {"report.json", "report.md", "blf.csv", "classical.csv", "diagram.dot"}) {
+      EXPECT_FALSE(fs::exists(out / file)) << file << " written for " << args;
+    }
+  } else {
+    // Whatever was written is whole.
+    EXPECT_NO_THROW(json::parse(Read(out / "report.json"))) << args;
+    if (row.check) row.check(out);
+  }
+  fs::remove_all(root);
+}
+
+INSTANTIATE_TEST_SUITE_P(Catalogue, ExampleTest, ::testing::ValuesIn(ExampleRows()),
+                         [](const auto& info) { return info.param.name; });
+#endif  // KAPPA_EXAMPLE_BINARY
+
+TEST(CatalogueTest, HasEveryRowOnce) {
+  std::set<std::string> names;
+  size_t count = 0;
+  for (const auto& r : ThrowRows()) names.insert(r.name), ++count;
+  for (const auto& r : RunRows()) names.insert(r.name), ++count;
+#ifdef KAPPA_EXAMPLE_BINARY
+  for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
+#endif
+  EXPECT_EQ(names.size(), count) << "two rows share a name";
+  EXPECT_EQ(count, 233u) << "update the count when adding rows";
+}
+
+}  // namespace
+}  // namespace kappa
