@@ -288,6 +288,28 @@ RawRobot ReadRaw(const Checker& check, const TiXmlElement& robot) {
     }
     raw.joints.push_back(std::move(joint));
   }
+  // Every link has at most one parent joint; following parents from any link must reach a root. A cycle
+  // (a -> b -> a) has none, and urdfdom, whose links own their children through shared_ptr, would leak it.
+  std::map<std::string, const RawJoint*> joint_above;
+  for (const RawJoint& joint : raw.joints) joint_above[joint.child] = &joint;
+  enum class Walk { kOnPath = 1, kReachesRoot = 2 };
+  std::map<std::string, Walk> walked;
+  for (const RawJoint& start : raw.joints) {
+    std::vector<std::string> path;
+    for (std::string link = start.child;;) {
+      const auto [it, fresh] = walked.emplace(link, Walk::kOnPath);
+      if (!fresh && it->second == Walk::kReachesRoot) break;
+      if (!fresh) {
+        check.Fail(fmt::format("closed kinematic loop: link '{}' is its own ancestor (through joint '{}')", link,
+                               joint_above.at(link)->name));
+      }
+      path.push_back(link);
+      const auto above = joint_above.find(link);
+      if (above == joint_above.end()) break;
+      link = above->second->parent;
+    }
+    for (const std::string& link : path) walked[link] = Walk::kReachesRoot;
+  }
   return raw;
 }
 
@@ -430,14 +452,15 @@ UrdfModel UrdfModel::FromString(const std::string& urdf_xml, const std::string& 
     throw std::invalid_argument(fmt::format("URDF '{}': gravity ({}, {}, {}) m/s^2 is not finite", source_name,
                                             gravity.x(), gravity.y(), gravity.z()));
   }
-  const UrdfdomResult parsed = ParseWithUrdfdom(urdf_xml);
-
   TiXmlDocument doc;
   doc.Parse(urdf_xml.c_str());
   const TiXmlElement* robot = doc.Error() ? nullptr : doc.FirstChildElement("robot");
+  // The file's own checks speak first: they name the field, where urdfdom often does not, and they refuse
+  // the joint cycles urdfdom would leak.
+  RawRobot raw;
+  if (robot != nullptr) raw = ReadRaw(check, *robot);
+  const UrdfdomResult parsed = ParseWithUrdfdom(urdf_xml);
   if (robot == nullptr || !parsed.model) {
-    // Let the file's own checks speak first: they name the field, where urdfdom often does not.
-    if (robot != nullptr) ReadRaw(check, *robot);
     std::string xml_error;
     if (doc.Error()) {
       xml_error = fmt::format(" (XML error at line {}, column {}: {})", doc.ErrorRow(), doc.ErrorCol(), doc.ErrorDesc());
@@ -445,8 +468,6 @@ UrdfModel UrdfModel::FromString(const std::string& urdf_xml, const std::string& 
     check.Fail(fmt::format("not a valid URDF: urdfdom says: {}{}",
                            parsed.messages.empty() ? "(no message)" : parsed.messages, xml_error));
   }
-  const RawRobot raw = ReadRaw(check, *robot);
-
   auto impl = std::make_shared<Impl>();
   impl->robot_name = parsed.model->getName();
   impl->source = source_name;

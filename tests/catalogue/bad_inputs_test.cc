@@ -400,13 +400,13 @@ std::vector<ThrowRow> FrameworkRows() {
         auto* a = b.AddSystem(std::make_unique<Source>());
         auto* s = b.AddSystem(std::make_unique<PassThrough>());
         b.Connect(a->get_output_port(0), s->get_input_port(0));
-        b.Build();
+        const auto diagram = b.Build();  // owns a and s now
         b.Connect(a->get_output_port(0), s->get_input_port(0));
       }),
       Throws<LE>("builder_export_after_build", {"Build() was already called"}, [] {
         DiagramBuilder b;
         auto* a = b.AddSystem(std::make_unique<Source>());
-        b.Build();
+        const auto diagram = b.Build();  // owns a now
         b.ExportOutput(a->get_output_port(0));
       }),
       Throws<LE>("builder_build_twice", {"Build() was already called"}, [] {
@@ -671,7 +671,7 @@ std::vector<ThrowRow> BlockRows() {
       // Gain, Adder, Mux, Demux, Integrator, ZeroOrderHold, ConstantSource.
       Throws<IA>("gain_size_zero", {"Gain: the size must be >= 1, got 0"}, [] { systems::Gain(0, 1.0); }),
       Throws<IA>("gain_nan", {"Gain: the gain must be finite, got nan"}, [] { systems::Gain(2, kNaN); }),
-      Throws<IA>("gain_matrix_empty", {"Gain: the gain matrix is empty"}, [] { systems::Gain(Eigen::MatrixXd()); }),
+      Throws<IA>("gain_matrix_empty", {"Gain: the gain matrix is empty"}, [] { systems::Gain(Eigen::MatrixXd(0, 0)); }),
       Throws<IA>("gain_matrix_inf", {"Gain", "non-finite entry inf"},
                  [] { systems::Gain(Eigen::MatrixXd::Constant(2, 2, kInf)); }),
       Throws<IA>("adder_size_zero", {"Adder: the size must be >= 1, got 0"}, [] { systems::Adder(0, std::vector<double>{1.0}); }),
@@ -685,7 +685,7 @@ std::vector<ThrowRow> BlockRows() {
       Throws<IA>("demux_size_negative", {"Demultiplexer: output y0 has size -1"},
                  [] { systems::Demultiplexer(std::vector<int>{-1}); }),
       Throws<IA>("integrator_block_empty", {"Integrator: the state size must be >= 1"},
-                 [] { systems::Integrator(Eigen::VectorXd()); }),
+                 [] { systems::Integrator(Eigen::VectorXd(0)); }),
       Throws<IA>("integrator_block_nan_initial_state", {"Integrator: the initial state has a non-finite entry nan"},
                  [] { systems::Integrator(Eigen::VectorXd::Constant(2, kNaN)); }),
       Throws<IA>("zoh_size_zero", {"ZeroOrderHold: the size must be >= 1, got 0"}, [] { systems::ZeroOrderHold(0, 0.1); }),
@@ -866,6 +866,25 @@ std::vector<ThrowRow> UrdfRows() {
             <joint name="j_ac" type="fixed"><parent link="world"/><child link="c"/></joint></robot>)",
                                                   inertial),
                                       "loop.urdf");
+      }),
+      // Found by fuzz/urdf_fuzzer: a cycle of parent links has no root, and urdfdom leaked its links.
+      Throws<IA>("urdf_joint_cycle", {"closed kinematic loop", "is its own ancestor", "through joint"}, [] {
+        const std::string inertial = Probe::Inertial("1", R"(ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1")");
+        models::UrdfModel::FromString(fmt::format(R"(<robot name="cycle"><link name="a">{0}</link><link name="b">{0}</link>
+            <joint name="ab" type="continuous"><parent link="a"/><child link="b"/></joint>
+            <joint name="ba" type="continuous"><parent link="b"/><child link="a"/></joint></robot>)",
+                                                  inertial),
+                                      "cycle.urdf");
+      }),
+      Throws<IA>("urdf_joint_cycle_below_a_root", {"closed kinematic loop", "is its own ancestor"}, [] {
+        const std::string inertial = Probe::Inertial("1", R"(ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1")");
+        models::UrdfModel::FromString(fmt::format(R"(<robot name="cycle"><link name="world"/><link name="a">{0}</link>
+            <link name="b">{0}</link><link name="c">{0}</link>
+            <joint name="wa" type="fixed"><parent link="world"/><child link="a"/></joint>
+            <joint name="bc" type="fixed"><parent link="b"/><child link="c"/></joint>
+            <joint name="cb" type="fixed"><parent link="c"/><child link="b"/></joint></robot>)",
+                                                  inertial),
+                                      "cycle.urdf");
       }),
       // Links and inertia.
       Throws<IA>("urdf_missing_inertial_on_moving_link", {"link 'arm'", "<inertial>", "missing"},
@@ -1262,7 +1281,7 @@ TEST_P(ExampleTest, ExitsWithTheCodeAndMessageAndLeavesNoPartialFile) {
     }
   } else {
     // Whatever was written is whole.
-    EXPECT_NO_THROW(json::parse(Read(out / "report.json"))) << args;
+    EXPECT_NO_THROW(static_cast<void>(json::parse(Read(out / "report.json")))) << args;
     if (row.check) row.check(out);
   }
   fs::remove_all(root);
@@ -1281,7 +1300,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 233u) << "update the count when adding rows";
+  EXPECT_EQ(count, 235u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -72,10 +72,29 @@ LongRun Simulate(double t_final) {
   return run;
 }
 
+// Under AddressSanitizer (./scripts/test's second stage) the hour takes minutes: the same checks run on a
+// sixth of the horizons there, 10 and 60 simulated minutes becoming 100 s and 600 s.
+#if defined(__SANITIZE_ADDRESS__)  // GCC
+#define KAPPA_UNDER_ASAN 1
+#elif defined(__has_feature)  // clang
+#if __has_feature(address_sanitizer)
+#define KAPPA_UNDER_ASAN 1
+#endif
+#endif
+#ifdef KAPPA_UNDER_ASAN
+constexpr double kHour = 600.0;
+#else
+constexpr double kHour = 3600.0;
+#endif
+constexpr double kTenMinutes = kHour / 6;
+constexpr int kHourSamples = static_cast<int>(kHour) + 1;        // 3601 at t = 0, 1, ..., 3600 s
+constexpr int kTenMinuteSamples = static_cast<int>(kTenMinutes) + 1;
+constexpr long kHourSteps = static_cast<long>(kHour) * 1000;     // 3.6 million at 1 ms
+
 TEST(LongRunTest, AnHourOfSimulatedTimeHoldsOnlyTheLoggedSamples) {
-  const LongRun ten_minutes = Simulate(600.0);
+  const LongRun ten_minutes = Simulate(kTenMinutes);
   const long rss_after_ten_minutes = PeakRssKiB();
-  const LongRun hour = Simulate(3600.0);
+  const LongRun hour = Simulate(kHour);
   const long rss_after_hour = PeakRssKiB();
 
   // In the XML report (--gtest_output=xml), not on the console.
@@ -88,19 +107,19 @@ TEST(LongRunTest, AnHourOfSimulatedTimeHoldsOnlyTheLoggedSamples) {
     EXPECT_TRUE(run->reached_end);
     EXPECT_TRUE(run->monitors_held);
   }
-  EXPECT_DOUBLE_EQ(hour.end_time, 3600.0);
+  EXPECT_DOUBLE_EQ(hour.end_time, kHour);
   // Every logger sampled t = 0, 1, ..., 3600 s: 3601 samples, no more, in the storage reserved up front
   // (horizon / period + 2 samples), so nothing grew while stepping.
-  EXPECT_EQ(hour.min_samples, 3601);
-  EXPECT_EQ(hour.max_samples, 3601);
-  EXPECT_DOUBLE_EQ(hour.last_sample_time, 3600.0);
-  EXPECT_LE(hour.max_capacity, 3602u);
-  EXPECT_EQ(ten_minutes.min_samples, 601);
-  EXPECT_EQ(ten_minutes.max_samples, 601);
+  EXPECT_EQ(hour.min_samples, kHourSamples);
+  EXPECT_EQ(hour.max_samples, kHourSamples);
+  EXPECT_DOUBLE_EQ(hour.last_sample_time, kHour);
+  EXPECT_LE(hour.max_capacity, static_cast<size_t>(kHourSamples) + 1);
+  EXPECT_EQ(ten_minutes.min_samples, kTenMinuteSamples);
+  EXPECT_EQ(ten_minutes.max_samples, kTenMinuteSamples);
   // 3600 s at 1 ms is 3.6 million steps; a located witness crossing (the saturation switching) splits one.
-  EXPECT_GE(hour.stats.steps, 3'600'000);
-  EXPECT_LE(hour.stats.steps, 3'600'000 + 2 * hour.stats.witness_triggers + 10);
-  EXPECT_GE(ten_minutes.stats.steps, 600'000);
+  EXPECT_GE(hour.stats.steps, kHourSteps);
+  EXPECT_LE(hour.stats.steps, kHourSteps + 2 * hour.stats.witness_triggers + 10);
+  EXPECT_GE(ten_minutes.stats.steps, kHourSteps / 6);
 
   // Six times the steps, the same peak memory: the hour's loggers hold 3000 samples of 14 numbers more
   // (≈ 0.4 MB) than the ten minutes'; memory growing with the steps would cost tens of MB.

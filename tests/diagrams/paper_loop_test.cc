@@ -125,7 +125,9 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
       {R"([1, 2])", "(top level): must be an object"},
   };
   for (const auto& [text, message] : cases) {
-    EXPECT_THAT([&] { ReadScenarioJson(text, "bad.json"); },
+    // C++17 lambdas cannot capture a structured binding (GCC allows it, clang does not): copy it first.
+    const std::string json = text;
+    EXPECT_THAT([&] { ReadScenarioJson(json, "bad.json"); },
                 ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("'bad.json'"), HasSubstr(message))))
         << text;
   }
