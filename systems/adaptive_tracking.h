@@ -51,9 +51,14 @@ struct Sized {
 template <int N, int M>
 struct TrackingTerms {
   using S = Sized<N, M>;
-  typename S::VecN e, edot, r, h0, v;
-  typename S::MatNN Mq;
-  typename S::MatNM W;
+  // Zero-initialized (empty when the size is dynamic), so that copying a fresh cache entry reads no
+  // uninitialized memory.
+  static constexpr int kInitN = N == Eigen::Dynamic ? 0 : N;
+  static constexpr int kInitM = M == Eigen::Dynamic ? 0 : M;
+  typename S::VecN e = S::VecN::Zero(kInitN), edot = S::VecN::Zero(kInitN), r = S::VecN::Zero(kInitN),
+                   h0 = S::VecN::Zero(kInitN), v = S::VecN::Zero(kInitN);
+  typename S::MatNN Mq = S::MatNN::Zero(kInitN, kInitN);
+  typename S::MatNM W = S::MatNM::Zero(kInitN, kInitM);
   unsigned long version = ~0ul;  ///< Context::version() these terms were computed at
 
   template <class K1Type, class ThetaType>

@@ -70,7 +70,7 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
       "e", n_, [this](const Context& c, Eigen::VectorXd* e) { *e = q_->Eval(c) - q_d_->Eval(c); },
       std::vector<int>{0, 2});
   theta_hat_ = &DeclareVectorOutputPort(
-      "theta_hat", m_, [this](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); },
+      "theta_hat", m_, [](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); },
       std::vector<int>{});
 }
 

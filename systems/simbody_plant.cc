@@ -39,12 +39,8 @@ SimbodyPlant::SimbodyPlant(models::UrdfModel model, const Eigen::VectorXd& q0, c
   Eigen::VectorXd x0(2 * n_);
   x0 << q_init, qdot_init;
   DeclareContinuousState(x0, JointStateNames(n_));
-  const int n = n_;
-  q_ = &DeclareVectorOutputPort(
-      "q", n, [n](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().head(n); }, std::vector<int>{});
-  qdot_ = &DeclareVectorOutputPort(
-      "qdot", n, [n](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().tail(n); },
-      std::vector<int>{});
+  q_ = &DeclareVectorOutputPort("q", n_, JointPositionOutput(n_), std::vector<int>{});
+  qdot_ = &DeclareVectorOutputPort("qdot", n_, JointVelocityOutput(n_), std::vector<int>{});
 }
 
 SimbodyPlant::~SimbodyPlant() = default;

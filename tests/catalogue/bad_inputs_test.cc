@@ -1281,7 +1281,10 @@ TEST_P(ExampleTest, ExitsWithTheCodeAndMessageAndLeavesNoPartialFile) {
     }
   } else {
     // Whatever was written is whole.
-    EXPECT_NO_THROW(static_cast<void>(json::parse(Read(out / "report.json")))) << args;
+    EXPECT_NO_THROW({
+      const json report = json::parse(Read(out / "report.json"));
+      EXPECT_TRUE(report.is_object()) << args;
+    }) << args;
     if (row.check) row.check(out);
   }
   fs::remove_all(root);
