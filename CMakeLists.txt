@@ -21,6 +21,7 @@ find_package(Simbody REQUIRED)
 find_package(urdfdom REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(utf8cpp REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(KAPPA_BUILD_TESTS)
@@ -74,7 +75,7 @@ add_library(kappa_simbody
 target_compile_options(kappa_simbody PRIVATE -UNDEBUG)
 target_link_libraries(kappa_simbody
   PUBLIC kappa_systems kappa_models
-  PRIVATE SimTKsimbody SimTKmath SimTKcommon urdfdom::urdfdom_model)
+  PRIVATE SimTKsimbody SimTKmath SimTKcommon urdfdom::urdfdom_model utf8cpp)
 
 add_subdirectory(diagrams)
 

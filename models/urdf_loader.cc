@@ -1,5 +1,6 @@
 #include "models/urdf_loader.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -16,6 +17,7 @@
 #include <fmt/format.h>
 #include <tinyxml.h>
 #include <urdf_parser/urdf_parser.h>
+#include <utf8.h>
 
 #include "models/urdf_loader_internal.h"
 
@@ -63,6 +65,38 @@ UrdfdomResult ParseWithUrdfdom(const std::string& xml) {
   result.model = urdf::parseURDF(xml);
   result.messages = handler.messages();
   return result;
+}
+
+// TinyXML 2.6.2, which both urdfdom and this loader parse with, steps over a multi-byte UTF-8 sequence by
+// its lead byte's length without looking for the end of the text: a lead byte in the last bytes of a
+// document that declares itself UTF-8 makes it read past the buffer (found by fuzz/urdf_fuzzer, and
+// reproduced with a guard page). So the bytes are checked here, before any XML parser sees them: the text
+// must be well-formed UTF-8 (utfcpp's check: no stray or truncated sequences, overlong forms or
+// surrogates) with no NUL byte. The error gives the line, the column and the byte.
+void CheckText(const std::string& source, const std::string& xml) {
+  const auto position = [&](std::string::const_iterator at) {
+    int line = 1;
+    int column = 1;
+    for (auto it = xml.begin(); it != at; ++it) {
+      if (*it == '\n') {
+        ++line;
+        column = 1;
+      } else if ((static_cast<unsigned char>(*it) & 0xC0) != 0x80) {
+        ++column;  // continuation bytes belong to the character before them
+      }
+    }
+    return fmt::format("line {}, column {} (byte offset {})", line, column, at - xml.begin());
+  };
+  const auto nul = std::find(xml.begin(), xml.end(), '\0');
+  const auto invalid = utf8::find_invalid(xml.begin(), nul);
+  if (invalid != nul) {
+    throw std::invalid_argument(fmt::format("URDF '{}': byte 0x{:02X} at {} is not valid UTF-8; a URDF file must be UTF-8 text",
+                                            source, static_cast<unsigned char>(*invalid), position(invalid)));
+  }
+  if (nul != xml.end()) {
+    throw std::invalid_argument(
+        fmt::format("URDF '{}': NUL byte at {}; a URDF file must be text", source, position(nul)));
+  }
 }
 
 // The checks below read the XML text themselves where urdfdom is silent or lossy: it reads mass="abc" as
@@ -452,6 +486,7 @@ UrdfModel UrdfModel::FromString(const std::string& urdf_xml, const std::string& 
     throw std::invalid_argument(fmt::format("URDF '{}': gravity ({}, {}, {}) m/s^2 is not finite", source_name,
                                             gravity.x(), gravity.y(), gravity.z()));
   }
+  CheckText(source_name, urdf_xml);
   TiXmlDocument doc;
   doc.Parse(urdf_xml.c_str());
   const TiXmlElement* robot = doc.Error() ? nullptr : doc.FirstChildElement("robot");

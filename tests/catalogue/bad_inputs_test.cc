@@ -804,8 +804,24 @@ std::vector<ThrowRow> UrdfRows() {
                  [] { models::UrdfModel::FromFile(WriteScratch("empty.urdf", "")); }),
       Throws<IA>("urdf_empty_string", {"URDF 'mem.urdf'", "not a valid URDF"},
                  [] { models::UrdfModel::FromString("", "mem.urdf"); }),
-      Throws<IA>("urdf_binary_garbage", {"not a valid URDF"},
-                 [] { models::UrdfModel::FromString(std::string("\x00\xff\xfe<\x01robot", 10), "garbage.urdf"); }),
+      Throws<IA>("urdf_binary_garbage", {"garbage.urdf", "byte 0xFF at line 1, column 1 (byte offset 0)", "not valid UTF-8"},
+                 [] { models::UrdfModel::FromString(std::string("\xff\xfe<\x01robot\x00", 10), "garbage.urdf"); }),
+      // Found by fuzz/urdf_fuzzer in CI: TinyXML skips a UTF-8 sequence by its lead byte's length, so a lead
+      // byte at the end of a UTF-8 document made urdfdom's parser read past the text.
+      Throws<IA>("urdf_truncated_utf8_sequence_at_end", {"byte 0xF0 at line 2, column 14", "not valid UTF-8"}, [] {
+        models::UrdfModel::FromString("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<robot name=\"\xF0", "cut.urdf");
+      }),
+      Throws<IA>("urdf_truncated_utf8_sequence_before_a_quote", {"byte 0xE2 at line 1, column 15", "not valid UTF-8"},
+                 [] { models::UrdfModel::FromString("<robot name=\"a\xE2\"/>", "cut.urdf"); }),
+      Throws<IA>("urdf_stray_utf8_continuation_byte", {"byte 0x80 at line 1, column 14", "not valid UTF-8"},
+                 [] { models::UrdfModel::FromString("<robot name=\"\x80\"/>", "stray.urdf"); }),
+      Throws<IA>("urdf_latin1_text", {"latin1.urdf", "byte 0xE9 at line 3, column 18", "must be UTF-8 text"}, [] {
+        models::UrdfModel::FromFile(WriteScratch("latin1.urdf", "<?xml version=\"1.0\"?>\n<robot name=\"r\">\n  <link name=\"caf\xE9\"/>\n</robot>\n"));
+      }),
+      Throws<IA>("urdf_overlong_utf8", {"byte 0xC0 at line 1, column 14", "not valid UTF-8"},
+                 [] { models::UrdfModel::FromString("<robot name=\"\xC0\xAF\"/>", "overlong.urdf"); }),
+      Throws<IA>("urdf_embedded_nul", {"nul.urdf", "NUL byte at line 1, column 17 (byte offset 16)", "must be text"},
+                 [] { models::UrdfModel::FromString(std::string("<robot name=\"r\">\0</robot>", 25), "nul.urdf"); }),
       Throws<IA>("urdf_malformed_xml", {"not a valid URDF", "XML error"},
                  [] { models::UrdfModel::FromString("<robot name=\"x\"><link name=", "bad.urdf"); }),
       Throws<IA>("urdf_not_a_robot", {"not a valid URDF"},

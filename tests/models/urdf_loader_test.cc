@@ -119,6 +119,52 @@ TEST(UrdfLoaderTest, CoordinatesFollowDocumentOrderDepthFirst) {
   EXPECT_THAT(model.joint_names(), ElementsAre("z_first", "b_under_a", "c_under_c", "m_branch2"));
 }
 
+TEST(UrdfLoaderTest, NonAsciiUtf8NamesLoad) {
+  // The UTF-8 check refuses malformed text only: a document in UTF-8 with accented and CJK names loads,
+  // with or without a byte-order mark, and the names come back byte for byte.
+  OneJoint robot;
+  std::string xml = robot.Xml();
+  const auto replace = [&xml](const std::string& from, const std::string& to) {
+    for (std::size_t at = xml.find(from); at != std::string::npos; at = xml.find(from, at + to.size())) {
+      xml.replace(at, from.size(), to);
+    }
+  };
+  replace("\"hinge\"", "\"\xC3\xA9paule_\xE8\x82\xA9\"");  // "épaule_肩"
+  replace("\"arm\"", "\"bras_\xF0\x9F\xA6\xBE\"");         // a 4-byte character
+  for (const std::string& text : {xml, "\xEF\xBB\xBF" + xml}) {
+    const UrdfModel model = UrdfModel::FromString(text, "utf8.urdf");
+    EXPECT_THAT(model.joint_names(), ElementsAre("\xC3\xA9paule_\xE8\x82\xA9"));
+  }
+}
+
+TEST(UrdfLoaderTest, TextThatIsNotUtf8IsRefusedBeforeAnyXmlParser) {
+  // TinyXML (under urdfdom) steps over a UTF-8 sequence by its lead byte's length without looking for the
+  // end of the text; fed these it reads past the buffer. Each must be refused by the loader's own check,
+  // which names the byte and where it is.
+  const std::string head = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<robot name=\"a";
+  struct Case {
+    std::string text;
+    std::string expected;
+  };
+  const Case cases[] = {
+      {head + "\xF0", "byte 0xF0 at line 2, column 15 (byte offset 53)"},
+      {head + "\xF0\x9F", "byte 0xF0 at line 2, column 15"},
+      {head + "\xE8\x82", "byte 0xE8 at line 2, column 15"},
+      {head + "\xC3", "byte 0xC3 at line 2, column 15"},
+      {head + "\xF0\x9F\xA6\xBE\xE8", "byte 0xE8 at line 2, column 16"},
+      {head + "\xED\xA0\x80\"/>", "byte 0xED at line 2, column 15"},  // a UTF-16 surrogate
+      {head + "\xF5\x80\x80\x80\"/>", "byte 0xF5 at line 2, column 15"},  // beyond U+10FFFF
+  };
+  for (const Case& c : cases) {
+    try {
+      UrdfModel::FromString(c.text, "cut.urdf");
+      ADD_FAILURE() << "loaded " << c.text;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_THAT(e.what(), AllOf(HasSubstr("URDF 'cut.urdf'"), HasSubstr(c.expected), HasSubstr("not valid UTF-8")));
+    }
+  }
+}
+
 TEST(UrdfLoaderTest, MissingFile) {
   const std::string path = ::testing::TempDir() + "/kappa_no_such_robot.urdf";
   EXPECT_THROW(
