@@ -1,6 +1,7 @@
 #include "framework/context.h"
 
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -49,7 +50,8 @@ void Context::SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
 
 void Context::SetTimeAndContinuousState(double t, const Eigen::Ref<const Eigen::VectorXd>& x) {
   *time_ = t;
-  VectorMap(xc_, nxc_) = x;
+  // Called between integrator stages: a plain copy beats Eigen's alignment-peeling assignment at these sizes.
+  if (x.data() != xc_ && nxc_ > 0) std::memcpy(xc_, x.data(), sizeof(double) * static_cast<std::size_t>(nxc_));
   Invalidate();
 }
 

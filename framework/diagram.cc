@@ -181,6 +181,11 @@ void Diagram::ComputeEvaluationOrder() {
   for (const auto& [l, o] : order_) {
     if (needed[first_node[l] + o]) derivative_order_.push_back({l, o});
   }
+  for (const auto& [l, o] : order_) order_plan_.push_back({leaves_[l].system, l, o});
+  for (const auto& [l, o] : derivative_order_) derivative_plan_.push_back({leaves_[l].system, l, o});
+  for (int l : leaves_with_state_) {
+    state_plan_.push_back({leaves_[l].system, l, leaves_[l].state_offset, leaves_[l].system->num_continuous_states()});
+  }
 }
 
 bool Diagram::HasDirectFeedthrough(int input, int output) const {
@@ -288,7 +293,7 @@ void Diagram::EvalAllOutputs(const Context& context) const {
                                        get_name()));
   }
   const auto& leaf_contexts = context.leaf_contexts();
-  for (const auto& [l, o] : order_) leaves_[l].system->CalcOutputInPlace(*leaf_contexts[l], o);
+  for (const OutputStep& step : order_plan_) step.system->CalcOutputInPlace(*leaf_contexts[step.leaf], step.port);
   context.set_outputs_current(true);
 }
 
@@ -301,12 +306,10 @@ void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::
   }
   const auto& leaf_contexts = context.leaf_contexts();
   if (!context.outputs_current()) {
-    for (const auto& [l, o] : derivative_order_) leaves_[l].system->CalcOutputInPlace(*leaf_contexts[l], o);
+    for (const OutputStep& step : derivative_plan_) step.system->CalcOutputInPlace(*leaf_contexts[step.leaf], step.port);
   }
-  for (int l : leaves_with_state_) {
-    const Leaf& leaf = leaves_[l];
-    leaf.system->CalcLeafTimeDerivatives(*leaf_contexts[l],
-                                         derivatives.segment(leaf.state_offset, leaf.system->num_continuous_states()));
+  for (const StateStep& step : state_plan_) {
+    step.system->CalcLeafTimeDerivatives(*leaf_contexts[step.leaf], derivatives.segment(step.offset, step.size));
   }
 }
 

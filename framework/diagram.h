@@ -95,6 +95,20 @@ class Diagram final : public System {
   std::vector<std::pair<int, int>> order_;
   std::vector<std::pair<int, int>> derivative_order_;  // the part of order_ that feeds leaves with state
   std::vector<int> leaves_with_state_;
+  // The same orders resolved for the hot loops: no index chasing through leaves_ per output.
+  struct OutputStep {
+    const LeafSystem* system;
+    int leaf;
+    int port;
+  };
+  struct StateStep {
+    const LeafSystem* system;
+    int leaf;
+    int offset;
+    int size;
+  };
+  std::vector<OutputStep> order_plan_, derivative_plan_;
+  std::vector<StateStep> state_plan_;
 };
 
 }  // namespace kappa

@@ -8,15 +8,6 @@
 
 namespace kappa {
 
-namespace {
-// x·0 is 0 for every finite x and NaN for ±Inf and NaN: one multiply-add per entry, no overflow.
-bool AllFinite(const double* x, Eigen::Index n) {
-  double sum = 0;
-  for (Eigen::Index k = 0; k < n; ++k) sum += x[k] * 0.0;
-  return sum == 0.0;
-}
-}  // namespace
-
 LeafSystem::~LeafSystem() = default;
 
 const InputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorInputPort(std::string name, int size, bool optional) {
@@ -45,10 +36,29 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::stri
   }
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
-  output_is_vector_.push_back(1);
-  vector_calcs_.push_back(std::move(calc));
-  output_calcs_.emplace_back();
+  OutputCalc record;
+  record.kind = OutputCalc::Kind::kVector;
+  record.vector = std::move(calc);
+  output_calcs_.push_back(std::move(record));
   output_dependencies_.push_back(std::move(depends_on));
+  return port;
+}
+
+const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareStateOutputPort(std::string name, int first, int size) {
+  if (first < 0 || size < 0 || first + size > num_continuous_states()) {
+    throw std::invalid_argument(fmt::format(
+        "system '{}': state output port '{}' copies continuous-state entries [{}, {}), but the system has {} (declare "
+        "the continuous state first)",
+        GetDescription(), name, first, first + size, num_continuous_states()));
+  }
+  const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
+  output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
+  OutputCalc record;
+  record.kind = OutputCalc::Kind::kStateSlice;
+  record.first = first;
+  record.size = size;
+  output_calcs_.push_back(std::move(record));
+  output_dependencies_.push_back(std::vector<int>{});
   return port;
 }
 
@@ -219,19 +229,9 @@ void LeafSystem::ThrowNonFiniteOutput(const Context& context, int i) const {
                                      GetDescription(), get_output_port(i).get_name()));
 }
 
-void LeafSystem::DoEvalOutput(const Context& context, int i) const {
-  if (!output_is_vector_[i]) {
-    output_calcs_[i](context);
-    return;
-  }
-  auto& y = static_cast<Value<Eigen::VectorXd>&>(const_cast<Context&>(context).output_storage(i)).get_mutable();
-  vector_calcs_[i](context, &y);
-  if (!AllFinite(y.data(), y.size())) ThrowNonFiniteOutput(context, i);
-}
-
 void LeafSystem::EvalAllOutputs(const Context& context) const {
   if (context.outputs_current()) return;
-  for (int i = 0; i < num_output_ports(); ++i) DoEvalOutput(context, i);
+  for (int i = 0; i < num_output_ports(); ++i) CalcOutputInPlace(context, i);
   context.set_outputs_current(true);
 }
 

@@ -29,8 +29,36 @@ class LeafSystem : public System {
   std::vector<int> GetDirectFeedthroughInputs(int output) const;
 
   /// Computes output `i` into its storage in `context` and checks that a vector output is finite
-  /// (used by diagrams' sweeps; callers normally use EvalOutput).
-  void CalcOutputInPlace(const Context& context, int i) const { DoEvalOutput(context, i); }
+  /// (used by diagrams' sweeps; callers normally use EvalOutput). Inline and non-virtual: a diagram's
+  /// derivative evaluation is a loop of these.
+  void CalcOutputInPlace(const Context& context, int i) const {
+    const OutputCalc& calc = output_calcs_[i];
+    auto& storage = const_cast<Context&>(context).output_storage(i);
+    switch (calc.kind) {
+      case OutputCalc::Kind::kAbstract:
+        calc.abstract(context);
+        return;
+      case OutputCalc::Kind::kVector: {
+        auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
+        calc.vector(context, &y);
+        if (!AllFinite(y.data(), y.size())) ThrowNonFiniteOutput(context, i);
+        return;
+      }
+      case OutputCalc::Kind::kStateSlice: {
+        auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
+        const double* x = context.get_continuous_state().data() + calc.first;
+        for (int k = 0; k < calc.size; ++k) y.data()[k] = x[k];
+        if (!AllFinite(y.data(), y.size())) ThrowNonFiniteOutput(context, i);
+        return;
+      }
+    }
+  }
+  /// True for every finite entry; one multiply-add per entry (x·0 is 0 for finite x, NaN otherwise).
+  static bool AllFinite(const double* x, Eigen::Index n) {
+    double sum = 0;
+    for (Eigen::Index k = 0; k < n; ++k) sum += x[k] * 0.0;
+    return sum == 0.0;
+  }
   /// Computes this leaf's derivatives into `derivatives` and checks them: throws std::runtime_error
   /// naming the system, the state entry and the time for a NaN or infinite entry.
   void CalcLeafTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const;
@@ -72,6 +100,9 @@ class LeafSystem : public System {
         std::move(name), size, [self, calc](const Context& c, Eigen::VectorXd* y) { (self->*calc)(c, y); },
         std::move(depends_on));
   }
+  /// A vector output that is a copy of continuous-state entries [first, first + size) (a plant's q, an
+  /// integrator's x): no user function, no finite check. Declare the continuous state first.
+  const OutputPort<Eigen::VectorXd>& DeclareStateOutputPort(std::string name, int first, int size);
   /// An output carrying a T, whose storage starts as a copy of `model`.
   template <class T>
   const OutputPort<T>& DeclareAbstractOutputPort(std::string name, T model,
@@ -80,12 +111,13 @@ class LeafSystem : public System {
     const OutputPort<T>& port = AddOutputPort<T>(std::move(name), PortKind::kAbstract, 0);
     const int index = port.get_index();
     output_models_.push_back(std::make_unique<Value<T>>(std::move(model)));
-    vector_calcs_.emplace_back();
-    output_calcs_.push_back([calc = std::move(calc), index](const Context& c) {
+    OutputCalc record;
+    record.kind = OutputCalc::Kind::kAbstract;
+    record.abstract = [calc = std::move(calc), index](const Context& c) {
       calc(c, &const_cast<Context&>(c).output_storage(index).template get_mutable_value<T>());
-    });
+    };
+    output_calcs_.push_back(std::move(record));
     output_dependencies_.push_back(std::move(depends_on));
-    output_is_vector_.push_back(0);
     return port;
   }
 
@@ -139,11 +171,18 @@ class LeafSystem : public System {
     CalcLeafTimeDerivatives(context, derivatives);
   }
   void DoBuildContext(Context& context) const override;
-  void DoEvalOutput(const Context& context, int i) const override;
+  void DoEvalOutput(const Context& context, int i) const final { CalcOutputInPlace(context, i); }
   [[noreturn]] void ThrowNonFiniteOutput(const Context& context, int i) const;
 
-  std::vector<std::function<void(const Context&)>> output_calcs_;  // abstract outputs
-  std::vector<VectorCalc> vector_calcs_;                            // vector outputs
+  // How output i is computed: one record per output, so that a sweep touches one array.
+  struct OutputCalc {
+    enum class Kind { kVector, kAbstract, kStateSlice };
+    Kind kind = Kind::kVector;
+    int first = 0, size = 0;                          // kStateSlice
+    VectorCalc vector;                                // kVector
+    std::function<void(const Context&)> abstract;     // kAbstract
+  };
+  std::vector<OutputCalc> output_calcs_;
   std::vector<std::unique_ptr<AbstractValue>> output_models_;
   std::vector<Dependencies> output_dependencies_;
   Eigen::VectorXd initial_continuous_state_;
@@ -151,7 +190,6 @@ class LeafSystem : public System {
   std::vector<Eigen::VectorXd> initial_discrete_state_;
   std::vector<std::unique_ptr<AbstractValue>> abstract_models_;
   std::vector<std::unique_ptr<AbstractValue>> cache_models_;
-  std::vector<char> output_is_vector_;
   std::vector<std::string> parameter_names_;
   std::vector<Eigen::VectorXd> parameter_defaults_;
   std::vector<std::function<void(const Eigen::VectorXd&)>> parameter_validators_;

@@ -11,6 +11,18 @@ constexpr int kMaxDofs = 8;
 constexpr int kMaxParams = 16;
 }  // namespace
 
+void ManipulatorModel::CalcDynamicsTerms(const double* q, const double* qdot, double* M, double* h0,
+                                         double* W) const {
+  const int n = num_dofs();
+  const int m = num_parameters();
+  const Eigen::Map<const Eigen::VectorXd> q_map(q, n), qdot_map(qdot, n);
+  Eigen::Map<Eigen::MatrixXd> M_map(M, n, n), W_map(W, n, m);
+  Eigen::Map<Eigen::VectorXd> h0_map(h0, n);
+  CalcMassMatrix(q_map, M_map);
+  CalcKnownForces(q_map, qdot_map, h0_map);
+  CalcForceRegressor(q_map, qdot_map, W_map);
+}
+
 void ManipulatorModel::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
                                            const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                            const Eigen::Ref<const Eigen::VectorXd>& tau,

@@ -39,6 +39,12 @@ class ManipulatorModel {
                                   const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                   Eigen::Ref<Eigen::MatrixXd> W) const = 0;
 
+  /// M(q), h₀(q, q̇) and W(q, q̇) in one call, into column-major arrays of n×n, n and n×m doubles: what a
+  /// controller evaluates at every step. Models override it to share work between the three (the two-link
+  /// arm takes sin q₂ and cos q₂ once) and to skip the Eigen::Ref plumbing; the default calls the three
+  /// methods above.
+  virtual void CalcDynamicsTerms(const double* q, const double* qdot, double* M, double* h0, double* W) const;
+
   /// Forward dynamics of the true system: q̈ = M⁻¹ (τ − h₀ − W θ_true). Models with a cheaper
   /// closed form override it. Allocates nothing for n ≤ 6.
   virtual void CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,

@@ -62,6 +62,22 @@ void TwoLinkArm::CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>& q,
   W(1, 2) = qdot[1];
 }
 
+void TwoLinkArm::CalcDynamicsTerms(const double* q, const double* qdot, double* M, double* h0, double* W) const {
+  const auto& p = parameters_;
+  const double c2 = std::cos(q[1]);
+  const double s2 = std::sin(q[1]);
+  M[0] = p.p1 + 2 * p.p3 * c2;  // column-major: M(0,0), M(1,0), M(0,1), M(1,1)
+  M[1] = M[2] = p.p2 + p.p3 * c2;
+  M[3] = p.p2;
+  h0[0] = h0[1] = 0.0;
+  W[0] = -s2 * (2 * qdot[0] * qdot[1] + qdot[1] * qdot[1]);  // W(0,0), W(1,0), W(0,1), W(1,1), W(0,2), W(1,2)
+  W[1] = s2 * qdot[0] * qdot[0];
+  W[2] = qdot[0];
+  W[3] = 0;
+  W[4] = 0;
+  W[5] = qdot[1];
+}
+
 void TwoLinkArm::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
                                      const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                      const Eigen::Ref<const Eigen::VectorXd>& tau,

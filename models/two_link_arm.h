@@ -42,6 +42,7 @@ class TwoLinkArm final : public ManipulatorModel {
                           const Eigen::Ref<const Eigen::VectorXd>& qdot,
                           Eigen::Ref<Eigen::MatrixXd> W) const override;
   /// Closed form of M⁻¹(τ − V_m q̇ − F_d q̇) with the 2×2 inverse written out.
+  void CalcDynamicsTerms(const double* q, const double* qdot, double* M, double* h0, double* W) const override;
   void CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
                            const Eigen::Ref<const Eigen::VectorXd>& qdot,
                            const Eigen::Ref<const Eigen::VectorXd>& tau,

@@ -45,6 +45,17 @@ struct Sized {
   }
 };
 
+/// Entries [offset, offset + size) of `x`, as a block of compile-time size K when K is not Eigen::Dynamic
+/// (so that the paper's sizes get unrolled copies instead of run-time loops).
+template <int K, class V>
+auto Segment(V&& x, int offset, int size) {
+  if constexpr (K == Eigen::Dynamic) {
+    return x.segment(offset, size);
+  } else {
+    return x.template segment<K>(offset);
+  }
+}
+
 /// e = q − q_d, ė = q̇ − q̇_d, r = ė + α e; M(q), h₀(q, q̇), W(q, q̇); and the input
 /// v = g⁻¹(−Y θ̂ − f₀ − K₁ r) with g = M⁻¹, Y = −M⁻¹ W, f₀ = −q̈_d + α ė − M⁻¹ h₀, that is
 /// v = W θ̂ + h₀ + M (q̈_d − α ė − K₁ r): no inverse needed.
@@ -73,9 +84,7 @@ struct TrackingTerms {
     Mq.resize(n, n);
     W.resize(n, m);
     h0.resize(n);
-    model.CalcMassMatrix(q, Mq);
-    model.CalcKnownForces(q, qdot, h0);
-    model.CalcForceRegressor(q, qdot, W);
+    model.CalcDynamicsTerms(q.data(), qdot.data(), Mq.data(), h0.data(), W.data());
     // Coefficient-based (lazy) products: at these sizes Eigen's blocked kernels cost more than the math.
     typename S::VecN a = qddot_d - alpha * edot;
     a.noalias() -= K1.lazyProduct(r);
@@ -86,7 +95,16 @@ struct TrackingTerms {
 
   /// Yᵀ x = −Wᵀ M⁻¹ x.
   typename S::VecM RegressorTransposeTimes(const typename S::VecN& x) const {
-    const typename S::VecN Minv_x = Eigen::LLT<typename S::MatNN>(Mq).solve(x);
+    typename S::VecN Minv_x;
+    if constexpr (N == 2) {
+      // Cramer's rule: M is symmetric positive definite and 2×2, so this is exact to rounding and is what
+      // a hand-written loop does.
+      const double det = Mq(0, 0) * Mq(1, 1) - Mq(0, 1) * Mq(1, 0);
+      Minv_x[0] = (Mq(1, 1) * x[0] - Mq(0, 1) * x[1]) / det;
+      Minv_x[1] = (Mq(0, 0) * x[1] - Mq(1, 0) * x[0]) / det;
+    } else {
+      Minv_x = Eigen::LLT<typename S::MatNN>(Mq).solve(x);
+    }
     return -W.transpose().lazyProduct(Minv_x);
   }
 };

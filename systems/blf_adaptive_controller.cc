@@ -138,9 +138,7 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
         (*b)[0] = kappa * kappa - r.squaredNorm();
       },
       std::vector<int>{0, 1, 2, 3});
-  theta_hat_ = &DeclareVectorOutputPort(
-      "theta_hat", m_, [this](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().head(m_); },
-      std::vector<int>{});
+  theta_hat_ = &DeclareStateOutputPort("theta_hat", theta_hat_offset(), m_);
   DeclareInitializationEvent([this](Context& c) { return CheckInitialBarrier(c); });
 }
 
@@ -180,7 +178,7 @@ void BlfAdaptiveController::CalcVFor(const Context& c, Eigen::VectorXd* v) const
   // The derivatives need the same terms at the same context: keep them for CalcDerivativesFor.
   auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
   terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
-                c.get_continuous_state().head(m_));
+                internal::Segment<M>(c.get_continuous_state(), theta_hat_offset(), m_));
   terms.version = c.version();
   *v = terms.v;
 }
@@ -195,8 +193,8 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
   const auto Gamma_d = S::template View<N, N>(c.get_numeric_parameter(Gamma_d_).data(), n_, n_);
   const auto Gamma_2 = S::template View<N, N>(c.get_numeric_parameter(Gamma_2_).data(), n_, n_);
   const auto x = c.get_continuous_state();
-  const typename S::VecM theta_hat = x.segment(theta_hat_offset(), m_);
-  const typename S::VecN r1 = x.segment(r1_offset(), n_);
+  const typename S::VecM theta_hat = internal::Segment<M>(x, theta_hat_offset(), m_);
+  const typename S::VecN r1 = internal::Segment<N>(x, r1_offset(), n_);
   const auto K2 = S::template View<N, N>(x.data() + K2_offset(), n_, n_);
 
   // Computing v at this very context left the same terms in the cache; otherwise compute them here.
@@ -221,10 +219,10 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
 
   // θ̂̇ = Γ Yᵀ (r/b + r_d),  ṙ₁ = −K₁ r₁ + K₂ Δτ,  K̇_d = −Γ_d (r/b + r_d) Δτᵀ,  K̇₂ = −Γ₂ r Δτᵀ / b.
   const typename S::VecM YT_weighted = terms.RegressorTransposeTimes(weighted);
-  xdot.segment(theta_hat_offset(), m_).noalias() = Gamma.lazyProduct(YT_weighted);
+  internal::Segment<M>(xdot, theta_hat_offset(), m_).noalias() = Gamma.lazyProduct(YT_weighted);
   typename S::VecN r1_dot = -K1.lazyProduct(r1);
   r1_dot.noalias() += K2.lazyProduct(delta_tau);
-  xdot.segment(r1_offset(), n_) = r1_dot;
+  internal::Segment<N>(xdot, r1_offset(), n_) = r1_dot;
   Eigen::Map<typename S::MatNN> Kd_dot(xdot.data() + Kd_offset(), n_, n_);
   Eigen::Map<typename S::MatNN> K2_dot(xdot.data() + K2_offset(), n_, n_);
   const typename S::VecN Gd_weighted = Gamma_d.lazyProduct(weighted);

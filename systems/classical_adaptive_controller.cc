@@ -69,9 +69,7 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
   e_ = &DeclareVectorOutputPort(
       "e", n_, [this](const Context& c, Eigen::VectorXd* e) { *e = q_->Eval(c) - q_d_->Eval(c); },
       std::vector<int>{0, 2});
-  theta_hat_ = &DeclareVectorOutputPort(
-      "theta_hat", m_, [](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); },
-      std::vector<int>{});
+  theta_hat_ = &DeclareStateOutputPort("theta_hat", 0, m_);
 }
 
 void ClassicalAdaptiveController::CalcTau(const Context& c, Eigen::VectorXd* tau) const {

@@ -7,14 +7,6 @@
 
 namespace kappa::systems {
 
-LeafSystem::VectorCalc JointPositionOutput(int n) {
-  return [n](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().head(n); };
-}
-
-LeafSystem::VectorCalc JointVelocityOutput(int n) {
-  return [n](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state().tail(n); };
-}
-
 std::vector<std::string> JointStateNames(int n) {
   std::vector<std::string> names;
   for (int i = 0; i < n; ++i) names.push_back(fmt::format("q[{}]", i));
@@ -55,8 +47,8 @@ ManipulatorPlant::ManipulatorPlant(std::shared_ptr<const models::ManipulatorMode
   Eigen::VectorXd x0(2 * n_);
   x0 << q0, qdot0;
   DeclareContinuousState(x0, JointStateNames(n_));
-  q_ = &DeclareVectorOutputPort("q", n_, JointPositionOutput(n_), std::vector<int>{});
-  qdot_ = &DeclareVectorOutputPort("qdot", n_, JointVelocityOutput(n_), std::vector<int>{});
+  q_ = &DeclareStateOutputPort("q", 0, n_);
+  qdot_ = &DeclareStateOutputPort("qdot", n_, n_);
 }
 
 void ManipulatorPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {

@@ -35,10 +35,6 @@ class ManipulatorPlant final : public LeafSystem {
   const OutputPort<Eigen::VectorXd>* qdot_;
 };
 
-/// Output calcs of a plant whose state is [q; q̇] (n each): q, and q̇.
-LeafSystem::VectorCalc JointPositionOutput(int n);
-LeafSystem::VectorCalc JointVelocityOutput(int n);
-
 /// Names "q[0]".."q[n-1]", "qdot[0]".. for a [q; q̇] state, for messages.
 std::vector<std::string> JointStateNames(int n);
 

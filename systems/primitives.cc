@@ -98,8 +98,7 @@ Integrator::Integrator(const Eigen::VectorXd& x0) {
   const int n = static_cast<int>(x0.size());
   u_ = &DeclareVectorInputPort("u", n);
   DeclareContinuousState(x0);
-  y_ = &DeclareVectorOutputPort(
-      "y", n, [](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); }, std::vector<int>{});
+  y_ = &DeclareStateOutputPort("y", 0, n);
 }
 
 void Integrator::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {

@@ -39,8 +39,8 @@ SimbodyPlant::SimbodyPlant(models::UrdfModel model, const Eigen::VectorXd& q0, c
   Eigen::VectorXd x0(2 * n_);
   x0 << q_init, qdot_init;
   DeclareContinuousState(x0, JointStateNames(n_));
-  q_ = &DeclareVectorOutputPort("q", n_, JointPositionOutput(n_), std::vector<int>{});
-  qdot_ = &DeclareVectorOutputPort("qdot", n_, JointVelocityOutput(n_), std::vector<int>{});
+  q_ = &DeclareStateOutputPort("q", 0, n_);
+  qdot_ = &DeclareStateOutputPort("qdot", n_, n_);
 }
 
 SimbodyPlant::~SimbodyPlant() = default;

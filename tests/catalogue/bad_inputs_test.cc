@@ -1319,7 +1319,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 235u) << "update the count when adding rows";
+  EXPECT_EQ(count, 241u) << "update the count when adding rows";
 }
 
 }  // namespace

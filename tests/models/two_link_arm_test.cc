@@ -210,6 +210,32 @@ TEST(TwoLinkArmTest, ClosedFormForwardDynamicsEqualsTheGenericPath) {
   }
 }
 
+TEST(TwoLinkArmTest, CombinedDynamicsTermsEqualTheSeparateCallsBitForBit) {
+  // CalcDynamicsTerms is the controllers' one-call path; GenericPathArm takes the base class's default,
+  // which calls the three methods. Both must give exactly what the three methods give.
+  const TwoLinkArm arm;
+  const GenericPathArm generic(arm);
+  RandomStates random(11);
+  for (int k = 0; k < kSamples; ++k) {
+    const Vec2 q = random.Uniform(-M_PI, M_PI);
+    const Vec2 qd = random.Uniform(-2.1, 2.1);
+    Eigen::MatrixXd M(2, 2), W(2, 3);
+    Eigen::VectorXd h(2);
+    arm.CalcMassMatrix(q, M);
+    arm.CalcKnownForces(q, qd, h);
+    arm.CalcForceRegressor(q, qd, W);
+    for (const ManipulatorModel* model : {static_cast<const ManipulatorModel*>(&arm), static_cast<const ManipulatorModel*>(&generic)}) {
+      Eigen::Matrix2d M1 = Eigen::Matrix2d::Constant(std::nan(""));
+      Eigen::Vector2d h1 = Eigen::Vector2d::Constant(std::nan(""));
+      Eigen::Matrix<double, 2, 3> W1 = Eigen::Matrix<double, 2, 3>::Constant(std::nan(""));
+      model->CalcDynamicsTerms(q.data(), qd.data(), M1.data(), h1.data(), W1.data());
+      EXPECT_EQ(Eigen::MatrixXd(M1), M) << model->name();
+      EXPECT_EQ(Eigen::VectorXd(h1), h) << model->name();
+      EXPECT_EQ(Eigen::MatrixXd(W1), W) << model->name();
+    }
+  }
+}
+
 TEST(TwoLinkArmTest, OtherParameters) {
   TwoLinkArm::Parameters p;
   p.p1 = 2.0;
