@@ -132,62 +132,32 @@ void Integrator::Evaluate(double t, const Eigen::VectorXd& x, Eigen::VectorXd* x
   f_(t, x, xdot);
 }
 
-namespace {
-// out[i] = base[i] + c₀ k₀[i] + c₁ k₁[i] + … for W weights known at compile time: one pass over memory,
-// summed in the order of the weights (as a sequence of axpy passes would, so results do not depend on it).
-template <int W>
-void FusedCombine(const double* __restrict base, const double* const* k, const double* c, Eigen::Index n,
-                  double* __restrict out) {
-  const double* __restrict kj[W > 0 ? W : 1];
-  double cj[W > 0 ? W : 1];
-  for (int j = 0; j < W; ++j) {
-    kj[j] = k[j];
-    cj[j] = c[j];
-  }
-  if (base == nullptr) {
-    for (Eigen::Index i = 0; i < n; ++i) {
-      double sum = 0.0;
-      for (int j = 0; j < W; ++j) sum += cj[j] * kj[j][i];
-      out[i] = sum;
-    }
-    return;
-  }
-  for (Eigen::Index i = 0; i < n; ++i) {
-    double sum = base[i];
-    for (int j = 0; j < W; ++j) sum += cj[j] * kj[j][i];
-    out[i] = sum;
-  }
-}
-}  // namespace
-
-// out = base + h Σ_j w_j k_j over the nonzero weights (base may be null: zero).
+// out = base + h Σ_j w_j k_j over the nonzero weights (base may be null: zero), as one Eigen expression per
+// weight count: a single vectorized pass over memory, summed left to right as a sequence of axpy passes
+// would be.
 void Integrator::Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h,
                          double* out) const {
+  using ConstMap = Eigen::Map<const Eigen::VectorXd>;
   const Eigen::Index n = stage_x_.size();
-  const double* k[kMaxStages];
-  double c[kMaxStages];
-  const int w = static_cast<int>(weights.size());
-  for (int j = 0; j < w; ++j) {
-    k[j] = k_[weights[j].first].data();
-    c[j] = h * weights[j].second;
-  }
-  switch (w) {
-    case 0: FusedCombine<0>(base, k, c, n, out); return;
-    case 1: FusedCombine<1>(base, k, c, n, out); return;
-    case 2: FusedCombine<2>(base, k, c, n, out); return;
-    case 3: FusedCombine<3>(base, k, c, n, out); return;
-    case 4: FusedCombine<4>(base, k, c, n, out); return;
-    case 5: FusedCombine<5>(base, k, c, n, out); return;
-    case 6: FusedCombine<6>(base, k, c, n, out); return;
-    default: break;
-  }
   Eigen::Map<Eigen::VectorXd> result(out, n);
+  const int w = static_cast<int>(weights.size());
+  const auto k = [&](int j) { return ConstMap(k_[weights[j].first].data(), n); };
+  const auto c = [&](int j) { return h * weights[j].second; };
   if (base != nullptr) {
-    result = Eigen::Map<const Eigen::VectorXd>(base, n);
+    const ConstMap x(base, n);
+    switch (w) {
+      case 1: result = x + c(0) * k(0); return;
+      case 2: result = x + c(0) * k(0) + c(1) * k(1); return;
+      case 3: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2); return;
+      case 4: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2) + c(3) * k(3); return;
+      case 5: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2) + c(3) * k(3) + c(4) * k(4); return;
+      case 6: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2) + c(3) * k(3) + c(4) * k(4) + c(5) * k(5); return;
+      default: result = x; break;
+    }
   } else {
     result.setZero();
   }
-  for (int j = 0; j < w; ++j) result += c[j] * Eigen::Map<const Eigen::VectorXd>(k[j], n);
+  for (int j = 0; j < w; ++j) result += c(j) * k(j);
 }
 
 void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {

@@ -1,5 +1,7 @@
 #pragma once
 
+#include <cstdint>
+#include <cstring>
 #include <functional>
 #include <optional>
 #include <string>
@@ -53,11 +55,17 @@ class LeafSystem : public System {
       }
     }
   }
-  /// True for every finite entry; one multiply-add per entry (x·0 is 0 for finite x, NaN otherwise).
+  /// True when every entry is finite. On the bits: a double is NaN or ±Inf exactly when its 11 exponent
+  /// bits are all ones, so exponent + 1 reaches 0x800 for those alone; OR-ing that over the entries has no
+  /// floating-point dependency chain and vectorizes.
   static bool AllFinite(const double* x, Eigen::Index n) {
-    double sum = 0;
-    for (Eigen::Index k = 0; k < n; ++k) sum += x[k] * 0.0;
-    return sum == 0.0;
+    std::uint64_t any = 0;
+    for (Eigen::Index k = 0; k < n; ++k) {
+      std::uint64_t bits;
+      std::memcpy(&bits, x + k, sizeof bits);
+      any |= ((bits >> 52) & 0x7FF) + 1;
+    }
+    return (any & 0x800) == 0;
   }
   /// Computes this leaf's derivatives into `derivatives` and checks them: throws std::runtime_error
   /// naming the system, the state entry and the time for a NaN or infinite entry.

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -77,6 +78,38 @@ TEST(ContextTest, NonFiniteOutputIsAnErrorNamingThePort) {
   EXPECT_THAT([&] { scale.EvalVectorOutput(*context, 0); },
               ::testing::ThrowsMessage<std::runtime_error>(
                   AllOf(HasSubstr("'scale'"), HasSubstr("output port 'y' entry 1"), HasSubstr("inf"), HasSubstr("t = 1.25"))));
+}
+
+TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {
+  // LeafSystem::AllFinite reads exponent bits; std::isfinite is the reference, on every class of double,
+  // at every position of arrays of every length up to 9 (odd and even lengths, and the vectorized tails).
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const double specials[] = {0.0,
+                             -0.0,
+                             1.0,
+                             -2.5,
+                             std::numeric_limits<double>::min(),
+                             std::numeric_limits<double>::denorm_min(),
+                             -std::numeric_limits<double>::denorm_min(),
+                             std::numeric_limits<double>::max(),
+                             std::numeric_limits<double>::lowest(),
+                             std::nextafter(std::numeric_limits<double>::max(), kInf),
+                             kInf,
+                             -kInf,
+                             std::numeric_limits<double>::quiet_NaN(),
+                             -std::numeric_limits<double>::quiet_NaN(),
+                             std::numeric_limits<double>::signaling_NaN()};
+  for (int n = 1; n <= 9; ++n) {
+    for (int at = 0; at < n; ++at) {
+      for (double special : specials) {
+        std::vector<double> x(n, 0.5);
+        x[at] = special;
+        EXPECT_EQ(LeafSystem::AllFinite(x.data(), n), static_cast<bool>(std::isfinite(special)))
+            << "n = " << n << ", entry " << at << " = " << special;
+      }
+    }
+  }
+  EXPECT_TRUE(LeafSystem::AllFinite(nullptr, 0));
 }
 
 TEST(ContextTest, NonFiniteDerivativeNamesTheStateEntry) {
