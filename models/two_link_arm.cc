@@ -1,6 +1,7 @@
 #include "models/two_link_arm.h"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -12,6 +13,21 @@ void RequireFinite(const char* field, double value) {
   if (!std::isfinite(value)) {
     throw std::invalid_argument(fmt::format("TwoLinkArm: parameter '{}' must be finite, got {}", field, value));
   }
+}
+// sin q₂ and cos q₂, remembered for the last q₂ asked on this thread. A controller and a plant built on the
+// arm ask for the same q₂ in every derivative evaluation (the plant's state is the controller's input), and
+// a pure function may be memoized: the answer is bit-identical either way.
+struct SinCos {
+  double s, c;
+};
+SinCos SinCosOf(double q2) {
+  thread_local double last = std::numeric_limits<double>::quiet_NaN();  // NaN equals nothing
+  thread_local SinCos value{};
+  if (q2 != last) {
+    value = {std::sin(q2), std::cos(q2)};
+    last = q2;
+  }
+  return value;
 }
 }  // namespace
 
@@ -64,8 +80,7 @@ void TwoLinkArm::CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>& q,
 
 void TwoLinkArm::CalcDynamicsTerms(const double* q, const double* qdot, double* M, double* h0, double* W) const {
   const auto& p = parameters_;
-  const double c2 = std::cos(q[1]);
-  const double s2 = std::sin(q[1]);
+  const auto [s2, c2] = SinCosOf(q[1]);
   M[0] = p.p1 + 2 * p.p3 * c2;  // column-major: M(0,0), M(1,0), M(0,1), M(1,1)
   M[1] = M[2] = p.p2 + p.p3 * c2;
   M[3] = p.p2;
@@ -83,8 +98,7 @@ void TwoLinkArm::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
                                      const Eigen::Ref<const Eigen::VectorXd>& tau,
                                      Eigen::Ref<Eigen::VectorXd> qddot) const {
   const auto& p = parameters_;
-  const double c2 = std::cos(q[1]);
-  const double s2 = std::sin(q[1]);
+  const auto [s2, c2] = SinCosOf(q[1]);
   const double m11 = p.p1 + 2 * p.p3 * c2;
   const double m12 = p.p2 + p.p3 * c2;
   const double m22 = p.p2;
