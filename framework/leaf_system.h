@@ -59,12 +59,16 @@ class LeafSystem : public System {
   /// bits are all ones, so exponent + 1 reaches 0x800 for those alone; OR-ing that over the entries has no
   /// floating-point dependency chain and vectorizes.
   static bool AllFinite(const double* x, Eigen::Index n) {
-    std::uint64_t any = 0;
-    for (Eigen::Index k = 0; k < n; ++k) {
+    const auto exponent_plus_one = [x](Eigen::Index k) {
       std::uint64_t bits;
       std::memcpy(&bits, x + k, sizeof bits);
-      any |= ((bits >> 52) & 0x7FF) + 1;
-    }
+      return ((bits >> 52) & 0x7FF) + 1;
+    };
+    // Two entries per iteration and no vector prologue: most ports here have 1 to 4 entries.
+    std::uint64_t any = 0;
+    Eigen::Index k = 0;
+    for (; k + 2 <= n; k += 2) any |= exponent_plus_one(k) | exponent_plus_one(k + 1);
+    if (k < n) any |= exponent_plus_one(k);
     return (any & 0x800) == 0;
   }
   /// Computes this leaf's derivatives into `derivatives` and checks them: throws std::runtime_error
