@@ -49,7 +49,13 @@ class LeafSystem : public System {
       case OutputCalc::Kind::kStateSlice: {
         auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
         const double* x = context.get_continuous_state().data() + calc.first;
-        for (int k = 0; k < calc.size; ++k) y.data()[k] = x[k];
+        double* out = y.data();
+        int k = 0;
+        for (; k + 2 <= calc.size; k += 2) {
+          out[k] = x[k];
+          out[k + 1] = x[k + 1];
+        }
+        if (k < calc.size) out[k] = x[k];
         if (!AllFinite(y.data(), y.size())) ThrowNonFiniteOutput(context, i);
         return;
       }

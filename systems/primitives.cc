@@ -21,7 +21,9 @@ Gain::Gain(int n, double k) : Gain([&] {
   if (n < 1) throw std::invalid_argument(fmt::format("Gain: the size must be >= 1, got {}", n));
   if (!std::isfinite(k)) throw std::invalid_argument(fmt::format("Gain: the gain must be finite, got {}", k));
   return Eigen::MatrixXd(k * Eigen::MatrixXd::Identity(n, n));
-}()) {}
+}()) {
+  scalar_ = k;
+}
 
 Gain::Gain(const Eigen::MatrixXd& K) : K_(K) {
   if (K.size() == 0) throw std::invalid_argument("Gain: the gain matrix is empty");
@@ -31,11 +33,18 @@ Gain::Gain(const Eigen::MatrixXd& K) : K_(K) {
 }
 
 void Gain::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
+  const Eigen::VectorXd& u = u_->Eval(context);
+  if (scalar_) {
+    // k·I: one multiply per entry.
+    const double k = *scalar_;
+    for (Eigen::Index i = 0; i < u.size(); ++i) (*y)[i] = k * u[i];
+    return;
+  }
   // Small gains are multiplied coefficient by coefficient: Eigen's blocked kernel costs more at these sizes.
   if (K_.rows() <= 8 && K_.cols() <= 8) {
-    y->noalias() = K_.lazyProduct(u_->Eval(context));
+    y->noalias() = K_.lazyProduct(u);
   } else {
-    y->noalias() = K_ * u_->Eval(context);
+    y->noalias() = K_ * u;
   }
 }
 

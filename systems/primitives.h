@@ -1,5 +1,6 @@
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -23,6 +24,7 @@ class Gain final : public LeafSystem {
   const InputPort<Eigen::VectorXd>* u_;
   const OutputPort<Eigen::VectorXd>* y_;
   Eigen::MatrixXd K_;
+  std::optional<double> scalar_;  // set when K = k I: multiplied entry by entry
 };
 
 /// y = Σ sᵢ uᵢ. Inputs "u0", "u1", ... (size n each), output "y" (n), direct feedthrough.
