@@ -6,6 +6,7 @@ function(kappa_add_test name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gmock GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})  # tests/support/*.h
   target_compile_definitions(${name} PRIVATE KAPPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     KAPPA_URDF_DIR="${PROJECT_SOURCE_DIR}/models/urdf")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

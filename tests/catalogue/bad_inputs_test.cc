@@ -44,6 +44,7 @@
 #include "framework/leaf_system.h"
 #include "framework/simulator.h"
 #include "framework/value.h"
+#include "tests/support/run_command.h"
 #include "models/two_link_arm.h"
 #include "models/urdf_loader.h"
 #include "systems/blf_adaptive_controller.h"
@@ -1085,28 +1086,12 @@ struct ExampleRow {
   std::function<void(const fs::path& out)> check = {};
 };
 
-struct Outcome {
-  int exit_code = -1;  // -1: killed by a signal
-  std::string output;
-};
+using kappa::test_support::Outcome;
+using kappa::test_support::ReadFile;
 
+// The example binary with `args`.
 Outcome Execute(const std::string& args) {
-  const std::string command = std::string(KAPPA_EXAMPLE_BINARY) + " " + args + " 2>&1";
-  Outcome run;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return run;
-  char buffer[4096];
-  while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) run.output.append(buffer, n);
-  const int status = pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
-}
-
-std::string Read(const fs::path& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
+  return kappa::test_support::RunCommand(std::string(KAPPA_EXAMPLE_BINARY) + " " + args);
 }
 
 std::string Replace(std::string text, const std::string& from, const std::string& to) {
@@ -1118,7 +1103,7 @@ std::string Replace(std::string text, const std::string& from, const std::string
 
 // A run that breaches the barrier midway keeps its CSV up to the failure and reports what failed and when.
 void CheckBreachReport(const fs::path& out) {
-  const json report = json::parse(Read(out / "report.json"));
+  const json report = json::parse(ReadFile(out / "report.json"));
   const json& blf = report["controllers"]["blf"];
   EXPECT_FALSE(blf["completed"].get<bool>());
   EXPECT_THAT(blf["failure"].get<std::string>(), HasSubstr("the barrier is breached at t = "));
@@ -1127,7 +1112,7 @@ void CheckBreachReport(const fs::path& out) {
   EXPECT_LT(end, 5.0);
   EXPECT_FALSE(blf["satisfied"]["r"].get<bool>());
   EXPECT_EQ(report["scenario"]["constraints"]["tau_max"].get<double>(), 0.001);
-  const std::string md = Read(out / "report.md");
+  const std::string md = ReadFile(out / "report.md");
   EXPECT_THAT(md, HasSubstr("**blf**: FAILED at t = "));
   EXPECT_THAT(md, HasSubstr("the barrier is breached"));
   std::ifstream csv(out / "blf.csv");
@@ -1147,12 +1132,12 @@ void CheckBreachReport(const fs::path& out) {
 }
 
 void CheckRefusedAtStart(const fs::path& out) {
-  const json report = json::parse(Read(out / "report.json"));
+  const json report = json::parse(ReadFile(out / "report.json"));
   EXPECT_FALSE(report["controllers"]["blf"]["completed"].get<bool>());
   EXPECT_THAT(report["controllers"]["blf"]["failure"].get<std::string>(), HasSubstr("barrier set"));
   EXPECT_EQ(report["controllers"]["blf"]["end_time"].get<double>(), 0.0);
   EXPECT_TRUE(fs::exists(out / "blf.csv"));
-  EXPECT_THAT(Read(out / "report.md"), HasSubstr("FAILED"));
+  EXPECT_THAT(ReadFile(out / "report.md"), HasSubstr("FAILED"));
 }
 
 std::vector<ExampleRow> ExampleRows() {
@@ -1298,7 +1283,7 @@ TEST_P(ExampleTest, ExitsWithTheCodeAndMessageAndLeavesNoPartialFile) {
   } else {
     // Whatever was written is whole.
     EXPECT_NO_THROW({
-      const json report = json::parse(Read(out / "report.json"));
+      const json report = json::parse(ReadFile(out / "report.json"));
       EXPECT_TRUE(report.is_object()) << args;
     }) << args;
     if (row.check) row.check(out);

@@ -11,34 +11,20 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/support/run_command.h"
+
 namespace {
 
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 using nlohmann::json;
 
-struct Outcome {
-  int exit_code;
-  std::string output;  // stdout and stderr
-};
+using kappa::test_support::Outcome;
+using kappa::test_support::ReadFile;
 
+// The example binary with `args`.
 Outcome Execute(const std::string& args) {
-  const std::string command = std::string(KAPPA_EXAMPLE_BINARY) + " " + args + " 2>&1";
-  Outcome run{-1, {}};
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return run;
-  char buffer[4096];
-  while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) run.output.append(buffer, n);
-  const int status = pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
-}
-
-std::string Read(const fs::path& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
+  return kappa::test_support::RunCommand(std::string(KAPPA_EXAMPLE_BINARY) + " " + args);
 }
 
 fs::path TempDir(const std::string& name) {
@@ -66,7 +52,7 @@ Outcome* PaperComparisonTest::run_ = nullptr;
 
 TEST_F(PaperComparisonTest, ReportHasTheSchemaAndThePapersVerdicts) {
   ASSERT_EQ(run_->exit_code, 0) << run_->output;
-  const json report = json::parse(Read(*out_ / "report.json"));
+  const json report = json::parse(ReadFile(*out_ / "report.json"));
   ASSERT_TRUE(report.contains("scenario"));
   EXPECT_DOUBLE_EQ(report["design"]["kappa"].get<double>(), 0.5625);
   EXPECT_DOUBLE_EQ(report["design"]["delta"].get<double>(), 1.5);
@@ -104,7 +90,7 @@ TEST_F(PaperComparisonTest, WritesCsvFiguresReportAndDiagram) {
     EXPECT_TRUE(fs::exists(*out_ / file)) << file;
     EXPECT_GT(fs::file_size(*out_ / file), 100u) << file;
   }
-  EXPECT_THAT(Read(*out_ / "report.md"), HasSubstr("| ‖τ‖ (N·m) | ≤ τ_max = 5 |"));
+  EXPECT_THAT(ReadFile(*out_ / "report.md"), HasSubstr("| ‖τ‖ (N·m) | ≤ τ_max = 5 |"));
   for (const auto& entry : fs::directory_iterator(*out_)) {
     EXPECT_THAT(entry.path().string(), ::testing::Not(HasSubstr(".tmp"))) << "a temporary file was left";
   }
@@ -119,8 +105,8 @@ TEST_F(PaperComparisonTest, PrintedScenarioReadBackGivesTheSameReport) {
   std::ofstream(dir / "scenario.json") << printed.output;
   const Outcome again = Execute("--scenario " + (dir / "scenario.json").string() + " --no-plots --out " + (dir / "out").string());
   ASSERT_EQ(again.exit_code, 0) << again.output;
-  json a = json::parse(Read(*out_ / "report.json"));
-  json b = json::parse(Read(dir / "out" / "report.json"));
+  json a = json::parse(ReadFile(*out_ / "report.json"));
+  json b = json::parse(ReadFile(dir / "out" / "report.json"));
   for (json* j : {&a, &b}) {
     for (const char* c : {"blf", "classical"}) (*j)["controllers"][c]["stats"].erase("wall_s");
   }
@@ -154,7 +140,7 @@ TEST(PaperComparisonOptionsTest, AFailedRunExitsOneAndStillWritesItsReport) {
   EXPECT_EQ(run.exit_code, 1) << run.output;
   EXPECT_THAT(run.output, HasSubstr("blf run failed at t = 0"));
   EXPECT_THAT(run.output, HasSubstr("||r(0)|| = 1.8"));
-  const json report = json::parse(Read(dir / "report.json"));
+  const json report = json::parse(ReadFile(dir / "report.json"));
   EXPECT_FALSE(report["controllers"]["blf"]["completed"].get<bool>());
   EXPECT_THAT(report["controllers"]["blf"]["failure"].get<std::string>(), HasSubstr("barrier set"));
   EXPECT_FALSE(report["controllers"].contains("classical"));
