@@ -63,7 +63,7 @@ class LeafSystem : public System {
   }
   /// True when every entry is finite. On the bits: a double is NaN or ±Inf exactly when its 11 exponent
   /// bits are all ones, so exponent + 1 reaches 0x800 for those alone; OR-ing that over the entries has no
-  /// floating-point dependency chain and vectorizes.
+  /// floating-point dependency chain (a running x·0 sum had one add latency per entry).
   static bool AllFinite(const double* x, Eigen::Index n) {
     const auto exponent_plus_one = [x](Eigen::Index k) {
       std::uint64_t bits;
@@ -119,7 +119,9 @@ class LeafSystem : public System {
         std::move(depends_on));
   }
   /// A vector output that is a copy of continuous-state entries [first, first + size) (a plant's q, an
-  /// integrator's x): no user function, no finite check. Declare the continuous state first.
+  /// integrator's x): no user function to call, checked finite like every vector output; it depends on
+  /// no input. Declare the continuous state first; throws std::invalid_argument naming the port if the
+  /// range is not inside it.
   const OutputPort<Eigen::VectorXd>& DeclareStateOutputPort(std::string name, int first, int size);
   /// An output carrying a T, whose storage starts as a copy of `model`.
   template <class T>

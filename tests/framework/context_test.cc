@@ -80,6 +80,39 @@ TEST(ContextTest, NonFiniteOutputIsAnErrorNamingThePort) {
                   AllOf(HasSubstr("'scale'"), HasSubstr("output port 'y' entry 1"), HasSubstr("inf"), HasSubstr("t = 1.25"))));
 }
 
+// A leaf whose outputs are slices of its state [a, b, c, d, e]: "head" = [a, b], "tail" = [c, d, e].
+class Sliced final : public LeafSystem {
+ public:
+  explicit Sliced(int head_size = 2, int tail_first = 2, int tail_size = 3) {
+    DeclareContinuousState(Eigen::VectorXd::LinSpaced(5, 1.0, 5.0));
+    DeclareStateOutputPort("head", 0, head_size);
+    DeclareStateOutputPort("tail", tail_first, tail_size);
+  }
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> xdot) const override { xdot.setZero(); }
+};
+
+TEST(ContextTest, StateOutputsCopyTheirSliceAndAreCheckedFinite) {
+  Sliced sliced;
+  auto context = sliced.CreateDefaultContext();
+  EXPECT_EQ(sliced.EvalVectorOutput(*context, 0), Eigen::Vector2d(1, 2));
+  EXPECT_EQ(sliced.EvalVectorOutput(*context, 1), Eigen::Vector3d(3, 4, 5));
+  context->get_mutable_continuous_state()[4] = std::numeric_limits<double>::infinity();
+  EXPECT_THAT([&] { sliced.EvalVectorOutput(*context, 1); },
+              ::testing::ThrowsMessage<std::runtime_error>(::testing::AllOf(
+                  ::testing::HasSubstr("output port 'tail' entry 2 is inf"), ::testing::HasSubstr("t = 0"))));
+}
+
+TEST(ContextTest, StateOutputOutsideTheStateIsRefusedByName) {
+  EXPECT_THAT([] { Sliced(6); }, ::testing::ThrowsMessage<std::invalid_argument>(::testing::AllOf(
+                                     ::testing::HasSubstr("state output port 'head'"),
+                                     ::testing::HasSubstr("entries [0, 6)"), ::testing::HasSubstr("has 5"))));
+  EXPECT_THAT([] { Sliced(2, 4, 2); }, ::testing::ThrowsMessage<std::invalid_argument>(
+                                           ::testing::HasSubstr("state output port 'tail' copies continuous-state "
+                                                                "entries [4, 6)")));
+  EXPECT_THAT([] { Sliced(2, -1, 1); }, ::testing::ThrowsMessage<std::invalid_argument>(
+                                            ::testing::HasSubstr("entries [-1, 0)")));
+}
+
 TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {
   // LeafSystem::AllFinite reads exponent bits; std::isfinite is the reference, on every class of double,
   // at every position of arrays of every length up to 9 (odd and even lengths, and the vectorized tails).
