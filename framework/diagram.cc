@@ -309,7 +309,15 @@ void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::
     for (const OutputStep& step : derivative_plan_) step.system->CalcOutputInPlace(*leaf_contexts[step.leaf], step.port);
   }
   for (const StateStep& step : state_plan_) {
-    step.system->CalcLeafTimeDerivatives(*leaf_contexts[step.leaf], derivatives.segment(step.offset, step.size));
+    step.system->CalcLeafTimeDerivativesUnchecked(*leaf_contexts[step.leaf], derivatives.segment(step.offset, step.size));
+  }
+  // One finite check over every leaf's derivatives; the leaf at fault names itself.
+  if (LeafSystem::AllFinite(derivatives.data(), derivatives.size())) return;
+  for (const StateStep& step : state_plan_) {
+    const auto segment = derivatives.segment(step.offset, step.size);
+    if (!LeafSystem::AllFinite(segment.data(), segment.size())) {
+      step.system->ThrowNonFiniteDerivative(*leaf_contexts[step.leaf], segment);
+    }
   }
 }
 

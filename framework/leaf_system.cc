@@ -189,7 +189,10 @@ void LeafSystem::DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorX
 
 void LeafSystem::CalcLeafTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   DoCalcTimeDerivatives(context, derivatives);
-  if (AllFinite(derivatives.data(), derivatives.size())) return;
+  if (!AllFinite(derivatives.data(), derivatives.size())) ThrowNonFiniteDerivative(context, derivatives);
+}
+
+void LeafSystem::ThrowNonFiniteDerivative(const Context& context, const Eigen::Ref<const Eigen::VectorXd>& derivatives) const {
   for (Eigen::Index k = 0; k < derivatives.size(); ++k) {
     if (!std::isfinite(derivatives[k])) {
       throw std::runtime_error(fmt::format("system '{}': the derivative of continuous state {} is {} at t = {}",
@@ -197,6 +200,7 @@ void LeafSystem::CalcLeafTimeDerivatives(const Context& context, Eigen::Ref<Eige
                                            derivatives[k], context.get_time()));
     }
   }
+  throw std::logic_error(fmt::format("system '{}': derivatives were reported non-finite but are finite", GetDescription()));
 }
 
 void LeafSystem::DoBuildContext(Context& context) const {

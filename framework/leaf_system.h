@@ -80,6 +80,15 @@ class LeafSystem : public System {
   /// Computes this leaf's derivatives into `derivatives` and checks them: throws std::runtime_error
   /// naming the system, the state entry and the time for a NaN or infinite entry.
   void CalcLeafTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const;
+  /// CalcLeafTimeDerivatives without the check, for a diagram that checks all its leaves' derivatives in
+  /// one pass and calls ThrowNonFiniteDerivative on the leaf at fault.
+  void CalcLeafTimeDerivativesUnchecked(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+    DoCalcTimeDerivatives(context, derivatives);
+  }
+  /// Throws std::runtime_error naming this system, the first non-finite entry of `derivatives` (this
+  /// leaf's), its state name and the time.
+  [[noreturn]] void ThrowNonFiniteDerivative(const Context& context,
+                                             const Eigen::Ref<const Eigen::VectorXd>& derivatives) const;
 
   const std::vector<PeriodicEventDeclaration>& periodic_events() const { return periodic_events_; }
   const std::vector<PublishHandler>& per_step_publish_events() const { return per_step_events_; }

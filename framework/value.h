@@ -20,7 +20,7 @@ class AbstractValue {
   /// Copies `other`'s value into this one. Throws std::invalid_argument if the types differ.
   virtual void SetFrom(const AbstractValue& other) = 0;
   /// The type of the held value.
-  virtual const std::type_info& type() const = 0;
+  const std::type_info& type() const { return *type_; }
   std::string type_name() const { return DemangledTypeName(type()); }
 
   /// The held value; throws std::logic_error naming both types if it is not a T.
@@ -31,18 +31,27 @@ class AbstractValue {
   T& get_mutable_value();
 
  protected:
+  explicit AbstractValue(const std::type_info& type) : type_(&type) {}
   [[noreturn]] void ThrowTypeMismatch(const std::type_info& requested) const;
+
+ private:
+  template <class T>
+  bool holds() const {
+    // The type_info objects are usually one and the same; comparing them covers copies across libraries.
+    return type_ == &typeid(T) || *type_ == typeid(T);
+  }
+  // Not virtual: a typed read is a pointer comparison, not a virtual call (caches are read in the hot loop).
+  const std::type_info* type_;
 };
 
 /// An AbstractValue holding a T (T must be copy-constructible).
 template <class T>
 class Value final : public AbstractValue {
  public:
-  Value() = default;
-  explicit Value(T value) : value_(std::move(value)) {}
+  Value() : AbstractValue(typeid(T)) {}
+  explicit Value(T value) : AbstractValue(typeid(T)), value_(std::move(value)) {}
   std::unique_ptr<AbstractValue> Clone() const override { return std::make_unique<Value<T>>(value_); }
   void SetFrom(const AbstractValue& other) override { value_ = other.get_value<T>(); }
-  const std::type_info& type() const override { return typeid(T); }
   const T& get() const { return value_; }
   T& get_mutable() { return value_; }
 
@@ -52,13 +61,13 @@ class Value final : public AbstractValue {
 
 template <class T>
 const T& AbstractValue::get_value() const {
-  if (type() != typeid(T)) ThrowTypeMismatch(typeid(T));
+  if (!holds<T>()) ThrowTypeMismatch(typeid(T));
   return static_cast<const Value<T>&>(*this).get();
 }
 
 template <class T>
 T& AbstractValue::get_mutable_value() {
-  if (type() != typeid(T)) ThrowTypeMismatch(typeid(T));
+  if (!holds<T>()) ThrowTypeMismatch(typeid(T));
   return static_cast<Value<T>&>(*this).get_mutable();
 }
 
