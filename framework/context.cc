@@ -49,9 +49,13 @@ void Context::SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
 }
 
 void Context::SetTimeAndContinuousState(double t, const Eigen::Ref<const Eigen::VectorXd>& x) {
+  if (x.size() != nxc_) {
+    throw std::invalid_argument(fmt::format("Context of system '{}': continuous state has size {}, got a vector of size {}",
+                                            system_->GetDescription(), nxc_, x.size()));
+  }
   *time_ = t;
   // Called between integrator stages: a plain copy beats Eigen's alignment-peeling assignment at these sizes.
-  if (x.data() != xc_ && nxc_ > 0) std::memcpy(xc_, x.data(), sizeof(double) * static_cast<std::size_t>(nxc_));
+  if (x.data() != xc_ && nxc_ > 0) std::memmove(xc_, x.data(), sizeof(double) * static_cast<std::size_t>(nxc_));
   Invalidate();
 }
 

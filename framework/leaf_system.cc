@@ -45,11 +45,11 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::stri
 }
 
 const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareStateOutputPort(std::string name, int first, int size) {
-  if (first < 0 || size < 0 || first + size > num_continuous_states()) {
+  if (first < 0 || size < 0 || first > num_continuous_states() || size > num_continuous_states() - first) {
     throw std::invalid_argument(fmt::format(
         "system '{}': state output port '{}' copies continuous-state entries [{}, {}), but the system has {} (declare "
         "the continuous state first)",
-        GetDescription(), name, first, first + size, num_continuous_states()));
+        GetDescription(), name, first, static_cast<long long>(first) + size, num_continuous_states()));
   }
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
@@ -66,6 +66,15 @@ void LeafSystem::DeclareContinuousState(const Eigen::VectorXd& initial, std::vec
   if (!names.empty() && static_cast<int>(names.size()) != initial.size()) {
     throw std::invalid_argument(fmt::format("system '{}': {} continuous-state names given for {} states",
                                             GetDescription(), names.size(), initial.size()));
+  }
+  for (int i = 0; i < num_output_ports(); ++i) {
+    const OutputCalc& calc = output_calcs_[i];
+    if (calc.kind == OutputCalc::Kind::kStateSlice && calc.first + calc.size > initial.size()) {
+      throw std::invalid_argument(fmt::format(
+          "system '{}': a continuous state of size {} would not hold the entries [{}, {}) that state output port "
+          "'{}' copies",
+          GetDescription(), initial.size(), calc.first, calc.first + calc.size, get_output_port(i).get_name()));
+    }
   }
   initial_continuous_state_ = initial;
   continuous_state_names_ = std::move(names);

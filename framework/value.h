@@ -32,6 +32,10 @@ class AbstractValue {
 
  protected:
   explicit AbstractValue(const std::type_info& type) : type_(&type) {}
+  // Copies only as part of a Value<T> of the same T: assigning one value onto another through base
+  // references would relabel its type.
+  AbstractValue(const AbstractValue&) = default;
+  AbstractValue& operator=(const AbstractValue&) = delete;
   [[noreturn]] void ThrowTypeMismatch(const std::type_info& requested) const;
 
  private:

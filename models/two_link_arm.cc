@@ -1,6 +1,8 @@
 #include "models/two_link_arm.h"
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 
@@ -21,11 +23,15 @@ struct SinCos {
   double s, c;
 };
 SinCos SinCosOf(double q2) {
-  thread_local double last = std::numeric_limits<double>::quiet_NaN();  // NaN equals nothing
-  thread_local SinCos value{};
-  if (q2 != last) {
+  // Keyed on the bits, so that -0.0 and +0.0 (equal as numbers, with sines of opposite sign) are told
+  // apart; the key starts as a NaN pattern that no argument asked for shares a result with.
+  std::uint64_t bits;
+  std::memcpy(&bits, &q2, sizeof bits);
+  thread_local std::uint64_t last = ~std::uint64_t{0};
+  thread_local SinCos value{std::nan(""), std::nan("")};
+  if (bits != last) {
     value = {std::sin(q2), std::cos(q2)};
-    last = q2;
+    last = bits;
   }
   return value;
 }

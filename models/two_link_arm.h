@@ -41,8 +41,9 @@ class TwoLinkArm final : public ManipulatorModel {
   void CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>& q,
                           const Eigen::Ref<const Eigen::VectorXd>& qdot,
                           Eigen::Ref<Eigen::MatrixXd> W) const override;
-  /// Closed form of M⁻¹(τ − V_m q̇ − F_d q̇) with the 2×2 inverse written out.
+  /// M, h₀ = 0 and W with sin q₂ and cos q₂ taken once.
   void CalcDynamicsTerms(const double* q, const double* qdot, double* M, double* h0, double* W) const override;
+  /// Closed form of M⁻¹(τ − V_m q̇ − F_d q̇) with the 2×2 inverse written out.
   void CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
                            const Eigen::Ref<const Eigen::VectorXd>& qdot,
                            const Eigen::Ref<const Eigen::VectorXd>& tau,

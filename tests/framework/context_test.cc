@@ -102,6 +102,32 @@ TEST(ContextTest, StateOutputsCopyTheirSliceAndAreCheckedFinite) {
                   ::testing::HasSubstr("output port 'tail' entry 2 is inf"), ::testing::HasSubstr("t = 0"))));
 }
 
+// Declares a state output over [0, 3), then tries to shrink the state to 2 entries.
+class ShrinksItsState final : public LeafSystem {
+ public:
+  ShrinksItsState() {
+    DeclareContinuousState(Eigen::Vector3d::Zero());
+    DeclareStateOutputPort("y", 0, 3);
+    DeclareContinuousState(Eigen::Vector2d::Zero());
+  }
+};
+
+TEST(ContextTest, StateCannotShrinkUnderAStateOutput) {
+  EXPECT_THAT([] { ShrinksItsState(); },
+              ::testing::ThrowsMessage<std::invalid_argument>(::testing::AllOf(
+                  ::testing::HasSubstr("a continuous state of size 2 would not hold the entries [0, 3)"),
+                  ::testing::HasSubstr("state output port 'y'"))));
+}
+
+TEST(ContextTest, SetTimeAndContinuousStateRefusesAWrongSize) {
+  Sliced sliced;
+  auto context = sliced.CreateDefaultContext();
+  EXPECT_THAT([&] { context->SetTimeAndContinuousState(1.0, Eigen::VectorXd::Zero(4)); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  ::testing::HasSubstr("continuous state has size 5, got a vector of size 4")));
+  EXPECT_EQ(context->get_time(), 0.0);  // nothing changed
+}
+
 TEST(ContextTest, StateOutputOutsideTheStateIsRefusedByName) {
   EXPECT_THAT([] { Sliced(6); }, ::testing::ThrowsMessage<std::invalid_argument>(::testing::AllOf(
                                      ::testing::HasSubstr("state output port 'head'"),

@@ -36,6 +36,40 @@ static_assert(!CanConnect<OutputPort<std::string>, InputPort<int>>::value,
 static_assert(!CanConnect<OutputPort<Eigen::VectorXd>, InputPort<std::string>>::value);
 static_assert(CanConnect<OutputPortBase, InputPortBase>::value, "untyped ports are checked at connect time");
 
+// Three states whose derivative entry `bad` turns NaN once t >= t_bad (entries named "a", "b", "c").
+class GoesNan final : public LeafSystem {
+ public:
+  GoesNan(int bad, double t_bad) : bad_(bad), t_bad_(t_bad) {
+    DeclareContinuousState(Eigen::Vector3d(1, 2, 3), {"a", "b", "c"});
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d = -c.get_continuous_state();
+    if (c.get_time() >= t_bad_) d[bad_] = std::nan("");
+  }
+  int bad_;
+  double t_bad_;
+};
+
+TEST(DiagramTest, NonFiniteDerivativeOfALaterLeafNamesThatLeafAndEntry) {
+  // The diagram checks all leaves' derivatives in one pass; the message must still come from the leaf at
+  // fault, with its own entry name, not from the first leaf or from a diagram-wide index.
+  DiagramBuilder builder;
+  builder.AddNamedSystem("first", std::make_unique<test::Decay>(1.0));
+  builder.AddNamedSystem("fine", std::make_unique<GoesNan>(1, 1e9));
+  builder.AddNamedSystem("culprit", std::make_unique<GoesNan>(1, 0.25));
+  auto diagram = builder.Build("three");
+  Simulator simulator(*diagram);
+  try {
+    simulator.AdvanceTo(1.0);
+    ADD_FAILURE() << "integrated through a NaN derivative";
+  } catch (const std::runtime_error& e) {
+    EXPECT_THAT(e.what(), AllOf(HasSubstr("system 'culprit'"), HasSubstr("continuous state b is nan"),
+                                HasSubstr("t = 0.25")));
+  }
+}
+
 TEST(DiagramBuilderTest, TypeMismatchOfUntypedPortsFailsAtConnect) {
   DiagramBuilder builder;
   auto* namer = builder.AddNamedSystem("namer", std::make_unique<test::Namer>());

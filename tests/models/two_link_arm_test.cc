@@ -234,6 +234,21 @@ TEST(TwoLinkArmTest, CombinedDynamicsTermsEqualTheSeparateCallsBitForBit) {
       EXPECT_EQ(Eigen::MatrixXd(W1), W) << model->name();
     }
   }
+  // Bit for bit, signed zeros included: +0 then -0 then +0 for q2, which are equal as numbers but have
+  // sines of opposite sign (the arm memoizes sin/cos of the last q2).
+  for (const double q2 : {0.0, -0.0, 0.0, -0.0}) {
+    const Vec2 q(0.3, q2), qd(0.7, 1.1);
+    Eigen::MatrixXd W(2, 3);
+    arm.CalcForceRegressor(q, qd, W);
+    Eigen::Matrix<double, 2, 3> W1;
+    Eigen::Matrix2d M1;
+    Eigen::Vector2d h1;
+    arm.CalcDynamicsTerms(q.data(), qd.data(), M1.data(), h1.data(), W1.data());
+    for (int k = 0; k < 6; ++k) {
+      EXPECT_EQ(std::signbit(W1.data()[k]), std::signbit(W.data()[k])) << "q2 = " << q2 << ", W entry " << k;
+      EXPECT_EQ(W1.data()[k], W.data()[k]);
+    }
+  }
 }
 
 TEST(TwoLinkArmTest, OtherParameters) {
