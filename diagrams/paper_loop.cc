@@ -118,17 +118,25 @@ bool RunResult::satisfied_q() const { return !q.violated(); }
 bool RunResult::satisfied_qdot() const { return !qdot.violated(); }
 bool RunResult::satisfied_tau() const { return !tau.violated(); }
 
-RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<void(double)>& progress) {
-  RunResult result;
-  result.controller = loop.controller_kind;
+std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& s, const PaperLoop& loop) {
   const Diagram& diagram = *loop.diagram;
-  Simulator simulator(diagram);
-  simulator.set_integrator(MakeIntegrator(s.integrator, s.integrator_config()));
-  Context& context = simulator.get_mutable_context();
+  auto simulator = std::make_unique<Simulator>(diagram);
+  simulator->set_integrator(MakeIntegrator(s.integrator, s.integrator_config()));
+  Context& context = simulator->get_mutable_context();
   Eigen::VectorXd x0(4);
   x0 << s.q0, s.qdot0;
   diagram.GetMutableSubsystemContext(*loop.plant, context).SetContinuousState(x0);
   diagram.GetMutableSubsystemContext(*loop.controller, context).get_mutable_continuous_state().head(3) = s.theta_hat0;
+  return simulator;
+}
+
+RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<void(double)>& progress) {
+  RunResult result;
+  result.controller = loop.controller_kind;
+  const Diagram& diagram = *loop.diagram;
+  const std::unique_ptr<Simulator> owned = MakePaperLoopSimulator(s, loop);
+  Simulator& simulator = *owned;
+  Context& context = simulator.get_mutable_context();
 
   try {
     simulator.Initialize();

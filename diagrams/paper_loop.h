@@ -64,6 +64,10 @@ struct RunResult {
   bool satisfied_tau() const;
 };
 
+/// A simulator of `loop` with the scenario's integrator and initial state (q0, qdot0 in the plant, theta_hat0
+/// in the controller); what RunPaperLoop runs, for callers that drive AdvanceTo themselves.
+std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& scenario, const PaperLoop& loop);
+
 /// Simulates `loop` for `scenario.t_final` seconds with the scenario's integrator. Failures (a refused
 /// initial state, a barrier breach, a NaN) do not throw: they end the run and are described in
 /// `failure`, with the logs kept. `progress` (optional) is called with the simulated time about every 5%.

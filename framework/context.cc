@@ -39,23 +39,23 @@ Context::VectorMap Context::get_mutable_continuous_state() {
   return VectorMap(xc_, nxc_);
 }
 
-void Context::SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
+void Context::CopyContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
   if (x.size() != nxc_) {
     throw std::invalid_argument(fmt::format("Context of system '{}': continuous state has size {}, got a vector of size {}",
                                             system_->GetDescription(), nxc_, x.size()));
   }
-  VectorMap(xc_, nxc_) = x;
+  // Called between integrator stages: a plain copy beats Eigen's alignment-peeling assignment at these sizes.
+  if (x.data() != xc_ && nxc_ > 0) std::memmove(xc_, x.data(), sizeof(double) * static_cast<std::size_t>(nxc_));
+}
+
+void Context::SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
+  CopyContinuousState(x);
   Invalidate();
 }
 
 void Context::SetTimeAndContinuousState(double t, const Eigen::Ref<const Eigen::VectorXd>& x) {
-  if (x.size() != nxc_) {
-    throw std::invalid_argument(fmt::format("Context of system '{}': continuous state has size {}, got a vector of size {}",
-                                            system_->GetDescription(), nxc_, x.size()));
-  }
+  CopyContinuousState(x);
   *time_ = t;
-  // Called between integrator stages: a plain copy beats Eigen's alignment-peeling assignment at these sizes.
-  if (x.data() != xc_ && nxc_ > 0) std::memmove(xc_, x.data(), sizeof(double) * static_cast<std::size_t>(nxc_));
   Invalidate();
 }
 

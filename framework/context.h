@@ -127,6 +127,8 @@ class Context {
 
   Context(const System* system, Context* root, double* xc, int nxc);
   [[noreturn]] void ThrowNoParameter(int i) const;
+  /// Copies `x` into the continuous state; throws std::invalid_argument naming the system if the size differs.
+  void CopyContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x);
   const AbstractValue& abstract_at(int i) const;
   AbstractValue& mutable_abstract_at(int i);
   void SetInputSource(int i, const AbstractValue* source);

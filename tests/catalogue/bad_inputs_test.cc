@@ -44,6 +44,7 @@
 #include "framework/leaf_system.h"
 #include "framework/simulator.h"
 #include "framework/value.h"
+#include "tests/framework/test_systems.h"
 #include "tests/support/run_command.h"
 #include "models/two_link_arm.h"
 #include "models/urdf_loader.h"
@@ -134,17 +135,8 @@ class NanDerivative final : public LeafSystem {
   }
 };
 
-/// ẋ = −λ x: stiff for large λ.
-class Decay final : public LeafSystem {
- public:
-  explicit Decay(double lambda) : lambda_(lambda) { DeclareContinuousState(Eigen::VectorXd::Ones(1), {"x"}); }
-
- private:
-  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
-    d[0] = -lambda_ * c.get_continuous_state()[0];
-  }
-  double lambda_;
-};
+/// ẋ = −λ x: stiff for large λ (the framework tests' block).
+using test::Decay;
 
 /// A periodic event handler that reports failure at t = 0.3.
 class FailsAtPointThree final : public LeafSystem {

@@ -44,12 +44,9 @@ LongRun Simulate(double t_final) {
   s.log_period = 1.0;
   PaperLoop loop = BuildPaperLoop(s, ControllerKind::kBlf);
   const Diagram& diagram = *loop.diagram;
-  Simulator simulator(diagram);
-  simulator.set_integrator(MakeIntegrator(s.integrator, s.integrator_config()));
+  const std::unique_ptr<Simulator> owned = MakePaperLoopSimulator(s, loop);
+  Simulator& simulator = *owned;
   Context& context = simulator.get_mutable_context();
-  Eigen::VectorXd x0(4);
-  x0 << s.q0, s.qdot0;
-  diagram.GetMutableSubsystemContext(*loop.plant, context).SetContinuousState(x0);
 
   LongRun run;
   const SimulatorStatus status = simulator.AdvanceTo(t_final);
