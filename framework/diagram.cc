@@ -181,8 +181,19 @@ void Diagram::ComputeEvaluationOrder() {
   for (const auto& [l, o] : order_) {
     if (needed[first_node[l] + o]) derivative_order_.push_back({l, o});
   }
-  for (const auto& [l, o] : order_) order_plan_.push_back({leaves_[l].system, l, o});
-  for (const auto& [l, o] : derivative_order_) derivative_plan_.push_back({leaves_[l].system, l, o});
+  // A plan computes each output group once, at the first of its ports in the order: the group's ports
+  // share their dependencies, so those are all computed by then.
+  auto make_plan = [&](const std::vector<std::pair<int, int>>& order, std::vector<OutputStep>* plan) {
+    std::vector<char> planned(num_nodes, 0);
+    for (const auto& [l, o] : order) {
+      const int leader = leaves_[l].system->GetOutputGroupLeader(o);
+      if (planned[first_node[l] + leader]) continue;
+      planned[first_node[l] + leader] = 1;
+      plan->push_back({leaves_[l].system, l, leader});
+    }
+  };
+  make_plan(order_, &order_plan_);
+  make_plan(derivative_order_, &derivative_plan_);
   for (int l : leaves_with_state_) {
     state_plan_.push_back({leaves_[l].system, l, leaves_[l].state_offset, leaves_[l].system->num_continuous_states()});
   }

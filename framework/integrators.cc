@@ -117,17 +117,19 @@ Integrator::Integrator(Tableau tableau, const IntegratorConfig& config) : tablea
           tableau_.b[s - 1] == 0.0;
 }
 
-void Integrator::Initialize(int n, DerivativeFunction f) {
+void Integrator::Initialize(int n, DerivativeFunction f, double* stage_storage) {
   f_ = std::move(f);
+  n_ = n;
   k_.assign(tableau_.b.size(), Eigen::VectorXd::Zero(n));
-  stage_x_ = Eigen::VectorXd::Zero(n);
+  own_stage_x_ = Eigen::VectorXd::Zero(stage_storage == nullptr ? n : 0);
+  stage_x_ = stage_storage == nullptr ? own_stage_x_.data() : stage_storage;
   x_new_ = Eigen::VectorXd::Zero(n);
   error_ = Eigen::VectorXd::Zero(n);
   have_first_derivative_ = false;
   h_next_ = is_error_controlled() ? config_.initial_step : config_.fixed_step;
 }
 
-void Integrator::Evaluate(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot) {
+void Integrator::Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) {
   ++num_evaluations_;
   f_(t, x, xdot);
 }
@@ -138,7 +140,7 @@ void Integrator::Evaluate(double t, const Eigen::VectorXd& x, Eigen::VectorXd* x
 void Integrator::Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h,
                          double* out) const {
   using ConstMap = Eigen::Map<const Eigen::VectorXd>;
-  const Eigen::Index n = stage_x_.size();
+  const Eigen::Index n = n_;
   Eigen::Map<Eigen::VectorXd> result(out, n);
   const int w = static_cast<int>(weights.size());
   const auto k = [&](int j) { return ConstMap(k_[weights[j].first].data(), n); };
@@ -163,11 +165,11 @@ void Integrator::Combine(const double* base, const std::vector<std::pair<int, do
 void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
   const int s = static_cast<int>(tableau_.b.size());
   for (int i = 1; i < s; ++i) {
-    Combine(x.data(), stage_weights_[i], h, stage_x_.data());
-    Evaluate(t + tableau_.c[i] * h, stage_x_, &k_[i]);
+    Combine(x.data(), stage_weights_[i], h, stage_x_);
+    Evaluate(t + tableau_.c[i] * h, Eigen::Map<const Eigen::VectorXd>(stage_x_, n_), &k_[i]);
   }
   if (fsal_) {
-    x_out = stage_x_;  // the last stage is the solution
+    x_out = Eigen::Map<const Eigen::VectorXd>(stage_x_, n_);  // the last stage is the solution
   } else {
     Combine(x.data(), solution_weights_, h, x_out.data());
   }

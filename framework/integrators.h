@@ -26,7 +26,8 @@ struct IntegratorConfig {
 /// After Initialize(), neither allocates.
 class Integrator {
  public:
-  using DerivativeFunction = std::function<void(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot)>;
+  using DerivativeFunction =
+      std::function<void(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot)>;
 
   /// Butcher tableau: a (s×s, strictly lower), b (s), c (s), and b_hat (s, or empty for fixed-step).
   struct Tableau {
@@ -44,8 +45,11 @@ class Integrator {
   bool is_error_controlled() const { return tableau_.embedded_order > 0; }
   const IntegratorConfig& config() const { return config_; }
 
-  /// Allocates scratch for a state of size n and sets the right-hand side.
-  void Initialize(int n, DerivativeFunction f);
+  /// Allocates scratch for a state of size n and sets the right-hand side. The stages' states are
+  /// written to `stage_storage` (n doubles that outlive the integrator's use, e.g. a context's continuous
+  /// state) when given, so that an `f` which reads its state from there has nothing to copy; otherwise to
+  /// scratch of the integrator's own.
+  void Initialize(int n, DerivativeFunction f, double* stage_storage = nullptr);
   /// Takes one accepted step from (t, x), ending exactly at t_limit if it would reach it. Updates t and x;
   /// returns the step taken. Throws std::runtime_error (with t and the step) if error control needs a
   /// step below min_step.
@@ -62,7 +66,7 @@ class Integrator {
   // Stages from (t, x) with step h; k_[0] must hold f(t, x). Writes the solution and, if error controlled,
   // the error estimate.
   void Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);
-  void Evaluate(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot);
+  void Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
   void Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h, double* out) const;
   double ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const;
 
@@ -75,7 +79,9 @@ class Integrator {
   std::vector<std::pair<int, double>> solution_weights_, error_weights_;
   DerivativeFunction f_;
   std::vector<Eigen::VectorXd> k_;
-  Eigen::VectorXd stage_x_, x_new_, error_;
+  Eigen::VectorXd own_stage_x_, x_new_, error_;
+  double* stage_x_ = nullptr;  // n doubles: own_stage_x_'s or the caller's
+  int n_ = 0;
   bool have_first_derivative_ = false;
   double h_next_ = 0;
   long num_evaluations_ = 0;

@@ -24,16 +24,7 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::stri
     throw std::invalid_argument(
         fmt::format("system '{}': vector output port '{}' needs a size >= 0, got {}", GetDescription(), name, size));
   }
-  if (depends_on) {
-    for (int i : *depends_on) {
-      if (i < 0 || i >= num_input_ports()) {
-        throw std::invalid_argument(fmt::format(
-            "system '{}': output port '{}' is declared to depend on input port {}, which does not exist (declare "
-            "inputs before the outputs that depend on them)",
-            GetDescription(), name, i));
-      }
-    }
-  }
+  CheckOutputDependencies(name, depends_on);
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
   OutputCalc record;
@@ -42,6 +33,64 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::stri
   output_calcs_.push_back(std::move(record));
   output_dependencies_.push_back(std::move(depends_on));
   return port;
+}
+
+void LeafSystem::CheckOutputDependencies(const std::string& name, const Dependencies& depends_on) const {
+  if (!depends_on) return;
+  for (int i : *depends_on) {
+    if (i < 0 || i >= num_input_ports()) {
+      throw std::invalid_argument(fmt::format(
+          "system '{}': output port '{}' is declared to depend on input port {}, which does not exist (declare "
+          "inputs before the outputs that depend on them)",
+          GetDescription(), name, i));
+    }
+  }
+}
+
+std::vector<const OutputPort<Eigen::VectorXd>*> LeafSystem::DeclareVectorOutputGroup(
+    std::vector<std::pair<std::string, int>> ports, VectorGroupCalc calc, Dependencies depends_on) {
+  if (ports.empty() || static_cast<int>(ports.size()) > kMaxOutputGroupSize) {
+    throw std::invalid_argument(fmt::format("system '{}': an output group needs 1 to {} ports, got {}", GetDescription(),
+                                            kMaxOutputGroupSize, ports.size()));
+  }
+  if (!calc) throw std::invalid_argument(fmt::format("system '{}': the output group's function is empty", GetDescription()));
+  for (const auto& [name, size] : ports) {
+    if (size < 0) {
+      throw std::invalid_argument(
+          fmt::format("system '{}': vector output port '{}' needs a size >= 0, got {}", GetDescription(), name, size));
+    }
+    CheckOutputDependencies(name, depends_on);
+  }
+  const int leader = num_output_ports();
+  std::vector<const OutputPort<Eigen::VectorXd>*> result;
+  for (auto& [name, size] : ports) {
+    result.push_back(&AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size));
+    output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
+    OutputCalc record;
+    if (result.size() == 1) {
+      record.kind = OutputCalc::Kind::kGroup;
+      record.size = static_cast<int>(ports.size());
+      record.group = std::move(calc);
+    } else {
+      record.kind = OutputCalc::Kind::kGroupMember;
+      record.first = leader;
+    }
+    output_calcs_.push_back(std::move(record));
+    output_dependencies_.push_back(depends_on);
+  }
+  return result;
+}
+
+void LeafSystem::CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const {
+  Eigen::VectorXd* outputs[kMaxOutputGroupSize];
+  auto& mutable_context = const_cast<Context&>(context);
+  for (int k = 0; k < calc.size; ++k) {
+    outputs[k] = &static_cast<Value<Eigen::VectorXd>&>(mutable_context.output_storage(first + k)).get_mutable();
+  }
+  calc.group(context, outputs);
+  for (int k = 0; k < calc.size; ++k) {
+    if (!AllFinite(outputs[k]->data(), outputs[k]->size())) ThrowNonFiniteOutput(context, first + k);
+  }
 }
 
 const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareStateOutputPort(std::string name, int first, int size) {
@@ -244,7 +293,10 @@ void LeafSystem::ThrowNonFiniteOutput(const Context& context, int i) const {
 
 void LeafSystem::EvalAllOutputs(const Context& context) const {
   if (context.outputs_current()) return;
-  for (int i = 0; i < num_output_ports(); ++i) CalcOutputInPlace(context, i);
+  // A group's first port computes the whole group.
+  for (int i = 0; i < num_output_ports(); ++i) {
+    if (output_calcs_[i].kind != OutputCalc::Kind::kGroupMember) CalcOutputInPlace(context, i);
+  }
   context.set_outputs_current(true);
 }
 

@@ -3,12 +3,16 @@
 #include <cstdint>
 #include <cstring>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include <Eigen/Core>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "framework/event.h"
 #include "framework/system.h"
@@ -20,6 +24,9 @@ namespace kappa {
 class LeafSystem : public System {
  public:
   using VectorCalc = std::function<void(const Context&, Eigen::VectorXd*)>;
+  /// Computes a group of vector outputs together: outputs[k] is the k-th port of the group, already of
+  /// its declared size.
+  using VectorGroupCalc = std::function<void(const Context&, Eigen::VectorXd* const* outputs)>;
   /// Input-port indices an output depends on directly; std::nullopt means "all inputs".
   using Dependencies = std::optional<std::vector<int>>;
 
@@ -48,34 +55,69 @@ class LeafSystem : public System {
       }
       case OutputCalc::Kind::kStateSlice: {
         auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
-        const double* x = context.get_continuous_state().data() + calc.first;
-        double* out = y.data();
-        int k = 0;
-        for (; k + 2 <= calc.size; k += 2) {
-          out[k] = x[k];
-          out[k + 1] = x[k + 1];
+        if (!CopyFinite(context.get_continuous_state().data() + calc.first, calc.size, y.data())) {
+          ThrowNonFiniteOutput(context, i);
         }
-        if (k < calc.size) out[k] = x[k];
-        if (!AllFinite(y.data(), y.size())) ThrowNonFiniteOutput(context, i);
         return;
       }
+      case OutputCalc::Kind::kGroup:
+        CalcOutputGroup(context, i, calc);
+        return;
+      case OutputCalc::Kind::kGroupMember:
+        CalcOutputInPlace(context, calc.first);
+        return;
     }
   }
+  /// The output that computes output `i`: the first port of its group (see DeclareVectorOutputGroup), or
+  /// `i` itself. A diagram's sweep computes only these.
+  int GetOutputGroupLeader(int i) const {
+    get_output_port(i);
+    return output_calcs_[i].kind == OutputCalc::Kind::kGroupMember ? output_calcs_[i].first : i;
+  }
   /// True when every entry is finite. On the bits: a double is NaN or ±Inf exactly when its 11 exponent
-  /// bits are all ones, so exponent + 1 reaches 0x800 for those alone; OR-ing that over the entries has no
-  /// floating-point dependency chain (a running x·0 sum had one add latency per entry).
+  /// bits are all ones. With SSE2 (every x86-64), two entries at a time: the exponent bits, kept by a mask,
+  /// equal the mask (read as a double, +Inf) for those alone; the comparisons are OR-ed, with no
+  /// floating-point dependency chain. Elsewhere the same test one entry at a time on the integer bits.
   static bool AllFinite(const double* x, Eigen::Index n) {
-    const auto exponent_plus_one = [x](Eigen::Index k) {
+#if defined(__SSE2__)
+    const __m128d exponent = _mm_castsi128_pd(_mm_set1_epi64x(0x7FF0000000000000));
+    __m128d any = _mm_setzero_pd();
+    const double* const end = x + n;
+    for (; x + 2 <= end; x += 2) any = _mm_or_pd(any, _mm_cmpeq_pd(_mm_and_pd(_mm_loadu_pd(x), exponent), exponent));
+    // _mm_load_sd zeroes the upper lane, whose masked value (0) never equals the mask.
+    if (x < end) any = _mm_or_pd(any, _mm_cmpeq_pd(_mm_and_pd(_mm_load_sd(x), exponent), exponent));
+    return _mm_movemask_pd(any) == 0;
+#else
+    std::uint64_t any = 0;
+    for (Eigen::Index k = 0; k < n; ++k) {
       std::uint64_t bits;
       std::memcpy(&bits, x + k, sizeof bits);
-      return ((bits >> 52) & 0x7FF) + 1;
-    };
-    // Two entries per iteration and no vector prologue: most ports here have 1 to 4 entries.
-    std::uint64_t any = 0;
-    Eigen::Index k = 0;
-    for (; k + 2 <= n; k += 2) any |= exponent_plus_one(k) | exponent_plus_one(k + 1);
-    if (k < n) any |= exponent_plus_one(k);
+      any |= ((bits >> 52) & 0x7FF) + 1;
+    }
     return (any & 0x800) == 0;
+#endif
+  }
+  /// Copies n doubles from `from` to `to` (not overlapping) and returns AllFinite of them, in one pass.
+  static bool CopyFinite(const double* from, Eigen::Index n, double* to) {
+#if defined(__SSE2__)
+    const __m128d exponent = _mm_castsi128_pd(_mm_set1_epi64x(0x7FF0000000000000));
+    __m128d any = _mm_setzero_pd();
+    const double* const end = from + n;
+    for (; from + 2 <= end; from += 2, to += 2) {
+      const __m128d v = _mm_loadu_pd(from);
+      _mm_storeu_pd(to, v);
+      any = _mm_or_pd(any, _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent));
+    }
+    if (from < end) {
+      const __m128d v = _mm_load_sd(from);
+      _mm_store_sd(to, v);
+      any = _mm_or_pd(any, _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent));
+    }
+    return _mm_movemask_pd(any) == 0;
+#else
+    std::memcpy(to, from, sizeof(double) * static_cast<std::size_t>(n));
+    return AllFinite(to, n);
+#endif
   }
   /// Computes this leaf's derivatives into `derivatives` and checks them: throws std::runtime_error
   /// naming the system, the state entry and the time for a NaN or infinite entry.
@@ -127,6 +169,15 @@ class LeafSystem : public System {
         std::move(name), size, [self, calc](const Context& c, Eigen::VectorXd* y) { (self->*calc)(c, y); },
         std::move(depends_on));
   }
+  /// Vector outputs computed together by one function (e.g. a trajectory and its derivatives), named and
+  /// sized by `ports`, all depending on the inputs `depends_on`. `calc` writes every one of them; a diagram's
+  /// sweep calls it once per evaluation, where the first of them is due, and evaluating any one of them
+  /// alone computes them all. Returns the ports in the given order. Throws std::invalid_argument naming the
+  /// system for an empty group, more than kMaxOutputGroupSize ports or a negative size.
+  std::vector<const OutputPort<Eigen::VectorXd>*> DeclareVectorOutputGroup(std::vector<std::pair<std::string, int>> ports,
+                                                                          VectorGroupCalc calc,
+                                                                          Dependencies depends_on = std::nullopt);
+  static constexpr int kMaxOutputGroupSize = 16;
   /// A vector output that is a copy of continuous-state entries [first, first + size) (a plant's q, an
   /// integrator's x): no user function to call, checked finite like every vector output; it depends on
   /// no input. Declare the continuous state first; throws std::invalid_argument naming the port if the
@@ -202,12 +253,17 @@ class LeafSystem : public System {
   void DoBuildContext(Context& context) const override;
   void DoEvalOutput(const Context& context, int i) const final { CalcOutputInPlace(context, i); }
   [[noreturn]] void ThrowNonFiniteOutput(const Context& context, int i) const;
+  void CheckOutputDependencies(const std::string& name, const Dependencies& depends_on) const;
 
   // How output i is computed: one record per output, so that a sweep touches one array.
+  struct OutputCalc;
+  void CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const;
   struct OutputCalc {
-    enum class Kind { kVector, kAbstract, kStateSlice };
+    enum class Kind { kVector, kAbstract, kStateSlice, kGroup, kGroupMember };
     Kind kind = Kind::kVector;
-    int first = 0, size = 0;                          // kStateSlice
+    int first = 0, size = 0;                          // kStateSlice: the entries; kGroupMember: first = leader
+                                                      // kGroup: size = number of ports, from this one on
+    VectorGroupCalc group;                            // kGroup
     VectorCalc vector;                                // kVector
     std::function<void(const Context&)> abstract;     // kAbstract
   };

@@ -36,7 +36,7 @@ void Simulator::set_witness_time_tolerance(double tolerance) {
   witness_tolerance_ = tolerance;
 }
 
-void Simulator::Derivatives(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot) {
+void Simulator::Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) {
   context_->SetTimeAndContinuousState(t, x);
   system_.CalcTimeDerivatives(*context_, *xdot);
 }
@@ -115,7 +115,10 @@ void Simulator::Initialize() {
   x0_ = x_;
   x_mid_ = x_;
   x_hi_ = x_;
-  integrator_->Initialize(n, [this](double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot) { Derivatives(t, x, xdot); });
+  // The stages are written straight into the context's state, which Derivatives then need not copy.
+  integrator_->Initialize(
+      n, [this](double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) { Derivatives(t, x, xdot); },
+      context_->get_mutable_continuous_state().data());
   stats_ = {};
   evaluations_at_initialize_ = integrator_->num_derivative_evaluations();
   rejections_at_initialize_ = integrator_->num_rejected_steps();

@@ -90,7 +90,7 @@ class Simulator {
     const WitnessDeclaration* declaration;
   };
 
-  void Derivatives(double t, const Eigen::VectorXd& x, Eigen::VectorXd* xdot);
+  void Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
   void EvaluateWitnesses(std::vector<double>* values);
   bool Triggered(int i, double before, double after) const;
   void LocateWitnessCrossing(double t0);

@@ -47,4 +47,12 @@ void ManipulatorModel::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorX
   qddot = M.llt().solve(h);
 }
 
+void ManipulatorModel::CalcJointAccelerations(const double* q, const double* qdot, const double* tau,
+                                              double* qddot) const {
+  const int n = num_dofs();
+  using ConstMap = Eigen::Map<const Eigen::VectorXd>;
+  Eigen::Map<Eigen::VectorXd> qddot_map(qddot, n);
+  CalcForwardDynamics(ConstMap(q, n), ConstMap(qdot, n), ConstMap(tau, n), qddot_map);
+}
+
 }  // namespace kappa::models

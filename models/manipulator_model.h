@@ -51,6 +51,9 @@ class ManipulatorModel {
                                    const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                    const Eigen::Ref<const Eigen::VectorXd>& tau,
                                    Eigen::Ref<Eigen::VectorXd> qddot) const;
+  /// The same forward dynamics on raw arrays of n doubles: what a plant evaluates at every derivative.
+  /// Models override it to skip the Eigen::Ref plumbing; the default forwards to CalcForwardDynamics.
+  virtual void CalcJointAccelerations(const double* q, const double* qdot, const double* tau, double* qddot) const;
 };
 
 }  // namespace kappa::models

@@ -103,6 +103,11 @@ void TwoLinkArm::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
                                      const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                      const Eigen::Ref<const Eigen::VectorXd>& tau,
                                      Eigen::Ref<Eigen::VectorXd> qddot) const {
+  // Eigen::Ref of a vector is contiguous (inner stride 1).
+  CalcJointAccelerations(q.data(), qdot.data(), tau.data(), qddot.data());
+}
+
+void TwoLinkArm::CalcJointAccelerations(const double* q, const double* qdot, const double* tau, double* qddot) const {
   const auto& p = parameters_;
   const auto [s2, c2] = SinCosOf(q[1]);
   const double m11 = p.p1 + 2 * p.p3 * c2;

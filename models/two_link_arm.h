@@ -48,6 +48,8 @@ class TwoLinkArm final : public ManipulatorModel {
                            const Eigen::Ref<const Eigen::VectorXd>& qdot,
                            const Eigen::Ref<const Eigen::VectorXd>& tau,
                            Eigen::Ref<Eigen::VectorXd> qddot) const override;
+  /// The same closed form on raw arrays.
+  void CalcJointAccelerations(const double* q, const double* qdot, const double* tau, double* qddot) const override;
 
  private:
   Parameters parameters_;

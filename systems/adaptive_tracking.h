@@ -76,14 +76,16 @@ struct TrackingTerms {
   void Compute(const models::ManipulatorModel& model, double alpha, const Eigen::VectorXd& q,
                const Eigen::VectorXd& qdot, const Eigen::VectorXd& q_d, const Eigen::VectorXd& qdot_d,
                const Eigen::VectorXd& qddot_d, const K1Type& K1, const ThetaType& theta_hat) {
-    const int n = model.num_dofs();
-    const int m = model.num_parameters();
     e = q - q_d;
     edot = qdot - qdot_d;
     r = edot + alpha * e;
-    Mq.resize(n, n);
-    W.resize(n, m);
-    h0.resize(n);
+    if constexpr (N == Eigen::Dynamic || M == Eigen::Dynamic) {
+      const int n = model.num_dofs();
+      const int m = model.num_parameters();
+      Mq.resize(n, n);
+      W.resize(n, m);
+      h0.resize(n);
+    }
     model.CalcDynamicsTerms(q.data(), qdot.data(), Mq.data(), h0.data(), W.data());
     // Coefficient-based (lazy) products: at these sizes Eigen's blocked kernels cost more than the math.
     typename S::VecN a = qddot_d - alpha * edot;

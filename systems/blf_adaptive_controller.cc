@@ -197,15 +197,13 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
   const typename S::VecN r1 = internal::Segment<N>(x, r1_offset(), n_);
   const auto K2 = S::template View<N, N>(x.data() + K2_offset(), n_, n_);
 
-  // Computing v at this very context left the same terms in the cache; otherwise compute them here.
-  TrackingTerms<N, M> local;
-  const TrackingTerms<N, M>* cached = &c.get_cache_entry<TrackingTerms<N, M>>(terms_);
-  if (cached->version != c.version()) {
-    cached = nullptr;
-    local.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+  // Computing v at this very context left the same terms in the cache; otherwise compute them into it.
+  auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
+  if (terms.version != c.version()) {
+    terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
                   theta_hat);
+    terms.version = c.version();
   }
-  const TrackingTerms<N, M>& terms = cached ? *cached : local;
   const double barrier = kappa * kappa - terms.r.squaredNorm();
   if (!(barrier > 0)) {
     throw std::runtime_error(fmt::format(

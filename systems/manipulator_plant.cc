@@ -1,5 +1,6 @@
 #include "systems/manipulator_plant.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -52,9 +53,11 @@ ManipulatorPlant::ManipulatorPlant(std::shared_ptr<const models::ManipulatorMode
 }
 
 void ManipulatorPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
-  const auto x = context.get_continuous_state();
-  derivatives.head(n_) = x.tail(n_);
-  model_->CalcForwardDynamics(x.head(n_), x.tail(n_), tau_->Eval(context), derivatives.tail(n_));
+  // x = [q, q̇], ẋ = [q̇, q̈]; the framework has sized both (2n) and tau (n).
+  const double* x = context.get_continuous_state().data();
+  double* xdot = derivatives.data();
+  std::copy(x + n_, x + 2 * n_, xdot);
+  model_->CalcJointAccelerations(x, x + n_, tau_->Eval(context).data(), xdot + n_);
 }
 
 }  // namespace kappa::systems

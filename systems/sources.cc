@@ -26,25 +26,22 @@ void ConstantSource::CalcOutput(const Context& context, Eigen::VectorXd* y) cons
 TrajectorySource::TrajectorySource(int n, Function function) : n_(n), function_(std::move(function)) {
   if (n < 1) throw std::invalid_argument(fmt::format("TrajectorySource: the size must be >= 1, got {}", n));
   if (!function_) throw std::invalid_argument("TrajectorySource: the trajectory function is empty");
-  // One call of the function gives all three outputs: whichever output is computed first at a new time
-  // fills the other two, and the cache entry remembers that time.
+  // One call of the function gives all three outputs, so they are one output group. The outputs depend on
+  // time alone: the cache entry remembers the time they hold (two Runge-Kutta stages often share one).
   const int last_time = DeclareCacheEntry(std::numeric_limits<double>::quiet_NaN());
-  auto calc = [this, last_time](const Context& c) {
-    double& cached = c.get_cache_entry<double>(last_time);
-    const double t = c.get_time();
-    if (cached == t) return;
-    auto& mutable_context = const_cast<Context&>(c);
-    function_(t, mutable_context.output_storage(0).get_mutable_value<Eigen::VectorXd>(),
-              mutable_context.output_storage(1).get_mutable_value<Eigen::VectorXd>(),
-              mutable_context.output_storage(2).get_mutable_value<Eigen::VectorXd>());
-    cached = t;
-  };
-  q_ = &DeclareVectorOutputPort(
-      "q_d", n, [calc](const Context& c, Eigen::VectorXd*) { calc(c); }, std::vector<int>{});
-  qdot_ = &DeclareVectorOutputPort(
-      "qdot_d", n, [calc](const Context& c, Eigen::VectorXd*) { calc(c); }, std::vector<int>{});
-  qddot_ = &DeclareVectorOutputPort(
-      "qddot_d", n, [calc](const Context& c, Eigen::VectorXd*) { calc(c); }, std::vector<int>{});
+  const auto ports = DeclareVectorOutputGroup(
+      {{"q_d", n}, {"qdot_d", n}, {"qddot_d", n}},
+      [this, last_time](const Context& c, Eigen::VectorXd* const* outputs) {
+        double& cached = c.get_cache_entry<double>(last_time);
+        const double t = c.get_time();
+        if (cached == t) return;
+        function_(t, *outputs[0], *outputs[1], *outputs[2]);
+        cached = t;
+      },
+      std::vector<int>{});
+  q_ = ports[0];
+  qdot_ = ports[1];
+  qddot_ = ports[2];
 }
 
 void TrajectorySource::Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,

@@ -1,8 +1,10 @@
 #include "framework/context.h"
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <gmock/gmock.h>
@@ -139,6 +141,57 @@ TEST(ContextTest, StateOutputOutsideTheStateIsRefusedByName) {
                                             ::testing::HasSubstr("entries [-1, 0)")));
 }
 
+TEST(ContextTest, OutputGroupComputesAllItsPortsInOneCall) {
+  int calls = 0;
+  test::Powers powers(&calls);
+  powers.set_name("powers");
+  ASSERT_EQ(powers.num_output_ports(), 2);
+  EXPECT_EQ(powers.get_output_port(1).get_name(), "powers");
+  EXPECT_EQ(powers.get_output_port(1).size(), 2);
+  EXPECT_EQ(powers.GetOutputGroupLeader(0), 0);
+  EXPECT_EQ(powers.GetOutputGroupLeader(1), 0);
+  auto context = powers.CreateDefaultContext();
+  context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 3.0));
+  context->SetTime(0.5);
+  // Evaluating either port alone computes the group (a leaf's EvalOutput always recomputes); all the
+  // outputs at once take one call.
+  EXPECT_EQ(powers.EvalVectorOutput(*context, 1), Eigen::Vector2d(9.0, 27.0));
+  EXPECT_EQ(calls, 1);
+  EXPECT_EQ(powers.EvalVectorOutput(*context, 0)[0], 3.5);
+  EXPECT_EQ(calls, 2);
+  context->SetTime(1.0);
+  powers.EvalAllOutputs(*context);
+  EXPECT_EQ(calls, 3);
+  EXPECT_EQ(context->output_storage(0).get_value<Eigen::VectorXd>()[0], 4.0);
+  EXPECT_EQ(context->output_storage(1).get_value<Eigen::VectorXd>(), Eigen::Vector2d(9.0, 27.0));
+  // A non-finite entry is named by its own port, whichever port was asked for.
+  context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 1e200));
+  EXPECT_THAT([&] { powers.EvalVectorOutput(*context, 0); },
+              ::testing::ThrowsMessage<std::runtime_error>(
+                  AllOf(HasSubstr("system 'powers' output port 'powers' entry 0 is inf"), HasSubstr("t = 1"))));
+}
+
+class BadGroup final : public LeafSystem {
+ public:
+  explicit BadGroup(std::vector<std::pair<std::string, int>> ports, std::vector<int> depends_on = {}) {
+    set_name("bad");
+    DeclareVectorInputPort("u", 1);
+    DeclareVectorOutputGroup(std::move(ports), [](const Context&, Eigen::VectorXd* const*) {}, std::move(depends_on));
+  }
+};
+
+TEST(ContextTest, OutputGroupDeclarationErrorsNameTheSystemAndPort) {
+  EXPECT_THAT([] { BadGroup({}); }, ::testing::ThrowsMessage<std::invalid_argument>(
+                                        HasSubstr("system 'bad': an output group needs 1 to 16 ports, got 0")));
+  std::vector<std::pair<std::string, int>> many;
+  for (int i = 0; i < 17; ++i) many.push_back({"y" + std::to_string(i), 1});
+  EXPECT_THAT([&] { BadGroup{many}; }, ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("got 17")));
+  EXPECT_THAT([] { BadGroup({{"a", 1}, {"b", -2}}); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("port 'b' needs a size >= 0, got -2")));
+  EXPECT_THAT([] { BadGroup({{"a", 1}}, {3}); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'a' is declared to depend on input port 3")));
+}
+
 TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {
   // LeafSystem::AllFinite reads exponent bits; std::isfinite is the reference, on every class of double,
   // at every position of arrays of every length up to 9 (odd and even lengths, and the vectorized tails).
@@ -165,6 +218,11 @@ TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {
         x[at] = special;
         EXPECT_EQ(LeafSystem::AllFinite(x.data(), n), static_cast<bool>(std::isfinite(special)))
             << "n = " << n << ", entry " << at << " = " << special;
+        // The copying variant (state outputs) gives the same answer and copies every bit.
+        std::vector<double> copy(n + 1, 7.0);
+        EXPECT_EQ(LeafSystem::CopyFinite(x.data(), n, copy.data()), static_cast<bool>(std::isfinite(special)));
+        EXPECT_EQ(std::memcmp(copy.data(), x.data(), sizeof(double) * n), 0) << "n = " << n;
+        EXPECT_EQ(copy[n], 7.0) << "wrote past the end, n = " << n;
       }
     }
   }

@@ -87,6 +87,25 @@ class Clock final : public LeafSystem {
   }
 };
 
+/// An output group from input "u" (size 1): "sum" = [u + t] and "powers" = [u², u³], computed by one
+/// function that counts its calls in *calls.
+class Powers final : public LeafSystem {
+ public:
+  explicit Powers(int* calls) {
+    DeclareVectorInputPort("u", 1);
+    DeclareVectorOutputGroup(
+        {{"sum", 1}, {"powers", 2}},
+        [this, calls](const Context& c, Eigen::VectorXd* const* y) {
+          ++*calls;
+          const double u = EvalVectorInput(c, 0)[0];
+          (*y[0])[0] = u + c.get_time();
+          (*y[1])[0] = u * u;
+          (*y[1])[1] = u * u * u;
+        },
+        std::vector<int>{0});
+  }
+};
+
 /// An abstract output of type std::string.
 class Namer final : public LeafSystem {
  public:
