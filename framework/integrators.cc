@@ -148,7 +148,13 @@ void Integrator::Combine(const double* base, const std::vector<std::pair<int, do
   if (base != nullptr) {
     const ConstMap x(base, n);
     switch (w) {
-      case 1: result = x + c(0) * k(0); return;
+      case 1: {
+        // Every stage of RK4: a plain loop costs less than Eigen's alignment peeling at these sizes.
+        const double c0 = c(0);
+        const double* k0 = k_[weights[0].first].data();
+        for (Eigen::Index i = 0; i < n; ++i) out[i] = base[i] + c0 * k0[i];
+        return;
+      }
       case 2: result = x + c(0) * k(0) + c(1) * k(1); return;
       case 3: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2); return;
       case 4: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2) + c(3) * k(3); return;

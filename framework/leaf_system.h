@@ -81,11 +81,10 @@ class LeafSystem : public System {
   static bool AllFinite(const double* x, Eigen::Index n) {
 #if defined(__SSE2__)
     const __m128d exponent = _mm_castsi128_pd(_mm_set1_epi64x(0x7FF0000000000000));
-    __m128d any = _mm_setzero_pd();
-    const double* const end = x + n;
-    for (; x + 2 <= end; x += 2) any = _mm_or_pd(any, _mm_cmpeq_pd(_mm_and_pd(_mm_loadu_pd(x), exponent), exponent));
+    const auto non_finite = [exponent](__m128d v) { return _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent); };
     // _mm_load_sd zeroes the upper lane, whose masked value (0) never equals the mask.
-    if (x < end) any = _mm_or_pd(any, _mm_cmpeq_pd(_mm_and_pd(_mm_load_sd(x), exponent), exponent));
+    __m128d any = (n & 1) ? non_finite(_mm_load_sd(x + n - 1)) : _mm_setzero_pd();
+    for (Eigen::Index pairs = n >> 1; pairs > 0; --pairs, x += 2) any = _mm_or_pd(any, non_finite(_mm_loadu_pd(x)));
     return _mm_movemask_pd(any) == 0;
 #else
     std::uint64_t any = 0;
@@ -101,17 +100,17 @@ class LeafSystem : public System {
   static bool CopyFinite(const double* from, Eigen::Index n, double* to) {
 #if defined(__SSE2__)
     const __m128d exponent = _mm_castsi128_pd(_mm_set1_epi64x(0x7FF0000000000000));
+    const auto non_finite = [exponent](__m128d v) { return _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent); };
     __m128d any = _mm_setzero_pd();
-    const double* const end = from + n;
-    for (; from + 2 <= end; from += 2, to += 2) {
+    if (n & 1) {
+      const __m128d v = _mm_load_sd(from + n - 1);
+      _mm_store_sd(to + n - 1, v);
+      any = non_finite(v);
+    }
+    for (Eigen::Index pairs = n >> 1; pairs > 0; --pairs, from += 2, to += 2) {
       const __m128d v = _mm_loadu_pd(from);
       _mm_storeu_pd(to, v);
-      any = _mm_or_pd(any, _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent));
-    }
-    if (from < end) {
-      const __m128d v = _mm_load_sd(from);
-      _mm_store_sd(to, v);
-      any = _mm_or_pd(any, _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent));
+      any = _mm_or_pd(any, non_finite(v));
     }
     return _mm_movemask_pd(any) == 0;
 #else

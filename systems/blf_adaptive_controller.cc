@@ -116,7 +116,11 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   Gamma_2_ = DeclareNumericParameter("Gamma_2", Flatten(gains_.Gamma_2), SpdValidator("Gamma_2", n_));
 
   const std::vector<int> reference_and_state{0, 1, 2, 3, 4};
-  v_ = &DeclareVectorOutputPort("v", n_, &BlfAdaptiveController::CalcV, reference_and_state);
+  // The output calls the kernel of the model's size directly.
+  v_ = IsPaperSize(n_, m_)
+           ? &DeclareVectorOutputPort("v", n_, &BlfAdaptiveController::CalcVFor<2, 3>, reference_and_state)
+           : &DeclareVectorOutputPort("v", n_, &BlfAdaptiveController::CalcVFor<Eigen::Dynamic, Eigen::Dynamic>,
+                                      reference_and_state);
   r_ = &DeclareVectorOutputPort(
       "r", n_,
       [this](const Context& c, Eigen::VectorXd* r) {
@@ -152,14 +156,6 @@ EventStatus BlfAdaptiveController::CheckInitialBarrier(const Context& c) const {
       "the BLF laws are undefined there, so the simulation cannot start (move q(0), qdot(0) closer to the "
       "reference)",
       r.norm(), kappa));
-}
-
-void BlfAdaptiveController::CalcV(const Context& c, Eigen::VectorXd* v) const {
-  if (IsPaperSize(n_, m_)) {
-    CalcVFor<2, 3>(c, v);
-  } else {
-    CalcVFor<Eigen::Dynamic, Eigen::Dynamic>(c, v);
-  }
 }
 
 void BlfAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {

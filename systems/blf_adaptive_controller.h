@@ -66,7 +66,6 @@ class BlfAdaptiveController final : public LeafSystem {
   int K2_offset() const { return m_ + n_ + n_ * n_; }
 
  private:
-  void CalcV(const Context& context, Eigen::VectorXd* v) const;
   void DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;
   // The math, for compile-time sizes N, M (the paper's 2, 3) or Eigen::Dynamic.
   template <int N, int M>
