@@ -53,11 +53,6 @@ void Context::SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
   Invalidate();
 }
 
-void Context::SetTimeAndContinuousState(double t, const Eigen::Ref<const Eigen::VectorXd>& x) {
-  CopyContinuousState(x);
-  *time_ = t;
-  Invalidate();
-}
 
 const Eigen::VectorXd& Context::get_discrete_state(int i) const {
   if (i < 0 || i >= num_discrete_state_groups()) {

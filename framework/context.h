@@ -43,7 +43,12 @@ class Context {
   /// Copies `x` into the continuous state; throws std::invalid_argument if the size differs.
   void SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x);
   /// Sets time and the whole continuous state at once (what integrators do between stages).
-  void SetTimeAndContinuousState(double t, const Eigen::Ref<const Eigen::VectorXd>& x);
+  void SetTimeAndContinuousState(double t, const Eigen::Ref<const Eigen::VectorXd>& x) {
+    // An integrator writing its stages into this state passes the state itself: nothing to copy.
+    if (x.data() != xc_ || x.size() != nxc_) CopyContinuousState(x);
+    *time_ = t;
+    Invalidate();
+  }
 
   /// Discrete state group `i` of a leaf system.
   int num_discrete_state_groups() const { return static_cast<int>(discrete_.size()); }
