@@ -77,7 +77,7 @@ class LeafSystem : public System {
   /// True when every entry is finite. On the bits: a double is NaN or ±Inf exactly when its 11 exponent
   /// bits are all ones. With SSE2 (every x86-64), two entries at a time: the exponent bits, kept by a mask,
   /// equal the mask (read as a double, +Inf) for those alone; the comparisons are OR-ed, with no
-  /// floating-point dependency chain. Elsewhere the same test one entry at a time on the integer bits.
+  /// floating-point dependency chain. Elsewhere AllFiniteScalar.
   static bool AllFinite(const double* x, Eigen::Index n) {
 #if defined(__SSE2__)
     const __m128d exponent = _mm_castsi128_pd(_mm_set1_epi64x(0x7FF0000000000000));
@@ -87,6 +87,12 @@ class LeafSystem : public System {
     for (Eigen::Index pairs = n >> 1; pairs > 0; --pairs, x += 2) any = _mm_or_pd(any, non_finite(_mm_loadu_pd(x)));
     return _mm_movemask_pd(any) == 0;
 #else
+    return AllFiniteScalar(x, n);
+#endif
+  }
+  /// AllFinite one entry at a time on the integer bits (exponent + 1 reaches 0x800 for NaN and ±Inf
+  /// alone): the path of targets without SSE2, compiled everywhere so that it is tested everywhere.
+  static bool AllFiniteScalar(const double* x, Eigen::Index n) {
     std::uint64_t any = 0;
     for (Eigen::Index k = 0; k < n; ++k) {
       std::uint64_t bits;
@@ -94,7 +100,6 @@ class LeafSystem : public System {
       any |= ((bits >> 52) & 0x7FF) + 1;
     }
     return (any & 0x800) == 0;
-#endif
   }
   /// Copies n doubles from `from` to `to` (not overlapping) and returns AllFinite of them, in one pass.
   static bool CopyFinite(const double* from, Eigen::Index n, double* to) {
@@ -115,7 +120,7 @@ class LeafSystem : public System {
     return _mm_movemask_pd(any) == 0;
 #else
     std::memcpy(to, from, sizeof(double) * static_cast<std::size_t>(n));
-    return AllFinite(to, n);
+    return AllFiniteScalar(to, n);
 #endif
   }
   /// Computes this leaf's derivatives into `derivatives` and checks them: throws std::runtime_error

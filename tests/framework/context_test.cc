@@ -218,6 +218,8 @@ TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {
         x[at] = special;
         EXPECT_EQ(LeafSystem::AllFinite(x.data(), n), static_cast<bool>(std::isfinite(special)))
             << "n = " << n << ", entry " << at << " = " << special;
+        EXPECT_EQ(LeafSystem::AllFiniteScalar(x.data(), n), static_cast<bool>(std::isfinite(special)))
+            << "n = " << n << ", entry " << at << " = " << special;
         // The copying variant (state outputs) gives the same answer and copies every bit.
         std::vector<double> copy(n + 1, 7.0);
         EXPECT_EQ(LeafSystem::CopyFinite(x.data(), n, copy.data()), static_cast<bool>(std::isfinite(special)));
@@ -227,6 +229,7 @@ TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {
     }
   }
   EXPECT_TRUE(LeafSystem::AllFinite(nullptr, 0));
+  EXPECT_TRUE(LeafSystem::AllFiniteScalar(nullptr, 0));
 }
 
 TEST(ContextTest, NonFiniteDerivativeNamesTheStateEntry) {
