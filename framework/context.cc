@@ -53,7 +53,6 @@ void Context::SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
   Invalidate();
 }
 
-
 const Eigen::VectorXd& Context::get_discrete_state(int i) const {
   if (i < 0 || i >= num_discrete_state_groups()) {
     throw std::out_of_range(fmt::format("system '{}' has {} discrete-state groups; there is no group {}",

@@ -20,11 +20,7 @@ const InputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorInputPort(std::string
 
 const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::string name, int size, VectorCalc calc,
                                                                        Dependencies depends_on) {
-  if (size < 0) {
-    throw std::invalid_argument(
-        fmt::format("system '{}': vector output port '{}' needs a size >= 0, got {}", GetDescription(), name, size));
-  }
-  CheckOutputDependencies(name, depends_on);
+  CheckVectorOutput(name, size, depends_on);
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
   OutputCalc record;
@@ -35,7 +31,11 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::stri
   return port;
 }
 
-void LeafSystem::CheckOutputDependencies(const std::string& name, const Dependencies& depends_on) const {
+void LeafSystem::CheckVectorOutput(const std::string& name, int size, const Dependencies& depends_on) const {
+  if (size < 0) {
+    throw std::invalid_argument(
+        fmt::format("system '{}': vector output port '{}' needs a size >= 0, got {}", GetDescription(), name, size));
+  }
   if (!depends_on) return;
   for (int i : *depends_on) {
     if (i < 0 || i >= num_input_ports()) {
@@ -54,12 +54,17 @@ std::vector<const OutputPort<Eigen::VectorXd>*> LeafSystem::DeclareVectorOutputG
                                             kMaxOutputGroupSize, ports.size()));
   }
   if (!calc) throw std::invalid_argument(fmt::format("system '{}': the output group's function is empty", GetDescription()));
-  for (const auto& [name, size] : ports) {
-    if (size < 0) {
-      throw std::invalid_argument(
-          fmt::format("system '{}': vector output port '{}' needs a size >= 0, got {}", GetDescription(), name, size));
+  // Every check before the first port is added: a group is declared whole or not at all.
+  for (size_t k = 0; k < ports.size(); ++k) {
+    const auto& [name, size] = ports[k];
+    CheckVectorOutput(name, size, depends_on);
+    CheckNewPortName(name, /*input=*/false);
+    for (size_t j = 0; j < k; ++j) {
+      if (ports[j].first == name) {
+        throw std::invalid_argument(
+            fmt::format("system '{}': output group names port '{}' twice", GetDescription(), name));
+      }
     }
-    CheckOutputDependencies(name, depends_on);
   }
   const int leader = num_output_ports();
   std::vector<const OutputPort<Eigen::VectorXd>*> result;

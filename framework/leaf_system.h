@@ -80,11 +80,9 @@ class LeafSystem : public System {
   /// floating-point dependency chain. Elsewhere AllFiniteScalar.
   static bool AllFinite(const double* x, Eigen::Index n) {
 #if defined(__SSE2__)
-    const __m128d exponent = _mm_castsi128_pd(_mm_set1_epi64x(0x7FF0000000000000));
-    const auto non_finite = [exponent](__m128d v) { return _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent); };
     // _mm_load_sd zeroes the upper lane, whose masked value (0) never equals the mask.
-    __m128d any = (n & 1) ? non_finite(_mm_load_sd(x + n - 1)) : _mm_setzero_pd();
-    for (Eigen::Index pairs = n >> 1; pairs > 0; --pairs, x += 2) any = _mm_or_pd(any, non_finite(_mm_loadu_pd(x)));
+    __m128d any = (n & 1) ? NonFiniteLanes(_mm_load_sd(x + n - 1)) : _mm_setzero_pd();
+    for (Eigen::Index pairs = n >> 1; pairs > 0; --pairs, x += 2) any = _mm_or_pd(any, NonFiniteLanes(_mm_loadu_pd(x)));
     return _mm_movemask_pd(any) == 0;
 #else
     return AllFiniteScalar(x, n);
@@ -104,18 +102,16 @@ class LeafSystem : public System {
   /// Copies n doubles from `from` to `to` (not overlapping) and returns AllFinite of them, in one pass.
   static bool CopyFinite(const double* from, Eigen::Index n, double* to) {
 #if defined(__SSE2__)
-    const __m128d exponent = _mm_castsi128_pd(_mm_set1_epi64x(0x7FF0000000000000));
-    const auto non_finite = [exponent](__m128d v) { return _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent); };
     __m128d any = _mm_setzero_pd();
     if (n & 1) {
       const __m128d v = _mm_load_sd(from + n - 1);
       _mm_store_sd(to + n - 1, v);
-      any = non_finite(v);
+      any = NonFiniteLanes(v);
     }
     for (Eigen::Index pairs = n >> 1; pairs > 0; --pairs, from += 2, to += 2) {
       const __m128d v = _mm_loadu_pd(from);
       _mm_storeu_pd(to, v);
-      any = _mm_or_pd(any, non_finite(v));
+      any = _mm_or_pd(any, NonFiniteLanes(v));
     }
     return _mm_movemask_pd(any) == 0;
 #else
@@ -177,7 +173,8 @@ class LeafSystem : public System {
   /// sized by `ports`, all depending on the inputs `depends_on`. `calc` writes every one of them; a diagram's
   /// sweep calls it once per evaluation, where the first of them is due, and evaluating any one of them
   /// alone computes them all. Returns the ports in the given order. Throws std::invalid_argument naming the
-  /// system for an empty group, more than kMaxOutputGroupSize ports or a negative size.
+  /// system for an empty group, more than kMaxOutputGroupSize ports or an empty `calc`, and naming the port
+  /// for a negative size, a name already taken or a dependency on a missing input.
   std::vector<const OutputPort<Eigen::VectorXd>*> DeclareVectorOutputGroup(std::vector<std::pair<std::string, int>> ports,
                                                                           VectorGroupCalc calc,
                                                                           Dependencies depends_on = std::nullopt);
@@ -257,11 +254,19 @@ class LeafSystem : public System {
   void DoBuildContext(Context& context) const override;
   void DoEvalOutput(const Context& context, int i) const final { CalcOutputInPlace(context, i); }
   [[noreturn]] void ThrowNonFiniteOutput(const Context& context, int i) const;
-  void CheckOutputDependencies(const std::string& name, const Dependencies& depends_on) const;
+  /// Throws std::invalid_argument naming the port for a negative size or a dependency on a missing input.
+  void CheckVectorOutput(const std::string& name, int size, const Dependencies& depends_on) const;
 
   // How output i is computed: one record per output, so that a sweep touches one array.
   struct OutputCalc;
   void CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const;
+#if defined(__SSE2__)
+  /// Per lane, all ones where the entry is NaN or ±Inf: its exponent bits, kept by a mask, equal the mask.
+  static __m128d NonFiniteLanes(__m128d v) {
+    const __m128d exponent = _mm_castsi128_pd(_mm_set1_epi64x(0x7FF0000000000000));
+    return _mm_cmpeq_pd(_mm_and_pd(v, exponent), exponent);
+  }
+#endif
   struct OutputCalc {
     enum class Kind { kVector, kAbstract, kStateSlice, kGroup, kGroupMember };
     Kind kind = Kind::kVector;

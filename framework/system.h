@@ -83,6 +83,9 @@ class System {
   const InputPortBase& AddInputPortLike(std::string name, const InputPortBase& like);
   const OutputPortBase& AddOutputPortLike(std::string name, const OutputPortBase& like);
   void set_num_continuous_states(int n) { num_continuous_states_ = n; }
+  /// Throws std::invalid_argument naming the system and `name` if it is empty or taken by a port of this
+  /// direction (AddInputPort and AddOutputPort call it; a declaration of several ports calls it first).
+  void CheckNewPortName(const std::string& name, bool input) const;
 
   /// Fills a freshly made context (its xc_ already points at its segment of the root vector).
   virtual void DoBuildContext(Context& context) const = 0;
@@ -100,7 +103,6 @@ class System {
 
  private:
   friend class Context;
-  void CheckNewPortName(const std::string& name, bool input) const;
 
   std::string name_;
   std::vector<std::unique_ptr<InputPortBase>> inputs_;

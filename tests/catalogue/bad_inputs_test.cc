@@ -114,6 +114,17 @@ class TwoPortsOneName final : public LeafSystem {
   }
 };
 
+/// Declares an output "y" and then an output group of `ports`, computed by `calc` (empty: no function).
+class GroupedOutputs final : public LeafSystem {
+ public:
+  GroupedOutputs(std::vector<std::pair<std::string, int>> ports, VectorGroupCalc calc) {
+    set_name("grouped");
+    DeclareVectorOutputPort("y", 1, [](const Context&, Eigen::VectorXd* y) { y->setZero(); });
+    DeclareVectorOutputGroup(std::move(ports), std::move(calc));
+  }
+};
+const LeafSystem::VectorGroupCalc kNoOpGroup = [](const Context&, Eigen::VectorXd* const*) {};
+
 /// A user block whose output "y" (1) is t until t = 0.5 and NaN afterwards.
 class NanAfterHalfSecond final : public LeafSystem {
  public:
@@ -410,6 +421,12 @@ std::vector<ThrowRow> FrameworkRows() {
       }),
       // Ports and leaf declarations.
       Throws<IA>("port_name_twice", {"already has an input port named 'u'"}, [] { TwoPortsOneName(); }),
+      Throws<IA>("output_group_empty", {"system 'grouped': an output group needs 1 to 16 ports, got 0"},
+                 [] { GroupedOutputs({}, kNoOpGroup); }),
+      Throws<IA>("output_group_function_empty", {"system 'grouped': the output group's function is empty"},
+                 [] { GroupedOutputs({{"a", 1}}, {}); }),
+      Throws<IA>("output_group_port_name_taken", {"system 'grouped' already has an output port named 'y'"},
+                 [] { GroupedOutputs({{"a", 1}, {"y", 1}}, kNoOpGroup); }),
       Throws<IA>("port_by_unknown_name", {"has no input port 'v'", "'u'"}, [] {
         PassThrough p;
         p.set_name("p");
@@ -1296,7 +1313,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 241u) << "update the count when adding rows";
+  EXPECT_EQ(count, 244u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -173,14 +173,29 @@ TEST(ContextTest, OutputGroupComputesAllItsPortsInOneCall) {
 
 class BadGroup final : public LeafSystem {
  public:
-  explicit BadGroup(std::vector<std::pair<std::string, int>> ports, std::vector<int> depends_on = {}) {
+  explicit BadGroup(std::vector<std::pair<std::string, int>> ports, std::vector<int> depends_on = {},
+                    bool with_function = true) {
     set_name("bad");
     DeclareVectorInputPort("u", 1);
-    DeclareVectorOutputGroup(std::move(ports), [](const Context&, Eigen::VectorXd* const*) {}, std::move(depends_on));
+    VectorGroupCalc calc;
+    if (with_function) calc = [](const Context&, Eigen::VectorXd* const*) {};
+    DeclareVectorOutputGroup(std::move(ports), std::move(calc), std::move(depends_on));
+  }
+};
+
+// An output "y", then a group that would reuse the name.
+class GroupAfterPort final : public LeafSystem {
+ public:
+  GroupAfterPort() {
+    set_name("late");
+    DeclareVectorOutputPort("y", 1, [](const Context&, Eigen::VectorXd*) {});
+    DeclareVectorOutputGroup({{"z", 1}, {"y", 1}}, [](const Context&, Eigen::VectorXd* const*) {});
   }
 };
 
 TEST(ContextTest, OutputGroupDeclarationErrorsNameTheSystemAndPort) {
+  EXPECT_THAT([] { GroupAfterPort(); }, ::testing::ThrowsMessage<std::invalid_argument>(
+                                            HasSubstr("system 'late' already has an output port named 'y'")));
   EXPECT_THAT([] { BadGroup({}); }, ::testing::ThrowsMessage<std::invalid_argument>(
                                         HasSubstr("system 'bad': an output group needs 1 to 16 ports, got 0")));
   std::vector<std::pair<std::string, int>> many;
@@ -190,6 +205,10 @@ TEST(ContextTest, OutputGroupDeclarationErrorsNameTheSystemAndPort) {
               ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("port 'b' needs a size >= 0, got -2")));
   EXPECT_THAT([] { BadGroup({{"a", 1}}, {3}); },
               ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'a' is declared to depend on input port 3")));
+  EXPECT_THAT([] { BadGroup({{"a", 1}, {"a", 2}}); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("system 'bad': output group names port 'a' twice")));
+  EXPECT_THAT([] { BadGroup({{"a", 1}}, {}, /*with_function=*/false); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("system 'bad': the output group's function is empty")));
 }
 
 TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {

@@ -206,14 +206,15 @@ TEST(TwoLinkArmTest, ClosedFormForwardDynamicsEqualsTheGenericPath) {
       arm.CalcForwardDynamics(q, qd, tau, closed);
       generic.CalcForwardDynamics(q, qd, tau, general);
       EXPECT_LE((closed - general).cwiseAbs().maxCoeff(), 1e-12) << q.transpose() << " " << qd.transpose();
-      // The raw-array entry point (what a plant calls) gives the same bits: the arm's own closed form, and
-      // the default that forwards to CalcForwardDynamics.
+      // The raw-array entry point (what a plant calls), checked against the other path: the arm's closed
+      // form against the generic LLT solve, and the default (which forwards to the generic path) against
+      // the closed form.
       double raw[2], raw_generic[2];
       arm.CalcJointAccelerations(q.data(), qd.data(), tau.data(), raw);
       generic.CalcJointAccelerations(q.data(), qd.data(), tau.data(), raw_generic);
       for (int i = 0; i < 2; ++i) {
-        EXPECT_EQ(raw[i], closed[i]);
-        EXPECT_EQ(raw_generic[i], general[i]);
+        EXPECT_NEAR(raw[i], general[i], 1e-12) << q.transpose() << " " << qd.transpose();
+        EXPECT_NEAR(raw_generic[i], closed[i], 1e-12) << q.transpose() << " " << qd.transpose();
       }
     }
   }

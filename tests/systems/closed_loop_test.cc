@@ -47,6 +47,28 @@ const Eigen::Vector2d kQdot0(0.0, 0.0);
 // q_d(t) = [0.5 sin t, 2 cos(t/4)], written out here rather than taken from SinusoidalReference.
 Eigen::Vector2d ReferenceAt(double t) { return {0.5 * std::sin(t), 2.0 * std::cos(t / 4)}; }
 
+TEST(ManipulatorPlantTest, DerivativeIsTheVelocityAndThePapersAcceleration) {
+  // ẋ = [q̇, q̈] with q̈ from the paper's arm, M(q) q̈ + V_m(q, q̇) q̇ + F_d q̇ = τ, written out here:
+  // M = [p1 + 2 p3 c2, p2 + p3 c2; p2 + p3 c2, p2], V_m q̇ = p3 s2 [−(2 q̇1 q̇2 + q̇2²), q̇1²].
+  const models::TwoLinkArm::Parameters p;
+  auto arm = std::make_shared<const models::TwoLinkArm>();
+  const Eigen::Vector2d q(0.4, -1.3), qdot(0.7, -0.2), tau(1.5, -0.8);
+  ManipulatorPlant plant(arm, q, qdot);
+  auto context = plant.CreateDefaultContext();
+  context->FixInputPortValue(0, tau);
+  Eigen::VectorXd xdot(4);
+  plant.CalcTimeDerivatives(*context, xdot);
+  const double c2 = std::cos(q[1]), s2 = std::sin(q[1]);
+  Eigen::Matrix2d M;
+  M << p.p1 + 2 * p.p3 * c2, p.p2 + p.p3 * c2, p.p2 + p.p3 * c2, p.p2;
+  const Eigen::Vector2d coriolis(-p.p3 * s2 * (2 * qdot[0] * qdot[1] + qdot[1] * qdot[1]), p.p3 * s2 * qdot[0] * qdot[0]);
+  const Eigen::Vector2d friction(p.fd1 * qdot[0], p.fd2 * qdot[1]);
+  const Eigen::Vector2d qddot = M.partialPivLu().solve(tau - coriolis - friction);
+  EXPECT_EQ(xdot.head(2), qdot);
+  EXPECT_NEAR(xdot[2], qddot[0], 1e-12);
+  EXPECT_NEAR(xdot[3], qddot[1], 1e-12);
+}
+
 enum class Kind { kBlf, kClassical };
 
 struct Loop {
