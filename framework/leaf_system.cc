@@ -25,6 +25,7 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::stri
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
   OutputCalc record;
   record.kind = OutputCalc::Kind::kVector;
+  record.declared_size = size;
   record.vector = std::move(calc);
   output_calcs_.push_back(std::move(record));
   output_dependencies_.push_back(std::move(depends_on));
@@ -72,6 +73,7 @@ std::vector<const OutputPort<Eigen::VectorXd>*> LeafSystem::DeclareVectorOutputG
     result.push_back(&AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size));
     output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
     OutputCalc record;
+    record.declared_size = size;
     if (result.size() == 1) {
       record.kind = OutputCalc::Kind::kGroup;
       record.size = static_cast<int>(ports.size());
@@ -93,8 +95,10 @@ void LeafSystem::CalcOutputGroup(const Context& context, int first, const Output
     outputs[k] = &static_cast<Value<Eigen::VectorXd>&>(mutable_context.output_storage(first + k)).get_mutable();
   }
   calc.group(context, outputs);
-  for (int k = 0; k < calc.size; ++k) {
-    if (!AllFinite(outputs[k]->data(), outputs[k]->size())) ThrowNonFiniteOutput(context, first + k);
+  const OutputCalc* member = &calc;  // the group's records are consecutive, from output `first` on
+  for (int k = 0; k < calc.size; ++k, ++member) {
+    const Eigen::VectorXd& y = *outputs[k];
+    if (y.size() != member->declared_size || !AllFinite(y.data(), y.size())) ThrowBadOutput(context, first + k);
   }
 }
 
@@ -111,6 +115,7 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareStateOutputPort(std::strin
   record.kind = OutputCalc::Kind::kStateSlice;
   record.first = first;
   record.size = size;
+  record.declared_size = size;
   output_calcs_.push_back(std::move(record));
   output_dependencies_.push_back(std::vector<int>{});
   return port;
@@ -138,6 +143,14 @@ void LeafSystem::DeclareContinuousState(const Eigen::VectorXd& initial, std::vec
 int LeafSystem::DeclareDiscreteState(const Eigen::VectorXd& initial) {
   initial_discrete_state_.push_back(initial);
   return static_cast<int>(initial_discrete_state_.size()) - 1;
+}
+
+int LeafSystem::GetDiscreteStateSize(int group) const {
+  if (group < 0 || group >= static_cast<int>(initial_discrete_state_.size())) {
+    throw std::out_of_range(fmt::format("system '{}' has {} discrete-state groups; there is no group {}",
+                                        GetDescription(), initial_discrete_state_.size(), group));
+  }
+  return static_cast<int>(initial_discrete_state_[group].size());
 }
 
 int LeafSystem::DeclareNumericParameter(std::string name, const Eigen::VectorXd& default_value,
@@ -284,8 +297,14 @@ void LeafSystem::DoBuildContext(Context& context) const {
   }
 }
 
-void LeafSystem::ThrowNonFiniteOutput(const Context& context, int i) const {
+void LeafSystem::ThrowBadOutput(const Context& context, int i) const {
   const auto& y = static_cast<const Value<Eigen::VectorXd>&>(context.output_storage(i)).get();
+  if (y.size() != output_calcs_[i].declared_size) {
+    throw std::runtime_error(fmt::format("system '{}' output port '{}' has {} entries at t = {}, but was declared with {} "
+                                         "(its function must fill the vector it is given, not resize it)",
+                                         GetDescription(), get_output_port(i).get_name(), y.size(), context.get_time(),
+                                         output_calcs_[i].declared_size));
+  }
   for (Eigen::Index k = 0; k < y.size(); ++k) {
     if (!std::isfinite(y[k])) {
       throw std::runtime_error(fmt::format("system '{}' output port '{}' entry {} is {} at t = {}", GetDescription(),

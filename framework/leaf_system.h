@@ -50,13 +50,13 @@ class LeafSystem : public System {
       case OutputCalc::Kind::kVector: {
         auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
         calc.vector(context, &y);
-        if (!AllFinite(y.data(), y.size())) ThrowNonFiniteOutput(context, i);
+        if (y.size() != calc.declared_size || !AllFinite(y.data(), y.size())) ThrowBadOutput(context, i);
         return;
       }
       case OutputCalc::Kind::kStateSlice: {
         auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
         if (!CopyFinite(context.get_continuous_state().data() + calc.first, calc.size, y.data())) {
-          ThrowNonFiniteOutput(context, i);
+          ThrowBadOutput(context, i);
         }
         return;
       }
@@ -138,6 +138,9 @@ class LeafSystem : public System {
   const std::vector<PublishHandler>& initialization_events() const { return initialization_events_; }
   /// Name of continuous-state entry `i` (e.g. "theta_hat[1]") for messages; "x[i]" if none was given.
   std::string GetContinuousStateName(int i) const;
+  /// The declared number of entries of discrete-state group `group` (its initial value's); throws
+  /// std::out_of_range naming the system for a group that does not exist.
+  int GetDiscreteStateSize(int group) const;
   /// Name of numeric parameter `i`.
   const std::string& GetNumericParameterName(int i) const { return parameter_names_[i]; }
   /// Index of the numeric parameter called `name`; throws std::invalid_argument listing the names.
@@ -253,7 +256,9 @@ class LeafSystem : public System {
   }
   void DoBuildContext(Context& context) const override;
   void DoEvalOutput(const Context& context, int i) const final { CalcOutputInPlace(context, i); }
-  [[noreturn]] void ThrowNonFiniteOutput(const Context& context, int i) const;
+  /// Throws std::runtime_error naming the system, vector output `i` and the time: for a size other than the
+  /// declared one (its function resized it) or, else, for its first NaN or infinite entry.
+  [[noreturn]] void ThrowBadOutput(const Context& context, int i) const;
   /// Throws std::invalid_argument naming the port for a negative size or a dependency on a missing input.
   void CheckVectorOutput(const std::string& name, int size, const Dependencies& depends_on) const;
 
@@ -272,6 +277,7 @@ class LeafSystem : public System {
     Kind kind = Kind::kVector;
     int first = 0, size = 0;                          // kStateSlice: the entries; kGroupMember: first = leader
                                                       // kGroup: size = number of ports, from this one on
+    int declared_size = 0;                            // every vector kind: the port's size
     VectorGroupCalc group;                            // kGroup
     VectorCalc vector;                                // kVector
     std::function<void(const Context&)> abstract;     // kAbstract

@@ -61,17 +61,42 @@ bool Simulator::HandleStatus(const EventStatus& status, int leaf) {
                                        context_->get_time(), status.message()));
 }
 
-void Simulator::CheckDiscreteStateFinite(int leaf) const {
+void Simulator::CheckDiscreteState(int leaf) const {
   const Context& c = *context_->leaf_contexts()[leaf];
+  const LeafSystem& system = *leaves_[leaf];
   for (int g = 0; g < c.num_discrete_state_groups(); ++g) {
     const Eigen::VectorXd& xd = c.get_discrete_state(g);
+    if (xd.size() != system.GetDiscreteStateSize(g)) {
+      throw std::runtime_error(fmt::format("system '{}': discrete state group {} has {} entries at t = {}, but was "
+                                           "declared with {}",
+                                           system.GetDescription(), g, xd.size(), c.get_time(),
+                                           system.GetDiscreteStateSize(g)));
+    }
     for (Eigen::Index k = 0; k < xd.size(); ++k) {
       if (!std::isfinite(xd[k])) {
         throw std::runtime_error(fmt::format("system '{}': discrete state group {} entry {} is {} at t = {}",
-                                             leaves_[leaf]->GetDescription(), g, k, xd[k], c.get_time()));
+                                             system.GetDescription(), g, k, xd[k], c.get_time()));
       }
     }
   }
+}
+
+void Simulator::CheckContinuousState() const {
+  const auto x = context_->get_continuous_state();
+  if (LeafSystem::AllFinite(x.data(), x.size())) return;
+  const auto& leaf_contexts = context_->leaf_contexts();
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    const auto xl = leaf_contexts[l]->get_continuous_state();
+    for (Eigen::Index k = 0; k < xl.size(); ++k) {
+      if (!std::isfinite(xl[k])) {
+        throw std::runtime_error(fmt::format("system '{}': continuous state {} is {} at t = {}",
+                                             leaves_[l]->GetDescription(),
+                                             leaves_[l]->GetContinuousStateName(static_cast<int>(k)), xl[k],
+                                             context_->get_time()));
+      }
+    }
+  }
+  throw std::logic_error("Simulator: the continuous state was reported non-finite but every leaf's part is finite");
 }
 
 void Simulator::Initialize() {
@@ -89,7 +114,11 @@ void Simulator::Initialize() {
     }
   }
   const auto& leaf_contexts = context_->leaf_contexts();
-  for (size_t l = 0; l < leaves_.size(); ++l) leaves_[l]->ValidateContext(*leaf_contexts[l]);
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    leaves_[l]->ValidateContext(*leaf_contexts[l]);
+    CheckDiscreteState(static_cast<int>(l));
+  }
+  CheckContinuousState();
 
   const double t0 = context_->get_time();
   periodic_.clear();
@@ -225,7 +254,7 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
     if (e.declaration->kind != PeriodicEventDeclaration::Kind::kDiscreteUpdate || e.next_time() > due) continue;
     ++stats_.discrete_updates;
     stop |= HandleStatus(e.declaration->handler(*leaf_contexts[e.leaf]), e.leaf);
-    CheckDiscreteStateFinite(e.leaf);
+    CheckDiscreteState(e.leaf);
     updated = true;
   }
   if (updated) {
@@ -260,6 +289,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
   }
   if (stop_requested_) return pending_stop_;
   // The caller may have changed the state between calls.
+  CheckContinuousState();
   x_ = context_->get_continuous_state();
   integrator_->Reset();
   while (t < t_final && !stop_requested_) {
@@ -270,6 +300,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     integrator_->Step(t, x_, t_limit);
     context_->SetTimeAndContinuousState(t, x_);
     ++stats_.steps;
+    if (!LeafSystem::AllFinite(x_.data(), x_.size())) CheckContinuousState();
     if (!witnesses_.empty()) {
       EvaluateWitnesses(&w_after_);
       bool any = false;
@@ -277,6 +308,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
       if (any) {
         LocateWitnessCrossing(t0);
         t = context_->get_time();
+        CheckContinuousState();
       }
       w_before_.swap(w_after_);
     }

@@ -41,8 +41,8 @@ struct SimulatorStatus {
 /// then the periodic publishes (which see the updated discrete state). After Initialize(), AdvanceTo performs no heap allocation (a
 /// logger's amortized storage growth aside).
 ///
-/// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, derivative or
-/// discrete state, a handler that failed, an integrator that cannot meet its tolerance. The context keeps
+/// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, a derivative,
+/// the continuous state (checked after every step) or a discrete state, a handler that failed, an integrator that cannot meet its tolerance. The context keeps
 /// everything up to the failure (e.g. what loggers recorded).
 class Simulator {
  public:
@@ -98,7 +98,12 @@ class Simulator {
   bool RunPerStepEvents();
   bool RunPeriodicEventsDueAt(double t);
   double NextPeriodicEventTime() const;
-  void CheckDiscreteStateFinite(int leaf) const;
+  /// Throws std::runtime_error naming the leaf and the group if a discrete-state group of `leaf` is not of
+  /// its declared size (an update handler resized it) or holds a NaN or Inf.
+  void CheckDiscreteState(int leaf) const;
+  /// Throws std::runtime_error naming the leaf, the state entry and the time if the context's continuous
+  /// state holds a NaN or Inf (set so by the caller, or reached by a step that overflowed).
+  void CheckContinuousState() const;
 
   const System& system_;
   std::unique_ptr<Context> context_;

@@ -146,6 +146,38 @@ class NanDerivative final : public LeafSystem {
   }
 };
 
+/// ẋ = rate with no output: a state that only a check of the state itself can see.
+class Drift final : public LeafSystem {
+ public:
+  explicit Drift(double rate) : rate_(rate) { DeclareContinuousState(Eigen::VectorXd::Zero(1), {"z"}); }
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = rate_; }
+  double rate_;
+};
+
+/// Output "y", declared with 2 entries, that its function resizes to 3 from t > 0.5 on.
+class GrowsAfterHalfSecond final : public LeafSystem {
+ public:
+  GrowsAfterHalfSecond() {
+    DeclareVectorOutputPort(
+        "y", 2, [](const Context& c, Eigen::VectorXd* y) { *y = Eigen::VectorXd::Zero(c.get_time() > 0.5 ? 3 : 2); },
+        std::vector<int>{});
+  }
+};
+
+/// A discrete state of 2 entries that its update at t = 0.2 replaces by 4.
+class DiscreteGrows final : public LeafSystem {
+ public:
+  DiscreteGrows() {
+    DeclareDiscreteState(Eigen::VectorXd::Zero(2));
+    DeclarePeriodicDiscreteUpdateEvent(0.2, 0.2, [](Context& c) {
+      c.get_mutable_discrete_state(0) = Eigen::VectorXd::Zero(4);
+      return EventStatus::Succeeded();
+    });
+  }
+};
+
 /// ẋ = −λ x: stiff for large λ (the framework tests' block).
 using test::Decay;
 
@@ -572,6 +604,41 @@ std::vector<ThrowRow> RunTimeRows() {
                  [] {
                    NanDerivative block;
                    block.set_name("nan_rate");
+                   Simulator sim(block);
+                   sim.AdvanceTo(1.0);
+                 }),
+      // Euler h = 0.5 on ż = 1e308 reaches inf at the 4th step; every derivative is finite.
+      Throws<RE>("simulation_state_overflows_mid_run", {"system 'drift': continuous state z is inf at t = 2"}, [] {
+        Drift block(1e308);
+        block.set_name("drift");
+        Simulator sim(block);
+        IntegratorConfig c;
+        c.fixed_step = 0.5;
+        sim.set_integrator(MakeIntegrator("euler", c));
+        sim.AdvanceTo(10.0);
+      }),
+      Throws<RE>("simulation_initial_state_nan", {"system 'drift': continuous state z is nan at t = 0"}, [] {
+        Drift block(1.0);
+        block.set_name("drift");
+        Simulator sim(block);
+        sim.get_mutable_context().get_mutable_continuous_state()[0] = kNaN;
+        sim.AdvanceTo(1.0);
+      }),
+      // Read first by the logger's sample at t = 0.6.
+      Throws<RE>("simulation_output_resized_mid_run",
+                 {"system 'grows' output port 'y' has 3 entries at t = 0.6", "declared with 2", "not resize it"}, [] {
+                   DiagramBuilder b;
+                   auto* block = b.AddNamedSystem("grows", std::make_unique<GrowsAfterHalfSecond>());
+                   auto* logger = b.AddNamedSystem("log", std::make_unique<systems::VectorLogger>(2, 0.1));
+                   b.Connect(block->get_output_port(0), logger->get_input_port());
+                   auto diagram = b.Build();
+                   Simulator sim(*diagram);
+                   sim.AdvanceTo(1.0);
+                 }),
+      Throws<RE>("simulation_discrete_state_resized",
+                 {"system 'holder': discrete state group 0 has 4 entries at t = 0.2", "declared with 2"}, [] {
+                   DiscreteGrows block;
+                   block.set_name("holder");
                    Simulator sim(block);
                    sim.AdvanceTo(1.0);
                  }),
@@ -1313,7 +1380,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 244u) << "update the count when adding rows";
+  EXPECT_EQ(count, 248u) << "update the count when adding rows";
 }
 
 }  // namespace

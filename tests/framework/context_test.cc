@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -80,6 +81,44 @@ TEST(ContextTest, NonFiniteOutputIsAnErrorNamingThePort) {
   EXPECT_THAT([&] { scale.EvalVectorOutput(*context, 0); },
               ::testing::ThrowsMessage<std::runtime_error>(
                   AllOf(HasSubstr("'scale'"), HasSubstr("output port 'y' entry 1"), HasSubstr("inf"), HasSubstr("t = 1.25"))));
+}
+
+// Outputs whose functions resize the vector they are given: "y" (declared 2) to `y_size`, and the second
+// port of the group ("a", "b", both declared 1) to `b_size`.
+class Resizer final : public LeafSystem {
+ public:
+  Resizer(int y_size, int b_size) {
+    set_name("resizer");
+    DeclareVectorOutputPort("y", 2, [y_size](const Context&, Eigen::VectorXd* y) { *y = Eigen::VectorXd::Ones(y_size); });
+    DeclareVectorOutputGroup({{"a", 1}, {"b", 1}}, [b_size](const Context&, Eigen::VectorXd* const* out) {
+      (*out[0])[0] = 1.0;
+      *out[1] = Eigen::VectorXd::Ones(b_size);
+    });
+  }
+};
+
+TEST(ContextTest, OutputResizedByItsFunctionIsAnErrorNamingThePortAndBothSizes) {
+  // Growing and shrinking are both refused: a consumer sized by the declaration would read past a shrunk
+  // vector, or silently ignore the extra entries of a grown one.
+  for (int size : {5, 1, 0}) {
+    Resizer resizer(size, 1);
+    auto context = resizer.CreateDefaultContext();
+    context->SetTime(0.5);
+    EXPECT_THAT([&] { resizer.EvalVectorOutput(*context, 0); },
+                ::testing::ThrowsMessage<std::runtime_error>(AllOf(
+                    HasSubstr(fmt::format("system 'resizer' output port 'y' has {} entries at t = 0.5, but was declared with 2", size)),
+                    HasSubstr("not resize it"))));
+  }
+  Resizer group(2, 3);
+  auto context = group.CreateDefaultContext();
+  EXPECT_THAT([&] { group.EvalVectorOutput(*context, 1); },
+              ::testing::ThrowsMessage<std::runtime_error>(
+                  HasSubstr("system 'resizer' output port 'b' has 3 entries at t = 0, but was declared with 1")));
+  // Sizes as declared: no error.
+  Resizer good(2, 1);
+  auto good_context = good.CreateDefaultContext();
+  EXPECT_EQ(good.EvalVectorOutput(*good_context, 0), Eigen::Vector2d(1.0, 1.0));
+  EXPECT_EQ(good.EvalVectorOutput(*good_context, 2)[0], 1.0);
 }
 
 // A leaf whose outputs are slices of its state [a, b, c, d, e]: "head" = [a, b], "tail" = [c, d, e].

@@ -3,12 +3,14 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "framework/diagram_builder.h"
+#include "framework/integrators.h"
 #include "tests/framework/test_systems.h"
 
 namespace kappa {
@@ -187,6 +189,92 @@ TEST(SimulatorTest, NanDerivativeMidRunNamesSystemStateAndTime) {
                                                       HasSubstr("at t = 0."))));
   // What was integrated before the failure is kept.
   EXPECT_NEAR(simulator.get_context().get_time(), 0.3, 2e-3);
+}
+
+// ż = rate, a state with no output port (so no output check sees it).
+class Drift final : public LeafSystem {
+ public:
+  Drift(const std::string& name, double rate) : rate_(rate) {
+    set_name(name);
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"z"});
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = rate_; }
+  double rate_;
+};
+
+TEST(SimulatorTest, StateThatOverflowsIsReportedAtTheStepThatReachedIt) {
+  // Euler, h = 0.5, ż = 1e308: z = 0.5e308, 1e308, 1.5e308, then 2e308 = inf at t = 2 (the largest double is
+  // 1.797e308). Every derivative is finite, so only a check of the state itself can see it.
+  Drift drift("drift", 1e308);
+  Simulator simulator(drift);
+  IntegratorConfig config;
+  config.fixed_step = 0.5;
+  simulator.set_integrator(MakeIntegrator("euler", config));
+  EXPECT_THAT([&] { simulator.AdvanceTo(10.0); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("system 'drift': continuous state z is inf at t = 2")));
+  EXPECT_EQ(simulator.get_statistics().steps, 4);
+  EXPECT_EQ(simulator.get_context().get_time(), 2.0);
+}
+
+TEST(SimulatorTest, NonFiniteStateSetByTheCallerIsRefusedNamingTheLeaf) {
+  DiagramBuilder builder;
+  builder.AddSystem(std::make_unique<Drift>("first", 1.0));
+  auto* second = builder.AddSystem(std::make_unique<Drift>("second", 1.0));
+  auto diagram = builder.Build("pair");
+  {
+    Simulator simulator(*diagram);
+    diagram->GetMutableSubsystemContext(*second, simulator.get_mutable_context()).get_mutable_continuous_state()[0] =
+        std::numeric_limits<double>::quiet_NaN();
+    EXPECT_THAT([&] { simulator.Initialize(); },
+                ThrowsMessage<std::runtime_error>(HasSubstr("system 'second': continuous state z is nan at t = 0")));
+  }
+  // Between two AdvanceTo calls too.
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(0.25);
+  simulator.get_mutable_context().get_mutable_continuous_state()[0] = -std::numeric_limits<double>::infinity();
+  EXPECT_THAT([&] { simulator.AdvanceTo(0.5); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("system 'first': continuous state z is -inf at t = 0.25")));
+}
+
+// A discrete state [k, k] that its update at t = 0.1, 0.2, … replaces by `grown_to` entries from the
+// update at `grow_at` on.
+class Grower final : public LeafSystem {
+ public:
+  Grower(int grow_at, int grown_to) {
+    set_name("grower");
+    DeclareDiscreteState(Eigen::VectorXd::Zero(2));
+    DeclarePeriodicDiscreteUpdateEvent(0.1, 0.1, [this, grow_at, grown_to](Context& c) {
+      ++updates;
+      c.get_mutable_discrete_state(0) = Eigen::VectorXd::Constant(updates >= grow_at ? grown_to : 2, updates);
+      return EventStatus::Succeeded();
+    });
+  }
+  mutable int updates = 0;
+};
+
+TEST(SimulatorTest, DiscreteStateOfAnotherSizeThanDeclaredIsRefused) {
+  Grower grower(3, 3);
+  Simulator simulator(grower);
+  EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(
+                  AllOf(HasSubstr("system 'grower': discrete state group 0 has 3 entries at t = 0.3"),
+                        HasSubstr("but was declared with 2"))));
+  EXPECT_EQ(grower.updates, 3);
+  // Resized by the caller before the run.
+  Grower unchanged(100, 2);
+  Simulator second(unchanged);
+  second.get_mutable_context().get_mutable_discrete_state(0) = Eigen::VectorXd::Zero(1);
+  EXPECT_THAT([&] { second.Initialize(); },
+              ThrowsMessage<std::runtime_error>(
+                  HasSubstr("system 'grower': discrete state group 0 has 1 entries at t = 0, but was declared with 2")));
+  // Of the declared size, updates run on.
+  Grower fine(100, 2);
+  Simulator third(fine);
+  third.AdvanceTo(1.0);
+  EXPECT_EQ(fine.updates, 10);
+  EXPECT_EQ(third.get_context().get_discrete_state(0), Eigen::Vector2d(10.0, 10.0));
 }
 
 TEST(SimulatorTest, UnfixedDiagramInputIsRefusedAtInitialize) {
