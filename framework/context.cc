@@ -109,6 +109,7 @@ void Context::FixInputPortValue(int i, const Eigen::Ref<const Eigen::VectorXd>& 
 
 void Context::FixInputPortAbstractValue(int i, const AbstractValue& value) {
   const InputPortBase& port = system_->get_input_port(i);
+  if (!is_root()) root_->get_system().DoCheckSubcontextInputFixable(*root_, *this, i);
   if (value.type() != port.value_type()) {
     throw std::invalid_argument(fmt::format("cannot fix {} ({}) to a value of type '{}'", port.Describe(),
                                             port.DescribeType(), value.type_name()));

@@ -282,10 +282,20 @@ void Diagram::DoFinalizeRootContext(Context& root) const {
       if (s.kind == Source::Kind::kLeafOutput) root.leaves_[l]->inputs_[p] = root.leaves_[s.index]->outputs_[s.port];
     }
   }
-  for (size_t j = 0; j < output_sources_.size(); ++j) {
-    const Source& s = output_sources_[j];
-    root.outputs_[j] = root.leaves_[s.index]->outputs_[s.port];
-  }
+  // Every diagram context's outputs, the nested ones' too (in their own leaf numbering, from their first
+  // leaf on), are the storage of the leaf outputs they export.
+  std::function<void(const Diagram&, Context&, int)> wire = [&](const Diagram& d, Context& c, int first_leaf) {
+    for (size_t j = 0; j < d.output_sources_.size(); ++j) {
+      const Source& s = d.output_sources_[j];
+      c.outputs_[j] = root.leaves_[first_leaf + s.index]->outputs_[s.port];
+    }
+    for (size_t k = 0; k < d.systems_.size(); ++k) {
+      if (d.systems_[k]->is_diagram()) {
+        wire(static_cast<const Diagram&>(*d.systems_[k]), *c.children_[k], first_leaf + d.leaf_begin_[k]);
+      }
+    }
+  };
+  wire(*this, root, 0);
 }
 
 void Diagram::DoSetInputSource(Context& context, int i, const AbstractValue* source) const {
@@ -295,6 +305,32 @@ void Diagram::DoSetInputSource(Context& context, int i, const AbstractValue* sou
                                        get_name(), get_input_port(i).get_name()));
   }
   for (const auto& [leaf, port] : fanout_[i]) context.leaves_[leaf]->inputs_[port] = source;
+}
+
+void Diagram::DoCheckSubcontextInputFixable(const Context& root, const Context& subcontext, int i) const {
+  const auto& leaf_contexts = root.leaf_contexts();
+  for (size_t l = 0; l < leaf_contexts.size(); ++l) {
+    if (leaf_contexts[l] != &subcontext) continue;
+    const Source& s = leaf_inputs_[l][i];
+    if (s.kind == Source::Kind::kLeafOutput) {
+      throw std::invalid_argument(fmt::format(
+          "cannot fix {} in its subcontext: diagram '{}' connects it to {} (a fixed value would silently replace "
+          "the connection)",
+          subcontext.get_system().get_input_port(i).Describe(), get_name(), DescribeLeafPort(s.index, s.port, false)));
+    }
+    if (s.kind == Source::Kind::kDiagramInput) {
+      throw std::invalid_argument(fmt::format(
+          "cannot fix {} in its subcontext: it is fed by input '{}' of diagram '{}'; fix that one in the diagram's "
+          "context",
+          subcontext.get_system().get_input_port(i).Describe(), get_input_port(s.index).get_name(), get_name()));
+    }
+    return;  // an optional input left unconnected: fixing it is how it gets a value
+  }
+  // A nested diagram's context.
+  throw std::logic_error(fmt::format("diagram '{}' is nested: its input '{}' is fed by its parent diagram and "
+                                     "cannot be fixed",
+                                     subcontext.get_system().GetDescription(),
+                                     subcontext.get_system().get_input_port(i).get_name()));
 }
 
 void Diagram::EvalAllOutputs(const Context& context) const {

@@ -78,6 +78,7 @@ class Diagram final : public System {
   void DoBuildContext(Context& context) const override;
   void DoFinalizeRootContext(Context& root) const override;
   void DoSetInputSource(Context& context, int i, const AbstractValue* source) const override;
+  void DoCheckSubcontextInputFixable(const Context& root, const Context& subcontext, int i) const override;
   void DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;
   void DoEvalOutput(const Context& context, int i) const override;
 

@@ -206,8 +206,14 @@ double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
     have_first_derivative_ = true;
   }
   const double remaining = t_limit - t;
-  // A step that would end within this distance of t_limit ends exactly on it, so that no sliver remains.
-  const double snap = 1e-10 * std::max(1.0, std::abs(t_limit));
+  if (!(remaining > 0)) {
+    throw std::logic_error(fmt::format("integrator '{}': asked to step from t = {} to t_limit = {}, which is not after it",
+                                       name(), t, t_limit));
+  }
+  // A step that would end within this distance of t_limit ends exactly on it, so that no sliver remains: the
+  // rounding of t accumulated over many steps, bounded by a millionth of what remains so that a large time
+  // (an epoch timestamp) does not stretch a step.
+  const double snap = std::min(1e-10 * std::max(1.0, std::abs(t_limit)), 1e-6 * remaining);
   if (!is_error_controlled()) {
     double h = config_.fixed_step;
     const bool last = h >= remaining - snap;

@@ -145,6 +145,14 @@ int LeafSystem::DeclareDiscreteState(const Eigen::VectorXd& initial) {
   return static_cast<int>(initial_discrete_state_.size()) - 1;
 }
 
+const std::string& LeafSystem::GetNumericParameterName(int i) const {
+  if (i < 0 || i >= static_cast<int>(parameter_names_.size())) {
+    throw std::out_of_range(fmt::format("system '{}' has {} numeric parameters; there is no parameter {}",
+                                        GetDescription(), parameter_names_.size(), i));
+  }
+  return parameter_names_[i];
+}
+
 int LeafSystem::GetDiscreteStateSize(int group) const {
   if (group < 0 || group >= static_cast<int>(initial_discrete_state_.size())) {
     throw std::out_of_range(fmt::format("system '{}' has {} discrete-state groups; there is no group {}",

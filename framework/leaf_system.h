@@ -141,8 +141,9 @@ class LeafSystem : public System {
   /// The declared number of entries of discrete-state group `group` (its initial value's); throws
   /// std::out_of_range naming the system for a group that does not exist.
   int GetDiscreteStateSize(int group) const;
-  /// Name of numeric parameter `i`.
-  const std::string& GetNumericParameterName(int i) const { return parameter_names_[i]; }
+  /// Name of numeric parameter `i`; throws std::out_of_range naming the system for a parameter that does not
+  /// exist.
+  const std::string& GetNumericParameterName(int i) const;
   /// Index of the numeric parameter called `name`; throws std::invalid_argument listing the names.
   int GetNumericParameterIndex(const std::string& name) const;
   /// Checks a context's parameters and values before a simulation; blocks override DoValidateContext.

@@ -25,8 +25,52 @@ Simulator::Simulator(const System& system, std::unique_ptr<Context> context)
 
 void Simulator::set_integrator(std::unique_ptr<Integrator> integrator) {
   if (!integrator) throw std::invalid_argument("Simulator::set_integrator: the integrator is null");
+  if (initialized_) {
+    // Mid-run: the events and statistics of the run so far stay; the new integrator takes over from here.
+    evaluations_done_ += integrator_->num_derivative_evaluations() - evaluations_at_start_;
+    rejections_done_ += integrator_->num_rejected_steps() - rejections_at_start_;
+    integrator_ = std::move(integrator);
+    StartIntegrator();
+    return;
+  }
   integrator_ = std::move(integrator);
-  initialized_ = false;
+}
+
+void Simulator::set_witness_localization(bool enabled) {
+  locate_witnesses_ = enabled;
+  if (!initialized_) return;
+  CollectWitnesses();
+  EvaluateWitnesses(&w_before_);
+}
+
+void Simulator::StartIntegrator() {
+  // The stages are written straight into the context's state, which Derivatives then need not copy.
+  integrator_->Initialize(
+      system_.num_continuous_states(),
+      [this](double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) { Derivatives(t, x, xdot); },
+      context_->get_mutable_continuous_state().data());
+  evaluations_at_start_ = integrator_->num_derivative_evaluations();
+  rejections_at_start_ = integrator_->num_rejected_steps();
+}
+
+void Simulator::CollectWitnesses() {
+  witnesses_.clear();
+  if (locate_witnesses_) {
+    for (size_t l = 0; l < leaves_.size(); ++l) {
+      for (const auto& w : leaves_[l]->witness_functions()) witnesses_.push_back({static_cast<int>(l), &w});
+    }
+  }
+  w_before_.assign(witnesses_.size(), 0.0);
+  w_after_.assign(witnesses_.size(), 0.0);
+  w_mid_.assign(witnesses_.size(), 0.0);
+}
+
+void Simulator::SchedulePeriodicEvents(double t0) {
+  for (auto& e : periodic_) {
+    // The first k with offset + k·period >= t0 (within rounding).
+    const double k = std::ceil((t0 - e.declaration->offset) / e.declaration->period - 1e-9);
+    e.next_k = std::max(0LL, static_cast<long long>(k));
+  }
 }
 
 void Simulator::set_witness_time_tolerance(double tolerance) {
@@ -123,34 +167,21 @@ void Simulator::Initialize() {
   const double t0 = context_->get_time();
   periodic_.clear();
   per_step_.clear();
-  witnesses_.clear();
   for (size_t l = 0; l < leaves_.size(); ++l) {
     const int leaf = static_cast<int>(l);
-    for (const auto& e : leaves_[l]->periodic_events()) {
-      // The first k with offset + k·period >= t0 (within rounding).
-      const double k = std::ceil((t0 - e.offset) / e.period - 1e-9);
-      periodic_.push_back({leaf, &e, std::max(0LL, static_cast<long long>(k))});
-    }
+    for (const auto& e : leaves_[l]->periodic_events()) periodic_.push_back({leaf, &e, 0});
     for (const auto& h : leaves_[l]->per_step_publish_events()) per_step_.push_back({leaf, &h});
-    if (locate_witnesses_) {
-      for (const auto& w : leaves_[l]->witness_functions()) witnesses_.push_back({leaf, &w});
-    }
   }
-  w_before_.assign(witnesses_.size(), 0.0);
-  w_after_.assign(witnesses_.size(), 0.0);
-  w_mid_.assign(witnesses_.size(), 0.0);
+  SchedulePeriodicEvents(t0);
+  CollectWitnesses();
   const int n = system_.num_continuous_states();
   x_ = context_->get_continuous_state();
   x0_ = x_;
   x_mid_ = x_;
   x_hi_ = x_;
-  // The stages are written straight into the context's state, which Derivatives then need not copy.
-  integrator_->Initialize(
-      n, [this](double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) { Derivatives(t, x, xdot); },
-      context_->get_mutable_continuous_state().data());
+  StartIntegrator();
   stats_ = {};
-  evaluations_at_initialize_ = integrator_->num_derivative_evaluations();
-  rejections_at_initialize_ = integrator_->num_rejected_steps();
+  evaluations_done_ = rejections_done_ = 0;
   stop_requested_ = false;
   pending_stop_ = {};
 
@@ -163,6 +194,7 @@ void Simulator::Initialize() {
   RunPeriodicEventsDueAt(t0);
   RunPerStepEvents();
   EvaluateWitnesses(&w_before_);
+  t_reached_ = t0;
   initialized_ = true;
 }
 
@@ -171,7 +203,14 @@ void Simulator::EvaluateWitnesses(std::vector<double>* values) {
   system_.EvalAllOutputs(*context_);
   const auto& leaf_contexts = context_->leaf_contexts();
   for (size_t i = 0; i < witnesses_.size(); ++i) {
-    (*values)[i] = witnesses_[i].declaration->function(*leaf_contexts[witnesses_[i].leaf]);
+    const double w = witnesses_[i].declaration->function(*leaf_contexts[witnesses_[i].leaf]);
+    if (!std::isfinite(w)) {
+      // A NaN compares false both ways: its crossing would be missed without a word.
+      throw std::runtime_error(fmt::format("system '{}': witness function '{}' is {} at t = {}",
+                                           leaves_[witnesses_[i].leaf]->GetDescription(),
+                                           witnesses_[i].declaration->name, w, context_->get_time()));
+    }
+    (*values)[i] = w;
   }
 }
 
@@ -275,8 +314,8 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
 
 SimulatorStatistics Simulator::get_statistics() const {
   SimulatorStatistics stats = stats_;
-  stats.derivative_evaluations = integrator_->num_derivative_evaluations() - evaluations_at_initialize_;
-  stats.rejected_steps = integrator_->num_rejected_steps() - rejections_at_initialize_;
+  stats.derivative_evaluations = evaluations_done_ + integrator_->num_derivative_evaluations() - evaluations_at_start_;
+  stats.rejected_steps = rejections_done_ + integrator_->num_rejected_steps() - rejections_at_start_;
   return stats;
 }
 
@@ -287,11 +326,18 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     throw std::invalid_argument(
         fmt::format("Simulator::AdvanceTo: the final time must be finite and >= the current time {}, got {}", t, t_final));
   }
+  // A stop is final (asked for by an event of Initialize or of an earlier call): Initialize starts over.
   if (stop_requested_) return pending_stop_;
-  // The caller may have changed the state between calls.
+  // The caller may have changed the state or the time between calls.
   CheckContinuousState();
   x_ = context_->get_continuous_state();
   integrator_->Reset();
+  if (t != t_reached_) {
+    // Moved in time: the periodic events start over from t, as at Initialize (those due at t run now).
+    SchedulePeriodicEvents(t);
+    if (RunPeriodicEventsDueAt(t)) return FinishAdvance(t);
+  }
+  EvaluateWitnesses(&w_before_);
   while (t < t_final && !stop_requested_) {
     const double t_event = NextPeriodicEventTime();
     const double t_limit = std::min(t_event, t_final);
@@ -313,9 +359,15 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
       w_before_.swap(w_after_);
     }
     RunPerStepEvents();
-    if (t == t_event) RunPeriodicEventsDueAt(t);
+    // At t_final too: an event time offset + k·period may round to just above a t_final it equals.
+    if (t == t_limit) RunPeriodicEventsDueAt(t);
     if (!witnesses_.empty()) EvaluateWitnesses(&w_before_);
   }
+  return FinishAdvance(t);
+}
+
+SimulatorStatus Simulator::FinishAdvance(double t) {
+  t_reached_ = t;
   if (stop_requested_) return pending_stop_;
   SimulatorStatus status;
   status.time = t;

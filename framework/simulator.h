@@ -49,7 +49,8 @@ class Simulator {
   /// Simulates `system` from `context` (default: a default context). The system must outlive the simulator.
   explicit Simulator(const System& system, std::unique_ptr<Context> context = nullptr);
 
-  /// Replaces the integrator (default: rk4 with a 1 ms step). Resets initialization.
+  /// Replaces the integrator (default: rk4 with a 1 ms step). Mid-run (after Initialize), the new one takes
+  /// over from the current time and state; events and statistics carry on.
   void set_integrator(std::unique_ptr<Integrator> integrator);
   Integrator& get_mutable_integrator() { return *integrator_; }
   const Integrator& get_integrator() const { return *integrator_; }
@@ -59,7 +60,8 @@ class Simulator {
 
   /// Turns witness localization off (steps then ignore witness functions) or back on (the default).
   /// Off, a diagram takes exactly the integrator's steps: what benchmarks against hand-written loops need.
-  void set_witness_localization(bool enabled) { locate_witnesses_ = enabled; initialized_ = false; }
+  /// Mid-run (after Initialize), takes effect from the current time on.
+  void set_witness_localization(bool enabled);
 
   const Context& get_context() const { return *context_; }
   Context& get_mutable_context() { return *context_; }
@@ -68,7 +70,10 @@ class Simulator {
   /// Checks the context (inputs have values, parameters are valid), runs initialization events, the
   /// periodic events due at the initial time and the per-step publish events once. Throws on any failure.
   void Initialize();
-  /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed.
+  /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed. A stop is
+  /// final: later calls return the same status without advancing, until Initialize() starts a new run. The
+  /// caller may change the context's state and time between calls; after a change of time the periodic
+  /// events start over from the new time, as at Initialize (initialization events do not run again).
   SimulatorStatus AdvanceTo(double t_final);
 
   /// Counters since Initialize(), up to date even after AdvanceTo threw.
@@ -101,6 +106,11 @@ class Simulator {
   /// Throws std::runtime_error naming the leaf and the group if a discrete-state group of `leaf` is not of
   /// its declared size (an update handler resized it) or holds a NaN or Inf.
   void CheckDiscreteState(int leaf) const;
+  void StartIntegrator();
+  void CollectWitnesses();
+  /// Sets each periodic event's next time to the first offset + k·period >= t0 (within rounding).
+  void SchedulePeriodicEvents(double t0);
+  SimulatorStatus FinishAdvance(double t);
   /// Throws std::runtime_error naming the leaf, the state entry and the time if the context's continuous
   /// state holds a NaN or Inf (set so by the caller, or reached by a step that overflowed).
   void CheckContinuousState() const;
@@ -118,8 +128,10 @@ class Simulator {
   std::vector<double> w_before_, w_after_, w_mid_;
   Eigen::VectorXd x_, x0_, x_mid_, x_hi_;
   SimulatorStatistics stats_;
-  long evaluations_at_initialize_ = 0;
-  long rejections_at_initialize_ = 0;
+  // Integrator counters: at the current integrator's start, and accumulated from earlier ones of this run.
+  long evaluations_at_start_ = 0, rejections_at_start_ = 0;
+  long evaluations_done_ = 0, rejections_done_ = 0;
+  double t_reached_ = 0;  ///< the time Initialize or the last AdvanceTo left the context at
   SimulatorStatus pending_stop_;
   bool stop_requested_ = false;
 };

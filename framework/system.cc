@@ -21,7 +21,15 @@ std::string OutputPortBase::Describe() const {
   return fmt::format("output port '{}' of system '{}'", get_name(), get_system().GetDescription());
 }
 
-bool InputPortBase::HasValue(const Context& context) const { return context.input_value(get_index()) != nullptr; }
+bool InputPortBase::HasValue(const Context& context) const {
+  if (&context.get_system() != &get_system()) ThrowContextOfAnotherSystem(*this, context);
+  return context.input_value(get_index()) != nullptr;
+}
+
+void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context) {
+  throw std::invalid_argument(fmt::format("{} was given a context of system '{}'", port.Describe(),
+                                          context.get_system().GetDescription()));
+}
 
 void ThrowInputHasNoValue(const InputPortBase& port) {
   throw std::logic_error(fmt::format("{} has no value: connect it in a diagram or fix it in the context",

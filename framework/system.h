@@ -96,6 +96,9 @@ class System {
   virtual void DoFinalizeRootContext(Context& root) const;
   /// Hook run when input `i` of `context` gets a new source (a diagram forwards it to its leaves).
   virtual void DoSetInputSource(Context&, int, const AbstractValue*) const {}
+  /// Hook of a root system, run before input `i` of its subcontext `subcontext` is fixed: a diagram refuses
+  /// an input it feeds itself (a connection or one of its own inputs) and any input of a nested diagram.
+  virtual void DoCheckSubcontextInputFixable(const Context& /*root*/, const Context& /*subcontext*/, int /*i*/) const {}
 
   // Context construction helpers for subclasses (Context's constructor is private to System).
   static std::unique_ptr<Context> MakeSubcontext(const System& system, Context& root, double* xc);
@@ -111,9 +114,12 @@ class System {
 };
 
 [[noreturn]] void ThrowInputHasNoValue(const InputPortBase& port);
+/// Throws std::invalid_argument naming `port` and the system `context` belongs to.
+[[noreturn]] void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context);
 
 template <class T>
 const T& InputPort<T>::Eval(const Context& context) const {
+  if (&context.get_system() != &get_system()) ThrowContextOfAnotherSystem(*this, context);
   const AbstractValue* value = context.input_value(get_index());
   if (value == nullptr) ThrowInputHasNoValue(*this);
   return static_cast<const Value<T>*>(value)->get();

@@ -17,12 +17,13 @@ void RequireFinite(const char* block, const char* what, const Eigen::Ref<const E
 }
 }  // namespace
 
-Gain::Gain(int n, double k) : Gain([&] {
+Gain::Gain(int n, double k) {
   if (n < 1) throw std::invalid_argument(fmt::format("Gain: the size must be >= 1, got {}", n));
   if (!std::isfinite(k)) throw std::invalid_argument(fmt::format("Gain: the gain must be finite, got {}", k));
-  return Eigen::MatrixXd(k * Eigen::MatrixXd::Identity(n, n));
-}()) {
+  // k·I is kept as k alone: an n×n matrix would cost n² doubles for n numbers' worth of work.
   scalar_ = k;
+  u_ = &DeclareVectorInputPort("u", n);
+  y_ = &DeclareVectorOutputPort("y", n, &Gain::CalcOutput);
 }
 
 Gain::Gain(const Eigen::MatrixXd& K) : K_(K) {

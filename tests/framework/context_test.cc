@@ -121,6 +121,33 @@ TEST(ContextTest, OutputResizedByItsFunctionIsAnErrorNamingThePortAndBothSizes) 
   EXPECT_EQ(good.EvalVectorOutput(*good_context, 2)[0], 1.0);
 }
 
+TEST(ContextTest, PortGivenAContextOfAnotherSystemThrowsNamingBoth) {
+  test::Scale scale(2, 1.0);
+  scale.set_name("scale");
+  test::Clock clock;
+  clock.set_name("clock");
+  auto clock_context = clock.CreateDefaultContext();
+  const auto& u = static_cast<const InputPort<Eigen::VectorXd>&>(scale.get_input_port(0));
+  const auto message = HasSubstr("input port 'u' of system 'scale' was given a context of system 'clock'");
+  EXPECT_THAT([&] { u.HasValue(*clock_context); }, ::testing::ThrowsMessage<std::invalid_argument>(message));
+  EXPECT_THAT([&] { u.Eval(*clock_context); }, ::testing::ThrowsMessage<std::invalid_argument>(message));
+  auto context = scale.CreateDefaultContext();
+  EXPECT_FALSE(u.HasValue(*context));
+  context->FixInputPortValue(0, Eigen::Vector2d(1.0, 2.0));
+  EXPECT_EQ(u.Eval(*context), Eigen::Vector2d(1.0, 2.0));
+}
+
+TEST(ContextTest, ParameterNameOutOfRangeNamesTheSystem) {
+  Parametrized p;
+  p.set_name("p");
+  EXPECT_EQ(p.GetNumericParameterName(0), "gain");
+  EXPECT_THAT([&] { p.GetNumericParameterName(1); },
+              ::testing::ThrowsMessage<std::out_of_range>(HasSubstr("system 'p' has 1 numeric parameters; there is no parameter 1")));
+  EXPECT_THAT([&] { p.GetDiscreteStateSize(-1); },
+              ::testing::ThrowsMessage<std::out_of_range>(HasSubstr("system 'p' has 1 discrete-state groups; there is no group -1")));
+  EXPECT_EQ(p.GetDiscreteStateSize(0), 3);
+}
+
 // A leaf whose outputs are slices of its state [a, b, c, d, e]: "head" = [a, b], "tail" = [c, d, e].
 class Sliced final : public LeafSystem {
  public:

@@ -281,6 +281,59 @@ TEST(DiagramTest, NestedDiagramGivesTheSameResultAsTheFlatOne) {
   EXPECT_NEAR(final_state[0][0], -omega * std::sin(omega * 3.0), 1e-9);
 }
 
+TEST(DiagramTest, NestedDiagramOutputsEvaluateThroughTheirSubcontext) {
+  // inner: a clock whose output is exported as "t"; outer: inner -> scale by 2, exported as "twice".
+  DiagramBuilder inner_builder;
+  auto* clock = inner_builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  inner_builder.ExportOutput(clock->get_output_port(0), "t");
+  auto inner_owned = inner_builder.Build("inner");
+  const Diagram* inner = inner_owned.get();
+  DiagramBuilder outer_builder;
+  outer_builder.AddSystem(std::move(inner_owned));
+  auto* scale = outer_builder.AddNamedSystem("scale", std::make_unique<test::Scale>(1, 2.0));
+  outer_builder.Connect(inner->get_output_port(0), scale->get_input_port(0));
+  outer_builder.ExportOutput(scale->get_output_port(0), "twice");
+  auto outer = outer_builder.Build("outer");
+  auto context = outer->CreateDefaultContext();
+  context->SetTime(0.75);
+  // Asked first through the nested diagram's own subcontext (this dereferenced a null output before).
+  const Context& inner_context = outer->GetSubsystemContext(*inner, *context);
+  EXPECT_EQ(inner->EvalVectorOutput(inner_context, 0)[0], 0.75);
+  EXPECT_EQ(outer->EvalVectorOutput(*context, 0)[0], 1.5);
+  context->SetTime(2.0);
+  EXPECT_EQ(inner->EvalVectorOutput(inner_context, 0)[0], 2.0);
+}
+
+TEST(DiagramTest, FixingAnInputTheDiagramFeedsIsRefusedInTheSubcontext) {
+  DiagramBuilder builder;
+  auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  auto* fed = builder.AddNamedSystem("fed", std::make_unique<test::Scale>(1, 1.0));
+  auto* exported = builder.AddNamedSystem("exported", std::make_unique<test::Scale>(1, 1.0));
+  auto* oscillator = builder.AddNamedSystem("oscillator", std::make_unique<test::Oscillator>(1.0));
+  builder.Connect(clock->get_output_port(0), fed->get_input_port(0));
+  builder.ExportInput(exported->get_input_port(0), "command");
+  auto diagram = builder.Build("plant");
+  auto context = diagram->CreateDefaultContext();
+  const Eigen::VectorXd one = Eigen::VectorXd::Ones(1);
+  // A connected input: the fixed value would silently replace the connection.
+  EXPECT_THAT([&] { diagram->GetMutableSubsystemContext(*fed, *context).FixInputPortValue(0, one); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("cannot fix input port 'u' of system 'fed'"),
+                                                         HasSubstr("diagram 'plant' connects it to 'clock' output 'clock'"))));
+  // An exported input is fixed on the diagram's context.
+  EXPECT_THAT([&] { diagram->GetMutableSubsystemContext(*exported, *context).FixInputPortValue(0, one); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("it is fed by input 'command' of diagram 'plant'")));
+  // The connection still holds: fed's y is the clock's time.
+  context->FixInputPortValue(0, one);
+  context->SetTime(0.5);
+  EXPECT_EQ(fed->EvalVectorOutput(diagram->GetSubsystemContext(*fed, *context), 0)[0], 0.5);
+  // An optional input left unconnected is fixed in the subcontext: that is how it gets a value. The
+  // oscillator's force enters its acceleration: ẍ = −x + force = −1 + 3 at x = 1.
+  diagram->GetMutableSubsystemContext(*oscillator, *context).FixInputPortValue(0, Eigen::VectorXd::Constant(1, 3.0));
+  Eigen::VectorXd xdot(diagram->num_continuous_states());
+  diagram->CalcTimeDerivatives(*context, xdot);
+  EXPECT_EQ(xdot[1], 2.0);
+}
+
 TEST(DiagramTest, NestedLeavesAreNamedByPath) {
   auto diagram = OscillatorDiagram(true, 1.0);
   ASSERT_EQ(diagram->leaves().size(), 3u);

@@ -105,6 +105,27 @@ TEST(IntegratorsTest, MinimumStepViolationIsAClearError) {
               ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'dopri5' cannot meet its tolerance"), HasSubstr("min_step 1e-06"))));
 }
 
+TEST(IntegratorsTest, AStepToALimitNotAfterTheTimeIsRefused) {
+  for (const char* method : {"rk4", "dopri5"}) {
+    auto integrator = MakeIntegrator(method);
+    integrator->Initialize(1, [](double, const Eigen::Ref<const Eigen::VectorXd>&, Eigen::VectorXd* xdot) {
+      (*xdot)[0] = 1.0;
+    });
+    double t = 2.0;
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(1);
+    EXPECT_THAT([&] { integrator->Step(t, x, 1.0); },
+                ThrowsMessage<std::logic_error>(HasSubstr("asked to step from t = 2 to t_limit = 1")))
+        << method;
+    EXPECT_THAT([&] { integrator->Step(t, x, 2.0); }, ThrowsMessage<std::logic_error>(HasSubstr("not after it")))
+        << method;
+    EXPECT_EQ(t, 2.0);
+    EXPECT_EQ(x[0], 0.0);
+    integrator->Step(t, x, 2.5);
+    EXPECT_GT(t, 2.0);
+    EXPECT_NEAR(x[0], t - 2.0, 1e-12) << method;
+  }
+}
+
 TEST(IntegratorsTest, BadConfigurationAndNamesAreRejected) {
   IntegratorConfig config;
   config.rtol = -1;

@@ -277,6 +277,148 @@ TEST(SimulatorTest, DiscreteStateOfAnotherSizeThanDeclaredIsRefused) {
   EXPECT_EQ(third.get_context().get_discrete_state(0), Eigen::Vector2d(10.0, 10.0));
 }
 
+// ẋ = 1 from x = 0, with a periodic publish every `period` s that records (t, x).
+class Recorder final : public LeafSystem {
+ public:
+  explicit Recorder(double period) {
+    set_name("sampler");
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclarePeriodicPublishEvent(period, 0.0, [this](Context& c) {
+      times.push_back(c.get_time());
+      values.push_back(c.get_continuous_state()[0]);
+      return EventStatus::Succeeded();
+    });
+  }
+  mutable std::vector<double> times, values;
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+TEST(SimulatorTest, EventDueAtTheFinalTimeRunsThoughItsTimeRoundsAboveIt) {
+  // 3 · 0.1 = 0.30000000000000004 > 0.3 and 7 · 0.1 = 0.7000000000000001 > 0.7: the samples at 0.3 and 0.7
+  // were left out when the run ended there.
+  ASSERT_GT(3 * 0.1, 0.3);
+  Recorder sampler(0.1);
+  Simulator simulator(sampler);
+  simulator.AdvanceTo(0.3);
+  ASSERT_EQ(sampler.times.size(), 4u);
+  EXPECT_NEAR(sampler.times.back(), 0.3, 1e-15);
+  simulator.AdvanceTo(0.35);
+  EXPECT_EQ(sampler.times.size(), 4u);  // once each
+  simulator.AdvanceTo(0.7);
+  ASSERT_EQ(sampler.times.size(), 8u);
+  for (size_t k = 0; k < sampler.times.size(); ++k) EXPECT_NEAR(sampler.times[k], 0.1 * k, 1e-15) << k;
+}
+
+TEST(SimulatorTest, AnIntegratorSetMidRunTakesOverWithoutRepeatingEvents) {
+  Recorder sampler(0.25);
+  Simulator simulator(sampler);
+  simulator.AdvanceTo(1.0);
+  IntegratorConfig config;
+  config.fixed_step = 0.01;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  simulator.AdvanceTo(1.5);
+  // Samples at 0, 0.25, …, 1.5, each once (t = 1 was recorded twice: the switch re-ran Initialize's events).
+  ASSERT_EQ(sampler.times.size(), 7u);
+  for (size_t k = 0; k < sampler.times.size(); ++k) {
+    EXPECT_EQ(sampler.times[k], 0.25 * k) << k;
+    EXPECT_NEAR(sampler.values[k], 0.25 * k, 1e-12) << k;
+  }
+  // Statistics carry on across the switch: 1000 steps of 1 ms, then 50 of 10 ms, four evaluations each.
+  EXPECT_EQ(simulator.get_statistics().steps, 1050);
+  EXPECT_EQ(simulator.get_statistics().derivative_evaluations, 4 * 1050);
+  EXPECT_EQ(simulator.get_statistics().publishes, 7);
+}
+
+TEST(SimulatorTest, MovingTheTimeBetweenCallsRestartsThePeriodicEvents) {
+  Recorder sampler(0.25);
+  Simulator simulator(sampler);
+  simulator.AdvanceTo(1.0);
+  // Forward: it integrated backwards from 5 to the old event time 1.25 before.
+  simulator.get_mutable_context().SetTime(5.0);
+  const SimulatorStatus status = simulator.AdvanceTo(6.0);
+  EXPECT_EQ(status.time, 6.0);
+  const std::vector<double> expected_times = {0, 0.25, 0.5, 0.75, 1.0, 5.0, 5.25, 5.5, 5.75, 6.0};
+  const std::vector<double> expected_values = {0, 0.25, 0.5, 0.75, 1.0, 1.0, 1.25, 1.5, 1.75, 2.0};
+  ASSERT_EQ(sampler.times.size(), expected_times.size());
+  for (size_t k = 0; k < expected_times.size(); ++k) {
+    EXPECT_EQ(sampler.times[k], expected_times[k]) << k;
+    EXPECT_NEAR(sampler.values[k], expected_values[k], 1e-12) << k;
+  }
+  // Back to the start with the state reset: a second trial records its samples again.
+  simulator.get_mutable_context().SetTime(0.0);
+  simulator.get_mutable_context().SetContinuousState(Eigen::VectorXd::Zero(1));
+  sampler.times.clear();
+  sampler.values.clear();
+  simulator.AdvanceTo(0.5);
+  EXPECT_EQ(sampler.times, (std::vector<double>{0.0, 0.25, 0.5}));
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.5, 1e-12);
+}
+
+// ẋ = −1 from x = 1, with a witness x − 0.5 (positive, then non-positive) that counts its crossings, or
+// NaN while x <= 0.5 if `nan_below`.
+class Falling final : public LeafSystem {
+ public:
+  explicit Falling(bool nan_below = false) {
+    set_name("falling");
+    DeclareContinuousState(Eigen::VectorXd::Ones(1), {"x"});
+    DeclareWitnessFunction(
+        "x - 0.5", WitnessDirection::kPositiveThenNonPositive,
+        [nan_below](const Context& c) {
+          const double x = c.get_continuous_state()[0];
+          return nan_below && x <= 0.5 ? std::numeric_limits<double>::quiet_NaN() : x - 0.5;
+        },
+        [this](Context&) {
+          ++crossings;
+          return EventStatus::Succeeded();
+        });
+  }
+  mutable int crossings = 0;
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = -1.0; }
+};
+
+TEST(SimulatorTest, WitnessesStartFromAStateChangedBetweenCalls) {
+  Falling falling;
+  Simulator simulator(falling);
+  simulator.AdvanceTo(0.2);  // x = 0.8
+  simulator.get_mutable_context().SetContinuousState(Eigen::VectorXd::Constant(1, 0.2));
+  simulator.AdvanceTo(0.4);  // x from 0.2 down: below 0.5 all along, no crossing
+  EXPECT_EQ(falling.crossings, 0);
+  // Back above: the crossing of x = 0.5 is found where it is, at 0.4 + 0.3.
+  simulator.get_mutable_context().SetContinuousState(Eigen::VectorXd::Constant(1, 0.8));
+  simulator.AdvanceTo(1.0);
+  EXPECT_EQ(falling.crossings, 1);
+  EXPECT_EQ(simulator.get_statistics().witness_triggers, 1);
+}
+
+TEST(SimulatorTest, NonFiniteWitnessIsAnErrorNamingItAndTheTime) {
+  Falling falling(/*nan_below=*/true);
+  Simulator simulator(falling);
+  EXPECT_THAT([&] { simulator.AdvanceTo(2.0); },
+              ThrowsMessage<std::runtime_error>(
+                  AllOf(HasSubstr("system 'falling': witness function 'x - 0.5' is nan at t = 0.50"))));
+  EXPECT_EQ(falling.crossings, 0);
+}
+
+TEST(SimulatorTest, ALargeStartTimeDoesNotStretchTheFixedStep) {
+  // A step ending within 1e-10·|t| of the limit was stretched onto it: 0.17 s at an epoch time of 1.7e9 s.
+  for (double t0 : {0.0, 1e6, 1.7e9}) {
+    Recorder sampler(1e9);
+    Simulator simulator(sampler);
+    simulator.get_mutable_context().SetTime(t0);
+    simulator.AdvanceTo(t0 + 1.0);
+    const long steps = simulator.get_statistics().steps;
+    EXPECT_GE(steps, 1000) << t0;
+    EXPECT_LE(steps, 1001) << t0;  // at 1.7e9 s, time is resolved to 2.4e-7 s
+    // x sums the steps taken, each rounded to the resolution of the time (2.4e-7 s at 1.7e9 s).
+    const double resolution = std::nextafter(t0 + 1.0, 2 * t0 + 2.0) - (t0 + 1.0);
+    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 1.0, 1e-12 + 1001 * resolution) << t0;
+  }
+}
+
 TEST(SimulatorTest, UnfixedDiagramInputIsRefusedAtInitialize) {
   DiagramBuilder builder;
   auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, 1.0));
