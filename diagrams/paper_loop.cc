@@ -112,11 +112,11 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
 }
 
 // A run that failed breached the barrier or could not go on: ‖r‖ < κ is not shown. The other bounds are
-// judged on the interval simulated.
-bool RunResult::satisfied_r() const { return !r.violated() && completed; }
-bool RunResult::satisfied_q() const { return !q.violated(); }
-bool RunResult::satisfied_qdot() const { return !qdot.violated(); }
-bool RunResult::satisfied_tau() const { return !tau.violated(); }
+// judged on the interval simulated; a bound never checked (a run refused at its start) is not shown to hold.
+bool RunResult::satisfied_r() const { return r.samples > 0 && !r.violated() && completed; }
+bool RunResult::satisfied_q() const { return q.samples > 0 && !q.violated(); }
+bool RunResult::satisfied_qdot() const { return qdot.samples > 0 && !qdot.violated(); }
+bool RunResult::satisfied_tau() const { return tau.samples > 0 && !tau.violated(); }
 
 std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& s, const PaperLoop& loop) {
   const Diagram& diagram = *loop.diagram;
@@ -140,17 +140,23 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
 
   try {
     simulator.Initialize();
-    constexpr int kChunks = 20;
-    for (int k = 1; k <= kChunks; ++k) {
-      const double t = k == kChunks ? s.t_final : s.t_final * k / kChunks;
-      const auto start = std::chrono::steady_clock::now();
-      const SimulatorStatus status = simulator.AdvanceTo(t);
-      result.wall_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      if (progress) progress(context.get_time());
-      if (status.reached_termination()) {
-        result.failure = fmt::format("stopped by '{}' at t = {}: {}", status.system, status.time, status.message);
-        break;
-      }
+    // Progress from a monitor, not by splitting the run into chunks: an AdvanceTo boundary off the step
+    // grid would cut a fixed step short there and shift every later step.
+    if (progress) {
+      double next_report = 0.05 * s.t_final;
+      simulator.set_monitor([&](const Context& c) {
+        if (c.get_time() >= next_report) {
+          progress(c.get_time());
+          while (next_report <= c.get_time()) next_report += 0.05 * s.t_final;
+        }
+        return EventStatus::Succeeded();
+      });
+    }
+    const auto start = std::chrono::steady_clock::now();
+    const SimulatorStatus status = simulator.AdvanceTo(s.t_final);
+    result.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (status.reached_termination()) {
+      result.failure = fmt::format("stopped by '{}' at t = {}: {}", status.system, status.time, status.message);
     }
     result.completed = result.failure.empty();
   } catch (const std::exception& e) {
@@ -168,31 +174,48 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
   result.columns = {"t"};
   int samples = -1;
   int e_column = -1;
+  const systems::VectorLogger* e_logger = nullptr;
   for (const systems::VectorLogger* logger : loop.loggers) {
     const systems::VectorLog& log = logger->GetLog(diagram.GetSubsystemContext(*logger, context));
     logs.push_back(&log);
-    if (logger->get_name() == "log_e") e_column = static_cast<int>(result.columns.size());
+    if (logger->get_name() == "log_e") {
+      e_column = static_cast<int>(result.columns.size());
+      e_logger = logger;
+    }
     for (const auto& name : logger->column_names()) result.columns.push_back(name);
     samples = samples < 0 ? log.num_samples() : std::min(samples, log.num_samples());
   }
-  double sum_e2 = 0;
+  // ‖e‖² at the logged samples, then at the end of a completed run if no sample fell there.
+  std::vector<std::pair<double, double>> e2;
   for (int k = 0; k < samples; ++k) {
     std::vector<double> row{logs[0]->times[k]};
     for (const systems::VectorLog* log : logs) {
       for (int i = 0; i < log->size; ++i) row.push_back(log->values[static_cast<size_t>(k) * log->size + i]);
     }
-    const double e2 = row[e_column] * row[e_column] + row[e_column + 1] * row[e_column + 1];
-    sum_e2 += e2;
-    result.final_norm_e = std::sqrt(e2);
+    e2.emplace_back(row[0], row[e_column] * row[e_column] + row[e_column + 1] * row[e_column + 1]);
     result.rows.push_back(std::move(row));
   }
-  result.rms_norm_e = samples > 0 ? std::sqrt(sum_e2 / samples) : 0.0;
+  if (result.completed && (e2.empty() || e2.back().first < result.end_time)) {
+    diagram.EvalAllOutputs(context);
+    const Eigen::VectorXd& e = e_logger->get_input_port().Eval(diagram.GetSubsystemContext(*e_logger, context));
+    e2.emplace_back(result.end_time, e.squaredNorm());
+  }
+  // A failed run's final ‖e‖ is its last sample's; the RMS weighs each sample by the time it covers
+  // (trapezoids), so that uneven samples (one per step of an adaptive integrator) are not over-counted.
+  if (!e2.empty()) {
+    result.final_norm_e = std::sqrt(e2.back().second);
+    double integral = 0;
+    for (size_t k = 1; k < e2.size(); ++k) integral += 0.5 * (e2[k].second + e2[k - 1].second) * (e2[k].first - e2[k - 1].first);
+    const double span = e2.back().first - e2.front().first;
+    result.rms_norm_e = span > 0 ? std::sqrt(integral / span) : std::sqrt(e2.front().second);
+    result.has_tracking = true;
+  }
   return result;
 }
 
 void WriteRunCsv(const RunResult& result, const std::string& path) {
   WriteFileAtomically(path, [&](std::ostream& out) {
-    for (size_t i = 0; i < result.columns.size(); ++i) out << (i ? "," : "") << result.columns[i];
+    for (size_t i = 0; i < result.columns.size(); ++i) out << (i ? "," : "") << systems::CsvField(result.columns[i]);
     out << '\n';
     for (const auto& row : result.rows) {
       for (size_t i = 0; i < row.size(); ++i) out << (i ? "," : "") << fmt::format("{:.17g}", row[i]);

@@ -50,7 +50,9 @@ struct RunResult {
   std::string failure;        ///< why not, if not
   double end_time = 0;        ///< s
   systems::NormRecord r, q, qdot, tau;
+  /// ‖e‖ at end_time (a failed run: at its last logged sample) and its RMS over time; set when has_tracking.
   double final_norm_e = 0, rms_norm_e = 0;
+  bool has_tracking = false;  ///< false when nothing was logged (a run refused at its start)
   SimulatorStatistics stats;
   double wall_s = 0;          ///< time spent in AdvanceTo alone
   /// "t" then every logged column; rows at the loggers' sample times (kept up to a failure).
@@ -58,7 +60,7 @@ struct RunResult {
   std::vector<std::vector<double>> rows;
   /// ‖r‖ < κ at every step and the run completed (a failed run breached the barrier or could not go on).
   bool satisfied_r() const;
-  /// The other bounds at every step of the simulated interval.
+  /// The other bounds at every step of the simulated interval (false if no step was checked).
   bool satisfied_q() const;
   bool satisfied_qdot() const;
   bool satisfied_tau() const;
@@ -70,7 +72,8 @@ std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& scenario, cons
 
 /// Simulates `loop` for `scenario.t_final` seconds with the scenario's integrator. Failures (a refused
 /// initial state, a barrier breach, a NaN) do not throw: they end the run and are described in
-/// `failure`, with the logs kept. `progress` (optional) is called with the simulated time about every 5%.
+/// `failure`, with the logs kept. `progress` (optional) is called with the simulated time about every 5%,
+/// from a Simulator monitor: the run is one AdvanceTo, whose steps are exactly the integrator's.
 RunResult RunPaperLoop(const Scenario& scenario, PaperLoop& loop,
                        const std::function<void(double t)>& progress = {});
 

@@ -1,6 +1,7 @@
 #include "diagrams/scenario.h"
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -79,10 +80,22 @@ void Scenario::Validate() const {
   if (!(log_period >= 0) || !std::isfinite(log_period)) {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.log_period' must be >= 0 (0 = every step), got {}", log_period));
   }
-  if (dt > t_final) {
+  // The integrator first: an unknown one is named with its field.
+  std::unique_ptr<Integrator> made;
+  try {
+    made = MakeIntegrator(integrator, integrator_config());
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(fmt::format("scenario: 'simulation.integrator': {}", e.what()));
+  }
+  if (!made->is_error_controlled() && dt > t_final) {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.dt' ({}) exceeds 'simulation.t_final' ({})", dt, t_final));
   }
-  MakeIntegrator(integrator, integrator_config());
+  if (log_period > 0 && t_final / log_period > kMaxLogSamples) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'simulation.log_period' = {} s over 'simulation.t_final' = {} s would log {:.3g} samples per "
+        "logger; at most {:.0e}",
+        log_period, t_final, t_final / log_period, kMaxLogSamples));
+  }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
 }
 
@@ -115,10 +128,15 @@ systems::ClassicalGains Scenario::classical_gains() const {
 }
 
 std::string Scenario::ResolvedUrdf() const {
-  if (!urdf.empty() && urdf.front() == '/') return urdf;
-  std::ifstream here(urdf);
-  if (here.good()) return urdf;
-  return std::string(KAPPA_SOURCE_DIR) + "/" + urdf;
+  namespace fs = std::filesystem;
+  const fs::path path(urdf);
+  if (path.is_absolute()) return urdf;
+  std::error_code ec;
+  for (const fs::path& base : {fs::path(base_dir), fs::current_path(ec)}) {
+    if (base.empty()) continue;
+    if (fs::is_regular_file(base / path, ec)) return fs::absolute(base / path, ec).lexically_normal().string();
+  }
+  return (fs::path(KAPPA_SOURCE_DIR) / path).lexically_normal().string();
 }
 
 namespace {
@@ -303,7 +321,10 @@ Scenario ReadScenarioFile(const std::string& path) {
   if (!in) throw std::invalid_argument(fmt::format("scenario file '{}' cannot be read", path));
   std::stringstream text;
   text << in.rdbuf();
-  return ReadScenarioJson(text.str(), path);
+  Scenario s = ReadScenarioJson(text.str(), path);
+  std::error_code ec;
+  s.base_dir = std::filesystem::absolute(std::filesystem::path(path), ec).parent_path().string();
+  return s;
 }
 
 }  // namespace kappa::diagrams

@@ -32,14 +32,15 @@ struct Scenario {
   Eigen::VectorXd qdot0 = Eigen::Vector2d::Zero();
   Eigen::VectorXd theta_hat0 = Eigen::Vector3d::Zero();  ///< both controllers' θ̂(0)
   PlantKind plant = PlantKind::kSimbody;
-  std::string urdf = "models/urdf/two_link_arm.urdf";  ///< relative paths are taken from the source tree
+  std::string urdf = "models/urdf/two_link_arm.urdf";  ///< relative: see ResolvedUrdf
   double t_final = 30.0;                               ///< s
   std::string integrator = "rk4";
   double dt = 1e-3;          ///< s, fixed step (rk4, euler)
   double rtol = 1e-8;        ///< error-controlled integrators
   double atol = 1e-10;
   double max_step = 1e-2;    ///< s, error-controlled integrators
-  double log_period = 1e-2;  ///< s; 0 logs every step
+  double log_period = 1e-2;  ///< s; 0 logs every step; t_final / log_period at most kMaxLogSamples
+  static constexpr double kMaxLogSamples = 1e8;
 
   /// Throws std::invalid_argument naming the field and the value for anything out of range: sizes,
   /// NaN, non-positive bounds, gains or horizon, an unknown integrator, α outside (0, (√5−1)/2).
@@ -48,8 +49,12 @@ struct Scenario {
   IntegratorConfig integrator_config() const;
   systems::BlfGains blf_gains() const;
   systems::ClassicalGains classical_gains() const;
-  /// The URDF path resolved against the source tree when relative.
+  /// The URDF path, absolute. A relative one is looked for next to the scenario file it was read from
+  /// (base_dir), then in the working directory, then in the source tree (where the bundled arms are).
   std::string ResolvedUrdf() const;
+  /// The folder of the scenario file this scenario was read from (set by ReadScenarioFile; not a field of
+  /// the JSON).
+  std::string base_dir;
 };
 
 /// The scenario as JSON, every field present (the schema ReadScenarioJson reads).

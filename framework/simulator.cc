@@ -94,12 +94,15 @@ bool Simulator::HandleStatus(const EventStatus& status, int leaf) {
         stop_requested_ = true;
         pending_stop_.reason = SimulatorStatus::Reason::kReachedTermination;
         pending_stop_.time = context_->get_time();
-        pending_stop_.system = leaves_[leaf]->get_name();
+        pending_stop_.system = leaf < 0 ? "monitor" : leaves_[leaf]->get_name();
         pending_stop_.message = status.message();
       }
       return true;
     case EventStatus::Severity::kFailed:
       break;
+  }
+  if (leaf < 0) {
+    throw std::runtime_error(fmt::format("the simulator's monitor failed at t = {}: {}", context_->get_time(), status.message()));
   }
   throw std::runtime_error(fmt::format("system '{}' failed at t = {}: {}", leaves_[leaf]->GetDescription(),
                                        context_->get_time(), status.message()));
@@ -362,6 +365,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     // At t_final too: an event time offset + k·period may round to just above a t_final it equals.
     if (t == t_limit) RunPeriodicEventsDueAt(t);
     if (!witnesses_.empty()) EvaluateWitnesses(&w_before_);
+    if (monitor_) HandleStatus(monitor_(*context_), -1);
   }
   return FinishAdvance(t);
 }

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -63,6 +64,11 @@ class Simulator {
   /// Mid-run (after Initialize), takes effect from the current time on.
   void set_witness_localization(bool enabled);
 
+  /// Called with the root context after every step, once its events have run (progress reports, checks of
+  /// the whole diagram). A ReachedTermination status stops the run with system "monitor"; a Failed one
+  /// throws std::runtime_error with its message. An empty function removes the monitor.
+  void set_monitor(std::function<EventStatus(const Context&)> monitor) { monitor_ = std::move(monitor); }
+
   const Context& get_context() const { return *context_; }
   Context& get_mutable_context() { return *context_; }
   const System& get_system() const { return system_; }
@@ -99,6 +105,7 @@ class Simulator {
   void EvaluateWitnesses(std::vector<double>* values);
   bool Triggered(int i, double before, double after) const;
   void LocateWitnessCrossing(double t0);
+  /// `leaf` -1: the monitor's status.
   bool HandleStatus(const EventStatus& status, int leaf);
   bool RunPerStepEvents();
   bool RunPeriodicEventsDueAt(double t);
@@ -134,6 +141,7 @@ class Simulator {
   double t_reached_ = 0;  ///< the time Initialize or the last AdvanceTo left the context at
   SimulatorStatus pending_stop_;
   bool stop_requested_ = false;
+  std::function<EventStatus(const Context&)> monitor_;
 };
 
 }  // namespace kappa

@@ -61,6 +61,13 @@ TrajectorySource::Function SinusoidalReference::AsFunction() const {
   const SinusoidalReference r = *this;
   return [r](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
              Eigen::Ref<Eigen::VectorXd> qddot) {
+    if (q.size() != 2 || qdot.size() != 2 || qddot.size() != 2) {
+      // A TrajectorySource of another size would have it write past (or short of) its vectors.
+      throw std::invalid_argument(fmt::format(
+          "SinusoidalReference: the paper's reference is for 2 joints; it was asked for {} (make the "
+          "TrajectorySource of size 2)",
+          q.size()));
+    }
     const double s1 = std::sin(r.w1 * t), c1 = std::cos(r.w1 * t);
     const double s2 = std::sin(r.w2 * t), c2 = std::cos(r.w2 * t);
     q << r.a1 * s1, r.a2 * c2;

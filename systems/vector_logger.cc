@@ -9,6 +9,13 @@
 
 namespace kappa::systems {
 
+std::string CsvField(const std::string& text) {
+  if (text.find_first_of(",\"\r\n") == std::string::npos) return text;
+  std::string quoted = "\"";
+  for (char c : text) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return quoted + "\"";
+}
+
 VectorLogger::VectorLogger(int n, double period, std::vector<std::string> column_names, double expected_horizon,
                            double expected_step)
     : names_(std::move(column_names)), period_(period) {
@@ -32,7 +39,9 @@ VectorLogger::VectorLogger(int n, double period, std::vector<std::string> column
   VectorLog log;
   log.size = n;
   const double dt = period > 0 ? period : expected_step;
-  const auto reserve = static_cast<size_t>(std::ceil(expected_horizon / dt)) + 2;
+  // A hint, capped: past it the log grows as it goes (an absurd horizon must not be a failed allocation here).
+  constexpr double kMaxReservedValues = 1 << 24;
+  const auto reserve = static_cast<size_t>(std::min(std::ceil(expected_horizon / dt) + 2, kMaxReservedValues / n));
   log.reserved_samples = reserve;
   DeclareAbstractState(std::move(log));
   if (period > 0) {
@@ -73,7 +82,7 @@ void VectorLogger::WriteCsv(const Context& context, const std::string& path) con
   try {
     WriteFileAtomically(path, [&](std::ostream& out) {
       out << "t";
-      for (const auto& name : names_) out << ',' << name;
+      for (const auto& name : names_) out << ',' << CsvField(name);
       out << '\n';
       for (int k = 0; k < log.num_samples(); ++k) {
         out << fmt::format("{:.17g}", log.times[k]);

@@ -10,6 +10,10 @@
 
 namespace kappa::systems {
 
+/// `text` as one CSV field (RFC 4180): as it is, or in double quotes (quotes doubled) if it holds a comma,
+/// a quote or a line break.
+std::string CsvField(const std::string& text);
+
 /// What a VectorLogger recorded: sample times and the samples, stored sample after sample.
 struct VectorLog {
   int size = 0;

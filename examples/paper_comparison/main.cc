@@ -2,6 +2,10 @@
 // and the classical adaptive one, compared on the same scenario. Writes report.json, report.md, CSV logs,
 // the five figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed, 2 bad input.
 
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -61,12 +65,14 @@ void RequirePositive(const std::string& option, double value) {
 
 json ControllerJson(const RunResult& r) {
   json c;
-  c["max_norm_r"] = r.r.max_norm;
-  c["max_norm_q"] = r.q.max_norm;
-  c["max_norm_qdot"] = r.qdot.max_norm;
-  c["max_norm_tau"] = r.tau.max_norm;
-  c["final_norm_e"] = r.final_norm_e;
-  c["rms_norm_e"] = r.rms_norm_e;
+  // null where nothing was measured (a run refused at its start), not a 0 that would read as a result.
+  const auto norm = [](const kappa::systems::NormRecord& rec) { return rec.samples > 0 ? json(rec.max_norm) : json(nullptr); };
+  c["max_norm_r"] = norm(r.r);
+  c["max_norm_q"] = norm(r.q);
+  c["max_norm_qdot"] = norm(r.qdot);
+  c["max_norm_tau"] = norm(r.tau);
+  c["final_norm_e"] = r.has_tracking ? json(r.final_norm_e) : json(nullptr);
+  c["rms_norm_e"] = r.has_tracking ? json(r.rms_norm_e) : json(nullptr);
   c["satisfied"] = {{"r", r.satisfied_r()}, {"q", r.satisfied_q()}, {"qdot", r.satisfied_qdot()}, {"tau", r.satisfied_tau()}};
   c["stats"] = {{"steps", r.stats.steps},
                 {"derivative_evaluations", r.stats.derivative_evaluations},
@@ -89,8 +95,11 @@ std::string ReportMarkdown(const Scenario& s, const kappa::systems::DesignReport
   const RunResult* classical = nullptr;
   for (const auto& r : runs) (r.controller == ControllerKind::kBlf ? blf : classical) = &r;
   std::string md = "# Paper comparison: BLF adaptive controller with input saturation vs classical adaptive\n\n";
+  const std::string plant = s.plant == kappa::diagrams::PlantKind::kSimbody
+                                ? fmt::format("{} ({})", kappa::diagrams::ToString(s.plant), s.ResolvedUrdf())
+                                : kappa::diagrams::ToString(s.plant);
   md += fmt::format("Plant: {} · integrator {} (dt {} s) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
-                    kappa::diagrams::ToString(s.plant), s.integrator, s.dt, s.t_final, s.q0[0], s.q0[1], s.qdot0[0],
+                    plant, s.integrator, s.dt, s.t_final, s.q0[0], s.q0[1], s.qdot0[0],
                     s.qdot0[1]);
   md += "## Constraints (maxima over every integrator step)\n\n";
   md += "| constraint | bound | BLF | held? | classical | held? |\n|---|---|---|---|---|---|\n";
@@ -100,6 +109,8 @@ std::string ReportMarkdown(const Scenario& s, const kappa::systems::DesignReport
     for (const RunResult* r : {blf, classical}) {
       if (r == nullptr) {
         line += " – | – |";
+      } else if ((r->*record).samples == 0) {
+        line += " – | **no** |";  // never checked: the run was refused at its start
       } else {
         line += fmt::format(" {:.4f} | {} |", (r->*record).max_norm, Yes((r->*held)()));
       }
@@ -116,7 +127,7 @@ std::string ReportMarkdown(const Scenario& s, const kappa::systems::DesignReport
   row("‖τ‖ (N·m)", tau_text, &RunResult::tau, &RunResult::satisfied_tau);
   md += "\n| tracking | BLF | classical |\n|---|---|---|\n";
   auto value = [](const RunResult* r, double RunResult::*field) {
-    return r ? fmt::format("{:.3e}", r->*field) : std::string("–");
+    return r && r->has_tracking ? fmt::format("{:.3e}", r->*field) : std::string("–");
   };
   md += fmt::format("| final ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::final_norm_e), value(classical, &RunResult::final_norm_e));
   md += fmt::format("| RMS ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::rms_norm_e), value(classical, &RunResult::rms_norm_e));
@@ -136,10 +147,55 @@ std::string ReportMarkdown(const Scenario& s, const kappa::systems::DesignReport
   return md;
 }
 
-int RunCommand(const std::string& command) {
-  const int status = std::system(command.c_str());
-  return status == -1 ? -1 : WEXITSTATUS(status);
+/// Runs `args` (args[0] looked up in PATH) directly, without a shell, so that no folder name is ever read as
+/// shell syntax. Returns its exit code, or -1 if it could not be started or did not exit normally.
+int RunProgram(const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  if (posix_spawnp(&pid, argv[0], nullptr, nullptr, argv.data(), environ) != 0) return -1;
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) return -1;
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
+
+/// `args` as one line for messages, each argument in single quotes.
+std::string CommandLine(const std::vector<std::string>& args) {
+  std::string line;
+  for (const auto& a : args) line += (line.empty() ? "'" : " '") + a + "'";
+  return line;
+}
+
+namespace fs = std::filesystem;
+
+/// Every file this program writes into --out. A run's set replaces the previous run's as a whole: a file
+/// this run did not write (another controller, --no-plots) is removed rather than left beside it.
+constexpr const char* kOutputs[] = {"report.json", "report.md", "diagram.dot", "diagram.png", "blf.csv", "classical.csv",
+                                    "fig1_filtered_error.png", "fig2_tracking_error.png", "fig3_position.png",
+                                    "fig4_velocity.png", "fig5_input.png"};
+
+/// Moves this run's outputs from `staging` into `out` and removes the earlier run's that it did not write.
+void Publish(const fs::path& staging, const fs::path& out) {
+  for (const char* name : kOutputs) {
+    if (fs::exists(staging / name)) {
+      fs::rename(staging / name, out / name);
+    } else {
+      fs::remove(out / name);
+    }
+  }
+}
+
+/// Removes a folder and what is left in it when it goes out of scope, however main ends.
+struct RemovedOnExit {
+  std::string dir;
+  ~RemovedOnExit() {
+    std::error_code ec;
+    if (!dir.empty()) fs::remove_all(dir, ec);
+  }
+};
 
 }  // namespace
 
@@ -221,7 +277,9 @@ int main(int argc, char** argv) {
     return 0;
   }
 
-  namespace fs = std::filesystem;
+  // Outputs are written into a staging folder inside --out and moved into place once all are written: an
+  // interrupted run leaves the previous run's outputs as they were, not a mix of two runs.
+  RemovedOnExit staging_dir;
   try {
     std::error_code ec;
     fs::create_directories(out_dir, ec);
@@ -231,11 +289,16 @@ int main(int argc, char** argv) {
     if (!test) throw BadInput(fmt::format("--out: folder '{}' is not writable", out_dir));
     test.close();
     fs::remove(probe);
+    staging_dir.dir = (fs::path(out_dir) / fmt::format(".paper_comparison.tmp-{}", getpid())).string();
+    fs::remove_all(staging_dir.dir);
+    fs::create_directory(staging_dir.dir, ec);
+    if (ec) throw BadInput(fmt::format("--out: cannot create folder '{}': {}", staging_dir.dir, ec.message()));
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return 2;
   }
-  const auto path = [&](const std::string& name) { return (fs::path(out_dir) / name).string(); };
+  const std::string& staging = staging_dir.dir;
+  const auto path = [&](const std::string& name) { return (fs::path(staging) / name).string(); };
 
   int exit_code = 0;
   try {
@@ -268,6 +331,8 @@ int main(int argc, char** argv) {
 
     json report;
     report["scenario"] = json::parse(kappa::diagrams::ScenarioToJson(scenario));
+    // Which file a relative plant.urdf named on this run (it depends on where the scenario file is).
+    report["urdf_resolved"] = scenario.plant == kappa::diagrams::PlantKind::kSimbody ? json(scenario.ResolvedUrdf()) : json(nullptr);
     report["design"] = {{"delta", design.delta}, {"kappa", design.kappa}, {"delta1", design.delta1}, {"delta2", design.delta2}};
     report["design"]["checks"] = json::array();
     for (const auto& c : design.checks) {
@@ -280,25 +345,30 @@ int main(int argc, char** argv) {
     kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
 
     if (!no_plots) {
-      std::string args;
-      for (const auto& r : runs) args += fmt::format(" --{} '{}'", kappa::diagrams::ToString(r.controller), path(kappa::diagrams::ToString(r.controller) + ".csv"));
-      const std::string plot = fmt::format(
-          "/usr/bin/python3 '{}' --out '{}' --kappa {:.17g} --beta1 {:.17g} --beta2 {:.17g} --tau-max {:.17g}{}",
-          KAPPA_PLOT_SCRIPT, out_dir, scenario.design.kappa(), scenario.design.beta1, scenario.design.beta2,
-          scenario.design.tau_max, args);
-      if (RunCommand(plot) != 0) {
-        std::cerr << "paper_comparison: drawing the figures failed (command: " << plot << ")\n";
+      std::vector<std::string> plot = {"/usr/bin/python3", KAPPA_PLOT_SCRIPT, "--out", staging,
+                                       "--kappa", fmt::format("{:.17g}", scenario.design.kappa()),
+                                       "--beta1", fmt::format("{:.17g}", scenario.design.beta1),
+                                       "--beta2", fmt::format("{:.17g}", scenario.design.beta2),
+                                       "--tau-max", fmt::format("{:.17g}", scenario.design.tau_max)};
+      for (const auto& r : runs) {
+        const std::string name = kappa::diagrams::ToString(r.controller);
+        plot.push_back("--" + name);
+        plot.push_back(path(name + ".csv"));
+      }
+      if (RunProgram(plot) != 0) {
+        std::cerr << "paper_comparison: drawing the figures failed (command: " << CommandLine(plot) << ")\n";
         exit_code = 1;
       }
       // Like every other output, the picture appears whole or not at all: drawn into a temporary, then renamed.
       const std::string png = path("diagram.png");
-      if (RunCommand(fmt::format("dot -Tpng '{}' -o '{}.tmp'", path("diagram.dot"), png)) != 0 ||
+      if (RunProgram({"dot", "-Tpng", path("diagram.dot"), "-o", png + ".tmp"}) != 0 ||
           std::rename((png + ".tmp").c_str(), png.c_str()) != 0) {
         std::remove((png + ".tmp").c_str());
         std::cerr << "paper_comparison: graphviz 'dot' failed to draw diagram.png\n";
         exit_code = 1;
       }
     }
+    Publish(staging, out_dir);
     std::cout << ReportMarkdown(scenario, design, runs);
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
