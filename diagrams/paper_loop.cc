@@ -142,12 +142,15 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
     simulator.Initialize();
     // Progress from a monitor, not by splitting the run into chunks: an AdvanceTo boundary off the step
     // grid would cut a fixed step short there and shift every later step.
+    int reports = 0;  // k-th report once t >= k·5% of the horizon; the last at the end
+    double last_reported = -1;
     if (progress) {
-      double next_report = 0.05 * s.t_final;
       simulator.set_monitor([&](const Context& c) {
-        if (c.get_time() >= next_report) {
-          progress(c.get_time());
-          while (next_report <= c.get_time()) next_report += 0.05 * s.t_final;
+        const double t = c.get_time();
+        if (t >= (reports + 1) * 0.05 * s.t_final && t < s.t_final) {
+          progress(t);
+          last_reported = t;
+          while (t >= (reports + 1) * 0.05 * s.t_final) ++reports;
         }
         return EventStatus::Succeeded();
       });
@@ -155,6 +158,7 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
     const auto start = std::chrono::steady_clock::now();
     const SimulatorStatus status = simulator.AdvanceTo(s.t_final);
     result.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (progress && context.get_time() != last_reported) progress(context.get_time());
     if (status.reached_termination()) {
       result.failure = fmt::format("stopped by '{}' at t = {}: {}", status.system, status.time, status.message);
     }

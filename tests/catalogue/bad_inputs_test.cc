@@ -748,6 +748,13 @@ std::vector<ThrowRow> BlockRows() {
       // Gain, Adder, Mux, Demux, Integrator, ZeroOrderHold, ConstantSource.
       Throws<IA>("gain_size_zero", {"Gain: the size must be >= 1, got 0"}, [] { systems::Gain(0, 1.0); }),
       Throws<IA>("gain_nan", {"Gain: the gain must be finite, got nan"}, [] { systems::Gain(2, kNaN); }),
+      // It wrote past the vectors of a size-1 source.
+      Throws<IA>("sinusoidal_reference_wrong_size", {"SinusoidalReference: the paper's reference is for 2 joints; it was asked for 1"},
+                 [] {
+                   systems::TrajectorySource source(1, systems::SinusoidalReference{}.AsFunction());
+                   Eigen::VectorXd q(1), qdot(1), qddot(1);
+                   source.Evaluate(0.5, q, qdot, qddot);
+                 }),
       Throws<IA>("gain_matrix_empty", {"Gain: the gain matrix is empty"}, [] { systems::Gain(Eigen::MatrixXd(0, 0)); }),
       Throws<IA>("gain_matrix_inf", {"Gain", "non-finite entry inf"},
                  [] { systems::Gain(Eigen::MatrixXd::Constant(2, 2, kInf)); }),
@@ -1056,7 +1063,10 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"simulation": {"rtol": 0}})")),
       Throws<IA>("scenario_log_period_negative", {"'simulation.log_period' must be >= 0", "got -0.01"},
                  ScenarioText(R"({"simulation": {"log_period": -0.01}})")),
-      Throws<IA>("scenario_unknown_integrator", {"unknown integrator 'rk45'"},
+      Throws<IA>("scenario_log_period_too_many_samples",
+                 {"'simulation.log_period' = 1e-12 s over 'simulation.t_final' = 5 s would log 5e+12 samples", "at most 1e+08"},
+                 ScenarioText(R"({"simulation": {"log_period": 1e-12, "t_final": 5}})")),
+      Throws<IA>("scenario_unknown_integrator", {"'simulation.integrator'", "unknown integrator 'rk45'"},
                  ScenarioText(R"({"simulation": {"integrator": "rk45"}})")),
       Throws<IA>("scenario_unknown_plant", {"plant.model", "unknown plant 'mujoco'"},
                  ScenarioText(R"({"plant": {"model": "mujoco"}})")),
@@ -1214,6 +1224,11 @@ void CheckRefusedAtStart(const fs::path& out) {
   EXPECT_EQ(report["controllers"]["blf"]["end_time"].get<double>(), 0.0);
   EXPECT_TRUE(fs::exists(out / "blf.csv"));
   EXPECT_THAT(ReadFile(out / "report.md"), HasSubstr("FAILED"));
+  // Nothing was checked: no bound is shown to hold, no norm is reported as 0.
+  const json& blf = report["controllers"]["blf"];
+  for (const char* key : {"max_norm_r", "max_norm_q", "max_norm_qdot", "max_norm_tau"}) EXPECT_TRUE(blf[key].is_null()) << key;
+  for (const char* key : {"r", "q", "qdot", "tau"}) EXPECT_FALSE(blf["satisfied"][key].get<bool>()) << key;
+  EXPECT_THAT(ReadFile(out / "report.md"), HasSubstr("| ‖q‖ (rad) | < β₁ = 3.6 | – | **no** |"));
 }
 
 std::vector<ExampleRow> ExampleRows() {
@@ -1380,7 +1395,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 248u) << "update the count when adding rows";
+  EXPECT_EQ(count, 250u) << "update the count when adding rows";
 }
 
 }  // namespace

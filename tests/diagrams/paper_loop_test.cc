@@ -1,8 +1,16 @@
 #include "diagrams/paper_loop.h"
 
+#include <unistd.h>
+
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <stdexcept>
 #include <string>
+#include <vector>
+
+#include <fmt/format.h>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -80,6 +88,74 @@ TEST(PaperLoopTest, ABarrierBreachStopsTheRunAndKeepsItsLogs) {
   EXPECT_GT(run.rows.size(), 1u);
   EXPECT_LT(run.end_time, 20.0);
   EXPECT_NEAR(run.rows.back()[0], run.end_time, 0.011);
+}
+
+TEST(PaperLoopTest, ProgressReportsDoNotChangeTheSteps) {
+  // 1.0007 s at 1 ms: 1000 full steps and one of 0.7 ms. Progress reports used to split the run into 20
+  // AdvanceTo calls, cutting a step short at each boundary off the grid (1020 steps).
+  Scenario s = Short(1.0007);
+  auto loop = BuildPaperLoop(s, ControllerKind::kClassical);
+  std::vector<double> reports;
+  const RunResult run = RunPaperLoop(s, loop, [&](double t) { reports.push_back(t); });
+  ASSERT_TRUE(run.completed) << run.failure;
+  EXPECT_EQ(run.stats.steps, 1001);
+  EXPECT_EQ(run.end_time, 1.0007);
+  // About every 5% of the horizon, in order, the last at the end.
+  EXPECT_GE(reports.size(), 19u);
+  EXPECT_LE(reports.size(), 21u);
+  EXPECT_TRUE(std::is_sorted(reports.begin(), reports.end()));
+  EXPECT_EQ(reports.back(), 1.0007);
+}
+
+TEST(PaperLoopTest, FinalErrorIsAtTheEndAndTheRmsWeighsSamplesByTime) {
+  // Logs every 0.7 s end at 4.9 of 5 s; with a sample at 5 (period 1) the logger itself records e(5).
+  Scenario coarse = Short(5.0), aligned = Short(5.0);
+  coarse.log_period = 0.7;
+  aligned.log_period = 1.0;
+  auto coarse_loop = BuildPaperLoop(coarse, ControllerKind::kClassical);
+  auto aligned_loop = BuildPaperLoop(aligned, ControllerKind::kClassical);
+  const RunResult a = RunPaperLoop(coarse, coarse_loop), b = RunPaperLoop(aligned, aligned_loop);
+  ASSERT_TRUE(a.completed && b.completed);
+  ASSERT_EQ(b.rows.back()[0], 5.0);
+  const double e1 = b.rows.back()[9], e2 = b.rows.back()[10];  // columns t, q(2), qdot(2), q_d(2), qdot_d(2), e(2)
+  ASSERT_EQ(b.columns[9], "e_1");
+  EXPECT_NEAR(a.final_norm_e, std::hypot(e1, e2), 1e-12);
+  EXPECT_NEAR(b.final_norm_e, std::hypot(e1, e2), 1e-15);
+  // One sample per adaptive step (dense where e changes fast) against 1 ms samples: the same RMS over
+  // time to 0.2% (counting each sample once gave 4.5% too much).
+  Scenario per_step = Short(5.0), fine = Short(5.0);
+  per_step.integrator = "dopri5";
+  per_step.log_period = 0;
+  fine.log_period = 1e-3;
+  auto per_step_loop = BuildPaperLoop(per_step, ControllerKind::kClassical);
+  auto fine_loop = BuildPaperLoop(fine, ControllerKind::kClassical);
+  const RunResult c = RunPaperLoop(per_step, per_step_loop), d = RunPaperLoop(fine, fine_loop);
+  ASSERT_TRUE(c.completed && d.completed);
+  EXPECT_NEAR(c.rms_norm_e / d.rms_norm_e, 1.0, 2e-3);
+  EXPECT_TRUE(c.has_tracking && d.has_tracking);
+}
+
+TEST(ScenarioTest, RelativeUrdfIsFoundNextToTheScenarioFile) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / fmt::format("kappa_scenario_{}", ::getpid());
+  fs::create_directories(dir / "arms");
+  fs::copy_file(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf", dir / "arms" / "mine.urdf",
+                fs::copy_options::overwrite_existing);
+  std::ofstream(dir / "scenario.json") << R"({"plant": {"urdf": "arms/mine.urdf"}})";
+  const Scenario s = ReadScenarioFile((dir / "scenario.json").string());
+  EXPECT_EQ(s.ResolvedUrdf(), (dir / "arms" / "mine.urdf").string());
+  // Not next to it (nor in the working directory): the source tree's bundled arms.
+  std::ofstream(dir / "bundled.json") << R"({"plant": {"urdf": "models/urdf/two_link_arm.urdf"}})";
+  EXPECT_EQ(ReadScenarioFile((dir / "bundled.json").string()).ResolvedUrdf(),
+            (fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf").string());
+  fs::remove_all(dir);
+}
+
+TEST(ScenarioTest, DtIsCheckedAgainstTheHorizonForFixedStepIntegratorsOnly) {
+  Scenario s = Short(5e-4);
+  EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("'simulation.dt' (0.001) exceeds")));
+  s.integrator = "dopri5";
+  EXPECT_NO_THROW(s.Validate());
 }
 
 TEST(ScenarioTest, JsonRoundTripKeepsEveryField) {

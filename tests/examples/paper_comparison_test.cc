@@ -114,6 +114,34 @@ TEST_F(PaperComparisonTest, PrintedScenarioReadBackGivesTheSameReport) {
   fs::remove_all(dir);
 }
 
+TEST(PaperComparisonOutputTest, AnyFolderNameIsSafeAndARunReplacesTheLastRunsFiles) {
+  const fs::path root = TempDir("folder_name");
+  // A name that closed the single quotes of the shell command the figures were once drawn with, running
+  // what followed: the folder name is only ever a file name now.
+  const fs::path out = root / ("it's;touch " + (root / "PWNED").string() + ";'");
+  const Outcome first = Execute("--t-final 0.2 --out \"" + out.string() + "\"");
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  EXPECT_FALSE(fs::exists(root / "PWNED"));
+  for (const char* file : {"blf.csv", "classical.csv", "report.json", "diagram.png", "fig1_filtered_error.png", "fig5_input.png"}) {
+    EXPECT_TRUE(fs::exists(out / file)) << file;
+  }
+  // A second run into the same folder, one controller and no figures: nothing of the first run is left
+  // beside its files to be read as its own.
+  const Outcome second = Execute("--t-final 0.3 --controller blf --no-plots --out \"" + out.string() + "\"");
+  ASSERT_EQ(second.exit_code, 0) << second.output;
+  for (const char* file : {"blf.csv", "report.json", "report.md", "diagram.dot"}) EXPECT_TRUE(fs::exists(out / file)) << file;
+  for (const char* file : {"classical.csv", "diagram.png", "fig1_filtered_error.png", "fig5_input.png"}) {
+    EXPECT_FALSE(fs::exists(out / file)) << file << " of the first run was left";
+  }
+  const json report = json::parse(ReadFile(out / "report.json"));
+  EXPECT_EQ(report["scenario"]["simulation"]["t_final"].get<double>(), 0.3);
+  EXPECT_FALSE(report["controllers"].contains("classical"));
+  for (const auto& entry : fs::directory_iterator(out)) {
+    EXPECT_THAT(entry.path().string(), ::testing::Not(HasSubstr(".tmp"))) << "a staging file was left";
+  }
+  fs::remove_all(root);
+}
+
 TEST(PaperComparisonOptionsTest, BadOptionsExitTwoWithAMessage) {
   const std::pair<const char*, const char*> cases[] = {
       {"--dt -1", "--dt: must be > 0, got -1"},

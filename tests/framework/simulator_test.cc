@@ -419,6 +419,31 @@ TEST(SimulatorTest, ALargeStartTimeDoesNotStretchTheFixedStep) {
   }
 }
 
+TEST(SimulatorTest, AMonitorSeesEveryStepAndCanStopOrFailTheRun) {
+  Recorder recorder(1e9);
+  Simulator simulator(recorder);
+  std::vector<double> seen;
+  simulator.set_monitor([&](const Context& c) {
+    seen.push_back(c.get_time());
+    return c.get_time() >= 0.25 - 1e-12 ? EventStatus::ReachedTermination("enough") : EventStatus::Succeeded();
+  });
+  const SimulatorStatus status = simulator.AdvanceTo(1.0);
+  EXPECT_TRUE(status.reached_termination());
+  EXPECT_EQ(status.system, "monitor");
+  EXPECT_EQ(status.message, "enough");
+  ASSERT_EQ(seen.size(), 250u);  // after each of the 1 ms steps, up to the stop
+  EXPECT_NEAR(seen.front(), 1e-3, 1e-15);
+  EXPECT_NEAR(status.time, 0.25, 1e-12);
+  Recorder failing(1e9);
+  Simulator second(failing);
+  second.set_monitor([](const Context& c) {
+    return c.get_time() > 0.5 ? EventStatus::Failed("the arm left the workspace") : EventStatus::Succeeded();
+  });
+  EXPECT_THAT([&] { second.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("the simulator's monitor failed at t = 0.50"),
+                                                      HasSubstr("the arm left the workspace"))));
+}
+
 TEST(SimulatorTest, UnfixedDiagramInputIsRefusedAtInitialize) {
   DiagramBuilder builder;
   auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, 1.0));

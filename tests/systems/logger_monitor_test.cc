@@ -177,6 +177,23 @@ TEST(VectorLoggerTest, WriteCsvHasAHeaderAndRoundTripsTheValues) {
   std::filesystem::remove(path);
 }
 
+TEST(VectorLoggerTest, CsvHeaderQuotesNamesWithCommasOrQuotes) {
+  EXPECT_EQ(CsvField("q_1"), "q_1");
+  EXPECT_EQ(CsvField("x,y"), "\"x,y\"");
+  EXPECT_EQ(CsvField("z\"w"), "\"z\"\"w\"");
+  EXPECT_EQ(CsvField("two\nlines"), "\"two\nlines\"");
+  auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2, 0.1, std::vector<std::string>{"x,y", "z\"w"}));
+  auto simulator = MakeSimulator(*logged.diagram, 1e-2);
+  simulator->AdvanceTo(0.1);
+  const std::string path = TempPath("quoted.csv");
+  logged.logger->WriteCsv(logged.diagram->GetSubsystemContext(*logged.logger, simulator->get_context()), path);
+  std::ifstream in(path);
+  std::string header;
+  ASSERT_TRUE(std::getline(in, header));
+  EXPECT_EQ(header, "t,\"x,y\",\"z\"\"w\"");  // 3 fields, as many as each row has
+  std::filesystem::remove(path);
+}
+
 TEST(VectorLoggerTest, WriteCsvOverwritesAnExistingFile) {
   VectorLogger logger(1);
   auto context = logger.CreateDefaultContext();
