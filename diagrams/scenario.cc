@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -239,7 +240,36 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
 Scenario ReadScenarioJson(const std::string& text, const std::string& source) {
   json j;
   try {
-    j = json::parse(text);
+    // nlohmann keeps the last of two equal keys without a word: a scenario naming a field twice is refused,
+    // since which value was meant cannot be told.
+    struct Object {
+      std::string path, last_key;
+      std::set<std::string> keys;
+    };
+    std::vector<Object> objects;
+    const json::parser_callback_t no_duplicates = [&](int, json::parse_event_t event, json& parsed) {
+      switch (event) {
+        case json::parse_event_t::object_start:
+          objects.push_back({objects.empty() ? "" : Reader::Join(objects.back().path, objects.back().last_key), "", {}});
+          break;
+        case json::parse_event_t::key: {
+          Object& object = objects.back();
+          object.last_key = parsed.get<std::string>();
+          if (!object.keys.insert(object.last_key).second) {
+            throw std::invalid_argument(fmt::format("scenario '{}': {}: duplicate key (a JSON object names it twice)",
+                                                    source, Reader::Join(object.path, object.last_key)));
+          }
+          break;
+        }
+        case json::parse_event_t::object_end:
+          objects.pop_back();
+          break;
+        default:
+          break;
+      }
+      return true;
+    };
+    j = json::parse(text, no_duplicates);
   } catch (const json::exception& e) {
     // Not only parse_error: a number too large for a double ("1e999") is json::out_of_range.
     throw std::invalid_argument(fmt::format("scenario '{}': malformed JSON: {}", source, e.what()));

@@ -1,6 +1,9 @@
 #include "models/simbody_manipulator.h"
 
+#include <algorithm>
 #include <stdexcept>
+
+#include <Eigen/Eigenvalues>
 
 #include <fmt/format.h>
 
@@ -63,6 +66,21 @@ SimbodyDynamics::SimbodyDynamics(UrdfModel model)
     : model_(std::move(model)), n_(model_.num_dofs()), dampings_(n_),
       work_(std::make_unique<Workspace>(*model_.impl())) {
   for (int i = 0; i < n_; ++i) dampings_[i] = model_.joints()[i].damping;
+  // Each link's inertia can be physical while a joint still moves nothing (a point mass on its axis with no
+  // inertia about it): M(q) is then singular, and forward dynamics would be NaN from the first step.
+  if (n_ == 0) return;
+  Eigen::MatrixXd M(n_, n_);
+  CalcMassMatrix(Eigen::VectorXd::Zero(n_), M);
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(M);
+  const double smallest = eigen.eigenvalues()[0], largest = eigen.eigenvalues()[n_ - 1];
+  if (!(smallest > 1e-12 * std::max(largest, 1e-300))) {
+    Eigen::Index joint = 0;
+    eigen.eigenvectors().col(0).cwiseAbs().maxCoeff(&joint);
+    throw std::invalid_argument(fmt::format(
+        "URDF '{}': the mass matrix is singular at q = 0 (eigenvalues {:.3g} to {:.3g}): joint '{}' moves no mass or "
+        "inertia (give the links it carries a mass off its axis or an inertia about it)",
+        model_.source(), smallest, largest, model_.joints()[joint].name));
+  }
 }
 
 SimbodyDynamics::~SimbodyDynamics() = default;

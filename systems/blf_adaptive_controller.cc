@@ -33,7 +33,13 @@ void RequireSpdMatrix(const char* block, const char* name, const Eigen::MatrixXd
     }
   }
   if (!value.isApprox(value.transpose(), 1e-12)) {
-    throw std::invalid_argument(fmt::format("{}: parameter '{}' must be symmetric", block, name));
+    // Name the worst pair of mirrored entries.
+    Eigen::Index worst_i = 0, worst_j = 0;
+    (value - value.transpose()).cwiseAbs().maxCoeff(&worst_i, &worst_j);
+    if (worst_i > worst_j) std::swap(worst_i, worst_j);
+    throw std::invalid_argument(fmt::format("{}: parameter '{}' must be symmetric: entry ({}, {}) is {} but ({}, {}) is {}",
+                                            block, name, worst_i, worst_j, value(worst_i, worst_j), worst_j, worst_i,
+                                            value(worst_j, worst_i)));
   }
   Eigen::LLT<Eigen::MatrixXd> llt(value);
   if (llt.info() != Eigen::Success) {

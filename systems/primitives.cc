@@ -115,10 +115,15 @@ void Integrator::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen:
   derivatives = u_->Eval(context);
 }
 
-ZeroOrderHold::ZeroOrderHold(int n, double period, double offset) : period_(period) {
+ZeroOrderHold::ZeroOrderHold(int n, double period, double offset, const Eigen::VectorXd& initial) : period_(period) {
   if (n < 1) throw std::invalid_argument(fmt::format("ZeroOrderHold: the size must be >= 1, got {}", n));
+  if (initial.size() != 0 && initial.size() != n) {
+    throw std::invalid_argument(
+        fmt::format("ZeroOrderHold: the initial value has {} entries for an input of size {}", initial.size(), n));
+  }
+  RequireFinite("ZeroOrderHold", "the initial value", initial);
   u_ = &DeclareVectorInputPort("u", n);
-  const int held = DeclareDiscreteState(Eigen::VectorXd::Zero(n));
+  const int held = DeclareDiscreteState(initial.size() == 0 ? Eigen::VectorXd::Zero(n) : initial);
   y_ = &DeclareVectorOutputPort(
       "y", n, [held](const Context& c, Eigen::VectorXd* y) { *y = c.get_discrete_state(held); }, std::vector<int>{});
   DeclarePeriodicDiscreteUpdateEvent(period, offset, [this, held](Context& c) {

@@ -84,11 +84,12 @@ class Integrator final : public LeafSystem {
 };
 
 /// Samples input "u" at t = offset + k·period and holds it on output "y" (no direct feedthrough). The held
-/// value is discrete state, starting at `initial` (zeros by default).
+/// value is discrete state, starting at `initial` (zeros if empty), which y holds until the first sample.
 class ZeroOrderHold final : public LeafSystem {
  public:
-  /// Throws std::invalid_argument for n < 1 or a period that is not positive and finite.
-  ZeroOrderHold(int n, double period, double offset = 0.0);
+  /// Throws std::invalid_argument for n < 1, a period that is not positive and finite, or an `initial` that
+  /// is not empty, of size n and finite.
+  ZeroOrderHold(int n, double period, double offset = 0.0, const Eigen::VectorXd& initial = Eigen::VectorXd());
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
   double period() const { return period_; }

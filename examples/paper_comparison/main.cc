@@ -44,6 +44,10 @@ Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
   std::vector<double> values;
   std::stringstream in(text);
   std::string item;
+  // getline drops an empty last field ("0.1,1.9,"): a trailing comma is refused here.
+  if (!text.empty() && text.back() == ',') {
+    throw BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
+  }
   while (std::getline(in, item, ',')) {
     char* end = nullptr;
     errno = 0;

@@ -46,6 +46,7 @@
 #include "framework/value.h"
 #include "tests/framework/test_systems.h"
 #include "tests/support/run_command.h"
+#include "models/simbody_manipulator.h"
 #include "models/two_link_arm.h"
 #include "models/urdf_loader.h"
 #include "systems/blf_adaptive_controller.h"
@@ -936,6 +937,16 @@ std::vector<ThrowRow> UrdfRows() {
                  ProbeWith([](Probe& p) { p.type = "planar"; })),
       Throws<IA>("urdf_mimic_joint", {"joint 'hinge'", "<mimic joint=\"other\">", "not supported"},
                  ProbeWith([](Probe& p) { p.extra += R"(<mimic joint="other" multiplier="2"/>)"; })),
+      // Every inertia physical, yet the joint moves nothing: a point mass on its axis. M(q) is singular and
+      // the dynamics were NaN from the first step, naming neither joint nor link.
+      Throws<IA>("urdf_joint_moves_nothing", {"URDF 'probe.urdf': the mass matrix is singular at q = 0",
+                                              "joint 'hinge' moves no mass or inertia"},
+                 [] {
+                   Probe p;
+                   p.inertial = Probe::Inertial("2.42", R"(ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0")",
+                                                R"(<origin xyz="0 0 0"/>)");
+                   models::SimbodyManipulator model(models::UrdfModel::FromString(p.Xml(), "probe.urdf"));
+                 }),
       Throws<IA>("urdf_negative_damping", {"joint 'hinge'", "<dynamics damping>", "-0.5"}, ProbeWith([](Probe& p) {
                    p.extra = R"(<limit lower="-1" upper="1" effort="1" velocity="1"/><dynamics damping="-0.5"/>)";
                  })),
@@ -1066,6 +1077,8 @@ std::vector<ThrowRow> ScenarioRows() {
       Throws<IA>("scenario_log_period_too_many_samples",
                  {"'simulation.log_period' = 1e-12 s over 'simulation.t_final' = 5 s would log 5e+12 samples", "at most 1e+08"},
                  ScenarioText(R"({"simulation": {"log_period": 1e-12, "t_final": 5}})")),
+      Throws<IA>("scenario_duplicate_key", {"scenario 'bad.json': simulation.t_final: duplicate key"},
+                 ScenarioText(R"({"simulation": {"t_final": 5, "dt": 0.001, "t_final": 7}})")),
       Throws<IA>("scenario_unknown_integrator", {"'simulation.integrator'", "unknown integrator 'rk45'"},
                  ScenarioText(R"({"simulation": {"integrator": "rk45"}})")),
       Throws<IA>("scenario_unknown_plant", {"plant.model", "unknown plant 'mujoco'"},
@@ -1085,7 +1098,7 @@ std::vector<ThrowRow> ScenarioRows() {
       Throws<IA>("scenario_matrix_empty", {"blf.Gamma_d", "got []"}, ScenarioText(R"({"blf": {"Gamma_d": []}})")),
       Throws<IA>("scenario_gain_not_spd", {"blf.K1", "positive definite"},
                  ScenarioText(R"({"blf": {"K1": [[1, 2], [2, 1]]}})")),
-      Throws<IA>("scenario_gain_not_symmetric", {"classical.K1", "symmetric"},
+      Throws<IA>("scenario_gain_not_symmetric", {"classical.K1", "must be symmetric: entry (0, 1) is 0.5 but (1, 0) is 0"},
                  ScenarioText(R"({"classical": {"K1": [[1, 0.5], [0, 1]]}})")),
       Throws<IA>("scenario_gain_negative_scalar", {"blf.Gamma_2", "positive definite"},
                  ScenarioText(R"({"blf": {"Gamma_2": -5}})")),
@@ -1258,6 +1271,7 @@ std::vector<ExampleRow> ExampleRows() {
       {"cli_q0_text", "--q0 a,b --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got 'a,b'"}},
       {"cli_q0_empty_entry", "--q0 1, --out {out}", 2, {"--q0: expected two"}},
       {"cli_q0_trailing_junk", "--q0 1,2x --out {out}", 2, {"--q0: expected two"}},
+      {"cli_q0_trailing_comma", "--q0 0.1,1.9, --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got '0.1,1.9,'"}},
       {"cli_q0_overflow", "--q0 1e999,0 --out {out}", 2, {"--q0: expected two"}},
       {"cli_qdot0_nan", "--qdot0 1,nan --out {out}", 2, {"--qdot0: expected two comma-separated finite numbers"}},
       {"cli_plant_unknown", "--plant mujoco --out {out}", 2, {"--plant: unknown plant 'mujoco'"}},
@@ -1395,7 +1409,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 250u) << "update the count when adding rows";
+  EXPECT_EQ(count, 253u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -393,6 +393,18 @@ class TimeSquared {
   }
 };
 
+TEST(ZeroOrderHoldTest, HoldsItsInitialValueUntilTheFirstSample) {
+  ZeroOrderHold hold(2, 0.1, 0.05, Eigen::Vector2d(3.0, -4.0));
+  auto context = hold.CreateDefaultContext();
+  context->FixInputPortValue(0, Eigen::Vector2d(1.0, 1.0));
+  EXPECT_EQ(hold.EvalVectorOutput(*context, 0), Eigen::Vector2d(3.0, -4.0));
+  EXPECT_THAT([] { ZeroOrderHold(2, 0.1, 0.0, Eigen::Vector3d::Zero()); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  ::testing::HasSubstr("ZeroOrderHold: the initial value has 3 entries for an input of size 2")));
+  EXPECT_THAT([] { ZeroOrderHold(1, 0.1, 0.0, Eigen::VectorXd::Constant(1, std::nan(""))); },
+              ::testing::ThrowsMessage<std::invalid_argument>(::testing::HasSubstr("non-finite entry nan")));
+}
+
 TEST(ZeroOrderHoldTest, HoldsTheSampleTakenAtMultiplesOfThePeriod) {
   const double period = 0.1;
   DiagramBuilder builder;
