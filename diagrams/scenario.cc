@@ -133,10 +133,8 @@ std::string Scenario::ResolvedUrdf() const {
   const fs::path path(urdf);
   if (path.is_absolute()) return urdf;
   std::error_code ec;
-  for (const fs::path& base : {fs::path(base_dir), fs::current_path(ec)}) {
-    if (base.empty()) continue;
-    if (fs::is_regular_file(base / path, ec)) return fs::absolute(base / path, ec).lexically_normal().string();
-  }
+  const fs::path here = fs::current_path(ec);
+  if (!here.empty() && fs::is_regular_file(here / path, ec)) return (here / path).lexically_normal().string();
   return (fs::path(KAPPA_SOURCE_DIR) / path).lexically_normal().string();
 }
 
@@ -352,8 +350,10 @@ Scenario ReadScenarioFile(const std::string& path) {
   std::stringstream text;
   text << in.rdbuf();
   Scenario s = ReadScenarioJson(text.str(), path);
+  namespace fs = std::filesystem;
   std::error_code ec;
-  s.base_dir = std::filesystem::absolute(std::filesystem::path(path), ec).parent_path().string();
+  const fs::path next_to_file = fs::absolute(fs::path(path), ec).parent_path() / s.urdf;
+  if (fs::path(s.urdf).is_relative() && fs::is_regular_file(next_to_file, ec)) s.urdf = next_to_file.lexically_normal().string();
   return s;
 }
 

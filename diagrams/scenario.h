@@ -49,12 +49,10 @@ struct Scenario {
   IntegratorConfig integrator_config() const;
   systems::BlfGains blf_gains() const;
   systems::ClassicalGains classical_gains() const;
-  /// The URDF path, absolute. A relative one is looked for next to the scenario file it was read from
-  /// (base_dir), then in the working directory, then in the source tree (where the bundled arms are).
+  /// The URDF path, absolute. A relative one is looked for in the working directory, then in the source
+  /// tree (where the bundled arms are). (ReadScenarioFile has already made one found next to the scenario
+  /// file absolute.)
   std::string ResolvedUrdf() const;
-  /// The folder of the scenario file this scenario was read from (set by ReadScenarioFile; not a field of
-  /// the JSON).
-  std::string base_dir;
 };
 
 /// The scenario as JSON, every field present (the schema ReadScenarioJson reads).
@@ -64,7 +62,9 @@ std::string ScenarioToJson(const Scenario& scenario, int indent = 2);
 /// `source`, the field path (e.g. "blf.Gamma[1][2]") and the offending value for malformed JSON, unknown
 /// keys, wrong types, wrong sizes and values that fail Validate().
 Scenario ReadScenarioJson(const std::string& json, const std::string& source);
-/// Reads a scenario file; throws std::invalid_argument naming the file if it cannot be read.
+/// Reads a scenario file; throws std::invalid_argument naming the file if it cannot be read. A relative
+/// plant.urdf that exists next to the file becomes that file's absolute path, so that the scenario names
+/// the same URDF wherever it is printed or run from.
 Scenario ReadScenarioFile(const std::string& path);
 
 /// "simbody" / "analytic", and the inverse (throws std::invalid_argument for another name).

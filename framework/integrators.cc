@@ -211,12 +211,13 @@ double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
                                        name(), t, t_limit));
   }
   // A step that would end within this distance of t_limit ends exactly on it, so that no sliver remains: the
-  // rounding of t accumulated over many steps, bounded by a millionth of what remains so that a large time
-  // (an epoch timestamp) does not stretch a step.
-  const double snap = std::min(1e-10 * std::max(1.0, std::abs(t_limit)), 1e-6 * remaining);
+  // rounding of t accumulated over many steps, bounded by a thousandth of the step so that a large time (an
+  // epoch timestamp) does not stretch it.
+  const double snap_base = 1e-10 * std::max(1.0, std::abs(t_limit));
+  const auto snap = [snap_base](double h) { return std::min(snap_base, 1e-3 * h); };
   if (!is_error_controlled()) {
     double h = config_.fixed_step;
-    const bool last = h >= remaining - snap;
+    const bool last = h >= remaining - snap(h);
     if (last) h = remaining;
     Stages(t, x, h, x_new_);
     x.swap(x_new_);
@@ -236,7 +237,7 @@ double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
   double h = std::min(h_next_, config_.max_step);
   const double exponent = -1.0 / (std::min(tableau_.order, tableau_.embedded_order) + 1);
   while (true) {
-    const bool last = h >= remaining - snap;
+    const bool last = h >= remaining - snap(h);
     const double h_try = last ? remaining : h;
     Stages(t, x, h_try, x_new_);
     const double err = ErrorNorm(x, x_new_);

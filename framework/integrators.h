@@ -52,7 +52,7 @@ class Integrator {
   void Initialize(int n, DerivativeFunction f, double* stage_storage = nullptr);
   /// Takes one accepted step from (t, x), ending exactly at t_limit if it would reach it. Updates t and x;
   /// returns the step taken. Throws std::runtime_error (with t and the step) if error control needs a
-  /// step below min_step.
+  /// step below min_step, and std::logic_error if t_limit is not after t.
   double Step(double& t, Eigen::VectorXd& x, double t_limit);
   /// One step of exactly h from (t, x) into x_out, without error control.
   void RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);

@@ -86,6 +86,9 @@ void Simulator::Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x
 }
 
 bool Simulator::HandleStatus(const EventStatus& status, int leaf) {
+  // Any handler is given the leaf's mutable context: whatever it did to the discrete state is checked
+  // (after a failure, the failure is the message).
+  if (leaf >= 0 && status.severity() != EventStatus::Severity::kFailed) CheckDiscreteState(leaf);
   switch (status.severity()) {
     case EventStatus::Severity::kSucceeded:
       return false;
@@ -296,7 +299,6 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
     if (e.declaration->kind != PeriodicEventDeclaration::Kind::kDiscreteUpdate || e.next_time() > due) continue;
     ++stats_.discrete_updates;
     stop |= HandleStatus(e.declaration->handler(*leaf_contexts[e.leaf]), e.leaf);
-    CheckDiscreteState(e.leaf);
     updated = true;
   }
   if (updated) {
@@ -339,6 +341,9 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     // Moved in time: the periodic events start over from t, as at Initialize (those due at t run now).
     SchedulePeriodicEvents(t);
     if (RunPeriodicEventsDueAt(t)) return FinishAdvance(t);
+  } else if (NextPeriodicEventTime() <= t && RunPeriodicEventsDueAt(t)) {
+    // Events still due at t: an earlier call threw while handling them.
+    return FinishAdvance(t);
   }
   EvaluateWitnesses(&w_before_);
   while (t < t_final && !stop_requested_) {
@@ -348,6 +353,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     if (!witnesses_.empty()) x0_ = x_;
     integrator_->Step(t, x_, t_limit);
     context_->SetTimeAndContinuousState(t, x_);
+    t_reached_ = t;  // before anything below may throw: a later call resumes from here
     ++stats_.steps;
     if (!LeafSystem::AllFinite(x_.data(), x_.size())) CheckContinuousState();
     if (!witnesses_.empty()) {
@@ -357,6 +363,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
       if (any) {
         LocateWitnessCrossing(t0);
         t = context_->get_time();
+        t_reached_ = t;
         CheckContinuousState();
       }
       w_before_.swap(w_after_);

@@ -2,6 +2,7 @@
 // and the classical adaptive one, compared on the same scenario. Writes report.json, report.md, CSV logs,
 // the five figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed, 2 bad input.
 
+#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -182,7 +183,18 @@ constexpr const char* kOutputs[] = {"report.json", "report.md", "diagram.dot", "
                                     "fig4_velocity.png", "fig5_input.png"};
 
 /// Moves this run's outputs from `staging` into `out` and removes the earlier run's that it did not write.
+/// Every target is checked first (absent or a file), so that a folder in the way stops the publication
+/// before anything is moved, not halfway.
 void Publish(const fs::path& staging, const fs::path& out) {
+  for (const char* name : kOutputs) {
+    std::error_code ec;
+    const fs::file_status status = fs::symlink_status(out / name, ec);
+    if (fs::exists(status) && !fs::is_regular_file(status) && !fs::is_symlink(status)) {
+      throw std::runtime_error(fmt::format("--out: '{}' is in the way of an output file (it is not a file); the "
+                                           "outputs are left in '{}'",
+                                           (out / name).string(), staging.string()));
+    }
+  }
   for (const char* name : kOutputs) {
     if (fs::exists(staging / name)) {
       fs::rename(staging / name, out / name);
@@ -192,14 +204,30 @@ void Publish(const fs::path& staging, const fs::path& out) {
   }
 }
 
-/// Removes a folder and what is left in it when it goes out of scope, however main ends.
+/// Removes a folder and what is left in it when it goes out of scope, however main ends (unless `keep`).
 struct RemovedOnExit {
   std::string dir;
+  bool keep = false;
   ~RemovedOnExit() {
     std::error_code ec;
-    if (!dir.empty()) fs::remove_all(dir, ec);
+    if (!dir.empty() && !keep) fs::remove_all(dir, ec);
   }
 };
+
+constexpr const char* kStagingPrefix = ".paper_comparison.tmp-";
+
+/// Removes the staging folders in `out` of runs that were killed (their process is gone).
+void RemoveDeadStaging(const fs::path& out) {
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(out, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind(kStagingPrefix, 0) != 0) continue;
+    char* end = nullptr;
+    const long pid = std::strtol(name.c_str() + std::strlen(kStagingPrefix), &end, 10);
+    if (pid <= 0 || *end != '\0') continue;
+    if (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) fs::remove_all(entry.path(), ec);
+  }
+}
 
 }  // namespace
 
@@ -293,7 +321,8 @@ int main(int argc, char** argv) {
     if (!test) throw BadInput(fmt::format("--out: folder '{}' is not writable", out_dir));
     test.close();
     fs::remove(probe);
-    staging_dir.dir = (fs::path(out_dir) / fmt::format(".paper_comparison.tmp-{}", getpid())).string();
+    RemoveDeadStaging(out_dir);
+    staging_dir.dir = (fs::path(out_dir) / fmt::format("{}{}", kStagingPrefix, getpid())).string();
     fs::remove_all(staging_dir.dir);
     fs::create_directory(staging_dir.dir, ec);
     if (ec) throw BadInput(fmt::format("--out: cannot create folder '{}': {}", staging_dir.dir, ec.message()));
@@ -372,7 +401,12 @@ int main(int argc, char** argv) {
         exit_code = 1;
       }
     }
-    Publish(staging, out_dir);
+    try {
+      Publish(staging, out_dir);
+    } catch (...) {
+      staging_dir.keep = true;  // this run's outputs, where the message says they are
+      throw;
+    }
     std::cout << ReportMarkdown(scenario, design, runs);
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";

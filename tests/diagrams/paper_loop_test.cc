@@ -144,6 +144,9 @@ TEST(ScenarioTest, RelativeUrdfIsFoundNextToTheScenarioFile) {
   std::ofstream(dir / "scenario.json") << R"({"plant": {"urdf": "arms/mine.urdf"}})";
   const Scenario s = ReadScenarioFile((dir / "scenario.json").string());
   EXPECT_EQ(s.ResolvedUrdf(), (dir / "arms" / "mine.urdf").string());
+  // Made absolute on reading: a printed scenario (--print-scenario, report.json) names the same file.
+  EXPECT_EQ(s.urdf, (dir / "arms" / "mine.urdf").string());
+  EXPECT_THAT(ScenarioToJson(s), HasSubstr((dir / "arms" / "mine.urdf").string()));
   // Not next to it (nor in the working directory): the source tree's bundled arms.
   std::ofstream(dir / "bundled.json") << R"({"plant": {"urdf": "models/urdf/two_link_arm.urdf"}})";
   EXPECT_EQ(ReadScenarioFile((dir / "bundled.json").string()).ResolvedUrdf(),

@@ -139,6 +139,27 @@ TEST(PaperComparisonOutputTest, AnyFolderNameIsSafeAndARunReplacesTheLastRunsFil
   for (const auto& entry : fs::directory_iterator(out)) {
     EXPECT_THAT(entry.path().string(), ::testing::Not(HasSubstr(".tmp"))) << "a staging file was left";
   }
+  // A folder where an output goes: nothing is moved (not half the set), and the message says where the
+  // outputs are.
+  fs::create_directories(out / "classical.csv" / "inside");
+  const std::string before = ReadFile(out / "report.json");
+  const Outcome blocked = Execute("--t-final 0.2 --no-plots --out \"" + out.string() + "\"");
+  EXPECT_EQ(blocked.exit_code, 1) << blocked.output;
+  EXPECT_THAT(blocked.output, HasSubstr("classical.csv' is in the way of an output file"));
+  EXPECT_EQ(ReadFile(out / "report.json"), before);
+  // A staging folder of a run that was killed is removed by the next run.
+  fs::create_directories(out / ".paper_comparison.tmp-999999999" / "x");
+  fs::remove_all(out / "classical.csv");
+  for (const auto& entry : fs::directory_iterator(out)) {
+    if (entry.path().filename().string().rfind(".paper_comparison.tmp-", 0) == 0 &&
+        entry.path().filename() != ".paper_comparison.tmp-999999999") {
+      fs::remove_all(entry.path());  // the blocked run's, kept on purpose
+    }
+  }
+  const Outcome after = Execute("--t-final 0.2 --no-plots --out \"" + out.string() + "\"");
+  EXPECT_EQ(after.exit_code, 0) << after.output;
+  EXPECT_FALSE(fs::exists(out / ".paper_comparison.tmp-999999999"));
+  EXPECT_TRUE(fs::exists(out / "classical.csv"));
   fs::remove_all(root);
 }
 

@@ -444,6 +444,53 @@ TEST(SimulatorTest, AMonitorSeesEveryStepAndCanStopOrFailTheRun) {
                                                       HasSubstr("the arm left the workspace"))));
 }
 
+TEST(SimulatorTest, ALongFixedStepRunTakesExactlyItsSteps) {
+  // t drifts from k·h by rounding over 600000 steps; the last step must still land on t_final, with no
+  // sliver step after it.
+  test::Decay decay(1.0);
+  Simulator simulator(decay);
+  simulator.AdvanceTo(600.0);
+  EXPECT_EQ(simulator.get_statistics().steps, 600000);
+  EXPECT_EQ(simulator.get_context().get_time(), 600.0);
+}
+
+TEST(SimulatorTest, AResumedRunDoesNotRepeatTheEventsOfTheTimeItThrewAt) {
+  Sampler sampler(0.1, 0.0);
+  Simulator simulator(sampler);
+  bool failed_once = false;
+  simulator.set_monitor([&](const Context& c) {
+    if (c.get_time() >= 0.2 - 1e-12 && !failed_once) {
+      failed_once = true;
+      return EventStatus::Failed("a transient fault");
+    }
+    return EventStatus::Succeeded();
+  });
+  EXPECT_THROW(simulator.AdvanceTo(0.35), std::runtime_error);
+  EXPECT_EQ(sampler.updates.size(), 3u);  // 0, 0.1, 0.2
+  simulator.AdvanceTo(0.35);
+  ASSERT_EQ(sampler.updates.size(), 4u);  // then 0.3, and 0.2 not again
+  EXPECT_NEAR(sampler.updates.back(), 0.3, 1e-12);
+}
+
+TEST(SimulatorTest, DiscreteStateResizedByAPublishHandlerIsRefused) {
+  class Shrinker final : public LeafSystem {
+   public:
+    Shrinker() {
+      set_name("shrinker");
+      DeclareDiscreteState(Eigen::VectorXd::Zero(3));
+      DeclarePerStepPublishEvent([](Context& c) {
+        if (c.get_time() > 0.01) c.get_mutable_discrete_state(0) = Eigen::VectorXd::Zero(1);
+        return EventStatus::Succeeded();
+      });
+    }
+  };
+  Shrinker shrinker;
+  Simulator simulator(shrinker);
+  EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("system 'shrinker': discrete state group 0 has 1 entries"),
+                                                      HasSubstr("declared with 3"))));
+}
+
 TEST(SimulatorTest, UnfixedDiagramInputIsRefusedAtInitialize) {
   DiagramBuilder builder;
   auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, 1.0));
