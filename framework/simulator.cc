@@ -351,7 +351,14 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     const double t_limit = std::min(t_event, t_final);
     const double t0 = t;
     if (!witnesses_.empty()) x0_ = x_;
-    integrator_->Step(t, x_, t_limit);
+    try {
+      integrator_->Step(t, x_, t_limit);
+    } catch (...) {
+      // A stage failed (a NaN, a block's own error): the context goes back to the last accepted step, the
+      // state the logs end at, rather than the stage's trial state. The error names the stage's time.
+      context_->SetTimeAndContinuousState(t, x_);
+      throw;
+    }
     context_->SetTimeAndContinuousState(t, x_);
     t_reached_ = t;  // before anything below may throw: a later call resumes from here
     ++stats_.steps;

@@ -43,8 +43,9 @@ struct SimulatorStatus {
 /// logger's amortized storage growth aside).
 ///
 /// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, a derivative,
-/// the continuous state (checked after every step) or a discrete state, a handler that failed, an integrator that cannot meet its tolerance. The context keeps
-/// everything up to the failure (e.g. what loggers recorded).
+/// the continuous state (checked after every step) or a discrete state, a handler that failed, an
+/// integrator that cannot meet its tolerance. The context keeps everything up to the failure (e.g. what
+/// loggers recorded); a failure inside a step leaves it at the last accepted step.
 class Simulator {
  public:
   /// Simulates `system` from `context` (default: a default context). The system must outlive the simulator.

@@ -187,8 +187,10 @@ TEST(SimulatorTest, NanDerivativeMidRunNamesSystemStateAndTime) {
   EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
               ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'blowup'"), HasSubstr("continuous state z"), HasSubstr("nan"),
                                                       HasSubstr("at t = 0."))));
-  // What was integrated before the failure is kept.
-  EXPECT_NEAR(simulator.get_context().get_time(), 0.3, 2e-3);
+  // What was integrated before the failure is kept: the context is at the last accepted step (t = 0.299,
+  // z = 0.299), not at the stage (t = 0.3) whose derivative was NaN.
+  EXPECT_NEAR(simulator.get_context().get_time(), 0.299, 1e-12);
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.299, 1e-12);
 }
 
 // ż = rate, a state with no output port (so no output check sees it).
