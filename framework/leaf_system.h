@@ -237,6 +237,16 @@ class LeafSystem : public System {
   void DeclareWitnessFunction(std::string name, WitnessDirection direction,
                               std::function<double(const Context&)> function, PublishHandler handler = {});
 
+  /// The value of this block's own input `port` in `context`, the context the framework handed the block's
+  /// function: InputPort::Eval without its check that the context is this system's (a block's functions
+  /// read their inputs many times per evaluation). Throws std::logic_error naming the port if it has no
+  /// value.
+  template <class T>
+  const T& EvalInput(const Context& context, const InputPort<T>& port) const {
+    const AbstractValue* value = context.input_value(port.get_index());
+    if (value == nullptr) ThrowInputHasNoValue(port);
+    return static_cast<const Value<T>*>(value)->get();
+  }
   /// The value of vector input `i`; throws std::logic_error naming the port if it has none.
   const Eigen::VectorXd& EvalVectorInput(const Context& context, int i) const;
   template <class T>

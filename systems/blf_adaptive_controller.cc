@@ -131,20 +131,20 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
       "r", n_,
       [this](const Context& c, Eigen::VectorXd* r) {
         const double alpha = c.get_numeric_parameter(alpha_)[0];
-        *r = q_->Eval(c) - q_d_->Eval(c);
+        *r = EvalInput(c, *q_) - EvalInput(c, *q_d_);
         *r *= alpha;
-        *r += qdot_->Eval(c) - qdot_d_->Eval(c);
+        *r += EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_);
       },
       std::vector<int>{0, 1, 2, 3});
   e_ = &DeclareVectorOutputPort(
-      "e", n_, [this](const Context& c, Eigen::VectorXd* e) { *e = q_->Eval(c) - q_d_->Eval(c); },
+      "e", n_, [this](const Context& c, Eigen::VectorXd* e) { *e = EvalInput(c, *q_) - EvalInput(c, *q_d_); },
       std::vector<int>{0, 2});
   barrier_ = &DeclareVectorOutputPort(
       "barrier", 1,
       [this](const Context& c, Eigen::VectorXd* b) {
         const double alpha = c.get_numeric_parameter(alpha_)[0];
         const double kappa = c.get_numeric_parameter(kappa_)[0];
-        VecN r = (qdot_->Eval(c) - qdot_d_->Eval(c)) + alpha * (q_->Eval(c) - q_d_->Eval(c));
+        VecN r = (EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_)) + alpha * (EvalInput(c, *q_) - EvalInput(c, *q_d_));
         (*b)[0] = kappa * kappa - r.squaredNorm();
       },
       std::vector<int>{0, 1, 2, 3});
@@ -155,7 +155,7 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
 EventStatus BlfAdaptiveController::CheckInitialBarrier(const Context& c) const {
   const double alpha = c.get_numeric_parameter(alpha_)[0];
   const double kappa = c.get_numeric_parameter(kappa_)[0];
-  const VecN r = (qdot_->Eval(c) - qdot_d_->Eval(c)) + alpha * (q_->Eval(c) - q_d_->Eval(c));
+  const VecN r = (EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_)) + alpha * (EvalInput(c, *q_) - EvalInput(c, *q_d_));
   if (r.norm() < kappa) return EventStatus::Succeeded();
   return EventStatus::Failed(fmt::format(
       "the initial filtered tracking error ||r(0)|| = {:.6g} is not inside the barrier set ||r|| < kappa = {:.6g}; "
@@ -179,7 +179,7 @@ void BlfAdaptiveController::CalcVFor(const Context& c, Eigen::VectorXd* v) const
   const auto K1 = S::template View<N, N>(c.get_numeric_parameter(K1_).data(), n_, n_);
   // The derivatives need the same terms at the same context: keep them for CalcDerivativesFor.
   auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
-  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+  terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                 internal::Segment<M>(c.get_continuous_state(), theta_hat_offset(), m_));
   terms.version = c.version();
   *v = terms.v;
@@ -202,7 +202,7 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
   // Computing v at this very context left the same terms in the cache; otherwise compute them into it.
   auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
   if (terms.version != c.version()) {
-    terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+    terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                   theta_hat);
     terms.version = c.version();
   }
@@ -213,7 +213,7 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
         "{:.9g}); the BLF laws are undefined beyond it",
         kBlock, GetDescription(), c.get_time(), terms.r.squaredNorm(), kappa * kappa, terms.r.norm(), kappa));
   }
-  const typename S::VecN delta_tau = tau_->Eval(c) - terms.v;
+  const typename S::VecN delta_tau = EvalInput(c, *tau_) - terms.v;
   const typename S::VecN r_d = terms.r - r1;
   const typename S::VecN weighted = terms.r / barrier + r_d;
 

@@ -63,11 +63,11 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
   r_ = &DeclareVectorOutputPort(
       "r", n_,
       [this](const Context& c, Eigen::VectorXd* r) {
-        *r = (qdot_->Eval(c) - qdot_d_->Eval(c)) + c.get_numeric_parameter(alpha_)[0] * (q_->Eval(c) - q_d_->Eval(c));
+        *r = (EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_)) + c.get_numeric_parameter(alpha_)[0] * (EvalInput(c, *q_) - EvalInput(c, *q_d_));
       },
       std::vector<int>{0, 1, 2, 3});
   e_ = &DeclareVectorOutputPort(
-      "e", n_, [this](const Context& c, Eigen::VectorXd* e) { *e = q_->Eval(c) - q_d_->Eval(c); },
+      "e", n_, [this](const Context& c, Eigen::VectorXd* e) { *e = EvalInput(c, *q_) - EvalInput(c, *q_d_); },
       std::vector<int>{0, 2});
   theta_hat_ = &DeclareStateOutputPort("theta_hat", 0, m_);
 }
@@ -76,7 +76,7 @@ void ClassicalAdaptiveController::CalcTau(const Context& c, Eigen::VectorXd* tau
   const double alpha = c.get_numeric_parameter(alpha_)[0];
   const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
   Terms terms;
-  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+  terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                 c.get_continuous_state());
   *tau = terms.v;
 }
@@ -86,7 +86,7 @@ void ClassicalAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen:
   const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
   const Eigen::Map<const Eigen::MatrixXd> Gamma(c.get_numeric_parameter(Gamma_).data(), m_, m_);
   Terms terms;
-  terms.Compute(*model_, alpha, q_->Eval(c), qdot_->Eval(c), q_d_->Eval(c), qdot_d_->Eval(c), qddot_d_->Eval(c), K1,
+  terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                 c.get_continuous_state());
   // θ̂̇ = Γ Yᵀ r.
   const auto YT_r = terms.RegressorTransposeTimes(terms.r);

@@ -57,7 +57,7 @@ void ManipulatorPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<
   const double* x = context.get_continuous_state().data();
   double* xdot = derivatives.data();
   std::copy(x + n_, x + 2 * n_, xdot);
-  model_->CalcJointAccelerations(x, x + n_, tau_->Eval(context).data(), xdot + n_);
+  model_->CalcJointAccelerations(x, x + n_, EvalInput(context, *tau_).data(), xdot + n_);
 }
 
 }  // namespace kappa::systems

@@ -29,7 +29,7 @@ const NormRecord& NormMonitor::GetRecord(const Context& context) const {
 EventStatus NormMonitor::Observe(Context& context) const {
   auto& record = context.get_mutable_abstract_state<NormRecord>(0);
   const double t = context.get_time();
-  const double norm = u_->Eval(context).norm();
+  const double norm = EvalInput(context, *u_).norm();
   const bool violated = strict_ ? !(norm < bound_) : !(norm <= bound_);
   if (record.samples == 0 || norm > record.max_norm) {
     record.max_norm = norm;

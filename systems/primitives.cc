@@ -34,7 +34,7 @@ Gain::Gain(const Eigen::MatrixXd& K) : K_(K) {
 }
 
 void Gain::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
-  const Eigen::VectorXd& u = u_->Eval(context);
+  const Eigen::VectorXd& u = EvalInput(context, *u_);
   if (scalar_) {
     // k·I: one multiply per entry.
     const double k = *scalar_;
@@ -97,7 +97,7 @@ Demultiplexer::Demultiplexer(std::vector<int> sizes) {
   for (size_t i = 0; i < sizes.size(); ++i) {
     const int offset = offsets_[i], size = sizes[i];
     DeclareVectorOutputPort(fmt::format("y{}", i), size, [this, offset, size](const Context& c, Eigen::VectorXd* y) {
-      *y = u_->Eval(c).segment(offset, size);
+      *y = EvalInput(c, *u_).segment(offset, size);
     });
   }
 }
@@ -112,7 +112,7 @@ Integrator::Integrator(const Eigen::VectorXd& x0) {
 }
 
 void Integrator::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
-  derivatives = u_->Eval(context);
+  derivatives = EvalInput(context, *u_);
 }
 
 ZeroOrderHold::ZeroOrderHold(int n, double period, double offset, const Eigen::VectorXd& initial) : period_(period) {
@@ -127,7 +127,7 @@ ZeroOrderHold::ZeroOrderHold(int n, double period, double offset, const Eigen::V
   y_ = &DeclareVectorOutputPort(
       "y", n, [held](const Context& c, Eigen::VectorXd* y) { *y = c.get_discrete_state(held); }, std::vector<int>{});
   DeclarePeriodicDiscreteUpdateEvent(period, offset, [this, held](Context& c) {
-    c.get_mutable_discrete_state(held) = u_->Eval(c);
+    c.get_mutable_discrete_state(held) = EvalInput(c, *u_);
     return EventStatus::Succeeded();
   });
 }

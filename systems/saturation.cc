@@ -15,16 +15,16 @@ Saturation::Saturation(Kind kind, int n, Eigen::VectorXd lower, Eigen::VectorXd 
     for (int i = 0; i < n; ++i) {
       if (std::isfinite(upper_[i])) {
         DeclareWitnessFunction(fmt::format("u[{}] = upper", i), WitnessDirection::kCrossesZero,
-                               [this, i](const Context& c) { return u_->Eval(c)[i] - upper_[i]; });
+                               [this, i](const Context& c) { return EvalInput(c, *u_)[i] - upper_[i]; });
       }
       if (std::isfinite(lower_[i])) {
         DeclareWitnessFunction(fmt::format("u[{}] = lower", i), WitnessDirection::kCrossesZero,
-                               [this, i](const Context& c) { return u_->Eval(c)[i] - lower_[i]; });
+                               [this, i](const Context& c) { return EvalInput(c, *u_)[i] - lower_[i]; });
       }
     }
   } else {
     DeclareWitnessFunction("|u| = radius", WitnessDirection::kCrossesZero,
-                           [this](const Context& c) { return u_->Eval(c).norm() - radius_; });
+                           [this](const Context& c) { return EvalInput(c, *u_).norm() - radius_; });
   }
 }
 
@@ -67,7 +67,7 @@ std::unique_ptr<Saturation> Saturation::NormBall(int n, double radius) {
 }
 
 void Saturation::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
-  const Eigen::VectorXd& u = u_->Eval(context);
+  const Eigen::VectorXd& u = EvalInput(context, *u_);
   if (kind_ == Kind::kBox) {
     *y = u.cwiseMax(lower_).cwiseMin(upper_);
     return;

@@ -48,7 +48,7 @@ SimbodyPlant::~SimbodyPlant() = default;
 void SimbodyPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   const auto x = context.get_continuous_state();
   derivatives.head(n_) = x.tail(n_);
-  dynamics_->CalcAcceleration(x.data(), x.data() + n_, tau_->Eval(context).data(), derivatives.data() + n_);
+  dynamics_->CalcAcceleration(x.data(), x.data() + n_, EvalInput(context, *tau_).data(), derivatives.data() + n_);
 }
 
 }  // namespace kappa::systems

@@ -53,7 +53,7 @@ VectorLogger::VectorLogger(int n, double period, std::vector<std::string> column
 
 EventStatus VectorLogger::Record(Context& context) const {
   auto& log = context.get_mutable_abstract_state<VectorLog>(0);
-  const Eigen::VectorXd& u = u_->Eval(context);
+  const Eigen::VectorXd& u = EvalInput(context, *u_);
   log.times.push_back(context.get_time());
   log.values.insert(log.values.end(), u.data(), u.data() + u.size());
   return EventStatus::Succeeded();
