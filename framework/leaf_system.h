@@ -243,9 +243,7 @@ class LeafSystem : public System {
   /// value.
   template <class T>
   const T& EvalInput(const Context& context, const InputPort<T>& port) const {
-    const AbstractValue* value = context.input_value(port.get_index());
-    if (value == nullptr) ThrowInputHasNoValue(port);
-    return static_cast<const Value<T>*>(value)->get();
+    return internal::InputValue(context, port);
   }
   /// The value of vector input `i`; throws std::logic_error naming the port if it has none.
   const Eigen::VectorXd& EvalVectorInput(const Context& context, int i) const;
@@ -288,7 +286,7 @@ class LeafSystem : public System {
     Kind kind = Kind::kVector;
     int first = 0, size = 0;                          // kStateSlice: the entries; kGroupMember: first = leader
                                                       // kGroup: size = number of ports, from this one on
-    int declared_size = 0;                            // every vector kind: the port's size
+    int declared_size = 0;                            // every vector kind: the port's size, copied here for the sweep
     VectorGroupCalc group;                            // kGroup
     VectorCalc vector;                                // kVector
     std::function<void(const Context&)> abstract;     // kAbstract

@@ -117,12 +117,21 @@ class System {
 /// Throws std::invalid_argument naming `port` and the system `context` belongs to.
 [[noreturn]] void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context);
 
+namespace internal {
+/// The value of `port` in `context`, which must be a context of the port's system (not checked here);
+/// throws std::logic_error naming the port if it has none. InputPort::Eval and LeafSystem::EvalInput.
+template <class T>
+const T& InputValue(const Context& context, const InputPort<T>& port) {
+  const AbstractValue* value = context.input_value(port.get_index());
+  if (value == nullptr) ThrowInputHasNoValue(port);
+  return static_cast<const Value<T>*>(value)->get();
+}
+}  // namespace internal
+
 template <class T>
 const T& InputPort<T>::Eval(const Context& context) const {
   if (&context.get_system() != &get_system()) ThrowContextOfAnotherSystem(*this, context);
-  const AbstractValue* value = context.input_value(get_index());
-  if (value == nullptr) ThrowInputHasNoValue(*this);
-  return static_cast<const Value<T>*>(value)->get();
+  return internal::InputValue(context, *this);
 }
 
 template <class T>

@@ -42,25 +42,22 @@ struct BadInput : std::runtime_error {
 };
 
 Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
+  const auto bad = [&] {
+    return BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
+  };
   std::vector<double> values;
   std::stringstream in(text);
   std::string item;
   // getline drops an empty last field ("0.1,1.9,"): a trailing comma is refused here.
-  if (!text.empty() && text.back() == ',') {
-    throw BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
-  }
+  if (!text.empty() && text.back() == ',') throw bad();
   while (std::getline(in, item, ',')) {
     char* end = nullptr;
     errno = 0;
     const double v = std::strtod(item.c_str(), &end);
-    if (item.empty() || end == item.c_str() || *end != '\0' || errno != 0 || !std::isfinite(v)) {
-      throw BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
-    }
+    if (item.empty() || end == item.c_str() || *end != '\0' || errno != 0 || !std::isfinite(v)) throw bad();
     values.push_back(v);
   }
-  if (values.size() != 2) {
-    throw BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
-  }
+  if (values.size() != 2) throw bad();
   return Eigen::Vector2d(values[0], values[1]);
 }
 

@@ -179,6 +179,19 @@ class DiscreteGrows final : public LeafSystem {
   }
 };
 
+/// `block`, named `name`, with its output 0 (of size n) sampled by a VectorLogger "log" every 0.1 s.
+struct Logged {
+  std::unique_ptr<Diagram> diagram;
+  const systems::VectorLogger* logger;
+};
+Logged LogBlock(const std::string& name, std::unique_ptr<LeafSystem> block, int n) {
+  DiagramBuilder b;
+  auto* source = b.AddNamedSystem(name, std::move(block));
+  auto* logger = b.AddNamedSystem("log", std::make_unique<systems::VectorLogger>(n, 0.1));
+  b.Connect(source->get_output_port(0), logger->get_input_port());
+  return {b.Build(), logger};
+}
+
 /// ẋ = −λ x: stiff for large λ (the framework tests' block).
 using test::Decay;
 
@@ -579,17 +592,13 @@ std::vector<ThrowRow> RunTimeRows() {
       // The output is first read after t = 0.5 by the logger's sample at t = 0.6 (derivative evaluations
       // compute only the outputs that reach state).
       Throws<RE>("simulation_nan_output_mid_run", {"system 'nan_block' output port 'y' entry 0 is nan at t = 0.6"}, [] {
-        DiagramBuilder b;
-        auto* block = b.AddNamedSystem("nan_block", std::make_unique<NanAfterHalfSecond>());
-        auto* logger = b.AddNamedSystem("log", std::make_unique<systems::VectorLogger>(1, 0.1));
-        b.Connect(block->get_output_port(0), logger->get_input_port());
-        auto diagram = b.Build();
-        Simulator sim(*diagram);
+        const Logged logged = LogBlock("nan_block", std::make_unique<NanAfterHalfSecond>(), 1);
+        Simulator sim(*logged.diagram);
         try {
           sim.AdvanceTo(1.0);
         } catch (const std::runtime_error&) {
-          const Context& c = diagram->GetSubsystemContext(*logger, sim.get_context());
-          const systems::VectorLog& log = logger->GetLog(c);
+          const Context& c = logged.diagram->GetSubsystemContext(*logged.logger, sim.get_context());
+          const systems::VectorLog& log = logged.logger->GetLog(c);
           // Samples at t = 0, 0.1, ..., 0.5, each equal to its time.
           EXPECT_EQ(log.num_samples(), 6);
           for (int k = 0; k < log.num_samples(); ++k) {
@@ -628,12 +637,8 @@ std::vector<ThrowRow> RunTimeRows() {
       // Read first by the logger's sample at t = 0.6.
       Throws<RE>("simulation_output_resized_mid_run",
                  {"system 'grows' output port 'y' has 3 entries at t = 0.6", "declared with 2", "not resize it"}, [] {
-                   DiagramBuilder b;
-                   auto* block = b.AddNamedSystem("grows", std::make_unique<GrowsAfterHalfSecond>());
-                   auto* logger = b.AddNamedSystem("log", std::make_unique<systems::VectorLogger>(2, 0.1));
-                   b.Connect(block->get_output_port(0), logger->get_input_port());
-                   auto diagram = b.Build();
-                   Simulator sim(*diagram);
+                   const Logged logged = LogBlock("grows", std::make_unique<GrowsAfterHalfSecond>(), 2);
+                   Simulator sim(*logged.diagram);
                    sim.AdvanceTo(1.0);
                  }),
       Throws<RE>("simulation_discrete_state_resized",
