@@ -1,6 +1,7 @@
 #include "models/simbody_manipulator.h"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 #include <Eigen/Eigenvalues>
@@ -71,6 +72,18 @@ SimbodyDynamics::SimbodyDynamics(UrdfModel model)
   if (n_ == 0) return;
   Eigen::MatrixXd M(n_, n_);
   CalcMassMatrix(Eigen::VectorXd::Zero(n_), M);
+  // Origins far enough out (|p|^2 past the double range) give an infinite or NaN M; the eigen solver
+  // would then report NaN eigenvalues as a "singular" matrix and blame the wrong thing.
+  for (Eigen::Index j = 0; j < n_; ++j) {
+    for (Eigen::Index i = 0; i < n_; ++i) {
+      if (!std::isfinite(M(i, j))) {
+        throw std::invalid_argument(fmt::format(
+            "URDF '{}': the mass matrix at q = 0 is not finite (entry ({}, {}) = {}, joints '{}' and '{}'): a joint "
+            "origin or mass centre of the links they carry is too far out to compute with",
+            model_.source(), i, j, M(i, j), model_.joints()[i].name, model_.joints()[j].name));
+      }
+    }
+  }
   const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(M);
   const double smallest = eigen.eigenvalues()[0], largest = eigen.eigenvalues()[n_ - 1];
   if (!(smallest > 1e-12 * std::max(largest, 1e-300))) {

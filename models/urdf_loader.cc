@@ -1,6 +1,7 @@
 #include "models/urdf_loader.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -44,6 +45,23 @@ class CapturingOutputHandler final : public console_bridge::OutputHandler {
 
 // console_bridge's output handler is process-global: parses are serialized so that two threads loading
 // URDFs do not steal each other's messages, and the previous handler is always restored.
+// A SimTK exception's what() spans several indented lines (where it was thrown, the method, the
+// condition); an error message here is one line, so runs of white space become one space.
+std::string OneLine(const char* text) {
+  std::string out;
+  bool space = false;
+  for (const char* c = text; *c != '\0'; ++c) {
+    if (std::isspace(static_cast<unsigned char>(*c))) {
+      space = !out.empty();
+      continue;
+    }
+    if (space) out += ' ';
+    space = false;
+    out += *c;
+  }
+  return out;
+}
+
 std::mutex& UrdfdomMutex() {
   static std::mutex mutex;
   return mutex;
@@ -358,7 +376,12 @@ sb::Transform ToTransform(const urdf::Pose& pose) {
   return sb::Transform(ToRotation(pose.rotation), sb::Vec3(pose.position.x, pose.position.y, pose.position.z));
 }
 
-sb::MassProperties ToMassProperties(const RawInertial& in) {
+// Simbody keeps a body's inertia about the body origin and shifts it back to the mass centre when the
+// multibody system is built, refusing a result that is no longer a physical inertia. A mass centre far from
+// the link origin (m |c|^2 swamping the central moments) loses the central inertia to rounding on that
+// round trip. Simbody's refusal is a SimTK exception thrown from realizeTopology that names no body; the
+// same round trip is made here, per link, so the error names the link and its <inertial><origin xyz>.
+sb::MassProperties ToMassProperties(const Checker& check, const std::string& link, const RawInertial& in) {
   urdf::Rotation r;
   r.setFromRPY(in.rpy.x(), in.rpy.y(), in.rpy.z());
   const sb::Rotation R_LI = ToRotation(r);  // inertial frame I in link frame L
@@ -371,7 +394,18 @@ sb::MassProperties ToMassProperties(const RawInertial& in) {
                             sb::Vec3(0.5 * (I_L(0, 1) + I_L(1, 0)), 0.5 * (I_L(0, 2) + I_L(2, 0)),
                                      0.5 * (I_L(1, 2) + I_L(2, 1))));
   const sb::Vec3 com = ToVec3(in.com);
-  return sb::MassProperties(in.mass, com, central.shiftFromMassCenter(-com, in.mass));
+  try {
+    const sb::MassProperties mass(in.mass, com, central.shiftFromMassCenter(-com, in.mass));
+    (void)mass.calcCentralInertia();
+    return mass;
+  } catch (const std::exception& e) {
+    check.Fail(fmt::format(
+        "link '{}': field <inertial><origin xyz> is ({}, {}, {}) m: the mass centre is too far from the link "
+        "origin for its inertia (ixx={} iyy={} izz={} kg m^2, mass {} kg) to survive the shift to the link "
+        "origin and back; Simbody says: {}",
+        link, in.com.x(), in.com.y(), in.com.z(), in.inertia(0, 0), in.inertia(1, 1), in.inertia(2, 2), in.mass,
+        OneLine(e.what())));
+  }
 }
 
 class Builder {
@@ -423,7 +457,7 @@ class Builder {
           "link '{}': field <inertial> is missing (only a link attached by a fixed joint may be massless)",
           link.name));
     }
-    const sb::MassProperties mass = link.has_inertial ? ToMassProperties(link.inertial)
+    const sb::MassProperties mass = link.has_inertial ? ToMassProperties(check_, link.name, link.inertial)
                                                       : sb::MassProperties(0, sb::Vec3(0), sb::Inertia(0));
     const sb::Body::Rigid body(mass);
     const sb::Transform X_PJ = ToTransform(parsed->parent_to_joint_origin_transform);
@@ -507,11 +541,18 @@ UrdfModel UrdfModel::FromString(const std::string& urdf_xml, const std::string& 
   impl->robot_name = parsed.model->getName();
   impl->source = source_name;
   impl->gravity_vector = gravity;
-  Builder(check, raw, *parsed.model, *impl).Build();
-
-  impl->gravity = sb::Force::Gravity(impl->forces, impl->matter, ToVec3(gravity));
-  impl->applied_forces = sb::Force::DiscreteForces(impl->forces, impl->matter);
-  impl->system.realizeTopology();
+  try {
+    Builder(check, raw, *parsed.model, *impl).Build();
+    impl->gravity = sb::Force::Gravity(impl->forces, impl->matter, ToVec3(gravity));
+    impl->applied_forces = sb::Force::DiscreteForces(impl->forces, impl->matter);
+    impl->system.realizeTopology();
+  } catch (const std::invalid_argument&) {
+    throw;
+  } catch (const std::exception& e) {
+    // The checks above are meant to leave Simbody nothing to refuse; should it refuse anyway, its
+    // exception (SimTK::Exception::Base, not one of the loader's documented types) becomes a bad-URDF error.
+    check.Fail(fmt::format("Simbody refused the multibody system built from it: {}", OneLine(e.what())));
+  }
   for (std::size_t i = 0; i < impl->joint_bodies.size(); ++i) {
     const sb::MobilizedBody& mobod = impl->matter.getMobilizedBody(impl->joint_bodies[i]);
     const sb::State& s = impl->system.getDefaultState();

@@ -20,6 +20,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <limits>
 #include <map>
 #include <memory>
@@ -952,6 +953,27 @@ std::vector<ThrowRow> UrdfRows() {
                                                 R"(<origin xyz="0 0 0"/>)");
                    models::SimbodyManipulator model(models::UrdfModel::FromString(p.Xml(), "probe.urdf"));
                  }),
+      // A mass centre 2.2e119 m out: Simbody's shift of the inertia to the link origin and back lost the
+      // central moments, and its SimTK exception (no documented type, naming no link) aborted the urdf fuzzer.
+      Throws<IA>("urdf_mass_centre_too_far", {"URDF 'probe.urdf': link 'arm'", "<inertial><origin xyz>",
+                                              "2.2e+119", "too far from the link origin", "Simbody says"},
+                 [] {
+                   Probe p;
+                   p.inertial = Probe::Inertial("1", R"(ixx="0.001" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02")",
+                                                R"(<origin xyz="0.2 2.2e119 0"/>)");
+                   models::UrdfModel::FromString(p.Xml(), "probe.urdf");
+                 }),
+      // The paper arm's elbow 1e300 m out along link 1: M(0) is NaN, which the singularity check reported as
+      // "moves no mass".
+      Throws<IA>("urdf_joint_origin_too_far", {"URDF 'far_elbow.urdf': the mass matrix at q = 0 is not finite",
+                                               "joints 'shoulder' and 'shoulder'", "too far out"},
+                 [] {
+                   std::ifstream in(kUrdfDir + "/two_link_arm.urdf");
+                   std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+                   const std::string elbow = R"(<origin xyz="0.5 0 0" rpy="0 0 0"/>)";
+                   xml.replace(xml.find(elbow), elbow.size(), R"(<origin xyz="1e300 0 0" rpy="0 0 0"/>)");
+                   models::SimbodyManipulator model(models::UrdfModel::FromString(xml, "far_elbow.urdf"));
+                 }),
       Throws<IA>("urdf_negative_damping", {"joint 'hinge'", "<dynamics damping>", "-0.5"}, ProbeWith([](Probe& p) {
                    p.extra = R"(<limit lower="-1" upper="1" effort="1" velocity="1"/><dynamics damping="-0.5"/>)";
                  })),
@@ -1414,7 +1436,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 253u) << "update the count when adding rows";
+  EXPECT_EQ(count, 255u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -314,6 +314,33 @@ TEST(UrdfLoaderTest, InertiaViolatesTriangleInequality) {
                     HasSubstr("triangle inequality"), HasSubstr("izz=2.422")));
 }
 
+// Simbody keeps the inertia about the link origin: m |c|^2 swamps the central moments when the mass centre
+// is far away, and the shift back to the centre then gives a tensor Simbody refuses. That refusal is a
+// SimTK exception from realizeTopology naming no link (the urdf fuzzer's abort, CI of stop 9); the loader
+// now refuses the link itself.
+TEST(UrdfLoaderTest, MassCentreTooFarFromTheLinkOriginIsRefusedNamingTheLink) {
+  for (const char* far : {"0.2 2.2e119 0", "0 0 1e170"}) {
+    SCOPED_TRACE(far);
+    OneJoint robot;
+    robot.inertial = fmt::format(R"(<inertial><origin xyz="{}"/><mass value="1"/>
+        <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial>)",
+                                 far);
+    std::string path;
+    EXPECT_THAT(InvalidArgument(robot, &path),
+                AllOf(HasSubstr(path), HasSubstr("link 'arm'"), HasSubstr("<inertial><origin xyz>"),
+                      HasSubstr("too far from the link origin"), HasSubstr("Simbody says")));
+  }
+}
+
+TEST(UrdfLoaderTest, DistantButRepresentableMassCentreLoads) {
+  // 1 km out, m |c|^2 = 1e6 against moments of 1e-3: rounding of ~1e-10 stays inside Simbody's slop.
+  OneJoint robot;
+  robot.inertial = R"(<inertial><origin xyz="1000 0 0"/><mass value="1"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial>)";
+  const UrdfModel model = UrdfModel::FromString(robot.Xml(), "far.urdf");
+  EXPECT_EQ(model.num_dofs(), 1);
+}
+
 TEST(UrdfLoaderTest, UnknownJointType) {
   OneJoint robot;
   robot.type = "ball";
