@@ -344,10 +344,12 @@ int main(int argc, char** argv) {
       const ControllerKind kind = loop.controller_kind;
       if (kind == kinds.front()) dot = loop.diagram->ToDot();
       const std::string name = kappa::diagrams::ToString(kind);
-      double last_report = -1;
+      // A line at each quarter of the horizon, and one at the end; three significant digits keep the times
+      // of a short horizon apart (0.1 s printed with one decimal gave "0.0, 0.0, 0.1, 0.1, 0.1").
+      double last_report = 0;
       RunResult run = kappa::diagrams::RunPaperLoop(scenario, loop, [&](double t) {
         if (t - last_report >= 0.25 * scenario.t_final || t >= scenario.t_final) {
-          std::cerr << fmt::format("paper_comparison: {}: t = {:.1f} / {} s\n", name, t, scenario.t_final);
+          std::cerr << fmt::format("paper_comparison: {}: t = {:.3g} / {:g} s\n", name, t, scenario.t_final);
           last_report = t;
         }
       });
