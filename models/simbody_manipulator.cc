@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <Eigen/Eigenvalues>
@@ -63,15 +64,38 @@ struct SimbodyDynamics::Workspace {
   sb::Vector dampings;
 };
 
+namespace {
+
+// Simbody reports failures as SimTK::Exception::Base, which is none of the types kappa documents; a call
+// into Simbody that fails rethrows `Error` naming the model and what was being done.
+template <typename Error>
+[[noreturn]] void RethrowFromSimbody(const UrdfModel& model, const std::string& doing, const std::exception& e) {
+  throw Error(fmt::format("URDF '{}': Simbody failed {}: {}", model.source(), doing, internal::OneLine(e.what())));
+}
+
+}  // namespace
+
+std::unique_ptr<SimbodyDynamics::Workspace> SimbodyDynamics::MakeWorkspace(const UrdfModel& model) {
+  try {
+    return std::make_unique<Workspace>(*model.impl());
+  } catch (const sb::Exception::Base& e) {
+    RethrowFromSimbody<std::invalid_argument>(model, "to place the arm at q = 0", e);
+  }
+}
+
 SimbodyDynamics::SimbodyDynamics(UrdfModel model)
-    : model_(std::move(model)), n_(model_.num_dofs()), dampings_(n_),
-      work_(std::make_unique<Workspace>(*model_.impl())) {
+    : model_(std::move(model)), n_(model_.num_dofs()), dampings_(n_), work_(MakeWorkspace(model_)) {
   for (int i = 0; i < n_; ++i) dampings_[i] = model_.joints()[i].damping;
-  // Each link's inertia can be physical while a joint still moves nothing (a point mass on its axis with no
-  // inertia about it): M(q) is then singular, and forward dynamics would be NaN from the first step.
-  if (n_ == 0) return;
+  if (n_ == 0) {
+    // Simbody's operators index coordinate 0 of an empty vector (SimTK::Exception::IndexOutOfRange).
+    throw std::invalid_argument(fmt::format(
+        "URDF '{}': robot '{}' has no movable joint (revolute, continuous or prismatic): there are no dynamics "
+        "to evaluate",
+        model_.source(), model_.robot_name()));
+  }
+  const Eigen::VectorXd zero = Eigen::VectorXd::Zero(n_);
   Eigen::MatrixXd M(n_, n_);
-  CalcMassMatrix(Eigen::VectorXd::Zero(n_), M);
+  CalcMassMatrix(zero, M);
   // Origins far enough out (|p|^2 past the double range) give an infinite or NaN M; the eigen solver
   // would then report NaN eigenvalues as a "singular" matrix and blame the wrong thing.
   for (Eigen::Index j = 0; j < n_; ++j) {
@@ -84,15 +108,39 @@ SimbodyDynamics::SimbodyDynamics(UrdfModel model)
       }
     }
   }
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(M);
-  const double smallest = eigen.eigenvalues()[0], largest = eigen.eigenvalues()[n_ - 1];
-  if (!(smallest > 1e-12 * std::max(largest, 1e-300))) {
-    Eigen::Index joint = 0;
-    eigen.eigenvectors().col(0).cwiseAbs().maxCoeff(&joint);
-    throw std::invalid_argument(fmt::format(
-        "URDF '{}': the mass matrix is singular at q = 0 (eigenvalues {:.3g} to {:.3g}): joint '{}' moves no mass or "
-        "inertia (give the links it carries a mass off its axis or an inertia about it)",
-        model_.source(), smallest, largest, model_.joints()[joint].name));
+  // Each link's inertia can be physical while a joint still moves nothing (a point mass on its axis with no
+  // inertia about it): M(q) is then singular, and forward dynamics would be NaN from the first step.
+  // Singular means to rounding (64 ulps of the largest eigenvalue): a small but real inertia, such as a
+  // wrist roll's 1e-12 kg m^2 beside an upper arm's 4, is ill-conditioned, and Simbody's O(n) operators
+  // handle it. Cholesky pivots bound the smallest eigenvalue from above, so pivots well clear of zero
+  // settle it without the O(n^3) eigen solve, which took 20 s on a 2000-joint chain.
+  const double singular = 64 * std::numeric_limits<double>::epsilon();
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(M);
+  const bool clear = ldlt.info() == Eigen::Success && ldlt.isPositive() &&
+                     ldlt.vectorD().minCoeff() > singular * M.diagonal().maxCoeff();
+  if (!clear) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(M);
+    const double smallest = eigen.eigenvalues()[0], largest = eigen.eigenvalues()[n_ - 1];
+    if (!(smallest > singular * std::max(largest, std::numeric_limits<double>::min()))) {
+      Eigen::Index joint = 0;
+      eigen.eigenvectors().col(0).cwiseAbs().maxCoeff(&joint);
+      throw std::invalid_argument(fmt::format(
+          "URDF '{}': the mass matrix is singular at q = 0 (eigenvalues {:.3g} to {:.3g}): joint '{}' moves no mass "
+          "or inertia (give the links it carries a mass off its axis or an inertia about it)",
+          model_.source(), smallest, largest, model_.joints()[joint].name));
+    }
+  }
+  // Finite M, yet gravity can still overflow (a mass of 1e308 kg times g): q̈ at rest would be NaN from the
+  // first step, blaming no link.
+  Eigen::VectorXd qddot(n_);
+  CalcAcceleration(zero, zero, zero, qddot);
+  for (int i = 0; i < n_; ++i) {
+    if (!std::isfinite(qddot[i])) {
+      throw std::invalid_argument(fmt::format(
+          "URDF '{}': q̈ at rest (q = q̇ = τ = 0) is not finite (q̈[{}] = {}, joint '{}'): a link's mass or a "
+          "gravity force is too large to compute with",
+          model_.source(), i, qddot[i], model_.joints()[i].name));
+    }
   }
 }
 
@@ -108,17 +156,35 @@ void SimbodyDynamics::CheckSize(const char* method, const char* argument, Eigen:
   }
 }
 
+void SimbodyDynamics::CheckFinite(const char* method, const char* argument,
+                                  const Eigen::Ref<const Eigen::VectorXd>& v) const {
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) {
+      throw std::invalid_argument(fmt::format("SimbodyDynamics({})::{}: '{}' entry {} (joint '{}') is {}, not finite",
+                                              model_.robot_name(), method, argument, i, model_.joints()[i].name, v[i]));
+    }
+  }
+}
+
+// Every Simbody call below runs inside try: what Simbody throws (SimTK::Exception::Base, e.g. on a
+// configuration where an inertia comes out NaN) reaches the caller as std::runtime_error naming the model
+// and the method. The handlers cost nothing until something throws.
+
 void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, const double* tau, double* qddot) {
   Workspace& w = *work_;
   const UrdfModel::Impl& sys = w.system;
-  w.SetPositions(q);
-  w.SetVelocities(qdot);
-  sys.system.realize(w.state, sb::Stage::Velocity);
-  for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i] - w.dampings[i] * qdot[i];
-  // residual = M·0 + C q̇ − (gravity + τ − D q̇) = −M q̈, so q̈ = −M⁻¹ residual.
-  sys.matter.calcResidualForceIgnoringConstraints(w.state, w.mobility_forces, sys.gravity.getBodyForces(w.state),
-                                                  w.empty, w.residual);
-  sys.matter.multiplyByMInv(w.state, w.residual, w.udot);
+  try {
+    w.SetPositions(q);
+    w.SetVelocities(qdot);
+    sys.system.realize(w.state, sb::Stage::Velocity);
+    for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i] - w.dampings[i] * qdot[i];
+    // residual = M·0 + C q̇ − (gravity + τ − D q̇) = −M q̈, so q̈ = −M⁻¹ residual.
+    sys.matter.calcResidualForceIgnoringConstraints(w.state, w.mobility_forces, sys.gravity.getBodyForces(w.state),
+                                                    w.empty, w.residual);
+    sys.matter.multiplyByMInv(w.state, w.residual, w.udot);
+  } catch (const sb::Exception::Base& e) {
+    RethrowFromSimbody<std::runtime_error>(model_, "in CalcAcceleration", e);
+  }
   for (int i = 0; i < n_; ++i) qddot[i] = -w.udot[i];
 }
 
@@ -130,6 +196,9 @@ void SimbodyDynamics::CalcAcceleration(const Eigen::Ref<const Eigen::VectorXd>& 
   CheckSize("CalcAcceleration", "qdot", qdot.size());
   CheckSize("CalcAcceleration", "tau", tau.size());
   CheckSize("CalcAcceleration", "qddot", qddot.size());
+  CheckFinite("CalcAcceleration", "q", q);
+  CheckFinite("CalcAcceleration", "qdot", qdot);
+  CheckFinite("CalcAcceleration", "tau", tau);
   CalcAcceleration(q.data(), qdot.data(), tau.data(), qddot.data());
 }
 
@@ -141,13 +210,20 @@ void SimbodyDynamics::CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::
   CheckSize("CalcAccelerationByRealizing", "qdot", qdot.size());
   CheckSize("CalcAccelerationByRealizing", "tau", tau.size());
   CheckSize("CalcAccelerationByRealizing", "qddot", qddot.size());
+  CheckFinite("CalcAccelerationByRealizing", "q", q);
+  CheckFinite("CalcAccelerationByRealizing", "qdot", qdot);
+  CheckFinite("CalcAccelerationByRealizing", "tau", tau);
   Workspace& w = *work_;
   const UrdfModel::Impl& sys = w.system;
-  w.SetPositions(q.data());
-  w.SetVelocities(qdot.data());
-  for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i];
-  sys.applied_forces.setAllMobilityForces(w.state, w.mobility_forces);
-  sys.system.realize(w.state, sb::Stage::Acceleration);
+  try {
+    w.SetPositions(q.data());
+    w.SetVelocities(qdot.data());
+    for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i];
+    sys.applied_forces.setAllMobilityForces(w.state, w.mobility_forces);
+    sys.system.realize(w.state, sb::Stage::Acceleration);
+  } catch (const sb::Exception::Base& e) {
+    RethrowFromSimbody<std::runtime_error>(model_, "in CalcAccelerationByRealizing", e);
+  }
   const sb::Vector& udot = w.state.getUDot();
   for (int i = 0; i < n_; ++i) qddot[i] = udot[i];
 }
@@ -156,10 +232,15 @@ void SimbodyDynamics::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q,
   CheckSize("CalcMassMatrix", "q", q.size());
   CheckSize("CalcMassMatrix", "M (rows)", M.rows());
   CheckSize("CalcMassMatrix", "M (columns)", M.cols());
+  CheckFinite("CalcMassMatrix", "q", q);
   Workspace& w = *work_;
-  w.SetPositions(q.data());
-  w.system.system.realize(w.state, sb::Stage::Position);
-  w.system.matter.calcM(w.state, w.mass_matrix);
+  try {
+    w.SetPositions(q.data());
+    w.system.system.realize(w.state, sb::Stage::Position);
+    w.system.matter.calcM(w.state, w.mass_matrix);
+  } catch (const sb::Exception::Base& e) {
+    RethrowFromSimbody<std::runtime_error>(model_, "in CalcMassMatrix", e);
+  }
   for (int j = 0; j < n_; ++j)
     for (int i = 0; i < n_; ++i) M(i, j) = w.mass_matrix(i, j);
 }
@@ -170,13 +251,19 @@ void SimbodyDynamics::CalcCoriolisAndGravity(const Eigen::Ref<const Eigen::Vecto
   CheckSize("CalcCoriolisAndGravity", "q", q.size());
   CheckSize("CalcCoriolisAndGravity", "qdot", qdot.size());
   CheckSize("CalcCoriolisAndGravity", "b", b.size());
+  CheckFinite("CalcCoriolisAndGravity", "q", q);
+  CheckFinite("CalcCoriolisAndGravity", "qdot", qdot);
   Workspace& w = *work_;
   const UrdfModel::Impl& sys = w.system;
-  w.SetPositions(q.data());
-  w.SetVelocities(qdot.data());
-  sys.system.realize(w.state, sb::Stage::Velocity);
-  sys.matter.calcResidualForceIgnoringConstraints(w.state, w.empty, sys.gravity.getBodyForces(w.state), w.empty,
-                                                  w.residual);
+  try {
+    w.SetPositions(q.data());
+    w.SetVelocities(qdot.data());
+    sys.system.realize(w.state, sb::Stage::Velocity);
+    sys.matter.calcResidualForceIgnoringConstraints(w.state, w.empty, sys.gravity.getBodyForces(w.state), w.empty,
+                                                    w.residual);
+  } catch (const sb::Exception::Base& e) {
+    RethrowFromSimbody<std::runtime_error>(model_, "in CalcCoriolisAndGravity", e);
+  }
   for (int i = 0; i < n_; ++i) b[i] = w.residual[i];
 }
 
@@ -184,19 +271,30 @@ double SimbodyDynamics::CalcKineticEnergy(const Eigen::Ref<const Eigen::VectorXd
                                           const Eigen::Ref<const Eigen::VectorXd>& qdot) {
   CheckSize("CalcKineticEnergy", "q", q.size());
   CheckSize("CalcKineticEnergy", "qdot", qdot.size());
+  CheckFinite("CalcKineticEnergy", "q", q);
+  CheckFinite("CalcKineticEnergy", "qdot", qdot);
   Workspace& w = *work_;
-  w.SetPositions(q.data());
-  w.SetVelocities(qdot.data());
-  w.system.system.realize(w.state, sb::Stage::Velocity);
-  return w.system.matter.calcKineticEnergy(w.state);
+  try {
+    w.SetPositions(q.data());
+    w.SetVelocities(qdot.data());
+    w.system.system.realize(w.state, sb::Stage::Velocity);
+    return w.system.matter.calcKineticEnergy(w.state);
+  } catch (const sb::Exception::Base& e) {
+    RethrowFromSimbody<std::runtime_error>(model_, "in CalcKineticEnergy", e);
+  }
 }
 
 double SimbodyDynamics::CalcPotentialEnergy(const Eigen::Ref<const Eigen::VectorXd>& q) {
   CheckSize("CalcPotentialEnergy", "q", q.size());
+  CheckFinite("CalcPotentialEnergy", "q", q);
   Workspace& w = *work_;
-  w.SetPositions(q.data());
-  w.system.system.realize(w.state, sb::Stage::Position);
-  return w.system.gravity.getPotentialEnergy(w.state);
+  try {
+    w.SetPositions(q.data());
+    w.system.system.realize(w.state, sb::Stage::Position);
+    return w.system.gravity.getPotentialEnergy(w.state);
+  } catch (const sb::Exception::Base& e) {
+    RethrowFromSimbody<std::runtime_error>(model_, "in CalcPotentialEnergy", e);
+  }
 }
 
 SimbodyManipulator::SimbodyManipulator(const std::string& urdf_path, const Eigen::Vector3d& gravity)

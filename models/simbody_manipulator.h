@@ -29,7 +29,10 @@ namespace kappa::models {
 /// threads should load their own UrdfModel.
 class SimbodyDynamics {
  public:
-  /// Makes the State (one copy of the model's default State, at construction only).
+  /// Makes the State (one copy of the model's default State, at construction only). Throws
+  /// std::invalid_argument naming the URDF if the model has no movable joint, or if at q = 0 its mass
+  /// matrix is not finite or singular to rounding (naming a joint that moves nothing), or q̈ at rest is
+  /// not finite (an overflowing gravity force).
   explicit SimbodyDynamics(UrdfModel model);
   ~SimbodyDynamics();
   SimbodyDynamics(SimbodyDynamics&&) noexcept;
@@ -51,7 +54,9 @@ class SimbodyDynamics {
   /// Not allocation-free: Simbody's operators allocate temporaries internally (17 small blocks per call
   /// measured on models/urdf/spatial_arm.urdf); CalcAccelerationByRealizing allocates 2.
   void CalcAcceleration(const double* q, const double* qdot, const double* tau, double* qddot);
-  /// Same with size checks: throws std::invalid_argument naming the argument and both sizes.
+  /// Same with size checks: throws std::invalid_argument naming the argument and both sizes, or the
+  /// argument, entry and joint of a NaN or infinite value. (The unchecked overload passes what Simbody
+  /// throws on such a value on as std::runtime_error naming the model; so do all the methods here.)
   void CalcAcceleration(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                         const Eigen::Ref<const Eigen::VectorXd>& tau, Eigen::Ref<Eigen::VectorXd> qddot);
   /// The same q̈ through Simbody's force elements (Force::Gravity, the MobilityLinearDampers, τ through a
@@ -65,23 +70,28 @@ class SimbodyDynamics {
 
   /// Writes the generalized inertia M(q) (n×n, kg·m², kg·m or kg) into `M`. Simbody's calcM, O(n²);
   /// about 2.4 µs on the two-link arm at a new q.
-  /// Throws std::invalid_argument if a size is wrong.
+  /// Throws std::invalid_argument if a size is wrong or an entry of q is not finite.
   void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M);
   /// Writes b(q, q̇) = C(q, q̇) q̇ + G(q) (n, units of τ) into `b`: Simbody's inverse dynamics with q̈ = 0,
   /// gravity as the only applied force, dampers excluded; about 4 µs on the two-link arm at a new (q, q̇).
-  /// Throws std::invalid_argument if a size is wrong.
+  /// Throws std::invalid_argument if a size is wrong or an entry of q or q̇ is not finite.
   void CalcCoriolisAndGravity(const Eigen::Ref<const Eigen::VectorXd>& q,
                               const Eigen::Ref<const Eigen::VectorXd>& qdot, Eigen::Ref<Eigen::VectorXd> b);
-  /// Kinetic energy ½ q̇ᵀ M(q) q̇, J. Throws std::invalid_argument if a size is wrong.
+  /// Kinetic energy ½ q̇ᵀ M(q) q̇, J. Throws std::invalid_argument if a size is wrong or an entry is not
+  /// finite.
   double CalcKineticEnergy(const Eigen::Ref<const Eigen::VectorXd>& q,
                            const Eigen::Ref<const Eigen::VectorXd>& qdot);
   /// Gravitational potential energy −Σ mᵢ g·pᵢ (pᵢ the mass centres in Ground; zero at the Ground origin),
-  /// J, from Simbody's Force::Gravity. Throws std::invalid_argument if a size is wrong.
+  /// J, from Simbody's Force::Gravity. Throws std::invalid_argument if a size is wrong or an entry is not
+  /// finite.
   double CalcPotentialEnergy(const Eigen::Ref<const Eigen::VectorXd>& q);
 
  private:
   struct Workspace;
+  static std::unique_ptr<Workspace> MakeWorkspace(const UrdfModel& model);
   void CheckSize(const char* method, const char* argument, Eigen::Index size) const;
+  /// Refuses a NaN or infinite entry of q, q̇ or τ (Simbody throws its own exception type on a NaN q).
+  void CheckFinite(const char* method, const char* argument, const Eigen::Ref<const Eigen::VectorXd>& v) const;
 
   UrdfModel model_;
   int n_ = 0;

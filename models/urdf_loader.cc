@@ -1,13 +1,14 @@
 #include "models/urdf_loader.h"
 
 #include <algorithm>
-#include <cctype>
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <set>
@@ -45,23 +46,6 @@ class CapturingOutputHandler final : public console_bridge::OutputHandler {
 
 // console_bridge's output handler is process-global: parses are serialized so that two threads loading
 // URDFs do not steal each other's messages, and the previous handler is always restored.
-// A SimTK exception's what() spans several indented lines (where it was thrown, the method, the
-// condition); an error message here is one line, so runs of white space become one space.
-std::string OneLine(const char* text) {
-  std::string out;
-  bool space = false;
-  for (const char* c = text; *c != '\0'; ++c) {
-    if (std::isspace(static_cast<unsigned char>(*c))) {
-      space = !out.empty();
-      continue;
-    }
-    if (space) out += ' ';
-    space = false;
-    out += *c;
-  }
-  return out;
-}
-
 std::mutex& UrdfdomMutex() {
   static std::mutex mutex;
   return mutex;
@@ -127,16 +111,27 @@ class Checker {
     throw std::invalid_argument(fmt::format("URDF '{}': {}", source_, what));
   }
 
-  // Parses a whole attribute as one number; returns false if it is not a number. "nan" and "inf" count
-  // as numbers here so that the caller can say "not finite" instead of "not a number".
+  // Parses a whole attribute as one decimal number (white space around it allowed, a leading '+' too);
+  // returns false if it is not one. std::from_chars, not strtod: it ignores the C locale (a program that
+  // set LC_NUMERIC to a decimal-comma locale would read "0.5" as 0) and it refuses hexadecimal ("0x10"
+  // read as 16 kg), as urdfdom does for the fields it parses. "nan" and "inf" count as numbers here so
+  // that the caller can say "not finite" instead of "not a number".
   static bool ParseNumber(const std::string& text, double* value) {
-    const char* begin = text.c_str();
-    char* end = nullptr;
-    errno = 0;
-    *value = std::strtod(begin, &end);
-    if (end == begin) return false;
-    while (*end == ' ' || *end == '\t' || *end == '\n' || *end == '\r') ++end;
-    return *end == '\0';
+    const char* begin = text.data();
+    const char* const end = text.data() + text.size();
+    const auto space = [](char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; };
+    while (begin != end && space(*begin)) ++begin;
+    if (begin != end && *begin == '+' && begin + 1 != end && *(begin + 1) != '-' && *(begin + 1) != '+') ++begin;
+    const std::from_chars_result read = std::from_chars(begin, end, *value);
+    if (read.ec == std::errc::invalid_argument) return false;
+    if (read.ec == std::errc::result_out_of_range) {
+      // from_chars leaves the value alone out of range; strtod's answers, which the messages rely on:
+      // "1e999" overflows to inf (not finite), "1e-999" underflows to 0.
+      *value = std::strtod(std::string(begin, read.ptr).c_str(), nullptr);
+    }
+    const char* rest = read.ptr;
+    while (rest != end && space(*rest)) ++rest;
+    return rest == end;
   }
 
   static bool ParseVector3(const std::string& text, Eigen::Vector3d* v) {
@@ -225,6 +220,11 @@ RawInertial ReadInertial(const Checker& check, const TiXmlElement& inertial, con
   out.mass = check.Number(*mass, "value", "link", link, "<inertial><mass value>");
   if (!(out.mass > 0)) {
     check.Fail(fmt::format("link '{}': field <inertial><mass value> is {}, must be > 0 kg", link, out.mass));
+  }
+  if (!std::isnormal(out.mass)) {
+    check.Fail(fmt::format("link '{}': field <inertial><mass value> is {} kg, a subnormal number (below {}): too "
+                           "small to compute with",
+                           link, out.mass, std::numeric_limits<double>::min()));
   }
   const TiXmlElement* inertia = inertial.FirstChildElement("inertia");
   if (inertia == nullptr) check.Fail(fmt::format("link '{}': field <inertial><inertia> is missing", link));
@@ -323,10 +323,16 @@ RawRobot ReadRaw(const Checker& check, const TiXmlElement& robot) {
       if (const TiXmlElement* axis = e->FirstChildElement("axis")) {
         joint.has_axis = true;
         joint.axis = check.Vector(*axis, "xyz", Eigen::Vector3d::UnitX(), "joint", joint.name, "<axis xyz>");
-        if (!(joint.axis.norm() > 1e-12)) {
+        // Any nonzero finite vector is a direction. Scaled by its largest entry first: the norm of
+        // (1e200, 0, 0) overflows to inf and that of (1e-13, 0, 0) looked like zero, and Simbody's own
+        // normalization of the former gave a zero axis and NaN rotations.
+        const double largest = joint.axis.cwiseAbs().maxCoeff();
+        if (largest == 0) {
           check.Fail(fmt::format("joint '{}': field <axis xyz> is \"{}\", a zero vector (need a direction)",
                                  joint.name, axis->Attribute("xyz")));
         }
+        joint.axis /= largest;
+        joint.axis.normalize();
       }
       if (const TiXmlElement* dynamics = e->FirstChildElement("dynamics")) {
         if (dynamics->Attribute("damping") != nullptr) {
@@ -401,10 +407,10 @@ sb::MassProperties ToMassProperties(const Checker& check, const std::string& lin
   } catch (const std::exception& e) {
     check.Fail(fmt::format(
         "link '{}': field <inertial><origin xyz> is ({}, {}, {}) m: the mass centre is too far from the link "
-        "origin for its inertia (ixx={} iyy={} izz={} kg m^2, mass {} kg) to survive the shift to the link "
-        "origin and back; Simbody says: {}",
-        link, in.com.x(), in.com.y(), in.com.z(), in.inertia(0, 0), in.inertia(1, 1), in.inertia(2, 2), in.mass,
-        OneLine(e.what())));
+        "origin for this mass ({} kg): m |c|^2 = {} kg m^2 swamps the central inertia (ixx={} iyy={} izz={} "
+        "kg m^2) on its shift to the link origin and back; Simbody says: {}",
+        link, in.com.x(), in.com.y(), in.com.z(), in.mass, in.mass * in.com.squaredNorm(), in.inertia(0, 0),
+        in.inertia(1, 1), in.inertia(2, 2), internal::OneLine(e.what())));
   }
 }
 
@@ -432,14 +438,31 @@ class Builder {
   }
 
  private:
-  void AddChildren(const std::string& parent_name, sb::MobilizedBody& parent, std::size_t* reached) {
-    const auto it = children_.find(parent_name);
-    if (it == children_.end()) return;
-    for (const RawJoint* joint : it->second) {
-      visited_.insert(joint->child);
+  // Depth first, each link's joints in document order (the coordinates' order), with an explicit stack:
+  // recursion overflowed the call stack on a chain of ~50,000 links.
+  void AddChildren(const std::string& root_name, sb::MobilizedBody& root, std::size_t* reached) {
+    struct Frame {
+      sb::MobilizedBody body;
+      const std::vector<const RawJoint*>* joints;
+      std::size_t next;
+    };
+    std::vector<Frame> stack;
+    const auto push = [&](const std::string& link, const sb::MobilizedBody& body) {
+      const auto it = children_.find(link);
+      if (it != children_.end()) stack.push_back(Frame{body, &it->second, 0});
+    };
+    push(root_name, root);
+    while (!stack.empty()) {
+      Frame& top = stack.back();
+      if (top.next == top.joints->size()) {
+        stack.pop_back();
+        continue;
+      }
+      const RawJoint& joint = *(*top.joints)[top.next++];
+      visited_.insert(joint.child);
       ++*reached;
-      sb::MobilizedBody body = AddJoint(*joint, parent);
-      AddChildren(joint->child, body, reached);
+      sb::MobilizedBody body = AddJoint(joint, top.body);  // may grow `stack` below: `top` is not used after
+      push(joint.child, body);
     }
   }
 
@@ -551,7 +574,7 @@ UrdfModel UrdfModel::FromString(const std::string& urdf_xml, const std::string& 
   } catch (const std::exception& e) {
     // The checks above are meant to leave Simbody nothing to refuse; should it refuse anyway, its
     // exception (SimTK::Exception::Base, not one of the loader's documented types) becomes a bad-URDF error.
-    check.Fail(fmt::format("Simbody refused the multibody system built from it: {}", OneLine(e.what())));
+    check.Fail(fmt::format("Simbody refused the multibody system built from it: {}", internal::OneLine(e.what())));
   }
   for (std::size_t i = 0; i < impl->joint_bodies.size(); ++i) {
     const sb::MobilizedBody& mobod = impl->matter.getMobilizedBody(impl->joint_bodies[i]);

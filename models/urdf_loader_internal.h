@@ -39,4 +39,25 @@ struct UrdfModel::Impl {
   bool has_dampers = false;
 };
 
+namespace internal {
+
+/// A SimTK exception's what() spans several indented lines (where it was thrown, the method, the
+/// condition); kappa's error messages are one line, so runs of white space become one space.
+inline std::string OneLine(const char* text) {
+  std::string out;
+  bool space = false;
+  for (const char* c = text; *c != '\0'; ++c) {
+    if (*c == ' ' || *c == '\t' || *c == '\n' || *c == '\r') {
+      space = !out.empty();
+      continue;
+    }
+    if (space) out += ' ';
+    space = false;
+    out += *c;
+  }
+  return out;
+}
+
+}  // namespace internal
+
 }  // namespace kappa::models

@@ -1038,6 +1038,33 @@ std::vector<ThrowRow> UrdfRows() {
                  ProbeWith([](Probe& p) { p.inertial = Probe::Inertial("nan", kUnitInertia); })),
       Throws<IA>("urdf_non_numeric_mass", {"link 'arm'", "<inertial><mass value>", "\"abc\"", "not a number"},
                  ProbeWith([](Probe& p) { p.inertial = Probe::Inertial("abc", kUnitInertia); })),
+      // strtod read hexadecimal: "0x10" loaded as 16 kg, where urdfdom refuses hex in the fields it reads.
+      Throws<IA>("urdf_hex_mass", {"link 'arm'", "<inertial><mass value>", "\"0x10\"", "not a number"},
+                 ProbeWith([](Probe& p) { p.inertial = Probe::Inertial("0x10", kUnitInertia); })),
+      Throws<IA>("urdf_subnormal_mass", {"link 'arm'", "<inertial><mass value>", "1e-320 kg", "subnormal"},
+                 ProbeWith([](Probe& p) { p.inertial = Probe::Inertial("1e-320", kUnitInertia); })),
+      // M(0) is finite, but m g overflows: q̈ at rest was NaN from the first step, naming no link.
+      Throws<IA>("urdf_gravity_force_overflows", {"URDF 'probe.urdf'", "q̈ at rest", "is not finite",
+                                                  "joint 'hinge'", "too large to compute with"},
+                 [] {
+                   Probe p;
+                   p.inertial = Probe::Inertial("1.7e308", kUnitInertia, R"(<origin xyz="0 0 0"/>)");
+                   models::SimbodyDynamics dynamics(models::UrdfModel::FromString(p.Xml(), "probe.urdf"));
+                 }),
+      // Simbody indexed coordinate 0 of an empty vector (SimTK::Exception::IndexOutOfRange) on the first step.
+      Throws<IA>("urdf_no_movable_joint_dynamics", {"URDF 'fixed.urdf'", "robot 'f' has no movable joint"}, [] {
+        models::SimbodyDynamics dynamics(models::UrdfModel::FromString(
+            R"(<robot name="f"><link name="world"/><joint name="w" type="fixed"><parent link="world"/>
+               <child link="l"/></joint><link name="l"/></robot>)",
+            "fixed.urdf"));
+      }),
+      Throws<IA>("simbody_dynamics_nan_q", {"SimbodyDynamics(two_link_arm)::CalcMassMatrix",
+                                            "'q' entry 1 (joint 'elbow') is nan, not finite"},
+                 [] {
+                   models::SimbodyDynamics dynamics(models::UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf"));
+                   Eigen::MatrixXd M(2, 2);
+                   dynamics.CalcMassMatrix(Eigen::Vector2d(0.1, kNaN), M);
+                 }),
       Throws<IA>("urdf_missing_inertia", {"link 'arm'", "<inertial><inertia>", "missing"},
                  ProbeWith([](Probe& p) { p.inertial = R"(<inertial><mass value="1"/></inertial>)"; })),
       Throws<IA>("urdf_missing_inertia_component", {"link 'arm'", "<inertial><inertia izz>", "missing"},
@@ -1436,7 +1463,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 255u) << "update the count when adding rows";
+  EXPECT_EQ(count, 260u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -1,7 +1,9 @@
 #include "models/simbody_manipulator.h"
 
 #include <cmath>
+#include <fstream>
 #include <functional>
+#include <iterator>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -206,6 +208,113 @@ TEST(SimbodyManipulatorTest, SingleLinkMappingOfAxisAndInertialFrame) {
   slider.dynamics().CalcCoriolisAndGravity(VectorXd::Constant(1, q), VectorXd::Zero(1), b);
   EXPECT_NEAR(b[0], -mass * g.dot(axis), 1e-12);
   EXPECT_NEAR(slider.dynamics().CalcPotentialEnergy(VectorXd::Constant(1, q)), -mass * g.dot(com + q * axis), 1e-12);
+}
+
+// An axis is a direction whatever its length: (1e200, 2e200, 2e200) overflowed the norm to inf, Simbody
+// normalized it to zero and the first evaluation threw a SimTK exception; (1e-13, 2e-13, 2e-13) was
+// refused as a zero vector. Both give the dynamics of the axis (1, 2, 2)/3.
+TEST(SimbodyManipulatorTest, AxisLengthDoesNotMatter) {
+  const auto robot = [](const std::string& axis) {
+    return fmt::format(R"(<robot name="one"><link name="world"/>
+        <joint name="j" type="revolute"><parent link="world"/><child link="body"/><axis xyz="{}"/>
+        <limit lower="-1" upper="1" effort="1" velocity="1"/></joint><link name="body"><inertial>
+        <origin xyz="0.3 -0.1 0.2"/><mass value="2.5"/>
+        <inertia ixx="0.04" ixy="0.002" ixz="-0.001" iyy="0.05" iyz="0.003" izz="0.06"/></inertial></link></robot>)",
+                       axis);
+  };
+  SimbodyManipulator unit(UrdfModel::FromString(robot("0.3333333333333333 0.6666666666666666 0.6666666666666666"),
+                                                "unit.urdf"));
+  MatrixXd M_unit(1, 1), M(1, 1);
+  VectorXd b_unit(1), b(1), qddot_unit(1), qddot(1);
+  const VectorXd q = VectorXd::Constant(1, 0.8), qdot = VectorXd::Constant(1, -0.3), tau = VectorXd::Constant(1, 0.2);
+  unit.CalcMassMatrix(q, M_unit);
+  unit.dynamics().CalcCoriolisAndGravity(q, qdot, b_unit);
+  unit.CalcForwardDynamics(q, qdot, tau, qddot_unit);
+  for (const char* axis : {"1e200 2e200 2e200", "1e-13 2e-13 2e-13", "1 2 2"}) {
+    SCOPED_TRACE(axis);
+    SimbodyManipulator arm(UrdfModel::FromString(robot(axis), "scaled.urdf"));
+    arm.CalcMassMatrix(q, M);
+    arm.dynamics().CalcCoriolisAndGravity(q, qdot, b);
+    arm.CalcForwardDynamics(q, qdot, tau, qddot);
+    EXPECT_NEAR(M(0, 0), M_unit(0, 0), 1e-15);
+    EXPECT_NEAR(b[0], b_unit[0], 1e-14);
+    EXPECT_NEAR(qddot[0], qddot_unit[0], 1e-13);
+  }
+}
+
+// A wrist roll with 1e-12 kg m^2 about its axis beside an upper arm of ~4 kg m^2: M(0) has eigenvalues
+// 1e-12 to ~4, ill-conditioned but not singular. It was refused as "moves no mass or inertia"; it loads,
+// and forward dynamics solves M q̈ = τ − b − D q̇ to the precision the conditioning allows.
+TEST(SimbodyManipulatorTest, SmallButRealInertiaIsNotSingular) {
+  std::ifstream in(kUrdfDir + "/two_link_arm.urdf");
+  std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string wrist = R"(
+  <joint name="wrist_roll" type="continuous">
+    <parent link="forearm"/><child link="hand"/><origin xyz="0.4 0 0"/><axis xyz="1 0 0"/>
+  </joint>
+  <link name="hand"><inertial><origin xyz="0 0 0"/><mass value="0.001"/>
+    <inertia ixx="1e-12" ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial></link>
+</robot>)";
+  xml.replace(xml.rfind("</robot>"), 8, wrist);
+  SimbodyManipulator arm(UrdfModel::FromString(xml, "wrist.urdf"));
+  ASSERT_EQ(arm.num_dofs(), 3);
+  const VectorXd q = VectorXd::Zero(3), qdot = VectorXd::Zero(3);
+  VectorXd tau(3), qddot(3), b(3);
+  tau << 0.5, -0.2, 1e-12;
+  arm.CalcForwardDynamics(q, qdot, tau, qddot);
+  MatrixXd M(3, 3);
+  arm.CalcMassMatrix(q, M);
+  arm.dynamics().CalcCoriolisAndGravity(q, qdot, b);
+  // At rest the dampers do nothing: M q̈ = τ − b, checked row by row against each row's own scale.
+  const VectorXd residual = M * qddot - (tau - b);
+  EXPECT_NEAR(residual[0], 0, 1e-12);
+  EXPECT_NEAR(residual[1], 0, 1e-12);
+  EXPECT_NEAR(residual[2], 0, 1e-20);
+  EXPECT_NEAR(qddot[2], 1.0, 1e-3);  // 1e-12 N m on 1e-12 kg m^2, nothing coupled at q = 0
+}
+
+// Simbody throws its own exception type (SimTK::Exception::Base) on a NaN configuration. The checked
+// methods refuse non-finite arguments first, naming the joint; the unchecked hot-path CalcAcceleration
+// passes Simbody's refusal on as std::runtime_error naming the model.
+TEST(SimbodyManipulatorTest, NonFiniteArgumentsAreRefusedNamingTheJoint) {
+  SimbodyDynamics dynamics(UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf"));
+  const double nan = std::nan("");
+  VectorXd q(2), ok = VectorXd::Zero(2), out(2);
+  q << 0.1, nan;
+  MatrixXd M(2, 2);
+  const auto message = [](const std::function<void()>& f) -> std::string {
+    try {
+      f();
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "did not throw invalid_argument";
+  };
+  EXPECT_THAT(message([&] { dynamics.CalcMassMatrix(q, M); }),
+              AllOf(HasSubstr("CalcMassMatrix"), HasSubstr("'q' entry 1 (joint 'elbow') is nan, not finite")));
+  EXPECT_THAT(message([&] { dynamics.CalcAcceleration(ok, q, ok, out); }),
+              HasSubstr("'qdot' entry 1 (joint 'elbow') is nan"));
+  EXPECT_THAT(message([&] { dynamics.CalcAcceleration(ok, ok, VectorXd::Constant(2, INFINITY), out); }),
+              HasSubstr("'tau' entry 0 (joint 'shoulder') is inf"));
+  EXPECT_THAT(message([&] { dynamics.CalcAccelerationByRealizing(q, ok, ok, out); }), HasSubstr("joint 'elbow'"));
+  EXPECT_THAT(message([&] { dynamics.CalcCoriolisAndGravity(q, ok, out); }), HasSubstr("joint 'elbow'"));
+  EXPECT_THAT(message([&] { dynamics.CalcKineticEnergy(q, ok); }), HasSubstr("joint 'elbow'"));
+  EXPECT_THAT(message([&] { dynamics.CalcPotentialEnergy(q); }), HasSubstr("joint 'elbow'"));
+
+  const double raw_q[2] = {0.1, nan}, zero[2] = {0, 0};
+  double raw_out[2];
+  try {
+    dynamics.CalcAcceleration(raw_q, zero, zero, raw_out);
+    ADD_FAILURE() << "a NaN q went through Simbody without an exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_THAT(e.what(), AllOf(HasSubstr("two_link_arm.urdf"), HasSubstr("Simbody failed in CalcAcceleration")));
+  }
+  // The State recovers: the next evaluation at a finite q is exact again.
+  VectorXd expected(2), again(2);
+  const TwoLinkArm analytic;
+  analytic.CalcForwardDynamics(ok, ok, ok, expected);
+  dynamics.CalcAcceleration(ok, ok, ok, again);
+  EXPECT_NEAR((again - expected).norm(), 0, 1e-12);
 }
 
 // Integrates [q, q̇, w] with ẇ = q̇ᵀ(τ − D q̇), the power of the joint forces and dampers, by classical RK4

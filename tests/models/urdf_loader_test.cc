@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <string>
 
+#include <pthread.h>
 #include <unistd.h>
 
 #include <fmt/format.h>
@@ -375,6 +376,49 @@ TEST(UrdfLoaderTest, NegativeDamping) {
   std::string path;
   EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"),
                                                    HasSubstr("<dynamics damping>"), HasSubstr("-0.5")));
+}
+
+// The loader walked the tree by recursion, one call per link: a chain of ~50,000 links overflowed the
+// 8 MB main stack (SIGSEGV). It walks with its own stack now. The test loads a 10,000-link chain on a
+// thread with a 1 MB stack, which the recursive walk (~170 bytes a level in Release) overflowed too.
+TEST(UrdfLoaderTest, DeepChainLoadsWithoutRecursion) {
+  constexpr int kLinks = 10000;
+  std::string xml = "<robot name=\"deep\"><link name=\"l0\"/>";
+  for (int i = 1; i <= kLinks; ++i) {
+    xml += fmt::format(R"(<joint name="j{}" type="{}"><parent link="l{}"/><child link="l{}"/>{}</joint>)", i,
+                       i == kLinks ? "continuous" : "fixed", i - 1, i, i == kLinks ? "<axis xyz=\"0 0 1\"/>" : "");
+    xml += fmt::format(R"(<link name="l{}"><inertial><mass value="0.1"/>)"
+                       R"(<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>)",
+                       i);
+  }
+  xml += "</robot>";
+  struct Job {
+    const std::string* xml;
+    int dofs = -1;
+    std::string error;
+  } job;
+  job.xml = &xml;
+  pthread_attr_t attributes;
+  ASSERT_EQ(pthread_attr_init(&attributes), 0);
+  ASSERT_EQ(pthread_attr_setstacksize(&attributes, 1 << 20), 0);
+  pthread_t thread;
+  ASSERT_EQ(pthread_create(
+                &thread, &attributes,
+                [](void* arg) -> void* {
+                  Job& j = *static_cast<Job*>(arg);
+                  try {
+                    j.dofs = UrdfModel::FromString(*j.xml, "deep.urdf").num_dofs();
+                  } catch (const std::exception& e) {
+                    j.error = e.what();
+                  }
+                  return nullptr;
+                },
+                &job),
+            0);
+  ASSERT_EQ(pthread_join(thread, nullptr), 0);
+  pthread_attr_destroy(&attributes);
+  EXPECT_EQ(job.error, "");
+  EXPECT_EQ(job.dofs, 1);
 }
 
 TEST(UrdfLoaderTest, ClosedLoopIsRefused) {
