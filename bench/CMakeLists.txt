@@ -1,7 +1,7 @@
 # Benchmarks print ratios against baselines measured in the same process (absolute times on a shared
 # machine vary; ratios hold). Run: ./build/bench/framework_bench and ./build/bench/simbody_bench.
 add_executable(framework_bench framework_bench.cc)
-target_link_libraries(framework_bench PRIVATE kappa_diagrams)
+target_link_libraries(framework_bench PRIVATE kappa_diagrams CLI11::CLI11)
 
 add_executable(simbody_bench simbody_bench.cc)
 # Includes Simbody through models/urdf_loader_internal.h: NDEBUG must stay undefined (Simbody 3.7 layout).

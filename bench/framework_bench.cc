@@ -7,11 +7,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <functional>
 #include <string>
 #include <vector>
 
+#include <CLI/CLI.hpp>
 #include <Eigen/Dense>
 #include <fmt/format.h>
 
@@ -212,12 +212,15 @@ void PaperLoop(int repeats, bool with_simbody) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  CLI::App app{"kappa framework overhead: diagrams against hand-written loops of the same equations"};
   int repeats = 15;
   std::string only;
-  for (int i = 1; i + 1 < argc; ++i) {
-    if (std::strcmp(argv[i], "--repeats") == 0) repeats = std::max(1, std::atoi(argv[i + 1]));
-    if (std::strcmp(argv[i], "--only") == 0) only = argv[i + 1];  // chain | paper
-  }
+  app.add_option("--repeats", repeats, "interleaved runs per comparison (the median is printed)")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  app.add_option("--only", only, "run one group: chain (gain chains) or paper (the paper's closed loop)")
+      ->check(CLI::IsMember({"chain", "paper"}));
+  CLI11_PARSE(app, argc, argv);
   std::printf("kappa framework overhead (median of %d interleaved runs; ratio = framework / hand-written)\n", repeats);
   if (only.empty() || only == "chain") {
     for (int k : {1, 10, 100}) GainChain(k, repeats);
