@@ -77,7 +77,15 @@ const AbstractValue& Context::abstract_at(int i) const {
 
 AbstractValue& Context::mutable_abstract_at(int i) {
   abstract_at(i);
+  // Outputs may read the abstract state (a mode, a table): like every mutable accessor, this one marks them
+  // out of date.
+  Invalidate();
   return *abstract_[i];
+}
+
+void Context::ThrowNoIndex(const char* what, int i, std::size_t count) const {
+  throw std::out_of_range(fmt::format("system '{}' has {} {}; there is no index {}", system_->GetDescription(), count,
+                                      what, i));
 }
 
 void Context::ThrowNoParameter(int i) const {

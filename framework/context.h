@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstddef>
 #include <memory>
 #include <string>
 #include <vector>
@@ -13,6 +14,9 @@ namespace kappa {
 class System;
 class LeafSystem;
 class Diagram;
+namespace internal {
+struct ContextAccess;
+}  // namespace internal
 
 /// Everything that changes during a simulation of one system: time, continuous state, discrete state,
 /// abstract state, numeric parameters, fixed input values, and the storage of computed outputs.
@@ -94,18 +98,28 @@ class Context {
   void FixInputPortTypedValue(int i, const T& value) {
     FixInputPortAbstractValue(i, Value<T>(value));
   }
-  /// The value feeding input port `i`, or nullptr when there is none.
-  const AbstractValue* input_value(int i) const { return inputs_[i]; }
+  /// The value feeding input port `i`, or nullptr when there is none. Throws std::out_of_range naming the
+  /// system for an index it does not have (as do output_storage and subcontext).
+  const AbstractValue* input_value(int i) const {
+    if (static_cast<std::size_t>(i) >= inputs_.size()) ThrowNoIndex("input ports", i, inputs_.size());
+    return inputs_[i];
+  }
 
   /// Storage of output port `i` of a leaf system (computed by the system, not by callers).
-  AbstractValue& output_storage(int i) { return *outputs_[i]; }
-  const AbstractValue& output_storage(int i) const { return *outputs_[i]; }
+  AbstractValue& output_storage(int i) {
+    if (static_cast<std::size_t>(i) >= outputs_.size()) ThrowNoIndex("output ports", i, outputs_.size());
+    return *outputs_[i];
+  }
+  const AbstractValue& output_storage(int i) const { return const_cast<Context&>(*this).output_storage(i); }
   int num_outputs() const { return static_cast<int>(outputs_.size()); }
 
   /// Subcontexts of a diagram's subsystems, in the order they were added.
   int num_subcontexts() const { return static_cast<int>(children_.size()); }
-  Context& subcontext(int i) { return *children_[i]; }
-  const Context& subcontext(int i) const { return *children_[i]; }
+  Context& subcontext(int i) {
+    if (static_cast<std::size_t>(i) >= children_.size()) ThrowNoIndex("subcontexts", i, children_.size());
+    return *children_[i];
+  }
+  const Context& subcontext(int i) const { return const_cast<Context&>(*this).subcontext(i); }
 
   /// True when the cached outputs of the whole (root) context reflect the current time, state, parameters
   /// and inputs.
@@ -129,9 +143,11 @@ class Context {
   friend class System;
   friend class LeafSystem;
   friend class Diagram;
+  friend struct internal::ContextAccess;
 
   Context(const System* system, Context* root, double* xc, int nxc);
   [[noreturn]] void ThrowNoParameter(int i) const;
+  [[noreturn]] void ThrowNoIndex(const char* what, int i, std::size_t count) const;
   /// Copies `x` into the continuous state; throws std::invalid_argument naming the system if the size differs.
   void CopyContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x);
   const AbstractValue& abstract_at(int i) const;
@@ -158,5 +174,14 @@ class Context {
   mutable bool outputs_current_ = false;
   mutable unsigned long version_ = 0;
 };
+
+namespace internal {
+/// Unchecked reads for the framework's own sweeps, whose indices come from the system's declarations (the
+/// public accessors check theirs).
+struct ContextAccess {
+  static const AbstractValue* input_value(const Context& c, int i) { return c.inputs_[i]; }
+  static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[i]; }
+};
+}  // namespace internal
 
 }  // namespace kappa

@@ -1,5 +1,6 @@
 #include "framework/diagram.h"
 
+#include <cstring>
 #include <functional>
 #include <stdexcept>
 
@@ -7,21 +8,26 @@
 
 namespace kappa {
 
-Diagram::Diagram(std::string name, std::vector<std::unique_ptr<System>> systems,
+Diagram::Diagram(std::string name, std::vector<std::unique_ptr<System>>& systems,
                  std::vector<std::pair<PortRef, PortRef>> connections, std::vector<std::pair<std::string, PortRef>> inputs,
                  std::vector<std::pair<std::string, PortRef>> outputs)
     : systems_(std::move(systems)), connections_(std::move(connections)) {
-  set_name(std::move(name));
-  for (auto& [port_name, ref] : inputs) {
-    AddInputPortLike(port_name, systems_[ref.system]->get_input_port(ref.port));
-    input_exports_.push_back(ref);
+  try {
+    set_name(std::move(name));
+    for (auto& [port_name, ref] : inputs) {
+      AddInputPortLike(port_name, systems_[ref.system]->get_input_port(ref.port));
+      input_exports_.push_back(ref);
+    }
+    for (auto& [port_name, ref] : outputs) {
+      AddOutputPortLike(port_name, systems_[ref.system]->get_output_port(ref.port));
+      output_exports_.push_back(ref);
+    }
+    Flatten();
+    ComputeEvaluationOrder();
+  } catch (...) {
+    systems = std::move(systems_);
+    throw;
   }
-  for (auto& [port_name, ref] : outputs) {
-    AddOutputPortLike(port_name, systems_[ref.system]->get_output_port(ref.port));
-    output_exports_.push_back(ref);
-  }
-  Flatten();
-  ComputeEvaluationOrder();
 }
 
 Diagram::~Diagram() = default;
@@ -369,14 +375,25 @@ void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::
 }
 
 namespace {
-std::string EscapeRecord(const std::string& text) {
+// A name inside a double-quoted DOT string: `specials` and backslashes escaped, line breaks as \n (an
+// unescaped quote in a diagram's name made the whole file a syntax error).
+std::string Escape(const std::string& text, const char* specials) {
   std::string out;
   for (char c : text) {
-    if (c == '{' || c == '}' || c == '|' || c == '<' || c == '>' || c == '"' || c == '\\' || c == ' ') out += '\\';
-    out += c;
+    if (c == '\n') {
+      out += "\\n";
+    } else if (c != '\r') {
+      if (c == '\\' || std::strchr(specials, c) != nullptr) out += '\\';
+      out += c;
+    }
   }
   return out;
 }
+
+std::string EscapeQuoted(const std::string& text) { return Escape(text, "\""); }
+// A name inside a record label: the record syntax's own characters as well.
+std::string EscapeRecord(const std::string& text) { return Escape(text, "{}|<>\" "); }
+
 }  // namespace
 
 void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& indent) const {
@@ -384,7 +401,7 @@ void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& inden
     const System& s = *systems_[k];
     const int first = leaf_begin + leaf_begin_[k];
     if (s.is_diagram()) {
-      *out += fmt::format("{}subgraph cluster_{} {{\n{}  label=\"{}\";\n", indent, first, indent, s.get_name());
+      *out += fmt::format("{}subgraph cluster_{} {{\n{}  label=\"{}\";\n", indent, first, indent, EscapeQuoted(s.get_name()));
       static_cast<const Diagram&>(s).EmitDot(out, first, indent + "  ");
       *out += indent + "}\n";
       continue;
@@ -406,10 +423,11 @@ void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& inden
 }
 
 std::string Diagram::ToDot() const {
-  std::string out = fmt::format("digraph \"{}\" {{\n  rankdir=LR;\n  node [shape=record, fontsize=10];\n", get_name());
+  std::string out = fmt::format("digraph \"{}\" {{\n  rankdir=LR;\n  node [shape=record, fontsize=10];\n",
+                                EscapeQuoted(get_name()));
   EmitDot(&out, 0, "  ");
   for (int j = 0; j < num_input_ports(); ++j) {
-    out += fmt::format("  in{} [shape=plaintext, label=\"{}\"];\n", j, get_input_port(j).get_name());
+    out += fmt::format("  in{} [shape=plaintext, label=\"{}\"];\n", j, EscapeQuoted(get_input_port(j).get_name()));
     for (const auto& [l, p] : fanout_[j]) out += fmt::format("  in{} -> L{}:i{};\n", j, l, p);
   }
   for (size_t l = 0; l < leaves_.size(); ++l) {
@@ -419,7 +437,7 @@ std::string Diagram::ToDot() const {
     }
   }
   for (int j = 0; j < num_output_ports(); ++j) {
-    out += fmt::format("  out{} [shape=plaintext, label=\"{}\"];\n", j, get_output_port(j).get_name());
+    out += fmt::format("  out{} [shape=plaintext, label=\"{}\"];\n", j, EscapeQuoted(get_output_port(j).get_name()));
     out += fmt::format("  L{}:o{} -> out{};\n", output_sources_[j].index, output_sources_[j].port, j);
   }
   out += "}\n";

@@ -65,7 +65,9 @@ class Diagram final : public System {
     int port = -1;   // output port of the leaf
   };
 
-  Diagram(std::string name, std::vector<std::unique_ptr<System>> systems,
+  /// Takes the systems from `systems` and gives them back there if a check of the diagram throws, so that
+  /// the builder still owns them (and the pointers AddSystem returned stay valid).
+  Diagram(std::string name, std::vector<std::unique_ptr<System>>& systems,
           std::vector<std::pair<PortRef, PortRef>> connections, std::vector<std::pair<std::string, PortRef>> inputs,
           std::vector<std::pair<std::string, PortRef>> outputs);
   void Flatten();

@@ -141,10 +141,15 @@ std::unique_ptr<Diagram> DiagramBuilder::Build(std::string name) {
           systems_[i]->get_name(), it->second, i));
     }
   }
+  // Diagram's constructor is private: std::make_unique cannot reach it. Its checks (an unconnected input,
+  // an algebraic loop) may throw: the systems then come back to this builder, with the connections and
+  // exports, so that the caller can mend the diagram and build again.
+  std::unique_ptr<Diagram> diagram(new Diagram(std::move(name), systems_, connections_, inputs_, outputs_));
   built_ = true;
-  // Diagram's constructor is private: std::make_unique cannot reach it.
-  return std::unique_ptr<Diagram>(new Diagram(std::move(name), std::move(systems_), std::move(connections_),
-                                              std::move(inputs_), std::move(outputs_)));
+  connections_.clear();
+  inputs_.clear();
+  outputs_.clear();
+  return diagram;
 }
 
 }  // namespace kappa

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -74,15 +75,24 @@ void RequirePositive(const std::string& method, const char* field, double value)
   }
 }
 
+// An infinite tolerance makes every error estimate zero and accepts any step; an infinite minimum step
+// refuses all of them.
+void RequirePositiveFinite(const std::string& method, const char* field, double value) {
+  RequirePositive(method, field, value);
+  if (!std::isfinite(value)) {
+    throw std::invalid_argument(fmt::format("integrator '{}': {} must be finite, got {}", method, field, value));
+  }
+}
+
 }  // namespace
 
 Integrator::Integrator(Tableau tableau, const IntegratorConfig& config) : tableau_(std::move(tableau)), config_(config) {
   const int s = static_cast<int>(tableau_.b.size());
   if (is_error_controlled()) {
-    RequirePositive(name(), "rtol", config.rtol);
-    RequirePositive(name(), "atol", config.atol);
-    RequirePositive(name(), "max_step", config.max_step);
-    RequirePositive(name(), "min_step", config.min_step);
+    RequirePositiveFinite(name(), "rtol", config.rtol);
+    RequirePositiveFinite(name(), "atol", config.atol);
+    RequirePositive(name(), "max_step", config.max_step);  // inf: no limit
+    RequirePositiveFinite(name(), "min_step", config.min_step);
     if (config.initial_step < 0 || std::isnan(config.initial_step)) {
       throw std::invalid_argument(
           fmt::format("integrator '{}': initial_step must be >= 0 (0 = automatic), got {}", name(), config.initial_step));
@@ -92,10 +102,7 @@ Integrator::Integrator(Tableau tableau, const IntegratorConfig& config) : tablea
                                               config.min_step, config.max_step));
     }
   } else {
-    RequirePositive(name(), "fixed_step", config.fixed_step);
-    if (!std::isfinite(config.fixed_step)) {
-      throw std::invalid_argument(fmt::format("integrator '{}': fixed_step must be finite, got {}", name(), config.fixed_step));
-    }
+    RequirePositiveFinite(name(), "fixed_step", config.fixed_step);
   }
   if (s > kMaxStages) {
     throw std::invalid_argument(fmt::format("integrator '{}': at most {} stages, got {}", name(), kMaxStages, s));
@@ -200,6 +207,20 @@ double Integrator::ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_
   return std::sqrt(sum / static_cast<double>(n));
 }
 
+// The step that t + h actually makes: at large t the sum rounds (at t = 1.7e9 the spacing of doubles is
+// 2.4e-7 s), and stages taken with h while time moved by another amount drifted the solution silently.
+// Throws when t + h rounds back to t, where the simulation could not advance at all.
+double Integrator::RepresentableStep(double t, double h) const {
+  const double step = (t + h) - t;
+  if (!(step > 0)) {
+    throw std::runtime_error(fmt::format(
+        "integrator '{}': a step of {} s at t = {} s does not advance time (doubles there are {} s apart); use a "
+        "larger step or start the clock nearer 0",
+        name(), h, t, std::nextafter(t, std::numeric_limits<double>::infinity()) - t));
+  }
+  return step;
+}
+
 double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
   if (!have_first_derivative_) {
     Evaluate(t, x, &k_[0]);
@@ -218,7 +239,7 @@ double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
   if (!is_error_controlled()) {
     double h = config_.fixed_step;
     const bool last = h >= remaining - snap(h);
-    if (last) h = remaining;
+    h = last ? remaining : RepresentableStep(t, h);
     Stages(t, x, h, x_new_);
     x.swap(x_new_);
     t = last ? t_limit : t + h;
@@ -238,7 +259,7 @@ double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
   const double exponent = -1.0 / (std::min(tableau_.order, tableau_.embedded_order) + 1);
   while (true) {
     const bool last = h >= remaining - snap(h);
-    const double h_try = last ? remaining : h;
+    const double h_try = last ? remaining : RepresentableStep(t, h);
     Stages(t, x, h_try, x_new_);
     const double err = ErrorNorm(x, x_new_);
     if (err <= 1.0) {

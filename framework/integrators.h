@@ -68,6 +68,7 @@ class Integrator {
   void Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);
   void Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
   void Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h, double* out) const;
+  double RepresentableStep(double t, double h) const;
   double ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const;
 
   Tableau tableau_;

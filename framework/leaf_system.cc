@@ -90,9 +90,8 @@ std::vector<const OutputPort<Eigen::VectorXd>*> LeafSystem::DeclareVectorOutputG
 
 void LeafSystem::CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const {
   Eigen::VectorXd* outputs[kMaxOutputGroupSize];
-  auto& mutable_context = const_cast<Context&>(context);
   for (int k = 0; k < calc.size; ++k) {
-    outputs[k] = &static_cast<Value<Eigen::VectorXd>&>(mutable_context.output_storage(first + k)).get_mutable();
+    outputs[k] = &static_cast<Value<Eigen::VectorXd>&>(internal::ContextAccess::output_storage(context, first + k)).get_mutable();
   }
   calc.group(context, outputs);
   const OutputCalc* member = &calc;  // the group's records are consecutive, from output `first` on
@@ -306,7 +305,7 @@ void LeafSystem::DoBuildContext(Context& context) const {
 }
 
 void LeafSystem::ThrowBadOutput(const Context& context, int i) const {
-  const auto& y = static_cast<const Value<Eigen::VectorXd>&>(context.output_storage(i)).get();
+  const auto& y = static_cast<const Value<Eigen::VectorXd>&>(internal::ContextAccess::output_storage(context, i)).get();
   if (y.size() != output_calcs_[i].declared_size) {
     throw std::runtime_error(fmt::format("system '{}' output port '{}' has {} entries at t = {}, but was declared with {} "
                                          "(its function must fill the vector it is given, not resize it)",

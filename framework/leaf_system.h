@@ -42,7 +42,7 @@ class LeafSystem : public System {
   /// derivative evaluation is a loop of these.
   void CalcOutputInPlace(const Context& context, int i) const {
     const OutputCalc& calc = output_calcs_[i];
-    auto& storage = const_cast<Context&>(context).output_storage(i);
+    auto& storage = internal::ContextAccess::output_storage(context, i);
     switch (calc.kind) {
       case OutputCalc::Kind::kAbstract:
         calc.abstract(context);
@@ -199,7 +199,7 @@ class LeafSystem : public System {
     OutputCalc record;
     record.kind = OutputCalc::Kind::kAbstract;
     record.abstract = [calc = std::move(calc), index](const Context& c) {
-      calc(c, &const_cast<Context&>(c).output_storage(index).template get_mutable_value<T>());
+      calc(c, &internal::ContextAccess::output_storage(c, index).template get_mutable_value<T>());
     };
     output_calcs_.push_back(std::move(record));
     output_dependencies_.push_back(std::move(depends_on));

@@ -240,6 +240,9 @@ void Simulator::LocateWitnessCrossing(double t0) {
   x_hi_ = x_;
   while (hi - lo > witness_tolerance_) {
     const double tm = 0.5 * (lo + hi);
+    // lo and hi adjacent doubles: the tolerance is below the spacing of times here (1e-10 s past t ~ 6e5 s),
+    // and hi is as close as time can be.
+    if (tm <= lo || tm >= hi) break;
     integrator_->RawStep(t0, x0_, tm - t0, x_mid_);
     context_->SetTimeAndContinuousState(tm, x_mid_);
     EvaluateWitnesses(&w_mid_);
@@ -285,12 +288,27 @@ double Simulator::NextPeriodicEventTime() const {
 }
 
 bool Simulator::RunPeriodicEventsDueAt(double t) {
-  const double due = t + 1e-12 * std::max(1.0, std::abs(t));
+  // Event times k·period + offset carry rounding of a few ulps: events that meet at t up to that run
+  // together. (A window of 1e-12·|t| was 1.7 ms at t = 1.7e9 s and ran an event due 0.5 ms later early.)
+  const double due = t + std::max(1e-12, 16 * (std::nextafter(std::abs(t), INFINITY) - std::abs(t)));
   bool any_due = false;
   for (const auto& e : periodic_) any_due |= e.next_time() <= due;
   if (!any_due) return false;
   const auto& leaf_contexts = context_->leaf_contexts();
   bool stop = false;
+  // Each event counts as done as soon as its handler returns, so that a run resumed after a later handler
+  // threw does not run it again.
+  const auto run = [&](PeriodicEvent& e) {
+    const EventStatus status = e.declaration->handler(*leaf_contexts[e.leaf]);
+    ++e.next_k;
+    if (!(e.next_time() > t)) {
+      throw std::runtime_error(fmt::format(
+          "system '{}': periodic event of period {} s cannot move past t = {} s (doubles there are {} s apart)",
+          leaf_contexts[e.leaf]->get_system().GetDescription(), e.declaration->period, t,
+          std::nextafter(t, INFINITY) - t));
+    }
+    stop |= HandleStatus(status, e.leaf);
+  };
   // Discrete updates first, all from the outputs computed before any of them ran; publishes then see the
   // updated state.
   system_.EvalAllOutputs(*context_);
@@ -298,8 +316,8 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
   for (auto& e : periodic_) {
     if (e.declaration->kind != PeriodicEventDeclaration::Kind::kDiscreteUpdate || e.next_time() > due) continue;
     ++stats_.discrete_updates;
-    stop |= HandleStatus(e.declaration->handler(*leaf_contexts[e.leaf]), e.leaf);
     updated = true;
+    run(e);
   }
   if (updated) {
     context_->Invalidate();
@@ -307,12 +325,9 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
   }
   system_.EvalAllOutputs(*context_);
   for (auto& e : periodic_) {
-    if (e.next_time() > due) continue;
-    if (e.declaration->kind == PeriodicEventDeclaration::Kind::kPublish) {
-      ++stats_.publishes;
-      stop |= HandleStatus(e.declaration->handler(*leaf_contexts[e.leaf]), e.leaf);
-    }
-    ++e.next_k;
+    if (e.declaration->kind != PeriodicEventDeclaration::Kind::kPublish || e.next_time() > due) continue;
+    ++stats_.publishes;
+    run(e);
   }
   return stop;
 }

@@ -50,6 +50,12 @@ class Simulator {
  public:
   /// Simulates `system` from `context` (default: a default context). The system must outlive the simulator.
   explicit Simulator(const System& system, std::unique_ptr<Context> context = nullptr);
+  /// Not copyable or movable: the integrator calls back into this object (hold it by unique_ptr to pass
+  /// it around). A moved simulator used to leave its integrator calling the old address.
+  Simulator(const Simulator&) = delete;
+  Simulator& operator=(const Simulator&) = delete;
+  Simulator(Simulator&&) = delete;
+  Simulator& operator=(Simulator&&) = delete;
 
   /// Replaces the integrator (default: rk4 with a 1 ms step). Mid-run (after Initialize), the new one takes
   /// over from the current time and state; events and statistics carry on.

@@ -23,7 +23,7 @@ std::string OutputPortBase::Describe() const {
 
 bool InputPortBase::HasValue(const Context& context) const {
   if (&context.get_system() != &get_system()) ThrowContextOfAnotherSystem(*this, context);
-  return context.input_value(get_index()) != nullptr;
+  return internal::ContextAccess::input_value(context, get_index()) != nullptr;
 }
 
 void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context) {

@@ -122,7 +122,7 @@ namespace internal {
 /// throws std::logic_error naming the port if it has none. InputPort::Eval and LeafSystem::EvalInput.
 template <class T>
 const T& InputValue(const Context& context, const InputPort<T>& port) {
-  const AbstractValue* value = context.input_value(port.get_index());
+  const AbstractValue* value = ContextAccess::input_value(context, port.get_index());
   if (value == nullptr) ThrowInputHasNoValue(port);
   return static_cast<const Value<T>*>(value)->get();
 }

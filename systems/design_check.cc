@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "systems/blf_adaptive_controller.h"
 
@@ -40,9 +41,17 @@ DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource&
     throw std::invalid_argument(fmt::format("design check: q0 has {} and qdot0 {} entries; the reference has {}",
                                             q0.size(), qdot0.size(), n));
   }
-  if (!(t_final > 0) || !std::isfinite(t_final) || !(sample_dt > 0)) {
+  if (!(t_final > 0) || !std::isfinite(t_final) || !(sample_dt > 0) || !std::isfinite(sample_dt)) {
     throw std::invalid_argument(
         fmt::format("design check: t_final ({}) and sample_dt ({}) must be > 0 and finite", t_final, sample_dt));
+  }
+  // The reference is sampled t_final / sample_dt times: 1e-300 made that count infinite (an undefined
+  // conversion that sampled nothing and passed).
+  constexpr double kMaxSamples = 1e8;
+  if (t_final / sample_dt > kMaxSamples) {
+    throw std::invalid_argument(fmt::format(
+        "design check: t_final / sample_dt = {} / {} = {:.3g} samples of the reference, more than {:.0e}", t_final,
+        sample_dt, t_final / sample_dt, kMaxSamples));
   }
   DesignReport report{design.delta1(), design.delta2(), design.delta(), design.kappa(), {}};
   auto add = [&](std::string name, double value, double bound, bool ok) {
@@ -59,6 +68,12 @@ DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource&
   for (long k = 0; k <= samples; ++k) {
     const double t = std::min(t_final, static_cast<double>(k) * sample_dt);
     reference.Evaluate(t, q, qd, qdd);
+    // std::max drops a NaN, so a NaN reference would pass Assumption 1 unseen.
+    if (!q.allFinite() || !qd.allFinite()) {
+      throw std::invalid_argument(fmt::format(
+          "design check: the reference is not finite at t = {} s (q_d = [{}], qdot_d = [{}])", t,
+          fmt::join(q.data(), q.data() + n, ", "), fmt::join(qd.data(), qd.data() + n, ", ")));
+    }
     max_q = std::max(max_q, q.norm());
     max_qd = std::max(max_qd, qd.norm());
   }

@@ -37,7 +37,8 @@ EventStatus NormMonitor::Observe(Context& context) const {
   }
   if (violated) {
     if (!record.violated()) record.first_violation = t;
-    if (record.samples > 0) record.violation_duration += t - record.last_time;
+    // Only forward time counts: after the caller moved the clock back, the first sample starts afresh.
+    if (record.samples > 0 && t > record.last_time) record.violation_duration += t - record.last_time;
   }
   record.last_time = t;
   ++record.samples;

@@ -17,6 +17,7 @@ kappa_add_test(framework_test
     framework/context_test.cc
     framework/diagram_test.cc
     framework/integrators_test.cc
+    framework/misuse_test.cc
     framework/simulator_test.cc
   LIBS kappa_framework)
 

@@ -207,6 +207,26 @@ TEST(ClosedLoopTest, TheScenarioSatisfiesAssumption3) {
   EXPECT_FALSE(qdotd.ok);
 }
 
+// A NaN reference was dropped by std::max and passed Assumption 1 with max 0; a sample_dt of 1e-300 made
+// the sample count infinite (an undefined conversion that sampled nothing and passed).
+TEST(ClosedLoopTest, DesignCheckRefusesWhatItCannotSample) {
+  const TrajectorySource nan_reference(2, [](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qd,
+                                             Eigen::Ref<Eigen::VectorXd> qdd) {
+    q << 0.1, t > 1.0 ? std::nan("") : 0.2;
+    qd.setZero();
+    qdd.setZero();
+  });
+  EXPECT_THAT([&] { CheckDesign(ConstraintDesign{}, nan_reference, kQ0, kQdot0, kHorizon); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the reference is not finite at t = 1.001")));
+  const TrajectorySource reference(2, SinusoidalReference{}.AsFunction());
+  for (const double dt : {1e-300, 1e-12}) {
+    EXPECT_THAT([&] { CheckDesign(ConstraintDesign{}, reference, kQ0, kQdot0, kHorizon, dt); },
+                ThrowsMessage<std::invalid_argument>(HasSubstr("samples of the reference, more than 1e+08")));
+  }
+  EXPECT_THAT([&] { CheckDesign(ConstraintDesign{}, reference, kQ0, kQdot0, kHorizon, INFINITY); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("must be > 0 and finite")));
+}
+
 TEST(ClosedLoopTest, BlfLoopKeepsEveryConstraintAndTracks) {
   const LoopRun run = Simulate(Kind::kBlf, kQ0, kQdot0);
   EXPECT_FALSE(run.status.reached_termination());

@@ -303,6 +303,27 @@ TEST(NormMonitorTest, MaxFirstViolationAndDurationOfASine) {
   EXPECT_NEAR(record.last_time, M_PI, 1e-15);
 }
 
+// The README allows moving the clock back between AdvanceTo calls: the duration added t − last_time < 0
+// and shrank (3 s in violation reported as 1 s).
+TEST(NormMonitorTest, DurationOnlyCountsForwardTime) {
+  const auto always = [](double, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
+                         Eigen::Ref<Eigen::VectorXd> qddot) {
+    q << 1.0, 0.0;
+    qdot.setZero();
+    qddot.setZero();
+  };
+  auto monitored = Monitor(always, std::make_unique<NormMonitor>(2, 0.5, false, false, "x"));
+  auto simulator = MakeSimulator(*monitored.diagram, 1e-2);
+  simulator->AdvanceTo(2.0);
+  simulator->get_mutable_context().SetTime(1.0);
+  simulator->AdvanceTo(2.0);
+  const NormRecord& record =
+      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+  // [0, 2], then [1.01, 2]: the first step after the rewind is not counted (the monitor sees only where
+  // it ended). It was 1 s, the 1 s going back subtracted.
+  EXPECT_NEAR(record.violation_duration, 2.99, 1e-9);
+}
+
 TEST(NormMonitorTest, NeverViolated) {
   auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 1.5, true));
   auto simulator = MakeSimulator(*monitored.diagram, 1e-2);
