@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -216,7 +215,7 @@ double Integrator::RepresentableStep(double t, double h) const {
     throw std::runtime_error(fmt::format(
         "integrator '{}': a step of {} s at t = {} s does not advance time (doubles there are {} s apart); use a "
         "larger step or start the clock nearer 0",
-        name(), h, t, std::nextafter(t, std::numeric_limits<double>::infinity()) - t));
+        name(), h, t, TimeSpacing(t)));
   }
   return step;
 }

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cmath>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -88,6 +89,10 @@ class Integrator {
   long num_evaluations_ = 0;
   long num_rejected_ = 0;
 };
+
+/// The distance from |t| to the next larger double: the finest step by which time can move at t (2.4e-7 s
+/// at t = 1.7e9 s).
+inline double TimeSpacing(double t) { return std::nextafter(std::abs(t), INFINITY) - std::abs(t); }
 
 /// The integrators by name: "euler" (1), "rk4" (4), "bs3" (Bogacki–Shampine 3(2)), "dopri5"
 /// (Dormand–Prince 5(4)). Throws std::invalid_argument listing the names for an unknown one.
