@@ -14,6 +14,10 @@ option(KAPPA_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(KAPPA_BUILD_BENCH "Build the benchmarks" ON)
 option(KAPPA_BUILD_EXAMPLES "Build the examples" ON)
 option(KAPPA_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
+# Extra compile options for the test sources alone (not the library, examples or fuzzers they exercise).
+# ./scripts/test's sanitizer build passes -O0: clang's optimizer takes half the time of a sanitized build of
+# the Eigen-heavy test files, while the simulations the tests run stay in the optimized library.
+set(KAPPA_TEST_COMPILE_OPTIONS "" CACHE STRING "Extra compile options for the test sources (a ;-list)")
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)

@@ -1,9 +1,9 @@
-# libFuzzer targets (clang only). ./scripts/test builds them in build-fuzz with
+# libFuzzer targets (clang only). ./scripts/test builds them in build-asan, with the sanitized tests, using
 #   -DCMAKE_CXX_COMPILER=clang++ -DKAPPA_BUILD_FUZZERS=ON
 #   -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined ..."
 # so that the library is instrumented for coverage, and links each target with -fsanitize=fuzzer (which
 # supplies main). Run one with its seed corpus, e.g.
-#   build-fuzz/fuzz/urdf_fuzzer -dict=fuzz/urdf.dict -max_total_time=60 build-fuzz/corpus/urdf fuzz/corpus/urdf
+#   build-asan/fuzz/urdf_fuzzer -dict=fuzz/urdf.dict -max_total_time=60 build-asan/corpus/urdf fuzz/corpus/urdf
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "KAPPA_BUILD_FUZZERS needs clang's libFuzzer: configure with -DCMAKE_CXX_COMPILER=clang++")
 endif()

@@ -7,6 +7,7 @@ function(kappa_add_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gmock GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})  # tests/support/*.h
+  target_compile_options(${name} PRIVATE ${KAPPA_TEST_COMPILE_OPTIONS})
   target_compile_definitions(${name} PRIVATE KAPPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     KAPPA_URDF_DIR="${PROJECT_SOURCE_DIR}/models/urdf")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
