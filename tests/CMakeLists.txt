@@ -1,16 +1,19 @@
 include(GoogleTest)
 
-# kappa_add_test(<name> SOURCES <files...> LIBS <targets...>): one GoogleTest binary whose tests ctest
-# discovers one by one.
+# kappa_add_test(<name> SOURCES <files...> LIBS <targets...> [COST <c>]): one GoogleTest binary whose tests
+# ctest discovers one by one. COST makes ctest -j start its tests first (a clean build has no timings yet).
 function(kappa_add_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "" "COST" "SOURCES;LIBS" ${ARGN})
+  if(NOT ARG_COST)
+    set(ARG_COST 0)
+  endif()
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gmock GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})  # tests/support/*.h
   target_compile_options(${name} PRIVATE ${KAPPA_TEST_COMPILE_OPTIONS})
   target_compile_definitions(${name} PRIVATE KAPPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     KAPPA_URDF_DIR="${PROJECT_SOURCE_DIR}/models/urdf")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 COST ${ARG_COST})
 endfunction()
 
 kappa_add_test(framework_test
@@ -58,5 +61,6 @@ if(KAPPA_BUILD_EXAMPLES)
   add_dependencies(catalogue_test paper_comparison)
 endif()
 
-# An hour of simulated time: memory bounded by the logging period, not by the number of steps.
-kappa_add_test(long_run_test SOURCES catalogue/long_run_test.cc LIBS kappa_diagrams)
+# An hour of simulated time: memory bounded by the logging period, not by the number of steps. The longest
+# test by far (two minutes under the sanitizers): started first, it runs beside the rest instead of after.
+kappa_add_test(long_run_test SOURCES catalogue/long_run_test.cc LIBS kappa_diagrams COST 1000)
