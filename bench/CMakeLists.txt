@@ -1,5 +1,7 @@
 # Benchmarks print ratios against baselines measured in the same process (absolute times on a shared
 # machine vary; ratios hold). Run: ./build/bench/framework_bench and ./build/bench/simbody_bench.
+# Each ratio is of medians over runs of the two sides alternated in one loop, which is what keeps it steady
+# on a loaded host; that is a few lines in each benchmark, so they do not use Google Benchmark.
 add_executable(framework_bench framework_bench.cc)
 target_link_libraries(framework_bench PRIVATE kappa_diagrams CLI11::CLI11)
 
