@@ -91,6 +91,21 @@ void Scenario::Validate() const {
   if (!made->is_error_controlled() && dt > t_final) {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.dt' ({}) exceeds 'simulation.t_final' ({})", dt, t_final));
   }
+  if (!made->is_error_controlled()) {
+    // dt = 1e-300 passed: ~1e301 steps, a run that never ends. Every step logs under log_period = 0.
+    const double steps = t_final / dt;
+    if (steps > kMaxSteps) {
+      throw std::invalid_argument(fmt::format(
+          "scenario: 'simulation.dt' = {} s over 'simulation.t_final' = {} s is {:.3g} steps; at most {:.0e}", dt,
+          t_final, steps, kMaxSteps));
+    }
+    if (log_period == 0 && steps > kMaxLogSamples) {
+      throw std::invalid_argument(fmt::format(
+          "scenario: 'simulation.log_period' = 0 logs every step: 'simulation.dt' = {} s over 'simulation.t_final' "
+          "= {} s would log {:.3g} samples per logger; at most {:.0e}",
+          dt, t_final, steps, kMaxLogSamples));
+    }
+  }
   if (log_period > 0 && t_final / log_period > kMaxLogSamples) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'simulation.log_period' = {} s over 'simulation.t_final' = {} s would log {:.3g} samples per "
@@ -345,6 +360,11 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source) {
 }
 
 Scenario ReadScenarioFile(const std::string& path) {
+  // A directory opens as a stream that reads nothing, which was reported as malformed JSON.
+  std::error_code dir_ec;
+  if (std::filesystem::is_directory(path, dir_ec)) {
+    throw std::invalid_argument(fmt::format("scenario file '{}' is a directory", path));
+  }
   std::ifstream in(path);
   if (!in) throw std::invalid_argument(fmt::format("scenario file '{}' cannot be read", path));
   std::stringstream text;

@@ -41,6 +41,8 @@ struct Scenario {
   double max_step = 1e-2;    ///< s, error-controlled integrators
   double log_period = 1e-2;  ///< s; 0 logs every step; t_final / log_period at most kMaxLogSamples
   static constexpr double kMaxLogSamples = 1e8;
+  /// t_final / dt at most this for a fixed-step integrator (and, logging every step, at most kMaxLogSamples).
+  static constexpr double kMaxSteps = 1e10;
 
   /// Throws std::invalid_argument naming the field and the value for anything out of range: sizes,
   /// NaN, non-positive bounds, gains or horizon, an unknown integrator, α outside (0, (√5−1)/2).

@@ -70,6 +70,10 @@ void ValidateKappa(const Eigen::VectorXd& v) {
   if (!(v[0] > 0) || !std::isfinite(v[0])) {
     throw std::invalid_argument(fmt::format("{}: parameter 'kappa' must be > 0, got {}", kBlock, v[0]));
   }
+  // The barrier is kappa² − rᵀr: kappa = 1e200 passed and failed the first step with an infinite barrier.
+  if (!std::isfinite(v[0] * v[0])) {
+    throw std::invalid_argument(fmt::format("{}: parameter 'kappa' = {} is too large: kappa^2 is not finite", kBlock, v[0]));
+  }
 }
 
 std::vector<std::string> StateNames(int n, int m) {

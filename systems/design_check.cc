@@ -41,6 +41,13 @@ DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource&
     throw std::invalid_argument(fmt::format("design check: q0 has {} and qdot0 {} entries; the reference has {}",
                                             q0.size(), qdot0.size(), n));
   }
+  // A NaN start made every initial-condition row "value nan, not ok" instead of an error naming it.
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (!std::isfinite(q0[i])) throw std::invalid_argument(fmt::format("design check: q0[{}] = {} is not finite", i, q0[i]));
+    if (!std::isfinite(qdot0[i])) {
+      throw std::invalid_argument(fmt::format("design check: qdot0[{}] = {} is not finite", i, qdot0[i]));
+    }
+  }
   if (!(t_final > 0) || !std::isfinite(t_final) || !(sample_dt > 0) || !std::isfinite(sample_dt)) {
     throw std::invalid_argument(
         fmt::format("design check: t_final ({}) and sample_dt ({}) must be > 0 and finite", t_final, sample_dt));

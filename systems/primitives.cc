@@ -1,6 +1,7 @@
 #include "systems/primitives.h"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -15,7 +16,31 @@ void RequireFinite(const char* block, const char* what, const Eigen::Ref<const E
     }
   }
 }
+// The sum of port sizes, each >= 1, summed in 64 bits: Multiplexer({INT_MAX, 1}) overflowed int and was
+// refused for a size of -2147483648 that nobody gave.
+int TotalSize(const char* block, const char* port, const std::vector<int>& sizes) {
+  long long total = 0;
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    if (sizes[i] < 1) throw std::invalid_argument(fmt::format("{}: {}{} has size {}; need >= 1", block, port, i, sizes[i]));
+    total += sizes[i];
+  }
+  if (total > std::numeric_limits<int>::max()) {
+    throw std::invalid_argument(fmt::format("{}: the sizes of {}0... add up to {}, more than the largest port size {}",
+                                            block, port, total, std::numeric_limits<int>::max()));
+  }
+  return static_cast<int>(total);
+}
 }  // namespace
+
+std::vector<double> Adder::AllPlus(int num_inputs) {
+  if (num_inputs < 1) throw std::invalid_argument(fmt::format("Adder: the number of inputs must be >= 1, got {}", num_inputs));
+  return std::vector<double>(static_cast<size_t>(num_inputs), 1.0);
+}
+
+Eigen::VectorXd Integrator::ZeroState(int n) {
+  if (n < 1) throw std::invalid_argument(fmt::format("Integrator: the state size must be >= 1, got {}", n));
+  return Eigen::VectorXd::Zero(n);
+}
 
 Gain::Gain(int n, double k) {
   if (n < 1) throw std::invalid_argument(fmt::format("Gain: the size must be >= 1, got {}", n));
@@ -68,12 +93,8 @@ void Adder::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
 
 Multiplexer::Multiplexer(std::vector<int> sizes) : sizes_(std::move(sizes)) {
   if (sizes_.empty()) throw std::invalid_argument("Multiplexer: needs at least one input");
-  int total = 0;
-  for (size_t i = 0; i < sizes_.size(); ++i) {
-    if (sizes_[i] < 1) throw std::invalid_argument(fmt::format("Multiplexer: input u{} has size {}; need >= 1", i, sizes_[i]));
-    DeclareVectorInputPort(fmt::format("u{}", i), sizes_[i]);
-    total += sizes_[i];
-  }
+  const int total = TotalSize("Multiplexer", "input u", sizes_);
+  for (size_t i = 0; i < sizes_.size(); ++i) DeclareVectorInputPort(fmt::format("u{}", i), sizes_[i]);
   y_ = &DeclareVectorOutputPort("y", total, &Multiplexer::CalcOutput);
 }
 
@@ -87,12 +108,8 @@ void Multiplexer::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
 
 Demultiplexer::Demultiplexer(std::vector<int> sizes) {
   if (sizes.empty()) throw std::invalid_argument("Demultiplexer: needs at least one output");
-  int total = 0;
-  for (size_t i = 0; i < sizes.size(); ++i) {
-    if (sizes[i] < 1) throw std::invalid_argument(fmt::format("Demultiplexer: output y{} has size {}; need >= 1", i, sizes[i]));
-    offsets_.push_back(total);
-    total += sizes[i];
-  }
+  const int total = TotalSize("Demultiplexer", "output y", sizes);
+  for (size_t i = 0, offset = 0; i < sizes.size(); offset += sizes[i], ++i) offsets_.push_back(static_cast<int>(offset));
   u_ = &DeclareVectorInputPort("u", total);
   for (size_t i = 0; i < sizes.size(); ++i) {
     const int offset = offsets_[i], size = sizes[i];

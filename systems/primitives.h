@@ -33,11 +33,12 @@ class Adder final : public LeafSystem {
   /// `signs` has one entry (+1 or −1) per input. Throws std::invalid_argument for n < 1, no inputs or a
   /// sign that is neither +1 nor −1.
   Adder(int n, std::vector<double> signs);
-  /// All-plus adder of `num_inputs` inputs.
-  Adder(int num_inputs, int n) : Adder(n, std::vector<double>(num_inputs, 1.0)) {}
+  /// All-plus adder of `num_inputs` inputs. Throws std::invalid_argument for num_inputs < 1 or n < 1.
+  Adder(int num_inputs, int n) : Adder(n, AllPlus(num_inputs)) {}
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
 
  private:
+  static std::vector<double> AllPlus(int num_inputs);
   void CalcOutput(const Context& context, Eigen::VectorXd* y) const;
   const OutputPort<Eigen::VectorXd>* y_;
   std::vector<double> signs_;
@@ -71,13 +72,15 @@ class Demultiplexer final : public LeafSystem {
 /// ẋ = u, y = x. Input "u" (n), output "y" (n, no direct feedthrough), state x (n, default `x0`).
 class Integrator final : public LeafSystem {
  public:
-  explicit Integrator(int n) : Integrator(Eigen::VectorXd::Zero(n)) {}
+  /// Zero initial state; throws std::invalid_argument for n < 1.
+  explicit Integrator(int n) : Integrator(ZeroState(n)) {}
   /// Throws std::invalid_argument for an empty or non-finite x0.
   explicit Integrator(const Eigen::VectorXd& x0);
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
 
  private:
+  static Eigen::VectorXd ZeroState(int n);
   void DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;
   const InputPort<Eigen::VectorXd>* u_;
   const OutputPort<Eigen::VectorXd>* y_;

@@ -24,7 +24,7 @@ Saturation::Saturation(Kind kind, int n, Eigen::VectorXd lower, Eigen::VectorXd 
     }
   } else {
     DeclareWitnessFunction("|u| = radius", WitnessDirection::kCrossesZero,
-                           [this](const Context& c) { return EvalInput(c, *u_).norm() - radius_; });
+                           [this](const Context& c) { return EvalInput(c, *u_).stableNorm() - radius_; });
   }
 }
 
@@ -38,6 +38,12 @@ std::unique_ptr<Saturation> Saturation::Box(const Eigen::VectorXd& lower, const 
     if (std::isnan(lower[i]) || std::isnan(upper[i]) || lower[i] > upper[i]) {
       throw std::invalid_argument(fmt::format("Saturation: entry {} has lower limit {} and upper limit {}; need "
                                               "lower <= upper, not NaN",
+                                              i, lower[i], upper[i]));
+    }
+    // Both limits at +inf (or both at -inf) would make every output entry infinite.
+    if (lower[i] == INFINITY || upper[i] == -INFINITY) {
+      throw std::invalid_argument(fmt::format("Saturation: entry {} has lower limit {} and upper limit {}; the "
+                                              "output would be infinite (need lower < +inf and upper > -inf)",
                                               i, lower[i], upper[i]));
     }
   }
@@ -55,7 +61,12 @@ std::unique_ptr<Saturation> Saturation::PaperInput(int n, double tau_max) {
     throw std::invalid_argument(fmt::format("Saturation: tau_max must be > 0 and finite, got {}", tau_max));
   }
   if (n < 1) throw std::invalid_argument(fmt::format("Saturation: the size must be >= 1, got {}", n));
-  return Symmetric(n, tau_max / std::sqrt(static_cast<double>(n)));
+  // tau_max/√n rounded to nearest can put the corner, where every entry saturates, an ulp outside the
+  // ball (n = 2, tau_max = 48.27 gave ||y|| = 48.27000000000001, which a non-strict monitor calls a
+  // violation): step the limit down until the corner's norm, computed as NormMonitor computes it, is inside.
+  double limit = tau_max / std::sqrt(static_cast<double>(n));
+  while (Eigen::VectorXd::Constant(n, limit).norm() > tau_max) limit = std::nextafter(limit, 0.0);
+  return Symmetric(n, limit);
 }
 
 std::unique_ptr<Saturation> Saturation::NormBall(int n, double radius) {
@@ -72,11 +83,19 @@ void Saturation::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
     *y = u.cwiseMax(lower_).cwiseMin(upper_);
     return;
   }
-  const double norm = u.norm();
+  // stableNorm: norm() squares the entries, which overflows past ~1e154 (an input of 1e200 came out 0) and
+  // underflows below ~1e-154 (1e-170 passed a radius of 1e-200 unsaturated).
+  const double norm = u.stableNorm();
   if (norm <= radius_) {
     *y = u;
-  } else {
-    *y = (radius_ / norm) * u;
+    return;
+  }
+  // radius/norm rounded can leave ||y|| an ulp above the radius: shrink the scale until it is inside.
+  double scale = radius_ / norm;
+  *y = scale * u;
+  while (y->stableNorm() > radius_) {
+    scale = std::nextafter(scale, 0.0);
+    *y = scale * u;
   }
 }
 

@@ -9,6 +9,10 @@
 
 namespace kappa::systems {
 
+void VectorLog::ThrowNoSample(int k) const {
+  throw std::out_of_range(fmt::format("VectorLog: no sample {}; the log holds {}", k, num_samples()));
+}
+
 std::string CsvField(const std::string& text) {
   if (text.find_first_of(",\"\r\n") == std::string::npos) return text;
   std::string quoted = "\"";

@@ -33,8 +33,12 @@ struct VectorLog {
     return *this;
   }
   int num_samples() const { return static_cast<int>(times.size()); }
-  /// Sample k as a vector.
-  Eigen::Map<const Eigen::VectorXd> sample(int k) const { return {values.data() + static_cast<size_t>(k) * size, size}; }
+  /// Sample k as a vector; throws std::out_of_range for k outside [0, num_samples()).
+  Eigen::Map<const Eigen::VectorXd> sample(int k) const {
+    if (k < 0 || k >= num_samples()) ThrowNoSample(k);
+    return {values.data() + static_cast<size_t>(k) * size, size};
+  }
+  [[noreturn]] void ThrowNoSample(int k) const;
 };
 
 /// Records its input "u" (n) at every integrator step (period 0) or at t = k·period. The log lives in the

@@ -742,6 +742,9 @@ std::vector<ThrowRow> BlockRows() {
                  [] { systems::Saturation::Box(Eigen::Vector2d(-1, 2), Eigen::Vector2d(1, 1)); }),
       Throws<IA>("saturation_box_nan_limit", {"entry 0", "nan"},
                  [] { systems::Saturation::Box(Eigen::Vector2d(kNaN, -1), Eigen::Vector2d(1, 1)); }),
+      // Both limits at +inf: every output entry was +inf, refused only at the first evaluation.
+      Throws<IA>("saturation_box_both_limits_inf", {"entry 0 has lower limit inf and upper limit inf", "would be infinite"},
+                 [] { systems::Saturation::Box(Eigen::VectorXd::Constant(1, kInf), Eigen::VectorXd::Constant(1, kInf)); }),
       Throws<IA>("saturation_symmetric_size_zero", {"Saturation: the size must be >= 1, got 0"},
                  [] { systems::Saturation::Symmetric(0, 1.0); }),
       Throws<IA>("saturation_symmetric_limit_zero", {"Saturation: the limit must be > 0, got 0"},
@@ -771,6 +774,17 @@ std::vector<ThrowRow> BlockRows() {
                  [] { systems::Adder(2, std::vector<double>{1.0, 2.0}); }),
       Throws<IA>("mux_no_inputs", {"Multiplexer: needs at least one input"}, [] { systems::Multiplexer(std::vector<int>{}); }),
       Throws<IA>("mux_size_zero", {"Multiplexer: input u1 has size 0"}, [] { systems::Multiplexer(std::vector<int>{2, 0}); }),
+      // The int sum overflowed and the refusal named a size of -2147483648 that nobody gave.
+      Throws<IA>("mux_sizes_overflow", {"Multiplexer: the sizes of input u0... add up to 2147483648"},
+                 [] { systems::Multiplexer(std::vector<int>{std::numeric_limits<int>::max(), 1}); }),
+      Throws<IA>("demux_sizes_overflow", {"Demultiplexer: the sizes of output y0... add up to 2147483648"},
+                 [] { systems::Demultiplexer(std::vector<int>{std::numeric_limits<int>::max(), 1}); }),
+      // std::length_error from std::vector, naming nothing.
+      Throws<IA>("adder_negative_input_count", {"Adder: the number of inputs must be >= 1, got -1"},
+                 [] { systems::Adder(-1, 2); }),
+      // Eigen's own assertion (an abort in a build without NDEBUG) came first.
+      Throws<IA>("integrator_block_negative_size", {"Integrator: the state size must be >= 1, got -1"},
+                 [] { systems::Integrator(-1); }),
       Throws<IA>("demux_no_outputs", {"Demultiplexer: needs at least one output"},
                  [] { systems::Demultiplexer(std::vector<int>{}); }),
       Throws<IA>("demux_size_negative", {"Demultiplexer: output y0 has size -1"},
@@ -831,6 +845,9 @@ std::vector<ThrowRow> BlockRows() {
                  [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.alpha = kNaN; })); }),
       Throws<IA>("blf_kappa_negative", {"parameter 'kappa' must be > 0, got -1"},
                  [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.kappa = -1; })); }),
+      // kappa² = inf: accepted, then the first evaluation failed on an infinite barrier.
+      Throws<IA>("blf_kappa_square_overflows", {"parameter 'kappa' = 1e+200 is too large: kappa^2 is not finite"},
+                 [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.kappa = 1e200; })); }),
       Throws<IA>("blf_K1_wrong_size", {"parameter 'K1' must be 2x2, got 3x3"}, [=] {
         systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.K1 = Eigen::Matrix3d::Identity(); }));
       }),
@@ -1131,6 +1148,14 @@ std::vector<ThrowRow> ScenarioRows() {
       Throws<IA>("scenario_log_period_too_many_samples",
                  {"'simulation.log_period' = 1e-12 s over 'simulation.t_final' = 5 s would log 5e+12 samples", "at most 1e+08"},
                  ScenarioText(R"({"simulation": {"log_period": 1e-12, "t_final": 5}})")),
+      // ~1e301 steps: a run that never ends.
+      Throws<IA>("scenario_dt_too_many_steps",
+                 {"'simulation.dt' = 1e-300 s over 'simulation.t_final' = 10 s is 1e+301 steps; at most 1e+10"},
+                 ScenarioText(R"({"simulation": {"dt": 1e-300, "t_final": 10}})")),
+      // Per-step logging had no cap: 1e9 samples per logger, then a bare std::bad_alloc.
+      Throws<IA>("scenario_per_step_log_too_many_samples",
+                 {"'simulation.log_period' = 0 logs every step", "would log 1e+09 samples per logger; at most 1e+08"},
+                 ScenarioText(R"({"simulation": {"log_period": 0, "t_final": 1e6, "dt": 0.001}})")),
       Throws<IA>("scenario_duplicate_key", {"scenario 'bad.json': simulation.t_final: duplicate key"},
                  ScenarioText(R"({"simulation": {"t_final": 5, "dt": 0.001, "t_final": 7}})")),
       Throws<IA>("scenario_unknown_integrator", {"'simulation.integrator'", "unknown integrator 'rk45'"},
@@ -1158,7 +1183,7 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"blf": {"Gamma_2": -5}})")),
       Throws<IA>("scenario_file_missing", {"scenario file '/nonexistent/s.json' cannot be read"},
                  [] { diagrams::ReadScenarioFile("/nonexistent/s.json"); }),
-      Throws<IA>("scenario_file_is_a_directory", {"scenario", "malformed JSON"},
+      Throws<IA>("scenario_file_is_a_directory", {"scenario file '", "' is a directory"},
                  [] { diagrams::ReadScenarioFile(fs::temp_directory_path().string()); }),
       Throws<IA>("scenario_plant_kind_unknown", {"unknown plant 'ode'"}, [] { diagrams::ParsePlantKind("ode"); }),
       Throws<IA>("scenario_validate_nan_field", {"'simulation.max_step' must be > 0 and finite, got nan"}, [] {
@@ -1463,7 +1488,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 260u) << "update the count when adding rows";
+  EXPECT_EQ(count, 268u) << "update the count when adding rows";
 }
 
 }  // namespace

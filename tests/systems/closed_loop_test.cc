@@ -223,6 +223,11 @@ TEST(ClosedLoopTest, DesignCheckRefusesWhatItCannotSample) {
     EXPECT_THAT([&] { CheckDesign(ConstraintDesign{}, reference, kQ0, kQdot0, kHorizon, dt); },
                 ThrowsMessage<std::invalid_argument>(HasSubstr("samples of the reference, more than 1e+08")));
   }
+  // A NaN start was reported as rows of value nan, not an error.
+  EXPECT_THAT([&] { CheckDesign(ConstraintDesign{}, reference, Eigen::Vector2d(std::nan(""), 1.8), kQdot0, kHorizon); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("design check: q0[0] = nan is not finite")));
+  EXPECT_THAT([&] { CheckDesign(ConstraintDesign{}, reference, kQ0, Eigen::Vector2d(0, INFINITY), kHorizon); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("design check: qdot0[1] = inf is not finite")));
   EXPECT_THAT([&] { CheckDesign(ConstraintDesign{}, reference, kQ0, kQdot0, kHorizon, INFINITY); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("must be > 0 and finite")));
 }

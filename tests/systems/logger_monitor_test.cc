@@ -124,6 +124,11 @@ TEST(VectorLoggerTest, PerStepRecordsEveryStepAndTheInitialState) {
   }
   const VectorLog& log = logged.logger->GetLog(context);
   EXPECT_EQ(log.sample(250)[1], std::cos(times[250]));
+  EXPECT_EQ(log.sample(500)[0], 0.5);
+  // Out of range: an error, not the reserved memory past the last sample.
+  EXPECT_THAT([&] { log.sample(501); }, ThrowsMessage<std::out_of_range>(HasSubstr("VectorLog: no sample 501; the log holds 501")));
+  EXPECT_THAT([&] { log.sample(-1); }, ThrowsMessage<std::out_of_range>(HasSubstr("no sample -1")));
+  EXPECT_THAT([] { VectorLog().sample(0); }, ThrowsMessage<std::out_of_range>(HasSubstr("no sample 0; the log holds 0")));
 }
 
 TEST(VectorLoggerTest, PeriodicRecordsAtExactMultiplesOfThePeriod) {

@@ -251,6 +251,40 @@ TEST(SaturationTest, SimulatorLocatesANormBallCrossingOfARamp) {
   }
 }
 
+// Every entry saturated: the corner must be inside the ball ||y|| <= tau_max, as NormMonitor measures it.
+// tau_max/√n rounded to nearest put it an ulp outside for these (found by review), which a non-strict
+// monitor reported as the controller breaking the input bound. The limit stays within 2 ulps of tau_max/√n.
+TEST(SaturationTest, PaperInputCornerIsInsideTheBallAndAsLargeAsPossible) {
+  const std::vector<std::pair<int, double>> cases{{2, 48.27}, {2, 50.47}, {2, 96.54}, {3, 5.0}, {2, 5.0}, {7, 1e-3}};
+  for (const auto& [n, tau_max] : cases) {
+    const Eigen::VectorXd y = Saturate(*Saturation::PaperInput(n, tau_max), Eigen::VectorXd::Constant(n, 100.0));
+    EXPECT_LE(y.norm(), tau_max) << "n = " << n << ", tau_max = " << tau_max;
+    // Within two ulps of tau_max/√n computed in long double.
+    const long double exact = static_cast<long double>(tau_max) / std::sqrt(static_cast<long double>(n));
+    EXPECT_LE(std::abs(static_cast<long double>(y[0]) - exact), 2 * (std::nextafter(y[0], INFINITY) - y[0]));
+  }
+  // The paper's case keeps the rounded-to-nearest limit, whose corner was already inside: its runs are unchanged.
+  EXPECT_EQ(Saturate(*Saturation::PaperInput(2, 5.0), Vec({100, -100})), Vec({5.0 / std::sqrt(2.0), -5.0 / std::sqrt(2.0)}));
+}
+
+// norm() squares the entries: an input of 1e200 came out 0, and 1e-170 passed a radius of 1e-200 unsaturated.
+TEST(SaturationTest, NormBallHandlesHugeAndTinyInputs) {
+  EXPECT_EQ(Saturate(*Saturation::NormBall(2, 5.0), Vec({1e200, 0})), Vec({5.0, 0.0}));
+  const Eigen::VectorXd tiny = Saturate(*Saturation::NormBall(2, 1e-200), Vec({1e-170, 0}));
+  EXPECT_NEAR(tiny[0], 1e-200, 1e-215);
+  EXPECT_EQ(tiny[1], 0.0);
+  EXPECT_LE(tiny.stableNorm(), 1e-200);
+  // 3-4-5 scaled to 1e200: the output is the same direction at the radius.
+  const Eigen::VectorXd big = Saturate(*Saturation::NormBall(2, 1.0), Vec({3e200, 4e200}));
+  EXPECT_NEAR(big[0], 0.6, 1e-15);
+  EXPECT_NEAR(big[1], 0.8, 1e-15);
+  EXPECT_LE(big.stableNorm(), 1.0);
+  // The witness is finite there: |u| − R.
+  const std::vector<double> w = WitnessValues(*Saturation::NormBall(2, 5.0), Vec({1e200, 0}));
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_EQ(w[0], 1e200);
+}
+
 TEST(SaturationTest, BoxErrors) {
   EXPECT_THAT([] { Saturation::Box(Vec({-1.0, -1.0}), Vec({1.0, 1.0, 1.0})); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("lower limits have size 2 and upper limits size 3")));
