@@ -88,10 +88,10 @@ void Scenario::Validate() const {
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.integrator': {}", e.what()));
   }
-  if (!made->is_error_controlled() && dt > t_final) {
-    throw std::invalid_argument(fmt::format("scenario: 'simulation.dt' ({}) exceeds 'simulation.t_final' ({})", dt, t_final));
-  }
   if (!made->is_error_controlled()) {
+    if (dt > t_final) {
+      throw std::invalid_argument(fmt::format("scenario: 'simulation.dt' ({}) exceeds 'simulation.t_final' ({})", dt, t_final));
+    }
     // dt = 1e-300 passed: ~1e301 steps, a run that never ends. Every step logs under log_period = 0.
     const double steps = t_final / dt;
     if (steps > kMaxSteps) {

@@ -109,7 +109,11 @@ void Multiplexer::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
 Demultiplexer::Demultiplexer(std::vector<int> sizes) {
   if (sizes.empty()) throw std::invalid_argument("Demultiplexer: needs at least one output");
   const int total = TotalSize("Demultiplexer", "output y", sizes);
-  for (size_t i = 0, offset = 0; i < sizes.size(); offset += sizes[i], ++i) offsets_.push_back(static_cast<int>(offset));
+  int offset = 0;  // below total, which TotalSize checked fits an int
+  for (const int size : sizes) {
+    offsets_.push_back(offset);
+    offset += size;
+  }
   u_ = &DeclareVectorInputPort("u", total);
   for (size_t i = 0; i < sizes.size(); ++i) {
     const int offset = offsets_[i], size = sizes[i];

@@ -7,6 +7,17 @@
 
 namespace kappa::systems {
 
+namespace {
+// ‖v‖ without overflow or underflow: norm() squares the entries, which overflows past ~1e154 (an input of
+// 1e200 came out 0) and underflows below ~1e-154 (1e-170 passed a radius of 1e-200 unsaturated). Its
+// result is exact enough where it is a normal number well inside that range; stableNorm's rescaling, a few
+// times the cost, is paid only outside it.
+double SafeNorm(const Eigen::VectorXd& v) {
+  const double norm = v.norm();
+  return norm > 1e-140 && norm < 1e140 ? norm : v.stableNorm();
+}
+}  // namespace
+
 Saturation::Saturation(Kind kind, int n, Eigen::VectorXd lower, Eigen::VectorXd upper, double radius)
     : kind_(kind), lower_(std::move(lower)), upper_(std::move(upper)), radius_(radius) {
   u_ = &DeclareVectorInputPort("u", n);
@@ -24,7 +35,7 @@ Saturation::Saturation(Kind kind, int n, Eigen::VectorXd lower, Eigen::VectorXd 
     }
   } else {
     DeclareWitnessFunction("|u| = radius", WitnessDirection::kCrossesZero,
-                           [this](const Context& c) { return EvalInput(c, *u_).stableNorm() - radius_; });
+                           [this](const Context& c) { return SafeNorm(EvalInput(c, *u_)) - radius_; });
   }
 }
 
@@ -83,9 +94,7 @@ void Saturation::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
     *y = u.cwiseMax(lower_).cwiseMin(upper_);
     return;
   }
-  // stableNorm: norm() squares the entries, which overflows past ~1e154 (an input of 1e200 came out 0) and
-  // underflows below ~1e-154 (1e-170 passed a radius of 1e-200 unsaturated).
-  const double norm = u.stableNorm();
+  const double norm = SafeNorm(u);
   if (norm <= radius_) {
     *y = u;
     return;
@@ -93,7 +102,7 @@ void Saturation::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
   // radius/norm rounded can leave ||y|| an ulp above the radius: shrink the scale until it is inside.
   double scale = radius_ / norm;
   *y = scale * u;
-  while (y->stableNorm() > radius_) {
+  while (SafeNorm(*y) > radius_) {
     scale = std::nextafter(scale, 0.0);
     *y = scale * u;
   }
