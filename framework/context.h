@@ -139,6 +139,12 @@ class Context {
   const std::vector<Context*>& leaf_contexts() const { return root_->leaves_; }
   bool is_root() const { return root_ == this; }
 
+  /// True while the simulator runs the events of a segment's start: at Initialize(), and in AdvanceTo when
+  /// the caller moved the time or changed the continuous state since the last call. A segment is a stretch
+  /// of time integrated without a break; a per-step handler that sums over time (a monitor's violation
+  /// duration) must not count the gap before a segment's start. False at the end of every step.
+  bool is_segment_start() const { return root_->segment_start_; }
+
  private:
   friend class System;
   friend class LeafSystem;
@@ -173,6 +179,7 @@ class Context {
   std::vector<Context*> leaves_;  // root only
   mutable bool outputs_current_ = false;
   mutable unsigned long version_ = 0;
+  bool segment_start_ = false;  // root only
 };
 
 namespace internal {
@@ -181,6 +188,8 @@ namespace internal {
 struct ContextAccess {
   static const AbstractValue* input_value(const Context& c, int i) { return c.inputs_[i]; }
   static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[i]; }
+  /// The simulator marks the events it runs at a segment's start (see Context::is_segment_start).
+  static void set_segment_start(Context& root, bool start) { root.root_->segment_start_ = start; }
 };
 }  // namespace internal
 

@@ -10,6 +10,22 @@
 #include "framework/diagram.h"
 
 namespace kappa {
+namespace {
+
+/// Marks the events run while it lives as those of a segment's start (Context::is_segment_start), also
+/// when one of them throws.
+class SegmentStart {
+ public:
+  explicit SegmentStart(Context& root) : root_(root) { internal::ContextAccess::set_segment_start(root_, true); }
+  ~SegmentStart() { internal::ContextAccess::set_segment_start(root_, false); }
+  SegmentStart(const SegmentStart&) = delete;
+  SegmentStart& operator=(const SegmentStart&) = delete;
+
+ private:
+  Context& root_;
+};
+
+}  // namespace
 
 Simulator::Simulator(const System& system, std::unique_ptr<Context> context)
     : system_(system), context_(context ? std::move(context) : system.CreateDefaultContext()) {
@@ -191,14 +207,17 @@ void Simulator::Initialize() {
   stop_requested_ = false;
   pending_stop_ = {};
 
-  system_.EvalAllOutputs(*context_);
-  for (size_t l = 0; l < leaves_.size(); ++l) {
-    for (const auto& h : leaves_[l]->initialization_events()) HandleStatus(h(*leaf_contexts[l]), static_cast<int>(l));
+  {
+    const SegmentStart segment_start(*context_);
+    system_.EvalAllOutputs(*context_);
+    for (size_t l = 0; l < leaves_.size(); ++l) {
+      for (const auto& h : leaves_[l]->initialization_events()) HandleStatus(h(*leaf_contexts[l]), static_cast<int>(l));
+    }
+    Eigen::VectorXd xdot(n);
+    system_.CalcTimeDerivatives(*context_, xdot);
+    RunPeriodicEventsDueAt(t0);
+    RunPerStepEvents();
   }
-  Eigen::VectorXd xdot(n);
-  system_.CalcTimeDerivatives(*context_, xdot);
-  RunPeriodicEventsDueAt(t0);
-  RunPerStepEvents();
   EvaluateWitnesses(&w_before_);
   t_reached_ = t0;
   initialized_ = true;
@@ -258,6 +277,7 @@ void Simulator::LocateWitnessCrossing(double t0) {
   }
   x_.swap(x_hi_);
   context_->SetTimeAndContinuousState(hi, x_);
+  t_reached_ = hi;  // before a handler below may throw: a later call resumes from the crossing
   integrator_->Reset();
   system_.EvalAllOutputs(*context_);
   const auto& leaf_contexts = context_->leaf_contexts();
@@ -349,12 +369,22 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
   if (stop_requested_) return pending_stop_;
   // The caller may have changed the state or the time between calls.
   CheckContinuousState();
+  const bool moved = t != t_reached_;
+  const bool state_changed = !moved && context_->get_continuous_state() != x_;
   x_ = context_->get_continuous_state();
   integrator_->Reset();
-  if (t != t_reached_) {
-    // Moved in time: the periodic events start over from t, as at Initialize (those due at t run now).
-    SchedulePeriodicEvents(t);
-    if (RunPeriodicEventsDueAt(t)) return FinishAdvance(t);
+  if (moved || state_changed) {
+    // A new segment starts here. Moved in time, the periodic events start over from t, as at Initialize
+    // (those due at t run now). The per-step events see the state the segment starts from: a logger
+    // records it, a monitor counts no time across the gap.
+    t_reached_ = t;  // a later call after a handler threw does not start the segment again
+    const SegmentStart segment_start(*context_);
+    if (moved) {
+      SchedulePeriodicEvents(t);
+      RunPeriodicEventsDueAt(t);
+    }
+    RunPerStepEvents();
+    if (stop_requested_) return FinishAdvance(t);
   } else if (NextPeriodicEventTime() <= t && RunPeriodicEventsDueAt(t)) {
     // Events still due at t: an earlier call threw while handling them.
     return FinishAdvance(t);

@@ -81,12 +81,16 @@ class Simulator {
   const System& get_system() const { return system_; }
 
   /// Checks the context (inputs have values, parameters are valid), runs initialization events, the
-  /// periodic events due at the initial time and the per-step publish events once. Throws on any failure.
+  /// periodic events due at the initial time and the per-step publish events once, all with
+  /// Context::is_segment_start() true. Throws on any failure.
   void Initialize();
   /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed. A stop is
   /// final: later calls return the same status without advancing, until Initialize() starts a new run. The
-  /// caller may change the context's state and time between calls; after a change of time the periodic
-  /// events start over from the new time, as at Initialize (initialization events do not run again).
+  /// caller may change the context's state and time between calls. A change of time or of the continuous
+  /// state starts a new segment: the per-step publish events run once at its start, with
+  /// Context::is_segment_start() true (loggers record the new start, monitors count no time across the gap),
+  /// and after a change of time the periodic events start over from the new time, as at Initialize (those
+  /// due then run first; initialization events do not run again).
   SimulatorStatus AdvanceTo(double t_final);
 
   /// Counters since Initialize(), up to date even after AdvanceTo threw.

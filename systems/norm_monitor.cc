@@ -37,8 +37,12 @@ EventStatus NormMonitor::Observe(Context& context) const {
   }
   if (violated) {
     if (!record.violated()) record.first_violation = t;
-    // Only forward time counts: after the caller moved the clock back, the first sample starts afresh.
-    if (record.samples > 0 && t > record.last_time) record.violation_duration += t - record.last_time;
+    // A step that ended in violation counts in full. At a segment's start (Initialize, or the caller moved
+    // the clock or the state) no time passed since the last sample: a jump from t = 1 to 100 is not 99 s
+    // of violation.
+    if (!context.is_segment_start() && record.samples > 0 && t > record.last_time) {
+      record.violation_duration += t - record.last_time;
+    }
   }
   record.last_time = t;
   ++record.samples;

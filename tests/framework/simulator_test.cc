@@ -396,6 +396,112 @@ TEST(SimulatorTest, WitnessesStartFromAStateChangedBetweenCalls) {
   EXPECT_EQ(simulator.get_statistics().witness_triggers, 1);
 }
 
+std::unique_ptr<Integrator> FixedStep(double h) {
+  IntegratorConfig config;
+  config.fixed_step = h;
+  return MakeIntegrator("rk4", config);
+}
+
+// ẋ = 1 from 0; records (t, x, is_segment_start) at every per-step publish, and, if `fail_at_crossing`,
+// has a witness at x = 0.35 whose handler throws the first time.
+class SegmentWatcher final : public LeafSystem {
+ public:
+  explicit SegmentWatcher(bool fail_at_crossing = false) {
+    set_name("watcher");
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclarePerStepPublishEvent([this](Context& c) {
+      times.push_back(c.get_time());
+      values.push_back(c.get_continuous_state()[0]);
+      starts.push_back(c.is_segment_start());
+      return stop_at_start && c.is_segment_start() && times.size() > 1 ? EventStatus::ReachedTermination("restart refused")
+                                                                        : EventStatus::Succeeded();
+    });
+    if (fail_at_crossing) {
+      DeclareWitnessFunction("x = 0.35", WitnessDirection::kNegativeThenNonNegative,
+                             [](const Context& c) { return c.get_continuous_state()[0] - 0.35; },
+                             [this](Context&) {
+                               if (failed) return EventStatus::Succeeded();
+                               failed = true;
+                               return EventStatus::Failed("a transient fault");
+                             });
+    }
+  }
+  /// Indices of the samples taken at a segment's start.
+  std::vector<size_t> Starts() const {
+    std::vector<size_t> k;
+    for (size_t i = 0; i < starts.size(); ++i) {
+      if (starts[i]) k.push_back(i);
+    }
+    return k;
+  }
+  mutable std::vector<double> times, values;
+  mutable std::vector<bool> starts;
+  mutable bool failed = false;
+  bool stop_at_start = false;
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+// A jump of the clock from 1 to 100 used to run no event at 100: a per-step logger had no sample of the
+// state the new stretch started from, and a monitor summing time in violation counted the 99 s skipped.
+TEST(SimulatorTest, AMovedClockOrAChangedStateStartsASegmentThatPerStepEventsSee) {
+  SegmentWatcher watcher;
+  Simulator simulator(watcher);
+  simulator.set_integrator(FixedStep(0.25));
+  simulator.AdvanceTo(0.5);  // samples 0 (Initialize), 0.25, 0.5
+  simulator.AdvanceTo(1.0);  // nothing changed: no new segment, 0.75 and 1.0
+  ASSERT_EQ(watcher.times, (std::vector<double>{0, 0.25, 0.5, 0.75, 1.0}));
+  EXPECT_EQ(watcher.Starts(), (std::vector<size_t>{0}));
+
+  simulator.get_mutable_context().SetTime(100.0);
+  simulator.AdvanceTo(100.5);
+  // The segment's start is sampled at 100 with the state it starts from (x carried over: 1).
+  ASSERT_EQ(watcher.times, (std::vector<double>{0, 0.25, 0.5, 0.75, 1.0, 100.0, 100.25, 100.5}));
+  EXPECT_EQ(watcher.Starts(), (std::vector<size_t>{0, 5}));
+  EXPECT_EQ(watcher.values[5], 1.0);
+
+  // The state changed, the time did not: the new state is sampled at the same time, then integrated.
+  simulator.get_mutable_context().SetContinuousState(Eigen::VectorXd::Constant(1, -3.0));
+  simulator.AdvanceTo(100.75);
+  ASSERT_EQ(watcher.times.size(), 10u);
+  EXPECT_EQ(watcher.times[8], 100.5);
+  EXPECT_EQ(watcher.values[8], -3.0);
+  EXPECT_EQ(watcher.times[9], 100.75);
+  EXPECT_EQ(watcher.values[9], -2.75);
+  EXPECT_EQ(watcher.Starts(), (std::vector<size_t>{0, 5, 8}));
+  // Setting the same state again is no change.
+  simulator.get_mutable_context().SetContinuousState(Eigen::VectorXd::Constant(1, -2.75));
+  simulator.AdvanceTo(101.0);
+  EXPECT_EQ(watcher.Starts(), (std::vector<size_t>{0, 5, 8}));
+  EXPECT_EQ(simulator.get_statistics().publishes, 11);  // 8 step ends, 3 segment starts (Initialize one)
+  EXPECT_FALSE(simulator.get_context().is_segment_start());
+
+  // A handler may stop the run at a segment's start: AdvanceTo returns there without a step.
+  watcher.stop_at_start = true;
+  simulator.get_mutable_context().SetTime(200.0);
+  const SimulatorStatus status = simulator.AdvanceTo(201.0);
+  EXPECT_TRUE(status.reached_termination());
+  EXPECT_EQ(status.message, "restart refused");
+  EXPECT_EQ(status.time, 200.0);
+  EXPECT_EQ(simulator.get_context().get_time(), 200.0);
+  EXPECT_FALSE(simulator.get_context().is_segment_start());
+}
+
+// A witness handler that threw left the simulator thinking the clock had been moved (it stood at the
+// crossing, not at the step's end): the resumed run started a new segment that nobody asked for.
+TEST(SimulatorTest, AResumedRunAfterAWitnessHandlerThrewStartsNoSegment) {
+  SegmentWatcher watcher(/*fail_at_crossing=*/true);
+  Simulator simulator(watcher);
+  simulator.set_integrator(FixedStep(0.1));
+  EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("a transient fault")));
+  EXPECT_NEAR(simulator.get_context().get_time(), 0.35, 1e-9);
+  simulator.AdvanceTo(1.0);
+  EXPECT_EQ(watcher.Starts(), (std::vector<size_t>{0}));
+  EXPECT_EQ(simulator.get_context().get_time(), 1.0);
+}
+
 TEST(SimulatorTest, NonFiniteWitnessIsAnErrorNamingItAndTheTime) {
   Falling falling(/*nan_below=*/true);
   Simulator simulator(falling);

@@ -131,6 +131,24 @@ TEST(VectorLoggerTest, PerStepRecordsEveryStepAndTheInitialState) {
   EXPECT_THAT([] { VectorLog().sample(0); }, ThrowsMessage<std::out_of_range>(HasSubstr("no sample 0; the log holds 0")));
 }
 
+// After a jump of the clock the log went on from the first step's end: the input at the time the run
+// resumed from was never recorded.
+TEST(VectorLoggerTest, PerStepRecordsTheStartOfARunMovedInTime) {
+  auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2));
+  auto simulator = MakeSimulator(*logged.diagram, 0.25);
+  simulator->AdvanceTo(0.5);
+  simulator->get_mutable_context().SetTime(7.0);
+  simulator->AdvanceTo(7.5);
+  const auto& context = logged.diagram->GetSubsystemContext(*logged.logger, simulator->get_context());
+  const Eigen::VectorXd times = logged.logger->GetTimes(context);
+  ASSERT_EQ(times.size(), 6);
+  const std::vector<double> expected = {0.0, 0.25, 0.5, 7.0, 7.25, 7.5};
+  for (Eigen::Index k = 0; k < times.size(); ++k) {
+    EXPECT_EQ(times[k], expected[k]) << k;
+    EXPECT_EQ(logged.logger->GetLog(context).sample(static_cast<int>(k))[1], std::cos(expected[k])) << k;
+  }
+}
+
 TEST(VectorLoggerTest, PeriodicRecordsAtExactMultiplesOfThePeriod) {
   auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2, 0.1));
   auto simulator = MakeSimulator(*logged.diagram, 3e-3);  // steps do not divide the period
@@ -308,9 +326,9 @@ TEST(NormMonitorTest, MaxFirstViolationAndDurationOfASine) {
   EXPECT_NEAR(record.last_time, M_PI, 1e-15);
 }
 
-// The README allows moving the clock back between AdvanceTo calls: the duration added t − last_time < 0
-// and shrank (3 s in violation reported as 1 s).
-TEST(NormMonitorTest, DurationOnlyCountsForwardTime) {
+// A monitor of a signal always in violation (‖[1, 0]‖ > 0.5), run to `first_end`, then, with the clock
+// moved to `moved_to`, on to `second_end`, in steps of 10 ms.
+NormRecord ViolatedAcrossAClockMove(double first_end, double moved_to, double second_end) {
   const auto always = [](double, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
                          Eigen::Ref<Eigen::VectorXd> qddot) {
     q << 1.0, 0.0;
@@ -319,14 +337,30 @@ TEST(NormMonitorTest, DurationOnlyCountsForwardTime) {
   };
   auto monitored = Monitor(always, std::make_unique<NormMonitor>(2, 0.5, false, false, "x"));
   auto simulator = MakeSimulator(*monitored.diagram, 1e-2);
-  simulator->AdvanceTo(2.0);
-  simulator->get_mutable_context().SetTime(1.0);
-  simulator->AdvanceTo(2.0);
-  const NormRecord& record =
-      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
-  // [0, 2], then [1.01, 2]: the first step after the rewind is not counted (the monitor sees only where
-  // it ended). It was 1 s, the 1 s going back subtracted.
-  EXPECT_NEAR(record.violation_duration, 2.99, 1e-9);
+  simulator->AdvanceTo(first_end);
+  simulator->get_mutable_context().SetTime(moved_to);
+  simulator->AdvanceTo(second_end);
+  return monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+}
+
+// The README allows moving the clock back between AdvanceTo calls: the duration added t − last_time < 0
+// and shrank (3 s in violation reported as 1 s).
+TEST(NormMonitorTest, DurationOnlyCountsForwardTime) {
+  const NormRecord record = ViolatedAcrossAClockMove(2.0, 1.0, 2.0);
+  // [0, 2], then [1, 2]: the rewind starts a segment, sampled at t = 1 and counting no time. It was 1 s,
+  // the 1 s going back subtracted.
+  EXPECT_NEAR(record.violation_duration, 3.0, 1e-9);
+  EXPECT_EQ(record.samples, 201 + 101);
+}
+
+// A jump forward of the clock counted the time skipped as time in violation (99 s here), and a per-step
+// logger had no sample of the state the run went on from.
+TEST(NormMonitorTest, AClockMovedForwardCountsNoTimeAcrossTheJump) {
+  const NormRecord record = ViolatedAcrossAClockMove(1.0, 100.0, 101.0);
+  EXPECT_NEAR(record.violation_duration, 2.0, 1e-9);  // [0, 1] and [100, 101]
+  EXPECT_EQ(record.first_violation, 0.0);
+  EXPECT_EQ(record.samples, 101 + 101);
+  EXPECT_EQ(record.last_time, 101.0);
 }
 
 TEST(NormMonitorTest, NeverViolated) {
