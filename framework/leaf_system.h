@@ -232,7 +232,9 @@ class LeafSystem : public System {
   /// Runs once in Simulator::Initialize, after the initial outputs are computed (e.g. to refuse an
   /// initial state); a Failed status makes Initialize throw.
   void DeclareInitializationEvent(PublishHandler handler);
-  /// Runs after every accepted integrator step (and once at initialization).
+  /// Runs after every accepted integrator step, and once at the start of each segment: at initialization
+  /// and when the caller moved the time or changed the continuous state between AdvanceTo calls (then
+  /// Context::is_segment_start() is true and no time has passed since the previous call).
   void DeclarePerStepPublishEvent(PublishHandler handler);
   void DeclareWitnessFunction(std::string name, WitnessDirection direction,
                               std::function<double(const Context&)> function, PublishHandler handler = {});
