@@ -138,6 +138,8 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
   Simulator& simulator = *owned;
   Context& context = simulator.get_mutable_context();
 
+  // The clock runs from before Initialize, and is read on every way out: a failed run reported 0 s.
+  const auto start = std::chrono::steady_clock::now();
   try {
     simulator.Initialize();
     // Progress from a monitor, not by splitting the run into chunks: an AdvanceTo boundary off the step
@@ -155,9 +157,7 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
         return EventStatus::Succeeded();
       });
     }
-    const auto start = std::chrono::steady_clock::now();
     const SimulatorStatus status = simulator.AdvanceTo(s.t_final);
-    result.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (progress && context.get_time() != last_reported) progress(context.get_time());
     if (status.reached_termination()) {
       result.failure = fmt::format("stopped by '{}' at t = {}: {}", status.system, status.time, status.message);
@@ -166,6 +166,7 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
   } catch (const std::exception& e) {
     result.failure = e.what();
   }
+  result.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   result.end_time = context.get_time();
   result.stats = simulator.get_statistics();
   result.r = loop.monitor_r->GetRecord(diagram.GetSubsystemContext(*loop.monitor_r, context));

@@ -54,7 +54,7 @@ struct RunResult {
   double final_norm_e = 0, rms_norm_e = 0;
   bool has_tracking = false;  ///< false when nothing was logged (a run refused at its start)
   SimulatorStatistics stats;
-  double wall_s = 0;          ///< time spent in AdvanceTo alone
+  double wall_s = 0;          ///< s of wall-clock time in Initialize and AdvanceTo, a failed run's too
   /// "t" then every logged column; rows at the loggers' sample times (kept up to a failure).
   std::vector<std::string> columns;
   std::vector<std::vector<double>> rows;

@@ -53,7 +53,11 @@ void RequireSpd(const char* field, const Eigen::MatrixXd& m, int size) {
 }  // namespace
 
 void Scenario::Validate() const {
-  reference.AsFunction();
+  try {
+    reference.AsFunction();
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(fmt::format("scenario: 'reference': {}", e.what()));
+  }
   design.Validate();
   if (!(design.alpha < systems::BlfAlphaUpperLimit())) {
     throw std::invalid_argument(fmt::format("scenario: 'constraints.alpha' must lie in (0, {:.6f}), got {}",
@@ -81,6 +85,13 @@ void Scenario::Validate() const {
   if (!(log_period >= 0) || !std::isfinite(log_period)) {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.log_period' must be >= 0 (0 = every step), got {}", log_period));
   }
+  // Named here: the integrator's own message spoke of a min_step that is not a scenario field.
+  const double min_step = IntegratorConfig{}.min_step;
+  if (max_step < min_step) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'simulation.max_step' must be >= {} s (the smallest step error control may take), got {}", min_step,
+        max_step));
+  }
   // The integrator first: an unknown one is named with its field.
   std::unique_ptr<Integrator> made;
   try {
@@ -88,22 +99,36 @@ void Scenario::Validate() const {
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.integrator': {}", e.what()));
   }
-  if (!made->is_error_controlled()) {
-    if (dt > t_final) {
-      throw std::invalid_argument(fmt::format("scenario: 'simulation.dt' ({}) exceeds 'simulation.t_final' ({})", dt, t_final));
-    }
-    // dt = 1e-300 passed: ~1e301 steps, a run that never ends. Every step logs under log_period = 0.
-    const double steps = t_final / dt;
-    if (steps > kMaxSteps) {
+  // The fewest steps the run can take: t_final / dt at a fixed step; at least t_final / max_step under error
+  // control (max_step = 1e-11 was accepted: 1e11 steps, a run that never ends). Every step logs under
+  // log_period = 0.
+  const bool fixed = !made->is_error_controlled();
+  const char* step_field = fixed ? "simulation.dt" : "simulation.max_step";
+  const double step = fixed ? dt : max_step;
+  if (fixed && dt > t_final) {
+    throw std::invalid_argument(fmt::format("scenario: 'simulation.dt' ({}) exceeds 'simulation.t_final' ({})", dt, t_final));
+  }
+  const double steps = t_final / step;
+  if (steps > kMaxSteps) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: '{}' = {} s over 'simulation.t_final' = {} s is {}{:.3g} steps; at most {:.0e}", step_field, step,
+        t_final, fixed ? "" : "at least ", steps, kMaxSteps));
+  }
+  if (log_period == 0 && steps > kMaxLogSamples) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'simulation.log_period' = 0 logs every step: '{}' = {} s over 'simulation.t_final' = {} s would "
+        "log {}{:.3g} samples per logger; at most {:.0e}",
+        step_field, step, t_final, fixed ? "" : "at least ", steps, kMaxLogSamples));
+  }
+  // Logging happens at exact times k·log_period: between the steps of a fixed-step integrator, it cut them
+  // short (log_period 1.5 ms with dt 1 ms took 400 steps in 0.3 s), so the run did not take the dt reported.
+  if (fixed && log_period > 0) {
+    const double ratio = log_period / dt;
+    if (!(ratio >= 1 - 1e-9) || std::abs(ratio - std::round(ratio)) > 1e-9 * ratio) {
       throw std::invalid_argument(fmt::format(
-          "scenario: 'simulation.dt' = {} s over 'simulation.t_final' = {} s is {:.3g} steps; at most {:.0e}", dt,
-          t_final, steps, kMaxSteps));
-    }
-    if (log_period == 0 && steps > kMaxLogSamples) {
-      throw std::invalid_argument(fmt::format(
-          "scenario: 'simulation.log_period' = 0 logs every step: 'simulation.dt' = {} s over 'simulation.t_final' "
-          "= {} s would log {:.3g} samples per logger; at most {:.0e}",
-          dt, t_final, steps, kMaxLogSamples));
+          "scenario: 'simulation.log_period' ({} s) must be a whole multiple of 'simulation.dt' ({} s) with the "
+          "fixed-step integrator '{}': logging between steps would cut them short; use 0 to log every step",
+          log_period, dt, integrator));
     }
   }
   if (log_period > 0 && t_final / log_period > kMaxLogSamples) {
@@ -150,7 +175,14 @@ std::string Scenario::ResolvedUrdf() const {
   std::error_code ec;
   const fs::path here = fs::current_path(ec);
   if (!here.empty() && fs::is_regular_file(here / path, ec)) return (here / path).lexically_normal().string();
-  return (fs::path(KAPPA_SOURCE_DIR) / path).lexically_normal().string();
+  const fs::path bundled = (fs::path(KAPPA_SOURCE_DIR) / path).lexically_normal();
+  if (fs::is_regular_file(bundled, ec)) return bundled.string();
+  // It fell back to the source tree unchecked: the plant then failed on '<source>/myarm.urdf', a path the
+  // user never wrote.
+  throw std::invalid_argument(fmt::format(
+      "scenario: 'plant.urdf' = '{}' was not found: looked in the working directory ('{}') and in kappa's source "
+      "tree ('{}'); a scenario file's relative plant.urdf is looked for next to that file first",
+      urdf, here.string(), fs::path(KAPPA_SOURCE_DIR).lexically_normal().string()));
 }
 
 namespace {
@@ -247,10 +279,12 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
   j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
                      {"rtol", s.rtol},       {"atol", s.atol},             {"max_step", s.max_step},
                      {"log_period", s.log_period}};
-  return j.dump(indent);
+  // A path is bytes, JSON is UTF-8: a URDF under a folder named in Latin-1 made dump() throw (and lost a
+  // finished run's report). Such bytes print as U+FFFD.
+  return j.dump(indent, ' ', false, json::error_handler_t::replace);
 }
 
-Scenario ReadScenarioJson(const std::string& text, const std::string& source) {
+Scenario ReadScenarioJson(const std::string& text, const std::string& source, bool validate) {
   json j;
   try {
     // nlohmann keeps the last of two equal keys without a word: a scenario naming a field twice is refused,
@@ -351,6 +385,7 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source) {
                                                         {"max_step", &s.max_step}, {"log_period", &s.log_period}};
             *fields.at(f) = r.Number(v, path);
           });
+  if (!validate) return s;
   try {
     s.Validate();
   } catch (const std::invalid_argument& e) {
@@ -359,7 +394,7 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source) {
   return s;
 }
 
-Scenario ReadScenarioFile(const std::string& path) {
+Scenario ReadScenarioFile(const std::string& path, bool validate) {
   // A directory opens as a stream that reads nothing, which was reported as malformed JSON.
   std::error_code dir_ec;
   if (std::filesystem::is_directory(path, dir_ec)) {
@@ -369,7 +404,7 @@ Scenario ReadScenarioFile(const std::string& path) {
   if (!in) throw std::invalid_argument(fmt::format("scenario file '{}' cannot be read", path));
   std::stringstream text;
   text << in.rdbuf();
-  Scenario s = ReadScenarioJson(text.str(), path);
+  Scenario s = ReadScenarioJson(text.str(), path, validate);
   namespace fs = std::filesystem;
   std::error_code ec;
   const fs::path next_to_file = fs::absolute(fs::path(path), ec).parent_path() / s.urdf;

@@ -41,7 +41,8 @@ struct Scenario {
   double max_step = 1e-2;    ///< s, error-controlled integrators
   double log_period = 1e-2;  ///< s; 0 logs every step; t_final / log_period at most kMaxLogSamples
   static constexpr double kMaxLogSamples = 1e8;
-  /// t_final / dt at most this for a fixed-step integrator (and, logging every step, at most kMaxLogSamples).
+  /// t_final / dt (fixed step) or t_final / max_step (error control) at most this; logging every step, at
+  /// most kMaxLogSamples. With a fixed step, log_period must be a whole multiple of dt.
   static constexpr double kMaxSteps = 1e10;
 
   /// Throws std::invalid_argument naming the field and the value for anything out of range: sizes,
@@ -52,8 +53,8 @@ struct Scenario {
   systems::BlfGains blf_gains() const;
   systems::ClassicalGains classical_gains() const;
   /// The URDF path, absolute. A relative one is looked for in the working directory, then in the source
-  /// tree (where the bundled arms are). (ReadScenarioFile has already made one found next to the scenario
-  /// file absolute.)
+  /// tree (where the bundled arms are); throws std::invalid_argument naming 'plant.urdf' and both places
+  /// if it is in neither. (ReadScenarioFile has already made one found next to the scenario file absolute.)
   std::string ResolvedUrdf() const;
 };
 
@@ -62,12 +63,14 @@ std::string ScenarioToJson(const Scenario& scenario, int indent = 2);
 /// Reads a scenario: fields absent from `json` keep their defaults. Matrices may be given as a number
 /// (that multiple of I), a vector (a diagonal) or an array of rows. Throws std::invalid_argument naming
 /// `source`, the field path (e.g. "blf.Gamma[1][2]") and the offending value for malformed JSON, unknown
-/// keys, wrong types, wrong sizes and values that fail Validate().
-Scenario ReadScenarioJson(const std::string& json, const std::string& source);
+/// keys, wrong types, wrong sizes and values that fail Validate(). With `validate` false, only the JSON and
+/// the fields' types and sizes are checked: for a caller that changes fields (command-line options) and
+/// calls Validate() on the result.
+Scenario ReadScenarioJson(const std::string& json, const std::string& source, bool validate = true);
 /// Reads a scenario file; throws std::invalid_argument naming the file if it cannot be read. A relative
 /// plant.urdf that exists next to the file becomes that file's absolute path, so that the scenario names
 /// the same URDF wherever it is printed or run from.
-Scenario ReadScenarioFile(const std::string& path);
+Scenario ReadScenarioFile(const std::string& path, bool validate = true);
 
 /// "simbody" / "analytic", and the inverse (throws std::invalid_argument for another name).
 std::string ToString(PlantKind kind);

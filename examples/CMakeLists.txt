@@ -6,6 +6,11 @@ target_compile_definitions(paper_comparison PRIVATE
 add_executable(custom_loop custom_loop/main.cc)
 target_link_libraries(custom_loop PRIVATE kappa_systems kappa_simbody)
 if(KAPPA_BUILD_TESTS)
+  # A missing URDF is reported with the example's own prefix (it aborted with terminate before).
+  add_test(NAME examples.custom_loop_reports_errors
+           COMMAND custom_loop ${CMAKE_CURRENT_BINARY_DIR}/custom_loop_bad.csv /nonexistent/arm.urdf)
+  set_tests_properties(examples.custom_loop_reports_errors PROPERTIES
+                       PASS_REGULAR_EXPRESSION "custom_loop: error: URDF file '/nonexistent/arm.urdf'")
   add_test(NAME examples.custom_loop COMMAND custom_loop ${CMAKE_CURRENT_BINARY_DIR}/custom_loop_q.csv
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 endif()

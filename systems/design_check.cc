@@ -33,6 +33,15 @@ const DesignCheck* DesignReport::Find(const std::string& name) const {
   return nullptr;
 }
 
+double DesignSampleStep(double t_final) {
+  if (!(t_final > 0) || !std::isfinite(t_final)) {
+    throw std::invalid_argument(fmt::format("design check: t_final must be > 0 and finite, got {}", t_final));
+  }
+  double step = std::max(1e-3, t_final / kMaxDesignSamples);
+  while (t_final / step > kMaxDesignSamples) step = std::nextafter(step, INFINITY);
+  return step;
+}
+
 DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource& reference, const Eigen::VectorXd& q0,
                          const Eigen::VectorXd& qdot0, double t_final, double sample_dt) {
   design.Validate();
@@ -54,7 +63,7 @@ DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource&
   }
   // The reference is sampled t_final / sample_dt times: 1e-300 made that count infinite (an undefined
   // conversion that sampled nothing and passed).
-  constexpr double kMaxSamples = 1e8;
+  constexpr double kMaxSamples = kMaxDesignSamples;
   if (t_final / sample_dt > kMaxSamples) {
     throw std::invalid_argument(fmt::format(
         "design check: t_final / sample_dt = {} / {} = {:.3g} samples of the reference, more than {:.0e}", t_final,

@@ -53,4 +53,11 @@ struct DesignReport {
 DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource& reference, const Eigen::VectorXd& q0,
                          const Eigen::VectorXd& qdot0, double t_final, double sample_dt = 1e-3);
 
+/// The most samples CheckDesign takes of the reference.
+inline constexpr double kMaxDesignSamples = 1e8;
+/// A sampling step for CheckDesign over [0, t_final]: 1 ms, or coarser past a horizon of 1e5 s, so that the
+/// samples stay within kMaxDesignSamples (a 2e5 s horizon was refused for a sample_dt the user never set).
+/// Throws std::invalid_argument for a t_final that is not positive and finite.
+double DesignSampleStep(double t_final);
+
 }  // namespace kappa::systems

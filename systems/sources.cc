@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <tuple>
 
 #include <fmt/format.h>
 
@@ -56,6 +57,15 @@ TrajectorySource::Function SinusoidalReference::AsFunction() const {
   for (auto [name, value] : {std::pair{"a1", a1}, {"w1", w1}, {"a2", a2}, {"w2", w2}}) {
     if (!std::isfinite(value)) {
       throw std::invalid_argument(fmt::format("SinusoidalReference: field '{}' must be finite, got {}", name, value));
+    }
+  }
+  // a·w² overflowing (a1 = 1e300, w1 = 1e10) made q̈_d infinite at every t, refused only later by the design
+  // check, naming no field.
+  for (auto [a, w, a_name, w_name] : {std::tuple{a1, w1, "a1", "w1"}, {a2, w2, "a2", "w2"}}) {
+    if (!std::isfinite(a * w * w) || !std::isfinite(a * w)) {
+      throw std::invalid_argument(fmt::format(
+          "SinusoidalReference: fields '{}' = {} and '{}' = {} make the reference's derivatives overflow ({}·{}² = {})",
+          a_name, a, w_name, w, a_name, w_name, a * w * w));
     }
   }
   const SinusoidalReference r = *this;

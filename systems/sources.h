@@ -54,7 +54,7 @@ class TrajectorySource final : public LeafSystem {
 /// (rad, rad/s), and its exact derivatives.
 struct SinusoidalReference {
   double a1 = 0.5, w1 = 1.0, a2 = 2.0, w2 = 0.25;
-  /// Throws std::invalid_argument naming the field if a value is not finite.
+  /// Throws std::invalid_argument naming the fields if a value is not finite or a·w² overflows.
   TrajectorySource::Function AsFunction() const;
 };
 

@@ -1,8 +1,11 @@
 // The README's "your own diagram" example, compiled and run by ctest so that it stays true.
-// Run from the source tree: ./build/examples/custom_loop [q.csv]
+// Run from the source tree: ./build/examples/custom_loop [q.csv [arm.urdf]]. Errors are reported, not
+// aborted on, and a run that fails still writes what it logged.
 
 #include <cstdio>
+#include <exception>
 #include <memory>
+#include <string>
 
 #include "framework/diagram_builder.h"
 #include "framework/simulator.h"
@@ -13,14 +16,16 @@
 #include "systems/sources.h"
 #include "systems/vector_logger.h"
 
-int main(int argc, char** argv) {
+int main(int argc, char** argv) try {
   using namespace kappa;
+  const std::string csv = argc > 1 ? argv[1] : "q.csv";
+  const std::string urdf = argc > 2 ? argv[2] : "models/urdf/two_link_arm.urdf";
   auto arm = std::make_shared<models::TwoLinkArm>();  // the controller's model: known M(q), regressor
   DiagramBuilder b;
   auto* ref = b.AddNamedSystem("reference", std::make_unique<systems::TrajectorySource>(2, systems::SinusoidalReference{}.AsFunction()));
   auto* ctrl = b.AddNamedSystem("controller", std::make_unique<systems::BlfAdaptiveController>(arm));
   auto* sat = b.AddNamedSystem("saturation", systems::Saturation::PaperInput(2, /*tau_max=*/5.0));
-  auto* plant = b.AddNamedSystem("plant", std::make_unique<systems::SimbodyPlant>("models/urdf/two_link_arm.urdf"));
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<systems::SimbodyPlant>(urdf));
   auto* log = b.AddNamedSystem("log_q", std::make_unique<systems::VectorLogger>(2, /*period=*/0.01));
   b.Connect(ref->get_q_d_output(), ctrl->get_q_d_input());
   b.Connect(ref->get_qdot_d_output(), ctrl->get_qdot_d_input());
@@ -34,9 +39,23 @@ int main(int argc, char** argv) {
   auto diagram = b.Build("my_loop");
   Simulator sim(*diagram);
   diagram->GetMutableSubsystemContext(*plant, sim.get_mutable_context()).SetContinuousState(Eigen::Vector4d(0.2, 1.8, 0, 0));
-  sim.AdvanceTo(30.0);
-  log->WriteCsv(diagram->GetSubsystemContext(*log, sim.get_context()), argc > 1 ? argv[1] : "q.csv");
+  std::string failure;
+  try {
+    const SimulatorStatus status = sim.AdvanceTo(30.0);
+    if (status.reached_termination()) failure = status.system + " stopped the run: " + status.message;
+  } catch (const std::exception& e) {
+    failure = e.what();  // the log keeps what was recorded up to the failure: written below all the same
+  }
+  log->WriteCsv(diagram->GetSubsystemContext(*log, sim.get_context()), csv);
   const auto& q = sim.get_context().get_continuous_state();
-  std::printf("q(30) = [%.4f, %.4f] rad after %ld steps\n", q[13], q[14], sim.get_statistics().steps);
+  const double t = sim.get_context().get_time();
+  std::printf("q(%g) = [%.4f, %.4f] rad after %ld steps\n", t, q[13], q[14], sim.get_statistics().steps);
+  if (!failure.empty()) {
+    std::fprintf(stderr, "custom_loop: the run failed at t = %g s: %s\n", t, failure.c_str());
+    return 1;
+  }
   return 0;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "custom_loop: error: %s\n", e.what());
+  return 2;
 }

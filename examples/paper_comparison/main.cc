@@ -1,6 +1,7 @@
 // paper_comparison: the paper's closed loop (Ghosh & Bhasin, Section IV) with the proposed BLF controller
 // and the classical adaptive one, compared on the same scenario. Writes report.json, report.md, CSV logs,
-// the five figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed, 2 bad input.
+// the five figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed or an output
+// could not be made (a figure, the publication into --out), 2 bad input (refused before --out is touched).
 
 #include <signal.h>
 #include <spawn.h>
@@ -100,9 +101,12 @@ std::string ReportMarkdown(const Scenario& s, const kappa::systems::DesignReport
   const std::string plant = s.plant == kappa::diagrams::PlantKind::kSimbody
                                 ? fmt::format("{} ({})", kappa::diagrams::ToString(s.plant), s.ResolvedUrdf())
                                 : kappa::diagrams::ToString(s.plant);
-  md += fmt::format("Plant: {} · integrator {} (dt {} s) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
-                    plant, s.integrator, s.dt, s.t_final, s.q0[0], s.q0[1], s.qdot0[0],
-                    s.qdot0[1]);
+  // The settings that apply to this integrator: dopri5 was reported with a dt it never used.
+  const std::string settings = kappa::MakeIntegrator(s.integrator, s.integrator_config())->is_error_controlled()
+                                   ? fmt::format("rtol {}, atol {}, max step {} s", s.rtol, s.atol, s.max_step)
+                                   : fmt::format("dt {} s", s.dt);
+  md += fmt::format("Plant: {} · integrator {} ({}) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
+                    plant, s.integrator, settings, s.t_final, s.q0[0], s.q0[1], s.qdot0[0], s.qdot0[1]);
   md += "## Constraints (maxima over every integrator step)\n\n";
   md += "| constraint | bound | BLF | held? | classical | held? |\n|---|---|---|---|---|---|\n";
   auto row = [&](const char* name, const std::string& bound_text, const kappa::systems::NormRecord RunResult::*record,
@@ -141,7 +145,7 @@ std::string ReportMarkdown(const Scenario& s, const kappa::systems::DesignReport
   md += "\n## Runs\n\n";
   for (const auto& r : runs) {
     md += fmt::format("- **{}**: {} at t = {:.4f} s; {} steps, {} derivative evaluations, {} witness crossings, "
-                      "{:.3f} s in AdvanceTo{}\n",
+                      "{:.3f} s of wall-clock time{}\n",
                       kappa::diagrams::ToString(r.controller), r.completed ? "completed" : "FAILED", r.end_time,
                       r.stats.steps, r.stats.derivative_evaluations, r.stats.witness_triggers, r.wall_s,
                       r.completed ? "" : " — " + r.failure);
@@ -259,8 +263,18 @@ int main(int argc, char** argv) {
   Scenario scenario;
   std::vector<ControllerKind> kinds;
   std::vector<kappa::diagrams::PaperLoop> loops;
+  std::optional<kappa::systems::DesignReport> design;
   try {
-    if (!scenario_file.empty()) scenario = kappa::diagrams::ReadScenarioFile(scenario_file);
+    // An option given an empty value ("--scenario $UNSET") was taken as not given: the defaults ran.
+    const std::pair<const char*, const std::string*> texts[] = {{"--scenario", &scenario_file}, {"--q0", &q0_text},
+                                                                {"--qdot0", &qdot0_text},     {"--plant", &plant},
+                                                                {"--integrator", &integrator}};
+    for (const auto& [option, text] : texts) {
+      if (app.count(option) > 0 && text->empty()) throw BadInput(fmt::format("{}: empty value", option));
+    }
+    // Validated once the options are applied: a file may need them ("t_final": 0.0005 with --dt 1e-4 was
+    // refused for the default dt before --dt could apply).
+    if (!scenario_file.empty()) scenario = kappa::diagrams::ReadScenarioFile(scenario_file, /*validate=*/false);
     const std::pair<const char*, std::pair<std::optional<double>*, double*>> numbers[] = {
         {"--t-final", {&t_final, &scenario.t_final}},
         {"--dt", {&dt, &scenario.dt}},
@@ -291,19 +305,35 @@ int main(int argc, char** argv) {
     if (controller == "blf" || controller == "both") kinds.push_back(ControllerKind::kBlf);
     if (controller == "classical" || controller == "both") kinds.push_back(ControllerKind::kClassical);
     if (kinds.empty()) throw BadInput(fmt::format("--controller: expected blf, classical or both, got '{}'", controller));
-    scenario.Validate();
+    try {
+      scenario.Validate();
+    } catch (const std::invalid_argument& e) {
+      if (scenario_file.empty()) throw;
+      throw BadInput(fmt::format("scenario '{}' with the command-line options: {}", scenario_file, e.what()));
+    }
+    // A step option the integrator does not use was accepted and ignored (and --dt then printed in the report).
+    const bool error_controlled = kappa::MakeIntegrator(scenario.integrator, scenario.integrator_config())->is_error_controlled();
+    for (const char* option : error_controlled ? std::vector<const char*>{"--dt"} : std::vector<const char*>{"--rtol", "--atol"}) {
+      if (app.count(option) > 0) {
+        throw BadInput(fmt::format("{}: does not apply to the {} integrator '{}' ({})", option,
+                                   error_controlled ? "error-controlled" : "fixed-step", scenario.integrator,
+                                   error_controlled ? "it takes --rtol and --atol" : "it takes --dt"));
+      }
+    }
     // Building the loops loads the scenario's URDF: a missing or malformed one is bad input, refused before
     // the output folder is touched.
-    if (!print_scenario) {
-      for (ControllerKind kind : kinds) loops.push_back(kappa::diagrams::BuildPaperLoop(scenario, kind));
+    if (print_scenario) {
+      std::cout << kappa::diagrams::ScenarioToJson(scenario) << "\n";
+      return 0;
     }
+    for (ControllerKind kind : kinds) loops.push_back(kappa::diagrams::BuildPaperLoop(scenario, kind));
+    // The design check refuses some scenarios too (a horizon it cannot sample): before --out is touched.
+    kappa::systems::TrajectorySource reference(2, scenario.reference.AsFunction());
+    design = kappa::systems::CheckDesign(scenario.design, reference, scenario.q0, scenario.qdot0, scenario.t_final,
+                                         kappa::systems::DesignSampleStep(scenario.t_final));
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return 2;
-  }
-  if (print_scenario) {
-    std::cout << kappa::diagrams::ScenarioToJson(scenario) << "\n";
-    return 0;
   }
 
   // Outputs are written into a staging folder inside --out and moved into place once all are written: an
@@ -313,16 +343,16 @@ int main(int argc, char** argv) {
     std::error_code ec;
     fs::create_directories(out_dir, ec);
     if (ec) throw BadInput(fmt::format("--out: cannot create folder '{}': {}", out_dir, ec.message()));
-    const std::string probe = (fs::path(out_dir) / ".write_test").string();
-    std::ofstream test(probe);
-    if (!test) throw BadInput(fmt::format("--out: folder '{}' is not writable", out_dir));
-    test.close();
-    fs::remove(probe);
+    // The staging folder is the write test: a probe file '.write_test' overwrote and deleted a user's file
+    // of that name, and called the folder unwritable when a folder had that name.
     RemoveDeadStaging(out_dir);
     staging_dir.dir = (fs::path(out_dir) / fmt::format("{}{}", kStagingPrefix, getpid())).string();
-    fs::remove_all(staging_dir.dir);
+    fs::remove_all(staging_dir.dir, ec);
     fs::create_directory(staging_dir.dir, ec);
-    if (ec) throw BadInput(fmt::format("--out: cannot create folder '{}': {}", staging_dir.dir, ec.message()));
+    if (ec) {
+      throw BadInput(fmt::format("--out: folder '{}' is not writable (cannot create '{}': {})", out_dir,
+                                 staging_dir.dir, ec.message()));
+    }
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return 2;
@@ -332,9 +362,7 @@ int main(int argc, char** argv) {
 
   int exit_code = 0;
   try {
-    kappa::systems::TrajectorySource reference(2, scenario.reference.AsFunction());
-    const auto design = kappa::systems::CheckDesign(scenario.design, reference, scenario.q0, scenario.qdot0, scenario.t_final);
-    for (const auto& c : design.checks) {
+    for (const auto& c : design->checks) {
       if (!c.ok) std::cerr << fmt::format("paper_comparison: design check failed: {}: {:.6g} vs bound {:.6g}\n", c.name, c.value, c.bound);
     }
 
@@ -365,15 +393,15 @@ int main(int argc, char** argv) {
     report["scenario"] = json::parse(kappa::diagrams::ScenarioToJson(scenario));
     // Which file a relative plant.urdf named on this run (it depends on where the scenario file is).
     report["urdf_resolved"] = scenario.plant == kappa::diagrams::PlantKind::kSimbody ? json(scenario.ResolvedUrdf()) : json(nullptr);
-    report["design"] = {{"delta", design.delta}, {"kappa", design.kappa}, {"delta1", design.delta1}, {"delta2", design.delta2}};
+    report["design"] = {{"delta", design->delta}, {"kappa", design->kappa}, {"delta1", design->delta1}, {"delta2", design->delta2}};
     report["design"]["checks"] = json::array();
-    for (const auto& c : design.checks) {
+    for (const auto& c : design->checks) {
       report["design"]["checks"].push_back({{"name", c.name}, {"value", c.value}, {"bound", c.bound}, {"ok", c.ok}});
     }
     report["controllers"] = json::object();
     for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
-    kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2) << "\n"; });
-    kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << ReportMarkdown(scenario, design, runs); });
+    kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2, ' ', false, json::error_handler_t::replace) << "\n"; });
+    kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << ReportMarkdown(scenario, *design, runs); });
     kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
 
     if (!no_plots) {
@@ -406,7 +434,7 @@ int main(int argc, char** argv) {
       staging_dir.keep = true;  // this run's outputs, where the message says they are
       throw;
     }
-    std::cout << ReportMarkdown(scenario, design, runs);
+    std::cout << ReportMarkdown(scenario, *design, runs);
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return dynamic_cast<const std::invalid_argument*>(&e) ? 2 : 1;

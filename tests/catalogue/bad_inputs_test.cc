@@ -1147,7 +1147,31 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"simulation": {"log_period": -0.01}})")),
       Throws<IA>("scenario_log_period_too_many_samples",
                  {"'simulation.log_period' = 1e-12 s over 'simulation.t_final' = 5 s would log 5e+12 samples", "at most 1e+08"},
-                 ScenarioText(R"({"simulation": {"log_period": 1e-12, "t_final": 5}})")),
+                 ScenarioText(R"({"simulation": {"log_period": 1e-12, "t_final": 5, "integrator": "dopri5"}})")),
+      // Error control takes at least t_final / max_step steps: 1e-11 was accepted, 1e11 steps, no end.
+      Throws<IA>("scenario_max_step_too_many_steps",
+                 {"'simulation.max_step' = 1e-11 s over 'simulation.t_final' = 1 s is at least 1e+11 steps; at most 1e+10"},
+                 ScenarioText(R"({"simulation": {"integrator": "dopri5", "max_step": 1e-11, "t_final": 1}})")),
+      Throws<IA>("scenario_per_step_log_error_controlled_too_many_samples",
+                 {"'simulation.log_period' = 0 logs every step: 'simulation.max_step' = 1e-07 s",
+                  "would log at least 1e+09 samples per logger; at most 1e+08"},
+                 ScenarioText(R"({"simulation": {"integrator": "bs3", "log_period": 0, "max_step": 1e-7, "t_final": 100}})")),
+      // Was reported as "'simulation.integrator': ... min_step 1e-12 exceeds max_step 1e-13".
+      Throws<IA>("scenario_max_step_below_min_step",
+                 {"'simulation.max_step' must be >= 1e-12 s (the smallest step error control may take), got 1e-13"},
+                 ScenarioText(R"({"simulation": {"integrator": "dopri5", "max_step": 1e-13}})")),
+      // Logging between fixed steps cut them short: the run did not take the dt its report gives.
+      Throws<IA>("scenario_log_period_not_a_multiple_of_dt",
+                 {"'simulation.log_period' (0.0015 s) must be a whole multiple of 'simulation.dt' (0.001 s) with the "
+                  "fixed-step integrator 'rk4'"},
+                 ScenarioText(R"({"simulation": {"log_period": 0.0015}})")),
+      Throws<IA>("scenario_log_period_below_dt", {"'simulation.log_period' (0.0001 s) must be a whole multiple"},
+                 ScenarioText(R"({"simulation": {"log_period": 1e-4}})")),
+      // q̈_d = a·w² overflowed: refused later by the design check, naming no field.
+      Throws<IA>("scenario_reference_overflows",
+                 {"scenario 'bad.json': scenario: 'reference': SinusoidalReference: fields 'a1' = 1e+300 and 'w1' = "
+                  "10000000000 make the reference's derivatives overflow"},
+                 ScenarioText(R"({"reference": {"a1": 1e300, "w1": 1e10}})")),
       // ~1e301 steps: a run that never ends.
       Throws<IA>("scenario_dt_too_many_steps",
                  {"'simulation.dt' = 1e-300 s over 'simulation.t_final' = 10 s is 1e+301 steps; at most 1e+10"},
@@ -1289,6 +1313,7 @@ void CheckBreachReport(const fs::path& out) {
   EXPECT_GT(end, 0.1);
   EXPECT_LT(end, 5.0);
   EXPECT_FALSE(blf["satisfied"]["r"].get<bool>());
+  EXPECT_GT(blf["stats"]["wall_s"].get<double>(), 0.0) << "a failed run's time was reported as 0";
   EXPECT_EQ(report["scenario"]["constraints"]["tau_max"].get<double>(), 0.001);
   const std::string md = ReadFile(out / "report.md");
   EXPECT_THAT(md, HasSubstr("**blf**: FAILED at t = "));
@@ -1364,6 +1389,27 @@ std::vector<ExampleRow> ExampleRows() {
       {"cli_unknown_option", "--no-such-option --out {out}", 2, {"no-such-option"}},
       {"cli_missing_value", "--out {out} --dt", 2, {"--dt"}},
       {"cli_flag_with_value", "--no-plots=maybe --out {out}", 2, {"no-plots"}},
+      // Empty values were taken as not given ("--scenario $UNSET" ran the defaults).
+      {"cli_scenario_empty", "--scenario '' --out {out}", 2, {"--scenario: empty value"}},
+      {"cli_q0_empty", "--q0 '' --out {out}", 2, {"--q0: empty value"}},
+      {"cli_qdot0_empty", "--qdot0 '' --out {out}", 2, {"--qdot0: empty value"}},
+      {"cli_plant_empty", "--plant '' --out {out}", 2, {"--plant: empty value"}},
+      {"cli_integrator_empty", "--integrator '' --out {out}", 2, {"--integrator: empty value"}},
+      // A step option the integrator does not use was accepted and ignored.
+      {"cli_dt_with_error_control", "--integrator dopri5 --dt 0.5 --out {out}", 2,
+       {"--dt: does not apply to the error-controlled integrator 'dopri5' (it takes --rtol and --atol)"}},
+      {"cli_rtol_with_fixed_step", "--rtol 1e-6 --out {out}", 2,
+       {"--rtol: does not apply to the fixed-step integrator 'rk4' (it takes --dt)"}},
+      {"cli_atol_with_fixed_step_from_file", "--scenario {dir}/s.json --atol 1e-6 --out {out}", 2,
+       {"--atol: does not apply to the fixed-step integrator 'euler'"}, {{"s.json", R"({"simulation": {"integrator": "euler"}})"}}},
+      // A relative plant.urdf found nowhere fell back to '<source tree>/myarm.urdf', a path never written.
+      {"cli_scenario_relative_urdf_not_found", "--scenario {dir}/s.json --no-plots --out {out}", 2,
+       {"'plant.urdf' = 'no_such_arm.urdf' was not found: looked in the working directory", "kappa's source tree"},
+       {{"s.json", R"({"plant": {"urdf": "no_such_arm.urdf"}})"}}},
+      // A file's value with the options applied: named with the file, after the options.
+      {"cli_scenario_invalid_with_options", "--scenario {dir}/s.json --dt 0.1 --out {out}", 2,
+       {"scenario '", "s.json' with the command-line options: scenario: 'simulation.dt' (0.1) exceeds 'simulation.t_final' (0.05)"},
+       {{"s.json", R"({"simulation": {"t_final": 0.05}})"}}},
       // Runs that fail: exit 1, with the report and the logs kept.
       {"cli_initial_state_outside_barrier", "--q0 0.5,2 --qdot0 2,0 --controller blf --no-plots --t-final 1 --out {out}", 1,
        {"blf run failed at t = 0", "||r(0)|| = 1.8"}, {}, CheckRefusedAtStart},
@@ -1488,7 +1534,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 268u) << "update the count when adding rows";
+  EXPECT_EQ(count, 284u) << "update the count when adding rows";
 }
 
 }  // namespace

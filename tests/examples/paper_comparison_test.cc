@@ -196,4 +196,69 @@ TEST(PaperComparisonOptionsTest, AFailedRunExitsOneAndStillWritesItsReport) {
   fs::remove_all(dir);
 }
 
+// Command-line options apply before the scenario is validated: a file whose horizon is shorter than the
+// default dt was refused before --dt could apply.
+TEST(PaperComparisonOptionsTest, OptionsCanMendAScenarioFile) {
+  const fs::path dir = TempDir("mend");
+  fs::create_directories(dir);
+  std::ofstream(dir / "s.json") << R"({"simulation": {"t_final": 0.0005}})";
+  const Outcome run = Execute("--scenario " + (dir / "s.json").string() + " --dt 0.0001 --print-scenario");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const json printed = json::parse(run.output);
+  EXPECT_EQ(printed["simulation"]["t_final"].get<double>(), 0.0005);
+  EXPECT_EQ(printed["simulation"]["dt"].get<double>(), 0.0001);
+  fs::remove_all(dir);
+}
+
+// The --out write test was a probe file '.write_test': a user's file of that name was overwritten and
+// deleted, and a folder of that name made --out "not writable".
+TEST(PaperComparisonOutputTest, TheWriteTestLeavesTheUsersFilesAlone) {
+  const fs::path out = TempDir("probe");
+  fs::create_directories(out / "sub");
+  std::ofstream(out / ".write_test") << "mine";
+  const Outcome run = Execute("--plant analytic --no-plots --t-final 0.1 --out " + out.string());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_EQ(ReadFile(out / ".write_test"), "mine");
+  fs::remove(out / ".write_test");
+  fs::create_directories(out / ".write_test");
+  const Outcome again = Execute("--plant analytic --no-plots --t-final 0.1 --out " + out.string());
+  EXPECT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_TRUE(fs::is_directory(out / ".write_test"));
+  fs::remove_all(out);
+}
+
+// report.md gave "integrator dopri5 (dt 0.001 s)", a dt the run never used.
+TEST(PaperComparisonOutputTest, TheReportGivesTheSettingsOfTheIntegratorUsed) {
+  const fs::path out = TempDir("dopri5");
+  const Outcome run = Execute("--plant analytic --no-plots --t-final 0.1 --integrator dopri5 --rtol 1e-7 --out " + out.string());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string md = ReadFile(out / "report.md");
+  EXPECT_THAT(md, HasSubstr("integrator dopri5 (rtol 1e-07, atol 1e-10, max step 0.01 s)"));
+  EXPECT_THAT(md, ::testing::Not(HasSubstr("dt 0.001")));
+  const Outcome fixed = Execute("--plant analytic --no-plots --t-final 0.1 --out " + out.string());
+  ASSERT_EQ(fixed.exit_code, 0) << fixed.output;
+  EXPECT_THAT(ReadFile(out / "report.md"), HasSubstr("integrator rk4 (dt 0.001 s)"));
+  fs::remove_all(out);
+}
+
+// A scenario file in a folder whose name is not UTF-8 (Latin-1 "é"): its URDF's absolute path made
+// nlohmann's dump() throw, an abort in --print-scenario and a finished run's outputs deleted.
+TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {
+  const fs::path root = TempDir("latin1");
+  const fs::path dir = root / "caf\xe9";
+  fs::create_directories(dir);
+  fs::copy_file(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf", dir / "arm.urdf");
+  std::ofstream(dir / "s.json") << R"({"plant": {"urdf": "arm.urdf"}})";
+  const std::string scenario = "--scenario \"" + (dir / "s.json").string() + "\"";
+  const Outcome printed = Execute(scenario + " --print-scenario");
+  ASSERT_EQ(printed.exit_code, 0) << printed.output;
+  EXPECT_THAT(json::parse(printed.output)["plant"]["urdf"].get<std::string>(), HasSubstr("caf\uFFFD"));
+  const Outcome run = Execute(scenario + " --no-plots --t-final 0.05 --out \"" + (root / "out").string() + "\"");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_TRUE(fs::exists(root / "out" / "blf.csv"));
+  const json report = json::parse(ReadFile(root / "out" / "report.json"));
+  EXPECT_THAT(report["urdf_resolved"].get<std::string>(), HasSubstr("arm.urdf"));
+  fs::remove_all(root);
+}
+
 }  // namespace

@@ -232,6 +232,25 @@ TEST(ClosedLoopTest, DesignCheckRefusesWhatItCannotSample) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("must be > 0 and finite")));
 }
 
+// paper_comparison sampled every 1 ms whatever the horizon: 2e5 s was refused for "t_final / sample_dt =
+// 200000 / 0.001", a sample_dt the user never set.
+TEST(ClosedLoopTest, DesignSampleStepKeepsLongHorizonsWithinTheSampleLimit) {
+  EXPECT_EQ(DesignSampleStep(30.0), 1e-3);
+  EXPECT_EQ(DesignSampleStep(1e5), 1e-3);
+  for (const double t_final : {2e5, 1e7, 3.3e9, 1e300}) {
+    const double step = DesignSampleStep(t_final);
+    EXPECT_GT(step, 1e-3) << t_final;
+    EXPECT_LE(t_final / step, kMaxDesignSamples) << t_final;
+    EXPECT_GT(t_final / step, 0.999999 * kMaxDesignSamples) << t_final;
+  }
+  EXPECT_THAT([] { DesignSampleStep(0.0); }, ThrowsMessage<std::invalid_argument>(HasSubstr("t_final must be > 0")));
+  EXPECT_THAT([] { DesignSampleStep(INFINITY); }, ThrowsMessage<std::invalid_argument>(HasSubstr("got inf")));
+  // The step it gives is one CheckDesign accepts (the 2e5 s check itself samples 1e8 times: not run here).
+  const TrajectorySource reference(2, SinusoidalReference{}.AsFunction());
+  const DesignReport report = CheckDesign(ConstraintDesign{}, reference, kQ0, kQdot0, 2e3, DesignSampleStep(2e3));
+  EXPECT_NE(report.Find("Assumption 1"), nullptr);
+}
+
 TEST(ClosedLoopTest, BlfLoopKeepsEveryConstraintAndTracks) {
   const LoopRun run = Simulate(Kind::kBlf, kQ0, kQdot0);
   EXPECT_FALSE(run.status.reached_termination());
