@@ -11,6 +11,14 @@ constexpr int kMaxDofs = 8;
 constexpr int kMaxParams = 16;
 }  // namespace
 
+void ManipulatorModel::CheckSize(const char* method, const char* argument, Eigen::Index rows, Eigen::Index cols,
+                                 Eigen::Index want_rows, Eigen::Index want_cols) const {
+  if (rows != want_rows || cols != want_cols) {
+    throw std::invalid_argument(fmt::format("{}::{}: '{}' is {}x{}, expected {}x{}", name(), method, argument, rows,
+                                            cols, want_rows, want_cols));
+  }
+}
+
 void ManipulatorModel::CalcDynamicsTerms(const double* q, const double* qdot, double* M, double* h0,
                                          double* W) const {
   const int n = num_dofs();

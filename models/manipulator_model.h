@@ -54,6 +54,12 @@ class ManipulatorModel {
   /// The same forward dynamics on raw arrays of n doubles: what a plant evaluates at every derivative.
   /// Models override it to skip the Eigen::Ref plumbing; the default forwards to CalcForwardDynamics.
   virtual void CalcJointAccelerations(const double* q, const double* qdot, const double* tau, double* qddot) const;
+
+ protected:
+  /// For the Eigen entry points: throws std::invalid_argument "<name>::<method>: '<argument>' is RxC,
+  /// expected WxV" unless the shape is the expected one (a wrong one wrote out of bounds).
+  void CheckSize(const char* method, const char* argument, Eigen::Index rows, Eigen::Index cols,
+                 Eigen::Index want_rows, Eigen::Index want_cols) const;
 };
 
 }  // namespace kappa::models

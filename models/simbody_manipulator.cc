@@ -308,14 +308,6 @@ SimbodyManipulator::SimbodyManipulator(UrdfModel model)
 
 std::string SimbodyManipulator::name() const { return fmt::format("SimbodyManipulator({})", model().robot_name()); }
 
-void SimbodyManipulator::CheckSize(const char* method, const char* argument, Eigen::Index rows, Eigen::Index cols,
-                                   Eigen::Index want_rows, Eigen::Index want_cols) const {
-  if (rows != want_rows || cols != want_cols) {
-    throw std::invalid_argument(fmt::format("{}::{}: '{}' is {}x{}, expected {}x{}", name(), method, argument, rows,
-                                            cols, want_rows, want_cols));
-  }
-}
-
 void SimbodyManipulator::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q,
                                         Eigen::Ref<Eigen::MatrixXd> M) const {
   const int n = num_dofs();

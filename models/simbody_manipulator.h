@@ -143,9 +143,6 @@ class SimbodyManipulator final : public ManipulatorModel {
   SimbodyDynamics& dynamics() const { return dynamics_; }
 
  private:
-  void CheckSize(const char* method, const char* argument, Eigen::Index rows, Eigen::Index cols,
-                 Eigen::Index want_rows, Eigen::Index want_cols) const;
-
   mutable SimbodyDynamics dynamics_;
   Eigen::VectorXd theta_;
 };

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <limits>
 #include <stdexcept>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -60,6 +61,8 @@ TwoLinkArm::TwoLinkArm(const Parameters& p) : parameters_(p), theta_(3) {
 }
 
 void TwoLinkArm::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M) const {
+  CheckSize("CalcMassMatrix", "q", q.rows(), q.cols(), 2, 1);
+  CheckSize("CalcMassMatrix", "M", M.rows(), M.cols(), 2, 2);
   const double c2 = std::cos(q[1]);
   const auto& p = parameters_;
   M(0, 0) = p.p1 + 2 * p.p3 * c2;
@@ -67,14 +70,20 @@ void TwoLinkArm::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eige
   M(1, 1) = p.p2;
 }
 
-void TwoLinkArm::CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&,
+void TwoLinkArm::CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                  Eigen::Ref<Eigen::VectorXd> h) const {
+  CheckSize("CalcKnownForces", "q", q.rows(), q.cols(), 2, 1);
+  CheckSize("CalcKnownForces", "qdot", qdot.rows(), qdot.cols(), 2, 1);
+  CheckSize("CalcKnownForces", "h", h.rows(), h.cols(), 2, 1);
   h.setZero();
 }
 
 void TwoLinkArm::CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>& q,
                                     const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                     Eigen::Ref<Eigen::MatrixXd> W) const {
+  CheckSize("CalcForceRegressor", "q", q.rows(), q.cols(), 2, 1);
+  CheckSize("CalcForceRegressor", "qdot", qdot.rows(), qdot.cols(), 2, 1);
+  CheckSize("CalcForceRegressor", "W", W.rows(), W.cols(), 2, 3);
   const double s2 = std::sin(q[1]);
   W(0, 0) = -s2 * (2 * qdot[0] * qdot[1] + qdot[1] * qdot[1]);
   W(1, 0) = s2 * qdot[0] * qdot[0];
@@ -103,6 +112,10 @@ void TwoLinkArm::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorXd>& q,
                                      const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                      const Eigen::Ref<const Eigen::VectorXd>& tau,
                                      Eigen::Ref<Eigen::VectorXd> qddot) const {
+  for (const auto& [argument, v] : {std::pair<const char*, Eigen::Index>{"q", q.size()}, {"qdot", qdot.size()},
+                                    {"tau", tau.size()}, {"qddot", qddot.size()}}) {
+    CheckSize("CalcForwardDynamics", argument, v, 1, 2, 1);
+  }
   // Eigen::Ref of a vector is contiguous (inner stride 1).
   CalcJointAccelerations(q.data(), qdot.data(), tau.data(), qddot.data());
 }

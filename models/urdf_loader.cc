@@ -60,9 +60,16 @@ UrdfdomResult ParseWithUrdfdom(const std::string& xml) {
   std::lock_guard<std::mutex> lock(UrdfdomMutex());
   CapturingOutputHandler handler;
   console_bridge::useOutputHandler(&handler);
+  // The handler sees only what passes the global level: a program that silenced console_bridge
+  // (CONSOLE_BRIDGE_LOG_NONE) got "urdfdom says: (no message)". The level is the program's again after.
   struct Restore {
-    ~Restore() { console_bridge::restorePreviousOutputHandler(); }
+    console_bridge::LogLevel level = console_bridge::getLogLevel();
+    ~Restore() {
+      console_bridge::setLogLevel(level);
+      console_bridge::restorePreviousOutputHandler();
+    }
   } restore;
+  console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_WARN);
   UrdfdomResult result;
   result.model = urdf::parseURDF(xml);
   result.messages = handler.messages();
@@ -188,8 +195,7 @@ struct RawInertial {
 
 struct RawLink {
   std::string name;
-  bool has_inertial = false;
-  RawInertial inertial;
+  const TiXmlElement* inertial = nullptr;  // read when the link becomes a body: the root's never is
 };
 
 struct RawJoint {
@@ -209,7 +215,10 @@ struct RawRobot {
 
 const char* const kInertiaFields[6] = {"ixx", "ixy", "ixz", "iyy", "iyz", "izz"};
 
-RawInertial ReadInertial(const Checker& check, const TiXmlElement& inertial, const std::string& link) {
+// `massless_allowed` (a link attached by a fixed joint): a mass of 0 with a zero tensor is the massless
+// frame that omitting <inertial> gives.
+RawInertial ReadInertial(const Checker& check, const TiXmlElement& inertial, const std::string& link,
+                         bool massless_allowed) {
   RawInertial out;
   if (const TiXmlElement* origin = inertial.FirstChildElement("origin")) {
     out.com = check.Vector(*origin, "xyz", Eigen::Vector3d::Zero(), "link", link, "<inertial><origin xyz>");
@@ -218,6 +227,19 @@ RawInertial ReadInertial(const Checker& check, const TiXmlElement& inertial, con
   const TiXmlElement* mass = inertial.FirstChildElement("mass");
   if (mass == nullptr) check.Fail(fmt::format("link '{}': field <inertial><mass> is missing", link));
   out.mass = check.Number(*mass, "value", "link", link, "<inertial><mass value>");
+  if (massless_allowed && out.mass == 0) {
+    if (const TiXmlElement* inertia = inertial.FirstChildElement("inertia")) {
+      for (const char* field : kInertiaFields) {
+        const double value = check.Number(*inertia, field, "link", link, fmt::format("<inertial><inertia {}>", field));
+        if (value != 0) {
+          check.Fail(fmt::format("link '{}': field <inertial><inertia {}> is {} with a mass of 0: a massless link "
+                                 "has no inertia",
+                                 link, field, value));
+        }
+      }
+    }
+    return out;
+  }
   if (!(out.mass > 0)) {
     check.Fail(fmt::format("link '{}': field <inertial><mass value> is {}, must be > 0 kg", link, out.mass));
   }
@@ -237,10 +259,11 @@ RawInertial ReadInertial(const Checker& check, const TiXmlElement& inertial, con
 
   // A rigid body's central inertia has principal moments λ ≥ 0 with λa + λb ≥ λc for every ordering
   // (Simbody refuses anything else, without saying which body). The tolerance absorbs rounding in files
-  // that state a thin rod or a flat plate exactly.
+  // that state a thin rod or a flat plate exactly. It is relative to the tensor: an absolute floor of
+  // 1e-9 kg m^2 passed a 1 g part whose moment about one axis was −3e-10.
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(out.inertia);
   const Eigen::Vector3d lambda = eig.eigenvalues();  // ascending
-  const double tol = 1e-9 * std::max(1.0, lambda.cwiseAbs().maxCoeff());
+  const double tol = 1e-9 * lambda.cwiseAbs().maxCoeff();
   const std::string tensor = fmt::format("ixx={} ixy={} ixz={} iyy={} iyz={} izz={}", i[0], i[1], i[2], i[3], i[4],
                                          i[5]);
   if (lambda[0] < -tol) {
@@ -265,10 +288,7 @@ RawRobot ReadRaw(const Checker& check, const TiXmlElement& robot) {
     const char* name = e->Attribute("name");
     if (name == nullptr) check.Fail("a <link> has no name");
     link.name = name;
-    if (const TiXmlElement* inertial = e->FirstChildElement("inertial")) {
-      link.has_inertial = true;
-      link.inertial = ReadInertial(check, *inertial, link.name);
-    }
+    link.inertial = e->FirstChildElement("inertial");
     raw.links.push_back(std::move(link));
   }
   std::map<std::string, std::string> parent_joint_of;
@@ -395,10 +415,18 @@ sb::MassProperties ToMassProperties(const Checker& check, const std::string& lin
   for (int a = 0; a < 3; ++a)
     for (int b = 0; b < 3; ++b) I_I(a, b) = in.inertia(a, b);
   const sb::Mat33 I_L = R_LI * I_I * ~R_LI;
-  // Symmetrize exactly: the rotation leaves rounding-level asymmetry that Inertia would reject.
-  const sb::Inertia central(sb::Vec3(I_L(0, 0), I_L(1, 1), I_L(2, 2)),
-                            sb::Vec3(0.5 * (I_L(0, 1) + I_L(1, 0)), 0.5 * (I_L(0, 2) + I_L(2, 0)),
-                                     0.5 * (I_L(1, 2) + I_L(2, 1))));
+  // Symmetrize exactly: the rotation leaves rounding-level asymmetry that Inertia would reject. Simbody's
+  // own refusal of the rotated tensor (outside any try, it named no link) is the loader's check's safety net.
+  sb::Inertia central;
+  try {
+    central = sb::Inertia(sb::Vec3(I_L(0, 0), I_L(1, 1), I_L(2, 2)),
+                          sb::Vec3(0.5 * (I_L(0, 1) + I_L(1, 0)), 0.5 * (I_L(0, 2) + I_L(2, 0)),
+                                   0.5 * (I_L(1, 2) + I_L(2, 1))));
+  } catch (const std::exception& e) {
+    check.Fail(fmt::format("link '{}': field <inertial><inertia> turned by <inertial><origin rpy> is not a physical "
+                           "inertia; Simbody says: {}",
+                           link, internal::OneLine(e.what())));
+  }
   const sb::Vec3 com = ToVec3(in.com);
   try {
     const sb::MassProperties mass(in.mass, com, central.shiftFromMassCenter(-com, in.mass));
@@ -475,12 +503,15 @@ class Builder {
                               joint.child));
     }
     const RawLink& link = *link_it->second;
-    if (!link.has_inertial && joint.type != "fixed") {
+    const bool fixed = joint.type == "fixed";
+    if (link.inertial == nullptr && !fixed) {
       check_.Fail(fmt::format(
           "link '{}': field <inertial> is missing (only a link attached by a fixed joint may be massless)",
           link.name));
     }
-    const sb::MassProperties mass = link.has_inertial ? ToMassProperties(check_, link.name, link.inertial)
+    const RawInertial inertial =
+        link.inertial != nullptr ? ReadInertial(check_, *link.inertial, link.name, fixed) : RawInertial{};
+    const sb::MassProperties mass = inertial.mass > 0 ? ToMassProperties(check_, link.name, inertial)
                                                       : sb::MassProperties(0, sb::Vec3(0), sb::Inertia(0));
     const sb::Body::Rigid body(mass);
     const sb::Transform X_PJ = ToTransform(parsed->parent_to_joint_origin_transform);

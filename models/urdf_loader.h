@@ -27,8 +27,9 @@ struct UrdfJoint {
 /// Mapping (shared/notes/simbody-urdfdom.md): revolute and continuous joints become Pin mobilizers,
 /// prismatic joints Slider mobilizers, fixed joints Weld; q = 0 is the URDF's zero configuration and each
 /// body frame is its link frame. The root link is Ground (a fixed base): its `<inertial>`, if any, is
-/// ignored. A link attached by a fixed joint may omit `<inertial>` (a massless frame); every other link
-/// must have `<mass>` and `<inertia>`. Joint limits, `friction`, visuals and collisions are not modeled.
+/// ignored, not even read. A link attached by a fixed joint may omit `<inertial>` or give a mass of 0 with
+/// a zero tensor (a massless frame); every other link must have `<mass>` > 0 and `<inertia>`. Inertias
+/// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits, `friction`, visuals and collisions are not modeled.
 /// Floating, planar and mimic joints, and closed loops, are refused.
 ///
 /// Coordinate order: depth-first from the root; the children of a link are visited in the document order

@@ -43,7 +43,7 @@ kappa_add_test(models_test
     models/urdf_loader_test.cc
     models/simbody_manipulator_test.cc
     systems/simbody_plant_test.cc
-  LIBS kappa_simbody kappa_diagrams)
+  LIBS kappa_simbody kappa_diagrams console_bridge::console_bridge)
 
 kappa_add_test(diagrams_test SOURCES diagrams/paper_loop_test.cc LIBS kappa_diagrams)
 

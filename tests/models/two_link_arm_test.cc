@@ -277,6 +277,25 @@ TEST(TwoLinkArmTest, OtherParameters) {
   EXPECT_EQ(M(1, 1), 0.5);
 }
 
+// The Eigen entry points wrote M(0,1), M(1,1) and W(·,2) past buffers of the wrong size; SimbodyManipulator
+// refused the same calls, so the two models did not behave alike when swapped.
+TEST(TwoLinkArmTest, WrongSizesAreRefusedLikeTheSimbodyModel) {
+  const TwoLinkArm arm;
+  Eigen::VectorXd q1(1), q2 = Eigen::Vector2d(0.1, 0.2), h(2), qddot(2), tau3(3);
+  Eigen::MatrixXd M1(1, 1), M2(2, 2), W22(2, 2), W23(2, 3);
+  EXPECT_THAT([&] { arm.CalcMassMatrix(q1, M2); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("TwoLinkArm::CalcMassMatrix: 'q' is 1x1, expected 2x1")));
+  EXPECT_THAT([&] { arm.CalcMassMatrix(q2, M1); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("TwoLinkArm::CalcMassMatrix: 'M' is 1x1, expected 2x2")));
+  EXPECT_THAT([&] { arm.CalcForceRegressor(q2, q2, W22); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("TwoLinkArm::CalcForceRegressor: 'W' is 2x2, expected 2x3")));
+  EXPECT_THAT([&] { arm.CalcKnownForces(q2, q1, h); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("TwoLinkArm::CalcKnownForces: 'qdot' is 1x1, expected 2x1")));
+  EXPECT_THAT([&] { arm.CalcForwardDynamics(q2, q2, tau3, qddot); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("TwoLinkArm::CalcForwardDynamics: 'tau' is 3x1, expected 2x1")));
+  EXPECT_NO_THROW(arm.CalcForceRegressor(q2, q2, W23));
+}
+
 TEST(TwoLinkArmTest, ParameterErrors) {
   auto make = [](auto modify) {
     return [modify] {

@@ -8,6 +8,7 @@
 #include <pthread.h>
 #include <unistd.h>
 
+#include <console_bridge/console.h>
 #include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -313,6 +314,75 @@ TEST(UrdfLoaderTest, InertiaViolatesTriangleInequality) {
   EXPECT_THAT(InvalidArgument(robot, &path),
               AllOf(HasSubstr(path), HasSubstr("link 'arm'"), HasSubstr("<inertial><inertia>"),
                     HasSubstr("triangle inequality"), HasSubstr("izz=2.422")));
+}
+
+// The tolerance had a floor of 1e-9 kg m^2: a 1 g part whose tensors are all below it passed with a
+// negative moment about an axis (−3e-10) or a broken triangle inequality (factor 5), to fail later in
+// Simbody naming no link, or to be simulated.
+TEST(UrdfLoaderTest, SmallLinksGetTheSameInertiaChecksAsLargeOnes) {
+  const std::pair<const char*, const char*> cases[] = {
+      {R"(ixx="1e-10" ixy="4e-10" ixz="0" iyy="1e-10" iyz="0" izz="1e-10")", "not positive semi-definite"},
+      {R"(ixx="1e-10" ixy="0" ixz="0" iyy="1e-10" iyz="0" izz="1e-9")", "triangle inequality"},
+      {R"(ixx="-9e-10" ixy="0" ixz="0" iyy="1e-9" iyz="0" izz="1e-9")", "not positive semi-definite"},
+  };
+  for (const auto& [tensor, why] : cases) {
+    OneJoint robot;
+    robot.inertial = fmt::format(R"(<inertial><mass value="0.001"/><inertia {}/></inertial>)", tensor);
+    std::string path;
+    EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr("link 'arm'"), HasSubstr("<inertial><inertia>"), HasSubstr(why)))
+        << tensor;
+  }
+  // The same tensors scaled up by 1e10 were refused all along; scaled physical ones still load.
+  OneJoint small;
+  small.inertial = R"(<inertial><mass value="0.001"/><inertia ixx="1e-10" ixy="0" ixz="0" iyy="2e-10" iyz="0" izz="3e-10"/></inertial>)";
+  EXPECT_NO_THROW(UrdfModel::FromFile(WriteTemp(small.Xml())));
+}
+
+// The root link is Ground and its <inertial> is documented as ignored, but a zero mass there refused the
+// file; a link welded by a fixed joint may omit <inertial>, but stating it massless was refused.
+TEST(UrdfLoaderTest, InertialsTheModelDoesNotUseDoNotFailTheLoad) {
+  const std::string arm = R"(<link name="arm"><inertial><mass value="1"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>)";
+  const std::string hinge = R"(<joint name="hinge" type="continuous"><parent link="base"/><child link="arm"/>
+      <axis xyz="0 0 1"/></joint>)";
+  for (const std::string base : {R"(<inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>)",
+                                 R"(<inertial><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>)",
+                                 R"(<inertial><mass value="-3"/></inertial>)"}) {
+    const std::string xml = "<robot name=\"r\"><link name=\"base\">" + base + "</link>" + hinge + arm + "</robot>";
+    EXPECT_NO_THROW(UrdfModel::FromFile(WriteTemp(xml))) << base;
+  }
+  // A massless welded tool, stated: the same model as omitting <inertial>.
+  const std::string tool = R"(<joint name="weld" type="fixed"><parent link="arm"/><child link="tool"/></joint>)";
+  const std::string massless = R"(<link name="tool"><inertial><mass value="0"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>)";
+  const auto robot = [&](const std::string& tool_link) {
+    return "<robot name=\"r\"><link name=\"base\"/>" + hinge + arm + tool + tool_link + "</robot>";
+  };
+  const UrdfModel stated = UrdfModel::FromFile(WriteTemp(robot(massless)));
+  const UrdfModel omitted = UrdfModel::FromFile(WriteTemp(robot(R"(<link name="tool"/>)")));
+  EXPECT_EQ(stated.num_dofs(), omitted.num_dofs());
+  // A massless link with an inertia is not physical, and a moving link still needs a mass.
+  std::string path;
+  EXPECT_THAT(LoadError<std::invalid_argument>(robot(R"(<link name="tool"><inertial><mass value="0"/>
+      <inertia ixx="0.1" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>)"), &path),
+              AllOf(HasSubstr("link 'tool'"), HasSubstr("<inertial><inertia ixx> is 0.1 with a mass of 0")));
+  OneJoint moving;
+  moving.inertial = R"(<inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>)";
+  EXPECT_THAT(InvalidArgument(moving, &path), HasSubstr("<inertial><mass value> is 0, must be > 0 kg"));
+}
+
+// urdfdom's diagnosis reaches the handler only through console_bridge's global level: a program that had
+// silenced it got "urdfdom says: (no message)".
+TEST(UrdfLoaderTest, UrdfdomDiagnosisSurvivesASilencedConsoleBridge) {
+  console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_NONE);
+  OneJoint robot;
+  robot.extra = R"(<limit lower="-1" upper="1" effort="abc" velocity="1"/>)";
+  std::string path;
+  const std::string message = InvalidArgument(robot, &path);
+  EXPECT_EQ(console_bridge::getLogLevel(), console_bridge::CONSOLE_BRIDGE_LOG_NONE) << "the program's level is kept";
+  console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_WARN);
+  EXPECT_THAT(message, AllOf(HasSubstr("urdfdom says"), HasSubstr("effort"), HasSubstr("abc")));
+  EXPECT_THAT(message, ::testing::Not(HasSubstr("(no message)")));
 }
 
 // Simbody keeps the inertia about the link origin: m |c|^2 swamps the central moments when the mass centre
