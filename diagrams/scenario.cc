@@ -12,6 +12,7 @@
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <utf8.h>
 
 #ifndef KAPPA_SOURCE_DIR
 #define KAPPA_SOURCE_DIR "."
@@ -85,19 +86,22 @@ void Scenario::Validate() const {
   if (!(log_period >= 0) || !std::isfinite(log_period)) {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.log_period' must be >= 0 (0 = every step), got {}", log_period));
   }
-  // Named here: the integrator's own message spoke of a min_step that is not a scenario field.
+  // The integrator first: an unknown one is named with its field. Made with the smallest max_step it
+  // accepts, so that a max_step below min_step is named as such (its own message spoke of a min_step that
+  // is not a scenario field) and only where it applies.
   const double min_step = IntegratorConfig{}.min_step;
-  if (max_step < min_step) {
+  IntegratorConfig config = integrator_config();
+  config.max_step = std::max(max_step, min_step);
+  std::unique_ptr<Integrator> made;
+  try {
+    made = MakeIntegrator(integrator, config);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(fmt::format("scenario: 'simulation.integrator': {}", e.what()));
+  }
+  if (made->is_error_controlled() && max_step < min_step) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'simulation.max_step' must be >= {} s (the smallest step error control may take), got {}", min_step,
         max_step));
-  }
-  // The integrator first: an unknown one is named with its field.
-  std::unique_ptr<Integrator> made;
-  try {
-    made = MakeIntegrator(integrator, integrator_config());
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(fmt::format("scenario: 'simulation.integrator': {}", e.what()));
   }
   // The fewest steps the run can take: t_final / dt at a fixed step; at least t_final / max_step under error
   // control (max_step = 1e-11 was accepted: 1e11 steps, a run that never ends). Every step logs under
@@ -123,11 +127,14 @@ void Scenario::Validate() const {
   // Logging happens at exact times k·log_period: between the steps of a fixed-step integrator, it cut them
   // short (log_period 1.5 ms with dt 1 ms took 400 steps in 0.3 s), so the run did not take the dt reported.
   if (fixed && log_period > 0) {
-    const double ratio = log_period / dt;
-    if (!(ratio >= 1 - 1e-9) || std::abs(ratio - std::round(ratio)) > 1e-9 * ratio) {
+    // Within rounding of k·dt (0.3 = 3 × 0.1 to 6e-17), not within a relative 1e-9 of it, which passed
+    // 100.0000001 s with dt 1e-4 and left a 1e-7 s sliver of a step in every period.
+    const double multiple = std::round(log_period / dt);
+    if (!(multiple >= 1) || std::abs(log_period - multiple * dt) > 1e-12 * std::max(1.0, log_period)) {
       throw std::invalid_argument(fmt::format(
           "scenario: 'simulation.log_period' ({} s) must be a whole multiple of 'simulation.dt' ({} s) with the "
-          "fixed-step integrator '{}': logging between steps would cut them short; use 0 to log every step",
+          "fixed-step integrator '{}': logging between steps would cut them short; use 0 to log every step "
+          "(paper_comparison --log-period)",
           log_period, dt, integrator));
     }
   }
@@ -173,6 +180,9 @@ std::string Scenario::ResolvedUrdf() const {
   const fs::path path(urdf);
   if (path.is_absolute()) return urdf;
   std::error_code ec;
+  if (!urdf_base_dir.empty() && fs::is_regular_file(fs::path(urdf_base_dir) / path, ec)) {
+    return (fs::path(urdf_base_dir) / path).lexically_normal().string();
+  }
   const fs::path here = fs::current_path(ec);
   if (!here.empty() && fs::is_regular_file(here / path, ec)) return (here / path).lexically_normal().string();
   const fs::path bundled = (fs::path(KAPPA_SOURCE_DIR) / path).lexically_normal();
@@ -407,8 +417,18 @@ Scenario ReadScenarioFile(const std::string& path, bool validate) {
   Scenario s = ReadScenarioJson(text.str(), path, validate);
   namespace fs = std::filesystem;
   std::error_code ec;
-  const fs::path next_to_file = fs::absolute(fs::path(path), ec).parent_path() / s.urdf;
-  if (fs::path(s.urdf).is_relative() && fs::is_regular_file(next_to_file, ec)) s.urdf = next_to_file.lexically_normal().string();
+  const fs::path folder = fs::absolute(fs::path(path), ec).parent_path();
+  const fs::path next_to_file = folder / s.urdf;
+  if (fs::path(s.urdf).is_relative() && fs::is_regular_file(next_to_file, ec)) {
+    // JSON holds UTF-8 only: under a folder whose name is not (Latin-1 "café"), the absolute path could not
+    // be printed and read back. The path stays as written, looked for next to the file.
+    const std::string absolute = next_to_file.lexically_normal().string();
+    if (utf8::is_valid(absolute.begin(), absolute.end())) {
+      s.urdf = absolute;
+    } else {
+      s.urdf_base_dir = folder.lexically_normal().string();
+    }
+  }
   return s;
 }
 

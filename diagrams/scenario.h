@@ -33,6 +33,9 @@ struct Scenario {
   Eigen::VectorXd theta_hat0 = Eigen::Vector3d::Zero();  ///< both controllers' θ̂(0)
   PlantKind plant = PlantKind::kSimbody;
   std::string urdf = "models/urdf/two_link_arm.urdf";  ///< relative: see ResolvedUrdf
+  /// Where a relative `urdf` is looked for first (not part of the JSON): set by ReadScenarioFile when the
+  /// URDF next to the file has an absolute path that is not UTF-8, so that `urdf` can stay as written.
+  std::string urdf_base_dir;
   double t_final = 30.0;                               ///< s
   std::string integrator = "rk4";
   double dt = 1e-3;          ///< s, fixed step (rk4, euler)
@@ -52,9 +55,10 @@ struct Scenario {
   IntegratorConfig integrator_config() const;
   systems::BlfGains blf_gains() const;
   systems::ClassicalGains classical_gains() const;
-  /// The URDF path, absolute. A relative one is looked for in the working directory, then in the source
-  /// tree (where the bundled arms are); throws std::invalid_argument naming 'plant.urdf' and both places
-  /// if it is in neither. (ReadScenarioFile has already made one found next to the scenario file absolute.)
+  /// The URDF path, absolute. A relative one is looked for in urdf_base_dir (if set), in the working
+  /// directory, then in the source tree (where the bundled arms are); throws std::invalid_argument naming
+  /// 'plant.urdf' and the places if it is in none. (ReadScenarioFile has already made one found next to the
+  /// scenario file absolute.)
   std::string ResolvedUrdf() const;
 };
 

@@ -234,7 +234,7 @@ class LeafSystem : public System {
   void DeclareInitializationEvent(PublishHandler handler);
   /// Runs after every accepted integrator step, and once at the start of each segment: at initialization
   /// and when the caller moved the time or changed the continuous state between AdvanceTo calls (then
-  /// Context::is_segment_start() is true and no time has passed since the previous call).
+  /// Context::is_segment_start() is true: nothing was integrated since the handler last ran).
   void DeclarePerStepPublishEvent(PublishHandler handler);
   void DeclareWitnessFunction(std::string name, WitnessDirection direction,
                               std::function<double(const Context&)> function, PublishHandler handler = {});

@@ -206,6 +206,7 @@ void Simulator::Initialize() {
   evaluations_done_ = rejections_done_ = 0;
   stop_requested_ = false;
   pending_stop_ = {};
+  segment_pending_ = false;
 
   {
     const SegmentStart segment_start(*context_);
@@ -256,7 +257,18 @@ void Simulator::LocateWitnessCrossing(double t0) {
   // the earliest crossing of any witness. x_hi_ and w_after_ always hold the state and witnesses at hi.
   double lo = t0;
   double hi = context_->get_time();
+  const double t_end = hi;
   x_hi_ = x_;
+  // A trial that throws (a stage's NaN, a witness that is NaN at tm) leaves the context at the step's end,
+  // not at the trial state: the next call would take that for a move of the clock and log the trial.
+  struct RestoreStepEnd {
+    Simulator& simulator;
+    double t;
+    bool armed = true;
+    ~RestoreStepEnd() {
+      if (armed) simulator.context_->SetTimeAndContinuousState(t, simulator.x_);
+    }
+  } restore{*this, t_end};
   while (hi - lo > witness_tolerance_) {
     const double tm = 0.5 * (lo + hi);
     // lo and hi adjacent doubles: the tolerance is below the spacing of times here (1e-10 s past t ~ 6e5 s),
@@ -275,6 +287,7 @@ void Simulator::LocateWitnessCrossing(double t0) {
       lo = tm;
     }
   }
+  restore.armed = false;
   x_.swap(x_hi_);
   context_->SetTimeAndContinuousState(hi, x_);
   t_reached_ = hi;  // before a handler below may throw: a later call resumes from the crossing
@@ -289,14 +302,19 @@ void Simulator::LocateWitnessCrossing(double t0) {
   }
 }
 
-bool Simulator::RunPerStepEvents() {
+bool Simulator::RunPerStepEvents(std::size_t* next) {
   if (per_step_.empty()) return false;
   system_.EvalAllOutputs(*context_);
   const auto& leaf_contexts = context_->leaf_contexts();
   bool stop = false;
-  for (const auto& e : per_step_) {
+  std::size_t first = 0;
+  std::size_t& i = next != nullptr ? *next : first;
+  while (i < per_step_.size()) {
+    const PerStepEvent& e = per_step_[i];
     ++stats_.publishes;
-    stop |= HandleStatus((*e.handler)(*leaf_contexts[e.leaf]), e.leaf);
+    const EventStatus status = (*e.handler)(*leaf_contexts[e.leaf]);
+    ++i;  // done once it returned, even if its status makes HandleStatus throw
+    stop |= HandleStatus(status, e.leaf);
   }
   return stop;
 }
@@ -374,16 +392,21 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
   x_ = context_->get_continuous_state();
   integrator_->Reset();
   if (moved || state_changed) {
-    // A new segment starts here. Moved in time, the periodic events start over from t, as at Initialize
-    // (those due at t run now). The per-step events see the state the segment starts from: a logger
-    // records it, a monitor counts no time across the gap.
-    t_reached_ = t;  // a later call after a handler threw does not start the segment again
+    // A new segment starts here. Moved in time, the periodic events start over from t, as at Initialize.
+    segment_pending_ = true;
+    segment_next_handler_ = 0;
+    t_reached_ = t;
+    if (moved) SchedulePeriodicEvents(t);
+  }
+  if (segment_pending_) {
+    // The periodic events due at t (after a move; or left due by an earlier call that threw), then the
+    // per-step events once, seeing the state the segment starts from: a logger records it, a monitor counts
+    // no time across the gap. Pending until the last per-step handler has returned: a call resumed after a
+    // handler threw finishes the segment's start, without running a handler twice.
     const SegmentStart segment_start(*context_);
-    if (moved) {
-      SchedulePeriodicEvents(t);
-      RunPeriodicEventsDueAt(t);
-    }
-    RunPerStepEvents();
+    RunPeriodicEventsDueAt(t);
+    RunPerStepEvents(&segment_next_handler_);
+    segment_pending_ = false;
     if (stop_requested_) return FinishAdvance(t);
   } else if (NextPeriodicEventTime() <= t && RunPeriodicEventsDueAt(t)) {
     // Events still due at t: an earlier call threw while handling them.

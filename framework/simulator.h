@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstddef>
 #include <functional>
 #include <memory>
 #include <string>
@@ -72,7 +73,7 @@ class Simulator {
   void set_witness_localization(bool enabled);
 
   /// Called with the root context after every step, once its events have run (progress reports, checks of
-  /// the whole diagram). A ReachedTermination status stops the run with system "monitor"; a Failed one
+  /// the whole diagram); not at Initialize or at a segment's start (see AdvanceTo). A ReachedTermination status stops the run with system "monitor"; a Failed one
   /// throws std::runtime_error with its message. An empty function removes the monitor.
   void set_monitor(std::function<EventStatus(const Context&)> monitor) { monitor_ = std::move(monitor); }
 
@@ -88,9 +89,10 @@ class Simulator {
   /// final: later calls return the same status without advancing, until Initialize() starts a new run. The
   /// caller may change the context's state and time between calls. A change of time or of the continuous
   /// state starts a new segment: the per-step publish events run once at its start, with
-  /// Context::is_segment_start() true (loggers record the new start, monitors count no time across the gap),
-  /// and after a change of time the periodic events start over from the new time, as at Initialize (those
-  /// due then run first; initialization events do not run again).
+  /// Context::is_segment_start() true (a VectorLogger records the new start, a NormMonitor counts no time
+  /// across the gap), and after a change of time the periodic events start over from the new time, as at
+  /// Initialize (those due then run first; initialization events do not run again). The monitor of
+  /// set_monitor runs after steps only, not at a segment's start.
   SimulatorStatus AdvanceTo(double t_final);
 
   /// Counters since Initialize(), up to date even after AdvanceTo threw.
@@ -118,7 +120,8 @@ class Simulator {
   void LocateWitnessCrossing(double t0);
   /// `leaf` -1: the monitor's status.
   bool HandleStatus(const EventStatus& status, int leaf);
-  bool RunPerStepEvents();
+  /// From handler `*next` on (all of them if null), advancing `*next` past each handler that returned.
+  bool RunPerStepEvents(std::size_t* next = nullptr);
   bool RunPeriodicEventsDueAt(double t);
   double NextPeriodicEventTime() const;
   /// Throws std::runtime_error naming the leaf and the group if a discrete-state group of `leaf` is not of
@@ -151,6 +154,8 @@ class Simulator {
   long evaluations_done_ = 0, rejections_done_ = 0;
   double t_reached_ = 0;  ///< the time Initialize or the last AdvanceTo left the context at
   SimulatorStatus pending_stop_;
+  bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
+  std::size_t segment_next_handler_ = 0;  ///< the next of them to run
   bool stop_requested_ = false;
   std::function<EventStatus(const Context&)> monitor_;
 };

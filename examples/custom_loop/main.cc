@@ -1,6 +1,6 @@
-// The README's "your own diagram" example, compiled and run by ctest so that it stays true.
-// Run from the source tree: ./build/examples/custom_loop [q.csv [arm.urdf]]. Errors are reported, not
-// aborted on, and a run that fails still writes what it logged.
+// The README's "your own diagram" example, compiled and run by ctest so that it stays true, with what a
+// program around it adds: errors are reported (not aborted on), a run that fails still writes what it
+// logged, and the URDF may be given. Run from the source tree: ./build/examples/custom_loop [q.csv [arm.urdf]].
 
 #include <cstdio>
 #include <exception>

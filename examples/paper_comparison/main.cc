@@ -92,14 +92,14 @@ json ControllerJson(const RunResult& r) {
 
 std::string Yes(bool b) { return b ? "yes" : "**no**"; }
 
-std::string ReportMarkdown(const Scenario& s, const kappa::systems::DesignReport& design,
-                           const std::vector<RunResult>& runs) {
+std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
+                           const kappa::systems::DesignReport& design, const std::vector<RunResult>& runs) {
   const RunResult* blf = nullptr;
   const RunResult* classical = nullptr;
   for (const auto& r : runs) (r.controller == ControllerKind::kBlf ? blf : classical) = &r;
   std::string md = "# Paper comparison: BLF adaptive controller with input saturation vs classical adaptive\n\n";
   const std::string plant = s.plant == kappa::diagrams::PlantKind::kSimbody
-                                ? fmt::format("{} ({})", kappa::diagrams::ToString(s.plant), s.ResolvedUrdf())
+                                ? fmt::format("{} ({})", kappa::diagrams::ToString(s.plant), urdf_resolved)
                                 : kappa::diagrams::ToString(s.plant);
   // The settings that apply to this integrator: dopri5 was reported with a dt it never used.
   const std::string settings = kappa::MakeIntegrator(s.integrator, s.integrator_config())->is_error_controlled()
@@ -236,7 +236,7 @@ int main(int argc, char** argv) {
   CLI::App app{"The paper's closed loop: BLF adaptive controller with input saturation vs classical adaptive control"};
   std::string out_dir = "results/paper";
   std::string scenario_file, q0_text, qdot0_text, plant, integrator, controller = "both";
-  std::optional<double> t_final, dt, rtol, atol;
+  std::optional<double> t_final, dt, rtol, atol, log_period;
   bool print_scenario = false, no_plots = false;
   app.add_option("--out", out_dir, "output folder")->capture_default_str();
   app.add_option("--scenario", scenario_file, "scenario JSON (the schema --print-scenario prints)");
@@ -248,6 +248,7 @@ int main(int argc, char** argv) {
   app.add_option("--dt", dt, "fixed step, s (rk4, euler)");
   app.add_option("--rtol", rtol, "relative tolerance (dopri5, bs3)");
   app.add_option("--atol", atol, "absolute tolerance (dopri5, bs3)");
+  app.add_option("--log-period", log_period, "logging period, s (0: every step; a multiple of --dt for rk4, euler)");
   app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
   app.add_flag("--print-scenario", print_scenario, "print the scenario as JSON and exit");
   app.add_flag("--no-plots", no_plots, "skip the figures and the diagram picture");
@@ -264,6 +265,7 @@ int main(int argc, char** argv) {
   std::vector<ControllerKind> kinds;
   std::vector<kappa::diagrams::PaperLoop> loops;
   std::optional<kappa::systems::DesignReport> design;
+  std::string urdf_resolved;  // empty for the analytic plant
   try {
     // An option given an empty value ("--scenario $UNSET") was taken as not given: the defaults ran.
     const std::pair<const char*, const std::string*> texts[] = {{"--scenario", &scenario_file}, {"--q0", &q0_text},
@@ -284,6 +286,12 @@ int main(int argc, char** argv) {
       if (!*target.first) continue;
       RequirePositive(option, **target.first);
       *target.second = **target.first;
+    }
+    if (log_period) {
+      if (!(*log_period >= 0) || !std::isfinite(*log_period)) {
+        throw BadInput(fmt::format("--log-period: must be >= 0 (0 = every step), got {}", *log_period));
+      }
+      scenario.log_period = *log_period;
     }
     if (!q0_text.empty()) scenario.q0 = ParsePair("--q0", q0_text);
     if (!qdot0_text.empty()) scenario.qdot0 = ParsePair("--qdot0", qdot0_text);
@@ -309,7 +317,11 @@ int main(int argc, char** argv) {
       scenario.Validate();
     } catch (const std::invalid_argument& e) {
       if (scenario_file.empty()) throw;
-      throw BadInput(fmt::format("scenario '{}' with the command-line options: {}", scenario_file, e.what()));
+      bool options = false;
+      for (const char* option : {"--t-final", "--dt", "--rtol", "--atol", "--log-period", "--q0", "--qdot0", "--plant", "--integrator"}) {
+        options |= app.count(option) > 0;
+      }
+      throw BadInput(fmt::format("scenario '{}'{}: {}", scenario_file, options ? " with the command-line options" : "", e.what()));
     }
     // A step option the integrator does not use was accepted and ignored (and --dt then printed in the report).
     const bool error_controlled = kappa::MakeIntegrator(scenario.integrator, scenario.integrator_config())->is_error_controlled();
@@ -320,12 +332,15 @@ int main(int argc, char** argv) {
                                    error_controlled ? "it takes --rtol and --atol" : "it takes --dt"));
       }
     }
-    // Building the loops loads the scenario's URDF: a missing or malformed one is bad input, refused before
-    // the output folder is touched.
     if (print_scenario) {
       std::cout << kappa::diagrams::ScenarioToJson(scenario) << "\n";
       return 0;
     }
+    // Resolved once, here: the reports after the runs used to resolve it again, and a URDF moved during a
+    // long run discarded the finished outputs.
+    if (scenario.plant == kappa::diagrams::PlantKind::kSimbody) urdf_resolved = scenario.ResolvedUrdf();
+    // Building the loops loads the scenario's URDF: a missing or malformed one is bad input, refused before
+    // the output folder is touched.
     for (ControllerKind kind : kinds) loops.push_back(kappa::diagrams::BuildPaperLoop(scenario, kind));
     // The design check refuses some scenarios too (a horizon it cannot sample): before --out is touched.
     kappa::systems::TrajectorySource reference(2, scenario.reference.AsFunction());
@@ -392,7 +407,7 @@ int main(int argc, char** argv) {
     json report;
     report["scenario"] = json::parse(kappa::diagrams::ScenarioToJson(scenario));
     // Which file a relative plant.urdf named on this run (it depends on where the scenario file is).
-    report["urdf_resolved"] = scenario.plant == kappa::diagrams::PlantKind::kSimbody ? json(scenario.ResolvedUrdf()) : json(nullptr);
+    report["urdf_resolved"] = urdf_resolved.empty() ? json(nullptr) : json(urdf_resolved);
     report["design"] = {{"delta", design->delta}, {"kappa", design->kappa}, {"delta1", design->delta1}, {"delta2", design->delta2}};
     report["design"]["checks"] = json::array();
     for (const auto& c : design->checks) {
@@ -401,7 +416,7 @@ int main(int argc, char** argv) {
     report["controllers"] = json::object();
     for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
     kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2, ' ', false, json::error_handler_t::replace) << "\n"; });
-    kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << ReportMarkdown(scenario, *design, runs); });
+    kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << ReportMarkdown(scenario, urdf_resolved, *design, runs); });
     kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
 
     if (!no_plots) {
@@ -434,7 +449,7 @@ int main(int argc, char** argv) {
       staging_dir.keep = true;  // this run's outputs, where the message says they are
       throw;
     }
-    std::cout << ReportMarkdown(scenario, *design, runs);
+    std::cout << ReportMarkdown(scenario, urdf_resolved, *design, runs);
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return dynamic_cast<const std::invalid_argument*>(&e) ? 2 : 1;

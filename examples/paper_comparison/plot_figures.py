@@ -93,9 +93,10 @@ def main():
     save(fig, a.out, "fig2_tracking_error.png")
 
     fig, axes = plt.subplots(n, 1, figsize=(7, 2.6 * n), sharex=True)
-    # The reference from the run that lasted longest: the first run's stopped at its failure (or was empty
-    # when it was refused at t = 0) while the other went on.
-    first = max(runs.values(), key=lambda c: len(c["t"]))
+    # The reference from the run that reached the latest time: the first run's stopped at its failure (or
+    # was empty when it was refused at t = 0) while the other went on. By time, not rows: a run logging
+    # every step near its failure has many rows over a short time.
+    first = max(runs.values(), key=lambda c: c["t"][-1] if c["t"] else float("-inf"))
     for i, ax in enumerate(axes):
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "q")[i], color=col, ls=ls, label=l))
         ax.plot(first["t"], joints(first, "q_d")[i], color="k", ls=":", label="reference q_d")

@@ -1406,6 +1406,14 @@ std::vector<ExampleRow> ExampleRows() {
       {"cli_scenario_relative_urdf_not_found", "--scenario {dir}/s.json --no-plots --out {out}", 2,
        {"'plant.urdf' = 'no_such_arm.urdf' was not found: looked in the working directory", "kappa's source tree"},
        {{"s.json", R"({"plant": {"urdf": "no_such_arm.urdf"}})"}}},
+      {"cli_log_period_negative", "--log-period -0.5 --out {out}", 2, {"--log-period: must be >= 0 (0 = every step), got -0.5"}},
+      // --dt alone against the default log_period 0.01: the message says how to mend it.
+      {"cli_dt_not_dividing_the_log_period", "--dt 0.003 --out {out}", 2,
+       {"'simulation.log_period' (0.01 s) must be a whole multiple of 'simulation.dt' (0.003 s)", "--log-period"}},
+      // A file's own error, no option given: named with the file alone.
+      {"cli_scenario_invalid_without_options", "--scenario {dir}/s.json --out {out}", 2,
+       {"s.json': scenario: 'simulation.dt' (0.001) exceeds 'simulation.t_final' (0.0005)"},
+       {{"s.json", R"({"simulation": {"t_final": 0.0005}})"}}},
       // A file's value with the options applied: named with the file, after the options.
       {"cli_scenario_invalid_with_options", "--scenario {dir}/s.json --dt 0.1 --out {out}", 2,
        {"scenario '", "s.json' with the command-line options: scenario: 'simulation.dt' (0.1) exceeds 'simulation.t_final' (0.05)"},
@@ -1534,7 +1542,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 284u) << "update the count when adding rows";
+  EXPECT_EQ(count, 287u) << "update the count when adding rows";
 }
 
 }  // namespace

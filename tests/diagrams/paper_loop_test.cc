@@ -8,6 +8,7 @@
 #include <fstream>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -157,6 +158,42 @@ TEST(ScenarioTest, RelativeUrdfIsFoundNextToTheScenarioFile) {
 TEST(ScenarioTest, DtIsCheckedAgainstTheHorizonForFixedStepIntegratorsOnly) {
   Scenario s = Short(5e-4);
   EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("'simulation.dt' (0.001) exceeds")));
+  s.integrator = "dopri5";
+  EXPECT_NO_THROW(s.Validate());
+}
+
+// max_step applies to error control only: a fixed-step scenario with max_step 1e-13 is valid (it was
+// refused naming a field that does not apply to rk4).
+TEST(ScenarioTest, MaxStepIsCheckedForErrorControlledIntegratorsOnly) {
+  Scenario s;
+  s.max_step = 1e-13;
+  EXPECT_NO_THROW(s.Validate());
+  s.integrator = "bs3";
+  EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("'simulation.max_step' must be >= 1e-12 s")));
+}
+
+// Logging at k·log_period between fixed steps cut the steps short; whole multiples pass whatever their
+// rounding (0.3 / 0.1 is 2.9999999999999996), and a near-multiple off by more than rounding does not.
+TEST(ScenarioTest, LogPeriodIsAWholeMultipleOfAFixedStep) {
+  Scenario s;
+  s.t_final = 1000;
+  for (const auto& [log_period, dt] : std::vector<std::pair<double, double>>{
+           {0.01, 1e-3}, {0.01, 1e-4}, {0.3, 0.1}, {0.7, 0.1}, {1.0, 1.0 / 3.0}, {100.0, 1e-4}, {0.03, 0.003}}) {
+    s.log_period = log_period;
+    s.dt = dt;
+    EXPECT_NO_THROW(s.Validate()) << log_period << " / " << dt;
+  }
+  for (const auto& [log_period, dt] : std::vector<std::pair<double, double>>{
+           {0.01, 0.003}, {0.0015, 1e-3}, {1e-4, 1e-3}, {100.0000001, 1e-4}}) {
+    s.log_period = log_period;
+    s.dt = dt;
+    EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("must be a whole multiple")))
+        << log_period << " / " << dt;
+  }
+  // Every step, or an error-controlled integrator: any period.
+  s.log_period = 0;
+  EXPECT_NO_THROW(s.Validate());
+  s.log_period = 0.0015;
   s.integrator = "dopri5";
   EXPECT_NO_THROW(s.Validate());
 }

@@ -252,12 +252,16 @@ TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {
   const std::string scenario = "--scenario \"" + (dir / "s.json").string() + "\"";
   const Outcome printed = Execute(scenario + " --print-scenario");
   ASSERT_EQ(printed.exit_code, 0) << printed.output;
-  EXPECT_THAT(json::parse(printed.output)["plant"]["urdf"].get<std::string>(), HasSubstr("caf\uFFFD"));
-  const Outcome run = Execute(scenario + " --no-plots --t-final 0.05 --out \"" + (root / "out").string() + "\"");
+  // The path stays as written (JSON holds UTF-8 only), so the printed scenario reads back to the same run.
+  EXPECT_EQ(json::parse(printed.output)["plant"]["urdf"].get<std::string>(), "arm.urdf");
+  std::ofstream(dir / "printed.json") << printed.output;
+  const Outcome run = Execute("--scenario \"" + (dir / "printed.json").string() + "\" --no-plots --t-final 0.05 --out \"" +
+                              (root / "out").string() + "\"");
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_TRUE(fs::exists(root / "out" / "blf.csv"));
+  // The report shows the file used, its undecodable byte as U+FFFD.
   const json report = json::parse(ReadFile(root / "out" / "report.json"));
-  EXPECT_THAT(report["urdf_resolved"].get<std::string>(), HasSubstr("arm.urdf"));
+  EXPECT_THAT(report["urdf_resolved"].get<std::string>(), HasSubstr("caf\uFFFD/arm.urdf"));
   fs::remove_all(root);
 }
 

@@ -2,6 +2,7 @@
 // allocations, so it holds this test alone.
 
 #include <atomic>
+#include <cmath>
 #include <cstdlib>
 #include <new>
 
@@ -92,6 +93,15 @@ TEST(AllocationTest, PaperClosedLoopAllocatesNothing) {
   Simulator simulator(*diagram);
   simulator.Initialize();
   EXPECT_EQ(CountAllocationsDuring(simulator, 2.0), 0);
+  // Segment starts allocate nothing either: the clock moved by the reference's period 8π (the tracking
+  // error stays inside the barrier), then the plant's state nudged.
+  simulator.get_mutable_context().SetTime(2.0 + 8 * M_PI);
+  EXPECT_EQ(CountAllocationsDuring(simulator, 2.5 + 8 * M_PI), 0);
+  diagram->GetMutableSubsystemContext(*plant, simulator.get_mutable_context()).get_mutable_continuous_state()[0] += 1e-3;
+  EXPECT_EQ(CountAllocationsDuring(simulator, 3.0 + 8 * M_PI), 0);
+  // The monitor's handler at Initialize, at each step end (2000, ~500, ~500) and at the two segment starts.
+  EXPECT_GE(simulator.get_statistics().publishes, 1 + 2000 + 1 + 500 + 1 + 500);
+  EXPECT_LE(simulator.get_statistics().publishes, 1 + 2000 + 1 + 501 + 1 + 501);
 }
 
 }  // namespace

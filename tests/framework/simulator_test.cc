@@ -502,6 +502,101 @@ TEST(SimulatorTest, AResumedRunAfterAWitnessHandlerThrewStartsNoSegment) {
   EXPECT_EQ(simulator.get_context().get_time(), 1.0);
 }
 
+// A per-step handler that throws once: at a segment's start (`at_segment_start`) or at the first step end
+// at or after `at_time`. Counts its calls.
+class FailsOnce final : public LeafSystem {
+ public:
+  FailsOnce(bool at_segment_start, double at_time) {
+    set_name("fails_once");
+    DeclarePerStepPublishEvent([this, at_segment_start, at_time](Context& c) {
+      ++calls;
+      const bool now = at_segment_start ? c.is_segment_start() && c.get_time() > 0 : c.get_time() >= at_time - 1e-12;
+      if (now && !failed) {
+        failed = true;
+        return EventStatus::Failed("a transient fault");
+      }
+      return EventStatus::Succeeded();
+    });
+  }
+  mutable int calls = 0;
+  mutable bool failed = false;
+};
+
+// A handler that threw during a segment's start lost the start: t_reached_ was already the new time, so the
+// resumed call ran no start events (no logged sample at the jump; a monitor counted the gap again).
+TEST(SimulatorTest, AResumedRunFinishesASegmentsStartWithoutRunningAHandlerTwice) {
+  for (const bool watcher_first : {true, false}) {
+    SCOPED_TRACE(watcher_first);
+    DiagramBuilder builder;
+    SegmentWatcher* watcher = nullptr;
+    FailsOnce* fails = nullptr;
+    if (watcher_first) watcher = builder.AddNamedSystem("watcher", std::make_unique<SegmentWatcher>());
+    fails = builder.AddNamedSystem("fails", std::make_unique<FailsOnce>(true, 0.0));
+    if (!watcher_first) watcher = builder.AddNamedSystem("watcher", std::make_unique<SegmentWatcher>());
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    simulator.set_integrator(FixedStep(0.25));
+    simulator.AdvanceTo(0.5);
+    simulator.get_mutable_context().SetTime(100.0);
+    EXPECT_THAT([&] { simulator.AdvanceTo(100.5); }, ThrowsMessage<std::runtime_error>(HasSubstr("a transient fault")));
+    const int calls_before = fails->calls;
+    simulator.AdvanceTo(100.5);
+    EXPECT_EQ(fails->calls, calls_before + 2) << "the failed handler is not run again at the start";
+    // One sample at 100, flagged as a segment's start, whichever handler ran first.
+    EXPECT_EQ(watcher->times, (std::vector<double>{0, 0.25, 0.5, 100.0, 100.25, 100.5}));
+    EXPECT_EQ(watcher->Starts(), (std::vector<size_t>{0, 3}));
+  }
+}
+
+// A periodic event left due by a per-step handler that threw (per-step events run first at a step end) was
+// skipped when the caller then changed the state: the loop stepped from t to t and threw a logic_error.
+TEST(SimulatorTest, AStateChangeAfterAThrowStillRunsTheEventsLeftDue) {
+  DiagramBuilder builder;
+  builder.AddNamedSystem("ramp", std::make_unique<SegmentWatcher>());
+  auto* sampler = builder.AddNamedSystem("sampler", std::make_unique<Sampler>(0.1, 0.0));
+  builder.AddNamedSystem("fails", std::make_unique<FailsOnce>(false, 0.2));
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.set_integrator(FixedStep(0.05));
+  EXPECT_THAT([&] { simulator.AdvanceTo(0.5); }, ThrowsMessage<std::runtime_error>(HasSubstr("a transient fault")));
+  ASSERT_EQ(sampler->updates.size(), 2u);  // 0 and 0.1; 0.2 left due
+  simulator.get_mutable_context().SetContinuousState(Eigen::VectorXd::Constant(1, 7.0));
+  simulator.AdvanceTo(0.5);
+  ASSERT_EQ(sampler->updates.size(), 6u);
+  EXPECT_NEAR(sampler->updates[2], 0.2, 1e-12);
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 7.3, 1e-12);
+}
+
+// ẋ = 1 with a witness 0.44 − t that is NaN on (0.43, 0.47): finite at the steps' ends, NaN at the
+// bisection's first trial (t = 0.45).
+class NanInsideTheStep final : public LeafSystem {
+ public:
+  NanInsideTheStep() {
+    set_name("nan_inside");
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclareWitnessFunction("0.44 - t", WitnessDirection::kCrossesZero, [](const Context& c) {
+      const double t = c.get_time();
+      return t > 0.43 && t < 0.47 ? std::numeric_limits<double>::quiet_NaN() : 0.44 - t;
+    });
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+// A throw inside the witness bisection left the context at the trial (t = 0.45, its state), while the
+// simulator stood at the step's end: the next call took it for a move of the clock.
+TEST(SimulatorTest, AThrowInsideWitnessLocationLeavesTheContextAtTheStepsEnd) {
+  NanInsideTheStep block;
+  Simulator simulator(block);
+  simulator.set_integrator(FixedStep(0.1));
+  EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("witness function '0.44 - t' is nan at t = 0.45")));
+  const Context& c = simulator.get_context();
+  EXPECT_NEAR(c.get_time(), 0.5, 1e-12);
+  EXPECT_NEAR(c.get_continuous_state()[0], 0.5, 1e-12);  // not the trial's 0.45
+}
+
 TEST(SimulatorTest, NonFiniteWitnessIsAnErrorNamingItAndTheTime) {
   Falling falling(/*nan_below=*/true);
   Simulator simulator(falling);
