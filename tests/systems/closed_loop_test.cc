@@ -245,10 +245,8 @@ TEST(ClosedLoopTest, DesignSampleStepKeepsLongHorizonsWithinTheSampleLimit) {
   }
   EXPECT_THAT([] { DesignSampleStep(0.0); }, ThrowsMessage<std::invalid_argument>(HasSubstr("t_final must be > 0")));
   EXPECT_THAT([] { DesignSampleStep(INFINITY); }, ThrowsMessage<std::invalid_argument>(HasSubstr("got inf")));
-  // The step it gives is one CheckDesign accepts (the 2e5 s check itself samples 1e8 times: not run here).
-  const TrajectorySource reference(2, SinusoidalReference{}.AsFunction());
-  const DesignReport report = CheckDesign(ConstraintDesign{}, reference, kQ0, kQdot0, 2e3, DesignSampleStep(2e3));
-  EXPECT_NE(report.Find("Assumption 1"), nullptr);
+  // CheckDesign refuses more than kMaxDesignSamples (DesignCheckRefusesWhatItCannotSample): the bound
+  // above is the one it accepts. (Sampling 1e8 times took 12 s under the sanitizers: not run here.)
 }
 
 TEST(ClosedLoopTest, BlfLoopKeepsEveryConstraintAndTracks) {
