@@ -56,8 +56,8 @@ struct UrdfdomResult {
   std::string messages;
 };
 
-UrdfdomResult ParseWithUrdfdom(const std::string& xml) {
-  std::lock_guard<std::mutex> lock(UrdfdomMutex());
+// One urdfdom parse with console_bridge at `level`, its messages captured.
+UrdfdomResult ParseAtLevel(const std::string& xml, console_bridge::LogLevel level) {
   CapturingOutputHandler handler;
   console_bridge::useOutputHandler(&handler);
   // The handler sees only what passes the global level: a program that silenced console_bridge
@@ -69,10 +69,27 @@ UrdfdomResult ParseWithUrdfdom(const std::string& xml) {
       console_bridge::restorePreviousOutputHandler();
     }
   } restore;
-  console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_WARN);
+  console_bridge::setLogLevel(level);
   UrdfdomResult result;
   result.model = urdf::parseURDF(xml);
   result.messages = handler.messages();
+  return result;
+}
+
+// urdfdom 3.0 builds its messages from the file's text and hands them to console_bridge as printf formats:
+// rpy="0 1%n3 0" made vsnprintf write through a garbage pointer (found by fuzz/urdf_fuzzer). console_bridge
+// formats a message only if its level passes, so a text holding '%' is parsed with logging off; if urdfdom
+// refuses it, a copy with each '%' as '?' is parsed for the messages alone.
+UrdfdomResult ParseWithUrdfdom(const std::string& xml) {
+  std::lock_guard<std::mutex> lock(UrdfdomMutex());
+  if (xml.find('%') == std::string::npos) return ParseAtLevel(xml, console_bridge::CONSOLE_BRIDGE_LOG_WARN);
+  UrdfdomResult result = ParseAtLevel(xml, console_bridge::CONSOLE_BRIDGE_LOG_NONE);
+  if (!result.model) {
+    std::string shown = xml;
+    std::replace(shown.begin(), shown.end(), '%', '?');
+    result.messages = ParseAtLevel(shown, console_bridge::CONSOLE_BRIDGE_LOG_WARN).messages;
+    if (!result.messages.empty()) result.messages += " (each '%' of the file shown as '?')";
+  }
   return result;
 }
 

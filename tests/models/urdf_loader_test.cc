@@ -371,6 +371,26 @@ TEST(UrdfLoaderTest, InertialsTheModelDoesNotUseDoNotFailTheLoad) {
   EXPECT_THAT(InvalidArgument(moving, &path), HasSubstr("<inertial><mass value> is 0, must be > 0 kg"));
 }
 
+// urdfdom 3.0 passes messages built from the file's text to printf as formats: rpy="0 1%n3 0" wrote through
+// a garbage pointer (an ASan SEGV found by fuzz/urdf_fuzzer). The file is refused with urdfdom's diagnosis,
+// its '%' shown as '?'; a valid file with '%' in a name loads.
+TEST(UrdfLoaderTest, PercentSignsInTheFileAreNeverPrintfFormats) {
+  for (const std::string rpy : {"0 1%n3 0", "%s%s%s%s%s%s%s%s", "%n%n%n%n"}) {
+    std::string xml = OneJoint().Xml();
+    xml.replace(xml.find(R"(rpy="0 0 0")"), 11, "rpy=\"" + rpy + "\"");
+    std::string path;
+    const std::string message = LoadError<std::invalid_argument>(xml, &path);
+    EXPECT_THAT(message, AllOf(HasSubstr(path), HasSubstr("urdfdom says"), HasSubstr("each '%' of the file shown as '?'")))
+        << rpy;
+  }
+  std::string named = OneJoint().Xml();
+  for (const std::string name : {"\"hinge\"", "\"arm\""}) {
+    for (size_t at = named.find(name); at != std::string::npos; at = named.find(name, at + 1)) named.insert(at + 1, "100%n_");
+  }
+  const UrdfModel model = UrdfModel::FromFile(WriteTemp(named));
+  EXPECT_EQ(model.num_dofs(), 1);
+}
+
 // urdfdom's diagnosis reaches the handler only through console_bridge's global level: a program that had
 // silenced it got "urdfdom says: (no message)".
 TEST(UrdfLoaderTest, UrdfdomDiagnosisSurvivesASilencedConsoleBridge) {
