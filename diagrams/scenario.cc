@@ -156,6 +156,8 @@ IntegratorConfig Scenario::integrator_config() const {
   return config;
 }
 
+bool Scenario::error_controlled() const { return MakeIntegrator(integrator)->is_error_controlled(); }
+
 systems::BlfGains Scenario::blf_gains() const {
   systems::BlfGains gains;
   gains.alpha = design.alpha;

@@ -53,6 +53,9 @@ struct Scenario {
   void Validate() const;
   /// The integrator settings this scenario asks for.
   IntegratorConfig integrator_config() const;
+  /// True when `integrator` is error-controlled (rtol, atol, max_step apply), false for a fixed step (dt).
+  /// Throws std::invalid_argument for an unknown integrator (Validate names its field).
+  bool error_controlled() const;
   systems::BlfGains blf_gains() const;
   systems::ClassicalGains classical_gains() const;
   /// The URDF path, absolute. A relative one is looked for in urdf_base_dir (if set), in the working

@@ -102,7 +102,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                                 ? fmt::format("{} ({})", kappa::diagrams::ToString(s.plant), urdf_resolved)
                                 : kappa::diagrams::ToString(s.plant);
   // The settings that apply to this integrator: dopri5 was reported with a dt it never used.
-  const std::string settings = kappa::MakeIntegrator(s.integrator, s.integrator_config())->is_error_controlled()
+  const std::string settings = s.error_controlled()
                                    ? fmt::format("rtol {}, atol {}, max step {} s", s.rtol, s.atol, s.max_step)
                                    : fmt::format("dt {} s", s.dt);
   md += fmt::format("Plant: {} · integrator {} ({}) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
@@ -324,7 +324,7 @@ int main(int argc, char** argv) {
       throw BadInput(fmt::format("scenario '{}'{}: {}", scenario_file, options ? " with the command-line options" : "", e.what()));
     }
     // A step option the integrator does not use was accepted and ignored (and --dt then printed in the report).
-    const bool error_controlled = kappa::MakeIntegrator(scenario.integrator, scenario.integrator_config())->is_error_controlled();
+    const bool error_controlled = scenario.error_controlled();
     for (const char* option : error_controlled ? std::vector<const char*>{"--dt"} : std::vector<const char*>{"--rtol", "--atol"}) {
       if (app.count(option) > 0) {
         throw BadInput(fmt::format("{}: does not apply to the {} integrator '{}' ({})", option,
