@@ -31,11 +31,11 @@ void Context::SetTime(double t) {
                                             system_->GetDescription(), t));
   }
   *time_ = t;
-  Invalidate();
+  InvalidateTimeOrContinuousState();
 }
 
 Context::VectorMap Context::get_mutable_continuous_state() {
-  Invalidate();
+  InvalidateTimeOrContinuousState();
   return VectorMap(xc_, nxc_);
 }
 
@@ -50,7 +50,7 @@ void Context::CopyContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
 
 void Context::SetContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x) {
   CopyContinuousState(x);
-  Invalidate();
+  InvalidateTimeOrContinuousState();
 }
 
 const Eigen::VectorXd& Context::get_discrete_state(int i) const {

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -51,7 +52,7 @@ class Context {
     // An integrator writing its stages into this state passes the state itself: nothing to copy.
     if (x.data() != xc_ || x.size() != nxc_) CopyContinuousState(x);
     *time_ = t;
-    Invalidate();
+    InvalidateTimeOrContinuousState();
   }
 
   /// Discrete state group `i` of a leaf system.
@@ -129,10 +130,16 @@ class Context {
   void Invalidate() const {
     root_->outputs_current_ = false;
     ++root_->version_;
+    ++root_->non_continuous_version_;
   }
   /// A number that changes whenever time, state, parameters or inputs of the root context may have changed:
   /// a cache entry stamped with it is fresh while it is unchanged.
   unsigned long version() const { return root_->version_; }
+  /// A number that changes whenever anything but the time and the continuous state of the root context may
+  /// have changed (parameters, discrete or abstract state, fixed inputs): with the time, it says when an
+  /// output declared independent of the continuous state may be reused (see
+  /// LeafSystem::DeclareOutputIndependentOfContinuousState).
+  unsigned long non_continuous_version() const { return root_->non_continuous_version_; }
 
   /// The root context's flat list of leaf contexts (in the root diagram's leaf order); for a leaf root it
   /// holds just itself.
@@ -159,6 +166,16 @@ class Context {
   const AbstractValue& abstract_at(int i) const;
   AbstractValue& mutable_abstract_at(int i);
   void SetInputSource(int i, const AbstractValue* source);
+  /// Invalidate for a change of the time or the continuous state alone.
+  void InvalidateTimeOrContinuousState() const {
+    root_->outputs_current_ = false;
+    ++root_->version_;
+  }
+  /// When an output declared independent of the continuous state was last computed (leaf contexts).
+  struct OutputStamp {
+    unsigned long version = ~0ul;  // non_continuous_version() then; ~0ul: never, or its computation threw
+    std::uint64_t time_bits = 0;   // the time's bits (a function of t may tell -0.0 from +0.0)
+  };
 
   const System* system_;
   Context* root_;
@@ -175,10 +192,12 @@ class Context {
   std::vector<std::unique_ptr<AbstractValue>> fixed_inputs_;
   std::vector<std::unique_ptr<AbstractValue>> owned_outputs_;
   std::vector<AbstractValue*> outputs_;  // a leaf's own storage, or a diagram's exported leaf outputs
+  mutable std::vector<OutputStamp> output_stamps_;  // leaf: per output port
   std::vector<std::unique_ptr<Context>> children_;
   std::vector<Context*> leaves_;  // root only
   mutable bool outputs_current_ = false;
   mutable unsigned long version_ = 0;
+  mutable unsigned long non_continuous_version_ = 0;
   bool segment_start_ = false;  // root only
 };
 
@@ -188,6 +207,7 @@ namespace internal {
 struct ContextAccess {
   static const AbstractValue* input_value(const Context& c, int i) { return c.inputs_[i]; }
   static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[i]; }
+  static Context::OutputStamp& output_stamp(const Context& c, int i) { return c.output_stamps_[i]; }
   /// The simulator marks the events it runs at a segment's start (see Context::is_segment_start).
   static void set_segment_start(Context& root, bool start) { root.root_->segment_start_ = start; }
 };

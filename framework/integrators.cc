@@ -140,38 +140,58 @@ void Integrator::Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, 
   f_(t, x, xdot);
 }
 
-// out = base + h Σ_j w_j k_j over the nonzero weights (base may be null: zero), as one Eigen expression per
-// weight count: a single vectorized pass over memory, summed left to right as a sequence of axpy passes
-// would be.
+// out = base + h Σ_j w_j k_j over the nonzero weights (base may be null: zero), summed left to right per
+// entry, as Eigen's `x + c0 k0 + c1 k1 + ...` does. Up to four weights (every stage and solution of rk4,
+// bs3 and euler, most of dopri5's) take one plain loop over restrict pointers, which the compiler
+// vectorizes without Eigen's alignment peeling, at a third of the instructions at these sizes.
 void Integrator::Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h,
                          double* out) const {
-  using ConstMap = Eigen::Map<const Eigen::VectorXd>;
   const Eigen::Index n = n_;
-  Eigen::Map<Eigen::VectorXd> result(out, n);
   const int w = static_cast<int>(weights.size());
-  const auto k = [&](int j) { return ConstMap(k_[weights[j].first].data(), n); };
+  const auto k = [&](int j) -> const double* { return k_[weights[j].first].data(); };
   const auto c = [&](int j) { return h * weights[j].second; };
+  double* __restrict__ o = out;
+  if (base != nullptr && w >= 1 && w <= 4) {
+    const double* __restrict__ x = base;
+    const double* __restrict__ k0 = k(0);
+    const double c0 = c(0);
+    if (w == 1) {
+      for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c0 * k0[i];
+      return;
+    }
+    const double* __restrict__ k1 = k(1);
+    const double c1 = c(1);
+    if (w == 2) {
+      for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c0 * k0[i] + c1 * k1[i];
+      return;
+    }
+    const double* __restrict__ k2 = k(2);
+    const double c2 = c(2);
+    if (w == 3) {
+      for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c0 * k0[i] + c1 * k1[i] + c2 * k2[i];
+      return;
+    }
+    const double* __restrict__ k3 = k(3);
+    const double c3 = c(3);
+    for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c0 * k0[i] + c1 * k1[i] + c2 * k2[i] + c3 * k3[i];
+    return;
+  }
+  using ConstMap = Eigen::Map<const Eigen::VectorXd>;
+  Eigen::Map<Eigen::VectorXd> result(out, n);
+  const auto kk = [&](int j) { return ConstMap(k(j), n); };
   if (base != nullptr) {
     const ConstMap x(base, n);
     switch (w) {
-      case 1: {
-        // Every stage of RK4: a plain loop costs less than Eigen's alignment peeling at these sizes.
-        const double c0 = c(0);
-        const double* k0 = k_[weights[0].first].data();
-        for (Eigen::Index i = 0; i < n; ++i) out[i] = base[i] + c0 * k0[i];
+      case 5: result = x + c(0) * kk(0) + c(1) * kk(1) + c(2) * kk(2) + c(3) * kk(3) + c(4) * kk(4); return;
+      case 6:
+        result = x + c(0) * kk(0) + c(1) * kk(1) + c(2) * kk(2) + c(3) * kk(3) + c(4) * kk(4) + c(5) * kk(5);
         return;
-      }
-      case 2: result = x + c(0) * k(0) + c(1) * k(1); return;
-      case 3: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2); return;
-      case 4: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2) + c(3) * k(3); return;
-      case 5: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2) + c(3) * k(3) + c(4) * k(4); return;
-      case 6: result = x + c(0) * k(0) + c(1) * k(1) + c(2) * k(2) + c(3) * k(3) + c(4) * k(4) + c(5) * k(5); return;
       default: result = x; break;
     }
   } else {
     result.setZero();
   }
-  for (int j = 0; j < w; ++j) result += c(j) * k(j);
+  for (int j = 0; j < w; ++j) result += c(j) * kk(j);
 }
 
 void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
@@ -189,6 +209,15 @@ void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::Vec
 }
 
 void Integrator::RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
+  if (x.size() != n_ || x_out.size() != n_) {
+    throw std::invalid_argument(fmt::format("integrator '{}': RawStep needs x and x_out of the size it was initialized "
+                                            "for ({}), got {} and {}",
+                                            name(), n_, x.size(), x_out.size()));
+  }
+  // The stage sums read x while they write x_out (and assume the two apart).
+  if (&x == &x_out) {
+    throw std::invalid_argument(fmt::format("integrator '{}': RawStep needs x_out to be another vector than x", name()));
+  }
   Evaluate(t, x, &k_[0]);
   Stages(t, x, h, x_out);
   have_first_derivative_ = false;

@@ -55,7 +55,8 @@ class Integrator {
   /// returns the step taken. Throws std::runtime_error (with t and the step) if error control needs a
   /// step below min_step, and std::logic_error if t_limit is not after t.
   double Step(double& t, Eigen::VectorXd& x, double t_limit);
-  /// One step of exactly h from (t, x) into x_out, without error control.
+  /// One step of exactly h from (t, x) into x_out (another vector than x, both of the initialized size:
+  /// std::invalid_argument otherwise), without error control.
   void RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);
   /// Forgets the derivative carried from the end of the last step (after an event changed the system).
   void Reset() { have_first_derivative_ = false; }

@@ -101,6 +101,30 @@ void LeafSystem::CalcOutputGroup(const Context& context, int first, const Output
   }
 }
 
+void LeafSystem::DeclareOutputIndependentOfContinuousState(const OutputPortBase& port) {
+  const int i = port.get_index();
+  if (i < 0 || i >= num_output_ports() || &get_output_port(i) != &port) {
+    throw std::invalid_argument(fmt::format(
+        "system '{}': DeclareOutputIndependentOfContinuousState was given output port '{}', which is not one of its own",
+        GetDescription(), port.get_name()));
+  }
+  const int leader = GetOutputGroupLeader(i);
+  OutputCalc& calc = output_calcs_[leader];
+  if (calc.kind == OutputCalc::Kind::kStateSlice) {
+    throw std::invalid_argument(fmt::format(
+        "system '{}': output port '{}' copies continuous state; it cannot be declared independent of it",
+        GetDescription(), port.get_name()));
+  }
+  const Dependencies& depends_on = output_dependencies_[leader];
+  if (!depends_on || !depends_on->empty()) {
+    throw std::invalid_argument(fmt::format(
+        "system '{}': output port '{}' may depend on input ports, which may change with the continuous state; declare "
+        "it with an empty dependency list to declare it independent of the continuous state",
+        GetDescription(), port.get_name()));
+  }
+  calc.independent_of_state = true;
+}
+
 const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareStateOutputPort(std::string name, int first, int size) {
   if (first < 0 || size < 0 || first > num_continuous_states() || size > num_continuous_states() - first) {
     throw std::invalid_argument(fmt::format(
@@ -298,6 +322,7 @@ void LeafSystem::DoBuildContext(Context& context) const {
   context.fixed_inputs_.resize(num_input_ports());
   context.owned_outputs_.clear();
   context.outputs_.clear();
+  context.output_stamps_.assign(output_models_.size(), Context::OutputStamp{});
   for (const auto& model : output_models_) {
     context.owned_outputs_.push_back(model->Clone());
     context.outputs_.push_back(context.owned_outputs_.back().get());

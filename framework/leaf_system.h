@@ -42,6 +42,33 @@ class LeafSystem : public System {
   /// derivative evaluation is a loop of these.
   void CalcOutputInPlace(const Context& context, int i) const {
     const OutputCalc& calc = output_calcs_[i];
+    if (calc.independent_of_state) {
+      // Reused while the time and everything but the continuous state are unchanged: the stamp is cleared
+      // first, so that a computation that throws leaves no stale value to reuse.
+      auto& stamp = internal::ContextAccess::output_stamp(context, i);
+      const unsigned long version = context.non_continuous_version();
+      std::uint64_t time_bits;
+      const double t = context.get_time();
+      std::memcpy(&time_bits, &t, sizeof time_bits);
+      if (stamp.version == version && stamp.time_bits == time_bits) return;
+      stamp.version = ~0ul;
+      CalcOutputNow(context, i, calc);
+      stamp.version = version;
+      stamp.time_bits = time_bits;
+      return;
+    }
+    CalcOutputNow(context, i, calc);
+  }
+  /// True for an output declared so (see DeclareOutputIndependentOfContinuousState), or a member of such
+  /// a group.
+  bool IsOutputIndependentOfContinuousState(int i) const {
+    get_output_port(i);
+    return output_calcs_[GetOutputGroupLeader(i)].independent_of_state;
+  }
+
+ private:
+  struct OutputCalc;
+  void CalcOutputNow(const Context& context, int i, const OutputCalc& calc) const {
     auto& storage = internal::ContextAccess::output_storage(context, i);
     switch (calc.kind) {
       case OutputCalc::Kind::kAbstract:
@@ -68,6 +95,8 @@ class LeafSystem : public System {
         return;
     }
   }
+
+ public:
   /// The output that computes output `i`: the first port of its group (see DeclareVectorOutputGroup), or
   /// `i` itself. A diagram's sweep computes only these.
   int GetOutputGroupLeader(int i) const {
@@ -188,6 +217,13 @@ class LeafSystem : public System {
   /// no input. Declare the continuous state first; throws std::invalid_argument naming the port if the
   /// range is not inside it.
   const OutputPort<Eigen::VectorXd>& DeclareStateOutputPort(std::string name, int first, int size);
+  /// Declares that output `port` (with the rest of its group) reads neither the continuous state nor any
+  /// input: its value is a function of time, numeric parameters and discrete and abstract state alone (a
+  /// source's signal, a zero-order hold). A context then reuses the value while the time and those are
+  /// unchanged: Runge–Kutta stages at one time (rk4's two midpoint stages; a step's end and the next
+  /// step's start) compute it once. Throws std::invalid_argument naming the port if it may depend on an
+  /// input (declare it with an empty dependency list) or copies continuous state.
+  void DeclareOutputIndependentOfContinuousState(const OutputPortBase& port);
   /// An output carrying a T, whose storage starts as a copy of `model`.
   template <class T>
   const OutputPort<T>& DeclareAbstractOutputPort(std::string name, T model,
@@ -273,8 +309,7 @@ class LeafSystem : public System {
   /// Throws std::invalid_argument naming the port for a negative size or a dependency on a missing input.
   void CheckVectorOutput(const std::string& name, int size, const Dependencies& depends_on) const;
 
-  // How output i is computed: one record per output, so that a sweep touches one array.
-  struct OutputCalc;
+  // How output i is computed: one record per output, so that a sweep touches one array (declared above).
   void CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const;
 #if defined(__SSE2__)
   /// Per lane, all ones where the entry is NaN or ±Inf: its exponent bits, kept by a mask, equal the mask.
@@ -289,6 +324,7 @@ class LeafSystem : public System {
     int first = 0, size = 0;                          // kStateSlice: the entries; kGroupMember: first = leader
                                                       // kGroup: size = number of ports, from this one on
     int declared_size = 0;                            // every vector kind: the port's size, copied here for the sweep
+    bool independent_of_state = false;                // reused at an unchanged time (a group's leader only)
     VectorGroupCalc group;                            // kGroup
     VectorCalc vector;                                // kVector
     std::function<void(const Context&)> abstract;     // kAbstract

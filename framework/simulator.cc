@@ -98,7 +98,7 @@ void Simulator::set_witness_time_tolerance(double tolerance) {
 
 void Simulator::Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) {
   context_->SetTimeAndContinuousState(t, x);
-  system_.CalcTimeDerivatives(*context_, *xdot);
+  system_.DispatchTimeDerivatives(*context_, *xdot);
 }
 
 bool Simulator::HandleStatus(const EventStatus& status, int leaf) {

@@ -106,6 +106,9 @@ class System {
 
  private:
   friend class Context;
+  // Its derivative function calls DispatchTimeDerivatives directly: the context is its own, the vector its
+  // integrator's, both checked once at Initialize rather than at every stage.
+  friend class Simulator;
 
   std::string name_;
   std::vector<std::unique_ptr<InputPortBase>> inputs_;

@@ -147,6 +147,7 @@ ZeroOrderHold::ZeroOrderHold(int n, double period, double offset, const Eigen::V
   const int held = DeclareDiscreteState(initial.size() == 0 ? Eigen::VectorXd::Zero(n) : initial);
   y_ = &DeclareVectorOutputPort(
       "y", n, [held](const Context& c, Eigen::VectorXd* y) { *y = c.get_discrete_state(held); }, std::vector<int>{});
+  DeclareOutputIndependentOfContinuousState(*y_);
   DeclarePeriodicDiscreteUpdateEvent(period, offset, [this, held](Context& c) {
     c.get_mutable_discrete_state(held) = EvalInput(c, *u_);
     return EventStatus::Succeeded();

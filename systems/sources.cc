@@ -1,7 +1,6 @@
 #include "systems/sources.h"
 
 #include <cmath>
-#include <limits>
 #include <stdexcept>
 #include <tuple>
 
@@ -18,6 +17,7 @@ ConstantSource::ConstantSource(const Eigen::VectorXd& value) {
   value_index_ = DeclareNumericParameter("value", value);
   y_ = &DeclareVectorOutputPort("y", static_cast<int>(value.size()), &ConstantSource::CalcOutput,
                                 std::vector<int>{});
+  DeclareOutputIndependentOfContinuousState(*y_);
 }
 
 void ConstantSource::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
@@ -27,19 +27,15 @@ void ConstantSource::CalcOutput(const Context& context, Eigen::VectorXd* y) cons
 TrajectorySource::TrajectorySource(int n, Function function) : n_(n), function_(std::move(function)) {
   if (n < 1) throw std::invalid_argument(fmt::format("TrajectorySource: the size must be >= 1, got {}", n));
   if (!function_) throw std::invalid_argument("TrajectorySource: the trajectory function is empty");
-  // One call of the function gives all three outputs, so they are one output group. The outputs depend on
-  // time alone: the cache entry remembers the time they hold (two Runge-Kutta stages often share one).
-  const int last_time = DeclareCacheEntry(std::numeric_limits<double>::quiet_NaN());
+  // One call of the function gives all three outputs, so they are one output group. They depend on time
+  // alone: a context reuses them at an unchanged time (rk4's two midpoint stages share one).
   const auto ports = DeclareVectorOutputGroup(
       {{"q_d", n}, {"qdot_d", n}, {"qddot_d", n}},
-      [this, last_time](const Context& c, Eigen::VectorXd* const* outputs) {
-        double& cached = c.get_cache_entry<double>(last_time);
-        const double t = c.get_time();
-        if (cached == t) return;
-        function_(t, *outputs[0], *outputs[1], *outputs[2]);
-        cached = t;
+      [this](const Context& c, Eigen::VectorXd* const* outputs) {
+        function_(c.get_time(), *outputs[0], *outputs[1], *outputs[2]);
       },
       std::vector<int>{});
+  DeclareOutputIndependentOfContinuousState(*ports[0]);
   q_ = ports[0];
   qdot_ = ports[1];
   qddot_ = ports[2];

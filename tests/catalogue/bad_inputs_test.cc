@@ -583,6 +583,28 @@ std::vector<ThrowRow> FrameworkRows() {
         c.initial_step = -1;
         MakeIntegrator("dopri5", c);
       }),
+      Throws<IA>("integrator_raw_step_wrong_size",
+                 {"integrator 'rk4': RawStep needs x and x_out of the size it was initialized for (2), got 3 and 2"}, [] {
+                   auto rk4 = MakeIntegrator("rk4");
+                   rk4->Initialize(2, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
+                   Eigen::VectorXd x = Eigen::VectorXd::Ones(3), out = Eigen::VectorXd::Zero(2);
+                   rk4->RawStep(0.0, x, 0.1, out);
+                 }),
+      Throws<IA>("integrator_raw_step_in_place", {"integrator 'bs3': RawStep needs x_out to be another vector than x"}, [] {
+        auto bs3 = MakeIntegrator("bs3");
+        bs3->Initialize(2, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
+        Eigen::VectorXd x = Eigen::VectorXd::Ones(2);
+        bs3->RawStep(0.0, x, 0.1, x);
+      }),
+      // Outputs declared independent of the continuous state (reused at an unchanged time).
+      Throws<IA>("leaf_independent_output_may_read_inputs",
+                 {"output port 'y' may depend on input ports", "declare it with an empty dependency list"},
+                 [] { test::BadIndependentOutput s(test::BadIndependentOutput::Way::kMayDependOnInput); }),
+      Throws<IA>("leaf_independent_output_copies_state",
+                 {"output port 'x' copies continuous state; it cannot be declared independent of it"},
+                 [] { test::BadIndependentOutput s(test::BadIndependentOutput::Way::kCopiesState); }),
+      Throws<IA>("leaf_independent_output_foreign_port", {"was given output port 'y', which is not one of its own"},
+                 [] { test::BadIndependentOutput s(test::BadIndependentOutput::Way::kForeignPort); }),
   };
 }
 
@@ -1542,7 +1564,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 287u) << "update the count when adding rows";
+  EXPECT_EQ(count, 292u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 // Small blocks used by the framework tests: each with math simple enough to check by hand.
 
 #include <cmath>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -141,6 +142,56 @@ class IntSink final : public LeafSystem {
 
  private:
   const InputPort<int>* in_;
+};
+
+/// Output "y" = g·[sin t, t] with numeric parameter "gain" g, computed by a function that counts its calls in
+/// `*calls` and throws std::runtime_error while `*fail` is true. No inputs, no state. With `independent`,
+/// the output is declared independent of the continuous state (reused at an unchanged time).
+class CountingClock final : public LeafSystem {
+ public:
+  CountingClock(bool independent, int* calls, const bool* fail = nullptr) {
+    const int gain = DeclareNumericParameter("gain", Eigen::VectorXd::Ones(1));
+    const auto& y = DeclareVectorOutputPort(
+        "y", 2,
+        [calls, fail, gain](const Context& c, Eigen::VectorXd* out) {
+          ++*calls;
+          if (fail != nullptr && *fail) throw std::runtime_error("CountingClock: asked to fail");
+          const double g = c.get_numeric_parameter(gain)[0];
+          (*out)[0] = g * std::sin(c.get_time());
+          (*out)[1] = g * c.get_time();
+        },
+        std::vector<int>{});
+    if (independent) DeclareOutputIndependentOfContinuousState(y);
+  }
+};
+
+/// Declares an output independent of the continuous state in one of the ways LeafSystem must refuse.
+class BadIndependentOutput final : public LeafSystem {
+ public:
+  enum class Way { kMayDependOnInput, kCopiesState, kForeignPort };
+  explicit BadIndependentOutput(Way way) {
+    DeclareVectorInputPort("u", 1);
+    DeclareContinuousState(Eigen::VectorXd::Zero(1));
+    const auto& y = DeclareVectorOutputPort("y", 1, [](const Context&, Eigen::VectorXd* out) { out->setZero(); });
+    const auto& x = DeclareStateOutputPort("x", 0, 1);
+    switch (way) {
+      case Way::kMayDependOnInput:
+        DeclareOutputIndependentOfContinuousState(y);
+        break;
+      case Way::kCopiesState:
+        DeclareOutputIndependentOfContinuousState(x);
+        break;
+      case Way::kForeignPort: {
+        CountingClock other(false, &calls_);
+        DeclareOutputIndependentOfContinuousState(other.get_output_port(0));
+        break;
+      }
+    }
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d.setZero(); }
+  int calls_ = 0;
 };
 
 }  // namespace kappa::test

@@ -474,5 +474,40 @@ TEST(ZeroOrderHoldTest, ConstructorErrors) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("an event offset must be >= 0 and finite, got -0.5")));
 }
 
+// ramp (x = t) → zero-order hold (period 0.1) → accumulator: the hold's output is computed at t = 0.2 by
+// the step's last stage, before the update at 0.2 changes it; the update must not leave the old value.
+TEST(PrimitivesTest, ZeroOrderHoldUpdateRefreshesItsReusedOutput) {
+  DiagramBuilder b;
+  auto* one = b.AddNamedSystem("one", std::make_unique<systems::ConstantSource>(Eigen::VectorXd::Ones(1)));
+  auto* ramp = b.AddNamedSystem("ramp", std::make_unique<systems::Integrator>(Eigen::VectorXd::Zero(1)));
+  auto* hold = b.AddNamedSystem("hold", std::make_unique<systems::ZeroOrderHold>(1, 0.1));
+  auto* area = b.AddNamedSystem("area", std::make_unique<systems::Integrator>(Eigen::VectorXd::Zero(1)));
+  b.Connect(one->get_output_port(), ramp->get_input_port());
+  b.Connect(ramp->get_output_port(), hold->get_input_port());
+  b.Connect(hold->get_output_port(), area->get_input_port());
+  auto diagram = b.Build();
+  ASSERT_TRUE(hold->IsOutputIndependentOfContinuousState(0));
+  Simulator sim(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 0.01;
+  sim.set_integrator(MakeIntegrator("rk4", config));
+  sim.AdvanceTo(0.2);
+  const Context& hold_context = diagram->GetSubsystemContext(*hold, sim.get_context());
+  EXPECT_NEAR(hold->EvalVectorOutput(hold_context, 0)[0], 0.2, 1e-12);
+  sim.AdvanceTo(0.3);
+  // The hold held 0 on [0, 0.1), 0.1 on [0.1, 0.2), 0.2 on [0.2, 0.3).
+  const Context& area_context = diagram->GetSubsystemContext(*area, sim.get_context());
+  EXPECT_NEAR(area_context.get_continuous_state()[0], 0.03, 1e-12);
+}
+
+TEST(PrimitivesTest, SourcesDeclareTheirOutputsIndependent) {
+  systems::TrajectorySource reference(2, systems::SinusoidalReference{}.AsFunction());
+  for (int i = 0; i < reference.num_output_ports(); ++i) EXPECT_TRUE(reference.IsOutputIndependentOfContinuousState(i));
+  systems::ConstantSource constant(Eigen::VectorXd::Ones(2));
+  EXPECT_TRUE(constant.IsOutputIndependentOfContinuousState(0));
+  systems::Integrator integrator(Eigen::VectorXd::Zero(1));
+  EXPECT_FALSE(integrator.IsOutputIndependentOfContinuousState(0));
+}
+
 }  // namespace
 }  // namespace kappa::systems

@@ -1,0 +1,99 @@
+// Outputs declared independent of the continuous state (LeafSystem::DeclareOutputIndependentOfContinuousState)
+// are computed once per distinct time, and again whenever anything they may read changes.
+
+#include <cmath>
+#include <memory>
+#include <stdexcept>
+
+#include <gtest/gtest.h>
+
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
+#include "tests/framework/test_systems.h"
+
+namespace kappa {
+namespace {
+
+using test::Accumulate;
+using test::CountingClock;
+
+struct ClockLoop {
+  std::unique_ptr<Diagram> diagram;
+  int calls = 0;
+};
+
+// clock → accumulator: x(t) = g·[1 − cos t, t²/2].
+std::unique_ptr<ClockLoop> MakeClockLoop(bool independent) {
+  auto loop = std::make_unique<ClockLoop>();
+  DiagramBuilder b;
+  auto* clock = b.AddNamedSystem("clock", std::make_unique<CountingClock>(independent, &loop->calls));
+  auto* sum = b.AddNamedSystem("sum", std::make_unique<Accumulate>(2));
+  b.Connect(clock->get_output_port(0), sum->get_input_port(0));
+  loop->diagram = b.Build();
+  return loop;
+}
+
+Eigen::VectorXd RunRk4(const Diagram& diagram, double h, double t_final) {
+  Simulator sim(diagram);
+  IntegratorConfig config;
+  config.fixed_step = h;
+  sim.set_integrator(MakeIntegrator("rk4", config));
+  sim.AdvanceTo(t_final);
+  return sim.get_context().get_continuous_state();
+}
+
+TEST(OutputReuseTest, Rk4ComputesASourceOncePerDistinctTime) {
+  auto reused = MakeClockLoop(true);
+  auto plain = MakeClockLoop(false);
+  const Eigen::VectorXd x = RunRk4(*reused->diagram, 0.01, 1.0);
+  const Eigen::VectorXd x_plain = RunRk4(*plain->diagram, 0.01, 1.0);
+  // 100 steps of rk4 evaluate at t, t + h/2 (twice) and t + h; t + h starts the next step. With the start
+  // at t = 0, that is 1 + 2·100 distinct times, against 4 evaluations per step for the plain output.
+  EXPECT_EQ(reused->calls, 201);
+  EXPECT_GE(plain->calls, 400);
+  // The same numbers, to the last bit, and the known solution to rk4's accuracy.
+  EXPECT_EQ(x, x_plain);
+  EXPECT_NEAR(x[0], 1.0 - std::cos(1.0), 1e-10);
+  EXPECT_NEAR(x[1], 0.5, 1e-14);
+}
+
+TEST(OutputReuseTest, ParameterChangeAtTheSameTimeRecomputes) {
+  int calls = 0;
+  CountingClock clock(true, &calls);
+  auto context = clock.CreateDefaultContext();
+  context->SetTime(2.0);
+  EXPECT_DOUBLE_EQ(clock.EvalVectorOutput(*context, 0)[1], 2.0);
+  EXPECT_DOUBLE_EQ(clock.EvalVectorOutput(*context, 0)[1], 2.0);
+  EXPECT_EQ(calls, 1);
+  // Setting the time or the continuous state to what they were changes nothing the output reads.
+  context->SetTime(2.0);
+  clock.EvalVectorOutput(*context, 0);
+  EXPECT_EQ(calls, 1);
+  context->SetNumericParameter(0, Eigen::VectorXd::Constant(1, 3.0));
+  EXPECT_DOUBLE_EQ(clock.EvalVectorOutput(*context, 0)[1], 6.0);
+  EXPECT_EQ(calls, 2);
+  context->SetTime(2.5);
+  EXPECT_DOUBLE_EQ(clock.EvalVectorOutput(*context, 0)[1], 7.5);
+  EXPECT_EQ(calls, 3);
+  // −0 and +0 compare equal but are different inputs to a function of t.
+  context->SetTime(0.0);
+  clock.EvalVectorOutput(*context, 0);
+  context->SetTime(-0.0);
+  EXPECT_TRUE(std::signbit(clock.EvalVectorOutput(*context, 0)[1]));
+  EXPECT_EQ(calls, 5);
+}
+
+TEST(OutputReuseTest, AComputationThatThrewIsNotReused) {
+  int calls = 0;
+  bool fail = true;
+  CountingClock clock(true, &calls, &fail);
+  auto context = clock.CreateDefaultContext();
+  context->SetTime(1.0);
+  EXPECT_THROW(clock.EvalVectorOutput(*context, 0), std::runtime_error);
+  fail = false;
+  EXPECT_DOUBLE_EQ(clock.EvalVectorOutput(*context, 0)[0], std::sin(1.0));
+  EXPECT_EQ(calls, 2);
+}
+
+}  // namespace
+}  // namespace kappa
