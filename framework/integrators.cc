@@ -140,41 +140,46 @@ void Integrator::Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, 
   f_(t, x, xdot);
 }
 
+namespace {
+// o = x + c0 k0 + ... + c_{W-1} k_{W-1}, entry by entry, left to right. Restrict parameters (which GCC honours,
+// unlike restrict locals) let the loop vectorize without run-time overlap checks.
+template <int W>
+void WeightedSum(Eigen::Index n, double* __restrict__ o, const double* __restrict__ x, const double* __restrict__ k0,
+                 const double* __restrict__ k1, const double* __restrict__ k2, const double* __restrict__ k3,
+                 const double* c) {
+  const double c0 = c[0], c1 = c[1], c2 = c[2], c3 = c[3];
+  for (Eigen::Index i = 0; i < n; ++i) {
+    double sum = x[i] + c0 * k0[i];
+    if constexpr (W > 1) sum += c1 * k1[i];
+    if constexpr (W > 2) sum += c2 * k2[i];
+    if constexpr (W > 3) sum += c3 * k3[i];
+    o[i] = sum;
+  }
+}
+}  // namespace
+
 // out = base + h Σ_j w_j k_j over the nonzero weights (base may be null: zero), summed left to right per
 // entry, as Eigen's `x + c0 k0 + c1 k1 + ...` does. Up to four weights (every stage and solution of rk4,
-// bs3 and euler, most of dopri5's) take one plain loop over restrict pointers, which the compiler
-// vectorizes without Eigen's alignment peeling, at a third of the instructions at these sizes.
+// bs3 and euler, most of dopri5's) take one vectorized loop, without Eigen's alignment peeling: half the
+// instructions at these sizes.
 void Integrator::Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h,
                          double* out) const {
   const Eigen::Index n = n_;
   const int w = static_cast<int>(weights.size());
   const auto k = [&](int j) -> const double* { return k_[weights[j].first].data(); };
   const auto c = [&](int j) { return h * weights[j].second; };
-  double* __restrict__ o = out;
   if (base != nullptr && w >= 1 && w <= 4) {
-    const double* __restrict__ x = base;
-    const double* __restrict__ k0 = k(0);
-    const double c0 = c(0);
-    if (w == 1) {
-      for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c0 * k0[i];
-      return;
+    const double coefficients[4] = {c(0), w > 1 ? c(1) : 0.0, w > 2 ? c(2) : 0.0, w > 3 ? c(3) : 0.0};
+    const double* k0 = k(0);
+    const double* k1 = w > 1 ? k(1) : nullptr;
+    const double* k2 = w > 2 ? k(2) : nullptr;
+    const double* k3 = w > 3 ? k(3) : nullptr;
+    switch (w) {
+      case 1: WeightedSum<1>(n, out, base, k0, k1, k2, k3, coefficients); return;
+      case 2: WeightedSum<2>(n, out, base, k0, k1, k2, k3, coefficients); return;
+      case 3: WeightedSum<3>(n, out, base, k0, k1, k2, k3, coefficients); return;
+      default: WeightedSum<4>(n, out, base, k0, k1, k2, k3, coefficients); return;
     }
-    const double* __restrict__ k1 = k(1);
-    const double c1 = c(1);
-    if (w == 2) {
-      for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c0 * k0[i] + c1 * k1[i];
-      return;
-    }
-    const double* __restrict__ k2 = k(2);
-    const double c2 = c(2);
-    if (w == 3) {
-      for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c0 * k0[i] + c1 * k1[i] + c2 * k2[i];
-      return;
-    }
-    const double* __restrict__ k3 = k(3);
-    const double c3 = c(3);
-    for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c0 * k0[i] + c1 * k1[i] + c2 * k2[i] + c3 * k3[i];
-    return;
   }
   using ConstMap = Eigen::Map<const Eigen::VectorXd>;
   Eigen::Map<Eigen::VectorXd> result(out, n);

@@ -110,8 +110,12 @@ class LeafSystem : public System {
   static bool AllFinite(const double* x, Eigen::Index n) {
 #if defined(__SSE2__)
     // _mm_load_sd zeroes the upper lane, whose masked value (0) never equals the mask.
+    // Four entries per turn: the loop's own instructions cost as much as the test at these sizes.
     __m128d any = (n & 1) ? NonFiniteLanes(_mm_load_sd(x + n - 1)) : _mm_setzero_pd();
-    for (Eigen::Index pairs = n >> 1; pairs > 0; --pairs, x += 2) any = _mm_or_pd(any, NonFiniteLanes(_mm_loadu_pd(x)));
+    if (n & 2) any = _mm_or_pd(any, NonFiniteLanes(_mm_loadu_pd(x + (n & ~Eigen::Index{3}))));
+    for (Eigen::Index quads = n >> 2; quads > 0; --quads, x += 4) {
+      any = _mm_or_pd(any, _mm_or_pd(NonFiniteLanes(_mm_loadu_pd(x)), NonFiniteLanes(_mm_loadu_pd(x + 2))));
+    }
     return _mm_movemask_pd(any) == 0;
 #else
     return AllFiniteScalar(x, n);

@@ -279,7 +279,7 @@ TEST(ContextTest, OutputGroupDeclarationErrorsNameTheSystemAndPort) {
 
 TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {
   // LeafSystem::AllFinite reads exponent bits; std::isfinite is the reference, on every class of double,
-  // at every position of arrays of every length up to 9 (odd and even lengths, and the vectorized tails).
+  // at every position of arrays of every length up to 13 (one to three turns of four, and every tail).
   constexpr double kInf = std::numeric_limits<double>::infinity();
   const double specials[] = {0.0,
                              -0.0,
@@ -296,7 +296,7 @@ TEST(ContextTest, FiniteCheckAgreesWithIsfiniteOnEveryKindOfDouble) {
                              std::numeric_limits<double>::quiet_NaN(),
                              -std::numeric_limits<double>::quiet_NaN(),
                              std::numeric_limits<double>::signaling_NaN()};
-  for (int n = 1; n <= 9; ++n) {
+  for (int n = 1; n <= 13; ++n) {
     for (int at = 0; at < n; ++at) {
       for (double special : specials) {
         std::vector<double> x(n, 0.5);
