@@ -163,6 +163,9 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
       result.failure = fmt::format("stopped by '{}' at t = {}: {}", status.system, status.time, status.message);
     }
     result.completed = result.failure.empty();
+  } catch (const systems::BarrierBreach& e) {
+    result.failure = e.what();
+    result.barrier_breach = RunResult::Breach{e.time(), e.norm_r()};
   } catch (const std::exception& e) {
     result.failure = e.what();
   }

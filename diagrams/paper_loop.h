@@ -2,6 +2,7 @@
 
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -50,6 +51,13 @@ struct RunResult {
   std::string failure;        ///< why not, if not
   double end_time = 0;        ///< s
   systems::NormRecord r, q, qdot, tau;
+  /// Where the BLF controller found rᵀr >= κ² (systems::BarrierBreach): an integrator stage's time and
+  /// ‖r‖. The monitors see accepted steps only, and the last of them may still be inside the barrier set.
+  struct Breach {
+    double time;    ///< s
+    double norm_r;  ///< >= κ
+  };
+  std::optional<Breach> barrier_breach;
   /// ‖e‖ at end_time (a failed run: at its last logged sample) and its RMS over time; set when has_tracking.
   double final_norm_e = 0, rms_norm_e = 0;
   bool has_tracking = false;  ///< false when nothing was logged (a run refused at its start)

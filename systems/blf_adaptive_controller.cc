@@ -212,10 +212,11 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
   }
   const double barrier = kappa * kappa - terms.r.squaredNorm();
   if (!(barrier > 0)) {
-    throw std::runtime_error(fmt::format(
-        "{} '{}': the barrier is breached at t = {:.9g} s: r^T r = {:.9g} >= kappa^2 = {:.9g} (||r|| = {:.9g}, kappa = "
-        "{:.9g}); the BLF laws are undefined beyond it",
-        kBlock, GetDescription(), c.get_time(), terms.r.squaredNorm(), kappa * kappa, terms.r.norm(), kappa));
+    throw BarrierBreach(
+        fmt::format("{} '{}': the barrier is breached at t = {:.9g} s: r^T r = {:.9g} >= kappa^2 = {:.9g} (||r|| = "
+                    "{:.9g}, kappa = {:.9g}); the BLF laws are undefined beyond it",
+                    kBlock, GetDescription(), c.get_time(), terms.r.squaredNorm(), kappa * kappa, terms.r.norm(), kappa),
+        c.get_time(), terms.r.norm(), kappa);
   }
   const typename S::VecN delta_tau = EvalInput(c, *tau_) - terms.v;
   const typename S::VecN r_d = terms.r - r1;

@@ -1,6 +1,8 @@
 #pragma once
 
 #include <memory>
+#include <stdexcept>
+#include <string>
 
 #include <Eigen/Core>
 
@@ -20,6 +22,21 @@ struct BlfGains {
   Eigen::MatrixXd Gamma_2; ///< n×n, symmetric positive definite
 };
 
+/// What BlfAdaptiveController throws when rᵀr reaches κ² during a simulation. The values are those of the
+/// state its derivatives were asked at: an integrator stage's, which need not be an accepted step's (the
+/// last accepted step, where the simulator leaves the context, may still be inside the barrier set).
+class BarrierBreach : public std::runtime_error {
+ public:
+  BarrierBreach(const std::string& what, double time, double norm_r, double kappa)
+      : std::runtime_error(what), time_(time), norm_r_(norm_r), kappa_(kappa) {}
+  double time() const { return time_; }      ///< s, of the stage
+  double norm_r() const { return norm_r_; }  ///< ‖r‖ there, >= kappa
+  double kappa() const { return kappa_; }
+
+ private:
+  double time_, norm_r_, kappa_;
+};
+
 /// The paper's Barrier-Lyapunov-Function adaptive controller with input saturation.
 ///
 /// Inputs: "q", "qdot" (n), "q_d", "qdot_d", "qddot_d" (n), "tau" (n: the applied, saturated torque).
@@ -34,8 +51,8 @@ struct BlfGains {
 ///   K̇_d = −(Γ_d r Δτᵀ / b + Γ_d r_d Δτᵀ),   K̇₂ = −Γ₂ r Δτᵀ / b
 ///
 /// The laws are undefined for rᵀr ≥ κ²: a simulation whose initial r lies outside the barrier set refuses
-/// to start (Simulator::Initialize throws with ‖r(0)‖ and κ), and one whose rᵀr reaches κ² throws with the
-/// time and the values.
+/// to start (Simulator::Initialize throws with ‖r(0)‖ and κ), and one whose rᵀr reaches κ² throws a
+/// BarrierBreach with the time and the values.
 class BlfAdaptiveController final : public LeafSystem {
  public:
   /// Throws std::invalid_argument naming the parameter and the value for a null model, α outside

@@ -87,6 +87,11 @@ json ControllerJson(const RunResult& r) {
   if (!r.completed) c["failure"] = r.failure;
   auto first = [](const kappa::systems::NormRecord& rec) { return rec.violated() ? json(rec.first_violation) : json(nullptr); };
   c["first_violation"] = {{"r", first(r.r)}, {"q", first(r.q)}, {"qdot", first(r.qdot)}, {"tau", first(r.tau)}};
+  // The monitors above see accepted steps; a breach is found at an integrator stage, which may be past the
+  // last of them (max_norm_r then stays below κ while satisfied.r is false).
+  c["barrier_breach"] = r.barrier_breach ? json{{"t", r.barrier_breach->time}, {"norm_r", r.barrier_breach->norm_r},
+                                                {"where", "integrator stage"}}
+                                         : json(nullptr);
   return c;
 }
 
@@ -117,6 +122,9 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
         line += " – | – |";
       } else if ((r->*record).samples == 0) {
         line += " – | **no** |";  // never checked: the run was refused at its start
+      } else if (record == &RunResult::r && r->barrier_breach) {
+        line += fmt::format(" {:.4f} | **no**: ‖r‖ = {:.4f} at t = {:.4f} s, an integrator stage |", r->r.max_norm,
+                            r->barrier_breach->norm_r, r->barrier_breach->time);
       } else {
         line += fmt::format(" {:.4f} | {} |", (r->*record).max_norm, Yes((r->*held)()));
       }

@@ -1335,11 +1335,20 @@ void CheckBreachReport(const fs::path& out) {
   EXPECT_GT(end, 0.1);
   EXPECT_LT(end, 5.0);
   EXPECT_FALSE(blf["satisfied"]["r"].get<bool>());
+  // Found at a stage of the step after the last accepted one (end_time), outside the barrier set.
+  const json& breach = blf["barrier_breach"];
+  ASSERT_TRUE(breach.is_object()) << blf.dump();
+  EXPECT_GE(breach["norm_r"].get<double>(), report["design"]["kappa"].get<double>());
+  EXPECT_GT(breach["t"].get<double>(), end);
+  EXPECT_LE(breach["t"].get<double>(), end + report["scenario"]["simulation"]["dt"].get<double>() * (1 + 1e-9));
+  EXPECT_EQ(breach["where"].get<std::string>(), "integrator stage");
   EXPECT_GT(blf["stats"]["wall_s"].get<double>(), 0.0) << "a failed run's time was reported as 0";
   EXPECT_EQ(report["scenario"]["constraints"]["tau_max"].get<double>(), 0.001);
   const std::string md = ReadFile(out / "report.md");
   EXPECT_THAT(md, HasSubstr("**blf**: FAILED at t = "));
   EXPECT_THAT(md, HasSubstr("the barrier is breached"));
+  EXPECT_THAT(md, HasSubstr("| **no**: ‖r‖ = 0."));
+  EXPECT_THAT(md, HasSubstr(", an integrator stage |"));
   std::ifstream csv(out / "blf.csv");
   std::string header, line, last;
   std::getline(csv, header);

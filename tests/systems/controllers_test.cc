@@ -523,12 +523,16 @@ TEST(BlfAdaptiveControllerTest, ABarrierBreachDuringARunThrowsAndKeepsTheLog) {
   config.fixed_step = h;
   simulator.set_integrator(MakeIntegrator("rk4", config));
   std::string message;
+  double breach_time = 0, breach_norm_r = 0, breach_kappa = 0;
   try {
     simulator.AdvanceTo(10.0);
-  } catch (const std::runtime_error& e) {
+  } catch (const BarrierBreach& e) {
     message = e.what();
+    breach_time = e.time();
+    breach_norm_r = e.norm_r();
+    breach_kappa = e.kappa();
   }
-  ASSERT_FALSE(message.empty()) << "the run should have breached the barrier";
+  ASSERT_FALSE(message.empty()) << "the run should have breached the barrier (with a BarrierBreach)";
   EXPECT_THAT(message, AllOf(HasSubstr("'controller'"), HasSubstr("the barrier is breached at t = "),
                              HasSubstr(">= kappa^2 = 0.31640625"), HasSubstr("kappa = 0.5625")));
   std::smatch match;
@@ -536,6 +540,11 @@ TEST(BlfAdaptiveControllerTest, ABarrierBreachDuringARunThrowsAndKeepsTheLog) {
   const double t_breach = std::stod(match[1]);
   ASSERT_TRUE(std::regex_search(message, match, std::regex("\\(\\|\\|r\\|\\| = ([0-9.eE+-]+)"))) << message;
   EXPECT_GE(std::stod(match[1]), 0.5625);
+  // The exception carries the values its message prints.
+  EXPECT_NEAR(breach_time, t_breach, 1e-8);
+  EXPECT_NEAR(breach_norm_r, std::stod(match[1]), 1e-8);
+  EXPECT_GE(breach_norm_r, 0.5625);
+  EXPECT_EQ(breach_kappa, 0.5625);
 
   // The log holds every accepted step up to the failure, all inside the barrier set.
   const auto& log_context = loop.diagram->GetSubsystemContext(*loop.r_log, simulator.get_context());
