@@ -1,5 +1,7 @@
 #include "framework/diagram.h"
 
+#include <algorithm>
+#include <cctype>
 #include <cstring>
 #include <functional>
 #include <stdexcept>
@@ -396,13 +398,14 @@ std::string EscapeRecord(const std::string& text) { return Escape(text, "{}|<>\"
 
 }  // namespace
 
-void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& indent) const {
+void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& prefix, const std::string& indent) const {
   for (size_t k = 0; k < systems_.size(); ++k) {
     const System& s = *systems_[k];
     const int first = leaf_begin + leaf_begin_[k];
     if (s.is_diagram()) {
-      *out += fmt::format("{}subgraph cluster_{} {{\n{}  label=\"{}\";\n", indent, first, indent, EscapeQuoted(s.get_name()));
-      static_cast<const Diagram&>(s).EmitDot(out, first, indent + "  ");
+      *out += fmt::format("{}subgraph cluster_{}{} {{\n{}  label=\"{}\";\n", indent, prefix, first, indent,
+                          EscapeQuoted(s.get_name()));
+      static_cast<const Diagram&>(s).EmitDot(out, first, prefix, indent + "  ");
       *out += indent + "}\n";
       continue;
     }
@@ -418,29 +421,50 @@ void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& inden
     label += EscapeRecord(s.get_name());
     if (!outs.empty()) label += "|{" + outs + "}";
     label += "}";
-    *out += fmt::format("{}L{} [label=\"{}\"];\n", indent, first, label);
+    *out += fmt::format("{}{}L{} [label=\"{}\"];\n", indent, prefix, first, label);
+  }
+}
+
+void Diagram::EmitDotGraph(std::string* out, const std::string& prefix, const std::string& indent) const {
+  EmitDot(out, 0, prefix, indent);
+  for (int j = 0; j < num_input_ports(); ++j) {
+    *out += fmt::format("{}{}in{} [shape=plaintext, label=\"{}\"];\n", indent, prefix, j,
+                        EscapeQuoted(get_input_port(j).get_name()));
+    for (const auto& [l, p] : fanout_[j]) *out += fmt::format("{}{}in{} -> {}L{}:i{};\n", indent, prefix, j, prefix, l, p);
+  }
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    for (size_t p = 0; p < leaf_inputs_[l].size(); ++p) {
+      const Source& s = leaf_inputs_[l][p];
+      if (s.kind == Source::Kind::kLeafOutput) {
+        *out += fmt::format("{}{}L{}:o{} -> {}L{}:i{};\n", indent, prefix, s.index, s.port, prefix, l, p);
+      }
+    }
+  }
+  for (int j = 0; j < num_output_ports(); ++j) {
+    *out += fmt::format("{}{}out{} [shape=plaintext, label=\"{}\"];\n", indent, prefix, j,
+                        EscapeQuoted(get_output_port(j).get_name()));
+    *out += fmt::format("{}{}L{}:o{} -> {}out{};\n", indent, prefix, output_sources_[j].index, output_sources_[j].port,
+                        prefix, j);
   }
 }
 
 std::string Diagram::ToDot() const {
   std::string out = fmt::format("digraph \"{}\" {{\n  rankdir=LR;\n  node [shape=record, fontsize=10];\n",
                                 EscapeQuoted(get_name()));
-  EmitDot(&out, 0, "  ");
-  for (int j = 0; j < num_input_ports(); ++j) {
-    out += fmt::format("  in{} [shape=plaintext, label=\"{}\"];\n", j, EscapeQuoted(get_input_port(j).get_name()));
-    for (const auto& [l, p] : fanout_[j]) out += fmt::format("  in{} -> L{}:i{};\n", j, l, p);
-  }
-  for (size_t l = 0; l < leaves_.size(); ++l) {
-    for (size_t p = 0; p < leaf_inputs_[l].size(); ++p) {
-      const Source& s = leaf_inputs_[l][p];
-      if (s.kind == Source::Kind::kLeafOutput) out += fmt::format("  L{}:o{} -> L{}:i{};\n", s.index, s.port, l, p);
-    }
-  }
-  for (int j = 0; j < num_output_ports(); ++j) {
-    out += fmt::format("  out{} [shape=plaintext, label=\"{}\"];\n", j, EscapeQuoted(get_output_port(j).get_name()));
-    out += fmt::format("  L{}:o{} -> out{};\n", output_sources_[j].index, output_sources_[j].port, j);
-  }
+  EmitDotGraph(&out, "", "  ");
   out += "}\n";
+  return out;
+}
+
+std::string Diagram::ToDotSubgraph(const std::string& id, const std::string& label) const {
+  if (id.empty() || !std::all_of(id.begin(), id.end(), [](unsigned char c) { return std::isalnum(c) || c == '_'; })) {
+    throw std::invalid_argument(fmt::format(
+        "diagram '{}': ToDotSubgraph needs an id of letters, digits and '_' (it prefixes node names), got '{}'",
+        get_name(), id));
+  }
+  std::string out = fmt::format("  subgraph cluster_{} {{\n    label=\"{}\";\n", id, EscapeQuoted(label));
+  EmitDotGraph(&out, id + "_", "    ");
+  out += "  }\n";
   return out;
 }
 

@@ -51,6 +51,10 @@ class Diagram final : public System {
   /// Graphviz text of the diagram: each leaf a record node with its named input and output ports, each
   /// connection an edge, nested diagrams as clusters, exported ports as plain nodes.
   std::string ToDot() const;
+  /// The same picture as a `subgraph cluster_<id>` labelled `label`, its node names prefixed with `id_`, to
+  /// put several diagrams into one graph (the caller writes the enclosing `digraph { ... }`). Throws
+  /// std::invalid_argument naming the id unless it is a non-empty run of letters, digits and '_'.
+  std::string ToDotSubgraph(const std::string& id, const std::string& label) const;
 
  private:
   friend class DiagramBuilder;
@@ -74,7 +78,8 @@ class Diagram final : public System {
   Source ResolveOutput(int system, int port) const;
   void ComputeEvaluationOrder();
   std::string DescribeLeafPort(int leaf, int port, bool input) const;
-  void EmitDot(std::string* out, int leaf_begin, const std::string& indent) const;
+  void EmitDot(std::string* out, int leaf_begin, const std::string& prefix, const std::string& indent) const;
+  void EmitDotGraph(std::string* out, const std::string& prefix, const std::string& indent) const;
   const Context* FindSubsystemContext(const System& subsystem, const Context& context) const;
 
   void DoBuildContext(Context& context) const override;

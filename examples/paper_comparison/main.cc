@@ -390,10 +390,15 @@ int main(int argc, char** argv) {
     }
 
     std::vector<RunResult> runs;
-    std::string dot;
+    // One picture of every loop run, side by side (they differ in the controller block).
+    std::string dot = "digraph \"paper_comparison\" {\n  rankdir=LR;\n  node [shape=record, fontsize=10];\n";
+    for (const auto& loop : loops) {
+      const std::string name = kappa::diagrams::ToString(loop.controller_kind);
+      dot += loop.diagram->ToDotSubgraph(name, fmt::format("{} controller", name));
+    }
+    dot += "}\n";
     for (auto& loop : loops) {
       const ControllerKind kind = loop.controller_kind;
-      if (kind == kinds.front()) dot = loop.diagram->ToDot();
       const std::string name = kappa::diagrams::ToString(kind);
       // A line at each quarter of the horizon, and one at the end; three significant digits keep the times
       // of a short horizon apart (0.1 s printed with one decimal gave "0.0, 0.0, 0.1, 0.1, 0.1").

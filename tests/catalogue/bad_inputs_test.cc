@@ -531,6 +531,11 @@ std::vector<ThrowRow> FrameworkRows() {
         auto diagram = b.Build();
         Simulator(*diagram).Initialize();
       }),
+      Throws<IA>("diagram_dot_subgraph_bad_id", {"ToDotSubgraph needs an id of letters, digits and '_'", "got 'a b'"}, [] {
+        DiagramBuilder b;
+        b.AddNamedSystem("decay", std::make_unique<Decay>(1.0));
+        b.Build("loop")->ToDotSubgraph("a b", "label");
+      }),
       Throws<IA>("simulator_foreign_context", {"was given a context of system 'other'"}, [] {
         Decay a(1.0), other(1.0);
         a.set_name("a");
@@ -1573,7 +1578,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 292u) << "update the count when adding rows";
+  EXPECT_EQ(count, 293u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -91,6 +91,13 @@ TEST_F(PaperComparisonTest, WritesCsvFiguresReportAndDiagram) {
     EXPECT_GT(fs::file_size(*out_ / file), 100u) << file;
   }
   EXPECT_THAT(ReadFile(*out_ / "report.md"), HasSubstr("| ‖τ‖ (N·m) | ≤ τ_max = 5 |"));
+  // Both loops are in the picture: the BLF controller has the applied-torque input, the classical one not.
+  const std::string dot = ReadFile(*out_ / "diagram.dot");
+  EXPECT_THAT(dot, HasSubstr("subgraph cluster_blf {"));
+  EXPECT_THAT(dot, HasSubstr("label=\"blf controller\";"));
+  EXPECT_THAT(dot, HasSubstr("subgraph cluster_classical {"));
+  EXPECT_THAT(dot, HasSubstr("label=\"classical controller\";"));
+  EXPECT_THAT(dot, HasSubstr("<i5> tau}|controller|"));
   for (const auto& entry : fs::directory_iterator(*out_)) {
     EXPECT_THAT(entry.path().string(), ::testing::Not(HasSubstr(".tmp"))) << "a temporary file was left";
   }

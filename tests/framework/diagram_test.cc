@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <sstream>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -366,6 +367,33 @@ TEST(DiagramTest, ToDotListsPortsAndConnections) {
   EXPECT_THAT(dot, HasSubstr("L1:o0 -> L2:i0;"));  // velocity -> position
   EXPECT_THAT(dot, HasSubstr("L2:o0 -> L0:i0;"));  // position -> gain
   EXPECT_THAT(dot, HasSubstr("L2:o0 -> out0;"));
+}
+
+TEST(DiagramTest, ToDotSubgraphPrefixesEveryNodeSoThatTwoDiagramsShareAGraph) {
+  auto diagram = OscillatorDiagram(true, 1.0);
+  const std::string a = diagram->ToDotSubgraph("a", "first \"loop\"");
+  const std::string b = diagram->ToDotSubgraph("b_2", "second");
+  EXPECT_THAT(a, HasSubstr("subgraph cluster_a {"));
+  EXPECT_THAT(a, HasSubstr("label=\"first \\\"loop\\\"\";"));
+  EXPECT_THAT(a, HasSubstr("subgraph cluster_a_0 {"));  // the nested diagram
+  EXPECT_THAT(a, HasSubstr("a_L0 [label=\"{{<i0> u}|gain|{<o0> y}}\"]"));
+  EXPECT_THAT(a, HasSubstr("a_L0:o0 -> a_L1:i0;"));
+  EXPECT_THAT(a, HasSubstr("a_L2:o0 -> a_out0;"));
+  EXPECT_THAT(b, HasSubstr("b_2_L2:o0 -> b_2_L0:i0;"));
+  // No node of one is named like a node of the other: every name in an edge or node line carries its prefix.
+  for (const auto& [text, prefix] : {std::pair{a, std::string("a_")}, std::pair{b, std::string("b_2_")}}) {
+    std::istringstream lines(text);
+    std::string line;
+    while (std::getline(lines, line)) {
+      if (line.find("->") == std::string::npos && line.find("[") == std::string::npos) continue;
+      const auto first = line.find_first_not_of(' ');
+      EXPECT_EQ(line.compare(first, prefix.size(), prefix), 0) << line;
+      const auto arrow = line.find("-> ");
+      if (arrow != std::string::npos) {
+        EXPECT_EQ(line.compare(arrow + 3, prefix.size(), prefix), 0) << line;
+      }
+    }
+  }
 }
 
 TEST(DiagramTest, AbstractValuesFlowThroughConnections) {
