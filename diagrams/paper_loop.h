@@ -56,6 +56,9 @@ struct RunResult {
   struct Breach {
     double time;    ///< s
     double norm_r;  ///< >= κ
+    /// Found at an integrator stage past the last accepted step (usually), or at an accepted step's state
+    /// (an rk4 step's first stage, or the initial state by rounding), which the monitors then saw too.
+    bool at_stage = true;
   };
   std::optional<Breach> barrier_breach;
   /// ‖e‖ at end_time (a failed run: at its last logged sample) and its RMS over time; set when has_tracking.

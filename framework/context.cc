@@ -12,7 +12,7 @@
 namespace kappa {
 
 Context::Context(const System* system, Context* root, double* xc, int nxc)
-    : system_(system), root_(root == nullptr ? this : root), nxc_(nxc) {
+    : system_(system), root_(root == nullptr ? this : root), nxc_(nxc), is_diagram_(system->is_diagram()) {
   if (root == nullptr) {
     time_ = &own_time_;
     xc_storage_ = Eigen::VectorXd::Zero(nxc);

@@ -126,20 +126,26 @@ class Context {
   /// and inputs.
   bool outputs_current() const { return root_->outputs_current_; }
   void set_outputs_current(bool current) const { root_->outputs_current_ = current; }
-  /// Marks every cached output of the root context out of date.
+  /// Marks every cached output of the root context out of date. Called on a leaf's context (as its mutable
+  /// accessors do), it also tells that leaf's outputs declared independent of the continuous state that
+  /// something they may read changed; called on a diagram's, it tells every leaf's.
   void Invalidate() const {
     root_->outputs_current_ = false;
     ++root_->version_;
-    ++root_->non_continuous_version_;
+    ++(is_diagram_ ? root_->shared_version_ : own_version_);
   }
   /// A number that changes whenever time, state, parameters or inputs of the root context may have changed:
   /// a cache entry stamped with it is fresh while it is unchanged.
   unsigned long version() const { return root_->version_; }
-  /// A number that changes whenever anything but the time and the continuous state of the root context may
-  /// have changed (parameters, discrete or abstract state, fixed inputs): with the time, it says when an
-  /// output declared independent of the continuous state may be reused (see
-  /// LeafSystem::DeclareOutputIndependentOfContinuousState).
-  unsigned long non_continuous_version() const { return root_->non_continuous_version_; }
+  /// A number that changes whenever anything but the time and the continuous state that this (leaf)
+  /// context's outputs may read may have changed: its own parameters, discrete or abstract state or fixed
+  /// inputs, or anything a diagram's context was invalidated for. With the time, it says when an output
+  /// declared independent of the continuous state may be reused (see
+  /// LeafSystem::DeclareOutputIndependentOfContinuousState). A logger appending to its own abstract state
+  /// leaves a source's outputs reusable. A reference taken from a mutable accessor must not be written after
+  /// an output was evaluated: take it again (the simulator invalidates a leaf's context after each of its
+  /// event handlers).
+  unsigned long non_continuous_version() const { return own_version_ + root_->shared_version_; }
 
   /// The root context's flat list of leaf contexts (in the root diagram's leaf order); for a leaf root it
   /// holds just itself.
@@ -197,7 +203,10 @@ class Context {
   std::vector<Context*> leaves_;  // root only
   mutable bool outputs_current_ = false;
   mutable unsigned long version_ = 0;
-  mutable unsigned long non_continuous_version_ = 0;
+  // Both only grow, so their sum (non_continuous_version) changes whenever either does.
+  mutable unsigned long own_version_ = 0;     // this context's own time-free changes (leaf contexts)
+  mutable unsigned long shared_version_ = 0;  // root only: invalidations of a diagram's context
+  bool is_diagram_ = false;
   bool segment_start_ = false;  // root only
 };
 

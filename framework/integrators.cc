@@ -213,11 +213,24 @@ void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::Vec
   if (is_error_controlled()) Combine(nullptr, error_weights_, h, error_.data());
 }
 
+void Integrator::CheckStepVector(const char* method, const Eigen::VectorXd& x) const {
+  if (x.size() != n_) {
+    throw std::invalid_argument(fmt::format("integrator '{}': {} needs x of the size it was initialized for ({}), got {}",
+                                            name(), method, n_, x.size()));
+  }
+  // The stage sums read x while they write the stages' state (and assume the two apart).
+  if (n_ > 0 && x.data() == stage_x_) {
+    throw std::invalid_argument(fmt::format(
+        "integrator '{}': {} was given the stage storage passed to Initialize as x; keep x elsewhere", name(), method));
+  }
+}
+
 void Integrator::RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
-  if (x.size() != n_ || x_out.size() != n_) {
-    throw std::invalid_argument(fmt::format("integrator '{}': RawStep needs x and x_out of the size it was initialized "
-                                            "for ({}), got {} and {}",
-                                            name(), n_, x.size(), x_out.size()));
+  CheckStepVector("RawStep", x);
+  if (x_out.size() != n_) {
+    throw std::invalid_argument(fmt::format("integrator '{}': RawStep needs x_out of the size it was initialized for "
+                                            "({}), got {}",
+                                            name(), n_, x_out.size()));
   }
   // The stage sums read x while they write x_out (and assume the two apart).
   if (&x == &x_out) {
@@ -255,6 +268,7 @@ double Integrator::RepresentableStep(double t, double h) const {
 }
 
 double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
+  CheckStepVector("Step", x);
   if (!have_first_derivative_) {
     Evaluate(t, x, &k_[0]);
     have_first_derivative_ = true;

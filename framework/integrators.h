@@ -53,10 +53,11 @@ class Integrator {
   void Initialize(int n, DerivativeFunction f, double* stage_storage = nullptr);
   /// Takes one accepted step from (t, x), ending exactly at t_limit if it would reach it. Updates t and x;
   /// returns the step taken. Throws std::runtime_error (with t and the step) if error control needs a
-  /// step below min_step, and std::logic_error if t_limit is not after t.
+  /// step below min_step, std::logic_error if t_limit is not after t, and std::invalid_argument if x is
+  /// not of the initialized size or is the stage storage given to Initialize.
   double Step(double& t, Eigen::VectorXd& x, double t_limit);
-  /// One step of exactly h from (t, x) into x_out (another vector than x, both of the initialized size:
-  /// std::invalid_argument otherwise), without error control.
+  /// One step of exactly h from (t, x) into x_out (another vector than x, both of the initialized size, x
+  /// not the stage storage: std::invalid_argument otherwise), without error control.
   void RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);
   /// Forgets the derivative carried from the end of the last step (after an event changed the system).
   void Reset() { have_first_derivative_ = false; }
@@ -69,6 +70,8 @@ class Integrator {
   // the error estimate.
   void Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);
   void Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
+  /// Throws std::invalid_argument naming `method` unless x has the initialized size and is not the stage storage.
+  void CheckStepVector(const char* method, const Eigen::VectorXd& x) const;
   void Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h, double* out) const;
   double RepresentableStep(double t, double h) const;
   double ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const;

@@ -101,6 +101,17 @@ void Simulator::Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x
   system_.DispatchTimeDerivatives(*context_, *xdot);
 }
 
+EventStatus Simulator::RunHandler(const std::function<EventStatus(Context&)>& handler, int leaf) {
+  // The handler had the leaf's mutable context: whatever it wrote (through references it may have taken
+  // before evaluating an output, too) makes that leaf's outputs out of date, even if it threw.
+  Context& context = *context_->leaf_contexts()[leaf];
+  struct InvalidateAfter {
+    Context& context;
+    ~InvalidateAfter() { context.Invalidate(); }
+  } invalidate_after{context};
+  return handler(context);
+}
+
 bool Simulator::HandleStatus(const EventStatus& status, int leaf) {
   // Any handler is given the leaf's mutable context: whatever it did to the discrete state is checked
   // (after a failure, the failure is the message).
@@ -212,7 +223,9 @@ void Simulator::Initialize() {
     const SegmentStart segment_start(*context_);
     system_.EvalAllOutputs(*context_);
     for (size_t l = 0; l < leaves_.size(); ++l) {
-      for (const auto& h : leaves_[l]->initialization_events()) HandleStatus(h(*leaf_contexts[l]), static_cast<int>(l));
+      for (const auto& h : leaves_[l]->initialization_events()) {
+        HandleStatus(RunHandler(h, static_cast<int>(l)), static_cast<int>(l));
+      }
     }
     Eigen::VectorXd xdot(n);
     system_.CalcTimeDerivatives(*context_, xdot);
@@ -293,26 +306,24 @@ void Simulator::LocateWitnessCrossing(double t0) {
   t_reached_ = hi;  // before a handler below may throw: a later call resumes from the crossing
   integrator_->Reset();
   system_.EvalAllOutputs(*context_);
-  const auto& leaf_contexts = context_->leaf_contexts();
   for (size_t i = 0; i < witnesses_.size(); ++i) {
     if (!Triggered(static_cast<int>(i), w_before_[i], w_after_[i])) continue;
     ++stats_.witness_triggers;
     const auto& handler = witnesses_[i].declaration->handler;
-    if (handler) HandleStatus(handler(*leaf_contexts[witnesses_[i].leaf]), witnesses_[i].leaf);
+    if (handler) HandleStatus(RunHandler(handler, witnesses_[i].leaf), witnesses_[i].leaf);
   }
 }
 
 bool Simulator::RunPerStepEvents(std::size_t* next) {
   if (per_step_.empty()) return false;
   system_.EvalAllOutputs(*context_);
-  const auto& leaf_contexts = context_->leaf_contexts();
   bool stop = false;
   std::size_t first = 0;
   std::size_t& i = next != nullptr ? *next : first;
   while (i < per_step_.size()) {
     const PerStepEvent& e = per_step_[i];
     ++stats_.publishes;
-    const EventStatus status = (*e.handler)(*leaf_contexts[e.leaf]);
+    const EventStatus status = RunHandler(*e.handler, e.leaf);
     ++i;  // done once it returned, even if its status makes HandleStatus throw
     stop |= HandleStatus(status, e.leaf);
   }
@@ -337,7 +348,7 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
   // Each event counts as done as soon as its handler returns, so that a run resumed after a later handler
   // threw does not run it again.
   const auto run = [&](PeriodicEvent& e) {
-    const EventStatus status = e.declaration->handler(*leaf_contexts[e.leaf]);
+    const EventStatus status = RunHandler(e.declaration->handler, e.leaf);
     ++e.next_k;
     if (!(e.next_time() > t)) {
       throw std::runtime_error(fmt::format(

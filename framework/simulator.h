@@ -115,6 +115,8 @@ class Simulator {
   };
 
   void Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
+  /// Runs an event handler of leaf `leaf` on its mutable context, then invalidates that context.
+  EventStatus RunHandler(const std::function<EventStatus(Context&)>& handler, int leaf);
   void EvaluateWitnesses(std::vector<double>* values);
   bool Triggered(int i, double before, double after) const;
   void LocateWitnessCrossing(double t0);

@@ -106,8 +106,9 @@ class System {
 
  private:
   friend class Context;
-  // Its derivative function calls DispatchTimeDerivatives directly: the context is its own, the vector its
-  // integrator's, both checked once at Initialize rather than at every stage.
+  // Its derivative function calls DispatchTimeDerivatives directly, skipping CalcTimeDerivatives' checks at
+  // every stage: its constructor checked that the context is a root context of the system, and the
+  // integrator's vectors are sized from the system's state when it starts the integrator.
   friend class Simulator;
 
   std::string name_;

@@ -90,7 +90,7 @@ json ControllerJson(const RunResult& r) {
   // The monitors above see accepted steps; a breach is found at an integrator stage, which may be past the
   // last of them (max_norm_r then stays below κ while satisfied.r is false).
   c["barrier_breach"] = r.barrier_breach ? json{{"t", r.barrier_breach->time}, {"norm_r", r.barrier_breach->norm_r},
-                                                {"where", "integrator stage"}}
+                                                {"where", r.barrier_breach->at_stage ? "integrator stage" : "accepted step"}}
                                          : json(nullptr);
   return c;
 }
@@ -123,8 +123,9 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
       } else if ((r->*record).samples == 0) {
         line += " – | **no** |";  // never checked: the run was refused at its start
       } else if (record == &RunResult::r && r->barrier_breach) {
-        line += fmt::format(" {:.4f} | **no**: ‖r‖ = {:.4f} at t = {:.4f} s, an integrator stage |", r->r.max_norm,
-                            r->barrier_breach->norm_r, r->barrier_breach->time);
+        line += fmt::format(" {:.4f} | **no**: ‖r‖ = {:.4f} at t = {:.4f} s, {} |", r->r.max_norm,
+                            r->barrier_breach->norm_r, r->barrier_breach->time,
+                            r->barrier_breach->at_stage ? "an integrator stage" : "an accepted step");
       } else {
         line += fmt::format(" {:.4f} | {} |", (r->*record).max_norm, Yes((r->*held)()));
       }

@@ -589,7 +589,7 @@ std::vector<ThrowRow> FrameworkRows() {
         MakeIntegrator("dopri5", c);
       }),
       Throws<IA>("integrator_raw_step_wrong_size",
-                 {"integrator 'rk4': RawStep needs x and x_out of the size it was initialized for (2), got 3 and 2"}, [] {
+                 {"integrator 'rk4': RawStep needs x of the size it was initialized for (2), got 3"}, [] {
                    auto rk4 = MakeIntegrator("rk4");
                    rk4->Initialize(2, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
                    Eigen::VectorXd x = Eigen::VectorXd::Ones(3), out = Eigen::VectorXd::Zero(2);
@@ -601,6 +601,32 @@ std::vector<ThrowRow> FrameworkRows() {
         Eigen::VectorXd x = Eigen::VectorXd::Ones(2);
         bs3->RawStep(0.0, x, 0.1, x);
       }),
+      Throws<IA>("integrator_raw_step_wrong_output_size",
+                 {"integrator 'rk4': RawStep needs x_out of the size it was initialized for (2), got 1"}, [] {
+                   auto rk4 = MakeIntegrator("rk4");
+                   rk4->Initialize(2, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
+                   Eigen::VectorXd x = Eigen::VectorXd::Ones(2), out = Eigen::VectorXd::Zero(1);
+                   rk4->RawStep(0.0, x, 0.1, out);
+                 }),
+      // dopri5 carries the last stage's derivative into the next step: a later x of another size was read
+      // past its end (an ASan heap-buffer-overflow in the stage sums).
+      Throws<IA>("integrator_step_wrong_size", {"integrator 'dopri5': Step needs x of the size it was initialized for (4), got 1"}, [] {
+        auto dopri5 = MakeIntegrator("dopri5");
+        dopri5->Initialize(4, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
+        Eigen::VectorXd x4 = Eigen::VectorXd::Ones(4), x1 = Eigen::VectorXd::Ones(1);
+        double t = 0;
+        dopri5->Step(t, x4, 1.0);
+        dopri5->Step(t, x1, 2.0);
+      }),
+      Throws<IA>("integrator_step_on_stage_storage",
+                 {"integrator 'rk4': Step was given the stage storage passed to Initialize as x"}, [] {
+                   auto rk4 = MakeIntegrator("rk4");
+                   Eigen::VectorXd x = Eigen::VectorXd::Ones(2);
+                   rk4->Initialize(
+                       2, [](double, const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* d) { *d = -s; }, x.data());
+                   double t = 0;
+                   rk4->Step(t, x, 1.0);
+                 }),
       // Outputs declared independent of the continuous state (reused at an unchanged time).
       Throws<IA>("leaf_independent_output_may_read_inputs",
                  {"output port 'y' may depend on input ports", "declare it with an empty dependency list"},
@@ -1331,6 +1357,22 @@ std::string Replace(std::string text, const std::string& from, const std::string
 }
 
 // A run that breaches the barrier midway keeps its CSV up to the failure and reports what failed and when.
+// With euler every derivative is taken at an accepted step's state: the monitors saw the breach too.
+void CheckBreachAtAcceptedStep(const fs::path& out) {
+  const json report = json::parse(ReadFile(out / "report.json"));
+  const json& blf = report["controllers"]["blf"];
+  EXPECT_FALSE(blf["completed"].get<bool>());
+  const json& breach = blf["barrier_breach"];
+  ASSERT_TRUE(breach.is_object()) << blf.dump();
+  EXPECT_EQ(breach["where"].get<std::string>(), "accepted step");
+  EXPECT_EQ(breach["t"].get<double>(), blf["end_time"].get<double>());
+  const double kappa = report["design"]["kappa"].get<double>();
+  EXPECT_GE(breach["norm_r"].get<double>(), kappa);
+  EXPECT_GE(blf["max_norm_r"].get<double>(), kappa);
+  EXPECT_LE(blf["first_violation"]["r"].get<double>(), breach["t"].get<double>()) << blf.dump();
+  EXPECT_THAT(ReadFile(out / "report.md"), HasSubstr(", an accepted step |"));
+}
+
 void CheckBreachReport(const fs::path& out) {
   const json report = json::parse(ReadFile(out / "report.json"));
   const json& blf = report["controllers"]["blf"];
@@ -1459,6 +1501,9 @@ std::vector<ExampleRow> ExampleRows() {
        {"blf run failed at t = 0", "||r(0)|| = 1.8"}, {}, CheckRefusedAtStart},
       {"cli_barrier_breach_mid_run", "--q0 0.2,1.8 --scenario {dir}/tiny_tau.json --controller blf --no-plots --t-final 5 --out {out}",
        1, {"blf run failed at t = ", "the barrier is breached"}, {{"tiny_tau.json", tiny_tau}}, CheckBreachReport},
+      {"cli_barrier_breach_at_accepted_step",
+       "--q0 0.2,1.8 --scenario {dir}/tiny_tau.json --controller blf --integrator euler --no-plots --t-final 5 --out {out}",
+       1, {"blf run failed at t = ", "the barrier is breached"}, {{"tiny_tau.json", tiny_tau}}, CheckBreachAtAcceptedStep},
   };
 }
 
@@ -1578,7 +1623,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 293u) << "update the count when adding rows";
+  EXPECT_EQ(count, 297u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -57,6 +57,43 @@ TEST(OutputReuseTest, Rk4ComputesASourceOncePerDistinctTime) {
   EXPECT_NEAR(x[1], 0.5, 1e-14);
 }
 
+// A per-step handler that appends to its own abstract state (a logger, a monitor) changes nothing a source
+// reads: the step's end and the next step's start still share one computation.
+TEST(OutputReuseTest, AnotherLeafsHandlerLeavesTheSourceReusable) {
+  int calls = 0;
+  DiagramBuilder b;
+  auto* clock = b.AddNamedSystem("clock", std::make_unique<CountingClock>(true, &calls));
+  auto* sum = b.AddNamedSystem("sum", std::make_unique<Accumulate>(2));
+  auto* counter = b.AddNamedSystem("counter", std::make_unique<test::StepCounter>());
+  b.Connect(clock->get_output_port(0), sum->get_input_port(0));
+  auto diagram = b.Build();
+  Simulator sim(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 0.01;
+  sim.set_integrator(MakeIntegrator("rk4", config));
+  sim.AdvanceTo(1.0);
+  EXPECT_EQ(diagram->GetSubsystemContext(*counter, sim.get_context()).get_abstract_state<int>(0), 101);
+  EXPECT_EQ(calls, 201);
+}
+
+// A handler may take a mutable reference, evaluate an output, then write through the reference: the
+// simulator invalidates the leaf's context after it, so the next stage at the same time does not reuse the
+// value computed before the write. y = 0 until t = 0.5, then 1: x(1) = 0.5 (it was 0.4833 when the next
+// step's first stage reused y = 0).
+TEST(OutputReuseTest, AWriteAfterAnEvaluationInAHandlerIsSeen) {
+  DiagramBuilder b;
+  auto* held = b.AddNamedSystem("held", std::make_unique<test::HeldValue>(0.5));
+  auto* sum = b.AddNamedSystem("sum", std::make_unique<Accumulate>(1));
+  b.Connect(held->get_output_port(0), sum->get_input_port(0));
+  auto diagram = b.Build();
+  Simulator sim(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 0.1;
+  sim.set_integrator(MakeIntegrator("rk4", config));
+  sim.AdvanceTo(1.0);
+  EXPECT_NEAR(diagram->GetSubsystemContext(*sum, sim.get_context()).get_continuous_state()[0], 0.5, 1e-12);
+}
+
 TEST(OutputReuseTest, ParameterChangeAtTheSameTimeRecomputes) {
   int calls = 0;
   CountingClock clock(true, &calls);

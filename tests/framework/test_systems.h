@@ -194,4 +194,41 @@ class BadIndependentOutput final : public LeafSystem {
   int calls_ = 0;
 };
 
+/// Output "y" = its discrete state d (size 1, from 0), declared independent of the continuous state. Its
+/// per-step handler, at the first step ending at or after `t_change`, takes d's mutable reference, evaluates
+/// y (0 then) and only then writes d = y + 1, as a handler may.
+class HeldValue final : public LeafSystem {
+ public:
+  explicit HeldValue(double t_change) {
+    DeclareDiscreteState(Eigen::VectorXd::Zero(1));
+    const auto& y = DeclareVectorOutputPort(
+        "y", 1, [](const Context& c, Eigen::VectorXd* out) { *out = c.get_discrete_state(0); }, std::vector<int>{});
+    DeclareOutputIndependentOfContinuousState(y);
+    DeclarePerStepPublishEvent([this, t_change](Context& c) {
+      if (c.get_time() >= t_change - 1e-12 && !changed_) {
+        changed_ = true;
+        Eigen::VectorXd& d = c.get_mutable_discrete_state(0);
+        const double y = EvalVectorOutput(c, 0)[0];
+        d[0] = y + 1;
+      }
+      return EventStatus::Succeeded();
+    });
+  }
+
+ private:
+  mutable bool changed_ = false;
+};
+
+/// Counts its per-step events in its own abstract state (an int), as a logger appends to its log.
+class StepCounter final : public LeafSystem {
+ public:
+  StepCounter() {
+    DeclareAbstractState(0);
+    DeclarePerStepPublishEvent([](Context& c) {
+      ++c.get_mutable_abstract_state<int>(0);
+      return EventStatus::Succeeded();
+    });
+  }
+};
+
 }  // namespace kappa::test
