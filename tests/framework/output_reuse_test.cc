@@ -33,20 +33,21 @@ std::unique_ptr<ClockLoop> MakeClockLoop(bool independent) {
   return loop;
 }
 
-Eigen::VectorXd RunRk4(const Diagram& diagram, double h, double t_final) {
-  Simulator sim(diagram);
+// A simulator of `diagram` run with rk4 at step h to t_final.
+std::unique_ptr<Simulator> RunRk4(const Diagram& diagram, double h, double t_final) {
+  auto sim = std::make_unique<Simulator>(diagram);
   IntegratorConfig config;
   config.fixed_step = h;
-  sim.set_integrator(MakeIntegrator("rk4", config));
-  sim.AdvanceTo(t_final);
-  return sim.get_context().get_continuous_state();
+  sim->set_integrator(MakeIntegrator("rk4", config));
+  sim->AdvanceTo(t_final);
+  return sim;
 }
 
 TEST(OutputReuseTest, Rk4ComputesASourceOncePerDistinctTime) {
   auto reused = MakeClockLoop(true);
   auto plain = MakeClockLoop(false);
-  const Eigen::VectorXd x = RunRk4(*reused->diagram, 0.01, 1.0);
-  const Eigen::VectorXd x_plain = RunRk4(*plain->diagram, 0.01, 1.0);
+  const Eigen::VectorXd x = RunRk4(*reused->diagram, 0.01, 1.0)->get_context().get_continuous_state();
+  const Eigen::VectorXd x_plain = RunRk4(*plain->diagram, 0.01, 1.0)->get_context().get_continuous_state();
   // 100 steps of rk4 evaluate at t, t + h/2 (twice) and t + h; t + h starts the next step. With the start
   // at t = 0, that is 1 + 2·100 distinct times, against 4 evaluations per step for the plain output.
   EXPECT_EQ(reused->calls, 201);
@@ -67,12 +68,8 @@ TEST(OutputReuseTest, AnotherLeafsHandlerLeavesTheSourceReusable) {
   auto* counter = b.AddNamedSystem("counter", std::make_unique<test::StepCounter>());
   b.Connect(clock->get_output_port(0), sum->get_input_port(0));
   auto diagram = b.Build();
-  Simulator sim(*diagram);
-  IntegratorConfig config;
-  config.fixed_step = 0.01;
-  sim.set_integrator(MakeIntegrator("rk4", config));
-  sim.AdvanceTo(1.0);
-  EXPECT_EQ(diagram->GetSubsystemContext(*counter, sim.get_context()).get_abstract_state<int>(0), 101);
+  const auto sim = RunRk4(*diagram, 0.01, 1.0);
+  EXPECT_EQ(diagram->GetSubsystemContext(*counter, sim->get_context()).get_abstract_state<int>(0), 101);
   EXPECT_EQ(calls, 201);
 }
 
@@ -86,12 +83,8 @@ TEST(OutputReuseTest, AWriteAfterAnEvaluationInAHandlerIsSeen) {
   auto* sum = b.AddNamedSystem("sum", std::make_unique<Accumulate>(1));
   b.Connect(held->get_output_port(0), sum->get_input_port(0));
   auto diagram = b.Build();
-  Simulator sim(*diagram);
-  IntegratorConfig config;
-  config.fixed_step = 0.1;
-  sim.set_integrator(MakeIntegrator("rk4", config));
-  sim.AdvanceTo(1.0);
-  EXPECT_NEAR(diagram->GetSubsystemContext(*sum, sim.get_context()).get_continuous_state()[0], 0.5, 1e-12);
+  const auto sim = RunRk4(*diagram, 0.1, 1.0);
+  EXPECT_NEAR(diagram->GetSubsystemContext(*sum, sim->get_context()).get_continuous_state()[0], 0.5, 1e-12);
 }
 
 TEST(OutputReuseTest, ParameterChangeAtTheSameTimeRecomputes) {
