@@ -232,8 +232,8 @@ struct RawRobot {
 
 const char* const kInertiaFields[6] = {"ixx", "ixy", "ixz", "iyy", "iyz", "izz"};
 
-// `massless_allowed` (a link attached by a fixed joint): a mass of 0 with a zero tensor is the massless
-// frame that omitting <inertial> gives.
+// `massless_allowed` (a link attached by a fixed joint, or a moving one with a massive link welded to it): a
+// mass of 0 with a zero tensor is the massless frame that omitting <inertial> gives.
 RawInertial ReadInertial(const Checker& check, const TiXmlElement& inertial, const std::string& link,
                          bool massless_allowed) {
   RawInertial out;
@@ -521,13 +521,17 @@ class Builder {
     }
     const RawLink& link = *link_it->second;
     const bool fixed = joint.type == "fixed";
-    if (link.inertial == nullptr && !fixed) {
+    // A moving link may itself be massless when a link welded to it (through fixed joints) has the mass:
+    // the welded bodies move as one (a CAD export's bare joint frame with the part fixed to it).
+    const bool massless_allowed = fixed || WeldedLinkHasMass(link.name);
+    if (link.inertial == nullptr && !massless_allowed) {
       check_.Fail(fmt::format(
-          "link '{}': field <inertial> is missing (only a link attached by a fixed joint may be massless)",
+          "link '{}': field <inertial> is missing (only a link attached by a fixed joint, or one with a massive "
+          "link welded to it, may be massless)",
           link.name));
     }
     const RawInertial inertial =
-        link.inertial != nullptr ? ReadInertial(check_, *link.inertial, link.name, fixed) : RawInertial{};
+        link.inertial != nullptr ? ReadInertial(check_, *link.inertial, link.name, massless_allowed) : RawInertial{};
     const sb::MassProperties mass = inertial.mass > 0 ? ToMassProperties(check_, link.name, inertial)
                                                       : sb::MassProperties(0, sb::Vec3(0), sb::Inertia(0));
     const sb::Body::Rigid body(mass);
@@ -553,6 +557,30 @@ class Builder {
       impl_.has_dampers = true;
     }
     return mobod;
+  }
+
+  // True when a link welded to `link` through fixed joints, at any depth, states a mass > 0 (read with
+  // the checks that adding that link applies anyway).
+  bool WeldedLinkHasMass(const std::string& link) const {
+    std::vector<const std::string*> todo{&link};
+    while (!todo.empty()) {
+      const std::string& name = *todo.back();
+      todo.pop_back();
+      const auto it = children_.find(name);
+      if (it == children_.end()) continue;
+      for (const RawJoint* joint : it->second) {
+        if (joint->type != "fixed") continue;
+        const auto child = links_.find(joint->child);
+        if (child == links_.end()) continue;  // refused when the joint is added
+        if (const TiXmlElement* inertial = child->second->inertial) {
+          if (const TiXmlElement* mass = inertial->FirstChildElement("mass")) {
+            if (check_.Number(*mass, "value", "link", child->second->name, "<inertial><mass value>") > 0) return true;
+          }
+        }
+        todo.push_back(&joint->child);
+      }
+    }
+    return false;
   }
 
   const Checker& check_;

@@ -34,6 +34,23 @@ VectorXd Uniform(std::mt19937& rng, int n, double bound) {
   return v;
 }
 
+// An <inertial> element: mass centre `com` and inertial-frame angles `rpy` in the link frame, `mass`, and
+// the tensor I_c about the mass centre in the inertial frame.
+std::string InertialXml(const Vector3d& com, const Vector3d& rpy, double mass, const Matrix3d& I_c) {
+  return fmt::format(
+      R"(<inertial><origin xyz="{} {} {}" rpy="{} {} {}"/><mass value="{}"/>
+         <inertia ixx="{}" ixy="{}" ixz="{}" iyy="{}" iyz="{}" izz="{}"/></inertial>)",
+      com.x(), com.y(), com.z(), rpy.x(), rpy.y(), rpy.z(), mass, I_c(0, 0), I_c(0, 1), I_c(0, 2), I_c(1, 1),
+      I_c(1, 2), I_c(2, 2));
+}
+
+// URDF's rpy is fixed-axis roll, pitch, yaw: R = Rz(yaw) Ry(pitch) Rx(roll).
+Matrix3d RpyRotation(const Vector3d& rpy) {
+  return (Eigen::AngleAxisd(rpy.z(), Vector3d::UnitZ()) * Eigen::AngleAxisd(rpy.y(), Vector3d::UnitY()) *
+          Eigen::AngleAxisd(rpy.x(), Vector3d::UnitX()))
+      .toRotationMatrix();
+}
+
 TEST(SimbodyManipulatorTest, PaperArmShape) {
   const SimbodyManipulator arm(kUrdfDir + "/two_link_arm.urdf");
   EXPECT_EQ(arm.num_dofs(), 2);
@@ -172,21 +189,14 @@ TEST(SimbodyManipulatorTest, SingleLinkMappingOfAxisAndInertialFrame) {
   const double mass = 2.5;
   Matrix3d I_c;  // about the mass centre, in the inertial frame
   I_c << 0.04, 0.002, -0.001, 0.002, 0.05, 0.003, -0.001, 0.003, 0.06;
-  const std::string inertial = fmt::format(
-      R"(<inertial><origin xyz="{} {} {}" rpy="{} {} {}"/><mass value="{}"/>
-         <inertia ixx="{}" ixy="{}" ixz="{}" iyy="{}" iyz="{}" izz="{}"/></inertial>)",
-      com.x(), com.y(), com.z(), rpy.x(), rpy.y(), rpy.z(), mass, I_c(0, 0), I_c(0, 1), I_c(0, 2), I_c(1, 1),
-      I_c(1, 2), I_c(2, 2));
+  const std::string inertial = InertialXml(com, rpy, mass, I_c);
   const auto robot = [&](const std::string& type) {
     return fmt::format(R"(<robot name="one"><link name="world"/>
         <joint name="j" type="{}"><parent link="world"/><child link="body"/><axis xyz="1 2 2"/>
         <limit lower="-1" upper="1" effort="1" velocity="1"/></joint><link name="body">{}</link></robot>)",
                        type, inertial);
   };
-  // URDF's rpy is fixed-axis roll, pitch, yaw: R = Rz(yaw) Ry(pitch) Rx(roll).
-  const Matrix3d R = (Eigen::AngleAxisd(rpy.z(), Vector3d::UnitZ()) * Eigen::AngleAxisd(rpy.y(), Vector3d::UnitY()) *
-                      Eigen::AngleAxisd(rpy.x(), Vector3d::UnitX()))
-                         .toRotationMatrix();
+  const Matrix3d R = RpyRotation(rpy);
   const Matrix3d I_o = R * I_c * R.transpose() + mass * (com.squaredNorm() * Matrix3d::Identity() - com * com.transpose());
   const Vector3d g(0, 0, -9.81);
 
@@ -208,6 +218,63 @@ TEST(SimbodyManipulatorTest, SingleLinkMappingOfAxisAndInertialFrame) {
   slider.dynamics().CalcCoriolisAndGravity(VectorXd::Constant(1, q), VectorXd::Zero(1), b);
   EXPECT_NEAR(b[0], -mass * g.dot(axis), 1e-12);
   EXPECT_NEAR(slider.dynamics().CalcPotentialEnergy(VectorXd::Constant(1, q)), -mass * g.dot(com + q * axis), 1e-12);
+}
+
+// A CAD export's moving link is often a bare frame with the part welded to it: the welded links move as one
+// body, so the frame may be massless. The model is the single link with the part's inertial moved by the
+// weld's offset, whether the frame omits <inertial> or states a zero mass, and through two welds.
+TEST(SimbodyManipulatorTest, AMovingLinkMayBeMasslessWhenAMassiveLinkIsWeldedToIt) {
+  const Vector3d axis = Vector3d(1, 2, 2) / 3.0;
+  const Vector3d offset(0.2, 0.1, -0.3);  // the weld's origin in the frame link
+  const Vector3d com(0.3, -0.1, 0.2);     // the part's mass centre in its own frame
+  const Vector3d rpy(0.4, -0.7, 1.1);
+  const double mass = 2.5;
+  Matrix3d I_c;
+  I_c << 0.04, 0.002, -0.001, 0.002, 0.05, 0.003, -0.001, 0.003, 0.06;
+  const std::string part_inertial = InertialXml(com, rpy, mass, I_c);
+  const std::string hinge = R"(<joint name="j" type="revolute"><parent link="world"/><child link="frame"/>
+      <axis xyz="1 2 2"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>)";
+  const std::string weld = fmt::format(R"(<joint name="w" type="fixed"><parent link="frame"/><child link="part"/>
+      <origin xyz="{} {} {}"/></joint>)",
+                                       offset.x(), offset.y(), offset.z());
+  const std::string zero_mass = R"(<inertial><mass value="0"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>)";
+  const std::string bare = "<robot name=\"cad\"><link name=\"world\"/>" + hinge + "<link name=\"frame\"/>" + weld +
+                           "<link name=\"part\">" + part_inertial + "</link></robot>";
+  const std::string stated = "<robot name=\"cad\"><link name=\"world\"/>" + hinge + "<link name=\"frame\">" +
+                             zero_mass + "</link>" + weld + "<link name=\"part\">" + part_inertial + "</link></robot>";
+  // frame --w--> flange (massless) --w2--> part: the offset split over two welds.
+  const std::string two_welds =
+      "<robot name=\"cad\"><link name=\"world\"/>" + hinge + "<link name=\"frame\"/>" +
+      fmt::format(R"(<joint name="w" type="fixed"><parent link="frame"/><child link="flange"/><origin xyz="{} 0 0"/></joint>
+          <link name="flange"/><joint name="w2" type="fixed"><parent link="flange"/><child link="part"/>
+          <origin xyz="0 {} {}"/></joint>)",
+                  offset.x(), offset.y(), offset.z()) +
+      "<link name=\"part\">" + part_inertial + "</link></robot>";
+
+  const Matrix3d R = RpyRotation(rpy);
+  const Vector3d c = offset + com;  // the part's mass centre in the frame link
+  const Matrix3d I_o = R * I_c * R.transpose() + mass * (c.squaredNorm() * Matrix3d::Identity() - c * c.transpose());
+  const Vector3d g(0, 0, -9.81);
+  for (const std::string& xml : {bare, stated, two_welds}) {
+    SimbodyManipulator arm(UrdfModel::FromString(xml, "cad.urdf", g));
+    ASSERT_EQ(arm.num_dofs(), 1);
+    MatrixXd M(1, 1);
+    VectorXd b(1);
+    const double q = 0.8;
+    arm.CalcMassMatrix(VectorXd::Constant(1, q), M);
+    EXPECT_NEAR(M(0, 0), axis.dot(I_o * axis), 1e-12) << xml;
+    const Vector3d p = Eigen::AngleAxisd(q, axis) * c;
+    arm.dynamics().CalcCoriolisAndGravity(VectorXd::Constant(1, q), VectorXd::Zero(1), b);
+    EXPECT_NEAR(b[0], -axis.dot(p.cross(mass * g)), 1e-12) << xml;
+  }
+  // A welded link without mass does not make up for a moving link without one.
+  const std::string both_bare = "<robot name=\"cad\"><link name=\"world\"/>" + hinge + "<link name=\"frame\"/>" +
+                                weld + "<link name=\"part\"/></robot>";
+  EXPECT_THAT([&] { UrdfModel::FromString(both_bare, "cad.urdf", g); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  AllOf(HasSubstr("link 'frame'"), HasSubstr("<inertial> is missing"),
+                        HasSubstr("or one with a massive link welded to it"))));
 }
 
 // An axis is a direction whatever its length: (1e200, 2e200, 2e200) overflowed the norm to inf, Simbody
