@@ -530,6 +530,11 @@ class Builder {
           "link welded to it, may be massless)",
           link.name));
     }
+    // urdfdom reads the first <inertial> and drops the rest without a word: which one the author meant is
+    // unknowable.
+    if (link.inertial != nullptr && link.inertial->NextSiblingElement("inertial") != nullptr) {
+      check_.Fail(fmt::format("link '{}': field <inertial> is given more than once (a link has one)", link.name));
+    }
     const RawInertial inertial =
         link.inertial != nullptr ? ReadInertial(check_, *link.inertial, link.name, massless_allowed) : RawInertial{};
     const sb::MassProperties mass = inertial.mass > 0 ? ToMassProperties(check_, link.name, inertial)

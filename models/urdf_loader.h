@@ -30,7 +30,7 @@ struct UrdfJoint {
 /// ignored, not even read. A link attached by a fixed joint may omit `<inertial>` or give a mass of 0 with
 /// a zero tensor (a massless frame), and so may a moving link to which a link with a mass > 0 is welded
 /// (through fixed joints, at any depth: the welded links move as one body); every other link must have
-/// `<mass>` > 0 and `<inertia>`. Inertias
+/// `<mass>` > 0 and `<inertia>`, given once. Inertias
 /// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits, `friction`, visuals and collisions are not modeled.
 /// Floating, planar and mimic joints, and closed loops, are refused.
 ///

@@ -1097,6 +1097,11 @@ std::vector<ThrowRow> UrdfRows() {
       // Links and inertia.
       Throws<IA>("urdf_missing_inertial_on_moving_link", {"link 'arm'", "<inertial>", "missing"},
                  ProbeWith([](Probe& p) { p.inertial = ""; })),
+      Throws<IA>("urdf_inertial_twice", {"link 'arm': field <inertial> is given more than once"}, ProbeWith([](Probe& p) {
+                   p.inertial = fmt::format("<inertial><mass value=\"1\"/><inertia {}/></inertial>"
+                                            "<inertial><mass value=\"2\"/><inertia {}/></inertial>",
+                                            kUnitInertia, kUnitInertia);
+                 })),
       Throws<IA>("urdf_missing_mass", {"link 'arm'", "<inertial><mass>", "missing"}, ProbeWith([](Probe& p) {
                    p.inertial = fmt::format("<inertial><inertia {}/></inertial>", kUnitInertia);
                  })),
@@ -1623,7 +1628,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 297u) << "update the count when adding rows";
+  EXPECT_EQ(count, 298u) << "update the count when adding rows";
 }
 
 }  // namespace
