@@ -225,8 +225,9 @@ class LeafSystem : public System {
   /// input: its value is a function of time, numeric parameters and discrete and abstract state alone (a
   /// source's signal, a zero-order hold). A context then reuses the value while the time and those are
   /// unchanged: Runge–Kutta stages at one time (rk4's two midpoint stages; a step's end and the next
-  /// step's start) compute it once. Throws std::invalid_argument naming the port if it may depend on an
-  /// input (declare it with an empty dependency list) or copies continuous state.
+  /// step's start) compute it once. Its function must read nothing else (a counter, a wall clock, a file):
+  /// it is not called again while those are unchanged. Throws std::invalid_argument naming the port if it
+  /// may depend on an input (declare it with an empty dependency list) or copies continuous state.
   void DeclareOutputIndependentOfContinuousState(const OutputPortBase& port);
   /// An output carrying a T, whose storage starts as a copy of `model`.
   template <class T>

@@ -23,7 +23,8 @@ class ConstantSource final : public LeafSystem {
 };
 
 /// A reference trajectory and its first two time derivatives, from a user function of time.
-/// Outputs "q_d", "qdot_d", "qddot_d" (n each). No inputs, no state.
+/// Outputs "q_d", "qdot_d", "qddot_d" (n each), declared independent of the continuous state: the function
+/// is called once per distinct time, so it must depend on t alone. No inputs, no state.
 class TrajectorySource final : public LeafSystem {
  public:
   /// Writes q_d(t), q̇_d(t), q̈_d(t) into the three vectors (already of size n).
