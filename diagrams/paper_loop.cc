@@ -171,8 +171,6 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
   }
   result.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   result.end_time = context.get_time();
-  // The simulator leaves the context at the last accepted step: a breach at that time was found at its state.
-  if (result.barrier_breach) result.barrier_breach->at_stage = result.barrier_breach->time != result.end_time;
   result.stats = simulator.get_statistics();
   result.r = loop.monitor_r->GetRecord(diagram.GetSubsystemContext(*loop.monitor_r, context));
   result.q = loop.monitor_q->GetRecord(diagram.GetSubsystemContext(*loop.monitor_q, context));

@@ -56,11 +56,12 @@ struct RunResult {
   struct Breach {
     double time;    ///< s
     double norm_r;  ///< >= κ
-    /// Found at an integrator stage past the last accepted step (usually), or at an accepted step's state
-    /// (an rk4 step's first stage, or the initial state by rounding), which the monitors then saw too.
-    bool at_stage = true;
   };
   std::optional<Breach> barrier_breach;
+  /// True when the breach was found at an integrator stage past the last accepted step (usually), false
+  /// when at an accepted step's state (an rk4 step's first stage, or the initial state by rounding), which
+  /// the monitors then saw too: the simulator leaves the context, and end_time, at the last accepted step.
+  bool breach_at_stage() const { return barrier_breach && barrier_breach->time != end_time; }
   /// ‖e‖ at end_time (a failed run: at its last logged sample) and its RMS over time; set when has_tracking.
   double final_norm_e = 0, rms_norm_e = 0;
   bool has_tracking = false;  ///< false when nothing was logged (a run refused at its start)

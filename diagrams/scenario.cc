@@ -98,7 +98,8 @@ void Scenario::Validate() const {
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.integrator': {}", e.what()));
   }
-  if (made->is_error_controlled() && max_step < min_step) {
+  const bool fixed = !made->is_error_controlled();
+  if (!fixed && max_step < min_step) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'simulation.max_step' must be >= {} s (the smallest step error control may take), got {}", min_step,
         max_step));
@@ -106,7 +107,6 @@ void Scenario::Validate() const {
   // The fewest steps the run can take: t_final / dt at a fixed step; at least t_final / max_step under error
   // control (max_step = 1e-11 was accepted: 1e11 steps, a run that never ends). Every step logs under
   // log_period = 0.
-  const bool fixed = !made->is_error_controlled();
   const char* step_field = fixed ? "simulation.dt" : "simulation.max_step";
   const double step = fixed ? dt : max_step;
   if (fixed && dt > t_final) {
@@ -182,19 +182,20 @@ std::string Scenario::ResolvedUrdf() const {
   const fs::path path(urdf);
   if (path.is_absolute()) return urdf;
   std::error_code ec;
-  if (!urdf_base_dir.empty() && fs::is_regular_file(fs::path(urdf_base_dir) / path, ec)) {
-    return (fs::path(urdf_base_dir) / path).lexically_normal().string();
-  }
+  const fs::path next_to_scenario = fs::path(urdf_base_dir) / path;
+  if (!urdf_base_dir.empty() && fs::is_regular_file(next_to_scenario, ec)) return next_to_scenario.lexically_normal().string();
   const fs::path here = fs::current_path(ec);
   if (!here.empty() && fs::is_regular_file(here / path, ec)) return (here / path).lexically_normal().string();
   const fs::path bundled = (fs::path(KAPPA_SOURCE_DIR) / path).lexically_normal();
   if (fs::is_regular_file(bundled, ec)) return bundled.string();
   // It fell back to the source tree unchecked: the plant then failed on '<source>/myarm.urdf', a path the
   // user never wrote.
+  const std::string scenario_dir =
+      urdf_base_dir.empty() ? std::string() : fmt::format("next to the scenario file ('{}'), ", urdf_base_dir);
   throw std::invalid_argument(fmt::format(
-      "scenario: 'plant.urdf' = '{}' was not found: looked in the working directory ('{}') and in kappa's source "
+      "scenario: 'plant.urdf' = '{}' was not found: looked {}in the working directory ('{}') and in kappa's source "
       "tree ('{}'); a scenario file's relative plant.urdf is looked for next to that file first",
-      urdf, here.string(), fs::path(KAPPA_SOURCE_DIR).lexically_normal().string()));
+      urdf, scenario_dir, here.string(), fs::path(KAPPA_SOURCE_DIR).lexically_normal().string()));
 }
 
 namespace {

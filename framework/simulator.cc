@@ -367,10 +367,8 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
     updated = true;
     run(e);
   }
-  if (updated) {
-    context_->Invalidate();
-    integrator_->Reset();
-  }
+  // Each handler's leaf context was invalidated after it (RunHandler); the carried derivative is stale.
+  if (updated) integrator_->Reset();
   system_.EvalAllOutputs(*context_);
   for (auto& e : periodic_) {
     if (e.declaration->kind != PeriodicEventDeclaration::Kind::kPublish || e.next_time() > due) continue;

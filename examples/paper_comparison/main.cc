@@ -90,7 +90,7 @@ json ControllerJson(const RunResult& r) {
   // The monitors above see accepted steps; a breach is found at an integrator stage, which may be past the
   // last of them (max_norm_r then stays below κ while satisfied.r is false).
   c["barrier_breach"] = r.barrier_breach ? json{{"t", r.barrier_breach->time}, {"norm_r", r.barrier_breach->norm_r},
-                                                {"where", r.barrier_breach->at_stage ? "integrator stage" : "accepted step"}}
+                                                {"where", r.breach_at_stage() ? "integrator stage" : "accepted step"}}
                                          : json(nullptr);
   return c;
 }
@@ -123,9 +123,9 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
       } else if ((r->*record).samples == 0) {
         line += " – | **no** |";  // never checked: the run was refused at its start
       } else if (record == &RunResult::r && r->barrier_breach) {
-        line += fmt::format(" {:.4f} | **no**: ‖r‖ = {:.4f} at t = {:.4f} s, {} |", r->r.max_norm,
+        line += fmt::format(" {:.4f} | **no**: ‖r‖ = {:.4f} at t = {:.4f} s, {} |", (r->*record).max_norm,
                             r->barrier_breach->norm_r, r->barrier_breach->time,
-                            r->barrier_breach->at_stage ? "an integrator stage" : "an accepted step");
+                            r->breach_at_stage() ? "an integrator stage" : "an accepted step");
       } else {
         line += fmt::format(" {:.4f} | {} |", (r->*record).max_norm, Yes((r->*held)()));
       }
@@ -345,8 +345,9 @@ int main(int argc, char** argv) {
       std::cout << kappa::diagrams::ScenarioToJson(scenario) << "\n";
       return 0;
     }
-    // Resolved once, here: the reports after the runs used to resolve it again, and a URDF moved during a
-    // long run discarded the finished outputs.
+    // Resolved here, before the runs, for the reports: they used to resolve it after the runs, and a URDF
+    // moved during a long run discarded the finished outputs. (BuildPaperLoop resolves it the same way for
+    // each loop, also before any run.)
     if (scenario.plant == kappa::diagrams::PlantKind::kSimbody) urdf_resolved = scenario.ResolvedUrdf();
     // Building the loops loads the scenario's URDF: a missing or malformed one is bad input, refused before
     // the output folder is touched.
@@ -430,7 +431,8 @@ int main(int argc, char** argv) {
     report["controllers"] = json::object();
     for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
     kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2, ' ', false, json::error_handler_t::replace) << "\n"; });
-    kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << ReportMarkdown(scenario, urdf_resolved, *design, runs); });
+    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, runs);
+    kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << markdown; });
     kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
 
     if (!no_plots) {
@@ -463,7 +465,7 @@ int main(int argc, char** argv) {
       staging_dir.keep = true;  // this run's outputs, where the message says they are
       throw;
     }
-    std::cout << ReportMarkdown(scenario, urdf_resolved, *design, runs);
+    std::cout << markdown;
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return dynamic_cast<const std::invalid_argument*>(&e) ? 2 : 1;

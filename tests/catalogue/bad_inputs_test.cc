@@ -323,6 +323,14 @@ using RE = std::runtime_error;
 using LE = std::logic_error;
 using OOR = std::out_of_range;
 
+// Integrator `name` initialized for ẋ = −x of size n (its stages written to `stage_storage` when given).
+std::unique_ptr<Integrator> DecayIntegrator(const std::string& name, int n, double* stage_storage = nullptr) {
+  auto integrator = MakeIntegrator(name);
+  integrator->Initialize(
+      n, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; }, stage_storage);
+  return integrator;
+}
+
 std::vector<ThrowRow> FrameworkRows() {
   return {
       // DiagramBuilder::Connect.
@@ -590,29 +598,25 @@ std::vector<ThrowRow> FrameworkRows() {
       }),
       Throws<IA>("integrator_raw_step_wrong_size",
                  {"integrator 'rk4': RawStep needs x of the size it was initialized for (2), got 3"}, [] {
-                   auto rk4 = MakeIntegrator("rk4");
-                   rk4->Initialize(2, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
+                   auto rk4 = DecayIntegrator("rk4", 2);
                    Eigen::VectorXd x = Eigen::VectorXd::Ones(3), out = Eigen::VectorXd::Zero(2);
                    rk4->RawStep(0.0, x, 0.1, out);
                  }),
       Throws<IA>("integrator_raw_step_in_place", {"integrator 'bs3': RawStep needs x_out to be another vector than x"}, [] {
-        auto bs3 = MakeIntegrator("bs3");
-        bs3->Initialize(2, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
+        auto bs3 = DecayIntegrator("bs3", 2);
         Eigen::VectorXd x = Eigen::VectorXd::Ones(2);
         bs3->RawStep(0.0, x, 0.1, x);
       }),
       Throws<IA>("integrator_raw_step_wrong_output_size",
                  {"integrator 'rk4': RawStep needs x_out of the size it was initialized for (2), got 1"}, [] {
-                   auto rk4 = MakeIntegrator("rk4");
-                   rk4->Initialize(2, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
+                   auto rk4 = DecayIntegrator("rk4", 2);
                    Eigen::VectorXd x = Eigen::VectorXd::Ones(2), out = Eigen::VectorXd::Zero(1);
                    rk4->RawStep(0.0, x, 0.1, out);
                  }),
       // dopri5 carries the last stage's derivative into the next step: a later x of another size was read
       // past its end (an ASan heap-buffer-overflow in the stage sums).
       Throws<IA>("integrator_step_wrong_size", {"integrator 'dopri5': Step needs x of the size it was initialized for (4), got 1"}, [] {
-        auto dopri5 = MakeIntegrator("dopri5");
-        dopri5->Initialize(4, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; });
+        auto dopri5 = DecayIntegrator("dopri5", 4);
         Eigen::VectorXd x4 = Eigen::VectorXd::Ones(4), x1 = Eigen::VectorXd::Ones(1);
         double t = 0;
         dopri5->Step(t, x4, 1.0);
@@ -620,10 +624,8 @@ std::vector<ThrowRow> FrameworkRows() {
       }),
       Throws<IA>("integrator_step_on_stage_storage",
                  {"integrator 'rk4': Step was given the stage storage passed to Initialize as x"}, [] {
-                   auto rk4 = MakeIntegrator("rk4");
                    Eigen::VectorXd x = Eigen::VectorXd::Ones(2);
-                   rk4->Initialize(
-                       2, [](double, const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* d) { *d = -s; }, x.data());
+                   auto rk4 = DecayIntegrator("rk4", 2, x.data());
                    double t = 0;
                    rk4->Step(t, x, 1.0);
                  }),

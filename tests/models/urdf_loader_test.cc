@@ -1,5 +1,7 @@
 #include "models/urdf_loader.h"
 
+#include "models/simbody_manipulator.h"
+
 #include <cmath>
 #include <fstream>
 #include <stdexcept>
@@ -360,7 +362,13 @@ TEST(UrdfLoaderTest, InertialsTheModelDoesNotUseDoNotFailTheLoad) {
   };
   const UrdfModel stated = UrdfModel::FromFile(WriteTemp(robot(massless)));
   const UrdfModel omitted = UrdfModel::FromFile(WriteTemp(robot(R"(<link name="tool"/>)")));
-  EXPECT_EQ(stated.num_dofs(), omitted.num_dofs());
+  // The arm alone: mass 1 at the hinge, izz = 0.01 about the z hinge, so M = 0.01 at any q; a massless
+  // tool adds nothing, stated or omitted.
+  for (const UrdfModel* model : {&stated, &omitted}) {
+    Eigen::MatrixXd M(1, 1);
+    SimbodyManipulator(*model).CalcMassMatrix(Eigen::VectorXd::Constant(1, 0.7), M);
+    EXPECT_NEAR(M(0, 0), 0.01, 1e-15);
+  }
   // A massless link with an inertia is not physical, and a moving link still needs a mass.
   std::string path;
   EXPECT_THAT(LoadError<std::invalid_argument>(robot(R"(<link name="tool"><inertial><mass value="0"/>
@@ -388,7 +396,8 @@ TEST(UrdfLoaderTest, PercentSignsInTheFileAreNeverPrintfFormats) {
     for (size_t at = named.find(name); at != std::string::npos; at = named.find(name, at + 1)) named.insert(at + 1, "100%n_");
   }
   const UrdfModel model = UrdfModel::FromFile(WriteTemp(named));
-  EXPECT_EQ(model.num_dofs(), 1);
+  ASSERT_EQ(model.num_dofs(), 1);
+  EXPECT_EQ(model.joints()[0].name, "100%n_hinge");  // the file itself, not the '?' copy made for a diagnosis
 }
 
 // urdfdom's diagnosis reaches the handler only through console_bridge's global level: a program that had
