@@ -133,8 +133,7 @@ void Scenario::Validate() const {
     if (!(multiple >= 1) || std::abs(log_period - multiple * dt) > 1e-12 * std::max(1.0, log_period)) {
       throw std::invalid_argument(fmt::format(
           "scenario: 'simulation.log_period' ({} s) must be a whole multiple of 'simulation.dt' ({} s) with the "
-          "fixed-step integrator '{}': logging between steps would cut them short; use 0 to log every step "
-          "(paper_comparison --log-period)",
+          "fixed-step integrator '{}': logging between steps would cut them short; use 0 to log every step",
           log_period, dt, integrator));
     }
   }

@@ -19,10 +19,13 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
 #include "diagrams/paper_loop.h"
@@ -41,6 +44,14 @@ using nlohmann::json;
 struct BadInput : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
+
+// The options that set a scenario's fields, and those fields as the library's messages quote them.
+constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
+    {"--t-final", "'simulation.t_final'"}, {"--dt", "'simulation.dt'"},
+    {"--rtol", "'simulation.rtol'"},       {"--atol", "'simulation.atol'"},
+    {"--log-period", "'simulation.log_period'"}, {"--integrator", "'simulation.integrator'"},
+    {"--q0", "'initial.q'"},               {"--qdot0", "'initial.qdot'"},
+    {"--plant", "'plant.model'"}};
 
 Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
   const auto bad = [&] {
@@ -325,12 +336,17 @@ int main(int argc, char** argv) {
     try {
       scenario.Validate();
     } catch (const std::invalid_argument& e) {
-      if (scenario_file.empty()) throw;
+      // The library names the scenario's fields; the user of this program may have set them by options.
+      std::vector<std::string> setters;
       bool options = false;
-      for (const char* option : {"--t-final", "--dt", "--rtol", "--atol", "--log-period", "--q0", "--qdot0", "--plant", "--integrator"}) {
+      for (const auto& [option, field] : kScenarioOptions) {
         options |= app.count(option) > 0;
+        if (std::string_view(e.what()).find(field) != std::string_view::npos) setters.push_back(option);
       }
-      throw BadInput(fmt::format("scenario '{}'{}: {}", scenario_file, options ? " with the command-line options" : "", e.what()));
+      const std::string hint = setters.empty() ? "" : fmt::format(" (set by {})", fmt::join(setters, ", "));
+      if (scenario_file.empty()) throw BadInput(fmt::format("{}{}", e.what(), hint));
+      throw BadInput(fmt::format("scenario '{}'{}: {}{}", scenario_file, options ? " with the command-line options" : "",
+                                 e.what(), hint));
     }
     // A step option the integrator does not use was accepted and ignored (and --dt then printed in the report).
     const bool error_controlled = scenario.error_controlled();

@@ -1494,7 +1494,15 @@ std::vector<ExampleRow> ExampleRows() {
       {"cli_log_period_negative", "--log-period -0.5 --out {out}", 2, {"--log-period: must be >= 0 (0 = every step), got -0.5"}},
       // --dt alone against the default log_period 0.01: the message says how to mend it.
       {"cli_dt_not_dividing_the_log_period", "--dt 0.003 --out {out}", 2,
-       {"'simulation.log_period' (0.01 s) must be a whole multiple of 'simulation.dt' (0.003 s)", "--log-period"}},
+       {"'simulation.log_period' (0.01 s) must be a whole multiple of 'simulation.dt' (0.003 s)",
+        "use 0 to log every step (set by --dt, --log-period)"}},
+      // The library's message names the fields; the program adds the options that set them, entries too.
+      {"cli_t_final_below_dt_names_the_options", "--t-final 0.0005 --out {out}", 2,
+       {"'simulation.dt' (0.001) exceeds 'simulation.t_final' (0.0005) (set by --t-final, --dt)"}},
+      {"cli_scenario_field_names_its_options", "--scenario {dir}/s.json --out {out}", 2,
+       {"s.json': scenario: 'simulation.log_period' (0.0015 s) must be a whole multiple of 'simulation.dt' (0.001 s)",
+        "use 0 to log every step (set by --dt, --log-period)"},
+       {{"s.json", R"({"simulation": {"log_period": 0.0015}})"}}},
       // A file's own error, no option given: named with the file alone.
       {"cli_scenario_invalid_without_options", "--scenario {dir}/s.json --out {out}", 2,
        {"s.json': scenario: 'simulation.dt' (0.001) exceeds 'simulation.t_final' (0.0005)"},
@@ -1630,7 +1638,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 298u) << "update the count when adding rows";
+  EXPECT_EQ(count, 300u) << "update the count when adding rows";
 }
 
 }  // namespace
