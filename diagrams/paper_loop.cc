@@ -23,7 +23,20 @@ std::string ToString(ControllerKind kind) { return kind == ControllerKind::kBlf 
 
 namespace {
 
-std::vector<std::string> Columns(const std::string& name) { return {name + "_1", name + "_2"}; }
+// name_1 … name_size, for a vector.
+std::vector<std::string> Columns(const std::string& name, int size) {
+  std::vector<std::string> columns;
+  for (int i = 1; i <= size; ++i) columns.push_back(fmt::format("{}_{}", name, i));
+  return columns;
+}
+
+// name_ij for row i, column j of an n×n matrix stored column-major: name_11, name_21, …, name_nn.
+std::vector<std::string> MatrixColumns(const std::string& name, int n) {
+  std::vector<std::string> columns;
+  for (int j = 1; j <= n; ++j)
+    for (int i = 1; i <= n; ++i) columns.push_back(fmt::format("{}_{}{}", name, i, j));
+  return columns;
+}
 
 std::unique_ptr<System> MakePlant(const Scenario& s, const std::shared_ptr<const models::TwoLinkArm>& arm) {
   if (s.plant == PlantKind::kAnalytic) return std::make_unique<systems::ManipulatorPlant>(arm);
@@ -55,6 +68,9 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   const OutputPortBase* tau = nullptr;
   const OutputPortBase* e = nullptr;
   const OutputPortBase* r = nullptr;
+  const OutputPortBase* theta_hat = nullptr;
+  // The BLF controller's filter and gain states, logged after θ̂ (shared/notes/paper.md: keep K_d and log it).
+  std::vector<std::pair<const char*, const OutputPortBase*>> blf_states;
   if (kind == ControllerKind::kBlf) {
     auto* controller = builder.AddNamedSystem(
         "controller", std::make_unique<systems::BlfAdaptiveController>(arm, s.blf_gains()));
@@ -71,6 +87,9 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     tau = &saturation->get_output_port();
     e = &controller->get_e_output();
     r = &controller->get_r_output();
+    theta_hat = &controller->get_theta_hat_output();
+    blf_states = {{"r1", &controller->get_r1_output()}, {"K_d", &controller->get_K_d_output()},
+                  {"K_2", &controller->get_K_2_output()}};
   } else {
     auto* controller = builder.AddNamedSystem(
         "controller", std::make_unique<systems::ClassicalAdaptiveController>(arm, s.classical_gains()));
@@ -84,17 +103,31 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     tau = &controller->get_tau_output();
     e = &controller->get_e_output();
     r = &controller->get_r_output();
+    theta_hat = &controller->get_theta_hat_output();
   }
 
   const double expected_step = s.log_period > 0 ? s.log_period : s.dt;
-  const std::pair<const char*, const OutputPortBase*> logged[] = {
-      {"q", &q}, {"qdot", &qdot}, {"q_d", &reference->get_q_d_output()}, {"qdot_d", &reference->get_qdot_d_output()},
-      {"e", e},  {"r", r},        {"tau", tau}};
-  for (const auto& [name, port] : logged) {
+  struct Logged {
+    std::string name;
+    const OutputPortBase* port;
+    std::vector<std::string> columns;
+  };
+  std::vector<Logged> logged{{"q", &q, Columns("q", 2)},
+                             {"qdot", &qdot, Columns("qdot", 2)},
+                             {"q_d", &reference->get_q_d_output(), Columns("q_d", 2)},
+                             {"qdot_d", &reference->get_qdot_d_output(), Columns("qdot_d", 2)},
+                             {"e", e, Columns("e", 2)},
+                             {"r", r, Columns("r", 2)},
+                             {"tau", tau, Columns("tau", 2)},
+                             {"theta_hat", theta_hat, Columns("theta_hat", 3)}};
+  for (const auto& [name, port] : blf_states) {
+    logged.push_back({name, port, port->size() == 2 ? Columns(name, 2) : MatrixColumns(name, 2)});
+  }
+  for (const Logged& l : logged) {
     auto* logger = builder.AddNamedSystem(
-        fmt::format("log_{}", name),
-        std::make_unique<systems::VectorLogger>(2, s.log_period, Columns(name), s.t_final, expected_step));
-    builder.Connect(*port, logger->get_input_port());
+        fmt::format("log_{}", l.name),
+        std::make_unique<systems::VectorLogger>(l.port->size(), s.log_period, l.columns, s.t_final, expected_step));
+    builder.Connect(*l.port, logger->get_input_port());
     loop.loggers.push_back(logger);
   }
   auto monitor = [&](const char* name, const OutputPortBase& port, double bound, bool strict) {
@@ -176,6 +209,8 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
   result.q = loop.monitor_q->GetRecord(diagram.GetSubsystemContext(*loop.monitor_q, context));
   result.qdot = loop.monitor_qdot->GetRecord(diagram.GetSubsystemContext(*loop.monitor_qdot, context));
   result.tau = loop.monitor_tau->GetRecord(diagram.GetSubsystemContext(*loop.monitor_tau, context));
+  // Both controllers keep θ̂ first in their state.
+  result.final_theta_hat = diagram.GetSubsystemContext(*loop.controller, context).get_continuous_state().head(3);
 
   // Every logger samples at the same events, so their logs line up row by row.
   std::vector<const systems::VectorLog*> logs;

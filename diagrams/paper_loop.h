@@ -23,14 +23,17 @@ std::string ToString(ControllerKind kind);
 ///   reference ─▶ controller ─▶ saturation ─▶ plant ─┐      (classical: no saturation, no τ feedback)
 ///        ▲            ▲  ▲__________τ_______│       │
 ///        │            └──────── q, q̇ ───────────────┘
-/// Loggers record r, e, q, q̇, τ, q_d, q̇_d; norm monitors watch ‖r‖ < κ, ‖q‖ < β₁, ‖q̇‖ < β₂, ‖τ‖ ≤ τ_max at
+/// Loggers record q, q̇, q_d, q̇_d, e, r, τ and the adaptive state (θ̂; the BLF controller's r₁, K_d, K₂ too);
+/// norm monitors watch ‖r‖ < κ, ‖q‖ < β₁, ‖q̇‖ < β₂, ‖τ‖ ≤ τ_max at
 /// every integrator step.
 struct PaperLoop {
   ControllerKind controller_kind;
   std::unique_ptr<Diagram> diagram;
   const System* plant = nullptr;
   const System* controller = nullptr;
-  /// Loggers in CSV column order: q, qdot, q_d, qdot_d, e, r, tau.
+  /// Loggers in CSV column order: q, qdot, q_d, qdot_d, e, r, tau (two columns each, name_1 and name_2),
+  /// theta_hat (θ̂ = [p3, fd1, fd2]: theta_hat_1..3), then for the BLF controller r1 (r1_1, r1_2), K_d and
+  /// K_2 (K_d_11, K_d_21, K_d_12, K_d_22: row and column, column-major).
   std::vector<const systems::VectorLogger*> loggers;
   const systems::NormMonitor* monitor_r = nullptr;
   const systems::NormMonitor* monitor_q = nullptr;
@@ -65,6 +68,8 @@ struct RunResult {
   /// ‖e‖ at end_time (a failed run: at its last logged sample) and its RMS over time; set when has_tracking.
   double final_norm_e = 0, rms_norm_e = 0;
   bool has_tracking = false;  ///< false when nothing was logged (a run refused at its start)
+  /// The controller's θ̂ = [p̂3, f̂d1, f̂d2] at end_time (a failed run: its last accepted step).
+  Eigen::VectorXd final_theta_hat;
   SimulatorStatistics stats;
   double wall_s = 0;          ///< s of wall-clock time in Initialize and AdvanceTo, a failed run's too
   /// "t" then every logged column; rows at the loggers' sample times (kept up to a failure).

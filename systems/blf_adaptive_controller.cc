@@ -153,6 +153,9 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
       },
       std::vector<int>{0, 1, 2, 3});
   theta_hat_ = &DeclareStateOutputPort("theta_hat", theta_hat_offset(), m_);
+  r1_ = &DeclareStateOutputPort("r1", r1_offset(), n_);
+  K_d_ = &DeclareStateOutputPort("K_d", Kd_offset(), n_ * n_);
+  K_2_ = &DeclareStateOutputPort("K_2", K2_offset(), n_ * n_);
   DeclareInitializationEvent([this](Context& c) { return CheckInitialBarrier(c); });
 }
 

@@ -41,7 +41,8 @@ class BarrierBreach : public std::runtime_error {
 ///
 /// Inputs: "q", "qdot" (n), "q_d", "qdot_d", "qddot_d" (n), "tau" (n: the applied, saturated torque).
 /// Outputs: "v" (n, the auxiliary input; depends on the first five inputs, *not* on "tau", so feeding the
-/// saturated torque back is no algebraic loop), "r" (n), "e" (n), "barrier" (1: κ² − rᵀr), "theta_hat" (m).
+/// saturated torque back is no algebraic loop), "r" (n), "e" (n), "barrier" (1: κ² − rᵀr), and copies of
+/// the adaptive state to log: "theta_hat" (m), "r1" (n), "K_d" (n², column-major), "K_2" (n², column-major).
 /// State: θ̂ (m), r₁ (n), K_d (n×n, column-major), K₂ (n×n), all starting at zero.
 /// Numeric parameters: "alpha", "kappa", "K1", "Gamma", "Gamma_d", "Gamma_2" (matrices column-major).
 ///
@@ -75,6 +76,9 @@ class BlfAdaptiveController final : public LeafSystem {
   const OutputPort<Eigen::VectorXd>& get_e_output() const { return *e_; }
   const OutputPort<Eigen::VectorXd>& get_barrier_output() const { return *barrier_; }
   const OutputPort<Eigen::VectorXd>& get_theta_hat_output() const { return *theta_hat_; }
+  const OutputPort<Eigen::VectorXd>& get_r1_output() const { return *r1_; }
+  const OutputPort<Eigen::VectorXd>& get_K_d_output() const { return *K_d_; }
+  const OutputPort<Eigen::VectorXd>& get_K_2_output() const { return *K_2_; }
 
   /// Offsets of θ̂, r₁, K_d, K₂ in the continuous state.
   int theta_hat_offset() const { return 0; }
@@ -107,6 +111,9 @@ class BlfAdaptiveController final : public LeafSystem {
   const OutputPort<Eigen::VectorXd>* e_;
   const OutputPort<Eigen::VectorXd>* barrier_;
   const OutputPort<Eigen::VectorXd>* theta_hat_;
+  const OutputPort<Eigen::VectorXd>* r1_;
+  const OutputPort<Eigen::VectorXd>* K_d_;
+  const OutputPort<Eigen::VectorXd>* K_2_;
 };
 
 /// Upper limit (√5 − 1)/2 of α in the paper's theorem.

@@ -87,6 +87,7 @@ json ControllerJson(const RunResult& r) {
   c["max_norm_tau"] = norm(r.tau);
   c["final_norm_e"] = r.has_tracking ? json(r.final_norm_e) : json(nullptr);
   c["rms_norm_e"] = r.has_tracking ? json(r.rms_norm_e) : json(nullptr);
+  c["final_theta_hat"] = std::vector<double>(r.final_theta_hat.data(), r.final_theta_hat.data() + r.final_theta_hat.size());
   c["satisfied"] = {{"r", r.satisfied_r()}, {"q", r.satisfied_q()}, {"qdot", r.satisfied_qdot()}, {"tau", r.satisfied_tau()}};
   c["stats"] = {{"steps", r.stats.steps},
                 {"derivative_evaluations", r.stats.derivative_evaluations},
@@ -157,6 +158,13 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   };
   md += fmt::format("| final ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::final_norm_e), value(classical, &RunResult::final_norm_e));
   md += fmt::format("| RMS ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::rms_norm_e), value(classical, &RunResult::rms_norm_e));
+  const auto theta_hat = [](const RunResult* r) {
+    if (r == nullptr || r->final_theta_hat.size() != 3) return std::string("–");
+    return fmt::format("[{:.4g}, {:.4g}, {:.4g}]", r->final_theta_hat[0], r->final_theta_hat[1], r->final_theta_hat[2]);
+  };
+  const Eigen::VectorXd theta = kappa::models::TwoLinkArm().true_parameters();  // a copy: the arm is a temporary
+  md += fmt::format("| θ̂ = [p̂₃, f̂d₁, f̂d₂] at the end (the analytic arm's θ = [{:g}, {:g}, {:g}]) | {} | {} |\n",
+                    theta[0], theta[1], theta[2], theta_hat(blf), theta_hat(classical));
   md += "\n## Design checks (before simulating)\n\n";
   md += fmt::format("δ₁ = {:.4f}, δ₂ = {:.4f}, δ = {:.4f}, κ = αδ/(1+α) = {:.4f}\n\n", design.delta1, design.delta2,
                     design.delta, design.kappa);
@@ -201,7 +209,7 @@ namespace fs = std::filesystem;
 /// this run did not write (another controller, --no-plots) is removed rather than left beside it.
 constexpr const char* kOutputs[] = {"report.json", "report.md", "diagram.dot", "diagram.png", "blf.csv", "classical.csv",
                                     "fig1_filtered_error.png", "fig2_tracking_error.png", "fig3_position.png",
-                                    "fig4_velocity.png", "fig5_input.png"};
+                                    "fig4_velocity.png", "fig5_input.png", "fig6_estimates.png"};
 
 /// Moves this run's outputs from `staging` into `out` and removes the earlier run's that it did not write.
 /// Every target is checked first (absent or a file), so that a folder in the way stops the publication
@@ -457,6 +465,9 @@ int main(int argc, char** argv) {
                                        "--beta1", fmt::format("{:.17g}", scenario.design.beta1),
                                        "--beta2", fmt::format("{:.17g}", scenario.design.beta2),
                                        "--tau-max", fmt::format("{:.17g}", scenario.design.tau_max)};
+      const Eigen::VectorXd theta = kappa::models::TwoLinkArm().true_parameters();  // a copy: the arm is a temporary
+      plot.push_back("--theta");
+      plot.push_back(fmt::format("{:.17g},{:.17g},{:.17g}", theta[0], theta[1], theta[2]));
       for (const auto& r : runs) {
         const std::string name = kappa::diagrams::ToString(r.controller);
         plot.push_back("--" + name);

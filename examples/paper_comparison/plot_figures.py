@@ -3,6 +3,7 @@
 
 fig1 ||r|| with kappa, fig2 e, fig3 q with q_d, fig4 qdot with qdot_d and the velocity bound,
 fig5 tau with tau_max (and the per-joint limit tau_max/sqrt(n)). Both controllers on each figure.
+Beyond the paper's five, fig6 the parameter estimates theta_hat with the arm's true theta (--theta).
 Uses matplotlib from Debian (python3-matplotlib), headless.
 """
 import argparse
@@ -64,6 +65,7 @@ def main():
     p.add_argument("--beta1", type=float, required=True)
     p.add_argument("--beta2", type=float, required=True)
     p.add_argument("--tau-max", type=float, required=True)
+    p.add_argument("--theta", help="the arm's true parameters, comma-separated (drawn on fig6)")
     a = p.parse_args()
     runs = {k: read(v) for k, v in (("blf", a.blf), ("classical", a.classical)) if v}
     if not runs:
@@ -137,6 +139,24 @@ def main():
     axes[0].set_title(f"Fig. 5 — control input (per joint ±τ_max/√n = ±{limit:.3f})")
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig5_input.png")
+
+    estimates = {key: joints(cols, "theta_hat") for key, cols in runs.items()}
+    m = len(next(iter(estimates.values())))
+    theta = [float(v) for v in a.theta.split(",")] if a.theta else []
+    if theta and len(theta) != m:
+        raise ValueError(f"--theta has {len(theta)} values, the logs have {m} estimates")
+    fig, axes = plt.subplots(m, 1, figsize=(7, 2.2 * m), sharex=True)
+    # Estimates of θ = [p₃, fd₁, fd₂] (the combining hat does not render in matplotlib's fonts).
+    names = ["p₃ (kg·m²)", "fd₁ (N·m·s)", "fd₂ (N·m·s)"] if m == 3 else [f"θ{i + 1}" for i in range(m)]
+    for i, ax in enumerate(axes):
+        each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "theta_hat")[i], color=col, ls=ls, label=l))
+        if theta:
+            ax.axhline(theta[i], color="k", ls=":", label=f"true {theta[i]:g}")
+        ax.set(ylabel=names[i])
+        ax.legend(fontsize=8)
+    axes[0].set_title("Fig. 6 — estimates of the unknown parameters θ (not in the paper)")
+    axes[-1].set(xlabel="time (s)")
+    save(fig, a.out, "fig6_estimates.png")
 
 
 if __name__ == "__main__":

@@ -1406,7 +1406,9 @@ void CheckBreachReport(const fs::path& out) {
   std::ifstream csv(out / "blf.csv");
   std::string header, line, last;
   std::getline(csv, header);
-  EXPECT_EQ(header, "t,q_1,q_2,qdot_1,qdot_2,q_d_1,q_d_2,qdot_d_1,qdot_d_2,e_1,e_2,r_1,r_2,tau_1,tau_2");
+  EXPECT_EQ(header,
+            "t,q_1,q_2,qdot_1,qdot_2,q_d_1,q_d_2,qdot_d_1,qdot_d_2,e_1,e_2,r_1,r_2,tau_1,tau_2,theta_hat_1,theta_hat_2,"
+            "theta_hat_3,r1_1,r1_2,K_d_11,K_d_21,K_d_12,K_d_22,K_2_11,K_2_21,K_2_12,K_2_22");
   int rows = 0;
   while (std::getline(csv, line)) {
     ++rows;

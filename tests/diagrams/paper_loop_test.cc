@@ -39,7 +39,9 @@ TEST(PaperLoopTest, BothLoopsBuildWithTheExpectedBlocks) {
   EXPECT_NO_THROW(blf.diagram->GetSubsystemByName("saturation"));
   EXPECT_THAT([&] { classical.diagram->GetSubsystemByName("saturation"); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("no subsystem named 'saturation'")));
-  EXPECT_EQ(blf.loggers.size(), 7u);
+  // q, q̇, q_d, q̇_d, e, r, τ, θ̂; the BLF controller's r₁, K_d, K₂ too.
+  EXPECT_EQ(blf.loggers.size(), 11u);
+  EXPECT_EQ(classical.loggers.size(), 8u);
   // The BLF loop's state: controller θ̂ (3) + r₁ (2) + K_d (4) + K₂ (4), plant (4).
   EXPECT_EQ(blf.diagram->num_continuous_states(), 17);
   EXPECT_EQ(classical.diagram->num_continuous_states(), 7);
@@ -89,6 +91,48 @@ TEST(PaperLoopTest, ABarrierBreachStopsTheRunAndKeepsItsLogs) {
   EXPECT_GT(run.rows.size(), 1u);
   EXPECT_LT(run.end_time, 20.0);
   EXPECT_NEAR(run.rows.back()[0], run.end_time, 0.011);
+}
+
+// The column of `name` in a run's rows.
+int Column(const RunResult& run, const std::string& name) {
+  const auto it = std::find(run.columns.begin(), run.columns.end(), name);
+  if (it == run.columns.end()) throw std::invalid_argument("no column " + name);
+  return static_cast<int>(it - run.columns.begin());
+}
+
+TEST(PaperLoopTest, TheAdaptiveStateIsLoggedAsTheControllerHoldsIt) {
+  // From rest at e(0) = 0 (README): τ₁ saturates at once and r₁ = ∫ K₂ Δτ grows while ‖r‖ stays small.
+  Scenario s = Short(0.3);
+  s.q0 = Eigen::Vector2d(0.0, 2.0);
+  s.qdot0 = Eigen::Vector2d(0.0, 0.0);
+  auto loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult run = RunPaperLoop(s, loop);
+  ASSERT_TRUE(run.completed) << run.failure;
+  ASSERT_EQ(run.rows.back()[0], 0.3);
+  // The last row against the controller's state at the end: θ̂ (0..2), r₁ (3, 4), K_d (5..8), K₂ (9..12).
+  ASSERT_EQ(run.final_theta_hat.size(), 3);
+  const auto& last = run.rows.back();
+  const std::vector<std::string> state_columns{"theta_hat_1", "theta_hat_2", "theta_hat_3", "r1_1", "r1_2",
+                                               "K_d_11", "K_d_21", "K_d_12", "K_d_22",
+                                               "K_2_11", "K_2_21", "K_2_12", "K_2_22"};
+  auto simulator = MakePaperLoopSimulator(s, loop);
+  simulator->AdvanceTo(s.t_final);
+  const auto x = loop.diagram->GetSubsystemContext(*loop.controller, simulator->get_context()).get_continuous_state();
+  for (int k = 0; k < 13; ++k) EXPECT_EQ(last[Column(run, state_columns[k])], x[k]) << state_columns[k];
+  for (int k = 0; k < 3; ++k) EXPECT_EQ(run.final_theta_hat[k], x[k]) << k;
+  // The mechanism the README describes: at 0.3 s r₁ is ~33 (an independent Python RK4 of the paper's laws
+  // gave 33) while ‖r‖ < 0.4, and K₂ has grown from 0 with Δτ's sign.
+  const double r1 = std::hypot(last[Column(run, "r1_1")], last[Column(run, "r1_2")]);
+  const double r = std::hypot(last[Column(run, "r_1")], last[Column(run, "r_2")]);
+  EXPECT_GT(r1, 25.0);
+  EXPECT_LT(r, 0.4);
+  EXPECT_GT(std::abs(last[Column(run, "K_2_11")]), 10.0);
+  // The classical controller logs θ̂ alone.
+  auto classical = BuildPaperLoop(s, ControllerKind::kClassical);
+  const RunResult c = RunPaperLoop(s, classical);
+  EXPECT_NO_THROW(Column(c, "theta_hat_3"));
+  EXPECT_THROW(Column(c, "r1_1"), std::invalid_argument);
+  EXPECT_EQ(c.final_theta_hat[2], c.rows.back()[Column(c, "theta_hat_3")]);
 }
 
 TEST(PaperLoopTest, ProgressReportsDoNotChangeTheSteps) {

@@ -66,6 +66,8 @@ TEST_F(PaperComparisonTest, ReportHasTheSchemaAndThePapersVerdicts) {
       EXPECT_TRUE(r[key].is_number()) << c << "." << key;
     }
     for (const char* key : {"r", "q", "qdot", "tau"}) EXPECT_TRUE(r["satisfied"][key].is_boolean()) << c << "." << key;
+    ASSERT_EQ(r["final_theta_hat"].size(), 3u) << c;
+    for (const auto& v : r["final_theta_hat"]) EXPECT_TRUE(v.is_number()) << c;
     EXPECT_TRUE(r["stats"]["steps"].is_number_integer());
     EXPECT_TRUE(r["stats"]["derivative_evaluations"].is_number_integer());
     EXPECT_TRUE(r["stats"]["wall_s"].is_number());
@@ -84,13 +86,21 @@ TEST_F(PaperComparisonTest, WritesCsvFiguresReportAndDiagram) {
   std::ifstream csv(*out_ / "blf.csv");
   std::string header;
   std::getline(csv, header);
-  EXPECT_EQ(header, "t,q_1,q_2,qdot_1,qdot_2,q_d_1,q_d_2,qdot_d_1,qdot_d_2,e_1,e_2,r_1,r_2,tau_1,tau_2");
+  EXPECT_EQ(header,
+            "t,q_1,q_2,qdot_1,qdot_2,q_d_1,q_d_2,qdot_d_1,qdot_d_2,e_1,e_2,r_1,r_2,tau_1,tau_2,theta_hat_1,theta_hat_2,"
+            "theta_hat_3,r1_1,r1_2,K_d_11,K_d_21,K_d_12,K_d_22,K_2_11,K_2_21,K_2_12,K_2_22");
+  std::ifstream classical_csv(*out_ / "classical.csv");
+  std::getline(classical_csv, header);
+  EXPECT_EQ(header, "t,q_1,q_2,qdot_1,qdot_2,q_d_1,q_d_2,qdot_d_1,qdot_d_2,e_1,e_2,r_1,r_2,tau_1,tau_2,theta_hat_1,"
+                    "theta_hat_2,theta_hat_3");
   for (const char* file : {"classical.csv", "report.md", "diagram.dot", "diagram.png", "fig1_filtered_error.png",
-                           "fig2_tracking_error.png", "fig3_position.png", "fig4_velocity.png", "fig5_input.png"}) {
+                           "fig2_tracking_error.png", "fig3_position.png", "fig4_velocity.png", "fig5_input.png",
+                           "fig6_estimates.png"}) {
     EXPECT_TRUE(fs::exists(*out_ / file)) << file;
     EXPECT_GT(fs::file_size(*out_ / file), 100u) << file;
   }
   EXPECT_THAT(ReadFile(*out_ / "report.md"), HasSubstr("| ‖τ‖ (N·m) | ≤ τ_max = 5 |"));
+  EXPECT_THAT(ReadFile(*out_ / "report.md"), HasSubstr("(the analytic arm's θ = [0.242, 5.3, 1.1]) | ["));
   // Both loops are in the picture: the BLF controller has the applied-torque input, the classical one not.
   const std::string dot = ReadFile(*out_ / "diagram.dot");
   EXPECT_THAT(dot, HasSubstr("subgraph cluster_blf {"));

@@ -135,10 +135,10 @@ TEST(BlfAdaptiveControllerTest, PortsStateAndParameters) {
     EXPECT_EQ(c.get_input_port(i).get_name(), inputs[i]);
     EXPECT_EQ(c.get_input_port(i).size(), 2);
   }
-  const std::vector<std::string> outputs{"v", "r", "e", "barrier", "theta_hat"};
-  const std::vector<int> sizes{2, 2, 2, 1, 3};
-  ASSERT_EQ(c.num_output_ports(), 5);
-  for (int i = 0; i < 5; ++i) {
+  const std::vector<std::string> outputs{"v", "r", "e", "barrier", "theta_hat", "r1", "K_d", "K_2"};
+  const std::vector<int> sizes{2, 2, 2, 1, 3, 2, 4, 4};
+  ASSERT_EQ(c.num_output_ports(), 8);
+  for (int i = 0; i < 8; ++i) {
     EXPECT_EQ(c.get_output_port(i).get_name(), outputs[i]);
     EXPECT_EQ(c.get_output_port(i).size(), sizes[i]);
   }
@@ -178,6 +178,9 @@ TEST(BlfAdaptiveControllerTest, DeclaredFeedthrough) {
   EXPECT_EQ(c.GetDirectFeedthroughInputs(e), (std::vector<int>{q, q_d}));
   EXPECT_EQ(c.GetDirectFeedthroughInputs(barrier), (std::vector<int>{q, qdot, q_d, qdot_d}));
   EXPECT_TRUE(c.GetDirectFeedthroughInputs(theta_hat).empty());
+  for (const auto* state_copy : {&c.get_r1_output(), &c.get_K_d_output(), &c.get_K_2_output()}) {
+    EXPECT_TRUE(c.GetDirectFeedthroughInputs(state_copy->get_index()).empty()) << state_copy->get_name();
+  }
   for (int output = 0; output < c.num_output_ports(); ++output) EXPECT_FALSE(c.HasDirectFeedthrough(tau, output));
 }
 
@@ -214,6 +217,10 @@ TEST(BlfAdaptiveControllerTest, OutputsAndDerivativesMatchThePapersLaws) {
   ExpectNear(c.get_barrier_output().Eval(*context), Eigen::VectorXd::Constant(1, 0.16 - 0.125 * 0.125 - 0.0225), 1e-15,
              "barrier");
   ExpectNear(c.get_theta_hat_output().Eval(*context), theta_hat, 0.0, "theta_hat");
+  // The adaptive state's copies, K_d and K_2 column-major: K_d = [0.2 -0.1; 0.3 0.05] reads 0.2, 0.3, -0.1, 0.05.
+  ExpectNear(c.get_r1_output().Eval(*context), Vec2(0.01, -0.02), 0.0, "r1");
+  ExpectNear(c.get_K_d_output().Eval(*context), Eigen::Vector4d(0.2, 0.3, -0.1, 0.05), 0.0, "K_d");
+  ExpectNear(c.get_K_2_output().Eval(*context), Eigen::Vector4d(0.3, -0.2, 0.1, 0.4), 0.0, "K_2");
   ExpectNear(c.get_v_output().Eval(*context), v, 1e-12, "v");
 
   Eigen::VectorXd xdot(13);
