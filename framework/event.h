@@ -33,10 +33,12 @@ class EventStatus {
   std::string message_;
 };
 
-/// A publish handler: reads the context and may change abstract state only (logs, monitor records).
+/// A publish handler: reads the context and changes abstract state (logs, monitor records). Like every
+/// handler, it may also reset its system's continuous state (a witness's impact map): the simulator goes on
+/// from what it wrote (see Simulator).
 using PublishHandler = std::function<EventStatus(Context&)>;
-/// A discrete-update handler: replaces the system's discrete (and abstract) state in place. All handlers
-/// due at one time read the outputs computed before any of them ran.
+/// A discrete-update handler: replaces the system's discrete (and abstract, or continuous) state in place.
+/// All handlers due at one time read the outputs computed before any of them ran.
 using DiscreteUpdateHandler = std::function<EventStatus(Context&)>;
 
 /// Periodic event times are offset + k·period for integer k ≥ 0, computed by multiplication (never by
@@ -54,7 +56,9 @@ enum class WitnessDirection { kCrossesZero, kPositiveThenNonPositive, kNegativeT
 
 /// A scalar function of a context whose zero crossings the simulator localizes: the step in which it
 /// changes sign is shortened to end within the witness tolerance after the crossing, and the optional
-/// handler then runs.
+/// handler then runs. The sign is compared at the ends of each step: a step that spans two crossings (out
+/// and back, or a bounce's whole flight) shows none, so bound an error-controlled integrator's max_step
+/// below the shortest excursion.
 struct WitnessDeclaration {
   std::string name;
   WitnessDirection direction;

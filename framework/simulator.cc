@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -103,13 +104,39 @@ void Simulator::Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x
 
 EventStatus Simulator::RunHandler(const std::function<EventStatus(Context&)>& handler, int leaf) {
   // The handler had the leaf's mutable context: whatever it wrote (through references it may have taken
-  // before evaluating an output, too) makes that leaf's outputs out of date, even if it threw.
+  // before evaluating an output, too) makes that leaf's outputs out of date, and a continuous state it
+  // wrote is where the run goes on from, even if it threw.
   Context& context = *context_->leaf_contexts()[leaf];
-  struct InvalidateAfter {
+  struct AfterHandler {
+    Simulator& simulator;
     Context& context;
-    ~InvalidateAfter() { context.Invalidate(); }
-  } invalidate_after{context};
-  return handler(context);
+    int leaf;
+    ~AfterHandler() {
+      context.Invalidate();
+      simulator.state_adopted_ = simulator.AdoptContinuousState(leaf);
+    }
+  };
+  state_adopted_ = false;
+  std::optional<EventStatus> status;
+  {
+    const AfterHandler after{*this, context, leaf};
+    status.emplace(handler(context));
+  }
+  // A written NaN names its entry here (after a throw, at the next AdvanceTo's check of the state).
+  if (state_adopted_) CheckContinuousState();
+  return std::move(*status);
+}
+
+bool Simulator::AdoptContinuousState(int leaf) noexcept {
+  if (leaf < 0) return false;
+  const auto written = context_->leaf_contexts()[leaf]->get_continuous_state();
+  if (written.size() == 0) return false;
+  auto held = x_.segment(written.data() - context_->get_continuous_state().data(), written.size());
+  if (held == written) return false;
+  // An impact, a reset map: the integrator's carried derivative belongs to the old state.
+  held = written;
+  integrator_->Reset();
+  return true;
 }
 
 bool Simulator::HandleStatus(const EventStatus& status, int leaf) {

@@ -43,6 +43,10 @@ struct SimulatorStatus {
 /// then the periodic publishes (which see the updated discrete state). After Initialize(), AdvanceTo performs no heap allocation (a
 /// logger's amortized storage growth aside).
 ///
+/// Any handler (per-step, periodic, witness, initialization) may also write its leaf's continuous state
+/// (an impact, a reset map): the run goes on from what it wrote, at the same time, with the integrator's
+/// carried derivative dropped; later handlers of the same time and the witnesses see the new state.
+///
 /// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, a derivative,
 /// the continuous state (checked after every step) or a discrete state, a handler that failed, an
 /// integrator that cannot meet its tolerance. The context keeps everything up to the failure (e.g. what
@@ -115,8 +119,12 @@ class Simulator {
   };
 
   void Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
-  /// Runs an event handler of leaf `leaf` on its mutable context, then invalidates that context.
+  /// Runs an event handler of leaf `leaf` on its mutable context, then invalidates that context and adopts
+  /// the continuous state it wrote (checked finite when the handler returned).
   EventStatus RunHandler(const std::function<EventStatus(Context&)>& handler, int leaf);
+  /// Makes leaf `leaf`'s continuous state in the context, where a handler may have written it, the state
+  /// the run goes on from; true (and the integrator reset) if it differed.
+  bool AdoptContinuousState(int leaf) noexcept;
   void EvaluateWitnesses(std::vector<double>* values);
   bool Triggered(int i, double before, double after) const;
   void LocateWitnessCrossing(double t0);
@@ -159,6 +167,7 @@ class Simulator {
   bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run
   bool stop_requested_ = false;
+  bool state_adopted_ = false;  ///< the last handler's leaf wrote its continuous state
   std::function<EventStatus(const Context&)> monitor_;
 };
 

@@ -56,6 +56,114 @@ TEST(SimulatorTest, WitnessLocatesACrossingAtAKnownTime) {
   }
 }
 
+// A ball dropped from h0 under gravity g, state [h, v]; at each impact (h falling through 0) its handler
+// sets v to −e·v. `poison` makes the third impact write a NaN instead.
+class BouncingBall final : public LeafSystem {
+ public:
+  BouncingBall(double h0, double e, bool poison = false) {
+    DeclareContinuousState(Eigen::Vector2d(h0, 0.0), {"h", "v"});
+    DeclareWitnessFunction("impact", WitnessDirection::kPositiveThenNonPositive,
+                           [](const Context& c) { return c.get_continuous_state()[0]; },
+                           [this, e, poison](Context& c) {
+                             impacts.push_back(c.get_time());
+                             auto x = c.get_mutable_continuous_state();
+                             x[1] = poison && impacts.size() == 3 ? std::nan("") : -e * x[1];
+                             return EventStatus::Succeeded();
+                           });
+  }
+  static constexpr double kG = 9.81;
+  mutable std::vector<double> impacts;
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d[0] = c.get_continuous_state()[1];
+    d[1] = -kG;
+  }
+};
+
+TEST(SimulatorTest, AWitnessHandlerThatResetsTheContinuousStateIsWhereTheRunGoesOn) {
+  // From h0 = 1 at rest: impacts at t₁ = √(2 h0 / g), then t₁ + 2e t₁, + 2e² t₁, … (flight k lasts 2eᵏ t₁).
+  // The handler's write used to be dropped: the ball fell through the floor after the first impact.
+  const double e = 0.8, t1 = std::sqrt(2.0 / BouncingBall::kG);
+  for (const char* method : {"rk4", "dopri5"}) {
+    BouncingBall ball(1.0, e);
+    Simulator simulator(ball);
+    IntegratorConfig config;
+    config.fixed_step = 0.01;
+    config.rtol = config.atol = 1e-10;
+    // dopri5 integrates the parabola exactly, so its error estimate lets the step grow past a whole flight:
+    // a step from one impact to below the floor again shows the witness no sign change.
+    config.max_step = 0.05;
+    simulator.set_integrator(MakeIntegrator(method, config));
+    simulator.AdvanceTo(2.0);
+    std::vector<double> expected{t1};
+    while (expected.size() < 4) expected.push_back(expected.back() + 2 * t1 * std::pow(e, expected.size()));
+    ASSERT_EQ(ball.impacts.size(), 3u) << method;  // the fourth is at 2.29 s
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(ball.impacts[k], expected[k], 1e-9) << method << " impact " << k;
+    // Rising again after the last impact: at 2 s, h = v₃ τ − g τ²/2 with τ = 2 − t₃, v₃ = e³ g t₁.
+    const double tau = 2.0 - expected[2], v3 = std::pow(e, 3) * BouncingBall::kG * t1;
+    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], v3 * tau - 0.5 * BouncingBall::kG * tau * tau, 1e-8)
+        << method;
+    EXPECT_EQ(simulator.get_statistics().witness_triggers, 3);
+  }
+}
+
+TEST(SimulatorTest, ANonFiniteStateWrittenByAHandlerNamesTheEntry) {
+  BouncingBall ball(1.0, 0.8, /*poison=*/true);
+  ball.set_name("ball");
+  Simulator simulator(ball);
+  EXPECT_THAT([&] { simulator.AdvanceTo(3.0); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("system 'ball'"), HasSubstr("continuous state v is nan"))));
+  EXPECT_EQ(ball.impacts.size(), 3u);
+}
+
+// ẋ = 1, reset to 0 by a periodic discrete update every 0.5 s; a witness on x = 0.3 records its crossings
+// and a per-step publish counts its calls.
+class ResetRamp final : public LeafSystem {
+ public:
+  ResetRamp() {
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclarePeriodicDiscreteUpdateEvent(0.5, 0.5, [](Context& c) {
+      c.get_mutable_continuous_state()[0] = 0.0;
+      return EventStatus::Succeeded();
+    });
+    DeclareWitnessFunction("x = 0.3", WitnessDirection::kNegativeThenNonNegative,
+                           [](const Context& c) { return c.get_continuous_state()[0] - 0.3; },
+                           [this](Context& c) {
+                             crossings.push_back(c.get_time());
+                             return EventStatus::Succeeded();
+                           });
+    DeclarePerStepPublishEvent([this](Context& c) {
+      publishes.push_back(c.get_time());
+      return EventStatus::Succeeded();
+    });
+  }
+  mutable std::vector<double> crossings, publishes;
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+TEST(SimulatorTest, APeriodicUpdateThatResetsTheContinuousStateTakesEffect) {
+  // x(t) = t mod 0.5: the witness crosses at 0.3, 0.8, 1.3, 1.8. The reset was dropped but seen by the
+  // witness for an instant, which then "crossed" at 0.5, 1.0 and 1.5.
+  ResetRamp ramp;
+  Simulator simulator(ramp);
+  IntegratorConfig config;
+  config.fixed_step = 0.1;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  simulator.AdvanceTo(1.0);
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.0, 0.0) << "the reset at t = 1 itself";
+  const std::size_t publishes_at_one = ramp.publishes.size();
+  // The next call goes on from the reset state: no new segment, so no second publish at t = 1.
+  simulator.AdvanceTo(1.95);
+  ASSERT_EQ(ramp.crossings.size(), 4u);
+  for (int k = 0; k < 4; ++k) EXPECT_NEAR(ramp.crossings[k], 0.3 + 0.5 * k, 1e-9) << k;
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.45, 1e-12);
+  ASSERT_GT(ramp.publishes.size(), publishes_at_one);
+  EXPECT_GT(ramp.publishes[publishes_at_one], 1.0);
+}
+
 TEST(SimulatorTest, WitnessOnAnOscillatorFindsTheZerosOfCosine) {
   // x = cos t crosses zero at π/2 + kπ.
   class ZeroWatcher final : public LeafSystem {
