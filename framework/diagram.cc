@@ -393,40 +393,62 @@ std::string Escape(const std::string& text, const char* specials) {
 }
 
 std::string EscapeQuoted(const std::string& text) { return Escape(text, "\""); }
-// A name inside a record label: the record syntax's own characters as well.
-std::string EscapeRecord(const std::string& text) { return Escape(text, "{}|<>\" "); }
+
+// A name inside an HTML-like label: the markup characters as entities, line breaks as <BR/>.
+std::string EscapeHtml(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      case '\n': out += "<BR/>"; break;
+      case '\r': break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
+// A column of port cells ("i0", "i1", … or "o0", …), or nothing for no ports.
+std::string PortColumn(const System& s, bool inputs) {
+  const int n = inputs ? s.num_input_ports() : s.num_output_ports();
+  if (n == 0) return "";
+  std::string cells;
+  for (int p = 0; p < n; ++p) {
+    const std::string& name = inputs ? s.get_input_port(p).get_name() : s.get_output_port(p).get_name();
+    cells += fmt::format("<TR><TD PORT=\"{}{}\">{}</TD></TR>", inputs ? 'i' : 'o', p, EscapeHtml(name));
+  }
+  return fmt::format("<TD><TABLE BORDER=\"0\" CELLBORDER=\"1\" CELLSPACING=\"0\">{}</TABLE></TD>", cells);
+}
 
 }  // namespace
 
-void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& prefix, const std::string& indent) const {
+// Leaves are HTML-like tables (inputs | name | outputs): Graphviz 2.43 loses an edge between record-shaped
+// nodes on one rank inside a cluster ("flat edge between adjacent nodes one of which has a record shape"),
+// and failed on a diagram nested two deep. Clusters are named by their path of subsystem indices, unique
+// at any depth (the first leaf's index was shared by a diagram and its first subdiagram).
+void Diagram::EmitDot(std::string* out, int leaf_begin, const std::string& prefix, const std::string& cluster,
+                      const std::string& indent) const {
   for (size_t k = 0; k < systems_.size(); ++k) {
     const System& s = *systems_[k];
     const int first = leaf_begin + leaf_begin_[k];
     if (s.is_diagram()) {
-      *out += fmt::format("{}subgraph cluster_{}{} {{\n{}  label=\"{}\";\n", indent, prefix, first, indent,
+      const std::string id = cluster.empty() ? std::to_string(k) : fmt::format("{}_{}", cluster, k);
+      *out += fmt::format("{}subgraph cluster_{}{} {{\n{}  label=\"{}\";\n", indent, prefix, id, indent,
                           EscapeQuoted(s.get_name()));
-      static_cast<const Diagram&>(s).EmitDot(out, first, prefix, indent + "  ");
+      static_cast<const Diagram&>(s).EmitDot(out, first, prefix, id, indent + "  ");
       *out += indent + "}\n";
       continue;
     }
-    std::string ins, outs;
-    for (int p = 0; p < s.num_input_ports(); ++p) {
-      ins += fmt::format("{}<i{}> {}", p ? "|" : "", p, EscapeRecord(s.get_input_port(p).get_name()));
-    }
-    for (int p = 0; p < s.num_output_ports(); ++p) {
-      outs += fmt::format("{}<o{}> {}", p ? "|" : "", p, EscapeRecord(s.get_output_port(p).get_name()));
-    }
-    std::string label = "{";
-    if (!ins.empty()) label += "{" + ins + "}|";
-    label += EscapeRecord(s.get_name());
-    if (!outs.empty()) label += "|{" + outs + "}";
-    label += "}";
-    *out += fmt::format("{}{}L{} [label=\"{}\"];\n", indent, prefix, first, label);
+    *out += fmt::format("{}{}L{} [shape=plaintext, label=<<TABLE BORDER=\"1\" CELLBORDER=\"0\" CELLSPACING=\"0\" CELLPADDING=\"0\"><TR>{}<TD CELLPADDING=\"4\">{}</TD>{}</TR></TABLE>>];\n",
+                        indent, prefix, first, PortColumn(s, true), EscapeHtml(s.get_name()), PortColumn(s, false));
   }
 }
 
 void Diagram::EmitDotGraph(std::string* out, const std::string& prefix, const std::string& indent) const {
-  EmitDot(out, 0, prefix, indent);
+  EmitDot(out, 0, prefix, "", indent);
   for (int j = 0; j < num_input_ports(); ++j) {
     *out += fmt::format("{}{}in{} [shape=plaintext, label=\"{}\"];\n", indent, prefix, j,
                         EscapeQuoted(get_input_port(j).get_name()));
@@ -449,7 +471,7 @@ void Diagram::EmitDotGraph(std::string* out, const std::string& prefix, const st
 }
 
 std::string Diagram::ToDot() const {
-  std::string out = fmt::format("digraph \"{}\" {{\n  rankdir=LR;\n  node [shape=record, fontsize=10];\n",
+  std::string out = fmt::format("digraph \"{}\" {{\n  rankdir=LR;\n  node [shape=plaintext, fontsize=10];\n",
                                 EscapeQuoted(get_name()));
   EmitDotGraph(&out, "", "  ");
   out += "}\n";

@@ -78,7 +78,10 @@ class Diagram final : public System {
   Source ResolveOutput(int system, int port) const;
   void ComputeEvaluationOrder();
   std::string DescribeLeafPort(int leaf, int port, bool input) const;
-  void EmitDot(std::string* out, int leaf_begin, const std::string& prefix, const std::string& indent) const;
+  /// Nodes of this diagram's leaves (first leaf index `leaf_begin`) and clusters of its subdiagrams, named
+  /// after `prefix`; `cluster` is this diagram's path of subsystem indices ("" at the top).
+  void EmitDot(std::string* out, int leaf_begin, const std::string& prefix, const std::string& cluster,
+               const std::string& indent) const;
   void EmitDotGraph(std::string* out, const std::string& prefix, const std::string& indent) const;
   const Context* FindSubsystemContext(const System& subsystem, const Context& context) const;
 

@@ -417,7 +417,7 @@ int main(int argc, char** argv) {
 
     std::vector<RunResult> runs;
     // One picture of every loop run, side by side (they differ in the controller block).
-    std::string dot = "digraph \"paper_comparison\" {\n  rankdir=LR;\n  node [shape=record, fontsize=10];\n";
+    std::string dot = "digraph \"paper_comparison\" {\n  rankdir=LR;\n  node [shape=plaintext, fontsize=10];\n";
     for (const auto& loop : loops) {
       const std::string name = kappa::diagrams::ToString(loop.controller_kind);
       dot += loop.diagram->ToDotSubgraph(name, fmt::format("{} controller", name));

@@ -46,7 +46,7 @@ TEST(PaperLoopTest, BothLoopsBuildWithTheExpectedBlocks) {
   EXPECT_EQ(blf.diagram->num_continuous_states(), 17);
   EXPECT_EQ(classical.diagram->num_continuous_states(), 7);
   const std::string dot = blf.diagram->ToDot();
-  EXPECT_THAT(dot, AllOf(HasSubstr("saturation"), HasSubstr("controller"), HasSubstr("<i5> tau")));
+  EXPECT_THAT(dot, AllOf(HasSubstr("saturation"), HasSubstr("controller"), HasSubstr("<TD PORT=\"i5\">tau</TD>")));
 }
 
 TEST(PaperLoopTest, ShortRunsShowTheVerdictsOfThePaper) {

@@ -107,7 +107,7 @@ TEST_F(PaperComparisonTest, WritesCsvFiguresReportAndDiagram) {
   EXPECT_THAT(dot, HasSubstr("label=\"blf controller\";"));
   EXPECT_THAT(dot, HasSubstr("subgraph cluster_classical {"));
   EXPECT_THAT(dot, HasSubstr("label=\"classical controller\";"));
-  EXPECT_THAT(dot, HasSubstr("<i5> tau}|controller|"));
+  EXPECT_THAT(dot, HasSubstr("<TD PORT=\"i5\">tau</TD></TR></TABLE></TD><TD CELLPADDING=\"4\">controller</TD>"));
   for (const auto& entry : fs::directory_iterator(*out_)) {
     EXPECT_THAT(entry.path().string(), ::testing::Not(HasSubstr(".tmp"))) << "a temporary file was left";
   }

@@ -1,18 +1,24 @@
 #include "framework/diagram.h"
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <stdexcept>
 #include <sstream>
 #include <string>
 #include <type_traits>
 #include <utility>
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "framework/diagram_builder.h"
 #include "framework/simulator.h"
 #include "tests/framework/test_systems.h"
+#include "tests/support/run_command.h"
 
 namespace kappa {
 namespace {
@@ -20,6 +26,7 @@ namespace {
 using ::testing::AllOf;
 using ::testing::HasSubstr;
 using ::testing::ThrowsMessage;
+namespace fs = std::filesystem;
 
 // Whether builder.Connect(out, in) compiles for these port types.
 template <class Out, class In, class = void>
@@ -362,11 +369,49 @@ TEST(DiagramTest, ToDotListsPortsAndConnections) {
   const std::string dot = diagram->ToDot();
   EXPECT_THAT(dot, HasSubstr("digraph \"nested\""));
   EXPECT_THAT(dot, HasSubstr("subgraph cluster_0"));
-  EXPECT_THAT(dot, HasSubstr("L0 [label=\"{{<i0> u}|gain|{<o0> y}}\"]"));
+  EXPECT_THAT(dot, HasSubstr("L0 [shape=plaintext, label=<<TABLE BORDER=\"1\" CELLBORDER=\"0\" CELLSPACING=\"0\" "
+                             "CELLPADDING=\"0\"><TR><TD><TABLE BORDER=\"0\" CELLBORDER=\"1\" CELLSPACING=\"0\"><TR>"
+                             "<TD PORT=\"i0\">u</TD></TR></TABLE></TD><TD CELLPADDING=\"4\">gain</TD><TD><TABLE "
+                             "BORDER=\"0\" CELLBORDER=\"1\" CELLSPACING=\"0\"><TR><TD PORT=\"o0\">y</TD></TR></TABLE>"
+                             "</TD></TR></TABLE>>];"));
   EXPECT_THAT(dot, HasSubstr("L0:o0 -> L1:i0;"));  // gain -> velocity
   EXPECT_THAT(dot, HasSubstr("L1:o0 -> L2:i0;"));  // velocity -> position
   EXPECT_THAT(dot, HasSubstr("L2:o0 -> L0:i0;"));  // position -> gain
   EXPECT_THAT(dot, HasSubstr("L2:o0 -> out0;"));
+}
+
+// Graphviz drew neither of these: a diagram nested two deep shared its cluster's name with its parent,
+// and record-shaped nodes on one rank inside a cluster lost an edge ("lost L1 L3 edge").
+TEST(DiagramTest, ToDotOfADiagramNestedTwoDeepIsDrawnByGraphviz) {
+  DiagramBuilder plant;
+  auto* velocity = plant.AddNamedSystem("vel_int", std::make_unique<test::Accumulate>(1));
+  auto* position = plant.AddNamedSystem("pos_int", std::make_unique<test::Accumulate>(1));
+  plant.Connect(velocity->get_output_port(0), position->get_input_port(0));
+  plant.ExportInput(velocity->get_input_port(0), "u");
+  plant.ExportOutput(position->get_output_port(0), "x");
+  plant.ExportOutput(velocity->get_output_port(0), "v");
+  DiagramBuilder loop;
+  auto* arm = loop.AddSystem(plant.Build("plant"));
+  auto* gain = loop.AddNamedSystem("pd <&> \"gain\"", std::make_unique<test::Scale>(1, -1.0));
+  auto* sum = loop.AddNamedSystem("sum", std::make_unique<test::Scale>(1, 1.0));
+  loop.Connect(arm->get_output_port(0), gain->get_input_port(0));
+  loop.Connect(gain->get_output_port(0), sum->get_input_port(0));
+  loop.Connect(sum->get_output_port(0), arm->get_input_port(0));
+  loop.ExportOutput(arm->get_output_port(1), "v");
+  DiagramBuilder top;
+  auto* inner = top.AddSystem(loop.Build("loop"));
+  auto* log = top.AddNamedSystem("log", std::make_unique<test::Scale>(1, 1.0));
+  top.Connect(inner->get_output_port(0), log->get_input_port(0));
+  const std::string dot = top.Build("top")->ToDot();
+  EXPECT_THAT(dot, HasSubstr("subgraph cluster_0 {"));
+  EXPECT_THAT(dot, HasSubstr("subgraph cluster_0_0 {"));  // the plant inside the loop
+  EXPECT_THAT(dot, HasSubstr(">pd &lt;&amp;&gt; &quot;gain&quot;</TD>"));
+  const fs::path file = fs::temp_directory_path() / fmt::format("kappa_nested_{}.dot", ::getpid());
+  std::ofstream(file) << dot;
+  const test_support::Outcome drawn = test_support::RunCommand("dot -Tsvg -o /dev/null '" + file.string() + "'");
+  fs::remove(file);
+  EXPECT_EQ(drawn.exit_code, 0) << drawn.output << dot;
+  EXPECT_THAT(drawn.output, ::testing::Not(HasSubstr("lost"))) << drawn.output;
 }
 
 TEST(DiagramTest, ToDotSubgraphPrefixesEveryNodeSoThatTwoDiagramsShareAGraph) {
@@ -376,7 +421,7 @@ TEST(DiagramTest, ToDotSubgraphPrefixesEveryNodeSoThatTwoDiagramsShareAGraph) {
   EXPECT_THAT(a, HasSubstr("subgraph cluster_a {"));
   EXPECT_THAT(a, HasSubstr("label=\"first \\\"loop\\\"\";"));
   EXPECT_THAT(a, HasSubstr("subgraph cluster_a_0 {"));  // the nested diagram
-  EXPECT_THAT(a, HasSubstr("a_L0 [label=\"{{<i0> u}|gain|{<o0> y}}\"]"));
+  EXPECT_THAT(a, HasSubstr("a_L0 [shape=plaintext, label=<<TABLE"));
   EXPECT_THAT(a, HasSubstr("a_L0:o0 -> a_L1:i0;"));
   EXPECT_THAT(a, HasSubstr("a_L2:o0 -> a_out0;"));
   EXPECT_THAT(b, HasSubstr("b_2_L2:o0 -> b_2_L0:i0;"));
