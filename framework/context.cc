@@ -122,9 +122,18 @@ void Context::FixInputPortAbstractValue(int i, const AbstractValue& value) {
     throw std::invalid_argument(fmt::format("cannot fix {} ({}) to a value of type '{}'", port.Describe(),
                                             port.DescribeType(), value.type_name()));
   }
-  if (port.get_kind() == PortKind::kVector && value.get_value<Eigen::VectorXd>().size() != port.size()) {
-    throw std::invalid_argument(fmt::format("cannot fix {} ({}) to a vector of size {}", port.Describe(),
-                                            port.DescribeType(), value.get_value<Eigen::VectorXd>().size()));
+  if (port.get_kind() == PortKind::kVector) {
+    const Eigen::VectorXd& v = value.get_value<Eigen::VectorXd>();
+    if (v.size() != port.size()) {
+      throw std::invalid_argument(
+          fmt::format("cannot fix {} ({}) to a vector of size {}", port.Describe(), port.DescribeType(), v.size()));
+    }
+    // Like a parameter: a NaN fixed here was first reported as a NaN derivative, not as this input.
+    for (Eigen::Index k = 0; k < v.size(); ++k) {
+      if (!std::isfinite(v[k])) {
+        throw std::invalid_argument(fmt::format("cannot fix {} to a vector whose entry {} is {}", port.Describe(), k, v[k]));
+      }
+    }
   }
   if (fixed_inputs_[i]) {
     fixed_inputs_[i]->SetFrom(value);

@@ -91,7 +91,8 @@ class Context {
   void SetNumericParameter(int i, const Eigen::Ref<const Eigen::VectorXd>& value);
 
   /// Gives input port `i` of this context's system a fixed vector value, so that it can be evaluated
-  /// without a diagram. Throws std::invalid_argument naming the port on a size or kind mismatch.
+  /// without a diagram. Throws std::invalid_argument naming the port on a size or kind mismatch or a NaN
+  /// or infinite entry.
   void FixInputPortValue(int i, const Eigen::Ref<const Eigen::VectorXd>& value);
   /// Gives input port `i` a fixed value of any type. Throws std::invalid_argument on a type mismatch.
   void FixInputPortAbstractValue(int i, const AbstractValue& value);

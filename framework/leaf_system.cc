@@ -212,7 +212,14 @@ void LeafSystem::ValidateNumericParameter(int i, const Eigen::VectorXd& value) c
                                               GetDescription(), parameter_names_[i], k, value[k]));
     }
   }
-  if (parameter_validators_[i]) parameter_validators_[i](value);
+  if (!parameter_validators_[i]) return;
+  try {
+    parameter_validators_[i](value);
+  } catch (const std::invalid_argument& e) {
+    // A block's own validator need not know its system's name (nor, at construction, have one).
+    throw std::invalid_argument(
+        fmt::format("system '{}', parameter '{}': {}", GetDescription(), parameter_names_[i], e.what()));
+  }
 }
 
 int LeafSystem::GetNumericParameterIndex(const std::string& name) const {

@@ -263,8 +263,9 @@ class LeafSystem : public System {
     cache_models_.push_back(std::make_unique<Value<T>>(std::move(model)));
     return static_cast<int>(cache_models_.size()) - 1;
   }
-  /// A named numeric parameter with a default; `validate` (optional) throws std::invalid_argument naming
-  /// the parameter for a bad value. Returns its index.
+  /// A named numeric parameter with a default, which is validated here; `validate` (optional) throws
+  /// std::invalid_argument for a bad value, and the message reaches the caller after "system '<name>',
+  /// parameter '<name>': ". Returns its index.
   int DeclareNumericParameter(std::string name, const Eigen::VectorXd& default_value,
                               std::function<void(const Eigen::VectorXd&)> validate = {});
 

@@ -73,14 +73,51 @@ TEST(ContextTest, ErrorsNameThePortOrParameter) {
 }
 
 TEST(ContextTest, NonFiniteOutputIsAnErrorNamingThePort) {
-  test::Scale scale(2, 1.0);
+  test::Scale scale(2, 10.0);  // 10 × 1e308 overflows
   scale.set_name("scale");
   auto context = scale.CreateDefaultContext();
-  context->FixInputPortValue(0, Eigen::Vector2d(0.0, std::numeric_limits<double>::infinity()));
+  context->FixInputPortValue(0, Eigen::Vector2d(0.0, 1e308));
   context->SetTime(1.25);
   EXPECT_THAT([&] { scale.EvalVectorOutput(*context, 0); },
               ::testing::ThrowsMessage<std::runtime_error>(
                   AllOf(HasSubstr("'scale'"), HasSubstr("output port 'y' entry 1"), HasSubstr("inf"), HasSubstr("t = 1.25"))));
+}
+
+// A mass whose validator says only what is wrong: the framework names the system and the parameter.
+class Mass final : public LeafSystem {
+ public:
+  explicit Mass(double m) {
+    index = DeclareNumericParameter("mass", Eigen::VectorXd::Constant(1, m), [](const Eigen::VectorXd& v) {
+      if (!(v[0] > 0)) throw std::invalid_argument(fmt::format("must be > 0, got {}", v[0]));
+    });
+  }
+  int index;
+};
+
+TEST(ContextTest, AParameterValidatorsMessageIsGivenTheSystemAndParameterNames) {
+  EXPECT_THAT([] { Mass(0.0); }, ::testing::ThrowsMessage<std::invalid_argument>(
+                                     HasSubstr("parameter 'mass': must be > 0, got 0")));  // the default, at once
+  Mass mass(2.0);
+  mass.set_name("cart");
+  auto context = mass.CreateDefaultContext();
+  EXPECT_THAT([&] { context->SetNumericParameter(mass.index, Eigen::VectorXd::Constant(1, -1.0)); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  ::testing::StrEq("system 'cart', parameter 'mass': must be > 0, got -1")));
+  EXPECT_EQ(context->get_numeric_parameter(mass.index)[0], 2.0);
+}
+
+// A NaN fixed on an input was reported later as whatever it reached (a NaN derivative), not as the input.
+TEST(ContextTest, ANonFiniteFixedInputIsRefusedNamingThePortAndEntry) {
+  test::Scale scale(2, 1.0);
+  scale.set_name("scale");
+  auto context = scale.CreateDefaultContext();
+  EXPECT_THAT([&] { context->FixInputPortValue(0, Eigen::Vector2d(0.0, std::nan(""))); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  AllOf(HasSubstr("'scale'"), HasSubstr("input port 'u'"), HasSubstr("entry 1 is nan"))));
+  EXPECT_THAT([&] {
+    context->FixInputPortTypedValue<Eigen::VectorXd>(0, Eigen::Vector2d(-std::numeric_limits<double>::infinity(), 0));
+  }, ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("entry 0 is -inf")));
+  EXPECT_FALSE(scale.get_input_port(0).HasValue(*context)) << "nothing was fixed";
 }
 
 // Outputs whose functions resize the vector they are given: "y" (declared 2) to `y_size`, and the second
