@@ -33,8 +33,9 @@ class Adder final : public LeafSystem {
   /// `signs` has one entry (+1 or −1) per input. Throws std::invalid_argument for n < 1, no inputs or a
   /// sign that is neither +1 nor −1.
   Adder(int n, std::vector<double> signs);
-  /// All-plus adder of `num_inputs` inputs. Throws std::invalid_argument for num_inputs < 1 or n < 1.
-  Adder(int num_inputs, int n) : Adder(n, AllPlus(num_inputs)) {}
+  /// All-plus adder of `num_inputs` inputs of size n (the size first, as in the signed form: the two had
+  /// their arguments in opposite orders). Throws std::invalid_argument for num_inputs < 1 or n < 1.
+  Adder(int n, int num_inputs) : Adder(n, AllPlus(num_inputs)) {}
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
 
  private:

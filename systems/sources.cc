@@ -24,6 +24,47 @@ void ConstantSource::CalcOutput(const Context& context, Eigen::VectorXd* y) cons
   *y = context.get_numeric_parameter(value_index_);
 }
 
+FunctionSource::FunctionSource(int n, Function function) : function_(std::move(function)) {
+  if (n < 1) throw std::invalid_argument(fmt::format("FunctionSource: the size must be >= 1, got {}", n));
+  if (!function_) throw std::invalid_argument("FunctionSource: the function is empty");
+  y_ = &DeclareVectorOutputPort(
+      "y", n, [this](const Context& c, Eigen::VectorXd* y) { function_(c.get_time(), *y); }, std::vector<int>{});
+  DeclareOutputIndependentOfContinuousState(*y_);
+}
+
+SineSource::SineSource(const Eigen::VectorXd& amplitude, const Eigen::VectorXd& frequency,
+                       const Eigen::VectorXd& phase, const Eigen::VectorXd& offset) {
+  const Eigen::Index n = amplitude.size();
+  if (n == 0) throw std::invalid_argument("SineSource: 'amplitude' is empty");
+  for (const auto& [name, v] : {std::pair<const char*, const Eigen::VectorXd*>{"frequency", &frequency},
+                                {"phase", &phase}, {"offset", &offset}}) {
+    if (v->size() != n) {
+      throw std::invalid_argument(
+          fmt::format("SineSource: '{}' has {} entries, 'amplitude' has {}", name, v->size(), n));
+    }
+  }
+  // The framework refuses a NaN or Inf entry, naming the parameter and the entry.
+  amplitude_ = DeclareNumericParameter("amplitude", amplitude);
+  frequency_ = DeclareNumericParameter("frequency", frequency);
+  phase_ = DeclareNumericParameter("phase", phase);
+  offset_ = DeclareNumericParameter("offset", offset);
+  y_ = &DeclareVectorOutputPort("y", static_cast<int>(n), &SineSource::CalcOutput, std::vector<int>{});
+  DeclareOutputIndependentOfContinuousState(*y_);
+}
+
+SineSource::SineSource(double amplitude, double frequency, double phase, double offset)
+    : SineSource(Eigen::VectorXd::Constant(1, amplitude), Eigen::VectorXd::Constant(1, frequency),
+                 Eigen::VectorXd::Constant(1, phase), Eigen::VectorXd::Constant(1, offset)) {}
+
+void SineSource::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
+  const double t = context.get_time();
+  const Eigen::VectorXd& a = context.get_numeric_parameter(amplitude_);
+  const Eigen::VectorXd& w = context.get_numeric_parameter(frequency_);
+  const Eigen::VectorXd& phi = context.get_numeric_parameter(phase_);
+  const Eigen::VectorXd& b = context.get_numeric_parameter(offset_);
+  for (Eigen::Index i = 0; i < y->size(); ++i) (*y)[i] = a[i] * std::sin(w[i] * t + phi[i]) + b[i];
+}
+
 TrajectorySource::TrajectorySource(int n, Function function) : n_(n), function_(std::move(function)) {
   if (n < 1) throw std::invalid_argument(fmt::format("TrajectorySource: the size must be >= 1, got {}", n));
   if (!function_) throw std::invalid_argument("TrajectorySource: the trajectory function is empty");

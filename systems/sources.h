@@ -22,6 +22,40 @@ class ConstantSource final : public LeafSystem {
   int value_index_;
 };
 
+/// Output "y" (n) = f(t), from a user function of time. Declared independent of the continuous state: the
+/// function is called once per distinct time, so it must depend on t alone. No inputs, no state.
+class FunctionSource final : public LeafSystem {
+ public:
+  /// Writes y(t) into y (already of size n).
+  using Function = std::function<void(double t, Eigen::Ref<Eigen::VectorXd> y)>;
+  /// Throws std::invalid_argument if n < 1 or `function` is empty.
+  FunctionSource(int n, Function function);
+  const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+
+ private:
+  const OutputPort<Eigen::VectorXd>* y_;
+  Function function_;
+};
+
+/// Output "y" = amplitude ⊙ sin(frequency ⊙ t + phase) + offset, entry by entry (frequency in rad/s,
+/// phase in rad). Numeric parameters "amplitude", "frequency", "phase", "offset" (n each), which a context
+/// may change. No inputs, no state.
+class SineSource final : public LeafSystem {
+ public:
+  /// Throws std::invalid_argument naming the fields for empty vectors or vectors of different sizes, and
+  /// naming the field and entry for a NaN or Inf.
+  SineSource(const Eigen::VectorXd& amplitude, const Eigen::VectorXd& frequency, const Eigen::VectorXd& phase,
+             const Eigen::VectorXd& offset);
+  /// A scalar sine: y = amplitude sin(frequency t + phase) + offset.
+  SineSource(double amplitude, double frequency, double phase = 0.0, double offset = 0.0);
+  const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+
+ private:
+  void CalcOutput(const Context& context, Eigen::VectorXd* y) const;
+  const OutputPort<Eigen::VectorXd>* y_;
+  int amplitude_, frequency_, phase_, offset_;  // parameter indices
+};
+
 /// A reference trajectory and its first two time derivatives, from a user function of time.
 /// Outputs "q_d", "qdot_d", "qddot_d" (n each), declared independent of the continuous state: the function
 /// is called once per distinct time, so it must depend on t alone. No inputs, no state.

@@ -836,7 +836,7 @@ std::vector<ThrowRow> BlockRows() {
                  [] { systems::Demultiplexer(std::vector<int>{std::numeric_limits<int>::max(), 1}); }),
       // std::length_error from std::vector, naming nothing.
       Throws<IA>("adder_negative_input_count", {"Adder: the number of inputs must be >= 1, got -1"},
-                 [] { systems::Adder(-1, 2); }),
+                 [] { systems::Adder(2, -1); }),
       // Eigen's own assertion (an abort in a build without NDEBUG) came first.
       Throws<IA>("integrator_block_negative_size", {"Integrator: the state size must be >= 1, got -1"},
                  [] { systems::Integrator(-1); }),

@@ -67,6 +67,55 @@ TEST(ConstantSourceTest, RejectsNonFiniteValues) {
 }
 
 // ---------------------------------------------------------------------------------------------------------
+// SineSource and FunctionSource
+
+TEST(SineSourceTest, EachEntryIsItsOwnSine) {
+  SineSource source(Vec({2.0, 0.5}), Vec({3.0, 1.0}), Vec({0.25, 0.0}), Vec({1.0, -1.0}));
+  EXPECT_EQ(source.num_input_ports(), 0);
+  EXPECT_EQ(source.get_output_port().size(), 2);
+  auto context = source.CreateDefaultContext();
+  context->SetTime(0.5);
+  const Eigen::VectorXd& y = source.get_output_port().Eval(*context);
+  EXPECT_DOUBLE_EQ(y[0], 2.0 * std::sin(1.75) + 1.0);
+  EXPECT_DOUBLE_EQ(y[1], 0.5 * std::sin(0.5) - 1.0);
+  // The amplitude is a parameter: a context's own value is used from then on.
+  context->SetNumericParameter(source.GetNumericParameterIndex("amplitude"), Vec({0.0, 1.0}));
+  EXPECT_DOUBLE_EQ(source.get_output_port().Eval(*context)[0], 1.0);
+  EXPECT_DOUBLE_EQ(source.get_output_port().Eval(*context)[1], std::sin(0.5) - 1.0);
+  // The scalar form.
+  SineSource scalar(3.0, 2.0);
+  auto scalar_context = scalar.CreateDefaultContext();
+  scalar_context->SetTime(0.125);
+  EXPECT_DOUBLE_EQ(scalar.get_output_port().Eval(*scalar_context)[0], 3.0 * std::sin(0.25));
+}
+
+TEST(SineSourceTest, RefusesMismatchedOrNonFiniteFields) {
+  EXPECT_THAT([] { SineSource s(Vec({1.0, 2.0}), Vec({1.0}), Vec({0.0, 0.0}), Vec({0.0, 0.0})); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("SineSource: 'frequency' has 1 entries, 'amplitude' has 2")));
+  EXPECT_THAT([] { const Eigen::VectorXd none; SineSource s(none, none, none, none); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("SineSource: 'amplitude' is empty")));
+  EXPECT_THAT([] { SineSource s(1.0, kInf); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("parameter 'frequency' entry 0 must be finite, got inf")));
+}
+
+TEST(FunctionSourceTest, DrivesAnIntegratorToTheIntegralOfItsFunction) {
+  // y = t² into an integrator: x(2) = 8/3, which rk4 integrates exactly.
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem(
+      "t_squared", std::make_unique<FunctionSource>(1, [](double t, Eigen::Ref<Eigen::VectorXd> y) { y[0] = t * t; }));
+  auto* integrator = builder.AddNamedSystem("x", std::make_unique<Integrator>(1));
+  builder.Connect(source->get_output_port(), integrator->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(2.0);
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 8.0 / 3.0, 1e-13);
+  EXPECT_THAT([] { FunctionSource f(0, [](double, Eigen::Ref<Eigen::VectorXd>) {}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("FunctionSource: the size must be >= 1, got 0")));
+  EXPECT_THAT([] { FunctionSource f(1, nullptr); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("FunctionSource: the function is empty")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
 // TrajectorySource and SinusoidalReference
 
 TEST(TrajectorySourceTest, PortsAndValuesFromTheFunction) {
@@ -245,7 +294,7 @@ TEST(AdderTest, SignedSum) {
 }
 
 TEST(AdderTest, AllPlus) {
-  Adder adder(2, 3);  // two inputs of size 3
+  Adder adder(3, 2);  // size 3, two inputs
   ASSERT_EQ(adder.num_input_ports(), 2);
   EXPECT_EQ(adder.get_output_port().size(), 3);
   auto context = adder.CreateDefaultContext();
