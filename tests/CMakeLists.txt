@@ -49,7 +49,7 @@ kappa_add_test(models_test
 kappa_add_test(diagrams_test SOURCES diagrams/paper_loop_test.cc LIBS kappa_diagrams)
 
 if(KAPPA_BUILD_EXAMPLES)
-  kappa_add_test(examples_test SOURCES examples/paper_comparison_test.cc LIBS nlohmann_json::nlohmann_json)
+  kappa_add_test(examples_test SOURCES examples/paper_comparison_test.cc LIBS nlohmann_json::nlohmann_json fmt::fmt)
   target_compile_definitions(examples_test PRIVATE
     KAPPA_EXAMPLE_BINARY="$<TARGET_FILE:paper_comparison>")
   add_dependencies(examples_test paper_comparison)

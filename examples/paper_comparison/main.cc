@@ -411,8 +411,12 @@ int main(int argc, char** argv) {
 
   int exit_code = 0;
   try {
+    // Every check with its value, before simulating (shared/notes/paper.md); report.md has them too.
+    std::cerr << fmt::format("paper_comparison: design: delta1 = {:.6g}, delta2 = {:.6g}, delta = {:.6g}, kappa = {:.6g}\n",
+                             design->delta1, design->delta2, design->delta, design->kappa);
     for (const auto& c : design->checks) {
-      if (!c.ok) std::cerr << fmt::format("paper_comparison: design check failed: {}: {:.6g} vs bound {:.6g}\n", c.name, c.value, c.bound);
+      std::cerr << fmt::format("paper_comparison: design check {}: {}: {:.6g} vs bound {:.6g}\n", c.ok ? "ok" : "failed",
+                               c.name, c.value, c.bound);
     }
 
     std::vector<RunResult> runs;

@@ -7,6 +7,7 @@
 #include <sstream>
 #include <string>
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -79,6 +80,31 @@ TEST_F(PaperComparisonTest, ReportHasTheSchemaAndThePapersVerdicts) {
   EXPECT_GT(report["controllers"]["classical"]["max_norm_tau"].get<double>(), 5.0);
   // 4 s at 1 ms: at least 4000 steps.
   EXPECT_GE(blf["stats"]["steps"].get<long>(), 4000);
+}
+
+// shared/notes/paper.md: report each design check, with its value, before simulating. Only the failed
+// ones were printed then; the rest waited for report.md.
+TEST_F(PaperComparisonTest, PrintsEveryDesignCheckWithItsValueBeforeSimulating) {
+  ASSERT_EQ(run_->exit_code, 0) << run_->output;
+  const json report = json::parse(ReadFile(*out_ / "report.json"));
+  const std::string& out = run_->output;
+  const std::size_t first_progress = out.find("paper_comparison: blf: t = ");
+  ASSERT_NE(first_progress, std::string::npos) << out;
+  EXPECT_LT(out.find("paper_comparison: design: delta1 = 1.6, delta2 = 1.5, delta = 1.5, kappa = 0.5625"), first_progress);
+  ASSERT_GE(report["design"]["checks"].size(), 5u);
+  int failed = 0;
+  for (const auto& check : report["design"]["checks"]) {
+    const bool ok = check["ok"].get<bool>();
+    failed += !ok;
+    const std::string line = fmt::format("paper_comparison: design check {}: {}: {:.6g} vs bound {:.6g}\n", ok ? "ok" : "failed",
+                                         check["name"].get<std::string>(), check["value"].get<double>(),
+                                         check["bound"].get<double>());
+    const std::size_t at = out.find(line);
+    EXPECT_NE(at, std::string::npos) << line << out;
+    EXPECT_LT(at, first_progress) << line;
+  }
+  // Over 4 s the paper's own reference breaks Assumption 1 (‖q̇_d‖ > α₂ = 0.6 from t = 2.99 s; README).
+  EXPECT_EQ(failed, 1) << out;
 }
 
 TEST_F(PaperComparisonTest, WritesCsvFiguresReportAndDiagram) {
