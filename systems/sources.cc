@@ -1,6 +1,7 @@
 #include "systems/sources.h"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <tuple>
 
@@ -64,6 +65,41 @@ void SineSource::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
   const Eigen::VectorXd& b = context.get_numeric_parameter(offset_);
   for (Eigen::Index i = 0; i < y->size(); ++i) (*y)[i] = a[i] * std::sin(w[i] * t + phi[i]) + b[i];
 }
+
+StepSource::StepSource(double step_time, const Eigen::VectorXd& initial, const Eigen::VectorXd& final)
+    : step_time_(step_time), initial_(initial), final_(final) {
+  if (!(step_time >= 0) || !std::isfinite(step_time)) {
+    throw std::invalid_argument(fmt::format("StepSource: the step time must be >= 0 and finite, got {}", step_time));
+  }
+  if (initial.size() == 0 || initial.size() != final.size()) {
+    throw std::invalid_argument(fmt::format("StepSource: the initial and final values must have the same size >= 1, got {} "
+                                            "and {} entries",
+                                            initial.size(), final.size()));
+  }
+  for (const auto& [name, v] : {std::pair<const char*, const Eigen::VectorXd*>{"initial", &initial}, {"final", &final}}) {
+    for (Eigen::Index i = 0; i < v->size(); ++i) {
+      if (!std::isfinite((*v)[i])) {
+        throw std::invalid_argument(fmt::format("StepSource: entry {} of the {} value is {}", i, name, (*v)[i]));
+      }
+    }
+  }
+  const int held = DeclareDiscreteState(initial);
+  y_ = &DeclareVectorOutputPort(
+      "y", static_cast<int>(initial.size()),
+      [this, held](const Context& c, Eigen::VectorXd* y) {
+        *y = c.get_time() < step_time_ ? initial_ : c.get_discrete_state(held);
+      },
+      std::vector<int>{});
+  DeclareOutputIndependentOfContinuousState(*y_);
+  // Once: the next event time, step_time + DBL_MAX, is never reached.
+  DeclarePeriodicDiscreteUpdateEvent(std::numeric_limits<double>::max(), step_time, [this, held](Context& c) {
+    c.get_mutable_discrete_state(held) = final_;
+    return EventStatus::Succeeded();
+  });
+}
+
+StepSource::StepSource(double step_time, double initial, double final)
+    : StepSource(step_time, Eigen::VectorXd::Constant(1, initial), Eigen::VectorXd::Constant(1, final)) {}
 
 TrajectorySource::TrajectorySource(int n, Function function) : n_(n), function_(std::move(function)) {
   if (n < 1) throw std::invalid_argument(fmt::format("TrajectorySource: the size must be >= 1, got {}", n));

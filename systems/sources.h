@@ -56,6 +56,27 @@ class SineSource final : public LeafSystem {
   int amplitude_, frequency_, phase_, offset_;  // parameter indices
 };
 
+/// Output "y" = `initial` before `step_time`, `final` from then on, with the jump resolved exactly: a
+/// discrete update at step_time (an event time, so a step ends there) switches the held value, so the
+/// step that ends at step_time integrates `initial` throughout and the next one `final`. (A function of
+/// time alone cannot do this: both steps evaluate the source at step_time.) Before step_time the output is
+/// `initial` whatever is held, so a clock moved back behaves. No inputs, no continuous state.
+class StepSource final : public LeafSystem {
+ public:
+  /// Throws std::invalid_argument for a step_time that is negative or not finite, vectors of different or
+  /// zero sizes, or a NaN or Inf entry.
+  StepSource(double step_time, const Eigen::VectorXd& initial, const Eigen::VectorXd& final);
+  /// A scalar step from `initial` to `final`.
+  StepSource(double step_time, double initial, double final);
+  const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  double step_time() const { return step_time_; }
+
+ private:
+  const OutputPort<Eigen::VectorXd>* y_;
+  double step_time_;
+  Eigen::VectorXd initial_, final_;
+};
+
 /// A reference trajectory and its first two time derivatives, from a user function of time.
 /// Outputs "q_d", "qdot_d", "qddot_d" (n each), declared independent of the continuous state: the function
 /// is called once per distinct time, so it must depend on t alone. No inputs, no state.

@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "framework/diagram_builder.h"
+#include "framework/integrators.h"
 #include "framework/simulator.h"
 #include "systems/sources.h"
 #include "systems/vector_logger.h"
@@ -113,6 +114,45 @@ TEST(FunctionSourceTest, DrivesAnIntegratorToTheIntegralOfItsFunction) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("FunctionSource: the size must be >= 1, got 0")));
   EXPECT_THAT([] { FunctionSource f(1, nullptr); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("FunctionSource: the function is empty")));
+}
+
+TEST(StepSourceTest, AStepBetweenGridPointsIsIntegratedExactly) {
+  // 1 until 0.25 s, then 3, into an integrator stepped at 0.1 s: x(1) = 0.25 + 3·0.75 = 2.5 exactly, the
+  // step ending at 0.25 all at 1 and the next all at 3 (a function of time would smear the jump over a step).
+  for (const char* method : {"rk4", "dopri5"}) {
+    DiagramBuilder builder;
+    auto* step = builder.AddNamedSystem("step", std::make_unique<StepSource>(0.25, 1.0, 3.0));
+    auto* integrator = builder.AddNamedSystem("x", std::make_unique<Integrator>(1));
+    builder.Connect(step->get_output_port(), integrator->get_input_port());
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    IntegratorConfig config;
+    config.fixed_step = 0.1;
+    simulator.set_integrator(MakeIntegrator(method, config));
+    simulator.AdvanceTo(0.25);
+    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.25, 1e-15) << method;
+    simulator.AdvanceTo(1.0);
+    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 2.5, 1e-14) << method;
+    EXPECT_EQ(simulator.get_statistics().discrete_updates, 1) << method;
+  }
+  // Evaluated on its own: initial before the step whatever is held, the held value from then on.
+  StepSource step(1.0, Vec({0.0, 1.0}), Vec({2.0, -1.0}));
+  auto context = step.CreateDefaultContext();
+  context->SetTime(0.5);
+  EXPECT_EQ(step.get_output_port().Eval(*context), Vec({0.0, 1.0}));
+  context->get_mutable_discrete_state(0) = Vec({2.0, -1.0});
+  EXPECT_EQ(step.get_output_port().Eval(*context), Vec({0.0, 1.0}));
+  context->SetTime(1.0);
+  EXPECT_EQ(step.get_output_port().Eval(*context), Vec({2.0, -1.0}));
+}
+
+TEST(StepSourceTest, RefusesBadTimesAndValues) {
+  EXPECT_THAT([] { StepSource s(-1.0, 0.0, 1.0); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("StepSource: the step time must be >= 0 and finite, got -1")));
+  EXPECT_THAT([] { StepSource s(1.0, Vec({0.0}), Vec({1.0, 2.0})); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("same size >= 1, got 1 and 2 entries")));
+  EXPECT_THAT([] { StepSource s(1.0, 0.0, kNaN); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("StepSource: entry 0 of the final value is nan")));
 }
 
 // ---------------------------------------------------------------------------------------------------------
