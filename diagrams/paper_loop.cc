@@ -69,8 +69,13 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   const OutputPortBase* e = nullptr;
   const OutputPortBase* r = nullptr;
   const OutputPortBase* theta_hat = nullptr;
+  struct Logged {
+    std::string name;
+    const OutputPortBase* port;
+    std::vector<std::string> columns;
+  };
   // The BLF controller's filter and gain states, logged after θ̂ (shared/notes/paper.md: keep K_d and log it).
-  std::vector<std::pair<const char*, const OutputPortBase*>> blf_states;
+  std::vector<Logged> blf_states;
   if (kind == ControllerKind::kBlf) {
     auto* controller = builder.AddNamedSystem(
         "controller", std::make_unique<systems::BlfAdaptiveController>(arm, s.blf_gains()));
@@ -88,8 +93,9 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     e = &controller->get_e_output();
     r = &controller->get_r_output();
     theta_hat = &controller->get_theta_hat_output();
-    blf_states = {{"r1", &controller->get_r1_output()}, {"K_d", &controller->get_K_d_output()},
-                  {"K_2", &controller->get_K_2_output()}};
+    blf_states = {{"r1", &controller->get_r1_output(), Columns("r1", 2)},
+                  {"K_d", &controller->get_K_d_output(), MatrixColumns("K_d", 2)},
+                  {"K_2", &controller->get_K_2_output(), MatrixColumns("K_2", 2)}};
   } else {
     auto* controller = builder.AddNamedSystem(
         "controller", std::make_unique<systems::ClassicalAdaptiveController>(arm, s.classical_gains()));
@@ -107,11 +113,6 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   }
 
   const double expected_step = s.log_period > 0 ? s.log_period : s.dt;
-  struct Logged {
-    std::string name;
-    const OutputPortBase* port;
-    std::vector<std::string> columns;
-  };
   std::vector<Logged> logged{{"q", &q, Columns("q", 2)},
                              {"qdot", &qdot, Columns("qdot", 2)},
                              {"q_d", &reference->get_q_d_output(), Columns("q_d", 2)},
@@ -120,9 +121,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
                              {"r", r, Columns("r", 2)},
                              {"tau", tau, Columns("tau", 2)},
                              {"theta_hat", theta_hat, Columns("theta_hat", 3)}};
-  for (const auto& [name, port] : blf_states) {
-    logged.push_back({name, port, port->size() == 2 ? Columns(name, 2) : MatrixColumns(name, 2)});
-  }
+  logged.insert(logged.end(), blf_states.begin(), blf_states.end());
   for (const Logged& l : logged) {
     auto* logger = builder.AddNamedSystem(
         fmt::format("log_{}", l.name),

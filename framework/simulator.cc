@@ -107,28 +107,28 @@ EventStatus Simulator::RunHandler(const std::function<EventStatus(Context&)>& ha
   // before evaluating an output, too) makes that leaf's outputs out of date, and a continuous state it
   // wrote is where the run goes on from, even if it threw.
   Context& context = *context_->leaf_contexts()[leaf];
+  bool adopted = false;
   struct AfterHandler {
     Simulator& simulator;
     Context& context;
     int leaf;
+    bool& adopted;
     ~AfterHandler() {
       context.Invalidate();
-      simulator.state_adopted_ = simulator.AdoptContinuousState(leaf);
+      adopted = simulator.AdoptContinuousState(leaf);
     }
   };
-  state_adopted_ = false;
   std::optional<EventStatus> status;
   {
-    const AfterHandler after{*this, context, leaf};
+    const AfterHandler after{*this, context, leaf, adopted};
     status.emplace(handler(context));
   }
   // A written NaN names its entry here (after a throw, at the next AdvanceTo's check of the state).
-  if (state_adopted_) CheckContinuousState();
+  if (adopted) CheckContinuousState();
   return std::move(*status);
 }
 
 bool Simulator::AdoptContinuousState(int leaf) noexcept {
-  if (leaf < 0) return false;
   const auto written = context_->leaf_contexts()[leaf]->get_continuous_state();
   if (written.size() == 0) return false;
   auto held = x_.segment(written.data() - context_->get_continuous_state().data(), written.size());

@@ -167,7 +167,6 @@ class Simulator {
   bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run
   bool stop_requested_ = false;
-  bool state_adopted_ = false;  ///< the last handler's leaf wrote its continuous state
   std::function<EventStatus(const Context&)> monitor_;
 };
 

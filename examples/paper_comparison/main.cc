@@ -53,6 +53,9 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--q0", "'initial.q'"},               {"--qdot0", "'initial.qdot'"},
     {"--plant", "'plant.model'"}};
 
+// θ = [p3, fd1, fd2] of the paper's arm, which θ̂ estimates (the report's row and fig6).
+Eigen::VectorXd TrueTheta() { return kappa::models::TwoLinkArm().true_parameters(); }
+
 Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
   const auto bad = [&] {
     return BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
@@ -162,7 +165,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
     if (r == nullptr || r->final_theta_hat.size() != 3) return std::string("–");
     return fmt::format("[{:.4g}, {:.4g}, {:.4g}]", r->final_theta_hat[0], r->final_theta_hat[1], r->final_theta_hat[2]);
   };
-  const Eigen::VectorXd theta = kappa::models::TwoLinkArm().true_parameters();  // a copy: the arm is a temporary
+  const Eigen::VectorXd theta = TrueTheta();
   md += fmt::format("| θ̂ = [p̂₃, f̂d₁, f̂d₂] at the end (the analytic arm's θ = [{:g}, {:g}, {:g}]) | {} | {} |\n",
                     theta[0], theta[1], theta[2], theta_hat(blf), theta_hat(classical));
   md += "\n## Design checks (before simulating)\n\n";
@@ -469,7 +472,7 @@ int main(int argc, char** argv) {
                                        "--beta1", fmt::format("{:.17g}", scenario.design.beta1),
                                        "--beta2", fmt::format("{:.17g}", scenario.design.beta2),
                                        "--tau-max", fmt::format("{:.17g}", scenario.design.tau_max)};
-      const Eigen::VectorXd theta = kappa::models::TwoLinkArm().true_parameters();  // a copy: the arm is a temporary
+      const Eigen::VectorXd theta = TrueTheta();
       plot.push_back("--theta");
       plot.push_back(fmt::format("{:.17g},{:.17g},{:.17g}", theta[0], theta[1], theta[2]));
       for (const auto& r : runs) {
