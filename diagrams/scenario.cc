@@ -92,7 +92,7 @@ void Scenario::Validate() const {
   const double min_step = IntegratorConfig{}.min_step;
   IntegratorConfig config = integrator_config();
   config.max_step = std::max(max_step, min_step);
-  std::unique_ptr<Integrator> made;
+  std::unique_ptr<RungeKuttaIntegrator> made;
   try {
     made = MakeIntegrator(integrator, config);
   } catch (const std::invalid_argument& e) {

@@ -10,13 +10,13 @@ namespace kappa {
 
 namespace {
 
-Integrator::Tableau Euler() {
-  Integrator::Tableau t{"euler", 1, 0, Eigen::MatrixXd::Zero(1, 1), Eigen::VectorXd::Ones(1), {}, Eigen::VectorXd::Zero(1)};
+RungeKuttaIntegrator::Tableau Euler() {
+  RungeKuttaIntegrator::Tableau t{"euler", 1, 0, Eigen::MatrixXd::Zero(1, 1), Eigen::VectorXd::Ones(1), {}, Eigen::VectorXd::Zero(1)};
   return t;
 }
 
-Integrator::Tableau Rk4() {
-  Integrator::Tableau t{"rk4", 4, 0, Eigen::MatrixXd::Zero(4, 4), Eigen::VectorXd(4), {}, Eigen::VectorXd(4)};
+RungeKuttaIntegrator::Tableau Rk4() {
+  RungeKuttaIntegrator::Tableau t{"rk4", 4, 0, Eigen::MatrixXd::Zero(4, 4), Eigen::VectorXd(4), {}, Eigen::VectorXd(4)};
   t.a(1, 0) = 0.5;
   t.a(2, 1) = 0.5;
   t.a(3, 2) = 1.0;
@@ -25,8 +25,8 @@ Integrator::Tableau Rk4() {
   return t;
 }
 
-Integrator::Tableau BogackiShampine32() {
-  Integrator::Tableau t{"bs3", 3, 2, Eigen::MatrixXd::Zero(4, 4), Eigen::VectorXd(4), Eigen::VectorXd(4),
+RungeKuttaIntegrator::Tableau BogackiShampine32() {
+  RungeKuttaIntegrator::Tableau t{"bs3", 3, 2, Eigen::MatrixXd::Zero(4, 4), Eigen::VectorXd(4), Eigen::VectorXd(4),
                         Eigen::VectorXd(4)};
   t.a(1, 0) = 0.5;
   t.a(2, 1) = 0.75;
@@ -39,8 +39,8 @@ Integrator::Tableau BogackiShampine32() {
   return t;
 }
 
-Integrator::Tableau DormandPrince54() {
-  Integrator::Tableau t{"dopri5", 5, 4, Eigen::MatrixXd::Zero(7, 7), Eigen::VectorXd(7), Eigen::VectorXd(7),
+RungeKuttaIntegrator::Tableau DormandPrince54() {
+  RungeKuttaIntegrator::Tableau t{"dopri5", 5, 4, Eigen::MatrixXd::Zero(7, 7), Eigen::VectorXd(7), Eigen::VectorXd(7),
                         Eigen::VectorXd(7)};
   t.c << 0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1;
   t.a(1, 0) = 1.0 / 5;
@@ -85,7 +85,7 @@ void RequirePositiveFinite(const std::string& method, const char* field, double 
 
 }  // namespace
 
-Integrator::Integrator(Tableau tableau, const IntegratorConfig& config) : tableau_(std::move(tableau)), config_(config) {
+RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConfig& config) : tableau_(std::move(tableau)), config_(config) {
   const int s = static_cast<int>(tableau_.b.size());
   if (is_error_controlled()) {
     RequirePositiveFinite(name(), "rtol", config.rtol);
@@ -123,7 +123,7 @@ Integrator::Integrator(Tableau tableau, const IntegratorConfig& config) : tablea
           tableau_.b[s - 1] == 0.0;
 }
 
-void Integrator::Initialize(int n, DerivativeFunction f, double* stage_storage) {
+void RungeKuttaIntegrator::Initialize(int n, DerivativeFunction f, double* stage_storage) {
   f_ = std::move(f);
   n_ = n;
   k_.assign(tableau_.b.size(), Eigen::VectorXd::Zero(n));
@@ -135,7 +135,7 @@ void Integrator::Initialize(int n, DerivativeFunction f, double* stage_storage) 
   h_next_ = is_error_controlled() ? config_.initial_step : config_.fixed_step;
 }
 
-void Integrator::Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) {
+void RungeKuttaIntegrator::Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) {
   ++num_evaluations_;
   f_(t, x, xdot);
 }
@@ -162,7 +162,7 @@ void WeightedSum(Eigen::Index n, double* __restrict__ o, const double* __restric
 // entry, as Eigen's `x + c0 k0 + c1 k1 + ...` does. Up to four weights (every stage and solution of rk4,
 // bs3 and euler, most of dopri5's) take one vectorized loop, without Eigen's alignment peeling: half the
 // instructions at these sizes.
-void Integrator::Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h,
+void RungeKuttaIntegrator::Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h,
                          double* out) const {
   const Eigen::Index n = n_;
   const int w = static_cast<int>(weights.size());
@@ -199,7 +199,7 @@ void Integrator::Combine(const double* base, const std::vector<std::pair<int, do
   for (int j = 0; j < w; ++j) result += c(j) * kk(j);
 }
 
-void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
+void RungeKuttaIntegrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
   const int s = static_cast<int>(tableau_.b.size());
   for (int i = 1; i < s; ++i) {
     Combine(x.data(), stage_weights_[i], h, stage_x_);
@@ -213,7 +213,7 @@ void Integrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::Vec
   if (is_error_controlled()) Combine(nullptr, error_weights_, h, error_.data());
 }
 
-void Integrator::CheckStepVector(const char* method, const Eigen::VectorXd& x) const {
+void RungeKuttaIntegrator::CheckStepVector(const char* method, const Eigen::VectorXd& x) const {
   if (x.size() != n_) {
     throw std::invalid_argument(fmt::format("integrator '{}': {} needs x of the size it was initialized for ({}), got {}",
                                             name(), method, n_, x.size()));
@@ -225,7 +225,7 @@ void Integrator::CheckStepVector(const char* method, const Eigen::VectorXd& x) c
   }
 }
 
-void Integrator::RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
+void RungeKuttaIntegrator::RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
   CheckStepVector("RawStep", x);
   if (x_out.size() != n_) {
     throw std::invalid_argument(fmt::format("integrator '{}': RawStep needs x_out of the size it was initialized for "
@@ -241,7 +241,7 @@ void Integrator::RawStep(double t, const Eigen::VectorXd& x, double h, Eigen::Ve
   have_first_derivative_ = false;
 }
 
-double Integrator::ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const {
+double RungeKuttaIntegrator::ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const {
   const Eigen::Index n = x.size();
   if (n == 0) return 0.0;
   double sum = 0;
@@ -256,7 +256,7 @@ double Integrator::ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_
 // The step that t + h actually makes: at large t the sum rounds (at t = 1.7e9 the spacing of doubles is
 // 2.4e-7 s), and stages taken with h while time moved by another amount drifted the solution silently.
 // Throws when t + h rounds back to t, where the simulation could not advance at all.
-double Integrator::RepresentableStep(double t, double h) const {
+double RungeKuttaIntegrator::RepresentableStep(double t, double h) const {
   const double step = (t + h) - t;
   if (!(step > 0)) {
     throw std::runtime_error(fmt::format(
@@ -267,7 +267,7 @@ double Integrator::RepresentableStep(double t, double h) const {
   return step;
 }
 
-double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
+double RungeKuttaIntegrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
   CheckStepVector("Step", x);
   if (!have_first_derivative_) {
     Evaluate(t, x, &k_[0]);
@@ -336,11 +336,11 @@ double Integrator::Step(double& t, Eigen::VectorXd& x, double t_limit) {
 
 std::vector<std::string> IntegratorNames() { return {"euler", "rk4", "bs3", "dopri5"}; }
 
-std::unique_ptr<Integrator> MakeIntegrator(const std::string& name, const IntegratorConfig& config) {
-  if (name == "euler") return std::make_unique<Integrator>(Euler(), config);
-  if (name == "rk4") return std::make_unique<Integrator>(Rk4(), config);
-  if (name == "bs3") return std::make_unique<Integrator>(BogackiShampine32(), config);
-  if (name == "dopri5") return std::make_unique<Integrator>(DormandPrince54(), config);
+std::unique_ptr<RungeKuttaIntegrator> MakeIntegrator(const std::string& name, const IntegratorConfig& config) {
+  if (name == "euler") return std::make_unique<RungeKuttaIntegrator>(Euler(), config);
+  if (name == "rk4") return std::make_unique<RungeKuttaIntegrator>(Rk4(), config);
+  if (name == "bs3") return std::make_unique<RungeKuttaIntegrator>(BogackiShampine32(), config);
+  if (name == "dopri5") return std::make_unique<RungeKuttaIntegrator>(DormandPrince54(), config);
   std::string names;
   for (const auto& n : IntegratorNames()) names += (names.empty() ? "" : ", ") + n;
   throw std::invalid_argument(fmt::format("unknown integrator '{}' (known: {})", name, names));

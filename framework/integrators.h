@@ -25,7 +25,7 @@ struct IntegratorConfig {
 /// solution for error control. Integrates ẋ = f(t, x); `Step` takes one accepted step, `RawStep` one step
 /// of a given size without error control (used to locate witness crossings inside an accepted step).
 /// After Initialize(), neither allocates.
-class Integrator {
+class RungeKuttaIntegrator {
  public:
   using DerivativeFunction =
       std::function<void(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot)>;
@@ -40,7 +40,7 @@ class Integrator {
   };
 
   /// Throws std::invalid_argument naming the field if `config` is not usable for this method.
-  Integrator(Tableau tableau, const IntegratorConfig& config);
+  RungeKuttaIntegrator(Tableau tableau, const IntegratorConfig& config);
 
   const std::string& name() const { return tableau_.name; }
   bool is_error_controlled() const { return tableau_.embedded_order > 0; }
@@ -100,7 +100,7 @@ inline double TimeSpacing(double t) { return std::nextafter(std::abs(t), INFINIT
 
 /// The integrators by name: "euler" (1), "rk4" (4), "bs3" (Bogacki–Shampine 3(2)), "dopri5"
 /// (Dormand–Prince 5(4)). Throws std::invalid_argument listing the names for an unknown one.
-std::unique_ptr<Integrator> MakeIntegrator(const std::string& name, const IntegratorConfig& config = {});
+std::unique_ptr<RungeKuttaIntegrator> MakeIntegrator(const std::string& name, const IntegratorConfig& config = {});
 /// The names MakeIntegrator accepts.
 std::vector<std::string> IntegratorNames();
 

@@ -40,7 +40,7 @@ Simulator::Simulator(const System& system, std::unique_ptr<Context> context)
   integrator_ = MakeIntegrator("rk4");
 }
 
-void Simulator::set_integrator(std::unique_ptr<Integrator> integrator) {
+void Simulator::set_integrator(std::unique_ptr<RungeKuttaIntegrator> integrator) {
   if (!integrator) throw std::invalid_argument("Simulator::set_integrator: the integrator is null");
   if (initialized_) {
     // Mid-run: the events and statistics of the run so far stay; the new integrator takes over from here.

@@ -36,7 +36,7 @@ struct SimulatorStatus {
   bool reached_termination() const { return reason == Reason::kReachedTermination; }
 };
 
-/// Advances a system's context through time: integrates its continuous state with an Integrator, handles
+/// Advances a system's context through time: integrates its continuous state with a RungeKuttaIntegrator, handles
 /// periodic events at exact times offset + k·period, per-step publish events after every step, and
 /// localizes witness-function crossings. At the end of a step that lands on a periodic event time, the
 /// per-step publishes run first (they see the state the step reached), then the discrete updates due then,
@@ -64,9 +64,9 @@ class Simulator {
 
   /// Replaces the integrator (default: rk4 with a 1 ms step). Mid-run (after Initialize), the new one takes
   /// over from the current time and state; events and statistics carry on.
-  void set_integrator(std::unique_ptr<Integrator> integrator);
-  Integrator& get_mutable_integrator() { return *integrator_; }
-  const Integrator& get_integrator() const { return *integrator_; }
+  void set_integrator(std::unique_ptr<RungeKuttaIntegrator> integrator);
+  RungeKuttaIntegrator& get_mutable_integrator() { return *integrator_; }
+  const RungeKuttaIntegrator& get_integrator() const { return *integrator_; }
   /// Witness crossings are located to within this many seconds (default 1e-10). Throws std::invalid_argument
   /// for a value that is not positive.
   void set_witness_time_tolerance(double tolerance);
@@ -148,7 +148,7 @@ class Simulator {
 
   const System& system_;
   std::unique_ptr<Context> context_;
-  std::unique_ptr<Integrator> integrator_;
+  std::unique_ptr<RungeKuttaIntegrator> integrator_;
   double witness_tolerance_ = 1e-10;
   bool locate_witnesses_ = true;
   bool initialized_ = false;

@@ -324,7 +324,7 @@ using LE = std::logic_error;
 using OOR = std::out_of_range;
 
 // Integrator `name` initialized for ẋ = −x of size n (its stages written to `stage_storage` when given).
-std::unique_ptr<Integrator> DecayIntegrator(const std::string& name, int n, double* stage_storage = nullptr) {
+std::unique_ptr<RungeKuttaIntegrator> DecayIntegrator(const std::string& name, int n, double* stage_storage = nullptr) {
   auto integrator = MakeIntegrator(name);
   integrator->Initialize(
       n, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* d) { *d = -x; }, stage_storage);

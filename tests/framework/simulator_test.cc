@@ -504,7 +504,7 @@ TEST(SimulatorTest, WitnessesStartFromAStateChangedBetweenCalls) {
   EXPECT_EQ(simulator.get_statistics().witness_triggers, 1);
 }
 
-std::unique_ptr<Integrator> FixedStep(double h) {
+std::unique_ptr<RungeKuttaIntegrator> FixedStep(double h) {
   IntegratorConfig config;
   config.fixed_step = h;
   return MakeIntegrator("rk4", config);

@@ -600,3 +600,26 @@ TEST(PrimitivesTest, SourcesDeclareTheirOutputsIndependent) {
 
 }  // namespace
 }  // namespace kappa::systems
+
+// A user's file with both using-directives: `Integrator` is the block, and the integration method has a
+// name of its own (it was kappa::Integrator, and `std::make_unique<Integrator>` failed to parse).
+namespace {
+TEST(IntegratorTest, BlockNameIsUnambiguousUnderBothUsingDirectives) {
+  using namespace kappa;
+  using namespace kappa::systems;
+  DiagramBuilder builder;
+  auto* x = builder.AddNamedSystem("x", std::make_unique<Integrator>(Eigen::VectorXd::Ones(1)));
+  auto* minus = builder.AddNamedSystem("minus", std::make_unique<Gain>(1, -1.0));
+  builder.Connect(x->get_output_port(), minus->get_input_port());
+  builder.Connect(minus->get_output_port(), x->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 1e-3;
+  std::unique_ptr<RungeKuttaIntegrator> method = MakeIntegrator("rk4", config);
+  simulator.set_integrator(std::move(method));
+  simulator.AdvanceTo(1.0);
+  // ẋ = −x from 1: e⁻¹, RK4's global error at h = 1e-3 is ~1e-14.
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-1.0), 1e-13);
+}
+}  // namespace
