@@ -26,6 +26,8 @@ find_package(urdfdom REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(utf8cpp REQUIRED)
+# Boost.Math (header-only): Brent's method for the design check's Assumption 1 maxima.
+find_package(Boost 1.74 REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(KAPPA_BUILD_TESTS)
@@ -66,7 +68,7 @@ add_library(kappa_systems
   systems/classical_adaptive_controller.cc
   systems/design_check.cc
 )
-target_link_libraries(kappa_systems PUBLIC kappa_framework kappa_models)
+target_link_libraries(kappa_systems PUBLIC kappa_framework kappa_models PRIVATE Boost::headers)
 
 # kappa_simbody: everything that includes Simbody headers. Debian's libSimTK* are built without NDEBUG and
 # StateImpl.h changes layout with it, so these sources must see NDEBUG undefined; the public headers are

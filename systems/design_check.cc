@@ -1,8 +1,12 @@
 #include "systems/design_check.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
+
+#include <boost/math/tools/minima.hpp>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -79,20 +83,49 @@ DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource&
   add("alpha2 < beta2", design.alpha2, design.beta2, design.alpha2 < design.beta2);
 
   Eigen::VectorXd q(n), qd(n), qdd(n);
-  double max_q = 0, max_qd = 0;
-  const long samples = static_cast<long>(std::ceil(t_final / sample_dt));
-  for (long k = 0; k <= samples; ++k) {
-    const double t = std::min(t_final, static_cast<double>(k) * sample_dt);
+  // ‖q_d(t)‖ and ‖q̇_d(t)‖, refusing a reference that is not finite there (std::max drops a NaN, so a NaN
+  // reference would pass Assumption 1 unseen).
+  auto norms_at = [&](double t) {
     reference.Evaluate(t, q, qd, qdd);
-    // std::max drops a NaN, so a NaN reference would pass Assumption 1 unseen.
     if (!q.allFinite() || !qd.allFinite()) {
       throw std::invalid_argument(fmt::format(
           "design check: the reference is not finite at t = {} s (q_d = [{}], qdot_d = [{}])", t,
           fmt::join(q.data(), q.data() + n, ", "), fmt::join(qd.data(), qd.data() + n, ", ")));
     }
-    max_q = std::max(max_q, q.norm());
-    max_qd = std::max(max_qd, qd.norm());
+    return std::array<double, 2>{q.norm(), qd.norm()};
+  };
+  // Each norm is sampled, and a sampled local maximum (t₋, t₀, t₊) that the parabola through its three
+  // samples could lift above the largest value found so far is refined by Brent's method on [t₋, t₊]:
+  // sampling every 1 ms alone put the paper's max ‖q̇_d‖ = √0.5 at 0.70710677, 6e-9 low. (With f₀ the
+  // largest of the three, the parabola's vertex exceeds it by at most |f₋ − 2f₀ + f₊| / 8.)
+  std::array<double, 2> best{0.0, 0.0};
+  std::array<double, 3> t_window{};
+  std::array<std::array<double, 3>, 2> f_window{};
+  auto refine = [&](int which) {
+    const auto& f = f_window[which];
+    if (!(f[1] >= f[0] && f[1] >= f[2])) return;
+    if (!(f[1] + std::abs(f[0] - 2 * f[1] + f[2]) / 8 > best[which])) return;
+    const auto minus_norm = [&](double t) { return -norms_at(t)[which]; };
+    const auto [t_max, minus_max] = boost::math::tools::brent_find_minima(
+        minus_norm, t_window[0], t_window[2], std::numeric_limits<double>::digits / 2);
+    (void)t_max;
+    best[which] = std::max(best[which], -minus_max);
+  };
+  const long samples = static_cast<long>(std::ceil(t_final / sample_dt));
+  for (long k = 0; k <= samples; ++k) {
+    const double t = std::min(t_final, static_cast<double>(k) * sample_dt);
+    const std::array<double, 2> v = norms_at(t);
+    std::rotate(t_window.begin(), t_window.begin() + 1, t_window.end());
+    t_window[2] = t;
+    for (int which = 0; which < 2; ++which) {
+      best[which] = std::max(best[which], v[which]);
+      auto& f = f_window[which];
+      std::rotate(f.begin(), f.begin() + 1, f.end());
+      f[2] = v[which];
+      if (k >= 2) refine(which);
+    }
   }
+  const double max_q = best[0], max_qd = best[1];
   add("Assumption 1: max ||q_d|| <= alpha1", max_q, design.alpha1, max_q <= design.alpha1);
   add("Assumption 1: max ||qdot_d|| <= alpha2", max_qd, design.alpha2, max_qd <= design.alpha2);
 

@@ -45,11 +45,13 @@ struct DesignReport {
   const DesignCheck* Find(const std::string& name) const;
 };
 
-/// Evaluates: α within (0, (√5−1)/2); α₁ < β₁, α₂ < β₂ (so δ₁, δ₂ > 0); Assumption 1 sampled over
-/// [0, t_final] every `sample_dt` s (max ‖q_d‖ ≤ α₁, max ‖q̇_d‖ ≤ α₂); Assumption 3 (‖e(0)‖ < κ,
+/// Evaluates: α within (0, (√5−1)/2); α₁ < β₁, α₂ < β₂ (so δ₁, δ₂ > 0); Assumption 1 over [0, t_final]
+/// (max ‖q_d‖ ≤ α₁, max ‖q̇_d‖ ≤ α₂: each norm sampled every `sample_dt` s, and each sampled local
+/// maximum that could hold a larger value between its neighbours refined by Brent's method, so that a
+/// smooth reference's maximum is found to rounding, not to the sampling); Assumption 3 (‖e(0)‖ < κ,
 /// ‖ė(0)‖ < δ₂); and the lemma's ‖r(0)‖ < κ at the initial state. Throws std::invalid_argument for an
 /// invalid design, mismatched sizes, t_final/sample_dt not positive and finite or more than 1e8 samples,
-/// or a reference that is not finite at a sample.
+/// or a reference that is not finite where it is evaluated.
 DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource& reference, const Eigen::VectorXd& q0,
                          const Eigen::VectorXd& qdot0, double t_final, double sample_dt = 1e-3);
 

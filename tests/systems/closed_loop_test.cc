@@ -203,8 +203,47 @@ TEST(ClosedLoopTest, TheScenarioSatisfiesAssumption3) {
   EXPECT_NEAR(qd.value, 2.0, 1e-12);
   EXPECT_TRUE(qd.ok);
   const DesignCheck& qdotd = CheckNamed(report, "Assumption 1: max ||qdot_d|| <= alpha2");
-  EXPECT_NEAR(qdotd.value, std::sqrt(0.5), 1e-6);
+  // Found to rounding, not to the 1 ms sampling (which gave 0.70710677, 6e-9 low).
+  EXPECT_NEAR(qdotd.value, std::sqrt(0.5), 2e-16);
   EXPECT_FALSE(qdotd.ok);
+}
+
+// Peaks between samples: ‖q_d‖ = |A sin(ωt + φ)| peaks at A where ωt + φ = π/2 (mod π), and
+// ‖q̇_d‖ = |Aω cos(ωt + φ)| at Aω where ωt + φ = 0 (mod π). Sampled every 0.1 s, the largest samples are
+// 8e-6 (‖q_d‖) and 7e-5 (‖q̇_d‖) below the peaks; refined, the maxima are exact to rounding, and a bound
+// between the sampled and the true maximum is reported as broken.
+TEST(ClosedLoopTest, DesignCheckFindsAssumption1MaximaBetweenSamples) {
+  const double A = 1.5, w = 0.8;
+  const double t_peak = 1.25;  // ω t_peak + φ = π/2
+  const double phi = M_PI / 2 - w * t_peak;
+  const TrajectorySource reference(1, [&](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qd,
+                                          Eigen::Ref<Eigen::VectorXd> qdd) {
+    q[0] = A * std::sin(w * t + phi);
+    qd[0] = A * w * std::cos(w * t + phi);
+    qdd[0] = -A * w * w * std::sin(w * t + phi);
+  });
+  ConstraintDesign design;
+  design.alpha1 = A - 1e-6;  // between the sampled maximum (A − 7e-4) and the true one
+  design.alpha2 = A * w - 1e-6;
+  design.beta1 = 4.0;
+  design.beta2 = 4.0;
+  const DesignReport report = CheckDesign(design, reference, Eigen::VectorXd::Zero(1), Eigen::VectorXd::Zero(1), 10.0, 0.1);
+  const DesignCheck& q_max = CheckNamed(report, "Assumption 1: max ||q_d|| <= alpha1");
+  EXPECT_NEAR(q_max.value, A, 4e-16);
+  EXPECT_FALSE(q_max.ok);
+  const DesignCheck& qdot_max = CheckNamed(report, "Assumption 1: max ||qdot_d|| <= alpha2");
+  EXPECT_NEAR(qdot_max.value, A * w, 4e-16);
+  EXPECT_FALSE(qdot_max.ok);
+  // A constant reference (every sample a tie) reports its value.
+  const TrajectorySource constant(2, [](double, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qd,
+                                        Eigen::Ref<Eigen::VectorXd> qdd) {
+    q << 0.3, 0.4;
+    qd.setZero();
+    qdd.setZero();
+  });
+  const DesignReport flat = CheckDesign(ConstraintDesign{}, constant, kQ0, kQdot0, 5.0);
+  EXPECT_EQ(CheckNamed(flat, "Assumption 1: max ||q_d|| <= alpha1").value, 0.5);
+  EXPECT_EQ(CheckNamed(flat, "Assumption 1: max ||qdot_d|| <= alpha2").value, 0.0);
 }
 
 // A NaN reference was dropped by std::max and passed Assumption 1 with max 0; a sample_dt of 1e-300 made
