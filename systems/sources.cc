@@ -96,6 +96,13 @@ StepSource::StepSource(double step_time, const Eigen::VectorXd& initial, const E
     c.get_mutable_discrete_state(held) = final_;
     return EventStatus::Succeeded();
   });
+  // A segment that starts before step_time (the clock moved back after the switch) holds `initial` again:
+  // otherwise the step ending at step_time, whose last stage is evaluated there, saw `final` (an rk4 error
+  // of h/6 · (final − initial)).
+  DeclarePerStepPublishEvent([this, held](Context& c) {
+    if (c.is_segment_start() && c.get_time() < step_time_) c.get_mutable_discrete_state(held) = initial_;
+    return EventStatus::Succeeded();
+  });
 }
 
 StepSource::StepSource(double step_time, double initial, double final)

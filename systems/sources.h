@@ -60,7 +60,9 @@ class SineSource final : public LeafSystem {
 /// discrete update at step_time (an event time, so a step ends there) switches the held value, so the
 /// step that ends at step_time integrates `initial` throughout and the next one `final`. (A function of
 /// time alone cannot do this: both steps evaluate the source at step_time.) Before step_time the output is
-/// `initial` whatever is held, so a clock moved back behaves. No inputs, no continuous state.
+/// `initial` whatever is held, and a segment that starts before step_time (the clock moved back, see
+/// Simulator::AdvanceTo) holds `initial` again, so that the step ending at step_time once more integrates
+/// `initial` throughout. No inputs, no continuous state.
 class StepSource final : public LeafSystem {
  public:
   /// Throws std::invalid_argument for a step_time that is negative or not finite, vectors of different or

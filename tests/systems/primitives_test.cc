@@ -134,6 +134,13 @@ TEST(StepSourceTest, AStepBetweenGridPointsIsIntegratedExactly) {
     simulator.AdvanceTo(1.0);
     EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 2.5, 1e-14) << method;
     EXPECT_EQ(simulator.get_statistics().discrete_updates, 1) << method;
+    // The clock moved back before the step, the state reset: the step ending at 0.25 s integrates 1
+    // throughout again (the held 3 made rk4's last stage there read 3: x(1) = 2.5 + 0.1·2/6).
+    simulator.get_mutable_context().SetTime(0.05);
+    simulator.get_mutable_context().SetContinuousState(Vec({0.05}));
+    simulator.AdvanceTo(1.0);
+    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 2.5, 1e-14) << method;
+    EXPECT_EQ(simulator.get_statistics().discrete_updates, 2) << method;
   }
   // Evaluated on its own: initial before the step whatever is held, the held value from then on.
   StepSource step(1.0, Vec({0.0, 1.0}), Vec({2.0, -1.0}));
