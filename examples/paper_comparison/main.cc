@@ -77,7 +77,9 @@ Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
 }
 
 void RequirePositive(const std::string& option, double value) {
-  if (!(value > 0) || !std::isfinite(value)) throw BadInput(fmt::format("{}: must be > 0, got {}", option, value));
+  if (!(value > 0) || !std::isfinite(value)) {
+    throw BadInput(fmt::format("{}: must be > 0{}, got {}", option, std::isinf(value) ? " and finite" : "", value));
+  }
 }
 
 json ControllerJson(const RunResult& r) {
@@ -320,7 +322,8 @@ int main(int argc, char** argv) {
     }
     if (log_period) {
       if (!(*log_period >= 0) || !std::isfinite(*log_period)) {
-        throw BadInput(fmt::format("--log-period: must be >= 0 (0 = every step), got {}", *log_period));
+        throw BadInput(fmt::format("--log-period: must be >= 0{} (0 = every step), got {}",
+                                   std::isinf(*log_period) ? " and finite" : "", *log_period));
       }
       scenario.log_period = *log_period;
     }
@@ -347,14 +350,24 @@ int main(int argc, char** argv) {
     try {
       scenario.Validate();
     } catch (const std::invalid_argument& e) {
-      // The library names the scenario's fields; the user of this program may have set them by options.
-      std::vector<std::string> setters;
+      // The library names the scenario's fields; the program adds the options that gave them ("from") and
+      // those that could change the others ("also settable"). One list of both read as if the user had
+      // given options they never did.
+      std::vector<std::string> given, settable;
       bool options = false;
       for (const auto& [option, field] : kScenarioOptions) {
-        options |= app.count(option) > 0;
-        if (std::string_view(e.what()).find(field) != std::string_view::npos) setters.push_back(option);
+        const bool was_given = app.count(option) > 0;
+        options |= was_given;
+        if (std::string_view(e.what()).find(field) != std::string_view::npos) {
+          (was_given ? given : settable).push_back(option);
+        }
       }
-      const std::string hint = setters.empty() ? "" : fmt::format(" (set by {})", fmt::join(setters, ", "));
+      std::string hint;
+      if (!given.empty()) hint = fmt::format("from {}", fmt::join(given, ", "));
+      if (!settable.empty()) {
+        hint += fmt::format("{}settable: {}", given.empty() ? "" : "; also ", fmt::join(settable, ", "));
+      }
+      if (!hint.empty()) hint = " (" + hint + ")";
       if (scenario_file.empty()) throw BadInput(fmt::format("{}{}", e.what(), hint));
       throw BadInput(fmt::format("scenario '{}'{}: {}{}", scenario_file, options ? " with the command-line options" : "",
                                  e.what(), hint));

@@ -1456,7 +1456,9 @@ std::vector<ExampleRow> ExampleRows() {
       {"cli_t_final_negative", "--t-final -1 --out {out}", 2, {"--t-final: must be > 0, got -1"}},
       {"cli_t_final_zero", "--t-final 0 --out {out}", 2, {"--t-final: must be > 0, got 0"}},
       {"cli_t_final_nan", "--t-final nan --out {out}", 2, {"--t-final"}},
-      {"cli_t_final_inf", "--t-final inf --out {out}", 2, {"--t-final"}},
+      {"cli_t_final_inf", "--t-final inf --out {out}", 2, {"--t-final: must be > 0 and finite, got inf"}},
+      {"cli_log_period_inf", "--log-period 1e999 --out {out}", 2,
+       {"--log-period: must be >= 0 and finite (0 = every step), got inf"}},
       {"cli_q0_one_number", "--q0 1 --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got '1'"}},
       {"cli_q0_three_numbers", "--q0 1,2,3 --out {out}", 2, {"--q0: expected two comma-separated finite numbers"}},
       {"cli_q0_text", "--q0 a,b --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got 'a,b'"}},
@@ -1497,13 +1499,13 @@ std::vector<ExampleRow> ExampleRows() {
       // --dt alone against the default log_period 0.01: the message says how to mend it.
       {"cli_dt_not_dividing_the_log_period", "--dt 0.003 --out {out}", 2,
        {"'simulation.log_period' (0.01 s) must be a whole multiple of 'simulation.dt' (0.003 s)",
-        "use 0 to log every step (set by --dt, --log-period)"}},
+        "use 0 to log every step (from --dt; also settable: --log-period)"}},
       // The library's message names the fields; the program adds the options that set them, entries too.
       {"cli_t_final_below_dt_names_the_options", "--t-final 0.0005 --out {out}", 2,
-       {"'simulation.dt' (0.001) exceeds 'simulation.t_final' (0.0005) (set by --t-final, --dt)"}},
+       {"'simulation.dt' (0.001) exceeds 'simulation.t_final' (0.0005) (from --t-final; also settable: --dt)"}},
       {"cli_scenario_field_names_its_options", "--scenario {dir}/s.json --out {out}", 2,
        {"s.json': scenario: 'simulation.log_period' (0.0015 s) must be a whole multiple of 'simulation.dt' (0.001 s)",
-        "use 0 to log every step (set by --dt, --log-period)"},
+        "use 0 to log every step (settable: --dt, --log-period)"},
        {{"s.json", R"({"simulation": {"log_period": 0.0015}})"}}},
       // A file's own error, no option given: named with the file alone.
       {"cli_scenario_invalid_without_options", "--scenario {dir}/s.json --out {out}", 2,
@@ -1640,7 +1642,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 300u) << "update the count when adding rows";
+  EXPECT_EQ(count, 301u) << "update the count when adding rows";
 }
 
 }  // namespace
