@@ -419,7 +419,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     throw std::invalid_argument(
         fmt::format("Simulator::AdvanceTo: the final time must be finite and >= the current time {}, got {}", t, t_final));
   }
-  // A stop is final (asked for by an event of Initialize or of an earlier call): Initialize starts over.
+  // A stop holds (asked for by an event of Initialize or of an earlier call) until ClearStop or Initialize.
   if (stop_requested_) return pending_stop_;
   // The caller may have changed the state or the time between calls.
   CheckContinuousState();
@@ -485,6 +485,11 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     if (monitor_) HandleStatus(monitor_(*context_), -1);
   }
   return FinishAdvance(t);
+}
+
+void Simulator::ClearStop() {
+  stop_requested_ = false;
+  pending_stop_ = {};
 }
 
 SimulatorStatus Simulator::FinishAdvance(double t) {

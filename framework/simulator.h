@@ -89,8 +89,9 @@ class Simulator {
   /// periodic events due at the initial time and the per-step publish events once, all with
   /// Context::is_segment_start() true. Throws on any failure.
   void Initialize();
-  /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed. A stop is
-  /// final: later calls return the same status without advancing, until Initialize() starts a new run. The
+  /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed. A stop holds:
+  /// later calls return the same status without advancing, until ClearStop() lets the run go on or
+  /// Initialize() starts a new one. The
   /// caller may change the context's state and time between calls. A change of time or of the continuous
   /// state starts a new segment: the per-step publish events run once at its start, with
   /// Context::is_segment_start() true (a VectorLogger records the new start, a NormMonitor counts no time
@@ -98,6 +99,12 @@ class Simulator {
   /// Initialize (those due then run first; initialization events do not run again). The monitor of
   /// set_monitor runs after steps only, not at a segment's start.
   SimulatorStatus AdvanceTo(double t_final);
+  /// Lets AdvanceTo go on after an event or the monitor asked to stop (a pause to inspect the context, a
+  /// bound to lift): from the time and state the stop left, where every event of that time has already
+  /// run, so none runs twice and a logger records no sample again. Initialize() instead starts a new run
+  /// from the context as it is, running its initialization, periodic and per-step events at the current
+  /// time again (a logger records that time a second time). Does nothing when no stop is pending.
+  void ClearStop();
 
   /// Counters since Initialize(), up to date even after AdvanceTo threw.
   SimulatorStatistics get_statistics() const;

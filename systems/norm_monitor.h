@@ -33,9 +33,13 @@ class NormMonitor final : public LeafSystem {
   double bound() const { return bound_; }
   bool strict() const { return strict_; }
   const NormRecord& GetRecord(const Context& context) const;
+  /// Forgets what was seen in `context` (to start a new run in the same context: Initialize() does not).
+  void ClearRecord(Context& context) const;
 
  private:
   EventStatus Observe(Context& context) const;
+  /// Throws std::invalid_argument naming `method` unless `context` is this monitor's.
+  void RequireOwnContext(const Context& context, const char* method) const;
   const InputPort<Eigen::VectorXd>* u_;
   double bound_;
   bool strict_;

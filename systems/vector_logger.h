@@ -58,6 +58,9 @@ class VectorLogger final : public LeafSystem {
 
   /// The log recorded in `context` (this logger's own context within a diagram's).
   const VectorLog& GetLog(const Context& context) const;
+  /// Empties the log recorded in `context`, keeping its storage (to start a new run in the same context:
+  /// Initialize() does not clear it).
+  void ClearLog(Context& context) const;
   /// Sample times (s).
   Eigen::VectorXd GetTimes(const Context& context) const;
   /// Samples as a matrix, one column per sample.
@@ -68,6 +71,8 @@ class VectorLogger final : public LeafSystem {
 
  private:
   EventStatus Record(Context& context) const;
+  /// Throws std::invalid_argument naming `method` unless `context` is this logger's.
+  void RequireOwnContext(const Context& context, const char* method) const;
   const InputPort<Eigen::VectorXd>* u_;
   std::vector<std::string> names_;
   double period_;

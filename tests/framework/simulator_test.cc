@@ -755,6 +755,38 @@ TEST(SimulatorTest, AMonitorSeesEveryStepAndCanStopOrFailTheRun) {
                                                       HasSubstr("the arm left the workspace"))));
 }
 
+// A monitor's stop is a pause: AdvanceTo holds it until ClearStop, and the run then goes on from the
+// stop without running the events of its time again (Initialize would record t = 0.5 a second time).
+TEST(SimulatorTest, ClearStopGoesOnFromTheStopWithoutRepeatingItsEvents) {
+  Recorder recorder(0.25);
+  Simulator simulator(recorder);
+  simulator.set_monitor([](const Context& c) {
+    return c.get_time() >= 0.5 - 1e-12 ? EventStatus::ReachedTermination("pause") : EventStatus::Succeeded();
+  });
+  const SimulatorStatus status = simulator.AdvanceTo(1.0);
+  ASSERT_TRUE(status.reached_termination());
+  EXPECT_NEAR(status.time, 0.5, 1e-12);
+  // Held: the same status, no step, no event.
+  const SimulatorStatus again = simulator.AdvanceTo(1.0);
+  EXPECT_TRUE(again.reached_termination());
+  EXPECT_EQ(again.message, "pause");
+  EXPECT_EQ(simulator.get_context().get_time(), status.time);
+  EXPECT_EQ(recorder.times.size(), 3u);
+  simulator.ClearStop();
+  simulator.ClearStop();  // nothing pending: no effect
+  simulator.set_monitor({});
+  const SimulatorStatus resumed = simulator.AdvanceTo(1.0);
+  EXPECT_FALSE(resumed.reached_termination());
+  EXPECT_EQ(resumed.time, 1.0);
+  // ẋ = 1 from 0: x = t at every sample, each time once.
+  ASSERT_EQ(recorder.times.size(), 5u);
+  for (size_t k = 0; k < recorder.times.size(); ++k) {
+    EXPECT_NEAR(recorder.times[k], 0.25 * static_cast<double>(k), 1e-12) << k;
+    EXPECT_NEAR(recorder.values[k], recorder.times[k], 1e-12) << k;
+  }
+  EXPECT_EQ(simulator.get_statistics().steps, 1000);
+}
+
 TEST(SimulatorTest, ALongFixedStepRunTakesExactlyItsSteps) {
   // t drifts from k·h by rounding over 600000 steps; the last step must still land on t_final, with no
   // sliver step after it.

@@ -254,6 +254,30 @@ TEST(VectorLoggerTest, GetLogNeedsTheLoggersOwnContext) {
   auto root = logged.diagram->CreateDefaultContext();
   EXPECT_THAT([&] { logged.logger->GetLog(*root); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("GetLog was given the context of system")));
+  EXPECT_THAT([&] { logged.logger->ClearLog(*root); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("ClearLog was given the context of system")));
+}
+
+// A second run in the same context: Initialize does not clear the log (the samples of both runs were kept,
+// the restart time twice); ClearLog does, keeping the storage.
+TEST(VectorLoggerTest, ClearLogStartsANewRunsLogInTheSameContext) {
+  auto logged = LogSignal(ClockAndCosine(), std::make_unique<VectorLogger>(2, 0.25));
+  auto simulator = MakeSimulator(*logged.diagram, 1e-3);
+  simulator->AdvanceTo(1.0);
+  auto& context = logged.diagram->GetMutableSubsystemContext(*logged.logger, simulator->get_mutable_context());
+  ASSERT_EQ(logged.logger->GetLog(context).num_samples(), 5);
+  const size_t capacity = logged.logger->GetLog(context).times.capacity();
+  logged.logger->ClearLog(context);
+  EXPECT_EQ(logged.logger->GetLog(context).num_samples(), 0);
+  EXPECT_TRUE(logged.logger->GetLog(context).values.empty());
+  EXPECT_EQ(logged.logger->GetLog(context).times.capacity(), capacity);
+  simulator->get_mutable_context().SetTime(0.0);
+  simulator->Initialize();
+  simulator->AdvanceTo(0.5);
+  const Eigen::VectorXd times = logged.logger->GetTimes(context);
+  ASSERT_EQ(times.size(), 3);
+  for (int k = 0; k < 3; ++k) EXPECT_EQ(times[k], 0.25 * k) << k;
+  EXPECT_EQ(logged.logger->GetSamples(context)(1, 2), std::cos(0.5));
 }
 
 TEST(VectorLoggerTest, ConstructorErrors) {
@@ -438,6 +462,29 @@ TEST(NormMonitorTest, GetRecordNeedsTheMonitorsOwnContext) {
   auto root = monitored.diagram->CreateDefaultContext();
   EXPECT_THAT([&] { monitored.monitor->GetRecord(*root); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("GetRecord was given the context of system")));
+  EXPECT_THAT([&] { monitored.monitor->ClearRecord(*root); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("ClearRecord was given the context of system")));
+}
+
+// A second run in the same context: the first run's maximum (1 at π/2) and violation are forgotten, and the
+// second run, over [0, π/6) where |sin t| < 0.5, records only its own.
+TEST(NormMonitorTest, ClearRecordForgetsTheEarlierRun) {
+  auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 0.5, false));
+  auto simulator = MakeSimulator(*monitored.diagram, 1e-3);
+  simulator->AdvanceTo(M_PI);
+  auto& context = monitored.diagram->GetMutableSubsystemContext(*monitored.monitor, simulator->get_mutable_context());
+  ASSERT_TRUE(monitored.monitor->GetRecord(context).violated());
+  monitored.monitor->ClearRecord(context);
+  EXPECT_EQ(monitored.monitor->GetRecord(context).samples, 0);
+  EXPECT_FALSE(monitored.monitor->GetRecord(context).violated());
+  simulator->get_mutable_context().SetTime(0.0);
+  simulator->Initialize();
+  simulator->AdvanceTo(0.5);
+  const NormRecord& record = monitored.monitor->GetRecord(context);
+  EXPECT_FALSE(record.violated());
+  EXPECT_EQ(record.samples, 501);
+  EXPECT_NEAR(record.max_norm, std::sin(0.5), 1e-15);
+  EXPECT_NEAR(record.time_of_max, 0.5, 1e-15);
 }
 
 TEST(NormMonitorTest, ConstructorErrors) {
