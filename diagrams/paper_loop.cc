@@ -40,7 +40,7 @@ std::vector<std::string> MatrixColumns(const std::string& name, int n) {
 
 std::unique_ptr<System> MakePlant(const Scenario& s, const std::shared_ptr<const models::TwoLinkArm>& arm) {
   if (s.plant == PlantKind::kAnalytic) return std::make_unique<systems::ManipulatorPlant>(arm);
-  auto plant = std::make_unique<systems::SimbodyPlant>(s.ResolvedUrdf());
+  auto plant = std::make_unique<systems::SimbodyPlant>(s.ResolvedUrdf(), s.gravity);
   if (plant->num_dofs() != 2) {
     throw std::invalid_argument(fmt::format("plant URDF '{}' has {} movable joints; the paper's loop needs 2",
                                             s.ResolvedUrdf(), plant->num_dofs()));
@@ -264,6 +264,58 @@ void WriteRunCsv(const RunResult& result, const std::string& path) {
       out << '\n';
     }
   });
+}
+
+bool PlantModelCheck::dynamics_match() const { return max_difference <= 1e-9 * std::max(1.0, max_model_qddot); }
+
+PlantModelCheck CheckPlantModel(const Scenario& s) {
+  s.Validate();
+  const auto arm = std::make_shared<const models::TwoLinkArm>();
+  const std::unique_ptr<System> plant = MakePlant(s, arm);
+  PlantModelCheck check;
+  if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) {
+    for (const auto& joint : simbody->model().joints()) {
+      if (joint.type != "revolute" && joint.type != "continuous") {
+        check.non_revolute_joints.push_back(fmt::format("{} ({})", joint.name, joint.type));
+      }
+    }
+  }
+  // The plant block's own derivative, [q̇; q̈] from its state [q; q̇] and input tau, as a diagram sees it.
+  auto context = plant->CreateDefaultContext();
+  const InputPortBase& tau_port = plant->GetInputPort("tau");
+  Eigen::VectorXd x(4), xdot(4);
+  Eigen::Vector2d model_qddot;
+  const auto grid = [](double bound, int points) {
+    // Inscribed square of the ball ‖v‖ < bound: entries within bound/√2, end points pulled in by 1e-9.
+    const double a = (1 - 1e-9) * bound / std::sqrt(2.0);
+    std::vector<double> values;
+    for (int i = 0; i < points; ++i) values.push_back(-a + 2 * a * i / (points - 1));
+    return values;
+  };
+  const auto qs = grid(s.design.beta1, 5), qdots = grid(s.design.beta2, 3), taus = grid(s.design.tau_max, 3);
+  for (double q1 : qs)
+    for (double q2 : qs)
+      for (double v1 : qdots)
+        for (double v2 : qdots)
+          for (double t1 : taus)
+            for (double t2 : taus) {
+              const Eigen::Vector2d q(q1, q2), qdot(v1, v2), tau(t1, t2);
+              x << q, qdot;
+              context->SetContinuousState(x);
+              context->FixInputPortValue(tau_port.get_index(), tau);
+              plant->CalcTimeDerivatives(*context, xdot);
+              arm->CalcForwardDynamics(q, qdot, tau, model_qddot);
+              const double difference = (xdot.tail<2>() - model_qddot).cwiseAbs().maxCoeff();
+              check.max_model_qddot = std::max(check.max_model_qddot, model_qddot.cwiseAbs().maxCoeff());
+              if (check.samples == 0 || difference > check.max_difference) {
+                check.max_difference = difference;
+                check.q = q;
+                check.qdot = qdot;
+                check.tau = tau;
+              }
+              ++check.samples;
+            }
+  return check;
 }
 
 }  // namespace kappa::diagrams

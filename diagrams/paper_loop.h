@@ -98,4 +98,26 @@ RunResult RunPaperLoop(const Scenario& scenario, PaperLoop& loop,
 /// into place. Throws std::runtime_error naming the file.
 void WriteRunCsv(const RunResult& result, const std::string& path);
 
+/// How the scenario's plant compares with the model both controllers are designed on, the paper's analytic
+/// arm (its M(q) and W(q, q̇) known, θ = [p3, fd1, fd2] estimated): q̈(q, q̇, τ) of the plant block and of
+/// the arm at every point of a grid over the constraint set (q, q̇, τ each within its bound's inscribed
+/// square: 5² × 3² × 3² = 2025 points). A URDF of another arm is a test of the controllers under model
+/// error, and the report says so.
+struct PlantModelCheck {
+  int samples = 0;
+  double max_difference = 0;   ///< max over the grid of ‖q̈_plant − q̈_model‖∞ (rad/s² for revolute joints)
+  double max_model_qddot = 0;  ///< max over the grid of ‖q̈_model‖∞: the scale of the difference
+  Eigen::Vector2d q = Eigen::Vector2d::Zero(), qdot = Eigen::Vector2d::Zero(), tau = Eigen::Vector2d::Zero();  ///< where it is largest
+  /// "name (type)" for each plant joint that is not revolute or continuous: the report's rad, rad/s and
+  /// N·m are then m, m/s and N for it.
+  std::vector<std::string> non_revolute_joints;
+  /// The dynamics agree to 1e-9 relative to the scale (at least 1).
+  bool dynamics_match() const;
+  /// The dynamics agree and every joint is revolute.
+  bool matches() const { return dynamics_match() && non_revolute_joints.empty(); }
+};
+/// Throws what BuildPaperLoop throws for the scenario's plant (a URDF that cannot be loaded or has other
+/// than 2 movable joints).
+PlantModelCheck CheckPlantModel(const Scenario& scenario);
+
 }  // namespace kappa::diagrams

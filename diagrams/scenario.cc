@@ -11,6 +11,7 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 #include <utf8.h>
 
@@ -144,6 +145,15 @@ void Scenario::Validate() const {
         log_period, t_final, t_final / log_period, kMaxLogSamples));
   }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
+  RequireFiniteVector("plant.gravity", gravity, 3);
+  const Eigen::Vector3d default_gravity = Scenario{}.gravity;
+  if (plant == PlantKind::kAnalytic && gravity != default_gravity) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'plant.gravity' = [{}] applies to the Simbody plant only: the analytic arm (plant.model "
+        "'analytic') moves in a horizontal plane and has no gravity term; leave it at [{}] or use 'simbody'",
+        fmt::join(gravity.data(), gravity.data() + 3, ", "),
+        fmt::join(default_gravity.data(), default_gravity.data() + 3, ", ")));
+  }
 }
 
 IntegratorConfig Scenario::integrator_config() const {
@@ -287,7 +297,7 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
               {"Gamma_2", MatrixToJson(s.blf_Gamma_2)}};
   j["classical"] = {{"K1", MatrixToJson(s.classical_K1)}, {"Gamma", MatrixToJson(s.classical_Gamma)}};
   j["initial"] = {{"q", VectorToJson(s.q0)}, {"qdot", VectorToJson(s.qdot0)}, {"theta_hat", VectorToJson(s.theta_hat0)}};
-  j["plant"] = {{"model", ToString(s.plant)}, {"urdf", s.urdf}};
+  j["plant"] = {{"model", ToString(s.plant)}, {"urdf", s.urdf}, {"gravity", VectorToJson(s.gravity)}};
   j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
                      {"rtol", s.rtol},       {"atol", s.atol},             {"max_step", s.max_step},
                      {"log_period", s.log_period}};
@@ -373,9 +383,13 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
     if (f == "qdot") s.qdot0 = r.Vector(v, path, 2);
     if (f == "theta_hat") s.theta_hat0 = r.Vector(v, path, 3);
   });
-  section("plant", {"model", "urdf"}, [&](const json& v, const std::string& path) {
+  section("plant", {"model", "urdf", "gravity"}, [&](const json& v, const std::string& path) {
     if (field(path) == "urdf") {
       s.urdf = r.String(v, path);
+      return;
+    }
+    if (field(path) == "gravity") {
+      s.gravity = r.Vector(v, path, 3);
       return;
     }
     const std::string name = r.String(v, path);

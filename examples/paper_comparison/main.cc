@@ -114,8 +114,24 @@ json ControllerJson(const RunResult& r) {
 
 std::string Yes(bool b) { return b ? "yes" : "**no**"; }
 
+// One line on how the plant compares with the controllers' model, for stderr and report.md.
+std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
+  if (c.dynamics_match()) {
+    return fmt::format("the plant's qddot matches the controllers' model (the paper's analytic arm) to {:.2g} over {} "
+                       "points of the constraint set",
+                       c.max_difference, c.samples);
+  }
+  return fmt::format("the plant's qddot differs from the controllers' model (the paper's analytic arm) by up to {:.4g} "
+                     "(against a largest qddot of {:.4g}) at q = [{:.4g}, {:.4g}], qdot = [{:.4g}, {:.4g}], tau = "
+                     "[{:.4g}, {:.4g}], over {} points of the constraint set: the runs test the controllers under "
+                     "model error",
+                     c.max_difference, c.max_model_qddot, c.q[0], c.q[1], c.qdot[0], c.qdot[1], c.tau[0], c.tau[1],
+                     c.samples);
+}
+
 std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
-                           const kappa::systems::DesignReport& design, const std::vector<RunResult>& runs) {
+                           const kappa::systems::DesignReport& design, const kappa::diagrams::PlantModelCheck& plant_check,
+                           const std::vector<RunResult>& runs) {
   const RunResult* blf = nullptr;
   const RunResult* classical = nullptr;
   for (const auto& r : runs) (r.controller == ControllerKind::kBlf ? blf : classical) = &r;
@@ -175,6 +191,12 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                     design.delta, design.kappa);
   md += "| check | value | bound | ok |\n|---|---|---|---|\n";
   for (const auto& c : design.checks) md += fmt::format("| {} | {:.4f} | {:.4f} | {} |\n", c.name, c.value, c.bound, Yes(c.ok));
+  md += "\n## The plant against the controllers' model (before simulating)\n\n";
+  md += fmt::format("{}{}.\n", plant_check.dynamics_match() ? "" : "**Model error**: ", PlantCheckText(plant_check));
+  for (const auto& joint : plant_check.non_revolute_joints) {
+    md += fmt::format("Joint {} is not revolute: its entries of q, q̇ and τ are in m, m/s and N, not rad, rad/s and N·m.\n",
+                      joint);
+  }
   md += "\n## Runs\n\n";
   for (const auto& r : runs) {
     md += fmt::format("- **{}**: {} at t = {:.4f} s; {} steps, {} derivative evaluations, {} witness crossings, "
@@ -298,6 +320,7 @@ int main(int argc, char** argv) {
   std::vector<ControllerKind> kinds;
   std::vector<kappa::diagrams::PaperLoop> loops;
   std::optional<kappa::systems::DesignReport> design;
+  std::optional<kappa::diagrams::PlantModelCheck> plant_check;
   std::string urdf_resolved;  // empty for the analytic plant
   try {
     // An option given an empty value ("--scenario $UNSET") was taken as not given: the defaults ran.
@@ -396,6 +419,7 @@ int main(int argc, char** argv) {
     kappa::systems::TrajectorySource reference(2, scenario.reference.AsFunction());
     design = kappa::systems::CheckDesign(scenario.design, reference, scenario.q0, scenario.qdot0, scenario.t_final,
                                          kappa::systems::DesignSampleStep(scenario.t_final));
+    plant_check = kappa::diagrams::CheckPlantModel(scenario);
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return 2;
@@ -433,6 +457,14 @@ int main(int argc, char** argv) {
     for (const auto& c : design->checks) {
       std::cerr << fmt::format("paper_comparison: design check {}: {}: {:.6g} vs bound {:.6g}\n", c.ok ? "ok" : "failed",
                                c.name, c.value, c.bound);
+    }
+    // A URDF of another arm runs: the controllers still know the paper's arm, and the report says so.
+    std::cerr << fmt::format("paper_comparison: plant check {}: {}\n", plant_check->matches() ? "ok" : "warning",
+                             PlantCheckText(*plant_check));
+    for (const auto& joint : plant_check->non_revolute_joints) {
+      std::cerr << fmt::format("paper_comparison: plant check warning: joint {} is not revolute: its q, qdot and tau "
+                               "are in m, m/s and N, not rad, rad/s and N m\n",
+                               joint);
     }
 
     std::vector<RunResult> runs;
@@ -472,10 +504,18 @@ int main(int argc, char** argv) {
     for (const auto& c : design->checks) {
       report["design"]["checks"].push_back({{"name", c.name}, {"value", c.value}, {"bound", c.bound}, {"ok", c.ok}});
     }
+    report["plant_check"] = {{"matches", plant_check->matches()},
+                             {"samples", plant_check->samples},
+                             {"max_qddot_difference", plant_check->max_difference},
+                             {"max_model_qddot", plant_check->max_model_qddot},
+                             {"at", {{"q", {plant_check->q[0], plant_check->q[1]}},
+                                     {"qdot", {plant_check->qdot[0], plant_check->qdot[1]}},
+                                     {"tau", {plant_check->tau[0], plant_check->tau[1]}}}},
+                             {"non_revolute_joints", plant_check->non_revolute_joints}};
     report["controllers"] = json::object();
     for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
     kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2, ' ', false, json::error_handler_t::replace) << "\n"; });
-    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, runs);
+    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, *plant_check, runs);
     kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << markdown; });
     kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
 

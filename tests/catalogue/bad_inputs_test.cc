@@ -1507,6 +1507,13 @@ std::vector<ExampleRow> ExampleRows() {
        {"s.json': scenario: 'simulation.log_period' (0.0015 s) must be a whole multiple of 'simulation.dt' (0.001 s)",
         "use 0 to log every step (settable: --dt, --log-period)"},
        {{"s.json", R"({"simulation": {"log_period": 0.0015}})"}}},
+      // Gravity is the Simbody plant's: the analytic arm would have ignored it.
+      {"cli_scenario_gravity_with_the_analytic_plant", "--scenario {dir}/s.json --out {out}", 2,
+       {"'plant.gravity' = [0, -9.81, 0] applies to the Simbody plant only", "leave it at [0, 0, -9.81] or use 'simbody'"},
+       {{"s.json", R"({"plant": {"model": "analytic", "gravity": [0, -9.81, 0]}})"}}},
+      {"cli_scenario_gravity_overflowing", "--scenario {dir}/s.json --out {out}", 2,
+       {"two_link_arm.urdf': q̈ at rest (q = q̇ = τ = 0) is not finite", "a gravity force is too large"},
+       {{"s.json", R"({"plant": {"gravity": [0, -1e308, 0]}})"}}},
       // A file's own error, no option given: named with the file alone.
       {"cli_scenario_invalid_without_options", "--scenario {dir}/s.json --out {out}", 2,
        {"s.json': scenario: 'simulation.dt' (0.001) exceeds 'simulation.t_final' (0.0005)"},
@@ -1642,7 +1649,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 301u) << "update the count when adding rows";
+  EXPECT_EQ(count, 303u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -17,6 +18,8 @@
 #include <gtest/gtest.h>
 
 #include "diagrams/scenario.h"
+#include "models/two_link_arm.h"
+#include "models/urdf_loader.h"
 
 namespace kappa::diagrams {
 namespace {
@@ -250,6 +253,9 @@ TEST(ScenarioTest, JsonRoundTripKeepsEveryField) {
   s.plant = PlantKind::kAnalytic;
   s.log_period = 0;
   const Scenario back = ReadScenarioJson(ScenarioToJson(s), "roundtrip");
+  Scenario vertical;
+  vertical.gravity = Eigen::Vector3d(0, -9.81, 0.5);
+  EXPECT_EQ(ReadScenarioJson(ScenarioToJson(vertical), "roundtrip").gravity, vertical.gravity);
   EXPECT_EQ(back.q0, s.q0);
   EXPECT_EQ(back.blf_Gamma, s.blf_Gamma);
   EXPECT_EQ(back.integrator, "dopri5");
@@ -280,6 +286,9 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
       {R"({"constraints": {"tau_max": -5}})", "'tau_max' must be > 0 and finite, got -5"},
       {R"({"simulation": {"integrator": "rk45"}})", "unknown integrator 'rk45'"},
       {R"({"plant": {"model": "mujoco"}})", "plant.model: unknown plant 'mujoco'"},
+      {R"({"plant": {"gravity": [0, -9.81]}})", "plant.gravity: must have 3 entries, got 2"},
+      {R"({"plant": {"model": "analytic", "gravity": [0, -9.81, 0]}})",
+       "'plant.gravity' = [0, -9.81, 0] applies to the Simbody plant only"},
       {R"({"simulation": {"dt": NaN}})", "malformed JSON"},
       {R"({"simulation": )", "malformed JSON"},
       {R"([1, 2])", "(top level): must be an object"},
@@ -293,6 +302,71 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
   }
   EXPECT_THAT([] { ReadScenarioFile("/nonexistent/scenario.json"); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("'/nonexistent/scenario.json' cannot be read")));
+}
+
+// The scenario's default gravity is the URDF loader's, so a scenario that does not name it changes nothing.
+TEST(ScenarioTest, DefaultGravityIsTheLoadersAndIsChecked) {
+  EXPECT_EQ(Scenario{}.gravity, models::UrdfModel::DefaultGravity());
+  Scenario s;
+  s.gravity[1] = std::nan("");
+  EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("'plant.gravity[1]' is nan")));
+}
+
+// The paper's URDF is the paper's arm to rounding; the analytic plant is the model itself.
+TEST(PlantModelCheckTest, ThePapersArmMatchesTheControllersModel) {
+  Scenario s;
+  const PlantModelCheck simbody = CheckPlantModel(s);
+  EXPECT_EQ(simbody.samples, 2025);
+  EXPECT_LT(simbody.max_difference, 1e-12);
+  EXPECT_GT(simbody.max_model_qddot, 10.0);
+  EXPECT_TRUE(simbody.non_revolute_joints.empty());
+  EXPECT_TRUE(simbody.matches());
+  s.plant = PlantKind::kAnalytic;
+  const PlantModelCheck analytic = CheckPlantModel(s);
+  EXPECT_EQ(analytic.max_difference, 0.0);
+  EXPECT_EQ(analytic.max_model_qddot, simbody.max_model_qddot);
+  EXPECT_TRUE(analytic.matches());
+}
+
+// Another arm: gravity in the arm's plane (−y, the joints turning about z) adds G(q) to the plant only, so
+// the difference at the reported point is ‖M(q)⁻¹ G(q)‖∞ with, for the URDF's m1 = 4, lc1 = 0.25, l1 = 0.5,
+// m2 = 2.42, lc2 = 0.2: G = g [(m1 lc1 + m2 l1) cos q1 + m2 lc2 cos(q1 + q2), m2 lc2 cos(q1 + q2)].
+TEST(PlantModelCheckTest, GravityInThePlaneIsAModelErrorOfMInverseG) {
+  Scenario s;
+  s.gravity = Eigen::Vector3d(0, -9.81, 0);
+  const PlantModelCheck check = CheckPlantModel(s);
+  EXPECT_FALSE(check.dynamics_match());
+  EXPECT_FALSE(check.matches());
+  const double g = 9.81, m1 = 4.0, lc1 = 0.25, l1 = 0.5, m2 = 2.42, lc2 = 0.2;
+  const auto minv_g = [&](const Eigen::Vector2d& q) {
+    const Eigen::Vector2d G(g * ((m1 * lc1 + m2 * l1) * std::cos(q[0]) + m2 * lc2 * std::cos(q[0] + q[1])),
+                            g * m2 * lc2 * std::cos(q[0] + q[1]));
+    Eigen::Matrix2d M;
+    models::TwoLinkArm().CalcMassMatrix(q, M);
+    return (M.inverse() * G).cwiseAbs().maxCoeff();
+  };
+  EXPECT_NEAR(check.max_difference, minv_g(check.q), 1e-9);
+  // The largest over the grid is at least the value at its point q = 0 (q̇ and τ do not enter M⁻¹G).
+  EXPECT_GE(check.max_difference, minv_g(Eigen::Vector2d::Zero()) - 1e-9);
+}
+
+// A prismatic elbow is named, and its dynamics differ.
+TEST(PlantModelCheckTest, NonRevoluteJointsAreNamed) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / fmt::format("kappa_plant_check_{}", ::getpid());
+  fs::create_directories(dir);
+  std::ifstream in(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string revolute = R"(<joint name="elbow" type="revolute">)";
+  ASSERT_NE(text.find(revolute), std::string::npos);
+  text.replace(text.find(revolute), revolute.size(), R"(<joint name="elbow" type="prismatic">)");
+  std::ofstream(dir / "slider.urdf") << text;
+  Scenario s;
+  s.urdf = (dir / "slider.urdf").string();
+  const PlantModelCheck check = CheckPlantModel(s);
+  EXPECT_EQ(check.non_revolute_joints, std::vector<std::string>{"elbow (prismatic)"});
+  EXPECT_FALSE(check.dynamics_match());
+  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -105,6 +105,40 @@ TEST_F(PaperComparisonTest, PrintsEveryDesignCheckWithItsValueBeforeSimulating) 
   }
   // Over 4 s the paper's own reference breaks Assumption 1 (‖q̇_d‖ > α₂ = 0.6 from t = 2.99 s; README).
   EXPECT_EQ(failed, 1) << out;
+  // The plant against the controllers' model, before simulating too: the paper's URDF is the paper's arm.
+  const std::size_t plant = out.find("paper_comparison: plant check ok: the plant's qddot matches the controllers' model");
+  EXPECT_LT(plant, first_progress) << out;
+  const json& check = report["plant_check"];
+  EXPECT_TRUE(check["matches"].get<bool>());
+  EXPECT_EQ(check["samples"].get<int>(), 2025);
+  EXPECT_LT(check["max_qddot_difference"].get<double>(), 1e-12);
+  EXPECT_TRUE(check["non_revolute_joints"].empty());
+  EXPECT_THAT(ReadFile(*out_ / "report.md"), HasSubstr("## The plant against the controllers' model"));
+}
+
+// Another arm's URDF runs, but as a test of the controllers under model error, and the report says so; a
+// prismatic joint is named with the units that then apply.
+TEST(PaperComparisonOptionsTest, AnotherArmsUrdfIsReportedAsAModelError) {
+  const fs::path dir = TempDir("slider");
+  fs::create_directories(dir);
+  std::string urdf = ReadFile(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf");
+  const std::string revolute = R"(<joint name="elbow" type="revolute">)";
+  ASSERT_NE(urdf.find(revolute), std::string::npos);
+  urdf.replace(urdf.find(revolute), revolute.size(), R"(<joint name="elbow" type="prismatic">)");
+  std::ofstream(dir / "slider.urdf") << urdf;
+  std::ofstream(dir / "s.json") << R"({"plant": {"urdf": "slider.urdf"}})";
+  const Outcome run = Execute(fmt::format("--scenario {} --t-final 0.01 --no-plots --out {}", (dir / "s.json").string(),
+                                          (dir / "out").string()));
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("paper_comparison: plant check warning: the plant's qddot differs from the "
+                                    "controllers' model"));
+  EXPECT_THAT(run.output, HasSubstr("joint elbow (prismatic) is not revolute: its q, qdot and tau are in m, m/s and N"));
+  const json report = json::parse(ReadFile(dir / "out" / "report.json"));
+  EXPECT_FALSE(report["plant_check"]["matches"].get<bool>());
+  EXPECT_GT(report["plant_check"]["max_qddot_difference"].get<double>(), 1.0);
+  EXPECT_EQ(report["plant_check"]["non_revolute_joints"], json::array({"elbow (prismatic)"}));
+  EXPECT_THAT(ReadFile(dir / "out" / "report.md"), HasSubstr("**Model error**: the plant's qddot differs"));
+  fs::remove_all(dir);
 }
 
 TEST_F(PaperComparisonTest, WritesCsvFiguresReportAndDiagram) {
