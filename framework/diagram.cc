@@ -354,6 +354,19 @@ void Diagram::EvalAllOutputs(const Context& context) const {
 
 void Diagram::DoEvalOutput(const Context& context, int) const { EvalAllOutputs(context); }
 
+std::string Diagram::LocateFailure(const Context& context, const std::exception& failure) const {
+  const auto& leaf_contexts = context.leaf_contexts();
+  Eigen::VectorXd derivatives(num_continuous_states());
+  for (const OutputStep& step : order_plan_) {
+    if (auto found = step.system->FailsAgain(*leaf_contexts[step.leaf], step.port, derivatives, failure)) return *found;
+  }
+  for (const StateStep& step : state_plan_) {
+    auto segment = derivatives.segment(step.offset, step.size);
+    if (auto found = step.system->FailsAgain(*leaf_contexts[step.leaf], -1, segment, failure)) return *found;
+  }
+  return "";
+}
+
 void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   if (!context.is_root()) {
     throw std::logic_error(fmt::format("diagram '{}' is nested: evaluate it through its root diagram's context",

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
+#include <typeinfo>
 
 #include <fmt/format.h>
 
@@ -352,6 +354,31 @@ void LeafSystem::ThrowBadOutput(const Context& context, int i) const {
   }
   throw std::logic_error(fmt::format("system '{}' output port '{}' was reported non-finite but is finite",
                                      GetDescription(), get_output_port(i).get_name()));
+}
+
+std::optional<std::string> LeafSystem::FailsAgain(const Context& context, int i, Eigen::Ref<Eigen::VectorXd> derivatives,
+                                                  const std::exception& failure) const {
+  try {
+    if (i >= 0) {
+      CalcOutputInPlace(context, i);
+    } else {
+      DoCalcTimeDerivatives(context, derivatives);
+    }
+  } catch (const std::exception& e) {
+    if (typeid(e) != typeid(failure) || std::strcmp(e.what(), failure.what()) != 0) return std::string();
+    if (i < 0) return fmt::format("system '{}' failed computing its derivatives", GetDescription());
+    return fmt::format("system '{}' failed computing output '{}'", GetDescription(), get_output_port(i).get_name());
+  }
+  return std::nullopt;
+}
+
+std::string LeafSystem::LocateFailure(const Context& context, const std::exception& failure) const {
+  Eigen::VectorXd derivatives(num_continuous_states());
+  for (int i = 0; i < num_output_ports(); ++i) {
+    if (output_calcs_[i].kind == OutputCalc::Kind::kGroupMember) continue;
+    if (auto found = FailsAgain(context, i, derivatives, failure)) return *found;
+  }
+  return FailsAgain(context, -1, derivatives, failure).value_or("");
 }
 
 void LeafSystem::EvalAllOutputs(const Context& context) const {

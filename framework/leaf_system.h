@@ -309,6 +309,14 @@ class LeafSystem : public System {
   }
   void DoBuildContext(Context& context) const override;
   void DoEvalOutput(const Context& context, int i) const final { CalcOutputInPlace(context, i); }
+  std::string LocateFailure(const Context& context, const std::exception& failure) const final;
+  friend class Diagram;
+  /// For LocateFailure (a diagram's too): computes output `i` (a group's first port), or for i = -1 the
+  /// derivatives into `derivatives`, again. Returns nullopt if it did not throw, its name ("system 'X'
+  /// failed computing output 'y'") if it threw `failure` again (type and message), "" if something else.
+  /// Out of line, so that the hot loops' inlining is not disturbed.
+  std::optional<std::string> FailsAgain(const Context& context, int i, Eigen::Ref<Eigen::VectorXd> derivatives,
+                                        const std::exception& failure) const;
   /// Throws std::runtime_error naming the system, vector output `i` and the time: for a size other than the
   /// declared one (its function resized it) or, else, for its first NaN or infinite entry.
   [[noreturn]] void ThrowBadOutput(const Context& context, int i) const;

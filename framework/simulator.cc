@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <limits>
 #include <optional>
 #include <stdexcept>
@@ -119,9 +120,12 @@ EventStatus Simulator::RunHandler(const std::function<EventStatus(Context&)>& ha
     }
   };
   std::optional<EventStatus> status;
-  {
+  try {
     const AfterHandler after{*this, context, leaf, adopted};
     status.emplace(handler(context));
+  } catch (...) {
+    internal::RethrowNamingSystem(fmt::format("system '{}' failed in an event handler at t = {}",
+                                              leaves_[leaf]->GetDescription(), context.get_time()));
   }
   // A written NaN names its entry here (after a throw, at the next AdvanceTo's check of the state).
   if (adopted) CheckContinuousState();
@@ -203,7 +207,52 @@ void Simulator::CheckContinuousState() const {
   throw std::logic_error("Simulator: the continuous state was reported non-finite but every leaf's part is finite");
 }
 
+void Simulator::RethrowNamingTheFailingBlock() {
+  const std::exception_ptr failure = std::current_exception();
+  // Searched once: a step's failure is searched at its stage, then passes AdvanceTo's own catch.
+  if (failure == searched_failure_) std::rethrow_exception(failure);
+  searched_failure_ = failure;
+  std::string where;
+  try {
+    throw;
+  } catch (const std::exception& e) {
+    if (internal::IsNameable(e)) {
+      try {
+        where = system_.LocateFailure(*context_, e);
+      } catch (...) {
+        where.clear();  // a block that threw something else this time: the first exception stands
+      }
+    }
+  } catch (...) {
+  }
+  if (where.empty()) {
+    std::rethrow_exception(failure);
+  }
+  searched_failure_ = nullptr;
+  try {
+    std::rethrow_exception(failure);
+  } catch (...) {
+    internal::RethrowNamingSystem(fmt::format("{} at t = {}", where, context_->get_time()));
+  }
+}
+
 void Simulator::Initialize() {
+  try {
+    DoInitialize();
+  } catch (...) {
+    RethrowNamingTheFailingBlock();
+  }
+}
+
+SimulatorStatus Simulator::AdvanceTo(double t_final) {
+  try {
+    return DoAdvanceTo(t_final);
+  } catch (...) {
+    RethrowNamingTheFailingBlock();
+  }
+}
+
+void Simulator::DoInitialize() {
   leaves_.clear();
   if (system_.is_diagram()) {
     for (const auto& leaf : static_cast<const Diagram&>(system_).leaves()) leaves_.push_back(leaf.system);
@@ -269,7 +318,14 @@ void Simulator::EvaluateWitnesses(std::vector<double>* values) {
   system_.EvalAllOutputs(*context_);
   const auto& leaf_contexts = context_->leaf_contexts();
   for (size_t i = 0; i < witnesses_.size(); ++i) {
-    const double w = witnesses_[i].declaration->function(*leaf_contexts[witnesses_[i].leaf]);
+    double w;
+    try {
+      w = witnesses_[i].declaration->function(*leaf_contexts[witnesses_[i].leaf]);
+    } catch (...) {
+      internal::RethrowNamingSystem(fmt::format("system '{}' failed computing witness function '{}' at t = {}",
+                                                leaves_[witnesses_[i].leaf]->GetDescription(),
+                                                witnesses_[i].declaration->name, context_->get_time()));
+    }
     if (!std::isfinite(w)) {
       // A NaN compares false both ways: its crossing would be missed without a word.
       throw std::runtime_error(fmt::format("system '{}': witness function '{}' is {} at t = {}",
@@ -412,7 +468,7 @@ SimulatorStatistics Simulator::get_statistics() const {
   return stats;
 }
 
-SimulatorStatus Simulator::AdvanceTo(double t_final) {
+SimulatorStatus Simulator::DoAdvanceTo(double t_final) {
   if (!initialized_) Initialize();
   double t = context_->get_time();
   if (!std::isfinite(t_final) || t_final < t) {
@@ -458,9 +514,16 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
       integrator_->Step(t, x_, t_limit);
     } catch (...) {
       // A stage failed (a NaN, a block's own error): the context goes back to the last accepted step, the
-      // state the logs end at, rather than the stage's trial state. The error names the stage's time.
+      // state the logs end at, rather than the stage's trial state. The error names the stage's time (a
+      // block's own exception is named at the stage, before the context goes back).
+      std::exception_ptr failure;
+      try {
+        RethrowNamingTheFailingBlock();
+      } catch (...) {
+        failure = std::current_exception();
+      }
       context_->SetTimeAndContinuousState(t, x_);
-      throw;
+      std::rethrow_exception(failure);
     }
     context_->SetTimeAndContinuousState(t, x_);
     t_reached_ = t;  // before anything below may throw: a later call resumes from here

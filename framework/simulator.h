@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstddef>
+#include <exception>
 #include <functional>
 #include <memory>
 #include <string>
@@ -49,8 +50,11 @@ struct SimulatorStatus {
 ///
 /// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, a derivative,
 /// the continuous state (checked after every step) or a discrete state, a handler that failed, an
-/// integrator that cannot meet its tolerance. The context keeps everything up to the failure (e.g. what
-/// loggers recorded); a failure inside a step leaves it at the last accepted step.
+/// integrator that cannot meet its tolerance. A block's own exception of a standard type (std::runtime_error,
+/// std::out_of_range, …) is rethrown as the same type with "system 'X' failed computing output 'y' at t =
+/// …: " (or "its derivatives", "in an event handler", "computing witness function 'w'") before its
+/// message; an exception of any other type passes as it is. The context keeps everything up to the
+/// failure (e.g. what loggers recorded); a failure inside a step leaves it at the last accepted step.
 class Simulator {
  public:
   /// Simulates `system` from `context` (default: a default context). The system must outlive the simulator.
@@ -125,6 +129,11 @@ class Simulator {
     const WitnessDeclaration* declaration;
   };
 
+  void DoInitialize();
+  SimulatorStatus DoAdvanceTo(double t_final);
+  /// Rethrows the exception being handled; a block's own (internal::IsNameable) named with the block, what
+  /// it computed and the time when System::LocateFailure finds it again at the context as it is.
+  [[noreturn]] void RethrowNamingTheFailingBlock();
   void Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
   /// Runs an event handler of leaf `leaf` on its mutable context, then invalidates that context and adopts
   /// the continuous state it wrote (checked finite when the handler returned).
@@ -175,6 +184,7 @@ class Simulator {
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run
   bool stop_requested_ = false;
   std::function<EventStatus(const Context&)> monitor_;
+  std::exception_ptr searched_failure_;  ///< the last exception RethrowNamingTheFailingBlock did not find
 };
 
 }  // namespace kappa

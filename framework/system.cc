@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <string_view>
+#include <typeinfo>
 
 #include <fmt/format.h>
 
@@ -35,6 +37,36 @@ void ThrowInputHasNoValue(const InputPortBase& port) {
   throw std::logic_error(fmt::format("{} has no value: connect it in a diagram or fix it in the context",
                                      port.Describe()));
 }
+
+namespace internal {
+bool IsNameable(const std::exception& e) {
+  if (std::string_view(e.what()).rfind("system '", 0) == 0) return false;
+  const std::type_info& type = typeid(e);
+  return type == typeid(std::runtime_error) || type == typeid(std::logic_error) ||
+         type == typeid(std::invalid_argument) || type == typeid(std::out_of_range) ||
+         type == typeid(std::length_error) || type == typeid(std::domain_error) || type == typeid(std::range_error) ||
+         type == typeid(std::overflow_error) || type == typeid(std::underflow_error);
+}
+
+void RethrowNamingSystem(const std::string& where) {
+  try {
+    throw;
+  } catch (const std::exception& e) {
+    if (!IsNameable(e)) throw;
+    const std::type_info& type = typeid(e);
+    const std::string message = where + ": " + e.what();
+    if (type == typeid(std::runtime_error)) throw std::runtime_error(message);
+    if (type == typeid(std::logic_error)) throw std::logic_error(message);
+    if (type == typeid(std::invalid_argument)) throw std::invalid_argument(message);
+    if (type == typeid(std::out_of_range)) throw std::out_of_range(message);
+    if (type == typeid(std::length_error)) throw std::length_error(message);
+    if (type == typeid(std::domain_error)) throw std::domain_error(message);
+    if (type == typeid(std::range_error)) throw std::range_error(message);
+    if (type == typeid(std::overflow_error)) throw std::overflow_error(message);
+    throw std::underflow_error(message);
+  }
+}
+}  // namespace internal
 
 System::~System() = default;
 

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <memory>
+#include <exception>
 #include <string>
 #include <vector>
 
@@ -91,6 +92,12 @@ class System {
   virtual void DoBuildContext(Context& context) const = 0;
   /// Computes and checks derivatives (leaf: the block's math; diagram: every leaf's segment).
   virtual void DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const = 0;
+  /// After an evaluation at `context` (a root context of this system) threw `failure`: computes the
+  /// outputs, in evaluation order, and then the derivatives again one at a time, and returns "system 'X'
+  /// failed computing output 'y'" (or "... its derivatives") for the first that throws the same exception
+  /// (type and message), or "" if none does (a block that threw once only). The simulator names a block's
+  /// own exception this way, after the fact, so that evaluations pay nothing for it.
+  virtual std::string LocateFailure(const Context& context, const std::exception& failure) const = 0;
   virtual void DoEvalOutput(const Context& context, int i) const = 0;
   /// Hook run once the whole root context exists (a diagram wires its leaves here).
   virtual void DoFinalizeRootContext(Context& root) const;
@@ -122,6 +129,15 @@ class System {
 [[noreturn]] void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context);
 
 namespace internal {
+/// True for an exception of a standard type itself (std::runtime_error, std::invalid_argument, …, not a
+/// subclass) whose message does not name its system already ("system '…"): one a block threw on its own,
+/// which RethrowNamingSystem can name without changing its type.
+bool IsNameable(const std::exception& e);
+/// Rethrows the exception being handled (call it from a catch block), a block's own, with `where` (the
+/// system, what it was computing, the time) put before its message: "<where>: <message>", as the same
+/// type, so that a caller's catch still matches. An exception that is not IsNameable passes as it is.
+[[noreturn]] void RethrowNamingSystem(const std::string& where);
+
 /// The value of `port` in `context`, which must be a context of the port's system (not checked here);
 /// throws std::logic_error naming the port if it has none. InputPort::Eval and LeafSystem::EvalInput.
 template <class T>

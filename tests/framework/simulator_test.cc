@@ -787,6 +787,157 @@ TEST(SimulatorTest, ClearStopGoesOnFromTheStopWithoutRepeatingItsEvents) {
   EXPECT_EQ(simulator.get_statistics().steps, 1000);
 }
 
+// A block's own exception named neither the block nor the time. A standard type is rethrown as the same
+// type with the system, what it computed and the time before its message; other types pass as they are.
+struct TableError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Output "y" = t until t ≥ 0.5, then throws `Error`; state x integrates y with a derivative that throws
+// std::runtime_error from t ≥ `derivative_fails`.
+template <class Error>
+class Throwing final : public LeafSystem {
+ public:
+  explicit Throwing(double derivative_fails = 1e9) : derivative_fails_(derivative_fails) {
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclareVectorOutputPort(
+        "y", 1,
+        [](const Context& c, Eigen::VectorXd* y) {
+          if (c.get_time() >= 0.5) throw Error("table index 7 of 5");
+          (*y)[0] = c.get_time();
+        },
+        std::vector<int>{});
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    if (c.get_time() >= derivative_fails_) throw std::runtime_error("solver diverged");
+    d[0] = 1.0;
+  }
+  double derivative_fails_;
+};
+
+template <class Block>
+std::unique_ptr<Diagram> WithLogger(std::unique_ptr<Block> block, std::vector<double>* seen) {
+  class Sink final : public LeafSystem {
+   public:
+    explicit Sink(std::vector<double>* seen) {
+      DeclareVectorInputPort("u", 1);
+      DeclarePerStepPublishEvent([this, seen](Context& c) {
+        seen->push_back(EvalVectorInput(c, 0)[0]);
+        return EventStatus::Succeeded();
+      });
+    }
+  };
+  DiagramBuilder builder;
+  auto* b = builder.AddNamedSystem("table", std::move(block));
+  auto* sink = builder.AddNamedSystem("sink", std::make_unique<Sink>(seen));
+  builder.Connect(b->GetOutputPort("y"), sink->get_input_port(0));
+  return builder.Build();
+}
+
+TEST(SimulatorTest, ABlocksOwnExceptionIsNamedAndKeepsItsType) {
+  std::vector<double> seen;
+  {
+    auto diagram = WithLogger(std::make_unique<Throwing<std::out_of_range>>(), &seen);
+    Simulator simulator(*diagram);
+    EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+                ThrowsMessage<std::out_of_range>(AllOf(HasSubstr("system 'table' failed computing output 'y' at t = 0.5"),
+                                                       HasSubstr(": table index 7 of 5"))));
+  }
+  {
+    // A type of the user's own, even one derived from a standard one, passes as it is.
+    auto diagram = WithLogger(std::make_unique<Throwing<TableError>>(), &seen);
+    Simulator simulator(*diagram);
+    try {
+      simulator.AdvanceTo(1.0);
+      ADD_FAILURE() << "no exception";
+    } catch (const TableError& e) {
+      EXPECT_STREQ(e.what(), "table index 7 of 5");
+    }
+  }
+  {
+    auto diagram = WithLogger(std::make_unique<Throwing<std::out_of_range>>(0.25), &seen);
+    Simulator simulator(*diagram);
+    EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+                ThrowsMessage<std::runtime_error>(AllOf(
+                    HasSubstr("system 'table' failed computing its derivatives at t = 0.25"), HasSubstr(": solver diverged"))));
+    // Left at the last accepted step, with what the sink saw up to it.
+    EXPECT_NEAR(simulator.get_context().get_time(), 0.249, 1e-12);
+    EXPECT_NEAR(seen.back(), 0.249, 1e-12);
+  }
+  {
+    // In an event handler, and a message of kappa's own (which names its system) is not named twice.
+    class Handler final : public LeafSystem {
+     public:
+      Handler() {
+        DeclarePeriodicPublishEvent(0.1, 0.0, [](Context& c) -> EventStatus {
+          if (c.get_time() > 0.15) throw std::invalid_argument("bad sample");
+          return EventStatus::Succeeded();
+        });
+      }
+    };
+    Handler handler;
+    handler.set_name("sampler");
+    Simulator simulator(handler);
+    EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+                ThrowsMessage<std::invalid_argument>(
+                    AllOf(HasSubstr("system 'sampler' failed in an event handler at t = 0.2"), HasSubstr(": bad sample"))));
+    class NanOutput final : public LeafSystem {
+     public:
+      NanOutput() {
+        DeclareVectorOutputPort(
+            "y", 1, [](const Context& c, Eigen::VectorXd* y) { (*y)[0] = c.get_time() > 0.1 ? NAN : 0.0; },
+            std::vector<int>{});
+      }
+    };
+    auto diagram = WithLogger(std::make_unique<NanOutput>(), &seen);
+    Simulator nan_simulator(*diagram);
+    try {
+      nan_simulator.AdvanceTo(1.0);
+      ADD_FAILURE() << "no exception";
+    } catch (const std::runtime_error& e) {
+      EXPECT_THAT(e.what(), ::testing::StartsWith("system 'table' output port 'y' entry 0 is nan at t = 0.1"));
+    }
+  }
+  {
+    // A leaf simulated on its own is named too (its derivatives do not need its output).
+    Throwing<std::out_of_range> alone(0.25);
+    alone.set_name("alone");
+    Simulator simulator(alone);
+    EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+                ThrowsMessage<std::runtime_error>(AllOf(
+                    HasSubstr("system 'alone' failed computing its derivatives at t = 0.25"), HasSubstr(": solver diverged"))));
+  }
+  {
+    // The block is found by computing again at the failing context: one that throws once only is not found
+    // again, and its exception passes as it is.
+    class Flaky final : public LeafSystem {
+     public:
+      Flaky() {
+        DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+      }
+      mutable int calls = 0;
+
+     private:
+      void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override {
+        if (++calls == 10) throw std::runtime_error("glitch");
+        d[0] = 1.0;
+      }
+    };
+    Flaky flaky;
+    flaky.set_name("flaky");
+    Simulator simulator(flaky);
+    try {
+      simulator.AdvanceTo(1.0);
+      ADD_FAILURE() << "no exception";
+    } catch (const std::runtime_error& e) {
+      EXPECT_STREQ(e.what(), "glitch");
+    }
+    EXPECT_EQ(flaky.calls, 11);  // the failing one and one search
+  }
+}
+
 TEST(SimulatorTest, ALongFixedStepRunTakesExactlyItsSteps) {
   // t drifts from k·h by rounding over 600000 steps; the last step must still land on t_final, with no
   // sliver step after it.
