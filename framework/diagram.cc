@@ -354,14 +354,15 @@ void Diagram::EvalAllOutputs(const Context& context) const {
 
 void Diagram::DoEvalOutput(const Context& context, int) const { EvalAllOutputs(context); }
 
-std::string Diagram::LocateFailure(const Context& context, const std::exception& failure) const {
+std::string Diagram::LocateFailure(const Context& context, const std::exception& failure, bool derivatives) const {
   const auto& leaf_contexts = context.leaf_contexts();
-  Eigen::VectorXd derivatives(num_continuous_states());
-  for (const OutputStep& step : order_plan_) {
-    if (auto found = step.system->FailsAgain(*leaf_contexts[step.leaf], step.port, derivatives, failure)) return *found;
+  Eigen::VectorXd xdot(num_continuous_states());
+  for (const OutputStep& step : derivatives ? derivative_plan_ : order_plan_) {
+    if (auto found = step.system->FailsAgain(*leaf_contexts[step.leaf], step.port, xdot, failure)) return *found;
   }
+  if (!derivatives) return "";
   for (const StateStep& step : state_plan_) {
-    auto segment = derivatives.segment(step.offset, step.size);
+    auto segment = xdot.segment(step.offset, step.size);
     if (auto found = step.system->FailsAgain(*leaf_contexts[step.leaf], -1, segment, failure)) return *found;
   }
   return "";

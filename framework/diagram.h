@@ -90,7 +90,7 @@ class Diagram final : public System {
   void DoSetInputSource(Context& context, int i, const AbstractValue* source) const override;
   void DoCheckSubcontextInputFixable(const Context& root, const Context& subcontext, int i) const override;
   void DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;
-  std::string LocateFailure(const Context& context, const std::exception& failure) const override;
+  std::string LocateFailure(const Context& context, const std::exception& failure, bool derivatives) const override;
   void DoEvalOutput(const Context& context, int i) const override;
 
   std::vector<std::unique_ptr<System>> systems_;

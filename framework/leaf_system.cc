@@ -263,6 +263,8 @@ void LeafSystem::DeclareInitializationEvent(PublishHandler handler) {
 
 void LeafSystem::DeclarePerStepPublishEvent(PublishHandler handler) { per_step_events_.push_back(std::move(handler)); }
 
+void LeafSystem::DeclareSegmentStartEvent(PublishHandler handler) { segment_start_events_.push_back(std::move(handler)); }
+
 void LeafSystem::DeclareWitnessFunction(std::string name, WitnessDirection direction,
                                         std::function<double(const Context&)> function, PublishHandler handler) {
   witnesses_.push_back({std::move(name), direction, std::move(function), std::move(handler)});
@@ -365,15 +367,17 @@ std::optional<std::string> LeafSystem::FailsAgain(const Context& context, int i,
       DoCalcTimeDerivatives(context, derivatives);
     }
   } catch (const std::exception& e) {
-    if (typeid(e) != typeid(failure) || std::strcmp(e.what(), failure.what()) != 0) return std::string();
+    if (typeid(e) != typeid(failure) || std::strcmp(e.what(), failure.what()) != 0) return std::nullopt;
     if (i < 0) return fmt::format("system '{}' failed computing its derivatives", GetDescription());
     return fmt::format("system '{}' failed computing output '{}'", GetDescription(), get_output_port(i).get_name());
   }
   return std::nullopt;
 }
 
-std::string LeafSystem::LocateFailure(const Context& context, const std::exception& failure) const {
+std::string LeafSystem::LocateFailure(const Context& context, const std::exception& failure, bool derivatives_only) const {
   Eigen::VectorXd derivatives(num_continuous_states());
+  // A leaf's derivatives need none of its outputs.
+  if (derivatives_only) return FailsAgain(context, -1, derivatives, failure).value_or("");
   for (int i = 0; i < num_output_ports(); ++i) {
     if (output_calcs_[i].kind == OutputCalc::Kind::kGroupMember) continue;
     if (auto found = FailsAgain(context, i, derivatives, failure)) return *found;

@@ -167,6 +167,7 @@ class LeafSystem : public System {
 
   const std::vector<PeriodicEventDeclaration>& periodic_events() const { return periodic_events_; }
   const std::vector<PublishHandler>& per_step_publish_events() const { return per_step_events_; }
+  const std::vector<PublishHandler>& segment_start_events() const { return segment_start_events_; }
   const std::vector<WitnessDeclaration>& witness_functions() const { return witnesses_; }
   const std::vector<PublishHandler>& initialization_events() const { return initialization_events_; }
   /// Name of continuous-state entry `i` (e.g. "theta_hat[1]") for messages; "x[i]" if none was given.
@@ -278,6 +279,11 @@ class LeafSystem : public System {
   /// and when the caller moved the time or changed the continuous state between AdvanceTo calls (then
   /// Context::is_segment_start() is true: nothing was integrated since the handler last ran).
   void DeclarePerStepPublishEvent(PublishHandler handler);
+  /// Runs at the start of each segment only, first of all its events (before the initialization events
+  /// at Initialize, and before the periodic events due then and the per-step publishes): for state that
+  /// must follow the clock when the caller moves it (a StepSource holds its initial value again before its
+  /// step). Costs nothing after steps.
+  void DeclareSegmentStartEvent(PublishHandler handler);
   void DeclareWitnessFunction(std::string name, WitnessDirection direction,
                               std::function<double(const Context&)> function, PublishHandler handler = {});
 
@@ -309,12 +315,12 @@ class LeafSystem : public System {
   }
   void DoBuildContext(Context& context) const override;
   void DoEvalOutput(const Context& context, int i) const final { CalcOutputInPlace(context, i); }
-  std::string LocateFailure(const Context& context, const std::exception& failure) const final;
+  std::string LocateFailure(const Context& context, const std::exception& failure, bool derivatives) const final;
   friend class Diagram;
   /// For LocateFailure (a diagram's too): computes output `i` (a group's first port), or for i = -1 the
-  /// derivatives into `derivatives`, again. Returns nullopt if it did not throw, its name ("system 'X'
-  /// failed computing output 'y'") if it threw `failure` again (type and message), "" if something else.
-  /// Out of line, so that the hot loops' inlining is not disturbed.
+  /// derivatives into `derivatives`, again. Returns its name ("system 'X' failed computing output 'y'") if
+  /// it threw `failure` again (type and message), nullopt otherwise. Out of line, so that the hot loops'
+  /// inlining is not disturbed.
   std::optional<std::string> FailsAgain(const Context& context, int i, Eigen::Ref<Eigen::VectorXd> derivatives,
                                         const std::exception& failure) const;
   /// Throws std::runtime_error naming the system, vector output `i` and the time: for a size other than the
@@ -356,6 +362,7 @@ class LeafSystem : public System {
   std::vector<std::function<void(const Eigen::VectorXd&)>> parameter_validators_;
   std::vector<PeriodicEventDeclaration> periodic_events_;
   std::vector<PublishHandler> per_step_events_;
+  std::vector<PublishHandler> segment_start_events_;
   std::vector<PublishHandler> initialization_events_;
   std::vector<WitnessDeclaration> witnesses_;
 };

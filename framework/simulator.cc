@@ -207,7 +207,15 @@ void Simulator::CheckContinuousState() const {
   throw std::logic_error("Simulator: the continuous state was reported non-finite but every leaf's part is finite");
 }
 
-void Simulator::RethrowNamingTheFailingBlock() {
+void Simulator::EvalAllOutputs() {
+  try {
+    system_.EvalAllOutputs(*context_);
+  } catch (...) {
+    RethrowNamingTheFailingBlock(/*derivatives=*/false);
+  }
+}
+
+void Simulator::RethrowNamingTheFailingBlock(bool derivatives) {
   const std::exception_ptr failure = std::current_exception();
   // Searched once: a step's failure is searched at its stage, then passes AdvanceTo's own catch.
   if (failure == searched_failure_) std::rethrow_exception(failure);
@@ -218,7 +226,7 @@ void Simulator::RethrowNamingTheFailingBlock() {
   } catch (const std::exception& e) {
     if (internal::IsNameable(e)) {
       try {
-        where = system_.LocateFailure(*context_, e);
+        where = system_.LocateFailure(*context_, e, derivatives);
       } catch (...) {
         where.clear();  // a block that threw something else this time: the first exception stands
       }
@@ -237,22 +245,6 @@ void Simulator::RethrowNamingTheFailingBlock() {
 }
 
 void Simulator::Initialize() {
-  try {
-    DoInitialize();
-  } catch (...) {
-    RethrowNamingTheFailingBlock();
-  }
-}
-
-SimulatorStatus Simulator::AdvanceTo(double t_final) {
-  try {
-    return DoAdvanceTo(t_final);
-  } catch (...) {
-    RethrowNamingTheFailingBlock();
-  }
-}
-
-void Simulator::DoInitialize() {
   leaves_.clear();
   if (system_.is_diagram()) {
     for (const auto& leaf : static_cast<const Diagram&>(system_).leaves()) leaves_.push_back(leaf.system);
@@ -276,10 +268,12 @@ void Simulator::DoInitialize() {
   const double t0 = context_->get_time();
   periodic_.clear();
   per_step_.clear();
+  segment_start_.clear();
   for (size_t l = 0; l < leaves_.size(); ++l) {
     const int leaf = static_cast<int>(l);
     for (const auto& e : leaves_[l]->periodic_events()) periodic_.push_back({leaf, &e, 0});
     for (const auto& h : leaves_[l]->per_step_publish_events()) per_step_.push_back({leaf, &h});
+    for (const auto& h : leaves_[l]->segment_start_events()) segment_start_.push_back({leaf, &h});
   }
   SchedulePeriodicEvents(t0);
   CollectWitnesses();
@@ -294,17 +288,23 @@ void Simulator::DoInitialize() {
   stop_requested_ = false;
   pending_stop_ = {};
   segment_pending_ = false;
+  searched_failure_ = nullptr;
 
   {
     const SegmentStart segment_start(*context_);
-    system_.EvalAllOutputs(*context_);
+    RunSegmentStartEvents();
+    EvalAllOutputs();
     for (size_t l = 0; l < leaves_.size(); ++l) {
       for (const auto& h : leaves_[l]->initialization_events()) {
         HandleStatus(RunHandler(h, static_cast<int>(l)), static_cast<int>(l));
       }
     }
     Eigen::VectorXd xdot(n);
-    system_.CalcTimeDerivatives(*context_, xdot);
+    try {
+      system_.CalcTimeDerivatives(*context_, xdot);
+    } catch (...) {
+      RethrowNamingTheFailingBlock(/*derivatives=*/true);
+    }
     RunPeriodicEventsDueAt(t0);
     RunPerStepEvents();
   }
@@ -315,7 +315,7 @@ void Simulator::DoInitialize() {
 
 void Simulator::EvaluateWitnesses(std::vector<double>* values) {
   if (witnesses_.empty()) return;
-  system_.EvalAllOutputs(*context_);
+  EvalAllOutputs();
   const auto& leaf_contexts = context_->leaf_contexts();
   for (size_t i = 0; i < witnesses_.size(); ++i) {
     double w;
@@ -370,7 +370,11 @@ void Simulator::LocateWitnessCrossing(double t0) {
     // lo and hi adjacent doubles: the tolerance is below the spacing of times here (1e-10 s past t ~ 6e5 s),
     // and hi is as close as time can be.
     if (tm <= lo || tm >= hi) break;
-    integrator_->RawStep(t0, x0_, tm - t0, x_mid_);
+    try {
+      integrator_->RawStep(t0, x0_, tm - t0, x_mid_);
+    } catch (...) {
+      RethrowNamingTheFailingBlock(/*derivatives=*/true);  // at the trial's stage, before the context goes back
+    }
     context_->SetTimeAndContinuousState(tm, x_mid_);
     EvaluateWitnesses(&w_mid_);
     bool any = false;
@@ -388,7 +392,7 @@ void Simulator::LocateWitnessCrossing(double t0) {
   context_->SetTimeAndContinuousState(hi, x_);
   t_reached_ = hi;  // before a handler below may throw: a later call resumes from the crossing
   integrator_->Reset();
-  system_.EvalAllOutputs(*context_);
+  EvalAllOutputs();
   for (size_t i = 0; i < witnesses_.size(); ++i) {
     if (!Triggered(static_cast<int>(i), w_before_[i], w_after_[i])) continue;
     ++stats_.witness_triggers;
@@ -397,14 +401,20 @@ void Simulator::LocateWitnessCrossing(double t0) {
   }
 }
 
+bool Simulator::RunSegmentStartEvents(std::size_t* next) { return RunPublishHandlers(segment_start_, next); }
+
 bool Simulator::RunPerStepEvents(std::size_t* next) {
   if (per_step_.empty()) return false;
-  system_.EvalAllOutputs(*context_);
+  EvalAllOutputs();
+  return RunPublishHandlers(per_step_, next);
+}
+
+bool Simulator::RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next) {
   bool stop = false;
   std::size_t first = 0;
   std::size_t& i = next != nullptr ? *next : first;
-  while (i < per_step_.size()) {
-    const PerStepEvent& e = per_step_[i];
+  while (i < handlers.size()) {
+    const PerStepEvent& e = handlers[i];
     ++stats_.publishes;
     const EventStatus status = RunHandler(*e.handler, e.leaf);
     ++i;  // done once it returned, even if its status makes HandleStatus throw
@@ -442,7 +452,7 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
   };
   // Discrete updates first, all from the outputs computed before any of them ran; publishes then see the
   // updated state.
-  system_.EvalAllOutputs(*context_);
+  EvalAllOutputs();
   bool updated = false;
   for (auto& e : periodic_) {
     if (e.declaration->kind != PeriodicEventDeclaration::Kind::kDiscreteUpdate || e.next_time() > due) continue;
@@ -452,7 +462,7 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
   }
   // Each handler's leaf context was invalidated after it (RunHandler); the carried derivative is stale.
   if (updated) integrator_->Reset();
-  system_.EvalAllOutputs(*context_);
+  EvalAllOutputs();
   for (auto& e : periodic_) {
     if (e.declaration->kind != PeriodicEventDeclaration::Kind::kPublish || e.next_time() > due) continue;
     ++stats_.publishes;
@@ -468,7 +478,7 @@ SimulatorStatistics Simulator::get_statistics() const {
   return stats;
 }
 
-SimulatorStatus Simulator::DoAdvanceTo(double t_final) {
+SimulatorStatus Simulator::AdvanceTo(double t_final) {
   if (!initialized_) Initialize();
   double t = context_->get_time();
   if (!std::isfinite(t_final) || t_final < t) {
@@ -487,6 +497,7 @@ SimulatorStatus Simulator::DoAdvanceTo(double t_final) {
     // A new segment starts here. Moved in time, the periodic events start over from t, as at Initialize.
     segment_pending_ = true;
     segment_next_handler_ = 0;
+    segment_start_next_ = 0;
     t_reached_ = t;
     if (moved) SchedulePeriodicEvents(t);
   }
@@ -496,6 +507,7 @@ SimulatorStatus Simulator::DoAdvanceTo(double t_final) {
     // no time across the gap. Pending until the last per-step handler has returned: a call resumed after a
     // handler threw finishes the segment's start, without running a handler twice.
     const SegmentStart segment_start(*context_);
+    RunSegmentStartEvents(&segment_start_next_);
     RunPeriodicEventsDueAt(t);
     RunPerStepEvents(&segment_next_handler_);
     segment_pending_ = false;
@@ -518,7 +530,7 @@ SimulatorStatus Simulator::DoAdvanceTo(double t_final) {
       // block's own exception is named at the stage, before the context goes back).
       std::exception_ptr failure;
       try {
-        RethrowNamingTheFailingBlock();
+        RethrowNamingTheFailingBlock(/*derivatives=*/true);
       } catch (...) {
         failure = std::current_exception();
       }

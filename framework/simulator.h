@@ -89,22 +89,23 @@ class Simulator {
   Context& get_mutable_context() { return *context_; }
   const System& get_system() const { return system_; }
 
-  /// Checks the context (inputs have values, parameters are valid), runs initialization events, the
-  /// periodic events due at the initial time and the per-step publish events once, all with
-  /// Context::is_segment_start() true. Throws on any failure.
+  /// Checks the context (inputs have values, parameters are valid), runs the segment-start events,
+  /// initialization events, the periodic events due at the initial time and the per-step publish events
+  /// once, all with Context::is_segment_start() true. Throws on any failure.
   void Initialize();
   /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed. A stop holds:
   /// later calls return the same status without advancing, until ClearStop() lets the run go on or
   /// Initialize() starts a new one. The
   /// caller may change the context's state and time between calls. A change of time or of the continuous
-  /// state starts a new segment: the per-step publish events run once at its start, with
+  /// state starts a new segment: its segment-start events run first, and the per-step publish events run
+  /// once at its start, with
   /// Context::is_segment_start() true (a VectorLogger records the new start, a NormMonitor counts no time
   /// across the gap), and after a change of time the periodic events start over from the new time, as at
   /// Initialize (those due then run first; initialization events do not run again). The monitor of
   /// set_monitor runs after steps only, not at a segment's start.
   SimulatorStatus AdvanceTo(double t_final);
-  /// Lets AdvanceTo go on after an event or the monitor asked to stop (a pause to inspect the context, a
-  /// bound to lift): from the time and state the stop left, where every event of that time has already
+  /// Lets AdvanceTo go on after an event or the monitor asked to stop (a pause to inspect the context, or
+  /// to replace the monitor): from the time and state the stop left, where every event of that time has already
   /// run, so none runs twice and a logger records no sample again. Initialize() instead starts a new run
   /// from the context as it is, running its initialization, periodic and per-step events at the current
   /// time again (a logger records that time a second time). Does nothing when no stop is pending.
@@ -129,11 +130,17 @@ class Simulator {
     const WitnessDeclaration* declaration;
   };
 
-  void DoInitialize();
-  SimulatorStatus DoAdvanceTo(double t_final);
-  /// Rethrows the exception being handled; a block's own (internal::IsNameable) named with the block, what
-  /// it computed and the time when System::LocateFailure finds it again at the context as it is.
-  [[noreturn]] void RethrowNamingTheFailingBlock();
+  /// Rethrows the exception being handled, which an evaluation of the outputs (or, with `derivatives`, of
+  /// the derivatives) at the context as it is threw; a block's own (internal::IsNameable) named with the
+  /// block, what it computed and the time when System::LocateFailure finds it again.
+  [[noreturn]] void RethrowNamingTheFailingBlock(bool derivatives);
+  /// system_.EvalAllOutputs of the root context, a block's own exception named.
+  void EvalAllOutputs();
+  /// The segment-start handlers from `*next` on (all if null), as RunPerStepEvents.
+  bool RunSegmentStartEvents(std::size_t* next = nullptr);
+  /// `handlers` from `*next` on (all if null), advancing `*next` past each that returned; true if one asked
+  /// to stop.
+  bool RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next);
   void Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
   /// Runs an event handler of leaf `leaf` on its mutable context, then invalidates that context and adopts
   /// the continuous state it wrote (checked finite when the handler returned).
@@ -171,6 +178,7 @@ class Simulator {
   std::vector<const LeafSystem*> leaves_;
   std::vector<PeriodicEvent> periodic_;
   std::vector<PerStepEvent> per_step_;
+  std::vector<PerStepEvent> segment_start_;
   std::vector<Witness> witnesses_;
   std::vector<double> w_before_, w_after_, w_mid_;
   Eigen::VectorXd x_, x0_, x_mid_, x_hi_;
@@ -182,6 +190,7 @@ class Simulator {
   SimulatorStatus pending_stop_;
   bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run
+  std::size_t segment_start_next_ = 0;    ///< the next segment-start handler to run
   bool stop_requested_ = false;
   std::function<EventStatus(const Context&)> monitor_;
   std::exception_ptr searched_failure_;  ///< the last exception RethrowNamingTheFailingBlock did not find

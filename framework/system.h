@@ -92,12 +92,13 @@ class System {
   virtual void DoBuildContext(Context& context) const = 0;
   /// Computes and checks derivatives (leaf: the block's math; diagram: every leaf's segment).
   virtual void DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const = 0;
-  /// After an evaluation at `context` (a root context of this system) threw `failure`: computes the
-  /// outputs, in evaluation order, and then the derivatives again one at a time, and returns "system 'X'
-  /// failed computing output 'y'" (or "... its derivatives") for the first that throws the same exception
-  /// (type and message), or "" if none does (a block that threw once only). The simulator names a block's
-  /// own exception this way, after the fact, so that evaluations pay nothing for it.
-  virtual std::string LocateFailure(const Context& context, const std::exception& failure) const = 0;
+  /// After an evaluation at `context` (a root context of this system) threw `failure`: computes again, one
+  /// at a time and in evaluation order, what that evaluation computes (with `derivatives`, the outputs the
+  /// derivatives need and then the derivatives; otherwise every output), and returns "system 'X' failed
+  /// computing output 'y'" (or "... its derivatives") for the first that throws the same exception (type
+  /// and message), or "" if none does (a block that threw once only). The simulator names a block's own
+  /// exception this way, after the fact, so that evaluations pay nothing for it.
+  virtual std::string LocateFailure(const Context& context, const std::exception& failure, bool derivatives) const = 0;
   virtual void DoEvalOutput(const Context& context, int i) const = 0;
   /// Hook run once the whole root context exists (a diagram wires its leaves here).
   virtual void DoFinalizeRootContext(Context& root) const;

@@ -98,9 +98,10 @@ StepSource::StepSource(double step_time, const Eigen::VectorXd& initial, const E
   });
   // A segment that starts before step_time (the clock moved back after the switch) holds `initial` again:
   // otherwise the step ending at step_time, whose last stage is evaluated there, saw `final` (an rk4 error
-  // of h/6 · (final − initial)).
-  DeclarePerStepPublishEvent([this, held](Context& c) {
-    if (c.is_segment_start() && c.get_time() < step_time_) c.get_mutable_discrete_state(held) = initial_;
+  // of h/6 · (final − initial)). It runs before the periodic events due at the segment's start, so a
+  // switch due then (within their rounding window of step_time) is not undone; and not after steps.
+  DeclareSegmentStartEvent([this, held](Context& c) {
+    if (c.get_time() < step_time_) c.get_mutable_discrete_state(held) = initial_;
     return EventStatus::Succeeded();
   });
 }

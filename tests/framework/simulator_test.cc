@@ -938,6 +938,107 @@ TEST(SimulatorTest, ABlocksOwnExceptionIsNamedAndKeepsItsType) {
   }
 }
 
+// Only an evaluation's failure is looked for again: a context a block refused (here before any output was
+// computed) must not be evaluated by the search, and the refusal passes as it is.
+TEST(SimulatorTest, ARefusedContextIsNotEvaluatedToNameTheRefusal) {
+  class Refuses final : public LeafSystem {
+   public:
+    Refuses() {
+      DeclareVectorOutputPort(
+          "y", 1, [this](const Context&, Eigen::VectorXd* y) { ++calls, (*y)[0] = 0; }, std::vector<int>{});
+    }
+    mutable int calls = 0;
+
+   private:
+    void DoValidateContext(const Context&) const override { throw std::invalid_argument("gain table is empty"); }
+  };
+  Refuses refuses;
+  refuses.set_name("refuses");
+  Simulator simulator(refuses);
+  try {
+    simulator.Initialize();
+    ADD_FAILURE() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "gain table is empty");
+  }
+  EXPECT_EQ(refuses.calls, 0);
+}
+
+// A failure at a trial of witness localization is named at the trial's stage: rk4 steps of 0.1 s have
+// their stages on the 0.05 s grid, the bisection's first trial (to 0.55) one at 0.525, where the
+// derivative throws.
+TEST(SimulatorTest, AFailureWhileLocatingAWitnessIsNamedAtTheTrial) {
+  class OffGrid final : public LeafSystem {
+   public:
+    OffGrid() {
+      DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+      DeclareWitnessFunction("t = 0.55", WitnessDirection::kPositiveThenNonPositive,
+                             [](const Context& c) { return 0.55 - c.get_time(); });
+    }
+
+   private:
+    void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+      const double on_grid = std::round(c.get_time() / 0.05) * 0.05;
+      if (std::abs(c.get_time() - on_grid) > 1e-9) throw std::runtime_error("off the grid");
+      d[0] = 1.0;
+    }
+  };
+  OffGrid block;
+  block.set_name("off_grid");
+  Simulator simulator(block);
+  IntegratorConfig config;
+  config.fixed_step = 0.1;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+              ThrowsMessage<std::runtime_error>(AllOf(
+                  HasSubstr("system 'off_grid' failed computing its derivatives at t = 0.525"), HasSubstr(": off the grid"))));
+  // The context is back at the step's end, as before.
+  EXPECT_NEAR(simulator.get_context().get_time(), 0.6, 1e-12);
+}
+
+// Segment-start events run at Initialize and when the caller moves the clock or the state, first of the
+// events of that time (a periodic update due then sees what they wrote), and never after a step.
+TEST(SimulatorTest, SegmentStartEventsRunAtEachSegmentsStartOnly) {
+  class Segments final : public LeafSystem {
+   public:
+    Segments() {
+      DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+      DeclareDiscreteState(Eigen::VectorXd::Zero(1));
+      DeclareSegmentStartEvent([this](Context& c) {
+        EXPECT_TRUE(c.is_segment_start());
+        starts.push_back(c.get_time());
+        c.get_mutable_discrete_state(0)[0] = 1.0;
+        return EventStatus::Succeeded();
+      });
+      DeclarePeriodicDiscreteUpdateEvent(0.5, 0.0, [this](Context& c) {
+        seen_by_update.push_back(c.get_discrete_state(0)[0]);
+        c.get_mutable_discrete_state(0)[0] = 0.0;
+        return EventStatus::Succeeded();
+      });
+    }
+    mutable std::vector<double> starts, seen_by_update;
+
+   private:
+    void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+  };
+  Segments block;
+  Simulator simulator(block);
+  simulator.AdvanceTo(1.0);
+  EXPECT_EQ(block.starts, std::vector<double>{0.0});
+  simulator.get_mutable_context().SetTime(0.5);  // back: a new segment, and the update at 0.5 is due again
+  simulator.AdvanceTo(1.0);
+  simulator.get_mutable_context().SetContinuousState(Eigen::VectorXd::Constant(1, 7.0));  // the state: another
+  simulator.AdvanceTo(1.5);
+  ASSERT_EQ(block.starts.size(), 3u);
+  EXPECT_EQ(block.starts[1], 0.5);
+  EXPECT_EQ(block.starts[2], 1.0);
+  // Updates at 0, 0.5 and 1.0 (first run), 0.5 again and 1.0 (second), 1.5 (third): the one at a segment's
+  // start sees its event's 1, and so does the first after the state's change at 1.0 (whose update had run);
+  // the others see the 0 the previous update left.
+  EXPECT_EQ(block.seen_by_update, (std::vector<double>{1.0, 0.0, 0.0, 1.0, 0.0, 1.0}));
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 7.5, 1e-12);
+}
+
 TEST(SimulatorTest, ALongFixedStepRunTakesExactlyItsSteps) {
   // t drifts from k·h by rounding over 600000 steps; the last step must still land on t_final, with no
   // sliver step after it.

@@ -142,6 +142,20 @@ TEST(StepSourceTest, AStepBetweenGridPointsIsIntegratedExactly) {
     EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 2.5, 1e-14) << method;
     EXPECT_EQ(simulator.get_statistics().discrete_updates, 2) << method;
   }
+  {
+    // A step within the periodic events' rounding window of the start (1e-12 s) switches at Initialize;
+    // the segment's reset runs before that switch, not after it (which left y at 0 for good).
+    DiagramBuilder builder;
+    auto* step = builder.AddNamedSystem("step", std::make_unique<StepSource>(1e-12, 0.0, 1.0));
+    auto* integrator = builder.AddNamedSystem("x", std::make_unique<Integrator>(1));
+    builder.Connect(step->get_output_port(), integrator->get_input_port());
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    simulator.AdvanceTo(1.0);
+    EXPECT_EQ(step->get_output_port().Eval(diagram->GetSubsystemContext(*step, simulator.get_context())), Vec({1.0}));
+    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 1.0, 1e-3);
+    EXPECT_EQ(simulator.get_statistics().discrete_updates, 1);
+  }
   // Evaluated on its own: initial before the step whatever is held, the held value from then on.
   StepSource step(1.0, Vec({0.0, 1.0}), Vec({2.0, -1.0}));
   auto context = step.CreateDefaultContext();
