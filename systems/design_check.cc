@@ -97,19 +97,26 @@ DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource&
   // Each norm is sampled, and a sampled local maximum (t₋, t₀, t₊) that the parabola through its three
   // samples could lift above the largest value found so far is refined by Brent's method on [t₋, t₊]:
   // sampling every 1 ms alone put the paper's max ‖q̇_d‖ = √0.5 at 0.70710677, 6e-9 low. (With f₀ the
-  // largest of the three, the parabola's vertex exceeds it by at most |f₋ − 2f₀ + f₊| / 8.)
+  // largest of the three, the parabola's vertex exceeds it by at most |f₋ − 2f₀ + f₊| / 8.) The first and
+  // the last interval are refined when their outer sample is the larger: a peak inside them has no
+  // sample on its far side.
   std::array<double, 2> best{0.0, 0.0};
   std::array<double, 3> t_window{};
   std::array<std::array<double, 3>, 2> f_window{};
+  // Brent's method over the offset s = t − t_lo, not over t: its tolerance is relative to the argument, and
+  // relative to t it grew past the bracket on long horizons (no refinement at all near t = 1e5 s).
+  auto refine_on = [&](int which, double t_lo, double t_hi) {
+    const auto minus_norm = [&](double s) { return -norms_at(std::min(t_hi, t_lo + s))[which]; };
+    const auto [s_max, minus_max] =
+        boost::math::tools::brent_find_minima(minus_norm, 0.0, t_hi - t_lo, std::numeric_limits<double>::digits / 2);
+    (void)s_max;
+    best[which] = std::max(best[which], -minus_max);
+  };
   auto refine = [&](int which) {
     const auto& f = f_window[which];
     if (!(f[1] >= f[0] && f[1] >= f[2])) return;
     if (!(f[1] + std::abs(f[0] - 2 * f[1] + f[2]) / 8 > best[which])) return;
-    const auto minus_norm = [&](double t) { return -norms_at(t)[which]; };
-    const auto [t_max, minus_max] = boost::math::tools::brent_find_minima(
-        minus_norm, t_window[0], t_window[2], std::numeric_limits<double>::digits / 2);
-    (void)t_max;
-    best[which] = std::max(best[which], -minus_max);
+    refine_on(which, t_window[0], t_window[2]);
   };
   const long samples = static_cast<long>(std::ceil(t_final / sample_dt));
   for (long k = 0; k <= samples; ++k) {
@@ -123,7 +130,12 @@ DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource&
       std::rotate(f.begin(), f.begin() + 1, f.end());
       f[2] = v[which];
       if (k >= 2) refine(which);
+      if (k == 1 && f[1] >= f[2]) refine_on(which, t_window[1], t_window[2]);  // the first interval
     }
+  }
+  // The last interval (samples >= 1: t_final > 0).
+  for (int which = 0; which < 2; ++which) {
+    if (f_window[which][2] >= f_window[which][1]) refine_on(which, t_window[1], t_window[2]);
   }
   const double max_q = best[0], max_qd = best[1];
   add("Assumption 1: max ||q_d|| <= alpha1", max_q, design.alpha1, max_q <= design.alpha1);

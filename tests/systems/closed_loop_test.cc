@@ -246,6 +246,35 @@ TEST(ClosedLoopTest, DesignCheckFindsAssumption1MaximaBetweenSamples) {
   EXPECT_EQ(CheckNamed(flat, "Assumption 1: max ||qdot_d|| <= alpha2").value, 0.0);
 }
 
+// ‖q_d‖ = |A sin(ω (t − t_peak) + π/2)|, which peaks at A at t_peak; q̇_d its derivative.
+TrajectorySource PeakAt(double A, double w, double t_peak) {
+  return TrajectorySource(1, [=](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qd,
+                                 Eigen::Ref<Eigen::VectorXd> qdd) {
+    q[0] = A * std::cos(w * (t - t_peak));
+    qd[0] = -A * w * std::sin(w * (t - t_peak));
+    qdd[0] = -A * w * w * std::cos(w * (t - t_peak));
+  });
+}
+
+double MaxNormQd(const TrajectorySource& reference, double t_final, double sample_dt) {
+  ConstraintDesign design;
+  design.beta1 = design.beta2 = 4.0;
+  const DesignReport report =
+      CheckDesign(design, reference, Eigen::VectorXd::Zero(1), Eigen::VectorXd::Zero(1), t_final, sample_dt);
+  return CheckNamed(report, "Assumption 1: max ||q_d|| <= alpha1").value;
+}
+
+// A peak in the first or the last sample interval has no sample beyond it, and was left as sampled (7.7e-4
+// low here); on a long horizon Brent's tolerance, relative to t, outgrew the bracket (no refinement near
+// t = 1e5 s). Both are found to rounding now.
+TEST(ClosedLoopTest, DesignCheckFindsAssumption1MaximaAtTheEndsAndOnLongHorizons) {
+  EXPECT_NEAR(MaxNormQd(PeakAt(1.5, 0.8, 0.04), 2.0, 0.1), 1.5, 4e-16);
+  EXPECT_NEAR(MaxNormQd(PeakAt(1.5, 0.8, 1.96), 2.0, 0.1), 1.5, 4e-16);
+  EXPECT_NEAR(MaxNormQd(PeakAt(1.5, 0.8, 1.9996), 2.0, 1e-3), 1.5, 4e-16);
+  // Samples every 100 s over 2e5 s; the peak 37 s past one, of a sinusoid with a period of 6283 s.
+  EXPECT_NEAR(MaxNormQd(PeakAt(1.5, 1e-3, 1e5 + 37), 2e5, 100.0), 1.5, 4e-16);
+}
+
 // A NaN reference was dropped by std::max and passed Assumption 1 with max 0; a sample_dt of 1e-300 made
 // the sample count infinite (an undefined conversion that sampled nothing and passed).
 TEST(ClosedLoopTest, DesignCheckRefusesWhatItCannotSample) {
