@@ -146,13 +146,14 @@ void Scenario::Validate() const {
   }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
   RequireFiniteVector("plant.gravity", gravity, 3);
-  const Eigen::Vector3d default_gravity = Scenario{}.gravity;
-  if (plant == PlantKind::kAnalytic && gravity != default_gravity) {
+  // The analytic arm turns about z in the x-y plane, as the paper's URDF does: gravity along z does no
+  // work on it, and any other it cannot model.
+  if (plant == PlantKind::kAnalytic && (gravity[0] != 0 || gravity[1] != 0)) {
     throw std::invalid_argument(fmt::format(
-        "scenario: 'plant.gravity' = [{}] applies to the Simbody plant only: the analytic arm (plant.model "
-        "'analytic') moves in a horizontal plane and has no gravity term; leave it at [{}] or use 'simbody'",
-        fmt::join(gravity.data(), gravity.data() + 3, ", "),
-        fmt::join(default_gravity.data(), default_gravity.data() + 3, ", ")));
+        "scenario: 'plant.gravity' = [{}] has a component in the arm's plane, which 'plant.model' 'analytic' "
+        "cannot model (the analytic arm turns about z, in the x-y plane, with no gravity term): use gravity "
+        "along z only, or 'plant.model' 'simbody'",
+        fmt::join(gravity.data(), gravity.data() + 3, ", ")));
   }
 }
 

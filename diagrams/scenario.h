@@ -34,7 +34,8 @@ struct Scenario {
   PlantKind plant = PlantKind::kSimbody;
   std::string urdf = "models/urdf/two_link_arm.urdf";  ///< relative: see ResolvedUrdf
   /// m/s², in the URDF's root frame: the Simbody plant's (models::UrdfModel::DefaultGravity()). The paper's
-  /// arm turns about z, so this one does no work on it; the analytic arm has no gravity and refuses another.
+  /// arm turns about z, so this one does no work on it; the analytic arm, which turns about z too, has no
+  /// gravity term and refuses a gravity with an x or y component.
   Eigen::Vector3d gravity = Eigen::Vector3d(0, 0, -9.81);
   /// Where a relative `urdf` is looked for first (not part of the JSON): set by ReadScenarioFile when the
   /// URDF next to the file has an absolute path that is not UTF-8, so that `urdf` can stay as written.

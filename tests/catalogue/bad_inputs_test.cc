@@ -1509,8 +1509,13 @@ std::vector<ExampleRow> ExampleRows() {
        {{"s.json", R"({"simulation": {"log_period": 0.0015}})"}}},
       // Gravity is the Simbody plant's: the analytic arm would have ignored it.
       {"cli_scenario_gravity_with_the_analytic_plant", "--scenario {dir}/s.json --out {out}", 2,
-       {"'plant.gravity' = [0, -9.81, 0] applies to the Simbody plant only", "leave it at [0, 0, -9.81] or use 'simbody'"},
+       {"'plant.gravity' = [0, -9.81, 0] has a component in the arm's plane",
+        "use gravity along z only, or 'plant.model' 'simbody' (settable: --plant)"},
        {{"s.json", R"({"plant": {"model": "analytic", "gravity": [0, -9.81, 0]}})"}}},
+      // The option that made the plant analytic is named as the one the value came from.
+      {"cli_plant_analytic_against_a_files_gravity", "--scenario {dir}/s.json --plant analytic --out {out}", 2,
+       {"has a component in the arm's plane", "(from --plant)"},
+       {{"s.json", R"({"plant": {"gravity": [0, -9.81, 0]}})"}}},
       {"cli_scenario_gravity_overflowing", "--scenario {dir}/s.json --out {out}", 2,
        {"two_link_arm.urdf': q̈ at rest (q = q̇ = τ = 0) is not finite", "a gravity force is too large"},
        {{"s.json", R"({"plant": {"gravity": [0, -1e308, 0]}})"}}},
@@ -1649,7 +1654,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 303u) << "update the count when adding rows";
+  EXPECT_EQ(count, 304u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -288,7 +288,8 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
       {R"({"plant": {"model": "mujoco"}})", "plant.model: unknown plant 'mujoco'"},
       {R"({"plant": {"gravity": [0, -9.81]}})", "plant.gravity: must have 3 entries, got 2"},
       {R"({"plant": {"model": "analytic", "gravity": [0, -9.81, 0]}})",
-       "'plant.gravity' = [0, -9.81, 0] applies to the Simbody plant only"},
+       "'plant.gravity' = [0, -9.81, 0] has a component in the arm's plane, which 'plant.model' 'analytic' cannot "
+       "model"},
       {R"({"simulation": {"dt": NaN}})", "malformed JSON"},
       {R"({"simulation": )", "malformed JSON"},
       {R"([1, 2])", "(top level): must be an object"},
@@ -310,6 +311,12 @@ TEST(ScenarioTest, DefaultGravityIsTheLoadersAndIsChecked) {
   Scenario s;
   s.gravity[1] = std::nan("");
   EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("'plant.gravity[1]' is nan")));
+  // Along z it does no work on the analytic arm (which turns about z): none, or the Moon's, is accepted.
+  s.plant = PlantKind::kAnalytic;
+  for (const double gz : {0.0, -1.62}) {
+    s.gravity = Eigen::Vector3d(0, 0, gz);
+    EXPECT_NO_THROW(s.Validate()) << gz;
+  }
 }
 
 // The paper's URDF is the paper's arm to rounding; the analytic plant is the model itself.
