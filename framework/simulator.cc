@@ -217,7 +217,7 @@ void Simulator::EvalAllOutputs() {
 
 void Simulator::RethrowNamingTheFailingBlock(bool derivatives) {
   const std::exception_ptr failure = std::current_exception();
-  // Searched once: a step's failure is searched at its stage, then passes AdvanceTo's own catch.
+  // Searched once: should the exception pass another of these catches on its way out, it goes on as it is.
   if (failure == searched_failure_) std::rethrow_exception(failure);
   searched_failure_ = failure;
   std::string where;
