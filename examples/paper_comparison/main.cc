@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -192,7 +193,13 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   md += "| check | value | bound | ok |\n|---|---|---|---|\n";
   for (const auto& c : design.checks) md += fmt::format("| {} | {:.4f} | {:.4f} | {} |\n", c.name, c.value, c.bound, Yes(c.ok));
   md += "\n## The plant against the controllers' model (before simulating)\n\n";
-  md += fmt::format("{}{}.\n", plant_check.dynamics_match() ? "" : "**Model error**: ", PlantCheckText(plant_check));
+  std::string check_text = PlantCheckText(plant_check);
+  if (plant_check.dynamics_match()) {
+    check_text[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(check_text[0])));  // a sentence
+  } else {
+    check_text = "**Model error**: " + check_text;
+  }
+  md += check_text + ".\n";
   for (const auto& joint : plant_check.non_revolute_joints) {
     md += fmt::format("Joint {} is not revolute: its entries of q, q̇ and τ are in m, m/s and N, not rad, rad/s and N·m.\n",
                       joint);

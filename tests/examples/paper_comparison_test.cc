@@ -113,7 +113,8 @@ TEST_F(PaperComparisonTest, PrintsEveryDesignCheckWithItsValueBeforeSimulating) 
   EXPECT_EQ(check["samples"].get<int>(), 2025);
   EXPECT_LT(check["max_qddot_difference"].get<double>(), 1e-12);
   EXPECT_TRUE(check["non_revolute_joints"].empty());
-  EXPECT_THAT(ReadFile(*out_ / "report.md"), HasSubstr("## The plant against the controllers' model"));
+  EXPECT_THAT(ReadFile(*out_ / "report.md"), HasSubstr("## The plant against the controllers' model (before simulating)\n\n"
+                                                       "The plant's qddot matches the controllers' model"));
 }
 
 // Another arm's URDF runs, but as a test of the controllers under model error, and the report says so; a
