@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "framework/atomic_file.h"
 #include "framework/diagram_builder.h"
@@ -40,7 +41,15 @@ std::vector<std::string> MatrixColumns(const std::string& name, int n) {
 
 std::unique_ptr<System> MakePlant(const Scenario& s, const std::shared_ptr<const models::TwoLinkArm>& arm) {
   if (s.plant == PlantKind::kAnalytic) return std::make_unique<systems::ManipulatorPlant>(arm);
-  auto plant = std::make_unique<systems::SimbodyPlant>(s.ResolvedUrdf(), s.gravity);
+  std::unique_ptr<systems::SimbodyPlant> plant;
+  try {
+    plant = std::make_unique<systems::SimbodyPlant>(s.ResolvedUrdf(), s.gravity);
+  } catch (const std::invalid_argument& e) {
+    // The loader names the URDF; a gravity the scenario set may be what it could not compute with.
+    if (s.gravity == Scenario{}.gravity) throw;
+    throw std::invalid_argument(fmt::format("{} (with 'plant.gravity' = [{}])", e.what(),
+                                            fmt::join(s.gravity.data(), s.gravity.data() + 3, ", ")));
+  }
   if (plant->num_dofs() != 2) {
     throw std::invalid_argument(fmt::format("plant URDF '{}' has {} movable joints; the paper's loop needs 2",
                                             s.ResolvedUrdf(), plant->num_dofs()));

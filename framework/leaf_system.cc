@@ -263,6 +263,13 @@ void LeafSystem::DeclareInitializationEvent(PublishHandler handler) {
 
 void LeafSystem::DeclarePerStepPublishEvent(PublishHandler handler) { per_step_events_.push_back(std::move(handler)); }
 
+void LeafSystem::RequireOwnContext(const Context& context, const char* block, const char* method) const {
+  if (&context.get_system() != this) {
+    throw std::invalid_argument(fmt::format("{} '{}': {} was given the context of system '{}'", block, GetDescription(),
+                                            method, context.get_system().GetDescription()));
+  }
+}
+
 void LeafSystem::DeclareSegmentStartEvent(PublishHandler handler) { segment_start_events_.push_back(std::move(handler)); }
 
 void LeafSystem::DeclareWitnessFunction(std::string name, WitnessDirection direction,

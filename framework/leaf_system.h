@@ -287,6 +287,9 @@ class LeafSystem : public System {
   void DeclareWitnessFunction(std::string name, WitnessDirection direction,
                               std::function<double(const Context&)> function, PublishHandler handler = {});
 
+  /// Throws std::invalid_argument "<block> '<name>': <method> was given the context of system '…'" unless
+  /// `context` is this system's own (a block's accessors of its abstract state call it).
+  void RequireOwnContext(const Context& context, const char* block, const char* method) const;
   /// The value of this block's own input `port` in `context`, the context the framework handed the block's
   /// function: InputPort::Eval without its check that the context is this system's (a block's functions
   /// read their inputs many times per evaluation). Throws std::logic_error naming the port if it has no

@@ -217,9 +217,6 @@ void Simulator::EvalAllOutputs() {
 
 void Simulator::RethrowNamingTheFailingBlock(bool derivatives) {
   const std::exception_ptr failure = std::current_exception();
-  // Searched once: should the exception pass another of these catches on its way out, it goes on as it is.
-  if (failure == searched_failure_) std::rethrow_exception(failure);
-  searched_failure_ = failure;
   std::string where;
   try {
     throw;
@@ -233,10 +230,7 @@ void Simulator::RethrowNamingTheFailingBlock(bool derivatives) {
     }
   } catch (...) {
   }
-  if (where.empty()) {
-    std::rethrow_exception(failure);
-  }
-  searched_failure_ = nullptr;
+  if (where.empty()) std::rethrow_exception(failure);
   try {
     std::rethrow_exception(failure);
   } catch (...) {
@@ -288,7 +282,6 @@ void Simulator::Initialize() {
   stop_requested_ = false;
   pending_stop_ = {};
   segment_pending_ = false;
-  searched_failure_ = nullptr;
 
   {
     const SegmentStart segment_start(*context_);

@@ -193,7 +193,6 @@ class Simulator {
   std::size_t segment_start_next_ = 0;    ///< the next segment-start handler to run
   bool stop_requested_ = false;
   std::function<EventStatus(const Context&)> monitor_;
-  std::exception_ptr searched_failure_;  ///< the last exception RethrowNamingTheFailingBlock did not find
 };
 
 }  // namespace kappa

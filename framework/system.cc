@@ -39,31 +39,31 @@ void ThrowInputHasNoValue(const InputPortBase& port) {
 }
 
 namespace internal {
+namespace {
+// The standard exception types a block's own exception is renamed as: Contains tells one of them itself
+// (not a subclass); ThrowAs throws a new one of that type with `message` (nothing for another type).
+template <class... Types>
+struct ExceptionTypes {
+  static bool Contains(const std::type_info& type) { return ((type == typeid(Types)) || ...); }
+  static void ThrowAs(const std::type_info& type, const std::string& message) {
+    ((type == typeid(Types) ? throw Types(message) : void()), ...);
+  }
+};
+using Nameable = ExceptionTypes<std::runtime_error, std::logic_error, std::invalid_argument, std::out_of_range,
+                                std::length_error, std::domain_error, std::range_error, std::overflow_error,
+                                std::underflow_error>;
+}  // namespace
+
 bool IsNameable(const std::exception& e) {
-  if (std::string_view(e.what()).rfind("system '", 0) == 0) return false;
-  const std::type_info& type = typeid(e);
-  return type == typeid(std::runtime_error) || type == typeid(std::logic_error) ||
-         type == typeid(std::invalid_argument) || type == typeid(std::out_of_range) ||
-         type == typeid(std::length_error) || type == typeid(std::domain_error) || type == typeid(std::range_error) ||
-         type == typeid(std::overflow_error) || type == typeid(std::underflow_error);
+  return std::string_view(e.what()).rfind("system '", 0) != 0 && Nameable::Contains(typeid(e));
 }
 
 void RethrowNamingSystem(const std::string& where) {
   try {
     throw;
   } catch (const std::exception& e) {
-    if (!IsNameable(e)) throw;
-    const std::type_info& type = typeid(e);
-    const std::string message = where + ": " + e.what();
-    if (type == typeid(std::runtime_error)) throw std::runtime_error(message);
-    if (type == typeid(std::logic_error)) throw std::logic_error(message);
-    if (type == typeid(std::invalid_argument)) throw std::invalid_argument(message);
-    if (type == typeid(std::out_of_range)) throw std::out_of_range(message);
-    if (type == typeid(std::length_error)) throw std::length_error(message);
-    if (type == typeid(std::domain_error)) throw std::domain_error(message);
-    if (type == typeid(std::range_error)) throw std::range_error(message);
-    if (type == typeid(std::overflow_error)) throw std::overflow_error(message);
-    throw std::underflow_error(message);
+    if (IsNameable(e)) Nameable::ThrowAs(typeid(e), where + ": " + e.what());
+    throw;
   }
 }
 }  // namespace internal

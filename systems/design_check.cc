@@ -107,9 +107,8 @@ DesignReport CheckDesign(const ConstraintDesign& design, const TrajectorySource&
   // relative to t it grew past the bracket on long horizons (no refinement at all near t = 1e5 s).
   auto refine_on = [&](int which, double t_lo, double t_hi) {
     const auto minus_norm = [&](double s) { return -norms_at(std::min(t_hi, t_lo + s))[which]; };
-    const auto [s_max, minus_max] =
-        boost::math::tools::brent_find_minima(minus_norm, 0.0, t_hi - t_lo, std::numeric_limits<double>::digits / 2);
-    (void)s_max;
+    const double minus_max =
+        boost::math::tools::brent_find_minima(minus_norm, 0.0, t_hi - t_lo, std::numeric_limits<double>::digits / 2).second;
     best[which] = std::max(best[which], -minus_max);
   };
   auto refine = [&](int which) {

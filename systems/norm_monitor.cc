@@ -18,20 +18,13 @@ NormMonitor::NormMonitor(int n, double bound, bool strict, bool stop_on_violatio
   DeclarePerStepPublishEvent([this](Context& c) { return Observe(c); });
 }
 
-void NormMonitor::RequireOwnContext(const Context& context, const char* method) const {
-  if (&context.get_system() != this) {
-    throw std::invalid_argument(fmt::format("NormMonitor '{}': {} was given the context of system '{}'",
-                                            GetDescription(), method, context.get_system().GetDescription()));
-  }
-}
-
 const NormRecord& NormMonitor::GetRecord(const Context& context) const {
-  RequireOwnContext(context, "GetRecord");
+  RequireOwnContext(context, "NormMonitor", "GetRecord");
   return context.get_abstract_state<NormRecord>(0);
 }
 
 void NormMonitor::ClearRecord(Context& context) const {
-  RequireOwnContext(context, "ClearRecord");
+  RequireOwnContext(context, "NormMonitor", "ClearRecord");
   context.get_mutable_abstract_state<NormRecord>(0) = NormRecord{};
 }
 

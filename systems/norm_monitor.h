@@ -38,8 +38,6 @@ class NormMonitor final : public LeafSystem {
 
  private:
   EventStatus Observe(Context& context) const;
-  /// Throws std::invalid_argument naming `method` unless `context` is this monitor's.
-  void RequireOwnContext(const Context& context, const char* method) const;
   const InputPort<Eigen::VectorXd>* u_;
   double bound_;
   bool strict_;

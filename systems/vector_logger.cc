@@ -63,20 +63,13 @@ EventStatus VectorLogger::Record(Context& context) const {
   return EventStatus::Succeeded();
 }
 
-void VectorLogger::RequireOwnContext(const Context& context, const char* method) const {
-  if (&context.get_system() != this) {
-    throw std::invalid_argument(fmt::format("VectorLogger '{}': {} was given the context of system '{}'",
-                                            GetDescription(), method, context.get_system().GetDescription()));
-  }
-}
-
 const VectorLog& VectorLogger::GetLog(const Context& context) const {
-  RequireOwnContext(context, "GetLog");
+  RequireOwnContext(context, "VectorLogger", "GetLog");
   return context.get_abstract_state<VectorLog>(0);
 }
 
 void VectorLogger::ClearLog(Context& context) const {
-  RequireOwnContext(context, "ClearLog");
+  RequireOwnContext(context, "VectorLogger", "ClearLog");
   auto& log = context.get_mutable_abstract_state<VectorLog>(0);
   log.times.clear();
   log.values.clear();

@@ -71,8 +71,6 @@ class VectorLogger final : public LeafSystem {
 
  private:
   EventStatus Record(Context& context) const;
-  /// Throws std::invalid_argument naming `method` unless `context` is this logger's.
-  void RequireOwnContext(const Context& context, const char* method) const;
   const InputPort<Eigen::VectorXd>* u_;
   std::vector<std::string> names_;
   double period_;

@@ -1517,7 +1517,8 @@ std::vector<ExampleRow> ExampleRows() {
        {"has a component in the arm's plane", "(from --plant)"},
        {{"s.json", R"({"plant": {"gravity": [0, -9.81, 0]}})"}}},
       {"cli_scenario_gravity_overflowing", "--scenario {dir}/s.json --out {out}", 2,
-       {"two_link_arm.urdf': q̈ at rest (q = q̇ = τ = 0) is not finite", "a gravity force is too large"},
+       {"two_link_arm.urdf': q̈ at rest (q = q̇ = τ = 0) is not finite", "a gravity force is too large",
+        "(with 'plant.gravity' = [0, -1e+308, 0])"},
        {{"s.json", R"({"plant": {"gravity": [0, -1e308, 0]}})"}}},
       // A file's own error, no option given: named with the file alone.
       {"cli_scenario_invalid_without_options", "--scenario {dir}/s.json --out {out}", 2,
