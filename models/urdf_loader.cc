@@ -232,7 +232,7 @@ struct RawRobot {
 
 const char* const kInertiaFields[6] = {"ixx", "ixy", "ixz", "iyy", "iyz", "izz"};
 
-// `massless_allowed` (a link attached by a fixed joint, or a moving one with a massive link welded to it): a
+// `massless_allowed` (a link attached by a fixed joint, or a moving one that carries a link with a mass): a
 // mass of 0 with a zero tensor is the massless frame that omitting <inertial> gives.
 RawInertial ReadInertial(const Checker& check, const TiXmlElement& inertial, const std::string& link,
                          bool massless_allowed) {
@@ -521,13 +521,17 @@ class Builder {
     }
     const RawLink& link = *link_it->second;
     const bool fixed = joint.type == "fixed";
-    // A moving link may itself be massless when a link welded to it (through fixed joints) has the mass:
-    // the welded bodies move as one (a CAD export's bare joint frame with the part fixed to it).
-    const bool massless_allowed = fixed || WeldedLinkHasMass(link.name);
+    // A moving link may itself be massless when a link it carries has a mass: welded to it (a CAD export's
+    // bare joint frame with the part fixed to it), or further out through moving joints (the intermediate
+    // frames of a gimbal, or of x-y-yaw joints chained to give a planar base). Simbody's articulated-body
+    // recursion then inverts each joint's inertia as felt through the links outboard of it; where that
+    // vanishes (two coaxial pins around a massless link) M(q) is singular, which SimbodyDynamics refuses at
+    // q = 0 naming the joint.
+    const bool massless_allowed = fixed || CarriedLinkHasMass(link.name);
     if (link.inertial == nullptr && !massless_allowed) {
       check_.Fail(fmt::format(
-          "link '{}': field <inertial> is missing (only a link attached by a fixed joint, or one with a massive "
-          "link welded to it, may be massless)",
+          "link '{}': field <inertial> is missing (only a link attached by a fixed joint, or one that carries a "
+          "link with a mass, may be massless)",
           link.name));
     }
     // urdfdom reads the first <inertial> and drops the rest without a word: which one the author meant is
@@ -564,19 +568,19 @@ class Builder {
     return mobod;
   }
 
-  // True when a link welded to `link` through fixed joints, at any depth, states a mass > 0 (read with
-  // the checks that adding that link applies anyway).
-  bool WeldedLinkHasMass(const std::string& link) const {
+  // True when a link outboard of `link` (its children through any joints, at any depth) states a mass > 0,
+  // read with the checks that adding that link applies anyway.
+  bool CarriedLinkHasMass(const std::string& link) const {
     std::vector<const std::string*> todo{&link};
+    std::set<std::string> seen{link};  // a loop is refused before the tree is built; stay finite regardless
     while (!todo.empty()) {
       const std::string& name = *todo.back();
       todo.pop_back();
       const auto it = children_.find(name);
       if (it == children_.end()) continue;
       for (const RawJoint* joint : it->second) {
-        if (joint->type != "fixed") continue;
         const auto child = links_.find(joint->child);
-        if (child == links_.end()) continue;  // refused when the joint is added
+        if (child == links_.end() || !seen.insert(joint->child).second) continue;  // refused when the joint is added
         if (const TiXmlElement* inertial = child->second->inertial) {
           if (const TiXmlElement* mass = inertial->FirstChildElement("mass")) {
             if (check_.Number(*mass, "value", "link", child->second->name, "<inertial><mass value>") > 0) return true;

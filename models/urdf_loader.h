@@ -28,9 +28,11 @@ struct UrdfJoint {
 /// prismatic joints Slider mobilizers, fixed joints Weld; q = 0 is the URDF's zero configuration and each
 /// body frame is its link frame. The root link is Ground (a fixed base): its `<inertial>`, if any, is
 /// ignored, not even read. A link attached by a fixed joint may omit `<inertial>` or give a mass of 0 with
-/// a zero tensor (a massless frame), and so may a moving link to which a link with a mass > 0 is welded
-/// (through fixed joints, at any depth: the welded links move as one body); every other link must have
-/// `<mass>` > 0 and `<inertia>`, given once. Inertias
+/// a zero tensor (a massless frame), and so may a moving link that carries a link with a mass > 0 (welded
+/// to it, or further out through moving joints at any depth: a gimbal's intermediate frame, or the frames
+/// between the x, y and yaw joints of a planar base); every other link must have `<mass>` > 0 and
+/// `<inertia>`, given once. A joint that then moves no inertia (two coaxial pins around a massless link)
+/// makes M(q) singular, which SimbodyDynamics refuses naming the joint. Inertias
 /// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits, `friction`, visuals and collisions are not modeled.
 /// Floating, planar and mimic joints, and closed loops, are refused.
 ///

@@ -274,7 +274,7 @@ TEST(SimbodyManipulatorTest, AMovingLinkMayBeMasslessWhenAMassiveLinkIsWeldedToI
   EXPECT_THAT([&] { UrdfModel::FromString(both_bare, "cad.urdf", g); },
               ::testing::ThrowsMessage<std::invalid_argument>(
                   AllOf(HasSubstr("link 'frame'"), HasSubstr("<inertial> is missing"),
-                        HasSubstr("or one with a massive link welded to it"))));
+                        HasSubstr("or one that carries a link with a mass, may be massless"))));
 }
 
 // An axis is a direction whatever its length: (1e200, 2e200, 2e200) overflowed the norm to inf, Simbody

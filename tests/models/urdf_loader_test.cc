@@ -379,6 +379,82 @@ TEST(UrdfLoaderTest, InertialsTheModelDoesNotUseDoNotFailTheLoad) {
   EXPECT_THAT(InvalidArgument(moving, &path), HasSubstr("<inertial><mass value> is 0, must be > 0 kg"));
 }
 
+// Moving links with no mass of their own between joints: a gimbal's middle frame, the x and y stages of a
+// planar base. They were refused unless a link with a mass was welded to them; the dynamics is that of the
+// massive link they carry, checked against the closed forms.
+TEST(UrdfLoaderTest, MasslessMovingLinksThatCarryAMassLoad) {
+  const auto pin = [](const std::string& name, const std::string& type, const std::string& parent,
+                      const std::string& child, const std::string& axis) {
+    return fmt::format(R"(<joint name="{}" type="{}"><parent link="{}"/><child link="{}"/><axis xyz="{}"/>
+        <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>)",
+                       name, type, parent, child, axis);
+  };
+  // Gimbal: yaw ψ about z, then pitch φ about y, into a body with central inertia diag(Ixx, Iyy, Izz) at the
+  // common joint origin. In body axes ω = (−sin φ ψ̇, φ̇, cos φ ψ̇), so M = diag(Ixx sin²φ + Izz cos²φ, Iyy).
+  const double Ixx = 0.3, Iyy = 0.2, Izz = 0.1;
+  const std::string body = fmt::format(R"(<link name="body"><inertial><mass value="2"/>
+      <inertia ixx="{}" ixy="0" ixz="0" iyy="{}" iyz="0" izz="{}"/></inertial></link>)",
+                                       Ixx, Iyy, Izz);
+  const std::string gimbal = "<robot name=\"gimbal\"><link name=\"base\"/>" + pin("yaw", "continuous", "base", "ring", "0 0 1") +
+                             "<link name=\"ring\"/>" + pin("pitch", "revolute", "ring", "body", "0 1 0") + body + "</robot>";
+  SimbodyDynamics dynamics(UrdfModel::FromFile(WriteTemp(gimbal)));
+  for (const double phi : {0.0, 0.7, -1.3}) {
+    const Eigen::Vector2d q(0.4, phi);
+    Eigen::MatrixXd M(2, 2);
+    dynamics.CalcMassMatrix(q, M);
+    const double s = std::sin(phi), c = std::cos(phi);
+    EXPECT_NEAR(M(0, 0), Ixx * s * s + Izz * c * c, 1e-15) << phi;
+    EXPECT_NEAR(M(1, 1), Iyy, 1e-15) << phi;
+    EXPECT_NEAR(M(0, 1), 0, 1e-15) << phi;
+    // At rest gravity (along −z, through the joint origin, which is the mass centre) does nothing.
+    Eigen::VectorXd qddot(2);
+    dynamics.CalcAcceleration(q, Eigen::Vector2d::Zero(), Eigen::Vector2d(1, 1), qddot);
+    EXPECT_NEAR(qddot[0], 1 / (Ixx * s * s + Izz * c * c), 1e-12) << phi;
+    EXPECT_NEAR(qddot[1], 1 / Iyy, 1e-12) << phi;
+  }
+  // Planar base: x and y slides, then yaw θ, into a body of mass m, mass centre at distance d along its x,
+  // central izz = I. M = [[m, 0, −m d sin θ], [0, m, m d cos θ], [·, ·, I + m d²]] (symmetric).
+  const double m = 2, d = 0.1, I = 0.5;
+  const std::string base = "<robot name=\"planar\"><link name=\"world\"/>" + pin("x", "prismatic", "world", "x_stage", "1 0 0") +
+                           "<link name=\"x_stage\"/>" + pin("y", "prismatic", "x_stage", "y_stage", "0 1 0") +
+                           "<link name=\"y_stage\"/>" + pin("theta", "continuous", "y_stage", "cart", "0 0 1") +
+                           fmt::format(R"(<link name="cart"><inertial><origin xyz="{} 0 0"/><mass value="{}"/>
+      <inertia ixx="0.4" ixy="0" ixz="0" iyy="0.4" iyz="0" izz="{}"/></inertial></link></robot>)",
+                                       d, m, I);
+  SimbodyDynamics planar(UrdfModel::FromFile(WriteTemp(base)));
+  const double theta = 0.9;
+  Eigen::MatrixXd M(3, 3);
+  planar.CalcMassMatrix(Eigen::Vector3d(0.5, -0.2, theta), M);
+  Eigen::Matrix3d expected;
+  expected << m, 0, -m * d * std::sin(theta), 0, m, m * d * std::cos(theta), -m * d * std::sin(theta),
+      m * d * std::cos(theta), I + m * d * d;
+  EXPECT_LT((M - expected).cwiseAbs().maxCoeff(), 1e-14) << M;
+  // A push along x at rest, θ = 0: q̈ = M⁻¹ e₁ of that M.
+  Eigen::VectorXd qddot(3);
+  planar.CalcAcceleration(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 0, 0), qddot);
+  Eigen::Matrix3d M0;
+  M0 << m, 0, 0, 0, m, m * d, 0, m * d, I + m * d * d;
+  EXPECT_LT((qddot - M0.inverse().col(0)).cwiseAbs().maxCoeff(), 1e-13) << qddot.transpose();
+
+  // Two coaxial pins around the massless ring: the ring's angle moves no inertia, so M is singular, and
+  // the dynamics refuses the model naming the joint. The outermost moving link with no mass beyond it is
+  // still refused by the loader.
+  const std::string coaxial = "<robot name=\"coaxial\"><link name=\"base\"/>" + pin("outer", "continuous", "base", "ring", "0 0 1") +
+                              "<link name=\"ring\"/>" + pin("inner", "continuous", "ring", "body", "0 0 1") + body + "</robot>";
+  try {
+    SimbodyDynamics refused(UrdfModel::FromFile(WriteTemp(coaxial)));
+    ADD_FAILURE() << "coaxial pins around a massless link were accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), AllOf(HasSubstr("the mass matrix is singular at q = 0"), HasSubstr("moves no mass")));
+  }
+  const std::string dangling = "<robot name=\"dangling\"><link name=\"base\"/>" + pin("yaw", "continuous", "base", "ring", "0 0 1") +
+                               "<link name=\"ring\"/>" + pin("pitch", "revolute", "ring", "tip", "0 1 0") + "<link name=\"tip\"/></robot>";
+  std::string path;
+  EXPECT_THAT(LoadError<std::invalid_argument>(dangling, &path),
+              HasSubstr("link 'ring': field <inertial> is missing (only a link attached by a fixed joint, or one that "
+                        "carries a link with a mass, may be massless)"));
+}
+
 // urdfdom 3.0 passes messages built from the file's text to printf as formats: rpy="0 1%n3 0" wrote through
 // a garbage pointer (an ASan SEGV found by fuzz/urdf_fuzzer). The file is refused with urdfdom's diagnosis,
 // its '%' shown as '?'; a valid file with '%' in a name loads.
