@@ -1,5 +1,7 @@
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <functional>
 #include <string>
 #include <utility>
@@ -50,6 +52,15 @@ struct PeriodicEventDeclaration {
   double offset;
   PublishHandler handler;
 };
+
+/// How far after t a periodic event may be due and still run at t: event times k·period + offset carry
+/// rounding of a few ulps, and events that meet at t up to that run together. 1e-12 s, or 16 spacings of
+/// doubles at t where those are coarser (a window of 1e-12·|t| was 1.7 ms at t = 1.7e9 s and ran an event
+/// due 0.5 ms later early). A block whose output switches at an event's time reads its held value within
+/// this window before that time (see StepSource).
+inline double PeriodicEventWindow(double t) {
+  return std::max(1e-12, 16 * (std::nextafter(std::abs(t), INFINITY) - std::abs(t)));
+}
 
 /// Which sign changes of a witness function trigger it.
 enum class WitnessDirection { kCrossesZero, kPositiveThenNonPositive, kNegativeThenNonNegative };

@@ -423,9 +423,7 @@ double Simulator::NextPeriodicEventTime() const {
 }
 
 bool Simulator::RunPeriodicEventsDueAt(double t) {
-  // Event times k·period + offset carry rounding of a few ulps: events that meet at t up to that run
-  // together. (A window of 1e-12·|t| was 1.7 ms at t = 1.7e9 s and ran an event due 0.5 ms later early.)
-  const double due = t + std::max(1e-12, 16 * TimeSpacing(t));
+  const double due = t + PeriodicEventWindow(t);
   bool any_due = false;
   for (const auto& e : periodic_) any_due |= e.next_time() <= due;
   if (!any_due) return false;

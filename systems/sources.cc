@@ -87,7 +87,14 @@ StepSource::StepSource(double step_time, const Eigen::VectorXd& initial, const E
   y_ = &DeclareVectorOutputPort(
       "y", static_cast<int>(initial.size()),
       [this, held](const Context& c, Eigen::VectorXd* y) {
-        *y = c.get_time() < step_time_ ? initial_ : c.get_discrete_state(held);
+        const double t = c.get_time();
+        if (t > step_time_) {
+          *y = final_;
+        } else if (t + PeriodicEventWindow(t) < step_time_) {
+          *y = initial_;
+        } else {
+          *y = c.get_discrete_state(held);  // at step_time, or within the window before it that runs the switch
+        }
       },
       std::vector<int>{});
   DeclareOutputIndependentOfContinuousState(*y_);

@@ -144,7 +144,9 @@ TEST(StepSourceTest, AStepBetweenGridPointsIsIntegratedExactly) {
   }
   {
     // A step within the periodic events' rounding window of the start (1e-12 s) switches at Initialize;
-    // the segment's reset runs before that switch, not after it (which left y at 0 for good).
+    // the segment's reset runs before that switch, not after it (which left y at 0 for good). From then on
+    // the output is the switched value: x(1) = 1 − 1e-12, to the window. (It read 0 at t = 0 until the
+    // time passed 1e-12, so rk4's first stage integrated 0: x(1) = 1 − h/6.)
     DiagramBuilder builder;
     auto* step = builder.AddNamedSystem("step", std::make_unique<StepSource>(1e-12, 0.0, 1.0));
     auto* integrator = builder.AddNamedSystem("x", std::make_unique<Integrator>(1));
@@ -153,18 +155,28 @@ TEST(StepSourceTest, AStepBetweenGridPointsIsIntegratedExactly) {
     Simulator simulator(*diagram);
     simulator.AdvanceTo(1.0);
     EXPECT_EQ(step->get_output_port().Eval(diagram->GetSubsystemContext(*step, simulator.get_context())), Vec({1.0}));
-    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 1.0, 1e-3);
+    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 1.0 - 1e-12, 2e-12);
     EXPECT_EQ(simulator.get_statistics().discrete_updates, 1);
   }
-  // Evaluated on its own: initial before the step whatever is held, the held value from then on.
+  // Evaluated on its own: a function of time away from the step whatever is held (a context never
+  // simulated read `initial` after the step), the held value at it and within the window before it.
   StepSource step(1.0, Vec({0.0, 1.0}), Vec({2.0, -1.0}));
   auto context = step.CreateDefaultContext();
   context->SetTime(0.5);
   EXPECT_EQ(step.get_output_port().Eval(*context), Vec({0.0, 1.0}));
-  context->get_mutable_discrete_state(0) = Vec({2.0, -1.0});
-  EXPECT_EQ(step.get_output_port().Eval(*context), Vec({0.0, 1.0}));
   context->SetTime(1.0);
+  EXPECT_EQ(step.get_output_port().Eval(*context), Vec({0.0, 1.0}));
+  context->SetTime(2.0);
   EXPECT_EQ(step.get_output_port().Eval(*context), Vec({2.0, -1.0}));
+  context->get_mutable_discrete_state(0) = Vec({2.0, -1.0});
+  for (const double t : {0.5, 1.0 - 2e-12}) {
+    context->SetTime(t);
+    EXPECT_EQ(step.get_output_port().Eval(*context), Vec({0.0, 1.0})) << t;
+  }
+  for (const double t : {1.0 - 5e-13, 1.0, 2.0}) {
+    context->SetTime(t);
+    EXPECT_EQ(step.get_output_port().Eval(*context), Vec({2.0, -1.0})) << t;
+  }
 }
 
 TEST(StepSourceTest, RefusesBadTimesAndValues) {
