@@ -37,7 +37,10 @@ class EventStatus {
 
 /// A publish handler: reads the context and changes abstract state (logs, monitor records). Like every
 /// handler, it may also reset its system's continuous state (a witness's impact map): the simulator goes on
-/// from what it wrote (see Simulator).
+/// from what it wrote (see Simulator). A handler that calls a mutable accessor of a system with continuous
+/// state or outputs (state its derivatives or outputs may read) restarts the integrator's carried
+/// derivative, so the next step of bs3 or dopri5 costs one evaluation more; a logger's or monitor's (no
+/// continuous state, no outputs) does not.
 using PublishHandler = std::function<EventStatus(Context&)>;
 /// A discrete-update handler: replaces the system's discrete (and abstract, or continuous) state in place.
 /// All handlers due at one time read the outputs computed before any of them ran.

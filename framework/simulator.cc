@@ -113,15 +113,25 @@ EventStatus Simulator::RunHandler(const std::function<EventStatus(Context&)>& ha
     Simulator& simulator;
     Context& context;
     int leaf;
+    unsigned long version_before;
     bool& adopted;
     ~AfterHandler() {
+      // A mutable accessor was called (each one invalidates): the handler may have changed discrete or
+      // abstract state that the leaf's derivatives or outputs read, so the derivative the integrator
+      // carries from the end of the step (bs3's, dopri5's first stage) may be stale. A leaf with neither
+      // continuous state nor outputs (a logger, a monitor) reaches no derivative and costs nothing.
+      const LeafSystem& system = *simulator.leaves_[leaf];
+      if (context.version() != version_before &&
+          (system.num_continuous_states() > 0 || system.num_output_ports() > 0)) {
+        simulator.integrator_->Reset();
+      }
       context.Invalidate();
       adopted = simulator.AdoptContinuousState(leaf);
     }
   };
   std::optional<EventStatus> status;
   try {
-    const AfterHandler after{*this, context, leaf, adopted};
+    const AfterHandler after{*this, context, leaf, context.version(), adopted};
     status.emplace(handler(context));
   } catch (...) {
     internal::RethrowNamingSystem(fmt::format("system '{}' failed in an event handler at t = {}",

@@ -1067,6 +1067,79 @@ TEST(SimulatorTest, AResumedRunDoesNotRepeatTheEventsOfTheTimeItThrewAt) {
   EXPECT_NEAR(sampler.updates.back(), 0.3, 1e-12);
 }
 
+// ẋ = g, g abstract state that a handler raises from 1 to 2 at t = 0.5: x(1) = 1.5. As a publish (periodic or
+// per step), bs3 and dopri5 started the next step from the derivative carried from the end of the last one,
+// computed with g = 1: x(1) = 1.4999984 and 1.4999665. A recorder with neither continuous state nor outputs
+// (a logger's shape) still leaves that derivative in use.
+class RateSwitch final : public LeafSystem {
+ public:
+  enum class How { kPeriodicPublish, kPerStepPublish, kDiscreteUpdate };
+  explicit RateSwitch(How how) {
+    DeclareContinuousState(Eigen::VectorXd::Zero(1));
+    g_ = DeclareAbstractState<double>(1.0);
+    auto raise = [this](Context& c) {
+      if (c.get_time() >= 0.5 - 1e-12 && c.get_abstract_state<double>(g_) != 2.0) {
+        c.get_mutable_abstract_state<double>(g_) = 2.0;
+      }
+      return EventStatus::Succeeded();
+    };
+    if (how == How::kPeriodicPublish) DeclarePeriodicPublishEvent(0.5, 0.0, raise);
+    if (how == How::kPerStepPublish) DeclarePerStepPublishEvent(raise);
+    if (how == How::kDiscreteUpdate) DeclarePeriodicDiscreteUpdateEvent(0.5, 0.0, raise);
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d[0] = c.get_abstract_state<double>(g_);
+  }
+  int g_;
+};
+
+class LogOnly final : public LeafSystem {
+ public:
+  explicit LogOnly(int size) {
+    DeclareVectorInputPort("u", size);
+    log_ = DeclareAbstractState<std::vector<double>>({});
+    DeclarePerStepPublishEvent([this](Context& c) {
+      c.get_mutable_abstract_state<std::vector<double>>(log_).push_back(EvalVectorInput(c, 0)[0]);
+      return EventStatus::Succeeded();
+    });
+  }
+  int log_;
+};
+
+TEST(SimulatorTest, AHandlerChangingWhatTheDerivativesReadRestartsTheCarriedDerivative) {
+  using How = RateSwitch::How;
+  IntegratorConfig config;
+  config.fixed_step = config.max_step = config.initial_step = 0.1;
+  for (const How how : {How::kPeriodicPublish, How::kPerStepPublish, How::kDiscreteUpdate}) {
+    for (const std::string method : {"rk4", "bs3", "dopri5"}) {
+      RateSwitch system(how);
+      Simulator simulator(system);
+      simulator.set_integrator(MakeIntegrator(method, config));
+      simulator.AdvanceTo(1.0);
+      EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 1.5, 1e-14)
+          << method << " how " << static_cast<int>(how);
+    }
+  }
+  // A recorder's publishes change only its own log: dopri5 keeps its first-same-as-last stage, 1 + 6 per
+  // step for 10 steps, with the recorder as without it.
+  for (const bool record : {false, true}) {
+    DiagramBuilder builder;
+    auto* decay = builder.AddNamedSystem("decay", std::make_unique<test::Decay>(1.0));
+    if (record) {
+      auto* recorder = builder.AddNamedSystem("recorder", std::make_unique<LogOnly>(1));
+      builder.Connect(decay->GetOutputPort("x"), recorder->GetInputPort("u"));
+    }
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    simulator.set_integrator(MakeIntegrator("dopri5", config));
+    simulator.AdvanceTo(1.0);
+    EXPECT_EQ(simulator.get_statistics().steps, 10) << record;
+    EXPECT_EQ(simulator.get_statistics().derivative_evaluations, 1 + 10 * 6) << record;
+  }
+}
+
 TEST(SimulatorTest, DiscreteStateResizedByAPublishHandlerIsRefused) {
   class Shrinker final : public LeafSystem {
    public:
