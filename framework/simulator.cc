@@ -84,10 +84,17 @@ void Simulator::CollectWitnesses() {
 }
 
 void Simulator::SchedulePeriodicEvents(double t0) {
+  // The first k with offset + k·period >= t0 − PeriodicEventWindow(t0): a time that rounding put just before
+  // t0 is due at t0, as one just after it is. (A margin of 1e-9 periods was 86 µs for a daily event, and ran
+  // the event of 86400 s at a clock moved to 86400.00004.) The division rounds too: k is settled on the
+  // event times themselves, a few turns at most.
+  const double earliest = t0 - PeriodicEventWindow(t0);
   for (auto& e : periodic_) {
-    // The first k with offset + k·period >= t0 (within rounding).
-    const double k = std::ceil((t0 - e.declaration->offset) / e.declaration->period - 1e-9);
-    e.next_k = std::max(0LL, static_cast<long long>(k));
+    const double offset = e.declaration->offset, period = e.declaration->period;
+    double k = std::max(0.0, std::ceil((earliest - offset) / period));
+    for (int turn = 0; turn < 4 && k > 0 && offset + (k - 1) * period >= earliest; ++turn) --k;
+    for (int turn = 0; turn < 4 && offset + k * period < earliest; ++turn) ++k;
+    e.next_k = static_cast<long long>(k);
   }
 }
 

@@ -421,6 +421,26 @@ TEST(SimulatorTest, EventDueAtTheFinalTimeRunsThoughItsTimeRoundsAboveIt) {
   for (size_t k = 0; k < sampler.times.size(); ++k) EXPECT_NEAR(sampler.times[k], 0.1 * k, 1e-15) << k;
 }
 
+// A clock moved past an event time leaves that event behind, however long the period: a margin of 1e-9
+// periods (86 µs for a daily event) ran the event of 86400 s at 86400.00004. An event time within the
+// rounding window before the new time (one spacing of doubles) is due there, as one within it after is.
+TEST(SimulatorTest, AClockMovedJustPastAnEventTimeDoesNotRunIt) {
+  const double day = 86400.0;
+  for (const double after : {4e-5, 1e-6, 1e-9}) {
+    Recorder daily(day);
+    Simulator simulator(daily);
+    simulator.get_mutable_context().SetTime(day + after);
+    simulator.AdvanceTo(day + 1.0);
+    EXPECT_TRUE(daily.times.empty()) << after << ": ran at " << (daily.times.empty() ? 0.0 : daily.times[0]);
+  }
+  Recorder daily(day);
+  Simulator simulator(daily);
+  const double next_double = std::nextafter(day, INFINITY);
+  simulator.get_mutable_context().SetTime(next_double);
+  simulator.AdvanceTo(day + 1.0);
+  EXPECT_EQ(daily.times, std::vector<double>{next_double});
+}
+
 TEST(SimulatorTest, AnIntegratorSetMidRunTakesOverWithoutRepeatingEvents) {
   Recorder sampler(0.25);
   Simulator simulator(sampler);
