@@ -14,6 +14,9 @@ Diagram::Diagram(std::string name, std::vector<std::unique_ptr<System>>& systems
                  std::vector<std::pair<PortRef, PortRef>> connections, std::vector<std::pair<std::string, PortRef>> inputs,
                  std::vector<std::pair<std::string, PortRef>> outputs)
     : systems_(std::move(systems)), connections_(std::move(connections)) {
+  // Messages name subsystems by their path below the outermost diagram (System::GetDescription), from the
+  // checks of Build on.
+  for (auto& system : systems_) system->parent_ = this;
   try {
     set_name(std::move(name));
     for (auto& [port_name, ref] : inputs) {
@@ -27,6 +30,7 @@ Diagram::Diagram(std::string name, std::vector<std::unique_ptr<System>>& systems
     Flatten();
     ComputeEvaluationOrder();
   } catch (...) {
+    for (auto& system : systems_) system->parent_ = nullptr;
     systems = std::move(systems_);
     throw;
   }

@@ -172,7 +172,7 @@ bool Simulator::HandleStatus(const EventStatus& status, int leaf) {
         stop_requested_ = true;
         pending_stop_.reason = SimulatorStatus::Reason::kReachedTermination;
         pending_stop_.time = context_->get_time();
-        pending_stop_.system = leaf < 0 ? "monitor" : leaves_[leaf]->get_name();
+        pending_stop_.system = leaf < 0 ? kMonitorName : leaves_[leaf]->GetDescription();
         pending_stop_.message = status.message();
       }
       return true;

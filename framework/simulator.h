@@ -32,7 +32,9 @@ struct SimulatorStatus {
   enum class Reason { kReachedBoundaryTime, kReachedTermination };
   Reason reason = Reason::kReachedBoundaryTime;
   double time = 0;        ///< s, the time the simulation stopped at
-  std::string system;     ///< the system that asked to stop (empty at the boundary time)
+  /// The system that asked to stop: its path below the diagram (System::GetDescription), or
+  /// Simulator::kMonitorName for the monitor of set_monitor; empty at the boundary time.
+  std::string system;
   std::string message;    ///< its reason
   bool reached_termination() const { return reason == Reason::kReachedTermination; }
 };
@@ -81,9 +83,12 @@ class Simulator {
   void set_witness_localization(bool enabled);
 
   /// Called with the root context after every step, once its events have run (progress reports, checks of
-  /// the whole diagram); not at Initialize or at a segment's start (see AdvanceTo). A ReachedTermination status stops the run with system "monitor"; a Failed one
+  /// the whole diagram); not at Initialize or at a segment's start (see AdvanceTo). A ReachedTermination status stops the run with system kMonitorName; a Failed one
   /// throws std::runtime_error with its message. An empty function removes the monitor.
   void set_monitor(std::function<EventStatus(const Context&)> monitor) { monitor_ = std::move(monitor); }
+  /// SimulatorStatus::system of a stop the monitor asked for: no path of a block reads so (a block named
+  /// "monitor" is not the monitor).
+  static constexpr const char* kMonitorName = "<simulator monitor>";
 
   const Context& get_context() const { return *context_; }
   Context& get_mutable_context() { return *context_; }

@@ -71,7 +71,11 @@ void RethrowNamingSystem(const std::string& where) {
 System::~System() = default;
 
 std::string System::GetDescription() const {
-  return name_.empty() ? fmt::format("<unnamed {}>", DemangledTypeName(typeid(*this))) : name_;
+  std::string path = name_.empty() ? fmt::format("<unnamed {}>", DemangledTypeName(typeid(*this))) : name_;
+  for (const System* above = parent_; above != nullptr && above->parent_ != nullptr; above = above->parent_) {
+    path = above->get_name() + "/" + path;
+  }
+  return path;
 }
 
 const InputPortBase& System::get_input_port(int i) const {

@@ -24,8 +24,12 @@ class System {
   /// The system's name, unique within its diagram. Empty until set; a DiagramBuilder names unnamed systems.
   const std::string& get_name() const { return name_; }
   void set_name(std::string name) { name_ = std::move(name); }
-  /// "leaf 'name'" style description for error messages: the name, or the C++ type if unnamed.
+  /// The system's name for messages: its path below the outermost diagram it is part of, as
+  /// Diagram::leaves() names it ("axis_y/sensor": two instances of one sub-diagram are told apart), or for
+  /// a system in no diagram its name, or its C++ type if unnamed.
   std::string GetDescription() const;
+  /// The diagram this system is a subsystem of (set when one is built from it), or nullptr.
+  const System* get_parent() const { return parent_; }
 
   int num_input_ports() const { return static_cast<int>(inputs_.size()); }
   int num_output_ports() const { return static_cast<int>(outputs_.size()); }
@@ -118,8 +122,10 @@ class System {
   // every stage: its constructor checked that the context is a root context of the system, and the
   // integrator's vectors are sized from the system's state when it starts the integrator.
   friend class Simulator;
+  friend class Diagram;  // sets parent_
 
   std::string name_;
+  const System* parent_ = nullptr;
   std::vector<std::unique_ptr<InputPortBase>> inputs_;
   std::vector<std::unique_ptr<OutputPortBase>> outputs_;
   int num_continuous_states_ = 0;

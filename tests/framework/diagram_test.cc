@@ -349,6 +349,66 @@ TEST(DiagramTest, NestedLeavesAreNamedByPath) {
   EXPECT_EQ(diagram->leaves()[2].path, "position");
 }
 
+// Two instances of one sub-diagram: a failure and a stop name the leaf by its path, as leaves() does (they
+// named 'sensor' and 'stopper', which both instances have).
+class Sensor final : public LeafSystem {
+ public:
+  Sensor(double t_bad, double t_stop) {
+    DeclareVectorOutputPort(
+        "y", 1, [t_bad](const Context& c, Eigen::VectorXd* y) { (*y)[0] = c.get_time() >= t_bad ? NAN : 1.0; },
+        std::vector<int>{});
+    DeclarePerStepPublishEvent([t_stop](Context& c) {
+      return c.get_time() >= t_stop ? EventStatus::ReachedTermination("enough") : EventStatus::Succeeded();
+    });
+  }
+};
+
+std::unique_ptr<Diagram> Axis(const std::string& name, double t_bad, double t_stop) {
+  DiagramBuilder builder;
+  auto* sensor = builder.AddNamedSystem("sensor", std::make_unique<Sensor>(t_bad, t_stop));
+  auto* integral = builder.AddNamedSystem("integral", std::make_unique<test::Accumulate>(1));
+  builder.Connect(sensor->get_output_port(0), integral->get_input_port(0));
+  return builder.Build(name);
+}
+
+TEST(DiagramTest, MessagesNameANestedLeafByItsPath) {
+  {
+    DiagramBuilder builder;
+    builder.AddSystem(Axis("axis_x", 10.0, 10.0));
+    const Diagram* y = builder.AddSystem(Axis("axis_y", 0.5, 10.0));
+    auto robot = builder.Build("robot");
+    EXPECT_EQ(y->leaves()[0].system->GetDescription(), "axis_y/sensor");
+    EXPECT_EQ(robot->leaves()[2].path, "axis_y/sensor");
+    Simulator simulator(*robot);
+    EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+                ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("system 'axis_y/sensor' output port 'y' entry 0 is nan"),
+                                                        HasSubstr("t = 0.5"))));
+  }
+  {
+    DiagramBuilder builder;
+    builder.AddSystem(Axis("axis_x", 10.0, 0.25));
+    builder.AddSystem(Axis("axis_y", 10.0, 0.5));
+    auto robot = builder.Build("robot");
+    Simulator simulator(*robot);
+    const SimulatorStatus status = simulator.AdvanceTo(1.0);
+    EXPECT_TRUE(status.reached_termination());
+    EXPECT_EQ(status.system, "axis_x/sensor");
+    EXPECT_NEAR(status.time, 0.25, 1e-12);
+  }
+  // Nested once more, the path grows by the outer name; on its own a leaf is its name, or its type.
+  DiagramBuilder outer;
+  DiagramBuilder inner;
+  inner.AddSystem(Axis("axis_x", 10.0, 10.0));
+  const Diagram* robot = outer.AddSystem(inner.Build("robot"));
+  auto world = outer.Build("world");
+  EXPECT_EQ(robot->leaves()[0].system->GetDescription(), "robot/axis_x/sensor");
+  EXPECT_EQ(world->leaves()[0].path, "robot/axis_x/sensor");
+  Sensor alone(10.0, 0.0);
+  EXPECT_EQ(alone.GetDescription(), "<unnamed kappa::(anonymous namespace)::Sensor>");
+  Simulator simulator(alone);
+  EXPECT_EQ(simulator.AdvanceTo(1.0).system, "<unnamed kappa::(anonymous namespace)::Sensor>");
+}
+
 TEST(DiagramTest, AlgebraicLoopThroughANestedDiagramIsFound) {
   DiagramBuilder inner;
   auto* g = inner.AddNamedSystem("g", std::make_unique<test::Scale>(1, 2.0));

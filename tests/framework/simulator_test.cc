@@ -760,7 +760,7 @@ TEST(SimulatorTest, AMonitorSeesEveryStepAndCanStopOrFailTheRun) {
   });
   const SimulatorStatus status = simulator.AdvanceTo(1.0);
   EXPECT_TRUE(status.reached_termination());
-  EXPECT_EQ(status.system, "monitor");
+  EXPECT_EQ(status.system, Simulator::kMonitorName);
   EXPECT_EQ(status.message, "enough");
   ASSERT_EQ(seen.size(), 250u);  // after each of the 1 ms steps, up to the stop
   EXPECT_NEAR(seen.front(), 1e-3, 1e-15);
