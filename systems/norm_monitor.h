@@ -22,7 +22,9 @@ struct NormRecord {
 
 /// Watches ‖u‖ (Euclidean) against a bound at every integrator step: records the maximum, when the bound
 /// was first exceeded and for how long. A strict monitor requires ‖u‖ < bound, a non-strict one ‖u‖ ≤ bound.
-/// With `stop_on_violation`, the first violation stops the simulation (SimulatorStatus says why).
+/// With `stop_on_violation`, the first violation stops the simulation (SimulatorStatus says why), once per
+/// record: after Simulator::ClearStop the run goes on, recording, through that violation and any later one;
+/// ClearRecord forgets it and arms the stop again.
 /// Input "u" (n); no outputs; the record is abstract state 0.
 class NormMonitor final : public LeafSystem {
  public:
@@ -33,7 +35,8 @@ class NormMonitor final : public LeafSystem {
   double bound() const { return bound_; }
   bool strict() const { return strict_; }
   const NormRecord& GetRecord(const Context& context) const;
-  /// Forgets what was seen in `context` (to start a new run in the same context: Initialize() does not).
+  /// Forgets what was seen in `context` (to start a new run in the same context: Initialize() does not),
+  /// so that the next violation stops the run again.
   void ClearRecord(Context& context) const;
 
  private:
