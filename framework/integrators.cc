@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 #include <stdexcept>
+#include <tuple>
 
 #include <fmt/format.h>
 
@@ -106,17 +108,23 @@ RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConf
   if (s > kMaxStages) {
     throw std::invalid_argument(fmt::format("integrator '{}': at most {} stages, got {}", name(), kMaxStages, s));
   }
-  stage_weights_.resize(s);
+  std::vector<std::pair<int, double>> solution, error;
   for (int i = 0; i < s; ++i) {
+    std::vector<std::pair<int, double>> row;
     for (int j = 0; j < i; ++j) {
-      if (tableau_.a(i, j) != 0.0) stage_weights_[i].push_back({j, tableau_.a(i, j)});
+      if (tableau_.a(i, j) != 0.0) row.push_back({j, tableau_.a(i, j)});
     }
+    stage_weights_.push_back(MakeWeights(row));
   }
   for (int j = 0; j < s; ++j) {
-    if (tableau_.b[j] != 0.0) solution_weights_.push_back({j, tableau_.b[j]});
-    if (is_error_controlled() && tableau_.b[j] != tableau_.b_hat[j]) {
-      error_weights_.push_back({j, tableau_.b[j] - tableau_.b_hat[j]});
-    }
+    if (tableau_.b[j] != 0.0) solution.push_back({j, tableau_.b[j]});
+    if (is_error_controlled() && tableau_.b[j] != tableau_.b_hat[j]) error.push_back({j, tableau_.b[j] - tableau_.b_hat[j]});
+  }
+  solution_weights_ = MakeWeights(solution);
+  // The error estimate is a difference of solutions, not a state: its weights need no exact sum.
+  for (const auto& [j, w] : error) {
+    error_weights_.stage[error_weights_.count] = j;
+    error_weights_.numerator[error_weights_.count++] = w;
   }
   // First same as last: the last stage is evaluated at the solution, so it starts the next step.
   fsal_ = s > 1 && tableau_.c[s - 1] == 1.0 && tableau_.a.row(s - 1).head(s - 1).transpose() == tableau_.b.head(s - 1) &&
@@ -141,62 +149,144 @@ void RungeKuttaIntegrator::Evaluate(double t, const Eigen::Ref<const Eigen::Vect
 }
 
 namespace {
-// o = x + c0 k0 + ... + c_{W-1} k_{W-1}, entry by entry, left to right. Restrict parameters (which GCC honours,
-// unlike restrict locals) let the loop vectorize without run-time overlap checks.
-template <int W>
+
+// p/q with q <= max_denominator whose quotient rounds to w exactly (how a literal like 1.0 / 6 made it), from
+// the convergents of w's continued fraction; {0, 0} if there is none.
+std::pair<double, double> RationalOf(double w, double max_denominator) {
+  if (!std::isfinite(w)) return {0, 0};
+  double p0 = 0, q0 = 1, p1 = 1, q1 = 0;  // convergents h_{k-2}/k_{k-2}, h_{k-1}/k_{k-1}
+  double rest = w;
+  for (int turn = 0; turn < 64; ++turn) {
+    const double a = std::floor(rest);
+    const double p = a * p1 + p0, q = a * q1 + q0;
+    if (!(q <= max_denominator) || !(std::abs(p) < 9e15)) break;
+    if (p / q == w) return {p, q};
+    const double fraction = rest - a;
+    if (fraction == 0) break;
+    rest = 1 / fraction;
+    p0 = p1, q0 = q1, p1 = p, q1 = q;
+  }
+  return {0, 0};
+}
+
+// o = x + h ((Σ_j n_j k_j) / D) (or · 1/D, exact for a power of two) entry by entry, for W = 1..6 terms: the
+// increment is summed first and added to x once, as x + h/6 (k1 + 2 k2 + 2 k3 + k4) is written by hand.
+// (Adding each term h w_j k_j to x in turn rounded W times at the size of x.) h multiplies last, so that a
+// constant rate k1 = … = k4 = 1 steps by exactly h (6 / 6 = 1): x follows the time that passed. Restrict
+// parameters (which GCC honours, unlike restrict locals) let the loop vectorize without run-time overlap
+// checks.
+// How the sum becomes the increment: kPlain, it is the increment (c_j carry h); kScaled, scale · sum with
+// scale = h / D exact (D a power of two); kDivided, h (sum / scale) with scale = D.
+enum class Increment { kPlain, kScaled, kDivided };
+
+template <int W, Increment kHow, bool kBase>
 void WeightedSum(Eigen::Index n, double* __restrict__ o, const double* __restrict__ x, const double* __restrict__ k0,
                  const double* __restrict__ k1, const double* __restrict__ k2, const double* __restrict__ k3,
-                 const double* c) {
-  const double c0 = c[0], c1 = c[1], c2 = c[2], c3 = c[3];
+                 const double* __restrict__ k4, const double* __restrict__ k5, const double* c, double h,
+                 double scale) {
+  const double c0 = c[0], c1 = c[1], c2 = c[2], c3 = c[3], c4 = c[4], c5 = c[5];
   for (Eigen::Index i = 0; i < n; ++i) {
-    double sum = x[i] + c0 * k0[i];
+    double sum = c0 * k0[i];
     if constexpr (W > 1) sum += c1 * k1[i];
     if constexpr (W > 2) sum += c2 * k2[i];
     if constexpr (W > 3) sum += c3 * k3[i];
-    o[i] = sum;
+    if constexpr (W > 4) sum += c4 * k4[i];
+    if constexpr (W > 5) sum += c5 * k5[i];
+    double increment = sum;
+    if constexpr (kHow == Increment::kScaled) increment = scale * sum;
+    if constexpr (kHow == Increment::kDivided) increment = h * (sum / scale);
+    if constexpr (kBase) {
+      o[i] = x[i] + increment;
+    } else {
+      o[i] = increment;
+    }
   }
 }
+
+template <Increment kHow, bool kBase>
+void WeightedSumOf(int w, Eigen::Index n, double* o, const double* x, const double* const* k, const double* c, double h,
+                   double scale) {
+  switch (w) {
+    case 1: WeightedSum<1, kHow, kBase>(n, o, x, k[0], k[1], k[2], k[3], k[4], k[5], c, h, scale); return;
+    case 2: WeightedSum<2, kHow, kBase>(n, o, x, k[0], k[1], k[2], k[3], k[4], k[5], c, h, scale); return;
+    case 3: WeightedSum<3, kHow, kBase>(n, o, x, k[0], k[1], k[2], k[3], k[4], k[5], c, h, scale); return;
+    case 4: WeightedSum<4, kHow, kBase>(n, o, x, k[0], k[1], k[2], k[3], k[4], k[5], c, h, scale); return;
+    case 5: WeightedSum<5, kHow, kBase>(n, o, x, k[0], k[1], k[2], k[3], k[4], k[5], c, h, scale); return;
+    default: WeightedSum<6, kHow, kBase>(n, o, x, k[0], k[1], k[2], k[3], k[4], k[5], c, h, scale); return;
+  }
+}
+
 }  // namespace
 
-// out = base + h Σ_j w_j k_j over the nonzero weights (base may be null: zero), summed left to right per
-// entry, as Eigen's `x + c0 k0 + c1 k1 + ...` does. Up to four weights (every stage and solution of rk4,
-// bs3 and euler, most of dopri5's) take one vectorized loop, without Eigen's alignment peeling: half the
-// instructions at these sizes.
-void RungeKuttaIntegrator::Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h,
-                         double* out) const {
+RungeKuttaIntegrator::Weights RungeKuttaIntegrator::MakeWeights(const std::vector<std::pair<int, double>>& nonzero) {
+  Weights weights;
+  for (const auto& [j, w] : nonzero) {
+    weights.stage[weights.count] = j;
+    weights.numerator[weights.count++] = w;
+  }
+  // A common denominator of the row's fractions, if each is one with a denominator up to 2^20 and their
+  // least common multiple stays below 2^31 (numerators and sums of small multiples then exact in doubles).
+  double denominator = 1;
+  double p[16], q[16];
+  for (int i = 0; i < weights.count; ++i) {
+    std::tie(p[i], q[i]) = RationalOf(weights.numerator[i], 1 << 20);
+    if (q[i] == 0) return weights;
+    const double common =
+        denominator / static_cast<double>(std::gcd(static_cast<long long>(denominator), static_cast<long long>(q[i]))) * q[i];
+    if (!(common < 2147483648.0)) return weights;
+    denominator = common;
+  }
+  for (int i = 0; i < weights.count; ++i) weights.numerator[i] = p[i] * (denominator / q[i]);
+  weights.denominator = denominator;
+  int exponent = 0;
+  weights.inverse = std::frexp(denominator, &exponent) == 0.5 ? 1 / denominator : 0;
+  weights.unit = weights.count == 1 && weights.numerator[0] == 1 && weights.inverse != 0;
+  return weights;
+}
+
+void RungeKuttaIntegrator::Combine(const double* base, const Weights& weights, double h, double* out) const {
   const Eigen::Index n = n_;
-  const int w = static_cast<int>(weights.size());
-  const auto k = [&](int j) -> const double* { return k_[weights[j].first].data(); };
-  const auto c = [&](int j) { return h * weights[j].second; };
-  if (base != nullptr && w >= 1 && w <= 4) {
-    const double coefficients[4] = {c(0), w > 1 ? c(1) : 0.0, w > 2 ? c(2) : 0.0, w > 3 ? c(3) : 0.0};
-    const double* k0 = k(0);
-    const double* k1 = w > 1 ? k(1) : nullptr;
-    const double* k2 = w > 2 ? k(2) : nullptr;
-    const double* k3 = w > 3 ? k(3) : nullptr;
-    switch (w) {
-      case 1: WeightedSum<1>(n, out, base, k0, k1, k2, k3, coefficients); return;
-      case 2: WeightedSum<2>(n, out, base, k0, k1, k2, k3, coefficients); return;
-      case 3: WeightedSum<3>(n, out, base, k0, k1, k2, k3, coefficients); return;
-      default: WeightedSum<4>(n, out, base, k0, k1, k2, k3, coefficients); return;
+  const int w = weights.count;
+  if (w == 0) {
+    if (base != nullptr) {
+      std::copy(base, base + n, out);
+    } else {
+      std::fill(out, out + n, 0.0);
     }
+    return;
   }
-  using ConstMap = Eigen::Map<const Eigen::VectorXd>;
+  if (w <= 6) {
+    const double* k[6] = {};
+    double c[6] = {};
+    for (int j = 0; j < w; ++j) k[j] = k_[weights.stage[j]].data();
+    if (base == nullptr) {
+      // The error estimate, a difference of solutions: plain weights (denominator 1), no exact sum needed.
+      for (int j = 0; j < w; ++j) c[j] = h * weights.numerator[j];
+      WeightedSumOf<Increment::kPlain, false>(w, n, out, base, k, c, h, 1);
+    } else if (weights.unit) {
+      // x + (h / D) k_j, exact as the scaled sum: rk4's and most stages' rows.
+      c[0] = h * weights.inverse;
+      WeightedSum<1, Increment::kPlain, true>(n, out, base, k[0], k[1], k[2], k[3], k[4], k[5], c, h, 1);
+    } else {
+      std::copy(weights.numerator, weights.numerator + w, c);
+      if (weights.inverse == 0) {
+        WeightedSumOf<Increment::kDivided, true>(w, n, out, base, k, c, h, weights.denominator);
+      } else {
+        WeightedSumOf<Increment::kScaled, true>(w, n, out, base, k, c, h, h * weights.inverse);
+      }
+    }
+    return;
+  }
+  // Seven or more terms (a tableau of one's own): the same sum, term by term.
   Eigen::Map<Eigen::VectorXd> result(out, n);
-  const auto kk = [&](int j) { return ConstMap(k(j), n); };
-  if (base != nullptr) {
-    const ConstMap x(base, n);
-    switch (w) {
-      case 5: result = x + c(0) * kk(0) + c(1) * kk(1) + c(2) * kk(2) + c(3) * kk(3) + c(4) * kk(4); return;
-      case 6:
-        result = x + c(0) * kk(0) + c(1) * kk(1) + c(2) * kk(2) + c(3) * kk(3) + c(4) * kk(4) + c(5) * kk(5);
-        return;
-      default: result = x; break;
-    }
+  result.setZero();
+  for (int j = 0; j < w; ++j) result += weights.numerator[j] * Eigen::Map<const Eigen::VectorXd>(k_[weights.stage[j]].data(), n);
+  if (weights.inverse == 0) {
+    result = (h * (result.array() / weights.denominator)).matrix();
   } else {
-    result.setZero();
+    result *= h * weights.inverse;
   }
-  for (int j = 0; j < w; ++j) result += c(j) * kk(j);
+  if (base != nullptr) result += Eigen::Map<const Eigen::VectorXd>(base, n);
 }
 
 void RungeKuttaIntegrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {

@@ -72,7 +72,23 @@ class RungeKuttaIntegrator {
   void Evaluate(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
   /// Throws std::invalid_argument naming `method` unless x has the initialized size and is not the stage storage.
   void CheckStepVector(const char* method, const Eigen::VectorXd& x) const;
-  void Combine(const double* base, const std::vector<std::pair<int, double>>& weights, double h, double* out) const;
+  /// One row of nonzero weights w_j of the tableau. Where the row is rational (every built-in tableau's
+  /// is: 1/6, 1/3, …), w_j = numerator_j / denominator with integer numerators, and a sum is taken as
+  /// h ((Σ numerator_j k_j) / denominator): exact whenever the terms are (a constant rate of 1 steps by h,
+  /// not 1 ulp short because 1/6 + 1/3 + 1/3 + 1/6 rounds to 1 − 1.1e-16). Otherwise numerator_j = w_j and
+  /// denominator = 1.
+  struct Weights {
+    int count = 0;
+    int stage[16] = {};         ///< j: which k_j (kMaxStages)
+    double numerator[16] = {};  ///< one per stage
+    double denominator = 1;
+    double inverse = 1;         ///< 1 / denominator when that is exact (a power of two), else 0
+    bool unit = false;          ///< one term, numerator 1: h / denominator · k_j, exact as it stands
+  };
+  static Weights MakeWeights(const std::vector<std::pair<int, double>>& nonzero);
+  /// out = base + (h Σ_j w_j k_j): the increment summed over the stages first and added to base once
+  /// (base may be null: zero).
+  void Combine(const double* base, const Weights& weights, double h, double* out) const;
   double RepresentableStep(double t, double h) const;
   double ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const;
 
@@ -81,8 +97,8 @@ class RungeKuttaIntegrator {
   static constexpr int kMaxStages = 16;
   bool fsal_ = false;
   // The tableau's nonzero weights: per stage (a), of the solution (b), of the error estimate (b − b̂).
-  std::vector<std::vector<std::pair<int, double>>> stage_weights_;
-  std::vector<std::pair<int, double>> solution_weights_, error_weights_;
+  std::vector<Weights> stage_weights_;
+  Weights solution_weights_, error_weights_;
   DerivativeFunction f_;
   std::vector<Eigen::VectorXd> k_;
   Eigen::VectorXd own_stage_x_, x_new_, error_;

@@ -34,6 +34,40 @@ TEST(IntegratorsTest, Rk4ErrorFallsSixteenfoldWhenTheStepHalves) {
   EXPECT_NEAR(ratio, 16.0, 1.0);
 }
 
+// A step adds its increment to x once, summed over the stages first: adding the stage terms h w_j k_j to x
+// one by one rounded at the size of x each time (a constant rate of 3 at 1 ms for 1 s: 3 − 9.2e-14 with
+// rk4). And the weights are the tableau's fractions: 1/6 + 1/3 + 1/3 + 1/6 rounds to 1 − 1.1e-16, but
+// (1 + 2 + 2 + 1) / 6 is 1, so that ẋ = 1 follows the time that passed exactly.
+TEST(IntegratorsTest, AStepAddsItsIncrementOnceWithTheTableausFractions) {
+  const auto rate = [](double value) {
+    return [value](double, const Eigen::Ref<const Eigen::VectorXd>&, Eigen::VectorXd* xdot) { (*xdot)[0] = value; };
+  };
+  for (const std::string method : {"euler", "rk4", "bs3", "dopri5"}) {
+    IntegratorConfig config;
+    config.fixed_step = config.max_step = config.initial_step = 0.1;
+    auto integrator = MakeIntegrator(method, config);
+    integrator->Initialize(1, rate(1.0));
+    double t = 0;
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(1);
+    int steps = 0;
+    while (t < 1.0) {
+      integrator->Step(t, x, 1.0);
+      ++steps;
+      ASSERT_EQ(x[0], t) << method << " step " << steps;  // 0.1 + 0.1 + … rounds alike in both
+    }
+    EXPECT_EQ(x[0], 1.0) << method;  // was 1.0000000000000002 with rk4
+    // Stage terms each below half a spacing of x, their sum above it: 1 + 1.4 spacings rounds to 1 + 1
+    // spacing; added one by one, each was lost and x stayed 1.
+    const double spacing = std::nextafter(1.0, 2.0) - 1.0;
+    auto small = MakeIntegrator(method, config);
+    small->Initialize(1, rate(1.4 * spacing / 0.1));
+    t = 0;
+    x = Eigen::VectorXd::Ones(1);
+    small->Step(t, x, 1.0);
+    EXPECT_EQ(x[0], 1.0 + spacing) << method;
+  }
+}
+
 TEST(IntegratorsTest, EulerErrorHalvesWhenTheStepHalves) {
   IntegratorConfig coarse, fine;
   coarse.fixed_step = 1e-3;
