@@ -106,7 +106,7 @@ void Diagram::Flatten() {
         throw std::invalid_argument(fmt::format(
             "DiagramBuilder::Build('{}'): input port '{}' of system '{}' is not connected (connect it, export it, "
             "or declare it optional)",
-            get_name(), port.get_name(), leaves_[l].path));
+            GetDescription(), port.get_name(), leaves_[l].path));
       }
     }
   }
@@ -126,7 +126,7 @@ void Diagram::Flatten() {
 
 std::string Diagram::DescribeLeafPort(int leaf, int port, bool input) const {
   const LeafSystem& s = *leaves_[leaf].system;
-  return fmt::format("'{}' {} '{}'", leaves_[leaf].path, input ? "input" : "output",
+  return fmt::format("'{}' {} '{}'", s.GetDescription(), input ? "input" : "output",
                      input ? s.get_input_port(port).get_name() : s.get_output_port(port).get_name());
 }
 
@@ -158,7 +158,7 @@ void Diagram::ComputeEvaluationOrder() {
       throw std::invalid_argument(fmt::format(
           "DiagramBuilder::Build('{}'): algebraic loop: {} (each output depends directly on the input before it; "
           "break the loop with state or declare narrower output dependencies)",
-          get_name(), cycle));
+          GetDescription(), cycle));
     }
     mark[node] = Mark::kActive;
     stack.push_back({l, o, -1});
@@ -235,7 +235,7 @@ const System& Diagram::GetSubsystemByName(const std::string& name) const {
     names += (names.empty() ? "'" : ", '") + s->get_name() + "'";
   }
   throw std::invalid_argument(
-      fmt::format("diagram '{}' has no subsystem named '{}' (its subsystems: {})", get_name(), name, names));
+      fmt::format("diagram '{}' has no subsystem named '{}' (its subsystems: {})", GetDescription(), name, names));
 }
 
 const Context* Diagram::FindSubsystemContext(const System& subsystem, const Context& context) const {
@@ -255,12 +255,12 @@ const Context* Diagram::FindSubsystemContext(const System& subsystem, const Cont
 const Context& Diagram::GetSubsystemContext(const System& subsystem, const Context& root) const {
   if (&root.get_system() != this) {
     throw std::invalid_argument(fmt::format("diagram '{}': GetSubsystemContext was given a context of system '{}'",
-                                            get_name(), root.get_system().GetDescription()));
+                                            GetDescription(), root.get_system().GetDescription()));
   }
   const Context* found = FindSubsystemContext(subsystem, root);
   if (found == nullptr) {
     throw std::invalid_argument(
-        fmt::format("system '{}' is not a subsystem of diagram '{}'", subsystem.GetDescription(), get_name()));
+        fmt::format("system '{}' is not a subsystem of diagram '{}'", subsystem.GetDescription(), GetDescription()));
   }
   return *found;
 }
@@ -314,7 +314,7 @@ void Diagram::DoSetInputSource(Context& context, int i, const AbstractValue* sou
   if (!context.is_root()) {
     throw std::logic_error(fmt::format("diagram '{}' is nested: its input '{}' is fed by its parent diagram and "
                                        "cannot be fixed",
-                                       get_name(), get_input_port(i).get_name()));
+                                       GetDescription(), get_input_port(i).get_name()));
   }
   for (const auto& [leaf, port] : fanout_[i]) context.leaves_[leaf]->inputs_[port] = source;
 }
@@ -328,13 +328,13 @@ void Diagram::DoCheckSubcontextInputFixable(const Context& root, const Context& 
       throw std::invalid_argument(fmt::format(
           "cannot fix {} in its subcontext: diagram '{}' connects it to {} (a fixed value would silently replace "
           "the connection)",
-          subcontext.get_system().get_input_port(i).Describe(), get_name(), DescribeLeafPort(s.index, s.port, false)));
+          subcontext.get_system().get_input_port(i).Describe(), GetDescription(), DescribeLeafPort(s.index, s.port, false)));
     }
     if (s.kind == Source::Kind::kDiagramInput) {
       throw std::invalid_argument(fmt::format(
           "cannot fix {} in its subcontext: it is fed by input '{}' of diagram '{}'; fix that one in the diagram's "
           "context",
-          subcontext.get_system().get_input_port(i).Describe(), get_input_port(s.index).get_name(), get_name()));
+          subcontext.get_system().get_input_port(i).Describe(), get_input_port(s.index).get_name(), GetDescription()));
     }
     return;  // an optional input left unconnected: fixing it is how it gets a value
   }
@@ -349,7 +349,7 @@ void Diagram::EvalAllOutputs(const Context& context) const {
   if (context.outputs_current()) return;
   if (!context.is_root()) {
     throw std::logic_error(fmt::format("diagram '{}' is nested: evaluate it through its root diagram's context",
-                                       get_name()));
+                                       GetDescription()));
   }
   const auto& leaf_contexts = context.leaf_contexts();
   for (const OutputStep& step : order_plan_) step.system->CalcOutputInPlace(*leaf_contexts[step.leaf], step.port);
@@ -375,7 +375,7 @@ std::string Diagram::LocateFailure(const Context& context, const std::exception&
 void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   if (!context.is_root()) {
     throw std::logic_error(fmt::format("diagram '{}' is nested: evaluate it through its root diagram's context",
-                                       get_name()));
+                                       GetDescription()));
   }
   const auto& leaf_contexts = context.leaf_contexts();
   if (!context.outputs_current()) {
@@ -500,7 +500,7 @@ std::string Diagram::ToDotSubgraph(const std::string& id, const std::string& lab
   if (id.empty() || !std::all_of(id.begin(), id.end(), [](unsigned char c) { return std::isalnum(c) || c == '_'; })) {
     throw std::invalid_argument(fmt::format(
         "diagram '{}': ToDotSubgraph needs an id of letters, digits and '_' (it prefixes node names), got '{}'",
-        get_name(), id));
+        GetDescription(), id));
   }
   std::string out = fmt::format("  subgraph cluster_{} {{\n    label=\"{}\";\n", id, EscapeQuoted(label));
   EmitDotGraph(&out, id + "_", "    ");

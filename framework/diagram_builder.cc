@@ -134,6 +134,12 @@ std::unique_ptr<Diagram> DiagramBuilder::Build(std::string name) {
   if (systems_.empty()) throw std::invalid_argument(fmt::format("DiagramBuilder::Build('{}'): no systems were added", name));
   std::map<std::string, int> names;
   for (size_t i = 0; i < systems_.size(); ++i) {
+    if (systems_[i]->get_name().find('/') != std::string::npos) {
+      throw std::invalid_argument(fmt::format(
+          "DiagramBuilder::Build('{}'): system name '{}' contains '/', which separates the names of a path in "
+          "messages (axis_x/sensor)",
+          name, systems_[i]->get_name()));
+    }
     auto [it, inserted] = names.emplace(systems_[i]->get_name(), static_cast<int>(i));
     if (!inserted) {
       throw std::invalid_argument(fmt::format(

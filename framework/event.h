@@ -62,7 +62,9 @@ struct PeriodicEventDeclaration {
 /// due 0.5 ms later early). A block whose output switches at an event's time reads its held value within
 /// this window before that time (see StepSource).
 inline double PeriodicEventWindow(double t) {
-  return std::max(1e-12, 16 * (std::nextafter(std::abs(t), INFINITY) - std::abs(t)));
+  const double a = std::abs(t);
+  const double spacing = std::nextafter(a, INFINITY) - a;  // inf at DBL_MAX: the spacing below it then
+  return std::max(1e-12, 16 * (spacing < INFINITY ? spacing : a - std::nextafter(a, 0.0)));
 }
 
 /// Which sign changes of a witness function trigger it.
@@ -72,7 +74,10 @@ enum class WitnessDirection { kCrossesZero, kPositiveThenNonPositive, kNegativeT
 /// changes sign is shortened to end within the witness tolerance after the crossing, and the optional
 /// handler then runs. The sign is compared at the ends of each step: a step that spans two crossings (out
 /// and back, or a bounce's whole flight) shows none, so bound an error-controlled integrator's max_step
-/// below the shortest excursion.
+/// below the shortest excursion. A handler leaves the state a little past the surface (the step ends up to
+/// the tolerance after the crossing): a bounce that reverses v with kCrossesZero sees y cross back at the next
+/// step and bounces again; give the direction of approach (kPositiveThenNonPositive) or move y onto the
+/// surface.
 struct WitnessDeclaration {
   std::string name;
   WitnessDirection direction;

@@ -94,7 +94,7 @@ void Simulator::SchedulePeriodicEvents(double t0) {
     double k = std::max(0.0, std::ceil((earliest - offset) / period));
     for (int turn = 0; turn < 4 && k > 0 && offset + (k - 1) * period >= earliest; ++turn) --k;
     for (int turn = 0; turn < 4 && offset + k * period < earliest; ++turn) ++k;
-    e.next_k = static_cast<long long>(k);
+    e.next_k = static_cast<long long>(std::min(k, 9e18));  // beyond, times cannot move anyway (refused when due)
   }
 }
 

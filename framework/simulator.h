@@ -86,8 +86,8 @@ class Simulator {
   /// the whole diagram); not at Initialize or at a segment's start (see AdvanceTo). A ReachedTermination status stops the run with system kMonitorName; a Failed one
   /// throws std::runtime_error with its message. An empty function removes the monitor.
   void set_monitor(std::function<EventStatus(const Context&)> monitor) { monitor_ = std::move(monitor); }
-  /// SimulatorStatus::system of a stop the monitor asked for: no path of a block reads so (a block named
-  /// "monitor" is not the monitor).
+  /// SimulatorStatus::system of a stop the monitor asked for, set apart from blocks' paths by its brackets
+  /// (a block named "monitor" is not the monitor; one would have to be named exactly so).
   static constexpr const char* kMonitorName = "<simulator monitor>";
 
   const Context& get_context() const { return *context_; }

@@ -21,7 +21,8 @@ class System {
   System& operator=(const System&) = delete;
   virtual ~System();
 
-  /// The system's name, unique within its diagram. Empty until set; a DiagramBuilder names unnamed systems.
+  /// The system's name, unique within its diagram and without '/' (DiagramBuilder::Build refuses both). Empty
+  /// until set; a DiagramBuilder names unnamed systems.
   const std::string& get_name() const { return name_; }
   void set_name(std::string name) { name_ = std::move(name); }
   /// The system's name for messages: its path below the outermost diagram it is part of, as

@@ -569,24 +569,48 @@ class Builder {
   }
 
   // True when a link outboard of `link` (its children through any joints, at any depth) states a mass > 0,
-  // read with the checks that adding that link applies anyway.
+  // read with the checks that adding that link applies anyway. Remembered per link, so that a chain of
+  // massless frames is walked once, not once per frame; with a stack of its own, as the tree is built, so
+  // that a deep chain cannot exhaust the call stack.
   bool CarriedLinkHasMass(const std::string& link) const {
-    std::vector<const std::string*> todo{&link};
-    std::set<std::string> seen{link};  // a loop is refused before the tree is built; stay finite regardless
-    while (!todo.empty()) {
-      const std::string& name = *todo.back();
-      todo.pop_back();
+    if (const auto known = carries_mass_.find(link); known != carries_mass_.end()) return known->second;
+    struct Frame {
+      const std::string* link;
+      std::size_t next;
+    };
+    carries_mass_[link] = false;
+    std::vector<Frame> stack{{&link, 0}};
+    while (!stack.empty()) {
+      const std::string& name = *stack.back().link;
       const auto it = children_.find(name);
-      if (it == children_.end()) continue;
-      for (const RawJoint* joint : it->second) {
+      const std::size_t count = it == children_.end() ? 0 : it->second.size();
+      if (stack.back().next < count && !carries_mass_[name]) {
+        const RawJoint* joint = it->second[stack.back().next++];
         const auto child = links_.find(joint->child);
-        if (child == links_.end() || !seen.insert(joint->child).second) continue;  // refused when the joint is added
-        if (const TiXmlElement* inertial = child->second->inertial) {
-          if (const TiXmlElement* mass = inertial->FirstChildElement("mass")) {
-            if (check_.Number(*mass, "value", "link", child->second->name, "<inertial><mass value>") > 0) return true;
-          }
+        if (child == links_.end()) continue;  // refused when the joint is added
+        if (StatesMass(*child->second)) {
+          carries_mass_[name] = true;
+          continue;
         }
-        todo.push_back(&joint->child);
+        if (const auto known = carries_mass_.find(joint->child); known != carries_mass_.end()) {
+          if (known->second) carries_mass_[name] = true;
+          continue;  // answered, or on the path (a loop, refused before the tree is built)
+        }
+        carries_mass_[joint->child] = false;
+        stack.push_back({&joint->child, 0});
+        continue;
+      }
+      const bool found = carries_mass_[name];
+      stack.pop_back();
+      if (found && !stack.empty()) carries_mass_[*stack.back().link] = true;
+    }
+    return carries_mass_[link];
+  }
+
+  bool StatesMass(const RawLink& link) const {
+    if (const TiXmlElement* inertial = link.inertial) {
+      if (const TiXmlElement* mass = inertial->FirstChildElement("mass")) {
+        return check_.Number(*mass, "value", "link", link.name, "<inertial><mass value>") > 0;
       }
     }
     return false;
@@ -599,6 +623,7 @@ class Builder {
   std::map<std::string, const RawLink*> links_;
   std::map<std::string, std::vector<const RawJoint*>> children_;  // document order
   std::set<std::string> visited_;
+  mutable std::map<std::string, bool> carries_mass_;  // CarriedLinkHasMass's answers
 };
 
 }  // namespace

@@ -32,7 +32,9 @@ struct UrdfJoint {
 /// to it, or further out through moving joints at any depth: a gimbal's intermediate frame, or the frames
 /// between the x, y and yaw joints of a planar base); every other link must have `<mass>` > 0 and
 /// `<inertia>`, given once. A joint that then moves no inertia (two coaxial pins around a massless link)
-/// makes M(q) singular, which SimbodyDynamics refuses naming the joint. Inertias
+/// makes M(q) singular: SimbodyDynamics refuses a model whose M(0) is, naming the joint; one singular only
+/// elsewhere (a gimbal carrying a thin rod, at ±90°) gives non-finite accelerations there, which a
+/// simulation reports naming the plant and the state entry. Inertias
 /// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits, `friction`, visuals and collisions are not modeled.
 /// Floating, planar and mimic joints, and closed loops, are refused.
 ///

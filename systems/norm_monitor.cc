@@ -37,9 +37,10 @@ EventStatus NormMonitor::Observe(Context& context) const {
     record.max_norm = norm;
     record.time_of_max = t;
   }
-  const bool first_violation = violated && !record.violated();
+  // A segment's start (Initialize, a moved clock or state) is a new run for the stop: it is armed again.
+  if (context.is_segment_start()) record.stop_asked = false;
   if (violated) {
-    if (first_violation) record.first_violation = t;
+    if (!record.violated()) record.first_violation = t;
     // A step that ended in violation counts in full. At a segment's start (Initialize, or the caller moved
     // the clock or the state) no time passed since the last sample: a jump from t = 1 to 100 is not 99 s
     // of violation.
@@ -49,9 +50,10 @@ EventStatus NormMonitor::Observe(Context& context) const {
   }
   record.last_time = t;
   ++record.samples;
-  // Once per record: after Simulator::ClearStop the run goes on through the rest of the violation (a stop
-  // at each later step in violation made going on impossible); ClearRecord arms the monitor again.
-  if (first_violation && stop_) {
+  // Once per segment: after Simulator::ClearStop the run goes on through the rest of the violation (a stop
+  // at each later step in violation made going on impossible).
+  if (violated && stop_ && !record.stop_asked) {
+    record.stop_asked = true;
     return EventStatus::ReachedTermination(fmt::format("||{}|| = {:.6g} {} the bound {:.6g} at t = {:.6g} s", signal_,
                                                        norm, strict_ ? ">=" : ">", bound_, t));
   }

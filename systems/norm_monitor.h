@@ -17,14 +17,16 @@ struct NormRecord {
   double violation_duration = 0;  ///< s, summed over the steps that ended in violation
   long samples = 0;
   double last_time = std::numeric_limits<double>::quiet_NaN();
+  bool stop_asked = false;        ///< a stopping monitor asked to stop in this segment
   bool violated() const { return first_violation == first_violation; }
 };
 
 /// Watches ‖u‖ (Euclidean) against a bound at every integrator step: records the maximum, when the bound
 /// was first exceeded and for how long. A strict monitor requires ‖u‖ < bound, a non-strict one ‖u‖ ≤ bound.
 /// With `stop_on_violation`, the first violation stops the simulation (SimulatorStatus says why), once per
-/// record: after Simulator::ClearStop the run goes on, recording, through that violation and any later one;
-/// ClearRecord forgets it and arms the stop again.
+/// segment: after Simulator::ClearStop the run goes on, recording, through that violation and any later
+/// one, and a new segment (Initialize, or the clock or the state moved) arms the stop again, as does
+/// ClearRecord.
 /// Input "u" (n); no outputs; the record is abstract state 0.
 class NormMonitor final : public LeafSystem {
  public:
@@ -36,7 +38,7 @@ class NormMonitor final : public LeafSystem {
   bool strict() const { return strict_; }
   const NormRecord& GetRecord(const Context& context) const;
   /// Forgets what was seen in `context` (to start a new run in the same context: Initialize() does not),
-  /// so that the next violation stops the run again.
+  /// and arms the stop again.
   void ClearRecord(Context& context) const;
 
  private:

@@ -56,14 +56,15 @@ class SineSource final : public LeafSystem {
   int amplitude_, frequency_, phase_, offset_;  // parameter indices
 };
 
-/// Output "y" = `initial` before `step_time`, `final` from then on, with the jump resolved exactly: a
+/// Output "y": `initial` before `step_time`, `final` after it, with the jump resolved exactly: a
 /// discrete update at step_time (an event time, so a step ends there) switches the held value, so the
 /// step that ends at step_time integrates `initial` throughout and the next one `final`. (A function of
 /// time alone cannot do this: both steps evaluate the source at step_time.) Away from step_time the output
 /// is a function of time whatever is held: `initial` before step_time − PeriodicEventWindow(t), `final`
 /// after step_time (so a context evaluated on its own, never simulated, reads the step too). Between the two
-/// it is the held value, which the switch may set early: a step_time within the window after a segment's
-/// start (1e-12 from t = 0) switches there, and the steps from then on integrate `final`. A segment that
+/// it is the held value, which the switch may set early: where a step ends or a segment starts within the
+/// window before step_time (at t = 0 for a step at 1e-12), the switch runs there, and the steps from then on
+/// integrate `final`. A segment that
 /// starts before step_time (the clock moved back, see Simulator::AdvanceTo) holds `initial` again, so that
 /// the step ending at step_time once more integrates `initial` throughout. No inputs, no continuous state.
 class StepSource final : public LeafSystem {

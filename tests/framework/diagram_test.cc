@@ -126,6 +126,18 @@ TEST(DiagramBuilderTest, DuplicateNames) {
               ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("duplicate system name 'clock'"), HasSubstr("'d'"))));
 }
 
+// '/' separates the names of a path in messages (axis_x/sensor): a name with one would read as two. The
+// builder keeps its systems, to rename and build again.
+TEST(DiagramBuilderTest, ANameWithASlashIsRefused) {
+  DiagramBuilder builder;
+  auto* clock = builder.AddNamedSystem("axis_x/clock", std::make_unique<test::Clock>());
+  EXPECT_THAT([&] { builder.Build("d"); },
+              ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("DiagramBuilder::Build('d'): system name 'axis_x/clock' contains '/'")));
+  clock->set_name("axis_x_clock");
+  EXPECT_EQ(builder.Build("d")->leaves()[0].path, "axis_x_clock");
+}
+
 TEST(DiagramBuilderTest, UnnamedSystemsGetUniqueNames) {
   DiagramBuilder builder;
   auto* a = builder.AddSystem<test::Clock>();
@@ -403,6 +415,12 @@ TEST(DiagramTest, MessagesNameANestedLeafByItsPath) {
   auto world = outer.Build("world");
   EXPECT_EQ(robot->leaves()[0].system->GetDescription(), "robot/axis_x/sensor");
   EXPECT_EQ(world->leaves()[0].path, "robot/axis_x/sensor");
+  // A nested diagram's own messages name it by its path too.
+  EXPECT_THAT([&] { robot->GetSubsystemByName("axis_z"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("diagram 'robot' has no subsystem named 'axis_z'")));
+  const auto& axis = static_cast<const Diagram&>(robot->GetSubsystemByName("axis_x"));
+  EXPECT_THAT([&] { axis.GetSubsystemByName("sensr"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("diagram 'robot/axis_x' has no subsystem named 'sensr'")));
   Sensor alone(10.0, 0.0);
   EXPECT_EQ(alone.GetDescription(), "<unnamed kappa::(anonymous namespace)::Sensor>");
   Simulator simulator(alone);

@@ -68,6 +68,51 @@ TEST(IntegratorsTest, AStepAddsItsIncrementOnceWithTheTableausFractions) {
   }
 }
 
+// A tableau of one's own: irrational weights take the plain sums (no fraction to find), and a row of seven
+// or more terms the general one. Each converges at its order on ẋ = −x, and the eight-stage row of 1/8s
+// still sums to 1 exactly.
+TEST(IntegratorsTest, TableausOfOnesOwnWithIrrationalWeightsOrLongRows) {
+  // Second order, c₂ = α = 1/√2: a₂₁ = α, b = (1 − 1/(2α), 1/(2α)).
+  const double alpha = 1 / std::sqrt(2.0);
+  RungeKuttaIntegrator::Tableau irrational{"ralston-like", 2, 0, Eigen::MatrixXd::Zero(2, 2), Eigen::VectorXd(2), {},
+                                           Eigen::VectorXd(2)};
+  irrational.a(1, 0) = alpha;
+  irrational.b << 1 - 1 / (2 * alpha), 1 / (2 * alpha);
+  irrational.c << 0, alpha;
+  // First order: eight Euler-like stages, stage i at c = i/8 from x + h/8 Σ_{j<i} k_j, b = 1/8 each.
+  RungeKuttaIntegrator::Tableau long_rows{"eighths", 1, 0, Eigen::MatrixXd::Zero(8, 8), Eigen::VectorXd::Constant(8, 0.125),
+                                          {}, Eigen::VectorXd(8)};
+  for (int i = 0; i < 8; ++i) {
+    long_rows.c[i] = i / 8.0;
+    for (int j = 0; j < i; ++j) long_rows.a(i, j) = 0.125;
+  }
+  for (const auto& [tableau, order] : {std::pair{irrational, 2}, std::pair{long_rows, 1}}) {
+    const auto error = [&](double h) {
+      IntegratorConfig config;
+      config.fixed_step = h;
+      RungeKuttaIntegrator integrator(tableau, config);
+      integrator.Initialize(1, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) {
+        (*xdot)[0] = -x[0];
+      });
+      double t = 0;
+      Eigen::VectorXd x = Eigen::VectorXd::Ones(1);
+      while (t < 1.0) integrator.Step(t, x, 1.0);
+      return std::abs(x[0] - std::exp(-1.0));
+    };
+    EXPECT_NEAR(error(0.01) / error(0.005), std::pow(2.0, order), 0.1 * std::pow(2.0, order)) << tableau.name;
+  }
+  IntegratorConfig config;
+  config.fixed_step = 0.1;
+  RungeKuttaIntegrator eighths(long_rows, config);
+  eighths.Initialize(1, [](double, const Eigen::Ref<const Eigen::VectorXd>&, Eigen::VectorXd* xdot) { (*xdot)[0] = 1; });
+  double t = 0;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(1);
+  while (t < 1.0) {
+    eighths.Step(t, x, 1.0);
+    ASSERT_EQ(x[0], t);
+  }
+}
+
 TEST(IntegratorsTest, EulerErrorHalvesWhenTheStepHalves) {
   IntegratorConfig coarse, fine;
   coarse.fixed_step = 1e-3;

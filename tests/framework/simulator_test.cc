@@ -439,6 +439,25 @@ TEST(SimulatorTest, AClockMovedJustPastAnEventTimeDoesNotRunIt) {
   simulator.get_mutable_context().SetTime(next_double);
   simulator.AdvanceTo(day + 1.0);
   EXPECT_EQ(daily.times, std::vector<double>{next_double});
+  // The same when the clock moves between AdvanceTo calls: from 2 days + 1 s back to just past the second
+  // day's event, which ran already, then on; the third day's runs once. (Hour steps: days of 1 ms steps
+  // would take minutes.)
+  IntegratorConfig hours;
+  hours.fixed_step = 3600;
+  simulator.set_integrator(MakeIntegrator("rk4", hours));
+  simulator.AdvanceTo(2 * day + 1.0);
+  ASSERT_EQ(daily.times.size(), 2u);
+  EXPECT_EQ(daily.times[1], 2 * day);
+  simulator.get_mutable_context().SetTime(2 * day + 4e-5);
+  simulator.AdvanceTo(3 * day + 1.0);
+  ASSERT_EQ(daily.times.size(), 3u);
+  EXPECT_EQ(daily.times[2], 3 * day);
+  // The window is one spacing of doubles scaled, finite at the largest double too (the spacing above it is
+  // infinite), and 1e-12 s near 0.
+  const double largest = std::numeric_limits<double>::max();
+  EXPECT_EQ(PeriodicEventWindow(largest), 16 * (largest - std::nextafter(largest, 0.0)));
+  EXPECT_EQ(PeriodicEventWindow(day), 16 * (std::nextafter(day, INFINITY) - day));
+  EXPECT_EQ(PeriodicEventWindow(0.0), 1e-12);
 }
 
 TEST(SimulatorTest, AnIntegratorSetMidRunTakesOverWithoutRepeatingEvents) {

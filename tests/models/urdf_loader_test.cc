@@ -453,6 +453,18 @@ TEST(UrdfLoaderTest, MasslessMovingLinksThatCarryAMassLoad) {
   EXPECT_THAT(LoadError<std::invalid_argument>(dangling, &path),
               HasSubstr("link 'ring': field <inertial> is missing (only a link attached by a fixed joint, or one that "
                         "carries a link with a mass, may be massless)"));
+  // A long chain of massless frames with the mass at its tip loads, each frame asking once (coaxial pins,
+  // so SimbodyDynamics would refuse its singular M: loading is the point here).
+  const int frames = 3000;
+  std::string chain = "<robot name=\"chain\"><link name=\"l0\"/>";
+  for (int i = 1; i <= frames; ++i) {
+    chain += pin(fmt::format("j{}", i), "continuous", fmt::format("l{}", i - 1), fmt::format("l{}", i), "0 0 1");
+    chain += i < frames ? fmt::format("<link name=\"l{}\"/>", i)
+                        : fmt::format(R"(<link name="l{}"><inertial><mass value="1"/>
+      <inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>)", i);
+  }
+  chain += "</robot>";
+  EXPECT_EQ(UrdfModel::FromFile(WriteTemp(chain)).num_dofs(), frames);
 }
 
 // urdfdom 3.0 passes messages built from the file's text to printf as formats: rpy="0 1%n3 0" wrote through

@@ -441,19 +441,28 @@ TEST(NormMonitorTest, StopOnViolationEndsTheSimulation) {
   EXPECT_TRUE(again.reached_termination());
   EXPECT_EQ(again.time, status.time);
   EXPECT_EQ(simulator->get_context().get_time(), status.time);
-  // Going on after the stop: once per record, so the run reaches 3 s through the rest of the violation
+  // Going on after the stop: once per segment, so the run reaches 3 s through the rest of the violation
   // (it stopped again at the next step, 0.524), which lasts while |sin t| > 0.5, to 5π/6, to a step.
   simulator->ClearStop();
   EXPECT_FALSE(simulator->AdvanceTo(3.0).reached_termination());
   EXPECT_EQ(simulator->get_context().get_time(), 3.0);
   auto& context = monitored.diagram->GetMutableSubsystemContext(*monitored.monitor, simulator->get_mutable_context());
   EXPECT_NEAR(monitored.monitor->GetRecord(context).violation_duration, 5 * M_PI / 6 - M_PI / 6, 2 * h);
-  // A cleared record arms the stop again: the next violation begins at 7π/6.
+  // Not again in this segment: the next violation, from 7π/6 ≈ 3.67 s, runs through to 5 s.
+  EXPECT_FALSE(simulator->AdvanceTo(5.0).reached_termination());
+  EXPECT_EQ(simulator->get_context().get_time(), 5.0);
+  // A cleared record arms the stop again: still in violation at 5 s, the run stops at the next step.
   monitored.monitor->ClearRecord(context);
-  const SimulatorStatus next = simulator->AdvanceTo(4.0);
+  const SimulatorStatus next = simulator->AdvanceTo(6.0);
   ASSERT_TRUE(next.reached_termination());
-  EXPECT_GT(next.time, 7 * M_PI / 6);
-  EXPECT_LE(next.time, 7 * M_PI / 6 + h + 1e-12);
+  EXPECT_NEAR(next.time, 5.0 + h, 1e-12);
+  // So does a new segment: the clock moved back to 0, the first violation (at π/6 again) stops the run.
+  simulator->get_mutable_context().SetTime(0.0);
+  simulator->ClearStop();
+  const SimulatorStatus restarted = simulator->AdvanceTo(1.0);
+  ASSERT_TRUE(restarted.reached_termination());
+  EXPECT_GT(restarted.time, M_PI / 6);
+  EXPECT_LE(restarted.time, M_PI / 6 + h + 1e-12);
 }
 
 TEST(NormMonitorTest, StrictStopMessageSaysGreaterOrEqual) {
