@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 #include <Eigen/Eigenvalues>
 
@@ -122,12 +123,29 @@ SimbodyDynamics::SimbodyDynamics(UrdfModel model)
     const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(M);
     const double smallest = eigen.eigenvalues()[0], largest = eigen.eigenvalues()[n_ - 1];
     if (!(smallest > singular * std::max(largest, std::numeric_limits<double>::min()))) {
-      Eigen::Index joint = 0;
-      eigen.eigenvectors().col(0).cwiseAbs().maxCoeff(&joint);
+      // The motion that moves nothing: one joint alone, or several together (two coaxial pins around a
+      // massless link turn the same way, and blaming the first said it moved nothing, which was false).
+      const Eigen::VectorXd null = eigen.eigenvectors().col(0);
+      const double peak = null.cwiseAbs().maxCoeff();
+      std::vector<Eigen::Index> involved;
+      for (Eigen::Index i = 0; i < n_; ++i) {
+        if (std::abs(null[i]) > 0.1 * peak) involved.push_back(i);
+      }
+      if (involved.size() == 1) {
+        throw std::invalid_argument(fmt::format(
+            "URDF '{}': the mass matrix is singular at q = 0 (eigenvalues {:.3g} to {:.3g}): joint '{}' moves no mass "
+            "or inertia (give the links it carries a mass off its axis or an inertia about it)",
+            model_.source(), smallest, largest, model_.joints()[involved[0]].name));
+      }
+      std::string motion;
+      for (const Eigen::Index i : involved) {
+        motion += fmt::format("{}{:+.3g} '{}'", motion.empty() ? "" : ", ", null[i] / peak, model_.joints()[i].name);
+      }
       throw std::invalid_argument(fmt::format(
-          "URDF '{}': the mass matrix is singular at q = 0 (eigenvalues {:.3g} to {:.3g}): joint '{}' moves no mass "
-          "or inertia (give the links it carries a mass off its axis or an inertia about it)",
-          model_.source(), smallest, largest, model_.joints()[joint].name));
+          "URDF '{}': the mass matrix is singular at q = 0 (eigenvalues {:.3g} to {:.3g}): joints moving together as "
+          "{} move no mass or inertia (the same motion twice, such as two coaxial pins around a massless link: "
+          "merge them, or give the link between them a mass)",
+          model_.source(), smallest, largest, motion));
     }
   }
   // Finite M, yet gravity can still overflow (a mass of 1e308 kg times g): q̈ at rest would be NaN from the

@@ -665,7 +665,11 @@ UrdfModel UrdfModel::FromString(const std::string& urdf_xml, const std::string& 
   if (robot == nullptr || !parsed.model) {
     std::string xml_error;
     if (doc.Error()) {
-      xml_error = fmt::format(" (XML error at line {}, column {}: {})", doc.ErrorRow(), doc.ErrorCol(), doc.ErrorDesc());
+      // TinyXML gives no position (row 0) for an error at the end of the text, such as a file cut short.
+      xml_error = doc.ErrorRow() > 0 ? fmt::format(" (XML error at line {}, column {}: {})", doc.ErrorRow(),
+                                                   doc.ErrorCol(), doc.ErrorDesc())
+                                     : fmt::format(" (XML error at the end of the text: {}; is the file cut short?)",
+                                                   doc.ErrorDesc());
     }
     check.Fail(fmt::format("not a valid URDF: urdfdom says: {}{}",
                            parsed.messages.empty() ? "(no message)" : parsed.messages, xml_error));

@@ -36,7 +36,9 @@ struct UrdfJoint {
 /// elsewhere (a gimbal carrying a thin rod, at ±90°) gives non-finite accelerations there, which a
 /// simulation reports naming the plant and the state entry. Inertias
 /// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits, `friction`, visuals and collisions are not modeled.
-/// Floating, planar and mimic joints, and closed loops, are refused.
+/// Floating, planar and mimic joints, and closed loops, are refused. The file must be UTF-8 text (as URDF
+/// files are; a byte that is not, even in a comment of a file declaring another encoding, is refused naming
+/// its line and column).
 ///
 /// Coordinate order: depth-first from the root; the children of a link are visited in the document order
 /// of their joints (not urdfdom's order, which sorts by name). `joints()` lists the movable joints in that

@@ -305,7 +305,7 @@ int main(int argc, char** argv) {
   app.add_option("--t-final", t_final, "simulated horizon, s");
   app.add_option("--q0", q0_text, "initial joint angles 'a,b' (rad)");
   app.add_option("--qdot0", qdot0_text, "initial joint rates 'a,b' (rad/s)");
-  app.add_option("--plant", plant, "simbody|analytic");
+  app.add_option("--plant", plant, "simbody|analytic (another URDF: 'plant.urdf' in a --scenario file)");
   app.add_option("--integrator", integrator, "rk4|dopri5|bs3|euler");
   app.add_option("--dt", dt, "fixed step, s (rk4, euler)");
   app.add_option("--rtol", rtol, "relative tolerance (dopri5, bs3)");

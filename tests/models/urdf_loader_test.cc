@@ -201,6 +201,12 @@ TEST(UrdfLoaderTest, MalformedXmlCarriesUrdfdomsMessageAndPrintsNothing) {
   EXPECT_THAT(message, AllOf(HasSubstr(path), HasSubstr("not a valid URDF"), HasSubstr("urdfdom says: "),
                              HasSubstr("XML error")));
   EXPECT_EQ(printed, "");
+  // A file cut short: TinyXML has no position for it (it said "line 0, column 0").
+  std::string xml = OneJoint().Xml();
+  xml.resize(xml.find("<mass value=\"1.5\"/>") + 19);
+  EXPECT_THAT(LoadError<std::invalid_argument>(xml, &path),
+              AllOf(HasSubstr("XML error at the end of the text"), HasSubstr("is the file cut short?"),
+                    ::testing::Not(HasSubstr("line 0"))));
 }
 
 TEST(UrdfLoaderTest, UrdfdomDiagnosisIsPassedOn) {
@@ -445,7 +451,11 @@ TEST(UrdfLoaderTest, MasslessMovingLinksThatCarryAMassLoad) {
     SimbodyDynamics refused(UrdfModel::FromFile(WriteTemp(coaxial)));
     ADD_FAILURE() << "coaxial pins around a massless link were accepted";
   } catch (const std::invalid_argument& e) {
-    EXPECT_THAT(e.what(), AllOf(HasSubstr("the mass matrix is singular at q = 0"), HasSubstr("moves no mass")));
+    // Each pin alone moves the body; turning one against the other moves nothing: both are named.
+    EXPECT_THAT(e.what(), AllOf(HasSubstr("the mass matrix is singular at q = 0"),
+                                ::testing::AnyOf(HasSubstr("joints moving together as +1 'outer', -1 'inner'"),
+                                                 HasSubstr("joints moving together as -1 'outer', +1 'inner'")),
+                                HasSubstr("the same motion twice")));
   }
   const std::string dangling = "<robot name=\"dangling\"><link name=\"base\"/>" + pin("yaw", "continuous", "base", "ring", "0 0 1") +
                                "<link name=\"ring\"/>" + pin("pitch", "revolute", "ring", "tip", "0 1 0") + "<link name=\"tip\"/></robot>";
