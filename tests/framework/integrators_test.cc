@@ -86,7 +86,10 @@ TEST(IntegratorsTest, TableausOfOnesOwnWithIrrationalWeightsOrLongRows) {
     long_rows.c[i] = i / 8.0;
     for (int j = 0; j < i; ++j) long_rows.a(i, j) = 0.125;
   }
-  for (const auto& [tableau, order] : {std::pair{irrational, 2}, std::pair{long_rows, 1}}) {
+  for (const auto& entry : {std::pair{irrational, 2}, std::pair{long_rows, 1}}) {
+    // Named copies, not structured bindings: C++17 lambdas cannot capture those (clang refuses).
+    const RungeKuttaIntegrator::Tableau& tableau = entry.first;
+    const int order = entry.second;
     const auto error = [&](double h) {
       IntegratorConfig config;
       config.fixed_step = h;
