@@ -122,10 +122,7 @@ RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConf
   }
   solution_weights_ = MakeWeights(solution);
   // The error estimate is a difference of solutions, not a state: its weights need no exact sum.
-  for (const auto& [j, w] : error) {
-    error_weights_.stage[error_weights_.count] = j;
-    error_weights_.numerator[error_weights_.count++] = w;
-  }
+  error_weights_ = MakeWeights(error, /*as_fractions=*/false);
   // First same as last: the last stage is evaluated at the solution, so it starts the next step.
   fsal_ = s > 1 && tableau_.c[s - 1] == 1.0 && tableau_.a.row(s - 1).head(s - 1).transpose() == tableau_.b.head(s - 1) &&
           tableau_.b[s - 1] == 0.0;
@@ -218,12 +215,14 @@ void WeightedSumOf(int w, Eigen::Index n, double* o, const double* x, const doub
 
 }  // namespace
 
-RungeKuttaIntegrator::Weights RungeKuttaIntegrator::MakeWeights(const std::vector<std::pair<int, double>>& nonzero) {
+RungeKuttaIntegrator::Weights RungeKuttaIntegrator::MakeWeights(const std::vector<std::pair<int, double>>& nonzero,
+                                                                bool as_fractions) {
   Weights weights;
   for (const auto& [j, w] : nonzero) {
     weights.stage[weights.count] = j;
     weights.numerator[weights.count++] = w;
   }
+  if (!as_fractions) return weights;
   // A common denominator of the row's fractions, if each is one with a denominator up to 2^20 and their
   // least common multiple stays below 2^31 (numerators and sums of small multiples then exact in doubles).
   double denominator = 1;

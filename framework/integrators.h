@@ -85,7 +85,8 @@ class RungeKuttaIntegrator {
     double inverse = 1;         ///< 1 / denominator when that is exact (a power of two), else 0
     bool unit = false;          ///< one term, numerator 1: h / denominator · k_j, exact as it stands
   };
-  static Weights MakeWeights(const std::vector<std::pair<int, double>>& nonzero);
+  /// The row's weights, as fractions over a common denominator when `as_fractions` and they are ones.
+  static Weights MakeWeights(const std::vector<std::pair<int, double>>& nonzero, bool as_fractions = true);
   /// out = base + (h Σ_j w_j k_j): the increment summed over the stages first and added to base once
   /// (base may be null: zero).
   void Combine(const double* base, const Weights& weights, double h, double* out) const;
