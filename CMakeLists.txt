@@ -63,6 +63,7 @@ add_library(kappa_systems
   systems/saturation.cc
   systems/vector_logger.cc
   systems/norm_monitor.cc
+  systems/range_monitor.cc
   systems/manipulator_plant.cc
   systems/blf_adaptive_controller.cc
   systems/classical_adaptive_controller.cc

@@ -223,7 +223,35 @@ struct RawJoint {
   bool has_axis = false;
   Eigen::Vector3d axis = Eigen::Vector3d::UnitX();  // URDF's default
   double damping = 0;
+  double lower = -std::numeric_limits<double>::infinity(), upper = std::numeric_limits<double>::infinity();
+  double velocity_limit = std::numeric_limits<double>::infinity(), effort_limit = std::numeric_limits<double>::infinity();
 };
+
+// A joint's <limit> (see UrdfJoint): absent bounds are none; a continuous joint has no position limits.
+void ReadLimit(const Checker& check, const TiXmlElement& limit, RawJoint* joint) {
+  const auto optional = [&](const char* attribute, double* out) {
+    if (limit.Attribute(attribute) == nullptr) return false;
+    *out = check.Number(limit, attribute, "joint", joint->name, fmt::format("<limit {}>", attribute));
+    return true;
+  };
+  double value = 0;
+  if (joint->type != "continuous") {
+    if (optional("lower", &value)) joint->lower = value;
+    if (optional("upper", &value)) joint->upper = value;
+    if (joint->lower > joint->upper) {
+      check.Fail(fmt::format("joint '{}': field <limit upper> is {}, below <limit lower> {}", joint->name,
+                             limit.Attribute("upper"), limit.Attribute("lower")));
+    }
+  }
+  for (const auto& [attribute, out] : {std::pair{"velocity", &joint->velocity_limit}, {"effort", &joint->effort_limit}}) {
+    if (!optional(attribute, &value)) continue;
+    if (value < 0) {
+      check.Fail(fmt::format("joint '{}': field <limit {}> is {}, must be >= 0 (0: no limit)", joint->name, attribute,
+                             limit.Attribute(attribute)));
+    }
+    if (value > 0) *out = value;
+  }
+}
 
 struct RawRobot {
   std::vector<RawLink> links;    // document order
@@ -371,6 +399,7 @@ RawRobot ReadRaw(const Checker& check, const TiXmlElement& robot) {
         joint.axis /= largest;
         joint.axis.normalize();
       }
+      if (const TiXmlElement* limit = e->FirstChildElement("limit")) ReadLimit(check, *limit, &joint);
       if (const TiXmlElement* dynamics = e->FirstChildElement("dynamics")) {
         if (dynamics->Attribute("damping") != nullptr) {
           joint.damping = check.Number(*dynamics, "damping", "joint", joint.name, "<dynamics damping>");
@@ -560,7 +589,8 @@ class Builder {
       mobod = sb::MobilizedBody::Pin(parent, X_PJ * X_JM, body, X_JM);
     }
     impl_.joint_bodies.push_back(mobod.getMobilizedBodyIndex());
-    impl_.joints.push_back(UrdfJoint{joint.name, joint.type, joint.damping});
+    impl_.joints.push_back(
+        UrdfJoint{joint.name, joint.type, joint.damping, joint.lower, joint.upper, joint.velocity_limit, joint.effort_limit});
     if (joint.damping > 0) {
       sb::Force::MobilityLinearDamper(impl_.forces, mobod, sb::MobilizerUIndex(0), joint.damping);
       impl_.has_dampers = true;
@@ -706,6 +736,19 @@ const std::string& UrdfModel::source() const { return impl_->source; }
 int UrdfModel::num_dofs() const { return static_cast<int>(impl_->joints.size()); }
 const std::vector<UrdfJoint>& UrdfModel::joints() const { return impl_->joints; }
 const Eigen::Vector3d& UrdfModel::gravity() const { return impl_->gravity_vector; }
+
+JointLimits UrdfModel::joint_limits() const {
+  const int n = num_dofs();
+  JointLimits limits{Eigen::VectorXd(n), Eigen::VectorXd(n), Eigen::VectorXd(n), Eigen::VectorXd(n)};
+  for (int i = 0; i < n; ++i) {
+    const UrdfJoint& joint = impl_->joints[i];
+    limits.lower[i] = joint.lower;
+    limits.upper[i] = joint.upper;
+    limits.velocity[i] = joint.velocity_limit;
+    limits.effort[i] = joint.effort_limit;
+  }
+  return limits;
+}
 
 std::vector<std::string> UrdfModel::joint_names() const {
   std::vector<std::string> names;

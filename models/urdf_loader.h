@@ -1,5 +1,6 @@
 #pragma once
 
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -17,6 +18,22 @@ struct UrdfJoint {
   /// Viscous damping from `<dynamics damping>`, N·m·s/rad (revolute, continuous) or N·s/m (prismatic);
   /// 0 when the joint has no `<dynamics>`.
   double damping = 0;
+  /// Position limits from `<limit lower upper>`, rad or m: −∞ / +∞ for a continuous joint and for a bound
+  /// the file leaves out (the URDF specification's default of 0 would pin the joint; Drake reads it so too).
+  double lower = -std::numeric_limits<double>::infinity();
+  double upper = std::numeric_limits<double>::infinity();
+  /// `<limit velocity>` (rad/s or m/s) and `<limit effort>` (N·m or N): +∞ when absent or 0, which exported
+  /// files write for "no limit" (as ros2_control reads them).
+  double velocity_limit = std::numeric_limits<double>::infinity();
+  double effort_limit = std::numeric_limits<double>::infinity();
+};
+
+/// The `<limit>`s of a model's movable joints as vectors in coordinate order (see UrdfJoint). The plant
+/// does not enforce them; a systems::RangeMonitor on q, q̇ or τ reports a run that leaves them.
+struct JointLimits {
+  Eigen::VectorXd lower, upper;  ///< position, rad or m
+  Eigen::VectorXd velocity;      ///< |q̇_i| bound, rad/s or m/s
+  Eigen::VectorXd effort;        ///< |τ_i| bound, N·m or N
 };
 
 /// A fixed-base manipulator read from a URDF and built as a Simbody MultibodySystem: a
@@ -35,7 +52,9 @@ struct UrdfJoint {
 /// makes M(q) singular: SimbodyDynamics refuses a model whose M(0) is, naming the joint; one singular only
 /// elsewhere (a gimbal carrying a thin rod, at ±90°) gives non-finite accelerations there, which a
 /// simulation reports naming the plant and the state entry. Inertias
-/// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits, `friction`, visuals and collisions are not modeled.
+/// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits are read (`joint_limits()`; an
+/// upper bound below the lower one, or a negative velocity or effort limit, is refused) but not enforced;
+/// `friction`, visuals and collisions are not modeled.
 /// Floating, planar and mimic joints, and closed loops, are refused. The file must be UTF-8 text (as URDF
 /// files are; a byte that is not, even in a comment of a file declaring another encoding, is refused naming
 /// its line and column).
@@ -73,6 +92,8 @@ class UrdfModel {
   int num_dofs() const;
   /// The movable joints in coordinate order (see the class comment).
   const std::vector<UrdfJoint>& joints() const;
+  /// The joints' `<limit>`s in coordinate order.
+  JointLimits joint_limits() const;
   /// Names of the movable joints in coordinate order.
   std::vector<std::string> joint_names() const;
   /// Gravitational acceleration in the Ground frame, m/s².

@@ -37,23 +37,7 @@ EventStatus NormMonitor::Observe(Context& context) const {
     record.max_norm = norm;
     record.time_of_max = t;
   }
-  // A segment's start (Initialize, a moved clock or state) is a new run for the stop: it is armed again.
-  if (context.is_segment_start()) record.stop_asked = false;
-  if (violated) {
-    if (!record.violated()) record.first_violation = t;
-    // A step that ended in violation counts in full. At a segment's start (Initialize, or the caller moved
-    // the clock or the state) no time passed since the last sample: a jump from t = 1 to 100 is not 99 s
-    // of violation.
-    if (!context.is_segment_start() && record.samples > 0 && t > record.last_time) {
-      record.violation_duration += t - record.last_time;
-    }
-  }
-  record.last_time = t;
-  ++record.samples;
-  // Once per segment: after Simulator::ClearStop the run goes on through the rest of the violation (a stop
-  // at each later step in violation made going on impossible).
-  if (violated && stop_ && !record.stop_asked) {
-    record.stop_asked = true;
+  if (internal::Tally(record, context, violated, stop_)) {
     return EventStatus::ReachedTermination(fmt::format("||{}|| = {:.6g} {} the bound {:.6g} at t = {:.6g} s", signal_,
                                                        norm, strict_ ? ">=" : ">", bound_, t));
   }

@@ -1,24 +1,18 @@
 #pragma once
 
-#include <limits>
 #include <string>
 
 #include <Eigen/Core>
 
 #include "framework/leaf_system.h"
+#include "systems/monitor_tally.h"
 
 namespace kappa::systems {
 
-/// What a NormMonitor saw.
-struct NormRecord {
+/// What a NormMonitor saw (and, from MonitorTally, when it was first violated and for how long).
+struct NormRecord : MonitorTally {
   double max_norm = 0;            ///< largest ‖u‖ seen
   double time_of_max = 0;         ///< s
-  double first_violation = std::numeric_limits<double>::quiet_NaN();  ///< s; NaN if never violated
-  double violation_duration = 0;  ///< s, summed over the steps that ended in violation
-  long samples = 0;
-  double last_time = std::numeric_limits<double>::quiet_NaN();
-  bool stop_asked = false;        ///< a stopping monitor asked to stop in this segment
-  bool violated() const { return first_violation == first_violation; }
 };
 
 /// Watches ‖u‖ (Euclidean) against a bound at every integrator step: records the maximum, when the bound

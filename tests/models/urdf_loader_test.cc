@@ -4,8 +4,10 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <pthread.h>
 #include <unistd.h>
@@ -87,6 +89,12 @@ TEST(UrdfLoaderTest, LoadsThePaperArm) {
   EXPECT_DOUBLE_EQ(model.joints()[1].damping, 1.1);
   EXPECT_EQ(model.gravity(), Eigen::Vector3d(0, 0, -9.81));
   EXPECT_THAT(model.source(), HasSubstr("two_link_arm.urdf"));
+  // <limit lower="-3.14159" upper="3.14159" effort="5" velocity="10"/> on both joints.
+  const JointLimits limits = model.joint_limits();
+  EXPECT_EQ(limits.lower, Eigen::Vector2d(-3.14159, -3.14159));
+  EXPECT_EQ(limits.upper, Eigen::Vector2d(3.14159, 3.14159));
+  EXPECT_EQ(limits.velocity, Eigen::Vector2d(10, 10));
+  EXPECT_EQ(limits.effort, Eigen::Vector2d(5, 5));
 }
 
 TEST(UrdfLoaderTest, LoadsThePlanarAndSpatialArms) {
@@ -503,12 +511,12 @@ TEST(UrdfLoaderTest, PercentSignsInTheFileAreNeverPrintfFormats) {
 TEST(UrdfLoaderTest, UrdfdomDiagnosisSurvivesASilencedConsoleBridge) {
   console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_NONE);
   OneJoint robot;
-  robot.extra = R"(<limit lower="-1" upper="1" effort="abc" velocity="1"/>)";
+  robot.extra = "";  // a revolute joint without <limit>: urdfdom's refusal, which it only logs
   std::string path;
   const std::string message = InvalidArgument(robot, &path);
   EXPECT_EQ(console_bridge::getLogLevel(), console_bridge::CONSOLE_BRIDGE_LOG_NONE) << "the program's level is kept";
   console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_WARN);
-  EXPECT_THAT(message, AllOf(HasSubstr("urdfdom says"), HasSubstr("effort"), HasSubstr("abc")));
+  EXPECT_THAT(message, AllOf(HasSubstr("urdfdom says"), HasSubstr("hinge"), HasSubstr("limit")));
   EXPECT_THAT(message, ::testing::Not(HasSubstr("(no message)")));
 }
 
@@ -573,6 +581,55 @@ TEST(UrdfLoaderTest, NegativeDamping) {
   std::string path;
   EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"),
                                                    HasSubstr("<dynamics damping>"), HasSubstr("-0.5")));
+}
+
+// The URDF specification's defaults (lower = upper = 0) would pin a joint whose file leaves a bound out;
+// exported files write effort="0" or velocity="0" for "no limit". Both read as no limit, as in Drake and
+// ros2_control; a continuous joint has no position limits whatever its <limit> says.
+TEST(UrdfLoaderTest, JointLimitsAbsentBoundsAndZerosAreNone) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  struct Case {
+    std::string type, limit;
+    double lower, upper, velocity, effort;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"revolute", R"(<limit lower="-0.5" upper="2" effort="7" velocity="3"/>)", -0.5, 2, 3, 7},
+           {"revolute", R"(<limit upper="2" effort="0" velocity="3"/>)", -kInf, 2, 3, kInf},
+           {"prismatic", R"(<limit lower="0" effort="7" velocity="0"/>)", 0, kInf, kInf, 7},
+           {"continuous", R"(<limit lower="-1" upper="1" effort="7" velocity="3"/>)", -kInf, kInf, 3, 7},
+           {"continuous", "", -kInf, kInf, kInf, kInf},
+       }) {
+    OneJoint robot;
+    robot.type = c.type;
+    robot.extra = c.limit;
+    const UrdfModel model = UrdfModel::FromString(robot.Xml(), "limits.urdf");
+    const UrdfJoint& joint = model.joints().at(0);
+    EXPECT_EQ(joint.lower, c.lower) << c.type << " " << c.limit;
+    EXPECT_EQ(joint.upper, c.upper) << c.type << " " << c.limit;
+    EXPECT_EQ(joint.velocity_limit, c.velocity) << c.type << " " << c.limit;
+    EXPECT_EQ(joint.effort_limit, c.effort) << c.type << " " << c.limit;
+    const JointLimits limits = model.joint_limits();
+    EXPECT_EQ(limits.lower[0], c.lower);
+    EXPECT_EQ(limits.effort[0], c.effort);
+  }
+}
+
+TEST(UrdfLoaderTest, JointLimitsThatCannotBeAreRefusedNamingTheField) {
+  struct Case {
+    std::string limit, field;
+  };
+  for (const Case& c : std::vector<Case>{
+           {R"(<limit lower="1" upper="0.5" effort="1" velocity="1"/>)", "<limit upper> is 0.5, below <limit lower> 1"},
+           {R"(<limit lower="-1" upper="1" effort="-2" velocity="1"/>)", "<limit effort> is -2, must be >= 0"},
+           {R"(<limit lower="-1" upper="1" effort="1" velocity="-3"/>)", "<limit velocity> is -3, must be >= 0"},
+           {R"(<limit lower="-1" upper="1" effort="abc" velocity="1"/>)", "<limit effort> is \"abc\", not a number"},
+       }) {
+    OneJoint robot;
+    robot.extra = c.limit;
+    std::string path;
+    EXPECT_THAT(InvalidArgument(robot, &path), AllOf(HasSubstr(path), HasSubstr("joint 'hinge'"), HasSubstr(c.field)))
+        << c.limit;
+  }
 }
 
 // The loader walked the tree by recursion, one call per link: a chain of ~50,000 links overflowed the

@@ -7,6 +7,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gmock/gmock.h>
@@ -15,6 +16,7 @@
 #include "framework/diagram_builder.h"
 #include "framework/simulator.h"
 #include "systems/norm_monitor.h"
+#include "systems/range_monitor.h"
 #include "systems/sources.h"
 #include "systems/vector_logger.h"
 
@@ -57,12 +59,20 @@ struct LoggedDiagram {
   const VectorLogger* logger;
 };
 
-LoggedDiagram LogSignal(TrajectorySource::Function f, std::unique_ptr<VectorLogger> logger) {
+// A diagram in which `f`'s first output (2 entries) feeds `block`, named `name`.
+template <class Block>
+std::pair<std::unique_ptr<Diagram>, const Block*> SourceInto(const char* name, TrajectorySource::Function f,
+                                                             std::unique_ptr<Block> block) {
   DiagramBuilder builder;
   auto* source = builder.AddNamedSystem("source", std::make_unique<TrajectorySource>(2, std::move(f)));
-  auto* log = builder.AddNamedSystem("logger", std::move(logger));
-  builder.Connect(source->get_q_d_output(), log->get_input_port());
-  return {builder.Build(), log};
+  auto* b = builder.AddNamedSystem(name, std::move(block));
+  builder.Connect(source->get_q_d_output(), b->get_input_port());
+  return {builder.Build(), b};
+}
+
+LoggedDiagram LogSignal(TrajectorySource::Function f, std::unique_ptr<VectorLogger> logger) {
+  auto [diagram, log] = SourceInto("logger", std::move(f), std::move(logger));
+  return {std::move(diagram), log};
 }
 
 std::unique_ptr<Simulator> MakeSimulator(const System& system, double step) {
@@ -305,11 +315,8 @@ struct MonitoredDiagram {
 };
 
 MonitoredDiagram Monitor(TrajectorySource::Function f, std::unique_ptr<NormMonitor> monitor) {
-  DiagramBuilder builder;
-  auto* source = builder.AddNamedSystem("source", std::make_unique<TrajectorySource>(2, std::move(f)));
-  auto* m = builder.AddNamedSystem("monitor", std::move(monitor));
-  builder.Connect(source->get_q_d_output(), m->get_input_port());
-  return {builder.Build(), m};
+  auto [diagram, m] = SourceInto("monitor", std::move(f), std::move(monitor));
+  return {std::move(diagram), m};
 }
 
 TEST(NormMonitorTest, Ports) {
@@ -518,6 +525,124 @@ TEST(NormMonitorTest, ConstructorErrors) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("the bound on ||q|| must be > 0, got -1")));
   EXPECT_THAT([] { NormMonitor m(2, kNaN, false, false, "tau"); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("the bound on ||tau|| must be > 0, got nan")));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// RangeMonitor
+
+struct RangeMonitoredDiagram {
+  std::unique_ptr<Diagram> diagram;
+  const RangeMonitor* monitor;
+};
+
+RangeMonitoredDiagram MonitorRange(TrajectorySource::Function f, std::unique_ptr<RangeMonitor> monitor) {
+  auto [diagram, m] = SourceInto("limits", std::move(f), std::move(monitor));
+  return {std::move(diagram), m};
+}
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+TEST(RangeMonitorTest, PortsAndAnEmptyRecord) {
+  RangeMonitor monitor(Vec({-1, -kInf, 0}), Vec({1, 2, 0}), false, "q", {"a", "b", "c"});
+  ASSERT_EQ(monitor.num_input_ports(), 1);
+  EXPECT_EQ(monitor.num_output_ports(), 0);
+  EXPECT_EQ(monitor.get_input_port().size(), 3);
+  EXPECT_EQ(monitor.DescribeEntry(1), "q[1] ('b')");
+  auto context = monitor.CreateDefaultContext();
+  const RangeRecord& record = monitor.GetRecord(*context);
+  EXPECT_EQ(record.samples, 0);
+  EXPECT_FALSE(record.violated());
+  EXPECT_EQ(record.min, Eigen::VectorXd::Constant(3, kInf));
+  EXPECT_EQ(record.max, Eigen::VectorXd::Constant(3, -kInf));
+  EXPECT_EQ(RangeMonitor(Vec({0}), Vec({1})).DescribeEntry(0), "u[0]");
+}
+
+// u = [t, cos t] over [0, π] against t ≤ 2.5 and cos t ≥ −0.5: cos t leaves its range first, at 2π/3 ≈ 2.09,
+// by 0.5 at π; t leaves it at 2.5, by π − 2.5 ≈ 0.64 at π, the larger excess.
+TEST(RangeMonitorTest, ExtremesFirstViolationExcessAndDuration) {
+  const double h = 1e-3;
+  auto monitored = MonitorRange(ClockAndCosine(), std::make_unique<RangeMonitor>(Vec({-kInf, -0.5}), Vec({2.5, kInf})));
+  auto simulator = MakeSimulator(*monitored.diagram, h);
+  EXPECT_FALSE(simulator->AdvanceTo(M_PI).reached_termination());
+  const RangeRecord& record =
+      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+  EXPECT_EQ(record.samples, simulator->get_statistics().steps + 1);
+  EXPECT_EQ(record.min[0], 0.0);
+  EXPECT_EQ(record.max[0], M_PI);
+  EXPECT_EQ(record.min[1], std::cos(M_PI));
+  EXPECT_EQ(record.max[1], 1.0);
+  ASSERT_TRUE(record.violated());
+  EXPECT_EQ(record.first_entry, 1);
+  EXPECT_GT(record.first_violation, 2 * M_PI / 3);
+  EXPECT_LE(record.first_violation, 2 * M_PI / 3 + h + 1e-12);
+  EXPECT_LT(record.first_value, -0.5);
+  EXPECT_EQ(record.max_excess_entry, 0);
+  EXPECT_EQ(record.max_excess, M_PI - 2.5);
+  EXPECT_EQ(record.time_of_max_excess, M_PI);
+  // Out of range from 2π/3 (cos t) on, whichever entry: π/3 of the run, to a step.
+  EXPECT_NEAR(record.violation_duration, M_PI / 3, h + 1e-12);
+}
+
+TEST(RangeMonitorTest, BoundsAreInclusiveAndInfiniteOnesAreNone) {
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem("at_bounds", std::make_unique<ConstantSource>(Vec({-1.0, 1e300})));
+  auto* monitor = builder.AddNamedSystem("limits", std::make_unique<RangeMonitor>(Vec({-1, 0}), Vec({1, kInf}), true));
+  builder.Connect(source->get_output_port(), monitor->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  EXPECT_FALSE(simulator.AdvanceTo(1.0).reached_termination());
+  EXPECT_FALSE(monitor->GetRecord(diagram->GetSubsystemContext(*monitor, simulator.get_context())).violated());
+}
+
+TEST(RangeMonitorTest, StopNamesTheEntryItsValueAndBoundOncePerSegment) {
+  const double h = 1e-3;
+  auto monitored = MonitorRange(ClockAndCosine(),
+                                std::make_unique<RangeMonitor>(Vec({-kInf, -kInf}), Vec({0.5005, kInf}), true, "q",
+                                                               std::vector<std::string>{"shoulder", "elbow"}));
+  auto simulator = MakeSimulator(*monitored.diagram, h);
+  const SimulatorStatus status = simulator->AdvanceTo(2.0);
+  ASSERT_TRUE(status.reached_termination());
+  EXPECT_EQ(status.system, "limits");
+  EXPECT_NEAR(status.time, 0.501, 1e-12);
+  EXPECT_THAT(status.message, HasSubstr("q[0] ('shoulder') = 0.501 is above its upper bound 0.5005 at t = 0.501 s"));
+  // Going on: not again in this segment, though t stays above the bound; every step from 0.5 on counts.
+  simulator->ClearStop();
+  EXPECT_FALSE(simulator->AdvanceTo(2.0).reached_termination());
+  auto& context = monitored.diagram->GetMutableSubsystemContext(*monitored.monitor, simulator->get_mutable_context());
+  EXPECT_NEAR(monitored.monitor->GetRecord(context).violation_duration, 1.5, h + 1e-12);
+  // A cleared record arms it again, and forgets the extremes.
+  monitored.monitor->ClearRecord(context);
+  EXPECT_EQ(monitored.monitor->GetRecord(context).samples, 0);
+  EXPECT_EQ(monitored.monitor->GetRecord(context).max[0], -kInf);
+  const SimulatorStatus again = simulator->AdvanceTo(3.0);
+  ASSERT_TRUE(again.reached_termination());
+  EXPECT_NEAR(again.time, 2.0 + h, 1e-12);
+}
+
+TEST(RangeMonitorTest, BelowTheLowerBoundIsSaidSo) {
+  DiagramBuilder builder;
+  auto* source = builder.AddNamedSystem("low", std::make_unique<ConstantSource>(Vec({-3.5})));
+  auto* monitor = builder.AddNamedSystem("limits", std::make_unique<RangeMonitor>(Vec({-3}), Vec({3}), true, "tau"));
+  builder.Connect(source->get_output_port(), monitor->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  const SimulatorStatus status = simulator.AdvanceTo(1.0);
+  ASSERT_TRUE(status.reached_termination());
+  EXPECT_EQ(status.time, 0.0);
+  EXPECT_THAT(status.message, HasSubstr("tau[0] = -3.5 is below its lower bound -3 at t = 0 s"));
+}
+
+TEST(RangeMonitorTest, ConstructorErrorsNameTheEntry) {
+  EXPECT_THAT([] { RangeMonitor(Vec({}), Vec({})); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("need lower and upper bounds of one size >= 1, got 0 and 0")));
+  EXPECT_THAT([] { RangeMonitor(Vec({0, 0}), Vec({1}), false, "q"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("RangeMonitor on 'q': need lower and upper bounds of one size >= 1, got 2 and 1")));
+  EXPECT_THAT([] { RangeMonitor(Vec({0, 2}), Vec({1, 1}), false, "q", {"a", "b"}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the range of q[1] ('b') is [2, 1]")));
+  EXPECT_THAT([] { RangeMonitor(Vec({kNaN}), Vec({1})); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the range of u[0] is [nan, 1]")));
+  EXPECT_THAT([] { RangeMonitor(Vec({0}), Vec({1}), false, "q", {"a", "b"}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("RangeMonitor on 'q': 2 entry names for 1 entries")));
 }
 
 }  // namespace

@@ -8,7 +8,11 @@
 #include <gtest/gtest.h>
 
 #include "diagrams/paper_loop.h"
+#include "framework/diagram_builder.h"
+#include "framework/simulator.h"
 #include "models/two_link_arm.h"
+#include "systems/range_monitor.h"
+#include "systems/sources.h"
 
 namespace kappa::systems {
 namespace {
@@ -70,6 +74,53 @@ TEST(SimbodyPlantTest, ClosedLoopMatchesTheAnalyticPlantOverThirtySeconds) {
   }
   EXPECT_LT(max_dq, 1e-6);
   EXPECT_GT(runs[0].rows.size(), 3000u);
+}
+
+// The README's joint-limit monitors on the paper's arm (<limit lower="-3.14159" upper="3.14159" effort="5">):
+// a free shoulder spun from q = 3 at 2 rad/s passes its upper limit within a step of it and stays past it
+// (damping slows it, never turns it back); τ = [6, −5] is out of the effort range in entry 0 alone (−5 is on
+// the bound). The plant itself goes on through the limit: it does not enforce it.
+TEST(SimbodyPlantTest, RangeMonitorsReportARunPastTheUrdfsJointLimits) {
+  DiagramBuilder b;
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(kArm, models::UrdfModel::DefaultGravity(),
+                                                                         Eigen::Vector2d(3.0, 0.0), Eigen::Vector2d(2.0, 0.0)));
+  auto* torque = b.AddNamedSystem("torque", std::make_unique<ConstantSource>(Eigen::Vector2d(6.0, -5.0)));
+  const models::JointLimits limits = plant->model().joint_limits();
+  auto* q_limits = b.AddNamedSystem(
+      "q_limits", std::make_unique<RangeMonitor>(limits.lower, limits.upper, false, "q", plant->joint_names()));
+  auto* tau_limits = b.AddNamedSystem(
+      "tau_limits", std::make_unique<RangeMonitor>(-limits.effort, limits.effort, false, "tau", plant->joint_names()));
+  // The plant is driven by zero torque; the τ monitor watches the constant source.
+  auto* zero = b.AddNamedSystem("zero", std::make_unique<ConstantSource>(Eigen::Vector2d::Zero()));
+  b.Connect(zero->get_output_port(), plant->get_tau_input());
+  b.Connect(plant->get_q_output(), q_limits->get_input_port());
+  b.Connect(torque->get_output_port(), tau_limits->get_input_port());
+  auto diagram = b.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 1e-3;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  ASSERT_FALSE(simulator.AdvanceTo(1.0).reached_termination());
+
+  const RangeRecord& q = q_limits->GetRecord(diagram->GetSubsystemContext(*q_limits, simulator.get_context()));
+  ASSERT_TRUE(q.violated());
+  EXPECT_EQ(q.first_entry, 0);
+  EXPECT_GT(q.first_value, 3.14159);
+  EXPECT_LT(q.first_value, 3.14159 + 2.0 * 1e-3) << "|q̇| <= 2: within a step of the limit";
+  EXPECT_GT(q.first_violation, 0.0);
+  EXPECT_NEAR(q.violation_duration, 1.0 - q.first_violation + 1e-3, 1e-9) << "out of range from then to the end";
+  EXPECT_EQ(q.max_excess_entry, 0);
+  const double q_end = simulator.get_context().get_continuous_state()[0];
+  EXPECT_EQ(q.max[0], q_end) << "the shoulder only moves forward";
+  EXPECT_NEAR(q.max_excess, q_end - 3.14159, 1e-15);
+  EXPECT_LT(q.max[1], 3.14159);
+  EXPECT_GT(q.min[1], -3.14159);
+
+  const RangeRecord& tau = tau_limits->GetRecord(diagram->GetSubsystemContext(*tau_limits, simulator.get_context()));
+  EXPECT_EQ(tau.first_violation, 0.0);
+  EXPECT_EQ(tau.first_entry, 0);
+  EXPECT_EQ(tau.max_excess, 1.0);
+  EXPECT_EQ(tau.min[1], -5.0);
 }
 
 TEST(SimbodyPlantTest, BadInputsAreNamed) {

@@ -1,0 +1,43 @@
+#pragma once
+
+#include <limits>
+
+#include "framework/context.h"
+
+namespace kappa::systems {
+
+/// What every step monitor (NormMonitor, RangeMonitor) keeps of its violations: when the first was, how
+/// long the steps in violation lasted, how many samples it took, and whether it asked to stop.
+struct MonitorTally {
+  double first_violation = std::numeric_limits<double>::quiet_NaN();  ///< s; NaN if never violated
+  double violation_duration = 0;  ///< s, summed over the steps that ended in violation
+  long samples = 0;
+  double last_time = std::numeric_limits<double>::quiet_NaN();
+  bool stop_asked = false;        ///< a stopping monitor asked to stop in this segment
+  bool violated() const { return first_violation == first_violation; }
+};
+
+namespace internal {
+/// Counts the sample at `context`'s time, in violation or not, into `tally`; true when a monitor that
+/// stops on violation should stop now. A step that ended in violation counts in full; at a segment's start
+/// (Initialize, or the caller moved the clock or the state) no time passed since the last sample (a jump
+/// from t = 1 to 100 is not 99 s of violation), and the stop is armed again: it is asked once per segment,
+/// so that after Simulator::ClearStop the run goes on through the rest of the violation.
+inline bool Tally(MonitorTally& tally, const Context& context, bool violated, bool stop_on_violation) {
+  const double t = context.get_time();
+  if (context.is_segment_start()) tally.stop_asked = false;
+  if (violated) {
+    if (!tally.violated()) tally.first_violation = t;
+    if (!context.is_segment_start() && tally.samples > 0 && t > tally.last_time) {
+      tally.violation_duration += t - tally.last_time;
+    }
+  }
+  tally.last_time = t;
+  ++tally.samples;
+  if (!violated || !stop_on_violation || tally.stop_asked) return false;
+  tally.stop_asked = true;
+  return true;
+}
+}  // namespace internal
+
+}  // namespace kappa::systems
