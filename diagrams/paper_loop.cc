@@ -148,6 +148,20 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   loop.monitor_q = monitor("q", q, s.design.beta1, true);
   loop.monitor_qdot = monitor("qdot", qdot, s.design.beta2, true);
   loop.monitor_tau = monitor("tau", *tau, s.design.tau_max, false);
+  if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) {
+    const models::JointLimits limits = simbody->model().joint_limits();
+    auto range = [&](const char* name, const OutputPortBase& port, const Eigen::VectorXd& lower,
+                     const Eigen::VectorXd& upper) {
+      auto* m = builder.AddNamedSystem(fmt::format("limits_{}", name),
+                                       std::make_unique<systems::RangeMonitor>(lower, upper, false, name,
+                                                                               simbody->joint_names()));
+      builder.Connect(port, m->get_input_port());
+      return m;
+    };
+    loop.limits_q = range("q", q, limits.lower, limits.upper);
+    loop.limits_qdot = range("qdot", qdot, -limits.velocity, limits.velocity);
+    loop.limits_tau = range("tau", *tau, -limits.effort, limits.effort);
+  }
   loop.diagram = builder.Build(fmt::format("paper_loop_{}", ToString(kind)));
   return loop;
 }
@@ -217,6 +231,12 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
   result.q = loop.monitor_q->GetRecord(diagram.GetSubsystemContext(*loop.monitor_q, context));
   result.qdot = loop.monitor_qdot->GetRecord(diagram.GetSubsystemContext(*loop.monitor_qdot, context));
   result.tau = loop.monitor_tau->GetRecord(diagram.GetSubsystemContext(*loop.monitor_tau, context));
+  if (loop.limits_q != nullptr) {
+    const auto& simbody = static_cast<const systems::SimbodyPlant&>(*loop.plant);
+    const auto record = [&](const systems::RangeMonitor* m) { return m->GetRecord(diagram.GetSubsystemContext(*m, context)); };
+    result.urdf_limits = UrdfLimitsResult{simbody.joint_names(), simbody.model().joint_limits(), record(loop.limits_q),
+                                          record(loop.limits_qdot), record(loop.limits_tau)};
+  }
   // Both controllers keep θ̂ first in their state.
   result.final_theta_hat = diagram.GetSubsystemContext(*loop.controller, context).get_continuous_state().head(3);
 

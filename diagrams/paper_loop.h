@@ -9,7 +9,9 @@
 #include "diagrams/scenario.h"
 #include "framework/diagram.h"
 #include "framework/simulator.h"
+#include "models/urdf_loader.h"
 #include "systems/norm_monitor.h"
+#include "systems/range_monitor.h"
 #include "systems/vector_logger.h"
 
 namespace kappa::diagrams {
@@ -25,7 +27,8 @@ std::string ToString(ControllerKind kind);
 ///        │            └──────── q, q̇ ───────────────┘
 /// Loggers record q, q̇, q_d, q̇_d, e, r, τ and the adaptive state (θ̂; the BLF controller's r₁, K_d, K₂ too);
 /// norm monitors watch ‖r‖ < κ, ‖q‖ < β₁, ‖q̇‖ < β₂, ‖τ‖ ≤ τ_max at
-/// every integrator step.
+/// every integrator step; with a Simbody plant, range monitors watch q, q̇ and τ against its URDF's joint
+/// limits (which the plant does not enforce).
 struct PaperLoop {
   ControllerKind controller_kind;
   std::unique_ptr<Diagram> diagram;
@@ -39,6 +42,17 @@ struct PaperLoop {
   const systems::NormMonitor* monitor_q = nullptr;
   const systems::NormMonitor* monitor_qdot = nullptr;
   const systems::NormMonitor* monitor_tau = nullptr;
+  /// The URDF's position, velocity and effort limits on q, q̇, τ; null without a Simbody plant.
+  const systems::RangeMonitor* limits_q = nullptr;
+  const systems::RangeMonitor* limits_qdot = nullptr;
+  const systems::RangeMonitor* limits_tau = nullptr;
+};
+
+/// What a run did against its plant URDF's joint limits (RunResult::urdf_limits).
+struct UrdfLimitsResult {
+  std::vector<std::string> joints;  ///< in coordinate order
+  models::JointLimits limits;
+  systems::RangeRecord q, qdot, tau;
 };
 
 /// Builds the loop for `scenario` (validated first: throws std::invalid_argument naming the field). The
@@ -54,6 +68,8 @@ struct RunResult {
   std::string failure;        ///< why not, if not
   double end_time = 0;        ///< s
   systems::NormRecord r, q, qdot, tau;
+  /// Set when the plant is a Simbody plant (its URDF's <limit>s, not enforced by it).
+  std::optional<UrdfLimitsResult> urdf_limits;
   /// Where the BLF controller found rᵀr >= κ² (systems::BarrierBreach): an integrator stage's time and
   /// ‖r‖. The monitors see accepted steps only, and the last of them may still be inside the barrier set.
   struct Breach {

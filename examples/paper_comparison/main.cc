@@ -110,7 +110,42 @@ json ControllerJson(const RunResult& r) {
   c["barrier_breach"] = r.barrier_breach ? json{{"t", r.barrier_breach->time}, {"norm_r", r.barrier_breach->norm_r},
                                                 {"where", r.breach_at_stage() ? "integrator stage" : "accepted step"}}
                                          : json(nullptr);
+  // The plant URDF's joint limits, which the Simbody plant does not enforce (null with the analytic plant).
+  c["urdf_limits"] = nullptr;
+  if (r.urdf_limits) {
+    const auto& joints = r.urdf_limits->joints;
+    const auto range = [&](const kappa::systems::RangeRecord& rec) {
+      const auto entries = [](const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); };
+      return json{{"held", rec.samples > 0 && !rec.violated()},
+                  {"first_violation", rec.violated() ? json{{"t", rec.first_violation},
+                                                            {"joint", joints.at(rec.first_entry)},
+                                                            {"value", rec.first_value}}
+                                                     : json(nullptr)},
+                  {"max_excess", rec.violated() ? json{{"by", rec.max_excess},
+                                                       {"joint", joints.at(rec.max_excess_entry)},
+                                                       {"t", rec.time_of_max_excess}}
+                                                : json(nullptr)},
+                  {"violation_duration", rec.violation_duration},
+                  {"min", rec.samples > 0 ? json(entries(rec.min)) : json(nullptr)},
+                  {"max", rec.samples > 0 ? json(entries(rec.max)) : json(nullptr)}};
+    };
+    c["urdf_limits"] = {{"q", range(r.urdf_limits->q)}, {"qdot", range(r.urdf_limits->qdot)}, {"tau", range(r.urdf_limits->tau)}};
+  }
   return c;
+}
+
+// The limits themselves, with null for "no limit" (JSON has no infinity).
+json UrdfLimitsJson(const kappa::diagrams::UrdfLimitsResult& u) {
+  const auto entries = [](const Eigen::VectorXd& v) {
+    json a = json::array();
+    for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(std::isfinite(v[i]) ? json(v[i]) : json(nullptr));
+    return a;
+  };
+  return {{"joints", u.joints},
+          {"lower", entries(u.limits.lower)},
+          {"upper", entries(u.limits.upper)},
+          {"velocity", entries(u.limits.velocity)},
+          {"effort", entries(u.limits.effort)}};
 }
 
 std::string Yes(bool b) { return b ? "yes" : "**no**"; }
@@ -174,6 +209,36 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   row("‖q‖ (rad)", beta1_text, &RunResult::q, &RunResult::satisfied_q);
   row("‖q̇‖ (rad/s)", beta2_text, &RunResult::qdot, &RunResult::satisfied_qdot);
   row("‖τ‖ (N·m)", tau_text, &RunResult::tau, &RunResult::satisfied_tau);
+  const RunResult* with_limits = blf != nullptr && blf->urdf_limits ? blf : classical != nullptr && classical->urdf_limits ? classical : nullptr;
+  if (with_limits != nullptr) {
+    const auto& u = *with_limits->urdf_limits;
+    md += "\n**The URDF's joint limits** (`<limit>`; the plant does not enforce them, monitors watch them at every "
+          "step):\n\n| limit | bound | BLF | classical |\n|---|---|---|---|\n";
+    const auto bound = [&](const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
+      std::string text;
+      for (size_t i = 0; i < u.joints.size(); ++i) {
+        const auto end = [](double x) { return std::isfinite(x) ? fmt::format("{:g}", x) : std::string(x < 0 ? "−∞" : "∞"); };
+        text += fmt::format("{}{} [{}, {}]", i ? ", " : "", u.joints[i], end(lower[i]), end(upper[i]));
+      }
+      return text;
+    };
+    const auto cell = [&](const RunResult* r, const kappa::systems::RangeRecord kappa::diagrams::UrdfLimitsResult::*field) {
+      if (r == nullptr || !r->urdf_limits) return std::string("–");
+      const auto& rec = r->urdf_limits.value().*field;
+      if (rec.samples == 0) return std::string("**no**");  // never checked: the run was refused at its start
+      if (!rec.violated()) return std::string("yes");
+      return fmt::format("**no**: '{}' = {:.4g} at t = {:.4f} s; by up to {:.4g} ('{}', t = {:.4f} s); {:.3f} s out of range",
+                         u.joints.at(rec.first_entry), rec.first_value, rec.first_violation, rec.max_excess,
+                         u.joints.at(rec.max_excess_entry), rec.time_of_max_excess, rec.violation_duration);
+    };
+    using kappa::diagrams::UrdfLimitsResult;
+    md += fmt::format("| q (rad) | {} | {} | {} |\n", bound(u.limits.lower, u.limits.upper), cell(blf, &UrdfLimitsResult::q),
+                      cell(classical, &UrdfLimitsResult::q));
+    md += fmt::format("| q̇ (rad/s) | {} | {} | {} |\n", bound(-u.limits.velocity, u.limits.velocity),
+                      cell(blf, &UrdfLimitsResult::qdot), cell(classical, &UrdfLimitsResult::qdot));
+    md += fmt::format("| τ (N·m) | {} | {} | {} |\n", bound(-u.limits.effort, u.limits.effort),
+                      cell(blf, &UrdfLimitsResult::tau), cell(classical, &UrdfLimitsResult::tau));
+  }
   md += "\n| tracking | BLF | classical |\n|---|---|---|\n";
   auto value = [](const RunResult* r, double RunResult::*field) {
     return r && r->has_tracking ? fmt::format("{:.3e}", r->*field) : std::string("–");
@@ -519,6 +584,10 @@ int main(int argc, char** argv) {
                                      {"qdot", {plant_check->qdot[0], plant_check->qdot[1]}},
                                      {"tau", {plant_check->tau[0], plant_check->tau[1]}}}},
                              {"non_revolute_joints", plant_check->non_revolute_joints}};
+    report["urdf_limits"] = nullptr;
+    for (const auto& r : runs) {
+      if (r.urdf_limits) report["urdf_limits"] = UrdfLimitsJson(*r.urdf_limits);
+    }
     report["controllers"] = json::object();
     for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
     kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2, ' ', false, json::error_handler_t::replace) << "\n"; });

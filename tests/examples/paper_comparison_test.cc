@@ -1,11 +1,13 @@
 // End-to-end: runs the paper_comparison binary as a user would and reads what it wrote.
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <fmt/format.h>
 #include <gmock/gmock.h>
@@ -115,6 +117,57 @@ TEST_F(PaperComparisonTest, PrintsEveryDesignCheckWithItsValueBeforeSimulating) 
   EXPECT_TRUE(check["non_revolute_joints"].empty());
   EXPECT_THAT(ReadFile(*out_ / "report.md"), HasSubstr("## The plant against the controllers' model (before simulating)\n\n"
                                                        "The plant's qddot matches the controllers' model"));
+}
+
+// The paper's URDF gives <limit lower="-3.14159" upper="3.14159" effort="5" velocity="10"/> on both joints.
+// The Simbody plant does not enforce them; the report says whether each run kept them. The BLF loop does
+// (its τ is saturated inside ‖τ‖ ≤ 5); the classical one asks the shoulder for 13.94 N·m at t = 0, which
+// its log shows too.
+TEST_F(PaperComparisonTest, ReportsTheUrdfsJointLimits) {
+  ASSERT_EQ(run_->exit_code, 0) << run_->output;
+  const json report = json::parse(ReadFile(*out_ / "report.json"));
+  const json& limits = report["urdf_limits"];
+  EXPECT_EQ(limits["joints"], json::array({"shoulder", "elbow"}));
+  EXPECT_EQ(limits["lower"], json::array({-3.14159, -3.14159}));
+  EXPECT_EQ(limits["upper"], json::array({3.14159, 3.14159}));
+  EXPECT_EQ(limits["velocity"], json::array({10.0, 10.0}));
+  EXPECT_EQ(limits["effort"], json::array({5.0, 5.0}));
+  for (const char* quantity : {"q", "qdot", "tau"}) {
+    EXPECT_TRUE(report["controllers"]["blf"]["urdf_limits"][quantity]["held"].get<bool>()) << quantity;
+  }
+  const json& classical = report["controllers"]["classical"]["urdf_limits"];
+  EXPECT_TRUE(classical["q"]["held"].get<bool>());
+  const json& tau = classical["tau"];
+  EXPECT_FALSE(tau["held"].get<bool>());
+  EXPECT_EQ(tau["first_violation"]["joint"], "shoulder");
+  EXPECT_EQ(tau["first_violation"]["t"].get<double>(), 0.0);
+  // The log's first row (t = 0) holds the same τ.
+  const std::string csv = ReadFile(*out_ / "classical.csv");
+  const std::string header = csv.substr(0, csv.find('\n'));
+  const std::string first_row = csv.substr(header.size() + 1, csv.find('\n', header.size() + 1) - header.size() - 1);
+  std::vector<std::string> names, values;
+  for (std::stringstream h(header); h.good();) names.emplace_back(), std::getline(h, names.back(), ',');
+  for (std::stringstream v(first_row); v.good();) values.emplace_back(), std::getline(v, values.back(), ',');
+  const auto column = std::find(names.begin(), names.end(), "tau_1") - names.begin();
+  ASSERT_LT(static_cast<size_t>(column), values.size());
+  EXPECT_EQ(tau["first_violation"]["value"].get<double>(), std::stod(values[column]));
+  EXPECT_GT(tau["first_violation"]["value"].get<double>(), 5.0);
+  EXPECT_DOUBLE_EQ(tau["max_excess"]["by"].get<double>(),
+                   std::max(tau["max"][0].get<double>(), -tau["min"][0].get<double>()) - 5.0);
+  EXPECT_THAT(ReadFile(*out_ / "report.md"),
+              AllOf(HasSubstr("| q (rad) | shoulder [-3.14159, 3.14159], elbow [-3.14159, 3.14159] | yes | yes |"),
+                    HasSubstr("| τ (N·m) | shoulder [-5, 5], elbow [-5, 5] | yes | **no**: 'shoulder' = 13.94 at t = 0.0000 s")));
+}
+
+TEST(PaperComparisonOptionsTest, TheAnalyticPlantHasNoUrdfLimits) {
+  const fs::path dir = TempDir("analytic_limits");
+  const Outcome run = Execute(fmt::format("--plant analytic --t-final 0.01 --no-plots --out {}", dir.string()));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const json report = json::parse(ReadFile(dir / "report.json"));
+  EXPECT_TRUE(report["urdf_limits"].is_null());
+  EXPECT_TRUE(report["controllers"]["blf"]["urdf_limits"].is_null());
+  EXPECT_THAT(ReadFile(dir / "report.md"), ::testing::Not(HasSubstr("joint limits")));
+  fs::remove_all(dir);
 }
 
 // Another arm's URDF runs, but as a test of the controllers under model error, and the report says so; a
