@@ -127,10 +127,13 @@ struct PlantModelCheck {
   /// "name (type)" for each plant joint that is not revolute or continuous: the report's rad, rad/s and
   /// N·m are then m, m/s and N for it.
   std::vector<std::string> non_revolute_joints;
+  /// "name (friction f)" for each plant joint whose URDF gives `<dynamics friction>` > 0: the plant does not
+  /// model it, so the runs are of a frictionless arm that the file does not describe.
+  std::vector<std::string> unmodeled_friction;
   /// The dynamics agree to 1e-9 relative to the scale (at least 1).
   bool dynamics_match() const;
-  /// The dynamics agree and every joint is revolute.
-  bool matches() const { return dynamics_match() && non_revolute_joints.empty(); }
+  /// The dynamics agree, every joint is revolute and none has friction the plant leaves out.
+  bool matches() const { return dynamics_match() && non_revolute_joints.empty() && unmodeled_friction.empty(); }
 };
 /// Throws what BuildPaperLoop throws for the scenario's plant (a URDF that cannot be loaded or has other
 /// than 2 movable joints).

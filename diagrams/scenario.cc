@@ -60,7 +60,7 @@ void Scenario::Validate() const {
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(fmt::format("scenario: 'reference': {}", e.what()));
   }
-  design.Validate();
+  design.Validate("constraints.");
   if (!(design.alpha < systems::BlfAlphaUpperLimit())) {
     throw std::invalid_argument(fmt::format("scenario: 'constraints.alpha' must lie in (0, {:.6f}), got {}",
                                             systems::BlfAlphaUpperLimit(), design.alpha));

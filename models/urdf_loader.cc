@@ -223,6 +223,7 @@ struct RawJoint {
   bool has_axis = false;
   Eigen::Vector3d axis = Eigen::Vector3d::UnitX();  // URDF's default
   double damping = 0;
+  double friction = 0;
   double lower = -std::numeric_limits<double>::infinity(), upper = std::numeric_limits<double>::infinity();
   double velocity_limit = std::numeric_limits<double>::infinity(), effort_limit = std::numeric_limits<double>::infinity();
 };
@@ -408,6 +409,13 @@ RawRobot ReadRaw(const Checker& check, const TiXmlElement& robot) {
                                    joint.damping));
           }
         }
+        if (dynamics->Attribute("friction") != nullptr) {
+          joint.friction = check.Number(*dynamics, "friction", "joint", joint.name, "<dynamics friction>");
+          if (joint.friction < 0) {
+            check.Fail(fmt::format("joint '{}': field <dynamics friction> is {}, must be >= 0", joint.name,
+                                   joint.friction));
+          }
+        }
       }
     }
     raw.joints.push_back(std::move(joint));
@@ -590,7 +598,7 @@ class Builder {
     }
     impl_.joint_bodies.push_back(mobod.getMobilizedBodyIndex());
     impl_.joints.push_back(
-        UrdfJoint{joint.name, joint.type, joint.damping, joint.lower, joint.upper, joint.velocity_limit, joint.effort_limit});
+        UrdfJoint{joint.name, joint.type, joint.damping, joint.friction, joint.lower, joint.upper, joint.velocity_limit, joint.effort_limit});
     if (joint.damping > 0) {
       sb::Force::MobilityLinearDamper(impl_.forces, mobod, sb::MobilizerUIndex(0), joint.damping);
       impl_.has_dampers = true;

@@ -18,6 +18,9 @@ struct UrdfJoint {
   /// Viscous damping from `<dynamics damping>`, N·m·s/rad (revolute, continuous) or N·s/m (prismatic);
   /// 0 when the joint has no `<dynamics>`.
   double damping = 0;
+  /// Coulomb friction from `<dynamics friction>`, N·m or N: read so that callers can say it is there, but
+  /// not modeled (the plant's joints are frictionless but for `damping`).
+  double friction = 0;
   /// Position limits from `<limit lower upper>`, rad or m: −∞ / +∞ for a continuous joint and for a bound
   /// the file leaves out (the URDF specification's default of 0 would pin the joint; Drake reads it so too).
   double lower = -std::numeric_limits<double>::infinity();
@@ -54,7 +57,7 @@ struct JointLimits {
 /// simulation reports naming the plant and the state entry. Inertias
 /// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits are read (`joint_limits()`; an
 /// upper bound below the lower one, or a negative velocity or effort limit, is refused) but not enforced;
-/// `friction`, visuals and collisions are not modeled.
+/// `<dynamics friction>` is read (UrdfJoint::friction) but not modeled; visuals and collisions are ignored.
 /// Floating, planar and mimic joints, and closed loops, are refused. The file must be UTF-8 text (as URDF
 /// files are; a byte that is not, even in a comment of a file declaring another encoding, is refused naming
 /// its line and column).

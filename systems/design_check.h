@@ -19,8 +19,12 @@ struct ConstraintDesign {
   double beta2 = 2.1;   ///< bound on ‖q̇‖ (rad/s)
   double tau_max = 5.0; ///< bound on ‖τ‖ (N·m)
 
-  /// Throws std::invalid_argument naming the field for a NaN or non-positive value.
-  void Validate() const;
+  /// The largest norm bound (beta1, beta2, tau_max) accepted: the norm of a vector near a larger one
+  /// overflows when squared (a tau_max of 1e160 hung the saturation's corner search on an infinite norm).
+  static constexpr double kMaxNormBound = 1e150;
+  /// Throws std::invalid_argument naming the field (`prefix` + its name, e.g. "constraints.tau_max") for a
+  /// NaN, infinite or non-positive value, or a norm bound above kMaxNormBound.
+  void Validate(const std::string& prefix = "") const;
   double delta1() const { return beta1 - alpha1; }
   double delta2() const { return beta2 - alpha2; }
   double delta() const;

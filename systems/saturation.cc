@@ -76,6 +76,12 @@ std::unique_ptr<Saturation> Saturation::PaperInput(int n, double tau_max) {
   // ball (n = 2, tau_max = 48.27 gave ||y|| = 48.27000000000001, which a non-strict monitor calls a
   // violation): step the limit down until the corner's norm, computed as NormMonitor computes it, is inside.
   double limit = tau_max / std::sqrt(static_cast<double>(n));
+  if (!std::isfinite(Eigen::VectorXd::Constant(n, limit).norm())) {
+    // The norm squares its entries: past ~1e154 it is infinite and the search below never ends.
+    throw std::invalid_argument(
+        fmt::format("Saturation: tau_max = {:g} is too large for {} entries: the norm of the saturated input overflows",
+                    tau_max, n));
+  }
   while (Eigen::VectorXd::Constant(n, limit).norm() > tau_max) limit = std::nextafter(limit, 0.0);
   return Symmetric(n, limit);
 }

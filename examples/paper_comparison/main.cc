@@ -269,6 +269,11 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
     md += fmt::format("Joint {} is not revolute: its entries of q, q̇ and τ are in m, m/s and N, not rad, rad/s and N·m.\n",
                       joint);
   }
+  for (const auto& joint : plant_check.unmodeled_friction) {
+    md += fmt::format("**Not modeled**: joint {} has `<dynamics friction>`, which the plant leaves out: the runs are of "
+                      "the arm without it.\n",
+                      joint);
+  }
   md += "\n## Runs\n\n";
   for (const auto& r : runs) {
     md += fmt::format("- **{}**: {} at t = {:.4f} s; {} steps, {} derivative evaluations, {} witness crossings, "
@@ -538,6 +543,11 @@ int main(int argc, char** argv) {
                                "are in m, m/s and N, not rad, rad/s and N m\n",
                                joint);
     }
+    for (const auto& joint : plant_check->unmodeled_friction) {
+      std::cerr << fmt::format("paper_comparison: plant check warning: joint {} has <dynamics friction>, which the "
+                               "plant does not model: the runs are of the arm without it\n",
+                               joint);
+    }
 
     std::vector<RunResult> runs;
     // One picture of every loop run, side by side (they differ in the controller block).
@@ -583,7 +593,8 @@ int main(int argc, char** argv) {
                              {"at", {{"q", {plant_check->q[0], plant_check->q[1]}},
                                      {"qdot", {plant_check->qdot[0], plant_check->qdot[1]}},
                                      {"tau", {plant_check->tau[0], plant_check->tau[1]}}}},
-                             {"non_revolute_joints", plant_check->non_revolute_joints}};
+                             {"non_revolute_joints", plant_check->non_revolute_joints},
+                             {"unmodeled_friction", plant_check->unmodeled_friction}};
     report["urdf_limits"] = nullptr;
     for (const auto& r : runs) {
       if (r.urdf_limits) report["urdf_limits"] = UrdfLimitsJson(*r.urdf_limits);

@@ -1193,8 +1193,14 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"constraints": {"beta1": 1e999}})")),
       Throws<IA>("scenario_alpha_above_limit", {"'constraints.alpha' must lie in (0, 0.618034), got 0.7"},
                  ScenarioText(R"({"constraints": {"alpha": 0.7}})")),
-      Throws<IA>("scenario_tau_max_zero", {"design: 'tau_max' must be > 0 and finite, got 0"},
+      Throws<IA>("scenario_tau_max_zero", {"design: 'constraints.tau_max' must be > 0 and finite, got 0"},
                  ScenarioText(R"({"constraints": {"tau_max": 0}})")),
+      // A tau_max whose saturated corner's norm overflowed hung Saturation::PaperInput (a user review).
+      Throws<IA>("scenario_tau_max_huge",
+                 {"design: 'constraints.tau_max' must be at most 1e+150 (the norm of a vector near it overflows), got 1e+160"},
+                 ScenarioText(R"({"constraints": {"tau_max": 1e160}})")),
+      Throws<IA>("scenario_beta2_huge", {"'constraints.beta2' must be at most 1e+150", "got 1e+308"},
+                 ScenarioText(R"({"constraints": {"beta2": 1e308}})")),
       Throws<IA>("scenario_alpha1_above_beta1", {"need alpha1 < beta1", "alpha1 = 4"},
                  ScenarioText(R"({"constraints": {"alpha1": 4}})")),
       Throws<IA>("scenario_t_final_negative", {"'simulation.t_final' must be > 0 and finite, got -1"},
@@ -1655,7 +1661,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 304u) << "update the count when adding rows";
+  EXPECT_EQ(count, 306u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -283,7 +283,7 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
       {R"({"blf": {"Gamma": [[1, 0, 0], [0, 1, 0]]}})", "blf.Gamma: must be a number"},
       {R"({"blf": {"K1": [[1, 2], [2, 1]]}})", "'blf.K1' must be positive definite"},
       {R"({"constraints": {"alpha": 0.7}})", "'constraints.alpha' must lie in (0, 0.618034)"},
-      {R"({"constraints": {"tau_max": -5}})", "'tau_max' must be > 0 and finite, got -5"},
+      {R"({"constraints": {"tau_max": -5}})", "'constraints.tau_max' must be > 0 and finite, got -5"},
       {R"({"simulation": {"integrator": "rk45"}})", "unknown integrator 'rk45'"},
       {R"({"plant": {"model": "mujoco"}})", "plant.model: unknown plant 'mujoco'"},
       {R"({"plant": {"gravity": [0, -9.81]}})", "plant.gravity: must have 3 entries, got 2"},

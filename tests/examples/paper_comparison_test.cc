@@ -159,6 +159,29 @@ TEST_F(PaperComparisonTest, ReportsTheUrdfsJointLimits) {
                     HasSubstr("| τ (N·m) | shoulder [-5, 5], elbow [-5, 5] | yes | **no**: 'shoulder' = 13.94 at t = 0.0000 s")));
 }
 
+// The plant leaves <dynamics friction> out: a URDF that gives it describes another arm than the one run, and
+// the program says so (a user review: the plant check said "matches" and the runs were frictionless).
+TEST(PaperComparisonOptionsTest, FrictionTheUrdfGivesIsReportedAsNotModeled) {
+  const fs::path dir = TempDir("friction");
+  fs::create_directories(dir);
+  std::string urdf = ReadFile(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf");
+  const std::string damping = R"(<dynamics damping="5.3"/>)";
+  ASSERT_NE(urdf.find(damping), std::string::npos);
+  urdf.replace(urdf.find(damping), damping.size(), R"(<dynamics damping="5.3" friction="3"/>)");
+  std::ofstream(dir / "friction.urdf") << urdf;
+  std::ofstream(dir / "s.json") << R"({"plant": {"urdf": "friction.urdf"}})";
+  const Outcome run = Execute(fmt::format("--scenario {} --t-final 0.01 --no-plots --out {}", (dir / "s.json").string(),
+                                          (dir / "out").string()));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("plant check warning: joint shoulder (friction 3) has <dynamics friction>, which "
+                                    "the plant does not model"));
+  const json report = json::parse(ReadFile(dir / "out" / "report.json"));
+  EXPECT_FALSE(report["plant_check"]["matches"].get<bool>());
+  EXPECT_EQ(report["plant_check"]["unmodeled_friction"], json::array({"shoulder (friction 3)"}));
+  EXPECT_THAT(ReadFile(dir / "out" / "report.md"), HasSubstr("**Not modeled**: joint shoulder (friction 3)"));
+  fs::remove_all(dir);
+}
+
 TEST(PaperComparisonOptionsTest, TheAnalyticPlantHasNoUrdfLimits) {
   const fs::path dir = TempDir("analytic_limits");
   const Outcome run = Execute(fmt::format("--plant analytic --t-final 0.01 --no-plots --out {}", dir.string()));

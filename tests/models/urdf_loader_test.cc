@@ -575,6 +575,18 @@ TEST(UrdfLoaderTest, MimicJointIsRefused) {
                                                    HasSubstr("<mimic joint=\"other\">"), HasSubstr("not supported")));
 }
 
+// <dynamics friction> is not modeled, but it is read, so that a program can say the plant leaves it out.
+TEST(UrdfLoaderTest, FrictionIsReadAndANegativeOneRefused) {
+  OneJoint robot;
+  robot.extra = R"(<limit lower="-1" upper="1" effort="1" velocity="1"/><dynamics damping="0.5" friction="0.7"/>)";
+  EXPECT_EQ(UrdfModel::FromString(robot.Xml(), "friction.urdf").joints().at(0).friction, 0.7);
+  EXPECT_EQ(UrdfModel::FromString(OneJoint().Xml(), "none.urdf").joints().at(0).friction, 0.0);
+  robot.extra = R"(<limit lower="-1" upper="1" effort="1" velocity="1"/><dynamics friction="-2"/>)";
+  std::string path;
+  EXPECT_THAT(InvalidArgument(robot, &path),
+              AllOf(HasSubstr(path), HasSubstr("joint 'hinge': field <dynamics friction> is -2, must be >= 0")));
+}
+
 TEST(UrdfLoaderTest, NegativeDamping) {
   OneJoint robot;
   robot.extra = "<limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/><dynamics damping=\"-0.5\"/>";

@@ -307,6 +307,9 @@ TEST(SaturationTest, FactoryErrors) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("tau_max must be > 0 and finite, got -5")));
   EXPECT_THAT([] { Saturation::PaperInput(2, kInf); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("tau_max must be > 0 and finite, got inf")));
+  // The corner's norm overflowed and the search for a limit inside the ball never ended (a user review).
+  EXPECT_THAT([] { Saturation::PaperInput(2, 1e160); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("tau_max = 1e+160 is too large for 2 entries")));
   EXPECT_THAT([] { Saturation::PaperInput(0, 5.0); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("the size must be >= 1, got 0")));
   EXPECT_THAT([] { Saturation::NormBall(0, 1.0); },
