@@ -266,15 +266,25 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
     e2.emplace_back(row[0], row[e_column] * row[e_column] + row[e_column + 1] * row[e_column + 1]);
     result.rows.push_back(std::move(row));
   }
-  if (result.completed && (e2.empty() || e2.back().first < result.end_time)) {
-    diagram.EvalAllOutputs(context);
-    const Eigen::VectorXd& e = e_logger->get_input_port().Eval(diagram.GetSubsystemContext(*e_logger, context));
-    e2.emplace_back(result.end_time, e.squaredNorm());
+  // The final ‖e‖ is at end_time, as θ̂ is, also when the loggers' last sample is earlier (a horizon or a
+  // failure off the logging grid): a failed run's context is at its last accepted step, whose outputs can
+  // be computed; where they cannot, the last sample's stands. A run refused at its start logged nothing and
+  // has no tracking to report.
+  const bool logged = !e2.empty();
+  if ((result.completed || logged) && (!logged || e2.back().first < result.end_time)) {
+    try {
+      diagram.EvalAllOutputs(context);
+      const Eigen::VectorXd& e = e_logger->get_input_port().Eval(diagram.GetSubsystemContext(*e_logger, context));
+      e2.emplace_back(result.end_time, e.squaredNorm());
+    } catch (const std::exception&) {
+      if (result.completed) throw;
+    }
   }
-  // A failed run's final ‖e‖ is its last sample's; the RMS weighs each sample by the time it covers
-  // (trapezoids), so that uneven samples (one per step of an adaptive integrator) are not over-counted.
+  // The RMS weighs each sample by the time it covers (trapezoids), so that uneven samples (one per step of
+  // an adaptive integrator) are not over-counted.
   if (!e2.empty()) {
     result.final_norm_e = std::sqrt(e2.back().second);
+    result.final_e_time = e2.back().first;
     double integral = 0;
     for (size_t k = 1; k < e2.size(); ++k) integral += 0.5 * (e2[k].second + e2[k - 1].second) * (e2[k].first - e2[k - 1].first);
     const double span = e2.back().first - e2.front().first;

@@ -81,8 +81,10 @@ struct RunResult {
   /// when at an accepted step's state (an rk4 step's first stage, or the initial state by rounding), which
   /// the monitors then saw too: the simulator leaves the context, and end_time, at the last accepted step.
   bool breach_at_stage() const { return barrier_breach && barrier_breach->time != end_time; }
-  /// ‖e‖ at end_time (a failed run: at its last logged sample) and its RMS over time; set when has_tracking.
+  /// ‖e‖ at end_time (at final_e_time: a failed run's at its last logged sample if its outputs at end_time
+  /// cannot be computed) and its RMS over time; set when has_tracking.
   double final_norm_e = 0, rms_norm_e = 0;
+  double final_e_time = 0;  ///< s: when final_norm_e holds (end_time unless its outputs could not be computed)
   bool has_tracking = false;  ///< false when nothing was logged (a run refused at its start)
   /// The controller's θ̂ = [p̂3, f̂d1, f̂d2] at end_time (a failed run: its last accepted step).
   Eigen::VectorXd final_theta_hat;

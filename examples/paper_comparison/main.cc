@@ -10,6 +10,7 @@
 
 #include <cerrno>
 #include <cctype>
+#include <cfloat>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -70,7 +71,10 @@ Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
     char* end = nullptr;
     errno = 0;
     const double v = std::strtod(item.c_str(), &end);
-    if (item.empty() || end == item.c_str() || *end != '\0' || errno != 0 || !std::isfinite(v)) throw bad();
+    // ERANGE with a result of at most DBL_MIN is an underflow (1e-320 is a subnormal, 0 for any purpose
+    // here), not the overflow that strtod also reports with ERANGE.
+    const bool overflow = errno == ERANGE && !(std::abs(v) <= DBL_MIN);
+    if (item.empty() || end == item.c_str() || *end != '\0' || overflow || !std::isfinite(v)) throw bad();
     values.push_back(v);
   }
   if (values.size() != 2) throw bad();
@@ -92,6 +96,7 @@ json ControllerJson(const RunResult& r) {
   c["max_norm_qdot"] = norm(r.qdot);
   c["max_norm_tau"] = norm(r.tau);
   c["final_norm_e"] = r.has_tracking ? json(r.final_norm_e) : json(nullptr);
+  c["final_e_time"] = r.has_tracking ? json(r.final_e_time) : json(nullptr);
   c["rms_norm_e"] = r.has_tracking ? json(r.rms_norm_e) : json(nullptr);
   c["final_theta_hat"] = std::vector<double>(r.final_theta_hat.data(), r.final_theta_hat.data() + r.final_theta_hat.size());
   c["satisfied"] = {{"r", r.satisfied_r()}, {"q", r.satisfied_q()}, {"qdot", r.satisfied_qdot()}, {"tau", r.satisfied_tau()}};
@@ -150,6 +155,10 @@ json UrdfLimitsJson(const kappa::diagrams::UrdfLimitsResult& u) {
 
 std::string Yes(bool b) { return b ? "yes" : "**no**"; }
 
+// Four decimals, or four digits for a value too large for that to read (a diverged run's ‖τ‖ of 1e106
+// printed as 107 digits).
+std::string Decimals4(double x) { return std::abs(x) < 1e6 ? fmt::format("{:.4f}", x) : fmt::format("{:.4g}", x); }
+
 // One line on how the plant compares with the controllers' model, for stderr and report.md.
 std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
   if (c.dynamics_match()) {
@@ -192,11 +201,11 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
       } else if ((r->*record).samples == 0) {
         line += " – | **no** |";  // never checked: the run was refused at its start
       } else if (record == &RunResult::r && r->barrier_breach) {
-        line += fmt::format(" {:.4f} | **no**: ‖r‖ = {:.4f} at t = {:.4f} s, {} |", (r->*record).max_norm,
+        line += fmt::format(" {} | **no**: ‖r‖ = {:.4f} at t = {:.4f} s, {} |", Decimals4((r->*record).max_norm),
                             r->barrier_breach->norm_r, r->barrier_breach->time,
                             r->breach_at_stage() ? "an integrator stage" : "an accepted step");
       } else {
-        line += fmt::format(" {:.4f} | {} |", (r->*record).max_norm, Yes((r->*held)()));
+        line += fmt::format(" {} | {} |", Decimals4((r->*record).max_norm), Yes((r->*held)()));
       }
     }
     md += line + "\n";
@@ -243,7 +252,14 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   auto value = [](const RunResult* r, double RunResult::*field) {
     return r && r->has_tracking ? fmt::format("{:.3e}", r->*field) : std::string("–");
   };
-  md += fmt::format("| final ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::final_norm_e), value(classical, &RunResult::final_norm_e));
+  const auto at = [](const RunResult* r) { return r ? fmt::format("{:.4f}", r->end_time) : std::string("–"); };
+  md += fmt::format("| end of the run: t (s), where θ̂ and the final ‖e‖ are taken | {} | {} |\n", at(blf), at(classical));
+  const auto final_e = [&](const RunResult* r) {
+    std::string text = value(r, &RunResult::final_norm_e);
+    if (r && r->has_tracking && r->final_e_time != r->end_time) text += fmt::format(" (at t = {:.4f} s)", r->final_e_time);
+    return text;
+  };
+  md += fmt::format("| final ‖e‖ (rad) | {} | {} |\n", final_e(blf), final_e(classical));
   md += fmt::format("| RMS ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::rms_norm_e), value(classical, &RunResult::rms_norm_e));
   const auto theta_hat = [](const RunResult* r) {
     if (r == nullptr || r->final_theta_hat.size() != 3) return std::string("–");

@@ -3,7 +3,8 @@
 
 fig1 ||r|| with kappa, fig2 e, fig3 q with q_d, fig4 qdot with qdot_d and the velocity bound,
 fig5 tau with tau_max (and the per-joint limit tau_max/sqrt(n)). Both controllers on each figure.
-Beyond the paper's five, fig6 the parameter estimates theta_hat with the arm's true theta (--theta).
+Beyond the paper's five, fig6 the parameter estimates theta_hat with the analytic arm's theta (--theta), the
+true one for the paper's URDF.
 Uses matplotlib from Debian (python3-matplotlib), headless.
 """
 import argparse
@@ -151,7 +152,8 @@ def main():
     for i, ax in enumerate(axes):
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "theta_hat")[i], color=col, ls=ls, label=l))
         if theta:
-            ax.axhline(theta[i], color="k", ls=":", label=f"true {theta[i]:g}")
+            # The analytic arm's parameters: the true ones of the paper's URDF, not of another arm's.
+            ax.axhline(theta[i], color="k", ls=":", label=f"analytic arm {theta[i]:g}")
         ax.set(ylabel=names[i])
         ax.legend(fontsize=8)
     axes[0].set_title("Fig. 6 — estimates of the unknown parameters θ (not in the paper)")

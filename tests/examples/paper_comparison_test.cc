@@ -350,6 +350,32 @@ TEST(PaperComparisonOptionsTest, AFailedRunExitsOneAndStillWritesItsReport) {
   fs::remove_all(dir);
 }
 
+// A run that fails between two log samples (the README's breach, at 2.806 s with samples every 10 ms): the
+// report's final ‖e‖ is at the run's end, where θ̂ is taken, not at the last sample 6 ms before it (a user
+// review found the two rows of one table 6 ms apart, neither saying when). The table says when.
+TEST(PaperComparisonOptionsTest, AFailedRunsFinalErrorIsAtItsEndAsThetaHatIs) {
+  const fs::path dir = TempDir("failed_end");
+  const Outcome run = Execute("--q0 0,2 --qdot0 0,0 --controller blf --plant analytic --no-plots --t-final 3 --out " +
+                              dir.string());
+  ASSERT_EQ(run.exit_code, 1) << run.output;
+  const json blf = json::parse(ReadFile(dir / "report.json"))["controllers"]["blf"];
+  ASSERT_FALSE(blf["completed"].get<bool>());
+  const double end = blf["end_time"].get<double>();
+  EXPECT_NEAR(end, 2.806, 1e-9);
+  EXPECT_EQ(blf["final_e_time"].get<double>(), end);
+  EXPECT_THAT(ReadFile(dir / "report.md"),
+              HasSubstr("| end of the run: t (s), where θ̂ and the final ‖e‖ are taken | 2.8060 | – |"));
+  fs::remove_all(dir);
+}
+
+// A subnormal initial value is a number (strtod's ERANGE for it is an underflow, not an overflow).
+TEST(PaperComparisonOptionsTest, ASubnormalInitialValueIsANumber) {
+  const fs::path dir = TempDir("subnormal");
+  const Outcome run = Execute("--qdot0 1e-320,0 --plant analytic --no-plots --t-final 0.01 --out " + dir.string());
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  fs::remove_all(dir);
+}
+
 // Command-line options apply before the scenario is validated: a file whose horizon is shorter than the
 // default dt was refused before --dt could apply.
 TEST(PaperComparisonOptionsTest, OptionsCanMendAScenarioFile) {
