@@ -82,6 +82,10 @@ void Scenario::Validate() const {
   RequirePositive("simulation.t_final", t_final);
   RequirePositive("simulation.dt", dt);
   RequirePositive("simulation.rtol", rtol);
+  if (!(rtol < 1)) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'simulation.rtol' must be < 1 (a relative error of 100% or more controls nothing), got {}", rtol));
+  }
   RequirePositive("simulation.atol", atol);
   RequirePositive("simulation.max_step", max_step);
   if (!(log_period >= 0) || !std::isfinite(log_period)) {
@@ -122,7 +126,7 @@ void Scenario::Validate() const {
   if (log_period == 0 && steps > kMaxLogSamples) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'simulation.log_period' = 0 logs every step: '{}' = {} s over 'simulation.t_final' = {} s would "
-        "log {}{:.3g} samples per logger; at most {:.0e}",
+        "log {}{:.3g} samples per logger; at most {:.0e} (~3 GB of logs in memory)",
         step_field, step, t_final, fixed ? "" : "at least ", steps, kMaxLogSamples));
   }
   // Logging happens at exact times k·log_period: between the steps of a fixed-step integrator, it cut them
@@ -141,7 +145,7 @@ void Scenario::Validate() const {
   if (log_period > 0 && t_final / log_period > kMaxLogSamples) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'simulation.log_period' = {} s over 'simulation.t_final' = {} s would log {:.3g} samples per "
-        "logger; at most {:.0e}",
+        "logger; at most {:.0e} (~3 GB of logs in memory)",
         log_period, t_final, t_final / log_period, kMaxLogSamples));
   }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");

@@ -703,9 +703,12 @@ UrdfModel UrdfModel::FromString(const std::string& urdf_xml, const std::string& 
   if (robot == nullptr || !parsed.model) {
     std::string xml_error;
     if (doc.Error()) {
-      // TinyXML gives no position (row 0) for an error at the end of the text, such as a file cut short.
-      xml_error = doc.ErrorRow() > 0 ? fmt::format(" (XML error at line {}, column {}: {})", doc.ErrorRow(),
-                                                   doc.ErrorCol(), doc.ErrorDesc())
+      // TinyXML gives no position (row 0) for an error at the end of the text, such as a file cut short, and
+      // none for a text with no element at all, which is not XML ("not xml" was asked if it was cut short).
+      xml_error = doc.ErrorId() == TiXmlBase::TIXML_ERROR_DOCUMENT_EMPTY
+                      ? fmt::format(" (XML error: {}: no element in the text; is it an XML file?)", doc.ErrorDesc())
+                  : doc.ErrorRow() > 0 ? fmt::format(" (XML error at line {}, column {}: {})", doc.ErrorRow(),
+                                                     doc.ErrorCol(), doc.ErrorDesc())
                                      : fmt::format(" (XML error at the end of the text: {}; is the file cut short?)",
                                                    doc.ErrorDesc());
     }

@@ -386,8 +386,22 @@ int main(int argc, char** argv) {
   std::string scenario_file, q0_text, qdot0_text, plant, integrator, controller = "both";
   std::optional<double> t_final, dt, rtol, atol, log_period;
   bool print_scenario = false, no_plots = false;
-  app.add_option("--out", out_dir, "output folder")->capture_default_str();
-  app.add_option("--scenario", scenario_file, "scenario JSON (the schema --print-scenario prints)");
+  // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
+  // made a folder named --no-plots and drew the plots. A path never starts with "--" by accident.
+  const auto path_value = [](const char* what) {
+    return CLI::Validator(
+        [what](std::string& value) -> std::string {
+          if (value.rfind("--", 0) == 0) {
+            return fmt::format("got '{}', which reads as an option, not a {} (for one of that name, write ./{})", value,
+                               what, value);
+          }
+          return "";
+        },
+        "PATH");
+  };
+  app.add_option("--out", out_dir, "output folder")->capture_default_str()->check(path_value("folder"));
+  app.add_option("--scenario", scenario_file, "scenario JSON (the schema --print-scenario prints)")
+      ->check(path_value("file"));
   app.add_option("--t-final", t_final, "simulated horizon, s");
   app.add_option("--q0", q0_text, "initial joint angles 'a,b' (rad)");
   app.add_option("--qdot0", qdot0_text, "initial joint rates 'a,b' (rad/s)");
@@ -419,7 +433,7 @@ int main(int argc, char** argv) {
     // An option given an empty value ("--scenario $UNSET") was taken as not given: the defaults ran.
     const std::pair<const char*, const std::string*> texts[] = {{"--scenario", &scenario_file}, {"--q0", &q0_text},
                                                                 {"--qdot0", &qdot0_text},     {"--plant", &plant},
-                                                                {"--integrator", &integrator}};
+                                                                {"--integrator", &integrator}, {"--out", &out_dir}};
     for (const auto& [option, text] : texts) {
       if (app.count(option) > 0 && text->empty()) throw BadInput(fmt::format("{}: empty value", option));
     }
@@ -587,7 +601,9 @@ int main(int argc, char** argv) {
       });
       kappa::diagrams::WriteRunCsv(run, path(name + ".csv"));
       if (!run.completed) {
-        std::cerr << fmt::format("paper_comparison: {} run failed at t = {:.6g} s: {}\n", name, run.end_time, run.failure);
+        // end_time is the last accepted step's; the failure may be at a stage past it, at its own time.
+        std::cerr << fmt::format("paper_comparison: {} run failed at t = {:.6g} s (its last accepted step): {}\n", name,
+                                 run.end_time, run.failure);
         exit_code = 1;
       }
       runs.push_back(std::move(run));
@@ -635,6 +651,12 @@ int main(int argc, char** argv) {
         const std::string name = kappa::diagrams::ToString(r.controller);
         plot.push_back("--" + name);
         plot.push_back(path(name + ".csv"));
+        // A failed run's curves end at its failure: fig1 marks where, and the breach if there was one.
+        if (!r.completed) {
+          plot.push_back("--" + name + "-failed");
+          plot.push_back(r.barrier_breach ? fmt::format("{:.17g},{:.17g}", r.barrier_breach->time, r.barrier_breach->norm_r)
+                                          : fmt::format("{:.17g}", r.end_time));
+        }
       }
       if (RunProgram(plot) != 0) {
         std::cerr << "paper_comparison: drawing the figures failed (command: " << CommandLine(plot) << ")\n";

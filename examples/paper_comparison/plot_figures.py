@@ -4,7 +4,7 @@
 fig1 ||r|| with kappa, fig2 e, fig3 q with q_d, fig4 qdot with qdot_d and the velocity bound,
 fig5 tau with tau_max (and the per-joint limit tau_max/sqrt(n)). Both controllers on each figure.
 Beyond the paper's five, fig6 the parameter estimates theta_hat with the analytic arm's theta (--theta), the
-true one for the paper's URDF.
+true one for the paper's URDF. A failed run (--blf-failed / --classical-failed) is marked on fig1.
 Uses matplotlib from Debian (python3-matplotlib), headless.
 """
 import argparse
@@ -67,6 +67,9 @@ def main():
     p.add_argument("--beta2", type=float, required=True)
     p.add_argument("--tau-max", type=float, required=True)
     p.add_argument("--theta", help="the arm's true parameters, comma-separated (drawn on fig6)")
+    for key in ("blf", "classical"):
+        p.add_argument(f"--{key}-failed", metavar="T[,NORM_R]",
+                       help=f"the {key} run failed at T (a barrier breach: where, with its ||r||); marked on fig1")
     a = p.parse_args()
     runs = {k: read(v) for k, v in (("blf", a.blf), ("classical", a.classical)) if v}
     if not runs:
@@ -77,11 +80,26 @@ def main():
             label, color, ls = STYLE[key]
             draw(cols, label, color, ls)
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(7, 4.6))
     each(lambda c, l, col, ls: ax.plot(c["t"], norm(joints(c, "r")), color=col, ls=ls, label=l))
     ax.axhline(a.kappa, color="k", ls=":", label=f"barrier κ = {a.kappa:.4f}")
+    # A failed run's curve just ends: say where and why, so that it does not read as a run that held.
+    for key in ("blf", "classical"):
+        failed = getattr(a, f"{key}_failed")
+        if not failed:
+            continue
+        label, color, _ = STYLE[key]
+        values = [float(v) for v in failed.split(",")]
+        ax.axvline(values[0], color=color, ls="--", lw=0.8)
+        if len(values) > 1:
+            ax.plot([values[0]], [values[1]], "x", color=color, ms=9, mew=2,
+                    label=f"{label}: barrier breached, ‖r‖ = {values[1]:.4f} at t = {values[0]:.4f} s")
+        else:
+            ax.plot([], [], color=color, ls="--", lw=0.8, label=f"{label}: run failed at t = {values[0]:.4f} s")
     ax.set(xlabel="time (s)", ylabel="‖r‖ (rad/s)", title="Fig. 1 — filtered tracking error norm")
-    ax.legend()
+    # Below the axes: inside, it hid the curves' ends near the barrier, where a breach is marked.
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
+    fig.subplots_adjust(bottom=0.28)
     save(fig, a.out, "fig1_filtered_error.png")
 
     n = len(joints(next(iter(runs.values())), "q"))

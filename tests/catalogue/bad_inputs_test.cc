@@ -1209,10 +1209,13 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"simulation": {"t_final": 1, "dt": 2}})")),
       Throws<IA>("scenario_rtol_zero", {"'simulation.rtol' must be > 0 and finite, got 0"},
                  ScenarioText(R"({"simulation": {"rtol": 0}})")),
+      // Accepted before without a word (a user review): max_step alone then set the steps.
+      Throws<IA>("scenario_rtol_one_or_more", {"'simulation.rtol' must be < 1", "got 100"},
+                 ScenarioText(R"({"simulation": {"rtol": 100, "integrator": "dopri5"}})")),
       Throws<IA>("scenario_log_period_negative", {"'simulation.log_period' must be >= 0", "got -0.01"},
                  ScenarioText(R"({"simulation": {"log_period": -0.01}})")),
       Throws<IA>("scenario_log_period_too_many_samples",
-                 {"'simulation.log_period' = 1e-12 s over 'simulation.t_final' = 5 s would log 5e+12 samples", "at most 1e+08"},
+                 {"'simulation.log_period' = 1e-12 s over 'simulation.t_final' = 5 s would log 5e+12 samples", "at most 1e+07"},
                  ScenarioText(R"({"simulation": {"log_period": 1e-12, "t_final": 5, "integrator": "dopri5"}})")),
       // Error control takes at least t_final / max_step steps: 1e-11 was accepted, 1e11 steps, no end.
       Throws<IA>("scenario_max_step_too_many_steps",
@@ -1220,7 +1223,7 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"simulation": {"integrator": "dopri5", "max_step": 1e-11, "t_final": 1}})")),
       Throws<IA>("scenario_per_step_log_error_controlled_too_many_samples",
                  {"'simulation.log_period' = 0 logs every step: 'simulation.max_step' = 1e-07 s",
-                  "would log at least 1e+09 samples per logger; at most 1e+08"},
+                  "would log at least 1e+09 samples per logger; at most 1e+07"},
                  ScenarioText(R"({"simulation": {"integrator": "bs3", "log_period": 0, "max_step": 1e-7, "t_final": 100}})")),
       // Was reported as "'simulation.integrator': ... min_step 1e-12 exceeds max_step 1e-13".
       Throws<IA>("scenario_max_step_below_min_step",
@@ -1244,7 +1247,7 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"simulation": {"dt": 1e-300, "t_final": 10}})")),
       // Per-step logging had no cap: 1e9 samples per logger, then a bare std::bad_alloc.
       Throws<IA>("scenario_per_step_log_too_many_samples",
-                 {"'simulation.log_period' = 0 logs every step", "would log 1e+09 samples per logger; at most 1e+08"},
+                 {"'simulation.log_period' = 0 logs every step", "would log 1e+09 samples per logger; at most 1e+07"},
                  ScenarioText(R"({"simulation": {"log_period": 0, "t_final": 1e6, "dt": 0.001}})")),
       Throws<IA>("scenario_duplicate_key", {"scenario 'bad.json': simulation.t_final: duplicate key"},
                  ScenarioText(R"({"simulation": {"t_final": 5, "dt": 0.001, "t_final": 7}})")),
@@ -1448,6 +1451,10 @@ std::vector<ExampleRow> ExampleRows() {
       {"cli_out_under_proc", "--out /proc/kappa_no/out", 2, {"--out: cannot create folder '/proc/kappa_no/out'"}},
       {"cli_out_below_a_file", "--out {dir}/file/out", 2, {"--out: cannot create folder", "file/out"}, {{"file", "x"}}},
       {"cli_out_is_a_file", "--out {dir}/file", 2, {"--out: cannot create folder"}, {{"file", "x"}}},
+      // CLI11 took the next option as the value: a folder named --no-plots, and plots drawn (a user review).
+      {"cli_out_an_option_name", "--out --no-plots", 2, {"--out", "got '--no-plots', which reads as an option"}},
+      {"cli_out_empty", "--out ''", 2, {"--out: empty value"}},
+      {"cli_scenario_an_option_name", "--scenario --out {out}", 2, {"--scenario", "got '--out', which reads as an option"}},
       {"cli_scenario_missing", "--scenario /nonexistent.json --out {out}", 2, {"'/nonexistent.json' cannot be read"}},
       {"cli_scenario_malformed", "--scenario {dir}/s.json --out {out}", 2, {"s.json': malformed JSON"}, {{"s.json", "{"}}},
       {"cli_scenario_unknown_key", "--scenario {dir}/s.json --out {out}", 2, {"plant.mass: unknown key"},
@@ -1661,7 +1668,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 306u) << "update the count when adding rows";
+  EXPECT_EQ(count, 310u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -355,9 +355,11 @@ TEST(PaperComparisonOptionsTest, AFailedRunExitsOneAndStillWritesItsReport) {
 // review found the two rows of one table 6 ms apart, neither saying when). The table says when.
 TEST(PaperComparisonOptionsTest, AFailedRunsFinalErrorIsAtItsEndAsThetaHatIs) {
   const fs::path dir = TempDir("failed_end");
-  const Outcome run = Execute("--q0 0,2 --qdot0 0,0 --controller blf --plant analytic --no-plots --t-final 3 --out " +
-                              dir.string());
+  const Outcome run = Execute("--q0 0,2 --qdot0 0,0 --controller blf --plant analytic --t-final 3 --out " + dir.string());
   ASSERT_EQ(run.exit_code, 1) << run.output;
+  // The figures are drawn, fig1 with the breach marked (the plotting script is given where).
+  EXPECT_THAT(run.output, ::testing::Not(HasSubstr("drawing the figures failed")));
+  EXPECT_TRUE(fs::exists(dir / "fig1_filtered_error.png"));
   const json blf = json::parse(ReadFile(dir / "report.json"))["controllers"]["blf"];
   ASSERT_FALSE(blf["completed"].get<bool>());
   const double end = blf["end_time"].get<double>();

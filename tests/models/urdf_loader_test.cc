@@ -215,6 +215,12 @@ TEST(UrdfLoaderTest, MalformedXmlCarriesUrdfdomsMessageAndPrintsNothing) {
   EXPECT_THAT(LoadError<std::invalid_argument>(xml, &path),
               AllOf(HasSubstr("XML error at the end of the text"), HasSubstr("is the file cut short?"),
                     ::testing::Not(HasSubstr("line 0"))));
+  // Text with no element at all is not XML, not a file cut short (a user review).
+  for (const char* text : {"not xml", ""}) {
+    EXPECT_THAT(LoadError<std::invalid_argument>(text, &path),
+                AllOf(HasSubstr("no element in the text; is it an XML file?"), ::testing::Not(HasSubstr("cut short"))))
+        << "'" << text << "'";
+  }
 }
 
 TEST(UrdfLoaderTest, UrdfdomDiagnosisIsPassedOn) {
