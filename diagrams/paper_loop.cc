@@ -313,7 +313,11 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
   const std::unique_ptr<System> plant = MakePlant(s, arm);
   PlantModelCheck check;
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) {
-    for (const auto& joint : simbody->model().joints()) {
+    const auto& joints = simbody->model().joints();
+    for (size_t i = 0; i < joints.size(); ++i) {
+      if (joints[i].type == "prismatic") check.prismatic_coordinates.push_back(static_cast<int>(i));
+    }
+    for (const auto& joint : joints) {
       if (joint.type != "revolute" && joint.type != "continuous") {
         check.non_revolute_joints.push_back(fmt::format("{} ({})", joint.name, joint.type));
       }

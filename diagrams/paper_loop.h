@@ -129,6 +129,8 @@ struct PlantModelCheck {
   /// "name (type)" for each plant joint that is not revolute or continuous: the report's rad, rad/s and
   /// N·m are then m, m/s and N for it.
   std::vector<std::string> non_revolute_joints;
+  /// The coordinates (0-based) of prismatic joints, whose units are m, m/s and N.
+  std::vector<int> prismatic_coordinates;
   /// "name (friction f)" for each plant joint whose URDF gives `<dynamics friction>` > 0: the plant does not
   /// model it, so the runs are of a frictionless arm that the file does not describe.
   std::vector<std::string> unmodeled_friction;

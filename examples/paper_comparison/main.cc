@@ -644,6 +644,13 @@ int main(int argc, char** argv) {
                                        "--beta1", fmt::format("{:.17g}", scenario.design.beta1),
                                        "--beta2", fmt::format("{:.17g}", scenario.design.beta2),
                                        "--tau-max", fmt::format("{:.17g}", scenario.design.tau_max)};
+      if (!plant_check->prismatic_coordinates.empty()) {
+        // Their axes are in m, m/s and N, not rad, rad/s and N·m.
+        std::string list;
+        for (int i : plant_check->prismatic_coordinates) list += fmt::format("{}{}", list.empty() ? "" : ",", i + 1);
+        plot.push_back("--prismatic");
+        plot.push_back(list);
+      }
       const Eigen::VectorXd theta = TrueTheta();
       plot.push_back("--theta");
       plot.push_back(fmt::format("{:.17g},{:.17g},{:.17g}", theta[0], theta[1], theta[2]));

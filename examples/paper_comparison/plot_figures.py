@@ -67,10 +67,18 @@ def main():
     p.add_argument("--beta2", type=float, required=True)
     p.add_argument("--tau-max", type=float, required=True)
     p.add_argument("--theta", help="the arm's true parameters, comma-separated (drawn on fig6)")
+    p.add_argument("--prismatic", default="", help="1-based joints that are prismatic (units m, m/s, N)")
     for key in ("blf", "classical"):
         p.add_argument(f"--{key}-failed", metavar="T[,NORM_R]",
                        help=f"the {key} run failed at T (a barrier breach: where, with its ||r||); marked on fig1")
     a = p.parse_args()
+    prismatic = {int(i) - 1 for i in a.prismatic.split(",") if i}
+
+    def unit(i, revolute, linear):
+        return linear if i in prismatic else revolute
+
+    def norm_unit(revolute, linear):
+        return f"{revolute}, {linear}" if prismatic else revolute
     runs = {k: read(v) for k, v in (("blf", a.blf), ("classical", a.classical)) if v}
     if not runs:
         sys.exit("plot_figures: give --blf and/or --classical CSV files")
@@ -96,7 +104,7 @@ def main():
                     label=f"{label}: barrier breached, ‖r‖ = {values[1]:.4f} at t = {values[0]:.4f} s")
         else:
             ax.plot([], [], color=color, ls="--", lw=0.8, label=f"{label}: run failed at t = {values[0]:.4f} s")
-    ax.set(xlabel="time (s)", ylabel="‖r‖ (rad/s)", title="Fig. 1 — filtered tracking error norm")
+    ax.set(xlabel="time (s)", ylabel=f"‖r‖ ({norm_unit('rad/s', 'm/s')})", title="Fig. 1 — filtered tracking error norm")
     # Below the axes: inside, it hid the curves' ends near the barrier, where a breach is marked.
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
     fig.subplots_adjust(bottom=0.28)
@@ -106,7 +114,7 @@ def main():
     fig, axes = plt.subplots(n, 1, figsize=(7, 2.6 * n), sharex=True)
     for i, ax in enumerate(axes):
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "e")[i], color=col, ls=ls, label=l))
-        ax.set(ylabel=f"e{i + 1} (rad)")
+        ax.set(ylabel=f"e{i + 1} ({unit(i, 'rad', 'm')})")
         ax.axhline(0, color="0.6", lw=0.5)
     axes[0].set_title("Fig. 2 — tracking error e = q − q_d")
     axes[-1].set(xlabel="time (s)")
@@ -121,7 +129,7 @@ def main():
     for i, ax in enumerate(axes):
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "q")[i], color=col, ls=ls, label=l))
         ax.plot(first["t"], joints(first, "q_d")[i], color="k", ls=":", label="reference q_d")
-        ax.set(ylabel=f"q{i + 1} (rad)")
+        ax.set(ylabel=f"q{i + 1} ({unit(i, 'rad', 'm')})")
     axes[0].set_title(f"Fig. 3 — joint positions (bound ‖q‖ < β₁ = {a.beta1})")
     axes[-1].set(xlabel="time (s)")
     axes[0].legend(fontsize=8)
@@ -132,11 +140,11 @@ def main():
         ax = axes[i]
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "qdot")[i], color=col, ls=ls, label=l))
         ax.plot(first["t"], joints(first, "qdot_d")[i], color="k", ls=":", label="reference q̇_d")
-        ax.set(ylabel=f"q̇{i + 1} (rad/s)")
+        ax.set(ylabel=f"q̇{i + 1} ({unit(i, 'rad/s', 'm/s')})")
     ax = axes[n]
     each(lambda c, l, col, ls: ax.plot(c["t"], norm(joints(c, "qdot")), color=col, ls=ls, label=l))
     ax.axhline(a.beta2, color="k", ls=":", label=f"bound β₂ = {a.beta2}")
-    ax.set(ylabel="‖q̇‖ (rad/s)", xlabel="time (s)")
+    ax.set(ylabel=f"‖q̇‖ ({norm_unit('rad/s', 'm/s')})", xlabel="time (s)")
     ax.legend(fontsize=8)
     axes[0].set_title("Fig. 4 — joint velocities")
     axes[0].legend(fontsize=8)
@@ -149,11 +157,11 @@ def main():
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "tau")[i], color=col, ls=ls, label=l))
         for s in (1, -1):
             ax.axhline(s * limit, color="0.4", ls=":", lw=0.8)
-        ax.set(ylabel=f"τ{i + 1} (N·m)")
+        ax.set(ylabel=f"τ{i + 1} ({unit(i, 'N·m', 'N')})")
     ax = axes[n]
     each(lambda c, l, col, ls: ax.plot(c["t"], norm(joints(c, "tau")), color=col, ls=ls, label=l))
     ax.axhline(a.tau_max, color="k", ls=":", label=f"τ_max = {a.tau_max}")
-    ax.set(ylabel="‖τ‖ (N·m)", xlabel="time (s)")
+    ax.set(ylabel=f"‖τ‖ ({norm_unit('N·m', 'N')})", xlabel="time (s)")
     ax.legend(fontsize=8)
     axes[0].set_title(f"Fig. 5 — control input (per joint ±τ_max/√n = ±{limit:.3f})")
     axes[0].legend(fontsize=8)

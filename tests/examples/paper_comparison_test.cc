@@ -204,9 +204,12 @@ TEST(PaperComparisonOptionsTest, AnotherArmsUrdfIsReportedAsAModelError) {
   urdf.replace(urdf.find(revolute), revolute.size(), R"(<joint name="elbow" type="prismatic">)");
   std::ofstream(dir / "slider.urdf") << urdf;
   std::ofstream(dir / "s.json") << R"({"plant": {"urdf": "slider.urdf"}})";
-  const Outcome run = Execute(fmt::format("--scenario {} --t-final 0.01 --no-plots --out {}", (dir / "s.json").string(),
+  const Outcome run = Execute(fmt::format("--scenario {} --t-final 0.01 --out {}", (dir / "s.json").string(),
                                           (dir / "out").string()));
   EXPECT_EQ(run.exit_code, 0) << run.output;
+  // The figures are drawn with the prismatic joint's axes in m, m/s and N (the plot script is told which).
+  EXPECT_THAT(run.output, ::testing::Not(HasSubstr("drawing the figures failed")));
+  EXPECT_TRUE(fs::exists(dir / "out" / "fig3_position.png"));
   EXPECT_THAT(run.output, HasSubstr("paper_comparison: plant check warning: the plant's qddot differs from the "
                                     "controllers' model"));
   EXPECT_THAT(run.output, HasSubstr("joint elbow (prismatic) is not revolute: its q, qdot and tau are in m, m/s and N"));
