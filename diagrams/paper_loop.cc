@@ -347,24 +347,8 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
               x << q, qdot;
               context->SetContinuousState(x);
               context->FixInputPortValue(tau_port.get_index(), tau);
-              try {
-                plant->CalcTimeDerivatives(*context, xdot);
-                arm->CalcForwardDynamics(q, qdot, tau, model_qddot);
-              } catch (const std::exception& e) {
-                // The grid spans the constraint set: huge bounds give states whose dynamics overflow.
-                throw std::invalid_argument(fmt::format(
-                    "plant check: the dynamics at q = [{:g}, {:g}], qdot = [{:g}, {:g}], tau = [{:g}, {:g}] (a point of "
-                    "the set that 'constraints.beta1', 'constraints.beta2' and 'constraints.tau_max' bound) cannot "
-                    "be computed: {}",
-                    q1, q2, v1, v2, t1, t2, e.what()));
-              }
-              if (!model_qddot.allFinite()) {
-                throw std::invalid_argument(fmt::format(
-                    "plant check: the model's qddot at q = [{:g}, {:g}], qdot = [{:g}, {:g}], tau = [{:g}, {:g}] (a point "
-                    "of the set that 'constraints.beta1', 'constraints.beta2' and 'constraints.tau_max' bound) is not "
-                    "finite",
-                    q1, q2, v1, v2, t1, t2));
-              }
+              plant->CalcTimeDerivatives(*context, xdot);
+              arm->CalcForwardDynamics(q, qdot, tau, model_qddot);
               const double difference = (xdot.tail<2>() - model_qddot).cwiseAbs().maxCoeff();
               check.max_model_qddot = std::max(check.max_model_qddot, model_qddot.cwiseAbs().maxCoeff());
               if (check.samples == 0 || difference > check.max_difference) {

@@ -60,7 +60,7 @@ void Scenario::Validate() const {
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(fmt::format("scenario: 'reference': {}", e.what()));
   }
-  design.Validate("constraints.");
+  design.Validate("constraints.", "scenario");
   if (!(design.alpha < systems::BlfAlphaUpperLimit())) {
     throw std::invalid_argument(fmt::format("scenario: 'constraints.alpha' must lie in (0, {:.6f}), got {}",
                                             systems::BlfAlphaUpperLimit(), design.alpha));
@@ -82,10 +82,6 @@ void Scenario::Validate() const {
   RequirePositive("simulation.t_final", t_final);
   RequirePositive("simulation.dt", dt);
   RequirePositive("simulation.rtol", rtol);
-  if (!(rtol < 1)) {
-    throw std::invalid_argument(fmt::format(
-        "scenario: 'simulation.rtol' must be < 1 (a relative error of 100% or more controls nothing), got {}", rtol));
-  }
   RequirePositive("simulation.atol", atol);
   RequirePositive("simulation.max_step", max_step);
   if (!(log_period >= 0) || !std::isfinite(log_period)) {
@@ -104,6 +100,10 @@ void Scenario::Validate() const {
     throw std::invalid_argument(fmt::format("scenario: 'simulation.integrator': {}", e.what()));
   }
   const bool fixed = !made->is_error_controlled();
+  if (!fixed && !(rtol < 1)) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'simulation.rtol' must be < 1 (a relative error of 100% or more controls nothing), got {}", rtol));
+  }
   if (!fixed && max_step < min_step) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'simulation.max_step' must be >= {} s (the smallest step error control may take), got {}", min_step,

@@ -47,10 +47,10 @@ struct Scenario {
   double atol = 1e-10;
   double max_step = 1e-2;    ///< s, error-controlled integrators
   double log_period = 1e-2;  ///< s; 0 logs every step; t_final / log_period at most kMaxLogSamples
-  /// A sample of the BLF loop's loggers holds 28 numbers (~0.3 kB in memory with each logger's times, ~0.5 kB
-  /// of CSV): 1e7 of them take ~3 GB and ~5 GB. (1e8 passed, and runs that needed ~25 GB on a 24 GB
-  /// machine were accepted.)
-  static constexpr double kMaxLogSamples = 1e7;
+  /// paper_comparison keeps ~0.8 kB per sample in memory (both runs' loggers and their rows, measured) and
+  /// writes ~0.9 kB of CSV: 4e6 samples take ~3 GB and ~3.5 GB. (1e8 passed, and runs that needed ~80 GB on
+  /// a 24 GB machine were accepted.)
+  static constexpr double kMaxLogSamples = 4e6;
   /// t_final / dt (fixed step) or t_final / max_step (error control) at most this; logging every step, at
   /// most kMaxLogSamples. With a fixed step, log_period must be a whole multiple of dt.
   static constexpr double kMaxSteps = 1e10;

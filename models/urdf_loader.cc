@@ -235,6 +235,14 @@ void ReadLimit(const Checker& check, const TiXmlElement& limit, RawJoint* joint)
     *out = check.Number(limit, attribute, "joint", joint->name, fmt::format("<limit {}>", attribute));
     return true;
   };
+  // Exporters (SolidWorks') write <limit lower="0" upper="0" effort="0" velocity="0"/> for "no limits": read
+  // literally it pins the joint, and every run of it would be reported out of range.
+  bool placeholder = true;
+  for (const char* attribute : {"lower", "upper", "effort", "velocity"}) {
+    double v = 0;
+    placeholder = placeholder && (limit.Attribute(attribute) == nullptr || (optional(attribute, &v) && v == 0));
+  }
+  if (placeholder) return;
   double value = 0;
   if (joint->type != "continuous") {
     if (optional("lower", &value)) joint->lower = value;

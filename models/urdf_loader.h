@@ -22,11 +22,14 @@ struct UrdfJoint {
   /// not modeled (the plant's joints are frictionless but for `damping`).
   double friction = 0;
   /// Position limits from `<limit lower upper>`, rad or m: −∞ / +∞ for a continuous joint and for a bound
-  /// the file leaves out (the URDF specification's default of 0 would pin the joint; Drake reads it so too).
+  /// the file leaves out (the URDF specification's default of 0 would pin the joint; Drake reads it so too),
+  /// and for an all-zero `<limit lower="0" upper="0" effort="0" velocity="0"/>`, which exporters write for
+  /// "no limits".
   double lower = -std::numeric_limits<double>::infinity();
   double upper = std::numeric_limits<double>::infinity();
-  /// `<limit velocity>` (rad/s or m/s) and `<limit effort>` (N·m or N): +∞ when absent or 0, which exported
-  /// files write for "no limit" (as ros2_control reads them).
+  /// `<limit velocity>` (rad/s or m/s) and `<limit effort>` (N·m or N), which urdfdom requires in a
+  /// `<limit>`: +∞ when 0, which exported files write for "no limit" (as ros2_control reads them), and for a
+  /// joint without `<limit>` (a continuous one).
   double velocity_limit = std::numeric_limits<double>::infinity();
   double effort_limit = std::numeric_limits<double>::infinity();
 };

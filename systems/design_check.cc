@@ -15,17 +15,17 @@
 
 namespace kappa::systems {
 
-void ConstraintDesign::Validate(const std::string& prefix) const {
+void ConstraintDesign::Validate(const std::string& prefix, const std::string& who) const {
   for (auto [name, value] : {std::pair{"alpha", alpha}, {"alpha1", alpha1}, {"alpha2", alpha2}, {"beta1", beta1},
                              {"beta2", beta2}, {"tau_max", tau_max}}) {
     if (!(value > 0) || !std::isfinite(value)) {
-      throw std::invalid_argument(fmt::format("design: '{}{}' must be > 0 and finite, got {}", prefix, name, value));
+      throw std::invalid_argument(fmt::format("{}: '{}{}' must be > 0 and finite, got {}", who, prefix, name, value));
     }
   }
   for (auto [name, value] : {std::pair{"beta1", beta1}, {"beta2", beta2}, {"tau_max", tau_max}}) {
     if (value > kMaxNormBound) {
       throw std::invalid_argument(fmt::format(
-          "design: '{}{}' must be at most {:g} (the norm of a vector near it overflows), got {:g}", prefix, name,
+          "{}: '{}{}' must be at most {:g} (the norm of a vector near it overflows), got {:g}", who, prefix, name,
           kMaxNormBound, value));
     }
   }

@@ -22,9 +22,9 @@ struct ConstraintDesign {
   /// The largest norm bound (beta1, beta2, tau_max) accepted: the norm of a vector near a larger one
   /// overflows when squared (a tau_max of 1e160 hung the saturation's corner search on an infinite norm).
   static constexpr double kMaxNormBound = 1e150;
-  /// Throws std::invalid_argument naming the field (`prefix` + its name, e.g. "constraints.tau_max") for a
+  /// Throws std::invalid_argument, from `who`, naming the field (`prefix` + its name, e.g. "constraints.tau_max") for a
   /// NaN, infinite or non-positive value, or a norm bound above kMaxNormBound.
-  void Validate(const std::string& prefix = "") const;
+  void Validate(const std::string& prefix = "", const std::string& who = "design") const;
   double delta1() const { return beta1 - alpha1; }
   double delta2() const { return beta2 - alpha2; }
   double delta() const;

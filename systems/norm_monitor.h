@@ -9,7 +9,9 @@
 
 namespace kappa::systems {
 
-/// What a NormMonitor saw (and, from MonitorTally, when it was first violated and for how long).
+/// What a NormMonitor saw (and, from MonitorTally, when it was first violated and for how long). Read its
+/// fields by name: since MonitorTally became its base, a brace list NormRecord{a, b} fills the base's fields
+/// first, and structured bindings do not apply.
 struct NormRecord : MonitorTally {
   double max_norm = 0;            ///< largest ‖u‖ seen
   double time_of_max = 0;         ///< s

@@ -1,6 +1,7 @@
 #include "systems/range_monitor.h"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -63,7 +64,9 @@ EventStatus RangeMonitor::Observe(Context& context) const {
   for (Eigen::Index i = 0; i < u.size(); ++i) {
     record.min[i] = std::min(record.min[i], u[i]);
     record.max[i] = std::max(record.max[i], u[i]);
-    const double excess = std::max(lower_[i] - u[i], u[i] - upper_[i]);
+    // A NaN is in no range (std::max of NaNs is NaN, which read as inside): out by an infinite excess.
+    const double excess = std::isnan(u[i]) ? std::numeric_limits<double>::infinity()
+                                            : std::max(lower_[i] - u[i], u[i] - upper_[i]);
     if (!(excess > 0)) continue;
     if (first < 0) first = static_cast<int>(i);
     if (excess > worst_excess) {
@@ -82,6 +85,9 @@ EventStatus RangeMonitor::Observe(Context& context) const {
     record.time_of_max_excess = t;
   }
   if (internal::Tally(record, context, violated, stop_)) {
+    if (std::isnan(u[first])) {
+      return EventStatus::ReachedTermination(fmt::format("{} is NaN at t = {:.6g} s", DescribeEntry(first), t));
+    }
     const bool below = u[first] < lower_[first];
     return EventStatus::ReachedTermination(fmt::format("{} = {:.6g} is {} its {} bound {:.6g} at t = {:.6g} s",
                                                        DescribeEntry(first), u[first], below ? "below" : "above",

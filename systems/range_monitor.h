@@ -22,7 +22,8 @@ struct RangeRecord : MonitorTally {
   double time_of_max_excess = std::numeric_limits<double>::quiet_NaN();
 };
 
-/// Watches each entry of u against its own range, lower_i ≤ u_i ≤ upper_i (an infinite bound is none), at
+/// Watches each entry of u against its own range, lower_i ≤ u_i ≤ upper_i (an infinite bound is none; a NaN is
+/// out of every range, by an infinite excess; a diagram's outputs are never NaN, a check refuses them), at
 /// every integrator step: records each entry's extremes, when and where a range was first left, the largest
 /// excess and the time spent out of range. Joint limits from a URDF (models::UrdfModel::joint_limits())
 /// are its typical ranges: the plant does not enforce them, and this is how a run that leaves them is

@@ -87,6 +87,13 @@ void RequirePositive(const std::string& option, double value) {
   }
 }
 
+// A vector's entries, with null for an infinite one (JSON has no infinity).
+json VectorJson(const Eigen::VectorXd& v) {
+  json a = json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(std::isfinite(v[i]) ? json(v[i]) : json(nullptr));
+  return a;
+}
+
 json ControllerJson(const RunResult& r) {
   json c;
   // null where nothing was measured (a run refused at its start), not a 0 that would read as a result.
@@ -120,8 +127,8 @@ json ControllerJson(const RunResult& r) {
   if (r.urdf_limits) {
     const auto& joints = r.urdf_limits->joints;
     const auto range = [&](const kappa::systems::RangeRecord& rec) {
-      const auto entries = [](const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); };
-      return json{{"held", rec.samples > 0 && !rec.violated()},
+      // held: null when nothing was checked (a run refused at its start), not a false that reads as a breach.
+      return json{{"held", rec.samples > 0 ? json(!rec.violated()) : json(nullptr)},
                   {"first_violation", rec.violated() ? json{{"t", rec.first_violation},
                                                             {"joint", joints.at(rec.first_entry)},
                                                             {"value", rec.first_value}}
@@ -131,26 +138,21 @@ json ControllerJson(const RunResult& r) {
                                                        {"t", rec.time_of_max_excess}}
                                                 : json(nullptr)},
                   {"violation_duration", rec.violation_duration},
-                  {"min", rec.samples > 0 ? json(entries(rec.min)) : json(nullptr)},
-                  {"max", rec.samples > 0 ? json(entries(rec.max)) : json(nullptr)}};
+                  {"min", rec.samples > 0 ? VectorJson(rec.min) : json(nullptr)},
+                  {"max", rec.samples > 0 ? VectorJson(rec.max) : json(nullptr)}};
     };
     c["urdf_limits"] = {{"q", range(r.urdf_limits->q)}, {"qdot", range(r.urdf_limits->qdot)}, {"tau", range(r.urdf_limits->tau)}};
   }
   return c;
 }
 
-// The limits themselves, with null for "no limit" (JSON has no infinity).
+// The limits themselves, with null for "no limit".
 json UrdfLimitsJson(const kappa::diagrams::UrdfLimitsResult& u) {
-  const auto entries = [](const Eigen::VectorXd& v) {
-    json a = json::array();
-    for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(std::isfinite(v[i]) ? json(v[i]) : json(nullptr));
-    return a;
-  };
   return {{"joints", u.joints},
-          {"lower", entries(u.limits.lower)},
-          {"upper", entries(u.limits.upper)},
-          {"velocity", entries(u.limits.velocity)},
-          {"effort", entries(u.limits.effort)}};
+          {"lower", VectorJson(u.limits.lower)},
+          {"upper", VectorJson(u.limits.upper)},
+          {"velocity", VectorJson(u.limits.velocity)},
+          {"effort", VectorJson(u.limits.effort)}};
 }
 
 std::string Yes(bool b) { return b ? "yes" : "**no**"; }
@@ -226,7 +228,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
     const auto bound = [&](const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
       std::string text;
       for (size_t i = 0; i < u.joints.size(); ++i) {
-        const auto end = [](double x) { return std::isfinite(x) ? fmt::format("{:g}", x) : std::string(x < 0 ? "−∞" : "∞"); };
+        const auto end = [](double x) { return std::isfinite(x) ? fmt::format("{:g}", x) : std::string(x < 0 ? "-∞" : "∞"); };
         text += fmt::format("{}{} [{}, {}]", i ? ", " : "", u.joints[i], end(lower[i]), end(upper[i]));
       }
       return text;
@@ -234,7 +236,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
     const auto cell = [&](const RunResult* r, const kappa::systems::RangeRecord kappa::diagrams::UrdfLimitsResult::*field) {
       if (r == nullptr || !r->urdf_limits) return std::string("–");
       const auto& rec = r->urdf_limits.value().*field;
-      if (rec.samples == 0) return std::string("**no**");  // never checked: the run was refused at its start
+      if (rec.samples == 0) return std::string("not checked");  // the run was refused at its start
       if (!rec.violated()) return std::string("yes");
       return fmt::format("**no**: '{}' = {:.4g} at t = {:.4f} s; by up to {:.4g} ('{}', t = {:.4f} s); {:.3f} s out of range",
                          u.joints.at(rec.first_entry), rec.first_value, rec.first_violation, rec.max_excess,
@@ -387,11 +389,11 @@ int main(int argc, char** argv) {
   std::optional<double> t_final, dt, rtol, atol, log_period;
   bool print_scenario = false, no_plots = false;
   // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
-  // made a folder named --no-plots and drew the plots. A path never starts with "--" by accident.
+  // made a folder named --no-plots and drew the plots. A path rarely starts with '-' on purpose.
   const auto path_value = [](const char* what) {
     return CLI::Validator(
         [what](std::string& value) -> std::string {
-          if (value.rfind("--", 0) == 0) {
+          if (!value.empty() && value[0] == '-') {
             return fmt::format("got '{}', which reads as an option, not a {} (for one of that name, write ./{})", value,
                                what, value);
           }

@@ -1193,11 +1193,11 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"constraints": {"beta1": 1e999}})")),
       Throws<IA>("scenario_alpha_above_limit", {"'constraints.alpha' must lie in (0, 0.618034), got 0.7"},
                  ScenarioText(R"({"constraints": {"alpha": 0.7}})")),
-      Throws<IA>("scenario_tau_max_zero", {"design: 'constraints.tau_max' must be > 0 and finite, got 0"},
+      Throws<IA>("scenario_tau_max_zero", {"scenario: 'constraints.tau_max' must be > 0 and finite, got 0"},
                  ScenarioText(R"({"constraints": {"tau_max": 0}})")),
       // A tau_max whose saturated corner's norm overflowed hung Saturation::PaperInput (a user review).
       Throws<IA>("scenario_tau_max_huge",
-                 {"design: 'constraints.tau_max' must be at most 1e+150 (the norm of a vector near it overflows), got 1e+160"},
+                 {"scenario: 'constraints.tau_max' must be at most 1e+150 (the norm of a vector near it overflows), got 1e+160"},
                  ScenarioText(R"({"constraints": {"tau_max": 1e160}})")),
       Throws<IA>("scenario_beta2_huge", {"'constraints.beta2' must be at most 1e+150", "got 1e+308"},
                  ScenarioText(R"({"constraints": {"beta2": 1e308}})")),
@@ -1215,7 +1215,7 @@ std::vector<ThrowRow> ScenarioRows() {
       Throws<IA>("scenario_log_period_negative", {"'simulation.log_period' must be >= 0", "got -0.01"},
                  ScenarioText(R"({"simulation": {"log_period": -0.01}})")),
       Throws<IA>("scenario_log_period_too_many_samples",
-                 {"'simulation.log_period' = 1e-12 s over 'simulation.t_final' = 5 s would log 5e+12 samples", "at most 1e+07"},
+                 {"'simulation.log_period' = 1e-12 s over 'simulation.t_final' = 5 s would log 5e+12 samples", "at most 4e+06"},
                  ScenarioText(R"({"simulation": {"log_period": 1e-12, "t_final": 5, "integrator": "dopri5"}})")),
       // Error control takes at least t_final / max_step steps: 1e-11 was accepted, 1e11 steps, no end.
       Throws<IA>("scenario_max_step_too_many_steps",
@@ -1223,7 +1223,7 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"simulation": {"integrator": "dopri5", "max_step": 1e-11, "t_final": 1}})")),
       Throws<IA>("scenario_per_step_log_error_controlled_too_many_samples",
                  {"'simulation.log_period' = 0 logs every step: 'simulation.max_step' = 1e-07 s",
-                  "would log at least 1e+09 samples per logger; at most 1e+07"},
+                  "would log at least 1e+09 samples per logger; at most 4e+06"},
                  ScenarioText(R"({"simulation": {"integrator": "bs3", "log_period": 0, "max_step": 1e-7, "t_final": 100}})")),
       // Was reported as "'simulation.integrator': ... min_step 1e-12 exceeds max_step 1e-13".
       Throws<IA>("scenario_max_step_below_min_step",
@@ -1247,7 +1247,7 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"simulation": {"dt": 1e-300, "t_final": 10}})")),
       // Per-step logging had no cap: 1e9 samples per logger, then a bare std::bad_alloc.
       Throws<IA>("scenario_per_step_log_too_many_samples",
-                 {"'simulation.log_period' = 0 logs every step", "would log 1e+09 samples per logger; at most 1e+07"},
+                 {"'simulation.log_period' = 0 logs every step", "would log 1e+09 samples per logger; at most 4e+06"},
                  ScenarioText(R"({"simulation": {"log_period": 0, "t_final": 1e6, "dt": 0.001}})")),
       Throws<IA>("scenario_duplicate_key", {"scenario 'bad.json': simulation.t_final: duplicate key"},
                  ScenarioText(R"({"simulation": {"t_final": 5, "dt": 0.001, "t_final": 7}})")),

@@ -20,6 +20,8 @@
 #include "diagrams/scenario.h"
 #include "models/two_link_arm.h"
 #include "models/urdf_loader.h"
+#include "systems/blf_adaptive_controller.h"
+#include "systems/sources.h"
 
 namespace kappa::diagrams {
 namespace {
@@ -94,6 +96,35 @@ TEST(PaperLoopTest, ABarrierBreachStopsTheRunAndKeepsItsLogs) {
   EXPECT_GT(run.rows.size(), 1u);
   EXPECT_LT(run.end_time, 20.0);
   EXPECT_NEAR(run.rows.back()[0], run.end_time, 0.011);
+}
+
+// The README's breach from rest at [0, 2], at a stage past the last accepted step, 2.806 s, between two
+// log samples (10 ms apart): the final ‖e‖ is at that step, where θ̂ is taken, not at the sample at 2.80 s.
+// Checked against q − q_d from the plant's state there and the reference's formula.
+TEST(PaperLoopTest, AFailedRunsFinalErrorIsAtItsLastAcceptedStep) {
+  Scenario s = Short(3.0);
+  s.plant = PlantKind::kAnalytic;
+  s.q0 = Eigen::Vector2d(0.0, 2.0);
+  s.qdot0 = Eigen::Vector2d(0.0, 0.0);
+  auto loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult run = RunPaperLoop(s, loop);
+  ASSERT_FALSE(run.completed);
+  ASSERT_TRUE(run.barrier_breach.has_value());
+  EXPECT_LT(run.rows.back()[0], run.end_time) << "the last sample is before the end";
+  EXPECT_EQ(run.final_e_time, run.end_time);
+  // The same run driven by hand: it stops at the same step.
+  auto simulator = MakePaperLoopSimulator(s, loop);
+  EXPECT_THROW(simulator->AdvanceTo(s.t_final), kappa::systems::BarrierBreach);
+  const Context& context = simulator->get_context();
+  ASSERT_EQ(context.get_time(), run.end_time);
+  const auto x = loop.diagram->GetSubsystemContext(*loop.plant, context).get_continuous_state();
+  const double t = run.end_time;
+  const kappa::systems::SinusoidalReference ref;
+  const Eigen::Vector2d e(x[0] - ref.a1 * std::sin(ref.w1 * t), x[1] - ref.a2 * std::cos(ref.w2 * t));
+  EXPECT_NEAR(run.final_norm_e, e.norm(), 1e-15);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(run.final_theta_hat[k], loop.diagram->GetSubsystemContext(*loop.controller, context).get_continuous_state()[k]);
+  }
 }
 
 // The column of `name` in a run's rows.
@@ -237,7 +268,8 @@ TEST(ScenarioTest, LogPeriodIsAWholeMultipleOfAFixedStep) {
     EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("must be a whole multiple")))
         << log_period << " / " << dt;
   }
-  // Every step, or an error-controlled integrator: any period.
+  // Every step, or an error-controlled integrator: any period (100 s at 1e-4 s: 1e6 samples, within the cap).
+  s.t_final = 100;
   s.log_period = 0;
   EXPECT_NO_THROW(s.Validate());
   s.log_period = 0.0015;

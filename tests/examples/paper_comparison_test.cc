@@ -150,13 +150,17 @@ TEST_F(PaperComparisonTest, ReportsTheUrdfsJointLimits) {
   for (std::stringstream v(first_row); v.good();) values.emplace_back(), std::getline(v, values.back(), ',');
   const auto column = std::find(names.begin(), names.end(), "tau_1") - names.begin();
   ASSERT_LT(static_cast<size_t>(column), values.size());
-  EXPECT_EQ(tau["first_violation"]["value"].get<double>(), std::stod(values[column]));
-  EXPECT_GT(tau["first_violation"]["value"].get<double>(), 5.0);
-  EXPECT_DOUBLE_EQ(tau["max_excess"]["by"].get<double>(),
-                   std::max(tau["max"][0].get<double>(), -tau["min"][0].get<double>()) - 5.0);
+  const double tau_1 = std::stod(values[column]);
+  EXPECT_EQ(tau["first_violation"]["value"].get<double>(), tau_1);
+  EXPECT_GT(tau_1, 5.0);
+  // The largest excess is at t = 0 too (the classical τ only falls from there): the log's τ₁ less 5.
+  EXPECT_EQ(tau["max_excess"]["t"].get<double>(), 0.0);
+  EXPECT_EQ(tau["max_excess"]["by"].get<double>(), tau_1 - 5.0);
   EXPECT_THAT(ReadFile(*out_ / "report.md"),
               AllOf(HasSubstr("| q (rad) | shoulder [-3.14159, 3.14159], elbow [-3.14159, 3.14159] | yes | yes |"),
-                    HasSubstr("| τ (N·m) | shoulder [-5, 5], elbow [-5, 5] | yes | **no**: 'shoulder' = 13.94 at t = 0.0000 s")));
+                    HasSubstr(fmt::format("| τ (N·m) | shoulder [-5, 5], elbow [-5, 5] | yes | **no**: 'shoulder' = {:.4g} "
+                                          "at t = 0.0000 s",
+                                          tau_1))));
 }
 
 // The plant leaves <dynamics friction> out: a URDF that gives it describes another arm than the one run, and
@@ -350,6 +354,9 @@ TEST(PaperComparisonOptionsTest, AFailedRunExitsOneAndStillWritesItsReport) {
   EXPECT_FALSE(report["controllers"]["blf"]["completed"].get<bool>());
   EXPECT_THAT(report["controllers"]["blf"]["failure"].get<std::string>(), HasSubstr("barrier set"));
   EXPECT_FALSE(report["controllers"].contains("classical"));
+  // Refused at its start: the URDF's limits were never checked, which is not a breach of them.
+  EXPECT_TRUE(report["controllers"]["blf"]["urdf_limits"]["q"]["held"].is_null());
+  EXPECT_THAT(ReadFile(dir / "report.md"), HasSubstr("| not checked | – |"));
   fs::remove_all(dir);
 }
 
@@ -377,7 +384,9 @@ TEST(PaperComparisonOptionsTest, AFailedRunsFinalErrorIsAtItsEndAsThetaHatIs) {
 TEST(PaperComparisonOptionsTest, ASubnormalInitialValueIsANumber) {
   const fs::path dir = TempDir("subnormal");
   const Outcome run = Execute("--qdot0 1e-320,0 --plant analytic --no-plots --t-final 0.01 --out " + dir.string());
-  EXPECT_EQ(run.exit_code, 0) << run.output;
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const json report = json::parse(ReadFile(dir / "report.json"));
+  EXPECT_EQ(report["scenario"]["initial"]["qdot"][0].get<double>(), 1e-320);
   fs::remove_all(dir);
 }
 

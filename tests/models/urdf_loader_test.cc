@@ -616,6 +616,9 @@ TEST(UrdfLoaderTest, JointLimitsAbsentBoundsAndZerosAreNone) {
            {"prismatic", R"(<limit lower="0" effort="7" velocity="0"/>)", 0, kInf, kInf, 7},
            {"continuous", R"(<limit lower="-1" upper="1" effort="7" velocity="3"/>)", -kInf, kInf, 3, 7},
            {"continuous", "", -kInf, kInf, kInf, kInf},
+           // An exporter's placeholder for "no limits" (a code review): read literally it pins the joint.
+           {"revolute", R"(<limit lower="0" upper="0" effort="0" velocity="0"/>)", -kInf, kInf, kInf, kInf},
+           {"revolute", R"(<limit lower="0" upper="0" effort="2" velocity="0"/>)", 0, 0, kInf, 2},
        }) {
     OneJoint robot;
     robot.type = c.type;
