@@ -200,6 +200,13 @@ void WeightedSum(Eigen::Index n, double* __restrict__ o, const double* __restric
   }
 }
 
+// o = x + c k: a row of one unit weight (rk4's and most stages'), the same arithmetic as
+// WeightedSum<1, kPlain, true> without its set-up (a third of Combine's instructions on rk4's stages).
+void AddScaled(Eigen::Index n, double* __restrict__ o, const double* __restrict__ x, const double* __restrict__ k,
+               double c) {
+  for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c * k[i];
+}
+
 template <Increment kHow, bool kBase>
 void WeightedSumOf(int w, Eigen::Index n, double* o, const double* x, const double* const* k, const double* c, double h,
                    double scale) {
@@ -245,6 +252,11 @@ RungeKuttaIntegrator::Weights RungeKuttaIntegrator::MakeWeights(const std::vecto
 
 void RungeKuttaIntegrator::Combine(const double* base, const Weights& weights, double h, double* out) const {
   const Eigen::Index n = n_;
+  if (weights.unit && base != nullptr) {
+    // x + (h / D) k_j, exact as the scaled sum.
+    AddScaled(n, out, base, k_[weights.stage[0]].data(), h * weights.inverse);
+    return;
+  }
   const int w = weights.count;
   if (w == 0) {
     if (base != nullptr) {
@@ -262,10 +274,6 @@ void RungeKuttaIntegrator::Combine(const double* base, const Weights& weights, d
       // The error estimate, a difference of solutions: plain weights (denominator 1), no exact sum needed.
       for (int j = 0; j < w; ++j) c[j] = h * weights.numerator[j];
       WeightedSumOf<Increment::kPlain, false>(w, n, out, base, k, c, h, 1);
-    } else if (weights.unit) {
-      // x + (h / D) k_j, exact as the scaled sum: rk4's and most stages' rows.
-      c[0] = h * weights.inverse;
-      WeightedSum<1, Increment::kPlain, true>(n, out, base, k[0], k[1], k[2], k[3], k[4], k[5], c, h, 1);
     } else {
       std::copy(weights.numerator, weights.numerator + w, c);
       if (weights.inverse == 0) {
