@@ -315,9 +315,8 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) {
     const auto& joints = simbody->model().joints();
     for (size_t i = 0; i < joints.size(); ++i) {
-      if (joints[i].type == "prismatic") check.prismatic_coordinates.push_back(static_cast<int>(i));
-    }
-    for (const auto& joint : joints) {
+      const models::UrdfJoint& joint = joints[i];
+      if (joint.type == "prismatic") check.prismatic_coordinates.push_back(static_cast<int>(i));
       if (joint.type != "revolute" && joint.type != "continuous") {
         check.non_revolute_joints.push_back(fmt::format("{} ({})", joint.name, joint.type));
       }

@@ -215,51 +215,51 @@ struct RawLink {
   const TiXmlElement* inertial = nullptr;  // read when the link becomes a body: the root's never is
 };
 
-struct RawJoint {
-  std::string name;
-  std::string type;
+// A movable joint's public fields (UrdfJoint: name, type, damping, friction, limits) and what building it needs.
+struct RawJoint : UrdfJoint {
   std::string parent;
   std::string child;
   bool has_axis = false;
   Eigen::Vector3d axis = Eigen::Vector3d::UnitX();  // URDF's default
-  double damping = 0;
-  double friction = 0;
-  double lower = -std::numeric_limits<double>::infinity(), upper = std::numeric_limits<double>::infinity();
-  double velocity_limit = std::numeric_limits<double>::infinity(), effort_limit = std::numeric_limits<double>::infinity();
 };
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+// `attribute` of a joint's `element` as a number, `absent` if it is not there; refused naming `field` if it is
+// not a finite number or, when `non_negative`, below 0 (`note` then follows the message).
+double JointNumber(const Checker& check, const TiXmlElement& element, const char* attribute, const RawJoint& joint,
+                   const std::string& field, double absent, bool non_negative, const char* note = "") {
+  const char* text = element.Attribute(attribute);
+  if (text == nullptr) return absent;
+  const double value = check.Number(element, attribute, "joint", joint.name, field);
+  if (non_negative && value < 0) {
+    check.Fail(fmt::format("joint '{}': field {} is {}, must be >= 0{}", joint.name, field, text, note));
+  }
+  return value;
+}
 
 // A joint's <limit> (see UrdfJoint): absent bounds are none; a continuous joint has no position limits.
 void ReadLimit(const Checker& check, const TiXmlElement& limit, RawJoint* joint) {
-  const auto optional = [&](const char* attribute, double* out) {
-    if (limit.Attribute(attribute) == nullptr) return false;
-    *out = check.Number(limit, attribute, "joint", joint->name, fmt::format("<limit {}>", attribute));
-    return true;
+  const auto read = [&](const char* attribute, double absent, bool non_negative) {
+    return JointNumber(check, limit, attribute, *joint, fmt::format("<limit {}>", attribute), absent, non_negative,
+                       " (0: no limit)");
   };
+  const double lower = read("lower", -kInfinity, false), upper = read("upper", kInfinity, false);
+  const double velocity = read("velocity", 0, true), effort = read("effort", 0, true);
   // Exporters (SolidWorks') write <limit lower="0" upper="0" effort="0" velocity="0"/> for "no limits": read
-  // literally it pins the joint, and every run of it would be reported out of range.
-  bool placeholder = true;
-  for (const char* attribute : {"lower", "upper", "effort", "velocity"}) {
-    double v = 0;
-    placeholder = placeholder && (limit.Attribute(attribute) == nullptr || (optional(attribute, &v) && v == 0));
-  }
-  if (placeholder) return;
-  double value = 0;
+  // literally it pins the joint, and every run of it would be reported out of range. (A bound the file
+  // leaves out reads as infinite: given ones are finite.)
+  if ((lower == 0 || lower == -kInfinity) && (upper == 0 || upper == kInfinity) && velocity == 0 && effort == 0) return;
   if (joint->type != "continuous") {
-    if (optional("lower", &value)) joint->lower = value;
-    if (optional("upper", &value)) joint->upper = value;
-    if (joint->lower > joint->upper) {
+    if (lower > upper) {
       check.Fail(fmt::format("joint '{}': field <limit upper> is {}, below <limit lower> {}", joint->name,
                              limit.Attribute("upper"), limit.Attribute("lower")));
     }
+    joint->lower = lower;
+    joint->upper = upper;
   }
-  for (const auto& [attribute, out] : {std::pair{"velocity", &joint->velocity_limit}, {"effort", &joint->effort_limit}}) {
-    if (!optional(attribute, &value)) continue;
-    if (value < 0) {
-      check.Fail(fmt::format("joint '{}': field <limit {}> is {}, must be >= 0 (0: no limit)", joint->name, attribute,
-                             limit.Attribute(attribute)));
-    }
-    if (value > 0) *out = value;
-  }
+  if (velocity > 0) joint->velocity_limit = velocity;
+  if (effort > 0) joint->effort_limit = effort;
 }
 
 struct RawRobot {
@@ -410,20 +410,8 @@ RawRobot ReadRaw(const Checker& check, const TiXmlElement& robot) {
       }
       if (const TiXmlElement* limit = e->FirstChildElement("limit")) ReadLimit(check, *limit, &joint);
       if (const TiXmlElement* dynamics = e->FirstChildElement("dynamics")) {
-        if (dynamics->Attribute("damping") != nullptr) {
-          joint.damping = check.Number(*dynamics, "damping", "joint", joint.name, "<dynamics damping>");
-          if (joint.damping < 0) {
-            check.Fail(fmt::format("joint '{}': field <dynamics damping> is {}, must be >= 0", joint.name,
-                                   joint.damping));
-          }
-        }
-        if (dynamics->Attribute("friction") != nullptr) {
-          joint.friction = check.Number(*dynamics, "friction", "joint", joint.name, "<dynamics friction>");
-          if (joint.friction < 0) {
-            check.Fail(fmt::format("joint '{}': field <dynamics friction> is {}, must be >= 0", joint.name,
-                                   joint.friction));
-          }
-        }
+        joint.damping = JointNumber(check, *dynamics, "damping", joint, "<dynamics damping>", 0, true);
+        joint.friction = JointNumber(check, *dynamics, "friction", joint, "<dynamics friction>", 0, true);
       }
     }
     raw.joints.push_back(std::move(joint));
@@ -605,8 +593,7 @@ class Builder {
       mobod = sb::MobilizedBody::Pin(parent, X_PJ * X_JM, body, X_JM);
     }
     impl_.joint_bodies.push_back(mobod.getMobilizedBodyIndex());
-    impl_.joints.push_back(
-        UrdfJoint{joint.name, joint.type, joint.damping, joint.friction, joint.lower, joint.upper, joint.velocity_limit, joint.effort_limit});
+    impl_.joints.push_back(joint);  // its UrdfJoint part
     if (joint.damping > 0) {
       sb::Force::MobilityLinearDamper(impl_.forces, mobod, sb::MobilizerUIndex(0), joint.damping);
       impl_.has_dampers = true;

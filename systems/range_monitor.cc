@@ -22,7 +22,7 @@ RangeMonitor::RangeMonitor(Eigen::VectorXd lower, Eigen::VectorXd upper, bool st
                                             names_.size(), n));
   }
   for (int i = 0; i < n; ++i) {
-    if (std::isnan(lower_[i]) || std::isnan(upper_[i]) || !(lower_[i] <= upper_[i])) {
+    if (!(lower_[i] <= upper_[i])) {  // false for a NaN too
       throw std::invalid_argument(fmt::format("RangeMonitor: the range of {} is [{}, {}]; need lower <= upper, no NaN",
                                               DescribeEntry(i), lower_[i], upper_[i]));
     }

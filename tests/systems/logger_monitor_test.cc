@@ -309,14 +309,23 @@ TEST(VectorLoggerTest, ConstructorErrors) {
 // ---------------------------------------------------------------------------------------------------------
 // NormMonitor
 
-struct MonitoredDiagram {
+// A monitor of a 2-entry signal, in its diagram.
+template <class M>
+struct Monitored {
   std::unique_ptr<Diagram> diagram;
-  const NormMonitor* monitor;
+  const M* monitor;
 };
 
-MonitoredDiagram Monitor(TrajectorySource::Function f, std::unique_ptr<NormMonitor> monitor) {
-  auto [diagram, m] = SourceInto("monitor", std::move(f), std::move(monitor));
+template <class M>
+Monitored<M> Watch(const char* name, TrajectorySource::Function f, std::unique_ptr<M> monitor) {
+  auto [diagram, m] = SourceInto(name, std::move(f), std::move(monitor));
   return {std::move(diagram), m};
+}
+
+using MonitoredDiagram = Monitored<NormMonitor>;
+
+MonitoredDiagram Monitor(TrajectorySource::Function f, std::unique_ptr<NormMonitor> monitor) {
+  return Watch("monitor", std::move(f), std::move(monitor));
 }
 
 TEST(NormMonitorTest, Ports) {
@@ -530,14 +539,8 @@ TEST(NormMonitorTest, ConstructorErrors) {
 // ---------------------------------------------------------------------------------------------------------
 // RangeMonitor
 
-struct RangeMonitoredDiagram {
-  std::unique_ptr<Diagram> diagram;
-  const RangeMonitor* monitor;
-};
-
-RangeMonitoredDiagram MonitorRange(TrajectorySource::Function f, std::unique_ptr<RangeMonitor> monitor) {
-  auto [diagram, m] = SourceInto("limits", std::move(f), std::move(monitor));
-  return {std::move(diagram), m};
+Monitored<RangeMonitor> MonitorRange(TrajectorySource::Function f, std::unique_ptr<RangeMonitor> monitor) {
+  return Watch("limits", std::move(f), std::move(monitor));
 }
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
