@@ -168,7 +168,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
 
 // A run that failed breached the barrier or could not go on: ‖r‖ < κ is not shown. The other bounds are
 // judged on the interval simulated; a bound never checked (a run refused at its start) is not shown to hold.
-bool RunResult::satisfied_r() const { return r.samples > 0 && !r.violated() && completed; }
+bool RunResult::satisfied_r() const { return r.samples > 0 && !r.violated() && (completed || interrupted); }
 bool RunResult::satisfied_q() const { return q.samples > 0 && !q.violated(); }
 bool RunResult::satisfied_qdot() const { return qdot.samples > 0 && !qdot.violated(); }
 bool RunResult::satisfied_tau() const { return tau.samples > 0 && !tau.violated(); }
@@ -185,7 +185,8 @@ std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& s, const Paper
   return simulator;
 }
 
-RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<void(double)>& progress) {
+RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<void(double)>& progress,
+                       const std::atomic<bool>* stop_requested) {
   RunResult result;
   result.controller = loop.controller_kind;
   const Diagram& diagram = *loop.diagram;
@@ -197,24 +198,33 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
   const auto start = std::chrono::steady_clock::now();
   try {
     simulator.Initialize();
-    // Progress from a monitor, not by splitting the run into chunks: an AdvanceTo boundary off the step
-    // grid would cut a fixed step short there and shift every later step.
+    // Progress and the stop request from a monitor, not by splitting the run into chunks: an AdvanceTo
+    // boundary off the step grid would cut a fixed step short there and shift every later step.
     int reports = 0;  // k-th report once t >= k·5% of the horizon; the last at the end
     double last_reported = -1;
-    if (progress) {
+    bool stopped_on_request = false;
+    if (progress || stop_requested != nullptr) {
       simulator.set_monitor([&](const Context& c) {
         const double t = c.get_time();
-        if (t >= (reports + 1) * 0.05 * s.t_final && t < s.t_final) {
+        if (progress && t >= (reports + 1) * 0.05 * s.t_final && t < s.t_final) {
           progress(t);
           last_reported = t;
           while (t >= (reports + 1) * 0.05 * s.t_final) ++reports;
+        }
+        if (stop_requested != nullptr && stop_requested->load(std::memory_order_relaxed) && t < s.t_final) {
+          stopped_on_request = true;
+          return EventStatus::ReachedTermination("stop requested");
         }
         return EventStatus::Succeeded();
       });
     }
     const SimulatorStatus status = simulator.AdvanceTo(s.t_final);
     if (progress && context.get_time() != last_reported) progress(context.get_time());
-    if (status.reached_termination()) {
+    if (stopped_on_request) {
+      result.interrupted = true;
+      result.failure = fmt::format("interrupted at t = {} s (a stop was requested; the run ended at that step)",
+                                   context.get_time());
+    } else if (status.reached_termination()) {
       result.failure = fmt::format("stopped by '{}' at t = {}: {}", status.system, status.time, status.message);
     }
     result.completed = result.failure.empty();

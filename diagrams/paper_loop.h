@@ -1,5 +1,6 @@
 #pragma once
 
+#include <atomic>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -65,6 +66,9 @@ PaperLoop BuildPaperLoop(const Scenario& scenario, ControllerKind controller,
 struct RunResult {
   ControllerKind controller;
   bool completed = false;     ///< reached t_final
+  /// Stopped on request (RunPaperLoop's `stop_requested`) at end_time: not a failure of the loop; `failure`
+  /// says when. The satisfied_* flags then hold over the interval simulated.
+  bool interrupted = false;
   std::string failure;        ///< why not, if not
   double end_time = 0;        ///< s
   systems::NormRecord r, q, qdot, tau;
@@ -93,7 +97,8 @@ struct RunResult {
   /// "t" then every logged column; rows at the loggers' sample times (kept up to a failure).
   std::vector<std::string> columns;
   std::vector<std::vector<double>> rows;
-  /// ‖r‖ < κ at every step and the run completed (a failed run breached the barrier or could not go on).
+  /// ‖r‖ < κ at every step and the run completed or was interrupted (a failed run breached the barrier or
+  /// could not go on).
   bool satisfied_r() const;
   /// The other bounds at every step of the simulated interval (false if no step was checked).
   bool satisfied_q() const;
@@ -109,8 +114,12 @@ std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& scenario, cons
 /// initial state, a barrier breach, a NaN) do not throw: they end the run and are described in
 /// `failure`, with the logs kept. `progress` (optional) is called with the simulated time about every 5%,
 /// from a Simulator monitor: the run is one AdvanceTo, whose steps are exactly the integrator's.
+/// `stop_requested` (optional) is read after every step: once true, the run ends there with `interrupted`
+/// set and everything up to that step kept, as for a failure. It may be set from another thread or a
+/// signal handler (a lock-free atomic).
 RunResult RunPaperLoop(const Scenario& scenario, PaperLoop& loop,
-                       const std::function<void(double t)>& progress = {});
+                       const std::function<void(double t)>& progress = {},
+                       const std::atomic<bool>* stop_requested = nullptr);
 
 /// Writes a RunResult's rows as CSV (header row naming every column) through a temporary file renamed
 /// into place. Throws std::runtime_error naming the file.

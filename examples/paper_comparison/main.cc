@@ -1,14 +1,18 @@
 // paper_comparison: the paper's closed loop (Ghosh & Bhasin, Section IV) with the proposed BLF controller
 // and the classical adaptive one, compared on the same scenario. Writes report.json, report.md, CSV logs,
 // the five figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed or an output
-// could not be made (a figure, the publication into --out), 2 bad input (refused before --out is touched).
+// could not be made (a figure, the publication into --out), 2 bad input (refused before --out is touched),
+// 128 + the signal (130 for Ctrl-C, 143 for SIGTERM) when interrupted during the runs: the run in progress
+// stops at its next step and everything simulated until then is written, as for a failed run.
 
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
+#include <csignal>
 #include <cctype>
 #include <cfloat>
 #include <cmath>
@@ -37,6 +41,38 @@
 #include "systems/design_check.h"
 
 namespace {
+
+// SIGINT (Ctrl-C) and SIGTERM during the runs: the handler asks the run in progress to stop at its next step
+// (RunPaperLoop's stop_requested), and the program writes what was simulated. SA_RESETHAND: a second signal
+// takes its default action and ends the program at once (the staging folder it leaves is removed by the next
+// run into that folder).
+static_assert(std::atomic<bool>::is_always_lock_free, "the signal handler sets it");
+std::atomic<bool> g_stop_requested{false};
+volatile std::sig_atomic_t g_stop_signal = 0;
+
+extern "C" void OnStopSignal(int signal) {
+  g_stop_signal = signal;
+  g_stop_requested.store(true, std::memory_order_relaxed);
+}
+
+void InstallStopHandlers() {
+  for (int signal : {SIGINT, SIGTERM}) {
+    struct sigaction previous {};
+    // A signal ignored by whoever started the program (nohup, a background job of a script) stays ignored.
+    if (sigaction(signal, nullptr, &previous) != 0 || previous.sa_handler == SIG_IGN) continue;
+    struct sigaction action {};
+    action.sa_handler = OnStopSignal;
+    sigemptyset(&action.sa_mask);
+    action.sa_flags = SA_RESETHAND;
+    sigaction(signal, &action, nullptr);
+  }
+}
+
+std::string SignalName(int signal) {
+  if (signal == SIGINT) return "SIGINT";
+  if (signal == SIGTERM) return "SIGTERM";
+  return fmt::format("signal {}", signal);
+}
 
 using kappa::diagrams::ControllerKind;
 using kappa::diagrams::RunResult;
@@ -113,6 +149,7 @@ json ControllerJson(const RunResult& r) {
                 {"witness_triggers", r.stats.witness_triggers},
                 {"wall_s", r.wall_s}};
   c["completed"] = r.completed;
+  c["interrupted"] = r.interrupted;
   c["end_time"] = r.end_time;
   if (!r.completed) c["failure"] = r.failure;
   auto first = [](const kappa::systems::NormRecord& rec) { return rec.violated() ? json(rec.first_violation) : json(nullptr); };
@@ -176,9 +213,10 @@ std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
                      c.samples);
 }
 
+// `interruption`: what a stop signal cut short, for a line at the top ("" if none).
 std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                            const kappa::systems::DesignReport& design, const kappa::diagrams::PlantModelCheck& plant_check,
-                           const std::vector<RunResult>& runs) {
+                           const std::vector<RunResult>& runs, const std::string& interruption) {
   const RunResult* blf = nullptr;
   const RunResult* classical = nullptr;
   for (const auto& r : runs) (r.controller == ControllerKind::kBlf ? blf : classical) = &r;
@@ -192,6 +230,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                                    : fmt::format("dt {} s", s.dt);
   md += fmt::format("Plant: {} · integrator {} ({}) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
                     plant, s.integrator, settings, s.t_final, s.q0[0], s.q0[1], s.qdot0[0], s.qdot0[1]);
+  if (!interruption.empty()) md += "**Interrupted**: " + interruption + "\n\n";
   md += "## Constraints (maxima over every integrator step)\n\n";
   md += "| constraint | bound | BLF | held? | classical | held? |\n|---|---|---|---|---|---|\n";
   auto row = [&](const char* name, const std::string& bound_text, const kappa::systems::NormRecord RunResult::*record,
@@ -296,7 +335,8 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   for (const auto& r : runs) {
     md += fmt::format("- **{}**: {} at t = {:.4f} s; {} steps, {} derivative evaluations, {} witness crossings, "
                       "{:.3f} s of wall-clock time{}\n",
-                      kappa::diagrams::ToString(r.controller), r.completed ? "completed" : "FAILED", r.end_time,
+                      kappa::diagrams::ToString(r.controller),
+                      r.completed ? "completed" : r.interrupted ? "interrupted" : "FAILED", r.end_time,
                       r.stats.steps, r.stats.derivative_evaluations, r.stats.witness_triggers, r.wall_s,
                       r.completed ? "" : " — " + r.failure);
   }
@@ -589,9 +629,15 @@ int main(int argc, char** argv) {
       dot += loop.diagram->ToDotSubgraph(name, fmt::format("{} controller", name));
     }
     dot += "}\n";
+    InstallStopHandlers();
+    std::vector<std::string> not_run;  // the controllers a stop signal left out
     for (auto& loop : loops) {
       const ControllerKind kind = loop.controller_kind;
       const std::string name = kappa::diagrams::ToString(kind);
+      if (g_stop_requested.load()) {
+        not_run.push_back(name);
+        continue;
+      }
       // A line at each quarter of the horizon, and one at the end; three significant digits keep the times
       // of a short horizon apart (0.1 s printed with one decimal gave "0.0, 0.0, 0.1, 0.1, 0.1").
       double last_report = 0;
@@ -600,9 +646,13 @@ int main(int argc, char** argv) {
           std::cerr << fmt::format("paper_comparison: {}: t = {:.3g} / {:g} s\n", name, t, scenario.t_final);
           last_report = t;
         }
-      });
+      }, &g_stop_requested);
       kappa::diagrams::WriteRunCsv(run, path(name + ".csv"));
-      if (!run.completed) {
+      if (run.interrupted) {
+        std::cerr << fmt::format("paper_comparison: {} run interrupted by {} at t = {:.6g} s: writing what was "
+                                 "simulated (a second one quits at once)\n",
+                                 name, SignalName(g_stop_signal), run.end_time);
+      } else if (!run.completed) {
         // end_time is the last accepted step's; the failure may be at a stage past it, at its own time.
         std::cerr << fmt::format("paper_comparison: {} run failed at t = {:.6g} s (its last accepted step): {}\n", name,
                                  run.end_time, run.failure);
@@ -611,7 +661,28 @@ int main(int argc, char** argv) {
       runs.push_back(std::move(run));
     }
 
+    // A signal after the last run's end stops nothing, but the exit code still says it came.
+    const int stop_signal = g_stop_signal;
+    if (stop_signal != 0) exit_code = 128 + stop_signal;
+    json interrupted = nullptr;
+    std::string interruption;
+    for (const auto& r : runs) {
+      if (!r.interrupted) continue;
+      const std::string name = kappa::diagrams::ToString(r.controller);
+      interrupted = {{"signal", SignalName(stop_signal)}, {"controller", name}, {"t", r.end_time}, {"not_run", not_run}};
+      interruption = fmt::format("{} stopped the {} run at t = {:.4f} s of {} s; its tables and curves end there",
+                                 SignalName(stop_signal), name, r.end_time, scenario.t_final);
+      if (!not_run.empty()) interruption += fmt::format("; not run: {}", fmt::join(not_run, ", "));
+      interruption += ".";
+    }
+    if (interrupted.is_null() && !not_run.empty()) {
+      // Between two runs: the one before it completed.
+      interrupted = {{"signal", SignalName(stop_signal)}, {"controller", nullptr}, {"t", nullptr}, {"not_run", not_run}};
+      interruption = fmt::format("{} came between the runs; not run: {}.", SignalName(stop_signal), fmt::join(not_run, ", "));
+    }
+
     json report;
+    report["interrupted"] = interrupted;
     report["scenario"] = json::parse(kappa::diagrams::ScenarioToJson(scenario));
     // Which file a relative plant.urdf named on this run (it depends on where the scenario file is).
     report["urdf_resolved"] = urdf_resolved.empty() ? json(nullptr) : json(urdf_resolved);
@@ -636,7 +707,7 @@ int main(int argc, char** argv) {
     report["controllers"] = json::object();
     for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
     kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2, ' ', false, json::error_handler_t::replace) << "\n"; });
-    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, *plant_check, runs);
+    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, *plant_check, runs, interruption);
     kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << markdown; });
     kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
 
@@ -661,7 +732,10 @@ int main(int argc, char** argv) {
         plot.push_back("--" + name);
         plot.push_back(path(name + ".csv"));
         // A failed run's curves end at its failure: fig1 marks where, and the breach if there was one.
-        if (!r.completed) {
+        if (r.interrupted) {
+          plot.push_back("--" + name + "-interrupted");
+          plot.push_back(fmt::format("{:.17g}", r.end_time));
+        } else if (!r.completed) {
           plot.push_back("--" + name + "-failed");
           plot.push_back(r.barrier_breach ? fmt::format("{:.17g},{:.17g}", r.barrier_breach->time, r.barrier_breach->norm_r)
                                           : fmt::format("{:.17g}", r.end_time));
@@ -687,6 +761,7 @@ int main(int argc, char** argv) {
       throw;
     }
     std::cout << markdown;
+    if (g_stop_signal != 0) exit_code = 128 + g_stop_signal;  // one that came while the outputs were written
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return dynamic_cast<const std::invalid_argument*>(&e) ? 2 : 1;

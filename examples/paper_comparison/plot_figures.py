@@ -4,7 +4,8 @@
 fig1 ||r|| with kappa, fig2 e, fig3 q with q_d, fig4 qdot with qdot_d and the velocity bound,
 fig5 tau with tau_max (and the per-joint limit tau_max/sqrt(n)). Both controllers on each figure.
 Beyond the paper's five, fig6 the parameter estimates theta_hat with the analytic arm's theta (--theta), the
-true one for the paper's URDF. A failed run (--blf-failed / --classical-failed) is marked on fig1.
+true one for the paper's URDF. A failed run (--blf-failed / --classical-failed) is marked on fig1, and so is
+one stopped by a signal (--blf-interrupted / --classical-interrupted).
 Uses matplotlib from Debian (python3-matplotlib), headless.
 """
 import argparse
@@ -71,6 +72,8 @@ def main():
     for key in ("blf", "classical"):
         p.add_argument(f"--{key}-failed", metavar="T[,NORM_R]",
                        help=f"the {key} run failed at T (a barrier breach: where, with its ||r||); marked on fig1")
+        p.add_argument(f"--{key}-interrupted", metavar="T", type=float,
+                       help=f"the {key} run was stopped by a signal at T; marked on fig1")
     a = p.parse_args()
     prismatic = {int(i) - 1 for i in a.prismatic.split(",") if i}
 
@@ -104,6 +107,13 @@ def main():
                     label=f"{label}: barrier breached, ‖r‖ = {values[1]:.4f} at t = {values[0]:.4f} s")
         else:
             ax.plot([], [], color=color, ls="--", lw=0.8, label=f"{label}: run failed at t = {values[0]:.4f} s")
+    for key in ("blf", "classical"):
+        stopped = getattr(a, f"{key}_interrupted")
+        if stopped is None:
+            continue
+        label, color, _ = STYLE[key]
+        ax.axvline(stopped, color=color, ls="-.", lw=0.8)
+        ax.plot([], [], color=color, ls="-.", lw=0.8, label=f"{label}: run interrupted at t = {stopped:.4f} s")
     ax.set(xlabel="time (s)", ylabel=f"‖r‖ ({norm_unit('rad/s', 'm/s')})", title="Fig. 1 — filtered tracking error norm")
     # Below the axes: inside, it hid the curves' ends near the barrier, where a breach is marked.
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)

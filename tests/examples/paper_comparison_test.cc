@@ -1,6 +1,8 @@
 // End-to-end: runs the paper_comparison binary as a user would and reads what it wrote.
 
 #include <algorithm>
+#include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -377,6 +379,72 @@ TEST(PaperComparisonOptionsTest, AFailedRunsFinalErrorIsAtItsEndAsThetaHatIs) {
   EXPECT_EQ(blf["final_e_time"].get<double>(), end);
   EXPECT_THAT(ReadFile(dir / "report.md"),
               HasSubstr("| end of the run: t (s), where θ̂ and the final ‖e‖ are taken | 2.8060 | – |"));
+  fs::remove_all(dir);
+}
+
+// Ctrl-C during a long run: the run in progress stops at its next step and the program writes everything
+// it simulated (it lost the whole run, and left its staging folder behind). The rows written are the
+// rows an uninterrupted run of that length writes.
+TEST(PaperComparisonOptionsTest, CtrlCStopsTheRunAndKeepsWhatWasSimulated) {
+  const fs::path dir = TempDir("interrupted");
+  const auto run = kappa::test_support::RunAndSignal(
+      {KAPPA_EXAMPLE_BINARY, "--plant", "analytic", "--no-plots", "--t-final", "300", "--out", dir.string()},
+      "blf: t = ", SIGINT);
+  ASSERT_TRUE(run.sent) << run.output;
+  EXPECT_EQ(run.exit_code, 130) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("blf run interrupted by SIGINT at t = "));
+  const json report = json::parse(ReadFile(dir / "report.json"));
+  EXPECT_EQ(report["interrupted"]["signal"], "SIGINT");
+  EXPECT_EQ(report["interrupted"]["controller"], "blf");
+  EXPECT_EQ(report["interrupted"]["not_run"], json::array({"classical"}));
+  EXPECT_FALSE(report["controllers"].contains("classical"));
+  const json blf = report["controllers"]["blf"];
+  EXPECT_FALSE(blf["completed"].get<bool>());
+  EXPECT_TRUE(blf["interrupted"].get<bool>());
+  // Interrupted, not failed: the constraints held over what was simulated.
+  EXPECT_TRUE(blf["satisfied"]["r"].get<bool>());
+  const double end = blf["end_time"].get<double>();
+  EXPECT_GE(end, 75.0);  // after the first progress line (at a quarter of 300 s)
+  EXPECT_LT(end, 300.0);
+  EXPECT_EQ(report["interrupted"]["t"].get<double>(), end);
+  // Steps of 1 ms to end_time, and one more at each witness crossing (a saturation corner splits its step).
+  EXPECT_EQ(blf["stats"]["steps"].get<long>() - blf["stats"]["witness_triggers"].get<long>(), std::lround(end / 1e-3));
+  EXPECT_THAT(ReadFile(dir / "report.md"), HasSubstr("**Interrupted**: SIGINT stopped the blf run at t = "));
+  EXPECT_THAT(ReadFile(dir / "report.md"), HasSubstr("not run: classical."));
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    EXPECT_EQ(entry.path().filename().string().rfind(".paper_comparison.tmp-", 0), std::string::npos)
+        << "staging folder left: " << entry.path();
+  }
+
+  // The same rows as a run that was not interrupted, to its last logged sample.
+  const std::string csv = ReadFile(dir / "blf.csv");
+  const fs::path whole = TempDir("interrupted_whole");
+  const Outcome reference = Execute(fmt::format("--plant analytic --no-plots --controller blf --t-final {:.17g} --out {}",
+                                                std::ceil(end), whole.string()));
+  ASSERT_EQ(reference.exit_code, 0) << reference.output;
+  const std::string whole_csv = ReadFile(whole / "blf.csv");
+  ASSERT_GT(csv.size(), 1000u);
+  EXPECT_EQ(whole_csv.compare(0, csv.size(), csv), 0);
+  const std::string last_row = csv.substr(csv.rfind('\n', csv.size() - 2) + 1);
+  EXPECT_NEAR(std::stod(last_row), end, 0.01 + 1e-9);  // logged every 10 ms
+  fs::remove_all(dir);
+  fs::remove_all(whole);
+}
+
+// SIGTERM (what `timeout` and service managers send) is handled the same way, with its own exit code.
+TEST(PaperComparisonOptionsTest, SigtermStopsTheRunToo) {
+  const fs::path dir = TempDir("terminated");
+  const auto run = kappa::test_support::RunAndSignal({KAPPA_EXAMPLE_BINARY, "--plant", "analytic", "--no-plots",
+                                                      "--controller", "classical", "--t-final", "300", "--out",
+                                                      dir.string()},
+                                                     "classical: t = ", SIGTERM);
+  ASSERT_TRUE(run.sent) << run.output;
+  EXPECT_EQ(run.exit_code, 143) << run.output;
+  const json report = json::parse(ReadFile(dir / "report.json"));
+  EXPECT_EQ(report["interrupted"]["signal"], "SIGTERM");
+  EXPECT_EQ(report["interrupted"]["not_run"], json::array());
+  EXPECT_TRUE(report["controllers"]["classical"]["interrupted"].get<bool>());
+  EXPECT_TRUE(fs::exists(dir / "classical.csv"));
   fs::remove_all(dir);
 }
 

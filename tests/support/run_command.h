@@ -3,12 +3,16 @@
 // Helpers for tests that run a program as a user would: its exit code and everything it printed.
 
 #include <sys/wait.h>
+#include <unistd.h>
 
+#include <cerrno>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 namespace kappa::test_support {
 
@@ -26,6 +30,56 @@ inline Outcome RunCommand(const std::string& command) {
   while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) run.output.append(buffer, n);
   const int status = pclose(pipe);
   run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return run;
+}
+
+struct SignalledOutcome {
+  int exit_code = -1;    ///< -1: it did not exit normally (see term_signal)
+  int term_signal = 0;   ///< the signal that ended it, if one did
+  bool sent = false;     ///< `trigger` appeared and the signal was sent
+  std::string output;    ///< stdout and stderr, interleaved as printed
+};
+
+/// Runs `argv` (argv[0] a path; no shell) with stdout and stderr into one pipe, and sends it `signal` once,
+/// as soon as its output contains `trigger`; then reads to the end and waits for it. The child starts with
+/// SIGINT and SIGTERM at their default actions (a test runner may have them ignored).
+inline SignalledOutcome RunAndSignal(const std::vector<std::string>& argv, const std::string& trigger, int signal) {
+  SignalledOutcome run;
+  int fds[2];
+  if (pipe(fds) != 0) return run;
+  const pid_t pid = fork();
+  if (pid < 0) return run;
+  if (pid == 0) {
+    ::signal(SIGINT, SIG_DFL);
+    ::signal(SIGTERM, SIG_DFL);
+    dup2(fds[1], STDOUT_FILENO);
+    dup2(fds[1], STDERR_FILENO);
+    close(fds[0]);
+    close(fds[1]);
+    std::vector<char*> args;
+    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    execv(args[0], args.data());
+    _exit(127);
+  }
+  close(fds[1]);
+  char buffer[4096];
+  while (true) {
+    const ssize_t n = read(fds[0], buffer, sizeof buffer);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    run.output.append(buffer, static_cast<size_t>(n));
+    if (!run.sent && run.output.find(trigger) != std::string::npos) {
+      kill(pid, signal);
+      run.sent = true;
+    }
+  }
+  close(fds[0]);
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFEXITED(status)) run.exit_code = WEXITSTATUS(status);
+  if (WIFSIGNALED(status)) run.term_signal = WTERMSIG(status);
   return run;
 }
 
