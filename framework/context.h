@@ -74,9 +74,11 @@ class Context {
   /// Cache entry `i` of a leaf system: scratch a block fills while computing one output and reads back in
   /// another computation at the same context (e.g. terms shared by an output and the derivatives). Stamp
   /// it with version() when filling it: it is fresh while version() is unchanged. Mutable through a const
-  /// context on purpose: filling it changes no state.
+  /// context on purpose: filling it changes no state. Throws std::out_of_range naming the system for an
+  /// entry that does not exist, std::logic_error naming both types for one that is not a T.
   template <class T>
   T& get_cache_entry(int i) const {
+    if (static_cast<std::size_t>(i) >= cache_.size()) ThrowNoIndex("cache entries", i, cache_.size());
     return cache_[i]->get_mutable_value<T>();
   }
 

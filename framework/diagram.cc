@@ -38,6 +38,14 @@ Diagram::Diagram(std::string name, std::vector<std::unique_ptr<System>>& systems
 
 Diagram::~Diagram() = default;
 
+const System& Diagram::get_subsystem(int i) const {
+  if (i < 0 || i >= num_subsystems()) {
+    throw std::out_of_range(fmt::format("diagram '{}' has {} subsystems; there is no subsystem {}", GetDescription(),
+                                        num_subsystems(), i));
+  }
+  return *systems_[i];
+}
+
 Diagram::Source Diagram::ResolveOutput(int system, int port) const {
   const System& s = *systems_[system];
   if (!s.is_diagram()) return {Source::Kind::kLeafOutput, leaf_begin_[system], port};

@@ -31,7 +31,9 @@ class Diagram final : public System {
   bool HasDirectFeedthrough(int input, int output) const override;
 
   int num_subsystems() const { return static_cast<int>(systems_.size()); }
-  const System& get_subsystem(int i) const { return *systems_[i]; }
+  /// Subsystem `i`, in the order they were added; throws std::out_of_range naming the diagram for an index
+  /// it does not have.
+  const System& get_subsystem(int i) const;
   /// The subsystem called `name` (a direct child); throws std::invalid_argument listing the names.
   const System& GetSubsystemByName(const std::string& name) const;
 

@@ -129,6 +129,8 @@ RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConf
 }
 
 void RungeKuttaIntegrator::Initialize(int n, DerivativeFunction f, double* stage_storage) {
+  if (n < 0) throw std::invalid_argument(fmt::format("integrator '{}': Initialize needs a state size >= 0, got {}", name(), n));
+  if (!f) throw std::invalid_argument(fmt::format("integrator '{}': Initialize was given an empty derivative function", name()));
   f_ = std::move(f);
   n_ = n;
   k_.assign(tableau_.b.size(), Eigen::VectorXd::Zero(n));
@@ -275,7 +277,8 @@ void RungeKuttaIntegrator::Combine(const double* base, const Weights& weights, d
       for (int j = 0; j < w; ++j) c[j] = h * weights.numerator[j];
       WeightedSumOf<Increment::kPlain, false>(w, n, out, base, k, c, h, 1);
     } else {
-      std::copy(weights.numerator, weights.numerator + w, c);
+      // A loop, not std::copy: GCC 12 could not bound w (<= 6 here) and warned of an overflowing memcpy.
+      for (int j = 0; j < w; ++j) c[j] = weights.numerator[j];
       if (weights.inverse == 0) {
         WeightedSumOf<Increment::kDivided, true>(w, n, out, base, k, c, h, weights.denominator);
       } else {

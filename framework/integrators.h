@@ -49,7 +49,7 @@ class RungeKuttaIntegrator {
   /// Allocates scratch for a state of size n and sets the right-hand side. The stages' states are
   /// written to `stage_storage` (n doubles that outlive the integrator's use, e.g. a context's continuous
   /// state) when given, so that an `f` which reads its state from there has nothing to copy; otherwise to
-  /// scratch of the integrator's own.
+  /// scratch of the integrator's own. Throws std::invalid_argument for n < 0 or an empty `f`.
   void Initialize(int n, DerivativeFunction f, double* stage_storage = nullptr);
   /// Takes one accepted step from (t, x), ending exactly at t_limit if it would reach it. Updates t and x;
   /// returns the step taken. Throws std::runtime_error (with t and the step) if error control needs a

@@ -23,6 +23,7 @@ const InputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorInputPort(std::string
 const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::string name, int size, VectorCalc calc,
                                                                        Dependencies depends_on) {
   CheckVectorOutput(name, size, depends_on);
+  RequireFunction(static_cast<bool>(calc), fmt::format("output port '{}'", name));
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
   OutputCalc record;
@@ -203,6 +204,7 @@ int LeafSystem::DeclareNumericParameter(std::string name, const Eigen::VectorXd&
 }
 
 void LeafSystem::ValidateNumericParameter(int i, const Eigen::VectorXd& value) const {
+  GetNumericParameterName(i);  // throws std::out_of_range for a parameter that does not exist
   if (value.size() != parameter_defaults_[i].size()) {
     throw std::invalid_argument(fmt::format("system '{}': parameter '{}' has size {}, got a value of size {}",
                                             GetDescription(), parameter_names_[i], parameter_defaults_[i].size(),
@@ -234,6 +236,11 @@ int LeafSystem::GetNumericParameterIndex(const std::string& name) const {
                                           GetDescription(), name, names.empty() ? "none" : names));
 }
 
+void LeafSystem::RequireFunction(bool given, const std::string& what) const {
+  // An empty std::function failed only when called, as a bare std::bad_function_call naming nothing.
+  if (!given) throw std::invalid_argument(fmt::format("system '{}': the function of {} is empty", GetDescription(), what));
+}
+
 namespace {
 void CheckPeriod(const LeafSystem& system, double period, double offset) {
   if (!(period > 0) || !std::isfinite(period)) {
@@ -249,19 +256,25 @@ void CheckPeriod(const LeafSystem& system, double period, double offset) {
 
 void LeafSystem::DeclarePeriodicPublishEvent(double period, double offset, PublishHandler handler) {
   CheckPeriod(*this, period, offset);
+  RequireFunction(static_cast<bool>(handler), fmt::format("a periodic publish event (period {})", period));
   periodic_events_.push_back({PeriodicEventDeclaration::Kind::kPublish, period, offset, std::move(handler)});
 }
 
 void LeafSystem::DeclarePeriodicDiscreteUpdateEvent(double period, double offset, DiscreteUpdateHandler handler) {
   CheckPeriod(*this, period, offset);
+  RequireFunction(static_cast<bool>(handler), fmt::format("a periodic discrete update (period {})", period));
   periodic_events_.push_back({PeriodicEventDeclaration::Kind::kDiscreteUpdate, period, offset, std::move(handler)});
 }
 
 void LeafSystem::DeclareInitializationEvent(PublishHandler handler) {
+  RequireFunction(static_cast<bool>(handler), "an initialization event");
   initialization_events_.push_back(std::move(handler));
 }
 
-void LeafSystem::DeclarePerStepPublishEvent(PublishHandler handler) { per_step_events_.push_back(std::move(handler)); }
+void LeafSystem::DeclarePerStepPublishEvent(PublishHandler handler) {
+  RequireFunction(static_cast<bool>(handler), "a per-step publish event");
+  per_step_events_.push_back(std::move(handler));
+}
 
 void LeafSystem::RequireOwnContext(const Context& context, const char* block, const char* method) const {
   if (&context.get_system() != this) {
@@ -270,10 +283,14 @@ void LeafSystem::RequireOwnContext(const Context& context, const char* block, co
   }
 }
 
-void LeafSystem::DeclareSegmentStartEvent(PublishHandler handler) { segment_start_events_.push_back(std::move(handler)); }
+void LeafSystem::DeclareSegmentStartEvent(PublishHandler handler) {
+  RequireFunction(static_cast<bool>(handler), "a segment-start event");
+  segment_start_events_.push_back(std::move(handler));
+}
 
 void LeafSystem::DeclareWitnessFunction(std::string name, WitnessDirection direction,
                                         std::function<double(const Context&)> function, PublishHandler handler) {
+  RequireFunction(static_cast<bool>(function), fmt::format("witness '{}'", name));
   witnesses_.push_back({std::move(name), direction, std::move(function), std::move(handler)});
 }
 
@@ -284,7 +301,11 @@ const Eigen::VectorXd& LeafSystem::EvalVectorInput(const Context& context, int i
 }
 
 std::string LeafSystem::GetContinuousStateName(int i) const {
-  if (i >= 0 && i < static_cast<int>(continuous_state_names_.size())) return continuous_state_names_[i];
+  if (i < 0 || i >= num_continuous_states()) {
+    throw std::out_of_range(fmt::format("system '{}' has {} continuous-state entries; there is no entry {}",
+                                        GetDescription(), num_continuous_states(), i));
+  }
+  if (i < static_cast<int>(continuous_state_names_.size())) return continuous_state_names_[i];
   return fmt::format("x[{}]", i);
 }
 

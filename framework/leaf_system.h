@@ -171,6 +171,7 @@ class LeafSystem : public System {
   const std::vector<WitnessDeclaration>& witness_functions() const { return witnesses_; }
   const std::vector<PublishHandler>& initialization_events() const { return initialization_events_; }
   /// Name of continuous-state entry `i` (e.g. "theta_hat[1]") for messages; "x[i]" if none was given.
+  /// Throws std::out_of_range naming the system for an entry that does not exist.
   std::string GetContinuousStateName(int i) const;
   /// The declared number of entries of discrete-state group `group` (its initial value's); throws
   /// std::out_of_range naming the system for a group that does not exist.
@@ -182,7 +183,8 @@ class LeafSystem : public System {
   int GetNumericParameterIndex(const std::string& name) const;
   /// Checks a context's parameters and values before a simulation; blocks override DoValidateContext.
   void ValidateContext(const Context& context) const { DoValidateContext(context); }
-  /// Checks a candidate value of numeric parameter `i`; throws std::invalid_argument naming it.
+  /// Checks a candidate value of numeric parameter `i`; throws std::invalid_argument naming it, and
+  /// std::out_of_range naming the system for a parameter that does not exist.
   void ValidateNumericParameter(int i, const Eigen::VectorXd& value) const;
 
  protected:
@@ -203,6 +205,7 @@ class LeafSystem : public System {
                                                              void (S::*calc)(const Context&, Eigen::VectorXd*) const,
                                                              Dependencies depends_on = std::nullopt) {
     const S* self = static_cast<const S*>(this);
+    RequireFunction(calc != nullptr, "output port '" + name + "'");
     return DeclareVectorOutputPort(
         std::move(name), size, [self, calc](const Context& c, Eigen::VectorXd* y) { (self->*calc)(c, y); },
         std::move(depends_on));
@@ -235,6 +238,7 @@ class LeafSystem : public System {
   const OutputPort<T>& DeclareAbstractOutputPort(std::string name, T model,
                                                  std::function<void(const Context&, T*)> calc,
                                                  Dependencies depends_on = std::nullopt) {
+    RequireFunction(static_cast<bool>(calc), "output port '" + name + "'");
     const OutputPort<T>& port = AddOutputPort<T>(std::move(name), PortKind::kAbstract, 0);
     const int index = port.get_index();
     output_models_.push_back(std::make_unique<Value<T>>(std::move(model)));
@@ -284,9 +288,13 @@ class LeafSystem : public System {
   /// must follow the clock when the caller moves it (a StepSource holds its initial value again before its
   /// step). Costs nothing after steps.
   void DeclareSegmentStartEvent(PublishHandler handler);
+  /// `handler` may be empty (the crossing only ends the step there).
   void DeclareWitnessFunction(std::string name, WitnessDirection direction,
                               std::function<double(const Context&)> function, PublishHandler handler = {});
 
+  /// Every Declare* method that takes a function (an output's, an event handler, a witness function) throws
+  /// std::invalid_argument "system '<name>': the function of <what> is empty" for an empty one.
+  void RequireFunction(bool given, const std::string& what) const;
   /// Throws std::invalid_argument "<block> '<name>': <method> was given the context of system '…'" unless
   /// `context` is this system's own (a block's accessors of its abstract state call it).
   void RequireOwnContext(const Context& context, const char* block, const char* method) const;

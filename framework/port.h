@@ -32,7 +32,7 @@ class PortBase {
   const std::type_info& value_type() const { return *type_; }
   /// "vector(3)" or the demangled type name, for messages.
   std::string DescribeType() const;
-  /// "system 'name' input port 'q'" or the output equivalent, for messages.
+  /// "input port 'q' of system 'name'" or the output equivalent, for messages.
   virtual std::string Describe() const = 0;
 
  protected:

@@ -17,7 +17,7 @@ class AbstractValue {
   virtual ~AbstractValue() = default;
   /// A deep copy of this value.
   virtual std::unique_ptr<AbstractValue> Clone() const = 0;
-  /// Copies `other`'s value into this one. Throws std::invalid_argument if the types differ.
+  /// Copies `other`'s value into this one. Throws std::logic_error naming both types if they differ.
   virtual void SetFrom(const AbstractValue& other) = 0;
   /// The type of the held value.
   const std::type_info& type() const { return *type_; }

@@ -68,7 +68,7 @@ void ValidateAlpha(const Eigen::VectorXd& v) {
 
 void ValidateKappa(const Eigen::VectorXd& v) {
   if (!(v[0] > 0) || !std::isfinite(v[0])) {
-    throw std::invalid_argument(fmt::format("{}: parameter 'kappa' must be > 0, got {}", kBlock, v[0]));
+    throw std::invalid_argument(fmt::format("{}: parameter 'kappa' must be finite and > 0, got {}", kBlock, v[0]));
   }
   // The barrier is kappa² − rᵀr: kappa = 1e200 passed and failed the first step with an infinite barrier.
   if (!std::isfinite(v[0] * v[0])) {

@@ -16,7 +16,7 @@ namespace kappa::systems {
 struct BlfGains {
   double alpha = 0.6;      ///< filtered-error gain, 0 < α < (√5 − 1)/2
   double kappa = 0.5625;   ///< barrier on ‖r‖ (κ = α δ /(1 + α))
-  Eigen::MatrixXd K1;      ///< n×n, positive definite
+  Eigen::MatrixXd K1;      ///< n×n, symmetric positive definite
   Eigen::MatrixXd Gamma;   ///< m×m, symmetric positive definite
   Eigen::MatrixXd Gamma_d; ///< n×n, symmetric positive definite
   Eigen::MatrixXd Gamma_2; ///< n×n, symmetric positive definite
@@ -56,8 +56,9 @@ class BarrierBreach : public std::runtime_error {
 /// BarrierBreach with the time and the values.
 class BlfAdaptiveController final : public LeafSystem {
  public:
-  /// Throws std::invalid_argument naming the parameter and the value for a null model, α outside
-  /// (0, (√5−1)/2), κ not > 0, a matrix of the wrong size or not positive definite, or any NaN.
+  /// Throws std::invalid_argument naming the parameter and the value for a null model, a model of more
+  /// than 8 joints or 16 parameters, α outside (0, (√5−1)/2), κ not finite and > 0 (or κ² not finite), a
+  /// matrix of the wrong size, not symmetric or not positive definite, or any NaN.
   BlfAdaptiveController(std::shared_ptr<const models::ManipulatorModel> model, BlfGains gains = {});
 
   const models::ManipulatorModel& model() const { return *model_; }

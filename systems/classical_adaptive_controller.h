@@ -22,8 +22,9 @@ struct ClassicalGains {
 /// State θ̂ (m, starting at zero). Numeric parameters "alpha", "K1", "Gamma".
 class ClassicalAdaptiveController final : public LeafSystem {
  public:
-  /// Throws std::invalid_argument naming the parameter and the value for a null model, α not > 0, a matrix of
-  /// the wrong size or not positive definite, or any NaN.
+  /// Throws std::invalid_argument naming the parameter and the value for a null model, a model of more than 8
+  /// joints or 16 parameters, α not > 0, a matrix of the wrong size, not symmetric or not positive definite,
+  /// or any NaN.
   ClassicalAdaptiveController(std::shared_ptr<const models::ManipulatorModel> model, ClassicalGains gains = {});
 
   const models::ManipulatorModel& model() const { return *model_; }

@@ -38,7 +38,7 @@ EventStatus NormMonitor::Observe(Context& context) const {
     record.time_of_max = t;
   }
   if (internal::Tally(record, context, violated, stop_)) {
-    return EventStatus::ReachedTermination(fmt::format("||{}|| = {:.6g} {} the bound {:.6g} at t = {:.6g} s", signal_,
+    return EventStatus::ReachedTermination(fmt::format("||{}|| = {} {} the bound {} at t = {:.6g} s", signal_,
                                                        norm, strict_ ? ">=" : ">", bound_, t));
   }
   return EventStatus::Succeeded();

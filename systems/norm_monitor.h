@@ -30,6 +30,7 @@ class NormMonitor final : public LeafSystem {
   NormMonitor(int n, double bound, bool strict, bool stop_on_violation = false, std::string signal_name = "u");
 
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
   double bound() const { return bound_; }
   bool strict() const { return strict_; }
   const NormRecord& GetRecord(const Context& context) const;

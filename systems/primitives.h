@@ -17,7 +17,9 @@ class Gain final : public LeafSystem {
   /// y = K u. Throws std::invalid_argument for an empty or non-finite K.
   explicit Gain(const Eigen::MatrixXd& K);
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
 
  private:
   void CalcOutput(const Context& context, Eigen::VectorXd* y) const;
@@ -37,6 +39,7 @@ class Adder final : public LeafSystem {
   /// their arguments in opposite orders). Throws std::invalid_argument for num_inputs < 1 or n < 1.
   Adder(int n, int num_inputs) : Adder(n, AllPlus(num_inputs)) {}
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
 
  private:
   static std::vector<double> AllPlus(int num_inputs);
@@ -51,6 +54,7 @@ class Multiplexer final : public LeafSystem {
   /// Throws std::invalid_argument for no inputs or a size < 1.
   explicit Multiplexer(std::vector<int> sizes);
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
 
  private:
   void CalcOutput(const Context& context, Eigen::VectorXd* y) const;
@@ -64,6 +68,7 @@ class Demultiplexer final : public LeafSystem {
   /// Throws std::invalid_argument for no outputs or a size < 1.
   explicit Demultiplexer(std::vector<int> sizes);
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
 
  private:
   const InputPort<Eigen::VectorXd>* u_;
@@ -78,7 +83,9 @@ class Integrator final : public LeafSystem {
   /// Throws std::invalid_argument for an empty or non-finite x0.
   explicit Integrator(const Eigen::VectorXd& x0);
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
 
  private:
   static Eigen::VectorXd ZeroState(int n);
@@ -95,7 +102,9 @@ class ZeroOrderHold final : public LeafSystem {
   /// is not empty, of size n and finite.
   ZeroOrderHold(int n, double period, double offset = 0.0, const Eigen::VectorXd& initial = Eigen::VectorXd());
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
   double period() const { return period_; }
 
  private:

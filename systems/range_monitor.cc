@@ -26,6 +26,13 @@ RangeMonitor::RangeMonitor(Eigen::VectorXd lower, Eigen::VectorXd upper, bool st
       throw std::invalid_argument(fmt::format("RangeMonitor: the range of {} is [{}, {}]; need lower <= upper, no NaN",
                                               DescribeEntry(i), lower_[i], upper_[i]));
     }
+    // [inf, inf] passed as "no bound" and then reported every value as out of range by an infinite excess.
+    if (lower_[i] == std::numeric_limits<double>::infinity() || upper_[i] == -std::numeric_limits<double>::infinity()) {
+      throw std::invalid_argument(fmt::format(
+          "RangeMonitor: the range of {} is [{}, {}], which no value is in (for no bound, give -inf as the lower "
+          "and inf as the upper one)",
+          DescribeEntry(i), lower_[i], upper_[i]));
+    }
   }
   u_ = &DeclareVectorInputPort("u", static_cast<int>(n));
   DeclareAbstractState(EmptyRecord());
@@ -33,6 +40,10 @@ RangeMonitor::RangeMonitor(Eigen::VectorXd lower, Eigen::VectorXd upper, bool st
 }
 
 std::string RangeMonitor::DescribeEntry(int i) const {
+  if (i < 0 || i >= lower_.size()) {
+    throw std::out_of_range(fmt::format("RangeMonitor on '{}' has {} entries; there is no entry {}", signal_,
+                                        lower_.size(), i));
+  }
   if (names_.empty()) return fmt::format("{}[{}]", signal_, i);
   return fmt::format("{}[{}] ('{}')", signal_, i, names_.at(i));
 }
@@ -89,7 +100,8 @@ EventStatus RangeMonitor::Observe(Context& context) const {
       return EventStatus::ReachedTermination(fmt::format("{} is NaN at t = {:.6g} s", DescribeEntry(first), t));
     }
     const bool below = u[first] < lower_[first];
-    return EventStatus::ReachedTermination(fmt::format("{} = {:.6g} is {} its {} bound {:.6g} at t = {:.6g} s",
+    // Every digit of the value and the bound: rounded, a value just past its bound read as equal to it.
+    return EventStatus::ReachedTermination(fmt::format("{} = {} is {} its {} bound {} at t = {:.6g} s",
                                                        DescribeEntry(first), u[first], below ? "below" : "above",
                                                        below ? "lower" : "upper", below ? lower_[first] : upper_[first], t));
   }

@@ -22,7 +22,8 @@ struct RangeRecord : MonitorTally {
   double time_of_max_excess = std::numeric_limits<double>::quiet_NaN();
 };
 
-/// Watches each entry of u against its own range, lower_i ≤ u_i ≤ upper_i (an infinite bound is none; a NaN is
+/// Watches each entry of u against its own range, lower_i ≤ u_i ≤ upper_i (a lower bound of −∞ or an upper one of
+/// +∞ is none; a NaN is
 /// out of every range, by an infinite excess; a diagram's outputs are never NaN, a check refuses them), at
 /// every integrator step: records each entry's extremes, when and where a range was first left, the largest
 /// excess and the time spent out of range. Joint limits from a URDF (models::UrdfModel::joint_limits())
@@ -34,17 +35,19 @@ class RangeMonitor final : public LeafSystem {
  public:
   /// `entry_names` (empty, or one per entry, e.g. the joints' names) name entries in messages.
   /// Throws std::invalid_argument for empty bounds, bounds of different sizes, a NaN bound, lower_i > upper_i,
-  /// or a number of names other than n, naming the entry.
+  /// a lower bound of +∞ or an upper one of −∞ (a range nothing is in), or a number of names other than n,
+  /// naming the entry.
   RangeMonitor(Eigen::VectorXd lower, Eigen::VectorXd upper, bool stop_on_violation = false,
                std::string signal_name = "u", std::vector<std::string> entry_names = {});
 
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
   const Eigen::VectorXd& lower() const { return lower_; }
   const Eigen::VectorXd& upper() const { return upper_; }
   const RangeRecord& GetRecord(const Context& context) const;
   /// Forgets what was seen in `context` and arms the stop again (see NormMonitor::ClearRecord).
   void ClearRecord(Context& context) const;
-  /// "u[1] ('elbow')", or "u[1]" without names.
+  /// "u[1] ('elbow')", or "u[1]" without names. Throws std::out_of_range for an entry it does not have.
   std::string DescribeEntry(int i) const;
 
  private:

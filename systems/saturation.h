@@ -32,7 +32,9 @@ class Saturation final : public LeafSystem {
   double radius() const { return radius_; }
 
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
 
  private:
   Saturation(Kind kind, int n, Eigen::VectorXd lower, Eigen::VectorXd upper, double radius);

@@ -10,6 +10,7 @@
 namespace kappa::systems {
 
 ConstantSource::ConstantSource(const Eigen::VectorXd& value) {
+  if (value.size() < 1) throw std::invalid_argument("ConstantSource: the value must have size >= 1, got an empty one");
   for (Eigen::Index i = 0; i < value.size(); ++i) {
     if (!std::isfinite(value[i])) {
       throw std::invalid_argument(fmt::format("ConstantSource: entry {} of the value is {}", i, value[i]));

@@ -15,6 +15,7 @@ class ConstantSource final : public LeafSystem {
   /// Throws std::invalid_argument naming the entry if `value` has a NaN or Inf.
   explicit ConstantSource(const Eigen::VectorXd& value);
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
 
  private:
   void CalcOutput(const Context& context, Eigen::VectorXd* y) const;
@@ -31,6 +32,7 @@ class FunctionSource final : public LeafSystem {
   /// Throws std::invalid_argument if n < 1 or `function` is empty.
   FunctionSource(int n, Function function);
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
 
  private:
   const OutputPort<Eigen::VectorXd>* y_;
@@ -49,6 +51,7 @@ class SineSource final : public LeafSystem {
   /// A scalar sine: y = amplitude sin(frequency t + phase) + offset.
   SineSource(double amplitude, double frequency, double phase = 0.0, double offset = 0.0);
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
 
  private:
   void CalcOutput(const Context& context, Eigen::VectorXd* y) const;
@@ -75,6 +78,7 @@ class StepSource final : public LeafSystem {
   /// A scalar step from `initial` to `final`.
   StepSource(double step_time, double initial, double final);
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
   double step_time() const { return step_time_; }
 
  private:

@@ -47,12 +47,14 @@ struct VectorLog {
 class VectorLogger final : public LeafSystem {
  public:
   /// `expected_horizon` (s, optional) reserves storage for that many seconds: horizon/period samples for a
-  /// periodic logger, horizon/expected_step for a per-step one. Throws std::invalid_argument for n < 1, a
+  /// periodic logger, horizon/expected_step for a per-step one, at most 2^24 values (128 MiB; beyond, the log
+  /// grows as it fills, which AdvanceTo may then allocate for). Throws std::invalid_argument for n < 1, a
   /// negative or non-finite period, or a wrong number of column names.
   VectorLogger(int n, double period = 0.0, std::vector<std::string> column_names = {}, double expected_horizon = 0.0,
                double expected_step = 1e-3);
 
   const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
   const std::vector<std::string>& column_names() const { return names_; }
   double period() const { return period_; }
 

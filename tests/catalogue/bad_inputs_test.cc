@@ -55,6 +55,7 @@
 #include "systems/manipulator_plant.h"
 #include "systems/norm_monitor.h"
 #include "systems/primitives.h"
+#include "systems/range_monitor.h"
 #include "systems/saturation.h"
 #include "systems/simbody_plant.h"
 #include "systems/sources.h"
@@ -134,6 +135,29 @@ class NanAfterHalfSecond final : public LeafSystem {
     DeclareVectorOutputPort(
         "y", 1, [](const Context& c, Eigen::VectorXd* y) { (*y)[0] = c.get_time() > 0.5 ? kNaN : c.get_time(); },
         std::vector<int>{});
+  }
+};
+
+/// Declares one function-taking item with an empty function (an empty std::function failed only when
+/// called, as a bare std::bad_function_call).
+class EmptyFunction final : public LeafSystem {
+ public:
+  enum class What { kOutput, kMemberOutput, kAbstractOutput, kPeriodicPublish, kDiscreteUpdate, kPerStep, kInitialization,
+                    kSegmentStart, kWitness };
+  explicit EmptyFunction(What what) {
+    set_name("leaf");
+    using Calc = void (EmptyFunction::*)(const Context&, Eigen::VectorXd*) const;
+    switch (what) {
+      case What::kOutput: DeclareVectorOutputPort("y", 1, VectorCalc{}); break;
+      case What::kMemberOutput: DeclareVectorOutputPort("y", 1, Calc{nullptr}); break;
+      case What::kAbstractOutput: DeclareAbstractOutputPort<int>("n", 0, {}); break;
+      case What::kPeriodicPublish: DeclarePeriodicPublishEvent(0.1, 0.0, {}); break;
+      case What::kDiscreteUpdate: DeclarePeriodicDiscreteUpdateEvent(0.25, 0.0, {}); break;
+      case What::kPerStep: DeclarePerStepPublishEvent({}); break;
+      case What::kInitialization: DeclareInitializationEvent({}); break;
+      case What::kSegmentStart: DeclareSegmentStartEvent({}); break;
+      case What::kWitness: DeclareWitnessFunction("w", WitnessDirection::kCrossesZero, {}); break;
+    }
   }
 };
 
@@ -638,6 +662,51 @@ std::vector<ThrowRow> FrameworkRows() {
                  [] { test::BadIndependentOutput s(test::BadIndependentOutput::Way::kCopiesState); }),
       Throws<IA>("leaf_independent_output_foreign_port", {"was given output port 'y', which is not one of its own"},
                  [] { test::BadIndependentOutput s(test::BadIndependentOutput::Way::kForeignPort); }),
+      // Declarations given an empty function.
+      Throws<IA>("leaf_empty_output_function", {"system 'leaf': the function of output port 'y' is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kOutput); }),
+      Throws<IA>("leaf_null_member_output_function", {"system 'leaf': the function of output port 'y' is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kMemberOutput); }),
+      Throws<IA>("leaf_empty_abstract_output_function", {"system 'leaf': the function of output port 'n' is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kAbstractOutput); }),
+      Throws<IA>("leaf_empty_periodic_publish", {"system 'leaf': the function of a periodic publish event (period 0.1) is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kPeriodicPublish); }),
+      Throws<IA>("leaf_empty_discrete_update", {"system 'leaf': the function of a periodic discrete update (period 0.25) is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kDiscreteUpdate); }),
+      Throws<IA>("leaf_empty_per_step_publish", {"system 'leaf': the function of a per-step publish event is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kPerStep); }),
+      Throws<IA>("leaf_empty_initialization_event", {"system 'leaf': the function of an initialization event is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kInitialization); }),
+      Throws<IA>("leaf_empty_segment_start_event", {"system 'leaf': the function of a segment-start event is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kSegmentStart); }),
+      Throws<IA>("leaf_empty_witness_function", {"system 'leaf': the function of witness 'w' is empty"},
+                 [] { EmptyFunction s(EmptyFunction::What::kWitness); }),
+      Throws<IA>("integrator_initialize_negative_size", {"integrator 'rk4': Initialize needs a state size >= 0, got -1"},
+                 [] { DecayIntegrator("rk4", -1); }),
+      Throws<IA>("integrator_initialize_empty_function", {"integrator 'dopri5': Initialize was given an empty derivative function"},
+                 [] { MakeIntegrator("dopri5")->Initialize(1, {}); }),
+      // Indices a system or context does not have (they read past the end).
+      Throws<OOR>("leaf_validate_parameter_no_such_index", {"has 1 numeric parameters; there is no parameter 4"}, [] {
+        systems::ConstantSource source(Eigen::Vector2d(1, 2));
+        source.ValidateNumericParameter(4, Eigen::Vector2d(0, 0));
+      }),
+      Throws<OOR>("leaf_state_name_no_such_entry", {"system 'x' has 2 continuous-state entries; there is no entry 5"}, [] {
+        systems::Integrator integrator(Eigen::Vector2d(0, 0));
+        integrator.set_name("x");
+        integrator.GetContinuousStateName(5);
+      }),
+      Throws<OOR>("context_cache_entry_no_such_index", {"system 'g' has 0 cache entries; there is no index 3"}, [] {
+        systems::Gain gain(1, 2.0);
+        gain.set_name("g");
+        gain.CreateDefaultContext()->get_cache_entry<int>(3);
+      }),
+      Throws<OOR>("diagram_get_subsystem_no_such_index", {"diagram 'd' has 2 subsystems; there is no subsystem 99"}, [] {
+        DiagramBuilder builder;
+        auto* source = builder.AddNamedSystem("source", std::make_unique<Source>());
+        auto* pass = builder.AddNamedSystem("pass", std::make_unique<PassThrough>());
+        builder.Connect(source->get_output_port(0), pass->get_input_port(0));
+        builder.Build("d")->get_subsystem(99);
+      }),
   };
 }
 
@@ -857,6 +926,16 @@ std::vector<ThrowRow> BlockRows() {
                  [] { systems::ZeroOrderHold(1, 0.1, -1.0); }),
       Throws<IA>("constant_source_nan", {"ConstantSource: entry 1 of the value is nan"},
                  [] { systems::ConstantSource(Eigen::Vector2d(0, kNaN)); }),
+      Throws<IA>("constant_source_empty", {"ConstantSource: the value must have size >= 1, got an empty one"},
+                 [] { systems::ConstantSource source{Eigen::VectorXd()}; }),
+      // RangeMonitor: a range nothing is in ([inf, inf] read as "no bound" and flagged every value).
+      Throws<IA>("range_monitor_lower_bound_inf", {"RangeMonitor: the range of q[1] is [inf, inf], which no value is in"},
+                 [] { systems::RangeMonitor(Eigen::Vector2d(0, kInf), Eigen::Vector2d(1, kInf), false, "q"); }),
+      Throws<IA>("range_monitor_upper_bound_minus_inf", {"the range of q[0] ('hip') is [-inf, -inf]", "for no bound, give -inf"},
+                 [] { systems::RangeMonitor(Eigen::VectorXd::Constant(1, -kInf), Eigen::VectorXd::Constant(1, -kInf), false, "q", {"hip"}); }),
+      Throws<OOR>("range_monitor_describe_no_such_entry", {"RangeMonitor on 'q' has 2 entries; there is no entry 5"}, [] {
+        systems::RangeMonitor(Eigen::Vector2d(0, 0), Eigen::Vector2d(1, 1), false, "q", {"a", "b"}).DescribeEntry(5);
+      }),
       // VectorLogger, NormMonitor.
       Throws<IA>("logger_size_zero", {"VectorLogger: the size must be >= 1, got 0"}, [] { systems::VectorLogger(0); }),
       Throws<IA>("logger_period_negative", {"VectorLogger: the period must be >= 0", "got -1"},
@@ -898,7 +977,7 @@ std::vector<ThrowRow> BlockRows() {
                  [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.alpha = 0.7; })); }),
       Throws<IA>("blf_alpha_nan", {"parameter 'alpha' is NaN"},
                  [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.alpha = kNaN; })); }),
-      Throws<IA>("blf_kappa_negative", {"parameter 'kappa' must be > 0, got -1"},
+      Throws<IA>("blf_kappa_negative", {"parameter 'kappa' must be finite and > 0, got -1"},
                  [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.kappa = -1; })); }),
       // kappa² = inf: accepted, then the first evaluation failed on an infinite barrier.
       Throws<IA>("blf_kappa_square_overflows", {"parameter 'kappa' = 1e+200 is too large: kappa^2 is not finite"},
@@ -1668,7 +1747,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 310u) << "update the count when adding rows";
+  EXPECT_EQ(count, 329u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -419,10 +419,10 @@ TEST(BlfAdaptiveControllerTest, ConstructorRejectsBadParameters) {
               ThrowsMessage<E>(AllOf(HasSubstr("parameter 'alpha'"), HasSubstr("got 0.6181"))));
   EXPECT_NO_THROW(make([](BlfGains& g) { g.alpha = 0.618; })());
   EXPECT_THAT(make([](BlfGains& g) { g.alpha = kNaN; }), ThrowsMessage<E>(HasSubstr("parameter 'alpha' is NaN")));
-  EXPECT_THAT(make([](BlfGains& g) { g.kappa = 0.0; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got 0")));
-  EXPECT_THAT(make([](BlfGains& g) { g.kappa = -1.0; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got -1")));
-  EXPECT_THAT(make([](BlfGains& g) { g.kappa = kNaN; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got nan")));
-  EXPECT_THAT(make([](BlfGains& g) { g.kappa = kInf; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got inf")));
+  EXPECT_THAT(make([](BlfGains& g) { g.kappa = 0.0; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be finite and > 0, got 0")));
+  EXPECT_THAT(make([](BlfGains& g) { g.kappa = -1.0; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be finite and > 0, got -1")));
+  EXPECT_THAT(make([](BlfGains& g) { g.kappa = kNaN; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be finite and > 0, got nan")));
+  EXPECT_THAT(make([](BlfGains& g) { g.kappa = kInf; }), ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be finite and > 0, got inf")));
   EXPECT_THAT(make([](BlfGains& g) { g.K1 = Vec2(2.0, -1.0).asDiagonal(); }),
               ThrowsMessage<E>(HasSubstr("parameter 'K1' must be positive definite (smallest eigenvalue -1)")));
   // Eigenvalues 3 and −1.
@@ -461,7 +461,7 @@ TEST(BlfAdaptiveControllerTest, SetNumericParameterRejectsBadValues) {
   EXPECT_THAT([&] { context->SetNumericParameter(alpha, Eigen::VectorXd::Constant(1, kNaN)); },
               ThrowsMessage<E>(AllOf(HasSubstr("parameter 'alpha'"), HasSubstr("nan"))));
   EXPECT_THAT([&] { context->SetNumericParameter(kappa, Eigen::VectorXd::Constant(1, -0.1)); },
-              ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be > 0, got -0.1")));
+              ThrowsMessage<E>(HasSubstr("parameter 'kappa' must be finite and > 0, got -0.1")));
   EXPECT_THAT([&] { context->SetNumericParameter(K1, Flat(Mat2(Vec2(-1.0, 2.0).asDiagonal()))); },
               ThrowsMessage<E>(HasSubstr("parameter 'K1' must be positive definite (smallest eigenvalue -1)")));
   EXPECT_THAT([&] { context->SetNumericParameter(K1, Flat(Mat3::Identity())); },

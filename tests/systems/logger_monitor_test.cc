@@ -607,7 +607,10 @@ TEST(RangeMonitorTest, StopNamesTheEntryItsValueAndBoundOncePerSegment) {
   ASSERT_TRUE(status.reached_termination());
   EXPECT_EQ(status.system, "limits");
   EXPECT_NEAR(status.time, 0.501, 1e-12);
-  EXPECT_THAT(status.message, HasSubstr("q[0] ('shoulder') = 0.501 is above its upper bound 0.5005 at t = 0.501 s"));
+  // Every digit of the value: the clock's state, 501 steps of 1 ms summed (rounded to 6 digits, a value
+  // just past its bound read as the bound itself).
+  EXPECT_THAT(status.message,
+              HasSubstr("q[0] ('shoulder') = 0.5010000000000003 is above its upper bound 0.5005 at t = 0.501 s"));
   // Going on: not again in this segment, though t stays above the bound; every step from 0.5 on counts.
   simulator->ClearStop();
   EXPECT_FALSE(simulator->AdvanceTo(2.0).reached_termination());

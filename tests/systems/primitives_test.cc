@@ -35,6 +35,17 @@ Eigen::VectorXd Vec(std::initializer_list<double> values) {
 // ---------------------------------------------------------------------------------------------------------
 // ConstantSource
 
+// A block's get_input_port() / get_output_port() hid System's indexed ones: gain.get_input_port(0) did not
+// compile. Both are there, and name the same port.
+TEST(BlockPortsTest, TheIndexedAccessorsAreNotHidden) {
+  Gain gain(2, 3.0);
+  EXPECT_EQ(&gain.get_input_port(0), &gain.get_input_port());
+  EXPECT_EQ(&gain.get_output_port(0), &gain.get_output_port());
+  const ConstantSource source(Eigen::Vector2d(1, 2));
+  EXPECT_EQ(&source.get_output_port(0), &source.get_output_port());
+  EXPECT_THROW(gain.get_input_port(1), std::out_of_range);
+}
+
 TEST(ConstantSourceTest, PortsAndValue) {
   ConstantSource source(Vec({1.5, -2.0, 0.25}));
   EXPECT_EQ(source.num_input_ports(), 0);
