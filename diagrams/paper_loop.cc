@@ -220,7 +220,8 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
     }
     const SimulatorStatus status = simulator.AdvanceTo(s.t_final);
     if (progress && context.get_time() != last_reported) progress(context.get_time());
-    if (stopped_on_request) {
+    // The monitor's own stop (a block's, seen at the same step, is a stop of the loop and keeps its reason).
+    if (stopped_on_request && status.reached_termination() && status.system == Simulator::kMonitorName) {
       result.interrupted = true;
       result.failure = fmt::format("interrupted at t = {} s (a stop was requested; the run ended at that step)",
                                    context.get_time());

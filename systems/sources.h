@@ -12,7 +12,7 @@ namespace kappa::systems {
 /// Output "y" (size of `value`): a constant vector. No inputs, no state.
 class ConstantSource final : public LeafSystem {
  public:
-  /// Throws std::invalid_argument naming the entry if `value` has a NaN or Inf.
+  /// Throws std::invalid_argument for an empty `value`, and naming the entry if it has a NaN or Inf.
   explicit ConstantSource(const Eigen::VectorXd& value);
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
   using System::get_output_port;  // get_output_port(i) too

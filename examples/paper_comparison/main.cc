@@ -2,8 +2,9 @@
 // and the classical adaptive one, compared on the same scenario. Writes report.json, report.md, CSV logs,
 // the five figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed or an output
 // could not be made (a figure, the publication into --out), 2 bad input (refused before --out is touched),
-// 128 + the signal (130 for Ctrl-C, 143 for SIGTERM) when interrupted during the runs: the run in progress
-// stops at its next step and everything simulated until then is written, as for a failed run.
+// 128 + the signal (130 for Ctrl-C, 143 for SIGTERM) when interrupted during the runs, whatever else failed:
+// the run in progress stops at its next step and everything simulated until then is written, as for a
+// failed run; a signal while the outputs are written ends the program and leaves --out as it was.
 
 #include <signal.h>
 #include <spawn.h>
@@ -15,6 +16,7 @@
 #include <csignal>
 #include <cctype>
 #include <cfloat>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -43,29 +45,70 @@
 namespace {
 
 // SIGINT (Ctrl-C) and SIGTERM during the runs: the handler asks the run in progress to stop at its next step
-// (RunPaperLoop's stop_requested), and the program writes what was simulated. SA_RESETHAND: a second signal
-// takes its default action and ends the program at once (the staging folder it leaves is removed by the next
-// run into that folder).
-static_assert(std::atomic<bool>::is_always_lock_free, "the signal handler sets it");
+// (RunPaperLoop's stop_requested), and the program writes what was simulated. The handler is installed for
+// the runs alone: a signal while the outputs are written or drawn takes its default action and ends the
+// program, leaving --out as it was (the staging folder it leaves is removed by the next run into that
+// folder). Its first signal puts both back to their default action, so that a second one, of either
+// kind, ends the program at once.
+static_assert(std::atomic<bool>::is_always_lock_free && std::atomic<int>::is_always_lock_free,
+              "the signal handler sets them");
+std::atomic<int> g_stop_signal{0};  // the first signal caught, or 0
 std::atomic<bool> g_stop_requested{false};
-volatile std::sig_atomic_t g_stop_signal = 0;
+constexpr int kStopSignals[] = {SIGINT, SIGTERM};
+struct sigaction g_previous_action[2];
+bool g_handler_installed[2] = {false, false};
 
 extern "C" void OnStopSignal(int signal) {
-  g_stop_signal = signal;
-  g_stop_requested.store(true, std::memory_order_relaxed);
+  // Only async-signal-safe calls (sigaction is one) and lock-free atomics.
+  struct sigaction default_action {};
+  default_action.sa_handler = SIG_DFL;
+  sigemptyset(&default_action.sa_mask);
+  for (int k = 0; k < 2; ++k) {
+    if (g_handler_installed[k]) sigaction(kStopSignals[k], &default_action, nullptr);
+  }
+  int none = 0;
+  g_stop_signal.compare_exchange_strong(none, signal);
+  g_stop_requested.store(true);
 }
 
 void InstallStopHandlers() {
-  for (int signal : {SIGINT, SIGTERM}) {
-    struct sigaction previous {};
+  for (int k = 0; k < 2; ++k) {
     // A signal ignored by whoever started the program (nohup, a background job of a script) stays ignored.
-    if (sigaction(signal, nullptr, &previous) != 0 || previous.sa_handler == SIG_IGN) continue;
+    if (sigaction(kStopSignals[k], nullptr, &g_previous_action[k]) != 0 || g_previous_action[k].sa_handler == SIG_IGN) {
+      continue;
+    }
     struct sigaction action {};
     action.sa_handler = OnStopSignal;
     sigemptyset(&action.sa_mask);
-    action.sa_flags = SA_RESETHAND;
-    sigaction(signal, &action, nullptr);
+    for (int signal : kStopSignals) sigaddset(&action.sa_mask, signal);
+    action.sa_flags = SA_RESTART;  // a write or wait it lands in goes on (the handler only sets flags)
+    g_handler_installed[k] = sigaction(kStopSignals[k], &action, nullptr) == 0;
   }
+}
+
+// Back to what they were before InstallStopHandlers (unless a signal already reset them to the default).
+void RestoreStopHandlers() {
+  sigset_t both, previous_mask;
+  sigemptyset(&both);
+  for (int signal : kStopSignals) sigaddset(&both, signal);
+  sigprocmask(SIG_BLOCK, &both, &previous_mask);
+  if (g_stop_signal.load() == 0) {
+    for (int k = 0; k < 2; ++k) {
+      if (g_handler_installed[k]) sigaction(kStopSignals[k], &g_previous_action[k], nullptr);
+    }
+  }
+  g_handler_installed[0] = g_handler_installed[1] = false;
+  sigprocmask(SIG_SETMASK, &previous_mask, nullptr);
+}
+
+// A wall-clock duration for progress lines: "0.41 s", "12 s", "3 min 20 s", "2 h 05 min".
+std::string Duration(double seconds) {
+  if (!(seconds < 3.6e7)) return fmt::format("{:.3g} h", seconds / 3600);
+  if (seconds < 10) return fmt::format("{:.2g} s", seconds);
+  const long s = std::lround(seconds);
+  if (s < 60) return fmt::format("{} s", s);
+  if (s < 3600) return fmt::format("{} min {:02} s", s / 60, s % 60);
+  return fmt::format("{} h {:02} min", s / 3600, (s % 3600) / 60);
 }
 
 std::string SignalName(int signal) {
@@ -151,7 +194,7 @@ json ControllerJson(const RunResult& r) {
   c["completed"] = r.completed;
   c["interrupted"] = r.interrupted;
   c["end_time"] = r.end_time;
-  if (!r.completed) c["failure"] = r.failure;
+  if (!r.completed && !r.interrupted) c["failure"] = r.failure;
   auto first = [](const kappa::systems::NormRecord& rec) { return rec.violated() ? json(rec.first_violation) : json(nullptr); };
   c["first_violation"] = {{"r", first(r.r)}, {"q", first(r.q)}, {"qdot", first(r.qdot)}, {"tau", first(r.tau)}};
   // The monitors above see accepted steps; a breach is found at an integrator stage, which may be past the
@@ -338,7 +381,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                       kappa::diagrams::ToString(r.controller),
                       r.completed ? "completed" : r.interrupted ? "interrupted" : "FAILED", r.end_time,
                       r.stats.steps, r.stats.derivative_evaluations, r.stats.witness_triggers, r.wall_s,
-                      r.completed ? "" : " — " + r.failure);
+                      r.completed || r.interrupted ? "" : " — " + r.failure);
   }
   return md;
 }
@@ -574,8 +617,9 @@ int main(int argc, char** argv) {
     return 2;
   }
 
-  // Outputs are written into a staging folder inside --out and moved into place once all are written: an
-  // interrupted run leaves the previous run's outputs as they were, not a mix of two runs.
+  // Outputs are written into a staging folder inside --out and moved into place once all are written: a
+  // program killed before that (a second Ctrl-C, a crash) leaves the previous run's outputs as they were,
+  // not a mix of two runs. (A stop signal during the runs writes what was simulated, in full.)
   RemovedOnExit staging_dir;
   try {
     std::error_code ec;
@@ -630,28 +674,47 @@ int main(int argc, char** argv) {
     }
     dot += "}\n";
     InstallStopHandlers();
+    // A run of many steps says so before it starts (and how to stop it).
+    if (!scenario.error_controlled() && scenario.t_final / scenario.dt > 1e7) {
+      std::cerr << fmt::format("paper_comparison: each run takes {:.3g} steps of {:g} s; progress lines estimate the "
+                               "time left, and Ctrl-C stops a run and keeps what it simulated\n",
+                               std::ceil(scenario.t_final / scenario.dt), scenario.dt);
+    }
     std::vector<std::string> not_run;  // the controllers a stop signal left out
     for (auto& loop : loops) {
       const ControllerKind kind = loop.controller_kind;
       const std::string name = kappa::diagrams::ToString(kind);
       if (g_stop_requested.load()) {
+        std::cerr << fmt::format("paper_comparison: {} run not started: a stop signal came\n", name);
         not_run.push_back(name);
         continue;
       }
       // A line at each quarter of the horizon, and one at the end; three significant digits keep the times
-      // of a short horizon apart (0.1 s printed with one decimal gave "0.0, 0.0, 0.1, 0.1, 0.1").
+      // of a short horizon apart (0.1 s printed with one decimal gave "0.0, 0.0, 0.1, 0.1, 0.1"). A slow run
+      // (a tiny --dt: 3e8 steps ran for an hour without a word) also reports at the 5% marks once 10 s of
+      // wall-clock time have passed since its last line, each line with the time taken and an estimate of
+      // the time left.
       double last_report = 0;
+      const auto started = std::chrono::steady_clock::now();
+      auto last_line = started;
       RunResult run = kappa::diagrams::RunPaperLoop(scenario, loop, [&](double t) {
-        if (t - last_report >= 0.25 * scenario.t_final || t >= scenario.t_final) {
-          std::cerr << fmt::format("paper_comparison: {}: t = {:.3g} / {:g} s\n", name, t, scenario.t_final);
+        const auto now = std::chrono::steady_clock::now();
+        const bool slow = now - last_line >= std::chrono::seconds(10);
+        if (t - last_report >= 0.25 * scenario.t_final || t >= scenario.t_final || slow) {
+          const double elapsed = std::chrono::duration<double>(now - started).count();
+          const std::string left =
+              t < scenario.t_final && t > 0 ? fmt::format(", about {} left", Duration(elapsed / t * (scenario.t_final - t))) : "";
+          std::cerr << fmt::format("paper_comparison: {}: t = {:.3g} / {:g} s ({} of wall-clock time{})\n", name, t,
+                                   scenario.t_final, Duration(elapsed), left);
           last_report = t;
+          last_line = now;
         }
       }, &g_stop_requested);
       kappa::diagrams::WriteRunCsv(run, path(name + ".csv"));
       if (run.interrupted) {
         std::cerr << fmt::format("paper_comparison: {} run interrupted by {} at t = {:.6g} s: writing what was "
                                  "simulated (a second one quits at once)\n",
-                                 name, SignalName(g_stop_signal), run.end_time);
+                                 name, SignalName(g_stop_signal.load()), run.end_time);
       } else if (!run.completed) {
         // end_time is the last accepted step's; the failure may be at a stage past it, at its own time.
         std::cerr << fmt::format("paper_comparison: {} run failed at t = {:.6g} s (its last accepted step): {}\n", name,
@@ -660,10 +723,17 @@ int main(int argc, char** argv) {
       }
       runs.push_back(std::move(run));
     }
+    RestoreStopHandlers();
 
-    // A signal after the last run's end stops nothing, but the exit code still says it came.
-    const int stop_signal = g_stop_signal;
+    // 128 + the signal, also over a failed run's 1 (the report says both). One that came as the last run
+    // ended stops nothing (the outputs are whole), but the exit code still says it came.
+    const int stop_signal = g_stop_signal.load();
     if (stop_signal != 0) exit_code = 128 + stop_signal;
+    if (runs.empty()) {
+      // A signal before the first run's start: there is nothing to write, and --out is left as it was.
+      std::cerr << fmt::format("paper_comparison: stopped by {} before any run; nothing written\n", SignalName(stop_signal));
+      return exit_code;
+    }
     json interrupted = nullptr;
     std::string interruption;
     for (const auto& r : runs) {
@@ -761,7 +831,6 @@ int main(int argc, char** argv) {
       throw;
     }
     std::cout << markdown;
-    if (g_stop_signal != 0) exit_code = 128 + g_stop_signal;  // one that came while the outputs were written
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return dynamic_cast<const std::invalid_argument*>(&e) ? 2 : 1;

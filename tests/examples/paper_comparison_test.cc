@@ -389,7 +389,7 @@ TEST(PaperComparisonOptionsTest, CtrlCStopsTheRunAndKeepsWhatWasSimulated) {
   const fs::path dir = TempDir("interrupted");
   const auto run = kappa::test_support::RunAndSignal(
       {KAPPA_EXAMPLE_BINARY, "--plant", "analytic", "--no-plots", "--t-final", "300", "--out", dir.string()},
-      "blf: t = ", SIGINT);
+      "blf: t = ", {SIGINT});
   ASSERT_TRUE(run.sent) << run.output;
   EXPECT_EQ(run.exit_code, 130) << run.output;
   EXPECT_THAT(run.output, HasSubstr("blf run interrupted by SIGINT at t = "));
@@ -401,6 +401,7 @@ TEST(PaperComparisonOptionsTest, CtrlCStopsTheRunAndKeepsWhatWasSimulated) {
   const json blf = report["controllers"]["blf"];
   EXPECT_FALSE(blf["completed"].get<bool>());
   EXPECT_TRUE(blf["interrupted"].get<bool>());
+  EXPECT_FALSE(blf.contains("failure")) << "interrupted, not failed";
   // Interrupted, not failed: the constraints held over what was simulated.
   EXPECT_TRUE(blf["satisfied"]["r"].get<bool>());
   const double end = blf["end_time"].get<double>();
@@ -411,6 +412,8 @@ TEST(PaperComparisonOptionsTest, CtrlCStopsTheRunAndKeepsWhatWasSimulated) {
   EXPECT_EQ(blf["stats"]["steps"].get<long>() - blf["stats"]["witness_triggers"].get<long>(), std::lround(end / 1e-3));
   EXPECT_THAT(ReadFile(dir / "report.md"), HasSubstr("**Interrupted**: SIGINT stopped the blf run at t = "));
   EXPECT_THAT(ReadFile(dir / "report.md"), HasSubstr("not run: classical."));
+  EXPECT_THAT(ReadFile(dir / "report.md"), HasSubstr("- **blf**: interrupted at t = "));
+  EXPECT_THAT(run.output, HasSubstr("classical run not started: a stop signal came"));
   for (const auto& entry : fs::directory_iterator(dir)) {
     EXPECT_EQ(entry.path().filename().string().rfind(".paper_comparison.tmp-", 0), std::string::npos)
         << "staging folder left: " << entry.path();
@@ -431,13 +434,48 @@ TEST(PaperComparisonOptionsTest, CtrlCStopsTheRunAndKeepsWhatWasSimulated) {
   fs::remove_all(whole);
 }
 
+// A second signal, of either kind, ends the program at once: nothing is written, and the previous run's
+// outputs in --out stay as they were.
+TEST(PaperComparisonOptionsTest, ASecondSignalQuitsAtOnceAndLeavesTheOutputsAlone) {
+  const fs::path dir = TempDir("second_signal");
+  fs::create_directories(dir);
+  { std::ofstream(dir / "report.json") << "{\"earlier\": true}\n"; }
+  const auto run = kappa::test_support::RunAndSignal(
+      {KAPPA_EXAMPLE_BINARY, "--plant", "analytic", "--no-plots", "--t-final", "300", "--out", dir.string()},
+      "blf: t = ", {SIGINT, SIGTERM});
+  ASSERT_TRUE(run.sent) << run.output;
+  EXPECT_EQ(run.exit_code, -1) << run.output;
+  EXPECT_TRUE(run.term_signal == SIGINT || run.term_signal == SIGTERM) << run.term_signal;
+  EXPECT_EQ(ReadFile(dir / "report.json"), "{\"earlier\": true}\n");
+  EXPECT_FALSE(fs::exists(dir / "blf.csv"));
+  fs::remove_all(dir);
+}
+
+// A run of many steps says how many before it starts, and how to stop it; stopped at once, it keeps its
+// first steps.
+TEST(PaperComparisonOptionsTest, ALongRunSaysHowLongAndCanBeStoppedAtOnce) {
+  const fs::path dir = TempDir("long_run");
+  const auto run = kappa::test_support::RunAndSignal({KAPPA_EXAMPLE_BINARY, "--plant", "analytic", "--no-plots",
+                                                      "--controller", "blf", "--dt", "1e-6", "--log-period", "1e-4",
+                                                      "--t-final", "20", "--out", dir.string()},
+                                                     "Ctrl-C stops a run and keeps what it simulated", {SIGINT});
+  ASSERT_TRUE(run.sent) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("each run takes 2e+07 steps of 1e-06 s"));
+  EXPECT_EQ(run.exit_code, 130) << run.output;
+  const json blf = json::parse(ReadFile(dir / "report.json"))["controllers"]["blf"];
+  EXPECT_TRUE(blf["interrupted"].get<bool>());
+  EXPECT_GT(blf["end_time"].get<double>(), 0.0);
+  EXPECT_LT(blf["end_time"].get<double>(), 20.0);
+  fs::remove_all(dir);
+}
+
 // SIGTERM (what `timeout` and service managers send) is handled the same way, with its own exit code.
 TEST(PaperComparisonOptionsTest, SigtermStopsTheRunToo) {
   const fs::path dir = TempDir("terminated");
   const auto run = kappa::test_support::RunAndSignal({KAPPA_EXAMPLE_BINARY, "--plant", "analytic", "--no-plots",
                                                       "--controller", "classical", "--t-final", "300", "--out",
                                                       dir.string()},
-                                                     "classical: t = ", SIGTERM);
+                                                     "classical: t = ", {SIGTERM});
   ASSERT_TRUE(run.sent) << run.output;
   EXPECT_EQ(run.exit_code, 143) << run.output;
   const json report = json::parse(ReadFile(dir / "report.json"));

@@ -40,25 +40,34 @@ struct SignalledOutcome {
   std::string output;    ///< stdout and stderr, interleaved as printed
 };
 
-/// Runs `argv` (argv[0] a path; no shell) with stdout and stderr into one pipe, and sends it `signal` once,
-/// as soon as its output contains `trigger`; then reads to the end and waits for it. The child starts with
+/// Runs `argv` (argv[0] a path; no shell) with stdout and stderr into one pipe, and sends it `signals`, one
+/// after the other, as soon as its output contains `trigger`; then reads to the end and waits for it. The child starts with
 /// SIGINT and SIGTERM at their default actions (a test runner may have them ignored).
-inline SignalledOutcome RunAndSignal(const std::vector<std::string>& argv, const std::string& trigger, int signal) {
+inline SignalledOutcome RunAndSignal(const std::vector<std::string>& argv, const std::string& trigger,
+                                     const std::vector<int>& signals) {
   SignalledOutcome run;
+  // Everything the child needs is made before fork: after it, the child only makes async-signal-safe calls.
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
   int fds[2];
   if (pipe(fds) != 0) return run;
   const pid_t pid = fork();
-  if (pid < 0) return run;
+  if (pid < 0) {
+    close(fds[0]);
+    close(fds[1]);
+    return run;
+  }
   if (pid == 0) {
     ::signal(SIGINT, SIG_DFL);
     ::signal(SIGTERM, SIG_DFL);
+    sigset_t none;
+    sigemptyset(&none);
+    sigprocmask(SIG_SETMASK, &none, nullptr);
     dup2(fds[1], STDOUT_FILENO);
     dup2(fds[1], STDERR_FILENO);
     close(fds[0]);
     close(fds[1]);
-    std::vector<char*> args;
-    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
     execv(args[0], args.data());
     _exit(127);
   }
@@ -70,14 +79,16 @@ inline SignalledOutcome RunAndSignal(const std::vector<std::string>& argv, const
     if (n <= 0) break;
     run.output.append(buffer, static_cast<size_t>(n));
     if (!run.sent && run.output.find(trigger) != std::string::npos) {
-      kill(pid, signal);
+      for (int signal : signals) kill(pid, signal);
       run.sent = true;
     }
   }
   close(fds[0]);
   int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  pid_t waited = 0;
+  while ((waited = waitpid(pid, &status, 0)) < 0 && errno == EINTR) {
   }
+  if (waited != pid) return run;  // exit_code stays -1
   if (WIFEXITED(status)) run.exit_code = WEXITSTATUS(status);
   if (WIFSIGNALED(status)) run.term_signal = WTERMSIG(status);
   return run;
