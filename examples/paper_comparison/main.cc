@@ -499,6 +499,12 @@ int main(int argc, char** argv) {
   app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
   app.add_flag("--print-scenario", print_scenario, "print the scenario as JSON and exit");
   app.add_flag("--no-plots", no_plots, "skip the figures and the diagram picture");
+  app.footer(
+      "Writes report.md, report.json, blf.csv, classical.csv, fig1..fig6 and diagram.png into --out, replacing the\n"
+      "previous run's files as a whole.\n"
+      "Exit codes: 0 every run completed; 1 a run failed (its outputs are still written) or an output could not be\n"
+      "made; 2 bad input (nothing written); 130 / 143 stopped by Ctrl-C / SIGTERM during the runs (what was\n"
+      "simulated is written; a second signal quits at once and writes nothing).");
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -434,6 +434,18 @@ TEST(PaperComparisonOptionsTest, CtrlCStopsTheRunAndKeepsWhatWasSimulated) {
   fs::remove_all(whole);
 }
 
+// --help lists every option and says what the exit codes mean.
+TEST(PaperComparisonOptionsTest, HelpListsTheOptionsAndTheExitCodes) {
+  const Outcome run = Execute("--help");
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  for (const char* option : {"--out", "--scenario", "--t-final", "--q0", "--qdot0", "--plant", "--integrator", "--dt",
+                             "--rtol", "--atol", "--log-period", "--controller", "--print-scenario", "--no-plots"}) {
+    EXPECT_THAT(run.output, HasSubstr(option));
+  }
+  EXPECT_THAT(run.output, HasSubstr("Exit codes: 0 every run completed; 1 a run failed"));
+  EXPECT_THAT(run.output, HasSubstr("130 / 143 stopped by Ctrl-C / SIGTERM"));
+}
+
 // A second signal, of either kind, ends the program at once: nothing is written, and the previous run's
 // outputs in --out stay as they were.
 TEST(PaperComparisonOptionsTest, ASecondSignalQuitsAtOnceAndLeavesTheOutputsAlone) {
