@@ -6,7 +6,9 @@
 // the run in progress stops at its next step and everything simulated until then is written, as for a
 // failed run; a signal while the outputs are written ends the program and leaves --out as it was.
 
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -416,10 +418,46 @@ constexpr const char* kOutputs[] = {"report.json", "report.md", "diagram.dot", "
                                     "fig1_filtered_error.png", "fig2_tracking_error.png", "fig3_position.png",
                                     "fig4_velocity.png", "fig5_input.png", "fig6_estimates.png"};
 
+/// Holds an exclusive flock on `out`/.paper_comparison.lock while it lives: two runs into one folder at
+/// once publish one after the other, so that the folder holds one run's set, not a mix of both.
+class PublishLock {
+ public:
+  explicit PublishLock(const fs::path& out) : path_((out / kLockName).string()) {
+    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd_ < 0) {
+      throw std::runtime_error(fmt::format("--out: cannot open the lock file '{}': {}", path_, std::strerror(errno)));
+    }
+    if (Lock(LOCK_EX | LOCK_NB) == 0) return;
+    if (errno == EWOULDBLOCK) {
+      std::cerr << fmt::format("paper_comparison: waiting for another run to finish publishing into '{}'\n",
+                               out.string());
+      if (Lock(LOCK_EX) == 0) return;
+    }
+    const int error = errno;
+    ::close(fd_);
+    throw std::runtime_error(fmt::format("--out: cannot lock '{}': {}", path_, std::strerror(error)));
+  }
+  ~PublishLock() { ::close(fd_); }  // closing releases the lock
+  PublishLock(const PublishLock&) = delete;
+  PublishLock& operator=(const PublishLock&) = delete;
+  static constexpr const char* kLockName = ".paper_comparison.lock";
+
+ private:
+  int Lock(int operation) {
+    int result = 0;
+    while ((result = ::flock(fd_, operation)) != 0 && errno == EINTR) {
+    }
+    return result;
+  }
+  std::string path_;
+  int fd_ = -1;
+};
+
 /// Moves this run's outputs from `staging` into `out` and removes the earlier run's that it did not write.
 /// Every target is checked first (absent or a file), so that a folder in the way stops the publication
-/// before anything is moved, not halfway.
+/// before anything is moved, not halfway. Under PublishLock.
 void Publish(const fs::path& staging, const fs::path& out) {
+  const PublishLock lock(out);
   for (const char* name : kOutputs) {
     std::error_code ec;
     const fs::file_status status = fs::symlink_status(out / name, ec);

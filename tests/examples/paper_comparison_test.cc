@@ -1,5 +1,8 @@
 // End-to-end: runs the paper_comparison binary as a user would and reads what it wrote.
 
+#include <fcntl.h>
+#include <sys/file.h>
+
 #include <algorithm>
 #include <cmath>
 #include <csignal>
@@ -432,6 +435,30 @@ TEST(PaperComparisonOptionsTest, CtrlCStopsTheRunAndKeepsWhatWasSimulated) {
   EXPECT_NEAR(std::stod(last_row), end, 0.01 + 1e-9);  // logged every 10 ms
   fs::remove_all(dir);
   fs::remove_all(whole);
+}
+
+// Two runs into one folder at once publish one after the other (their files were renamed into place
+// interleaved, leaving a mix of both). The test holds the lock the program takes: the run waits, says so,
+// and publishes once the lock is released; while it waits, nothing of it is in --out.
+TEST(PaperComparisonOutputTest, RunsIntoOneFolderPublishOneAfterTheOther) {
+  const fs::path dir = TempDir("publish_lock");
+  fs::create_directories(dir);
+  const int lock = ::open((dir / ".paper_comparison.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  ASSERT_GE(lock, 0);
+  ASSERT_EQ(::flock(lock, LOCK_EX), 0);
+  bool absent_while_waiting = false;
+  const auto run = kappa::test_support::RunWithTrigger(
+      {KAPPA_EXAMPLE_BINARY, "--plant", "analytic", "--no-plots", "--t-final", "0.1", "--out", dir.string()},
+      "waiting for another run to finish publishing into", [&](pid_t) {
+        absent_while_waiting = !fs::exists(dir / "report.json") && !fs::exists(dir / "blf.csv");
+        ::close(lock);  // releases it
+      });
+  ASSERT_TRUE(run.sent) << run.output;
+  EXPECT_TRUE(absent_while_waiting);
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_TRUE(fs::exists(dir / "report.json"));
+  EXPECT_TRUE(fs::exists(dir / "classical.csv"));
+  fs::remove_all(dir);
 }
 
 // --help lists every option and says what the exit codes mean.

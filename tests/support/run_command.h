@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -36,15 +37,15 @@ inline Outcome RunCommand(const std::string& command) {
 struct SignalledOutcome {
   int exit_code = -1;    ///< -1: it did not exit normally (see term_signal)
   int term_signal = 0;   ///< the signal that ended it, if one did
-  bool sent = false;     ///< `trigger` appeared and the signal was sent
+  bool sent = false;     ///< `trigger` appeared (and the signal was sent)
   std::string output;    ///< stdout and stderr, interleaved as printed
 };
 
-/// Runs `argv` (argv[0] a path; no shell) with stdout and stderr into one pipe, and sends it `signals`, one
-/// after the other, as soon as its output contains `trigger`; then reads to the end and waits for it. The child starts with
-/// SIGINT and SIGTERM at their default actions (a test runner may have them ignored).
-inline SignalledOutcome RunAndSignal(const std::vector<std::string>& argv, const std::string& trigger,
-                                     const std::vector<int>& signals) {
+/// Runs `argv` (argv[0] a path; no shell) with stdout and stderr into one pipe, and calls `on_trigger` with
+/// its pid once, as soon as its output contains `trigger`; then reads to the end and waits for it. The child
+/// starts with SIGINT and SIGTERM at their default actions (a test runner may have them ignored).
+inline SignalledOutcome RunWithTrigger(const std::vector<std::string>& argv, const std::string& trigger,
+                                       const std::function<void(pid_t)>& on_trigger) {
   SignalledOutcome run;
   // Everything the child needs is made before fork: after it, the child only makes async-signal-safe calls.
   std::vector<char*> args;
@@ -79,7 +80,7 @@ inline SignalledOutcome RunAndSignal(const std::vector<std::string>& argv, const
     if (n <= 0) break;
     run.output.append(buffer, static_cast<size_t>(n));
     if (!run.sent && run.output.find(trigger) != std::string::npos) {
-      for (int signal : signals) kill(pid, signal);
+      on_trigger(pid);
       run.sent = true;
     }
   }
@@ -92,6 +93,14 @@ inline SignalledOutcome RunAndSignal(const std::vector<std::string>& argv, const
   if (WIFEXITED(status)) run.exit_code = WEXITSTATUS(status);
   if (WIFSIGNALED(status)) run.term_signal = WTERMSIG(status);
   return run;
+}
+
+/// RunWithTrigger that sends `signals`, one after the other, when `trigger` appears.
+inline SignalledOutcome RunAndSignal(const std::vector<std::string>& argv, const std::string& trigger,
+                                     const std::vector<int>& signals) {
+  return RunWithTrigger(argv, trigger, [&](pid_t pid) {
+    for (int signal : signals) kill(pid, signal);
+  });
 }
 
 /// The whole content of a file ("" if it cannot be read).
