@@ -6,6 +6,7 @@
 #include <exception>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "framework/diagram_builder.h"
 #include "framework/simulator.h"
@@ -26,7 +27,8 @@ int main(int argc, char** argv) try {
   auto* ctrl = b.AddNamedSystem("controller", std::make_unique<systems::BlfAdaptiveController>(arm));
   auto* sat = b.AddNamedSystem("saturation", systems::Saturation::PaperInput(2, /*tau_max=*/5.0));
   auto* plant = b.AddNamedSystem("plant", std::make_unique<systems::SimbodyPlant>(urdf));
-  auto* log = b.AddNamedSystem("log_q", std::make_unique<systems::VectorLogger>(2, /*period=*/0.01));
+  auto* log = b.AddNamedSystem("log_q", std::make_unique<systems::VectorLogger>(2, /*period=*/0.01,
+                                                                              std::vector<std::string>{"q1", "q2"}));
   b.Connect(ref->get_q_d_output(), ctrl->get_q_d_input());
   b.Connect(ref->get_qdot_d_output(), ctrl->get_qdot_d_input());
   b.Connect(ref->get_qddot_d_output(), ctrl->get_qddot_d_input());

@@ -290,6 +290,10 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
         line += fmt::format(" {} | **no**: ‖r‖ = {:.4f} at t = {:.4f} s, {} |", Decimals4((r->*record).max_norm),
                             r->barrier_breach->norm_r, r->barrier_breach->time,
                             r->breach_at_stage() ? "an integrator stage" : "an accepted step");
+      } else if (record == &RunResult::r && !r->completed && !r->interrupted && !(r->*record).violated()) {
+        // Failed otherwise (the integrator's minimum step, a NaN): the bound held as far as the run went.
+        line += fmt::format(" {} | **no**: the run failed at t = {:.4f} s (see Runs) |", Decimals4((r->*record).max_norm),
+                            r->end_time);
       } else {
         line += fmt::format(" {} | {} |", Decimals4((r->*record).max_norm), Yes((r->*held)()));
       }
@@ -525,21 +529,30 @@ int main(int argc, char** argv) {
   app.add_option("--out", out_dir, "output folder")->capture_default_str()->check(path_value("folder"));
   app.add_option("--scenario", scenario_file, "scenario JSON (the schema --print-scenario prints)")
       ->check(path_value("file"));
-  app.add_option("--t-final", t_final, "simulated horizon, s");
-  app.add_option("--q0", q0_text, "initial joint angles 'a,b' (rad)");
-  app.add_option("--qdot0", qdot0_text, "initial joint rates 'a,b' (rad/s)");
-  app.add_option("--plant", plant, "simbody|analytic (another URDF: 'plant.urdf' in a --scenario file)");
-  app.add_option("--integrator", integrator, "rk4|dopri5|bs3|euler");
-  app.add_option("--dt", dt, "fixed step, s (rk4, euler)");
-  app.add_option("--rtol", rtol, "relative tolerance (dopri5, bs3)");
-  app.add_option("--atol", atol, "absolute tolerance (dopri5, bs3)");
-  app.add_option("--log-period", log_period, "logging period, s (0: every step; a multiple of --dt for rk4, euler)");
+  // The scenario's defaults, which a --scenario file replaces (--print-scenario prints them all).
+  const Scenario defaults;
+  app.add_option("--t-final", t_final, fmt::format("simulated horizon, s (default {:g})", defaults.t_final));
+  app.add_option("--q0", q0_text, fmt::format("initial joint angles 'a,b' (rad; default {:g},{:g})", defaults.q0[0], defaults.q0[1]));
+  app.add_option("--qdot0", qdot0_text,
+                 fmt::format("initial joint rates 'a,b' (rad/s; default {:g},{:g})", defaults.qdot0[0], defaults.qdot0[1]));
+  app.add_option("--plant", plant,
+                 fmt::format("simbody|analytic (default {}; another two-joint arm's URDF: 'plant.urdf' in a --scenario "
+                             "file)",
+                             kappa::diagrams::ToString(defaults.plant)));
+  app.add_option("--integrator", integrator, fmt::format("rk4|dopri5|bs3|euler (default {})", defaults.integrator));
+  app.add_option("--dt", dt, fmt::format("fixed step, s (rk4, euler; default {:g})", defaults.dt));
+  app.add_option("--rtol", rtol, fmt::format("relative tolerance (dopri5, bs3; default {:g})", defaults.rtol));
+  app.add_option("--atol", atol, fmt::format("absolute tolerance (dopri5, bs3; default {:g})", defaults.atol));
+  app.add_option("--log-period", log_period,
+                 fmt::format("logging period, s (0: every step; a multiple of --dt for rk4, euler; default {:g})",
+                             defaults.log_period));
   app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
   app.add_flag("--print-scenario", print_scenario, "print the scenario as JSON and exit");
   app.add_flag("--no-plots", no_plots, "skip the figures and the diagram picture");
   app.footer(
-      "Writes report.md, report.json, blf.csv, classical.csv, fig1..fig6 and diagram.png into --out, replacing the\n"
-      "previous run's files as a whole.\n"
+      "Defaults are the paper's example's; a --scenario file's values replace them, and the options replace both.\n"
+      "Writes report.md (also printed), report.json, blf.csv, classical.csv, fig1..fig6, diagram.dot and diagram.png\n"
+      "into --out, replacing the previous run's files as a whole.\n"
       "Exit codes: 0 every run completed; 1 a run failed (its outputs are still written) or an output could not be\n"
       "made; 2 bad input (nothing written); 130 / 143 stopped by Ctrl-C / SIGTERM during the runs (what was\n"
       "simulated is written; a second signal quits at once and writes nothing).");

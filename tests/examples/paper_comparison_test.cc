@@ -525,6 +525,23 @@ TEST(PaperComparisonOptionsTest, SigtermStopsTheRunToo) {
   fs::remove_all(dir);
 }
 
+// The README's dopri5 case: ‖r‖ climbs to within 3e-10 of κ and error control needs a step below min_step
+// at t = 2.871 s. No breach is found, but the ‖r‖ row said only "**no**" with no time; it says why.
+TEST(PaperComparisonOptionsTest, ARunThatFailsShortOfTheBarrierSaysSoInTheRRow) {
+  const fs::path dir = TempDir("dopri5_min_step");
+  const Outcome run = Execute("--integrator dopri5 --rtol 1e-10 --q0 0,2 --qdot0 0,0 --controller blf --plant analytic "
+                              "--t-final 3 --no-plots --out " + dir.string());
+  ASSERT_EQ(run.exit_code, 1) << run.output;
+  const json blf = json::parse(ReadFile(dir / "report.json"))["controllers"]["blf"];
+  EXPECT_TRUE(blf["barrier_breach"].is_null());
+  EXPECT_THAT(blf["failure"].get<std::string>(), HasSubstr("below min_step 1e-12 s"));
+  EXPECT_NEAR(blf["end_time"].get<double>(), 2.871, 5e-4);
+  EXPECT_GT(blf["max_norm_r"].get<double>(), 0.5625 - 1e-9);
+  EXPECT_LT(blf["max_norm_r"].get<double>(), 0.5625);
+  EXPECT_THAT(ReadFile(dir / "report.md"), HasSubstr("| **no**: the run failed at t = 2.8710 s (see Runs) |"));
+  fs::remove_all(dir);
+}
+
 // A subnormal initial value is a number (strtod's ERANGE for it is an underflow, not an overflow).
 TEST(PaperComparisonOptionsTest, ASubnormalInitialValueIsANumber) {
   const fs::path dir = TempDir("subnormal");
