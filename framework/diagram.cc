@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cstring>
 #include <functional>
+#include <map>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -72,15 +73,20 @@ void Diagram::Flatten() {
   }
   set_num_continuous_states(offset);
 
-  // Where each input of subsystem `k` comes from, in this diagram's terms.
-  auto source_of_subsystem_input = [this](int k, int port) -> Source {
-    for (const auto& [out, in] : connections_) {
-      if (in.system == k && in.port == port) return ResolveOutput(out.system, out.port);
+  // Where each input of subsystem `k` comes from, in this diagram's terms (looked up, not scanned for: a scan
+  // of the connections per input made large diagrams quadratic to build).
+  std::map<std::pair<int, int>, PortRef> connected;
+  for (const auto& [out, in] : connections_) connected.emplace(std::make_pair(in.system, in.port), out);
+  std::map<std::pair<int, int>, int> exported;
+  for (size_t j = 0; j < input_exports_.size(); ++j) {
+    exported.emplace(std::make_pair(input_exports_[j].system, input_exports_[j].port), static_cast<int>(j));
+  }
+  auto source_of_subsystem_input = [&](int k, int port) -> Source {
+    if (const auto found = connected.find({k, port}); found != connected.end()) {
+      return ResolveOutput(found->second.system, found->second.port);
     }
-    for (size_t j = 0; j < input_exports_.size(); ++j) {
-      if (input_exports_[j].system == k && input_exports_[j].port == port) {
-        return {Source::Kind::kDiagramInput, static_cast<int>(j), -1};
-      }
+    if (const auto found = exported.find({k, port}); found != exported.end()) {
+      return {Source::Kind::kDiagramInput, found->second, -1};
     }
     return {};
   };
@@ -146,39 +152,52 @@ void Diagram::ComputeEvaluationOrder() {
   const int num_nodes = first_node.back();
   enum class Mark { kNew, kActive, kDone };
   std::vector<Mark> mark(num_nodes, Mark::kNew);
+  // Depth first with an explicit stack: a recursive walk overflowed the call stack (a segfault) on a chain
+  // of 100000 blocks added in the order opposite to their dataflow.
   struct Frame {
-    int leaf, output, via_input;  // via_input: the input through which we went deeper
+    int leaf, output;
+    int via_input;            // the input through which the walk went deeper, for the loop's message
+    std::vector<int> inputs;  // the inputs `output` depends on directly
+    size_t next;              // the next of them to follow
   };
   std::vector<Frame> stack;
-
-  std::function<void(int, int)> visit = [&](int l, int o) {
-    const int node = first_node[l] + o;
-    if (mark[node] == Mark::kDone) return;
-    if (mark[node] == Mark::kActive) {
-      size_t start = 0;
-      while (stack[start].leaf != l || stack[start].output != o) ++start;
-      // In dataflow order: (l, o) feeds the input of the newest frame, whose output feeds the one before...
-      std::string cycle = DescribeLeafPort(l, o, false);
-      for (size_t i = stack.size(); i-- > start;) {
-        cycle += " -> " + DescribeLeafPort(stack[i].leaf, stack[i].via_input, true) + " -> " +
-                 DescribeLeafPort(stack[i].leaf, stack[i].output, false);
+  const auto push = [&](int l, int o) {
+    mark[first_node[l] + o] = Mark::kActive;
+    stack.push_back({l, o, -1, leaves_[l].system->GetDirectFeedthroughInputs(o), 0});
+  };
+  const auto visit = [&](int l0, int o0) {
+    if (mark[first_node[l0] + o0] == Mark::kDone) return;
+    push(l0, o0);
+    while (!stack.empty()) {
+      Frame& frame = stack.back();
+      if (frame.next == frame.inputs.size()) {
+        mark[first_node[frame.leaf] + frame.output] = Mark::kDone;
+        order_.push_back({frame.leaf, frame.output});
+        stack.pop_back();
+        continue;
       }
-      throw std::invalid_argument(fmt::format(
-          "DiagramBuilder::Build('{}'): algebraic loop: {} (each output depends directly on the input before it; "
-          "break the loop with state or declare narrower output dependencies)",
-          GetDescription(), cycle));
-    }
-    mark[node] = Mark::kActive;
-    stack.push_back({l, o, -1});
-    for (int input : leaves_[l].system->GetDirectFeedthroughInputs(o)) {
-      const Source& s = leaf_inputs_[l][input];
+      const int input = frame.inputs[frame.next++];
+      const Source& s = leaf_inputs_[frame.leaf][input];
       if (s.kind != Source::Kind::kLeafOutput) continue;
-      stack.back().via_input = input;
-      visit(s.index, s.port);
+      frame.via_input = input;
+      const Mark seen = mark[first_node[s.index] + s.port];
+      if (seen == Mark::kDone) continue;
+      if (seen == Mark::kActive) {
+        size_t first = 0;
+        while (stack[first].leaf != s.index || stack[first].output != s.port) ++first;
+        // In dataflow order: (l, o) feeds the input of the newest frame, whose output feeds the one before...
+        std::string cycle = DescribeLeafPort(s.index, s.port, false);
+        for (size_t i = stack.size(); i-- > first;) {
+          cycle += " -> " + DescribeLeafPort(stack[i].leaf, stack[i].via_input, true) + " -> " +
+                   DescribeLeafPort(stack[i].leaf, stack[i].output, false);
+        }
+        throw std::invalid_argument(fmt::format(
+            "DiagramBuilder::Build('{}'): algebraic loop: {} (each output depends directly on the input before it; "
+            "break the loop with state or declare narrower output dependencies)",
+            GetDescription(), cycle));
+      }
+      push(s.index, s.port);  // `frame` is not used after this: push_back may move it
     }
-    stack.pop_back();
-    mark[node] = Mark::kDone;
-    order_.push_back({l, o});
   };
   for (size_t l = 0; l < leaves_.size(); ++l) {
     for (int o = 0; o < leaves_[l].system->num_output_ports(); ++o) visit(static_cast<int>(l), o);
@@ -222,18 +241,23 @@ void Diagram::ComputeEvaluationOrder() {
 bool Diagram::HasDirectFeedthrough(int input, int output) const {
   get_input_port(input);
   get_output_port(output);
+  // Whether the diagram input is among the sources the output reaches through direct feedthrough: a walk
+  // with its own stack (a recursive one overflowed the call stack on long chains).
   std::vector<std::vector<bool>> seen(leaves_.size());
   for (size_t l = 0; l < leaves_.size(); ++l) seen[l].assign(leaves_[l].system->num_output_ports(), false);
-  std::function<bool(const Source&)> reaches = [&](const Source& s) -> bool {
-    if (s.kind == Source::Kind::kDiagramInput) return s.index == input;
-    if (s.kind != Source::Kind::kLeafOutput || seen[s.index][s.port]) return false;
-    seen[s.index][s.port] = true;
-    for (int i : leaves_[s.index].system->GetDirectFeedthroughInputs(s.port)) {
-      if (reaches(leaf_inputs_[s.index][i])) return true;
+  std::vector<Source> pending{output_sources_[output]};
+  while (!pending.empty()) {
+    const Source s = pending.back();
+    pending.pop_back();
+    if (s.kind == Source::Kind::kDiagramInput) {
+      if (s.index == input) return true;
+      continue;
     }
-    return false;
-  };
-  return reaches(output_sources_[output]);
+    if (s.kind != Source::Kind::kLeafOutput || seen[s.index][s.port]) continue;
+    seen[s.index][s.port] = true;
+    for (int i : leaves_[s.index].system->GetDirectFeedthroughInputs(s.port)) pending.push_back(leaf_inputs_[s.index][i]);
+  }
+  return false;
 }
 
 const System& Diagram::GetSubsystemByName(const std::string& name) const {

@@ -42,17 +42,14 @@ void DiagramBuilder::AddSystemImpl(std::unique_ptr<System> system) {
   if (system->get_name().empty()) {
     system->set_name(fmt::format("{}_{}", ShortTypeName(*system), systems_.size()));
   }
+  index_of_.emplace(system.get(), static_cast<int>(systems_.size()));
   systems_.push_back(std::move(system));
 }
 
-bool DiagramBuilder::IsAdded(const System& system) const {
-  return std::any_of(systems_.begin(), systems_.end(), [&](const auto& s) { return s.get() == &system; });
-}
+bool DiagramBuilder::IsAdded(const System& system) const { return index_of_.count(&system) > 0; }
 
 int DiagramBuilder::IndexOf(const System& system, const PortBase& port, const char* what) const {
-  for (size_t i = 0; i < systems_.size(); ++i) {
-    if (systems_[i].get() == &system) return static_cast<int>(i);
-  }
+  if (const auto found = index_of_.find(&system); found != index_of_.end()) return found->second;
   throw std::invalid_argument(fmt::format("DiagramBuilder::{}: {} belongs to system '{}', which was not added to "
                                           "this builder",
                                           what, port.Describe(), system.GetDescription()));
@@ -72,12 +69,11 @@ void DiagramBuilder::ConnectImpl(const OutputPortBase& source, const InputPortBa
                                             source.Describe(), source.size(), destination.Describe(),
                                             destination.size()));
   }
-  for (const auto& [out, in] : connections_) {
-    if (in.system == to && in.port == destination.get_index()) {
-      throw std::invalid_argument(fmt::format(
-          "DiagramBuilder::Connect: {} is already connected to {}; an input can have only one source",
-          destination.Describe(), systems_[out.system]->get_output_port(out.port).Describe()));
-    }
+  if (const auto found = source_of_.find({to, destination.get_index()}); found != source_of_.end()) {
+    const Diagram::PortRef out = found->second;
+    throw std::invalid_argument(fmt::format(
+        "DiagramBuilder::Connect: {} is already connected to {}; an input can have only one source",
+        destination.Describe(), systems_[out.system]->get_output_port(out.port).Describe()));
   }
   for (const auto& [name, in] : inputs_) {
     if (in.system == to && in.port == destination.get_index()) {
@@ -87,6 +83,7 @@ void DiagramBuilder::ConnectImpl(const OutputPortBase& source, const InputPortBa
     }
   }
   connections_.push_back({{from, source.get_index()}, {to, destination.get_index()}});
+  source_of_.emplace(std::make_pair(to, destination.get_index()), Diagram::PortRef{from, source.get_index()});
 }
 
 int DiagramBuilder::ExportInput(const InputPortBase& port, std::string name) {
@@ -104,12 +101,10 @@ int DiagramBuilder::ExportInput(const InputPortBase& port, std::string name) {
           fmt::format("DiagramBuilder::ExportInput: {} is already exported as '{}'", port.Describe(), existing));
     }
   }
-  for (const auto& [out, in] : connections_) {
-    if (in.system == system && in.port == port.get_index()) {
-      throw std::invalid_argument(fmt::format("DiagramBuilder::ExportInput: {} is already connected to {}",
-                                              port.Describe(),
-                                              systems_[out.system]->get_output_port(out.port).Describe()));
-    }
+  if (const auto found = source_of_.find({system, port.get_index()}); found != source_of_.end()) {
+    const Diagram::PortRef out = found->second;
+    throw std::invalid_argument(fmt::format("DiagramBuilder::ExportInput: {} is already connected to {}",
+                                            port.Describe(), systems_[out.system]->get_output_port(out.port).Describe()));
   }
   inputs_.push_back({std::move(name), {system, port.get_index()}});
   return static_cast<int>(inputs_.size()) - 1;
@@ -152,6 +147,8 @@ std::unique_ptr<Diagram> DiagramBuilder::Build(std::string name) {
   // exports, so that the caller can mend the diagram and build again.
   std::unique_ptr<Diagram> diagram(new Diagram(std::move(name), systems_, connections_, inputs_, outputs_));
   built_ = true;
+  index_of_.clear();
+  source_of_.clear();
   connections_.clear();
   inputs_.clear();
   outputs_.clear();

@@ -1,7 +1,9 @@
 #pragma once
 
+#include <map>
 #include <memory>
 #include <string>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -69,6 +71,10 @@ class DiagramBuilder {
   void CheckNotBuilt() const;
 
   std::vector<std::unique_ptr<System>> systems_;
+  // Lookups that kept Build near-linear: scanning systems_ and connections_ for each Connect made a chain of
+  // 100000 blocks take 37 s to build.
+  std::unordered_map<const System*, int> index_of_;  // into systems_
+  std::map<std::pair<int, int>, Diagram::PortRef> source_of_;  // (system, input port) -> the output feeding it
   std::vector<std::pair<Diagram::PortRef, Diagram::PortRef>> connections_;
   std::vector<std::pair<std::string, Diagram::PortRef>> inputs_;
   std::vector<std::pair<std::string, Diagram::PortRef>> outputs_;

@@ -78,6 +78,45 @@ TEST(DiagramTest, NonFiniteDerivativeOfALaterLeafNamesThatLeafAndEntry) {
   }
 }
 
+// A chain of 100000 blocks added in the order opposite to their dataflow: the evaluation order's recursive
+// walk went 100000 calls deep and overflowed the stack (a segfault), and the builder's scans of its systems
+// and connections made such a diagram quadratic to build (37 s for this one). The chain x' = -x
+// (one Scale of -1, the rest of +1) gives x(h) = e^-h to rk4's error.
+TEST(DiagramBuilderTest, ALongChainAddedAgainstItsDataflowBuilds) {
+  constexpr int kBlocks = 100000;
+  DiagramBuilder builder;
+  auto* x = builder.AddNamedSystem("x", std::make_unique<test::Accumulate>(1));
+  std::vector<test::Scale*> chain;
+  for (int i = 0; i < kBlocks; ++i) {
+    chain.push_back(builder.AddNamedSystem(fmt::format("s{}", i), std::make_unique<test::Scale>(1, i == 0 ? -1.0 : 1.0)));
+  }
+  const OutputPortBase* previous = &x->get_output_port(0);
+  for (int i = kBlocks - 1; i >= 0; --i) {  // x -> s99999 -> ... -> s0 -> x: s0, the first leaf, is the deepest
+    builder.Connect(*previous, chain[i]->get_input_port(0));
+    previous = &chain[i]->get_output_port(0);
+  }
+  builder.Connect(*previous, x->get_input_port(0));
+  const auto diagram = builder.Build("chain");
+  Simulator simulator(*diagram);
+  simulator.get_mutable_context().get_mutable_continuous_state()[0] = 1.0;
+  simulator.AdvanceTo(1e-3);
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-1e-3), 1e-13);
+}
+
+// The same chain open, exported at both ends: HasDirectFeedthrough walks it to its input (recursively, it
+// overflowed the stack too).
+TEST(DiagramBuilderTest, FeedthroughThroughALongChainIsFound) {
+  constexpr int kBlocks = 100000;
+  DiagramBuilder builder;
+  std::vector<test::Scale*> chain;
+  for (int i = 0; i < kBlocks; ++i) chain.push_back(builder.AddNamedSystem(fmt::format("s{}", i), std::make_unique<test::Scale>(1, 2.0)));
+  for (int i = kBlocks - 1; i > 0; --i) builder.Connect(chain[i]->get_output_port(0), chain[i - 1]->get_input_port(0));
+  builder.ExportInput(chain[kBlocks - 1]->get_input_port(0), "u");
+  builder.ExportOutput(chain[0]->get_output_port(0), "y");
+  const auto diagram = builder.Build("open_chain");
+  EXPECT_TRUE(diagram->HasDirectFeedthrough(0, 0));
+}
+
 TEST(DiagramBuilderTest, TypeMismatchOfUntypedPortsFailsAtConnect) {
   DiagramBuilder builder;
   auto* namer = builder.AddNamedSystem("namer", std::make_unique<test::Namer>());
