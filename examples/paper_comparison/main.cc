@@ -741,7 +741,9 @@ int main(int argc, char** argv) {
     for (auto& loop : loops) {
       const ControllerKind kind = loop.controller_kind;
       const std::string name = kappa::diagrams::ToString(kind);
-      if (g_stop_requested.load()) {
+      // The first run always starts, so that a signal from the moment the handlers are in place gives a
+      // report: one before its first step stops it after that step.
+      if (!runs.empty() && g_stop_requested.load()) {
         std::cerr << fmt::format("paper_comparison: {} run not started: a stop signal came\n", name);
         not_run.push_back(name);
         continue;
@@ -786,11 +788,6 @@ int main(int argc, char** argv) {
     // ended stops nothing (the outputs are whole), but the exit code still says it came.
     const int stop_signal = g_stop_signal.load();
     if (stop_signal != 0) exit_code = 128 + stop_signal;
-    if (runs.empty()) {
-      // A signal before the first run's start: there is nothing to write, and --out is left as it was.
-      std::cerr << fmt::format("paper_comparison: stopped by {} before any run; nothing written\n", SignalName(stop_signal));
-      return exit_code;
-    }
     json interrupted = nullptr;
     std::string interruption;
     for (const auto& r : runs) {

@@ -491,7 +491,8 @@ TEST(PaperComparisonOptionsTest, ASecondSignalQuitsAtOnceAndLeavesTheOutputsAlon
 }
 
 // A run of many steps says how many before it starts, and how to stop it; stopped at once, it keeps its
-// first steps.
+// first steps. (The signal may arrive before the run's first step: the first run always starts, and
+// stops after that step; under the sanitizers it did arrive first, and nothing was written.)
 TEST(PaperComparisonOptionsTest, ALongRunSaysHowLongAndCanBeStoppedAtOnce) {
   const fs::path dir = TempDir("long_run");
   const auto run = kappa::test_support::RunAndSignal({KAPPA_EXAMPLE_BINARY, "--plant", "analytic", "--no-plots",
