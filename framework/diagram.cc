@@ -185,7 +185,8 @@ void Diagram::ComputeEvaluationOrder() {
       if (seen == Mark::kActive) {
         size_t first = 0;
         while (stack[first].leaf != s.index || stack[first].output != s.port) ++first;
-        // In dataflow order: (l, o) feeds the input of the newest frame, whose output feeds the one before...
+        // In dataflow order: the output reached again feeds the input of the newest frame, whose output feeds
+        // the one before...
         std::string cycle = DescribeLeafPort(s.index, s.port, false);
         for (size_t i = stack.size(); i-- > first;) {
           cycle += " -> " + DescribeLeafPort(stack[i].leaf, stack[i].via_input, true) + " -> " +

@@ -1,6 +1,5 @@
 #include "framework/diagram_builder.h"
 
-#include <algorithm>
 #include <cctype>
 #include <map>
 #include <stdexcept>

@@ -3,7 +3,8 @@
 
 Every q(0) = q_d(0) + e(0) on a grid of e(0) (step 0.05 rad over [-0.55, 0.55]^2) with qdot(0) = 0 that
 satisfies Assumption 3 and Lemma 1 (||e(0)|| < kappa, ||edot(0)|| < delta2, ||r(0)|| < kappa) is run for
-30 s with the BLF controller on the analytic arm (the Simbody plant agrees with it to 1e-14), and the
+30 s with the BLF controller on the analytic arm (the Simbody plant's qddot agrees with it to 7e-15; the
+breach checked on both for q(0) = [0.05, 2.25] is at the same time), and the
 run's report says whether the barrier was breached and when.
 
     examples/paper_comparison/breach_scan.py [build/examples/paper_comparison]

@@ -423,13 +423,17 @@ constexpr const char* kOutputs[] = {"report.json", "report.md", "diagram.dot", "
                                     "fig4_velocity.png", "fig5_input.png", "fig6_estimates.png"};
 
 /// Holds an exclusive flock on `out`/.paper_comparison.lock while it lives: two runs into one folder at
-/// once publish one after the other, so that the folder holds one run's set, not a mix of both.
+/// once publish one after the other, so that the folder holds one run's set, not a mix of both. Opened
+/// read-only (flock needs no write access: a lock file another user left in a shared folder still works)
+/// and not through a symlink. Where it cannot be had (a filesystem without flock), the run publishes
+/// without it, with a warning, rather than not at all.
 class PublishLock {
  public:
   explicit PublishLock(const fs::path& out) : path_((out / kLockName).string()) {
-    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    fd_ = ::open(path_.c_str(), O_RDONLY | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
     if (fd_ < 0) {
-      throw std::runtime_error(fmt::format("--out: cannot open the lock file '{}': {}", path_, std::strerror(errno)));
+      Warn(errno);
+      return;
     }
     if (Lock(LOCK_EX | LOCK_NB) == 0) return;
     if (errno == EWOULDBLOCK) {
@@ -437,16 +441,23 @@ class PublishLock {
                                out.string());
       if (Lock(LOCK_EX) == 0) return;
     }
-    const int error = errno;
+    Warn(errno);
     ::close(fd_);
-    throw std::runtime_error(fmt::format("--out: cannot lock '{}': {}", path_, std::strerror(error)));
+    fd_ = -1;
   }
-  ~PublishLock() { ::close(fd_); }  // closing releases the lock
+  ~PublishLock() {
+    if (fd_ >= 0) ::close(fd_);  // closing releases the lock
+  }
   PublishLock(const PublishLock&) = delete;
   PublishLock& operator=(const PublishLock&) = delete;
   static constexpr const char* kLockName = ".paper_comparison.lock";
 
  private:
+  void Warn(int error) const {
+    std::cerr << fmt::format("paper_comparison: warning: cannot lock '{}' ({}): publishing without it, so a run into "
+                             "the same folder at this moment could mix its files with these\n",
+                             path_, std::strerror(error));
+  }
   int Lock(int operation) {
     int result = 0;
     while ((result = ::flock(fd_, operation)) != 0 && errno == EINTR) {

@@ -461,6 +461,23 @@ TEST(PaperComparisonOutputTest, RunsIntoOneFolderPublishOneAfterTheOther) {
   fs::remove_all(dir);
 }
 
+// A lock file that cannot be had (here a symlink planted in --out, which is not followed) costs the lock,
+// with a warning, not the outputs; and the symlink's target is not created.
+TEST(PaperComparisonOutputTest, ALockThatCannotBeHadStillPublishes) {
+  const fs::path dir = TempDir("lock_symlink");
+  fs::create_directories(dir);
+  const fs::path target = dir.string() + "_target";
+  fs::remove(target);
+  fs::create_symlink(target, dir / ".paper_comparison.lock");
+  const Outcome run = Execute("--plant analytic --no-plots --t-final 0.1 --out " + dir.string());
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("warning: cannot lock"));
+  EXPECT_THAT(run.output, HasSubstr("publishing without it"));
+  EXPECT_TRUE(fs::exists(dir / "report.json"));
+  EXPECT_FALSE(fs::exists(target));
+  fs::remove_all(dir);
+}
+
 // --help lists every option and says what the exit codes mean.
 TEST(PaperComparisonOptionsTest, HelpListsTheOptionsAndTheExitCodes) {
   const Outcome run = Execute("--help");
@@ -469,6 +486,13 @@ TEST(PaperComparisonOptionsTest, HelpListsTheOptionsAndTheExitCodes) {
                              "--rtol", "--atol", "--log-period", "--controller", "--print-scenario", "--no-plots"}) {
     EXPECT_THAT(run.output, HasSubstr(option));
   }
+  // Each option's default, the scenario's (which --print-scenario prints as JSON).
+  const json scenario = json::parse(Execute("--print-scenario").output);
+  EXPECT_THAT(run.output, HasSubstr(fmt::format("simulated horizon, s (default {:g})", scenario["simulation"]["t_final"].get<double>())));
+  EXPECT_THAT(run.output, HasSubstr(fmt::format("(default {})", scenario["simulation"]["integrator"].get<std::string>())));
+  EXPECT_THAT(run.output, HasSubstr(fmt::format("default {:g})", scenario["simulation"]["dt"].get<double>())));
+  EXPECT_THAT(run.output, HasSubstr(fmt::format("default {:g},{:g})", scenario["initial"]["q"][0].get<double>(),
+                                                scenario["initial"]["q"][1].get<double>())));
   EXPECT_THAT(run.output, HasSubstr("Exit codes: 0 every run completed; 1 a run failed"));
   EXPECT_THAT(run.output, HasSubstr("130 / 143 stopped by Ctrl-C / SIGTERM"));
 }

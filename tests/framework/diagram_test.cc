@@ -91,7 +91,7 @@ TEST(DiagramBuilderTest, ALongChainAddedAgainstItsDataflowBuilds) {
     chain.push_back(builder.AddNamedSystem(fmt::format("s{}", i), std::make_unique<test::Scale>(1, i == 0 ? -1.0 : 1.0)));
   }
   const OutputPortBase* previous = &x->get_output_port(0);
-  for (int i = kBlocks - 1; i >= 0; --i) {  // x -> s99999 -> ... -> s0 -> x: s0, the first leaf, is the deepest
+  for (int i = kBlocks - 1; i >= 0; --i) {  // x -> s99999 -> ... -> s0 -> x: s0, leaf 1, is the deepest
     builder.Connect(*previous, chain[i]->get_input_port(0));
     previous = &chain[i]->get_output_port(0);
   }
@@ -113,8 +113,35 @@ TEST(DiagramBuilderTest, FeedthroughThroughALongChainIsFound) {
   for (int i = kBlocks - 1; i > 0; --i) builder.Connect(chain[i]->get_output_port(0), chain[i - 1]->get_input_port(0));
   builder.ExportInput(chain[kBlocks - 1]->get_input_port(0), "u");
   builder.ExportOutput(chain[0]->get_output_port(0), "y");
+  // And an input that reaches no output of the chain: a walk that answered yes for any input would pass
+  // the first check alone.
+  auto* aside = builder.AddNamedSystem("aside", std::make_unique<test::Scale>(1, 1.0));
+  builder.ExportInput(aside->get_input_port(0), "v");
+  builder.ExportOutput(aside->get_output_port(0), "w");
   const auto diagram = builder.Build("open_chain");
   EXPECT_TRUE(diagram->HasDirectFeedthrough(0, 0));
+  EXPECT_FALSE(diagram->HasDirectFeedthrough(1, 0));
+  EXPECT_TRUE(diagram->HasDirectFeedthrough(1, 1));
+  EXPECT_FALSE(diagram->HasDirectFeedthrough(0, 1));
+}
+
+// A Build that fails inside the diagram (an input left unconnected) gives the systems back; the builder's
+// lookups stay right: the input can be connected then, a second connection to it is refused, and the
+// mended diagram builds and runs.
+TEST(DiagramBuilderTest, ABuilderMendedAfterAFailedBuildKeepsItsLookups) {
+  DiagramBuilder builder;
+  auto* x = builder.AddNamedSystem("x", std::make_unique<test::Accumulate>(1));
+  auto* gain = builder.AddNamedSystem("gain", std::make_unique<test::Scale>(1, -1.0));
+  builder.Connect(x->get_output_port(0), gain->get_input_port(0));
+  EXPECT_THROW(builder.Build("loop"), std::invalid_argument);  // x's input "u" is not connected
+  builder.Connect(gain->get_output_port(0), x->get_input_port(0));
+  EXPECT_THAT([&] { builder.Connect(x->get_output_port(0), gain->get_input_port(0)); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("is already connected to output port 'y' of system 'x'")));
+  const auto diagram = builder.Build("loop");
+  Simulator simulator(*diagram);
+  simulator.get_mutable_context().get_mutable_continuous_state()[0] = 1.0;
+  simulator.AdvanceTo(1e-3);
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-1e-3), 1e-13);
 }
 
 TEST(DiagramBuilderTest, TypeMismatchOfUntypedPortsFailsAtConnect) {
