@@ -58,7 +58,7 @@ std::atomic<int> g_stop_signal{0};  // the first signal caught, or 0
 std::atomic<bool> g_stop_requested{false};
 constexpr int kStopSignals[] = {SIGINT, SIGTERM};
 struct sigaction g_previous_action[2];
-bool g_handler_installed[2] = {false, false};
+std::atomic<bool> g_handler_installed[2];  // read by the handler (static: they start false)
 
 extern "C" void OnStopSignal(int signal) {
   // Only async-signal-safe calls (sigaction is one) and lock-free atomics.
@@ -84,7 +84,9 @@ void InstallStopHandlers() {
     sigemptyset(&action.sa_mask);
     for (int signal : kStopSignals) sigaddset(&action.sa_mask, signal);
     action.sa_flags = SA_RESTART;  // a write or wait it lands in goes on (the handler only sets flags)
-    g_handler_installed[k] = sigaction(kStopSignals[k], &action, nullptr) == 0;
+    // Marked first: a signal the moment the handler is in place finds it marked, and resets it.
+    g_handler_installed[k] = true;
+    if (sigaction(kStopSignals[k], &action, nullptr) != 0) g_handler_installed[k] = false;
   }
 }
 
@@ -99,7 +101,8 @@ void RestoreStopHandlers() {
       if (g_handler_installed[k]) sigaction(kStopSignals[k], &g_previous_action[k], nullptr);
     }
   }
-  g_handler_installed[0] = g_handler_installed[1] = false;
+  g_handler_installed[0] = false;
+  g_handler_installed[1] = false;
   sigprocmask(SIG_SETMASK, &previous_mask, nullptr);
 }
 
