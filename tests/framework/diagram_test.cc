@@ -78,6 +78,14 @@ TEST(DiagramTest, NonFiniteDerivativeOfALaterLeafNamesThatLeafAndEntry) {
   }
 }
 
+// x(1 ms) of a diagram whose one state entry obeys x' = -x, from x(0) = 1: e^-0.001 to rk4's error.
+double DecayOverOneMillisecond(const Diagram& diagram) {
+  Simulator simulator(diagram);
+  simulator.get_mutable_context().get_mutable_continuous_state()[0] = 1.0;
+  simulator.AdvanceTo(1e-3);
+  return simulator.get_context().get_continuous_state()[0];
+}
+
 // A chain of 100000 blocks added in the order opposite to their dataflow: the evaluation order's recursive
 // walk went 100000 calls deep and overflowed the stack (a segfault), and the builder's scans of its systems
 // and connections made such a diagram quadratic to build (37 s for this one). The chain x' = -x
@@ -97,10 +105,7 @@ TEST(DiagramBuilderTest, ALongChainAddedAgainstItsDataflowBuilds) {
   }
   builder.Connect(*previous, x->get_input_port(0));
   const auto diagram = builder.Build("chain");
-  Simulator simulator(*diagram);
-  simulator.get_mutable_context().get_mutable_continuous_state()[0] = 1.0;
-  simulator.AdvanceTo(1e-3);
-  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-1e-3), 1e-13);
+  EXPECT_NEAR(DecayOverOneMillisecond(*diagram), std::exp(-1e-3), 1e-13);
 }
 
 // The same chain open, exported at both ends: HasDirectFeedthrough walks it to its input (recursively, it
@@ -138,10 +143,7 @@ TEST(DiagramBuilderTest, ABuilderMendedAfterAFailedBuildKeepsItsLookups) {
   EXPECT_THAT([&] { builder.Connect(x->get_output_port(0), gain->get_input_port(0)); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("is already connected to output port 'y' of system 'x'")));
   const auto diagram = builder.Build("loop");
-  Simulator simulator(*diagram);
-  simulator.get_mutable_context().get_mutable_continuous_state()[0] = 1.0;
-  simulator.AdvanceTo(1e-3);
-  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-1e-3), 1e-13);
+  EXPECT_NEAR(DecayOverOneMillisecond(*diagram), std::exp(-1e-3), 1e-13);
 }
 
 TEST(DiagramBuilderTest, TypeMismatchOfUntypedPortsFailsAtConnect) {
