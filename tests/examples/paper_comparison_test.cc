@@ -408,7 +408,13 @@ TEST(PaperComparisonOptionsTest, CtrlCStopsTheRunAndKeepsWhatWasSimulated) {
   // Interrupted, not failed: the constraints held over what was simulated.
   EXPECT_TRUE(blf["satisfied"]["r"].get<bool>());
   const double end = blf["end_time"].get<double>();
-  EXPECT_GE(end, 75.0);  // after the first progress line (at a quarter of 300 s)
+  // After the progress line the signal was sent on: at a quarter of 300 s, or at an earlier 5% mark on a
+  // slow host (a line every 10 s of wall-clock time); CI's sanitizer build stopped at 60 s.
+  const size_t line = run.output.find("blf: t = ");
+  ASSERT_NE(line, std::string::npos) << run.output;
+  const double signalled_at = std::stod(run.output.substr(line + std::string("blf: t = ").size()));
+  EXPECT_GT(signalled_at, 0.0) << run.output;
+  EXPECT_GE(end, signalled_at) << run.output;
   EXPECT_LT(end, 300.0);
   EXPECT_EQ(report["interrupted"]["t"].get<double>(), end);
   // Steps of 1 ms to end_time, and one more at each witness crossing (a saturation corner splits its step).
