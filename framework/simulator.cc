@@ -81,6 +81,7 @@ void Simulator::CollectWitnesses() {
   w_before_.assign(witnesses_.size(), 0.0);
   w_after_.assign(witnesses_.size(), 0.0);
   w_mid_.assign(witnesses_.size(), 0.0);
+  w_lo_.assign(witnesses_.size(), 0.0);
 }
 
 void Simulator::SchedulePeriodicEvents(double t0) {
@@ -359,12 +360,23 @@ bool Simulator::Triggered(int i, double before, double after) const {
 }
 
 void Simulator::LocateWitnessCrossing(double t0) {
-  // Bisection on "some witness has crossed by tm", re-integrating from the step's start (t0, x0_): it finds
-  // the earliest crossing of any witness. x_hi_ and w_after_ always hold the state and witnesses at hi.
+  // A bracket [lo, hi] of the earliest crossing of any witness, narrowed by re-integrating from the step's
+  // start (t0, x0_) to trial times: no witness has crossed by lo, one has by hi. x_hi_ and w_after_ always
+  // hold the state and witnesses at hi, w_lo_ the witnesses at lo.
+  //
+  // Trial times come from the secant through each crossed witness's values at lo and hi, the earliest of
+  // them, with the Illinois modification (the value at an end kept twice running counts half, then a
+  // quarter, …, so that neither end stays put) and kept a little inside the bracket, so that a trial
+  // next to the crossing closes the bracket from the other side. A trial that did not halve the
+  // bracket makes the next one a bisection: never slower than bisection by more than a factor of two, and
+  // on a smooth witness one to three trials (bisection took 24 from a 1 ms step to 1e-10), the step
+  // usually ending far closer to the crossing than the tolerance (bisection's lateness added up over many
+  // crossings: a relay's 24th switch was 1.9e-9 s late at the default tolerance).
   double lo = t0;
   double hi = context_->get_time();
   const double t_end = hi;
   x_hi_ = x_;
+  std::copy(w_before_.begin(), w_before_.end(), w_lo_.begin());
   // A trial that throws (a stage's NaN, a witness that is NaN at tm) leaves the context at the step's end,
   // not at the trial state: the next call would take that for a move of the clock and log the trial.
   struct RestoreStepEnd {
@@ -375,8 +387,31 @@ void Simulator::LocateWitnessCrossing(double t0) {
       if (armed) simulator.context_->SetTimeAndContinuousState(t, simulator.x_);
     }
   } restore{*this, t_end};
+  double weight_lo = 1, weight_hi = 1;  // Illinois: the weights of the values at lo and hi
+  int side_kept = 0;                    // -1 lo stayed put at the last trial, +1 hi did, 0 at the start
+  bool bisect = false;
   while (hi - lo > witness_tolerance_) {
-    const double tm = 0.5 * (lo + hi);
+    const double width = hi - lo;
+    double tm = 0.5 * (lo + hi);
+    if (!bisect) {
+      double earliest = hi;
+      for (size_t i = 0; i < witnesses_.size(); ++i) {
+        if (!Triggered(static_cast<int>(i), w_before_[i], w_after_[i])) continue;
+        // Not crossed by lo, crossed by hi: the two values have opposite signs (or the one at hi is 0), so
+        // the denominator is not 0; a non-finite estimate (an infinite witness value) bisects.
+        const double g_lo = weight_lo * w_lo_[i], g_hi = weight_hi * w_after_[i];
+        const double estimate = hi - g_hi * (width / (g_hi - g_lo));
+        earliest = std::min(earliest, std::isfinite(estimate) ? estimate : tm);
+      }
+      // Inside the bracket by a thousandth of the tolerance (a few rounding units of the time at least,
+      // half the tolerance at most): an estimate next to an end is tried just past the crossing, or just
+      // before it, and the next trial closes the bracket to about that much.
+      const double margin = std::min(0.5 * witness_tolerance_,
+                                     std::max(1e-3 * witness_tolerance_,
+                                              8 * std::numeric_limits<double>::epsilon() * std::abs(hi)));
+      tm = std::clamp(earliest, lo + margin, hi - margin);
+      if (tm <= lo || tm >= hi) tm = 0.5 * (lo + hi);
+    }
     // lo and hi adjacent doubles: the tolerance is below the spacing of times here (1e-10 s past t ~ 6e5 s),
     // and hi is as close as time can be.
     if (tm <= lo || tm >= hi) break;
@@ -393,9 +428,17 @@ void Simulator::LocateWitnessCrossing(double t0) {
       hi = tm;
       x_hi_.swap(x_mid_);
       w_after_.swap(w_mid_);
+      weight_hi = 1;
+      if (side_kept == -1) weight_lo *= 0.5;  // lo stayed put twice running
+      side_kept = -1;
     } else {
       lo = tm;
+      w_lo_.swap(w_mid_);
+      weight_lo = 1;
+      if (side_kept == 1) weight_hi *= 0.5;
+      side_kept = 1;
     }
+    bisect = !bisect && hi - lo > 0.5 * width;
   }
   restore.armed = false;
   x_.swap(x_hi_);

@@ -73,8 +73,9 @@ class Simulator {
   void set_integrator(std::unique_ptr<RungeKuttaIntegrator> integrator);
   RungeKuttaIntegrator& get_mutable_integrator() { return *integrator_; }
   const RungeKuttaIntegrator& get_integrator() const { return *integrator_; }
-  /// Witness crossings are located to within this many seconds (default 1e-10). Throws std::invalid_argument
-  /// for a value that is not positive.
+  /// Witness crossings are located to within this many seconds (default 1e-10): the step ends at the
+  /// crossing or after it, by at most this much, and on a smooth witness usually by far less (secant
+  /// trials, with bisection as a fallback). Throws std::invalid_argument for a value that is not positive.
   void set_witness_time_tolerance(double tolerance);
 
   /// Turns witness localization off (steps then ignore witness functions) or back on (the default).
@@ -185,7 +186,7 @@ class Simulator {
   std::vector<PerStepEvent> per_step_;
   std::vector<PerStepEvent> segment_start_;
   std::vector<Witness> witnesses_;
-  std::vector<double> w_before_, w_after_, w_mid_;
+  std::vector<double> w_before_, w_after_, w_mid_, w_lo_;
   Eigen::VectorXd x_, x0_, x_mid_, x_hi_;
   SimulatorStatistics stats_;
   // Integrator counters: at the current integrator's start, and accumulated from earlier ones of this run.

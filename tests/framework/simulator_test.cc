@@ -56,6 +56,126 @@ TEST(SimulatorTest, WitnessLocatesACrossingAtAKnownTime) {
   }
 }
 
+// ẋ = 1 with one witness (x − c_k)^power per crossing time c_k; records, per crossing, the time and how far
+// past it the step ended (x − c_k, in seconds too).
+class MultiRamp final : public LeafSystem {
+ public:
+  explicit MultiRamp(std::vector<double> crossings, int power = 1) {
+    DeclareContinuousState(Eigen::VectorXd::Zero(1));
+    for (double c : crossings) {
+      DeclareWitnessFunction("(x - c)^power", WitnessDirection::kNegativeThenNonNegative,
+                             [c, power](const Context& context) {
+                               const double d = context.get_continuous_state()[0] - c;
+                               return power == 1 ? d : std::pow(d, power);
+                             },
+                             [this, c](Context& context) {
+                               hits.push_back(context.get_time());
+                               past.push_back(context.get_continuous_state()[0] - c);
+                               return EventStatus::Succeeded();
+                             });
+    }
+  }
+  mutable std::vector<double> hits, past;
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+std::unique_ptr<RungeKuttaIntegrator> FixedStep(double h);  // rk4 with step h (below)
+
+// The trials a crossing cost: evaluations beyond the steps' own, per rk4 step (4 stages).
+long LocationTrials(const Simulator& simulator) {
+  const auto& s = simulator.get_statistics();
+  return (s.derivative_evaluations - 4 * s.steps) / 4;
+}
+
+// A smooth witness is located by secant trials, not by bisection: bisection from a 10 ms step to 1e-12 took
+// 34 trials and ended anywhere up to the tolerance past the crossing; the secant through a linear witness
+// is exact, and the step ends a thousandth of the tolerance past it.
+TEST(SimulatorTest, ASmoothWitnessTakesAFewTrialsAndEndsJustPastTheCrossing) {
+  MultiRamp ramp({0.123456789012});
+  Simulator simulator(ramp);
+  simulator.set_integrator(FixedStep(0.01));
+  simulator.set_witness_time_tolerance(1e-12);
+  simulator.AdvanceTo(0.5);
+  ASSERT_EQ(ramp.hits.size(), 1u);
+  EXPECT_GE(ramp.past[0], 0.0) << "the step ends at or after the crossing";
+  EXPECT_LE(ramp.past[0], 2e-3 * 1e-12);
+  EXPECT_LE(LocationTrials(simulator), 3);
+}
+
+// Two crossings inside one step: the earlier is found first, each where it is, even though the later
+// witness's secant points elsewhere.
+TEST(SimulatorTest, TheEarlierOfTwoCrossingsInOneStepComesFirst) {
+  MultiRamp ramp({0.1239, 0.1231});  // declared later-first; both inside the step (0.12, 0.13)
+  Simulator simulator(ramp);
+  simulator.set_integrator(FixedStep(0.01));
+  simulator.AdvanceTo(0.5);
+  ASSERT_EQ(ramp.hits.size(), 2u);
+  EXPECT_NEAR(ramp.hits[0], 0.1231, 1e-10);
+  EXPECT_NEAR(ramp.hits[1], 0.1239, 1e-10);
+  for (double past : ramp.past) {
+    EXPECT_GE(past, 0.0);
+    EXPECT_LE(past, 1e-10);
+  }
+}
+
+// A relay: ẋ = u, u ← −1 when x reaches 1 and ← +1 when it reaches 0 (switches at t = 1, 2, …). Each
+// switch starts the next leg, so the steps' ends past the crossings add up: bisection left the 24th switch
+// 1.9e-9 s late at the default tolerance, 0.8e-10 a switch; the secant's ends are at most 1.3e-12 past.
+class Relay final : public LeafSystem {
+ public:
+  Relay() {
+    DeclareContinuousState(Eigen::Vector2d(0.0, 1.0), {"x", "u"});
+    DeclareWitnessFunction("top", WitnessDirection::kNegativeThenNonNegative,
+                           [](const Context& c) { return c.get_continuous_state()[0] - 1.0; }, Switch(-1.0, 1.0));
+    DeclareWitnessFunction("bottom", WitnessDirection::kPositiveThenNonPositive,
+                           [](const Context& c) { return c.get_continuous_state()[0]; }, Switch(1.0, 0.0));
+  }
+  mutable std::vector<double> hits, past;
+
+ private:
+  PublishHandler Switch(double u, double level) {
+    return [this, u, level](Context& c) {
+      hits.push_back(c.get_time());
+      past.push_back(std::abs(c.get_continuous_state()[0] - level));
+      c.get_mutable_continuous_state()[1] = u;
+      return EventStatus::Succeeded();
+    };
+  }
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d[0] = c.get_continuous_state()[1];
+    d[1] = 0.0;
+  }
+};
+
+TEST(SimulatorTest, ARelaysSwitchesDoNotDriftLate) {
+  Relay relay;
+  Simulator simulator(relay);  // rk4, 1 ms; witness tolerance 1e-10
+  simulator.AdvanceTo(24.5);
+  ASSERT_EQ(relay.hits.size(), 24u);
+  for (size_t k = 0; k < relay.hits.size(); ++k) {
+    EXPECT_LE(relay.past[k], 1e-11) << "switch " << k + 1;  // |ẋ| = 1: seconds past the level
+  }
+  EXPECT_NEAR(relay.hits.back(), 24.0, 5e-11);
+  EXPECT_LE(LocationTrials(simulator), 3 * 24);
+}
+
+// A witness flat at its crossing, (x − c)³: the secant creeps, and bisection takes over every other trial,
+// so the crossing is still located to the tolerance in at most twice bisection's trials.
+TEST(SimulatorTest, AWitnessFlatAtItsCrossingIsStillLocatedToTheTolerance) {
+  const double c = 0.123456789012;
+  MultiRamp cubic({c}, 3);
+  Simulator simulator(cubic);
+  simulator.set_integrator(FixedStep(0.01));
+  simulator.AdvanceTo(0.5);
+  ASSERT_EQ(cubic.hits.size(), 1u);
+  EXPECT_GE(cubic.past[0], 0.0);
+  EXPECT_LE(cubic.past[0], 1e-10);
+  EXPECT_NEAR(cubic.hits[0], c, 1e-10);
+  EXPECT_LE(LocationTrials(simulator), 2 * 27);  // bisection: ⌈log₂(0.01 / 1e-10)⌉ = 27
+}
+
 // A ball dropped from h0 under gravity g, state [h, v]; at each impact (h falling through 0) its handler
 // sets v to −e·v. `poison` makes the third impact write a NaN instead.
 class BouncingBall final : public LeafSystem {
@@ -715,7 +835,7 @@ TEST(SimulatorTest, AStateChangeAfterAThrowStillRunsTheEventsLeftDue) {
 }
 
 // ẋ = 1 with a witness 0.44 − t that is NaN on (0.43, 0.47): finite at the steps' ends, NaN at the
-// bisection's first trial (t = 0.45).
+// location's first trial (the secant's, at the crossing t = 0.44).
 class NanInsideTheStep final : public LeafSystem {
  public:
   NanInsideTheStep() {
@@ -731,17 +851,17 @@ class NanInsideTheStep final : public LeafSystem {
   void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
-// A throw inside the witness bisection left the context at the trial (t = 0.45, its state), while the
+// A throw inside the witness location left the context at the trial (t = 0.44 here, its state), while the
 // simulator stood at the step's end: the next call took it for a move of the clock.
 TEST(SimulatorTest, AThrowInsideWitnessLocationLeavesTheContextAtTheStepsEnd) {
   NanInsideTheStep block;
   Simulator simulator(block);
   simulator.set_integrator(FixedStep(0.1));
   EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
-              ThrowsMessage<std::runtime_error>(HasSubstr("witness function '0.44 - t' is nan at t = 0.45")));
+              ThrowsMessage<std::runtime_error>(HasSubstr("witness function '0.44 - t' is nan at t = 0.44")));
   const Context& c = simulator.get_context();
   EXPECT_NEAR(c.get_time(), 0.5, 1e-12);
-  EXPECT_NEAR(c.get_continuous_state()[0], 0.5, 1e-12);  // not the trial's 0.45
+  EXPECT_NEAR(c.get_continuous_state()[0], 0.5, 1e-12);  // not the trial's 0.44
 }
 
 TEST(SimulatorTest, NonFiniteWitnessIsAnErrorNamingItAndTheTime) {
