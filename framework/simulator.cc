@@ -359,19 +359,28 @@ bool Simulator::Triggered(int i, double before, double after) const {
   return (before > 0 && after <= 0) || (before < 0 && after >= 0);
 }
 
+namespace {
+// Secant trials in a row that may leave the bracket unhalved before a bisection. More is faster on curved
+// witnesses and slower on flat ones: 2 took 5–7 trials where 1 takes 6–9, and up to 65 where 1 takes 49.
+constexpr int kSecantTrialsPerHalving = 1;
+}  // namespace
+
 void Simulator::LocateWitnessCrossing(double t0) {
   // A bracket [lo, hi] of the earliest crossing of any witness, narrowed by re-integrating from the step's
   // start (t0, x0_) to trial times: no witness has crossed by lo, one has by hi. x_hi_ and w_after_ always
   // hold the state and witnesses at hi, w_lo_ the witnesses at lo.
   //
   // Trial times come from the secant through each crossed witness's values at lo and hi, the earliest of
-  // them, with the Illinois modification (the value at an end kept twice running counts half, then a
-  // quarter, …, so that neither end stays put) and kept a little inside the bracket, so that a trial
-  // next to the crossing closes the bracket from the other side. A trial that did not halve the
-  // bracket makes the next one a bisection: never slower than bisection by more than a factor of two, and
-  // on a smooth witness one to three trials (bisection took 24 from a 1 ms step to 1e-10), the step
-  // usually ending far closer to the crossing than the tolerance (bisection's lateness added up over many
-  // crossings: a relay's 24th switch was 1.9e-9 s late at the default tolerance).
+  // them, with the Illinois modification (the value at an end that two secant trials running left in place
+  // counts half, then a quarter, …, so that a secant creeping up on the crossing from one side pulls the
+  // other end in) and kept a little inside the bracket, so that a trial next to the crossing closes the
+  // bracket from the other side. A secant trial that did not halve the bracket makes the next trial a
+  // bisection: never more than twice bisection's trials (a flat witness such as (x − c)³ takes that), and
+  // on a smooth one a few (2 on a linear witness, about 6 on a curved one, where bisection took 24 from a
+  // 1 ms step to 1e-10). Once the bracket is within the tolerance, one more trial just past the fresh
+  // secant's estimate usually ends the step about a thousandth of the tolerance past the crossing:
+  // bisection's ends, anywhere up to the tolerance past, added up over many crossings (a relay's 24th
+  // switch was 1.9e-9 s late at the default tolerance).
   double lo = t0;
   double hi = context_->get_time();
   const double t_end = hi;
@@ -389,27 +398,41 @@ void Simulator::LocateWitnessCrossing(double t0) {
   } restore{*this, t_end};
   double weight_lo = 1, weight_hi = 1;  // Illinois: the weights of the values at lo and hi
   int side_kept = 0;                    // -1 lo stayed put at the last trial, +1 hi did, 0 at the start
-  bool bisect = false;
-  while (hi - lo > witness_tolerance_) {
+  double halved_from = hi - lo;         // the bracket's width when it was last halved
+  int trials_since_halved = 0;
+  bool polished = false;
+  while (true) {
     const double width = hi - lo;
+    // Inside the bracket by a thousandth of the tolerance, or a few rounding units of the time where that
+    // is less (past t ~ 3e4 s at the default tolerance), and by a quarter of the bracket at most: an
+    // estimate next to an end is tried just past the crossing, or just before it, and the next trial
+    // closes the bracket to about that much.
+    const double margin = std::min(0.25 * width, std::max(1e-3 * witness_tolerance_,
+                                                          8 * std::numeric_limits<double>::epsilon() * std::abs(hi)));
+    bool polish = false;
+    if (width <= witness_tolerance_) {
+      // Closed to the tolerance, hi may still be up to the tolerance past the crossing (the step's end, a
+      // trial of a secant creeping up from that side, or one that Illinois's weights sent past it): one
+      // trial more, just past the unweighted secant's estimate on this short bracket, usually ends the step
+      // about `margin` past the crossing. None when the estimate is already that close to hi.
+      if (polished || width <= 4 * margin) break;
+      polish = polished = true;
+    }
     double tm = 0.5 * (lo + hi);
+    const bool bisect = !polish && trials_since_halved >= kSecantTrialsPerHalving;
     if (!bisect) {
+      const double wl = polish ? 1.0 : weight_lo, wh = polish ? 1.0 : weight_hi;
       double earliest = hi;
       for (size_t i = 0; i < witnesses_.size(); ++i) {
         if (!Triggered(static_cast<int>(i), w_before_[i], w_after_[i])) continue;
         // Not crossed by lo, crossed by hi: the two values have opposite signs (or the one at hi is 0), so
         // the denominator is not 0; a non-finite estimate (an infinite witness value) bisects.
-        const double g_lo = weight_lo * w_lo_[i], g_hi = weight_hi * w_after_[i];
+        const double g_lo = wl * w_lo_[i], g_hi = wh * w_after_[i];
         const double estimate = hi - g_hi * (width / (g_hi - g_lo));
         earliest = std::min(earliest, std::isfinite(estimate) ? estimate : tm);
       }
-      // Inside the bracket by a thousandth of the tolerance (a few rounding units of the time at least,
-      // half the tolerance at most): an estimate next to an end is tried just past the crossing, or just
-      // before it, and the next trial closes the bracket to about that much.
-      const double margin = std::min(0.5 * witness_tolerance_,
-                                     std::max(1e-3 * witness_tolerance_,
-                                              8 * std::numeric_limits<double>::epsilon() * std::abs(hi)));
-      tm = std::clamp(earliest, lo + margin, hi - margin);
+      if (polish && hi - earliest <= 2 * margin) break;
+      tm = std::clamp(polish ? earliest + margin : earliest, lo + margin, hi - margin);
       if (tm <= lo || tm >= hi) tm = 0.5 * (lo + hi);
     }
     // lo and hi adjacent doubles: the tolerance is below the spacing of times here (1e-10 s past t ~ 6e5 s),
@@ -424,21 +447,33 @@ void Simulator::LocateWitnessCrossing(double t0) {
     EvaluateWitnesses(&w_mid_);
     bool any = false;
     for (size_t i = 0; i < witnesses_.size() && !any; ++i) any = Triggered(static_cast<int>(i), w_before_[i], w_mid_[i]);
+    // Illinois's bookkeeping follows the secant's trials alone: a bisection in between moves the other end
+    // by design, and counting it reset the weights before they ever pulled a stuck end in (9 trials on the
+    // paper loop's saturation corner, alternating with bisections).
     if (any) {
       hi = tm;
       x_hi_.swap(x_mid_);
       w_after_.swap(w_mid_);
-      weight_hi = 1;
-      if (side_kept == -1) weight_lo *= 0.5;  // lo stayed put twice running
-      side_kept = -1;
+      if (!bisect) {
+        weight_hi = 1;
+        if (side_kept == -1) weight_lo *= 0.5;  // lo stayed put at two secant trials running
+        side_kept = -1;
+      }
     } else {
       lo = tm;
       w_lo_.swap(w_mid_);
-      weight_lo = 1;
-      if (side_kept == 1) weight_hi *= 0.5;
-      side_kept = 1;
+      if (!bisect) {
+        weight_lo = 1;
+        if (side_kept == 1) weight_hi *= 0.5;
+        side_kept = 1;
+      }
     }
-    bisect = !bisect && hi - lo > 0.5 * width;
+    if (bisect || hi - lo <= 0.5 * halved_from) {
+      halved_from = hi - lo;
+      trials_since_halved = 0;
+    } else {
+      ++trials_since_halved;
+    }
   }
   restore.armed = false;
   x_.swap(x_hi_);

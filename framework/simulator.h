@@ -74,8 +74,9 @@ class Simulator {
   RungeKuttaIntegrator& get_mutable_integrator() { return *integrator_; }
   const RungeKuttaIntegrator& get_integrator() const { return *integrator_; }
   /// Witness crossings are located to within this many seconds (default 1e-10): the step ends at the
-  /// crossing or after it, by at most this much, and on a smooth witness usually by far less (secant
-  /// trials, with bisection as a fallback). Throws std::invalid_argument for a value that is not positive.
+  /// crossing or after it, by at most this much (or the spacing of doubles at that time, where larger:
+  /// 1.5e-8 s at t ~ 1e8 s), and on a smooth witness usually by about a thousandth of it (secant trials,
+  /// with bisection as a fallback: never more than twice bisection's trials). Throws std::invalid_argument for a value that is not positive.
   void set_witness_time_tolerance(double tolerance);
 
   /// Turns witness localization off (steps then ignore witness functions) or back on (the default).

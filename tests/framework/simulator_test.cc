@@ -104,6 +104,21 @@ TEST(SimulatorTest, ASmoothWitnessTakesAFewTrialsAndEndsJustPastTheCrossing) {
   EXPECT_LE(LocationTrials(simulator), 3);
 }
 
+// At t ~ 1e6 s the spacing of doubles (1.2e-10 s) exceeds the tolerance's thousandth: the trials keep a few
+// rounding units inside the bracket instead (they rounded onto its ends, and every trial became a
+// bisection: 22 for a linear witness).
+TEST(SimulatorTest, ALinearWitnessAtALargeTimeStillTakesAFewTrials) {
+  const double t0 = 1e6;
+  MultiRamp ramp({0.123456789012});
+  Simulator simulator(ramp);
+  simulator.get_mutable_context().SetTime(t0);
+  simulator.AdvanceTo(t0 + 0.3);
+  ASSERT_EQ(ramp.hits.size(), 1u);
+  EXPECT_GE(ramp.past[0], 0.0);
+  EXPECT_LE(ramp.past[0], 1e-10 + 2 * std::numeric_limits<double>::epsilon() * t0);
+  EXPECT_LE(LocationTrials(simulator), 4);
+}
+
 // Two crossings inside one step: the earlier is found first, each where it is, even though the later
 // witness's secant points elsewhere.
 TEST(SimulatorTest, TheEarlierOfTwoCrossingsInOneStepComesFirst) {
@@ -122,7 +137,7 @@ TEST(SimulatorTest, TheEarlierOfTwoCrossingsInOneStepComesFirst) {
 
 // A relay: ẋ = u, u ← −1 when x reaches 1 and ← +1 when it reaches 0 (switches at t = 1, 2, …). Each
 // switch starts the next leg, so the steps' ends past the crossings add up: bisection left the 24th switch
-// 1.9e-9 s late at the default tolerance, 0.8e-10 a switch; the secant's ends are at most 1.3e-12 past.
+// 1.9e-9 s late at the default tolerance, 0.8e-10 a switch; now each is about 1e-13 past.
 class Relay final : public LeafSystem {
  public:
   Relay() {
@@ -155,14 +170,52 @@ TEST(SimulatorTest, ARelaysSwitchesDoNotDriftLate) {
   simulator.AdvanceTo(24.5);
   ASSERT_EQ(relay.hits.size(), 24u);
   for (size_t k = 0; k < relay.hits.size(); ++k) {
-    EXPECT_LE(relay.past[k], 1e-11) << "switch " << k + 1;  // |ẋ| = 1: seconds past the level
+    EXPECT_LE(relay.past[k], 1e-12) << "switch " << k + 1;  // |ẋ| = 1: seconds past the level
   }
-  EXPECT_NEAR(relay.hits.back(), 24.0, 5e-11);
+  EXPECT_NEAR(relay.hits.back(), 24.0, 1e-11);
   EXPECT_LE(LocationTrials(simulator), 3 * 24);
 }
 
+// ẍ = −x from x = 1 at rest, a witness on x = 0.5 either way (x = cos t: crossings at ±π/3 + 2πk): a
+// curved witness, where a secant creeping up on the crossing from one side, or Illinois's weights, left the
+// step's end up to the tolerance past it; a last trial on the short bracket ends it about a thousandth of
+// the tolerance past, every time.
+class Oscillator final : public LeafSystem {
+ public:
+  Oscillator() {
+    DeclareContinuousState(Eigen::Vector2d(1.0, 0.0), {"x", "v"});
+    DeclareWitnessFunction("x = 0.5", WitnessDirection::kCrossesZero,
+                           [](const Context& c) { return c.get_continuous_state()[0] - 0.5; },
+                           [this](Context& c) {
+                             // Seconds past the crossing: the witness's value over its rate of change.
+                             past.push_back((c.get_continuous_state()[0] - 0.5) / c.get_continuous_state()[1]);
+                             return EventStatus::Succeeded();
+                           });
+  }
+  mutable std::vector<double> past;
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    d[0] = c.get_continuous_state()[1];
+    d[1] = -c.get_continuous_state()[0];
+  }
+};
+
+TEST(SimulatorTest, ACurvedWitnessEndsItsStepsJustPastTheCrossings) {
+  Oscillator oscillator;
+  Simulator simulator(oscillator);  // rk4, 1 ms; witness tolerance 1e-10
+  simulator.AdvanceTo(30.0);
+  ASSERT_EQ(oscillator.past.size(), 9u);  // π/3, 5π/3, 7π/3, … < 30
+  for (size_t k = 0; k < oscillator.past.size(); ++k) {
+    EXPECT_GE(oscillator.past[k], 0.0) << "crossing " << k + 1;
+    EXPECT_LE(oscillator.past[k], 1e-12) << "crossing " << k + 1;
+  }
+  EXPECT_LE(LocationTrials(simulator), 6 * 9);
+}
+
 // A witness flat at its crossing, (x − c)³: the secant creeps, and bisection takes over every other trial,
-// so the crossing is still located to the tolerance in at most twice bisection's trials.
+// so the crossing is still located to the tolerance in at most twice bisection's trials (and one more, the
+// last trial just past the estimate).
 TEST(SimulatorTest, AWitnessFlatAtItsCrossingIsStillLocatedToTheTolerance) {
   const double c = 0.123456789012;
   MultiRamp cubic({c}, 3);
@@ -173,7 +226,7 @@ TEST(SimulatorTest, AWitnessFlatAtItsCrossingIsStillLocatedToTheTolerance) {
   EXPECT_GE(cubic.past[0], 0.0);
   EXPECT_LE(cubic.past[0], 1e-10);
   EXPECT_NEAR(cubic.hits[0], c, 1e-10);
-  EXPECT_LE(LocationTrials(simulator), 2 * 27);  // bisection: ⌈log₂(0.01 / 1e-10)⌉ = 27
+  EXPECT_LE(LocationTrials(simulator), 2 * 27 + 1);  // bisection: ⌈log₂(0.01 / 1e-10)⌉ = 27
 }
 
 // A ball dropped from h0 under gravity g, state [h, v]; at each impact (h falling through 0) its handler
