@@ -270,19 +270,18 @@ void RungeKuttaIntegrator::Combine(const double* base, const Weights& weights, d
   }
   if (w <= 6) {
     const double* k[6] = {};
-    double c[6] = {};
     for (int j = 0; j < w; ++j) k[j] = k_[weights.stage[j]].data();
     if (base == nullptr) {
       // The error estimate, a difference of solutions: plain weights (denominator 1), no exact sum needed.
+      double c[6] = {};
       for (int j = 0; j < w; ++j) c[j] = h * weights.numerator[j];
       WeightedSumOf<Increment::kPlain, false>(w, n, out, base, k, c, h, 1);
     } else {
-      // A loop, not std::copy: GCC 12 could not bound w (<= 6 here) and warned of an overflowing memcpy.
-      for (int j = 0; j < w; ++j) c[j] = weights.numerator[j];
+      // The numerators as they stand (16 of them, so the 6 read are there): no copy.
       if (weights.inverse == 0) {
-        WeightedSumOf<Increment::kDivided, true>(w, n, out, base, k, c, h, weights.denominator);
+        WeightedSumOf<Increment::kDivided, true>(w, n, out, base, k, weights.numerator, h, weights.denominator);
       } else {
-        WeightedSumOf<Increment::kScaled, true>(w, n, out, base, k, c, h, h * weights.inverse);
+        WeightedSumOf<Increment::kScaled, true>(w, n, out, base, k, weights.numerator, h, h * weights.inverse);
       }
     }
     return;
@@ -301,9 +300,12 @@ void RungeKuttaIntegrator::Combine(const double* base, const Weights& weights, d
 
 void RungeKuttaIntegrator::Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out) {
   const int s = static_cast<int>(tableau_.b.size());
+  // One view of the stages' state for every stage (a Ref made per stage cost its construction and the
+  // destruction of its unused copy, a call of free, each time).
+  const Eigen::Ref<const Eigen::VectorXd> stage_x(Eigen::Map<const Eigen::VectorXd>(stage_x_, n_));
   for (int i = 1; i < s; ++i) {
     Combine(x.data(), stage_weights_[i], h, stage_x_);
-    Evaluate(t + tableau_.c[i] * h, Eigen::Map<const Eigen::VectorXd>(stage_x_, n_), &k_[i]);
+    Evaluate(t + tableau_.c[i] * h, stage_x, &k_[i]);
   }
   if (fsal_) {
     x_out = Eigen::Map<const Eigen::VectorXd>(stage_x_, n_);  // the last stage is the solution

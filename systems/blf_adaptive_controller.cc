@@ -195,24 +195,25 @@ void BlfAdaptiveController::CalcVFor(const Context& c, Eigen::VectorXd* v) const
 template <int N, int M>
 void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {
   using S = Sized<N, M>;
-  const double alpha = c.get_numeric_parameter(alpha_)[0];
+  const auto x = c.get_continuous_state();
+  // Computing v at this very context left the same terms in the cache; otherwise compute them into it.
+  // (alpha and θ̂ are read only then: the diagram's sweep computed v first.)
+  auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
+  if (terms.version != c.version()) {
+    const double alpha = c.get_numeric_parameter(alpha_)[0];
+    const auto K1 = S::template View<N, N>(c.get_numeric_parameter(K1_).data(), n_, n_);
+    const typename S::VecM theta_hat = internal::Segment<M>(x, theta_hat_offset(), m_);
+    terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
+                  theta_hat);
+    terms.version = c.version();
+  }
   const double kappa = c.get_numeric_parameter(kappa_)[0];
   const auto K1 = S::template View<N, N>(c.get_numeric_parameter(K1_).data(), n_, n_);
   const auto Gamma = S::template View<M, M>(c.get_numeric_parameter(Gamma_).data(), m_, m_);
   const auto Gamma_d = S::template View<N, N>(c.get_numeric_parameter(Gamma_d_).data(), n_, n_);
   const auto Gamma_2 = S::template View<N, N>(c.get_numeric_parameter(Gamma_2_).data(), n_, n_);
-  const auto x = c.get_continuous_state();
-  const typename S::VecM theta_hat = internal::Segment<M>(x, theta_hat_offset(), m_);
   const typename S::VecN r1 = internal::Segment<N>(x, r1_offset(), n_);
   const auto K2 = S::template View<N, N>(x.data() + K2_offset(), n_, n_);
-
-  // Computing v at this very context left the same terms in the cache; otherwise compute them into it.
-  auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
-  if (terms.version != c.version()) {
-    terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
-                  theta_hat);
-    terms.version = c.version();
-  }
   const double barrier = kappa * kappa - terms.r.squaredNorm();
   if (!(barrier > 0)) {
     throw BarrierBreach(
