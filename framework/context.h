@@ -220,6 +220,7 @@ struct ContextAccess {
   static const AbstractValue* input_value(const Context& c, int i) { return c.inputs_[i]; }
   static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[i]; }
   static Context::OutputStamp& output_stamp(const Context& c, int i) { return c.output_stamps_[i]; }
+  static const Eigen::VectorXd& numeric_parameter(const Context& c, int i) { return c.parameters_[i]; }
   /// The simulator marks the events it runs at a segment's start (see Context::is_segment_start).
   static void set_segment_start(Context& root, bool start) { root.root_->segment_start_ = start; }
 };

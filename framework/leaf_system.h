@@ -306,6 +306,12 @@ class LeafSystem : public System {
   const T& EvalInput(const Context& context, const InputPort<T>& port) const {
     return internal::InputValue(context, port);
   }
+  /// The value of this block's own numeric parameter `index` (as DeclareNumericParameter returned it) in
+  /// `context`, the context the framework handed the block's function: Context::get_numeric_parameter
+  /// without its index check (a block's functions read their parameters in every evaluation).
+  const Eigen::VectorXd& EvalNumericParameter(const Context& context, int index) const {
+    return internal::ContextAccess::numeric_parameter(context, index);
+  }
   /// The value of vector input `i`; throws std::logic_error naming the port if it has none.
   const Eigen::VectorXd& EvalVectorInput(const Context& context, int i) const;
   template <class T>

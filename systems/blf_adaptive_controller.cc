@@ -134,7 +134,7 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   r_ = &DeclareVectorOutputPort(
       "r", n_,
       [this](const Context& c, Eigen::VectorXd* r) {
-        const double alpha = c.get_numeric_parameter(alpha_)[0];
+        const double alpha = EvalNumericParameter(c, alpha_)[0];
         *r = EvalInput(c, *q_) - EvalInput(c, *q_d_);
         *r *= alpha;
         *r += EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_);
@@ -146,8 +146,8 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   barrier_ = &DeclareVectorOutputPort(
       "barrier", 1,
       [this](const Context& c, Eigen::VectorXd* b) {
-        const double alpha = c.get_numeric_parameter(alpha_)[0];
-        const double kappa = c.get_numeric_parameter(kappa_)[0];
+        const double alpha = EvalNumericParameter(c, alpha_)[0];
+        const double kappa = EvalNumericParameter(c, kappa_)[0];
         VecN r = (EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_)) + alpha * (EvalInput(c, *q_) - EvalInput(c, *q_d_));
         (*b)[0] = kappa * kappa - r.squaredNorm();
       },
@@ -160,8 +160,8 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
 }
 
 EventStatus BlfAdaptiveController::CheckInitialBarrier(const Context& c) const {
-  const double alpha = c.get_numeric_parameter(alpha_)[0];
-  const double kappa = c.get_numeric_parameter(kappa_)[0];
+  const double alpha = EvalNumericParameter(c, alpha_)[0];
+  const double kappa = EvalNumericParameter(c, kappa_)[0];
   const VecN r = (EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_)) + alpha * (EvalInput(c, *q_) - EvalInput(c, *q_d_));
   if (r.norm() < kappa) return EventStatus::Succeeded();
   return EventStatus::Failed(fmt::format(
@@ -182,8 +182,8 @@ void BlfAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<E
 template <int N, int M>
 void BlfAdaptiveController::CalcVFor(const Context& c, Eigen::VectorXd* v) const {
   using S = Sized<N, M>;
-  const double alpha = c.get_numeric_parameter(alpha_)[0];
-  const auto K1 = S::template View<N, N>(c.get_numeric_parameter(K1_).data(), n_, n_);
+  const double alpha = EvalNumericParameter(c, alpha_)[0];
+  const auto K1 = S::template View<N, N>(EvalNumericParameter(c, K1_).data(), n_, n_);
   // The derivatives need the same terms at the same context: keep them for CalcDerivativesFor.
   auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
   terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
@@ -200,18 +200,18 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
   // (alpha and θ̂ are read only then: the diagram's sweep computed v first.)
   auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
   if (terms.version != c.version()) {
-    const double alpha = c.get_numeric_parameter(alpha_)[0];
-    const auto K1 = S::template View<N, N>(c.get_numeric_parameter(K1_).data(), n_, n_);
+    const double alpha = EvalNumericParameter(c, alpha_)[0];
+    const auto K1 = S::template View<N, N>(EvalNumericParameter(c, K1_).data(), n_, n_);
     const typename S::VecM theta_hat = internal::Segment<M>(x, theta_hat_offset(), m_);
     terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                   theta_hat);
     terms.version = c.version();
   }
-  const double kappa = c.get_numeric_parameter(kappa_)[0];
-  const auto K1 = S::template View<N, N>(c.get_numeric_parameter(K1_).data(), n_, n_);
-  const auto Gamma = S::template View<M, M>(c.get_numeric_parameter(Gamma_).data(), m_, m_);
-  const auto Gamma_d = S::template View<N, N>(c.get_numeric_parameter(Gamma_d_).data(), n_, n_);
-  const auto Gamma_2 = S::template View<N, N>(c.get_numeric_parameter(Gamma_2_).data(), n_, n_);
+  const double kappa = EvalNumericParameter(c, kappa_)[0];
+  const auto K1 = S::template View<N, N>(EvalNumericParameter(c, K1_).data(), n_, n_);
+  const auto Gamma = S::template View<M, M>(EvalNumericParameter(c, Gamma_).data(), m_, m_);
+  const auto Gamma_d = S::template View<N, N>(EvalNumericParameter(c, Gamma_d_).data(), n_, n_);
+  const auto Gamma_2 = S::template View<N, N>(EvalNumericParameter(c, Gamma_2_).data(), n_, n_);
   const typename S::VecN r1 = internal::Segment<N>(x, r1_offset(), n_);
   const auto K2 = S::template View<N, N>(x.data() + K2_offset(), n_, n_);
   const double barrier = kappa * kappa - terms.r.squaredNorm();

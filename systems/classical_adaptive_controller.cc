@@ -63,7 +63,7 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
   r_ = &DeclareVectorOutputPort(
       "r", n_,
       [this](const Context& c, Eigen::VectorXd* r) {
-        *r = (EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_)) + c.get_numeric_parameter(alpha_)[0] * (EvalInput(c, *q_) - EvalInput(c, *q_d_));
+        *r = (EvalInput(c, *qdot_) - EvalInput(c, *qdot_d_)) + EvalNumericParameter(c, alpha_)[0] * (EvalInput(c, *q_) - EvalInput(c, *q_d_));
       },
       std::vector<int>{0, 1, 2, 3});
   e_ = &DeclareVectorOutputPort(
@@ -73,8 +73,8 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
 }
 
 void ClassicalAdaptiveController::CalcTau(const Context& c, Eigen::VectorXd* tau) const {
-  const double alpha = c.get_numeric_parameter(alpha_)[0];
-  const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
+  const double alpha = EvalNumericParameter(c, alpha_)[0];
+  const Eigen::Map<const Eigen::MatrixXd> K1(EvalNumericParameter(c, K1_).data(), n_, n_);
   Terms terms;
   terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                 c.get_continuous_state());
@@ -82,9 +82,9 @@ void ClassicalAdaptiveController::CalcTau(const Context& c, Eigen::VectorXd* tau
 }
 
 void ClassicalAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const {
-  const double alpha = c.get_numeric_parameter(alpha_)[0];
-  const Eigen::Map<const Eigen::MatrixXd> K1(c.get_numeric_parameter(K1_).data(), n_, n_);
-  const Eigen::Map<const Eigen::MatrixXd> Gamma(c.get_numeric_parameter(Gamma_).data(), m_, m_);
+  const double alpha = EvalNumericParameter(c, alpha_)[0];
+  const Eigen::Map<const Eigen::MatrixXd> K1(EvalNumericParameter(c, K1_).data(), n_, n_);
+  const Eigen::Map<const Eigen::MatrixXd> Gamma(EvalNumericParameter(c, Gamma_).data(), m_, m_);
   Terms terms;
   terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                 c.get_continuous_state());

@@ -23,7 +23,7 @@ ConstantSource::ConstantSource(const Eigen::VectorXd& value) {
 }
 
 void ConstantSource::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
-  *y = context.get_numeric_parameter(value_index_);
+  *y = EvalNumericParameter(context, value_index_);
 }
 
 FunctionSource::FunctionSource(int n, Function function) : function_(std::move(function)) {
@@ -60,10 +60,10 @@ SineSource::SineSource(double amplitude, double frequency, double phase, double 
 
 void SineSource::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
   const double t = context.get_time();
-  const Eigen::VectorXd& a = context.get_numeric_parameter(amplitude_);
-  const Eigen::VectorXd& w = context.get_numeric_parameter(frequency_);
-  const Eigen::VectorXd& phi = context.get_numeric_parameter(phase_);
-  const Eigen::VectorXd& b = context.get_numeric_parameter(offset_);
+  const Eigen::VectorXd& a = EvalNumericParameter(context, amplitude_);
+  const Eigen::VectorXd& w = EvalNumericParameter(context, frequency_);
+  const Eigen::VectorXd& phi = EvalNumericParameter(context, phase_);
+  const Eigen::VectorXd& b = EvalNumericParameter(context, offset_);
   for (Eigen::Index i = 0; i < y->size(); ++i) (*y)[i] = a[i] * std::sin(w[i] * t + phi[i]) + b[i];
 }
 
