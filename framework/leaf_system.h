@@ -6,6 +6,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -76,7 +77,11 @@ class LeafSystem : public System {
         return;
       case OutputCalc::Kind::kVector: {
         auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
-        calc.vector(context, &y);
+        if (calc.member_thunk != nullptr) {
+          calc.member_thunk(this, calc.member, context, &y);
+        } else {
+          calc.vector(context, &y);
+        }
         if (y.size() != calc.declared_size || !AllFinite(y.data(), y.size())) ThrowBadOutput(context, i);
         return;
       }
@@ -204,11 +209,19 @@ class LeafSystem : public System {
   const OutputPort<Eigen::VectorXd>& DeclareVectorOutputPort(std::string name, int size,
                                                              void (S::*calc)(const Context&, Eigen::VectorXd*) const,
                                                              Dependencies depends_on = std::nullopt) {
+    static_assert(std::is_base_of_v<LeafSystem, S>, "calc must be a member function of this block's class");
     const S* self = static_cast<const S*>(this);
     RequireFunction(calc != nullptr, "output port '" + name + "'");
-    return DeclareVectorOutputPort(
+    const auto& port = DeclareVectorOutputPort(
         std::move(name), size, [self, calc](const Context& c, Eigen::VectorXd* y) { (self->*calc)(c, y); },
         std::move(depends_on));
+    // The sweeps call the member function through a plain function pointer, not through std::function and
+    // the lambda above (whose captures do not fit std::function's buffer: one more pointer to chase).
+    OutputCalc& record = output_calcs_.back();
+    static_assert(sizeof calc <= sizeof record.member, "a pointer to member function larger than expected");
+    std::memcpy(record.member, &calc, sizeof calc);
+    record.member_thunk = &CallMember<S>;
+    return port;
   }
   /// Vector outputs computed together by one function (e.g. a trajectory and its derivatives), named and
   /// sized by `ports`, all depending on the inputs `depends_on`. `calc` writes every one of them; a diagram's
@@ -346,6 +359,12 @@ class LeafSystem : public System {
   /// Throws std::invalid_argument naming the port for a negative size or a dependency on a missing input.
   void CheckVectorOutput(const std::string& name, int size, const Dependencies& depends_on) const;
 
+  template <class S>
+  static void CallMember(const LeafSystem* self, const unsigned char* member, const Context& c, Eigen::VectorXd* y) {
+    void (S::*calc)(const Context&, Eigen::VectorXd*) const;
+    std::memcpy(&calc, member, sizeof calc);
+    (static_cast<const S*>(self)->*calc)(c, y);
+  }
   // How output i is computed: one record per output, so that a sweep touches one array (declared above).
   void CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const;
 #if defined(__SSE2__)
@@ -364,6 +383,9 @@ class LeafSystem : public System {
     bool independent_of_state = false;                // reused at an unchanged time (a group's leader only)
     VectorGroupCalc group;                            // kGroup
     VectorCalc vector;                                // kVector
+    // kVector declared with a member function of class S: CallMember<S>, and the member pointer's bytes.
+    void (*member_thunk)(const LeafSystem*, const unsigned char*, const Context&, Eigen::VectorXd*) = nullptr;
+    unsigned char member[2 * sizeof(void*)] = {};
     std::function<void(const Context&)> abstract;     // kAbstract
   };
   std::vector<OutputCalc> output_calcs_;

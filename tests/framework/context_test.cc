@@ -52,6 +52,38 @@ TEST(ContextTest, LeafEvaluatedAloneWithFixedInputs) {
   EXPECT_EQ(context->get_abstract_state<std::string>(0), "changed");
 }
 
+// Outputs declared with a member function are called through a function pointer and the member pointer's
+// bytes: a virtual member dispatches to the override, and a block whose LeafSystem base is not its first
+// base gets `this` adjusted, as a direct call would.
+struct Tagged {
+  virtual ~Tagged() = default;
+  double tag = 100.0;
+};
+class MemberOutputs : public Tagged, public LeafSystem {
+ public:
+  MemberOutputs() {
+    DeclareVectorInputPort("u", 1);
+    DeclareVectorOutputPort("plain", 1, &MemberOutputs::Plain);
+    DeclareVectorOutputPort("virtual", 1, &MemberOutputs::Virtual);
+  }
+  virtual void Virtual(const Context& c, Eigen::VectorXd* y) const { (*y)[0] = -EvalVectorInput(c, 0)[0]; }
+
+ private:
+  void Plain(const Context& c, Eigen::VectorXd* y) const { (*y)[0] = tag + EvalVectorInput(c, 0)[0]; }
+};
+class MemberOutputsOverridden final : public MemberOutputs {
+ public:
+  void Virtual(const Context& c, Eigen::VectorXd* y) const override { (*y)[0] = 2 * EvalVectorInput(c, 0)[0]; }
+};
+
+TEST(ContextTest, MemberFunctionOutputsAreCalledOnTheRightObjectAndOverride) {
+  MemberOutputsOverridden system;
+  auto context = system.CreateDefaultContext();
+  context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 3.0));
+  EXPECT_EQ(system.EvalVectorOutput(*context, 0)[0], 103.0);  // tag, a member of the first base
+  EXPECT_EQ(system.EvalVectorOutput(*context, 1)[0], 6.0);    // the override
+}
+
 TEST(ContextTest, ErrorsNameThePortOrParameter) {
   Parametrized system;
   system.set_name("p");
