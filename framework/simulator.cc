@@ -397,7 +397,7 @@ void Simulator::LocateWitnessCrossing(double t0) {
     }
   } restore{*this, t_end};
   double weight_lo = 1, weight_hi = 1;  // Illinois: the weights of the values at lo and hi
-  int side_kept = 0;                    // -1 lo stayed put at the last trial, +1 hi did, 0 at the start
+  int side_kept = 0;                    // -1 lo stayed put at the last secant trial, +1 hi did, 0 at first
   double halved_from = hi - lo;         // the bracket's width when it was last halved
   int trials_since_halved = 0;
   bool polished = false;
@@ -426,7 +426,9 @@ void Simulator::LocateWitnessCrossing(double t0) {
       for (size_t i = 0; i < witnesses_.size(); ++i) {
         if (!Triggered(static_cast<int>(i), w_before_[i], w_after_[i])) continue;
         // Not crossed by lo, crossed by hi: the two values have opposite signs (or the one at hi is 0), so
-        // the denominator is not 0; a non-finite estimate (an infinite witness value) bisects.
+        // the denominator is not 0. Subnormal values can overflow the quotient: a non-finite estimate
+        // counts as the midpoint. (Huge ones overflow the denominator instead: the estimate is then hi,
+        // and the margin keeps the trial inside.)
         const double g_lo = wl * w_lo_[i], g_hi = wh * w_after_[i];
         const double estimate = hi - g_hi * (width / (g_hi - g_lo));
         earliest = std::min(earliest, std::isfinite(estimate) ? estimate : tm);
