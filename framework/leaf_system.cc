@@ -24,12 +24,17 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareVectorOutputPort(std::stri
                                                                        Dependencies depends_on) {
   CheckVectorOutput(name, size, depends_on);
   RequireFunction(static_cast<bool>(calc), fmt::format("output port '{}'", name));
+  OutputCalc record;
+  record.vector = std::move(calc);
+  return AddVectorOutput(std::move(name), size, std::move(record), std::move(depends_on));
+}
+
+const OutputPort<Eigen::VectorXd>& LeafSystem::AddVectorOutput(std::string name, int size, OutputCalc record,
+                                                               Dependencies depends_on) {
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
-  OutputCalc record;
   record.kind = OutputCalc::Kind::kVector;
   record.declared_size = size;
-  record.vector = std::move(calc);
   output_calcs_.push_back(std::move(record));
   output_dependencies_.push_back(std::move(depends_on));
   return port;

@@ -210,18 +210,15 @@ class LeafSystem : public System {
                                                              void (S::*calc)(const Context&, Eigen::VectorXd*) const,
                                                              Dependencies depends_on = std::nullopt) {
     static_assert(std::is_base_of_v<LeafSystem, S>, "calc must be a member function of this block's class");
-    const S* self = static_cast<const S*>(this);
     RequireFunction(calc != nullptr, "output port '" + name + "'");
-    const auto& port = DeclareVectorOutputPort(
-        std::move(name), size, [self, calc](const Context& c, Eigen::VectorXd* y) { (self->*calc)(c, y); },
-        std::move(depends_on));
-    // The sweeps call the member function through a plain function pointer, not through std::function and
-    // the lambda above (whose captures do not fit std::function's buffer: one more pointer to chase).
-    OutputCalc& record = output_calcs_.back();
+    CheckVectorOutput(name, size, depends_on);
+    // Called through a plain function pointer and the member pointer's bytes, not through a std::function
+    // of a lambda (whose captures did not fit std::function's buffer: one more pointer to chase per call).
+    OutputCalc record;
     static_assert(sizeof calc <= sizeof record.member, "a pointer to member function larger than expected");
     std::memcpy(record.member, &calc, sizeof calc);
     record.member_thunk = &CallMember<S>;
-    return port;
+    return AddVectorOutput(std::move(name), size, std::move(record), std::move(depends_on));
   }
   /// Vector outputs computed together by one function (e.g. a trajectory and its derivatives), named and
   /// sized by `ports`, all depending on the inputs `depends_on`. `calc` writes every one of them; a diagram's
@@ -358,6 +355,10 @@ class LeafSystem : public System {
   [[noreturn]] void ThrowBadOutput(const Context& context, int i) const;
   /// Throws std::invalid_argument naming the port for a negative size or a dependency on a missing input.
   void CheckVectorOutput(const std::string& name, int size, const Dependencies& depends_on) const;
+  /// Adds a vector output of `size` computed as `record` says (its function or member set, checked by the
+  /// caller): the port, its storage model, its calc record and its dependencies.
+  const OutputPort<Eigen::VectorXd>& AddVectorOutput(std::string name, int size, OutputCalc record,
+                                                     Dependencies depends_on);
 
   template <class S>
   static void CallMember(const LeafSystem* self, const unsigned char* member, const Context& c, Eigen::VectorXd* y) {
@@ -382,7 +383,7 @@ class LeafSystem : public System {
     int declared_size = 0;                            // every vector kind: the port's size, copied here for the sweep
     bool independent_of_state = false;                // reused at an unchanged time (a group's leader only)
     VectorGroupCalc group;                            // kGroup
-    VectorCalc vector;                                // kVector
+    VectorCalc vector;                                // kVector declared with a function object
     // kVector declared with a member function of class S: CallMember<S>, and the member pointer's bytes.
     void (*member_thunk)(const LeafSystem*, const unsigned char*, const Context&, Eigen::VectorXd*) = nullptr;
     unsigned char member[2 * sizeof(void*)] = {};

@@ -20,42 +20,6 @@ using ::testing::AllOf;
 using ::testing::HasSubstr;
 using ::testing::ThrowsMessage;
 
-// ẋ = 1 with a witness x − crossing; records the times its handler ran.
-class Ramp final : public LeafSystem {
- public:
-  explicit Ramp(double crossing) {
-    DeclareContinuousState(Eigen::VectorXd::Zero(1));
-    DeclareWitnessFunction("x = crossing", WitnessDirection::kNegativeThenNonNegative,
-                           [crossing](const Context& c) { return c.get_continuous_state()[0] - crossing; },
-                           [this](Context& c) {
-                             hits.push_back(c.get_time());
-                             return EventStatus::Succeeded();
-                           });
-  }
-  mutable std::vector<double> hits;
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
-};
-
-TEST(SimulatorTest, WitnessLocatesACrossingAtAKnownTime) {
-  for (const char* method : {"rk4", "dopri5"}) {
-    const double crossing = 0.123456789012;
-    Ramp ramp(crossing);
-    Simulator simulator(ramp);
-    IntegratorConfig config;
-    config.fixed_step = 0.01;
-    config.max_step = 0.05;
-    simulator.set_integrator(MakeIntegrator(method, config));
-    simulator.set_witness_time_tolerance(1e-12);
-    simulator.AdvanceTo(0.5);
-    ASSERT_EQ(ramp.hits.size(), 1u) << method;
-    EXPECT_NEAR(ramp.hits[0], crossing, 1e-10) << method;
-    EXPECT_GE(ramp.hits[0], crossing) << "the step ends just after the crossing";
-    EXPECT_EQ(simulator.get_statistics().witness_triggers, 1);
-  }
-}
-
 // ẋ = 1 with one witness (x − c_k)^power per crossing time c_k; records, per crossing, the time and how far
 // past it the step ended (x − c_k, in seconds too).
 class MultiRamp final : public LeafSystem {
@@ -82,6 +46,24 @@ class MultiRamp final : public LeafSystem {
 };
 
 std::unique_ptr<RungeKuttaIntegrator> FixedStep(double h);  // rk4 with step h (below)
+
+TEST(SimulatorTest, WitnessLocatesACrossingAtAKnownTime) {
+  for (const char* method : {"rk4", "dopri5"}) {
+    const double crossing = 0.123456789012;
+    MultiRamp ramp({crossing});
+    Simulator simulator(ramp);
+    IntegratorConfig config;
+    config.fixed_step = 0.01;
+    config.max_step = 0.05;
+    simulator.set_integrator(MakeIntegrator(method, config));
+    simulator.set_witness_time_tolerance(1e-12);
+    simulator.AdvanceTo(0.5);
+    ASSERT_EQ(ramp.hits.size(), 1u) << method;
+    EXPECT_NEAR(ramp.hits[0], crossing, 1e-10) << method;
+    EXPECT_GE(ramp.hits[0], crossing) << "the step ends just after the crossing";
+    EXPECT_EQ(simulator.get_statistics().witness_triggers, 1);
+  }
+}
 
 // The trials a crossing cost: evaluations beyond the steps' own, per rk4 step (4 stages).
 long LocationTrials(const Simulator& simulator) {
