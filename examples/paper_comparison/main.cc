@@ -869,7 +869,7 @@ int main(int argc, char** argv) {
         const std::string name = kappa::diagrams::ToString(r.controller);
         plot.push_back("--" + name);
         plot.push_back(path(name + ".csv"));
-        // A failed run's curves end at its failure: fig1 marks where, and the breach if there was one.
+        // A failed run's curves end at its failure: every figure marks where, fig1 the breach if there was one.
         if (r.interrupted) {
           plot.push_back("--" + name + "-interrupted");
           plot.push_back(fmt::format("{:.17g}", r.end_time));

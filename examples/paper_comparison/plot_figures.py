@@ -4,8 +4,9 @@
 fig1 ||r|| with kappa, fig2 e, fig3 q with q_d, fig4 qdot with qdot_d and the velocity bound,
 fig5 tau with tau_max (and the per-joint limit tau_max/sqrt(n)). Both controllers on each figure.
 Beyond the paper's five, fig6 the parameter estimates theta_hat with the analytic arm's theta (--theta), the
-true one for the paper's URDF. A failed run (--blf-failed / --classical-failed) is marked on fig1, and so is
-one stopped by a signal (--blf-interrupted / --classical-interrupted).
+true one for the paper's URDF. A failed run (--blf-failed / --classical-failed), and one stopped by a signal
+(--blf-interrupted / --classical-interrupted), is marked on every figure: a vertical line where its curves end,
+and on fig1 a legend entry saying why (with the breach's ||r|| marked).
 Uses matplotlib from Debian (python3-matplotlib), headless.
 """
 import argparse
@@ -71,9 +72,9 @@ def main():
     p.add_argument("--prismatic", default="", help="1-based joints that are prismatic (units m, m/s, N)")
     for key in ("blf", "classical"):
         p.add_argument(f"--{key}-failed", metavar="T[,NORM_R]",
-                       help=f"the {key} run failed at T (a barrier breach: where, with its ||r||); marked on fig1")
+                       help=f"the {key} run failed at T (a barrier breach: where, with its ||r||); marked on every figure")
         p.add_argument(f"--{key}-interrupted", metavar="T", type=float,
-                       help=f"the {key} run was stopped by a signal at T; marked on fig1")
+                       help=f"the {key} run was stopped by a signal at T; marked on every figure")
     a = p.parse_args()
     prismatic = {int(i) - 1 for i in a.prismatic.split(",") if i}
 
@@ -91,29 +92,46 @@ def main():
             label, color, ls = STYLE[key]
             draw(cols, label, color, ls)
 
+    # Where each run that did not complete ended: (time, line style, what ended it).
+    ends = []
+    for key in ("blf", "classical"):
+        failed = getattr(a, f"{key}_failed")
+        if failed:
+            ends.append((key, float(failed.split(",")[0]), "--", "run failed"))
+        stopped = getattr(a, f"{key}_interrupted")
+        if stopped is not None:
+            ends.append((key, stopped, "-.", "run interrupted"))
+
+    def mark_ends(axes, legend_axis=None):
+        """A vertical line on each axis where a run's curves end, so that they do not read as a run that held;
+        on `legend_axis` also a legend entry saying which run and when."""
+        for key, t, ls, what in ends:
+            label, color, _ = STYLE[key]
+            for ax in axes:
+                ax.axvline(t, color=color, ls=ls, lw=0.8)
+            if legend_axis is not None:
+                legend_axis.plot([], [], color=color, ls=ls, lw=0.8, label=f"{label}: {what} at t = {t:.4f} s")
+
     fig, ax = plt.subplots(figsize=(7, 4.6))
     each(lambda c, l, col, ls: ax.plot(c["t"], norm(joints(c, "r")), color=col, ls=ls, label=l))
     ax.axhline(a.kappa, color="k", ls=":", label=f"barrier κ = {a.kappa:.4f}")
-    # A failed run's curve just ends: say where and why, so that it does not read as a run that held.
+    # A failed run's curve just ends: say where and why, so that it does not read as a run that held. A
+    # barrier breach is marked where it happened, with its ||r||, in place of the plain legend entry.
+    breaches = {}
     for key in ("blf", "classical"):
         failed = getattr(a, f"{key}_failed")
-        if not failed:
-            continue
-        label, color, _ = STYLE[key]
-        values = [float(v) for v in failed.split(",")]
-        ax.axvline(values[0], color=color, ls="--", lw=0.8)
+        values = [float(v) for v in failed.split(",")] if failed else []
         if len(values) > 1:
-            ax.plot([values[0]], [values[1]], "x", color=color, ms=9, mew=2,
-                    label=f"{label}: barrier breached, ‖r‖ = {values[1]:.4f} at t = {values[0]:.4f} s")
-        else:
-            ax.plot([], [], color=color, ls="--", lw=0.8, label=f"{label}: run failed at t = {values[0]:.4f} s")
-    for key in ("blf", "classical"):
-        stopped = getattr(a, f"{key}_interrupted")
-        if stopped is None:
-            continue
+            breaches[key] = values
+    mark_ends([ax])
+    for key, t, ls, what in ends:
         label, color, _ = STYLE[key]
-        ax.axvline(stopped, color=color, ls="-.", lw=0.8)
-        ax.plot([], [], color=color, ls="-.", lw=0.8, label=f"{label}: run interrupted at t = {stopped:.4f} s")
+        if what == "run failed" and key in breaches:
+            t, norm_r = breaches[key][:2]
+            ax.plot([t], [norm_r], "x", color=color, ms=9, mew=2,
+                    label=f"{label}: barrier breached, ‖r‖ = {norm_r:.4f} at t = {t:.4f} s")
+        else:
+            ax.plot([], [], color=color, ls=ls, lw=0.8, label=f"{label}: {what} at t = {t:.4f} s")
     ax.set(xlabel="time (s)", ylabel=f"‖r‖ ({norm_unit('rad/s', 'm/s')})", title="Fig. 1 — filtered tracking error norm")
     # Below the axes: inside, it hid the curves' ends near the barrier, where a breach is marked.
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
@@ -128,7 +146,8 @@ def main():
         ax.axhline(0, color="0.6", lw=0.5)
     axes[0].set_title("Fig. 2 — tracking error e = q − q_d")
     axes[-1].set(xlabel="time (s)")
-    axes[0].legend()
+    mark_ends(axes, axes[0])
+    axes[0].legend(fontsize=8)
     save(fig, a.out, "fig2_tracking_error.png")
 
     fig, axes = plt.subplots(n, 1, figsize=(7, 2.6 * n), sharex=True)
@@ -142,6 +161,7 @@ def main():
         ax.set(ylabel=f"q{i + 1} ({unit(i, 'rad', 'm')})")
     axes[0].set_title(f"Fig. 3 — joint positions (bound ‖q‖ < β₁ = {a.beta1})")
     axes[-1].set(xlabel="time (s)")
+    mark_ends(axes, axes[0])
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig3_position.png")
 
@@ -157,6 +177,7 @@ def main():
     ax.set(ylabel=f"‖q̇‖ ({norm_unit('rad/s', 'm/s')})", xlabel="time (s)")
     ax.legend(fontsize=8)
     axes[0].set_title("Fig. 4 — joint velocities")
+    mark_ends(axes, axes[0])
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig4_velocity.png")
 
@@ -174,6 +195,7 @@ def main():
     ax.set(ylabel=f"‖τ‖ ({norm_unit('N·m', 'N')})", xlabel="time (s)")
     ax.legend(fontsize=8)
     axes[0].set_title(f"Fig. 5 — control input (per joint ±τ_max/√n = ±{limit:.3f})")
+    mark_ends(axes, axes[0])
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig5_input.png")
 
@@ -191,6 +213,8 @@ def main():
             # The analytic arm's parameters: the true ones of the paper's URDF, not of another arm's.
             ax.axhline(theta[i], color="k", ls=":", label=f"analytic arm {theta[i]:g}")
         ax.set(ylabel=names[i])
+    mark_ends(axes, axes[0])
+    for ax in axes:
         ax.legend(fontsize=8)
     axes[0].set_title("Fig. 6 — estimates of the unknown parameters θ (not in the paper)")
     axes[-1].set(xlabel="time (s)")
