@@ -386,18 +386,33 @@ double RungeKuttaIntegrator::Step(double& t, Eigen::VectorXd& x, double t_limit)
   const double snap_base = 1e-10 * std::max(1.0, std::abs(t_limit));
   const auto snap = [snap_base](double h) { return std::min(snap_base, 1e-3 * h); };
   if (!is_error_controlled()) {
-    double h = config_.fixed_step;
-    const bool last = h >= remaining - snap(h);
-    h = last ? remaining : RepresentableStep(t, h);
-    Stages(t, x, h, x_new_);
+    // Steps end on a grid t_j = origin + j h, each time rounded once (t += h rounded at every step, and the
+    // step times drifted off j h: 1e-12 s by 10 s at h = 1 ms, 1.6e-6 s by 1e4 s). The grid goes on through
+    // a step that ended on t_limit within the snap of a grid time (an event on the grid, an AdvanceTo); a
+    // step ended anywhere else (a witness crossing, an event between grid times) starts a new grid there.
+    const double h = config_.fixed_step;
+    if (grid_index_ < 0 || !(std::abs(t - GridTime(grid_index_, h)) <= snap(h))) {
+      grid_origin_ = t;
+      grid_index_ = 0;
+    }
+    const double t_next = GridTime(grid_index_ + 1, h);
+    const bool last = t_next >= t_limit - snap(h);
+    // Time moves by the step the stages take: t + (t_next − t) is t_next wherever the difference is exact
+    // (t ≥ t_next / 2, every step but a first one from near 0, where it is within a rounding of it).
+    // Where doubles are about h apart or more (t ≈ 1e13 s at 1 ms), grid times can round onto one another:
+    // such a step is t + h as it rounds, and the grid starts again after it.
+    const bool on_grid = last ? std::abs(t_limit - t_next) <= snap(h) : t_next > t;
+    const double step = last ? remaining : on_grid ? t_next - t : RepresentableStep(t, h);
+    Stages(t, x, step, x_new_);
     x.swap(x_new_);
-    t = last ? t_limit : t + h;
+    t = last ? t_limit : t + step;
+    grid_index_ = on_grid ? grid_index_ + 1 : -1;
     if (fsal_) {
       std::swap(k_[0], k_.back());
     } else {
       have_first_derivative_ = false;
     }
-    return h;
+    return step;
   }
   if (h_next_ <= 0) {
     // Start from a step that changes the state by about 1% (Hairer, Nørsett & Wanner, II.4).

@@ -52,7 +52,8 @@ class RungeKuttaIntegrator {
   /// scratch of the integrator's own. Throws std::invalid_argument for n < 0 or an empty `f`.
   void Initialize(int n, DerivativeFunction f, double* stage_storage = nullptr);
   /// Takes one accepted step from (t, x), ending exactly at t_limit if it would reach it. Updates t and x;
-  /// returns the step taken. Throws std::runtime_error (with t and the step) if error control needs a
+  /// returns the step taken. A fixed-step method's steps end on the grid origin + j·h (each time rounded
+  /// once, not t += h), from the t where the last step did not end on it (a new grid starts there). Throws std::runtime_error (with t and the step) if error control needs a
   /// step below min_step, std::logic_error if t_limit is not after t, and std::invalid_argument if x is
   /// not of the initialized size or is the stage storage given to Initialize.
   double Step(double& t, Eigen::VectorXd& x, double t_limit);
@@ -91,6 +92,8 @@ class RungeKuttaIntegrator {
   /// (base may be null: zero).
   void Combine(const double* base, const Weights& weights, double h, double* out) const;
   double RepresentableStep(double t, double h) const;
+  /// Time j of the fixed-step grid: origin + j h, rounded once (fma).
+  double GridTime(long j, double h) const { return std::fma(static_cast<double>(j), h, grid_origin_); }
   double ErrorNorm(const Eigen::VectorXd& x, const Eigen::VectorXd& x_new) const;
 
   Tableau tableau_;
@@ -107,6 +110,10 @@ class RungeKuttaIntegrator {
   int n_ = 0;
   bool have_first_derivative_ = false;
   double h_next_ = 0;
+  // The fixed-step grid: its origin, and the index of the grid time the last step ended on (-1: none, a
+  // new grid starts at the next step's t).
+  double grid_origin_ = 0;
+  long grid_index_ = -1;
   long num_evaluations_ = 0;
   long num_rejected_ = 0;
 };

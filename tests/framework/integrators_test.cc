@@ -68,6 +68,28 @@ TEST(IntegratorsTest, AStepAddsItsIncrementOnceWithTheTableausFractions) {
   }
 }
 
+// Fixed steps end on the grid origin + j h, each time rounded once. Accumulating t += h drifted: the step
+// times were 1e-12 s off j h by 10 s and 1.7e-8 s by 1000 s, at h = 1 ms. The grid also holds from an
+// origin that is not 0 (a step a witness ended early), and x' = 1 still follows the time that passed.
+TEST(IntegratorsTest, FixedStepsEndOnTheGridOfTheirStep) {
+  for (const double origin : {0.0, 0.3141592653589793}) {
+    SCOPED_TRACE(origin);
+    IntegratorConfig config;
+    config.fixed_step = 1e-3;
+    auto integrator = MakeIntegrator("rk4", config);
+    integrator->Initialize(1, [](double, const Eigen::Ref<const Eigen::VectorXd>&, Eigen::VectorXd* xdot) {
+      (*xdot)[0] = 1.0;
+    });
+    double t = origin;
+    Eigen::VectorXd x = Eigen::VectorXd::Constant(1, origin);
+    for (long j = 1; j <= 1000000; ++j) {
+      integrator->Step(t, x, 2000.0);
+      ASSERT_EQ(t, std::fma(static_cast<double>(j), 1e-3, origin)) << "step " << j;
+      ASSERT_EQ(x[0], t) << "step " << j;
+    }
+  }
+}
+
 // A tableau of one's own: irrational weights take the plain sums (no fraction to find), and a row of seven
 // or more terms the general one. Each converges at its order on ẋ = −x, and the eight-stage row of 1/8s
 // still sums to 1 exactly.

@@ -904,7 +904,7 @@ TEST(SimulatorTest, NonFiniteWitnessIsAnErrorNamingItAndTheTime) {
   Simulator simulator(falling);
   EXPECT_THAT([&] { simulator.AdvanceTo(2.0); },
               ThrowsMessage<std::runtime_error>(
-                  AllOf(HasSubstr("system 'falling': witness function 'x - 0.5' is nan at t = 0.50"))));
+                  AllOf(HasSubstr("system 'falling': witness function 'x - 0.5' is nan at t = 0.5"))));
   EXPECT_EQ(falling.crossings, 0);
 }
 
@@ -1234,13 +1234,34 @@ TEST(SimulatorTest, SegmentStartEventsRunAtEachSegmentsStartOnly) {
 }
 
 TEST(SimulatorTest, ALongFixedStepRunTakesExactlyItsSteps) {
-  // t drifts from k·h by rounding over 600000 steps; the last step must still land on t_final, with no
-  // sliver step after it.
+  // The last of 600000 steps lands on t_final, with no sliver step after it.
   test::Decay decay(1.0);
   Simulator simulator(decay);
   simulator.AdvanceTo(600.0);
   EXPECT_EQ(simulator.get_statistics().steps, 600000);
   EXPECT_EQ(simulator.get_context().get_time(), 600.0);
+}
+
+// A run advanced in pieces that end on the step grid (a viewer's loop of AdvanceTo(t + 10 ms)) takes the
+// steps one call takes, to the last bit; with t += h, each piece's last step was h plus the rounding that t
+// had gathered, and after 10 s the states were 3e-15 apart.
+TEST(SimulatorTest, AFixedStepRunAdvancedInPiecesOnTheGridIsTheRunOfOneCall) {
+  const auto final_state = [](double piece) {
+    test::Oscillator oscillator(1.0);
+    Simulator simulator(oscillator);
+    const long pieces = piece > 0 ? std::lround(10.0 / piece) : 1;
+    for (long k = 1; k <= pieces; ++k) simulator.AdvanceTo(piece > 0 ? k * piece : 10.0);
+    EXPECT_EQ(simulator.get_context().get_time(), 10.0);
+    EXPECT_EQ(simulator.get_statistics().steps, 10000) << piece;
+    return Eigen::Vector2d(simulator.get_context().get_continuous_state());
+  };
+  const Eigen::Vector2d whole = final_state(0);
+  EXPECT_NEAR(whole[0], std::cos(10.0), 1e-12);
+  for (const double piece : {1e-3, 1e-2, 0.5}) {
+    const Eigen::Vector2d pieces = final_state(piece);
+    EXPECT_EQ(pieces[0], whole[0]) << piece;
+    EXPECT_EQ(pieces[1], whole[1]) << piece;
+  }
 }
 
 TEST(SimulatorTest, AResumedRunDoesNotRepeatTheEventsOfTheTimeItThrewAt) {

@@ -606,11 +606,10 @@ TEST(RangeMonitorTest, StopNamesTheEntryItsValueAndBoundOncePerSegment) {
   const SimulatorStatus status = simulator->AdvanceTo(2.0);
   ASSERT_TRUE(status.reached_termination());
   EXPECT_EQ(status.system, "limits");
-  EXPECT_NEAR(status.time, 0.501, 1e-12);
-  // Every digit of the value: the clock's state, 501 steps of 1 ms summed (rounded to 6 digits, a value
-  // just past its bound read as the bound itself).
-  EXPECT_THAT(status.message,
-              HasSubstr("q[0] ('shoulder') = 0.5010000000000003 is above its upper bound 0.5005 at t = 0.501 s"));
+  EXPECT_EQ(status.time, 0.501);  // the step grid's 501st time (t += h had reached 0.5010000000000003)
+  // Every digit of the value, the clock's state (rounded to 6 digits, a value just past its bound read as the
+  // bound itself): its steps summed, the time that passed.
+  EXPECT_THAT(status.message, HasSubstr("q[0] ('shoulder') = 0.501 is above its upper bound 0.5005 at t = 0.501 s"));
   // Going on: not again in this segment, though t stays above the bound; every step from 0.5 on counts.
   simulator->ClearStop();
   EXPECT_FALSE(simulator->AdvanceTo(2.0).reached_termination());
