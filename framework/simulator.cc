@@ -300,6 +300,7 @@ void Simulator::Initialize() {
   stop_requested_ = false;
   pending_stop_ = {};
   segment_pending_ = false;
+  step_end_ = StepEnd::kDone;
 
   {
     const SegmentStart segment_start(*context_);
@@ -583,7 +584,9 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
   integrator_->Reset();
   if (moved || state_changed) {
     // A new segment starts here. Moved in time, the periodic events start over from t, as at Initialize.
+    // (Its events replace those a step's end left pending.)
     segment_pending_ = true;
+    step_end_ = StepEnd::kDone;
     segment_next_handler_ = 0;
     segment_start_next_ = 0;
     t_reached_ = t;
@@ -600,9 +603,14 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     RunPerStepEvents(&segment_next_handler_);
     segment_pending_ = false;
     if (stop_requested_) return FinishAdvance(t);
-  } else if (NextPeriodicEventTime() <= t && RunPeriodicEventsDueAt(t)) {
-    // Events still due at t: an earlier call threw while handling them.
-    return FinishAdvance(t);
+  } else if (step_end_ != StepEnd::kDone || NextPeriodicEventTime() <= t) {
+    // An earlier call threw while handling the events of a step's end: those left run now, in their order.
+    if (step_end_ == StepEnd::kDone) {
+      step_end_ = StepEnd::kPeriodic;
+      step_end_at_event_ = true;
+    }
+    RunStepEndEvents(t);
+    if (stop_requested_) return FinishAdvance(t);
   }
   EvaluateWitnesses(&w_before_);
   while (t < t_final && !stop_requested_) {
@@ -641,13 +649,28 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
       }
       w_before_.swap(w_after_);
     }
-    RunPerStepEvents();
     // At t_final too: an event time offset + k·period may round to just above a t_final it equals.
-    if (t == t_limit) RunPeriodicEventsDueAt(t);
+    step_end_ = StepEnd::kPeriodic;
+    step_end_at_event_ = t == t_limit;
+    RunStepEndEvents(t);
     if (!witnesses_.empty()) EvaluateWitnesses(&w_before_);
     if (monitor_) HandleStatus(monitor_(*context_), -1);
   }
   return FinishAdvance(t);
+}
+
+void Simulator::RunStepEndEvents(double t) {
+  // Each phase is left for the next only once its last handler has returned, so that a call resumed after
+  // a handler threw goes on from where it did, running no handler that returned a second time.
+  if (step_end_ == StepEnd::kPeriodic) {
+    if (step_end_at_event_) RunPeriodicEventsDueAt(t);
+    step_end_ = StepEnd::kPerStep;
+    step_next_handler_ = 0;
+  }
+  if (step_end_ == StepEnd::kPerStep) {
+    RunPerStepEvents(&step_next_handler_);
+    step_end_ = StepEnd::kDone;
+  }
 }
 
 void Simulator::ClearStop() {

@@ -41,10 +41,14 @@ struct SimulatorStatus {
 
 /// Advances a system's context through time: integrates its continuous state with a RungeKuttaIntegrator, handles
 /// periodic events at exact times offset + k·period, per-step publish events after every step, and
-/// localizes witness-function crossings. At the end of a step that lands on a periodic event time, the
-/// per-step publishes run first (they see the state the step reached), then the discrete updates due then,
-/// then the periodic publishes (which see the updated discrete state). After Initialize(), AdvanceTo performs no heap allocation (a
-/// logger's amortized storage growth aside).
+/// localizes witness-function crossings. At the end of a step, the witness handlers of a crossing run
+/// first, then the periodic events due then (the discrete updates, all from the outputs before any of them
+/// ran, then the periodic publishes), then the per-step publishes, then the monitor of set_monitor. So
+/// every publish and monitor sees the state the run goes on from, as at Initialize and at a segment's start:
+/// a jump of a discrete state (a ZeroOrderHold's sample, a StepSource's switch) is seen at its own time, and
+/// a step monitor catches a bound it breaks then, not at the next step's end (which with dopri5 may be a
+/// long step later). After Initialize(), AdvanceTo performs no heap allocation (a logger's amortized
+/// storage growth aside).
 ///
 /// Any handler (per-step, periodic, witness, initialization) may also write its leaf's continuous state
 /// (an impact, a reset map): the run goes on from what it wrote, at the same time, with the integrator's
@@ -122,6 +126,8 @@ class Simulator {
   SimulatorStatistics get_statistics() const;
 
  private:
+  /// Runs the events of a step's end from the phase step_end_ says, to the end (see StepEnd).
+  void RunStepEndEvents(double t);
   struct PeriodicEvent {
     int leaf;
     const PeriodicEventDeclaration* declaration;
@@ -197,6 +203,12 @@ class Simulator {
   SimulatorStatus pending_stop_;
   bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run
+  /// The events of a step's end after its witness handlers, in their order: the periodic ones due then,
+  /// then the per-step ones.
+  enum class StepEnd { kDone, kPeriodic, kPerStep };
+  StepEnd step_end_ = StepEnd::kDone;  ///< the phase left to run (kDone: none)
+  std::size_t step_next_handler_ = 0;  ///< the next per-step handler to run
+  bool step_end_at_event_ = false;     ///< the step ended on a periodic event time
   std::size_t segment_start_next_ = 0;    ///< the next segment-start handler to run
   bool stop_requested_ = false;
   std::function<EventStatus(const Context&)> monitor_;

@@ -850,23 +850,74 @@ TEST(SimulatorTest, AResumedRunFinishesASegmentsStartWithoutRunningAHandlerTwice
   }
 }
 
-// A periodic event left due by a per-step handler that threw (per-step events run first at a step end) was
-// skipped when the caller then changed the state: the loop stepped from t to t and threw a logic_error.
+// A periodic discrete update (period 0.1) that fails the first time it runs at or after `at_time`.
+class PeriodicFailsOnce final : public LeafSystem {
+ public:
+  explicit PeriodicFailsOnce(double at_time) {
+    DeclarePeriodicDiscreteUpdateEvent(0.1, 0.0, [this, at_time](Context& c) {
+      if (c.get_time() >= at_time - 1e-12 && !failed) {
+        failed = true;
+        return EventStatus::Failed("a transient fault");
+      }
+      return EventStatus::Succeeded();
+    });
+  }
+  mutable bool failed = false;
+};
+
+// ẋ = 1 (a SegmentWatcher), then a periodic update failing at 0.2 and a Sampler of period 0.1 after it,
+// at steps of 0.05, run until the failure threw.
+struct FailedAtAStepsEnd {
+  FailedAtAStepsEnd() {
+    DiagramBuilder builder;
+    watcher = builder.AddNamedSystem("ramp", std::make_unique<SegmentWatcher>());
+    builder.AddNamedSystem("fails", std::make_unique<PeriodicFailsOnce>(0.2));
+    sampler = builder.AddNamedSystem("sampler", std::make_unique<Sampler>(0.1, 0.0));
+    diagram = builder.Build();
+    simulator = std::make_unique<Simulator>(*diagram);
+    simulator->set_integrator(FixedStep(0.05));
+    EXPECT_THAT([&] { simulator->AdvanceTo(0.5); }, ThrowsMessage<std::runtime_error>(HasSubstr("a transient fault")));
+  }
+  SegmentWatcher* watcher;
+  Sampler* sampler;
+  std::unique_ptr<Diagram> diagram;
+  std::unique_ptr<Simulator> simulator;
+};
+
+// A periodic event left due by a handler that threw before it (here an earlier periodic one) was skipped
+// when the caller then changed the state: the loop stepped from t to t and threw a logic_error. The new
+// segment's start runs it, then the per-step events once.
 TEST(SimulatorTest, AStateChangeAfterAThrowStillRunsTheEventsLeftDue) {
-  DiagramBuilder builder;
-  builder.AddNamedSystem("ramp", std::make_unique<SegmentWatcher>());
-  auto* sampler = builder.AddNamedSystem("sampler", std::make_unique<Sampler>(0.1, 0.0));
-  builder.AddNamedSystem("fails", std::make_unique<FailsOnce>(false, 0.2));
-  auto diagram = builder.Build();
-  Simulator simulator(*diagram);
-  simulator.set_integrator(FixedStep(0.05));
-  EXPECT_THAT([&] { simulator.AdvanceTo(0.5); }, ThrowsMessage<std::runtime_error>(HasSubstr("a transient fault")));
+  FailedAtAStepsEnd run;
+  Simulator& simulator = *run.simulator;
+  SegmentWatcher* watcher = run.watcher;
+  Sampler* sampler = run.sampler;
   ASSERT_EQ(sampler->updates.size(), 2u);  // 0 and 0.1; 0.2 left due
+  EXPECT_EQ(watcher->times.size(), 4u);    // 0 to 0.15: the per-step events of 0.2 were left too
   simulator.get_mutable_context().SetContinuousState(Eigen::VectorXd::Constant(1, 7.0));
   simulator.AdvanceTo(0.5);
   ASSERT_EQ(sampler->updates.size(), 6u);
   EXPECT_NEAR(sampler->updates[2], 0.2, 1e-12);
   EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 7.3, 1e-12);
+  ASSERT_EQ(watcher->times.size(), 11u);  // 0.2 once, as the new segment's start
+  EXPECT_NEAR(watcher->times[4], 0.2, 1e-12);
+  EXPECT_EQ(watcher->values[4], 7.0);
+  EXPECT_EQ(watcher->Starts(), (std::vector<size_t>{0, 4}));
+}
+
+// Without a change between the calls, the resumed run finishes the step's end where the throw left it: the
+// periodic events left due, then the per-step ones, each once, in their order.
+TEST(SimulatorTest, AResumedRunFinishesTheEventsOfAStepsEndInTheirOrder) {
+  FailedAtAStepsEnd run;
+  Simulator& simulator = *run.simulator;
+  SegmentWatcher* watcher = run.watcher;
+  Sampler* sampler = run.sampler;
+  EXPECT_EQ(simulator.get_context().get_time(), 0.2);
+  simulator.AdvanceTo(0.5);
+  EXPECT_EQ(sampler->updates, (std::vector<double>{0, 0.1, 0.2, 3 * 0.1, 0.4, 0.5}));
+  ASSERT_EQ(watcher->times.size(), 11u);
+  for (size_t k = 0; k < watcher->times.size(); ++k) EXPECT_NEAR(watcher->times[k], 0.05 * k, 1e-12) << k;
+  EXPECT_EQ(watcher->Starts(), (std::vector<size_t>{0}));
 }
 
 // ẋ = 1 with a witness 0.44 − t that is NaN on (0.43, 0.47): finite at the steps' ends, NaN at the

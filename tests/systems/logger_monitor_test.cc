@@ -16,6 +16,7 @@
 #include "framework/diagram_builder.h"
 #include "framework/simulator.h"
 #include "systems/norm_monitor.h"
+#include "systems/primitives.h"
 #include "systems/range_monitor.h"
 #include "systems/sources.h"
 #include "systems/vector_logger.h"
@@ -479,6 +480,74 @@ TEST(NormMonitorTest, StopOnViolationEndsTheSimulation) {
   ASSERT_TRUE(restarted.reached_termination());
   EXPECT_GT(restarted.time, M_PI / 6);
   EXPECT_LE(restarted.time, M_PI / 6 + h + 1e-12);
+}
+
+// A StepSource's switch from 0 to 2 at 0.5 s (a discrete update) into a monitor of bound 1 that stops, a
+// per-step logger and an integrator. The per-step events ran before the update: the monitor saw 0 at 0.5
+// and the violation only at the next step's end, 0.501 with rk4 and 2.0 with dopri5, whose step after the
+// switch is 1.5 s long: the violating input had been integrated all that while (a user review).
+TEST(NormMonitorTest, ADiscreteJumpIsSeenAtItsOwnTime) {
+  for (const std::string method : {"rk4", "dopri5"}) {
+    SCOPED_TRACE(method);
+    DiagramBuilder builder;
+    auto* step = builder.AddNamedSystem("step", std::make_unique<StepSource>(0.5, 0.0, 2.0));
+    auto* integrator = builder.AddNamedSystem("integrator", std::make_unique<Integrator>(Eigen::VectorXd::Zero(1)));
+    auto* monitor = builder.AddNamedSystem("monitor", std::make_unique<NormMonitor>(1, 1.0, false, true, "u"));
+    auto* logger = builder.AddNamedSystem("logger", std::make_unique<VectorLogger>(1, 0.0));
+    builder.Connect(step->get_output_port(), integrator->get_input_port());
+    builder.Connect(step->get_output_port(), monitor->get_input_port());
+    builder.Connect(step->get_output_port(), logger->get_input_port());
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    simulator.set_integrator(MakeIntegrator(method, IntegratorConfig{}));
+    const SimulatorStatus status = simulator.AdvanceTo(2.0);
+    ASSERT_TRUE(status.reached_termination());
+    EXPECT_EQ(status.system, "monitor");
+    EXPECT_EQ(status.time, 0.5);
+    const Context& context = simulator.get_context();
+    EXPECT_EQ(diagram->GetSubsystemContext(*integrator, context).get_continuous_state()[0], 0.0);
+    const NormRecord& record = monitor->GetRecord(diagram->GetSubsystemContext(*monitor, context));
+    EXPECT_EQ(record.first_violation, 0.5);
+    EXPECT_EQ(record.max_norm, 2.0);
+    EXPECT_EQ(record.time_of_max, 0.5);
+    // The log's last sample is the switch, with the value the run goes on from; the one before, 0.
+    const VectorLog& log = logger->GetLog(diagram->GetSubsystemContext(*logger, context));
+    ASSERT_GE(log.num_samples(), 2);
+    EXPECT_EQ(log.times.at(log.num_samples() - 1), 0.5);
+    EXPECT_EQ(log.sample(log.num_samples() - 1)[0], 2.0);
+    EXPECT_LT(log.times.at(log.num_samples() - 2), 0.5);
+    EXPECT_EQ(log.sample(log.num_samples() - 2)[0], 0.0);
+    // Going on: the violation lasts from the switch to the end, exactly (a step that ended in violation
+    // counted the one before the switch too).
+    simulator.ClearStop();
+    EXPECT_FALSE(simulator.AdvanceTo(2.0).reached_termination());
+    EXPECT_NEAR(monitor->GetRecord(diagram->GetSubsystemContext(*monitor, simulator.get_context())).violation_duration,
+                1.5, 1e-12);
+  }
+}
+
+// A ZeroOrderHold's output logged at every step: at each sample time the new sample, as at t = 0 (the
+// per-step events of a step's end ran before the update, so the log showed the sample before, unlike at
+// the start).
+TEST(VectorLoggerTest, PerStepSamplesOfAHoldShowTheNewSampleAtItsTime) {
+  DiagramBuilder builder;
+  auto* clock = builder.AddNamedSystem("clock", std::make_unique<TrajectorySource>(2, ClockAndCosine()));
+  auto* hold = builder.AddNamedSystem("hold", std::make_unique<ZeroOrderHold>(2, 0.0137));
+  auto* logger = builder.AddNamedSystem("logger", std::make_unique<VectorLogger>(2, 0.0));
+  builder.Connect(clock->get_q_d_output(), hold->get_input_port());
+  builder.Connect(hold->get_output_port(), logger->get_input_port());
+  auto diagram = builder.Build();
+  auto simulator = MakeSimulator(*diagram, 1e-3);
+  simulator->AdvanceTo(0.2);
+  const VectorLog& log = logger->GetLog(diagram->GetSubsystemContext(*logger, simulator->get_context()));
+  int sample_times = 0;
+  for (int k = 0; k < log.num_samples(); ++k) {
+    const double t = log.times.at(k);
+    const double held = 0.0137 * std::floor(t / 0.0137 + 1e-9);  // the last sample time at or before t
+    EXPECT_NEAR(log.sample(k)[0], held, 1e-12) << "t = " << t;
+    if (std::abs(t - held) < 1e-12) ++sample_times;
+  }
+  EXPECT_EQ(sample_times, 15);  // 0, 0.0137, …, 14 · 0.0137 = 0.1918
 }
 
 TEST(NormMonitorTest, StrictStopMessageSaysGreaterOrEqual) {

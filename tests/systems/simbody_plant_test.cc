@@ -108,7 +108,8 @@ TEST(SimbodyPlantTest, RangeMonitorsReportARunPastTheUrdfsJointLimits) {
   EXPECT_GT(q.first_value, 3.14159);
   EXPECT_LT(q.first_value, 3.14159 + 2.0 * 1e-3) << "|q̇| <= 2: within a step of the limit";
   EXPECT_GT(q.first_violation, 0.0);
-  EXPECT_NEAR(q.violation_duration, 1.0 - q.first_violation + 1e-3, 1e-9) << "out of range from then to the end";
+  // Out of range from then to the end: the steps that started in violation.
+  EXPECT_NEAR(q.violation_duration, 1.0 - q.first_violation, 1e-9);
   EXPECT_EQ(q.max_excess_entry, 0);
   const double q_end = simulator.get_context().get_continuous_state()[0];
   EXPECT_EQ(q.max[0], q_end) << "the shoulder only moves forward";
