@@ -43,6 +43,9 @@ class Context {
 
   /// This system's continuous state (a segment of the root context's vector).
   ConstVectorMap get_continuous_state() const { return ConstVectorMap(xc_, nxc_); }
+  /// A writable view of it; taking it marks the outputs out of date. Write through it before evaluating
+  /// anything: a write made after an output was evaluated goes unseen (the output keeps its value), so take
+  /// the view again, or use SetContinuousState, for each change.
   VectorMap get_mutable_continuous_state();
   int num_continuous_states() const { return nxc_; }
   /// Copies `x` into the continuous state; throws std::invalid_argument if the size differs.
@@ -58,6 +61,7 @@ class Context {
   /// Discrete state group `i` of a leaf system.
   int num_discrete_state_groups() const { return static_cast<int>(discrete_.size()); }
   const Eigen::VectorXd& get_discrete_state(int i) const;
+  /// As get_mutable_continuous_state: a reference kept past an evaluation and written then goes unseen.
   Eigen::VectorXd& get_mutable_discrete_state(int i);
 
   /// Abstract state `i` of a leaf system, as a T. Throws std::logic_error on a type mismatch.
@@ -66,6 +70,7 @@ class Context {
   const T& get_abstract_state(int i) const {
     return abstract_at(i).get_value<T>();
   }
+  /// (The same holds for a reference kept from here.)
   template <class T>
   T& get_mutable_abstract_state(int i) {
     return mutable_abstract_at(i).get_mutable_value<T>();

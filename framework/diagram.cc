@@ -287,8 +287,8 @@ const Context* Diagram::FindSubsystemContext(const System& subsystem, const Cont
 
 const Context& Diagram::GetSubsystemContext(const System& subsystem, const Context& root) const {
   if (&root.get_system() != this) {
-    throw std::invalid_argument(fmt::format("diagram '{}': GetSubsystemContext was given a context of system '{}'",
-                                            GetDescription(), root.get_system().GetDescription()));
+    throw std::invalid_argument(fmt::format("diagram '{}': GetSubsystemContext was given a context of {}",
+                                            GetDescription(), internal::ContextOwner(*this, root)));
   }
   const Context* found = FindSubsystemContext(subsystem, root);
   if (found == nullptr) {

@@ -283,8 +283,8 @@ void LeafSystem::DeclarePerStepPublishEvent(PublishHandler handler) {
 
 void LeafSystem::RequireOwnContext(const Context& context, const char* block, const char* method) const {
   if (&context.get_system() != this) {
-    throw std::invalid_argument(fmt::format("{} '{}': {} was given the context of system '{}'", block, GetDescription(),
-                                            method, context.get_system().GetDescription()));
+    throw std::invalid_argument(fmt::format("{} '{}': {} was given the context of {}", block, GetDescription(), method,
+                                            internal::ContextOwner(*this, context)));
   }
 }
 

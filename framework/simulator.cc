@@ -29,11 +29,23 @@ class SegmentStart {
 
 }  // namespace
 
+namespace {
+const System& Require(const std::unique_ptr<const System>& system) {
+  if (!system) throw std::invalid_argument("Simulator: the system is null");
+  return *system;
+}
+}  // namespace
+
+Simulator::Simulator(std::unique_ptr<const System> system, std::unique_ptr<Context> context)
+    : Simulator(Require(system), std::move(context)) {
+  owned_system_ = std::move(system);
+}
+
 Simulator::Simulator(const System& system, std::unique_ptr<Context> context)
     : system_(system), context_(context ? std::move(context) : system.CreateDefaultContext()) {
   if (&context_->get_system() != &system_) {
-    throw std::invalid_argument(fmt::format("Simulator of system '{}' was given a context of system '{}'",
-                                            system_.GetDescription(), context_->get_system().GetDescription()));
+    throw std::invalid_argument(fmt::format("Simulator of system '{}' was given a context of {}",
+                                            system_.GetDescription(), internal::ContextOwner(system_, *context_)));
   }
   if (!context_->is_root()) {
     throw std::invalid_argument(fmt::format("Simulator of system '{}' needs a root context", system_.GetDescription()));

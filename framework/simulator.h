@@ -63,8 +63,12 @@ struct SimulatorStatus {
 /// failure (e.g. what loggers recorded); a failure inside a step leaves it at the last accepted step.
 class Simulator {
  public:
-  /// Simulates `system` from `context` (default: a default context). The system must outlive the simulator.
+  /// Simulates `system` from `context` (default: a default context). The system must outlive the simulator
+  /// (`Simulator sim(*MakeDiagram())` compiles and leaves it a destroyed diagram: hand such a one over).
   explicit Simulator(const System& system, std::unique_ptr<Context> context = nullptr);
+  /// The same, owning the system: `Simulator sim(builder.Build())` keeps the diagram as long as it lives
+  /// (get_system() reaches it). Throws std::invalid_argument for a null system.
+  explicit Simulator(std::unique_ptr<const System> system, std::unique_ptr<Context> context = nullptr);
   /// Not copyable or movable: the integrator calls back into this object (hold it by unique_ptr to pass
   /// it around). A moved simulator used to leave its integrator calling the old address.
   Simulator(const Simulator&) = delete;
@@ -182,6 +186,7 @@ class Simulator {
   /// state holds a NaN or Inf (set so by the caller, or reached by a step that overflowed).
   void CheckContinuousState() const;
 
+  std::unique_ptr<const System> owned_system_;  ///< the system, when the simulator was handed it
   const System& system_;
   std::unique_ptr<Context> context_;
   std::unique_ptr<RungeKuttaIntegrator> integrator_;

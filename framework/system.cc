@@ -28,9 +28,17 @@ bool InputPortBase::HasValue(const Context& context) const {
   return internal::ContextAccess::input_value(context, get_index()) != nullptr;
 }
 
+std::string internal::ContextOwner(const System& expected, const Context& context) {
+  const std::string owner = context.get_system().GetDescription();
+  if (owner == expected.GetDescription()) {
+    return fmt::format("another system named '{}' (a context belongs to the system object that created it)", owner);
+  }
+  return fmt::format("system '{}'", owner);
+}
+
 void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context) {
-  throw std::invalid_argument(fmt::format("{} was given a context of system '{}'", port.Describe(),
-                                          context.get_system().GetDescription()));
+  throw std::invalid_argument(
+      fmt::format("{} was given a context of {}", port.Describe(), internal::ContextOwner(port.get_system(), context)));
 }
 
 void ThrowInputHasNoValue(const InputPortBase& port) {
@@ -173,8 +181,8 @@ std::unique_ptr<Context> System::MakeSubcontext(const System& system, Context& r
 
 void System::CalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   if (&context.get_system() != this) {
-    throw std::invalid_argument(fmt::format("CalcTimeDerivatives of system '{}' was given a context of system '{}'",
-                                            GetDescription(), context.get_system().GetDescription()));
+    throw std::invalid_argument(fmt::format("CalcTimeDerivatives of system '{}' was given a context of {}", GetDescription(),
+                                            internal::ContextOwner(*this, context)));
   }
   if (derivatives.size() != num_continuous_states()) {
     throw std::invalid_argument(fmt::format("CalcTimeDerivatives of system '{}': derivatives have size {}, the state {}",
@@ -186,8 +194,8 @@ void System::CalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::Vecto
 const AbstractValue& System::EvalOutput(const Context& context, int i) const {
   get_output_port(i);
   if (&context.get_system() != this) {
-    throw std::invalid_argument(fmt::format("EvalOutput of system '{}' was given a context of system '{}'",
-                                            GetDescription(), context.get_system().GetDescription()));
+    throw std::invalid_argument(fmt::format("EvalOutput of system '{}' was given a context of {}", GetDescription(),
+                                            internal::ContextOwner(*this, context)));
   }
   if (!context.is_root() && !context.outputs_current()) {
     // A subsystem's inputs are other subsystems' outputs: bring the whole diagram up to date first, or this

@@ -137,6 +137,10 @@ class System {
 [[noreturn]] void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context);
 
 namespace internal {
+/// The system `context` belongs to, for a message about a context given to `expected`, another system:
+/// "system 'pd'", or, where both go by one name (two instances of one diagram), "another system named
+/// 'pd' (a context belongs to the system object that created it)".
+std::string ContextOwner(const System& expected, const Context& context);
 /// True for an exception of a standard type itself (std::runtime_error, std::invalid_argument, …, not a
 /// subclass) whose message does not name its system already ("system '…"): one a block threw on its own,
 /// which RethrowNamingSystem can name without changing its type.

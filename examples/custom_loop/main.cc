@@ -49,9 +49,11 @@ int main(int argc, char** argv) try {
     failure = e.what();  // the log keeps what was recorded up to the failure: written below all the same
   }
   log->WriteCsv(diagram->GetSubsystemContext(*log, sim.get_context()), csv);
-  const auto& q = sim.get_context().get_continuous_state();
+  // The plant's own state [q, q̇], through its subsystem context: its offset in the diagram's state depends
+  // on the blocks before it (the controller's 13 entries here).
+  const auto x = diagram->GetSubsystemContext(*plant, sim.get_context()).get_continuous_state();
   const double t = sim.get_context().get_time();
-  std::printf("q(%g) = [%.4f, %.4f] rad after %ld steps\n", t, q[13], q[14], sim.get_statistics().steps);
+  std::printf("q(%g) = [%.4f, %.4f] rad after %ld steps\n", t, x[0], x[1], sim.get_statistics().steps);
   if (!failure.empty()) {
     std::fprintf(stderr, "custom_loop: the run failed at t = %g s: %s\n", t, failure.c_str());
     return 1;

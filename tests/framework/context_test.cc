@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "framework/leaf_system.h"
+#include "framework/simulator.h"
 #include "tests/framework/test_systems.h"
 
 namespace kappa {
@@ -204,6 +205,22 @@ TEST(ContextTest, PortGivenAContextOfAnotherSystemThrowsNamingBoth) {
   EXPECT_FALSE(u.HasValue(*context));
   context->FixInputPortValue(0, Eigen::Vector2d(1.0, 2.0));
   EXPECT_EQ(u.Eval(*context), Eigen::Vector2d(1.0, 2.0));
+}
+
+// Two instances of one block (or of one diagram) go by one name: "system 'pd' was given a context of system
+// 'pd'" read as a contradiction (a user review). The message says the context is another object's.
+TEST(ContextTest, AContextOfAnotherInstanceOfTheSameNameIsSaidToBeSo) {
+  test::Scale first(2, 1.0), second(2, 1.0);
+  first.set_name("pd");
+  second.set_name("pd");
+  auto context = second.CreateDefaultContext();
+  const auto another = HasSubstr("a context of another system named 'pd' (a context belongs to the system object "
+                                 "that created it)");
+  const auto& u = static_cast<const InputPort<Eigen::VectorXd>&>(first.get_input_port(0));
+  EXPECT_THAT([&] { u.Eval(*context); }, ::testing::ThrowsMessage<std::invalid_argument>(another));
+  EXPECT_THAT([&] { first.EvalOutput(*context, 0); }, ::testing::ThrowsMessage<std::invalid_argument>(another));
+  EXPECT_THAT([&] { Simulator simulator(first, second.CreateDefaultContext()); },
+              ::testing::ThrowsMessage<std::invalid_argument>(another));
 }
 
 TEST(ContextTest, ParameterNameOutOfRangeNamesTheSystem) {

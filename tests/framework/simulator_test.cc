@@ -1435,6 +1435,22 @@ TEST(SimulatorTest, UnfixedDiagramInputIsRefusedAtInitialize) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("input port 'command' of system 'plant' has no value")));
 }
 
+// `Simulator sim(*MakeDiagram())` left the simulator a destroyed diagram (a user review; ASan's
+// use-after-free at Initialize). Handed the diagram, the simulator keeps it.
+TEST(SimulatorTest, ASimulatorHandedItsSystemKeepsIt) {
+  const auto make = [] {
+    DiagramBuilder builder;
+    builder.AddNamedSystem("decay", std::make_unique<test::Decay>(1.0));
+    return builder.Build("owned");
+  };
+  Simulator simulator(make());
+  simulator.AdvanceTo(1.0);
+  EXPECT_EQ(simulator.get_system().get_name(), "owned");
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-1.0), 1e-12);
+  EXPECT_THAT([] { Simulator none(std::unique_ptr<const System>{}); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Simulator: the system is null")));
+}
+
 TEST(SimulatorTest, StatisticsCountStepsAndEvaluations) {
   test::Decay decay(1.0);
   Simulator simulator(decay);
