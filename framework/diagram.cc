@@ -20,9 +20,25 @@ Diagram::Diagram(std::string name, std::vector<std::unique_ptr<System>>& systems
   for (auto& system : systems_) system->parent_ = this;
   try {
     set_name(std::move(name));
+    // A name exported more than once is one input feeding each of its ports (DiagramBuilder::ExportInput
+    // checked that they agree), optional only if all of them are.
+    std::vector<std::string> names;
     for (auto& [port_name, ref] : inputs) {
-      AddInputPortLike(port_name, systems_[ref.system]->get_input_port(ref.port));
-      input_exports_.push_back(ref);
+      const auto found = std::find(names.begin(), names.end(), port_name);
+      if (found == names.end()) {
+        names.push_back(port_name);
+        input_exports_.push_back({ref});
+      } else {
+        input_exports_[static_cast<size_t>(found - names.begin())].push_back(ref);
+      }
+    }
+    for (size_t j = 0; j < names.size(); ++j) {
+      const InputPortBase* like = &systems_[input_exports_[j][0].system]->get_input_port(input_exports_[j][0].port);
+      for (const PortRef& ref : input_exports_[j]) {
+        const InputPortBase& port = systems_[ref.system]->get_input_port(ref.port);
+        if (!port.is_optional()) like = &port;
+      }
+      AddInputPortLike(names[j], *like);
     }
     for (auto& [port_name, ref] : outputs) {
       AddOutputPortLike(port_name, systems_[ref.system]->get_output_port(ref.port));
@@ -79,7 +95,7 @@ void Diagram::Flatten() {
   for (const auto& [out, in] : connections_) connected.emplace(std::make_pair(in.system, in.port), out);
   std::map<std::pair<int, int>, int> exported;
   for (size_t j = 0; j < input_exports_.size(); ++j) {
-    exported.emplace(std::make_pair(input_exports_[j].system, input_exports_[j].port), static_cast<int>(j));
+    for (const PortRef& ref : input_exports_[j]) exported.emplace(std::make_pair(ref.system, ref.port), static_cast<int>(j));
   }
   auto source_of_subsystem_input = [&](int k, int port) -> Source {
     if (const auto found = connected.find({k, port}); found != connected.end()) {

@@ -97,7 +97,7 @@ class Diagram final : public System {
 
   std::vector<std::unique_ptr<System>> systems_;
   std::vector<std::pair<PortRef, PortRef>> connections_;
-  std::vector<PortRef> input_exports_;
+  std::vector<std::vector<PortRef>> input_exports_;  // [diagram input]: the subsystem ports it feeds
   std::vector<PortRef> output_exports_;
   std::vector<int> state_offsets_;  // per subsystem
   std::vector<int> leaf_begin_;     // per subsystem: index of its first flattened leaf

@@ -1,5 +1,6 @@
 #include "framework/diagram_builder.h"
 
+#include <algorithm>
 #include <cctype>
 #include <map>
 #include <stdexcept>
@@ -89,15 +90,32 @@ int DiagramBuilder::ExportInput(const InputPortBase& port, std::string name) {
   CheckNotBuilt();
   const int system = IndexOf(port.get_system(), port, "ExportInput");
   if (name.empty()) name = port.get_name();
+  // The diagram's inputs are the distinct names, in the order they were first exported.
+  std::vector<const std::string*> names;
+  const InputPortBase* first = nullptr;  // the first port exported under `name`
+  int index = -1;
   for (const auto& [existing, in] : inputs_) {
-    if (existing == name) {
-      throw std::invalid_argument(fmt::format("DiagramBuilder::ExportInput: the diagram already has an input named "
-                                              "'{}'",
-                                              name));
+    if (std::none_of(names.begin(), names.end(), [&](const std::string* n) { return *n == existing; })) {
+      names.push_back(&existing);
+    }
+    if (existing == name && first == nullptr) {
+      index = static_cast<int>(names.size()) - 1;
+      first = &systems_[in.system]->get_input_port(in.port);
     }
     if (in.system == system && in.port == port.get_index()) {
       throw std::invalid_argument(
           fmt::format("DiagramBuilder::ExportInput: {} is already exported as '{}'", port.Describe(), existing));
+    }
+  }
+  if (first != nullptr) {
+    // Another port under a name already exported: the diagram's input feeds both (a controller and a
+    // monitor reading one signal), so they must take the same values.
+    if (first->get_kind() != port.get_kind() || first->value_type() != port.value_type() ||
+        (port.get_kind() == PortKind::kVector && first->size() != port.size())) {
+      throw std::invalid_argument(fmt::format(
+          "DiagramBuilder::ExportInput: the diagram's input '{}' feeds {}, which takes {}; {} takes {}: one input "
+          "feeds ports of one type and size",
+          name, first->Describe(), first->DescribeType(), port.Describe(), port.DescribeType()));
     }
   }
   if (const auto found = source_of_.find({system, port.get_index()}); found != source_of_.end()) {
@@ -106,7 +124,7 @@ int DiagramBuilder::ExportInput(const InputPortBase& port, std::string name) {
                                             port.Describe(), systems_[out.system]->get_output_port(out.port).Describe()));
   }
   inputs_.push_back({std::move(name), {system, port.get_index()}});
-  return static_cast<int>(inputs_.size()) - 1;
+  return first != nullptr ? index : static_cast<int>(names.size());
 }
 
 int DiagramBuilder::ExportOutput(const OutputPortBase& port, std::string name) {

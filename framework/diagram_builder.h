@@ -54,6 +54,9 @@ class DiagramBuilder {
   void Connect(const OutputPortBase& source, const InputPortBase& destination) { ConnectImpl(source, destination); }
 
   /// Makes `port` an input of the diagram, named `name` (default: the port's name). Returns its index.
+  /// Exporting another port under a name already exported makes that input feed it too (ports of one
+  /// type and size; std::invalid_argument naming both otherwise): the input is required if any port it
+  /// feeds is.
   int ExportInput(const InputPortBase& port, std::string name = "");
   /// Makes `port` an output of the diagram, named `name` (default: the port's name). Returns its index.
   int ExportOutput(const OutputPortBase& port, std::string name = "");

@@ -415,13 +415,17 @@ std::vector<ThrowRow> FrameworkRows() {
         b.ExportInput(s->get_input_port(0), "a");
         b.ExportInput(s->get_input_port(0), "b");
       }),
-      Throws<IA>("export_input_duplicate_name", {"already has an input named 'in'"}, [] {
-        DiagramBuilder b;
-        auto* s = b.AddNamedSystem("s1", std::make_unique<PassThrough>());
-        auto* s2 = b.AddNamedSystem("s2", std::make_unique<PassThrough>());
-        b.ExportInput(s->get_input_port(0), "in");
-        b.ExportInput(s2->get_input_port(0), "in");
-      }),
+      // A name exported twice feeds both ports (a fan-out), if they agree.
+      Throws<IA>("export_input_fanout_mismatch",
+                 {"ExportInput", "the diagram's input 'in' feeds input port 'u' of system 's1', which takes vector(1)",
+                  "input port 'u' of system 's2' takes vector(2)", "one input feeds ports of one type and size"},
+                 [] {
+                   DiagramBuilder b;
+                   auto* s = b.AddNamedSystem("s1", std::make_unique<PassThrough>(1));
+                   auto* s2 = b.AddNamedSystem("s2", std::make_unique<PassThrough>(2));
+                   b.ExportInput(s->get_input_port(0), "in");
+                   b.ExportInput(s2->get_input_port(0), "in");
+                 }),
       Throws<IA>("export_input_already_connected", {"ExportInput", "already connected to output port 'y' of system 'source'"},
                  [] {
                    DiagramBuilder b;

@@ -324,6 +324,60 @@ TEST(DiagramBuilderTest, ExportedPortsAndFeedthrough) {
   EXPECT_DOUBLE_EQ(xdot[0], 2.0);
 }
 
+// One diagram input feeding two blocks (a controller and a monitor reading one signal) needed a pass-through
+// block: a second ExportInput under the name was refused (a user review). It is the same input, feeding
+// both, flat and nested, and its feedthrough is to both outputs.
+TEST(DiagramBuilderTest, AnInputExportedTwiceUnderOneNameFeedsBothPorts) {
+  const auto make_inner = [] {
+    DiagramBuilder inner;
+    auto* twice = inner.AddNamedSystem("twice", std::make_unique<test::Scale>(1, 2.0));
+    auto* thrice = inner.AddNamedSystem("thrice", std::make_unique<test::Scale>(1, 3.0));
+    EXPECT_EQ(inner.ExportInput(twice->get_input_port(0), "x"), 0);
+    EXPECT_EQ(inner.ExportInput(thrice->get_input_port(0), "x"), 0);
+    inner.ExportOutput(twice->get_output_port(0), "2x");
+    inner.ExportOutput(thrice->get_output_port(0), "3x");
+    return inner.Build("inner");
+  };
+  auto inner = make_inner();
+  ASSERT_EQ(inner->num_input_ports(), 1);
+  EXPECT_TRUE(inner->HasDirectFeedthrough(0, 0));
+  EXPECT_TRUE(inner->HasDirectFeedthrough(0, 1));
+  auto context = inner->CreateDefaultContext();
+  context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 0.5));
+  EXPECT_EQ(inner->EvalVectorOutput(*context, 0)[0], 1.0);
+  EXPECT_EQ(inner->EvalVectorOutput(*context, 1)[0], 1.5);
+  EXPECT_THAT(inner->ToDot(), AllOf(HasSubstr("in0 -> L0:i0;"), HasSubstr("in0 -> L1:i0;")));
+
+  DiagramBuilder outer;
+  auto* source = outer.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  auto* sub = outer.AddSystem(make_inner());
+  outer.Connect(source->get_output_port(0), sub->get_input_port(0));
+  outer.ExportOutput(sub->get_output_port(0), "2t");
+  outer.ExportOutput(sub->get_output_port(1), "3t");
+  auto diagram = outer.Build("outer");
+  auto outer_context = diagram->CreateDefaultContext();
+  outer_context->SetTime(2.0);
+  EXPECT_EQ(diagram->EvalVectorOutput(*outer_context, 0)[0], 4.0);
+  EXPECT_EQ(diagram->EvalVectorOutput(*outer_context, 1)[0], 6.0);
+  // Left unconnected it is refused, like any required input.
+  DiagramBuilder open;
+  open.AddSystem(make_inner());
+  EXPECT_THAT([&] { open.Build("open"); }, ThrowsMessage<std::invalid_argument>(HasSubstr("is not connected")));
+  // Optional only if every port it feeds is: two oscillators' optional forces, then one with a gain's input.
+  for (const bool with_required : {false, true}) {
+    DiagramBuilder both;
+    auto* first = both.AddNamedSystem("first", std::make_unique<test::Oscillator>(1.0));
+    auto* second = both.AddNamedSystem("second", std::make_unique<test::Oscillator>(2.0));
+    both.ExportInput(first->get_input_port(0), "force");
+    both.ExportInput(second->get_input_port(0), "force");
+    if (with_required) {
+      auto* gain = both.AddNamedSystem("gain", std::make_unique<test::Scale>(1, 1.0));
+      both.ExportInput(gain->get_input_port(0), "force");
+    }
+    EXPECT_EQ(both.Build("forces")->get_input_port(0).is_optional(), !with_required);
+  }
+}
+
 // ẍ = −ω² x from two integrators and a gain, either flat or with {gain, velocity integrator} nested.
 std::unique_ptr<Diagram> OscillatorDiagram(bool nested, double omega) {
   DiagramBuilder builder;
