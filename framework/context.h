@@ -223,6 +223,8 @@ namespace internal {
 /// public accessors check theirs).
 struct ContextAccess {
   static const AbstractValue* input_value(const Context& c, int i) { return c.inputs_[i]; }
+  /// Where input `i` reads its value (LeafSystem::CheckOutputsReadOnlyTheirDependencies withholds it).
+  static const AbstractValue*& input_source(Context& c, int i) { return c.inputs_[i]; }
   static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[i]; }
   static Context::OutputStamp& output_stamp(const Context& c, int i) { return c.output_stamps_[i]; }
   static const Eigen::VectorXd& numeric_parameter(const Context& c, int i) { return c.parameters_[i]; }

@@ -321,6 +321,45 @@ bool LeafSystem::HasDirectFeedthrough(int input, int output) const {
   return !deps || std::find(deps->begin(), deps->end(), input) != deps->end();
 }
 
+void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
+  for (int i = 0; i < num_output_ports(); ++i) {
+    const OutputCalc& calc = output_calcs_[i];
+    const Dependencies& depends_on = output_dependencies_[i];
+    if (!depends_on || calc.kind == OutputCalc::Kind::kStateSlice || calc.kind == OutputCalc::Kind::kGroupMember) {
+      continue;
+    }
+    std::vector<std::pair<int, const AbstractValue*>> withheld;
+    for (int p = 0; p < num_input_ports(); ++p) {
+      const AbstractValue*& source = internal::ContextAccess::input_source(context, p);
+      if (source == nullptr || std::find(depends_on->begin(), depends_on->end(), p) != depends_on->end()) continue;
+      withheld.push_back({p, source});
+      source = nullptr;
+    }
+    if (withheld.empty()) continue;
+    const InputPortBase* read = nullptr;
+    try {
+      CalcOutputNow(context, i, calc);
+    } catch (const std::logic_error& e) {
+      for (const auto& [p, source] : withheld) {
+        if (e.what() == internal::NoValueMessage(get_input_port(p))) read = &get_input_port(p);
+      }
+    } catch (...) {
+      // Anything else is the evaluations' to report, with all inputs.
+    }
+    for (const auto& [p, source] : withheld) internal::ContextAccess::input_source(context, p) = source;
+    internal::ContextAccess::output_stamp(context, i).version = ~0ul;
+    context.Invalidate();
+    if (read == nullptr) continue;
+    std::string declared;
+    for (int p : *depends_on) declared += fmt::format("{}'{}'", declared.empty() ? "" : ", ", get_input_port(p).get_name());
+    throw std::logic_error(fmt::format(
+        "system '{}': output '{}' reads input '{}', which it was declared not to depend on (its dependencies: {}); "
+        "in a diagram it would read a value from before the evaluation, silently. Declare it among the output's "
+        "dependencies (or std::nullopt for all inputs)",
+        GetDescription(), get_output_port(i).get_name(), read->get_name(), declared.empty() ? "none" : declared));
+  }
+}
+
 std::vector<int> LeafSystem::GetDirectFeedthroughInputs(int output) const {
   get_output_port(output);
   const auto& deps = output_dependencies_[output];

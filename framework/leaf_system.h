@@ -188,6 +188,12 @@ class LeafSystem : public System {
   int GetNumericParameterIndex(const std::string& name) const;
   /// Checks a context's parameters and values before a simulation; blocks override DoValidateContext.
   void ValidateContext(const Context& context) const { DoValidateContext(context); }
+  /// Computes each output declared to depend on some inputs only with the others withheld, and throws
+  /// std::logic_error naming the output and the input if it reads one of them: in a diagram such a read
+  /// gets a value from before the evaluation (the sweep need not have computed its source yet), with no
+  /// error. Reads that an output makes only in some states are not seen. The simulator runs it at
+  /// Initialize. The outputs it computed are left out of date.
+  void CheckOutputsReadOnlyTheirDependencies(Context& context) const;
   /// Checks a candidate value of numeric parameter `i`; throws std::invalid_argument naming it, and
   /// std::out_of_range naming the system for a parameter that does not exist.
   void ValidateNumericParameter(int i, const Eigen::VectorXd& value) const;

@@ -318,6 +318,10 @@ void Simulator::Initialize() {
     const SegmentStart segment_start(*context_);
     RunSegmentStartEvents();
     EvalAllOutputs();
+    // With every input current: an output reading an input it did not declare is refused here, where it
+    // would otherwise read stale values all run long.
+    for (size_t l = 0; l < leaves_.size(); ++l) leaves_[l]->CheckOutputsReadOnlyTheirDependencies(*leaf_contexts[l]);
+    EvalAllOutputs();
     for (size_t l = 0; l < leaves_.size(); ++l) {
       for (const auto& h : leaves_[l]->initialization_events()) {
         HandleStatus(RunHandler(h, static_cast<int>(l)), static_cast<int>(l));

@@ -93,6 +93,16 @@ class PassThrough final : public LeafSystem {
   }
 };
 
+/// Input "u" (1), output "y" = u declared to depend on no input.
+class ReadsUndeclared final : public LeafSystem {
+ public:
+  ReadsUndeclared() {
+    DeclareVectorInputPort("u", 1);
+    DeclareVectorOutputPort(
+        "y", 1, [this](const Context& c, Eigen::VectorXd* y) { *y = EvalVectorInput(c, 0); }, std::vector<int>{});
+  }
+};
+
 /// Abstract output "label" carrying a std::string.
 class Labeler final : public LeafSystem {
  public:
@@ -578,6 +588,15 @@ std::vector<ThrowRow> FrameworkRows() {
         other.set_name("other");
         Simulator sim(a, other.CreateDefaultContext());
       }),
+      Throws<LE>("simulator_output_reads_undeclared_input",
+                 {"system 'reader': output 'y' reads input 'u', which it was declared not to depend on"}, [] {
+                   DiagramBuilder b;
+                   auto* source = b.AddNamedSystem("source", std::make_unique<Source>());
+                   auto* reader = b.AddNamedSystem("reader", std::make_unique<ReadsUndeclared>());
+                   b.Connect(source->get_output_port(0), reader->get_input_port(0));
+                   auto diagram = b.Build();
+                   Simulator(*diagram).Initialize();
+                 }),
       Throws<IA>("simulator_null_integrator", {"the integrator is null"}, [] {
         Decay a(1.0);
         Simulator(a).set_integrator(nullptr);
@@ -1751,7 +1770,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 329u) << "update the count when adding rows";
+  EXPECT_EQ(count, 330u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -1435,6 +1435,44 @@ TEST(SimulatorTest, UnfixedDiagramInputIsRefusedAtInitialize) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("input port 'command' of system 'plant' has no value")));
 }
 
+// y = u, its dependencies declared as given: none makes the output read its input undeclared.
+class Echo final : public LeafSystem {
+ public:
+  explicit Echo(std::vector<int> depends_on) {
+    DeclareVectorInputPort("u", 1);
+    DeclareVectorOutputPort(
+        "y", 1, [this](const Context& c, Eigen::VectorXd* y) { *y = EvalVectorInput(c, 0); }, std::move(depends_on));
+  }
+};
+
+// An output declared not to depend on an input it reads ran without a word, reading stale values: the
+// sweep that feeds the integrator left the clock out (nothing declared needed it), and ∫ t dt came out
+// 0 instead of 0.5 (a user review, with a cosine: 0.5000 against 0.5403). Refused at Initialize, naming
+// the output and the input.
+TEST(SimulatorTest, AnOutputReadingAnInputItDidNotDeclareIsRefused) {
+  for (const bool declared : {true, false}) {
+    SCOPED_TRACE(declared);
+    DiagramBuilder builder;
+    auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+    auto* echo = builder.AddNamedSystem("echo", std::make_unique<Echo>(declared ? std::vector<int>{0} : std::vector<int>{}));
+    auto* integral = builder.AddNamedSystem("integral", std::make_unique<test::Accumulate>(1));
+    builder.Connect(clock->get_output_port(0), echo->get_input_port(0));
+    builder.Connect(echo->get_output_port(0), integral->get_input_port(0));
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    if (declared) {
+      simulator.AdvanceTo(1.0);
+      EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.5, 1e-12);
+      continue;
+    }
+    EXPECT_THAT([&] { simulator.Initialize(); },
+                ThrowsMessage<std::logic_error>(AllOf(
+                    HasSubstr("system 'echo': output 'y' reads input 'u', which it was declared not to depend on (its "
+                              "dependencies: none)"),
+                    HasSubstr("Declare it among the output's dependencies"))));
+  }
+}
+
 // `Simulator sim(*MakeDiagram())` left the simulator a destroyed diagram (a user review; ASan's
 // use-after-free at Initialize). Handed the diagram, the simulator keeps it.
 TEST(SimulatorTest, ASimulatorHandedItsSystemKeepsIt) {
