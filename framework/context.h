@@ -223,7 +223,7 @@ namespace internal {
 /// public accessors check theirs).
 struct ContextAccess {
   static const AbstractValue* input_value(const Context& c, int i) { return c.inputs_[i]; }
-  /// Where input `i` reads its value (LeafSystem::CheckOutputsReadOnlyTheirDependencies withholds it).
+  /// Where input `i` reads its value (LeafSystem::CheckOutputsReadOnlyTheirDependencies swaps in a copy).
   static const AbstractValue*& input_source(Context& c, int i) { return c.inputs_[i]; }
   static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[i]; }
   static Context::OutputStamp& output_stamp(const Context& c, int i) { return c.output_stamps_[i]; }

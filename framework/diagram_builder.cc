@@ -1,6 +1,5 @@
 #include "framework/diagram_builder.h"
 
-#include <algorithm>
 #include <cctype>
 #include <map>
 #include <stdexcept>
@@ -75,56 +74,79 @@ void DiagramBuilder::ConnectImpl(const OutputPortBase& source, const InputPortBa
         "DiagramBuilder::Connect: {} is already connected to {}; an input can have only one source",
         destination.Describe(), systems_[out.system]->get_output_port(out.port).Describe()));
   }
-  for (const auto& [name, in] : inputs_) {
-    if (in.system == to && in.port == destination.get_index()) {
-      throw std::invalid_argument(fmt::format(
-          "DiagramBuilder::Connect: {} is already exported as diagram input '{}'; it cannot also be connected",
-          destination.Describe(), name));
-    }
+  if (const auto found = exported_as_.find({to, destination.get_index()}); found != exported_as_.end()) {
+    throw std::invalid_argument(fmt::format(
+        "DiagramBuilder::Connect: {} is already exported as diagram input '{}'; it cannot also be connected",
+        destination.Describe(), found->second));
   }
   connections_.push_back({{from, source.get_index()}, {to, destination.get_index()}});
   source_of_.emplace(std::make_pair(to, destination.get_index()), Diagram::PortRef{from, source.get_index()});
+}
+
+void DiagramBuilder::CheckFreeToExport(const char* method, int system, const InputPortBase& port) const {
+  if (const auto found = exported_as_.find({system, port.get_index()}); found != exported_as_.end()) {
+    throw std::invalid_argument(
+        fmt::format("DiagramBuilder::{}: {} is already exported as '{}'", method, port.Describe(), found->second));
+  }
+  if (const auto found = source_of_.find({system, port.get_index()}); found != source_of_.end()) {
+    const Diagram::PortRef out = found->second;
+    throw std::invalid_argument(fmt::format("DiagramBuilder::{}: {} is already connected to {}", method,
+                                            port.Describe(), systems_[out.system]->get_output_port(out.port).Describe()));
+  }
 }
 
 int DiagramBuilder::ExportInput(const InputPortBase& port, std::string name) {
   CheckNotBuilt();
   const int system = IndexOf(port.get_system(), port, "ExportInput");
   if (name.empty()) name = port.get_name();
-  // The diagram's inputs are the distinct names, in the order they were first exported.
-  std::vector<const std::string*> names;
-  const InputPortBase* first = nullptr;  // the first port exported under `name`
-  int index = -1;
-  for (const auto& [existing, in] : inputs_) {
-    if (std::none_of(names.begin(), names.end(), [&](const std::string* n) { return *n == existing; })) {
-      names.push_back(&existing);
-    }
-    if (existing == name && first == nullptr) {
-      index = static_cast<int>(names.size()) - 1;
-      first = &systems_[in.system]->get_input_port(in.port);
-    }
-    if (in.system == system && in.port == port.get_index()) {
-      throw std::invalid_argument(
-          fmt::format("DiagramBuilder::ExportInput: {} is already exported as '{}'", port.Describe(), existing));
-    }
+  if (input_index_.count(name) != 0) {
+    throw std::invalid_argument(fmt::format(
+        "DiagramBuilder::ExportInput: the diagram already has an input named '{}' (to feed {} from it too, use "
+        "ConnectInput(\"{}\", port))",
+        name, port.Describe(), name));
   }
-  if (first != nullptr) {
-    // Another port under a name already exported: the diagram's input feeds both (a controller and a
-    // monitor reading one signal), so they must take the same values.
-    if (first->get_kind() != port.get_kind() || first->value_type() != port.value_type() ||
-        (port.get_kind() == PortKind::kVector && first->size() != port.size())) {
-      throw std::invalid_argument(fmt::format(
-          "DiagramBuilder::ExportInput: the diagram's input '{}' feeds {}, which takes {}; {} takes {}: one input "
-          "feeds ports of one type and size",
-          name, first->Describe(), first->DescribeType(), port.Describe(), port.DescribeType()));
-    }
-  }
-  if (const auto found = source_of_.find({system, port.get_index()}); found != source_of_.end()) {
-    const Diagram::PortRef out = found->second;
-    throw std::invalid_argument(fmt::format("DiagramBuilder::ExportInput: {} is already connected to {}",
-                                            port.Describe(), systems_[out.system]->get_output_port(out.port).Describe()));
-  }
+  CheckFreeToExport("ExportInput", system, port);
+  const int index = static_cast<int>(input_names_.size());
+  input_index_.emplace(name, index);
+  input_names_.push_back(name);
+  input_exported_from_.push_back({system, port.get_index()});
+  exported_as_.emplace(std::make_pair(system, port.get_index()), name);
   inputs_.push_back({std::move(name), {system, port.get_index()}});
-  return first != nullptr ? index : static_cast<int>(names.size());
+  return index;
+}
+
+void DiagramBuilder::ConnectInput(const std::string& name, const InputPortBase& port) {
+  CheckNotBuilt();
+  const int system = IndexOf(port.get_system(), port, "ConnectInput");
+  const auto found = input_index_.find(name);
+  if (found == input_index_.end()) {
+    std::string known;
+    for (const std::string& n : input_names_) known += fmt::format("{}'{}'", known.empty() ? "" : ", ", n);
+    throw std::invalid_argument(fmt::format("DiagramBuilder::ConnectInput: the diagram has no input named '{}' (its "
+                                            "inputs: {}); export one with ExportInput first",
+                                            name, known.empty() ? "none" : known));
+  }
+  const Diagram::PortRef first = input_exported_from_[static_cast<size_t>(found->second)];
+  const InputPortBase& fed = systems_[first.system]->get_input_port(first.port);
+  if (fed.get_kind() != port.get_kind() || fed.value_type() != port.value_type() ||
+      (port.get_kind() == PortKind::kVector && fed.size() != port.size())) {
+    throw std::invalid_argument(fmt::format(
+        "DiagramBuilder::ConnectInput: the diagram's input '{}' feeds {}, which takes {}; {} takes {}: one input "
+        "feeds ports of one type and size",
+        name, fed.Describe(), fed.DescribeType(), port.Describe(), port.DescribeType()));
+  }
+  CheckFreeToExport("ConnectInput", system, port);
+  exported_as_.emplace(std::make_pair(system, port.get_index()), name);
+  inputs_.push_back({name, {system, port.get_index()}});
+}
+
+void DiagramBuilder::ConnectInput(int index, const InputPortBase& port) {
+  if (index < 0 || index >= static_cast<int>(input_names_.size())) {
+    throw std::invalid_argument(fmt::format("DiagramBuilder::ConnectInput: the diagram has {} inputs; there is no "
+                                            "input {}",
+                                            input_names_.size(), index));
+  }
+  ConnectInput(input_names_[static_cast<size_t>(index)], port);
 }
 
 int DiagramBuilder::ExportOutput(const OutputPortBase& port, std::string name) {
@@ -168,6 +190,10 @@ std::unique_ptr<Diagram> DiagramBuilder::Build(std::string name) {
   source_of_.clear();
   connections_.clear();
   inputs_.clear();
+  input_names_.clear();
+  input_exported_from_.clear();
+  input_index_.clear();
+  exported_as_.clear();
   outputs_.clear();
   return diagram;
 }

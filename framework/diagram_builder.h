@@ -54,10 +54,15 @@ class DiagramBuilder {
   void Connect(const OutputPortBase& source, const InputPortBase& destination) { ConnectImpl(source, destination); }
 
   /// Makes `port` an input of the diagram, named `name` (default: the port's name). Returns its index.
-  /// Exporting another port under a name already exported makes that input feed it too (ports of one
-  /// type and size; std::invalid_argument naming both otherwise): the input is required if any port it
-  /// feeds is.
+  /// A name already taken is refused (two ports' default names collide easily): ConnectInput feeds a
+  /// second port from an input on purpose.
   int ExportInput(const InputPortBase& port, std::string name = "");
+  /// Feeds `port` too from the diagram's input `name` (or `index`), exported with ExportInput: a controller
+  /// and a monitor in a sub-diagram reading one signal. The ports must be of one type and size; the input
+  /// is optional only if every port it feeds is. Throws std::invalid_argument naming the input and the
+  /// ports otherwise, or if `port` is already exported or connected.
+  void ConnectInput(const std::string& name, const InputPortBase& port);
+  void ConnectInput(int index, const InputPortBase& port);
   /// Makes `port` an output of the diagram, named `name` (default: the port's name). Returns its index.
   int ExportOutput(const OutputPortBase& port, std::string name = "");
 
@@ -79,7 +84,13 @@ class DiagramBuilder {
   std::unordered_map<const System*, int> index_of_;  // into systems_
   std::map<std::pair<int, int>, Diagram::PortRef> source_of_;  // (system, input port) -> the output feeding it
   std::vector<std::pair<Diagram::PortRef, Diagram::PortRef>> connections_;
-  std::vector<std::pair<std::string, Diagram::PortRef>> inputs_;
+  std::vector<std::pair<std::string, Diagram::PortRef>> inputs_;  // a name more than once: ConnectInput
+  std::vector<std::string> input_names_;                     // the diagram's inputs, in the order exported
+  std::vector<Diagram::PortRef> input_exported_from_;        // the port each was exported from
+  std::map<std::string, int> input_index_;                   // name -> index into input_names_
+  std::map<std::pair<int, int>, std::string> exported_as_;  // (system, input port) -> the input feeding it
+  /// Throws std::invalid_argument (from `method`) if `port` of system `system` is already exported or connected.
+  void CheckFreeToExport(const char* method, int system, const InputPortBase& port) const;
   std::vector<std::pair<std::string, Diagram::PortRef>> outputs_;
   bool built_ = false;
 };

@@ -399,9 +399,9 @@ double RungeKuttaIntegrator::Step(double& t, Eigen::VectorXd& x, double t_limit)
     const bool last = t_next >= t_limit - snap(h);
     // Time moves by the step the stages take: t + (t_next − t) is t_next wherever the difference is exact
     // (t ≥ t_next / 2, every step but a first one from near 0, where it is within a rounding of it).
-    // Where doubles are about h apart or more (t ≈ 1e13 s at 1 ms), grid times can round onto one another:
-    // such a step is t + h as it rounds, and the grid starts again after it.
-    const bool on_grid = last ? std::abs(t_limit - t_next) <= snap(h) : t_next > t;
+    // Where doubles are not far finer than h (1e-3 h apart: t ≈ 4e12 s at 1 ms), grid times round too far
+    // (steps of up to 2 h, or none): such a step is t + h as it rounds, and the grid starts again after it.
+    const bool on_grid = last ? std::abs(t_limit - t_next) <= snap(h) : std::abs((t_next - t) - h) <= 1e-3 * h;
     const double step = last ? remaining : on_grid ? t_next - t : RepresentableStep(t, h);
     Stages(t, x, step, x_new_);
     x.swap(x_new_);

@@ -322,31 +322,60 @@ bool LeafSystem::HasDirectFeedthrough(int input, int output) const {
 }
 
 void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
+  // The vector outputs `calc` (output i) computes, as they stand in the context.
+  const auto values = [&](int i, const OutputCalc& calc) {
+    std::vector<Eigen::VectorXd> out;
+    const int count = calc.kind == OutputCalc::Kind::kGroup ? calc.size : calc.kind == OutputCalc::Kind::kVector ? 1 : 0;
+    for (int k = i; k < i + count; ++k) {
+      out.push_back(static_cast<const Value<Eigen::VectorXd>&>(internal::ContextAccess::output_storage(context, k)).get());
+    }
+    return out;
+  };
+  // Computes output i afresh (a cache entry stamped with the context's version is stale after Invalidate);
+  // false if it threw.
+  const auto compute = [&](int i, const OutputCalc& calc) {
+    context.Invalidate();
+    try {
+      CalcOutputNow(context, i, calc);
+      return true;
+    } catch (...) {
+      return false;
+    }
+  };
   for (int i = 0; i < num_output_ports(); ++i) {
     const OutputCalc& calc = output_calcs_[i];
     const Dependencies& depends_on = output_dependencies_[i];
     if (!depends_on || calc.kind == OutputCalc::Kind::kStateSlice || calc.kind == OutputCalc::Kind::kGroupMember) {
       continue;
     }
-    std::vector<std::pair<int, const AbstractValue*>> withheld;
+    std::vector<int> others;  // vector inputs with a value that the output was declared not to depend on
     for (int p = 0; p < num_input_ports(); ++p) {
-      const AbstractValue*& source = internal::ContextAccess::input_source(context, p);
-      if (source == nullptr || std::find(depends_on->begin(), depends_on->end(), p) != depends_on->end()) continue;
-      withheld.push_back({p, source});
-      source = nullptr;
-    }
-    if (withheld.empty()) continue;
-    const InputPortBase* read = nullptr;
-    try {
-      CalcOutputNow(context, i, calc);
-    } catch (const std::logic_error& e) {
-      for (const auto& [p, source] : withheld) {
-        if (e.what() == internal::NoValueMessage(get_input_port(p))) read = &get_input_port(p);
+      if (get_input_port(p).get_kind() == PortKind::kVector && context.input_value(p) != nullptr &&
+          std::find(depends_on->begin(), depends_on->end(), p) == depends_on->end()) {
+        others.push_back(p);
       }
-    } catch (...) {
-      // Anything else is the evaluations' to report, with all inputs.
     }
-    for (const auto& [p, source] : withheld) internal::ContextAccess::input_source(context, p) = source;
+    if (others.empty()) continue;
+    // With every input as it is, then with one of the others changed (−2u − 1, a copy: the source is left
+    // alone); an output that comes out otherwise, or throws, read it. A pointer withheld instead was missed
+    // by a read behind HasValue and crashed a block that dereferenced input_value.
+    const bool computed = compute(i, calc);
+    const std::vector<Eigen::VectorXd> reference = values(i, calc);
+    const InputPortBase* read = nullptr;
+    for (int p : others) {
+      if (!computed) break;  // failing as it is: the evaluations report why, with every input
+      const AbstractValue*& source = internal::ContextAccess::input_source(context, p);
+      const AbstractValue* const original = source;
+      const Value<Eigen::VectorXd> changed(
+          (-2.0 * original->get_value<Eigen::VectorXd>().array() - 1.0).matrix().eval());
+      source = &changed;
+      const bool same = compute(i, calc) && values(i, calc) == reference;
+      source = original;
+      if (!same) {
+        read = &get_input_port(p);
+        break;
+      }
+    }
     internal::ContextAccess::output_stamp(context, i).version = ~0ul;
     context.Invalidate();
     if (read == nullptr) continue;

@@ -188,11 +188,13 @@ class LeafSystem : public System {
   int GetNumericParameterIndex(const std::string& name) const;
   /// Checks a context's parameters and values before a simulation; blocks override DoValidateContext.
   void ValidateContext(const Context& context) const { DoValidateContext(context); }
-  /// Computes each output declared to depend on some inputs only with the others withheld, and throws
-  /// std::logic_error naming the output and the input if it reads one of them: in a diagram such a read
-  /// gets a value from before the evaluation (the sweep need not have computed its source yet), with no
-  /// error. Reads that an output makes only in some states are not seen. The simulator runs it at
-  /// Initialize. The outputs it computed are left out of date.
+  /// Computes each output declared to depend on some inputs only, once as the context stands and once with
+  /// each other vector input changed (a copy of −2u − 1 in its place), and throws std::logic_error naming
+  /// the output and the input if the output comes out otherwise or throws: it reads an input it did not
+  /// declare, and in a diagram such a read gets a value from before the evaluation (the sweep need not have
+  /// computed its source yet), with no error. Not seen: reads made only in other states, reads that the
+  /// change does not show in the output, and typed (abstract) inputs. The simulator runs it at Initialize;
+  /// the outputs it computed are left out of date.
   void CheckOutputsReadOnlyTheirDependencies(Context& context) const;
   /// Checks a candidate value of numeric parameter `i`; throws std::invalid_argument naming it, and
   /// std::out_of_range naming the system for a parameter that does not exist.

@@ -621,10 +621,9 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     if (stop_requested_) return FinishAdvance(t);
   } else if (step_end_ != StepEnd::kDone || NextPeriodicEventTime() <= t) {
     // An earlier call threw while handling the events of a step's end: those left run now, in their order.
-    if (step_end_ == StepEnd::kDone) {
-      step_end_ = StepEnd::kPeriodic;
-      step_end_at_event_ = true;
-    }
+    if (step_end_ == StepEnd::kDone) step_end_ = StepEnd::kPeriodic;
+    // (A witness handler that threw left the events due at its crossing's time, if any, undecided.)
+    step_end_at_event_ = step_end_at_event_ || NextPeriodicEventTime() <= t;
     RunStepEndEvents(t);
     if (stop_requested_) return FinishAdvance(t);
   }
@@ -653,6 +652,10 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     t_reached_ = t;  // before anything below may throw: a later call resumes from here
     ++stats_.steps;
     if (!LeafSystem::AllFinite(x_.data(), x_.size())) CheckContinuousState();
+    // The step's end is pending from here: a witness handler that throws leaves its other events to the
+    // call that resumes (a logger's sample at the crossing, the monitor).
+    step_end_ = StepEnd::kPeriodic;
+    step_end_at_event_ = false;
     if (!witnesses_.empty()) {
       EvaluateWitnesses(&w_after_);
       bool any = false;
@@ -666,11 +669,9 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
       w_before_.swap(w_after_);
     }
     // At t_final too: an event time offset + k·period may round to just above a t_final it equals.
-    step_end_ = StepEnd::kPeriodic;
     step_end_at_event_ = t == t_limit;
     RunStepEndEvents(t);
     if (!witnesses_.empty()) EvaluateWitnesses(&w_before_);
-    if (monitor_) HandleStatus(monitor_(*context_), -1);
   }
   return FinishAdvance(t);
 }
@@ -685,7 +686,16 @@ void Simulator::RunStepEndEvents(double t) {
   }
   if (step_end_ == StepEnd::kPerStep) {
     RunPerStepEvents(&step_next_handler_);
-    step_end_ = StepEnd::kDone;
+    step_end_ = StepEnd::kMonitor;
+  }
+  if (step_end_ == StepEnd::kMonitor) {
+    if (!monitor_) {
+      step_end_ = StepEnd::kDone;
+      return;
+    }
+    const EventStatus status = monitor_(*context_);
+    step_end_ = StepEnd::kDone;  // it returned: not again, even if its status makes HandleStatus throw
+    HandleStatus(status, -1);
   }
 }
 

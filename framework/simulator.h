@@ -209,8 +209,8 @@ class Simulator {
   bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run
   /// The events of a step's end after its witness handlers, in their order: the periodic ones due then,
-  /// then the per-step ones.
-  enum class StepEnd { kDone, kPeriodic, kPerStep };
+  /// the per-step ones, the monitor of set_monitor.
+  enum class StepEnd { kDone, kPeriodic, kPerStep, kMonitor };
   StepEnd step_end_ = StepEnd::kDone;  ///< the phase left to run (kDone: none)
   std::size_t step_next_handler_ = 0;  ///< the next per-step handler to run
   bool step_end_at_event_ = false;     ///< the step ended on a periodic event time

@@ -41,11 +41,10 @@ void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context) {
       fmt::format("{} was given a context of {}", port.Describe(), internal::ContextOwner(port.get_system(), context)));
 }
 
-std::string internal::NoValueMessage(const InputPortBase& port) {
-  return fmt::format("{} has no value: connect it in a diagram or fix it in the context", port.Describe());
+void ThrowInputHasNoValue(const InputPortBase& port) {
+  throw std::logic_error(fmt::format("{} has no value: connect it in a diagram or fix it in the context",
+                                     port.Describe()));
 }
-
-void ThrowInputHasNoValue(const InputPortBase& port) { throw std::logic_error(internal::NoValueMessage(port)); }
 
 namespace internal {
 namespace {

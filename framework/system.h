@@ -133,10 +133,6 @@ class System {
 };
 
 [[noreturn]] void ThrowInputHasNoValue(const InputPortBase& port);
-namespace internal {
-/// The message of ThrowInputHasNoValue's std::logic_error for `port`.
-std::string NoValueMessage(const InputPortBase& port);
-}  // namespace internal
 /// Throws std::invalid_argument naming `port` and the system `context` belongs to.
 [[noreturn]] void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context);
 

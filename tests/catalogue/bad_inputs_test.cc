@@ -425,17 +425,37 @@ std::vector<ThrowRow> FrameworkRows() {
         b.ExportInput(s->get_input_port(0), "a");
         b.ExportInput(s->get_input_port(0), "b");
       }),
-      // A name exported twice feeds both ports (a fan-out), if they agree.
-      Throws<IA>("export_input_fanout_mismatch",
-                 {"ExportInput", "the diagram's input 'in' feeds input port 'u' of system 's1', which takes vector(1)",
+      Throws<IA>("export_input_duplicate_name", {"already has an input named 'in'", "use ConnectInput(\"in\", port)"}, [] {
+        DiagramBuilder b;
+        auto* s = b.AddNamedSystem("s1", std::make_unique<PassThrough>());
+        auto* s2 = b.AddNamedSystem("s2", std::make_unique<PassThrough>());
+        b.ExportInput(s->get_input_port(0), "in");
+        b.ExportInput(s2->get_input_port(0), "in");
+      }),
+      Throws<IA>("connect_input_size_mismatch",
+                 {"ConnectInput", "the diagram's input 'in' feeds input port 'u' of system 's1', which takes vector(1)",
                   "input port 'u' of system 's2' takes vector(2)", "one input feeds ports of one type and size"},
                  [] {
                    DiagramBuilder b;
                    auto* s = b.AddNamedSystem("s1", std::make_unique<PassThrough>(1));
                    auto* s2 = b.AddNamedSystem("s2", std::make_unique<PassThrough>(2));
                    b.ExportInput(s->get_input_port(0), "in");
-                   b.ExportInput(s2->get_input_port(0), "in");
+                   b.ConnectInput("in", s2->get_input_port(0));
                  }),
+      Throws<IA>("connect_input_unknown_name", {"ConnectInput: the diagram has no input named 'out' (its inputs: 'in')"},
+                 [] {
+                   DiagramBuilder b;
+                   auto* s = b.AddNamedSystem("s1", std::make_unique<PassThrough>());
+                   auto* s2 = b.AddNamedSystem("s2", std::make_unique<PassThrough>());
+                   b.ExportInput(s->get_input_port(0), "in");
+                   b.ConnectInput("out", s2->get_input_port(0));
+                 }),
+      Throws<IA>("connect_input_bad_index", {"ConnectInput: the diagram has 1 inputs; there is no input 1"}, [] {
+        DiagramBuilder b;
+        auto* s = b.AddNamedSystem("s1", std::make_unique<PassThrough>());
+        b.ExportInput(s->get_input_port(0), "in");
+        b.ConnectInput(1, s->get_input_port(0));
+      }),
       Throws<IA>("export_input_already_connected", {"ExportInput", "already connected to output port 'y' of system 'source'"},
                  [] {
                    DiagramBuilder b;
@@ -1770,7 +1790,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 330u) << "update the count when adding rows";
+  EXPECT_EQ(count, 333u) << "update the count when adding rows";
 }
 
 }  // namespace

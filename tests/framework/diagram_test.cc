@@ -325,15 +325,18 @@ TEST(DiagramBuilderTest, ExportedPortsAndFeedthrough) {
 }
 
 // One diagram input feeding two blocks (a controller and a monitor reading one signal) needed a pass-through
-// block: a second ExportInput under the name was refused (a user review). It is the same input, feeding
-// both, flat and nested, and its feedthrough is to both outputs.
-TEST(DiagramBuilderTest, AnInputExportedTwiceUnderOneNameFeedsBothPorts) {
+// block: an exported input fed one port (a user review). ConnectInput feeds another from it: the same
+// input, feeding both, flat and nested, and its feedthrough is to both outputs. (A second ExportInput under
+// the name stays refused: two ports' default names collide easily, and would merge silently.)
+TEST(DiagramBuilderTest, ConnectInputFeedsASecondPortFromAnExportedInput) {
   const auto make_inner = [] {
     DiagramBuilder inner;
     auto* twice = inner.AddNamedSystem("twice", std::make_unique<test::Scale>(1, 2.0));
     auto* thrice = inner.AddNamedSystem("thrice", std::make_unique<test::Scale>(1, 3.0));
     EXPECT_EQ(inner.ExportInput(twice->get_input_port(0), "x"), 0);
-    EXPECT_EQ(inner.ExportInput(thrice->get_input_port(0), "x"), 0);
+    EXPECT_THAT([&] { inner.ExportInput(thrice->get_input_port(0), "x"); },
+                ThrowsMessage<std::invalid_argument>(HasSubstr("use ConnectInput(\"x\", port)")));
+    inner.ConnectInput("x", thrice->get_input_port(0));
     inner.ExportOutput(twice->get_output_port(0), "2x");
     inner.ExportOutput(thrice->get_output_port(0), "3x");
     return inner.Build("inner");
@@ -368,11 +371,11 @@ TEST(DiagramBuilderTest, AnInputExportedTwiceUnderOneNameFeedsBothPorts) {
     DiagramBuilder both;
     auto* first = both.AddNamedSystem("first", std::make_unique<test::Oscillator>(1.0));
     auto* second = both.AddNamedSystem("second", std::make_unique<test::Oscillator>(2.0));
-    both.ExportInput(first->get_input_port(0), "force");
-    both.ExportInput(second->get_input_port(0), "force");
+    EXPECT_EQ(both.ExportInput(first->get_input_port(0), "force"), 0);
+    both.ConnectInput("force", second->get_input_port(0));
     if (with_required) {
       auto* gain = both.AddNamedSystem("gain", std::make_unique<test::Scale>(1, 1.0));
-      both.ExportInput(gain->get_input_port(0), "force");
+      both.ConnectInput(0, gain->get_input_port(0));  // by index
     }
     EXPECT_EQ(both.Build("forces")->get_input_port(0).is_optional(), !with_required);
   }

@@ -799,9 +799,21 @@ TEST(SimulatorTest, AResumedRunAfterAWitnessHandlerThrewStartsNoSegment) {
   EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
               ThrowsMessage<std::runtime_error>(HasSubstr("a transient fault")));
   EXPECT_NEAR(simulator.get_context().get_time(), 0.35, 1e-9);
+  std::vector<double> monitored;
+  simulator.set_monitor([&](const Context& c) {
+    monitored.push_back(c.get_time());
+    return EventStatus::Succeeded();
+  });
   simulator.AdvanceTo(1.0);
   EXPECT_EQ(watcher.Starts(), (std::vector<size_t>{0}));
   EXPECT_EQ(simulator.get_context().get_time(), 1.0);
+  // The crossing's step end is finished by the resumed call: its per-step sample and the monitor's call
+  // (they were skipped), once each. Steps of 0.1 then go on from the crossing.
+  const std::vector<double> expected{0, 0.1, 0.2, 0.3, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.0};
+  ASSERT_EQ(watcher.times.size(), expected.size());
+  for (size_t k = 0; k < expected.size(); ++k) EXPECT_NEAR(watcher.times[k], expected[k], 1e-9) << k;
+  ASSERT_EQ(monitored.size(), 8u);  // 0.35, then the 7 steps after it
+  EXPECT_NEAR(monitored[0], 0.35, 1e-9);
 }
 
 // A per-step handler that throws once: at a segment's start (`at_segment_start`) or at the first step end
@@ -1435,41 +1447,74 @@ TEST(SimulatorTest, UnfixedDiagramInputIsRefusedAtInitialize) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("input port 'command' of system 'plant' has no value")));
 }
 
-// y = u, its dependencies declared as given: none makes the output read its input undeclared.
+// y = u, its dependencies declared as given (none makes the output read its input undeclared), read as
+// `how` says: through EvalVectorInput, behind HasValue, through Context::input_value, or through a cache
+// entry stamped with the context's version, or rethrowing what the read throws as another type.
 class Echo final : public LeafSystem {
  public:
-  explicit Echo(std::vector<int> depends_on) {
-    DeclareVectorInputPort("u", 1);
+  enum class Read { kEval, kBehindHasValue, kRawPointer, kCached, kRethrown };
+  Echo(std::vector<int> depends_on, Read how) {
+    const auto& u = DeclareVectorInputPort("u", 1);
+    const int cache = DeclareCacheEntry(std::pair<unsigned long, double>{~0ul, 0.0});
     DeclareVectorOutputPort(
-        "y", 1, [this](const Context& c, Eigen::VectorXd* y) { *y = EvalVectorInput(c, 0); }, std::move(depends_on));
+        "y", 1,
+        [this, how, &u, cache](const Context& c, Eigen::VectorXd* y) {
+          switch (how) {
+            case Read::kEval: *y = EvalVectorInput(c, 0); return;
+            case Read::kBehindHasValue: (*y)[0] = u.HasValue(c) ? EvalVectorInput(c, 0)[0] : 0.0; return;
+            case Read::kRawPointer: *y = c.input_value(0)->get_value<Eigen::VectorXd>(); return;
+            case Read::kCached: {
+              auto& [version, value] = c.get_cache_entry<std::pair<unsigned long, double>>(cache);
+              if (version != c.version()) {
+                value = EvalVectorInput(c, 0)[0];
+                version = c.version();
+              }
+              (*y)[0] = value;
+              return;
+            }
+            case Read::kRethrown:
+              try {
+                *y = EvalVectorInput(c, 0);
+              } catch (const std::logic_error& e) {
+                throw std::runtime_error(e.what());
+              }
+              return;
+          }
+        },
+        std::move(depends_on));
   }
 };
 
 // An output declared not to depend on an input it reads ran without a word, reading stale values: the
 // sweep that feeds the integrator left the clock out (nothing declared needed it), and ∫ t dt came out
 // 0 instead of 0.5 (a user review, with a cosine: 0.5000 against 0.5403). Refused at Initialize, naming
-// the output and the input.
+// the output and the input, however the block reads it (a first check, withholding the input, missed the
+// reads behind HasValue, through a cache or rethrown, and crashed the one through input_value).
 TEST(SimulatorTest, AnOutputReadingAnInputItDidNotDeclareIsRefused) {
-  for (const bool declared : {true, false}) {
-    SCOPED_TRACE(declared);
-    DiagramBuilder builder;
-    auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
-    auto* echo = builder.AddNamedSystem("echo", std::make_unique<Echo>(declared ? std::vector<int>{0} : std::vector<int>{}));
-    auto* integral = builder.AddNamedSystem("integral", std::make_unique<test::Accumulate>(1));
-    builder.Connect(clock->get_output_port(0), echo->get_input_port(0));
-    builder.Connect(echo->get_output_port(0), integral->get_input_port(0));
-    auto diagram = builder.Build();
-    Simulator simulator(*diagram);
-    if (declared) {
-      simulator.AdvanceTo(1.0);
-      EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.5, 1e-12);
-      continue;
+  using Read = Echo::Read;
+  for (const Read how : {Read::kEval, Read::kBehindHasValue, Read::kRawPointer, Read::kCached, Read::kRethrown}) {
+    for (const bool declared : {true, false}) {
+      SCOPED_TRACE(::testing::Message() << "read " << static_cast<int>(how) << ", declared " << declared);
+      DiagramBuilder builder;
+      auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+      auto* echo = builder.AddNamedSystem(
+          "echo", std::make_unique<Echo>(declared ? std::vector<int>{0} : std::vector<int>{}, how));
+      auto* integral = builder.AddNamedSystem("integral", std::make_unique<test::Accumulate>(1));
+      builder.Connect(clock->get_output_port(0), echo->get_input_port(0));
+      builder.Connect(echo->get_output_port(0), integral->get_input_port(0));
+      auto diagram = builder.Build();
+      Simulator simulator(*diagram);
+      if (declared) {
+        simulator.AdvanceTo(1.0);
+        EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.5, 1e-12);
+        continue;
+      }
+      EXPECT_THAT([&] { simulator.Initialize(); },
+                  ThrowsMessage<std::logic_error>(AllOf(
+                      HasSubstr("system 'echo': output 'y' reads input 'u', which it was declared not to depend on "
+                                "(its dependencies: none)"),
+                      HasSubstr("Declare it among the output's dependencies"))));
     }
-    EXPECT_THAT([&] { simulator.Initialize(); },
-                ThrowsMessage<std::logic_error>(AllOf(
-                    HasSubstr("system 'echo': output 'y' reads input 'u', which it was declared not to depend on (its "
-                              "dependencies: none)"),
-                    HasSubstr("Declare it among the output's dependencies"))));
   }
 }
 
