@@ -54,6 +54,12 @@ struct SimulatorStatus {
 /// (an impact, a reset map): the run goes on from what it wrote, at the same time, with the integrator's
 /// carried derivative dropped; later handlers of the same time and the witnesses see the new state.
 ///
+/// After a throw, the next AdvanceTo goes on from where the events of that time stopped: each handler that
+/// returned (even with a failed status) does not run again, and the one that threw does, from the start: a
+/// handler that wrote its state and then threw writes it again (make such a write idempotent, or undo it
+/// before throwing). Several witness handlers of one crossing are the exception: those after one that threw
+/// do not run.
+///
 /// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, a derivative,
 /// the continuous state (checked after every step) or a discrete state, a handler that failed, an
 /// integrator that cannot meet its tolerance. A block's own exception of a standard type (std::runtime_error,
