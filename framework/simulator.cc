@@ -27,13 +27,11 @@ class SegmentStart {
   Context& root_;
 };
 
-}  // namespace
-
-namespace {
 const System& Require(const std::unique_ptr<const System>& system) {
   if (!system) throw std::invalid_argument("Simulator: the system is null");
   return *system;
 }
+
 }  // namespace
 
 Simulator::Simulator(std::unique_ptr<const System> system, std::unique_ptr<Context> context)
