@@ -20,17 +20,17 @@ Diagram::Diagram(std::string name, std::vector<std::unique_ptr<System>>& systems
   for (auto& system : systems_) system->parent_ = this;
   try {
     set_name(std::move(name));
-    // A name exported more than once is one input feeding each of its ports (DiagramBuilder::ExportInput
+    // A name given more than once is one input feeding each of its ports (DiagramBuilder::ConnectInput
     // checked that they agree), optional only if all of them are.
     std::vector<std::string> names;
+    std::map<std::string, size_t> index;
     for (auto& [port_name, ref] : inputs) {
-      const auto found = std::find(names.begin(), names.end(), port_name);
-      if (found == names.end()) {
+      const auto [found, added] = index.emplace(port_name, names.size());
+      if (added) {
         names.push_back(port_name);
-        input_exports_.push_back({ref});
-      } else {
-        input_exports_[static_cast<size_t>(found - names.begin())].push_back(ref);
+        input_exports_.emplace_back();
       }
+      input_exports_[found->second].push_back(ref);
     }
     for (size_t j = 0; j < names.size(); ++j) {
       const InputPortBase* like = &systems_[input_exports_[j][0].system]->get_input_port(input_exports_[j][0].port);
@@ -95,7 +95,9 @@ void Diagram::Flatten() {
   for (const auto& [out, in] : connections_) connected.emplace(std::make_pair(in.system, in.port), out);
   std::map<std::pair<int, int>, int> exported;
   for (size_t j = 0; j < input_exports_.size(); ++j) {
-    for (const PortRef& ref : input_exports_[j]) exported.emplace(std::make_pair(ref.system, ref.port), static_cast<int>(j));
+    for (const PortRef& ref : input_exports_[j]) {
+      exported.emplace(std::make_pair(ref.system, ref.port), static_cast<int>(j));
+    }
   }
   auto source_of_subsystem_input = [&](int k, int port) -> Source {
     if (const auto found = connected.find({k, port}); found != connected.end()) {

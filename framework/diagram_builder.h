@@ -77,6 +77,8 @@ class DiagramBuilder {
   void ConnectImpl(const OutputPortBase& source, const InputPortBase& destination);
   int IndexOf(const System& system, const PortBase& port, const char* what) const;
   void CheckNotBuilt() const;
+  /// Throws std::invalid_argument (from `method`) if `port` of system `system` is already exported or connected.
+  void CheckFreeToExport(const char* method, int system, const InputPortBase& port) const;
 
   std::vector<std::unique_ptr<System>> systems_;
   // Lookups that kept Build near-linear: scanning systems_ and connections_ for each Connect made a chain of
@@ -89,8 +91,6 @@ class DiagramBuilder {
   std::vector<Diagram::PortRef> input_exported_from_;        // the port each was exported from
   std::map<std::string, int> input_index_;                   // name -> index into input_names_
   std::map<std::pair<int, int>, std::string> exported_as_;  // (system, input port) -> the input feeding it
-  /// Throws std::invalid_argument (from `method`) if `port` of system `system` is already exported or connected.
-  void CheckFreeToExport(const char* method, int system, const InputPortBase& port) const;
   std::vector<std::pair<std::string, Diagram::PortRef>> outputs_;
   bool built_ = false;
 };

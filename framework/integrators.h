@@ -53,9 +53,10 @@ class RungeKuttaIntegrator {
   void Initialize(int n, DerivativeFunction f, double* stage_storage = nullptr);
   /// Takes one accepted step from (t, x), ending exactly at t_limit if it would reach it. Updates t and x;
   /// returns the step taken. A fixed-step method's steps end on the grid origin + j·h (each time rounded
-  /// once, not t += h), from the t where the last step did not end on it (a new grid starts there). Throws std::runtime_error (with t and the step) if error control needs a
-  /// step below min_step, std::logic_error if t_limit is not after t, and std::invalid_argument if x is
-  /// not of the initialized size or is the stage storage given to Initialize.
+  /// once, not t += h), from the t where the last step did not end on it (a new grid starts there).
+  /// Throws std::runtime_error (with t and the step) if error control needs a step below min_step,
+  /// std::logic_error if t_limit is not after t, and std::invalid_argument if x is not of the initialized
+  /// size or is the stage storage given to Initialize.
   double Step(double& t, Eigen::VectorXd& x, double t_limit);
   /// One step of exactly h from (t, x) into x_out (another vector than x, both of the initialized size, x
   /// not the stage storage: std::invalid_argument otherwise), without error control.

@@ -359,28 +359,32 @@ void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
     // With every input as it is, then with one of the others changed (−2u − 1, a copy: the source is left
     // alone); an output that comes out otherwise, or throws, read it. A pointer withheld instead was missed
     // by a read behind HasValue and crashed a block that dereferenced input_value.
-    const bool computed = compute(i, calc);
-    const std::vector<Eigen::VectorXd> reference = values(i, calc);
     const InputPortBase* read = nullptr;
-    for (int p : others) {
-      if (!computed) break;  // failing as it is: the evaluations report why, with every input
-      const AbstractValue*& source = internal::ContextAccess::input_source(context, p);
-      const AbstractValue* const original = source;
-      const Value<Eigen::VectorXd> changed(
-          (-2.0 * original->get_value<Eigen::VectorXd>().array() - 1.0).matrix().eval());
-      source = &changed;
-      const bool same = compute(i, calc) && values(i, calc) == reference;
-      source = original;
-      if (!same) {
-        read = &get_input_port(p);
-        break;
+    // Failing as it is, the output is left to the evaluations, which say why with every input.
+    if (compute(i, calc)) {
+      const std::vector<Eigen::VectorXd> reference = values(i, calc);
+      for (int p : others) {
+        const AbstractValue*& source = internal::ContextAccess::input_source(context, p);
+        const AbstractValue* const original = source;
+        const Value<Eigen::VectorXd> changed(
+            (-2.0 * original->get_value<Eigen::VectorXd>().array() - 1.0).matrix().eval());
+        source = &changed;
+        const bool same = compute(i, calc) && values(i, calc) == reference;
+        source = original;
+        if (!same) {
+          read = &get_input_port(p);
+          break;
+        }
       }
     }
-    internal::ContextAccess::output_stamp(context, i).version = ~0ul;
+    // What the trials computed (outputs, their reuse stamps, cache entries stamped with version()) is stale
+    // from here: the run evaluates everything again.
     context.Invalidate();
     if (read == nullptr) continue;
     std::string declared;
-    for (int p : *depends_on) declared += fmt::format("{}'{}'", declared.empty() ? "" : ", ", get_input_port(p).get_name());
+    for (int p : *depends_on) {
+      declared += fmt::format("{}'{}'", declared.empty() ? "" : ", ", get_input_port(p).get_name());
+    }
     throw std::logic_error(fmt::format(
         "system '{}': output '{}' reads input '{}', which it was declared not to depend on (its dependencies: {}); "
         "in a diagram it would read a value from before the evaluation, silently. Declare it among the output's "

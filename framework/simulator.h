@@ -90,7 +90,8 @@ class Simulator {
   /// Witness crossings are located to within this many seconds (default 1e-10): the step ends at the
   /// crossing or after it, by at most this much (or the spacing of doubles at that time, where larger:
   /// 1.5e-8 s at t ~ 1e8 s), and on a smooth witness usually by about a thousandth of it (secant trials,
-  /// with bisection as a fallback: never more than twice bisection's trials). Throws std::invalid_argument for a value that is not positive.
+  /// with bisection as a fallback: never more than twice bisection's trials). Throws
+  /// std::invalid_argument for a value that is not positive.
   void set_witness_time_tolerance(double tolerance);
 
   /// Turns witness localization off (steps then ignore witness functions) or back on (the default).
@@ -214,13 +215,13 @@ class Simulator {
   SimulatorStatus pending_stop_;
   bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run
+  std::size_t segment_start_next_ = 0;    ///< the next segment-start handler to run
   /// The events of a step's end after its witness handlers, in their order: the periodic ones due then,
   /// the per-step ones, the monitor of set_monitor.
   enum class StepEnd { kDone, kPeriodic, kPerStep, kMonitor };
   StepEnd step_end_ = StepEnd::kDone;  ///< the phase left to run (kDone: none)
   std::size_t step_next_handler_ = 0;  ///< the next per-step handler to run
   bool step_end_at_event_ = false;     ///< the step ended on a periodic event time
-  std::size_t segment_start_next_ = 0;    ///< the next segment-start handler to run
   bool stop_requested_ = false;
   std::function<EventStatus(const Context&)> monitor_;
 };

@@ -198,17 +198,16 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
   const auto x = c.get_continuous_state();
   // Computing v at this very context left the same terms in the cache; otherwise compute them into it.
   // (alpha and θ̂ are read only then: the diagram's sweep computed v first.)
+  const auto K1 = S::template View<N, N>(EvalNumericParameter(c, K1_).data(), n_, n_);
   auto& terms = c.get_cache_entry<TrackingTerms<N, M>>(terms_);
   if (terms.version != c.version()) {
     const double alpha = EvalNumericParameter(c, alpha_)[0];
-    const auto K1 = S::template View<N, N>(EvalNumericParameter(c, K1_).data(), n_, n_);
     const typename S::VecM theta_hat = internal::Segment<M>(x, theta_hat_offset(), m_);
     terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                   theta_hat);
     terms.version = c.version();
   }
   const double kappa = EvalNumericParameter(c, kappa_)[0];
-  const auto K1 = S::template View<N, N>(EvalNumericParameter(c, K1_).data(), n_, n_);
   const auto Gamma = S::template View<M, M>(EvalNumericParameter(c, Gamma_).data(), m_, m_);
   const auto Gamma_d = S::template View<N, N>(EvalNumericParameter(c, Gamma_d_).data(), n_, n_);
   const auto Gamma_2 = S::template View<N, N>(EvalNumericParameter(c, Gamma_2_).data(), n_, n_);
