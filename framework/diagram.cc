@@ -247,7 +247,7 @@ void Diagram::ComputeEvaluationOrder() {
       const int leader = leaves_[l].system->GetOutputGroupLeader(o);
       if (planned[first_node[l] + leader]) continue;
       planned[first_node[l] + leader] = 1;
-      plan->push_back({leaves_[l].system, l, leader});
+      plan->push_back({leaves_[l].system, leaves_[l].system->GetOutputRunner(leader), l, leader});
     }
   };
   make_plan(order_, &order_plan_);
@@ -403,7 +403,7 @@ void Diagram::EvalAllOutputs(const Context& context) const {
                                        GetDescription()));
   }
   const auto& leaf_contexts = context.leaf_contexts();
-  for (const OutputStep& step : order_plan_) step.system->CalcOutputInPlace(*leaf_contexts[step.leaf], step.port);
+  for (const OutputStep& step : order_plan_) step.run(*step.system, *leaf_contexts[step.leaf], step.port);
   context.set_outputs_current(true);
 }
 
@@ -430,7 +430,7 @@ void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::
   }
   const auto& leaf_contexts = context.leaf_contexts();
   if (!context.outputs_current()) {
-    for (const OutputStep& step : derivative_plan_) step.system->CalcOutputInPlace(*leaf_contexts[step.leaf], step.port);
+    for (const OutputStep& step : derivative_plan_) step.run(*step.system, *leaf_contexts[step.leaf], step.port);
   }
   for (const StateStep& step : state_plan_) {
     step.system->CalcLeafTimeDerivativesUnchecked(*leaf_contexts[step.leaf], derivatives.segment(step.offset, step.size));

@@ -112,6 +112,7 @@ class Diagram final : public System {
   // The same orders resolved for the hot loops: no index chasing through leaves_ per output.
   struct OutputStep {
     const LeafSystem* system;
+    LeafSystem::OutputRunner run;  // system->GetOutputRunner(port)
     int leaf;
     int port;
   };

@@ -34,6 +34,7 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::AddVectorOutput(std::string name,
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
   record.kind = OutputCalc::Kind::kVector;
+  if (record.run == nullptr) record.run = &RunFunction;  // else a member function's RunMember<S>
   record.declared_size = size;
   output_calcs_.push_back(std::move(record));
   output_dependencies_.push_back(std::move(depends_on));
@@ -84,16 +85,43 @@ std::vector<const OutputPort<Eigen::VectorXd>*> LeafSystem::DeclareVectorOutputG
     record.declared_size = size;
     if (result.size() == 1) {
       record.kind = OutputCalc::Kind::kGroup;
+      record.run = &RunGroup;
       record.size = static_cast<int>(ports.size());
       record.group = std::move(calc);
     } else {
       record.kind = OutputCalc::Kind::kGroupMember;
+      record.run = &RunGroupMember;
       record.first = leader;
     }
     output_calcs_.push_back(std::move(record));
     output_dependencies_.push_back(depends_on);
   }
   return result;
+}
+
+void LeafSystem::RunFunction(const LeafSystem& self, const Context& context, int i) {
+  Eigen::VectorXd& y = VectorStorage(context, i);
+  self.output_calcs_[i].vector(context, &y);
+  self.CheckVectorOutputValue(context, i, y);
+}
+
+void LeafSystem::RunStateSlice(const LeafSystem& self, const Context& context, int i) {
+  const OutputCalc& calc = self.output_calcs_[i];
+  if (!CopyFinite(context.get_continuous_state().data() + calc.first, calc.size, VectorStorage(context, i).data())) {
+    self.ThrowBadOutput(context, i);
+  }
+}
+
+void LeafSystem::RunGroup(const LeafSystem& self, const Context& context, int i) {
+  self.CalcOutputGroup(context, i, self.output_calcs_[i]);
+}
+
+void LeafSystem::RunGroupMember(const LeafSystem& self, const Context& context, int i) {
+  self.CalcOutputInPlace(context, self.output_calcs_[i].first);
+}
+
+void LeafSystem::RunAbstract(const LeafSystem& self, const Context& context, int i) {
+  self.output_calcs_[i].abstract(context);
 }
 
 void LeafSystem::CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const {
@@ -144,6 +172,7 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::DeclareStateOutputPort(std::strin
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
   OutputCalc record;
   record.kind = OutputCalc::Kind::kStateSlice;
+  record.run = &RunStateSlice;
   record.first = first;
   record.size = size;
   record.declared_size = size;
@@ -336,7 +365,7 @@ void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
   const auto compute = [&](int i, const OutputCalc& calc) {
     context.Invalidate();
     try {
-      CalcOutputNow(context, i, calc);
+      calc.run(*this, context, i);
       return true;
     } catch (...) {
       return false;

@@ -44,21 +44,18 @@ class LeafSystem : public System {
   void CalcOutputInPlace(const Context& context, int i) const {
     const OutputCalc& calc = output_calcs_[i];
     if (calc.independent_of_state) {
-      // Reused while the time and everything but the continuous state are unchanged: the stamp is cleared
-      // first, so that a computation that throws leaves no stale value to reuse.
-      auto& stamp = internal::ContextAccess::output_stamp(context, i);
-      const unsigned long version = context.non_continuous_version();
-      std::uint64_t time_bits;
-      const double t = context.get_time();
-      std::memcpy(&time_bits, &t, sizeof time_bits);
-      if (stamp.version == version && stamp.time_bits == time_bits) return;
-      stamp.version = ~0ul;
-      CalcOutputNow(context, i, calc);
-      stamp.version = version;
-      stamp.time_bits = time_bits;
-      return;
+      RunReused(*this, context, i);
+    } else {
+      calc.run(*this, context, i);
     }
-    CalcOutputNow(context, i, calc);
+  }
+  /// How a diagram's sweep computes output `i`: CalcOutputInPlace with the choices it makes per call (the
+  /// output's kind, whether it is reused at an unchanged time) made once, so that a step of a sweep is one
+  /// call through this pointer.
+  using OutputRunner = void (*)(const LeafSystem& system, const Context& context, int i);
+  OutputRunner GetOutputRunner(int i) const {
+    get_output_port(i);
+    return output_calcs_[i].independent_of_state ? &RunReused : output_calcs_[i].run;
   }
   /// True for an output declared so (see DeclareOutputIndependentOfContinuousState), or a member of such
   /// a group.
@@ -69,37 +66,42 @@ class LeafSystem : public System {
 
  private:
   struct OutputCalc;
-  void CalcOutputNow(const Context& context, int i, const OutputCalc& calc) const {
-    auto& storage = internal::ContextAccess::output_storage(context, i);
-    switch (calc.kind) {
-      case OutputCalc::Kind::kAbstract:
-        calc.abstract(context);
-        return;
-      case OutputCalc::Kind::kVector: {
-        auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
-        if (calc.member_thunk != nullptr) {
-          calc.member_thunk(this, calc.member, context, &y);
-        } else {
-          calc.vector(context, &y);
-        }
-        if (y.size() != calc.declared_size || !AllFinite(y.data(), y.size())) ThrowBadOutput(context, i);
-        return;
-      }
-      case OutputCalc::Kind::kStateSlice: {
-        auto& y = static_cast<Value<Eigen::VectorXd>&>(storage).get_mutable();
-        if (!CopyFinite(context.get_continuous_state().data() + calc.first, calc.size, y.data())) {
-          ThrowBadOutput(context, i);
-        }
-        return;
-      }
-      case OutputCalc::Kind::kGroup:
-        CalcOutputGroup(context, i, calc);
-        return;
-      case OutputCalc::Kind::kGroupMember:
-        CalcOutputInPlace(context, calc.first);
-        return;
-    }
+  // The runners, one per kind of output (OutputCalc::run), each computing output i into its storage in the
+  // context and checking it.
+  static void RunReused(const LeafSystem& self, const Context& context, int i) {
+    // Reused while the time and everything but the continuous state are unchanged: the stamp is cleared
+    // first, so that a computation that throws leaves no stale value to reuse.
+    auto& stamp = internal::ContextAccess::output_stamp(context, i);
+    const unsigned long version = context.non_continuous_version();
+    std::uint64_t time_bits;
+    const double t = context.get_time();
+    std::memcpy(&time_bits, &t, sizeof time_bits);
+    if (stamp.version == version && stamp.time_bits == time_bits) return;
+    stamp.version = ~0ul;
+    self.output_calcs_[i].run(self, context, i);
+    stamp.version = version;
+    stamp.time_bits = time_bits;
   }
+  static Eigen::VectorXd& VectorStorage(const Context& context, int i) {
+    return static_cast<Value<Eigen::VectorXd>&>(internal::ContextAccess::output_storage(context, i)).get_mutable();
+  }
+  // A vector output's check: its declared size (its function may have resized it) and finite entries.
+  void CheckVectorOutputValue(const Context& context, int i, const Eigen::VectorXd& y) const {
+    if (y.size() != output_calcs_[i].declared_size || !AllFinite(y.data(), y.size())) ThrowBadOutput(context, i);
+  }
+  template <class S>
+  static void RunMember(const LeafSystem& self, const Context& context, int i) {
+    void (S::*calc)(const Context&, Eigen::VectorXd*) const;
+    std::memcpy(&calc, self.output_calcs_[i].member, sizeof calc);
+    Eigen::VectorXd& y = VectorStorage(context, i);
+    (static_cast<const S&>(self).*calc)(context, &y);
+    self.CheckVectorOutputValue(context, i, y);
+  }
+  static void RunFunction(const LeafSystem& self, const Context& context, int i);
+  static void RunStateSlice(const LeafSystem& self, const Context& context, int i);
+  static void RunGroup(const LeafSystem& self, const Context& context, int i);
+  static void RunGroupMember(const LeafSystem& self, const Context& context, int i);
+  static void RunAbstract(const LeafSystem& self, const Context& context, int i);
 
  public:
   /// The output that computes output `i`: the first port of its group (see DeclareVectorOutputGroup), or
@@ -220,12 +222,12 @@ class LeafSystem : public System {
     static_assert(std::is_base_of_v<LeafSystem, S>, "calc must be a member function of this block's class");
     RequireFunction(calc != nullptr, "output port '" + name + "'");
     CheckVectorOutput(name, size, depends_on);
-    // Called through a plain function pointer and the member pointer's bytes, not through a std::function
-    // of a lambda (whose captures did not fit std::function's buffer: one more pointer to chase per call).
+    // Called by RunMember<S> with the member pointer's bytes, not through a std::function of a lambda
+    // (whose captures did not fit std::function's buffer: one more pointer to chase per call).
     OutputCalc record;
     static_assert(sizeof calc <= sizeof record.member, "a pointer to member function larger than expected");
     std::memcpy(record.member, &calc, sizeof calc);
-    record.member_thunk = &CallMember<S>;
+    record.run = &RunMember<S>;
     return AddVectorOutput(std::move(name), size, std::move(record), std::move(depends_on));
   }
   /// Vector outputs computed together by one function (e.g. a trajectory and its derivatives), named and
@@ -262,6 +264,7 @@ class LeafSystem : public System {
     output_models_.push_back(std::make_unique<Value<T>>(std::move(model)));
     OutputCalc record;
     record.kind = OutputCalc::Kind::kAbstract;
+    record.run = &RunAbstract;
     record.abstract = [calc = std::move(calc), index](const Context& c) {
       calc(c, &internal::ContextAccess::output_storage(c, index).template get_mutable_value<T>());
     };
@@ -368,12 +371,6 @@ class LeafSystem : public System {
   const OutputPort<Eigen::VectorXd>& AddVectorOutput(std::string name, int size, OutputCalc record,
                                                      Dependencies depends_on);
 
-  template <class S>
-  static void CallMember(const LeafSystem* self, const unsigned char* member, const Context& c, Eigen::VectorXd* y) {
-    void (S::*calc)(const Context&, Eigen::VectorXd*) const;
-    std::memcpy(&calc, member, sizeof calc);
-    (static_cast<const S*>(self)->*calc)(c, y);
-  }
   // How output i is computed: one record per output, so that a sweep touches one array (declared above).
   void CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const;
 #if defined(__SSE2__)
@@ -392,9 +389,8 @@ class LeafSystem : public System {
     bool independent_of_state = false;                // reused at an unchanged time (a group's leader only)
     VectorGroupCalc group;                            // kGroup
     VectorCalc vector;                                // kVector declared with a function object
-    // kVector declared with a member function of class S: CallMember<S>, and the member pointer's bytes.
-    void (*member_thunk)(const LeafSystem*, const unsigned char*, const Context&, Eigen::VectorXd*) = nullptr;
-    unsigned char member[2 * sizeof(void*)] = {};
+    OutputRunner run = nullptr;                       // every kind: RunMember<S>, RunFunction, RunStateSlice, …
+    unsigned char member[2 * sizeof(void*)] = {};      // kVector declared with a member function: its bytes
     std::function<void(const Context&)> abstract;     // kAbstract
   };
   std::vector<OutputCalc> output_calcs_;
