@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -148,6 +150,8 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   loop.monitor_q = monitor("q", q, s.design.beta1, true);
   loop.monitor_qdot = monitor("qdot", qdot, s.design.beta2, true);
   loop.monitor_tau = monitor("tau", *tau, s.design.tau_max, false);
+  // No bound on e: it records ‖e‖'s RMS at every step (the logs' samples made it depend on --log-period).
+  loop.monitor_e = monitor("e", *e, std::numeric_limits<double>::infinity(), true);
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) {
     const models::JointLimits limits = simbody->model().joint_limits();
     auto range = [&](const char* name, const OutputPortBase& port, const Eigen::VectorXd& lower,
@@ -267,39 +271,35 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
     for (const auto& name : logger->column_names()) result.columns.push_back(name);
     samples = samples < 0 ? log.num_samples() : std::min(samples, log.num_samples());
   }
-  // ‖e‖² at the logged samples, then at the end of a completed run if no sample fell there.
-  std::vector<std::pair<double, double>> e2;
+  // ‖e‖² at the last logged sample, then at the end of a completed run if no sample fell there.
+  std::optional<std::pair<double, double>> final_e2;
   for (int k = 0; k < samples; ++k) {
     std::vector<double> row{logs[0]->times[k]};
     for (const systems::VectorLog* log : logs) {
       for (int i = 0; i < log->size; ++i) row.push_back(log->values[static_cast<size_t>(k) * log->size + i]);
     }
-    e2.emplace_back(row[0], row[e_column] * row[e_column] + row[e_column + 1] * row[e_column + 1]);
+    final_e2.emplace(row[0], row[e_column] * row[e_column] + row[e_column + 1] * row[e_column + 1]);
     result.rows.push_back(std::move(row));
   }
   // The final ‖e‖ is at end_time, as θ̂ is, also when the loggers' last sample is earlier (a horizon or a
   // failure off the logging grid): a failed run's context is at its last accepted step, whose outputs can
   // be computed; where they cannot, the last sample's stands. A run refused at its start logged nothing and
   // has no tracking to report.
-  const bool logged = !e2.empty();
-  if ((result.completed || logged) && (!logged || e2.back().first < result.end_time)) {
+  const bool logged = final_e2.has_value();
+  if ((result.completed || logged) && (!logged || final_e2->first < result.end_time)) {
     try {
       diagram.EvalAllOutputs(context);
       const Eigen::VectorXd& e = e_logger->get_input_port().Eval(diagram.GetSubsystemContext(*e_logger, context));
-      e2.emplace_back(result.end_time, e.squaredNorm());
+      final_e2.emplace(result.end_time, e.squaredNorm());
     } catch (const std::exception&) {
       if (result.completed) throw;
     }
   }
-  // The RMS weighs each sample by the time it covers (trapezoids), so that uneven samples (one per step of
-  // an adaptive integrator) are not over-counted.
-  if (!e2.empty()) {
-    result.final_norm_e = std::sqrt(e2.back().second);
-    result.final_e_time = e2.back().first;
-    double integral = 0;
-    for (size_t k = 1; k < e2.size(); ++k) integral += 0.5 * (e2[k].second + e2[k - 1].second) * (e2[k].first - e2[k - 1].first);
-    const double span = e2.back().first - e2.front().first;
-    result.rms_norm_e = span > 0 ? std::sqrt(integral / span) : std::sqrt(e2.front().second);
+  // The RMS is the monitor's, over every accepted step (trapezoids), not over the logged samples.
+  if (final_e2) {
+    result.final_norm_e = std::sqrt(final_e2->second);
+    result.final_e_time = final_e2->first;
+    result.rms_norm_e = loop.monitor_e->GetRecord(diagram.GetSubsystemContext(*loop.monitor_e, context)).rms_norm();
     result.has_tracking = true;
   }
   return result;

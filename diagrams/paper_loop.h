@@ -43,6 +43,7 @@ struct PaperLoop {
   const systems::NormMonitor* monitor_q = nullptr;
   const systems::NormMonitor* monitor_qdot = nullptr;
   const systems::NormMonitor* monitor_tau = nullptr;
+  const systems::NormMonitor* monitor_e = nullptr;  ///< bound +inf: ‖e‖'s RMS over every step
   /// The URDF's position, velocity and effort limits on q, q̇, τ; null without a Simbody plant.
   const systems::RangeMonitor* limits_q = nullptr;
   const systems::RangeMonitor* limits_qdot = nullptr;
@@ -86,7 +87,8 @@ struct RunResult {
   /// the monitors then saw too: the simulator leaves the context, and end_time, at the last accepted step.
   bool breach_at_stage() const { return barrier_breach && barrier_breach->time != end_time; }
   /// ‖e‖ at end_time (at final_e_time: a failed run's at its last logged sample if its outputs at end_time
-  /// cannot be computed) and its RMS over time; set when has_tracking.
+  /// cannot be computed) and its RMS over time (sqrt of ∫‖e‖² dt / time by trapezoids over every accepted
+  /// step, not over the logged samples); set when has_tracking.
   double final_norm_e = 0, rms_norm_e = 0;
   double final_e_time = 0;  ///< s: when final_norm_e holds (end_time unless its outputs could not be computed)
   bool has_tracking = false;  ///< false when nothing was logged (a run refused at its start)

@@ -1,6 +1,7 @@
 #include "systems/norm_monitor.h"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -18,6 +19,11 @@ NormMonitor::NormMonitor(int n, double bound, bool strict, bool stop_on_violatio
   DeclarePerStepPublishEvent([this](Context& c) { return Observe(c); });
 }
 
+double NormRecord::rms_norm() const {
+  if (samples == 0) return std::numeric_limits<double>::quiet_NaN();
+  return observed_time > 0 ? std::sqrt(squared_norm_integral / observed_time) : std::sqrt(last_squared_norm);
+}
+
 const NormRecord& NormMonitor::GetRecord(const Context& context) const {
   RequireOwnContext(context, "NormMonitor", "GetRecord");
   return context.get_abstract_state<NormRecord>(0);
@@ -31,7 +37,13 @@ void NormMonitor::ClearRecord(Context& context) const {
 EventStatus NormMonitor::Observe(Context& context) const {
   auto& record = context.get_mutable_abstract_state<NormRecord>(0);
   const double t = context.get_time();
-  const double norm = EvalInput(context, *u_).norm();
+  const double squared_norm = EvalInput(context, *u_).squaredNorm();
+  const double norm = std::sqrt(squared_norm);  // as Eigen's norm(): the same bits
+  if (record.samples > 0 && !context.is_segment_start() && t > record.last_time) {
+    record.squared_norm_integral += 0.5 * (record.last_squared_norm + squared_norm) * (t - record.last_time);
+    record.observed_time += t - record.last_time;
+  }
+  record.last_squared_norm = squared_norm;
   const bool violated = strict_ ? !(norm < bound_) : !(norm <= bound_);
   if (record.samples == 0 || norm > record.max_norm) {
     record.max_norm = norm;

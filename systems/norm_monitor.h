@@ -15,10 +15,18 @@ namespace kappa::systems {
 struct NormRecord : MonitorTally {
   double max_norm = 0;            ///< largest ‖u‖ seen
   double time_of_max = 0;         ///< s
+  /// ∫‖u‖² dt over the time between samples, by trapezoids (exact for a ‖u‖² linear between steps), and
+  /// that time: what passes across a segment's start (the clock or the state moved) is not counted.
+  double squared_norm_integral = 0;
+  double observed_time = 0;       ///< s
+  double last_squared_norm = 0;   ///< ‖u‖² at last_time
+  /// The RMS of ‖u‖ over the observed time, sqrt(∫‖u‖² dt / time), taken at every step and so independent
+  /// of any logging; a record of one sample (no time observed) gives that sample's ‖u‖, none gives NaN.
+  double rms_norm() const;
 };
 
-/// Watches ‖u‖ (Euclidean) against a bound at every integrator step: records the maximum, when the bound
-/// was first exceeded and for how long. A strict monitor requires ‖u‖ < bound, a non-strict one ‖u‖ ≤ bound.
+/// Watches ‖u‖ (Euclidean) against a bound at every integrator step: records the maximum, the RMS over
+/// time, when the bound was first exceeded and for how long (a bound of +inf records and is never exceeded). A strict monitor requires ‖u‖ < bound, a non-strict one ‖u‖ ≤ bound.
 /// With `stop_on_violation`, the first violation stops the simulation (SimulatorStatus says why), once per
 /// segment: after Simulator::ClearStop the run goes on, recording, through that violation and any later
 /// one, and a new segment (Initialize, or the clock or the state moved) arms the stop again, as does

@@ -353,7 +353,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
     return text;
   };
   md += fmt::format("| final ‖e‖ (rad) | {} | {} |\n", final_e(blf), final_e(classical));
-  md += fmt::format("| RMS ‖e‖ (rad) | {} | {} |\n", value(blf, &RunResult::rms_norm_e), value(classical, &RunResult::rms_norm_e));
+  md += fmt::format("| RMS ‖e‖ over time, every step (rad) | {} | {} |\n", value(blf, &RunResult::rms_norm_e), value(classical, &RunResult::rms_norm_e));
   const auto theta_hat = [](const RunResult* r) {
     if (r == nullptr || r->final_theta_hat.size() != 3) return std::string("–");
     return fmt::format("[{:.4g}, {:.4g}, {:.4g}]", r->final_theta_hat[0], r->final_theta_hat[1], r->final_theta_hat[2]);

@@ -186,31 +186,44 @@ TEST(PaperLoopTest, ProgressReportsDoNotChangeTheSteps) {
   EXPECT_EQ(reports.back(), 1.0007);
 }
 
-TEST(PaperLoopTest, FinalErrorIsAtTheEndAndTheRmsWeighsSamplesByTime) {
+TEST(PaperLoopTest, FinalErrorIsAtTheEndAndTheRmsIsOverEveryStepWhateverTheLogging) {
   // Logs every 0.7 s end at 4.9 of 5 s; with a sample at 5 (period 1) the logger itself records e(5).
-  Scenario coarse = Short(5.0), aligned = Short(5.0);
+  Scenario coarse = Short(5.0), aligned = Short(5.0), per_step = Short(5.0);
   coarse.log_period = 0.7;
   aligned.log_period = 1.0;
+  per_step.log_period = 0;
   auto coarse_loop = BuildPaperLoop(coarse, ControllerKind::kClassical);
   auto aligned_loop = BuildPaperLoop(aligned, ControllerKind::kClassical);
+  auto per_step_loop = BuildPaperLoop(per_step, ControllerKind::kClassical);
   const RunResult a = RunPaperLoop(coarse, coarse_loop), b = RunPaperLoop(aligned, aligned_loop);
-  ASSERT_TRUE(a.completed && b.completed);
+  const RunResult c = RunPaperLoop(per_step, per_step_loop);
+  ASSERT_TRUE(a.completed && b.completed && c.completed);
   ASSERT_EQ(b.rows.back()[0], 5.0);
   const double e1 = b.rows.back()[9], e2 = b.rows.back()[10];  // columns t, q(2), qdot(2), q_d(2), qdot_d(2), e(2)
   ASSERT_EQ(b.columns[9], "e_1");
   EXPECT_NEAR(a.final_norm_e, std::hypot(e1, e2), 1e-12);
   EXPECT_NEAR(b.final_norm_e, std::hypot(e1, e2), 1e-15);
-  // One sample per adaptive step (dense where e changes fast) against 1 ms samples: the same RMS over
-  // time to 0.2% (counting each sample once gave 4.5% too much).
-  Scenario per_step = Short(5.0), fine = Short(5.0);
-  per_step.integrator = "dopri5";
-  per_step.log_period = 0;
-  fine.log_period = 1e-3;
-  auto per_step_loop = BuildPaperLoop(per_step, ControllerKind::kClassical);
-  auto fine_loop = BuildPaperLoop(fine, ControllerKind::kClassical);
-  const RunResult c = RunPaperLoop(per_step, per_step_loop), d = RunPaperLoop(fine, fine_loop);
-  ASSERT_TRUE(c.completed && d.completed);
-  EXPECT_NEAR(c.rms_norm_e / d.rms_norm_e, 1.0, 2e-3);
+  // The RMS is the e monitor's, over the same 1 ms steps in all three: the same number (from the logs'
+  // samples it moved with the logging period, by 1.6e-5 between 10 ms and every step). To the bit where
+  // the logging times are the grid's; the steps that end at k·0.7 (2.0999999999999996 for 2.1) move by
+  // an ulp.
+  EXPECT_EQ(b.rms_norm_e, c.rms_norm_e);
+  EXPECT_NEAR(a.rms_norm_e, c.rms_norm_e, 1e-15 * c.rms_norm_e);
+  // It is the trapezoidal mean of ‖e‖² over the steps: recomputed from the per-step log's rows.
+  double integral = 0;
+  const auto e_squared = [](const std::vector<double>& row) { return row[9] * row[9] + row[10] * row[10]; };
+  for (size_t k = 1; k < c.rows.size(); ++k) {
+    integral += 0.5 * (e_squared(c.rows[k]) + e_squared(c.rows[k - 1])) * (c.rows[k][0] - c.rows[k - 1][0]);
+  }
+  ASSERT_EQ(c.rows.size(), 5001u);
+  EXPECT_NEAR(c.rms_norm_e, std::sqrt(integral / 5.0), 1e-14 * c.rms_norm_e);
+  // dopri5's uneven steps against rk4's 1 ms: the same RMS over time to 0.2%.
+  Scenario adaptive = Short(5.0);
+  adaptive.integrator = "dopri5";
+  auto adaptive_loop = BuildPaperLoop(adaptive, ControllerKind::kClassical);
+  const RunResult d = RunPaperLoop(adaptive, adaptive_loop);
+  ASSERT_TRUE(d.completed);
+  EXPECT_NEAR(d.rms_norm_e / c.rms_norm_e, 1.0, 2e-3);
   EXPECT_TRUE(c.has_tracking && d.has_tracking);
 }
 

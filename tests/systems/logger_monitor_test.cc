@@ -404,6 +404,61 @@ TEST(NormMonitorTest, AClockMovedForwardCountsNoTimeAcrossTheJump) {
   EXPECT_EQ(record.last_time, 101.0);
 }
 
+TEST(NormMonitorTest, RmsOverTimeOfASineIsOneOverRootTwo) {
+  // ‖[sin t, 0]‖² = sin² t, of period π: over one period, in equal steps, the trapezoidal mean is exact
+  // (up to rounding), 1/2.
+  const double h = M_PI / 1000;
+  auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 0.5, false, false, "x"));
+  auto simulator = MakeSimulator(*monitored.diagram, h);
+  simulator->AdvanceTo(M_PI);
+  const NormRecord& record =
+      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+  EXPECT_NEAR(record.observed_time, M_PI, 1e-14);
+  EXPECT_NEAR(record.rms_norm(), std::sqrt(0.5), 1e-14);
+}
+
+TEST(NormMonitorTest, RmsIsTheTrapezoidalMeanAndCountsNoTimeAcrossAClockMove) {
+  // ‖[t, cos t]‖² = t² + cos² t over [0, 2] in steps of 10 ms: the trapezoidal sum, worked out here.
+  const double h = 1e-2;
+  auto monitored = Monitor(ClockAndCosine(), std::make_unique<NormMonitor>(2, 10.0, true));
+  auto simulator = MakeSimulator(*monitored.diagram, h);
+  simulator->AdvanceTo(2.0);
+  const auto f = [](double t) { return t * t + std::cos(t) * std::cos(t); };
+  double trapezoids = 0;
+  for (int k = 0; k < 200; ++k) trapezoids += 0.5 * (f(k * h) + f((k + 1) * h)) * h;
+  const NormRecord& record =
+      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+  EXPECT_NEAR(record.squared_norm_integral, trapezoids, 1e-12);
+  EXPECT_NEAR(record.rms_norm(), std::sqrt(trapezoids / 2.0), 1e-12);
+  // And it is the exact mean, (8/3 + 1 + sin(4)/4) / 2, to the trapezoids' h²/12 · [f']₀²:
+  // f'(t) = 2t − sin 2t, so the rule's error is h²/12 · (4 − sin 4).
+  const double exact = 8.0 / 3 + 1 + std::sin(4.0) / 4;
+  EXPECT_NEAR(trapezoids, exact + h * h / 12 * (4 - std::sin(4.0)), 1e-8);
+  // ‖[1, 0]‖ = 1 before and after the clock moves back from 2 to 1: 3 s observed, the RMS 1.
+  const NormRecord moved = ViolatedAcrossAClockMove(2.0, 1.0, 2.0);
+  EXPECT_NEAR(moved.observed_time, 3.0, 1e-9);
+  EXPECT_DOUBLE_EQ(moved.rms_norm(), 1.0);
+}
+
+TEST(NormMonitorTest, RmsOfNoSampleIsNanAndOfOneSampleItsNorm) {
+  NormMonitor monitor(2, std::numeric_limits<double>::infinity(), true);  // +inf: records, never violated
+  auto context = monitor.CreateDefaultContext();
+  EXPECT_TRUE(std::isnan(monitor.GetRecord(*context).rms_norm()));
+  auto monitored = Monitor(ClockAndCosine(), std::make_unique<NormMonitor>(2, std::numeric_limits<double>::infinity(),
+                                                                           true));
+  auto simulator = MakeSimulator(*monitored.diagram, 1e-2);
+  simulator->Initialize();  // one sample, at t = 0: ‖[0, 1]‖ = 1
+  const NormRecord& record =
+      monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
+  EXPECT_EQ(record.samples, 1);
+  EXPECT_EQ(record.observed_time, 0.0);
+  EXPECT_EQ(record.rms_norm(), 1.0);
+  simulator->AdvanceTo(1.0);
+  EXPECT_FALSE(monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor,
+                                                                                  simulator->get_context()))
+                   .violated());
+}
+
 TEST(NormMonitorTest, NeverViolated) {
   auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 1.5, true));
   auto simulator = MakeSimulator(*monitored.diagram, 1e-2);
