@@ -128,9 +128,9 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   const std::vector<int> reference_and_state{0, 1, 2, 3, 4};
   // The output calls the kernel of the model's size directly.
   v_ = IsPaperSize(n_, m_)
-           ? &DeclareVectorOutputPort("v", n_, &BlfAdaptiveController::CalcVFor<2, 3>, reference_and_state)
-           : &DeclareVectorOutputPort("v", n_, &BlfAdaptiveController::CalcVFor<Eigen::Dynamic, Eigen::Dynamic>,
-                                      reference_and_state);
+           ? &DeclareVectorOutputPort<&BlfAdaptiveController::CalcVFor<2, 3>>("v", n_, reference_and_state)
+           : &DeclareVectorOutputPort<&BlfAdaptiveController::CalcVFor<Eigen::Dynamic, Eigen::Dynamic>>(
+                 "v", n_, reference_and_state);
   r_ = &DeclareVectorOutputPort(
       "r", n_,
       [this](const Context& c, Eigen::VectorXd* r) {

@@ -59,7 +59,7 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
     RequireSpdMatrix(kBlock, "Gamma", Eigen::Map<const Eigen::MatrixXd>(v.data(), m, m), m);
   });
 
-  tau_ = &DeclareVectorOutputPort("tau", n_, &ClassicalAdaptiveController::CalcTau);
+  tau_ = &DeclareVectorOutputPort<&ClassicalAdaptiveController::CalcTau>("tau", n_);
   r_ = &DeclareVectorOutputPort(
       "r", n_,
       [this](const Context& c, Eigen::VectorXd* r) {

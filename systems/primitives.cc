@@ -48,14 +48,14 @@ Gain::Gain(int n, double k) {
   // k·I is kept as k alone: an n×n matrix would cost n² doubles for n numbers' worth of work.
   scalar_ = k;
   u_ = &DeclareVectorInputPort("u", n);
-  y_ = &DeclareVectorOutputPort("y", n, &Gain::CalcOutput);
+  y_ = &DeclareVectorOutputPort<&Gain::CalcOutput>("y", n);
 }
 
 Gain::Gain(const Eigen::MatrixXd& K) : K_(K) {
   if (K.size() == 0) throw std::invalid_argument("Gain: the gain matrix is empty");
   RequireFinite("Gain", "the gain matrix", K);
   u_ = &DeclareVectorInputPort("u", static_cast<int>(K.cols()));
-  y_ = &DeclareVectorOutputPort("y", static_cast<int>(K.rows()), &Gain::CalcOutput);
+  y_ = &DeclareVectorOutputPort<&Gain::CalcOutput>("y", static_cast<int>(K.rows()));
 }
 
 void Gain::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
@@ -83,7 +83,7 @@ Adder::Adder(int n, std::vector<double> signs) : signs_(std::move(signs)) {
     }
     DeclareVectorInputPort(fmt::format("u{}", i), n);
   }
-  y_ = &DeclareVectorOutputPort("y", n, &Adder::CalcOutput);
+  y_ = &DeclareVectorOutputPort<&Adder::CalcOutput>("y", n);
 }
 
 void Adder::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
@@ -95,7 +95,7 @@ Multiplexer::Multiplexer(std::vector<int> sizes) : sizes_(std::move(sizes)) {
   if (sizes_.empty()) throw std::invalid_argument("Multiplexer: needs at least one input");
   const int total = TotalSize("Multiplexer", "input u", sizes_);
   for (size_t i = 0; i < sizes_.size(); ++i) DeclareVectorInputPort(fmt::format("u{}", i), sizes_[i]);
-  y_ = &DeclareVectorOutputPort("y", total, &Multiplexer::CalcOutput);
+  y_ = &DeclareVectorOutputPort<&Multiplexer::CalcOutput>("y", total);
 }
 
 void Multiplexer::CalcOutput(const Context& context, Eigen::VectorXd* y) const {

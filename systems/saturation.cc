@@ -21,7 +21,7 @@ double SafeNorm(const Eigen::VectorXd& v) {
 Saturation::Saturation(Kind kind, int n, Eigen::VectorXd lower, Eigen::VectorXd upper, double radius)
     : kind_(kind), lower_(std::move(lower)), upper_(std::move(upper)), radius_(radius) {
   u_ = &DeclareVectorInputPort("u", n);
-  y_ = &DeclareVectorOutputPort("y", n, &Saturation::CalcOutput);
+  y_ = &DeclareVectorOutputPort<&Saturation::CalcOutput>("y", n);
   if (kind_ == Kind::kBox) {
     for (int i = 0; i < n; ++i) {
       if (std::isfinite(upper_[i])) {

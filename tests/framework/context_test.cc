@@ -53,9 +53,9 @@ TEST(ContextTest, LeafEvaluatedAloneWithFixedInputs) {
   EXPECT_EQ(context->get_abstract_state<std::string>(0), "changed");
 }
 
-// Outputs declared with a member function are called through a function pointer and the member pointer's
-// bytes: a virtual member dispatches to the override, and a block whose LeafSystem base is not its first
-// base gets `this` adjusted, as a direct call would.
+// Outputs declared with a member function, as an argument (called through the member pointer's bytes) or
+// as a template argument (called by name): a virtual member dispatches to the override, and a block whose
+// LeafSystem base is not its first base gets `this` adjusted, as a direct call would.
 struct Tagged {
   virtual ~Tagged() = default;
   double tag = 100.0;
@@ -66,6 +66,8 @@ class MemberOutputs : public Tagged, public LeafSystem {
     DeclareVectorInputPort("u", 1);
     DeclareVectorOutputPort("plain", 1, &MemberOutputs::Plain);
     DeclareVectorOutputPort("virtual", 1, &MemberOutputs::Virtual);
+    DeclareVectorOutputPort<&MemberOutputs::Plain>("plain_named", 1);
+    DeclareVectorOutputPort<&MemberOutputs::Virtual>("virtual_named", 1);
   }
   virtual void Virtual(const Context& c, Eigen::VectorXd* y) const { (*y)[0] = -EvalVectorInput(c, 0)[0]; }
 
@@ -83,6 +85,8 @@ TEST(ContextTest, MemberFunctionOutputsAreCalledOnTheRightObjectAndOverride) {
   context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 3.0));
   EXPECT_EQ(system.EvalVectorOutput(*context, 0)[0], 103.0);  // tag, a member of the first base
   EXPECT_EQ(system.EvalVectorOutput(*context, 1)[0], 6.0);    // the override
+  EXPECT_EQ(system.EvalVectorOutput(*context, 2)[0], 103.0);
+  EXPECT_EQ(system.EvalVectorOutput(*context, 3)[0], 6.0);
 }
 
 TEST(ContextTest, ErrorsNameThePortOrParameter) {
