@@ -181,6 +181,7 @@ std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& s, const Paper
   const Diagram& diagram = *loop.diagram;
   auto simulator = std::make_unique<Simulator>(diagram);
   simulator->set_integrator(MakeIntegrator(s.integrator, s.integrator_config()));
+  simulator->set_witness_localization(s.witness_localization);
   Context& context = simulator->get_mutable_context();
   Eigen::VectorXd x0(4);
   x0 << s.q0, s.qdot0;

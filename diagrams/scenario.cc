@@ -260,6 +260,11 @@ class Reader {
     return x;
   }
 
+  bool Bool(const json& value, const std::string& path) const {
+    if (!value.is_boolean()) Fail(path, fmt::format("must be true or false, got {}", value.dump()));
+    return value.get<bool>();
+  }
+
   std::string String(const json& value, const std::string& path) const {
     if (!value.is_string()) Fail(path, fmt::format("must be a string, got {}", value.dump()));
     return value.get<std::string>();
@@ -305,7 +310,7 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
   j["plant"] = {{"model", ToString(s.plant)}, {"urdf", s.urdf}, {"gravity", VectorToJson(s.gravity)}};
   j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
                      {"rtol", s.rtol},       {"atol", s.atol},             {"max_step", s.max_step},
-                     {"log_period", s.log_period}};
+                     {"log_period", s.log_period}, {"witness_localization", s.witness_localization}};
   // A path is bytes, JSON is UTF-8: a URDF under a folder named in Latin-1 made dump() throw (and lost a
   // finished run's report). Such bytes print as U+FFFD.
   return j.dump(indent, ' ', false, json::error_handler_t::replace);
@@ -404,11 +409,15 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
       r.Fail(path, e.what());
     }
   });
-  section("simulation", {"t_final", "integrator", "dt", "rtol", "atol", "max_step", "log_period"},
+  section("simulation", {"t_final", "integrator", "dt", "rtol", "atol", "max_step", "log_period", "witness_localization"},
           [&](const json& v, const std::string& path) {
             const std::string f = field(path);
             if (f == "integrator") {
               s.integrator = r.String(v, path);
+              return;
+            }
+            if (f == "witness_localization") {
+              s.witness_localization = r.Bool(v, path);
               return;
             }
             const std::map<std::string, double*> fields{{"t_final", &s.t_final}, {"dt", &s.dt},

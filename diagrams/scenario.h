@@ -47,6 +47,9 @@ struct Scenario {
   double atol = 1e-10;
   double max_step = 1e-2;    ///< s, error-controlled integrators
   double log_period = 1e-2;  ///< s; 0 logs every step; t_final / log_period at most kMaxLogSamples
+  /// Steps end at the saturation's corners and the other witnesses' crossings, located in time (true), or
+  /// only on the integrator's own steps (false: the same steps as a plain RK4 loop, for comparisons).
+  bool witness_localization = true;
   /// paper_comparison keeps ~0.8 kB per sample in memory (both runs' loggers and their rows, measured) and
   /// writes ~0.9 kB of CSV: 4e6 samples take ~3 GB and ~3.5 GB. (1e8 passed, and runs that needed ~80 GB on
   /// a 24 GB machine were accepted.)

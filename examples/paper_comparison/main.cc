@@ -276,8 +276,9 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   const std::string settings = s.error_controlled()
                                    ? fmt::format("rtol {}, atol {}, max step {} s", s.rtol, s.atol, s.max_step)
                                    : fmt::format("dt {} s", s.dt);
-  md += fmt::format("Plant: {} · integrator {} ({}) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
-                    plant, s.integrator, settings, s.t_final, s.q0[0], s.q0[1], s.qdot0[0], s.qdot0[1]);
+  const std::string witnesses = s.witness_localization ? "" : ", witness localization off";
+  md += fmt::format("Plant: {} · integrator {} ({}{}) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
+                    plant, s.integrator, settings, witnesses, s.t_final, s.q0[0], s.q0[1], s.qdot0[0], s.qdot0[1]);
   if (!interruption.empty()) md += "**Interrupted**: " + interruption + "\n\n";
   md += "## Constraints (maxima over every integrator step)\n\n";
   md += "| constraint | bound | BLF | held? | classical | held? |\n|---|---|---|---|---|---|\n";
@@ -526,7 +527,7 @@ int main(int argc, char** argv) {
   std::string out_dir = "results/paper";
   std::string scenario_file, q0_text, qdot0_text, plant, integrator, controller = "both";
   std::optional<double> t_final, dt, rtol, atol, log_period;
-  bool print_scenario = false, no_plots = false;
+  bool print_scenario = false, no_plots = false, no_witness_localization = false;
   // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
   // made a folder named --no-plots and drew the plots. A path rarely starts with '-' on purpose.
   const auto path_value = [](const char* what) {
@@ -561,6 +562,9 @@ int main(int argc, char** argv) {
                  fmt::format("logging period, s (0: every step; a multiple of --dt for rk4, euler; default {:g})",
                              defaults.log_period));
   app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
+  app.add_flag("--no-witness-localization", no_witness_localization,
+               "end steps only on the integrator's own times, not also at the saturation's corners (the same steps as "
+               "a plain fixed-step loop; 'simulation.witness_localization' in a --scenario file)");
   app.add_flag("--print-scenario", print_scenario, "print the scenario as JSON and exit");
   app.add_flag("--no-plots", no_plots, "skip the figures and the diagram picture");
   app.footer(
@@ -613,6 +617,7 @@ int main(int argc, char** argv) {
       }
       scenario.log_period = *log_period;
     }
+    if (no_witness_localization) scenario.witness_localization = false;
     if (!q0_text.empty()) scenario.q0 = ParsePair("--q0", q0_text);
     if (!qdot0_text.empty()) scenario.qdot0 = ParsePair("--qdot0", qdot0_text);
     if (!plant.empty()) {

@@ -1334,6 +1334,9 @@ std::vector<ThrowRow> ScenarioRows() {
       // Accepted before without a word (a user review): max_step alone then set the steps.
       Throws<IA>("scenario_rtol_one_or_more", {"'simulation.rtol' must be < 1", "got 100"},
                  ScenarioText(R"({"simulation": {"rtol": 100, "integrator": "dopri5"}})")),
+      Throws<IA>("scenario_witness_localization_not_a_bool",
+                 {"simulation.witness_localization: must be true or false, got 0"},
+                 ScenarioText(R"({"simulation": {"witness_localization": 0}})")),
       Throws<IA>("scenario_log_period_negative", {"'simulation.log_period' must be >= 0", "got -0.01"},
                  ScenarioText(R"({"simulation": {"log_period": -0.01}})")),
       Throws<IA>("scenario_log_period_too_many_samples",
@@ -1790,7 +1793,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 333u) << "update the count when adding rows";
+  EXPECT_EQ(count, 334u) << "update the count when adding rows";
 }
 
 }  // namespace

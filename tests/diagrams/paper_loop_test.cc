@@ -297,6 +297,7 @@ TEST(ScenarioTest, JsonRoundTripKeepsEveryField) {
   s.integrator = "dopri5";
   s.plant = PlantKind::kAnalytic;
   s.log_period = 0;
+  s.witness_localization = false;
   const Scenario back = ReadScenarioJson(ScenarioToJson(s), "roundtrip");
   Scenario vertical;
   vertical.gravity = Eigen::Vector3d(0, -9.81, 0.5);
@@ -306,7 +307,30 @@ TEST(ScenarioTest, JsonRoundTripKeepsEveryField) {
   EXPECT_EQ(back.integrator, "dopri5");
   EXPECT_EQ(back.plant, PlantKind::kAnalytic);
   EXPECT_EQ(back.log_period, 0.0);
+  EXPECT_FALSE(back.witness_localization);
+  EXPECT_TRUE(Scenario{}.witness_localization);
   EXPECT_EQ(ScenarioToJson(back), ScenarioToJson(s));
+}
+
+// The BLF loop from its default start leaves τ₁'s saturation once in the first second (at t = 0.394 s):
+// located, that is a step of its own; without localization the steps are rk4's 1 ms alone, as in a loop
+// written by hand, and the run differs from the located one by the corner's smearing only.
+TEST(PaperLoopTest, WitnessLocalizationOffKeepsTheFixedStepsAlone) {
+  Scenario located = Short(1.0), plain = Short(1.0);
+  plain.witness_localization = false;
+  auto located_loop = BuildPaperLoop(located, ControllerKind::kBlf);
+  auto plain_loop = BuildPaperLoop(plain, ControllerKind::kBlf);
+  const RunResult a = RunPaperLoop(located, located_loop), b = RunPaperLoop(plain, plain_loop);
+  ASSERT_TRUE(a.completed && b.completed);
+  EXPECT_EQ(a.stats.witness_triggers, 1);
+  EXPECT_EQ(a.stats.steps, 1001);
+  EXPECT_EQ(b.stats.witness_triggers, 0);
+  EXPECT_EQ(b.stats.steps, 1000);
+  EXPECT_EQ(b.stats.derivative_evaluations, 4000);
+  // The same loop: the final θ̂ apart by far less than it moved, but not equal (the corner was smeared).
+  const double apart = (a.final_theta_hat - b.final_theta_hat).cwiseAbs().maxCoeff();
+  EXPECT_GT(apart, 0.0);
+  EXPECT_LT(apart, 1e-6 * a.final_theta_hat.cwiseAbs().maxCoeff());
 }
 
 TEST(ScenarioTest, PartialFilesKeepDefaultsAndMatricesHaveShortForms) {

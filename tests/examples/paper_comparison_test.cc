@@ -628,6 +628,19 @@ TEST(PaperComparisonOutputTest, TheReportGivesTheSettingsOfTheIntegratorUsed) {
   fs::remove_all(out);
 }
 
+TEST(PaperComparisonOutputTest, WitnessLocalizationCanBeTurnedOffAndTheReportSaysSo) {
+  const fs::path out = TempDir("no_witness");
+  const Outcome run = Execute("--plant analytic --no-plots --t-final 1 --controller blf --no-witness-localization --out " +
+                              out.string());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string md = ReadFile(out / "report.md");
+  EXPECT_THAT(md, HasSubstr("integrator rk4 (dt 0.001 s, witness localization off)"));
+  EXPECT_THAT(md, HasSubstr("1000 steps, 4000 derivative evaluations, 0 witness crossings"));
+  const json report = json::parse(ReadFile(out / "report.json"));
+  EXPECT_EQ(report["scenario"]["simulation"]["witness_localization"], false);
+  fs::remove_all(out);
+}
+
 // A scenario file in a folder whose name is not UTF-8 (Latin-1 "é"): its URDF's absolute path made
 // nlohmann's dump() throw, an abort in --print-scenario and a finished run's outputs deleted.
 TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {
