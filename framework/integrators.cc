@@ -184,6 +184,7 @@ void WeightedSum(Eigen::Index n, double* __restrict__ o, const double* __restric
                  const double* __restrict__ k4, const double* __restrict__ k5, const double* c, double h,
                  double scale) {
   const double c0 = c[0], c1 = c[1], c2 = c[2], c3 = c[3], c4 = c[4], c5 = c[5];
+#pragma GCC unroll 4
   for (Eigen::Index i = 0; i < n; ++i) {
     double sum = c0 * k0[i];
     if constexpr (W > 1) sum += c1 * k1[i];
@@ -206,6 +207,7 @@ void WeightedSum(Eigen::Index n, double* __restrict__ o, const double* __restric
 // WeightedSum<1, kPlain, true> without its set-up (a third of Combine's instructions on rk4's stages).
 void AddScaled(Eigen::Index n, double* __restrict__ o, const double* __restrict__ x, const double* __restrict__ k,
                double c) {
+#pragma GCC unroll 4
   for (Eigen::Index i = 0; i < n; ++i) o[i] = x[i] + c * k[i];
 }
 
