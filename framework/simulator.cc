@@ -92,6 +92,7 @@ void Simulator::CollectWitnesses() {
   w_after_.assign(witnesses_.size(), 0.0);
   w_mid_.assign(witnesses_.size(), 0.0);
   w_lo_.assign(witnesses_.size(), 0.0);
+  witness_crossed_.assign(witnesses_.size(), 0);
 }
 
 void Simulator::SchedulePeriodicEvents(double t0) {
@@ -497,12 +498,28 @@ void Simulator::LocateWitnessCrossing(double t0) {
   context_->SetTimeAndContinuousState(hi, x_);
   t_reached_ = hi;  // before a handler below may throw: a later call resumes from the crossing
   integrator_->Reset();
-  EvalAllOutputs();
+  // Their handlers are the first phase of the step's end (RunStepEndEvents), resumable after a throw.
   for (size_t i = 0; i < witnesses_.size(); ++i) {
-    if (!Triggered(static_cast<int>(i), w_before_[i], w_after_[i])) continue;
-    ++stats_.witness_triggers;
+    witness_crossed_[i] = Triggered(static_cast<int>(i), w_before_[i], w_after_[i]);
+    stats_.witness_triggers += witness_crossed_[i];
+  }
+  step_end_ = StepEnd::kWitness;
+  step_next_handler_ = 0;
+}
+
+void Simulator::RunWitnessHandlers(std::size_t* next) {
+  // The outputs at the crossing (after a throw, as the handlers that returned left them).
+  EvalAllOutputs();
+  while (*next < witnesses_.size()) {
+    const std::size_t i = *next;
     const auto& handler = witnesses_[i].declaration->handler;
-    if (handler) HandleStatus(RunHandler(handler, witnesses_[i].leaf), witnesses_[i].leaf);
+    if (!witness_crossed_[i] || !handler) {
+      ++*next;
+      continue;
+    }
+    const EventStatus status = RunHandler(handler, witnesses_[i].leaf);
+    ++*next;  // done once it returned, even if its status makes HandleStatus throw
+    HandleStatus(status, witnesses_[i].leaf);
   }
 }
 
@@ -677,6 +694,10 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
 void Simulator::RunStepEndEvents(double t) {
   // Each phase is left for the next only once its last handler has returned, so that a call resumed after
   // a handler threw goes on from where it did, running no handler that returned a second time.
+  if (step_end_ == StepEnd::kWitness) {
+    RunWitnessHandlers(&step_next_handler_);
+    step_end_ = StepEnd::kPeriodic;
+  }
   if (step_end_ == StepEnd::kPeriodic) {
     if (step_end_at_event_) RunPeriodicEventsDueAt(t);
     step_end_ = StepEnd::kPerStep;

@@ -57,8 +57,7 @@ struct SimulatorStatus {
 /// After a throw, the next AdvanceTo goes on from where the events of that time stopped: each handler that
 /// returned (even with a failed status) does not run again, and the one that threw does, from the start: a
 /// handler that wrote its state and then threw writes it again (make such a write idempotent, or undo it
-/// before throwing). Several witness handlers of one crossing are the exception: those after one that threw
-/// do not run.
+/// before throwing). Those of the other witnesses crossed at the same time run after it, in their order.
 ///
 /// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, a derivative,
 /// the continuous state (checked after every step) or a discrete state, a handler that failed, an
@@ -139,6 +138,8 @@ class Simulator {
  private:
   /// Runs the events of a step's end from the phase step_end_ says, to the end (see StepEnd).
   void RunStepEndEvents(double t);
+  /// The handlers of the witnesses crossed (witness_crossed_) from witness *next on, advancing *next.
+  void RunWitnessHandlers(std::size_t* next);
   struct PeriodicEvent {
     int leaf;
     const PeriodicEventDeclaration* declaration;
@@ -206,6 +207,7 @@ class Simulator {
   std::vector<PerStepEvent> segment_start_;
   std::vector<Witness> witnesses_;
   std::vector<double> w_before_, w_after_, w_mid_, w_lo_;
+  std::vector<char> witness_crossed_;  ///< per witness: crossed at the step's end being handled
   Eigen::VectorXd x_, x0_, x_mid_, x_hi_;
   SimulatorStatistics stats_;
   // Integrator counters: at the current integrator's start, and accumulated from earlier ones of this run.
@@ -216,11 +218,11 @@ class Simulator {
   bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run
   std::size_t segment_start_next_ = 0;    ///< the next segment-start handler to run
-  /// The events of a step's end after its witness handlers, in their order: the periodic ones due then,
-  /// the per-step ones, the monitor of set_monitor.
-  enum class StepEnd { kDone, kPeriodic, kPerStep, kMonitor };
+  /// The events of a step's end, in their order: the handlers of the witnesses crossed there, the periodic
+  /// events due then, the per-step ones, the monitor of set_monitor.
+  enum class StepEnd { kDone, kWitness, kPeriodic, kPerStep, kMonitor };
   StepEnd step_end_ = StepEnd::kDone;  ///< the phase left to run (kDone: none)
-  std::size_t step_next_handler_ = 0;  ///< the next per-step handler to run
+  std::size_t step_next_handler_ = 0;  ///< the next witness (kWitness) or per-step handler to run
   bool step_end_at_event_ = false;     ///< the step ended on a periodic event time
   bool stop_requested_ = false;
   std::function<EventStatus(const Context&)> monitor_;

@@ -836,6 +836,68 @@ class FailsOnce final : public LeafSystem {
   mutable bool failed = false;
 };
 
+// ẋ = 1 with three witnesses of x − 0.35, crossed together: the first handler throws (a C++ exception) or
+// fails (a failed status) once, the others count their calls and the step end's per-step sample follows.
+class ThreeHandlersOneCrossing final : public LeafSystem {
+ public:
+  explicit ThreeHandlersOneCrossing(bool throws) {
+    set_name("three");
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    const auto x_minus = [](const Context& c) { return c.get_continuous_state()[0] - 0.35; };
+    DeclareWitnessFunction("first", WitnessDirection::kCrossesZero, x_minus, [this, throws](Context&) {
+      ++calls[0];
+      if (calls[0] == 1) {
+        if (throws) throw std::runtime_error("a transient fault");
+        return EventStatus::Failed("a transient fault");
+      }
+      return EventStatus::Succeeded();
+    });
+    DeclareWitnessFunction("second", WitnessDirection::kCrossesZero, x_minus, [this](Context&) {
+      ++calls[1];
+      return EventStatus::Succeeded();
+    });
+    DeclareWitnessFunction("no handler", WitnessDirection::kCrossesZero, x_minus);
+    DeclareWitnessFunction("third", WitnessDirection::kCrossesZero, x_minus, [this](Context&) {
+      ++calls[2];
+      return EventStatus::Succeeded();
+    });
+    DeclarePerStepPublishEvent([this](Context& c) {
+      samples.push_back(c.get_time());
+      return EventStatus::Succeeded();
+    });
+  }
+  mutable int calls[3] = {0, 0, 0};
+  mutable std::vector<double> samples;
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+// The handlers after one that threw at a crossing were skipped by the resumed call. Now the crossing's
+// handlers are the first phase of the step's end: the one that threw runs again from its start, one that
+// returned a failed status does not, and the others run once, before the step end's per-step events.
+TEST(SimulatorTest, AResumedRunRunsTheOtherHandlersOfACrossingOnce) {
+  for (const bool throws : {true, false}) {
+    SCOPED_TRACE(throws);
+    ThreeHandlersOneCrossing block(throws);
+    Simulator simulator(block);
+    simulator.set_integrator(FixedStep(0.1));
+    EXPECT_THAT([&] { simulator.AdvanceTo(0.5); }, ThrowsMessage<std::runtime_error>(HasSubstr("a transient fault")));
+    EXPECT_NEAR(simulator.get_context().get_time(), 0.35, 1e-9);
+    EXPECT_EQ(block.calls[1], 0);
+    EXPECT_EQ(block.samples.size(), 4u);  // 0, 0.1, 0.2, 0.3: the crossing's is left to the resumed call
+    simulator.AdvanceTo(0.5);
+    EXPECT_EQ(block.calls[0], throws ? 2 : 1);
+    EXPECT_EQ(block.calls[1], 1);
+    EXPECT_EQ(block.calls[2], 1);
+    EXPECT_EQ(simulator.get_statistics().witness_triggers, 4);  // counted when the crossing was located
+    ASSERT_EQ(block.samples.size(), 7u) << ::testing::PrintToString(block.samples);
+    EXPECT_NEAR(block.samples[4], 0.35, 1e-9);
+    EXPECT_NEAR(block.samples[5], 0.45, 1e-9);
+    EXPECT_EQ(block.samples[6], 0.5);
+  }
+}
+
 // A handler that threw during a segment's start lost the start: t_reached_ was already the new time, so the
 // resumed call ran no start events (no logged sample at the jump; a monitor counted the gap again).
 TEST(SimulatorTest, AResumedRunFinishesASegmentsStartWithoutRunningAHandlerTwice) {
