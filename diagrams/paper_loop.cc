@@ -151,7 +151,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   loop.monitor_qdot = monitor("qdot", qdot, s.design.beta2, true);
   loop.monitor_tau = monitor("tau", *tau, s.design.tau_max, false);
   // No bound on e: it records ‖e‖'s RMS at every step (the logs' samples made it depend on --log-period).
-  loop.monitor_e = monitor("e", *e, std::numeric_limits<double>::infinity(), true);
+  loop.monitor_e = monitor("e", *e, std::numeric_limits<double>::infinity(), false);
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) {
     const models::JointLimits limits = simbody->model().joint_limits();
     auto range = [&](const char* name, const OutputPortBase& port, const Eigen::VectorXd& lower,
@@ -297,10 +297,11 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
     }
   }
   // The RMS is the monitor's, over every accepted step (trapezoids), not over the logged samples.
-  if (final_e2) {
+  const systems::NormRecord& e_record = loop.monitor_e->GetRecord(diagram.GetSubsystemContext(*loop.monitor_e, context));
+  if (final_e2 && e_record.samples > 0) {
     result.final_norm_e = std::sqrt(final_e2->second);
     result.final_e_time = final_e2->first;
-    result.rms_norm_e = loop.monitor_e->GetRecord(diagram.GetSubsystemContext(*loop.monitor_e, context)).rms_norm();
+    result.rms_norm_e = e_record.rms_norm();
     result.has_tracking = true;
   }
   return result;

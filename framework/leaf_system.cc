@@ -34,7 +34,7 @@ const OutputPort<Eigen::VectorXd>& LeafSystem::AddVectorOutput(std::string name,
   const OutputPort<Eigen::VectorXd>& port = AddOutputPort<Eigen::VectorXd>(std::move(name), PortKind::kVector, size);
   output_models_.push_back(std::make_unique<Value<Eigen::VectorXd>>(Eigen::VectorXd::Zero(size)));
   record.kind = OutputCalc::Kind::kVector;
-  if (record.run == nullptr) record.run = &RunFunction;  // else a member function's RunMember<S>
+  if (record.run == nullptr) record.run = &RunFunction;  // else a member's RunMember<S> or RunNamedMember<S, Calc>
   record.declared_size = size;
   output_calcs_.push_back(std::move(record));
   output_dependencies_.push_back(std::move(depends_on));

@@ -45,8 +45,7 @@ class LeafSystem : public System {
   std::vector<int> GetDirectFeedthroughInputs(int output) const;
 
   /// Computes output `i` into its storage in `context` and checks that a vector output is finite
-  /// (used by diagrams' sweeps; callers normally use EvalOutput). Inline and non-virtual: a diagram's
-  /// derivative evaluation is a loop of these.
+  /// (callers normally use EvalOutput). A diagram's sweep calls the same runner through GetOutputRunner.
   void CalcOutputInPlace(const Context& context, int i) const {
     const OutputCalc& calc = output_calcs_[i];
     if (calc.independent_of_state) {
@@ -104,7 +103,7 @@ class LeafSystem : public System {
     self.CheckVectorOutputValue(context, i, y);
   }
   // Flattened: the member (and what it calls, where the compiler sees it) is inlined here, which GCC did
-  // not choose for a Gain's: a chain's outputs then cost 13% less, the paper loop 1.6% less.
+  // not choose for a Gain's on its own (13% of a chain's instructions).
   template <class S, void (S::*Calc)(const Context&, Eigen::VectorXd*) const>
   KAPPA_FLATTEN static void RunNamedMember(const LeafSystem& self, const Context& context, int i) {
     Eigen::VectorXd& y = VectorStorage(context, i);
@@ -118,6 +117,10 @@ class LeafSystem : public System {
   };
   template <class S>
   struct MemberOf<void (S::*)(const Context&, Eigen::VectorXd*) const> {
+    using Class = S;
+  };
+  template <class S>
+  struct MemberOf<void (S::*)(const Context&, Eigen::VectorXd*) const noexcept> {
     using Class = S;
   };
   static void RunFunction(const LeafSystem& self, const Context& context, int i);
@@ -254,8 +257,9 @@ class LeafSystem : public System {
     return AddVectorOutput(std::move(name), size, std::move(record), std::move(depends_on));
   }
   /// The same with the member function as a template argument, `DeclareVectorOutputPort<&S::Calc>("y", n)`:
-  /// the sweep's runner calls it by name, so that the compiler may inline it there (one call per output
-  /// instead of two: a gain chain's outputs cost a quarter less). The blocks in systems/ declare theirs so.
+  /// the sweep's runner calls it by name, with the member inlined there (one call per output instead of
+  /// two: a gain chain's outputs cost 18% less than through the member pointer). The blocks in systems/
+  /// declare theirs so.
   template <auto Calc>
   const OutputPort<Eigen::VectorXd>& DeclareVectorOutputPort(std::string name, int size,
                                                              Dependencies depends_on = std::nullopt) {
@@ -401,7 +405,12 @@ class LeafSystem : public System {
                                         const std::exception& failure) const;
   /// Throws std::runtime_error naming the system, vector output `i` and the time: for a size other than the
   /// declared one (its function resized it) or, else, for its first NaN or infinite entry.
+  /// Out of line and cold: RunNamedMember's flattening (under LTO, where its body is visible) keeps it a call.
+#if defined(__GNUC__)
+  [[noreturn, gnu::cold, gnu::noinline]] void ThrowBadOutput(const Context& context, int i) const;
+#else
   [[noreturn]] void ThrowBadOutput(const Context& context, int i) const;
+#endif
   /// Throws std::invalid_argument naming the port for a negative size or a dependency on a missing input.
   void CheckVectorOutput(const std::string& name, int size, const Dependencies& depends_on) const;
   /// Adds a vector output of `size` computed as `record` says (its function or member set, checked by the
@@ -450,3 +459,5 @@ class LeafSystem : public System {
 };
 
 }  // namespace kappa
+
+#undef KAPPA_FLATTEN

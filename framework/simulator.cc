@@ -65,8 +65,11 @@ void Simulator::set_integrator(std::unique_ptr<RungeKuttaIntegrator> integrator)
 }
 
 void Simulator::set_witness_localization(bool enabled) {
+  if (enabled == locate_witnesses_) return;  // (recollecting cleared a pending crossing's record)
   locate_witnesses_ = enabled;
   if (!initialized_) return;
+  // Handlers of a crossing left pending by a throw belong to the witnesses being replaced: they do not run.
+  if (step_end_ == StepEnd::kWitness) step_end_ = StepEnd::kPeriodic;
   CollectWitnesses();
   EvaluateWitnesses(&w_before_);
 }
@@ -496,7 +499,7 @@ void Simulator::LocateWitnessCrossing(double t0) {
   restore.armed = false;
   x_.swap(x_hi_);
   context_->SetTimeAndContinuousState(hi, x_);
-  t_reached_ = hi;  // before a handler below may throw: a later call resumes from the crossing
+  t_reached_ = hi;  // a later call (after a handler of the step's end threw) resumes from the crossing
   integrator_->Reset();
   // Their handlers are the first phase of the step's end (RunStepEndEvents), resumable after a throw.
   for (size_t i = 0; i < witnesses_.size(); ++i) {
@@ -637,7 +640,6 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
   } else if (step_end_ != StepEnd::kDone || NextPeriodicEventTime() <= t) {
     // An earlier call threw while handling the events of a step's end: those left run now, in their order.
     if (step_end_ == StepEnd::kDone) step_end_ = StepEnd::kPeriodic;
-    // (A witness handler that threw left the events due at its crossing's time, if any, undecided.)
     step_end_at_event_ = step_end_at_event_ || NextPeriodicEventTime() <= t;
     RunStepEndEvents(t);
     if (stop_requested_) return FinishAdvance(t);

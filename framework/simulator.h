@@ -57,7 +57,9 @@ struct SimulatorStatus {
 /// After a throw, the next AdvanceTo goes on from where the events of that time stopped: each handler that
 /// returned (even with a failed status) does not run again, and the one that threw does, from the start: a
 /// handler that wrote its state and then threw writes it again (make such a write idempotent, or undo it
-/// before throwing). Those of the other witnesses crossed at the same time run after it, in their order.
+/// before throwing). Those of the other witnesses crossed at the same time run after it, in their order. A
+/// throw while a crossing is being located (a trial stage's NaN, a witness that is NaN inside the step)
+/// leaves the context at the step's end, and a resumed call goes on from there without that crossing.
 ///
 /// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, a derivative,
 /// the continuous state (checked after every step) or a discrete state, a handler that failed, an
@@ -95,7 +97,8 @@ class Simulator {
 
   /// Turns witness localization off (steps then ignore witness functions) or back on (the default).
   /// Off, a diagram takes exactly the integrator's steps: what benchmarks against hand-written loops need.
-  /// Mid-run (after Initialize), takes effect from the current time on.
+  /// Mid-run (after Initialize), takes effect from the current time on; turned off (or on) between a witness
+  /// handler's throw and the call that resumes, the handlers of that crossing left to run do not.
   void set_witness_localization(bool enabled);
 
   /// Called with the root context after every step, once its events have run (progress reports, checks of

@@ -26,7 +26,8 @@ struct NormRecord : MonitorTally {
 };
 
 /// Watches ‖u‖ (Euclidean) against a bound at every integrator step: records the maximum, the RMS over
-/// time, when the bound was first exceeded and for how long (a bound of +inf records and is never exceeded). A strict monitor requires ‖u‖ < bound, a non-strict one ‖u‖ ≤ bound.
+/// time, when the bound was first exceeded and for how long (a non-strict bound of +inf records and is never
+/// exceeded; a strict one is, by a norm that overflows to +inf). A strict monitor requires ‖u‖ < bound, a non-strict one ‖u‖ ≤ bound.
 /// With `stop_on_violation`, the first violation stops the simulation (SimulatorStatus says why), once per
 /// segment: after Simulator::ClearStop the run goes on, recording, through that violation and any later
 /// one, and a new segment (Initialize, or the clock or the state moved) arms the stop again, as does

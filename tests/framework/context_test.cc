@@ -68,7 +68,9 @@ class MemberOutputs : public Tagged, public LeafSystem {
     DeclareVectorOutputPort("virtual", 1, &MemberOutputs::Virtual);
     DeclareVectorOutputPort<&MemberOutputs::Plain>("plain_named", 1);
     DeclareVectorOutputPort<&MemberOutputs::Virtual>("virtual_named", 1);
+    DeclareVectorOutputPort<&MemberOutputs::Negated>("noexcept_named", 1);
   }
+  void Negated(const Context&, Eigen::VectorXd* y) const noexcept { (*y)[0] = -tag; }
   virtual void Virtual(const Context& c, Eigen::VectorXd* y) const { (*y)[0] = -EvalVectorInput(c, 0)[0]; }
 
  private:
@@ -87,6 +89,7 @@ TEST(ContextTest, MemberFunctionOutputsAreCalledOnTheRightObjectAndOverride) {
   EXPECT_EQ(system.EvalVectorOutput(*context, 1)[0], 6.0);    // the override
   EXPECT_EQ(system.EvalVectorOutput(*context, 2)[0], 103.0);
   EXPECT_EQ(system.EvalVectorOutput(*context, 3)[0], 6.0);
+  EXPECT_EQ(system.EvalVectorOutput(*context, 4)[0], -100.0);  // a noexcept member
 }
 
 TEST(ContextTest, ErrorsNameThePortOrParameter) {

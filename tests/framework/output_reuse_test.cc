@@ -60,6 +60,37 @@ TEST(OutputReuseTest, Rk4ComputesASourceOncePerDistinctTime) {
 
 // A per-step handler that appends to its own abstract state (a logger, a monitor) changes nothing a source
 // reads: the step's end and the next step's start still share one computation.
+// CountingClock's output declared as DeclareVectorOutputPort<&S::Calc>, independent of the state only
+// after the port: its reuse runner wraps the runner of the named member.
+class NamedMemberClock final : public LeafSystem {
+ public:
+  explicit NamedMemberClock(int* calls) : calls_(calls) {
+    const auto& y = DeclareVectorOutputPort<&NamedMemberClock::Calc>("y", 2, std::vector<int>{});
+    DeclareOutputIndependentOfContinuousState(y);
+  }
+
+ private:
+  void Calc(const Context& c, Eigen::VectorXd* out) const {
+    ++*calls_;
+    (*out)[0] = std::sin(c.get_time());
+    (*out)[1] = c.get_time();
+  }
+  int* calls_;
+};
+
+TEST(OutputReuseTest, ANamedMemberOutputIsReusedToo) {
+  int calls = 0;
+  DiagramBuilder b;
+  auto* clock = b.AddNamedSystem("clock", std::make_unique<NamedMemberClock>(&calls));
+  auto* sum = b.AddNamedSystem("sum", std::make_unique<Accumulate>(2));
+  b.Connect(clock->get_output_port(0), sum->get_input_port(0));
+  auto diagram = b.Build();
+  auto plain = MakeClockLoop(false);
+  const Eigen::VectorXd x = RunRk4(*diagram, 0.01, 1.0)->get_context().get_continuous_state();
+  EXPECT_EQ(calls, 201);  // as CountingClock's: once per distinct time
+  EXPECT_EQ(x, RunRk4(*plain->diagram, 0.01, 1.0)->get_context().get_continuous_state());
+}
+
 TEST(OutputReuseTest, AnotherLeafsHandlerLeavesTheSourceReusable) {
   int calls = 0;
   DiagramBuilder b;

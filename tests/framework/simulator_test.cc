@@ -898,6 +898,26 @@ TEST(SimulatorTest, AResumedRunRunsTheOtherHandlersOfACrossingOnce) {
   }
 }
 
+// Setting witness localization to the value it has recollected the witnesses and cleared the record of the
+// crossing left pending: its other handlers were lost. Turned off (a change of the witnesses), the pending
+// handlers do not run, and the rest of the step's end does.
+TEST(SimulatorTest, APendingCrossingKeepsItsHandlersUnlessLocalizationIsTurnedOff) {
+  for (const bool turn_off : {false, true}) {
+    SCOPED_TRACE(turn_off);
+    ThreeHandlersOneCrossing block(/*throws=*/true);
+    Simulator simulator(block);
+    simulator.set_integrator(FixedStep(0.1));
+    EXPECT_THAT([&] { simulator.AdvanceTo(0.5); }, ThrowsMessage<std::runtime_error>(HasSubstr("a transient fault")));
+    simulator.set_witness_localization(!turn_off);
+    simulator.AdvanceTo(0.5);
+    EXPECT_EQ(block.calls[0], turn_off ? 1 : 2);
+    EXPECT_EQ(block.calls[1], turn_off ? 0 : 1);
+    EXPECT_EQ(block.calls[2], turn_off ? 0 : 1);
+    ASSERT_GE(block.samples.size(), 5u);
+    EXPECT_NEAR(block.samples[4], 0.35, 1e-9);  // the step end's per-step sample, either way
+  }
+}
+
 // A handler that threw during a segment's start lost the start: t_reached_ was already the new time, so the
 // resumed call ran no start events (no logged sample at the jump; a monitor counted the gap again).
 TEST(SimulatorTest, AResumedRunFinishesASegmentsStartWithoutRunningAHandlerTwice) {
