@@ -430,10 +430,12 @@ TEST(NormMonitorTest, RmsIsTheTrapezoidalMeanAndCountsNoTimeAcrossAClockMove) {
       monitored.monitor->GetRecord(monitored.diagram->GetSubsystemContext(*monitored.monitor, simulator->get_context()));
   EXPECT_NEAR(record.squared_norm_integral, trapezoids, 1e-12);
   EXPECT_NEAR(record.rms_norm(), std::sqrt(trapezoids / 2.0), 1e-12);
-  // And it is the exact mean, (8/3 + 1 + sin(4)/4) / 2, to the trapezoids' h²/12 · [f']₀²:
-  // f'(t) = 2t − sin 2t, so the rule's error is h²/12 · (4 − sin 4).
+  // And against the closed form: the integral of f over [0, 2] is 8/3 + 1 + sin(4)/4, and the trapezoids
+  // add h²/12 · (f'(2) − f'(0)) with f'(t) = 2t − sin 2t, that is h²/12 · (4 − sin 4) (the next term,
+  // of order h⁴, is below 1e-9 here).
   const double exact = 8.0 / 3 + 1 + std::sin(4.0) / 4;
-  EXPECT_NEAR(trapezoids, exact + h * h / 12 * (4 - std::sin(4.0)), 1e-8);
+  EXPECT_NEAR(record.squared_norm_integral, exact + h * h / 12 * (4 - std::sin(4.0)), 1e-9);
+  EXPECT_GT(std::abs(record.squared_norm_integral - exact), 1e-5);  // the rule's own error is there to see
   // ‖[1, 0]‖ = 1 before and after the clock moves back from 2 to 1: 3 s observed, the RMS 1.
   const NormRecord moved = ViolatedAcrossAClockMove(2.0, 1.0, 2.0);
   EXPECT_NEAR(moved.observed_time, 3.0, 1e-9);
