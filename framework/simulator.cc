@@ -68,8 +68,10 @@ void Simulator::set_witness_localization(bool enabled) {
   if (enabled == locate_witnesses_) return;  // (recollecting cleared a pending crossing's record)
   locate_witnesses_ = enabled;
   if (!initialized_) return;
-  // Handlers of a crossing left pending by a throw belong to the witnesses being replaced: they do not run.
+  // Handlers of a crossing left pending by a throw (or one still to locate) belong to the witnesses being
+  // replaced: they do not run.
   if (step_end_ == StepEnd::kWitness) step_end_ = StepEnd::kPeriodic;
+  locate_pending_ = false;
   CollectWitnesses();
   EvaluateWitnesses(&w_before_);
 }
@@ -315,6 +317,7 @@ void Simulator::Initialize() {
   pending_stop_ = {};
   segment_pending_ = false;
   step_end_ = StepEnd::kDone;
+  locate_pending_ = false;
 
   {
     const SegmentStart segment_start(*context_);
@@ -621,10 +624,22 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     // (Its events replace those a step's end left pending.)
     segment_pending_ = true;
     step_end_ = StepEnd::kDone;
+    locate_pending_ = false;
     segment_next_handler_ = 0;
     segment_start_next_ = 0;
     t_reached_ = t;
     if (moved) SchedulePeriodicEvents(t);
+  }
+  if (locate_pending_) {
+    // A throw while locating a crossing (a trial's failure) left the context at the step's end: locate it
+    // again from the step's start, then finish that step's end from the crossing, as the loop below does.
+    EvaluateWitnesses(&w_after_);  // the trials left the values of their own times there
+    LocateWitnessCrossing(locate_from_);
+    locate_pending_ = false;
+    t = context_->get_time();
+    t_reached_ = t;
+    CheckContinuousState();
+    w_before_.swap(w_after_);
   }
   if (segment_pending_) {
     // The periodic events due at t (after a move; or left due by an earlier call that threw), then the
@@ -678,7 +693,11 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
       bool any = false;
       for (size_t i = 0; i < witnesses_.size() && !any; ++i) any = Triggered(static_cast<int>(i), w_before_[i], w_after_[i]);
       if (any) {
+        // Pending until located: a call resumed after a trial threw locates the crossing again.
+        locate_pending_ = true;
+        locate_from_ = t0;
         LocateWitnessCrossing(t0);
+        locate_pending_ = false;
         t = context_->get_time();
         t_reached_ = t;
         CheckContinuousState();

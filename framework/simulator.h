@@ -58,8 +58,9 @@ struct SimulatorStatus {
 /// returned (even with a failed status) does not run again, and the one that threw does, from the start: a
 /// handler that wrote its state and then threw writes it again (make such a write idempotent, or undo it
 /// before throwing). Those of the other witnesses crossed at the same time run after it, in their order. A
-/// throw while a crossing is being located (a trial stage's NaN, a witness that is NaN inside the step)
-/// leaves the context at the step's end, and a resumed call goes on from there without that crossing.
+/// throw while a crossing is being located (a trial stage's failure, a witness function's) leaves the
+/// context at the step's end; a resumed call locates the crossing again from the step's start (a lasting
+/// fault, such as a NaN there, then throws again).
 ///
 /// Errors are std::runtime_error naming the system and the time: a NaN or Inf in an output, a derivative,
 /// the continuous state (checked after every step) or a discrete state, a handler that failed, an
@@ -211,6 +212,8 @@ class Simulator {
   std::vector<Witness> witnesses_;
   std::vector<double> w_before_, w_after_, w_mid_, w_lo_;
   std::vector<char> witness_crossed_;  ///< per witness: crossed at the step's end being handled
+  bool locate_pending_ = false;        ///< a crossing in the step from locate_from_ is still to be located
+  double locate_from_ = 0;             ///< that step's start (its state is x0_, its witnesses w_before_)
   Eigen::VectorXd x_, x0_, x_mid_, x_hi_;
   SimulatorStatistics stats_;
   // Integrator counters: at the current integrator's start, and accumulated from earlier ones of this run.

@@ -898,6 +898,60 @@ TEST(SimulatorTest, AResumedRunRunsTheOtherHandlersOfACrossingOnce) {
   }
 }
 
+// ẋ = 1 with a witness x − 0.35 whose function throws the first time it is asked inside (0.3, 0.4), that is
+// at a trial of the crossing's location, never at a step's end. Counts its handler's calls and samples.
+class WitnessThrowsOnceInsideTheStep final : public LeafSystem {
+ public:
+  WitnessThrowsOnceInsideTheStep() {
+    set_name("transient");
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclareWitnessFunction(
+        "x - 0.35", WitnessDirection::kCrossesZero,
+        [this](const Context& c) {
+          const double t = c.get_time();
+          if (t > 0.3 + 1e-9 && t < 0.4 - 1e-9 && !thrown) {
+            thrown = true;
+            throw std::runtime_error("a transient fault");
+          }
+          return c.get_continuous_state()[0] - 0.35;
+        },
+        [this](Context&) {
+          ++crossings;
+          return EventStatus::Succeeded();
+        });
+    DeclarePerStepPublishEvent([this](Context& c) {
+      samples.push_back(c.get_time());
+      return EventStatus::Succeeded();
+    });
+  }
+  mutable bool thrown = false;
+  mutable int crossings = 0;
+  mutable std::vector<double> samples;
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+// A throw while the crossing was located left the context at the step's end (0.4), and the resumed call
+// went on from there: the crossing's handler never ran and 0.4 was sampled as a step's end. It locates the
+// crossing again from the step's start now.
+TEST(SimulatorTest, AResumedRunLocatesACrossingWhoseLocationThrew) {
+  WitnessThrowsOnceInsideTheStep block;
+  Simulator simulator(block);
+  simulator.set_integrator(FixedStep(0.1));
+  EXPECT_THAT([&] { simulator.AdvanceTo(0.5); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'transient'"), HasSubstr("a transient fault"))));
+  EXPECT_NEAR(simulator.get_context().get_time(), 0.4, 1e-12);
+  EXPECT_EQ(block.crossings, 0);
+  simulator.AdvanceTo(0.5);
+  EXPECT_EQ(block.crossings, 1);
+  EXPECT_EQ(simulator.get_statistics().witness_triggers, 1);
+  const std::vector<double> expected{0, 0.1, 0.2, 0.3, 0.35, 0.45, 0.5};
+  ASSERT_EQ(block.samples.size(), expected.size()) << ::testing::PrintToString(block.samples);
+  for (size_t k = 0; k < expected.size(); ++k) EXPECT_NEAR(block.samples[k], expected[k], 1e-9) << k;
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 0.5, 1e-12);
+}
+
 // Setting witness localization to the value it has recollected the witnesses and cleared the record of the
 // crossing left pending: its other handlers were lost. Turned off (a change of the witnesses), the pending
 // handlers do not run, and the rest of the step's end does.
