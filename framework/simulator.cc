@@ -513,6 +513,15 @@ void Simulator::LocateWitnessCrossing(double t0) {
   step_next_handler_ = 0;
 }
 
+double Simulator::LocatePendingCrossing() {
+  LocateWitnessCrossing(locate_from_);
+  locate_pending_ = false;
+  const double t = context_->get_time();
+  t_reached_ = t;
+  CheckContinuousState();
+  return t;
+}
+
 void Simulator::RunWitnessHandlers(std::size_t* next) {
   // The outputs at the crossing (after a throw, as the handlers that returned left them).
   EvalAllOutputs();
@@ -634,11 +643,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
     // A throw while locating a crossing (a trial's failure) left the context at the step's end: locate it
     // again from the step's start, then finish that step's end from the crossing, as the loop below does.
     EvaluateWitnesses(&w_after_);  // the trials left the values of their own times there
-    LocateWitnessCrossing(locate_from_);
-    locate_pending_ = false;
-    t = context_->get_time();
-    t_reached_ = t;
-    CheckContinuousState();
+    t = LocatePendingCrossing();
     w_before_.swap(w_after_);
   }
   if (segment_pending_) {
@@ -696,11 +701,7 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
         // Pending until located: a call resumed after a trial threw locates the crossing again.
         locate_pending_ = true;
         locate_from_ = t0;
-        LocateWitnessCrossing(t0);
-        locate_pending_ = false;
-        t = context_->get_time();
-        t_reached_ = t;
-        CheckContinuousState();
+        t = LocatePendingCrossing();
       }
       w_before_.swap(w_after_);
     }

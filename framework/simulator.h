@@ -142,6 +142,9 @@ class Simulator {
  private:
   /// Runs the events of a step's end from the phase step_end_ says, to the end (see StepEnd).
   void RunStepEndEvents(double t);
+  /// LocateWitnessCrossing(locate_from_), then no crossing pending; returns the crossing's time, where the
+  /// context and t_reached_ now stand.
+  double LocatePendingCrossing();
   /// The handlers of the witnesses crossed (witness_crossed_) from witness *next on, advancing *next.
   void RunWitnessHandlers(std::size_t* next);
   struct PeriodicEvent {
