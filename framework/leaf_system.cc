@@ -112,10 +112,6 @@ void LeafSystem::RunStateSlice(const LeafSystem& self, const Context& context, i
   }
 }
 
-void LeafSystem::RunGroup(const LeafSystem& self, const Context& context, int i) {
-  self.CalcOutputGroup(context, i, self.output_calcs_[i]);
-}
-
 void LeafSystem::RunGroupMember(const LeafSystem& self, const Context& context, int i) {
   self.CalcOutputInPlace(context, self.output_calcs_[i].first);
 }
@@ -124,17 +120,13 @@ void LeafSystem::RunAbstract(const LeafSystem& self, const Context& context, int
   self.output_calcs_[i].abstract(context);
 }
 
-void LeafSystem::CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const {
+void LeafSystem::RunGroup(const LeafSystem& self, const Context& context, int first) {
+  const OutputCalc& calc = self.output_calcs_[first];
   Eigen::VectorXd* outputs[kMaxOutputGroupSize];
-  for (int k = 0; k < calc.size; ++k) {
-    outputs[k] = &static_cast<Value<Eigen::VectorXd>&>(internal::ContextAccess::output_storage(context, first + k)).get_mutable();
-  }
+  for (int k = 0; k < calc.size; ++k) outputs[k] = &VectorStorage(context, first + k);
   calc.group(context, outputs);
-  const OutputCalc* member = &calc;  // the group's records are consecutive, from output `first` on
-  for (int k = 0; k < calc.size; ++k, ++member) {
-    const Eigen::VectorXd& y = *outputs[k];
-    if (y.size() != member->declared_size || !AllFinite(y.data(), y.size())) ThrowBadOutput(context, first + k);
-  }
+  // The group's records are consecutive, from output `first` on.
+  for (int k = 0; k < calc.size; ++k) self.CheckVectorOutputValue(context, first + k, *outputs[k]);
 }
 
 void LeafSystem::DeclareOutputIndependentOfContinuousState(const OutputPortBase& port) {

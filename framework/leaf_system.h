@@ -46,21 +46,14 @@ class LeafSystem : public System {
 
   /// Computes output `i` into its storage in `context` and checks that a vector output is finite
   /// (callers normally use EvalOutput). A diagram's sweep calls the same runner through GetOutputRunner.
-  void CalcOutputInPlace(const Context& context, int i) const {
-    const OutputCalc& calc = output_calcs_[i];
-    if (calc.independent_of_state) {
-      RunReused(*this, context, i);
-    } else {
-      calc.run(*this, context, i);
-    }
-  }
+  void CalcOutputInPlace(const Context& context, int i) const { Runner(i)(*this, context, i); }
   /// How a diagram's sweep computes output `i`: CalcOutputInPlace with the choices it makes per call (the
   /// output's kind, whether it is reused at an unchanged time) made once, so that a step of a sweep is one
   /// call through this pointer.
   using OutputRunner = void (*)(const LeafSystem& system, const Context& context, int i);
   OutputRunner GetOutputRunner(int i) const {
     get_output_port(i);
-    return output_calcs_[i].independent_of_state ? &RunReused : output_calcs_[i].run;
+    return Runner(i);
   }
   /// True for an output declared so (see DeclareOutputIndependentOfContinuousState), or a member of such
   /// a group.
@@ -71,6 +64,7 @@ class LeafSystem : public System {
 
  private:
   struct OutputCalc;
+  OutputRunner Runner(int i) const { return output_calcs_[i].independent_of_state ? &RunReused : output_calcs_[i].run; }
   // The runners, one per kind of output (OutputCalc::run), each computing output i into its storage in the
   // context and checking it.
   static void RunReused(const LeafSystem& self, const Context& context, int i) {
@@ -418,8 +412,6 @@ class LeafSystem : public System {
   const OutputPort<Eigen::VectorXd>& AddVectorOutput(std::string name, int size, OutputCalc record,
                                                      Dependencies depends_on);
 
-  // How output i is computed: one record per output, so that a sweep touches one array (declared above).
-  void CalcOutputGroup(const Context& context, int first, const OutputCalc& calc) const;
 #if defined(__SSE2__)
   /// Per lane, all ones where the entry is NaN or ±Inf: its exponent bits, kept by a mask, equal the mask.
   static __m128d NonFiniteLanes(__m128d v) {
