@@ -3,6 +3,7 @@
 #include "models/simbody_manipulator.h"
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <stdexcept>
@@ -26,12 +27,28 @@ using ::testing::HasSubstr;
 
 const std::string kUrdfDir = KAPPA_URDF_DIR;
 
+// The files WriteTemp wrote, removed when the test process exits (a run used to leave one per call behind).
+class TempFiles {
+ public:
+  ~TempFiles() {
+    for (const std::string& path : paths_) std::remove(path.c_str());
+  }
+  std::string Add(std::string path) {
+    paths_.push_back(path);
+    return path;
+  }
+
+ private:
+  std::vector<std::string> paths_;
+};
+
 // Writes `xml` to a fresh file in the test's temporary directory and returns its path. ctest runs each test
 // in its own process, in parallel: the process id keeps their files apart.
 std::string WriteTemp(const std::string& xml) {
+  static TempFiles files;
   static int counter = 0;
   const std::string path =
-      fmt::format("{}/kappa_urdf_loader_test_{}_{}.urdf", ::testing::TempDir(), ::getpid(), counter++);
+      files.Add(fmt::format("{}/kappa_urdf_loader_test_{}_{}.urdf", ::testing::TempDir(), ::getpid(), counter++));
   std::ofstream(path) << xml;
   return path;
 }
