@@ -63,7 +63,7 @@ void DiagramBuilder::ConnectImpl(const OutputPortBase& source, const InputPortBa
                                             source.Describe(), source.DescribeType(), destination.Describe(),
                                             destination.DescribeType()));
   }
-  if (source.get_kind() == PortKind::kVector && source.size() != destination.size()) {
+  if (!SameType(destination, source)) {
     throw std::invalid_argument(fmt::format("DiagramBuilder::Connect: size mismatch: {} has size {} but {} has size {}",
                                             source.Describe(), source.size(), destination.Describe(),
                                             destination.size()));
@@ -81,6 +81,11 @@ void DiagramBuilder::ConnectImpl(const OutputPortBase& source, const InputPortBa
   }
   connections_.push_back({{from, source.get_index()}, {to, destination.get_index()}});
   source_of_.emplace(std::make_pair(to, destination.get_index()), Diagram::PortRef{from, source.get_index()});
+}
+
+bool DiagramBuilder::SameType(const PortBase& input, const PortBase& other) {
+  return input.get_kind() == other.get_kind() && input.value_type() == other.value_type() &&
+         (input.get_kind() != PortKind::kVector || input.size() == other.size());
 }
 
 void DiagramBuilder::CheckFreeToExport(const char* method, int system, const InputPortBase& port) const {
@@ -106,10 +111,9 @@ int DiagramBuilder::ExportInput(const InputPortBase& port, std::string name) {
         name, port.Describe(), name));
   }
   CheckFreeToExport("ExportInput", system, port);
-  const int index = static_cast<int>(input_names_.size());
+  const int index = static_cast<int>(exported_inputs_.size());
   input_index_.emplace(name, index);
-  input_names_.push_back(name);
-  input_exported_from_.push_back({system, port.get_index()});
+  exported_inputs_.push_back({name, {system, port.get_index()}});
   exported_as_.emplace(std::make_pair(system, port.get_index()), name);
   inputs_.push_back({std::move(name), {system, port.get_index()}});
   return index;
@@ -121,15 +125,16 @@ void DiagramBuilder::ConnectInput(const std::string& name, const InputPortBase& 
   const auto found = input_index_.find(name);
   if (found == input_index_.end()) {
     std::string known;
-    for (const std::string& n : input_names_) known += fmt::format("{}'{}'", known.empty() ? "" : ", ", n);
+    for (const ExportedInput& input : exported_inputs_) {
+      known += fmt::format("{}'{}'", known.empty() ? "" : ", ", input.name);
+    }
     throw std::invalid_argument(fmt::format("DiagramBuilder::ConnectInput: the diagram has no input named '{}' (its "
                                             "inputs: {}); export one with ExportInput first",
                                             name, known.empty() ? "none" : known));
   }
-  const Diagram::PortRef first = input_exported_from_[static_cast<size_t>(found->second)];
+  const Diagram::PortRef first = exported_inputs_[static_cast<size_t>(found->second)].from;
   const InputPortBase& fed = systems_[first.system]->get_input_port(first.port);
-  if (fed.get_kind() != port.get_kind() || fed.value_type() != port.value_type() ||
-      (port.get_kind() == PortKind::kVector && fed.size() != port.size())) {
+  if (!SameType(fed, port)) {
     throw std::invalid_argument(fmt::format(
         "DiagramBuilder::ConnectInput: the diagram's input '{}' feeds {}, which takes {}; {} takes {}: one input "
         "feeds ports of one type and size",
@@ -141,12 +146,12 @@ void DiagramBuilder::ConnectInput(const std::string& name, const InputPortBase& 
 }
 
 void DiagramBuilder::ConnectInput(int index, const InputPortBase& port) {
-  if (index < 0 || index >= static_cast<int>(input_names_.size())) {
+  if (index < 0 || index >= static_cast<int>(exported_inputs_.size())) {
     throw std::invalid_argument(fmt::format("DiagramBuilder::ConnectInput: the diagram has {} inputs; there is no "
                                             "input {}",
-                                            input_names_.size(), index));
+                                            exported_inputs_.size(), index));
   }
-  ConnectInput(input_names_[static_cast<size_t>(index)], port);
+  ConnectInput(exported_inputs_[static_cast<size_t>(index)].name, port);
 }
 
 int DiagramBuilder::ExportOutput(const OutputPortBase& port, std::string name) {
@@ -190,8 +195,7 @@ std::unique_ptr<Diagram> DiagramBuilder::Build(std::string name) {
   source_of_.clear();
   connections_.clear();
   inputs_.clear();
-  input_names_.clear();
-  input_exported_from_.clear();
+  exported_inputs_.clear();
   input_index_.clear();
   exported_as_.clear();
   outputs_.clear();

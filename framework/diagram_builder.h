@@ -79,6 +79,8 @@ class DiagramBuilder {
   void CheckNotBuilt() const;
   /// Throws std::invalid_argument (from `method`) if `port` of system `system` is already exported or connected.
   void CheckFreeToExport(const char* method, int system, const InputPortBase& port) const;
+  /// True if an input port of `input`'s kind, value type and (for a vector) size accepts what `other` carries.
+  static bool SameType(const PortBase& input, const PortBase& other);
 
   std::vector<std::unique_ptr<System>> systems_;
   // Lookups that kept Build near-linear: scanning systems_ and connections_ for each Connect made a chain of
@@ -87,9 +89,13 @@ class DiagramBuilder {
   std::map<std::pair<int, int>, Diagram::PortRef> source_of_;  // (system, input port) -> the output feeding it
   std::vector<std::pair<Diagram::PortRef, Diagram::PortRef>> connections_;
   std::vector<std::pair<std::string, Diagram::PortRef>> inputs_;  // a name more than once: ConnectInput
-  std::vector<std::string> input_names_;                     // the diagram's inputs, in the order exported
-  std::vector<Diagram::PortRef> input_exported_from_;        // the port each was exported from
-  std::map<std::string, int> input_index_;                   // name -> index into input_names_
+  // The diagram's inputs in the order exported, each with the port it was exported from.
+  struct ExportedInput {
+    std::string name;
+    Diagram::PortRef from;
+  };
+  std::vector<ExportedInput> exported_inputs_;
+  std::map<std::string, int> input_index_;  // name -> index into exported_inputs_
   std::map<std::pair<int, int>, std::string> exported_as_;  // (system, input port) -> the input feeding it
   std::vector<std::pair<std::string, Diagram::PortRef>> outputs_;
   bool built_ = false;
