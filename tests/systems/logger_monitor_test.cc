@@ -20,6 +20,7 @@
 #include "systems/range_monitor.h"
 #include "systems/sources.h"
 #include "systems/vector_logger.h"
+#include "tests/support/vectors.h"
 
 namespace kappa::systems {
 namespace {
@@ -30,12 +31,7 @@ using ::testing::ThrowsMessage;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-Eigen::VectorXd Vec(std::initializer_list<double> values) {
-  Eigen::VectorXd v(static_cast<Eigen::Index>(values.size()));
-  Eigen::Index i = 0;
-  for (double x : values) v[i++] = x;
-  return v;
-}
+using test_support::Vec;
 
 // u(t) = [t, cos t]: a clock and a signal whose value at any time is known.
 TrajectorySource::Function ClockAndCosine() {

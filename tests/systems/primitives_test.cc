@@ -14,6 +14,7 @@
 #include "framework/simulator.h"
 #include "systems/sources.h"
 #include "systems/vector_logger.h"
+#include "tests/support/vectors.h"
 
 namespace kappa::systems {
 namespace {
@@ -25,12 +26,7 @@ using ::testing::ThrowsMessage;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-Eigen::VectorXd Vec(std::initializer_list<double> values) {
-  Eigen::VectorXd v(static_cast<Eigen::Index>(values.size()));
-  Eigen::Index i = 0;
-  for (double x : values) v[i++] = x;
-  return v;
-}
+using test_support::Vec;
 
 // ---------------------------------------------------------------------------------------------------------
 // ConstantSource

@@ -15,6 +15,7 @@
 #include "framework/simulator.h"
 #include "systems/sources.h"
 #include "systems/vector_logger.h"
+#include "tests/support/vectors.h"
 
 namespace kappa::systems {
 namespace {
@@ -27,12 +28,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // τ_max/√n for the paper's τ_max = 5 and n = 2: 5/√2 = 2.5 √2.
 constexpr double kPaperLimit = 3.5355339059327376220;
 
-Eigen::VectorXd Vec(std::initializer_list<double> values) {
-  Eigen::VectorXd v(static_cast<Eigen::Index>(values.size()));
-  Eigen::Index i = 0;
-  for (double x : values) v[i++] = x;
-  return v;
-}
+using test_support::Vec;
 
 Eigen::VectorXd Saturate(const Saturation& saturation, const Eigen::VectorXd& u) {
   auto context = saturation.CreateDefaultContext();
