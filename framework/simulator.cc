@@ -273,6 +273,9 @@ void Simulator::RethrowNamingTheFailingBlock(bool derivatives) {
 }
 
 void Simulator::Initialize() {
+  // Until this call succeeds: one that throws (an initialization event refusing the state) must not leave a
+  // run initialized before it, or the next AdvanceTo would go on from the state just refused.
+  initialized_ = false;
   leaves_.clear();
   if (system_.is_diagram()) {
     for (const auto& leaf : static_cast<const Diagram&>(system_).leaves()) leaves_.push_back(leaf.system);

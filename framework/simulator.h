@@ -116,7 +116,8 @@ class Simulator {
 
   /// Checks the context (inputs have values, parameters are valid), runs the segment-start events,
   /// initialization events, the periodic events due at the initial time and the per-step publish events
-  /// once, all with Context::is_segment_start() true. Throws on any failure.
+  /// once, all with Context::is_segment_start() true. Throws on any failure, and the simulator is then not
+  /// initialized: the next AdvanceTo calls Initialize again (and refuses the same state again).
   void Initialize();
   /// Advances to `t_final` (s), or until an event asks to stop. Initializes first if needed. A stop holds:
   /// later calls return the same status without advancing, until ClearStop() lets the run go on or

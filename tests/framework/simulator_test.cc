@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -1683,6 +1684,45 @@ TEST(SimulatorTest, StatisticsCountStepsAndEvaluations) {
   simulator.AdvanceTo(1.5);
   EXPECT_EQ(simulator.get_statistics().steps, 150);
   EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::exp(-1.5), 1e-10);
+}
+
+// ẋ = 1 whose initialization event refuses x(0) > 1, as the BLF controller refuses an r(0) outside its set.
+class Admissible final : public LeafSystem {
+ public:
+  Admissible() {
+    set_name("admissible");
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclareInitializationEvent([](Context& c) {
+      const double x = c.get_continuous_state()[0];
+      return x > 1 ? EventStatus::Failed(fmt::format("x(0) = {} is outside x <= 1", x)) : EventStatus::Succeeded();
+    });
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+// A review found that an Initialize refusing the state after a good run left the simulator initialized:
+// the next AdvanceTo went on from the refused state, as a sweep of starts reusing one simulator would.
+TEST(SimulatorTest, AFailedInitializeLeavesTheSimulatorUninitializedEvenAfterAGoodRun) {
+  Admissible block;
+  Simulator simulator(block);
+  const auto refused = ThrowsMessage<std::runtime_error>(HasSubstr("x(0) = 5 is outside x <= 1"));
+  for (int run = 0; run < 2; ++run) {
+    Context& context = simulator.get_mutable_context();
+    context.SetTime(0.0);
+    context.SetContinuousState(Eigen::VectorXd::Constant(1, 5.0));
+    EXPECT_THAT([&] { simulator.Initialize(); }, refused) << "run " << run;
+    EXPECT_THAT([&] { simulator.AdvanceTo(1.0); }, refused) << "run " << run;  // initializes again
+    EXPECT_EQ(simulator.get_context().get_continuous_state()[0], 5.0);
+    EXPECT_EQ(simulator.get_statistics().steps, 0);
+    // An admissible start runs.
+    context.SetContinuousState(Eigen::VectorXd::Zero(1));
+    simulator.Initialize();
+    simulator.AdvanceTo(1.0);
+    EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 1.0, 1e-12);
+    EXPECT_EQ(simulator.get_statistics().steps, 1000);
+  }
 }
 
 }  // namespace
