@@ -138,6 +138,7 @@ EventStatus Simulator::RunHandler(const std::function<EventStatus(Context&)>& ha
     Context& context;
     int leaf;
     unsigned long version_before;
+    bool outputs_were_current;
     bool& adopted;
     ~AfterHandler() {
       // A mutable accessor was called (each one invalidates): the handler may have changed discrete or
@@ -150,12 +151,16 @@ EventStatus Simulator::RunHandler(const std::function<EventStatus(Context&)>& ha
         simulator.integrator_->Reset();
       }
       context.Invalidate();
+      // A leaf without outputs (a logger, a monitor) changes no output whatever it wrote: the outputs stay
+      // current, and the next handler (each phase brings them up to date before every handler) and the
+      // witnesses are not computed again for nothing.
+      if (system.num_output_ports() == 0 && outputs_were_current) context.set_outputs_current(true);
       adopted = simulator.AdoptContinuousState(leaf);
     }
   };
   std::optional<EventStatus> status;
   try {
-    const AfterHandler after{*this, context, leaf, context.version(), adopted};
+    const AfterHandler after{*this, context, leaf, context.version(), context.outputs_current(), adopted};
     status.emplace(handler(context));
   } catch (...) {
     internal::RethrowNamingSystem(fmt::format("system '{}' failed in an event handler at t = {}",
@@ -332,6 +337,7 @@ void Simulator::Initialize() {
     EvalAllOutputs();
     for (size_t l = 0; l < leaves_.size(); ++l) {
       for (const auto& h : leaves_[l]->initialization_events()) {
+        EvalAllOutputs();  // as the initialization events before it left them
         HandleStatus(RunHandler(h, static_cast<int>(l)), static_cast<int>(l));
       }
     }
@@ -526,8 +532,6 @@ double Simulator::LocatePendingCrossing() {
 }
 
 void Simulator::RunWitnessHandlers(std::size_t* next) {
-  // The outputs at the crossing (after a throw, as the handlers that returned left them).
-  EvalAllOutputs();
   while (*next < witnesses_.size()) {
     const std::size_t i = *next;
     const auto& handler = witnesses_[i].declaration->handler;
@@ -535,28 +539,32 @@ void Simulator::RunWitnessHandlers(std::size_t* next) {
       ++*next;
       continue;
     }
+    // The outputs at the crossing, as the handlers before this one left them (a reset map of one block is
+    // what the next one reads).
+    EvalAllOutputs();
     const EventStatus status = RunHandler(handler, witnesses_[i].leaf);
     ++*next;  // done once it returned, even if its status makes HandleStatus throw
     HandleStatus(status, witnesses_[i].leaf);
   }
 }
 
-bool Simulator::RunSegmentStartEvents(std::size_t* next) { return RunPublishHandlers(segment_start_, next); }
-
-bool Simulator::RunPerStepEvents(std::size_t* next) {
-  if (per_step_.empty()) return false;
-  EvalAllOutputs();
-  return RunPublishHandlers(per_step_, next);
+bool Simulator::RunSegmentStartEvents(std::size_t* next) {
+  return RunPublishHandlers(segment_start_, next, /*outputs=*/false);
 }
 
-bool Simulator::RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next) {
+bool Simulator::RunPerStepEvents(std::size_t* next) { return RunPublishHandlers(per_step_, next, /*outputs=*/true); }
+
+bool Simulator::RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next, bool outputs) {
   bool stop = false;
   std::size_t first = 0;
   std::size_t& i = next != nullptr ? *next : first;
   while (i < handlers.size()) {
     const PerStepEvent& e = handlers[i];
-    ++stats_.publishes;
+    // Each handler sees the outputs as the handlers before it left them: a monitor after a block's reset
+    // map sees the state the run goes on from (current outputs cost nothing here).
+    if (outputs) EvalAllOutputs();
     const EventStatus status = RunHandler(*e.handler, e.leaf);
+    ++stats_.publishes;  // once it returned (a handler that threw runs again when the call resumes)
     ++i;  // done once it returned, even if its status makes HandleStatus throw
     stop |= HandleStatus(status, e.leaf);
   }
@@ -578,8 +586,9 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
   bool stop = false;
   // Each event counts as done as soon as its handler returns, so that a run resumed after a later handler
   // threw does not run it again.
-  const auto run = [&](PeriodicEvent& e) {
+  const auto run = [&](PeriodicEvent& e, long& handled) {
     const EventStatus status = RunHandler(e.declaration->handler, e.leaf);
+    ++handled;  // once it returned (a handler that threw runs again when the call resumes)
     ++e.next_k;
     if (!(e.next_time() > t)) {
       throw std::runtime_error(fmt::format(
@@ -594,17 +603,15 @@ bool Simulator::RunPeriodicEventsDueAt(double t) {
   bool updated = false;
   for (auto& e : periodic_) {
     if (e.declaration->kind != PeriodicEventDeclaration::Kind::kDiscreteUpdate || e.next_time() > due) continue;
-    ++stats_.discrete_updates;
     updated = true;
-    run(e);
+    run(e, stats_.discrete_updates);
   }
   // Each handler's leaf context was invalidated after it (RunHandler); the carried derivative is stale.
   if (updated) integrator_->Reset();
-  EvalAllOutputs();
   for (auto& e : periodic_) {
     if (e.declaration->kind != PeriodicEventDeclaration::Kind::kPublish || e.next_time() > due) continue;
-    ++stats_.publishes;
-    run(e);
+    EvalAllOutputs();  // as the updates and the publishes before it left them
+    run(e, stats_.publishes);
   }
   return stop;
 }

@@ -22,8 +22,8 @@ struct SimulatorStatistics {
   long steps = 0;                   ///< accepted integrator steps (including steps shortened by witnesses)
   long rejected_steps = 0;          ///< steps rejected by error control
   long derivative_evaluations = 0;  ///< evaluations of the diagram's ẋ
-  long discrete_updates = 0;        ///< discrete-update events handled
-  long publishes = 0;               ///< publish events handled (per-step and periodic)
+  long discrete_updates = 0;        ///< discrete-update events handled (a handler that threw and ran again counts once)
+  long publishes = 0;               ///< publish events handled (per-step, periodic and segment-start; as above)
   long witness_triggers = 0;        ///< witness crossings located
 };
 
@@ -52,7 +52,12 @@ struct SimulatorStatus {
 ///
 /// Any handler (per-step, periodic, witness, initialization) may also write its leaf's continuous state
 /// (an impact, a reset map): the run goes on from what it wrote, at the same time, with the integrator's
-/// carried derivative dropped; later handlers of the same time and the witnesses see the new state.
+/// carried derivative dropped; later handlers of the same time and the witnesses see the new state, and
+/// the outputs computed from it (each handler but a discrete update sees the outputs as the handlers
+/// before it left them; the discrete updates of one time all see those from before any of them).
+///
+/// A witness sees the signs at the ends of steps, after the events there: a sign change that an event
+/// makes (a ZeroOrderHold's sample, a StepSource's switch, a reset map) triggers no crossing.
 ///
 /// After a throw, the next AdvanceTo goes on from where the events of that time stopped: each handler that
 /// returned (even with a failed status) does not run again, and the one that threw does, from the start: a
@@ -172,8 +177,8 @@ class Simulator {
   /// The segment-start handlers from `*next` on (all if null), as RunPerStepEvents.
   bool RunSegmentStartEvents(std::size_t* next = nullptr);
   /// `handlers` from `*next` on (all if null), advancing `*next` past each that returned; true if one asked
-  /// to stop.
-  bool RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next);
+  /// to stop. With `outputs`, the outputs are brought up to date before each handler.
+  bool RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next, bool outputs);
   void Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
   /// Runs an event handler of leaf `leaf` on its mutable context, then invalidates that context and adopts
   /// the continuous state it wrote (checked finite when the handler returned).

@@ -5,6 +5,7 @@
 #include <memory>
 #include <stdexcept>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "framework/diagram_builder.h"
@@ -154,6 +155,25 @@ TEST(OutputReuseTest, AComputationThatThrewIsNotReused) {
   fail = false;
   EXPECT_DOUBLE_EQ(clock.EvalVectorOutput(*context, 0)[0], std::sin(1.0));
   EXPECT_EQ(calls, 2);
+}
+
+// Each handler sees the outputs as the handlers before it left them, so the simulator brings them up to date
+// before each; a handler of a leaf without outputs (a logger, a monitor: StepCounter here) changes none, and
+// the outputs are not computed again after it: as many computations with three such leaves as with one
+// (four stages a step and the step's end, where the first handler needs them).
+TEST(OutputReuseTest, HandlersOfLeavesWithoutOutputsLeaveTheOutputsCurrent) {
+  int calls[2] = {0, 0};
+  for (int run = 0; run < 2; ++run) {
+    DiagramBuilder b;
+    auto* clock = b.AddNamedSystem("clock", std::make_unique<CountingClock>(false, &calls[run]));
+    auto* sum = b.AddNamedSystem("sum", std::make_unique<Accumulate>(2));
+    b.Connect(clock->get_output_port(0), sum->get_input_port(0));
+    for (int k = 0; k < 1 + 2 * run; ++k) b.AddNamedSystem(fmt::format("counter{}", k), std::make_unique<test::StepCounter>());
+    auto diagram = b.Build();
+    RunRk4(*diagram, 0.01, 1.0);
+  }
+  EXPECT_EQ(calls[0], 502);
+  EXPECT_EQ(calls[1], calls[0]);
 }
 
 }  // namespace

@@ -1,9 +1,11 @@
 #include "framework/simulator.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -1723,6 +1725,141 @@ TEST(SimulatorTest, AFailedInitializeLeavesTheSimulatorUninitializedEvenAfterAGo
     EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 1.0, 1e-12);
     EXPECT_EQ(simulator.get_statistics().steps, 1000);
   }
+}
+
+// ẋ = 1 from 0 with output "x" = x; a handler of `kind` applies the reset map x := 100 when it sees
+// 0.5 <= x < 1 (a per-step publish, a publish every 0.25 s, or the crossing of x = 0.5).
+enum class HandlerKind { kPerStep, kPeriodic, kWitness };
+class ResetAtHalf final : public LeafSystem {
+ public:
+  explicit ResetAtHalf(HandlerKind kind) {
+    set_name("reset");
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclareStateOutputPort("x", 0, 1);
+    const auto reset = [](Context& c) {
+      const double x = c.get_continuous_state()[0];
+      if (x >= 0.5 && x < 1) c.get_mutable_continuous_state()[0] = 100;
+      return EventStatus::Succeeded();
+    };
+    switch (kind) {
+      case HandlerKind::kPerStep: DeclarePerStepPublishEvent(reset); break;
+      case HandlerKind::kPeriodic: DeclarePeriodicPublishEvent(0.25, 0.0, reset); break;
+      case HandlerKind::kWitness:
+        DeclareWitnessFunction("x - 0.5", WitnessDirection::kNegativeThenNonNegative,
+                               [](const Context& c) { return c.get_continuous_state()[0] - 0.5; }, reset);
+        break;
+    }
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
+// Records (t, u) in a handler of the same kind as ResetAtHalf's, so that both run at one time, after it.
+class ReadAtHalf final : public LeafSystem {
+ public:
+  explicit ReadAtHalf(HandlerKind kind) {
+    set_name("read");
+    DeclareVectorInputPort("u", 1);
+    const auto read = [this](Context& c) {
+      seen.emplace_back(c.get_time(), EvalVectorInput(c, 0)[0]);
+      return EventStatus::Succeeded();
+    };
+    switch (kind) {
+      case HandlerKind::kPerStep: DeclarePerStepPublishEvent(read); break;
+      case HandlerKind::kPeriodic: DeclarePeriodicPublishEvent(0.25, 0.0, read); break;
+      case HandlerKind::kWitness:
+        DeclareWitnessFunction("u - 0.5", WitnessDirection::kNegativeThenNonNegative,
+                               [this](const Context& c) { return EvalVectorInput(c, 0)[0] - 0.5; }, read);
+        break;
+    }
+  }
+  mutable std::vector<std::pair<double, double>> seen;
+};
+
+// A review found that the handlers of one phase all read the outputs computed before the first of them:
+// a block's reset map at t = 0.5 went unseen by the handlers after it (a logger logged 0.5 where the run
+// went on from 100, a monitor caught the bound one step late). Each handler now sees the outputs as those
+// before it left them.
+TEST(SimulatorTest, AHandlerSeesTheOutputsAsTheHandlersBeforeItOfTheSameTimeLeftThem) {
+  for (const HandlerKind kind : {HandlerKind::kPerStep, HandlerKind::kPeriodic, HandlerKind::kWitness}) {
+    DiagramBuilder builder;
+    auto* reset = builder.AddSystem(std::make_unique<ResetAtHalf>(kind));
+    auto* read = builder.AddSystem(std::make_unique<ReadAtHalf>(kind));
+    builder.Connect(reset->get_output_port(0), read->get_input_port(0));
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    simulator.set_integrator(FixedStep(0.125));
+    simulator.AdvanceTo(0.75);
+    const int k = static_cast<int>(kind);
+    ASSERT_FALSE(read->seen.empty()) << k;
+    // The reader's handler at t = 0.5 (the only one for a witness) ran after the reset.
+    const auto at_half = std::find_if(read->seen.begin(), read->seen.end(), [](const auto& s) { return s.first == 0.5; });
+    ASSERT_NE(at_half, read->seen.end()) << k;
+    EXPECT_EQ(at_half->second, 100.0) << k;
+    if (kind != HandlerKind::kWitness) {
+      EXPECT_EQ(read->seen.back(), std::make_pair(0.75, 100.25)) << k;
+    }
+  }
+}
+
+// ẋ = 1 with a per-step publish and a discrete update every 0.25 s, each throwing once at t = 0.5 when
+// `flaky`.
+class FlakyAtHalf final : public LeafSystem {
+ public:
+  explicit FlakyAtHalf(bool flaky) : update_throws_(flaky), publish_throws_(flaky) {
+    set_name("flaky");
+    DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
+    DeclareDiscreteState(Eigen::VectorXd::Zero(1));
+    DeclarePeriodicDiscreteUpdateEvent(0.25, 0.0, [this](Context& c) {
+      ThrowOnceAtHalf(c, &update_throws_);
+      ++c.get_mutable_discrete_state(0)[0];
+      return EventStatus::Succeeded();
+    });
+    DeclarePerStepPublishEvent([this](Context& c) {
+      ThrowOnceAtHalf(c, &publish_throws_);
+      return EventStatus::Succeeded();
+    });
+  }
+
+ private:
+  static void ThrowOnceAtHalf(const Context& c, bool* armed) {
+    if (c.get_time() == 0.5 && *armed) {
+      *armed = false;
+      throw std::runtime_error("flaky");
+    }
+  }
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+  bool update_throws_, publish_throws_;
+};
+
+// The statistics count events handled: a handler that threw and ran again when the call resumed counts
+// once (a review found each counted twice), as in a run where nothing threw.
+TEST(SimulatorTest, StatisticsCountAHandlerThatThrewAndRanAgainOnce) {
+  SimulatorStatistics stats[2];
+  for (int flaky = 0; flaky < 2; ++flaky) {
+    FlakyAtHalf block(flaky == 1);
+    Simulator simulator(block);
+    simulator.set_integrator(FixedStep(0.125));
+    int throws = 0;
+    for (;;) {
+      try {
+        simulator.AdvanceTo(1.0);
+        break;
+      } catch (const std::runtime_error& e) {
+        EXPECT_THAT(e.what(), HasSubstr("flaky"));
+        ASSERT_LT(++throws, 3);
+      }
+    }
+    EXPECT_EQ(throws, 2 * flaky);
+    EXPECT_EQ(simulator.get_context().get_discrete_state(0)[0], 5.0);  // t = 0, 0.25, …, 1
+    stats[flaky] = simulator.get_statistics();
+  }
+  EXPECT_EQ(stats[0].discrete_updates, 5);
+  EXPECT_EQ(stats[0].publishes, 9);  // Initialize's and 8 steps'
+  EXPECT_EQ(stats[1].discrete_updates, stats[0].discrete_updates);
+  EXPECT_EQ(stats[1].publishes, stats[0].publishes);
+  EXPECT_EQ(stats[1].steps, stats[0].steps);
 }
 
 }  // namespace
