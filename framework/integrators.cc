@@ -88,6 +88,7 @@ void RequirePositiveFinite(const std::string& method, const char* field, double 
 }  // namespace
 
 RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConfig& config) : tableau_(std::move(tableau)), config_(config) {
+  CheckTableau();
   const int s = static_cast<int>(tableau_.b.size());
   if (is_error_controlled()) {
     RequirePositiveFinite(name(), "rtol", config.rtol);
@@ -126,6 +127,39 @@ RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConf
   // First same as last: the last stage is evaluated at the solution, so it starts the next step.
   fsal_ = s > 1 && tableau_.c[s - 1] == 1.0 && tableau_.a.row(s - 1).head(s - 1).transpose() == tableau_.b.head(s - 1) &&
           tableau_.b[s - 1] == 0.0;
+}
+
+void RungeKuttaIntegrator::CheckTableau() const {
+  // A user's tableau of mismatched sizes was read out of bounds: wrong results, or a crash.
+  const Tableau& t = tableau_;
+  const auto refuse = [&](const std::string& what) {
+    throw std::invalid_argument(fmt::format("integrator '{}': the tableau's {}", name(), what));
+  };
+  const Eigen::Index s = t.b.size();
+  if (s < 1) refuse("b is empty (one weight per stage)");
+  if (t.a.rows() != s || t.a.cols() != s) refuse(fmt::format("a is {}x{}; b has {} stages, so a must be {}x{}", t.a.rows(), t.a.cols(), s, s, s));
+  if (t.c.size() != s) refuse(fmt::format("c has {} entries; b has {} stages", t.c.size(), s));
+  if (t.order < 1) refuse(fmt::format("order must be >= 1, got {}", t.order));
+  if (t.embedded_order < 0) refuse(fmt::format("embedded_order must be >= 0 (0: no error estimate), got {}", t.embedded_order));
+  if (t.embedded_order > 0 && t.b_hat.size() != s) {
+    refuse(fmt::format("b_hat has {} entries; with embedded_order {} it needs one per stage ({})", t.b_hat.size(),
+                       t.embedded_order, s));
+  }
+  if (t.embedded_order == 0 && t.b_hat.size() != 0) {
+    refuse(fmt::format("b_hat has {} entries but embedded_order is 0 (set it to b_hat's order)", t.b_hat.size()));
+  }
+  for (Eigen::Index i = 0; i < s; ++i) {
+    for (Eigen::Index j = 0; j < s; ++j) {
+      if (!std::isfinite(t.a(i, j))) refuse(fmt::format("a({}, {}) is {}", i, j, t.a(i, j)));
+      if (j >= i && t.a(i, j) != 0.0) {
+        refuse(fmt::format("a({}, {}) is {}: an explicit method's a is strictly lower triangular", i, j, t.a(i, j)));
+      }
+    }
+    if (!std::isfinite(t.b[i])) refuse(fmt::format("b[{}] is {}", i, t.b[i]));
+    if (!std::isfinite(t.c[i])) refuse(fmt::format("c[{}] is {}", i, t.c[i]));
+    if (t.b_hat.size() == s && !std::isfinite(t.b_hat[i])) refuse(fmt::format("b_hat[{}] is {}", i, t.b_hat[i]));
+  }
+  if (t.c[0] != 0.0) refuse(fmt::format("c[0] is {}: the first stage is at the step's start (c[0] = 0)", t.c[0]));
 }
 
 void RungeKuttaIntegrator::Initialize(int n, DerivativeFunction f, double* stage_storage) {

@@ -39,7 +39,9 @@ class RungeKuttaIntegrator {
     Eigen::VectorXd b, b_hat, c;
   };
 
-  /// Throws std::invalid_argument naming the field if `config` is not usable for this method.
+  /// Throws std::invalid_argument naming the field if `config` is not usable for this method, or if the
+  /// tableau is not an explicit one of consistent sizes (a s×s strictly lower, c of s entries with
+  /// c[0] = 0, b_hat of s entries exactly when embedded_order > 0, every entry finite).
   RungeKuttaIntegrator(Tableau tableau, const IntegratorConfig& config);
 
   const std::string& name() const { return tableau_.name; }
@@ -68,6 +70,7 @@ class RungeKuttaIntegrator {
   long num_rejected_steps() const { return num_rejected_; }
 
  private:
+  void CheckTableau() const;
   // Stages from (t, x) with step h; k_[0] must hold f(t, x). Writes the solution and, if error controlled,
   // the error estimate.
   void Stages(double t, const Eigen::VectorXd& x, double h, Eigen::VectorXd& x_out);

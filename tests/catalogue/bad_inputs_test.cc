@@ -365,6 +365,19 @@ std::unique_ptr<RungeKuttaIntegrator> DecayIntegrator(const std::string& name, i
   return integrator;
 }
 
+// Constructs an integrator from the classical rk4 tableau, named "mine", after `edit` changed it.
+void Tableaued(const std::function<void(RungeKuttaIntegrator::Tableau&)>& edit) {
+  RungeKuttaIntegrator::Tableau t{"mine", 4, 0, Eigen::MatrixXd::Zero(4, 4), Eigen::VectorXd(4), {}, Eigen::VectorXd(4)};
+  t.a(1, 0) = t.a(2, 1) = 0.5;
+  t.a(3, 2) = 1;
+  t.b << 1.0 / 6, 1.0 / 3, 1.0 / 3, 1.0 / 6;
+  t.c << 0, 0.5, 0.5, 1;
+  edit(t);
+  IntegratorConfig config;
+  config.fixed_step = 0.1;
+  RungeKuttaIntegrator integrator(t, config);
+}
+
 std::vector<ThrowRow> FrameworkRows() {
   return {
       // DiagramBuilder::Connect.
@@ -696,6 +709,31 @@ std::vector<ThrowRow> FrameworkRows() {
                    double t = 0;
                    rk4->Step(t, x, 1.0);
                  }),
+      // A tableau of one's own is checked before it is used: one of mismatched sizes was read out of bounds
+      // (rk4's weights taken for the missing ones, or a segmentation fault in the constructor).
+      Throws<IA>("tableau_a_of_another_size", {"integrator 'mine': the tableau's a is 2x2; b has 4 stages, so a must be 4x4"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.a = Eigen::MatrixXd::Zero(2, 2); }); }),
+      Throws<IA>("tableau_c_of_another_size", {"integrator 'mine': the tableau's c has 3 entries; b has 4 stages"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.c = Eigen::VectorXd::Zero(3); }); }),
+      Throws<IA>("tableau_b_empty", {"integrator 'mine': the tableau's b is empty"}, [] {
+        Tableaued([](RungeKuttaIntegrator::Tableau& t) {
+          t.b.resize(0);
+          t.a.resize(0, 0);
+          t.c.resize(0);
+        });
+      }),
+      Throws<IA>("tableau_b_hat_missing", {"integrator 'mine': the tableau's b_hat has 0 entries; with embedded_order 3 it needs one per stage (4)"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.embedded_order = 3; }); }),
+      Throws<IA>("tableau_b_hat_without_order", {"integrator 'mine': the tableau's b_hat has 4 entries but embedded_order is 0"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.b_hat = Eigen::VectorXd::Zero(4); }); }),
+      Throws<IA>("tableau_implicit", {"integrator 'mine': the tableau's a(1, 1) is 0.5: an explicit method's a is strictly lower triangular"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.a(1, 1) = 0.5; }); }),
+      Throws<IA>("tableau_nan_weight", {"integrator 'mine': the tableau's b[2] is nan"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.b[2] = kNaN; }); }),
+      Throws<IA>("tableau_first_stage_not_at_start", {"integrator 'mine': the tableau's c[0] is 0.25: the first stage is at the step's start"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.c[0] = 0.25; }); }),
+      Throws<IA>("tableau_order_zero", {"integrator 'mine': the tableau's order must be >= 1, got 0"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.order = 0; }); }),
       // Outputs declared independent of the continuous state (reused at an unchanged time).
       Throws<IA>("leaf_independent_output_may_read_inputs",
                  {"output port 'y' may depend on input ports", "declare it with an empty dependency list"},
@@ -1793,7 +1831,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 334u) << "update the count when adding rows";
+  EXPECT_EQ(count, 343u) << "update the count when adding rows";
 }
 
 }  // namespace
