@@ -216,6 +216,7 @@ class Context {
   mutable unsigned long shared_version_ = 0;  // root only: invalidations of a diagram's context
   bool is_diagram_ = false;
   bool segment_start_ = false;  // root only
+  mutable bool evaluating_ = false;  // root only: a sweep or a derivative evaluation is running blocks' code
 };
 
 namespace internal {
@@ -230,6 +231,23 @@ struct ContextAccess {
   static const Eigen::VectorXd& numeric_parameter(const Context& c, int i) { return c.parameters_[i]; }
   /// The simulator marks the events it runs at a segment's start (see Context::is_segment_start).
   static void set_segment_start(Context& root, bool start) { root.root_->segment_start_ = start; }
+  static const Context& root(const Context& c) { return *c.root_; }
+  /// True while blocks' functions run inside an evaluation of the root's outputs or derivatives (see
+  /// Evaluating), where a port's stored value is the one to read: bringing the outputs up to date from
+  /// there would run the evaluation inside itself.
+  static bool evaluating(const Context& c) { return c.root_->evaluating_; }
+  /// Marks, while it lives, an evaluation of `c`'s root (a sweep, derivatives, a dependency check).
+  class Evaluating {
+   public:
+    explicit Evaluating(const Context& c) : root_(*c.root_), before_(root_.evaluating_) { root_.evaluating_ = true; }
+    ~Evaluating() { root_.evaluating_ = before_; }
+    Evaluating(const Evaluating&) = delete;
+    Evaluating& operator=(const Evaluating&) = delete;
+
+   private:
+    const Context& root_;
+    bool before_;
+  };
 };
 }  // namespace internal
 

@@ -403,6 +403,7 @@ void Diagram::EvalAllOutputs(const Context& context) const {
                                        GetDescription()));
   }
   const auto& leaf_contexts = context.leaf_contexts();
+  const internal::ContextAccess::Evaluating evaluating(context);
   for (const OutputStep& step : order_plan_) step.run(*step.system, *leaf_contexts[step.leaf], step.port);
   context.set_outputs_current(true);
 }
@@ -411,6 +412,7 @@ void Diagram::DoEvalOutput(const Context& context, int) const { EvalAllOutputs(c
 
 std::string Diagram::LocateFailure(const Context& context, const std::exception& failure, bool derivatives) const {
   const auto& leaf_contexts = context.leaf_contexts();
+  const internal::ContextAccess::Evaluating evaluating(context);
   Eigen::VectorXd xdot(num_continuous_states());
   for (const OutputStep& step : derivatives ? derivative_plan_ : order_plan_) {
     if (auto found = step.system->FailsAgain(*leaf_contexts[step.leaf], step.port, xdot, failure)) return *found;
@@ -429,6 +431,7 @@ void Diagram::DispatchTimeDerivatives(const Context& context, Eigen::Ref<Eigen::
                                        GetDescription()));
   }
   const auto& leaf_contexts = context.leaf_contexts();
+  const internal::ContextAccess::Evaluating evaluating(context);
   if (!context.outputs_current()) {
     for (const OutputStep& step : derivative_plan_) step.run(*step.system, *leaf_contexts[step.leaf], step.port);
   }

@@ -343,6 +343,7 @@ bool LeafSystem::HasDirectFeedthrough(int input, int output) const {
 }
 
 void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
+  const internal::ContextAccess::Evaluating evaluating(context);
   // The vector outputs `calc` (output i) computes, as they stand in the context.
   const auto values = [&](int i, const OutputCalc& calc) {
     std::vector<Eigen::VectorXd> out;

@@ -77,7 +77,10 @@ template <class T>
 class InputPort final : public InputPortBase {
  public:
   using InputPortBase::InputPortBase;
-  /// The port's value in `context`. Throws std::logic_error naming the port if it has none.
+  /// The port's value in `context`. Throws std::logic_error naming the port if it has none. On a
+  /// subsystem's context whose diagram outputs are not current (the state or the time changed since they
+  /// were computed, or never computed), the diagram's outputs are brought up to date first; inside a
+  /// block's own functions, which the framework calls in dependency order, the value is read as it stands.
   const T& Eval(const Context& context) const;
 };
 

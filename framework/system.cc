@@ -197,9 +197,10 @@ const AbstractValue& System::EvalOutput(const Context& context, int i) const {
     throw std::invalid_argument(fmt::format("EvalOutput of system '{}' was given a context of {}", GetDescription(),
                                             internal::ContextOwner(*this, context)));
   }
-  if (!context.is_root() && !context.outputs_current()) {
+  if (!context.is_root() && !context.outputs_current() && !internal::ContextAccess::evaluating(context)) {
     // A subsystem's inputs are other subsystems' outputs: bring the whole diagram up to date first, or this
-    // output would be computed from stale inputs.
+    // output would be computed from stale inputs. (Not from a block's function inside an evaluation, which
+    // computes in order: that would run the evaluation inside itself.)
     context.root_->get_system().EvalAllOutputs(*context.root_);
   }
   DoEvalOutput(context, i);

@@ -163,6 +163,13 @@ const T& InputValue(const Context& context, const InputPort<T>& port) {
 template <class T>
 const T& InputPort<T>::Eval(const Context& context) const {
   if (&context.get_system() != &get_system()) ThrowContextOfAnotherSystem(*this, context);
+  if (!context.is_root() && !context.outputs_current() && !internal::ContextAccess::evaluating(context)) {
+    // A subsystem's input is another subsystem's output: bring the diagram up to date first (as EvalOutput
+    // does), or this would read the value from before a change of the state, or the zeros of a context
+    // never evaluated.
+    const Context& root = internal::ContextAccess::root(context);
+    root.get_system().EvalAllOutputs(root);
+  }
   return internal::InputValue(context, *this);
 }
 

@@ -449,6 +449,46 @@ TEST(DiagramTest, NestedDiagramOutputsEvaluateThroughTheirSubcontext) {
   EXPECT_EQ(inner->EvalVectorOutput(inner_context, 0)[0], 2.0);
 }
 
+// y = 3 u, reading u through the public InputPort::Eval in its own function, as Drake's blocks are written.
+class EvalTriple final : public LeafSystem {
+ public:
+  EvalTriple() {
+    u_ = &DeclareVectorInputPort("u", 1);
+    DeclareVectorOutputPort("y", 1, [this](const Context& c, Eigen::VectorXd* y) { *y = 3.0 * u_->Eval(c); });
+  }
+  const InputPort<Eigen::VectorXd>& u() const { return *u_; }
+
+ private:
+  const InputPort<Eigen::VectorXd>* u_;
+};
+
+// A review found that InputPort::Eval on a subsystem's context read its source's stored value: the one from
+// before a change of the state, or a never-evaluated context's zeros. It brings the diagram up to date
+// first, as EvalOutput does; inside a block's own function (the sweep, the derivatives) it reads the value as
+// the evaluation left it, without running the evaluation inside itself.
+TEST(DiagramTest, InputPortEvalOnASubsystemContextSeesTheCurrentState) {
+  DiagramBuilder builder;
+  auto* decay = builder.AddNamedSystem("decay", std::make_unique<test::Decay>(1.0));
+  auto* triple = builder.AddNamedSystem("triple", std::make_unique<EvalTriple>());
+  auto* sum = builder.AddNamedSystem("sum", std::make_unique<test::Accumulate>(1));
+  builder.Connect(decay->get_output_port(0), triple->get_input_port(0));
+  builder.Connect(triple->get_output_port(0), sum->get_input_port(0));
+  auto diagram = builder.Build();
+  auto context = diagram->CreateDefaultContext();
+  Context& decay_context = diagram->GetMutableSubsystemContext(*decay, *context);
+  const Context& triple_context = diagram->GetSubsystemContext(*triple, *context);
+  decay_context.SetContinuousState(Eigen::VectorXd::Constant(1, 5.0));
+  EXPECT_EQ(triple->u().Eval(triple_context)[0], 5.0);  // never evaluated before: it read 0
+  decay_context.SetContinuousState(Eigen::VectorXd::Constant(1, 7.0));
+  EXPECT_EQ(triple->u().Eval(triple_context)[0], 7.0);  // it read 5
+  EXPECT_EQ(triple->EvalVectorOutput(triple_context, 0)[0], 21.0);
+  // Simulated: ẋ_sum = 3 e^{-t}, so x_sum(1) = 3 (1 − e^{-1}); the output's own Eval ran inside each sweep.
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(1.0);
+  const double x = diagram->GetSubsystemContext(*sum, simulator.get_context()).get_continuous_state()[0];
+  EXPECT_NEAR(x, 3.0 * (1.0 - std::exp(-1.0)), 1e-12);
+}
+
 TEST(DiagramTest, FixingAnInputTheDiagramFeedsIsRefusedInTheSubcontext) {
   DiagramBuilder builder;
   auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
