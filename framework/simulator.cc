@@ -352,6 +352,7 @@ void Simulator::Initialize() {
   }
   EvaluateWitnesses(&w_before_);
   t_reached_ = t0;
+  version_at_return_ = context_->version();
   initialized_ = true;
 }
 
@@ -637,7 +638,10 @@ SimulatorStatus Simulator::AdvanceTo(double t_final) {
   const bool moved = t != t_reached_;
   const bool state_changed = !moved && context_->get_continuous_state() != x_;
   x_ = context_->get_continuous_state();
-  integrator_->Reset();
+  // The derivative the integrator carries from the last step's end (dopri5's, bs3's first stage) holds
+  // while nothing it may read changed since the last call returned: a run advanced in many calls (once per
+  // control period) does not pay an evaluation per call for it.
+  if (moved || state_changed || context_->version() != version_at_return_) integrator_->Reset();
   if (moved || state_changed) {
     // A new segment starts here. Moved in time, the periodic events start over from t, as at Initialize.
     // (Its events replace those a step's end left pending.)
@@ -757,6 +761,7 @@ void Simulator::ClearStop() {
 
 SimulatorStatus Simulator::FinishAdvance(double t) {
   t_reached_ = t;
+  version_at_return_ = context_->version();
   if (stop_requested_) return pending_stop_;
   SimulatorStatus status;
   status.time = t;

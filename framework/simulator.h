@@ -229,6 +229,9 @@ class Simulator {
   long evaluations_at_start_ = 0, rejections_at_start_ = 0;
   long evaluations_done_ = 0, rejections_done_ = 0;
   double t_reached_ = 0;  ///< the time Initialize or the last AdvanceTo left the context at
+  /// The context's version when Initialize or AdvanceTo last returned (not threw): unchanged at the next
+  /// call, the integrator's carried derivative still holds.
+  unsigned long version_at_return_ = ~0ul;
   SimulatorStatus pending_stop_;
   bool segment_pending_ = false;          ///< a segment's start whose per-step events have not all run
   std::size_t segment_next_handler_ = 0;  ///< the next of them to run

@@ -1862,5 +1862,38 @@ TEST(SimulatorTest, StatisticsCountAHandlerThatThrewAndRanAgainOnce) {
   EXPECT_EQ(stats[1].steps, stats[0].steps);
 }
 
+// dopri5 carries the last stage's derivative into the next step. A review found every AdvanceTo dropped it,
+// so that a run advanced once per control period paid one evaluation per call. It holds while nothing
+// changed between the calls (as many evaluations per step in 100 calls as in one); setting the state, even
+// to the value it had, drops it, and the run is the same to the bit.
+TEST(SimulatorTest, AdvancingInManyCallsKeepsTheCarriedDerivative) {
+  struct Run {
+    SimulatorStatistics stats;
+    double x;
+  };
+  const auto run = [](int calls, bool set_state) {
+    test::Decay decay(1.0);
+    Simulator simulator(decay);
+    simulator.set_integrator(MakeIntegrator("dopri5"));
+    for (int k = 1; k <= calls; ++k) {
+      if (set_state && k > 1) {
+        const Eigen::VectorXd x = simulator.get_context().get_continuous_state();
+        simulator.get_mutable_context().SetContinuousState(x);
+      }
+      simulator.AdvanceTo(1.0 * k / calls);
+    }
+    return Run{simulator.get_statistics(), simulator.get_context().get_continuous_state()[0]};
+  };
+  const Run one = run(1, false), many = run(100, false), set = run(100, true);
+  for (const Run& r : {one, many}) {
+    // Six new stages a step (the seventh is the next step's first), and the first step's first.
+    EXPECT_EQ(r.stats.derivative_evaluations, 1 + 6 * (r.stats.steps + r.stats.rejected_steps));
+  }
+  EXPECT_NEAR(many.x, std::exp(-1.0), 1e-8);
+  EXPECT_EQ(set.stats.steps, many.stats.steps);
+  EXPECT_EQ(set.stats.derivative_evaluations, many.stats.derivative_evaluations + 99);
+  EXPECT_EQ(set.x, many.x);
+}
+
 }  // namespace
 }  // namespace kappa
