@@ -75,6 +75,13 @@ const AbstractValue& Context::abstract_at(int i) const {
   return *abstract_[i];
 }
 
+void Context::ThrowAbstractStateType(int i, const std::type_info& requested) const {
+  throw std::logic_error(fmt::format("system '{}': abstract state {} holds a value of type '{}', not of the requested "
+                                     "type '{}'",
+                                     system_->GetDescription(), i, abstract_[i]->type_name(),
+                                     DemangledTypeName(requested)));
+}
+
 AbstractValue& Context::mutable_abstract_at(int i) {
   abstract_at(i);
   // Outputs may read the abstract state (a mode, a table): like every mutable accessor, this one marks them

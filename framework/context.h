@@ -64,16 +64,21 @@ class Context {
   /// As get_mutable_continuous_state: a reference kept past an evaluation and written then goes unseen.
   Eigen::VectorXd& get_mutable_discrete_state(int i);
 
-  /// Abstract state `i` of a leaf system, as a T. Throws std::logic_error on a type mismatch.
+  /// Abstract state `i` of a leaf system, as a T. Throws std::logic_error naming the system, the state and
+  /// both types on a type mismatch.
   int num_abstract_states() const { return static_cast<int>(abstract_.size()); }
   template <class T>
   const T& get_abstract_state(int i) const {
-    return abstract_at(i).get_value<T>();
+    const AbstractValue& value = abstract_at(i);
+    if (!value.holds<T>()) ThrowAbstractStateType(i, typeid(T));
+    return value.get_value<T>();
   }
   /// (The same holds for a reference kept from here.)
   template <class T>
   T& get_mutable_abstract_state(int i) {
-    return mutable_abstract_at(i).get_mutable_value<T>();
+    AbstractValue& value = mutable_abstract_at(i);
+    if (!value.holds<T>()) ThrowAbstractStateType(i, typeid(T));
+    return value.get_mutable_value<T>();
   }
 
   /// Cache entry `i` of a leaf system: scratch a block fills while computing one output and reads back in
@@ -175,6 +180,7 @@ class Context {
   Context(const System* system, Context* root, double* xc, int nxc);
   [[noreturn]] void ThrowNoParameter(int i) const;
   [[noreturn]] void ThrowNoIndex(const char* what, int i, std::size_t count) const;
+  [[noreturn]] void ThrowAbstractStateType(int i, const std::type_info& requested) const;
   /// Copies `x` into the continuous state; throws std::invalid_argument naming the system if the size differs.
   void CopyContinuousState(const Eigen::Ref<const Eigen::VectorXd>& x);
   const AbstractValue& abstract_at(int i) const;

@@ -46,6 +46,11 @@ void ThrowInputHasNoValue(const InputPortBase& port) {
                                      port.Describe()));
 }
 
+void ThrowInputValueType(const InputPortBase& port, const AbstractValue& value, const std::type_info& requested) {
+  throw std::logic_error(fmt::format("{} holds a value of type '{}', not of the requested type '{}'", port.Describe(),
+                                     value.type_name(), DemangledTypeName(requested)));
+}
+
 namespace internal {
 namespace {
 // The standard exception types a block's own exception is renamed as: Contains tells one of them itself

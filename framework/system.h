@@ -133,6 +133,8 @@ class System {
 };
 
 [[noreturn]] void ThrowInputHasNoValue(const InputPortBase& port);
+/// Throws std::logic_error naming `port`, the type of its `value` and the `requested` one.
+[[noreturn]] void ThrowInputValueType(const InputPortBase& port, const AbstractValue& value, const std::type_info& requested);
 /// Throws std::invalid_argument naming `port` and the system `context` belongs to.
 [[noreturn]] void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context);
 

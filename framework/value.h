@@ -23,6 +23,12 @@ class AbstractValue {
   const std::type_info& type() const { return *type_; }
   std::string type_name() const { return DemangledTypeName(type()); }
 
+  /// True if the held value is a T.
+  template <class T>
+  bool holds() const {
+    // The type_info objects are usually one and the same; comparing them covers copies across libraries.
+    return type_ == &typeid(T) || *type_ == typeid(T);
+  }
   /// The held value; throws std::logic_error naming both types if it is not a T.
   template <class T>
   const T& get_value() const;
@@ -39,11 +45,6 @@ class AbstractValue {
   [[noreturn]] void ThrowTypeMismatch(const std::type_info& requested) const;
 
  private:
-  template <class T>
-  bool holds() const {
-    // The type_info objects are usually one and the same; comparing them covers copies across libraries.
-    return type_ == &typeid(T) || *type_ == typeid(T);
-  }
   // Not virtual: a typed read is a pointer comparison, not a virtual call (caches are read in the hot loop).
   const std::type_info* type_;
 };

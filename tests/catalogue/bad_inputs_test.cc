@@ -116,6 +116,20 @@ class Labeler final : public LeafSystem {
 class Counter final : public LeafSystem {
  public:
   Counter() { DeclareAbstractInputPort<int>("count"); }
+  /// The input read as a T (the block's own read).
+  template <class T>
+  const T& Read(const Context& c) const {
+    return EvalInputValue<T>(c, 0);
+  }
+};
+
+/// Abstract state 0: a std::string.
+class Labelled final : public LeafSystem {
+ public:
+  Labelled() {
+    set_name("labelled");
+    DeclareAbstractState(std::string("mode"));
+  }
 };
 
 /// Declares two input ports called "u".
@@ -590,6 +604,24 @@ std::vector<ThrowRow> FrameworkRows() {
         Counter c;
         c.CreateDefaultContext()->FixInputPortValue(0, Eigen::VectorXd::Zero(1));
       }),
+      // A type mismatch names the system and the state or port (a review: it named the two types alone).
+      Throws<LE>("abstract_state_wrong_type",
+                 {"system 'labelled': abstract state 0 holds a value of type 'std::", "not of the requested type 'int'"}, [] {
+                   Labelled l;
+                   l.CreateDefaultContext()->get_abstract_state<int>(0);
+                 }),
+      Throws<LE>("abstract_state_wrong_type_mutable", {"system 'labelled': abstract state 0 holds", "'double'"}, [] {
+        Labelled l;
+        l.CreateDefaultContext()->get_mutable_abstract_state<double>(0);
+      }),
+      Throws<LE>("eval_input_value_wrong_type",
+                 {"input port 'count' of system 'counter' holds a value of type 'int', not of the requested type 'double'"}, [] {
+                   Counter c;
+                   c.set_name("counter");
+                   auto context = c.CreateDefaultContext();
+                   context->FixInputPortTypedValue(0, 3);
+                   c.Read<double>(*context);
+                 }),
       Throws<LE>("eval_unfixed_input", {"input port 'u' of system 'p' has no value"}, [] {
         PassThrough p;
         p.set_name("p");
@@ -1831,7 +1863,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 343u) << "update the count when adding rows";
+  EXPECT_EQ(count, 346u) << "update the count when adding rows";
 }
 
 }  // namespace
