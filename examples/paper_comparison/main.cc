@@ -1,7 +1,8 @@
 // paper_comparison: the paper's closed loop (Ghosh & Bhasin, Section IV) with the proposed BLF controller
 // and the classical adaptive one, compared on the same scenario. Writes report.json, report.md, CSV logs,
-// the five figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed or an output
-// could not be made (a figure, the publication into --out), 2 bad input (refused before --out is touched),
+// the six figures and the diagram picture into --out. Exit codes: 0 success, 1 a run failed or an output
+// could not be made (a figure, the publication into --out), 2 bad input (refused before --out is touched;
+// an --out that cannot be created is one),
 // 128 + the signal (130 for Ctrl-C, 143 for SIGTERM) when interrupted during the runs, whatever else failed:
 // the run in progress stops at its next step and everything simulated until then is written, as for a
 // failed run; a signal while the outputs are written ends the program and leaves --out as it was.
@@ -572,8 +573,10 @@ int main(int argc, char** argv) {
       "Writes report.md (also printed), report.json, blf.csv, classical.csv, fig1..fig6, diagram.dot and diagram.png\n"
       "into --out, replacing the previous run's files as a whole.\n"
       "Exit codes: 0 every run completed; 1 a run failed (its outputs are still written) or an output could not be\n"
-      "made; 2 bad input (nothing written); 130 / 143 stopped by Ctrl-C / SIGTERM during the runs (what was\n"
-      "simulated is written; a second signal quits at once and writes nothing).");
+      "made; 2 bad input, an --out that cannot be created included (nothing written);\n"
+      "130 / 143 stopped by Ctrl-C / SIGTERM during the runs (what was simulated is written; a second signal\n"
+      "quits at once and writes nothing; a signal ignored by whoever started the program, as nohup or a\n"
+      "script's background job ignores SIGINT, stays ignored).");
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -752,9 +755,12 @@ int main(int argc, char** argv) {
     InstallStopHandlers();
     // A run of many steps says so before it starts (and how to stop it).
     if (!scenario.error_controlled() && scenario.t_final / scenario.dt > 1e7) {
-      std::cerr << fmt::format("paper_comparison: each run takes {:.3g} steps of {:g} s; progress lines estimate the "
+      // The count as the steps fall (the last one shorter when t_final is not a multiple), not rounded to
+      // "1e+07" for 1.001e7.
+      const auto steps = static_cast<long long>(std::ceil(scenario.t_final / scenario.dt * (1 - 1e-12)));
+      std::cerr << fmt::format("paper_comparison: each run takes {} steps of {:g} s; progress lines estimate the "
                                "time left, and Ctrl-C stops a run and keeps what it simulated\n",
-                               std::ceil(scenario.t_final / scenario.dt), scenario.dt);
+                               steps, scenario.dt);
     }
     std::vector<std::string> not_run;  // the controllers a stop signal left out
     for (auto& loop : loops) {

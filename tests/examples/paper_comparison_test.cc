@@ -501,6 +501,7 @@ TEST(PaperComparisonOptionsTest, HelpListsTheOptionsAndTheExitCodes) {
                                                 scenario["initial"]["q"][1].get<double>())));
   EXPECT_THAT(run.output, HasSubstr("Exit codes: 0 every run completed; 1 a run failed"));
   EXPECT_THAT(run.output, HasSubstr("130 / 143 stopped by Ctrl-C / SIGTERM"));
+  EXPECT_THAT(run.output, HasSubstr("2 bad input, an --out that cannot be created included"));
 }
 
 // A second signal, of either kind, ends the program at once: nothing is written, and the previous run's
@@ -530,7 +531,7 @@ TEST(PaperComparisonOptionsTest, ALongRunSaysHowLongAndCanBeStoppedAtOnce) {
                                                       "--t-final", "20", "--out", dir.string()},
                                                      "Ctrl-C stops a run and keeps what it simulated", {SIGINT});
   ASSERT_TRUE(run.sent) << run.output;
-  EXPECT_THAT(run.output, HasSubstr("each run takes 2e+07 steps of 1e-06 s"));
+  EXPECT_THAT(run.output, HasSubstr("each run takes 20000000 steps of 1e-06 s"));
   EXPECT_EQ(run.exit_code, 130) << run.output;
   const json blf = json::parse(ReadFile(dir / "report.json"))["controllers"]["blf"];
   EXPECT_TRUE(blf["interrupted"].get<bool>());
