@@ -160,6 +160,7 @@ void RungeKuttaIntegrator::CheckTableau() const {
     if (t.b_hat.size() == s && !std::isfinite(t.b_hat[i])) refuse(fmt::format("b_hat[{}] is {}", i, t.b_hat[i]));
   }
   if (t.c[0] != 0.0) refuse(fmt::format("c[0] is {}: the first stage is at the step's start (c[0] = 0)", t.c[0]));
+  if (t.embedded_order > 0 && t.b_hat == t.b) refuse("b_hat equals b: the error estimate would always be 0");
 }
 
 void RungeKuttaIntegrator::Initialize(int n, DerivativeFunction f, double* stage_storage) {

@@ -41,7 +41,7 @@ class RungeKuttaIntegrator {
 
   /// Throws std::invalid_argument naming the field if `config` is not usable for this method, or if the
   /// tableau is not an explicit one of consistent sizes (a s×s strictly lower, c of s entries with
-  /// c[0] = 0, b_hat of s entries exactly when embedded_order > 0, every entry finite).
+  /// c[0] = 0, b_hat of s entries other than b exactly when embedded_order > 0, every entry finite).
   RungeKuttaIntegrator(Tableau tableau, const IntegratorConfig& config);
 
   const std::string& name() const { return tableau_.name; }

@@ -161,6 +161,10 @@ EventStatus Simulator::RunHandler(const std::function<EventStatus(Context&)>& ha
   std::optional<EventStatus> status;
   try {
     const AfterHandler after{*this, context, leaf, context.version(), context.outputs_current(), adopted};
+    // The phase brought the outputs up to date for this handler (the discrete updates of one time, all to
+    // those from before any of them ran): an InputPort::Eval in it reads them as they stand, rather than
+    // computing them again from what this handler, or an update before it, wrote.
+    const internal::ContextAccess::Evaluating evaluating(context);
     status.emplace(handler(context));
   } catch (...) {
     internal::RethrowNamingSystem(fmt::format("system '{}' failed in an event handler at t = {}",
@@ -550,12 +554,12 @@ void Simulator::RunWitnessHandlers(std::size_t* next) {
 }
 
 bool Simulator::RunSegmentStartEvents(std::size_t* next) {
-  return RunPublishHandlers(segment_start_, next, /*outputs=*/false);
+  return RunPublishHandlers(segment_start_, next);
 }
 
-bool Simulator::RunPerStepEvents(std::size_t* next) { return RunPublishHandlers(per_step_, next, /*outputs=*/true); }
+bool Simulator::RunPerStepEvents(std::size_t* next) { return RunPublishHandlers(per_step_, next); }
 
-bool Simulator::RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next, bool outputs) {
+bool Simulator::RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next) {
   bool stop = false;
   std::size_t first = 0;
   std::size_t& i = next != nullptr ? *next : first;
@@ -563,7 +567,7 @@ bool Simulator::RunPublishHandlers(const std::vector<PerStepEvent>& handlers, st
     const PerStepEvent& e = handlers[i];
     // Each handler sees the outputs as the handlers before it left them: a monitor after a block's reset
     // map sees the state the run goes on from (current outputs cost nothing here).
-    if (outputs) EvalAllOutputs();
+    EvalAllOutputs();
     const EventStatus status = RunHandler(*e.handler, e.leaf);
     ++stats_.publishes;  // once it returned (a handler that threw runs again when the call resumes)
     ++i;  // done once it returned, even if its status makes HandleStatus throw
@@ -748,6 +752,7 @@ void Simulator::RunStepEndEvents(double t) {
       step_end_ = StepEnd::kDone;
       return;
     }
+    EvalAllOutputs();  // as the handlers left them
     const EventStatus status = monitor_(*context_);
     step_end_ = StepEnd::kDone;  // it returned: not again, even if its status makes HandleStatus throw
     HandleStatus(status, -1);

@@ -53,8 +53,10 @@ struct SimulatorStatus {
 /// Any handler (per-step, periodic, witness, initialization) may also write its leaf's continuous state
 /// (an impact, a reset map): the run goes on from what it wrote, at the same time, with the integrator's
 /// carried derivative dropped; later handlers of the same time and the witnesses see the new state, and
-/// the outputs computed from it (each handler but a discrete update sees the outputs as the handlers
-/// before it left them; the discrete updates of one time all see those from before any of them).
+/// the outputs computed from it (each handler but a discrete update, and the monitor, sees the outputs as
+/// the handlers before it left them; the discrete updates of one time all see those from before any of
+/// them). Inside a handler, inputs read as they were brought up to date for it (InputPort::Eval too), not
+/// recomputed from what the handler itself wrote.
 ///
 /// A witness sees the signs at the ends of steps, after the events there: a sign change that an event
 /// makes (a ZeroOrderHold's sample, a StepSource's switch, a reset map) triggers no crossing.
@@ -133,7 +135,10 @@ class Simulator {
   /// Context::is_segment_start() true (a VectorLogger records the new start, a NormMonitor counts no time
   /// across the gap), and after a change of time the periodic events start over from the new time, as at
   /// Initialize (those due then run first; initialization events do not run again). The monitor of
-  /// set_monitor runs after steps only, not at a segment's start.
+  /// set_monitor runs after steps only, not at a segment's start. What a block reads from outside the
+  /// context (a member or a captured variable the caller changed between calls) is seen neither by outputs
+  /// computed before nor by the derivative dopri5 and bs3 carry from the last step: call the context's
+  /// Invalidate() after changing it.
   SimulatorStatus AdvanceTo(double t_final);
   /// Lets AdvanceTo go on after an event or the monitor asked to stop (a pause to inspect the context, or
   /// to replace the monitor): from the time and state the stop left, where every event of that time has already
@@ -177,8 +182,8 @@ class Simulator {
   /// The segment-start handlers from `*next` on (all if null), as RunPerStepEvents.
   bool RunSegmentStartEvents(std::size_t* next = nullptr);
   /// `handlers` from `*next` on (all if null), advancing `*next` past each that returned; true if one asked
-  /// to stop. With `outputs`, the outputs are brought up to date before each handler.
-  bool RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next, bool outputs);
+  /// to stop. The outputs are brought up to date before each handler.
+  bool RunPublishHandlers(const std::vector<PerStepEvent>& handlers, std::size_t* next);
   void Derivatives(double t, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot);
   /// Runs an event handler of leaf `leaf` on its mutable context, then invalidates that context and adopts
   /// the continuous state it wrote (checked finite when the handler returned).

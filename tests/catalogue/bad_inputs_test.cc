@@ -764,6 +764,16 @@ std::vector<ThrowRow> FrameworkRows() {
                  [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.b[2] = kNaN; }); }),
       Throws<IA>("tableau_first_stage_not_at_start", {"integrator 'mine': the tableau's c[0] is 0.25: the first stage is at the step's start"},
                  [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.c[0] = 0.25; }); }),
+      Throws<IA>("tableau_b_hat_equals_b", {"integrator 'mine': the tableau's b_hat equals b"}, [] {
+        Tableaued([](RungeKuttaIntegrator::Tableau& t) {
+          t.embedded_order = 3;
+          t.b_hat = t.b;
+        });
+      }),
+      Throws<IA>("tableau_infinite_a", {"integrator 'mine': the tableau's a(2, 1) is inf"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.a(2, 1) = kInf; }); }),
+      Throws<IA>("tableau_negative_embedded_order", {"integrator 'mine': the tableau's embedded_order must be >= 0", "got -1"},
+                 [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.embedded_order = -1; }); }),
       Throws<IA>("tableau_order_zero", {"integrator 'mine': the tableau's order must be >= 1, got 0"},
                  [] { Tableaued([](RungeKuttaIntegrator::Tableau& t) { t.order = 0; }); }),
       // Outputs declared independent of the continuous state (reused at an unchanged time).
@@ -1863,7 +1873,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 346u) << "update the count when adding rows";
+  EXPECT_EQ(count, 349u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -1895,5 +1895,42 @@ TEST(SimulatorTest, AdvancingInManyCallsKeepsTheCarriedDerivative) {
   EXPECT_EQ(set.x, many.x);
 }
 
+// A sample-and-hold written as Drake's are, reading its input with the public InputPort::Eval in its
+// update: d := u every 0.25 s, output y = d.
+class EvalHold final : public LeafSystem {
+ public:
+  EvalHold() {
+    u_ = &DeclareVectorInputPort("u", 1);
+    DeclareDiscreteState(Eigen::VectorXd::Zero(1));
+    DeclareVectorOutputPort(
+        "y", 1, [](const Context& c, Eigen::VectorXd* y) { *y = c.get_discrete_state(0); }, std::vector<int>{});
+    DeclarePeriodicDiscreteUpdateEvent(0.25, 0.0, [this](Context& c) {
+      c.get_mutable_discrete_state(0) = u_->Eval(c);
+      return EventStatus::Succeeded();
+    });
+  }
+
+ private:
+  const InputPort<Eigen::VectorXd>* u_;
+};
+
+// The discrete updates of one time all read the outputs from before any of them, InputPort::Eval included
+// (a review: it brought the outputs up to date from the first hold's new sample, so that a chain of two
+// holds lost its delay).
+TEST(SimulatorTest, DiscreteUpdatesReadingInputPortEvalSeeTheOutputsFromBeforeAnyOfThem) {
+  DiagramBuilder builder;
+  auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  auto* first = builder.AddNamedSystem("first", std::make_unique<EvalHold>());
+  auto* second = builder.AddNamedSystem("second", std::make_unique<EvalHold>());
+  builder.Connect(clock->get_output_port(0), first->get_input_port(0));
+  builder.Connect(first->get_output_port(0), second->get_input_port(0));
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(0.6);
+  const Context& root = simulator.get_context();
+  EXPECT_EQ(diagram->GetSubsystemContext(*first, root).get_discrete_state(0)[0], 0.5);
+  EXPECT_EQ(diagram->GetSubsystemContext(*second, root).get_discrete_state(0)[0], 0.25);  // a sample late
+}
+
 }  // namespace
 }  // namespace kappa
