@@ -59,11 +59,16 @@ void LeafSystem::CheckVectorOutput(const std::string& name, int size, const Depe
 
 std::vector<const OutputPort<Eigen::VectorXd>*> LeafSystem::DeclareVectorOutputGroup(
     std::vector<std::pair<std::string, int>> ports, VectorGroupCalc calc, Dependencies depends_on) {
+  if (!calc) throw std::invalid_argument(fmt::format("system '{}': the output group's function is empty", GetDescription()));
+  return AddVectorOutputGroup(std::move(ports), &RunGroup, std::move(calc), std::move(depends_on));
+}
+
+std::vector<const OutputPort<Eigen::VectorXd>*> LeafSystem::AddVectorOutputGroup(
+    std::vector<std::pair<std::string, int>> ports, OutputRunner run, VectorGroupCalc calc, Dependencies depends_on) {
   if (ports.empty() || static_cast<int>(ports.size()) > kMaxOutputGroupSize) {
     throw std::invalid_argument(fmt::format("system '{}': an output group needs 1 to {} ports, got {}", GetDescription(),
                                             kMaxOutputGroupSize, ports.size()));
   }
-  if (!calc) throw std::invalid_argument(fmt::format("system '{}': the output group's function is empty", GetDescription()));
   // Every check before the first port is added: a group is declared whole or not at all.
   for (size_t k = 0; k < ports.size(); ++k) {
     const auto& [name, size] = ports[k];
@@ -85,7 +90,7 @@ std::vector<const OutputPort<Eigen::VectorXd>*> LeafSystem::DeclareVectorOutputG
     record.declared_size = size;
     if (result.size() == 1) {
       record.kind = OutputCalc::Kind::kGroup;
-      record.run = &RunGroup;
+      record.run = run;
       record.size = static_cast<int>(ports.size());
       record.group = std::move(calc);
     } else {

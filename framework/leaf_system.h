@@ -117,6 +117,28 @@ class LeafSystem : public System {
   struct MemberOf<void (S::*)(const Context&, Eigen::VectorXd*) const noexcept> {
     using Class = S;
   };
+  // An output group's, as RunGroup with the member called by name and inlined here.
+  template <class S, void (S::*Calc)(const Context&, Eigen::VectorXd* const*) const>
+  KAPPA_FLATTEN static void RunNamedGroup(const LeafSystem& self, const Context& context, int first) {
+    Eigen::VectorXd* outputs[kMaxOutputGroupSize];
+    const int size = self.output_calcs_[first].size;
+    for (int k = 0; k < size; ++k) outputs[k] = &VectorStorage(context, first + k);
+    (static_cast<const S&>(self).*Calc)(context, outputs);
+    for (int k = 0; k < size; ++k) self.CheckVectorOutputValue(context, first + k, *outputs[k]);
+  }
+  // The class of an output group's member function `void (S::*)(const Context&, Eigen::VectorXd* const*) const`.
+  template <class F>
+  struct GroupMemberOf {
+    using Class = void;
+  };
+  template <class S>
+  struct GroupMemberOf<void (S::*)(const Context&, Eigen::VectorXd* const*) const> {
+    using Class = S;
+  };
+  template <class S>
+  struct GroupMemberOf<void (S::*)(const Context&, Eigen::VectorXd* const*) const noexcept> {
+    using Class = S;
+  };
   static void RunFunction(const LeafSystem& self, const Context& context, int i);
   static void RunStateSlice(const LeafSystem& self, const Context& context, int i);
   static void RunGroup(const LeafSystem& self, const Context& context, int i);
@@ -275,6 +297,19 @@ class LeafSystem : public System {
   std::vector<const OutputPort<Eigen::VectorXd>*> DeclareVectorOutputGroup(std::vector<std::pair<std::string, int>> ports,
                                                                           VectorGroupCalc calc,
                                                                           Dependencies depends_on = std::nullopt);
+  /// The same with a member function `void Calc(const Context&, Eigen::VectorXd* const* outputs) const` as a
+  /// template argument, `DeclareVectorOutputGroup<&S::Calc>(ports)`: called by name from the sweep's runner,
+  /// as DeclareVectorOutputPort<&S::Calc>'s (one call fewer per evaluation than through a std::function).
+  template <auto Calc>
+  std::vector<const OutputPort<Eigen::VectorXd>*> DeclareVectorOutputGroup(std::vector<std::pair<std::string, int>> ports,
+                                                                          Dependencies depends_on = std::nullopt) {
+    using S = typename GroupMemberOf<decltype(Calc)>::Class;
+    static_assert(std::is_base_of_v<LeafSystem, S>,
+                  "Calc must be a member function void (const Context&, Eigen::VectorXd* const*) const of this "
+                  "block's class");
+    static_assert(Calc != nullptr, "Calc must be a member function, not a null pointer");
+    return AddVectorOutputGroup(std::move(ports), &RunNamedGroup<S, Calc>, {}, std::move(depends_on));
+  }
   static constexpr int kMaxOutputGroupSize = 16;
   /// A vector output that is a copy of continuous-state entries [first, first + size) (a plant's q, an
   /// integrator's x): no user function to call, checked finite like every vector output; it depends on
@@ -406,6 +441,10 @@ class LeafSystem : public System {
 #else
   [[noreturn]] void ThrowBadOutput(const Context& context, int i) const;
 #endif
+  /// DeclareVectorOutputGroup's body: the group's leader runs `run` (with `calc`, RunGroup's function).
+  std::vector<const OutputPort<Eigen::VectorXd>*> AddVectorOutputGroup(std::vector<std::pair<std::string, int>> ports,
+                                                                       OutputRunner run, VectorGroupCalc calc,
+                                                                       Dependencies depends_on);
   /// Throws std::invalid_argument naming the port for a negative size or a dependency on a missing input.
   void CheckVectorOutput(const std::string& name, int size, const Dependencies& depends_on) const;
   /// Adds a vector output of `size` computed as `record` says (its function or member set, checked by the

@@ -122,16 +122,16 @@ TrajectorySource::TrajectorySource(int n, Function function) : n_(n), function_(
   if (!function_) throw std::invalid_argument("TrajectorySource: the trajectory function is empty");
   // One call of the function gives all three outputs, so they are one output group. They depend on time
   // alone: a context reuses them at an unchanged time (rk4's two midpoint stages share one).
-  const auto ports = DeclareVectorOutputGroup(
-      {{"q_d", n}, {"qdot_d", n}, {"qddot_d", n}},
-      [this](const Context& c, Eigen::VectorXd* const* outputs) {
-        function_(c.get_time(), *outputs[0], *outputs[1], *outputs[2]);
-      },
-      std::vector<int>{});
+  const auto ports =
+      DeclareVectorOutputGroup<&TrajectorySource::CalcOutputs>({{"q_d", n}, {"qdot_d", n}, {"qddot_d", n}}, std::vector<int>{});
   DeclareOutputIndependentOfContinuousState(*ports[0]);
   q_ = ports[0];
   qdot_ = ports[1];
   qddot_ = ports[2];
+}
+
+void TrajectorySource::CalcOutputs(const Context& context, Eigen::VectorXd* const* outputs) const {
+  function_(context.get_time(), *outputs[0], *outputs[1], *outputs[2]);
 }
 
 void TrajectorySource::Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,

@@ -109,6 +109,7 @@ class TrajectorySource final : public LeafSystem {
   const OutputPort<Eigen::VectorXd>& get_qddot_d_output() const { return *qddot_; }
 
  private:
+  void CalcOutputs(const Context& context, Eigen::VectorXd* const* outputs) const;
   const OutputPort<Eigen::VectorXd>* q_;
   const OutputPort<Eigen::VectorXd>* qdot_;
   const OutputPort<Eigen::VectorXd>* qddot_;

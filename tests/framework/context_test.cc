@@ -300,34 +300,38 @@ TEST(ContextTest, StateOutputOutsideTheStateIsRefusedByName) {
                                             ::testing::HasSubstr("entries [-1, 0)")));
 }
 
+// Declared with a std::function or with the member as a template argument (DeclareVectorOutputGroup<&S::Calc>).
 TEST(ContextTest, OutputGroupComputesAllItsPortsInOneCall) {
-  int calls = 0;
-  test::Powers powers(&calls);
-  powers.set_name("powers");
-  ASSERT_EQ(powers.num_output_ports(), 2);
-  EXPECT_EQ(powers.get_output_port(1).get_name(), "powers");
-  EXPECT_EQ(powers.get_output_port(1).size(), 2);
-  EXPECT_EQ(powers.GetOutputGroupLeader(0), 0);
-  EXPECT_EQ(powers.GetOutputGroupLeader(1), 0);
-  auto context = powers.CreateDefaultContext();
-  context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 3.0));
-  context->SetTime(0.5);
-  // Evaluating either port alone computes the group (a leaf's EvalOutput always recomputes); all the
-  // outputs at once take one call.
-  EXPECT_EQ(powers.EvalVectorOutput(*context, 1), Eigen::Vector2d(9.0, 27.0));
-  EXPECT_EQ(calls, 1);
-  EXPECT_EQ(powers.EvalVectorOutput(*context, 0)[0], 3.5);
-  EXPECT_EQ(calls, 2);
-  context->SetTime(1.0);
-  powers.EvalAllOutputs(*context);
-  EXPECT_EQ(calls, 3);
-  EXPECT_EQ(context->output_storage(0).get_value<Eigen::VectorXd>()[0], 4.0);
-  EXPECT_EQ(context->output_storage(1).get_value<Eigen::VectorXd>(), Eigen::Vector2d(9.0, 27.0));
-  // A non-finite entry is named by its own port, whichever port was asked for.
-  context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 1e200));
-  EXPECT_THAT([&] { powers.EvalVectorOutput(*context, 0); },
-              ::testing::ThrowsMessage<std::runtime_error>(
-                  AllOf(HasSubstr("system 'powers' output port 'powers' entry 0 is inf"), HasSubstr("t = 1"))));
+  for (const bool member : {false, true}) {
+    SCOPED_TRACE(member ? "member" : "function");
+    int calls = 0;
+    test::Powers powers(&calls, member);
+    powers.set_name("powers");
+    ASSERT_EQ(powers.num_output_ports(), 2);
+    EXPECT_EQ(powers.get_output_port(1).get_name(), "powers");
+    EXPECT_EQ(powers.get_output_port(1).size(), 2);
+    EXPECT_EQ(powers.GetOutputGroupLeader(0), 0);
+    EXPECT_EQ(powers.GetOutputGroupLeader(1), 0);
+    auto context = powers.CreateDefaultContext();
+    context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 3.0));
+    context->SetTime(0.5);
+    // Evaluating either port alone computes the group (a leaf's EvalOutput always recomputes); all the
+    // outputs at once take one call.
+    EXPECT_EQ(powers.EvalVectorOutput(*context, 1), Eigen::Vector2d(9.0, 27.0));
+    EXPECT_EQ(calls, 1);
+    EXPECT_EQ(powers.EvalVectorOutput(*context, 0)[0], 3.5);
+    EXPECT_EQ(calls, 2);
+    context->SetTime(1.0);
+    powers.EvalAllOutputs(*context);
+    EXPECT_EQ(calls, 3);
+    EXPECT_EQ(context->output_storage(0).get_value<Eigen::VectorXd>()[0], 4.0);
+    EXPECT_EQ(context->output_storage(1).get_value<Eigen::VectorXd>(), Eigen::Vector2d(9.0, 27.0));
+    // A non-finite entry is named by its own port, whichever port was asked for.
+    context->FixInputPortValue(0, Eigen::VectorXd::Constant(1, 1e200));
+    EXPECT_THAT([&] { powers.EvalVectorOutput(*context, 0); },
+                ::testing::ThrowsMessage<std::runtime_error>(
+                    AllOf(HasSubstr("system 'powers' output port 'powers' entry 0 is inf"), HasSubstr("t = 1"))));
+  }
 }
 
 class BadGroup final : public LeafSystem {

@@ -275,30 +275,33 @@ TEST(DiagramBuilderTest, DerivativesComputeOnlyWhatReachesState) {
 
 TEST(DiagramTest, OutputGroupIsComputedOncePerEvaluationWhereItsFirstNeededPortIsDue) {
   // clock -> powers; only the group's second port feeds state, and also an exported output.
-  int calls = 0;
-  DiagramBuilder builder;
-  auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
-  auto* powers = builder.AddNamedSystem("powers", std::make_unique<test::Powers>(&calls));
-  auto* integrator = builder.AddNamedSystem("integrator", std::make_unique<test::Accumulate>(2));
-  builder.Connect(clock->get_output_port(0), powers->get_input_port(0));
-  builder.Connect(powers->get_output_port(1), integrator->get_input_port(0));
-  builder.ExportOutput(powers->get_output_port(0), "sum");
-  auto diagram = builder.Build();
-  // The order lists every port; the derivative order the ones that reach state.
-  EXPECT_EQ(diagram->evaluation_order().size(), 4u);
-  ASSERT_EQ(diagram->derivative_evaluation_order().size(), 2u);
-  EXPECT_EQ(diagram->derivative_evaluation_order()[1], std::make_pair(1, 1));
-  auto context = diagram->CreateDefaultContext();
-  context->SetTime(2.0);
-  Eigen::VectorXd xdot(2);
-  diagram->CalcTimeDerivatives(*context, xdot);
-  EXPECT_EQ(xdot, Eigen::Vector2d(4.0, 8.0));
-  EXPECT_EQ(calls, 1);
-  context->SetTime(3.0);
-  diagram->EvalAllOutputs(*context);  // both ports: still one call
-  EXPECT_EQ(calls, 2);
-  EXPECT_EQ(diagram->EvalVectorOutput(*context, 0)[0], 6.0);
-  EXPECT_EQ(calls, 2);
+  for (const bool member : {false, true}) {
+    SCOPED_TRACE(member ? "member" : "function");
+    int calls = 0;
+    DiagramBuilder builder;
+    auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+    auto* powers = builder.AddNamedSystem("powers", std::make_unique<test::Powers>(&calls, member));
+    auto* integrator = builder.AddNamedSystem("integrator", std::make_unique<test::Accumulate>(2));
+    builder.Connect(clock->get_output_port(0), powers->get_input_port(0));
+    builder.Connect(powers->get_output_port(1), integrator->get_input_port(0));
+    builder.ExportOutput(powers->get_output_port(0), "sum");
+    auto diagram = builder.Build();
+    // The order lists every port; the derivative order the ones that reach state.
+    EXPECT_EQ(diagram->evaluation_order().size(), 4u);
+    ASSERT_EQ(diagram->derivative_evaluation_order().size(), 2u);
+    EXPECT_EQ(diagram->derivative_evaluation_order()[1], std::make_pair(1, 1));
+    auto context = diagram->CreateDefaultContext();
+    context->SetTime(2.0);
+    Eigen::VectorXd xdot(2);
+    diagram->CalcTimeDerivatives(*context, xdot);
+    EXPECT_EQ(xdot, Eigen::Vector2d(4.0, 8.0));
+    EXPECT_EQ(calls, 1);
+    context->SetTime(3.0);
+    diagram->EvalAllOutputs(*context);  // both ports: still one call
+    EXPECT_EQ(calls, 2);
+    EXPECT_EQ(diagram->EvalVectorOutput(*context, 0)[0], 6.0);
+    EXPECT_EQ(calls, 2);
+  }
 }
 
 TEST(DiagramBuilderTest, ExportedPortsAndFeedthrough) {

@@ -89,22 +89,30 @@ class Clock final : public LeafSystem {
 };
 
 /// An output group from input "u" (size 1): "sum" = [u + t] and "powers" = [u², u³], computed by one
-/// function that counts its calls in *calls.
+/// function that counts its calls in *calls: a std::function, or with `member` the member Calc given as
+/// DeclareVectorOutputGroup<&Powers::Calc>.
 class Powers final : public LeafSystem {
  public:
-  explicit Powers(int* calls) {
+  explicit Powers(int* calls, bool member = false) : calls_(calls) {
     DeclareVectorInputPort("u", 1);
-    DeclareVectorOutputGroup(
-        {{"sum", 1}, {"powers", 2}},
-        [this, calls](const Context& c, Eigen::VectorXd* const* y) {
-          ++*calls;
-          const double u = EvalVectorInput(c, 0)[0];
-          (*y[0])[0] = u + c.get_time();
-          (*y[1])[0] = u * u;
-          (*y[1])[1] = u * u * u;
-        },
-        std::vector<int>{0});
+    if (member) {
+      DeclareVectorOutputGroup<&Powers::Calc>({{"sum", 1}, {"powers", 2}}, std::vector<int>{0});
+    } else {
+      DeclareVectorOutputGroup(
+          {{"sum", 1}, {"powers", 2}}, [this](const Context& c, Eigen::VectorXd* const* y) { Calc(c, y); },
+          std::vector<int>{0});
+    }
   }
+
+ private:
+  void Calc(const Context& c, Eigen::VectorXd* const* y) const {
+    ++*calls_;
+    const double u = EvalVectorInput(c, 0)[0];
+    (*y[0])[0] = u + c.get_time();
+    (*y[1])[0] = u * u;
+    (*y[1])[1] = u * u * u;
+  }
+  int* calls_;
 };
 
 /// An abstract output of type std::string.
