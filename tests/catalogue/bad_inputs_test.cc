@@ -952,7 +952,7 @@ std::vector<ThrowRow> RunTimeRows() {
           throw;
         }
       }),
-      Throws<RE>("atomic_write_onto_a_folder", {"cannot move", "into place"}, [] {
+      Throws<RE>("atomic_write_onto_a_folder", {"cannot write", "it is a folder"}, [] {
         const fs::path path = Scratch("occupied");
         fs::create_directories(path / "inside");
         try {

@@ -1,3 +1,5 @@
+#include <sys/stat.h>
+
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -7,6 +9,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -183,7 +186,9 @@ TEST(VectorLoggerTest, WriteCsvHasAHeaderAndRoundTripsTheValues) {
   const auto& context = logged.diagram->GetSubsystemContext(*logged.logger, simulator->get_context());
   const std::string path = TempPath("log.csv");
   logged.logger->WriteCsv(context, path);
-  EXPECT_FALSE(std::filesystem::exists(path + ".tmp")) << "the temporary file is renamed into place";
+  for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::path(path).parent_path())) {
+    EXPECT_EQ(entry.path().string().rfind(path + ".tmp", 0), std::string::npos) << "the temporary is renamed into place";
+  }
 
   std::ifstream in(path);
   ASSERT_TRUE(in) << path;
@@ -246,14 +251,63 @@ TEST(VectorLoggerTest, WriteCsvErrorsNameTheFile) {
   EXPECT_THAT([&] { logged.logger->WriteCsv(context, missing_dir); },
               ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'logger'"), HasSubstr(missing_dir))));
 
-  // The target is a directory: the temporary is written, the rename fails, and the temporary is removed.
+  // The target is a directory: refused, nothing written.
   const std::string directory = TempPath("a_directory");
   std::filesystem::create_directories(directory);
   EXPECT_THAT([&] { logged.logger->WriteCsv(context, directory); },
               ThrowsMessage<std::runtime_error>(HasSubstr(directory)));
-  EXPECT_FALSE(std::filesystem::exists(directory + ".tmp"));
+  for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::path(directory).parent_path())) {
+    EXPECT_EQ(entry.path().string().rfind(directory + ".tmp", 0), std::string::npos) << entry.path();
+  }
   EXPECT_TRUE(std::filesystem::is_directory(directory));
   std::filesystem::remove_all(directory);
+}
+
+// A review found that WriteCsv replaced whatever was at the path: a FIFO, a symlink and (as root) /dev/full
+// became regular files, and a file of the user's named "<path>.tmp" was overwritten, then removed. Now a
+// symlink is followed, a FIFO or a device is written as a stream, and the temporary takes a fresh name.
+TEST(VectorLoggerTest, WriteCsvFollowsLinksWritesPipesAndDevicesAndLeavesOtherFilesAlone) {
+  namespace fs = std::filesystem;
+  VectorLogger logger(1);
+  auto context = logger.CreateDefaultContext();
+  const fs::path dir = TempPath("targets");
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const auto contents = [](const fs::path& p) {
+    std::ifstream in(p);
+    std::stringstream all;
+    all << in.rdbuf();
+    return all.str();
+  };
+  // A file of the user's with the old temporary's name.
+  { std::ofstream(dir / "log.csv.tmp") << "mine\n"; }
+  logger.WriteCsv(*context, (dir / "log.csv").string());
+  EXPECT_EQ(contents(dir / "log.csv"), "t,u_1\n");
+  EXPECT_EQ(contents(dir / "log.csv.tmp"), "mine\n");
+  // A symlink: the file it names is written, the link stays.
+  { std::ofstream(dir / "target.csv") << "old\n"; }
+  fs::create_symlink("target.csv", dir / "link.csv");
+  logger.WriteCsv(*context, (dir / "link.csv").string());
+  EXPECT_TRUE(fs::is_symlink(fs::symlink_status(dir / "link.csv")));
+  EXPECT_EQ(contents(dir / "target.csv"), "t,u_1\n");
+  // A FIFO: read by another thread, it stays a FIFO.
+  const fs::path fifo = dir / "pipe";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  std::string piped;
+  std::thread reader([&] { piped = contents(fifo); });
+  logger.WriteCsv(*context, fifo.string());
+  reader.join();
+  EXPECT_EQ(piped, "t,u_1\n");
+  EXPECT_EQ(fs::status(fifo).type(), fs::file_type::fifo);
+  // A device that cannot take the bytes: an error naming it, and the device left as it is.
+  EXPECT_THAT([&] { logger.WriteCsv(*context, "/dev/full"); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("writing '/dev/full' failed")));
+  EXPECT_EQ(fs::status("/dev/full").type(), fs::file_type::character);
+  // Only the files above: no temporary left behind.
+  int files = 0;
+  for ([[maybe_unused]] const auto& entry : fs::directory_iterator(dir)) ++files;
+  EXPECT_EQ(files, 5);
+  fs::remove_all(dir);
 }
 
 TEST(VectorLoggerTest, GetLogNeedsTheLoggersOwnContext) {
