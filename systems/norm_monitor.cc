@@ -6,6 +6,8 @@
 
 #include <fmt/format.h>
 
+#include "systems/safe_norm.h"
+
 namespace kappa::systems {
 
 NormMonitor::NormMonitor(int n, double bound, bool strict, bool stop_on_violation, std::string signal_name)
@@ -37,8 +39,16 @@ void NormMonitor::ClearRecord(Context& context) const {
 EventStatus NormMonitor::Observe(Context& context) const {
   auto& record = context.get_mutable_abstract_state<NormRecord>(0);
   const double t = context.get_time();
-  const double squared_norm = EvalInput(context, *u_).squaredNorm();
-  const double norm = std::sqrt(squared_norm);  // as Eigen's norm(): the same bits
+  const Eigen::VectorXd& u = EvalInput(context, *u_);
+  double squared_norm = u.squaredNorm();
+  double norm = std::sqrt(squared_norm);  // as Eigen's norm(): the same bits
+  if (!internal::NormIsSafe(norm)) {
+    // Squared, entries past ~1e154 overflowed (a norm of 1.4e200 violated a bound of 1e250) and below
+    // ~1e-154 underflowed (1.4e-170 passed a bound of 1e-200). ‖u‖² itself, for the RMS, overflows past
+    // ~1.3e154 all the same.
+    norm = u.stableNorm();
+    squared_norm = norm * norm;
+  }
   if (record.samples > 0 && !context.is_segment_start() && t > record.last_time) {
     record.squared_norm_integral += 0.5 * (record.last_squared_norm + squared_norm) * (t - record.last_time);
     record.observed_time += t - record.last_time;

@@ -5,18 +5,11 @@
 
 #include <fmt/format.h>
 
+#include "systems/safe_norm.h"
+
 namespace kappa::systems {
 
-namespace {
-// ‖v‖ without overflow or underflow: norm() squares the entries, which overflows past ~1e154 (an input of
-// 1e200 came out 0) and underflows below ~1e-154 (1e-170 passed a radius of 1e-200 unsaturated). Its
-// result is exact enough where it is a normal number well inside that range; stableNorm's rescaling, a few
-// times the cost, is paid only outside it.
-double SafeNorm(const Eigen::VectorXd& v) {
-  const double norm = v.norm();
-  return norm > 1e-140 && norm < 1e140 ? norm : v.stableNorm();
-}
-}  // namespace
+using internal::SafeNorm;
 
 Saturation::Saturation(Kind kind, int n, Eigen::VectorXd lower, Eigen::VectorXd upper, double radius)
     : kind_(kind), lower_(std::move(lower)), upper_(std::move(upper)), radius_(radius) {
@@ -105,12 +98,20 @@ void Saturation::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
     *y = u;
     return;
   }
+  // Past the largest double ‖u‖ is inf (and radius/‖u‖ 0): the direction from u scaled by a power of two,
+  // exactly, to a largest entry of about 1.
+  double power = 1.0, base_norm = norm;
+  if (!std::isfinite(norm)) {
+    power = std::ldexp(1.0, -std::ilogb(u.cwiseAbs().maxCoeff()));
+    *y = power * u;
+    base_norm = SafeNorm(*y);
+  }
   // radius/norm rounded can leave ||y|| an ulp above the radius: shrink the scale until it is inside.
-  double scale = radius_ / norm;
-  *y = scale * u;
+  double scale = radius_ / base_norm;
+  *y = (power * u) * scale;
   while (SafeNorm(*y) > radius_) {
     scale = std::nextafter(scale, 0.0);
-    *y = scale * u;
+    *y = (power * u) * scale;
   }
 }
 

@@ -546,6 +546,24 @@ TEST(NormMonitorTest, StrictAndNonStrictAtTheBoundItself) {
   }
 }
 
+// A review found the norm squared: [1e200, 1e200] (‖u‖ = 1.41e200) violated a bound of 1e250 with a maximum
+// of inf, and [1e-170, 1e-170] (1.41e-170) passed a bound of 1e-200 with a maximum of 0.
+TEST(NormMonitorTest, HugeAndTinyNormsAreMeasuredWithoutOverflowOrUnderflow) {
+  for (const double scale : {1e200, 1e-170}) {
+    const double bound = scale == 1e200 ? 1e250 : 1e-200;
+    DiagramBuilder builder;
+    auto* source = builder.AddNamedSystem("u", std::make_unique<ConstantSource>(Vec({scale, scale})));
+    auto* monitor = builder.AddNamedSystem("monitor", std::make_unique<NormMonitor>(2, bound, false));
+    builder.Connect(source->get_output_port(), monitor->get_input_port());
+    auto diagram = builder.Build();
+    auto simulator = MakeSimulator(*diagram, 0.01);
+    simulator->AdvanceTo(1.0);
+    const NormRecord& record = monitor->GetRecord(diagram->GetSubsystemContext(*monitor, simulator->get_context()));
+    EXPECT_NEAR(record.max_norm / (std::sqrt(2.0) * scale), 1.0, 1e-15) << scale;
+    EXPECT_EQ(record.violated(), scale < 1) << scale;
+  }
+}
+
 TEST(NormMonitorTest, StopOnViolationEndsTheSimulation) {
   const double h = 1e-3;
   auto monitored = Monitor(SineAndZero(), std::make_unique<NormMonitor>(2, 0.5, false, true, "x"));

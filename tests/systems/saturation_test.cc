@@ -275,6 +275,17 @@ TEST(SaturationTest, NormBallHandlesHugeAndTinyInputs) {
   EXPECT_NEAR(big[0], 0.6, 1e-15);
   EXPECT_NEAR(big[1], 0.8, 1e-15);
   EXPECT_LE(big.stableNorm(), 1.0);
+  // Entries whose norm is past the largest double (it was inf, and the output 0): the direction still.
+  for (const double second : {1.5e308, -1e308}) {
+    const Eigen::VectorXd huge = Saturate(*Saturation::NormBall(2, 1.0), Vec({1.5e308, second}));
+    const Eigen::VectorXd direction = Vec({1.5, second / 1e308}).normalized();
+    EXPECT_NEAR(huge[0], direction[0], 1e-15) << second;
+    EXPECT_NEAR(huge[1], direction[1], 1e-15) << second;
+    EXPECT_LE(huge.norm(), 1.0) << second;
+  }
+  const Eigen::VectorXd far = Saturate(*Saturation::NormBall(2, 1e300), Vec({1.5e308, 1.5e308}));
+  EXPECT_NEAR(far[0] / 1e300, std::sqrt(0.5), 1e-15);
+  EXPECT_LE(far.stableNorm(), 1e300);
   // The witness is finite there: |u| − R.
   const std::vector<double> w = WitnessValues(*Saturation::NormBall(2, 5.0), Vec({1e200, 0}));
   ASSERT_EQ(w.size(), 1u);
