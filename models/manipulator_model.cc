@@ -52,7 +52,18 @@ void ManipulatorModel::CalcForwardDynamics(const Eigen::Ref<const Eigen::VectorX
   CalcForceRegressor(q, qdot, W);
   h.noalias() += W * true_parameters();
   h = tau - h;
-  qddot = M.llt().solve(h);
+  const Eigen::LLT<decltype(M)> llt(M);
+  if (llt.info() != Eigen::Success) {
+    // Eigen's LLT stops at the failing pivot and solves with the half-finished factor: finite, wrong
+    // accelerations, integrated without a word.
+    std::string at;
+    for (int i = 0; i < n; ++i) at += fmt::format("{}{}", i == 0 ? "" : ", ", q[i]);
+    throw std::runtime_error(fmt::format(
+        "ManipulatorModel '{}': the mass matrix M(q) is not positive definite at q = [{}] (its Cholesky "
+        "factorization failed); a manipulator's M(q) must be",
+        name(), at));
+  }
+  qddot = llt.solve(h);
 }
 
 void ManipulatorModel::CalcJointAccelerations(const double* q, const double* qdot, const double* tau,

@@ -105,7 +105,14 @@ struct TrackingTerms {
       Minv_x[0] = (Mq(1, 1) * x[0] - Mq(0, 1) * x[1]) / det;
       Minv_x[1] = (Mq(0, 0) * x[1] - Mq(1, 0) * x[0]) / det;
     } else {
-      Minv_x = Eigen::LLT<typename S::MatNN>(Mq).solve(x);
+      const Eigen::LLT<typename S::MatNN> llt(Mq);
+      // A failed factorization solves with its half-finished factor: finite, wrong adaptation.
+      if (llt.info() != Eigen::Success) {
+        throw std::runtime_error(
+            "the model's mass matrix M(q) is not positive definite (its Cholesky factorization failed); a "
+            "manipulator's M(q) must be");
+      }
+      Minv_x = llt.solve(x);
     }
     return -W.transpose().lazyProduct(Minv_x);
   }

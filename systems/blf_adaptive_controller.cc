@@ -74,6 +74,11 @@ void ValidateKappa(const Eigen::VectorXd& v) {
   if (!std::isfinite(v[0] * v[0])) {
     throw std::invalid_argument(fmt::format("{}: parameter 'kappa' = {} is too large: kappa^2 is not finite", kBlock, v[0]));
   }
+  // Nor can it underflow: kappa = 1e-170 made the barrier 0 at r = 0, a breach reported at ||r|| = 0 < kappa.
+  if (!std::isnormal(v[0] * v[0])) {
+    throw std::invalid_argument(
+        fmt::format("{}: parameter 'kappa' = {} is too small: kappa^2 = {} underflows", kBlock, v[0], v[0] * v[0]));
+  }
 }
 
 std::vector<std::string> StateNames(int n, int m) {

@@ -271,6 +271,30 @@ class ZeroPeriodEvent final : public LeafSystem {
 
 std::shared_ptr<const models::TwoLinkArm> Arm() { return std::make_shared<const models::TwoLinkArm>(); }
 
+/// One joint whose "mass" M(q) = [m] is negative: not positive definite (a user's model in error).
+class NegativeMass final : public models::ManipulatorModel {
+ public:
+  int num_dofs() const override { return 1; }
+  int num_parameters() const override { return 1; }
+  std::string name() const override { return "negative_mass"; }
+  const Eigen::VectorXd& true_parameters() const override { return theta_; }
+  void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>&, Eigen::Ref<Eigen::MatrixXd> M) const override {
+    M(0, 0) = -1.0;
+  }
+  void CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&,
+                       Eigen::Ref<Eigen::VectorXd> h) const override {
+    h.setZero();
+  }
+  void CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                          Eigen::Ref<Eigen::MatrixXd> W) const override {
+    W(0, 0) = qdot[0];
+  }
+
+ private:
+  Eigen::VectorXd theta_ = Eigen::VectorXd::Ones(1);
+};
+
+
 /// Removes the scratch folders of this process when it exits.
 struct ScratchFolders {
   std::vector<fs::path> made;
@@ -1103,6 +1127,32 @@ std::vector<ThrowRow> BlockRows() {
       Throws<IA>("blf_kappa_negative", {"parameter 'kappa' must be finite and > 0, got -1"},
                  [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.kappa = -1; })); }),
       // kappa² = inf: accepted, then the first evaluation failed on an infinite barrier.
+      Throws<IA>("blf_kappa_square_underflows", {"parameter 'kappa' = 1e-170 is too small: kappa^2 = 0 underflows"},
+                 [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.kappa = 1e-170; })); }),
+      // A model whose M(q) is not positive definite: Eigen's LLT solved with its half-finished factor, and the
+      // plant and the controller went on with finite, wrong numbers (a blocks review).
+      Throws<RE>("plant_mass_matrix_not_positive_definite",
+                 {"system 'plant' failed computing its derivatives at t = 0",
+                  "ManipulatorModel 'negative_mass': the mass matrix M(q) is not positive definite at q = [0.5]"},
+                 [] {
+                   systems::ManipulatorPlant plant(std::make_shared<const NegativeMass>());
+                   plant.set_name("plant");
+                   auto context = plant.CreateDefaultContext();
+                   context->SetContinuousState(Eigen::Vector2d(0.5, 0.0));
+                   context->FixInputPortValue(0, Eigen::VectorXd::Ones(1));
+                   Simulator(plant, std::move(context)).AdvanceTo(0.1);
+                 }),
+      Throws<RE>("controller_mass_matrix_not_positive_definite",
+                 {"system 'controller' failed computing its derivatives", "M(q) is not positive definite"}, [] {
+                   systems::ClassicalGains g;
+                   g.K1 = Eigen::MatrixXd::Identity(1, 1);
+                   g.Gamma = Eigen::MatrixXd::Identity(1, 1);
+                   systems::ClassicalAdaptiveController controller(std::make_shared<const NegativeMass>(), g);
+                   controller.set_name("controller");
+                   auto context = controller.CreateDefaultContext();
+                   for (int i = 0; i < 5; ++i) context->FixInputPortValue(i, Eigen::VectorXd::Constant(1, 0.25 * i));
+                   Simulator(controller, std::move(context)).AdvanceTo(0.1);
+                 }),
       Throws<IA>("blf_kappa_square_overflows", {"parameter 'kappa' = 1e+200 is too large: kappa^2 is not finite"},
                  [=] { systems::BlfAdaptiveController(Arm(), gains([](auto& g) { g.kappa = 1e200; })); }),
       Throws<IA>("blf_K1_wrong_size", {"parameter 'K1' must be 2x2, got 3x3"}, [=] {
@@ -1873,7 +1923,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 349u) << "update the count when adding rows";
+  EXPECT_EQ(count, 352u) << "update the count when adding rows";
 }
 
 }  // namespace
