@@ -158,11 +158,9 @@ int DiagramBuilder::ExportOutput(const OutputPortBase& port, std::string name) {
   CheckNotBuilt();
   const int system = IndexOf(port.get_system(), port, "ExportOutput");
   if (name.empty()) name = port.get_name();
-  for (const auto& [existing, out] : outputs_) {
-    if (existing == name) {
-      throw std::invalid_argument(
-          fmt::format("DiagramBuilder::ExportOutput: the diagram already has an output named '{}'", name));
-    }
+  if (!output_names_.insert(name).second) {
+    throw std::invalid_argument(
+        fmt::format("DiagramBuilder::ExportOutput: the diagram already has an output named '{}'", name));
   }
   outputs_.push_back({std::move(name), {system, port.get_index()}});
   return static_cast<int>(outputs_.size()) - 1;
@@ -199,6 +197,7 @@ std::unique_ptr<Diagram> DiagramBuilder::Build(std::string name) {
   input_index_.clear();
   exported_as_.clear();
   outputs_.clear();
+  output_names_.clear();
   return diagram;
 }
 

@@ -2,6 +2,7 @@
 
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <unordered_map>
 #include <utility>
@@ -98,6 +99,7 @@ class DiagramBuilder {
   std::map<std::string, int> input_index_;  // name -> index into exported_inputs_
   std::map<std::pair<int, int>, std::string> exported_as_;  // (system, input port) -> the input feeding it
   std::vector<std::pair<std::string, Diagram::PortRef>> outputs_;
+  std::set<std::string> output_names_;  // outputs_' names (a scan of outputs_ per export was quadratic)
   bool built_ = false;
 };
 

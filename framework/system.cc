@@ -117,17 +117,13 @@ std::string PortNames(const Ports& ports) {
 }  // namespace
 
 const InputPortBase& System::GetInputPort(const std::string& name) const {
-  for (const auto& p : inputs_) {
-    if (p->get_name() == name) return *p;
-  }
+  if (const auto found = input_index_.find(name); found != input_index_.end()) return *inputs_[found->second];
   throw std::invalid_argument(fmt::format("system '{}' has no input port '{}' (its input ports: {})",
                                           GetDescription(), name, PortNames(inputs_)));
 }
 
 const OutputPortBase& System::GetOutputPort(const std::string& name) const {
-  for (const auto& p : outputs_) {
-    if (p->get_name() == name) return *p;
-  }
+  if (const auto found = output_index_.find(name); found != output_index_.end()) return *outputs_[found->second];
   throw std::invalid_argument(fmt::format("system '{}' has no output port '{}' (its output ports: {})",
                                           GetDescription(), name, PortNames(outputs_)));
 }
@@ -136,27 +132,15 @@ void System::CheckNewPortName(const std::string& name, bool input) const {
   if (name.empty()) {
     throw std::invalid_argument(fmt::format("system '{}': a port name must not be empty", GetDescription()));
   }
-  const auto& ports_in = inputs_;
-  const auto& ports_out = outputs_;
-  if (input) {
-    for (const auto& p : ports_in) {
-      if (p->get_name() == name) {
-        throw std::invalid_argument(
-            fmt::format("system '{}' already has an input port named '{}'", GetDescription(), name));
-      }
-    }
-  } else {
-    for (const auto& p : ports_out) {
-      if (p->get_name() == name) {
-        throw std::invalid_argument(
-            fmt::format("system '{}' already has an output port named '{}'", GetDescription(), name));
-      }
-    }
+  if ((input ? input_index_ : output_index_).count(name) != 0) {
+    throw std::invalid_argument(fmt::format("system '{}' already has an {} port named '{}'", GetDescription(),
+                                            input ? "input" : "output", name));
   }
 }
 
 const InputPortBase& System::AddInputPortLike(std::string name, const InputPortBase& like) {
   CheckNewPortName(name, true);
+  input_index_.emplace(name, num_input_ports());
   inputs_.push_back(std::make_unique<InputPortBase>(this, num_input_ports(), std::move(name), like.get_kind(),
                                                     like.size(), &like.value_type(), like.is_optional()));
   return *inputs_.back();
@@ -164,6 +148,7 @@ const InputPortBase& System::AddInputPortLike(std::string name, const InputPortB
 
 const OutputPortBase& System::AddOutputPortLike(std::string name, const OutputPortBase& like) {
   CheckNewPortName(name, false);
+  output_index_.emplace(name, num_output_ports());
   outputs_.push_back(std::make_unique<OutputPortBase>(this, num_output_ports(), std::move(name), like.get_kind(),
                                                       like.size(), &like.value_type()));
   return *outputs_.back();

@@ -3,6 +3,7 @@
 #include <memory>
 #include <exception>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Core>
@@ -71,6 +72,7 @@ class System {
   template <class T>
   const InputPort<T>& AddInputPort(std::string name, PortKind kind, int size, bool optional) {
     CheckNewPortName(name, true);
+    input_index_.emplace(name, num_input_ports());
     auto port = std::make_unique<InputPort<T>>(this, num_input_ports(), std::move(name), kind, size, &typeid(T),
                                                optional);
     const InputPort<T>& ref = *port;
@@ -80,6 +82,7 @@ class System {
   template <class T>
   const OutputPort<T>& AddOutputPort(std::string name, PortKind kind, int size) {
     CheckNewPortName(name, false);
+    output_index_.emplace(name, num_output_ports());
     auto port = std::make_unique<OutputPort<T>>(this, num_output_ports(), std::move(name), kind, size, &typeid(T));
     const OutputPort<T>& ref = *port;
     outputs_.push_back(std::move(port));
@@ -129,6 +132,8 @@ class System {
   const System* parent_ = nullptr;
   std::vector<std::unique_ptr<InputPortBase>> inputs_;
   std::vector<std::unique_ptr<OutputPortBase>> outputs_;
+  // Port name -> index: a scan of the ports per new one made a diagram of 50000 exported outputs take 5 s.
+  std::unordered_map<std::string, int> input_index_, output_index_;
   int num_continuous_states_ = 0;
 };
 

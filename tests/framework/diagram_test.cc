@@ -108,6 +108,28 @@ TEST(DiagramBuilderTest, ALongChainAddedAgainstItsDataflowBuilds) {
   EXPECT_NEAR(DecayOverOneMillisecond(*diagram), std::exp(-1e-3), 1e-13);
 }
 
+// 50000 exported outputs: ExportOutput, and then the diagram adding its ports, scanned the names taken
+// before each for a duplicate, quadratic in their number (5 s to build this one; 0.1 s now). A duplicate is
+// still refused, and each name keeps its index.
+TEST(DiagramBuilderTest, ManyExportedOutputsBuildAndADuplicateIsStillRefused) {
+  constexpr int kOutputs = 50000;
+  DiagramBuilder builder;
+  auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+  for (int i = 0; i < kOutputs; ++i) {
+    auto* scale = builder.AddNamedSystem(fmt::format("s{}", i), std::make_unique<test::Scale>(1, i));
+    builder.Connect(clock->get_output_port(0), scale->get_input_port(0));
+    EXPECT_EQ(builder.ExportOutput(scale->get_output_port(0), fmt::format("y{}", i)), i);
+  }
+  EXPECT_THAT([&] { builder.ExportOutput(clock->get_output_port(0), "y123"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("already has an output named 'y123'")));
+  const auto diagram = builder.Build("wide");
+  ASSERT_EQ(diagram->num_output_ports(), kOutputs);
+  auto context = diagram->CreateDefaultContext();
+  context->SetTime(2.0);
+  EXPECT_EQ(diagram->EvalVectorOutput(*context, 12345)[0], 2.0 * 12345);
+  EXPECT_EQ(diagram->get_output_port(kOutputs - 1).get_name(), fmt::format("y{}", kOutputs - 1));
+}
+
 // The same chain open, exported at both ends: HasDirectFeedthrough walks it to its input (recursively, it
 // overflowed the stack too).
 TEST(DiagramBuilderTest, FeedthroughThroughALongChainIsFound) {
