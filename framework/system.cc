@@ -140,17 +140,17 @@ void System::CheckNewPortName(const std::string& name, bool input) const {
 
 const InputPortBase& System::AddInputPortLike(std::string name, const InputPortBase& like) {
   CheckNewPortName(name, true);
-  input_index_.emplace(name, num_input_ports());
-  inputs_.push_back(std::make_unique<InputPortBase>(this, num_input_ports(), std::move(name), like.get_kind(),
-                                                    like.size(), &like.value_type(), like.is_optional()));
+  inputs_.push_back(std::make_unique<InputPortBase>(this, num_input_ports(), name, like.get_kind(), like.size(),
+                                                    &like.value_type(), like.is_optional()));
+  input_index_.emplace(std::move(name), num_input_ports() - 1);
   return *inputs_.back();
 }
 
 const OutputPortBase& System::AddOutputPortLike(std::string name, const OutputPortBase& like) {
   CheckNewPortName(name, false);
-  output_index_.emplace(name, num_output_ports());
-  outputs_.push_back(std::make_unique<OutputPortBase>(this, num_output_ports(), std::move(name), like.get_kind(),
-                                                      like.size(), &like.value_type()));
+  outputs_.push_back(
+      std::make_unique<OutputPortBase>(this, num_output_ports(), name, like.get_kind(), like.size(), &like.value_type()));
+  output_index_.emplace(std::move(name), num_output_ports() - 1);
   return *outputs_.back();
 }
 

@@ -72,20 +72,19 @@ class System {
   template <class T>
   const InputPort<T>& AddInputPort(std::string name, PortKind kind, int size, bool optional) {
     CheckNewPortName(name, true);
-    input_index_.emplace(name, num_input_ports());
-    auto port = std::make_unique<InputPort<T>>(this, num_input_ports(), std::move(name), kind, size, &typeid(T),
-                                               optional);
+    auto port = std::make_unique<InputPort<T>>(this, num_input_ports(), name, kind, size, &typeid(T), optional);
     const InputPort<T>& ref = *port;
     inputs_.push_back(std::move(port));
+    input_index_.emplace(std::move(name), ref.get_index());  // once the port is there (a throw left a ghost)
     return ref;
   }
   template <class T>
   const OutputPort<T>& AddOutputPort(std::string name, PortKind kind, int size) {
     CheckNewPortName(name, false);
-    output_index_.emplace(name, num_output_ports());
-    auto port = std::make_unique<OutputPort<T>>(this, num_output_ports(), std::move(name), kind, size, &typeid(T));
+    auto port = std::make_unique<OutputPort<T>>(this, num_output_ports(), name, kind, size, &typeid(T));
     const OutputPort<T>& ref = *port;
     outputs_.push_back(std::move(port));
+    output_index_.emplace(std::move(name), ref.get_index());
     return ref;
   }
   /// An untyped port with the kind, size and type of `like` (a diagram's exported ports).

@@ -95,6 +95,11 @@ struct TrackingTerms {
     v.noalias() += Mq.lazyProduct(a);
   }
 
+  [[noreturn]] static void ThrowNotPositiveDefinite() {
+    throw std::runtime_error(
+        "the model's mass matrix M(q) is not positive definite (its Cholesky factorization failed, or its 2x2 "
+        "determinant or first entry is not > 0); a manipulator's M(q) must be");
+  }
   /// Yᵀ x = −Wᵀ M⁻¹ x.
   typename S::VecM RegressorTransposeTimes(const typename S::VecN& x) const {
     typename S::VecN Minv_x;
@@ -102,16 +107,14 @@ struct TrackingTerms {
       // Cramer's rule: M is symmetric positive definite and 2×2, so this is exact to rounding and is what
       // a hand-written loop does.
       const double det = Mq(0, 0) * Mq(1, 1) - Mq(0, 1) * Mq(1, 0);
+      // Exactly positive definiteness for a symmetric 2×2 (an indefinite M inverted silently).
+      if (!(Mq(0, 0) > 0 && det > 0)) ThrowNotPositiveDefinite();
       Minv_x[0] = (Mq(1, 1) * x[0] - Mq(0, 1) * x[1]) / det;
       Minv_x[1] = (Mq(0, 0) * x[1] - Mq(1, 0) * x[0]) / det;
     } else {
       const Eigen::LLT<typename S::MatNN> llt(Mq);
       // A failed factorization solves with its half-finished factor: finite, wrong adaptation.
-      if (llt.info() != Eigen::Success) {
-        throw std::runtime_error(
-            "the model's mass matrix M(q) is not positive definite (its Cholesky factorization failed); a "
-            "manipulator's M(q) must be");
-      }
+      if (llt.info() != Eigen::Success) ThrowNotPositiveDefinite();
       Minv_x = llt.solve(x);
     }
     return -W.transpose().lazyProduct(Minv_x);

@@ -22,6 +22,8 @@ struct NormRecord : MonitorTally {
   double last_squared_norm = 0;   ///< ‖u‖² at last_time
   /// The RMS of ‖u‖ over the observed time, sqrt(∫‖u‖² dt / time), taken at every step and so independent
   /// of any logging; a record of one sample (no time observed) gives that sample's ‖u‖, none gives NaN.
+  /// ‖u‖² overflows to inf past ‖u‖ ≈ 1.3e154 and underflows to 0 below ≈ 1.5e-154 (the maximum and the
+  /// violations do not: they use ‖u‖ itself).
   double rms_norm() const;
 };
 

@@ -98,14 +98,12 @@ void Saturation::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
     *y = u;
     return;
   }
-  // Past the largest double ‖u‖ is inf (and radius/‖u‖ 0): the direction from u scaled by a power of two,
-  // exactly, to a largest entry of about 1.
-  double power = 1.0, base_norm = norm;
-  if (!std::isfinite(norm)) {
-    power = std::ldexp(1.0, -std::ilogb(u.cwiseAbs().maxCoeff()));
-    *y = power * u;
-    base_norm = SafeNorm(*y);
-  }
+  // The direction from u scaled by a power of two, exactly, to a largest entry of about 1: past the largest
+  // double ‖u‖ is inf, and radius/‖u‖ may underflow (R = 1e-20, u = 1e304 gave 0). The same bits as
+  // radius/‖u‖ · u where neither happens (scaling by powers of two is exact).
+  const double power = std::ldexp(1.0, -std::ilogb(u.cwiseAbs().maxCoeff()));
+  *y = power * u;
+  const double base_norm = SafeNorm(*y);
   // radius/norm rounded can leave ||y|| an ulp above the radius: shrink the scale until it is inside.
   double scale = radius_ / base_norm;
   *y = (power * u) * scale;

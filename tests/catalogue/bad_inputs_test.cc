@@ -271,6 +271,32 @@ class ZeroPeriodEvent final : public LeafSystem {
 
 std::shared_ptr<const models::TwoLinkArm> Arm() { return std::make_shared<const models::TwoLinkArm>(); }
 
+/// The paper's two joints and three parameters with M(q) = [[1, 2], [2, 1]]: invertible, not positive
+/// definite (the controllers' 2x2 path inverted it by Cramer's rule without a word).
+class IndefiniteArm final : public models::ManipulatorModel {
+ public:
+  int num_dofs() const override { return 2; }
+  int num_parameters() const override { return 3; }
+  std::string name() const override { return "indefinite_arm"; }
+  const Eigen::VectorXd& true_parameters() const override { return theta_; }
+  void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>&, Eigen::Ref<Eigen::MatrixXd> M) const override {
+    M << 1, 2, 2, 1;
+  }
+  void CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&,
+                       Eigen::Ref<Eigen::VectorXd> h) const override {
+    h.setZero();
+  }
+  void CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                          Eigen::Ref<Eigen::MatrixXd> W) const override {
+    W.setZero();
+    W(0, 1) = qdot[0];
+    W(1, 2) = qdot[1];
+  }
+
+ private:
+  Eigen::VectorXd theta_ = Eigen::VectorXd::Ones(3);
+};
+
 /// One joint whose "mass" M(q) = [m] is negative: not positive definite (a user's model in error).
 class NegativeMass final : public models::ManipulatorModel {
  public:
@@ -1142,6 +1168,14 @@ std::vector<ThrowRow> BlockRows() {
                    context->FixInputPortValue(0, Eigen::VectorXd::Ones(1));
                    Simulator(plant, std::move(context)).AdvanceTo(0.1);
                  }),
+      Throws<RE>("blf_two_joint_mass_matrix_not_positive_definite",
+                 {"system 'blf' failed computing its derivatives", "M(q) is not positive definite"}, [] {
+                   systems::BlfAdaptiveController controller(std::make_shared<const IndefiniteArm>());
+                   controller.set_name("blf");
+                   auto context = controller.CreateDefaultContext();
+                   for (int i = 0; i < 6; ++i) context->FixInputPortValue(i, Eigen::Vector2d(0.01 * i, 0.0));
+                   Simulator(controller, std::move(context)).AdvanceTo(0.1);
+                 }),
       Throws<RE>("controller_mass_matrix_not_positive_definite",
                  {"system 'controller' failed computing its derivatives", "M(q) is not positive definite"}, [] {
                    systems::ClassicalGains g;
@@ -1923,7 +1957,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 352u) << "update the count when adding rows";
+  EXPECT_EQ(count, 353u) << "update the count when adding rows";
 }
 
 }  // namespace

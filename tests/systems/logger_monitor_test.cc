@@ -290,6 +290,18 @@ TEST(VectorLoggerTest, WriteCsvFollowsLinksWritesPipesAndDevicesAndLeavesOtherFi
   logger.WriteCsv(*context, (dir / "link.csv").string());
   EXPECT_TRUE(fs::is_symlink(fs::symlink_status(dir / "link.csv")));
   EXPECT_EQ(contents(dir / "target.csv"), "t,u_1\n");
+  // A dangling one: the file it names is created (it was the link that got replaced).
+  fs::create_symlink("later.csv", dir / "dangling.csv");
+  logger.WriteCsv(*context, (dir / "dangling.csv").string());
+  EXPECT_TRUE(fs::is_symlink(fs::symlink_status(dir / "dangling.csv")));
+  EXPECT_EQ(contents(dir / "later.csv"), "t,u_1\n");
+  // A private file stays private.
+  fs::permissions(dir / "target.csv", fs::perms::owner_read | fs::perms::owner_write);
+  logger.WriteCsv(*context, (dir / "target.csv").string());
+  EXPECT_EQ(fs::status(dir / "target.csv").permissions() & fs::perms::all, fs::perms::owner_read | fs::perms::owner_write);
+  // /dev/stdout is this process's own output (a pipe or a log under ctest): written into, not replaced.
+  logger.WriteCsv(*context, "/dev/stdout");
+  EXPECT_TRUE(fs::is_symlink(fs::symlink_status("/dev/stdout")));
   // A FIFO: read by another thread, it stays a FIFO.
   const fs::path fifo = dir / "pipe";
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
@@ -306,7 +318,7 @@ TEST(VectorLoggerTest, WriteCsvFollowsLinksWritesPipesAndDevicesAndLeavesOtherFi
   // Only the files above: no temporary left behind.
   int files = 0;
   for ([[maybe_unused]] const auto& entry : fs::directory_iterator(dir)) ++files;
-  EXPECT_EQ(files, 5);
+  EXPECT_EQ(files, 7);
   fs::remove_all(dir);
 }
 

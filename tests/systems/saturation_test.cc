@@ -283,6 +283,10 @@ TEST(SaturationTest, NormBallHandlesHugeAndTinyInputs) {
     EXPECT_NEAR(huge[1], direction[1], 1e-15) << second;
     EXPECT_LE(huge.norm(), 1.0) << second;
   }
+  // radius/‖u‖ underflowing (1e-20/1e304 is 0): the direction at the radius all the same.
+  const Eigen::VectorXd small_ball = Saturate(*Saturation::NormBall(1, 1e-20), Vec({1e304}));
+  EXPECT_NEAR(small_ball[0] / 1e-20, 1.0, 1e-15);
+  EXPECT_LE(small_ball[0], 1e-20);
   const Eigen::VectorXd far = Saturate(*Saturation::NormBall(2, 1e300), Vec({1.5e308, 1.5e308}));
   EXPECT_NEAR(far[0] / 1e300, std::sqrt(0.5), 1e-15);
   EXPECT_LE(far.stableNorm(), 1e300);
