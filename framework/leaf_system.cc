@@ -126,12 +126,8 @@ void LeafSystem::RunAbstract(const LeafSystem& self, const Context& context, int
 }
 
 void LeafSystem::RunGroup(const LeafSystem& self, const Context& context, int first) {
-  const OutputCalc& calc = self.output_calcs_[first];
-  Eigen::VectorXd* outputs[kMaxOutputGroupSize];
-  for (int k = 0; k < calc.size; ++k) outputs[k] = &VectorStorage(context, first + k);
-  calc.group(context, outputs);
-  // The group's records are consecutive, from output `first` on.
-  for (int k = 0; k < calc.size; ++k) self.CheckVectorOutputValue(context, first + k, *outputs[k]);
+  RunGroupWith(self, context, first,
+               [&](Eigen::VectorXd* const* outputs) { self.output_calcs_[first].group(context, outputs); });
 }
 
 void LeafSystem::DeclareOutputIndependentOfContinuousState(const OutputPortBase& port) {

@@ -117,14 +117,21 @@ class LeafSystem : public System {
   struct MemberOf<void (S::*)(const Context&, Eigen::VectorXd*) const noexcept> {
     using Class = S;
   };
-  // An output group's, as RunGroup with the member called by name and inlined here.
-  template <class S, void (S::*Calc)(const Context&, Eigen::VectorXd* const*) const>
-  KAPPA_FLATTEN static void RunNamedGroup(const LeafSystem& self, const Context& context, int first) {
+  // An output group from output `first` on: `calc(outputs)` writes the group's vectors, which are then
+  // checked (the group's records are consecutive).
+  template <class Calc>
+  static void RunGroupWith(const LeafSystem& self, const Context& context, int first, const Calc& calc) {
     Eigen::VectorXd* outputs[kMaxOutputGroupSize];
     const int size = self.output_calcs_[first].size;
     for (int k = 0; k < size; ++k) outputs[k] = &VectorStorage(context, first + k);
-    (static_cast<const S&>(self).*Calc)(context, outputs);
+    calc(outputs);
     for (int k = 0; k < size; ++k) self.CheckVectorOutputValue(context, first + k, *outputs[k]);
+  }
+  // An output group's, as RunGroup with the member called by name and inlined here.
+  template <class S, void (S::*Calc)(const Context&, Eigen::VectorXd* const*) const>
+  KAPPA_FLATTEN static void RunNamedGroup(const LeafSystem& self, const Context& context, int first) {
+    RunGroupWith(self, context, first,
+                 [&](Eigen::VectorXd* const* outputs) { (static_cast<const S&>(self).*Calc)(context, outputs); });
   }
   // The class of an output group's member function `void (S::*)(const Context&, Eigen::VectorXd* const*) const`.
   template <class F>

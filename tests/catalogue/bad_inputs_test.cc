@@ -271,16 +271,22 @@ class ZeroPeriodEvent final : public LeafSystem {
 
 std::shared_ptr<const models::TwoLinkArm> Arm() { return std::make_shared<const models::TwoLinkArm>(); }
 
-/// The paper's two joints and three parameters with M(q) = [[1, 2], [2, 1]]: invertible, not positive
-/// definite (the controllers' 2x2 path inverted it by Cramer's rule without a word).
-class IndefiniteArm final : public models::ManipulatorModel {
+/// A user's model in error: a constant M(q) that is not positive definite, with m parameters and
+/// W(q, q̇) = q̇ in its first n columns. NotPositiveDefinite(1, 1) has M = [−1]; (2, 3) is the paper's size
+/// with M = [[1, 2], [2, 1]], invertible (the controllers' 2x2 path inverted it by Cramer's rule silently).
+class NotPositiveDefinite final : public models::ManipulatorModel {
  public:
-  int num_dofs() const override { return 2; }
-  int num_parameters() const override { return 3; }
-  std::string name() const override { return "indefinite_arm"; }
+  NotPositiveDefinite(int n, int m) : n_(n), theta_(Eigen::VectorXd::Ones(m)) {}
+  int num_dofs() const override { return n_; }
+  int num_parameters() const override { return static_cast<int>(theta_.size()); }
+  std::string name() const override { return "not_positive_definite"; }
   const Eigen::VectorXd& true_parameters() const override { return theta_; }
   void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>&, Eigen::Ref<Eigen::MatrixXd> M) const override {
-    M << 1, 2, 2, 1;
+    if (n_ == 1) {
+      M(0, 0) = -1.0;
+    } else {
+      M << 1, 2, 2, 1;
+    }
   }
   void CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&,
                        Eigen::Ref<Eigen::VectorXd> h) const override {
@@ -289,35 +295,12 @@ class IndefiniteArm final : public models::ManipulatorModel {
   void CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                           Eigen::Ref<Eigen::MatrixXd> W) const override {
     W.setZero();
-    W(0, 1) = qdot[0];
-    W(1, 2) = qdot[1];
+    for (int i = 0; i < n_ && i < W.cols(); ++i) W(i, i) = qdot[i];
   }
 
  private:
-  Eigen::VectorXd theta_ = Eigen::VectorXd::Ones(3);
-};
-
-/// One joint whose "mass" M(q) = [m] is negative: not positive definite (a user's model in error).
-class NegativeMass final : public models::ManipulatorModel {
- public:
-  int num_dofs() const override { return 1; }
-  int num_parameters() const override { return 1; }
-  std::string name() const override { return "negative_mass"; }
-  const Eigen::VectorXd& true_parameters() const override { return theta_; }
-  void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>&, Eigen::Ref<Eigen::MatrixXd> M) const override {
-    M(0, 0) = -1.0;
-  }
-  void CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&,
-                       Eigen::Ref<Eigen::VectorXd> h) const override {
-    h.setZero();
-  }
-  void CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>& qdot,
-                          Eigen::Ref<Eigen::MatrixXd> W) const override {
-    W(0, 0) = qdot[0];
-  }
-
- private:
-  Eigen::VectorXd theta_ = Eigen::VectorXd::Ones(1);
+  int n_;
+  Eigen::VectorXd theta_;
 };
 
 
@@ -1159,9 +1142,9 @@ std::vector<ThrowRow> BlockRows() {
       // plant and the controller went on with finite, wrong numbers (a blocks review).
       Throws<RE>("plant_mass_matrix_not_positive_definite",
                  {"system 'plant' failed computing its derivatives at t = 0",
-                  "ManipulatorModel 'negative_mass': the mass matrix M(q) is not positive definite at q = [0.5]"},
+                  "ManipulatorModel 'not_positive_definite': the mass matrix M(q) is not positive definite at q = [0.5]"},
                  [] {
-                   systems::ManipulatorPlant plant(std::make_shared<const NegativeMass>());
+                   systems::ManipulatorPlant plant(std::make_shared<const NotPositiveDefinite>(1, 1));
                    plant.set_name("plant");
                    auto context = plant.CreateDefaultContext();
                    context->SetContinuousState(Eigen::Vector2d(0.5, 0.0));
@@ -1170,7 +1153,7 @@ std::vector<ThrowRow> BlockRows() {
                  }),
       Throws<RE>("blf_two_joint_mass_matrix_not_positive_definite",
                  {"system 'blf' failed computing its derivatives", "M(q) is not positive definite"}, [] {
-                   systems::BlfAdaptiveController controller(std::make_shared<const IndefiniteArm>());
+                   systems::BlfAdaptiveController controller(std::make_shared<const NotPositiveDefinite>(2, 3));
                    controller.set_name("blf");
                    auto context = controller.CreateDefaultContext();
                    for (int i = 0; i < 6; ++i) context->FixInputPortValue(i, Eigen::Vector2d(0.01 * i, 0.0));
@@ -1181,7 +1164,7 @@ std::vector<ThrowRow> BlockRows() {
                    systems::ClassicalGains g;
                    g.K1 = Eigen::MatrixXd::Identity(1, 1);
                    g.Gamma = Eigen::MatrixXd::Identity(1, 1);
-                   systems::ClassicalAdaptiveController controller(std::make_shared<const NegativeMass>(), g);
+                   systems::ClassicalAdaptiveController controller(std::make_shared<const NotPositiveDefinite>(1, 1), g);
                    controller.set_name("controller");
                    auto context = controller.CreateDefaultContext();
                    for (int i = 0; i < 5; ++i) context->FixInputPortValue(i, Eigen::VectorXd::Constant(1, 0.25 * i));

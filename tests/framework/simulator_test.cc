@@ -23,9 +23,15 @@ using ::testing::AllOf;
 using ::testing::HasSubstr;
 using ::testing::ThrowsMessage;
 
+// ẋ = 1 (the first continuous state entry; the blocks below declare theirs): a clock in the state.
+class UnitRate : public LeafSystem {
+ protected:
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
+};
+
 // ẋ = 1 with one witness (x − c_k)^power per crossing time c_k; records, per crossing, the time and how far
 // past it the step ended (x − c_k, in seconds too).
-class MultiRamp final : public LeafSystem {
+class MultiRamp final : public UnitRate {
  public:
   explicit MultiRamp(std::vector<double> crossings, int power = 1) {
     DeclareContinuousState(Eigen::VectorXd::Zero(1));
@@ -43,9 +49,6 @@ class MultiRamp final : public LeafSystem {
     }
   }
   mutable std::vector<double> hits, past;
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 std::unique_ptr<RungeKuttaIntegrator> FixedStep(double h);  // rk4 with step h (below)
@@ -277,7 +280,7 @@ TEST(SimulatorTest, ANonFiniteStateWrittenByAHandlerNamesTheEntry) {
 
 // ẋ = 1, reset to 0 by a periodic discrete update every 0.5 s; a witness on x = 0.3 records its crossings
 // and a per-step publish counts its calls.
-class ResetRamp final : public LeafSystem {
+class ResetRamp final : public UnitRate {
  public:
   ResetRamp() {
     DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
@@ -297,9 +300,6 @@ class ResetRamp final : public LeafSystem {
     });
   }
   mutable std::vector<double> crossings, publishes;
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 TEST(SimulatorTest, APeriodicUpdateThatResetsTheContinuousStateTakesEffect) {
@@ -546,7 +546,7 @@ TEST(SimulatorTest, DiscreteStateOfAnotherSizeThanDeclaredIsRefused) {
 }
 
 // ẋ = 1 from x = 0, with a periodic publish every `period` s that records (t, x).
-class Recorder final : public LeafSystem {
+class Recorder final : public UnitRate {
  public:
   explicit Recorder(double period) {
     set_name("sampler");
@@ -558,9 +558,6 @@ class Recorder final : public LeafSystem {
     });
   }
   mutable std::vector<double> times, values;
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 TEST(SimulatorTest, EventDueAtTheFinalTimeRunsThoughItsTimeRoundsAboveIt) {
@@ -709,7 +706,7 @@ std::unique_ptr<RungeKuttaIntegrator> FixedStep(double h) {
 
 // ẋ = 1 from 0; records (t, x, is_segment_start) at every per-step publish, and, if `fail_at_crossing`,
 // has a witness at x = 0.35 whose handler throws the first time.
-class SegmentWatcher final : public LeafSystem {
+class SegmentWatcher final : public UnitRate {
  public:
   explicit SegmentWatcher(bool fail_at_crossing = false) {
     set_name("watcher");
@@ -743,9 +740,6 @@ class SegmentWatcher final : public LeafSystem {
   mutable std::vector<bool> starts;
   mutable bool failed = false;
   bool stop_at_start = false;
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 // A jump of the clock from 1 to 100 used to run no event at 100: a per-step logger had no sample of the
@@ -841,7 +835,7 @@ class FailsOnce final : public LeafSystem {
 
 // ẋ = 1 with three witnesses of x − 0.35, crossed together: the first handler throws (a C++ exception) or
 // fails (a failed status) once, the others count their calls and the step end's per-step sample follows.
-class ThreeHandlersOneCrossing final : public LeafSystem {
+class ThreeHandlersOneCrossing final : public UnitRate {
  public:
   explicit ThreeHandlersOneCrossing(bool throws) {
     set_name("three");
@@ -871,9 +865,6 @@ class ThreeHandlersOneCrossing final : public LeafSystem {
   }
   mutable int calls[3] = {0, 0, 0};
   mutable std::vector<double> samples;
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 // The handlers after one that threw at a crossing were skipped by the resumed call. Now the crossing's
@@ -903,7 +894,7 @@ TEST(SimulatorTest, AResumedRunRunsTheOtherHandlersOfACrossingOnce) {
 
 // ẋ = 1 with a witness x − 0.35 whose function throws the first time it is asked inside (0.3, 0.4), that is
 // at a trial of the crossing's location, never at a step's end. Counts its handler's calls and samples.
-class WitnessThrowsOnceInsideTheStep final : public LeafSystem {
+class WitnessThrowsOnceInsideTheStep final : public UnitRate {
  public:
   WitnessThrowsOnceInsideTheStep() {
     set_name("transient");
@@ -930,9 +921,6 @@ class WitnessThrowsOnceInsideTheStep final : public LeafSystem {
   mutable bool thrown = false;
   mutable int crossings = 0;
   mutable std::vector<double> samples;
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 // A throw while the crossing was located left the context at the step's end (0.4), and the resumed call
@@ -1073,7 +1061,7 @@ TEST(SimulatorTest, AResumedRunFinishesTheEventsOfAStepsEndInTheirOrder) {
 
 // ẋ = 1 with a witness 0.44 − t that is NaN on (0.43, 0.47): finite at the steps' ends, NaN at the
 // location's first trial (the secant's, at the crossing t = 0.44).
-class NanInsideTheStep final : public LeafSystem {
+class NanInsideTheStep final : public UnitRate {
  public:
   NanInsideTheStep() {
     set_name("nan_inside");
@@ -1083,9 +1071,6 @@ class NanInsideTheStep final : public LeafSystem {
       return t > 0.43 && t < 0.47 ? std::numeric_limits<double>::quiet_NaN() : 0.44 - t;
     });
   }
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 // A throw inside the witness location left the context at the trial (t = 0.44 here, its state), while the
@@ -1395,7 +1380,7 @@ TEST(SimulatorTest, AFailureWhileLocatingAWitnessIsNamedAtTheTrial) {
 // Segment-start events run at Initialize and when the caller moves the clock or the state, first of the
 // events of that time (a periodic update due then sees what they wrote), and never after a step.
 TEST(SimulatorTest, SegmentStartEventsRunAtEachSegmentsStartOnly) {
-  class Segments final : public LeafSystem {
+  class Segments final : public UnitRate {
    public:
     Segments() {
       DeclareContinuousState(Eigen::VectorXd::Zero(1), {"x"});
@@ -1413,9 +1398,6 @@ TEST(SimulatorTest, SegmentStartEventsRunAtEachSegmentsStartOnly) {
       });
     }
     mutable std::vector<double> starts, seen_by_update;
-
-   private:
-    void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
   };
   Segments block;
   Simulator simulator(block);
@@ -1689,7 +1671,7 @@ TEST(SimulatorTest, StatisticsCountStepsAndEvaluations) {
 }
 
 // ẋ = 1 whose initialization event refuses x(0) > 1, as the BLF controller refuses an r(0) outside its set.
-class Admissible final : public LeafSystem {
+class Admissible final : public UnitRate {
  public:
   Admissible() {
     set_name("admissible");
@@ -1699,9 +1681,6 @@ class Admissible final : public LeafSystem {
       return x > 1 ? EventStatus::Failed(fmt::format("x(0) = {} is outside x <= 1", x)) : EventStatus::Succeeded();
     });
   }
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 // A review found that an Initialize refusing the state after a good run left the simulator initialized:
@@ -1730,7 +1709,7 @@ TEST(SimulatorTest, AFailedInitializeLeavesTheSimulatorUninitializedEvenAfterAGo
 // ẋ = 1 from 0 with output "x" = x; a handler of `kind` applies the reset map x := 100 when it sees
 // 0.5 <= x < 1 (a per-step publish, a publish every 0.25 s, or the crossing of x = 0.5).
 enum class HandlerKind { kPerStep, kPeriodic, kWitness };
-class ResetAtHalf final : public LeafSystem {
+class ResetAtHalf final : public UnitRate {
  public:
   explicit ResetAtHalf(HandlerKind kind) {
     set_name("reset");
@@ -1750,9 +1729,6 @@ class ResetAtHalf final : public LeafSystem {
         break;
     }
   }
-
- private:
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
 };
 
 // Records (t, u) in a handler of the same kind as ResetAtHalf's, so that both run at one time, after it.
@@ -1805,7 +1781,7 @@ TEST(SimulatorTest, AHandlerSeesTheOutputsAsTheHandlersBeforeItOfTheSameTimeLeft
 
 // ẋ = 1 with a per-step publish and a discrete update every 0.25 s, each throwing once at t = 0.5 when
 // `flaky`.
-class FlakyAtHalf final : public LeafSystem {
+class FlakyAtHalf final : public UnitRate {
  public:
   explicit FlakyAtHalf(bool flaky) : update_throws_(flaky), publish_throws_(flaky) {
     set_name("flaky");
@@ -1829,7 +1805,6 @@ class FlakyAtHalf final : public LeafSystem {
       throw std::runtime_error("flaky");
     }
   }
-  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> d) const override { d[0] = 1.0; }
   bool update_throws_, publish_throws_;
 };
 
