@@ -18,6 +18,7 @@ endfunction()
 
 kappa_add_test(framework_test
   SOURCES
+    framework/atomic_file_test.cc
     framework/context_test.cc
     framework/diagram_test.cc
     framework/integrators_test.cc

@@ -474,24 +474,39 @@ class PublishLock {
 };
 
 /// Moves this run's outputs from `staging` into `out` and removes the earlier run's that it did not write.
-/// Every target is checked first (absent or a file), so that a folder in the way stops the publication
-/// before anything is moved, not halfway. Under PublishLock.
+/// A symlink in `out` is followed, as every file this program writes (the file it names is replaced, the
+/// link kept: a link from --out into a paper's figure folder keeps the figure current; renaming replaced
+/// the link with the file). Every target is checked first (absent or a file, through its links, in a folder
+/// that exists), so that a folder in the way stops the publication before anything is moved, not halfway.
+/// Under PublishLock.
 void Publish(const fs::path& staging, const fs::path& out) {
   const PublishLock lock(out);
   for (const char* name : kOutputs) {
     std::error_code ec;
-    const fs::file_status status = fs::symlink_status(out / name, ec);
-    if (fs::exists(status) && !fs::is_regular_file(status) && !fs::is_symlink(status)) {
+    const fs::path path = out / name;
+    const fs::file_status status = fs::status(path, ec);
+    if (fs::exists(status) && !fs::is_regular_file(status)) {
       throw std::runtime_error(fmt::format("--out: '{}' is in the way of an output file (it is not a file); the "
                                            "outputs are left in '{}'",
-                                           (out / name).string(), staging.string()));
+                                           path.string(), staging.string()));
+    }
+    // A dangling link: the file it names must be creatable (weakly_canonical stops at the link itself).
+    fs::path named = path;
+    for (int hop = 0; hop < 40 && fs::is_symlink(fs::symlink_status(named, ec)); ++hop) {
+      const fs::path next = fs::read_symlink(named, ec);
+      named = next.is_absolute() ? next : named.parent_path() / next;
+    }
+    if (!fs::exists(status) && named != path && !fs::is_directory(named.parent_path(), ec)) {
+      throw std::runtime_error(fmt::format("--out: '{}' is a link to '{}', in a folder that does not exist; the "
+                                           "outputs are left in '{}'",
+                                           path.string(), named.string(), staging.string()));
     }
   }
   for (const char* name : kOutputs) {
     if (fs::exists(staging / name)) {
-      fs::rename(staging / name, out / name);
+      kappa::MoveFileAtomically((staging / name).string(), (out / name).string());
     } else {
-      fs::remove(out / name);
+      fs::remove(out / name);  // a link itself, not the file it names
     }
   }
 }

@@ -484,6 +484,41 @@ TEST(PaperComparisonOutputTest, ALockThatCannotBeHadStillPublishes) {
   fs::remove_all(dir);
 }
 
+// A symlink in --out is followed, as WriteCsv follows one: the file it names gets this run's output and the
+// link stays (the publication's rename replaced the link with the file). A link into a folder that does not
+// exist stops the publication before anything is moved.
+TEST(PaperComparisonOutputTest, SymlinksInOutAreFollowedAndKept) {
+  const fs::path dir = TempDir("out_links"), figures = TempDir("out_links_figures");
+  fs::create_directories(dir);
+  fs::create_directories(figures);
+  std::ofstream(figures / "blf.csv") << "an older run";
+  fs::permissions(figures / "blf.csv", fs::perms::owner_read | fs::perms::owner_write);
+  fs::create_symlink(figures / "blf.csv", dir / "blf.csv");
+  fs::create_symlink(figures / "report.json", dir / "report.json");  // dangling: created
+  const Outcome run = Execute("--plant analytic --no-plots --t-final 0.1 --out " + dir.string());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  for (const char* name : {"blf.csv", "report.json"}) {
+    EXPECT_TRUE(fs::is_symlink(fs::symlink_status(dir / name))) << name << " was replaced";
+  }
+  EXPECT_THAT(ReadFile(figures / "blf.csv"), ::testing::StartsWith("t,"));
+  EXPECT_EQ(fs::status(figures / "blf.csv").permissions() & fs::perms::all,
+            fs::perms::owner_read | fs::perms::owner_write);
+  EXPECT_EQ(json::parse(ReadFile(figures / "report.json"))["scenario"]["simulation"]["t_final"].get<double>(), 0.1);
+  EXPECT_TRUE(fs::is_regular_file(dir / "classical.csv"));
+  // A link into a missing folder: nothing moved, the message names the link and its target.
+  const std::string before = ReadFile(figures / "blf.csv");
+  fs::create_symlink(figures / "missing" / "classical.csv", dir / "classical_link");
+  fs::remove(dir / "classical.csv");
+  fs::rename(dir / "classical_link", dir / "classical.csv");
+  const Outcome blocked = Execute("--plant analytic --no-plots --t-final 0.2 --out " + dir.string());
+  EXPECT_EQ(blocked.exit_code, 1) << blocked.output;
+  EXPECT_THAT(blocked.output, HasSubstr("classical.csv' is a link to '" + (figures / "missing" / "classical.csv").string() +
+                                        "', in a folder that does not exist"));
+  EXPECT_EQ(ReadFile(figures / "blf.csv"), before);
+  fs::remove_all(dir);
+  fs::remove_all(figures);
+}
+
 // --help lists every option and says what the exit codes mean.
 TEST(PaperComparisonOptionsTest, HelpListsTheOptionsAndTheExitCodes) {
   const Outcome run = Execute("--help");
