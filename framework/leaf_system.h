@@ -417,7 +417,7 @@ class LeafSystem : public System {
   const T& EvalInputValue(const Context& context, int i) const {
     const AbstractValue* value = context.input_value(i);
     if (value == nullptr) ThrowInputHasNoValue(get_input_port(i));
-    if (!value->holds<T>()) ThrowInputValueType(get_input_port(i), *value, typeid(T));
+    if (!value->holds<T>()) ThrowPortValueType(get_input_port(i), *value, typeid(T));
     return value->get_value<T>();
   }
 

@@ -46,7 +46,7 @@ void ThrowInputHasNoValue(const InputPortBase& port) {
                                      port.Describe()));
 }
 
-void ThrowInputValueType(const InputPortBase& port, const AbstractValue& value, const std::type_info& requested) {
+void ThrowPortValueType(const PortBase& port, const AbstractValue& value, const std::type_info& requested) {
   throw std::logic_error(fmt::format("{} holds a value of type '{}', not of the requested type '{}'", port.Describe(),
                                      value.type_name(), DemangledTypeName(requested)));
 }

@@ -56,6 +56,11 @@ class System {
   const AbstractValue& EvalOutput(const Context& context, int i) const;
   /// EvalOutput for a vector port.
   const Eigen::VectorXd& EvalVectorOutput(const Context& context, int i) const;
+  /// EvalOutput's value as a T. Throws std::logic_error naming the port and both types if it carries
+  /// another (EvalOutput(...).get_value<T>() can name only the types). OutputPort<T>::Eval is the typed
+  /// form, for a port whose type is known where it is declared.
+  template <class T>
+  const T& EvalOutputValue(const Context& context, int i) const;
 
   /// Brings every output of `context` (a root context) up to date, in dependency order. Throws
   /// std::runtime_error naming the system, port and entry if a vector output is NaN or infinite.
@@ -138,7 +143,7 @@ class System {
 
 [[noreturn]] void ThrowInputHasNoValue(const InputPortBase& port);
 /// Throws std::logic_error naming `port`, the type of its `value` and the `requested` one.
-[[noreturn]] void ThrowInputValueType(const InputPortBase& port, const AbstractValue& value, const std::type_info& requested);
+[[noreturn]] void ThrowPortValueType(const PortBase& port, const AbstractValue& value, const std::type_info& requested);
 /// Throws std::invalid_argument naming `port` and the system `context` belongs to.
 [[noreturn]] void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context);
 
@@ -177,6 +182,13 @@ const T& InputPort<T>::Eval(const Context& context) const {
     root.get_system().EvalAllOutputs(root);
   }
   return internal::InputValue(context, *this);
+}
+
+template <class T>
+const T& System::EvalOutputValue(const Context& context, int i) const {
+  const AbstractValue& value = EvalOutput(context, i);
+  if (!value.holds<T>()) ThrowPortValueType(get_output_port(i), value, typeid(T));
+  return value.get_value<T>();
 }
 
 template <class T>

@@ -655,6 +655,16 @@ std::vector<ThrowRow> FrameworkRows() {
                    context->FixInputPortTypedValue(0, 3);
                    c.Read<double>(*context);
                  }),
+      Throws<LE>("eval_output_value_wrong_type",
+                 {"output port 'y' of system 'p' holds a value of type 'Eigen::Matrix<double, -1, 1, 0, -1, 1>', not of "
+                  "the requested type 'int'"},
+                 [] {
+                   PassThrough p;
+                   p.set_name("p");
+                   auto context = p.CreateDefaultContext();
+                   context->FixInputPortValue(0, Eigen::VectorXd::Zero(1));
+                   p.EvalOutputValue<int>(*context, 0);
+                 }),
       Throws<LE>("eval_unfixed_input", {"input port 'u' of system 'p' has no value"}, [] {
         PassThrough p;
         p.set_name("p");
@@ -1940,7 +1950,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 353u) << "update the count when adding rows";
+  EXPECT_EQ(count, 354u) << "update the count when adding rows";
 }
 
 }  // namespace

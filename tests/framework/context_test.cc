@@ -432,5 +432,21 @@ TEST(ContextTest, AbstractPortsCarryAnyType) {
               ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("input port 'label'")));
 }
 
+// EvalOutputValue<T> reads an output as its type and, for another type, names the port (EvalOutput's
+// AbstractValue alone could name only the two types).
+TEST(ContextTest, EvalOutputValueReadsTheTypeAndNamesThePortOfAMismatch) {
+  test::Namer namer;
+  namer.set_name("namer");
+  auto context = namer.CreateDefaultContext();
+  EXPECT_EQ(namer.EvalOutputValue<std::string>(*context, 0), "hello");
+  EXPECT_EQ(&namer.EvalOutputValue<std::string>(*context, 0), &namer.label().Eval(*context));
+  EXPECT_THAT([&] { namer.EvalOutputValue<double>(*context, 0); },
+              ::testing::ThrowsMessage<std::logic_error>(HasSubstr("output port 'label' of system 'namer' holds a value of type 'std::")));
+  test::Measurer measurer;
+  auto measured = measurer.CreateDefaultContext();
+  measured->FixInputPortTypedValue<std::string>(0, "four");
+  EXPECT_EQ(measurer.EvalOutputValue<Eigen::VectorXd>(*measured, 0), measurer.EvalVectorOutput(*measured, 0));
+}
+
 }  // namespace
 }  // namespace kappa
