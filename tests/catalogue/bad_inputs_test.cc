@@ -46,6 +46,7 @@
 #include "framework/simulator.h"
 #include "framework/value.h"
 #include "tests/framework/test_systems.h"
+#include "tests/support/constant_inertia.h"
 #include "tests/support/run_command.h"
 #include "models/simbody_manipulator.h"
 #include "models/two_link_arm.h"
@@ -271,37 +272,14 @@ class ZeroPeriodEvent final : public LeafSystem {
 
 std::shared_ptr<const models::TwoLinkArm> Arm() { return std::make_shared<const models::TwoLinkArm>(); }
 
-/// A user's model in error: a constant M(q) that is not positive definite, with m parameters and
-/// W(q, q̇) = q̇ in its first n columns. NotPositiveDefinite(1, 1) has M = [−1]; (2, 3) is the paper's size
-/// with M = [[1, 2], [2, 1]], invertible (the controllers' 2x2 path inverted it by Cramer's rule silently).
-class NotPositiveDefinite final : public models::ManipulatorModel {
- public:
-  NotPositiveDefinite(int n, int m) : n_(n), theta_(Eigen::VectorXd::Ones(m)) {}
-  int num_dofs() const override { return n_; }
-  int num_parameters() const override { return static_cast<int>(theta_.size()); }
-  std::string name() const override { return "not_positive_definite"; }
-  const Eigen::VectorXd& true_parameters() const override { return theta_; }
-  void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>&, Eigen::Ref<Eigen::MatrixXd> M) const override {
-    if (n_ == 1) {
-      M(0, 0) = -1.0;
-    } else {
-      M << 1, 2, 2, 1;
-    }
-  }
-  void CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&,
-                       Eigen::Ref<Eigen::VectorXd> h) const override {
-    h.setZero();
-  }
-  void CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>& qdot,
-                          Eigen::Ref<Eigen::MatrixXd> W) const override {
-    W.setZero();
-    for (int i = 0; i < n_ && i < W.cols(); ++i) W(i, i) = qdot[i];
-  }
-
- private:
-  int n_;
-  Eigen::VectorXd theta_;
-};
+/// A user's model in error: a constant M(q) that is not positive definite. NotPositiveDefinite(1, 1) has
+/// M = [−1]; (2, 3) is the paper's size with M = [[1, 2], [2, 1]], invertible (the controllers' 2x2 path
+/// inverted it by Cramer's rule silently).
+std::shared_ptr<const models::ManipulatorModel> NotPositiveDefinite(int n, int m) {
+  Eigen::MatrixXd M = Eigen::MatrixXd::Constant(1, 1, -1.0);
+  if (n != 1) M = (Eigen::MatrixXd(2, 2) << 1, 2, 2, 1).finished();
+  return std::make_shared<const test_support::ConstantInertia>(M, m, "not_positive_definite");
+}
 
 
 /// Removes the scratch folders of this process when it exits.
@@ -1154,7 +1132,7 @@ std::vector<ThrowRow> BlockRows() {
                  {"system 'plant' failed computing its derivatives at t = 0",
                   "ManipulatorModel 'not_positive_definite': the mass matrix M(q) is not positive definite at q = [0.5]"},
                  [] {
-                   systems::ManipulatorPlant plant(std::make_shared<const NotPositiveDefinite>(1, 1));
+                   systems::ManipulatorPlant plant(NotPositiveDefinite(1, 1));
                    plant.set_name("plant");
                    auto context = plant.CreateDefaultContext();
                    context->SetContinuousState(Eigen::Vector2d(0.5, 0.0));
@@ -1163,7 +1141,7 @@ std::vector<ThrowRow> BlockRows() {
                  }),
       Throws<RE>("blf_two_joint_mass_matrix_not_positive_definite",
                  {"system 'blf' failed computing its derivatives", "M(q) is not positive definite"}, [] {
-                   systems::BlfAdaptiveController controller(std::make_shared<const NotPositiveDefinite>(2, 3));
+                   systems::BlfAdaptiveController controller(NotPositiveDefinite(2, 3));
                    controller.set_name("blf");
                    auto context = controller.CreateDefaultContext();
                    for (int i = 0; i < 6; ++i) context->FixInputPortValue(i, Eigen::Vector2d(0.01 * i, 0.0));
@@ -1174,7 +1152,7 @@ std::vector<ThrowRow> BlockRows() {
                    systems::ClassicalGains g;
                    g.K1 = Eigen::MatrixXd::Identity(1, 1);
                    g.Gamma = Eigen::MatrixXd::Identity(1, 1);
-                   systems::ClassicalAdaptiveController controller(std::make_shared<const NotPositiveDefinite>(1, 1), g);
+                   systems::ClassicalAdaptiveController controller(NotPositiveDefinite(1, 1), g);
                    controller.set_name("controller");
                    auto context = controller.CreateDefaultContext();
                    for (int i = 0; i < 5; ++i) context->FixInputPortValue(i, Eigen::VectorXd::Constant(1, 0.25 * i));

@@ -448,5 +448,76 @@ TEST(ContextTest, EvalOutputValueReadsTheTypeAndNamesThePortOfAMismatch) {
   EXPECT_EQ(measurer.EvalOutputValue<Eigen::VectorXd>(*measured, 0), measurer.EvalVectorOutput(*measured, 0));
 }
 
+// From a mutation review: each test below fails on a mutant of the code that every other test passed.
+// An output declared to depend on input `dependency` of a leaf with `inputs` vector inputs.
+class DependsOn final : public LeafSystem {
+ public:
+  DependsOn(int inputs, int dependency) {
+    set_name("deps");
+    for (int i = 0; i < inputs; ++i) DeclareVectorInputPort("u" + std::to_string(i), 1);
+    DeclareVectorOutputPort(
+        "y", 1, [](const Context&, Eigen::VectorXd* y) { y->setZero(); }, std::vector<int>{dependency});
+  }
+};
+
+// The dependency list names existing inputs: index num_input_ports() is one past the last (the diagram's
+// evaluation order then read that input's source past the end of the leaf's list).
+TEST(ContextTest, ADependencyOnTheInputJustPastTheLastIsRefused) {
+  EXPECT_NO_THROW(DependsOn(2, 1));
+  EXPECT_THAT([] { DependsOn(2, 2); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  AllOf(HasSubstr("system 'deps': output port 'y' is declared to depend on input port 2"),
+                        HasSubstr("which does not exist"))));
+  EXPECT_THAT([] { DependsOn(0, 0); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("depend on input port 0")));
+}
+
+// An output declared to depend on an input, explicitly, cannot be declared independent of the continuous
+// state: the input may follow the state (an integrator's output fed back), and a reused output would be
+// stale. The catalogue covers the default dependencies (all inputs); a list naming one is refused alike.
+class IndependentButReadsItsInput final : public LeafSystem {
+ public:
+  IndependentButReadsItsInput() {
+    set_name("reader");
+    DeclareVectorInputPort("u", 1);
+    const auto& y = DeclareVectorOutputPort(
+        "y", 1, [this](const Context& c, Eigen::VectorXd* out) { *out = EvalVectorInput(c, 0); }, std::vector<int>{0});
+    DeclareOutputIndependentOfContinuousState(y);
+  }
+};
+
+TEST(ContextTest, AnOutputDeclaredToReadAnInputCannotBeDeclaredIndependentOfTheState) {
+  EXPECT_THAT([] { IndependentButReadsItsInput(); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  AllOf(HasSubstr("system 'reader': output port 'y' may depend on input ports"),
+                        HasSubstr("declare it with an empty dependency list"))));
+}
+
+// An event's offset must be finite: +inf passed the check (`!(offset >= 0)` alone), and the event then never
+// ran, without a word.
+class OffsetEvent final : public LeafSystem {
+ public:
+  OffsetEvent(double offset, bool publish) {
+    set_name("late");
+    auto handler = [](Context&) { return EventStatus::Succeeded(); };
+    if (publish) {
+      DeclarePeriodicPublishEvent(0.1, offset, handler);
+    } else {
+      DeclarePeriodicDiscreteUpdateEvent(0.1, offset, handler);
+    }
+  }
+};
+
+TEST(ContextTest, AnInfiniteEventOffsetIsRefused) {
+  const double inf = std::numeric_limits<double>::infinity();
+  for (const bool publish : {true, false}) {
+    EXPECT_THAT([&] { OffsetEvent(inf, publish); },
+                ::testing::ThrowsMessage<std::invalid_argument>(
+                    HasSubstr("system 'late': an event offset must be >= 0 and finite, got inf")))
+        << publish;
+    EXPECT_NO_THROW(OffsetEvent(1e9, publish));
+  }
+}
+
 }  // namespace
 }  // namespace kappa

@@ -242,5 +242,127 @@ TEST(IntegratorsTest, BadConfigurationAndNamesAreRejected) {
               ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("unknown integrator 'rk5'"), HasSubstr("dopri5"))));
 }
 
+// From a mutation review: each test below fails on a mutant of the code that every other test passed.
+// A method of order p integrates ẋ = (p′+1) t^p′ exactly for every p′ < p, whatever its steps: its weights
+// are a quadrature of that degree, at the stage times c. Every other test's derivative is autonomous (ẋ = −λx,
+// the oscillator), so a wrong c (bs3's 0.75 as 0.5, dopri5's 8/9 as 7/9) passed them all: the stages then
+// read the time at the wrong place, and a time-varying input (a reference, a sine) is integrated at first
+// order. Loose tolerances: the steps are long, and the result is still exact.
+TEST(IntegratorsTest, EachMethodIntegratesAPolynomialInTimeOfItsOrderExactly) {
+  struct Case {
+    const char* method;
+    int degree;  // of ẋ: the method's order − 1
+  };
+  for (const Case& c : {Case{"rk4", 3}, Case{"bs3", 2}, Case{"dopri5", 4}}) {
+    IntegratorConfig config;
+    config.fixed_step = 0.125;
+    config.rtol = 1e-2;
+    config.atol = 1e-2;
+    auto integrator = MakeIntegrator(c.method, config);
+    const int p = c.degree;
+    integrator->Initialize(1, [p](double t, const Eigen::Ref<const Eigen::VectorXd>&, Eigen::VectorXd* xdot) {
+      (*xdot)[0] = (p + 1) * std::pow(t, p);  // x = t^(p+1)
+    });
+    double t = 0;
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(1);
+    while (t < 1.0) {
+      integrator->Step(t, x, 1.0);
+      ASSERT_NEAR(x[0], std::pow(t, p + 1), 1e-14) << c.method << " at t = " << t;
+    }
+    EXPECT_NEAR(x[0], 1.0, 1e-14) << c.method;
+  }
+}
+
+// The error norm is the root mean square over the entries (Hairer, Nørsett & Wanner II.4): a state of n
+// identical entries steps as one of them does (to the rounding of the mean). The plain 2-norm (no division by n) tightened the
+// tolerance by √n, so that a larger system took more steps for the same per-entry accuracy.
+TEST(IntegratorsTest, TheErrorNormIsTheRootMeanSquareOverTheEntries) {
+  for (const std::string method : {"bs3", "dopri5"}) {
+    const auto steps = [&](int n) {
+      IntegratorConfig config;
+      config.rtol = 1e-6;
+      config.atol = 1e-9;
+      auto integrator = MakeIntegrator(method, config);
+      integrator->Initialize(n, [](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) {
+        *xdot = -3.0 * x;
+      });
+      double t = 0;
+      Eigen::VectorXd x = Eigen::VectorXd::Ones(n);
+      std::vector<double> h;
+      while (t < 2.0) h.push_back(integrator->Step(t, x, 2.0));
+      h.push_back(static_cast<double>(integrator->num_rejected_steps()));
+      return h;
+    };
+    const std::vector<double> one = steps(1);
+    for (const int n : {2, 8}) {
+      const std::vector<double> many = steps(n);
+      ASSERT_EQ(many.size(), one.size()) << method << " n = " << n;
+      for (size_t k = 0; k < one.size(); ++k) EXPECT_NEAR(many[k], one[k], 1e-9 * one[k]) << method << " n = " << n;
+    }
+  }
+}
+
+// Each entry's error is measured against the larger of its values at the step's two ends: a state that
+// starts at 0 (x = t⁵ here) is held to its relative tolerance at the value it reaches, rather than to atol
+// alone at 0 (which rejected a first step that rtol 1e-2 accepts, many times over, down to h ≈ 0.06).
+TEST(IntegratorsTest, AStateStartingAtZeroIsMeasuredAgainstItsValueAtTheStepsEnd) {
+  IntegratorConfig config;
+  config.rtol = 1e-2;
+  config.atol = 1e-12;
+  config.initial_step = 0.5;
+  auto integrator = MakeIntegrator("dopri5", config);
+  integrator->Initialize(1, [](double t, const Eigen::Ref<const Eigen::VectorXd>&, Eigen::VectorXd* xdot) {
+    (*xdot)[0] = 5 * std::pow(t, 4);  // dopri5's error estimate is 0.0013 h⁵ of the step's h⁵
+  });
+  double t = 0;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(1);
+  EXPECT_EQ(integrator->Step(t, x, 10.0), 0.5);
+  EXPECT_EQ(integrator->num_rejected_steps(), 0);
+  EXPECT_NEAR(x[0], std::pow(0.5, 5), 1e-15);
+}
+
+// A step shortened to end on t_limit says nothing about the next step's size: the next one tries the step
+// error control had chosen (ẋ = 1 has no error: 1 s), not five times the sliver.
+TEST(IntegratorsTest, AStepShortenedToLandOnTheLimitDoesNotShortenTheNext) {
+  for (const char* method : {"bs3", "dopri5"}) {
+    IntegratorConfig config;
+    config.initial_step = 1.0;
+    auto integrator = MakeIntegrator(method, config);
+    integrator->Initialize(1, [](double, const Eigen::Ref<const Eigen::VectorXd>&, Eigen::VectorXd* xdot) {
+      (*xdot)[0] = 1.0;
+    });
+    double t = 0;
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(1);
+    EXPECT_EQ(integrator->Step(t, x, 0.01), 0.01) << method;
+    EXPECT_EQ(t, 0.01);
+    EXPECT_EQ(integrator->Step(t, x, 100.0), 1.0) << method;
+  }
+}
+
+// The new step is 0.9 of what the error estimate asks for (the safety factor): on smooth problems few steps
+// are rejected. Without it (factor 1) about every other step was: dopri5 on ẋ = −3x rejected 63 of 66, bs3 on
+// the oscillator 1953 of 3823, each a step's evaluations for nothing.
+TEST(IntegratorsTest, ErrorControlRejectsFewStepsOnASmoothProblem) {
+  IntegratorConfig config;
+  config.rtol = 1e-8;
+  config.atol = 1e-12;
+  {
+    test::Decay decay(3.0);
+    Simulator simulator(decay);
+    simulator.set_integrator(MakeIntegrator("dopri5", config));
+    simulator.AdvanceTo(2.0);
+    EXPECT_LE(simulator.get_statistics().rejected_steps, 2);
+  }
+  {
+    test::Oscillator osc(1.0);
+    Simulator simulator(osc);
+    config.atol = 1e-11;
+    simulator.set_integrator(MakeIntegrator("bs3", config));
+    simulator.AdvanceTo(20.0);
+    const auto& stats = simulator.get_statistics();
+    EXPECT_LT(stats.rejected_steps, stats.steps / 20);
+  }
+}
+
 }  // namespace
 }  // namespace kappa

@@ -1907,5 +1907,55 @@ TEST(SimulatorTest, DiscreteUpdatesReadingInputPortEvalSeeTheOutputsFromBeforeAn
   EXPECT_EQ(diagram->GetSubsystemContext(*second, root).get_discrete_state(0)[0], 0.25);  // a sample late
 }
 
+// From a mutation review: each test below fails on a mutant of the code that every other test passed.
+// Output "g" = abstract state g, which a publish handler raises from 1 to 2 at t = 0.5: a block with outputs
+// but no continuous state (a mode switch, a scheduled gain). Fed to an integrator, x(1) = 1.5.
+class RateSource final : public LeafSystem {
+ public:
+  explicit RateSource(bool periodic) {
+    g_ = DeclareAbstractState<double>(1.0);
+    DeclareVectorOutputPort(
+        "g", 1, [this](const Context& c, Eigen::VectorXd* y) { (*y)[0] = c.get_abstract_state<double>(g_); },
+        std::vector<int>{});
+    auto raise = [this](Context& c) {
+      if (c.get_time() >= 0.5 - 1e-12 && c.get_abstract_state<double>(g_) != 2.0) {
+        c.get_mutable_abstract_state<double>(g_) = 2.0;
+      }
+      return EventStatus::Succeeded();
+    };
+    if (periodic) {
+      DeclarePeriodicPublishEvent(0.5, 0.0, raise);
+    } else {
+      DeclarePerStepPublishEvent(raise);
+    }
+  }
+
+ private:
+  int g_;
+};
+
+// RateSwitch's case, with the switch in another block than the state it drives: a handler of a leaf that
+// has outputs but no continuous state changes what the derivatives read, and bs3's and dopri5's derivative
+// carried from the step's end is dropped. (Only leaves with continuous state dropped it: x(1) = 1.4999984
+// with bs3 and 1.4999665 with dopri5, as the same switch inside the integrating block once gave.)
+TEST(SimulatorTest, AHandlerOfAStatelessBlockChangingItsOutputRestartsTheCarriedDerivative) {
+  IntegratorConfig config;
+  config.fixed_step = config.max_step = config.initial_step = 0.1;
+  for (const bool periodic : {true, false}) {
+    for (const std::string method : {"rk4", "bs3", "dopri5"}) {
+      DiagramBuilder builder;
+      auto* source = builder.AddNamedSystem("source", std::make_unique<RateSource>(periodic));
+      auto* integrator = builder.AddNamedSystem("integrator", std::make_unique<test::Accumulate>(1));
+      builder.Connect(source->get_output_port(0), integrator->get_input_port(0));
+      auto diagram = builder.Build();
+      Simulator simulator(*diagram);
+      simulator.set_integrator(MakeIntegrator(method, config));
+      simulator.AdvanceTo(1.0);
+      EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], 1.5, 1e-14)
+          << method << (periodic ? " periodic" : " per step");
+    }
+  }
+}
+
 }  // namespace
 }  // namespace kappa

@@ -325,5 +325,40 @@ TEST(TwoLinkArmTest, ParameterErrors) {
                                      HasSubstr("need p2 (p1 - p2) > p3^2"))));
 }
 
+// From a mutation review: each test below fails on a mutant of the code that every other test passed.
+// det M = p2 (p1 − p2) − p3² c2² is smallest at c2² = 1: where p2 (p1 − p2) = p3² exactly, M is singular at
+// q2 = 0 and π, and the parameters are refused (the check is strict: > p3², not >=). p1 = 2, p2 = p3 = 1
+// make that difference exactly 0 in doubles.
+TEST(TwoLinkArmTest, ParametersWhoseInertiaIsSingularAtSomeQAreRefused) {
+  TwoLinkArm::Parameters p;
+  p.p1 = 2.0;
+  p.p2 = 1.0;
+  p.p3 = 1.0;
+  ASSERT_EQ(p.p2 * (p.p1 - p.p2) - p.p3 * p.p3, 0.0);
+  EXPECT_THAT([&] { TwoLinkArm arm(p); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("p1=2, p2=1, p3=1"), HasSubstr("not positive definite"))));
+  p.p1 = std::nextafter(2.0, 3.0);
+  EXPECT_NO_THROW(TwoLinkArm arm(p));
+}
+
+// p3 = 0 (the second link's mass centre on the elbow's axis: no Coriolis coupling) and no friction are a
+// valid arm: the bounds are p3 >= 0, fd1 >= 0, fd2 >= 0. Its M is constant and q̈ = M⁻¹ τ.
+TEST(TwoLinkArmTest, NoCouplingAndNoFrictionAreAValidArm) {
+  TwoLinkArm::Parameters p;
+  p.p3 = 0.0;
+  p.fd1 = 0.0;
+  p.fd2 = 0.0;
+  TwoLinkArm arm(p);
+  EXPECT_EQ(arm.true_parameters(), Eigen::Vector3d::Zero());
+  Eigen::MatrixXd M(2, 2);
+  arm.CalcMassMatrix(Vec2(0.3, 1.1), M);
+  EXPECT_EQ(M(0, 0), p.p1);
+  EXPECT_EQ(M(0, 1), p.p2);
+  Eigen::VectorXd qddot(2);
+  const Vec2 tau(1.0, -0.5);
+  arm.CalcForwardDynamics(Vec2(0.3, 1.1), Vec2(2.0, -1.0), tau, qddot);
+  EXPECT_LE((M * qddot - tau).cwiseAbs().maxCoeff(), 1e-12);
+}
+
 }  // namespace
 }  // namespace kappa::models

@@ -353,6 +353,18 @@ TEST(UrdfLoaderTest, InertiaViolatesTriangleInequality) {
   EXPECT_THAT(InvalidArgument(robot, &path),
               AllOf(HasSubstr(path), HasSubstr("link 'arm'"), HasSubstr("<inertial><inertia>"),
                     HasSubstr("triangle inequality"), HasSubstr("izz=2.422")));
+  // The tolerance is a billionth of the largest moment (rounding in a file that states a thin rod exactly):
+  // a tensor that breaks the inequality by 5e-8 of its size is refused; the exact thin rod (1 + 1 = 2)
+  // loads. (A mutation review: a tolerance a thousand times looser passed the broken one to Simbody.)
+  OneJoint broken;
+  broken.inertial = R"(<inertial><mass value="1"/>
+      <inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="2.0000001"/></inertial>)";
+  EXPECT_THAT(InvalidArgument(broken, &path),
+              AllOf(HasSubstr("link 'arm'"), HasSubstr("triangle inequality"), HasSubstr("izz=2.0000001")));
+  OneJoint rod;
+  rod.inertial = R"(<inertial><mass value="1"/>
+      <inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="2"/></inertial>)";
+  EXPECT_NO_THROW(UrdfModel::FromFile(WriteTemp(rod.Xml())));
 }
 
 // The tolerance had a floor of 1e-9 kg m^2: a 1 g part whose tensors are all below it passed with a

@@ -19,6 +19,7 @@
 #include "systems/saturation.h"
 #include "systems/sources.h"
 #include "systems/vector_logger.h"
+#include "tests/support/constant_inertia.h"
 
 namespace kappa::systems {
 namespace {
@@ -664,6 +665,58 @@ TEST(ClassicalAdaptiveControllerTest, ConstructorRejectsBadParameters) {
               ThrowsMessage<E>(HasSubstr("parameter 'alpha' must be > 0, got -1")));
   EXPECT_THAT([&] { context->SetNumericParameter(c.GetNumericParameterIndex("Gamma"), Flat(-Mat3::Identity())); },
               ThrowsMessage<E>(HasSubstr("parameter 'Gamma' must be positive definite (smallest eigenvalue -1)")));
+}
+
+// From a mutation review: each test below fails on a mutant of the code that every other test passed.
+// The barrier set is open: ‖r(0)‖ < κ. On its edge (r(0) = [κ, 0] exactly, κ = 0.5) the BLF laws divide by
+// κ² − rᵀr = 0, and the initialization event refuses the state, saying why. (Accepted there, the run failed
+// instead in Initialize's first derivative, as a breach "at t = 0" of a barrier it never crossed.)
+TEST(BlfAdaptiveControllerTest, AnInitialStateOnTheBarrierItselfIsRefused) {
+  BlfGains gains;
+  gains.kappa = 0.5;
+  BlfAdaptiveController controller(std::make_shared<models::TwoLinkArm>(), gains);
+  controller.set_name("controller");
+  auto context = controller.CreateDefaultContext();
+  context->FixInputPortValue(controller.get_q_input().get_index(), Vec2(0.3, 1.2));
+  context->FixInputPortValue(controller.get_qdot_input().get_index(), Vec2(0.5, 0.0));
+  context->FixInputPortValue(controller.get_q_d_input().get_index(), Vec2(0.3, 1.2));
+  context->FixInputPortValue(controller.get_qdot_d_input().get_index(), Vec2::Zero());
+  context->FixInputPortValue(controller.get_qddot_d_input().get_index(), Vec2::Zero());
+  context->FixInputPortValue(controller.get_tau_input().get_index(), Vec2::Zero());
+  Simulator simulator(controller, std::move(context));
+  EXPECT_THAT([&] { simulator.Initialize(); },
+              ThrowsMessage<std::runtime_error>(AllOf(HasSubstr("'controller'"), HasSubstr("||r(0)|| = 0.5"),
+                                                      HasSubstr("is not inside the barrier set ||r|| < kappa = 0.5"))));
+}
+
+// α lies in the open interval (0, (√5 − 1)/2): the upper limit itself, as a double, is refused too (at
+// construction and as a parameter).
+TEST(BlfAdaptiveControllerTest, AlphaAtItsUpperLimitIsRefused) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  BlfGains gains;
+  gains.alpha = BlfAlphaUpperLimit();
+  EXPECT_THAT([&] { BlfAdaptiveController c(arm, gains); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("parameter 'alpha' must lie in (0, 0.618034)")));
+  gains.alpha = std::nextafter(BlfAlphaUpperLimit(), 0.0);
+  EXPECT_NO_THROW(BlfAdaptiveController(arm, gains));
+  BlfAdaptiveController c(arm);
+  auto context = c.CreateDefaultContext();
+  EXPECT_THAT([&] { context->SetNumericParameter(c.GetNumericParameterIndex("alpha"),
+                                                 Eigen::VectorXd::Constant(1, BlfAlphaUpperLimit())); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("parameter 'alpha' must lie in (0, 0.618034)")));
+}
+
+// A 2-joint model whose M(q) = −I is negative definite: its determinant is 1 > 0, so the 2x2 path's check
+// needs M(0, 0) > 0 too (det > 0 alone inverted −I silently, and θ̂ adapted the wrong way).
+TEST(BlfAdaptiveControllerTest, ANegativeDefiniteTwoJointMassMatrixIsRefused) {
+  BlfAdaptiveController controller(
+      std::make_shared<const test_support::ConstantInertia>(-Eigen::MatrixXd::Identity(2, 2), 3, "negative_definite"));
+  controller.set_name("blf");
+  auto context = controller.CreateDefaultContext();
+  for (int i = 0; i < 6; ++i) context->FixInputPortValue(i, Vec2(0.01 * i, 0.0));
+  EXPECT_THAT([&] { Simulator(controller, std::move(context)).AdvanceTo(0.1); },
+              ThrowsMessage<std::runtime_error>(
+                  AllOf(HasSubstr("system 'blf' failed computing its derivatives"), HasSubstr("M(q) is not positive definite"))));
 }
 
 }  // namespace

@@ -856,5 +856,27 @@ TEST(RangeMonitorTest, ConstructorErrorsNameTheEntry) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("RangeMonitor on 'q': 2 entry names for 1 entries")));
 }
 
+// From a mutation review: each test below fails on a mutant of the code that every other test passed.
+// The largest excess is the first one reached, as NormMonitor's maximum is: a constant input out of range
+// has its largest excess at t = 0, not at the last sample; and of two entries out by as much, the lower one
+// (the entry `first_entry` would name).
+TEST(RangeMonitorTest, TheLargestExcessIsTheFirstReachedAndTheLowestEntryOfATie) {
+  for (const bool tie : {false, true}) {
+    DiagramBuilder builder;
+    auto* source = builder.AddNamedSystem("out", std::make_unique<ConstantSource>(Vec({2.0, tie ? -2.0 : -3.0})));
+    auto* monitor = builder.AddNamedSystem("limits", std::make_unique<RangeMonitor>(Vec({-1, -1}), Vec({1, 1})));
+    builder.Connect(source->get_output_port(), monitor->get_input_port());
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    simulator.AdvanceTo(1.0);
+    const RangeRecord& record = monitor->GetRecord(diagram->GetSubsystemContext(*monitor, simulator.get_context()));
+    ASSERT_GT(record.samples, 2);
+    EXPECT_EQ(record.max_excess, tie ? 1.0 : 2.0) << tie;
+    EXPECT_EQ(record.max_excess_entry, tie ? 0 : 1) << tie;
+    EXPECT_EQ(record.time_of_max_excess, 0.0) << tie;
+    EXPECT_EQ(record.first_entry, 0) << tie;
+  }
+}
+
 }  // namespace
 }  // namespace kappa::systems
