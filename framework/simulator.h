@@ -59,7 +59,10 @@ struct SimulatorStatus {
 /// recomputed from what the handler itself wrote.
 ///
 /// A witness sees the signs at the ends of steps, after the events there: a sign change that an event
-/// makes (a ZeroOrderHold's sample, a StepSource's switch, a reset map) triggers no crossing.
+/// makes (a ZeroOrderHold's sample, a StepSource's switch, a reset map) triggers no crossing, and a witness
+/// that changes sign twice within one step (in and out of a saturation's corner between two of its ends)
+/// is the same sign at both and triggers none either. Limit the step (IntegratorConfig::max_step, or a
+/// shorter fixed step) below the shortest time a witness may spend on one side.
 ///
 /// After a throw, the next AdvanceTo goes on from where the events of that time stopped: each handler that
 /// returned (even with a failed status) does not run again, and the one that threw does, from the start: a
