@@ -445,5 +445,123 @@ TEST(PlantModelCheckTest, NonRevoluteJointsAreNamed) {
   fs::remove_all(dir);
 }
 
+// From a second mutation review: each test below fails on a mutant of the code that every other test passed.
+// A horizon of one fixed step is a valid run: dt = t_final is not "dt exceeds t_final".
+TEST(ScenarioTest, DtEqualToTheHorizonIsOneStep) {
+  Scenario s = Short(0.01);
+  s.dt = 0.01;
+  s.log_period = 0.01;
+  EXPECT_NO_THROW(s.Validate());
+  auto loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult run = RunPaperLoop(s, loop);
+  ASSERT_TRUE(run.completed) << run.failure;
+  EXPECT_EQ(run.stats.steps, 1);
+}
+
+// Each bound must exceed its reference bound: alpha2 >= beta2 (delta2 <= 0) is named, as alpha1 >= beta1 is.
+TEST(ScenarioTest, ConstraintBoundsMustExceedTheReferenceBounds) {
+  for (const auto& [alpha1, alpha2] : std::vector<std::pair<double, double>>{{3.6, 0.6}, {2.0, 2.1}, {2.0, 2.5}}) {
+    Scenario s = Short(1.0);
+    s.design.alpha1 = alpha1;
+    s.design.alpha2 = alpha2;
+    EXPECT_THAT([&] { s.Validate(); },
+                ThrowsMessage<std::invalid_argument>(HasSubstr("need alpha1 < beta1 and alpha2 < beta2")))
+        << alpha1 << ", " << alpha2;
+  }
+}
+
+// The loop's monitors: r, q and q̇ within open balls (the barrier and the paper's constraints), τ within
+// the closed one that the saturation keeps it in (its corner can sit on the sphere ‖τ‖ = τ_max itself).
+TEST(PaperLoopTest, TheMonitorsHaveThePapersBoundsAndStrictness) {
+  const Scenario s = Short(1.0);
+  for (const ControllerKind kind : {ControllerKind::kBlf, ControllerKind::kClassical}) {
+    const PaperLoop loop = BuildPaperLoop(s, kind);
+    EXPECT_EQ(loop.monitor_r->bound(), s.design.kappa());
+    EXPECT_TRUE(loop.monitor_r->strict());
+    EXPECT_EQ(loop.monitor_q->bound(), s.design.beta1);
+    EXPECT_TRUE(loop.monitor_q->strict());
+    EXPECT_EQ(loop.monitor_qdot->bound(), s.design.beta2);
+    EXPECT_TRUE(loop.monitor_qdot->strict());
+    EXPECT_EQ(loop.monitor_tau->bound(), s.design.tau_max);
+    EXPECT_FALSE(loop.monitor_tau->strict());
+  }
+}
+
+// The plant check's "dynamics match" is to 1e-9 relative to max(1, the largest model q̈).
+TEST(PlantModelCheckTest, DynamicsMatchToOnePartInABillion) {
+  PlantModelCheck check;
+  check.max_model_qddot = 0.5;
+  check.max_difference = 1e-9;
+  EXPECT_TRUE(check.dynamics_match());
+  check.max_difference = 1e-8;
+  EXPECT_FALSE(check.dynamics_match());
+  check.max_model_qddot = 1e3;
+  check.max_difference = 1e-6;
+  EXPECT_TRUE(check.dynamics_match());
+  check.max_difference = 2e-6;
+  EXPECT_FALSE(check.dynamics_match());
+}
+
+// A URDF that cannot be loaded under the default gravity is the loader's error as it is: the gravity is
+// named only when the scenario set one (it may be what the loader could not compute with).
+TEST(PaperLoopTest, TheGravityIsNamedInAPlantErrorOnlyWhenTheScenarioSetsIt) {
+  namespace fs = std::filesystem;
+  const fs::path urdf = fs::temp_directory_path() / fmt::format("kappa_bad_arm_{}.urdf", ::getpid());
+  std::ofstream(urdf) << "<robot name=\"broken\"><link name=\"a\"/>";
+  Scenario s;
+  s.t_final = 1.0;
+  s.urdf = urdf.string();
+  EXPECT_THAT([&] { BuildPaperLoop(s, ControllerKind::kBlf); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr(urdf.string()), ::testing::Not(HasSubstr("plant.gravity")))));
+  s.gravity = Eigen::Vector3d(0, 0, -1.62);
+  EXPECT_THAT([&] { BuildPaperLoop(s, ControllerKind::kBlf); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr(urdf.string()),
+                                                         HasSubstr("(with 'plant.gravity' = [0, 0, -1.62])"))));
+  fs::remove(urdf);
+}
+
+// A stop requested during the last step stops nothing: the run completed and is not reported interrupted.
+// (The flag is raised by the plant when a stage reaches the horizon, so only the monitor's call at
+// t = t_final sees it.)
+class StopAtTheEnd final : public LeafSystem {
+ public:
+  StopAtTheEnd(double t_raise, std::atomic<bool>* flag) : t_raise_(t_raise), flag_(flag) {
+    DeclareVectorInputPort("tau", 2);
+    DeclareContinuousState(Eigen::VectorXd::Zero(4));
+    DeclareStateOutputPort("q", 0, 2);
+    DeclareStateOutputPort("qdot", 2, 2);
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    if (c.get_time() >= t_raise_) flag_->store(true);
+    d.head(2) = c.get_continuous_state().tail(2);
+    d.tail(2) = EvalVectorInput(c, 0);
+  }
+  double t_raise_;
+  std::atomic<bool>* flag_;
+};
+
+TEST(PaperLoopTest, AStopRequestedDuringTheLastStepLeavesTheRunCompleted) {
+  Scenario s = Short(0.01);  // 10 steps of 1 ms; the last one's stages at 9, 9.5 and 10 ms
+  s.log_period = 0.001;
+  s.q0 = Eigen::Vector2d(0.0, 2.0);
+  s.qdot0 = Eigen::Vector2d(0.5, 0.0);
+  std::atomic<bool> stop{false};
+  auto late = BuildPaperLoop(s, ControllerKind::kClassical, std::make_unique<StopAtTheEnd>(0.0099, &stop));
+  const RunResult completed = RunPaperLoop(s, late, nullptr, &stop);
+  EXPECT_TRUE(stop.load());
+  EXPECT_TRUE(completed.completed) << completed.failure;
+  EXPECT_FALSE(completed.interrupted);
+  EXPECT_EQ(completed.end_time, 0.01);
+  // Raised a step earlier, it stops the run at the step that saw it.
+  stop = false;
+  auto early = BuildPaperLoop(s, ControllerKind::kClassical, std::make_unique<StopAtTheEnd>(0.0089, &stop));
+  const RunResult interrupted = RunPaperLoop(s, early, nullptr, &stop);
+  EXPECT_TRUE(interrupted.interrupted);
+  EXPECT_FALSE(interrupted.completed);
+  EXPECT_LT(interrupted.end_time, 0.01);
+}
+
 }  // namespace
 }  // namespace kappa::diagrams

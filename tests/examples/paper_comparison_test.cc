@@ -701,4 +701,22 @@ TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {
   fs::remove_all(root);
 }
 
+// From a second mutation review: each test below fails on a mutant of the code that every other test passed.
+// A stop signal after a failed run: the exit code is the signal's (128 + it), over the failed run's 1, as
+// the help says; the report has both.
+TEST(PaperComparisonOptionsTest, ASignalAfterAFailedRunExitsWithTheSignalsCode) {
+  const fs::path dir = TempDir("failed_then_interrupted");
+  const auto run = kappa::test_support::RunAndSignal(
+      {KAPPA_EXAMPLE_BINARY, "--q0", "0.5,2", "--qdot0", "2,0", "--plant", "analytic", "--no-plots", "--t-final", "300",
+       "--out", dir.string()},
+      "classical: t = ", {SIGINT});
+  ASSERT_TRUE(run.sent) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("blf run failed at t = 0"));
+  EXPECT_EQ(run.exit_code, 130) << run.output;
+  const json report = json::parse(ReadFile(dir / "report.json"));
+  EXPECT_FALSE(report["controllers"]["blf"]["completed"].get<bool>());
+  EXPECT_EQ(report["interrupted"]["controller"], "classical");
+  fs::remove_all(dir);
+}
+
 }  // namespace

@@ -519,5 +519,18 @@ TEST(ContextTest, AnInfiniteEventOffsetIsRefused) {
   }
 }
 
+// From a second mutation review: each test below fails on a mutant of the code that every other test passed.
+// The time must be finite: an infinite time was accepted, and every periodic event and source then saw it.
+TEST(ContextTest, SetTimeRefusesANonFiniteTime) {
+  test::Decay decay(1.0);
+  auto context = decay.CreateDefaultContext();
+  for (const double t : {std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+                         std::numeric_limits<double>::quiet_NaN()}) {
+    EXPECT_THAT([&] { context->SetTime(t); },
+                ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("time must be finite"))) << t;
+  }
+  EXPECT_EQ(context->get_time(), 0.0);
+}
+
 }  // namespace
 }  // namespace kappa

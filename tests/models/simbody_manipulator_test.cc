@@ -496,5 +496,20 @@ TEST(SimbodyManipulatorTest, RawPointerAccelerationMatchesEigenOverload) {
   for (int i = 0; i < 4; ++i) EXPECT_NEAR(qddot[i], expected[i], 1e-12);
 }
 
+// From a second mutation review: each test below fails on a mutant of the code that every other test passed.
+// The realizing path refuses a non-finite torque as CalcAcceleration does (Simbody took it and gave a
+// non-finite q̈ without a word).
+TEST(SimbodyManipulatorTest, RealizingRefusesANonFiniteTorqueNamingTheJoint) {
+  SimbodyDynamics dynamics(UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf"));
+  const VectorXd ok = VectorXd::Zero(2);
+  VectorXd tau(2), out(2);
+  tau << 0.0, std::nan("");
+  EXPECT_THAT([&] { dynamics.CalcAccelerationByRealizing(ok, ok, tau, out); },
+              ::testing::ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("CalcAccelerationByRealizing"),
+                                                         HasSubstr("'tau' entry 1 (joint 'elbow') is nan, not finite"))));
+  EXPECT_THAT([&] { dynamics.CalcAccelerationByRealizing(ok, ok, VectorXd::Constant(2, INFINITY), out); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'tau' entry 0 (joint 'shoulder') is inf")));
+}
+
 }  // namespace
 }  // namespace kappa::models

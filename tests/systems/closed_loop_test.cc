@@ -399,5 +399,32 @@ TEST(ClosedLoopTest, AnInitialStateOutsideTheBarrierSetIsRefused) {
   EXPECT_NEAR(classical.r.max_norm, 0.8, 1e-12);
 }
 
+// From a second mutation review: each test below fails on a mutant of the code that every other test passed.
+// Assumption 3 is strict: ‖ė(0)‖ = δ₂ exactly (δ₂ = 2 − 0.5 = 1.5, ė(0) = [2, 0] − [0.5, 0]) fails it.
+TEST(ClosedLoopTest, AnInitialVelocityErrorAtDelta2FailsAssumption3) {
+  TrajectorySource reference(2, SinusoidalReference{}.AsFunction());
+  ConstraintDesign design;
+  design.alpha2 = 0.5;
+  design.beta2 = 2.0;
+  const DesignReport report = CheckDesign(design, reference, ReferenceAt(0.0), Eigen::Vector2d(2.0, 0.0), kHorizon);
+  const DesignCheck& edot0 = CheckNamed(report, "Assumption 3: ||edot(0)|| < delta2");
+  EXPECT_EQ(edot0.value, 1.5);
+  EXPECT_EQ(edot0.bound, 1.5);
+  EXPECT_FALSE(edot0.ok);
+  EXPECT_FALSE(report.all_ok());
+}
+
+// Find matches the start of a check's name, not any part of it.
+TEST(ClosedLoopTest, DesignReportFindMatchesTheStartOfAName) {
+  TrajectorySource reference(2, SinusoidalReference{}.AsFunction());
+  const DesignReport report = CheckDesign(ConstraintDesign{}, reference, kQ0, kQdot0, kHorizon);
+  const DesignCheck* e0 = report.Find("Assumption 3");
+  ASSERT_NE(e0, nullptr);
+  EXPECT_EQ(e0->name, "Assumption 3: ||e(0)|| < kappa");
+  EXPECT_EQ(report.Find("Lemma 1"), &CheckNamed(report, "Lemma 1: ||r(0)|| < kappa"));
+  EXPECT_EQ(report.Find("beta1"), nullptr);          // inside "alpha1 < beta1" only
+  EXPECT_EQ(report.Find("||edot(0)||"), nullptr);    // inside an Assumption 3 row only
+}
+
 }  // namespace
 }  // namespace kappa::systems

@@ -638,6 +638,14 @@ TEST(PrimitivesTest, SourcesDeclareTheirOutputsIndependent) {
   EXPECT_FALSE(integrator.IsOutputIndependentOfContinuousState(0));
 }
 
+// From a second mutation review: each test below fails on a mutant of the code that every other test passed.
+// A short initial value is refused as a long one is: held as it is, a 1-entry state fed a 3-entry output.
+TEST(ZeroOrderHoldTest, AnInitialValueShorterThanTheInputIsRefused) {
+  EXPECT_THAT([] { ZeroOrderHold(3, 0.1, 0.0, Vec({1.0, 2.0})); },
+              ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("ZeroOrderHold: the initial value has 2 entries for an input of size 3")));
+}
+
 }  // namespace
 }  // namespace kappa::systems
 

@@ -331,5 +331,16 @@ TEST(SaturationTest, FactoryErrors) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("the radius must be > 0 and finite, got inf")));
 }
 
+// From a second mutation review: each test below fails on a mutant of the code that every other test passed.
+// Both limits at the same infinity: every output entry would be infinite, on either side.
+TEST(SaturationTest, BoxRefusesLimitsThatAreBothInfiniteOnOneSide) {
+  EXPECT_THAT([] { Saturation::Box(Vec({-1.0, -kInf}), Vec({1.0, -kInf})); },
+              ThrowsMessage<std::invalid_argument>(
+                  AllOf(HasSubstr("entry 1 has lower limit -inf and upper limit -inf"), HasSubstr("infinite"))));
+  EXPECT_THAT([] { Saturation::Box(Vec({kInf}), Vec({kInf})); },
+              ThrowsMessage<std::invalid_argument>(
+                  AllOf(HasSubstr("entry 0 has lower limit inf and upper limit inf"), HasSubstr("infinite"))));
+}
+
 }  // namespace
 }  // namespace kappa::systems
