@@ -141,6 +141,11 @@ void WriteFileAtomically(const std::string& path, const std::function<void(std::
   SyncParent(target);
 }
 
+std::string FileNamedBy(const std::string& path) {
+  bool stream = false;
+  return FollowLinks(path, &stream).string();
+}
+
 void MoveFileAtomically(const std::string& from, const std::string& path) {
   struct stat source {};
   if (::stat(from.c_str(), &source) != 0) {

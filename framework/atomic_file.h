@@ -17,6 +17,11 @@ namespace kappa {
 /// removed and std::runtime_error names the file.
 void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write);
 
+/// The file `path` names once its symlinks are followed, hop by hop, to a file that may not exist yet (a
+/// dangling link): the one WriteFileAtomically and MoveFileAtomically write; `path` itself if it is no link.
+/// Throws std::runtime_error naming `path` for a link that cannot be read or too many levels of links.
+std::string FileNamedBy(const std::string& path);
+
 /// Moves the regular file `from` to `path` as WriteFileAtomically writes one: through the symlinks at `path`
 /// (the file they name is replaced or created, the links kept), with the mode of the file it replaces,
 /// flushed to the disk, by a rename. Where the links lead to another filesystem it is copied into a

@@ -76,10 +76,8 @@ const AbstractValue& Context::abstract_at(int i) const {
 }
 
 void Context::ThrowAbstractStateType(int i, const std::type_info& requested) const {
-  throw std::logic_error(fmt::format("system '{}': abstract state {} holds a value of type '{}', not of the requested "
-                                     "type '{}'",
-                                     system_->GetDescription(), i, abstract_[i]->type_name(),
-                                     DemangledTypeName(requested)));
+  throw std::logic_error(
+      abstract_[i]->TypeMismatch(fmt::format("system '{}': abstract state {}", system_->GetDescription(), i), requested));
 }
 
 AbstractValue& Context::mutable_abstract_at(int i) {

@@ -47,8 +47,7 @@ void ThrowInputHasNoValue(const InputPortBase& port) {
 }
 
 void ThrowPortValueType(const PortBase& port, const AbstractValue& value, const std::type_info& requested) {
-  throw std::logic_error(fmt::format("{} holds a value of type '{}', not of the requested type '{}'", port.Describe(),
-                                     value.type_name(), DemangledTypeName(requested)));
+  throw std::logic_error(value.TypeMismatch(port.Describe(), requested));
 }
 
 namespace internal {

@@ -15,9 +15,13 @@ std::string DemangledTypeName(const std::type_info& type) {
   return status == 0 && name ? std::string(name.get()) : std::string(type.name());
 }
 
+std::string AbstractValue::TypeMismatch(const std::string& holder, const std::type_info& requested) const {
+  return fmt::format("{} holds a value of type '{}', not of the requested type '{}'", holder, type_name(),
+                     DemangledTypeName(requested));
+}
+
 void AbstractValue::ThrowTypeMismatch(const std::type_info& requested) const {
-  throw std::logic_error(fmt::format("AbstractValue holds a value of type '{}', not of the requested type '{}'",
-                                     type_name(), DemangledTypeName(requested)));
+  throw std::logic_error(TypeMismatch("AbstractValue", requested));
 }
 
 }  // namespace kappa

@@ -23,6 +23,9 @@ class AbstractValue {
   const std::type_info& type() const { return *type_; }
   std::string type_name() const { return DemangledTypeName(type()); }
 
+  /// "<holder> holds a value of type '<held>', not of the requested type '<requested>'": the message of
+  /// every typed read that finds another type (a port, an abstract state, a bare value).
+  std::string TypeMismatch(const std::string& holder, const std::type_info& requested) const;
   /// True if the held value is a T.
   template <class T>
   bool holds() const {

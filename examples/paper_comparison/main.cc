@@ -491,11 +491,7 @@ void Publish(const fs::path& staging, const fs::path& out) {
                                            path.string(), staging.string()));
     }
     // A dangling link: the file it names must be creatable (weakly_canonical stops at the link itself).
-    fs::path named = path;
-    for (int hop = 0; hop < 40 && fs::is_symlink(fs::symlink_status(named, ec)); ++hop) {
-      const fs::path next = fs::read_symlink(named, ec);
-      named = next.is_absolute() ? next : named.parent_path() / next;
-    }
+    const fs::path named = kappa::FileNamedBy(path.string());
     if (!fs::exists(status) && named != path && !fs::is_directory(named.parent_path(), ec)) {
       throw std::runtime_error(fmt::format("--out: '{}' is a link to '{}', in a folder that does not exist; the "
                                            "outputs are left in '{}'",

@@ -446,6 +446,7 @@ TEST(ContextTest, EvalOutputValueReadsTheTypeAndNamesThePortOfAMismatch) {
   auto measured = measurer.CreateDefaultContext();
   measured->FixInputPortTypedValue<std::string>(0, "four");
   EXPECT_EQ(measurer.EvalOutputValue<Eigen::VectorXd>(*measured, 0), measurer.EvalVectorOutput(*measured, 0));
+  EXPECT_EQ(measurer.EvalOutputValue<Eigen::VectorXd>(*measured, 0)[0], 4.0);  // "four" has 4 characters
 }
 
 // From a mutation review: each test below fails on a mutant of the code that every other test passed.
