@@ -106,7 +106,7 @@ void Saturation::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
   const double base_norm = SafeNorm(*y);
   // radius/norm rounded can leave ||y|| an ulp above the radius: shrink the scale until it is inside.
   double scale = radius_ / base_norm;
-  *y *= scale;  // *y is power · u, exactly
+  *y = (power * u) * scale;
   while (SafeNorm(*y) > radius_) {
     scale = std::nextafter(scale, 0.0);
     *y = (power * u) * scale;
