@@ -24,6 +24,7 @@ namespace {
 using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 const std::string kUrdfDir = KAPPA_URDF_DIR;
 
@@ -500,6 +501,32 @@ TEST(UrdfLoaderTest, MasslessMovingLinksThatCarryAMassLoad) {
                                                  HasSubstr("joints moving together as -1 'outer', +1 'inner'")),
                                 HasSubstr("the same motion twice")));
   }
+  // Three massless slides in one plane, x, y and a slant along (1, s, 0), carry the body: the slant's
+  // motion is undone by −(1, s)/|(1, s)| of x and y, so the null motion's shares are 1 (slant), 1/|(1, s)|
+  // (x) and s/|(1, s)| (y). A joint is named when its share exceeds a tenth of the largest: y at s = 0.3
+  // (share 0.287), not at s = 0.05 (share 0.0499), where it only takes part in the motion a little.
+  const auto slides = [&](const std::string& slant) {
+    return "<robot name=\"slides\"><link name=\"base\"/>" + pin("x", "prismatic", "base", "x_stage", "1 0 0") +
+           "<link name=\"x_stage\"/>" + pin("y", "prismatic", "x_stage", "y_stage", "0 1 0") + "<link name=\"y_stage\"/>" +
+           pin("slant", "prismatic", "y_stage", "body", slant) + body + "</robot>";
+  };
+  const auto null_motion_of = [&](const std::string& slant) -> std::string {
+    try {
+      SimbodyDynamics refused(UrdfModel::FromFile(WriteTemp(slides(slant))));
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "accepted";
+  };
+  // The eigenvector's sign is arbitrary: the shares are matched without it.
+  const std::string three = null_motion_of("1 0.3 0");
+  EXPECT_THAT(three, AllOf(HasSubstr("joints moving together as "), HasSubstr("0.958 'x', "), HasSubstr("0.287 'y', "),
+                           HasSubstr("1 'slant' move no mass")))
+      << three;
+  const std::string two = null_motion_of("1 0.05 0");
+  EXPECT_THAT(two, AllOf(HasSubstr("joints moving together as "), HasSubstr("0.999 'x', "), HasSubstr("1 'slant' move no mass"),
+                         Not(HasSubstr("'y'"))))
+      << two;
   const std::string dangling = "<robot name=\"dangling\"><link name=\"base\"/>" + pin("yaw", "continuous", "base", "ring", "0 0 1") +
                                "<link name=\"ring\"/>" + pin("pitch", "revolute", "ring", "tip", "0 1 0") + "<link name=\"tip\"/></robot>";
   std::string path;
