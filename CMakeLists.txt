@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.16)
-project(kappa LANGUAGES CXX)
+project(kappa VERSION 0.1.0 LANGUAGES CXX)
 
 # Simbody 3.7's headers do not compile as C++20 with GCC 12 (shared/notes/simbody-urdfdom.md).
 set(CMAKE_CXX_STANDARD 17)
@@ -10,9 +10,16 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
-option(KAPPA_BUILD_TESTS "Build the GoogleTest suites" ON)
-option(KAPPA_BUILD_BENCH "Build the benchmarks" ON)
-option(KAPPA_BUILD_EXAMPLES "Build the examples" ON)
+# Built on its own, kappa builds everything; added to another project (add_subdirectory, FetchContent), only
+# the libraries, unless that project asks for more.
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(KAPPA_TOP_LEVEL ON)
+else()
+  set(KAPPA_TOP_LEVEL OFF)
+endif()
+option(KAPPA_BUILD_TESTS "Build the GoogleTest suites" ${KAPPA_TOP_LEVEL})
+option(KAPPA_BUILD_BENCH "Build the benchmarks" ${KAPPA_TOP_LEVEL})
+option(KAPPA_BUILD_EXAMPLES "Build the examples" ${KAPPA_TOP_LEVEL})
 option(KAPPA_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
 # Extra compile options for the test sources alone (not the library, examples or fuzzers they exercise).
 # ./scripts/test's sanitizer build passes -O0: clang's optimizer takes half the time of a sanitized build of
@@ -28,6 +35,8 @@ find_package(CLI11 REQUIRED)
 find_package(utf8cpp REQUIRED)
 # Boost.Math (header-only): Brent's method for the design check's Assumption 1 maxima.
 find_package(Boost 1.74 REQUIRED)
+
+include(GNUInstallDirs)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(KAPPA_BUILD_TESTS)
@@ -46,7 +55,9 @@ add_library(kappa_framework
   framework/integrators.cc
   framework/simulator.cc
 )
-target_include_directories(kappa_framework PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# Headers are included as "framework/simulator.h", "systems/saturation.h", …, in the tree and installed.
+target_include_directories(kappa_framework PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+                                                  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/kappa>)
 target_link_libraries(kappa_framework PUBLIC Eigen3::Eigen fmt::fmt)
 
 # kappa_models: the manipulator-model interface and the analytic arm (no Simbody).
@@ -85,6 +96,19 @@ target_link_libraries(kappa_simbody
   PRIVATE SimTKsimbody SimTKmath SimTKcommon urdfdom::urdfdom_model utf8cpp)
 
 add_subdirectory(diagrams)
+
+# The libraries under the names a project that uses kappa links to, in this tree (add_subdirectory) and
+# installed (find_package(kappa)): kappa::framework, kappa::models, kappa::systems, kappa::simbody,
+# kappa::diagrams.
+set(KAPPA_LIBRARIES framework models systems simbody diagrams)
+foreach(library IN LISTS KAPPA_LIBRARIES)
+  add_library(kappa::${library} ALIAS kappa_${library})
+  set_target_properties(kappa_${library} PROPERTIES EXPORT_NAME ${library})
+endforeach()
+# The bundled URDFs (the paper's arm: two_link_arm.urdf), for a project that adds kappa with add_subdirectory;
+# find_package(kappa) sets the same variable to the installed copies.
+set(KAPPA_URDF_DIR "${PROJECT_SOURCE_DIR}/models/urdf" CACHE INTERNAL "kappa's bundled URDFs")
+include(cmake/install.cmake)
 
 if(KAPPA_BUILD_EXAMPLES)
   add_subdirectory(examples)
