@@ -1,17 +1,8 @@
 cmake_minimum_required(VERSION 3.16)
 project(kappa VERSION 0.1.0 LANGUAGES CXX)
 
-# Simbody 3.7's headers do not compile as C++20 with GCC 12 (shared/notes/simbody-urdfdom.md).
-set(CMAKE_CXX_STANDARD 17)
-set(CMAKE_CXX_STANDARD_REQUIRED ON)
-set(CMAKE_CXX_EXTENSIONS OFF)
-if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
-  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
-endif()
-set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
-
 # Built on its own, kappa builds everything; added to another project (add_subdirectory, FetchContent), only
-# the libraries, unless that project asks for more.
+# the libraries, unless that project asks for more, and it leaves that project's settings alone.
 if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
   set(KAPPA_TOP_LEVEL ON)
 else()
@@ -20,6 +11,19 @@ endif()
 option(KAPPA_BUILD_TESTS "Build the GoogleTest suites" ${KAPPA_TOP_LEVEL})
 option(KAPPA_BUILD_BENCH "Build the benchmarks" ${KAPPA_TOP_LEVEL})
 option(KAPPA_BUILD_EXAMPLES "Build the examples" ${KAPPA_TOP_LEVEL})
+option(KAPPA_INSTALL "Add kappa's install rules (libraries, headers, URDFs, the CMake package)" ${KAPPA_TOP_LEVEL})
+
+# Simbody 3.7's headers do not compile as C++20 with GCC 12 (shared/notes/simbody-urdfdom.md). (These are
+# this folder's settings: a project that adds kappa keeps its own.)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(KAPPA_TOP_LEVEL)
+  if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+    set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+  endif()
+  set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+endif()
 option(KAPPA_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
 # Extra compile options for the test sources alone (not the library, examples or fuzzers they exercise).
 # ./scripts/test's sanitizer build passes -O0: clang's optimizer takes half the time of a sanitized build of
@@ -31,7 +35,9 @@ find_package(fmt REQUIRED)
 find_package(Simbody REQUIRED)
 find_package(urdfdom REQUIRED)
 find_package(nlohmann_json REQUIRED)
-find_package(CLI11 REQUIRED)
+if(KAPPA_BUILD_EXAMPLES OR KAPPA_BUILD_BENCH)
+  find_package(CLI11 REQUIRED)  # their command lines
+endif()
 find_package(utf8cpp REQUIRED)
 # Boost.Math (header-only): Brent's method for the design check's Assumption 1 maxima.
 find_package(Boost 1.74 REQUIRED)
@@ -108,7 +114,9 @@ endforeach()
 # The bundled URDFs (the paper's arm: two_link_arm.urdf), for a project that adds kappa with add_subdirectory;
 # find_package(kappa) sets the same variable to the installed copies.
 set(KAPPA_URDF_DIR "${PROJECT_SOURCE_DIR}/models/urdf" CACHE INTERNAL "kappa's bundled URDFs")
-include(cmake/install.cmake)
+if(KAPPA_INSTALL)
+  include(cmake/install.cmake)
+endif()
 
 if(KAPPA_BUILD_EXAMPLES)
   add_subdirectory(examples)

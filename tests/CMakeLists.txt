@@ -69,9 +69,11 @@ kappa_add_test(long_run_test SOURCES catalogue/long_run_test.cc LIBS kappa_diagr
 
 # kappa as a dependency: `cmake --install` of this build into a fresh prefix, and a project of its own
 # (tests/install/) that finds it with find_package(kappa), builds and runs the paper's loop against it.
-add_test(NAME install.consumer
-         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
-                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_consumer -DCXX=${CMAKE_CXX_COMPILER}
-                 "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
-                 -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
-set_tests_properties(install.consumer PROPERTIES TIMEOUT 600 COST 50)
+if(KAPPA_INSTALL)
+  add_test(NAME install.consumer
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_consumer -DCXX=${CMAKE_CXX_COMPILER}
+                   "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
+  set_tests_properties(install.consumer PROPERTIES TIMEOUT 600 COST 50)
+endif()
