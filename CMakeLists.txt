@@ -61,10 +61,17 @@ add_library(kappa_framework
   framework/integrators.cc
   framework/simulator.cc
 )
-# Headers are included as "framework/simulator.h", "systems/saturation.h", …, in the tree and installed.
-target_include_directories(kappa_framework PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
-                                                  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/kappa>)
+# Headers are included as "kappa/framework/simulator.h", "kappa/systems/saturation.h", …, in this tree and
+# installed, so that a project's own framework/, models/, systems/ or diagrams/ folder cannot stand in for
+# kappa's. In the tree, build/include/kappa/<folder> links to each source folder.
+foreach(folder framework models systems diagrams)
+  file(MAKE_DIRECTORY "${PROJECT_BINARY_DIR}/include/kappa")
+  file(CREATE_LINK "${PROJECT_SOURCE_DIR}/${folder}" "${PROJECT_BINARY_DIR}/include/kappa/${folder}" SYMBOLIC)
+endforeach()
+target_include_directories(kappa_framework PUBLIC $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>
+                                                  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(kappa_framework PUBLIC Eigen3::Eigen fmt::fmt)
+include(cmake/eigen_abi.cmake)
 
 # kappa_models: the manipulator-model interface and the analytic arm (no Simbody).
 add_library(kappa_models

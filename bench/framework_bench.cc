@@ -15,16 +15,16 @@
 #include <Eigen/Dense>
 #include <fmt/format.h>
 
-#include "diagrams/paper_loop.h"
-#include "framework/diagram_builder.h"
-#include "framework/simulator.h"
-#include "models/two_link_arm.h"
-#include "systems/blf_adaptive_controller.h"
-#include "systems/manipulator_plant.h"
-#include "systems/primitives.h"
-#include "systems/saturation.h"
-#include "systems/simbody_plant.h"
-#include "systems/sources.h"
+#include "kappa/diagrams/paper_loop.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/models/two_link_arm.h"
+#include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/manipulator_plant.h"
+#include "kappa/systems/primitives.h"
+#include "kappa/systems/saturation.h"
+#include "kappa/systems/simbody_plant.h"
+#include "kappa/systems/sources.h"
 
 namespace {
 

@@ -19,10 +19,10 @@
 #include <Eigen/Dense>
 #include <fmt/format.h>
 
-#include "models/simbody_manipulator.h"
-#include "models/two_link_arm.h"
-#include "models/urdf_loader_internal.h"
-#include "systems/simbody_plant.h"
+#include "kappa/models/simbody_manipulator.h"
+#include "kappa/models/two_link_arm.h"
+#include "kappa/models/urdf_loader_internal.h"
+#include "kappa/systems/simbody_plant.h"
 
 namespace {
 

@@ -1,4 +1,4 @@
-#include "diagrams/paper_loop.h"
+#include "kappa/diagrams/paper_loop.h"
 
 #include <algorithm>
 #include <chrono>
@@ -10,15 +10,15 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include "framework/atomic_file.h"
-#include "framework/diagram_builder.h"
-#include "models/two_link_arm.h"
-#include "systems/blf_adaptive_controller.h"
-#include "systems/classical_adaptive_controller.h"
-#include "systems/manipulator_plant.h"
-#include "systems/saturation.h"
-#include "systems/simbody_plant.h"
-#include "systems/sources.h"
+#include "kappa/framework/atomic_file.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/models/two_link_arm.h"
+#include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/classical_adaptive_controller.h"
+#include "kappa/systems/manipulator_plant.h"
+#include "kappa/systems/saturation.h"
+#include "kappa/systems/simbody_plant.h"
+#include "kappa/systems/sources.h"
 
 namespace kappa::diagrams {
 

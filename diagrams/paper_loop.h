@@ -7,13 +7,13 @@
 #include <string>
 #include <vector>
 
-#include "diagrams/scenario.h"
-#include "framework/diagram.h"
-#include "framework/simulator.h"
-#include "models/urdf_loader.h"
-#include "systems/norm_monitor.h"
-#include "systems/range_monitor.h"
-#include "systems/vector_logger.h"
+#include "kappa/diagrams/scenario.h"
+#include "kappa/framework/diagram.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/models/urdf_loader.h"
+#include "kappa/systems/norm_monitor.h"
+#include "kappa/systems/range_monitor.h"
+#include "kappa/systems/vector_logger.h"
 
 namespace kappa::diagrams {
 

@@ -1,4 +1,4 @@
-#include "diagrams/scenario.h"
+#include "kappa/diagrams/scenario.h"
 
 #include <cmath>
 #include <filesystem>

@@ -4,11 +4,11 @@
 
 #include <Eigen/Core>
 
-#include "framework/integrators.h"
-#include "systems/blf_adaptive_controller.h"
-#include "systems/classical_adaptive_controller.h"
-#include "systems/design_check.h"
-#include "systems/sources.h"
+#include "kappa/framework/integrators.h"
+#include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/classical_adaptive_controller.h"
+#include "kappa/systems/design_check.h"
+#include "kappa/systems/sources.h"
 
 namespace kappa::diagrams {
 

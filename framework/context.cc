@@ -1,4 +1,4 @@
-#include "framework/context.h"
+#include "kappa/framework/context.h"
 
 #include <cmath>
 #include <cstring>
@@ -6,8 +6,8 @@
 
 #include <fmt/format.h>
 
-#include "framework/leaf_system.h"
-#include "framework/system.h"
+#include "kappa/framework/leaf_system.h"
+#include "kappa/framework/system.h"
 
 namespace kappa {
 

@@ -8,7 +8,7 @@
 
 #include <Eigen/Core>
 
-#include "framework/value.h"
+#include "kappa/framework/value.h"
 
 namespace kappa {
 

@@ -1,4 +1,4 @@
-#include "framework/diagram.h"
+#include "kappa/framework/diagram.h"
 
 #include <algorithm>
 #include <cctype>

@@ -4,8 +4,8 @@
 #include <string>
 #include <vector>
 
-#include "framework/leaf_system.h"
-#include "framework/system.h"
+#include "kappa/framework/leaf_system.h"
+#include "kappa/framework/system.h"
 
 namespace kappa {
 

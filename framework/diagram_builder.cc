@@ -1,4 +1,4 @@
-#include "framework/diagram_builder.h"
+#include "kappa/framework/diagram_builder.h"
 
 #include <cctype>
 #include <map>

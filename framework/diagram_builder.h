@@ -8,7 +8,7 @@
 #include <utility>
 #include <vector>
 
-#include "framework/diagram.h"
+#include "kappa/framework/diagram.h"
 
 namespace kappa {
 

@@ -1,4 +1,4 @@
-#include "framework/integrators.h"
+#include "kappa/framework/integrators.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "framework/leaf_system.h"
+#include "kappa/framework/leaf_system.h"
 
 #include <algorithm>
 #include <cmath>

@@ -15,8 +15,8 @@
 #include <emmintrin.h>
 #endif
 
-#include "framework/event.h"
-#include "framework/system.h"
+#include "kappa/framework/event.h"
+#include "kappa/framework/system.h"
 
 #if defined(__GNUC__)
 #define KAPPA_FLATTEN __attribute__((flatten))

@@ -1,4 +1,4 @@
-#include "framework/simulator.h"
+#include "kappa/framework/simulator.h"
 
 #include <algorithm>
 #include <cmath>
@@ -9,7 +9,7 @@
 
 #include <fmt/format.h>
 
-#include "framework/diagram.h"
+#include "kappa/framework/diagram.h"
 
 namespace kappa {
 namespace {

@@ -9,11 +9,11 @@
 
 #include <Eigen/Core>
 
-#include "framework/context.h"
-#include "framework/event.h"
-#include "framework/integrators.h"
-#include "framework/leaf_system.h"
-#include "framework/system.h"
+#include "kappa/framework/context.h"
+#include "kappa/framework/event.h"
+#include "kappa/framework/integrators.h"
+#include "kappa/framework/leaf_system.h"
+#include "kappa/framework/system.h"
 
 namespace kappa {
 

@@ -1,4 +1,4 @@
-#include "framework/system.h"
+#include "kappa/framework/system.h"
 
 #include <cmath>
 #include <stdexcept>
@@ -7,7 +7,7 @@
 
 #include <fmt/format.h>
 
-#include "framework/value.h"
+#include "kappa/framework/value.h"
 
 namespace kappa {
 

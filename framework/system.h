@@ -8,8 +8,8 @@
 
 #include <Eigen/Core>
 
-#include "framework/context.h"
-#include "framework/port.h"
+#include "kappa/framework/context.h"
+#include "kappa/framework/port.h"
 
 namespace kappa {
 

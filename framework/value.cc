@@ -1,4 +1,4 @@
-#include "framework/value.h"
+#include "kappa/framework/value.h"
 
 #include <cxxabi.h>
 

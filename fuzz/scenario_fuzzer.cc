@@ -10,7 +10,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "diagrams/scenario.h"
+#include "kappa/diagrams/scenario.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);

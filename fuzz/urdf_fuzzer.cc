@@ -15,8 +15,8 @@
 
 #include <Eigen/Dense>
 
-#include "models/simbody_manipulator.h"
-#include "models/urdf_loader.h"
+#include "kappa/models/simbody_manipulator.h"
+#include "kappa/models/urdf_loader.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string xml(reinterpret_cast<const char*>(data), size);

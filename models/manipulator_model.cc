@@ -1,4 +1,4 @@
-#include "models/manipulator_model.h"
+#include "kappa/models/manipulator_model.h"
 
 #include <stdexcept>
 

@@ -1,4 +1,4 @@
-#include "models/simbody_manipulator.h"
+#include "kappa/models/simbody_manipulator.h"
 
 #include <algorithm>
 #include <cmath>
@@ -10,7 +10,7 @@
 
 #include <fmt/format.h>
 
-#include "models/urdf_loader_internal.h"
+#include "kappa/models/urdf_loader_internal.h"
 
 namespace kappa::models {
 

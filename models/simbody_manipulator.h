@@ -6,8 +6,8 @@
 
 #include <Eigen/Dense>
 
-#include "models/manipulator_model.h"
-#include "models/urdf_loader.h"
+#include "kappa/models/manipulator_model.h"
+#include "kappa/models/urdf_loader.h"
 
 namespace kappa::models {
 

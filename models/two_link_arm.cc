@@ -1,4 +1,4 @@
-#include "models/two_link_arm.h"
+#include "kappa/models/two_link_arm.h"
 
 #include <cmath>
 #include <cstdint>

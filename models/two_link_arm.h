@@ -1,6 +1,6 @@
 #pragma once
 
-#include "models/manipulator_model.h"
+#include "kappa/models/manipulator_model.h"
 
 namespace kappa::models {
 

@@ -1,4 +1,4 @@
-#include "models/urdf_loader.h"
+#include "kappa/models/urdf_loader.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -21,7 +21,7 @@
 #include <urdf_parser/urdf_parser.h>
 #include <utf8.h>
 
-#include "models/urdf_loader_internal.h"
+#include "kappa/models/urdf_loader_internal.h"
 
 namespace kappa::models {
 

@@ -9,7 +9,7 @@
 
 #include <Simbody.h>
 
-#include "models/urdf_loader.h"
+#include "kappa/models/urdf_loader.h"
 
 namespace kappa::models {
 

@@ -11,7 +11,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
-#include "models/manipulator_model.h"
+#include "kappa/models/manipulator_model.h"
 
 namespace kappa::systems::internal {
 

@@ -1,4 +1,4 @@
-#include "systems/blf_adaptive_controller.h"
+#include "kappa/systems/blf_adaptive_controller.h"
 
 #include <cmath>
 #include <stdexcept>
@@ -7,7 +7,7 @@
 #include <Eigen/Cholesky>
 #include <fmt/format.h>
 
-#include "systems/adaptive_tracking.h"
+#include "kappa/systems/adaptive_tracking.h"
 
 namespace kappa::systems {
 

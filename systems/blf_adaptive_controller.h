@@ -6,8 +6,8 @@
 
 #include <Eigen/Core>
 
-#include "framework/leaf_system.h"
-#include "models/manipulator_model.h"
+#include "kappa/framework/leaf_system.h"
+#include "kappa/models/manipulator_model.h"
 
 namespace kappa::systems {
 

@@ -1,4 +1,4 @@
-#include "systems/classical_adaptive_controller.h"
+#include "kappa/systems/classical_adaptive_controller.h"
 
 #include <cmath>
 #include <stdexcept>
@@ -6,8 +6,8 @@
 #include <Eigen/Cholesky>
 #include <fmt/format.h>
 
-#include "systems/adaptive_tracking.h"
-#include "systems/blf_adaptive_controller.h"
+#include "kappa/systems/adaptive_tracking.h"
+#include "kappa/systems/blf_adaptive_controller.h"
 
 namespace kappa::systems {
 

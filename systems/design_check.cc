@@ -1,4 +1,4 @@
-#include "systems/design_check.h"
+#include "kappa/systems/design_check.h"
 
 #include <algorithm>
 #include <array>
@@ -11,7 +11,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include "systems/blf_adaptive_controller.h"
+#include "kappa/systems/blf_adaptive_controller.h"
 
 namespace kappa::systems {
 

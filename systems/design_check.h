@@ -5,7 +5,7 @@
 
 #include <Eigen/Core>
 
-#include "systems/sources.h"
+#include "kappa/systems/sources.h"
 
 namespace kappa::systems {
 

@@ -1,4 +1,4 @@
-#include "systems/manipulator_plant.h"
+#include "kappa/systems/manipulator_plant.h"
 
 #include <algorithm>
 #include <cmath>

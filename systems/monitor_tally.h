@@ -2,7 +2,7 @@
 
 #include <limits>
 
-#include "framework/context.h"
+#include "kappa/framework/context.h"
 
 namespace kappa::systems {
 

@@ -1,4 +1,4 @@
-#include "systems/norm_monitor.h"
+#include "kappa/systems/norm_monitor.h"
 
 #include <cmath>
 #include <limits>
@@ -6,7 +6,7 @@
 
 #include <fmt/format.h>
 
-#include "systems/safe_norm.h"
+#include "kappa/systems/safe_norm.h"
 
 namespace kappa::systems {
 

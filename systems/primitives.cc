@@ -1,4 +1,4 @@
-#include "systems/primitives.h"
+#include "kappa/systems/primitives.h"
 
 #include <cmath>
 #include <limits>

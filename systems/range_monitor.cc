@@ -1,4 +1,4 @@
-#include "systems/range_monitor.h"
+#include "kappa/systems/range_monitor.h"
 
 #include <cmath>
 #include <limits>

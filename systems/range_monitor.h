@@ -6,8 +6,8 @@
 
 #include <Eigen/Core>
 
-#include "framework/leaf_system.h"
-#include "systems/monitor_tally.h"
+#include "kappa/framework/leaf_system.h"
+#include "kappa/systems/monitor_tally.h"
 
 namespace kappa::systems {
 

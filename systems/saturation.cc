@@ -1,11 +1,11 @@
-#include "systems/saturation.h"
+#include "kappa/systems/saturation.h"
 
 #include <cmath>
 #include <stdexcept>
 
 #include <fmt/format.h>
 
-#include "systems/safe_norm.h"
+#include "kappa/systems/safe_norm.h"
 
 namespace kappa::systems {
 

@@ -1,11 +1,11 @@
-#include "systems/simbody_plant.h"
+#include "kappa/systems/simbody_plant.h"
 
 #include <cmath>
 #include <stdexcept>
 
 #include <fmt/format.h>
 
-#include "systems/manipulator_plant.h"
+#include "kappa/systems/manipulator_plant.h"
 
 namespace kappa::systems {
 

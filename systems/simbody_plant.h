@@ -6,9 +6,9 @@
 
 #include <Eigen/Core>
 
-#include "framework/leaf_system.h"
-#include "models/simbody_manipulator.h"
-#include "models/urdf_loader.h"
+#include "kappa/framework/leaf_system.h"
+#include "kappa/models/simbody_manipulator.h"
+#include "kappa/models/urdf_loader.h"
 
 namespace kappa::systems {
 

@@ -1,4 +1,4 @@
-#include "systems/sources.h"
+#include "kappa/systems/sources.h"
 
 #include <cmath>
 #include <limits>

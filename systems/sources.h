@@ -5,7 +5,7 @@
 
 #include <Eigen/Core>
 
-#include "framework/leaf_system.h"
+#include "kappa/framework/leaf_system.h"
 
 namespace kappa::systems {
 

@@ -1,11 +1,11 @@
-#include "systems/vector_logger.h"
+#include "kappa/systems/vector_logger.h"
 
 #include <cmath>
 #include <stdexcept>
 
 #include <fmt/format.h>
 
-#include "framework/atomic_file.h"
+#include "kappa/framework/atomic_file.h"
 
 namespace kappa::systems {
 

@@ -8,14 +8,14 @@
 #include <string>
 #include <vector>
 
-#include "framework/diagram_builder.h"
-#include "framework/simulator.h"
-#include "models/two_link_arm.h"
-#include "systems/blf_adaptive_controller.h"
-#include "systems/saturation.h"
-#include "systems/simbody_plant.h"
-#include "systems/sources.h"
-#include "systems/vector_logger.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/models/two_link_arm.h"
+#include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/saturation.h"
+#include "kappa/systems/simbody_plant.h"
+#include "kappa/systems/sources.h"
+#include "kappa/systems/vector_logger.h"
 
 int main(int argc, char** argv) try {
   using namespace kappa;

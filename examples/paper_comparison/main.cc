@@ -39,11 +39,11 @@
 #include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
-#include "diagrams/paper_loop.h"
-#include "diagrams/scenario.h"
-#include "framework/atomic_file.h"
-#include "models/two_link_arm.h"
-#include "systems/design_check.h"
+#include "kappa/diagrams/paper_loop.h"
+#include "kappa/diagrams/scenario.h"
+#include "kappa/framework/atomic_file.h"
+#include "kappa/models/two_link_arm.h"
+#include "kappa/systems/design_check.h"
 
 namespace {
 

@@ -12,10 +12,10 @@
 #include <Eigen/Core>
 #include <gtest/gtest.h>
 
-#include "diagrams/paper_loop.h"
-#include "diagrams/scenario.h"
-#include "framework/simulator.h"
-#include "systems/vector_logger.h"
+#include "kappa/diagrams/paper_loop.h"
+#include "kappa/diagrams/scenario.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/systems/vector_logger.h"
 
 namespace kappa::diagrams {
 namespace {

@@ -1,4 +1,4 @@
-#include "diagrams/paper_loop.h"
+#include "kappa/diagrams/paper_loop.h"
 
 #include <unistd.h>
 
@@ -17,11 +17,11 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "diagrams/scenario.h"
-#include "models/two_link_arm.h"
-#include "models/urdf_loader.h"
-#include "systems/blf_adaptive_controller.h"
-#include "systems/sources.h"
+#include "kappa/diagrams/scenario.h"
+#include "kappa/models/two_link_arm.h"
+#include "kappa/models/urdf_loader.h"
+#include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/sources.h"
 
 namespace kappa::diagrams {
 namespace {

@@ -8,16 +8,16 @@
 
 #include <gtest/gtest.h>
 
-#include "framework/diagram_builder.h"
-#include "framework/simulator.h"
-#include "models/two_link_arm.h"
-#include "systems/blf_adaptive_controller.h"
-#include "systems/manipulator_plant.h"
-#include "systems/norm_monitor.h"
-#include "systems/primitives.h"
-#include "systems/saturation.h"
-#include "systems/sources.h"
-#include "systems/vector_logger.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/models/two_link_arm.h"
+#include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/manipulator_plant.h"
+#include "kappa/systems/norm_monitor.h"
+#include "kappa/systems/primitives.h"
+#include "kappa/systems/saturation.h"
+#include "kappa/systems/sources.h"
+#include "kappa/systems/vector_logger.h"
 #include "tests/framework/test_systems.h"
 
 namespace {

@@ -1,4 +1,4 @@
-#include "framework/atomic_file.h"
+#include "kappa/framework/atomic_file.h"
 
 #include <sys/stat.h>
 #include <unistd.h>

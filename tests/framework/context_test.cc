@@ -1,4 +1,4 @@
-#include "framework/context.h"
+#include "kappa/framework/context.h"
 
 #include <cmath>
 #include <cstring>
@@ -11,8 +11,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "framework/leaf_system.h"
-#include "framework/simulator.h"
+#include "kappa/framework/leaf_system.h"
+#include "kappa/framework/simulator.h"
 #include "tests/framework/test_systems.h"
 
 namespace kappa {

@@ -1,4 +1,4 @@
-#include "framework/diagram.h"
+#include "kappa/framework/diagram.h"
 
 #include <unistd.h>
 
@@ -15,8 +15,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "framework/diagram_builder.h"
-#include "framework/simulator.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/simulator.h"
 #include "tests/framework/test_systems.h"
 #include "tests/support/run_command.h"
 

@@ -1,4 +1,4 @@
-#include "framework/integrators.h"
+#include "kappa/framework/integrators.h"
 
 #include <cmath>
 #include <stdexcept>
@@ -6,7 +6,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "framework/simulator.h"
+#include "kappa/framework/simulator.h"
 #include "tests/framework/test_systems.h"
 
 namespace kappa {

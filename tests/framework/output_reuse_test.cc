@@ -8,8 +8,8 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include "framework/diagram_builder.h"
-#include "framework/simulator.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/simulator.h"
 #include "tests/framework/test_systems.h"
 
 namespace kappa {

@@ -1,4 +1,4 @@
-#include "framework/simulator.h"
+#include "kappa/framework/simulator.h"
 
 #include <algorithm>
 #include <cmath>
@@ -12,8 +12,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "framework/diagram_builder.h"
-#include "framework/integrators.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/integrators.h"
 #include "tests/framework/test_systems.h"
 
 namespace kappa {

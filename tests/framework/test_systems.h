@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "framework/leaf_system.h"
+#include "kappa/framework/leaf_system.h"
 
 namespace kappa::test {
 

@@ -1,6 +1,7 @@
 # ctest's install.consumer: installs the build in BUILD_DIR into a fresh prefix under WORK_DIR, then
 # configures, builds and runs tests/install/ against it with the build's compiler and flags (the sanitizer
-# build's consumer is instrumented too). Fails naming the stage that failed.
+# build's consumer is instrumented too), then once more adding -march=native. Fails naming the stage that
+# failed.
 #   cmake -DBUILD_DIR=… -DSOURCE_DIR=… -DWORK_DIR=… -DCXX=… -DCXX_FLAGS=… -DBUILD_TYPE=… -P run.cmake
 file(REMOVE_RECURSE "${WORK_DIR}")
 set(prefix "${WORK_DIR}/prefix")
@@ -18,3 +19,10 @@ stage("configuring the consumer" "${CMAKE_COMMAND}" -S "${SOURCE_DIR}/tests/inst
       "-DCMAKE_BUILD_TYPE=${BUILD_TYPE}")
 stage("building the consumer" "${CMAKE_COMMAND}" --build "${WORK_DIR}/build")
 stage("running the consumer" "${WORK_DIR}/build/consumer")
+# Again with the host's vector extensions (AVX on most machines), which change Eigen's alignment and
+# allocator: the package's Eigen settings keep the program's Eigen the library's (it crashed in ~Simulator).
+stage("configuring the consumer with -march=native" "${CMAKE_COMMAND}" -S "${SOURCE_DIR}/tests/install"
+      -B "${WORK_DIR}/build-native" "-DCMAKE_PREFIX_PATH=${prefix}" "-DCMAKE_CXX_COMPILER=${CXX}"
+      "-DCMAKE_CXX_FLAGS=${CXX_FLAGS} -march=native" "-DCMAKE_BUILD_TYPE=${BUILD_TYPE}")
+stage("building the consumer with -march=native" "${CMAKE_COMMAND}" --build "${WORK_DIR}/build-native")
+stage("running the consumer built with -march=native" "${WORK_DIR}/build-native/consumer")

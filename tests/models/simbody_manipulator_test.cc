@@ -1,4 +1,4 @@
-#include "models/simbody_manipulator.h"
+#include "kappa/models/simbody_manipulator.h"
 
 #include <cmath>
 #include <fstream>
@@ -12,7 +12,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "models/two_link_arm.h"
+#include "kappa/models/two_link_arm.h"
 
 namespace kappa::models {
 namespace {

@@ -1,6 +1,6 @@
-#include "models/urdf_loader.h"
+#include "kappa/models/urdf_loader.h"
 
-#include "models/simbody_manipulator.h"
+#include "kappa/models/simbody_manipulator.h"
 
 #include <cmath>
 #include <cstdio>

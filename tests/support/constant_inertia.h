@@ -8,7 +8,7 @@
 
 #include <Eigen/Dense>
 
-#include "models/manipulator_model.h"
+#include "kappa/models/manipulator_model.h"
 
 namespace kappa::test_support {
 

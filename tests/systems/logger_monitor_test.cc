@@ -16,13 +16,13 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "framework/diagram_builder.h"
-#include "framework/simulator.h"
-#include "systems/norm_monitor.h"
-#include "systems/primitives.h"
-#include "systems/range_monitor.h"
-#include "systems/sources.h"
-#include "systems/vector_logger.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/systems/norm_monitor.h"
+#include "kappa/systems/primitives.h"
+#include "kappa/systems/range_monitor.h"
+#include "kappa/systems/sources.h"
+#include "kappa/systems/vector_logger.h"
 #include "tests/support/vectors.h"
 
 namespace kappa::systems {

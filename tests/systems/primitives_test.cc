@@ -1,4 +1,4 @@
-#include "systems/primitives.h"
+#include "kappa/systems/primitives.h"
 
 #include <cmath>
 #include <limits>
@@ -9,11 +9,11 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "framework/diagram_builder.h"
-#include "framework/integrators.h"
-#include "framework/simulator.h"
-#include "systems/sources.h"
-#include "systems/vector_logger.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/integrators.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/systems/sources.h"
+#include "kappa/systems/vector_logger.h"
 #include "tests/support/vectors.h"
 
 namespace kappa::systems {

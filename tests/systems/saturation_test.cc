@@ -1,4 +1,4 @@
-#include "systems/saturation.h"
+#include "kappa/systems/saturation.h"
 
 #include <algorithm>
 #include <cmath>
@@ -11,10 +11,10 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "framework/diagram_builder.h"
-#include "framework/simulator.h"
-#include "systems/sources.h"
-#include "systems/vector_logger.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/systems/sources.h"
+#include "kappa/systems/vector_logger.h"
 #include "tests/support/vectors.h"
 
 namespace kappa::systems {

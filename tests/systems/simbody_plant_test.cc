@@ -1,4 +1,4 @@
-#include "systems/simbody_plant.h"
+#include "kappa/systems/simbody_plant.h"
 
 #include <cmath>
 #include <random>
@@ -7,12 +7,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "diagrams/paper_loop.h"
-#include "framework/diagram_builder.h"
-#include "framework/simulator.h"
-#include "models/two_link_arm.h"
-#include "systems/range_monitor.h"
-#include "systems/sources.h"
+#include "kappa/diagrams/paper_loop.h"
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/models/two_link_arm.h"
+#include "kappa/systems/range_monitor.h"
+#include "kappa/systems/sources.h"
 
 namespace kappa::systems {
 namespace {
