@@ -666,7 +666,15 @@ UrdfModel::UrdfModel(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) 
 UrdfModel UrdfModel::FromFile(const std::string& path, const Eigen::Vector3d& gravity) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
-    throw std::runtime_error(fmt::format("URDF file '{}': no such file", path));
+    // A relative path is the working directory's: name it (a program run from elsewhere than the folder the
+    // path was written for is the usual cause).
+    std::string where;
+    if (std::filesystem::path(path).is_relative()) {
+      const std::filesystem::path cwd = std::filesystem::current_path(ec);
+      where = ec ? " (a relative path, and the working directory cannot be read)"
+                 : fmt::format(" in the working directory '{}'", cwd.string());
+    }
+    throw std::runtime_error(fmt::format("URDF file '{}': no such file{}", path, where));
   }
   if (!std::filesystem::is_regular_file(path, ec)) {
     throw std::runtime_error(fmt::format("URDF file '{}': not a regular file", path));

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <stdexcept>
@@ -25,6 +26,7 @@ using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using ::testing::Not;
+using ::testing::ThrowsMessage;
 
 const std::string kUrdfDir = KAPPA_URDF_DIR;
 
@@ -207,6 +209,12 @@ TEST(UrdfLoaderTest, MissingFile) {
         }
       },
       std::runtime_error);
+  // A relative path names the working directory it was looked for in (an absolute one need not).
+  const std::string cwd = std::filesystem::current_path().string();
+  EXPECT_THAT([] { UrdfModel::FromFile("models/urdf/kappa_no_such_robot.urdf"); },
+              ThrowsMessage<std::runtime_error>(HasSubstr(
+                  "URDF file 'models/urdf/kappa_no_such_robot.urdf': no such file in the working directory '" + cwd + "'")));
+  EXPECT_THAT([&] { UrdfModel::FromFile(path); }, ThrowsMessage<std::runtime_error>(Not(HasSubstr("working directory"))));
 }
 
 TEST(UrdfLoaderTest, UnreadableFile) {
