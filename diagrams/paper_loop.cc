@@ -190,6 +190,29 @@ std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& s, const Paper
   return simulator;
 }
 
+namespace {
+// For a BLF run that failed without a breach (error control needing a step below min_step, a non-finite
+// value): ", ||r|| = … within … of kappa" when its last accepted step is that close to the barrier, where
+// the term 1/(κ² − rᵀr) grows without bound and steps shrink to nothing; "" otherwise.
+std::string NearTheBarrier(const PaperLoop& loop, const Context& context) {
+  if (loop.controller_kind != ControllerKind::kBlf) return "";
+  const auto& blf = static_cast<const systems::BlfAdaptiveController&>(*loop.controller);
+  try {
+    const Context& c = loop.diagram->GetSubsystemContext(blf, context);
+    loop.diagram->EvalAllOutputs(context);
+    const double norm_r = blf.get_r_output().Eval(c).norm();
+    const double kappa = c.get_numeric_parameter(blf.GetNumericParameterIndex("kappa"))[0];
+    if (!(norm_r > (1 - 1e-3) * kappa && norm_r < kappa)) return "";
+    return fmt::format(
+        " (at the last accepted step, t = {:.9g} s, ||r|| = {:.12g} is within {:.2g} of kappa = {:.9g}: near the "
+        "barrier, whose term 1/(kappa^2 - r^T r) grows without bound)",
+        context.get_time(), norm_r, kappa - norm_r, kappa);
+  } catch (const std::exception&) {
+    return "";  // the outputs at that step cannot be computed: the failure says why
+  }
+}
+}  // namespace
+
 RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<void(double)>& progress,
                        const std::atomic<bool>* stop_requested) {
   RunResult result;
@@ -238,7 +261,7 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
     result.failure = e.what();
     result.barrier_breach = RunResult::Breach{e.time(), e.norm_r()};
   } catch (const std::exception& e) {
-    result.failure = e.what();
+    result.failure = e.what() + NearTheBarrier(loop, context);
   }
   result.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   result.end_time = context.get_time();

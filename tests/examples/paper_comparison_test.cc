@@ -602,6 +602,10 @@ TEST(PaperComparisonOptionsTest, ARunThatFailsShortOfTheBarrierSaysSoInTheRRow) 
   const json blf = json::parse(ReadFile(dir / "report.json"))["controllers"]["blf"];
   EXPECT_TRUE(blf["barrier_breach"].is_null());
   EXPECT_THAT(blf["failure"].get<std::string>(), HasSubstr("below min_step 1e-12 s"));
+  // and why: the last accepted step is within 3e-10 of the barrier.
+  EXPECT_THAT(blf["failure"].get<std::string>(),
+              AllOf(HasSubstr("(at the last accepted step, t = 2.87"), HasSubstr("is within "),
+                    HasSubstr("of kappa = 0.5625: near the barrier, whose term 1/(kappa^2 - r^T r) grows without bound)")));
   EXPECT_NEAR(blf["end_time"].get<double>(), 2.871, 5e-4);
   EXPECT_GT(blf["max_norm_r"].get<double>(), 0.5625 - 1e-9);
   EXPECT_LT(blf["max_norm_r"].get<double>(), 0.5625);
