@@ -318,14 +318,15 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
 
 Scenario ReadScenarioJson(const std::string& text, const std::string& source, bool validate) {
   json j;
+  // nlohmann keeps the last of two equal keys without a word: a scenario naming a field twice is refused,
+  // since which value was meant cannot be told. (The keys read so far also name the field a number too
+  // large for a double was given to.)
+  struct Object {
+    std::string path, last_key;
+    std::set<std::string> keys;
+  };
+  std::vector<Object> objects;
   try {
-    // nlohmann keeps the last of two equal keys without a word: a scenario naming a field twice is refused,
-    // since which value was meant cannot be told.
-    struct Object {
-      std::string path, last_key;
-      std::set<std::string> keys;
-    };
-    std::vector<Object> objects;
     const json::parser_callback_t no_duplicates = [&](int, json::parse_event_t event, json& parsed) {
       switch (event) {
         case json::parse_event_t::object_start:
@@ -349,8 +350,14 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
       return true;
     };
     j = json::parse(text, no_duplicates);
+  } catch (const json::out_of_range& e) {
+    // A number too large for a double ("1e999"), found while reading the value of the innermost key read
+    // (nlohmann says neither where nor which).
+    const std::string field =
+        objects.empty() || objects.back().last_key.empty() ? "" : Reader::Join(objects.back().path, objects.back().last_key) + ": ";
+    throw std::invalid_argument(
+        fmt::format("scenario '{}': {}a number is too large for a double (malformed JSON: {})", source, field, e.what()));
   } catch (const json::exception& e) {
-    // Not only parse_error: a number too large for a double ("1e999") is json::out_of_range.
     throw std::invalid_argument(fmt::format("scenario '{}': malformed JSON: {}", source, e.what()));
   }
   Reader r(source);

@@ -1446,8 +1446,13 @@ std::vector<ThrowRow> ScenarioRows() {
                  ScenarioText(R"({"simulation": {"integrator": 4}})")),
       Throws<IA>("scenario_null_value", {"reference.a1: must be a number, got null"},
                  ScenarioText(R"({"reference": {"a1": null}})")),
-      Throws<IA>("scenario_overflowing_number", {"scenario 'bad.json': malformed JSON", "number overflow", "1e999"},
+      Throws<IA>("scenario_overflowing_number",
+                 {"scenario 'bad.json': constraints.beta1: a number is too large for a double (malformed JSON:",
+                  "number overflow", "1e999"},
                  ScenarioText(R"({"constraints": {"beta1": 1e999}})")),
+      // Inside a matrix, after a section that closed: the innermost key read names it.
+      Throws<IA>("scenario_overflowing_matrix_entry", {"scenario 'bad.json': blf.Gamma: a number is too large for a double"},
+                 ScenarioText(R"({"reference": {"a1": 0.5}, "blf": {"K1": 10, "Gamma": [[1, 0, 0], [0, -1e999, 0], [0, 0, 1]]}})")),
       Throws<IA>("scenario_alpha_above_limit", {"'constraints.alpha' must lie in (0, 0.618034), got 0.7"},
                  ScenarioText(R"({"constraints": {"alpha": 0.7}})")),
       Throws<IA>("scenario_tau_max_zero", {"scenario: 'constraints.tau_max' must be > 0 and finite, got 0"},
@@ -1928,7 +1933,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 354u) << "update the count when adding rows";
+  EXPECT_EQ(count, 355u) << "update the count when adding rows";
 }
 
 }  // namespace
