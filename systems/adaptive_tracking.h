@@ -5,12 +5,16 @@
 // paper's arm (n = 2, m = 3) runs on fixed-size Eigen types; any other size runs on fixed-capacity dynamic
 // types. Neither allocates.
 
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <fmt/format.h>
 
+#include "kappa/framework/context.h"
+#include "kappa/framework/leaf_system.h"
 #include "kappa/models/manipulator_model.h"
 
 namespace kappa::systems::internal {
@@ -26,6 +30,28 @@ inline void RequireSupportedModel(const char* block, const models::ManipulatorMo
                                 std::to_string(kMaxParams) + " parameters; model '" + model->name() + "' has " +
                                 std::to_string(model->num_dofs()) + " and " + std::to_string(model->num_parameters()));
   }
+}
+
+/// Writes θ̂ (the first m entries of `self`'s continuous state) in `context`, `self`'s own context. Throws
+/// std::invalid_argument naming `block`, the system and the values for a context of another system, a θ̂ of
+/// another size or a non-finite entry; the context is then unchanged.
+inline void SetThetaHat(const char* block, const LeafSystem& self, int m, Context& context,
+                        const Eigen::Ref<const Eigen::VectorXd>& theta_hat) {
+  const std::string who = std::string(block) + " '" + self.GetDescription() + "'";
+  if (&context.get_system() != &self) {
+    throw std::invalid_argument(who + ": SetThetaHat was given the context of " + kappa::internal::ContextOwner(self, context) +
+                                "; pass this controller's own (Diagram::GetMutableSubsystemContext)");
+  }
+  if (theta_hat.size() != m) {
+    throw std::invalid_argument(who + ": SetThetaHat needs " + std::to_string(m) + " entries (the model's parameters), got " +
+                                std::to_string(theta_hat.size()));
+  }
+  for (Eigen::Index i = 0; i < m; ++i) {
+    if (!std::isfinite(theta_hat[i])) {
+      throw std::invalid_argument(fmt::format("{}: SetThetaHat: theta_hat[{}] is {}", who, i, theta_hat[i]));
+    }
+  }
+  context.get_mutable_continuous_state().head(m) = theta_hat;
 }
 
 /// Eigen types for n joints and m parameters (Eigen::Dynamic for sizes known only at run time).

@@ -164,6 +164,10 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   DeclareInitializationEvent([this](Context& c) { return CheckInitialBarrier(c); });
 }
 
+void BlfAdaptiveController::SetThetaHat(Context& context, const Eigen::Ref<const Eigen::VectorXd>& theta_hat) const {
+  internal::SetThetaHat(kBlock, *this, m_, context, theta_hat);
+}
+
 EventStatus BlfAdaptiveController::CheckInitialBarrier(const Context& c) const {
   const double alpha = EvalNumericParameter(c, alpha_)[0];
   const double kappa = EvalNumericParameter(c, kappa_)[0];

@@ -72,6 +72,10 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
   theta_hat_ = &DeclareStateOutputPort("theta_hat", 0, m_);
 }
 
+void ClassicalAdaptiveController::SetThetaHat(Context& context, const Eigen::Ref<const Eigen::VectorXd>& theta_hat) const {
+  internal::SetThetaHat(kBlock, *this, m_, context, theta_hat);
+}
+
 void ClassicalAdaptiveController::CalcTau(const Context& c, Eigen::VectorXd* tau) const {
   const double alpha = EvalNumericParameter(c, alpha_)[0];
   const Eigen::Map<const Eigen::MatrixXd> K1(EvalNumericParameter(c, K1_).data(), n_, n_);

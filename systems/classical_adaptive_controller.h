@@ -40,6 +40,12 @@ class ClassicalAdaptiveController final : public LeafSystem {
   const OutputPort<Eigen::VectorXd>& get_e_output() const { return *e_; }
   const OutputPort<Eigen::VectorXd>& get_theta_hat_output() const { return *theta_hat_; }
 
+  /// Sets θ̂ (m entries, the model's unknown parameters; zero by default) in `context`, this controller's
+  /// own (in a diagram, `diagram->GetMutableSubsystemContext(*controller, root)`). Throws
+  /// std::invalid_argument naming the controller for another system's context, another size or a
+  /// non-finite entry, leaving the context as it was.
+  void SetThetaHat(Context& context, const Eigen::Ref<const Eigen::VectorXd>& theta_hat) const;
+
  private:
   void CalcTau(const Context& context, Eigen::VectorXd* tau) const;
   void DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;

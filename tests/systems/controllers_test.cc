@@ -719,5 +719,47 @@ TEST(BlfAdaptiveControllerTest, ANegativeDefiniteTwoJointMassMatrixIsRefused) {
                   AllOf(HasSubstr("system 'blf' failed computing its derivatives"), HasSubstr("M(q) is not positive definite"))));
 }
 
+// SetThetaHat writes θ̂ where the laws read it: v (BLF) and τ (classical) move by W(q, q̇) Δθ̂ (v = W θ̂ + …),
+// and the theta_hat output shows it. A wrong size, a NaN or another system's context is refused, naming the
+// controller, and leaves the context as it was.
+TEST(AdaptiveControllersTest, SetThetaHatWritesTheEstimateTheLawsRead) {
+  const Signals s = TestSignals();
+  const Vec3 theta_hat(0.242, 5.3, 1.1);  // the arm's θ
+  const Vec2 W_theta = PaperArm::W(s.q, s.qdot) * theta_hat;
+  BlfAdaptiveController blf(std::make_shared<models::TwoLinkArm>());
+  blf.set_name("blf");
+  ClassicalAdaptiveController classical(std::make_shared<models::TwoLinkArm>());
+  classical.set_name("classical");
+  auto blf_context = blf.CreateDefaultContext();
+  auto classical_context = classical.CreateDefaultContext();
+  FixBlfInputs(blf, *blf_context, s);
+  const Vec2* values[] = {&s.q, &s.qdot, &s.q_d, &s.qdot_d, &s.qddot_d};
+  for (int i = 0; i < 5; ++i) classical_context->FixInputPortValue(i, *values[i]);
+  const Eigen::VectorXd v0 = blf.get_v_output().Eval(*blf_context);
+  const Eigen::VectorXd tau0 = classical.get_tau_output().Eval(*classical_context);
+
+  blf.SetThetaHat(*blf_context, theta_hat);
+  classical.SetThetaHat(*classical_context, theta_hat);
+  EXPECT_EQ(blf.get_theta_hat_output().Eval(*blf_context), Eigen::VectorXd(theta_hat));
+  EXPECT_EQ(classical.get_theta_hat_output().Eval(*classical_context), Eigen::VectorXd(theta_hat));
+  ExpectNear(blf.get_v_output().Eval(*blf_context) - v0, W_theta, 1e-14, "BLF v(theta_hat) - v(0)");
+  ExpectNear(classical.get_tau_output().Eval(*classical_context) - tau0, W_theta, 1e-14, "classical tau(theta_hat) - tau(0)");
+  // The rest of the BLF state (r1, K_d, K_2) is untouched.
+  EXPECT_EQ(blf_context->get_continuous_state().tail(10), Eigen::VectorXd::Zero(10));
+
+  EXPECT_THAT([&] { blf.SetThetaHat(*blf_context, Vec2(1, 2)); },
+              ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("BlfAdaptiveController 'blf': SetThetaHat needs 3 entries (the model's parameters), got 2")));
+  EXPECT_THAT([&] { classical.SetThetaHat(*classical_context, Vec3(1, std::nan(""), 2)); },
+              ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("ClassicalAdaptiveController 'classical': SetThetaHat: theta_hat[1] is nan")));
+  EXPECT_THAT([&] { blf.SetThetaHat(*classical_context, theta_hat); },
+              ThrowsMessage<std::invalid_argument>(AllOf(
+                  HasSubstr("BlfAdaptiveController 'blf': SetThetaHat was given the context of system 'classical'"),
+                  HasSubstr("GetMutableSubsystemContext"))));
+  EXPECT_EQ(blf_context->get_continuous_state().head(3), theta_hat);
+  EXPECT_EQ(classical_context->get_continuous_state(), theta_hat);
+}
+
 }  // namespace
 }  // namespace kappa::systems
