@@ -130,16 +130,30 @@ TrajectorySource::TrajectorySource(int n, Function function) : n_(n), function_(
   qddot_ = ports[2];
 }
 
+// Inlined into the group's runner, which fills `outputs` up to the group's size (3, as declared) read at run
+// time, GCC 12 thinks outputs[0..2] may be unset. Zeroing the runner's 16 pointers for it would cost every
+// group's evaluation; the warning is silenced here alone.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 void TrajectorySource::CalcOutputs(const Context& context, Eigen::VectorXd* const* outputs) const {
   function_(context.get_time(), *outputs[0], *outputs[1], *outputs[2]);
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
 
-void TrajectorySource::Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
-                                Eigen::Ref<Eigen::VectorXd> qddot) const {
+void TrajectorySource::Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) const {
   if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) {
     throw std::invalid_argument(fmt::format("TrajectorySource '{}': Evaluate needs vectors of size {}", GetDescription(), n_));
   }
   function_(t, q, qdot, qddot);
+  if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) {
+    throw std::invalid_argument(fmt::format(
+        "TrajectorySource '{}': the trajectory function resized its vectors to {}, {} and {} (size {} expected)",
+        GetDescription(), q.size(), qdot.size(), qddot.size(), n_));
+  }
 }
 
 TrajectorySource::Function SinusoidalReference::AsFunction() const {
@@ -158,8 +172,7 @@ TrajectorySource::Function SinusoidalReference::AsFunction() const {
     }
   }
   const SinusoidalReference r = *this;
-  return [r](double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
-             Eigen::Ref<Eigen::VectorXd> qddot) {
+  return [r](double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) {
     if (q.size() != 2 || qdot.size() != 2 || qddot.size() != 2) {
       // A TrajectorySource of another size would have it write past (or short of) its vectors.
       throw std::invalid_argument(fmt::format(

@@ -27,8 +27,10 @@ class ConstantSource final : public LeafSystem {
 /// function is called once per distinct time, so it must depend on t alone. No inputs, no state.
 class FunctionSource final : public LeafSystem {
  public:
-  /// Writes y(t) into y (already of size n).
-  using Function = std::function<void(double t, Eigen::Ref<Eigen::VectorXd> y)>;
+  /// Writes y(t) into y (already of size n). Assigning a vector of another size resizes y, which the output's
+  /// check then refuses, naming the port (through an Eigen::Ref, the longer write went past its end, silently
+  /// in Release); a function taking Eigen::Ref still works, unchecked.
+  using Function = std::function<void(double t, Eigen::VectorXd& y)>;
   /// Throws std::invalid_argument if n < 1 or `function` is empty.
   FunctionSource(int n, Function function);
   const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
@@ -92,17 +94,17 @@ class StepSource final : public LeafSystem {
 /// is called once per distinct time, so it must depend on t alone. No inputs, no state.
 class TrajectorySource final : public LeafSystem {
  public:
-  /// Writes q_d(t), q̇_d(t), q̈_d(t) into the three vectors (already of size n).
-  using Function = std::function<void(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
-                                      Eigen::Ref<Eigen::VectorXd> qddot)>;
+  /// Writes q_d(t), q̇_d(t), q̈_d(t) into the three vectors (already of size n). As FunctionSource's: a
+  /// vector assigned another size is refused, naming the output.
+  using Function = std::function<void(double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot)>;
 
   /// Throws std::invalid_argument if n < 1 or `function` is empty.
   TrajectorySource(int n, Function function);
 
   int size() const { return n_; }
-  /// Evaluates the trajectory at time t (s) outside any diagram (design checks, plots).
-  void Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
-                Eigen::Ref<Eigen::VectorXd> qddot) const;
+  /// Evaluates the trajectory at time t (s) outside any diagram (design checks, plots). Throws
+  /// std::invalid_argument naming the source unless the three vectors have size n, before and after.
+  void Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) const;
 
   const OutputPort<Eigen::VectorXd>& get_q_d_output() const { return *q_; }
   const OutputPort<Eigen::VectorXd>& get_qdot_d_output() const { return *qdot_; }

@@ -106,6 +106,31 @@ TEST(SineSourceTest, RefusesMismatchedOrNonFiniteFields) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("parameter 'frequency' entry 0 must be finite, got inf")));
 }
 
+// A function that assigns a vector of the wrong size resizes it (the functions take Eigen::VectorXd&), and the
+// output's check refuses it, naming the block and the port: through an Eigen::Ref, as they once took, a
+// 3-vector written into a 2-vector went past its end, silently in Release. Evaluate checks the same.
+TEST(FunctionSourceTest, AFunctionThatWritesAnotherSizeIsRefusedNamingTheOutput) {
+  FunctionSource source(2, [](double t, Eigen::VectorXd& y) { y = Eigen::Vector3d(t, t, t); });
+  source.set_name("three_for_two");
+  auto context = source.CreateDefaultContext();
+  EXPECT_THAT([&] { source.get_output_port().Eval(*context); },
+              ThrowsMessage<std::runtime_error>(
+                  HasSubstr("system 'three_for_two' output port 'y' has 3 entries at t = 0, but was declared with 2")));
+  TrajectorySource trajectory(2, [](double, Eigen::VectorXd& q, Eigen::VectorXd& qd, Eigen::VectorXd& qdd) {
+    q = Eigen::Vector3d::Zero();
+    qd.setZero();
+    qdd.setZero();
+  });
+  trajectory.set_name("reference");
+  auto trajectory_context = trajectory.CreateDefaultContext();
+  EXPECT_THAT([&] { trajectory.get_q_d_output().Eval(*trajectory_context); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("system 'reference' output port 'q_d' has 3 entries")));
+  Eigen::VectorXd q(2), qd(2), qdd(2);
+  EXPECT_THAT([&] { trajectory.Evaluate(0.0, q, qd, qdd); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr(
+                  "TrajectorySource 'reference': the trajectory function resized its vectors to 3, 2 and 2 (size 2 expected)")));
+}
+
 TEST(FunctionSourceTest, DrivesAnIntegratorToTheIntegralOfItsFunction) {
   // y = t² into an integrator: x(2) = 8/3, which rk4 integrates exactly.
   DiagramBuilder builder;
