@@ -71,6 +71,7 @@ endforeach()
 target_include_directories(kappa_framework PUBLIC $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>
                                                   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(kappa_framework PUBLIC Eigen3::Eigen fmt::fmt)
+target_compile_features(kappa_framework PUBLIC cxx_std_17)  # for whoever links kappa as well
 include(cmake/eigen_abi.cmake)
 
 # kappa_models: the manipulator-model interface and the analytic arm (no Simbody).

@@ -1,41 +1,17 @@
-# Eigen's ABI follows the compiler flags: with -mavx (or -march=native on a machine that has it) a fixed-size
-# vector is aligned to 32 bytes instead of 16, and a dynamic one is allocated by Eigen's own aligned
-# allocator instead of malloc; under -fsanitize=address too. A program whose flags differ from the library's
-# then frees the library's vectors the other way (a crash in ~Simulator) and lays out its structs
-# otherwise. So the values this build compiles with are probed here and made part of every kappa target's
-# interface: a program built on kappa, installed or in this tree, compiles Eigen as kappa did, whatever
-# its own -m and -fsanitize flags. (With the default flags they are what Eigen picks anyway: nothing changes
-# in kappa's own build.)
-include(CheckCXXSourceCompiles)
-# The results are cached per set of flags: a build folder reconfigured with other flags probes again.
-string(MD5 flags "${CMAKE_CXX_FLAGS}")
-string(SUBSTRING "${flags}" 0 12 flags)
-set(CMAKE_REQUIRED_LIBRARIES Eigen3::Eigen)
-set(CMAKE_REQUIRED_QUIET ON)
-set(KAPPA_EIGEN_MAX_ALIGN_BYTES "")
-foreach(bytes 16 32 64 0)
-  check_cxx_source_compiles("#include <Eigen/Core>
-static_assert(EIGEN_MAX_ALIGN_BYTES == ${bytes}, \"\");
-int main() {}" KAPPA_EIGEN_MAX_ALIGN_BYTES_IS_${bytes}_${flags})
-  if(KAPPA_EIGEN_MAX_ALIGN_BYTES_IS_${bytes}_${flags})
-    set(KAPPA_EIGEN_MAX_ALIGN_BYTES ${bytes})
-    break()
-  endif()
-endforeach()
-if(KAPPA_EIGEN_MAX_ALIGN_BYTES STREQUAL "")
-  message(FATAL_ERROR "kappa: could not tell Eigen's EIGEN_MAX_ALIGN_BYTES under these flags (${CMAKE_CXX_FLAGS})")
-endif()
-check_cxx_source_compiles("#include <Eigen/Core>
-static_assert(EIGEN_MALLOC_ALREADY_ALIGNED == 1, \"\");
-int main() {}" KAPPA_EIGEN_MALLOC_ALREADY_ALIGNED_${flags})
-if(KAPPA_EIGEN_MALLOC_ALREADY_ALIGNED_${flags})
-  set(KAPPA_EIGEN_MALLOC_ALREADY_ALIGNED 1)
-else()
-  set(KAPPA_EIGEN_MALLOC_ALREADY_ALIGNED 0)
-endif()
-unset(CMAKE_REQUIRED_LIBRARIES)
-unset(CMAKE_REQUIRED_QUIET)
-message(STATUS "kappa: Eigen compiled with EIGEN_MAX_ALIGN_BYTES=${KAPPA_EIGEN_MAX_ALIGN_BYTES}, "
-               "EIGEN_MALLOC_ALREADY_ALIGNED=${KAPPA_EIGEN_MALLOC_ALREADY_ALIGNED} (exported to programs built on kappa)")
-target_compile_definitions(kappa_framework PUBLIC EIGEN_MAX_ALIGN_BYTES=${KAPPA_EIGEN_MAX_ALIGN_BYTES}
-                                                  EIGEN_MALLOC_ALREADY_ALIGNED=${KAPPA_EIGEN_MALLOC_ALREADY_ALIGNED})
+# Eigen's ABI follows the compiler's flags: with -mavx (or -march=native on a machine that has it) a
+# fixed-size vector is aligned to 32 bytes instead of 16, and heap blocks come from malloc or from Eigen's
+# own aligned allocator depending on the flags; a program whose flags differ from the library's then frees
+# the library's vectors the other way (a crash in ~Simulator with -march=native) and lays its structs out
+# otherwise. So every kappa target carries one setting, whatever the flags of kappa's build or of the
+# program built on it:
+#  - EIGEN_MAX_ALIGN_BYTES=16: no type is assumed aligned beyond 16 bytes (SSE's, Eigen's default on x86-64
+#    without AVX), so fixed-size types have one layout everywhere;
+#  - EIGEN_MALLOC_ALREADY_ALIGNED=0: every heap block comes from Eigen's own aligned allocator, which
+#    records where its block starts, so either side frees what the other allocated, and a side built for
+#    AVX still gets 32-byte blocks for its own kernels (with 1, plain malloc's 16-byte blocks made an AVX
+#    matrix product fault).
+# kappa/framework/eigen_settings.h refuses a translation unit that sees other values (a program defining
+# its own). With the default flags the code kappa computes is unchanged (the same alignment, the same
+# arithmetic).
+set(KAPPA_EIGEN_DEFINITIONS EIGEN_MAX_ALIGN_BYTES=16 EIGEN_MALLOC_ALREADY_ALIGNED=0)
+target_compile_definitions(kappa_framework PUBLIC ${KAPPA_EIGEN_DEFINITIONS})

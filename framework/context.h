@@ -8,6 +8,8 @@
 
 #include <Eigen/Core>
 
+#include "kappa/framework/eigen_settings.h"
+
 #include "kappa/framework/value.h"
 
 namespace kappa {

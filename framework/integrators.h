@@ -9,6 +9,8 @@
 
 #include <Eigen/Core>
 
+#include "kappa/framework/eigen_settings.h"
+
 namespace kappa {
 
 /// Settings shared by the integrators. Fixed-step methods use `fixed_step`; error-controlled ones the rest.

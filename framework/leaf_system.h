@@ -15,6 +15,7 @@
 #include <emmintrin.h>
 #endif
 
+#include "kappa/framework/eigen_settings.h"
 #include "kappa/framework/event.h"
 #include "kappa/framework/system.h"
 

@@ -6,6 +6,8 @@
 
 #include <Eigen/Core>
 
+#include "kappa/framework/eigen_settings.h"
+
 namespace kappa {
 
 class System;

@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 
 #include "kappa/framework/context.h"
+#include "kappa/framework/eigen_settings.h"
 #include "kappa/framework/event.h"
 #include "kappa/framework/integrators.h"
 #include "kappa/framework/leaf_system.h"

@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include "kappa/framework/context.h"
+#include "kappa/framework/eigen_settings.h"
 #include "kappa/framework/port.h"
 
 namespace kappa {

@@ -4,6 +4,8 @@
 
 #include <Eigen/Dense>
 
+#include "kappa/framework/eigen_settings.h"
+
 namespace kappa::models {
 
 /// An Euler-Lagrange manipulator  M(q) q̈ + h₀(q, q̇) + W(q, q̇) θ = τ  split the way a model-based adaptive

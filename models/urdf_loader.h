@@ -7,6 +7,8 @@
 
 #include <Eigen/Dense>
 
+#include "kappa/framework/eigen_settings.h"
+
 namespace kappa::models {
 
 /// One movable joint of a loaded URDF, i.e. one generalized coordinate.

@@ -1,6 +1,9 @@
 // Built against an installed kappa (find_package(kappa)): the paper's loop composed by hand from the blocks,
 // on the Simbody plant of the installed two_link_arm.urdf, and the same loop as kappa::diagrams builds it.
-// Exits 0 when both run 2 s inside the barrier, track (‖e‖ falls), and end at the same q; 1 otherwise.
+// Exits 0 when both run 2 s inside the barrier, track (‖e‖ at least halves), and end at the same ‖e‖ (to
+// 1e-12); 1 otherwise. It also multiplies two dynamic matrices of its own, as a program's own Eigen code
+// does: built with -march=native, that took Eigen's AVX kernels over blocks that kappa's exported Eigen
+// settings once left 16-byte aligned (a segfault).
 
 #include <cmath>
 #include <cstdio>
@@ -60,6 +63,8 @@ int main() try {
               run.completed ? "completed" : run.failure.c_str(), run.end_time, run.final_norm_e,
               std::abs(run.final_norm_e - e_by_hand),
               run.satisfied_r() ? "yes" : "no");
+  const Eigen::MatrixXd a = Eigen::MatrixXd::Random(200, 200), identity = Eigen::MatrixXd::Identity(200, 200);
+  const Eigen::MatrixXd product = a * identity;
   int failed = 0;
   const auto check = [&](bool ok, const char* what) {
     if (!ok) std::fprintf(stderr, "consumer: FAILED: %s\n", what);
@@ -68,6 +73,7 @@ int main() try {
   check(run.completed && run.satisfied_r(), "the packaged loop completes inside the barrier");
   check(e_by_hand < 0.5 * e0, "the loop by hand tracks: ||e|| at least halves");
   check(std::abs(run.final_norm_e - e_by_hand) < 1e-12, "both loops end at the same ||e|| (to rounding)");
+  check(product == a, "a dynamic matrix product of the program's own (A I = A)");
   return failed;
 } catch (const std::exception& e) {
   std::fprintf(stderr, "consumer: error: %s\n", e.what());
