@@ -469,12 +469,17 @@ void LeafSystem::DoBuildContext(Context& context) const {
 }
 
 void LeafSystem::ThrowBadOutput(const Context& context, int i) const {
-  const auto& y = static_cast<const Value<Eigen::VectorXd>&>(internal::ContextAccess::output_storage(context, i)).get();
+  Eigen::VectorXd& y = VectorStorage(context, i);
   if (y.size() != output_calcs_[i].declared_size) {
-    throw std::runtime_error(fmt::format("system '{}' output port '{}' has {} entries at t = {}, but was declared with {} "
-                                         "(its function must fill the vector it is given, not resize it)",
-                                         GetDescription(), get_output_port(i).get_name(), y.size(), context.get_time(),
-                                         output_calcs_[i].declared_size));
+    const std::string message = fmt::format(
+        "system '{}' output port '{}' has {} entries at t = {}, but was declared with {} (its function must fill the "
+        "vector it is given, not resize it)",
+        GetDescription(), get_output_port(i).get_name(), y.size(), context.get_time(), output_calcs_[i].declared_size);
+    // The storage gets its size back: a caller that goes on after this error hands the function a vector of
+    // the declared size again (the one it was refused at would be written past its end).
+    y.resize(output_calcs_[i].declared_size);
+    y.setZero();
+    throw std::runtime_error(message);
   }
   for (Eigen::Index k = 0; k < y.size(); ++k) {
     if (!std::isfinite(y[k])) {

@@ -110,12 +110,23 @@ TEST(SineSourceTest, RefusesMismatchedOrNonFiniteFields) {
 // output's check refuses it, naming the block and the port: through an Eigen::Ref, as they once took, a
 // 3-vector written into a 2-vector went past its end, silently in Release. Evaluate checks the same.
 TEST(FunctionSourceTest, AFunctionThatWritesAnotherSizeIsRefusedNamingTheOutput) {
-  FunctionSource source(2, [](double t, Eigen::VectorXd& y) { y = Eigen::Vector3d(t, t, t); });
+  FunctionSource source(2, [](double t, Eigen::VectorXd& y) {
+    if (t == 0) {
+      y = Eigen::Vector3d(t, t, t);
+    } else {
+      y[0] = t;
+      y[1] = 2 * t;
+    }
+  });
   source.set_name("three_for_two");
   auto context = source.CreateDefaultContext();
   EXPECT_THAT([&] { source.get_output_port().Eval(*context); },
               ThrowsMessage<std::runtime_error>(
                   HasSubstr("system 'three_for_two' output port 'y' has 3 entries at t = 0, but was declared with 2")));
+  // The refusal gave the output its size back: going on, the function fills 2 entries again (it wrote
+  // into the 3 it had been refused with, past a 1-entry one in the same way).
+  context->SetTime(1.0);
+  EXPECT_EQ(source.get_output_port().Eval(*context), Vec({1.0, 2.0}));
   TrajectorySource trajectory(2, [](double, Eigen::VectorXd& q, Eigen::VectorXd& qd, Eigen::VectorXd& qdd) {
     q = Eigen::Vector3d::Zero();
     qd.setZero();
