@@ -511,8 +511,9 @@ TEST(UrdfLoaderTest, MasslessMovingLinksThatCarryAMassLoad) {
   }
   // Three massless slides in one plane, x, y and a slant along (1, s, 0), carry the body: the slant's
   // motion is undone by −(1, s)/|(1, s)| of x and y, so the null motion's shares are 1 (slant), 1/|(1, s)|
-  // (x) and s/|(1, s)| (y). A joint is named when its share exceeds a tenth of the largest: y at s = 0.3
-  // (share 0.287), not at s = 0.05 (share 0.0499), where it only takes part in the motion a little.
+  // (x) and s/|(1, s)| (y). A joint is named when its share exceeds a tenth of the largest: y at s = 0.12
+  // (share 0.119), not at s = 0.085 (share 0.0847), where it only takes part in the motion a little. (The
+  // two pin the threshold to (0.0847, 0.119).)
   const auto slides = [&](const std::string& slant) {
     return "<robot name=\"slides\"><link name=\"base\"/>" + pin("x", "prismatic", "base", "x_stage", "1 0 0") +
            "<link name=\"x_stage\"/>" + pin("y", "prismatic", "x_stage", "y_stage", "0 1 0") + "<link name=\"y_stage\"/>" +
@@ -527,12 +528,12 @@ TEST(UrdfLoaderTest, MasslessMovingLinksThatCarryAMassLoad) {
     return "accepted";
   };
   // The eigenvector's sign is arbitrary: the shares are matched without it.
-  const std::string three = null_motion_of("1 0.3 0");
-  EXPECT_THAT(three, AllOf(HasSubstr("joints moving together as "), HasSubstr("0.958 'x', "), HasSubstr("0.287 'y', "),
+  const std::string three = null_motion_of("1 0.12 0");
+  EXPECT_THAT(three, AllOf(HasSubstr("joints moving together as "), HasSubstr("0.993 'x', "), HasSubstr("0.119 'y', "),
                            HasSubstr("1 'slant' move no mass")))
       << three;
-  const std::string two = null_motion_of("1 0.05 0");
-  EXPECT_THAT(two, AllOf(HasSubstr("joints moving together as "), HasSubstr("0.999 'x', "), HasSubstr("1 'slant' move no mass"),
+  const std::string two = null_motion_of("1 0.085 0");
+  EXPECT_THAT(two, AllOf(HasSubstr("joints moving together as "), HasSubstr("0.996 'x', "), HasSubstr("1 'slant' move no mass"),
                          Not(HasSubstr("'y'"))))
       << two;
   const std::string dangling = "<robot name=\"dangling\"><link name=\"base\"/>" + pin("yaw", "continuous", "base", "ring", "0 0 1") +

@@ -750,10 +750,11 @@ TEST(AdaptiveControllersTest, SetThetaHatWritesTheEstimateTheLawsRead) {
   EXPECT_THAT([&] { blf.SetThetaHat(*blf_context, Vec2(1, 2)); },
               ThrowsMessage<std::invalid_argument>(
                   HasSubstr("BlfAdaptiveController 'blf': SetThetaHat needs 3 entries (the model's parameters), got 2")));
-  EXPECT_THAT([&] { classical.SetThetaHat(*classical_context, Vec3(1, std::nan(""), 2)); },
+  EXPECT_THAT([&] { classical.SetThetaHat(*classical_context, Vec3(7, std::nan(""), 8)); },
               ThrowsMessage<std::invalid_argument>(
                   HasSubstr("ClassicalAdaptiveController 'classical': SetThetaHat: theta_hat[1] is nan")));
-  EXPECT_THAT([&] { blf.SetThetaHat(*classical_context, theta_hat); },
+  // (Other values than the ones the contexts hold, so that a write before a refusal would show.)
+  EXPECT_THAT([&] { blf.SetThetaHat(*classical_context, Vec3(9, 9, 9)); },
               ThrowsMessage<std::invalid_argument>(AllOf(
                   HasSubstr("BlfAdaptiveController 'blf': SetThetaHat was given the context of system 'classical'"),
                   HasSubstr("GetMutableSubsystemContext"))));
