@@ -13,5 +13,4 @@
 # kappa/framework/eigen_settings.h refuses a translation unit that sees other values (a program defining
 # its own). With the default flags the code kappa computes is unchanged (the same alignment, the same
 # arithmetic).
-set(KAPPA_EIGEN_DEFINITIONS EIGEN_MAX_ALIGN_BYTES=16 EIGEN_MALLOC_ALREADY_ALIGNED=0)
-target_compile_definitions(kappa_framework PUBLIC ${KAPPA_EIGEN_DEFINITIONS})
+target_compile_definitions(kappa_framework PUBLIC EIGEN_MAX_ALIGN_BYTES=16 EIGEN_MALLOC_ALREADY_ALIGNED=0)

@@ -37,14 +37,15 @@ inline void RequireSupportedModel(const char* block, const models::ManipulatorMo
 /// another size or a non-finite entry; the context is then unchanged.
 inline void SetThetaHat(const char* block, const LeafSystem& self, int m, Context& context,
                         const Eigen::Ref<const Eigen::VectorXd>& theta_hat) {
-  const std::string who = std::string(block) + " '" + self.GetDescription() + "'";
+  const std::string who = fmt::format("{} '{}'", block, self.GetDescription());
   if (&context.get_system() != &self) {
-    throw std::invalid_argument(who + ": SetThetaHat was given the context of " + kappa::internal::ContextOwner(self, context) +
-                                "; pass this controller's own (Diagram::GetMutableSubsystemContext)");
+    throw std::invalid_argument(fmt::format(
+        "{}: SetThetaHat was given the context of {}; pass this controller's own (Diagram::GetMutableSubsystemContext)",
+        who, kappa::internal::ContextOwner(self, context)));
   }
   if (theta_hat.size() != m) {
-    throw std::invalid_argument(who + ": SetThetaHat needs " + std::to_string(m) + " entries (the model's parameters), got " +
-                                std::to_string(theta_hat.size()));
+    throw std::invalid_argument(
+        fmt::format("{}: SetThetaHat needs {} entries (the model's parameters), got {}", who, m, theta_hat.size()));
   }
   for (Eigen::Index i = 0; i < m; ++i) {
     if (!std::isfinite(theta_hat[i])) {

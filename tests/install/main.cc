@@ -53,12 +53,10 @@ int main() try {
   const double e0 = e_at();
   simulator.AdvanceTo(t_final);
   const double e_by_hand = e_at();
-  const Eigen::VectorXd q_by_hand = diagram->GetSubsystemContext(*plant, simulator.get_context()).get_continuous_state().head(2);
 
   auto loop = diagrams::BuildPaperLoop(scenario, diagrams::ControllerKind::kBlf);
   const diagrams::RunResult run = diagrams::RunPaperLoop(scenario, loop);
-  std::printf("by hand: ||e(0)|| = %.6f, ||e(%g)|| = %.6f, q = [%.15f, %.15f]\n", e0, t_final, e_by_hand, q_by_hand[0],
-              q_by_hand[1]);
+  std::printf("by hand: ||e(0)|| = %.6f, ||e(%g)|| = %.6f\n", e0, t_final, e_by_hand);
   std::printf("kappa::diagrams: %s, ||e(%g)|| = %.6f (%.1e from the loop by hand), ||r|| < kappa throughout: %s\n",
               run.completed ? "completed" : run.failure.c_str(), run.end_time, run.final_norm_e,
               std::abs(run.final_norm_e - e_by_hand),

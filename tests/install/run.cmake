@@ -13,16 +13,16 @@ function(stage name)
   endif()
 endfunction()
 stage("cmake --install" "${CMAKE_COMMAND}" --install "${BUILD_DIR}" --prefix "${prefix}")
-# Nothing of the source tree may be needed: the consumer sees the prefix alone.
-stage("configuring the consumer" "${CMAKE_COMMAND}" -S "${SOURCE_DIR}/tests/install" -B "${WORK_DIR}/build"
-      "-DCMAKE_PREFIX_PATH=${prefix}" "-DCMAKE_CXX_COMPILER=${CXX}" "-DCMAKE_CXX_FLAGS=${CXX_FLAGS}"
-      "-DCMAKE_BUILD_TYPE=${BUILD_TYPE}")
-stage("building the consumer" "${CMAKE_COMMAND}" --build "${WORK_DIR}/build")
-stage("running the consumer" "${WORK_DIR}/build/consumer")
-# Again with the host's vector extensions (AVX on most machines), which change Eigen's alignment and
-# allocator: the package's Eigen settings keep the program's Eigen the library's (it crashed in ~Simulator).
-stage("configuring the consumer with -march=native" "${CMAKE_COMMAND}" -S "${SOURCE_DIR}/tests/install"
-      -B "${WORK_DIR}/build-native" "-DCMAKE_PREFIX_PATH=${prefix}" "-DCMAKE_CXX_COMPILER=${CXX}"
-      "-DCMAKE_CXX_FLAGS=${CXX_FLAGS} -march=native" "-DCMAKE_BUILD_TYPE=${BUILD_TYPE}")
-stage("building the consumer with -march=native" "${CMAKE_COMMAND}" --build "${WORK_DIR}/build-native")
-stage("running the consumer built with -march=native" "${WORK_DIR}/build-native/consumer")
+# Nothing of the source tree may be needed: the consumer sees the prefix alone. It is built twice: with the
+# build's flags, then adding the host's vector extensions (AVX on most machines), which change Eigen's
+# alignment and allocator: the package's Eigen settings keep the program's Eigen the library's (it crashed in
+# ~Simulator).
+function(consumer folder flags what)
+  stage("configuring the consumer${what}" "${CMAKE_COMMAND}" -S "${SOURCE_DIR}/tests/install" -B "${WORK_DIR}/${folder}"
+        "-DCMAKE_PREFIX_PATH=${prefix}" "-DCMAKE_CXX_COMPILER=${CXX}" "-DCMAKE_CXX_FLAGS=${flags}"
+        "-DCMAKE_BUILD_TYPE=${BUILD_TYPE}")
+  stage("building the consumer${what}" "${CMAKE_COMMAND}" --build "${WORK_DIR}/${folder}")
+  stage("running the consumer${what}" "${WORK_DIR}/${folder}/consumer")
+endfunction()
+consumer(build "${CXX_FLAGS}" "")
+consumer(build-native "${CXX_FLAGS} -march=native" " built with -march=native")
