@@ -13,7 +13,7 @@ option(KAPPA_BUILD_BENCH "Build the benchmarks" ${KAPPA_TOP_LEVEL})
 option(KAPPA_BUILD_EXAMPLES "Build the examples" ${KAPPA_TOP_LEVEL})
 option(KAPPA_INSTALL "Add kappa's install rules (libraries, headers, URDFs, the CMake package)" ${KAPPA_TOP_LEVEL})
 
-# Simbody 3.7's headers do not compile as C++20 with GCC 12 (shared/notes/simbody-urdfdom.md). (These are
+# Simbody 3.7's headers do not compile as C++20 with GCC 12 (docs/simbody.md). (These are
 # this folder's settings: a project that adds kappa keeps its own.)
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -5,7 +5,7 @@
 // Prints, per case, the median over repetitions of the mean time per call, and its ratio to the cheapest
 // raw Simbody sequence measured in this run. Also checks that all cases give the same q̈.
 //
-// Includes Simbody: compile with NDEBUG undefined (shared/notes/simbody-urdfdom.md).
+// Includes Simbody: compile with NDEBUG undefined (docs/simbody.md).
 
 #include <algorithm>
 #include <chrono>

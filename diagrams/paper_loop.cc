@@ -85,7 +85,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     const OutputPortBase* port;
     std::vector<std::string> columns;
   };
-  // The BLF controller's filter and gain states, logged after θ̂ (shared/notes/paper.md: keep K_d and log it).
+  // The BLF controller's filter and gain states, logged after θ̂ (docs/paper.md: keep K_d and log it).
   std::vector<Logged> blf_states;
   if (kind == ControllerKind::kBlf) {
     auto* controller = builder.AddNamedSystem(

@@ -15,7 +15,7 @@ namespace kappa::diagrams {
 /// Which plant block integrates the arm.
 enum class PlantKind { kSimbody, kAnalytic };
 
-/// Everything the paper's comparison depends on (Section IV, shared/notes/paper.md), with the paper's
+/// Everything the paper's comparison depends on (Section IV, docs/paper.md), with the paper's
 /// values as defaults. Initial conditions and the horizon are not in the paper: the defaults
 /// q(0) = [0.2, 1.8] rad, q̇(0) = 0 satisfy Assumption 3 (‖e(0)‖ = 0.28 < κ, ‖ė(0)‖ = 0.5 < δ₂,
 /// ‖r(0)‖ = 0.40 < κ = 0.5625).

@@ -9,7 +9,7 @@
 namespace kappa::models {
 
 /// An Euler-Lagrange manipulator  M(q) q̈ + h₀(q, q̇) + W(q, q̇) θ = τ  split the way a model-based adaptive
-/// controller sees it (shared/notes/paper.md):
+/// controller sees it (docs/paper.md):
 ///  - M(q), the generalized inertia (n×n), is known;
 ///  - h₀(q, q̇), the known generalized forces (Coriolis, gravity, friction the designer trusts), n;
 ///  - W(q, q̇) θ, the forces linear in the unknown parameters θ (m), with W the force regressor (n×m).

@@ -12,7 +12,7 @@
 namespace kappa::models {
 
 /// Rigid-body dynamics of a UrdfModel evaluated by Simbody in ONE SimTK::State owned by this object and
-/// reused by every call (copying a State costs tens of µs; shared/notes/simbody-urdfdom.md).
+/// reused by every call (copying a State costs tens of µs; docs/simbody.md).
 ///
 /// Equations: M(q) q̈ + b(q, q̇) + D q̇ = τ, where b = C(q, q̇) q̇ + G(q) (Coriolis, centrifugal, gyroscopic and
 /// gravity forces) and D = diag(joint dampings). Coordinates follow `model().joints()`; units are SI

@@ -8,7 +8,7 @@ namespace kappa::models {
 ///   M = [[p1 + 2 p3 c2, p2 + p3 c2], [p2 + p3 c2, p2]],  V_m q̇ = p3 w(q, q̇),  F_d = diag(fd1, fd2) q̇,
 ///   w = [−s2 (2 q̇1 q̇2 + q̇2²), s2 q̇1²].
 /// M is known; θ = [p3, fd1, fd2] is unknown, so h₀ = 0 and W = [w, (q̇1, 0)ᵀ, (0, q̇2)ᵀ]
-/// (shared/notes/paper.md). Units: kg·m² for p1..p3, N·m·s for fd1, fd2.
+/// (docs/paper.md). Units: kg·m² for p1..p3, N·m·s for fd1, fd2.
 class TwoLinkArm final : public ManipulatorModel {
  public:
   struct Parameters {

@@ -49,7 +49,7 @@ struct JointLimits {
 /// MobilityLinearDamper per damped joint, and a DiscreteForces element through which callers apply
 /// joint forces.
 ///
-/// Mapping (shared/notes/simbody-urdfdom.md): revolute and continuous joints become Pin mobilizers,
+/// Mapping (docs/simbody.md): revolute and continuous joints become Pin mobilizers,
 /// prismatic joints Slider mobilizers, fixed joints Weld; q = 0 is the URDF's zero configuration and each
 /// body frame is its link frame. The root link is Ground (a fixed base): its `<inertial>`, if any, is
 /// ignored, not even read. A link attached by a fixed joint may omit `<inertial>` or give a mass of 0 with

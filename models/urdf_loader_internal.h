@@ -2,7 +2,7 @@
 
 // Private to the Simbody-compiled sources of kappa_simbody (and their tests and benchmarks): it includes
 // Simbody, so every translation unit that includes it must be compiled with NDEBUG undefined
-// (shared/notes/simbody-urdfdom.md, pitfall 1).
+// (docs/simbody.md, item 1).
 
 #include <string>
 #include <vector>

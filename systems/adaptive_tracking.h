@@ -1,6 +1,6 @@
 #pragma once
 
-// Terms shared by the paper's two adaptive controllers (shared/notes/paper.md): tracking errors, the known
+// Terms shared by the paper's two adaptive controllers (docs/paper.md): tracking errors, the known
 // inertia, the force regressor, and the certainty-equivalence input. Templated on the sizes so that the
 // paper's arm (n = 2, m = 3) runs on fixed-size Eigen types; any other size runs on fixed-capacity dynamic
 // types. Neither allocates.

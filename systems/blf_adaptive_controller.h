@@ -11,7 +11,7 @@
 
 namespace kappa::systems {
 
-/// Gains and bounds of the paper's proposed controller (Section III, shared/notes/paper.md). Empty
+/// Gains and bounds of the paper's proposed controller (Section III, docs/paper.md). Empty
 /// matrices mean the paper's values: K1 = 10 I, Γ = 10 I, Γ_d = 5 I, Γ₂ = 5 I.
 struct BlfGains {
   double alpha = 0.6;      ///< filtered-error gain, 0 < α < (√5 − 1)/2

@@ -734,7 +734,7 @@ int main(int argc, char** argv) {
 
   int exit_code = 0;
   try {
-    // Every check with its value, before simulating (shared/notes/paper.md); report.md has them too.
+    // Every check with its value, before simulating (docs/paper.md); report.md has them too.
     std::cerr << fmt::format("paper_comparison: design: delta1 = {:.6g}, delta2 = {:.6g}, delta = {:.6g}, kappa = {:.6g}\n",
                              design->delta1, design->delta2, design->delta, design->kappa);
     for (const auto& c : design->checks) {

@@ -89,7 +89,7 @@ TEST_F(PaperComparisonTest, ReportHasTheSchemaAndThePapersVerdicts) {
   EXPECT_GE(blf["stats"]["steps"].get<long>(), 4000);
 }
 
-// shared/notes/paper.md: report each design check, with its value, before simulating. Only the failed
+// docs/paper.md: report each design check, with its value, before simulating. Only the failed
 // ones were printed then; the rest waited for report.md.
 TEST_F(PaperComparisonTest, PrintsEveryDesignCheckWithItsValueBeforeSimulating) {
   ASSERT_EQ(run_->exit_code, 0) << run_->output;

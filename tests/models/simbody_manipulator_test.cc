@@ -61,7 +61,7 @@ TEST(SimbodyManipulatorTest, PaperArmShape) {
   EXPECT_EQ(arm.true_parameters(), Eigen::Vector3d(1.0, 5.3, 1.1));
 }
 
-// The URDF's physical parameters reproduce the paper's p1, p2, p3 (shared/notes/simbody-urdfdom.md), so the
+// The URDF's physical parameters reproduce the paper's p1, p2, p3 (docs/simbody.md), so the
 // Simbody model and the closed form must agree to rounding.
 TEST(SimbodyManipulatorTest, PaperArmMatchesTheAnalyticModel) {
   const SimbodyManipulator sim(kUrdfDir + "/two_link_arm.urdf");

@@ -22,7 +22,7 @@ using Mat2 = Eigen::Matrix2d;
 
 constexpr int kSamples = 200;
 
-// The paper's arm written out (Section IV; shared/notes/paper.md), independently of the model.
+// The paper's arm written out (Section IV; docs/paper.md), independently of the model.
 struct Paper {
   double p1 = 3.473, p2 = 0.196, p3 = 0.242, fd1 = 5.3, fd2 = 1.1;
   Mat2 M(const Vec2& q) const {

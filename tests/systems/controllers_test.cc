@@ -40,7 +40,7 @@ using Mat23 = Eigen::Matrix<double, 2, 3>;
 Eigen::VectorXd Flat(const Eigen::MatrixXd& m) { return Eigen::Map<const Eigen::VectorXd>(m.data(), m.size()); }
 
 // ---------------------------------------------------------------------------------------------------------
-// The paper's arm and laws written out from shared/notes/paper.md, independently of systems/ and models/.
+// The paper's arm and laws written out from docs/paper.md, independently of systems/ and models/.
 
 struct PaperArm {
   double p1 = 3.473, p2 = 0.196, p3 = 0.242, fd1 = 5.3, fd2 = 1.1;
