@@ -186,7 +186,12 @@ std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& s, const Paper
   Eigen::VectorXd x0(4);
   x0 << s.q0, s.qdot0;
   diagram.GetMutableSubsystemContext(*loop.plant, context).SetContinuousState(x0);
-  diagram.GetMutableSubsystemContext(*loop.controller, context).get_mutable_continuous_state().head(3) = s.theta_hat0;
+  Context& controller = diagram.GetMutableSubsystemContext(*loop.controller, context);
+  if (loop.controller_kind == ControllerKind::kBlf) {
+    static_cast<const systems::BlfAdaptiveController&>(*loop.controller).SetThetaHat(controller, s.theta_hat0);
+  } else {
+    static_cast<const systems::ClassicalAdaptiveController&>(*loop.controller).SetThetaHat(controller, s.theta_hat0);
+  }
   return simulator;
 }
 

@@ -169,6 +169,34 @@ TEST(PaperLoopTest, TheAdaptiveStateIsLoggedAsTheControllerHoldsIt) {
   EXPECT_EQ(c.final_theta_hat[2], c.rows.back()[Column(c, "theta_hat_3")]);
 }
 
+// initial.theta_hat is each controller's θ̂(0), and only that: the first logged row holds it, the rest of the
+// BLF controller's state starts at zero, and θ̂(0) = θ (the arm's true parameters) gives another run than 0.
+TEST(PaperLoopTest, TheScenariosInitialEstimateIsEachControllersThetaHatAtTheStart) {
+  Scenario s = Short(0.05);
+  s.log_period = 0.01;
+  s.theta_hat0 = Eigen::Vector3d(0.242, 5.3, 1.1);
+  for (const ControllerKind kind : {ControllerKind::kBlf, ControllerKind::kClassical}) {
+    SCOPED_TRACE(ToString(kind));
+    auto loop = BuildPaperLoop(s, kind);
+    auto simulator = MakePaperLoopSimulator(s, loop);
+    const auto x = loop.diagram->GetSubsystemContext(*loop.controller, simulator->get_context()).get_continuous_state();
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(x[k], s.theta_hat0[k]) << k;
+    for (Eigen::Index k = 3; k < x.size(); ++k) EXPECT_EQ(x[k], 0.0) << k;
+    const RunResult run = RunPaperLoop(s, loop);
+    ASSERT_TRUE(run.completed) << run.failure;
+    ASSERT_EQ(run.rows.front()[0], 0.0);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_EQ(run.rows.front()[Column(run, fmt::format("theta_hat_{}", k + 1))], s.theta_hat0[k]) << k;
+    }
+    Scenario from_zero = s;
+    from_zero.theta_hat0.setZero();
+    auto other = BuildPaperLoop(from_zero, kind);
+    const RunResult zero = RunPaperLoop(from_zero, other);
+    ASSERT_TRUE(zero.completed) << zero.failure;
+    EXPECT_GT((run.final_theta_hat - zero.final_theta_hat).norm(), 1.0);
+  }
+}
+
 TEST(PaperLoopTest, ProgressReportsDoNotChangeTheSteps) {
   // 1.0007 s at 1 ms: 1000 full steps and one of 0.7 ms. Progress reports used to split the run into 20
   // AdvanceTo calls, cutting a step short at each boundary off the grid (1020 steps).
