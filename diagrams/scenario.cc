@@ -1,6 +1,7 @@
 #include "kappa/diagrams/scenario.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -200,6 +201,18 @@ std::string Scenario::ResolvedUrdf() const {
   if (!urdf_base_dir.empty() && fs::is_regular_file(next_to_scenario, ec)) return next_to_scenario.lexically_normal().string();
   const fs::path here = fs::current_path(ec);
   if (!here.empty() && fs::is_regular_file(here / path, ec)) return (here / path).lexically_normal().string();
+  // An installed kappa's URDFs: the source tree below may be gone, or another version's.
+  const char* installed = std::getenv(kUrdfDirVariable);
+  std::string installed_place;
+  if (installed != nullptr && *installed != '\0') {
+    const fs::path bundled_name = path.lexically_normal().lexically_relative("models/urdf");
+    const bool is_bundled = !bundled_name.empty() && *bundled_name.begin() != "..";
+    const fs::path candidate = (fs::path(installed) / (is_bundled ? bundled_name : path)).lexically_normal();
+    if (fs::is_regular_file(candidate, ec)) return candidate.string();
+    installed_place = fmt::format(", in {} ('{}')", kUrdfDirVariable, candidate.string());
+  } else {
+    installed_place = fmt::format(" ({} is not set)", kUrdfDirVariable);
+  }
   const fs::path bundled = (fs::path(KAPPA_SOURCE_DIR) / path).lexically_normal();
   if (fs::is_regular_file(bundled, ec)) return bundled.string();
   // It fell back to the source tree unchecked: the plant then failed on '<source>/myarm.urdf', a path the
@@ -207,9 +220,9 @@ std::string Scenario::ResolvedUrdf() const {
   const std::string scenario_dir =
       urdf_base_dir.empty() ? std::string() : fmt::format("next to the scenario file ('{}'), ", urdf_base_dir);
   throw std::invalid_argument(fmt::format(
-      "scenario: 'plant.urdf' = '{}' was not found: looked {}in the working directory ('{}') and in kappa's source "
-      "tree ('{}'); a scenario file's relative plant.urdf is looked for next to that file first",
-      urdf, scenario_dir, here.string(), fs::path(KAPPA_SOURCE_DIR).lexically_normal().string()));
+      "scenario: 'plant.urdf' = '{}' was not found: looked {}in the working directory ('{}'){} and in kappa's "
+      "source tree ('{}'); a scenario file's relative plant.urdf is looked for next to that file first",
+      urdf, scenario_dir, here.string(), installed_place, fs::path(KAPPA_SOURCE_DIR).lexically_normal().string()));
 }
 
 namespace {

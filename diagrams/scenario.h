@@ -69,10 +69,14 @@ struct Scenario {
   systems::BlfGains blf_gains() const;
   systems::ClassicalGains classical_gains() const;
   /// The URDF path, absolute. A relative one is looked for in urdf_base_dir (if set), in the working
-  /// directory, then in the source tree (where the bundled arms are); throws std::invalid_argument naming
-  /// 'plant.urdf' and the places if it is in none. (ReadScenarioFile has already made one found next to the
-  /// scenario file absolute.)
+  /// directory, in the folder the environment variable KAPPA_URDF_DIR names (an installed kappa's
+  /// share/kappa/urdf: a path under models/urdf/, as the bundled arms are named, is looked for there by the
+  /// rest of it, so the default scenario finds the installed two_link_arm.urdf), then in the source tree
+  /// (where the bundled arms are); throws std::invalid_argument naming 'plant.urdf' and the places if it is
+  /// in none. (ReadScenarioFile has already made one found next to the scenario file absolute.)
   std::string ResolvedUrdf() const;
+  /// "KAPPA_URDF_DIR", the environment variable ResolvedUrdf reads.
+  static constexpr const char* kUrdfDirVariable = "KAPPA_URDF_DIR";
 };
 
 /// The scenario as JSON, every field present (the schema ReadScenarioJson reads).

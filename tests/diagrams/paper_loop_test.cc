@@ -274,6 +274,59 @@ TEST(ScenarioTest, RelativeUrdfIsFoundNextToTheScenarioFile) {
   fs::remove_all(dir);
 }
 
+// An installed kappa's URDFs (KAPPA_URDF_DIR, share/kappa/urdf): after the working directory, before the
+// source tree, with the bundled arms' names (models/urdf/...) looked for there by their file name.
+TEST(ScenarioTest, TheInstalledUrdfFolderIsLookedInBeforeTheSourceTree) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / fmt::format("kappa_urdf_dir_{}", ::getpid());
+  fs::create_directories(dir / "installed");
+  fs::create_directories(dir / "work" / "models" / "urdf");
+  for (const char* name : {"two_link_arm.urdf", "mine.urdf"}) {
+    fs::copy_file(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf", dir / "installed" / name,
+                  fs::copy_options::overwrite_existing);
+  }
+  // The variable and the working directory are restored however the test ends.
+  struct Restore {
+    fs::path cwd = fs::current_path();
+    ~Restore() {
+      ::unsetenv(Scenario::kUrdfDirVariable);
+      fs::current_path(cwd);
+    }
+  } restore;
+  fs::current_path(dir / "work");
+  const auto resolved = [](const std::string& urdf) {
+    Scenario s;
+    s.urdf = urdf;
+    return s.ResolvedUrdf();
+  };
+  const std::string source_arm = (fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf").string();
+  ASSERT_EQ(::unsetenv(Scenario::kUrdfDirVariable), 0);
+  EXPECT_EQ(Scenario{}.ResolvedUrdf(), source_arm);
+  EXPECT_THAT([&] { resolved("mine.urdf"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("('" + (dir / "work").string() +
+                                                             "') (KAPPA_URDF_DIR is not set) and in kappa's source tree")));
+
+  ASSERT_EQ(::setenv(Scenario::kUrdfDirVariable, (dir / "installed").c_str(), 1), 0);
+  // The default scenario's arm, and one of the user's, from the installed folder.
+  EXPECT_EQ(Scenario{}.ResolvedUrdf(), (dir / "installed" / "two_link_arm.urdf").string());
+  EXPECT_EQ(resolved("mine.urdf"), (dir / "installed" / "mine.urdf").string());
+  EXPECT_EQ(resolved("./models/urdf/mine.urdf"), (dir / "installed" / "mine.urdf").string());
+  // A bundled name the installed folder lacks falls through to the source tree; a name in neither names both.
+  EXPECT_EQ(resolved("models/urdf/spatial_arm.urdf"), (fs::path(KAPPA_SOURCE_DIR) / "models/urdf/spatial_arm.urdf").string());
+  EXPECT_THAT([&] { resolved("models/urdf/absent.urdf"); },
+              ThrowsMessage<std::invalid_argument>(AllOf(
+                  HasSubstr("in KAPPA_URDF_DIR ('" + (dir / "installed" / "absent.urdf").string() + "')"),
+                  HasSubstr("kappa's source tree"))));
+  // The working directory comes first.
+  fs::copy_file(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf", dir / "work" / "models" / "urdf" / "two_link_arm.urdf");
+  EXPECT_EQ(Scenario{}.ResolvedUrdf(), (dir / "work" / "models" / "urdf" / "two_link_arm.urdf").string());
+  // An empty variable is as if unset.
+  ASSERT_EQ(::setenv(Scenario::kUrdfDirVariable, "", 1), 0);
+  EXPECT_THAT([&] { resolved("mine.urdf"); }, ThrowsMessage<std::invalid_argument>(HasSubstr("(KAPPA_URDF_DIR is not set)")));
+  fs::current_path(restore.cwd);
+  fs::remove_all(dir);
+}
+
 TEST(ScenarioTest, DtIsCheckedAgainstTheHorizonForFixedStepIntegratorsOnly) {
   Scenario s = Short(5e-4);
   EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("'simulation.dt' (0.001) exceeds")));

@@ -7,6 +7,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <memory>
 #include <string>
 
@@ -72,6 +74,11 @@ int main() try {
   check(e_by_hand < 0.5 * e0, "the loop by hand tracks: ||e|| at least halves");
   check(std::abs(run.final_norm_e - e_by_hand) < 1e-12, "both loops end at the same ||e|| (to rounding)");
   check(product == a, "a dynamic matrix product of the program's own (A I = A)");
+  // With KAPPA_URDF_DIR naming the installed URDFs, the default scenario's arm is the installed one (the
+  // source tree it was built from is not looked in first).
+  ::setenv(diagrams::Scenario::kUrdfDirVariable, KAPPA_URDF_DIR, 1);
+  check(std::filesystem::equivalent(diagrams::Scenario{}.ResolvedUrdf(), urdf),
+        "KAPPA_URDF_DIR finds the installed two_link_arm.urdf for the default scenario");
   return failed;
 } catch (const std::exception& e) {
   std::fprintf(stderr, "consumer: error: %s\n", e.what());
