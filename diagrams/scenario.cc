@@ -174,9 +174,7 @@ IntegratorConfig Scenario::integrator_config() const {
 bool Scenario::error_controlled() const { return MakeIntegrator(integrator)->is_error_controlled(); }
 
 systems::BlfGains Scenario::blf_gains() const {
-  systems::BlfGains gains;
-  gains.alpha = design.alpha;
-  gains.kappa = design.kappa();
+  systems::BlfGains gains = systems::BlfGains::ForDesign(design);
   gains.K1 = blf_K1;
   gains.Gamma = blf_Gamma;
   gains.Gamma_d = blf_Gamma_d;

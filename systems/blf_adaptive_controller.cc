@@ -22,6 +22,21 @@ bool IsPaperSize(int n, int m) { return n == 2 && m == 3; }
 
 double BlfAlphaUpperLimit() { return (std::sqrt(5.0) - 1.0) / 2.0; }
 
+BlfGains BlfGains::ForDesign(const ConstraintDesign& design) {
+  design.Validate("", "BlfGains::ForDesign");
+  if (!(design.delta() > 0)) {
+    throw std::invalid_argument(fmt::format(
+        "BlfGains::ForDesign: the design's bounds leave no barrier: delta = min(beta1 - alpha1, beta2 - alpha2) = {} "
+        "(beta1 = {}, alpha1 = {}, beta2 = {}, alpha2 = {}); the reference's bounds alpha1, alpha2 must lie below "
+        "beta1, beta2",
+        design.delta(), design.beta1, design.alpha1, design.beta2, design.alpha2));
+  }
+  BlfGains gains;
+  gains.alpha = design.alpha;
+  gains.kappa = design.kappa();
+  return gains;
+}
+
 void RequireSpdMatrix(const char* block, const char* name, const Eigen::MatrixXd& value, int rows) {
   if (value.rows() != rows || value.cols() != rows) {
     throw std::invalid_argument(fmt::format("{}: parameter '{}' must be {}x{}, got {}x{}", block, name, rows, rows,

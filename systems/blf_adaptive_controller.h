@@ -8,6 +8,7 @@
 
 #include "kappa/framework/leaf_system.h"
 #include "kappa/models/manipulator_model.h"
+#include "kappa/systems/design_check.h"
 
 namespace kappa::systems {
 
@@ -20,6 +21,12 @@ struct BlfGains {
   Eigen::MatrixXd Gamma;   ///< m×m, symmetric positive definite
   Eigen::MatrixXd Gamma_d; ///< n×n, symmetric positive definite
   Eigen::MatrixXd Gamma_2; ///< n×n, symmetric positive definite
+
+  /// The gains of `design`: its α and the κ = α δ /(1 + α) its bounds give (a κ set by hand and not
+  /// updated after a change of β₁, β₂, α₁ or α₂ is a barrier the design does not have), with the paper's
+  /// matrices. Throws std::invalid_argument naming the field of a design that ConstraintDesign::Validate
+  /// refuses, or one whose δ = min(β₁ − α₁, β₂ − α₂) is not positive.
+  static BlfGains ForDesign(const ConstraintDesign& design);
 };
 
 /// What BlfAdaptiveController throws when rᵀr reaches κ² during a simulation. The values are those of the

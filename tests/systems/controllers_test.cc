@@ -166,6 +166,34 @@ TEST(BlfAdaptiveControllerTest, PortsStateAndParameters) {
   EXPECT_EQ(context->get_continuous_state(), Eigen::VectorXd::Zero(13));
 }
 
+// κ from the design's bounds: the paper's (κ = 0.6 · 1.5 / 1.6), one with a tighter β₁ (δ₁ = 1 < δ₂ = 1.5:
+// κ = 0.6 / 1.6 = 0.375), and the refusals, each naming the field.
+TEST(BlfAdaptiveControllerTest, GainsForADesignCarryItsAlphaAndKappa) {
+  const BlfGains paper = BlfGains::ForDesign(ConstraintDesign{});
+  EXPECT_EQ(paper.alpha, 0.6);
+  EXPECT_NEAR(paper.kappa, 0.5625, 1e-15);  // 0.6 · 1.5 / 1.6 rounds 1 ulp below
+  EXPECT_EQ(paper.K1.size(), 0);  // the paper's matrices, filled in by the controller
+  ConstraintDesign tight;
+  tight.beta1 = 3.0;
+  const BlfGains gains = BlfGains::ForDesign(tight);
+  EXPECT_NEAR(gains.kappa, 0.375, 1e-15);
+  BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>(), gains);
+  auto context = c.CreateDefaultContext();
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("kappa"))[0], gains.kappa);
+  EXPECT_EQ(context->get_numeric_parameter(c.GetNumericParameterIndex("alpha"))[0], 0.6);
+
+  ConstraintDesign no_room;
+  no_room.alpha2 = 2.1;  // = beta2: δ₂ = 0
+  EXPECT_THAT([&] { BlfGains::ForDesign(no_room); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("BlfGains::ForDesign"), HasSubstr("delta"),
+                                                         HasSubstr("alpha2 = 2.1"), HasSubstr("beta2 = 2.1"))));
+  ConstraintDesign nan;
+  nan.beta1 = std::nan("");
+  EXPECT_THAT([&] { BlfGains::ForDesign(nan); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("BlfGains::ForDesign"), HasSubstr("'beta1'"),
+                                                         HasSubstr("nan"))));
+}
+
 TEST(BlfAdaptiveControllerTest, DeclaredFeedthrough) {
   BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>());
   enum { q, qdot, q_d, qdot_d, qddot_d, tau };
