@@ -98,7 +98,7 @@ class Context {
   int num_numeric_parameters() const { return static_cast<int>(parameters_.size()); }
   const Eigen::VectorXd& get_numeric_parameter(int i) const {
     if (static_cast<unsigned>(i) >= parameters_.size()) ThrowNoParameter(i);
-    return parameters_[i];
+    return parameters_[static_cast<std::size_t>(i)];
   }
   /// Sets numeric parameter `i`; throws std::invalid_argument naming the parameter if the size differs or
   /// a value is not finite, and whatever the system's own validation throws.
@@ -118,13 +118,13 @@ class Context {
   /// system for an index it does not have (as do output_storage and subcontext).
   const AbstractValue* input_value(int i) const {
     if (static_cast<std::size_t>(i) >= inputs_.size()) ThrowNoIndex("input ports", i, inputs_.size());
-    return inputs_[i];
+    return inputs_[static_cast<std::size_t>(i)];
   }
 
   /// Storage of output port `i` of a leaf system (computed by the system, not by callers).
   AbstractValue& output_storage(int i) {
     if (static_cast<std::size_t>(i) >= outputs_.size()) ThrowNoIndex("output ports", i, outputs_.size());
-    return *outputs_[i];
+    return *outputs_[static_cast<std::size_t>(i)];
   }
   const AbstractValue& output_storage(int i) const { return const_cast<Context&>(*this).output_storage(i); }
   int num_outputs() const { return static_cast<int>(outputs_.size()); }
@@ -133,7 +133,7 @@ class Context {
   int num_subcontexts() const { return static_cast<int>(children_.size()); }
   Context& subcontext(int i) {
     if (static_cast<std::size_t>(i) >= children_.size()) ThrowNoIndex("subcontexts", i, children_.size());
-    return *children_[i];
+    return *children_[static_cast<std::size_t>(i)];
   }
   const Context& subcontext(int i) const { return const_cast<Context&>(*this).subcontext(i); }
 
@@ -231,12 +231,12 @@ namespace internal {
 /// Unchecked reads for the framework's own sweeps, whose indices come from the system's declarations (the
 /// public accessors check theirs).
 struct ContextAccess {
-  static const AbstractValue* input_value(const Context& c, int i) { return c.inputs_[i]; }
+  static const AbstractValue* input_value(const Context& c, int i) { return c.inputs_[static_cast<std::size_t>(i)]; }
   /// Where input `i` reads its value (LeafSystem::CheckOutputsReadOnlyTheirDependencies swaps in a copy).
-  static const AbstractValue*& input_source(Context& c, int i) { return c.inputs_[i]; }
-  static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[i]; }
-  static Context::OutputStamp& output_stamp(const Context& c, int i) { return c.output_stamps_[i]; }
-  static const Eigen::VectorXd& numeric_parameter(const Context& c, int i) { return c.parameters_[i]; }
+  static const AbstractValue*& input_source(Context& c, int i) { return c.inputs_[static_cast<std::size_t>(i)]; }
+  static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[static_cast<std::size_t>(i)]; }
+  static Context::OutputStamp& output_stamp(const Context& c, int i) { return c.output_stamps_[static_cast<std::size_t>(i)]; }
+  static const Eigen::VectorXd& numeric_parameter(const Context& c, int i) { return c.parameters_[static_cast<std::size_t>(i)]; }
   /// The simulator marks the events it runs at a segment's start (see Context::is_segment_start).
   static void set_segment_start(Context& root, bool start) { root.root_->segment_start_ = start; }
   static const Context& root(const Context& c) { return *c.root_; }

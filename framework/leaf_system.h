@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <functional>
@@ -60,12 +61,12 @@ class LeafSystem : public System {
   /// a group.
   bool IsOutputIndependentOfContinuousState(int i) const {
     get_output_port(i);
-    return output_calcs_[GetOutputGroupLeader(i)].independent_of_state;
+    return output_calcs_[static_cast<std::size_t>(GetOutputGroupLeader(i))].independent_of_state;
   }
 
  private:
   struct OutputCalc;
-  OutputRunner Runner(int i) const { return output_calcs_[i].independent_of_state ? &RunReused : output_calcs_[i].run; }
+  OutputRunner Runner(int i) const { return output_calcs_[static_cast<std::size_t>(i)].independent_of_state ? &RunReused : output_calcs_[static_cast<std::size_t>(i)].run; }
   // The runners, one per kind of output (OutputCalc::run), each computing output i into its storage in the
   // context and checking it.
   static void RunReused(const LeafSystem& self, const Context& context, int i) {
@@ -78,7 +79,7 @@ class LeafSystem : public System {
     std::memcpy(&time_bits, &t, sizeof time_bits);
     if (stamp.version == version && stamp.time_bits == time_bits) return;
     stamp.version = ~0ul;
-    self.output_calcs_[i].run(self, context, i);
+    self.output_calcs_[static_cast<std::size_t>(i)].run(self, context, i);
     stamp.version = version;
     stamp.time_bits = time_bits;
   }
@@ -87,7 +88,7 @@ class LeafSystem : public System {
   }
   // A vector output's check: its declared size (its function may have resized it) and finite entries.
   void CheckVectorOutputValue(const Context& context, int i, const Eigen::VectorXd& y) const {
-    if (y.size() != output_calcs_[i].declared_size || !AllFinite(y.data(), y.size())) ThrowBadOutput(context, i);
+    if (y.size() != output_calcs_[static_cast<std::size_t>(i)].declared_size || !AllFinite(y.data(), y.size())) ThrowBadOutput(context, i);
   }
   template <class S>
   static void RunMember(const LeafSystem& self, const Context& context, int i) {
@@ -123,7 +124,7 @@ class LeafSystem : public System {
   template <class Calc>
   static void RunGroupWith(const LeafSystem& self, const Context& context, int first, const Calc& calc) {
     Eigen::VectorXd* outputs[kMaxOutputGroupSize];
-    const int size = self.output_calcs_[first].size;
+    const int size = self.output_calcs_[static_cast<std::size_t>(first)].size;
     for (int k = 0; k < size; ++k) outputs[k] = &VectorStorage(context, first + k);
     calc(outputs);
     for (int k = 0; k < size; ++k) self.CheckVectorOutputValue(context, first + k, *outputs[k]);
@@ -158,7 +159,7 @@ class LeafSystem : public System {
   /// `i` itself. A diagram's sweep computes only these.
   int GetOutputGroupLeader(int i) const {
     get_output_port(i);
-    return output_calcs_[i].kind == OutputCalc::Kind::kGroupMember ? output_calcs_[i].first : i;
+    return output_calcs_[static_cast<std::size_t>(i)].kind == OutputCalc::Kind::kGroupMember ? output_calcs_[static_cast<std::size_t>(i)].first : i;
   }
   /// True when every entry is finite. On the bits: a double is NaN or ±Inf exactly when its 11 exponent
   /// bits are all ones. With SSE2 (every x86-64), two entries at a time: the exponent bits, kept by a mask,

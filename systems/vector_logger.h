@@ -36,7 +36,7 @@ struct VectorLog {
   /// Sample k as a vector; throws std::out_of_range for k outside [0, num_samples()).
   Eigen::Map<const Eigen::VectorXd> sample(int k) const {
     if (k < 0 || k >= num_samples()) ThrowNoSample(k);
-    return {values.data() + static_cast<size_t>(k) * size, size};
+    return {values.data() + static_cast<size_t>(k) * static_cast<size_t>(size), size};
   }
   [[noreturn]] void ThrowNoSample(int k) const;
 };

@@ -77,3 +77,31 @@ if(KAPPA_INSTALL)
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
   set_tests_properties(install.consumer PROPERTIES TIMEOUT 600 COST 50)
 endif()
+
+# Strict warnings as errors on kappa's public headers as a user's code sees them: each header compiled on its
+# own (it includes what it uses), and a user's block (headers/user_block.cc) instantiating the templates, then
+# run. A project adding kappa with add_subdirectory sees the headers without -isystem, so their warnings
+# are the project's.
+option(KAPPA_HEADER_CHECKS "compile each public header alone, and a user's block, with strict warnings as errors" ON)
+if(KAPPA_HEADER_CHECKS)
+  set(KAPPA_STRICT_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion -Wold-style-cast
+      -Wnon-virtual-dtor -Woverloaded-virtual -Werror)
+  file(GLOB kappa_public_headers RELATIVE ${PROJECT_SOURCE_DIR} CONFIGURE_DEPENDS
+       ${PROJECT_SOURCE_DIR}/framework/*.h ${PROJECT_SOURCE_DIR}/models/*.h ${PROJECT_SOURCE_DIR}/systems/*.h
+       ${PROJECT_SOURCE_DIR}/diagrams/*.h)
+  list(FILTER kappa_public_headers EXCLUDE REGEX "_internal\\.h$")  # includes Simbody, not installed
+  set(header_sources)
+  foreach(header IN LISTS kappa_public_headers)
+    string(REPLACE "/" "__" flat "${header}")
+    set(source "${CMAKE_CURRENT_BINARY_DIR}/header_check/${flat}.cc")
+    file(CONFIGURE OUTPUT "${source}" CONTENT "#include \"kappa/${header}\"\n")
+    list(APPEND header_sources "${source}")
+  endforeach()
+  add_library(kappa_header_check OBJECT ${header_sources})
+  target_link_libraries(kappa_header_check PRIVATE kappa_diagrams kappa_simbody)
+  target_compile_options(kappa_header_check PRIVATE ${KAPPA_STRICT_WARNINGS})
+  add_executable(user_block headers/user_block.cc)
+  target_link_libraries(user_block PRIVATE kappa_systems)
+  target_compile_options(user_block PRIVATE ${KAPPA_STRICT_WARNINGS})
+  add_test(NAME headers.user_block COMMAND user_block)
+endif()
