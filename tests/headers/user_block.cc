@@ -108,6 +108,12 @@ int main() try {
     const double t = samples.times[static_cast<std::size_t>(k)];
     check(std::abs(samples.sample(k)[1] - 4 * t) < 1e-12, "y1 = 4 t at each sample");
   }
+  // The block alone, as docs/blocks.md tests one: a context of its own, an input fixed, a state set.
+  Accumulator alone;
+  auto own = alone.CreateDefaultContext();
+  own->FixInputPortValue(alone.u().get_index(), Eigen::Vector2d(1, 2));
+  own->SetContinuousState(Eigen::Vector2d(0.5, 0.25));
+  check(alone.y().Eval(*own) == Eigen::Vector2d(1.0, 0.5), "y = gain x on a context of the block's own");
   std::printf("user_block: x(1) = (%.15g, %.15g), %d samples\n", x[0], x[1], samples.num_samples());
   return failed;
 } catch (const std::exception& e) {
