@@ -414,6 +414,31 @@ void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
         "dependencies (or std::nullopt for all inputs)",
         GetDescription(), get_output_port(i).get_name(), read->get_name(), declared.empty() ? "none" : declared));
   }
+  // An output declared independent of the continuous state is reused while the time and the rest are
+  // unchanged: one that reads the state anyway was reused at a stale value, silently (x = e^-t integrated
+  // by rk4 at h = 0.1 drifted 5.6e-4 off, 1700 times rk4's own error). The same trial, with the state changed.
+  const Eigen::Index n = context.num_continuous_states();
+  if (n == 0) return;
+  const Eigen::VectorXd state = context.get_continuous_state();
+  for (int i = 0; i < num_output_ports(); ++i) {
+    const OutputCalc& calc = output_calcs_[static_cast<std::size_t>(i)];
+    if (!calc.independent_of_state || calc.kind == OutputCalc::Kind::kGroupMember) continue;
+    bool same = true;
+    if (compute(i, calc)) {
+      const std::vector<Eigen::VectorXd> reference = values(i, calc);
+      context.get_mutable_continuous_state() = (-2.0 * state.array() - 1.0).matrix();
+      same = compute(i, calc) && values(i, calc) == reference;
+      context.get_mutable_continuous_state() = state;
+    }
+    context.Invalidate();
+    if (same) continue;
+    throw std::logic_error(fmt::format(
+        "system '{}': output '{}' changes with the continuous state, but was declared independent of it "
+        "(DeclareOutputIndependentOfContinuousState): it would be reused at a stale value, silently, across "
+        "integrator stages at one time. Drop the declaration, or compute the output from time, parameters and "
+        "discrete state alone",
+        GetDescription(), get_output_port(i).get_name()));
+  }
 }
 
 std::vector<int> LeafSystem::GetDirectFeedthroughInputs(int output) const {

@@ -246,8 +246,10 @@ class LeafSystem : public System {
   /// the output and the input if the output comes out otherwise or throws: it reads an input it did not
   /// declare, and in a diagram such a read gets a value from before the evaluation (the sweep need not have
   /// computed its source yet), with no error. Not seen: reads made only in other states, reads that the
-  /// change does not show in the output, and typed (abstract) inputs. The simulator runs it at Initialize;
-  /// the outputs it computed are left out of date.
+  /// change does not show in the output, and typed (abstract) inputs. Likewise each output declared
+  /// independent of the continuous state (DeclareOutputIndependentOfContinuousState) is computed once more
+  /// with this leaf's continuous state changed (−2x − 1, then restored), and refused naming it if it comes out
+  /// otherwise or throws. The simulator runs it at Initialize; the outputs it computed are left out of date.
   void CheckOutputsReadOnlyTheirDependencies(Context& context) const;
   /// Checks a candidate value of numeric parameter `i`; throws std::invalid_argument naming it, and
   /// std::out_of_range naming the system for a parameter that does not exist.

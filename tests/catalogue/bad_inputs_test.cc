@@ -104,6 +104,18 @@ class ReadsUndeclared final : public LeafSystem {
   }
 };
 
+/// Output "x" declared independent of the continuous state, which it reads.
+class StateReadingSource final : public LeafSystem {
+ public:
+  StateReadingSource() {
+    DeclareContinuousState(Eigen::VectorXd::Ones(1));
+    const auto& x = DeclareVectorOutputPort(
+        "x", 1, [](const Context& c, Eigen::VectorXd* y) { *y = c.get_continuous_state(); }, std::vector<int>{});
+    DeclareOutputIndependentOfContinuousState(x);
+  }
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> xdot) const override { xdot.setZero(); }
+};
+
 /// Abstract output "label" carrying a std::string.
 class Labeler final : public LeafSystem {
  public:
@@ -682,6 +694,13 @@ std::vector<ThrowRow> FrameworkRows() {
                    b.Connect(source->get_output_port(0), reader->get_input_port(0));
                    auto diagram = b.Build();
                    Simulator(*diagram).Initialize();
+                 }),
+      Throws<LE>("simulator_independent_output_reads_state",
+                 {"system 'source': output 'x' changes with the continuous state, but was declared independent of it"},
+                 [] {
+                   DiagramBuilder b;
+                   b.AddNamedSystem("source", std::make_unique<StateReadingSource>());
+                   Simulator(*b.Build()).Initialize();
                  }),
       Throws<IA>("simulator_null_integrator", {"the integrator is null"}, [] {
         Decay a(1.0);
@@ -1933,7 +1952,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 355u) << "update the count when adding rows";
+  EXPECT_EQ(count, 356u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -178,3 +178,81 @@ TEST(OutputReuseTest, HandlersOfLeavesWithoutOutputsLeaveTheOutputsCurrent) {
 
 }  // namespace
 }  // namespace kappa
+
+namespace kappa {
+namespace {
+
+// ẋ = −y with y = x, y declared independent of the continuous state although it reads it: reused across
+// rk4's stages at one time, it integrated e^{−t} 5.6e-4 off (a user's review), and is now refused at
+// Initialize, naming the block and the port. The same block without the declaration runs.
+class Decay final : public LeafSystem {
+ public:
+  explicit Decay(bool declared_independent) {
+    DeclareContinuousState(Eigen::VectorXd::Ones(1));
+    const auto& y = DeclareVectorOutputPort<&Decay::CalcY>("y", 1, std::vector<int>{});
+    if (declared_independent) DeclareOutputIndependentOfContinuousState(y);
+  }
+
+ private:
+  void CalcY(const Context& c, Eigen::VectorXd* y) const { *y = c.get_continuous_state(); }
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const override {
+    xdot = -c.get_continuous_state();
+  }
+};
+
+TEST(OutputReuseTest, AnOutputDeclaredIndependentOfTheStateThatReadsItIsRefused) {
+  DiagramBuilder b;
+  b.AddNamedSystem("decay", std::make_unique<Decay>(true));
+  const auto diagram = b.Build();
+  Simulator sim(*diagram);
+  try {
+    sim.Initialize();
+    FAIL() << "not refused";
+  } catch (const std::logic_error& e) {
+    EXPECT_NE(std::string(e.what()).find("system 'decay': output 'y' changes with the continuous state, but was "
+                                         "declared independent of it"),
+              std::string::npos)
+        << e.what();
+  }
+  // The state the trial changed is restored: x(0) = 1 as declared.
+  EXPECT_EQ(diagram->GetSubsystemContext(diagram->GetSubsystemByName("decay"), sim.get_context()).get_continuous_state()[0],
+            1.0);
+
+  DiagramBuilder plain;
+  plain.AddNamedSystem("decay", std::make_unique<Decay>(false));
+  const auto ok = plain.Build();
+  auto run = RunRk4(*ok, 0.1, 1.0);
+  EXPECT_NEAR(run->get_context().get_continuous_state()[0], std::exp(-1.0), 1e-6);
+}
+
+// A block with continuous state of its own whose declared output reads only time passes the trial: the
+// state it integrates is its own business.
+class TimedIntegrator final : public LeafSystem {
+ public:
+  TimedIntegrator() {
+    DeclareContinuousState(Eigen::VectorXd::Zero(1));
+    y_ = &DeclareVectorOutputPort<&TimedIntegrator::CalcY>("y", 1, std::vector<int>{});
+    DeclareOutputIndependentOfContinuousState(*y_);
+  }
+  const OutputPort<Eigen::VectorXd>& y() const { return *y_; }
+
+ private:
+  void CalcY(const Context& c, Eigen::VectorXd* y) const { (*y)[0] = std::sin(c.get_time()); }
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> xdot) const override {
+    xdot[0] = std::cos(c.get_time());
+  }
+  const OutputPort<Eigen::VectorXd>* y_ = nullptr;
+};
+
+TEST(OutputReuseTest, AStatefulBlocksOutputOfTimeAlonePassesTheTrial) {
+  DiagramBuilder b;
+  const auto* block = b.AddNamedSystem("timed", std::make_unique<TimedIntegrator>());
+  const auto diagram = b.Build();
+  auto sim = RunRk4(*diagram, 0.1, 1.0);
+  const Context& c = diagram->GetSubsystemContext(*block, sim->get_context());
+  EXPECT_NEAR(c.get_continuous_state()[0], std::sin(1.0), 1e-6);  // ∫ cos = sin
+  EXPECT_EQ(block->y().Eval(c)[0], std::sin(1.0));
+}
+
+}  // namespace
+}  // namespace kappa
