@@ -746,6 +746,7 @@ void Simulator::RunStepEndEvents(double t) {
   if (step_end_ == StepEnd::kPerStep) {
     RunPerStepEvents(&step_next_handler_);
     step_end_ = StepEnd::kMonitor;
+    if (dependency_check_every_step_) CheckDependenciesAt(t);
   }
   if (step_end_ == StepEnd::kMonitor) {
     if (!monitor_) {
@@ -756,6 +757,16 @@ void Simulator::RunStepEndEvents(double t) {
     const EventStatus status = monitor_(*context_);
     step_end_ = StepEnd::kDone;  // it returned: not again, even if its status makes HandleStatus throw
     HandleStatus(status, -1);
+  }
+}
+
+void Simulator::CheckDependenciesAt(double t) {
+  EvalAllOutputs();  // every input current, as at Initialize
+  const auto& leaf_contexts = context_->leaf_contexts();
+  try {
+    for (size_t l = 0; l < leaves_.size(); ++l) leaves_[l]->CheckOutputsReadOnlyTheirDependencies(*leaf_contexts[l]);
+  } catch (const std::logic_error& e) {
+    throw std::logic_error(fmt::format("at t = {}: {}", t, e.what()));
   }
 }
 

@@ -112,6 +112,13 @@ class Simulator {
   /// Mid-run (after Initialize), takes effect from the current time on; turned off (or on) between a witness
   /// handler's throw and the call that resumes, the handlers of that crossing left to run do not.
   void set_witness_localization(bool enabled);
+  /// Runs the check Initialize runs on every leaf (LeafSystem::CheckOutputsReadOnlyTheirDependencies) after
+  /// every step as well, before the monitor: an output that reads an input it did not declare only in some
+  /// states (past some time, above some value), which the check at the initial state cannot see, is then
+  /// refused at the first step that reaches them, with std::logic_error "at t = …: " and the check's
+  /// message. For debugging a block: it evaluates every checked output a few times more per step. Results
+  /// are unchanged (the trials restore what they change). Off by default.
+  void set_dependency_check_every_step(bool enabled) { dependency_check_every_step_ = enabled; }
 
   /// Called with the root context after every step, once its events have run (progress reports, checks of
   /// the whole diagram); not at Initialize or at a segment's start (see AdvanceTo). A ReachedTermination status stops the run with system kMonitorName; a Failed one
@@ -157,6 +164,8 @@ class Simulator {
  private:
   /// Runs the events of a step's end from the phase step_end_ says, to the end (see StepEnd).
   void RunStepEndEvents(double t);
+  // The dependency check of Initialize, after a step at time t (set_dependency_check_every_step).
+  void CheckDependenciesAt(double t);
   /// LocateWitnessCrossing(locate_from_), then no crossing pending; returns the crossing's time, where the
   /// context and t_reached_ now stand.
   double LocatePendingCrossing();
@@ -222,6 +231,7 @@ class Simulator {
   std::unique_ptr<RungeKuttaIntegrator> integrator_;
   double witness_tolerance_ = 1e-10;
   bool locate_witnesses_ = true;
+  bool dependency_check_every_step_ = false;
   bool initialized_ = false;
   std::vector<const LeafSystem*> leaves_;
   std::vector<PeriodicEvent> periodic_;

@@ -197,6 +197,28 @@ TEST(PaperLoopTest, TheScenariosInitialEstimateIsEachControllersThetaHatAtTheSta
   }
 }
 
+// The dependency check after every step (a debugging aid) changes no result: the BLF loop, whose
+// controller keeps tracking terms in a cache entry and whose v is checked against its τ input each step,
+// ends on the same bits, with rk4 and with dopri5 (which carries a derivative between steps).
+TEST(PaperLoopTest, TheDependencyCheckAfterEveryStepChangesNoResult) {
+  for (const char* integrator : {"rk4", "dopri5"}) {
+    SCOPED_TRACE(integrator);
+    Scenario s = Short(0.5);
+    s.integrator = integrator;
+    const auto run = [&](bool every_step) {
+      auto loop = BuildPaperLoop(s, ControllerKind::kBlf);
+      auto simulator = MakePaperLoopSimulator(s, loop);
+      simulator->set_dependency_check_every_step(every_step);
+      simulator->AdvanceTo(s.t_final);
+      return std::make_pair(Eigen::VectorXd(simulator->get_context().get_continuous_state()),
+                            simulator->get_statistics().derivative_evaluations);
+    };
+    const auto plain = run(false), checked = run(true);
+    EXPECT_EQ(plain.first, checked.first);
+    EXPECT_GT(plain.second, 0);
+  }
+}
+
 TEST(PaperLoopTest, ProgressReportsDoNotChangeTheSteps) {
   // 1.0007 s at 1 ms: 1000 full steps and one of 0.7 ms. Progress reports used to split the run into 20
   // AdvanceTo calls, cutting a step short at each boundary off the grid (1020 steps).

@@ -1639,6 +1639,46 @@ TEST(SimulatorTest, AnOutputReadingAnInputItDidNotDeclareIsRefused) {
   }
 }
 
+// The check sees the initial state only: a block that reads its undeclared input only past t = 0.5 runs
+// silently wrong (∫ t dt over [0.5, 1] came out 0, not 0.375: a new user's review). With the check after
+// every step, the first step past 0.5 is refused, naming the block, the input and the time.
+class LateReader final : public LeafSystem {
+ public:
+  LateReader() {
+    u_ = &DeclareVectorInputPort("u", 1);
+    DeclareVectorOutputPort<&LateReader::CalcY>("y", 1, std::vector<int>{});
+  }
+
+ private:
+  void CalcY(const Context& c, Eigen::VectorXd* y) const { (*y)[0] = c.get_time() > 0.5 ? EvalInput(c, *u_)[0] : 0.0; }
+  const InputPort<Eigen::VectorXd>* u_ = nullptr;
+};
+
+TEST(SimulatorTest, TheDependencyCheckAfterEveryStepFindsAReadMadeOnlyLater) {
+  for (const bool every_step : {false, true}) {
+    SCOPED_TRACE(every_step);
+    DiagramBuilder builder;
+    auto* clock = builder.AddNamedSystem("clock", std::make_unique<test::Clock>());
+    auto* late = builder.AddNamedSystem("late", std::make_unique<LateReader>());
+    auto* integral = builder.AddNamedSystem("integral", std::make_unique<test::Accumulate>(1));
+    builder.Connect(clock->get_output_port(0), late->get_input_port(0));
+    builder.Connect(late->get_output_port(0), integral->get_input_port(0));
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    simulator.set_dependency_check_every_step(every_step);
+    if (!every_step) {
+      simulator.AdvanceTo(1.0);  // not seen: the documented limit of the check at Initialize
+      EXPECT_GT(std::abs(simulator.get_context().get_continuous_state()[0] - 0.375), 0.1);
+      continue;
+    }
+    EXPECT_THAT([&] { simulator.AdvanceTo(1.0); },
+                ThrowsMessage<std::logic_error>(
+                    AllOf(HasSubstr("at t = 0.501: system 'late': output 'y' reads input 'u', which it was declared "
+                                    "not to depend on"))));
+    EXPECT_EQ(simulator.get_context().get_time(), 0.501);
+  }
+}
+
 // `Simulator sim(*MakeDiagram())` left the simulator a destroyed diagram (a user review; ASan's
 // use-after-free at Initialize). Handed the diagram, the simulator keeps it.
 TEST(SimulatorTest, ASimulatorHandedItsSystemKeepsIt) {
