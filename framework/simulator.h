@@ -116,8 +116,9 @@ class Simulator {
   /// every step as well, before the monitor: an output that reads an input it did not declare only in some
   /// states (past some time, above some value), which the check at the initial state cannot see, is then
   /// refused at the first step that reaches them, with std::logic_error "at t = …: " and the check's
-  /// message. For debugging a block: it evaluates every checked output a few times more per step. Results
-  /// are unchanged (the trials restore what they change). Off by default.
+  /// message. For debugging a block: it evaluates every checked output a few times more per step, and
+  /// allocates (AdvanceTo does not otherwise). Results are unchanged (the trials restore what they change).
+  /// Off by default.
   void set_dependency_check_every_step(bool enabled) { dependency_check_every_step_ = enabled; }
 
   /// Called with the root context after every step, once its events have run (progress reports, checks of
