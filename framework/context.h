@@ -214,6 +214,7 @@ class Context {
   std::vector<std::unique_ptr<AbstractValue>> fixed_inputs_;
   std::vector<std::unique_ptr<AbstractValue>> owned_outputs_;
   std::vector<AbstractValue*> outputs_;  // a leaf's own storage, or a diagram's exported leaf outputs
+  std::vector<Eigen::VectorXd*> vector_outputs_;  // leaf: each output's vector in outputs_ (null for a typed one)
   mutable std::vector<OutputStamp> output_stamps_;  // leaf: per output port
   std::vector<std::unique_ptr<Context>> children_;
   std::vector<Context*> leaves_;  // root only
@@ -235,6 +236,10 @@ struct ContextAccess {
   /// Where input `i` reads its value (LeafSystem::CheckOutputsReadOnlyTheirDependencies swaps in a copy).
   static const AbstractValue*& input_source(Context& c, int i) { return c.inputs_[static_cast<std::size_t>(i)]; }
   static AbstractValue& output_storage(const Context& c, int i) { return *c.outputs_[static_cast<std::size_t>(i)]; }
+  /// A leaf's output vectors from output `first` on, one pointer per output (an output group's, in order).
+  static Eigen::VectorXd* const* vector_outputs(const Context& c, int first) {
+    return c.vector_outputs_.data() + first;
+  }
   static Context::OutputStamp& output_stamp(const Context& c, int i) { return c.output_stamps_[static_cast<std::size_t>(i)]; }
   static const Eigen::VectorXd& numeric_parameter(const Context& c, int i) { return c.parameters_[static_cast<std::size_t>(i)]; }
   /// The simulator marks the events it runs at a segment's start (see Context::is_segment_start).

@@ -417,27 +417,66 @@ void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
   // An output declared independent of the continuous state is reused while the time and the rest are
   // unchanged: one that reads the state anyway was reused at a stale value, silently (x = e^-t integrated
   // by rk4 at h = 0.1 drifted 5.6e-4 off, 1700 times rk4's own error). The same trial, with the state changed.
+  // Typed (abstract) outputs are not compared: their values need not be comparable.
   const Eigen::Index n = context.num_continuous_states();
   if (n == 0) return;
   const Eigen::VectorXd state = context.get_continuous_state();
   for (int i = 0; i < num_output_ports(); ++i) {
     const OutputCalc& calc = output_calcs_[static_cast<std::size_t>(i)];
-    if (!calc.independent_of_state || calc.kind == OutputCalc::Kind::kGroupMember) continue;
-    bool same = true;
-    if (compute(i, calc)) {
-      const std::vector<Eigen::VectorXd> reference = values(i, calc);
+    if (!calc.independent_of_state || calc.kind == OutputCalc::Kind::kGroupMember ||
+        calc.kind == OutputCalc::Kind::kAbstract) {
+      continue;
+    }
+    // Failing as it is, the output is left to the evaluations, which say why.
+    if (!compute(i, calc)) {
+      context.Invalidate();
+      continue;
+    }
+    const std::vector<Eigen::VectorXd> reference = values(i, calc);
+    // Once more at the same context: an output that differs then reads something else that changes (a
+    // counter, a clock), which reuse would hide just the same, and the state is not to blame.
+    const bool repeatable = compute(i, calc) && values(i, calc) == reference;
+    std::string thrown;  // what the output threw at the changed state
+    int changed = -1;    // the first port of the group that came out otherwise there
+    if (repeatable) {
       context.get_mutable_continuous_state() = (-2.0 * state.array() - 1.0).matrix();
-      same = compute(i, calc) && values(i, calc) == reference;
+      context.Invalidate();
+      try {
+        calc.run(*this, context, i);
+        const std::vector<Eigen::VectorXd> after = values(i, calc);
+        for (std::size_t k = 0; k < after.size() && changed < 0; ++k) {
+          if (after[k] != reference[k]) changed = i + static_cast<int>(k);
+        }
+      } catch (const std::exception& e) {
+        thrown = e.what();
+      } catch (...) {
+        thrown = "an exception of unknown type";
+      }
       context.get_mutable_continuous_state() = state;
     }
     context.Invalidate();
-    if (same) continue;
-    throw std::logic_error(fmt::format(
-        "system '{}': output '{}' changes with the continuous state, but was declared independent of it "
-        "(DeclareOutputIndependentOfContinuousState): it would be reused at a stale value, silently, across "
-        "integrator stages at one time. Drop the declaration, or compute the output from time, parameters and "
-        "discrete state alone",
-        GetDescription(), get_output_port(i).get_name()));
+    const std::string declared = fmt::format(
+        "system '{}': output '{}' was declared independent of the continuous state "
+        "(DeclareOutputIndependentOfContinuousState), and is reused while the time, parameters and discrete and "
+        "abstract state are unchanged",
+        GetDescription(), get_output_port(i).get_name());
+    if (!repeatable) {
+      throw std::logic_error(declared + ", but two computations at one context differ: it reads something else "
+                                        "that changes (a counter, a clock, a file), which reuse hides");
+    }
+    if (!thrown.empty()) {
+      throw std::logic_error(
+          fmt::format("{}, but it throws when its system's continuous state changes ({}): it reads that state. Drop "
+                      "the declaration, or compute the output from time, parameters and discrete state alone",
+                      declared, thrown));
+    }
+    if (changed >= 0) {
+      throw std::logic_error(fmt::format(
+          "{}, but {} changes with the continuous state: it would be reused at a stale value, silently, across "
+          "integrator stages at one time. Drop the declaration, or compute the output from time, parameters and "
+          "discrete state alone",
+          declared, changed == i ? "it" : fmt::format("output '{}' of its group", get_output_port(changed).get_name())));
+    }
   }
 }
 
@@ -486,10 +525,13 @@ void LeafSystem::DoBuildContext(Context& context) const {
   context.fixed_inputs_.resize(num_input_ports());
   context.owned_outputs_.clear();
   context.outputs_.clear();
+  context.vector_outputs_.clear();
   context.output_stamps_.assign(output_models_.size(), Context::OutputStamp{});
   for (const auto& model : output_models_) {
     context.owned_outputs_.push_back(model->Clone());
     context.outputs_.push_back(context.owned_outputs_.back().get());
+    auto* vector = dynamic_cast<Value<Eigen::VectorXd>*>(context.outputs_.back());
+    context.vector_outputs_.push_back(vector != nullptr ? &vector->get_mutable() : nullptr);
   }
 }
 

@@ -123,9 +123,11 @@ class LeafSystem : public System {
   // checked (the group's records are consecutive).
   template <class Calc>
   static void RunGroupWith(const LeafSystem& self, const Context& context, int first, const Calc& calc) {
-    Eigen::VectorXd* outputs[kMaxOutputGroupSize];
+    // The context's own list of its outputs' vectors, from `first` on: nothing to fill per call (a local
+    // array filled up to the size read at run time was, to GCC 12, unset where a group's function read
+    // outputs[1]: a -Wmaybe-uninitialized warning in a user's own block).
+    Eigen::VectorXd* const* outputs = internal::ContextAccess::vector_outputs(context, first);
     const int size = self.output_calcs_[static_cast<std::size_t>(first)].size;
-    for (int k = 0; k < size; ++k) outputs[k] = &VectorStorage(context, first + k);
     calc(outputs);
     for (int k = 0; k < size; ++k) self.CheckVectorOutputValue(context, first + k, *outputs[k]);
   }

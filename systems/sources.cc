@@ -130,19 +130,9 @@ TrajectorySource::TrajectorySource(int n, Function function) : n_(n), function_(
   qddot_ = ports[2];
 }
 
-// Inlined into the group's runner, which fills `outputs` up to the group's size (3, as declared) read at run
-// time, GCC 12 thinks outputs[0..2] may be unset. Zeroing the runner's 16 pointers for it would cost every
-// group's evaluation; the warning is silenced here alone.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
 void TrajectorySource::CalcOutputs(const Context& context, Eigen::VectorXd* const* outputs) const {
   function_(context.get_time(), *outputs[0], *outputs[1], *outputs[2]);
 }
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic pop
-#endif
 
 void TrajectorySource::Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) const {
   if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) {

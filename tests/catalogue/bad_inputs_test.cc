@@ -696,7 +696,8 @@ std::vector<ThrowRow> FrameworkRows() {
                    Simulator(*diagram).Initialize();
                  }),
       Throws<LE>("simulator_independent_output_reads_state",
-                 {"system 'source': output 'x' changes with the continuous state, but was declared independent of it"},
+                 {"system 'source': output 'x' was declared independent of the continuous state",
+                  "but it changes with the continuous state"},
                  [] {
                    DiagramBuilder b;
                    b.AddNamedSystem("source", std::make_unique<StateReadingSource>());

@@ -4,6 +4,9 @@
 #include <cmath>
 #include <memory>
 #include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -209,10 +212,11 @@ TEST(OutputReuseTest, AnOutputDeclaredIndependentOfTheStateThatReadsItIsRefused)
     sim.Initialize();
     FAIL() << "not refused";
   } catch (const std::logic_error& e) {
-    EXPECT_NE(std::string(e.what()).find("system 'decay': output 'y' changes with the continuous state, but was "
-                                         "declared independent of it"),
+    EXPECT_NE(std::string(e.what()).find("system 'decay': output 'y' was declared independent of the continuous "
+                                         "state"),
               std::string::npos)
         << e.what();
+    EXPECT_NE(std::string(e.what()).find("but it changes with the continuous state"), std::string::npos) << e.what();
   }
   // The state the trial changed is restored: x(0) = 1 as declared.
   EXPECT_EQ(diagram->GetSubsystemContext(diagram->GetSubsystemByName("decay"), sim.get_context()).get_continuous_state()[0],
@@ -223,6 +227,63 @@ TEST(OutputReuseTest, AnOutputDeclaredIndependentOfTheStateThatReadsItIsRefused)
   const auto ok = plain.Build();
   auto run = RunRk4(*ok, 0.1, 1.0);
   EXPECT_NEAR(run->get_context().get_continuous_state()[0], std::exp(-1.0), 1e-6);
+}
+
+// The trial's other verdicts: a group whose second member reads the state is refused naming that member;
+// an output that throws at the changed state is refused with what it threw; one that differs between two
+// computations at one context (a counter) is refused as such, not blamed on the state.
+class IndependentVariants final : public LeafSystem {
+ public:
+  enum class Kind { kGroupMemberReadsState, kThrowsAtOtherStates, kCounter };
+  explicit IndependentVariants(Kind kind) : kind_(kind) {
+    DeclareContinuousState(Eigen::VectorXd::Ones(1));
+    if (kind == Kind::kGroupMemberReadsState) {
+      const auto ports = DeclareVectorOutputGroup<&IndependentVariants::CalcGroup>({{"a", 1}, {"b", 1}},
+                                                                                   std::vector<int>{});
+      DeclareOutputIndependentOfContinuousState(*ports[0]);
+    } else {
+      const auto& y = DeclareVectorOutputPort<&IndependentVariants::CalcY>("y", 1, std::vector<int>{});
+      DeclareOutputIndependentOfContinuousState(y);
+    }
+  }
+
+ private:
+  void CalcGroup(const Context& c, Eigen::VectorXd* const* out) const {
+    (*out[0])[0] = c.get_time();
+    (*out[1])[0] = c.get_continuous_state()[0];
+  }
+  void CalcY(const Context& c, Eigen::VectorXd* y) const {
+    if (kind_ == Kind::kThrowsAtOtherStates && c.get_continuous_state()[0] != 1.0) {
+      throw std::domain_error("IndependentVariants: x left 1");
+    }
+    (*y)[0] = kind_ == Kind::kCounter ? static_cast<double>(++calls_) : c.get_time();
+  }
+  void DoCalcTimeDerivatives(const Context&, Eigen::Ref<Eigen::VectorXd> xdot) const override { xdot.setZero(); }
+  Kind kind_;
+  mutable int calls_ = 0;
+};
+
+TEST(OutputReuseTest, TheStateTrialNamesTheMemberTheExceptionOrTheCounter) {
+  using Kind = IndependentVariants::Kind;
+  const std::vector<std::pair<Kind, std::vector<std::string>>> cases{
+      {Kind::kGroupMemberReadsState, {"output 'a' was declared independent", "but output 'b' of its group changes"}},
+      {Kind::kThrowsAtOtherStates, {"output 'y' was declared independent",
+                                    "but it throws when its system's continuous state changes (", "x left 1"}},
+      {Kind::kCounter, {"output 'y' was declared independent", "but two computations at one context differ"}}};
+  for (const auto& [kind, expected] : cases) {
+    SCOPED_TRACE(static_cast<int>(kind));
+    DiagramBuilder b;
+    b.AddNamedSystem("block", std::make_unique<IndependentVariants>(kind));
+    const auto diagram = b.Build();
+    Simulator sim(*diagram);
+    try {
+      sim.Initialize();
+      ADD_FAILURE() << "not refused";
+    } catch (const std::logic_error& e) {
+      for (const auto& part : expected) EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("system 'block'"), std::string::npos) << e.what();
+    }
+  }
 }
 
 // A block with continuous state of its own whose declared output reads only time passes the trial: the
