@@ -203,21 +203,33 @@ class Decay final : public LeafSystem {
   }
 };
 
-TEST(OutputReuseTest, AnOutputDeclaredIndependentOfTheStateThatReadsItIsRefused) {
+// What Initialize of `system` alone in a diagram threw as std::logic_error ("" if nothing); the diagram and
+// its simulator are left in *diagram and *sim for the caller to inspect.
+std::string InitializeRefusal(std::unique_ptr<LeafSystem> system, std::unique_ptr<Diagram>* diagram,
+                              std::unique_ptr<Simulator>* sim) {
   DiagramBuilder b;
-  b.AddNamedSystem("decay", std::make_unique<Decay>(true));
-  const auto diagram = b.Build();
-  Simulator sim(*diagram);
+  b.AddSystem(std::move(system));
+  *diagram = b.Build();
+  *sim = std::make_unique<Simulator>(**diagram);
   try {
-    sim.Initialize();
-    FAIL() << "not refused";
+    (*sim)->Initialize();
   } catch (const std::logic_error& e) {
-    EXPECT_NE(std::string(e.what()).find("system 'decay': output 'y' was declared independent of the continuous "
-                                         "state"),
-              std::string::npos)
-        << e.what();
-    EXPECT_NE(std::string(e.what()).find("but it changes with the continuous state"), std::string::npos) << e.what();
+    return e.what();
   }
+  return "";
+}
+
+TEST(OutputReuseTest, AnOutputDeclaredIndependentOfTheStateThatReadsItIsRefused) {
+  std::unique_ptr<Diagram> diagram;
+  std::unique_ptr<Simulator> simulator;
+  auto decay = std::make_unique<Decay>(true);
+  decay->set_name("decay");
+  const std::string refusal = InitializeRefusal(std::move(decay), &diagram, &simulator);
+  EXPECT_NE(refusal.find("system 'decay': output 'y' was declared independent of the continuous state"),
+            std::string::npos)
+      << refusal;
+  EXPECT_NE(refusal.find("but it changes with the continuous state"), std::string::npos) << refusal;
+  const Simulator& sim = *simulator;
   // The state the trial changed is restored: x(0) = 1 as declared.
   EXPECT_EQ(diagram->GetSubsystemContext(diagram->GetSubsystemByName("decay"), sim.get_context()).get_continuous_state()[0],
             1.0);
@@ -272,17 +284,13 @@ TEST(OutputReuseTest, TheStateTrialNamesTheMemberTheExceptionOrTheCounter) {
       {Kind::kCounter, {"output 'y' was declared independent", "but two computations at one context differ"}}};
   for (const auto& [kind, expected] : cases) {
     SCOPED_TRACE(static_cast<int>(kind));
-    DiagramBuilder b;
-    b.AddNamedSystem("block", std::make_unique<IndependentVariants>(kind));
-    const auto diagram = b.Build();
-    Simulator sim(*diagram);
-    try {
-      sim.Initialize();
-      ADD_FAILURE() << "not refused";
-    } catch (const std::logic_error& e) {
-      for (const auto& part : expected) EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find("system 'block'"), std::string::npos) << e.what();
-    }
+    std::unique_ptr<Diagram> diagram;
+    std::unique_ptr<Simulator> sim;
+    auto block = std::make_unique<IndependentVariants>(kind);
+    block->set_name("block");
+    const std::string refusal = InitializeRefusal(std::move(block), &diagram, &sim);
+    for (const auto& part : expected) EXPECT_NE(refusal.find(part), std::string::npos) << refusal;
+    EXPECT_NE(refusal.find("system 'block'"), std::string::npos) << refusal;
   }
 }
 
