@@ -25,7 +25,8 @@ install(DIRECTORY framework models systems diagrams
         PATTERN "urdf" EXCLUDE)
 install(DIRECTORY models/urdf/ DESTINATION ${KAPPA_INSTALL_URDF_DIR} FILES_MATCHING PATTERN "*.urdf")
 # The pages the headers' comments cite (docs/paper.md, docs/simbody.md), next to the headers' users.
-install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR} FILES_MATCHING PATTERN "*.md")
+# (CMAKE_INSTALL_DOCDIR would be a parent project's folder under add_subdirectory.)
+install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DATAROOTDIR}/doc/kappa FILES_MATCHING PATTERN "*.md")
 
 install(EXPORT kappaTargets NAMESPACE kappa:: DESTINATION ${KAPPA_INSTALL_CMAKE_DIR})
 configure_package_config_file(cmake/kappaConfig.cmake.in "${PROJECT_BINARY_DIR}/kappaConfig.cmake"

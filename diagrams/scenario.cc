@@ -174,7 +174,7 @@ IntegratorConfig Scenario::integrator_config() const {
 bool Scenario::error_controlled() const { return MakeIntegrator(integrator)->is_error_controlled(); }
 
 systems::BlfGains Scenario::blf_gains() const {
-  systems::BlfGains gains = systems::BlfGains::ForDesign(design);
+  systems::BlfGains gains = systems::BlfGains::ForDesign(design, "constraints.", "scenario");
   gains.K1 = blf_K1;
   gains.Gamma = blf_Gamma;
   gains.Gamma_d = blf_Gamma_d;
@@ -205,7 +205,9 @@ std::string Scenario::ResolvedUrdf() const {
   if (installed != nullptr && *installed != '\0') {
     const fs::path bundled_name = path.lexically_normal().lexically_relative("models/urdf");
     const bool is_bundled = !bundled_name.empty() && *bundled_name.begin() != "..";
-    const fs::path candidate = (fs::path(installed) / (is_bundled ? bundled_name : path)).lexically_normal();
+    // Absolute, as every resolved path is (a relative folder is the working directory's).
+    const fs::path folder = fs::absolute(fs::path(installed), ec);
+    const fs::path candidate = (folder / (is_bundled ? bundled_name : path)).lexically_normal();
     if (fs::is_regular_file(candidate, ec)) return candidate.string();
     installed_place = fmt::format(", in {} ('{}')", kUrdfDirVariable, candidate.string());
   } else {

@@ -22,14 +22,14 @@ bool IsPaperSize(int n, int m) { return n == 2 && m == 3; }
 
 double BlfAlphaUpperLimit() { return (std::sqrt(5.0) - 1.0) / 2.0; }
 
-BlfGains BlfGains::ForDesign(const ConstraintDesign& design) {
-  design.Validate("", "BlfGains::ForDesign");
+BlfGains BlfGains::ForDesign(const ConstraintDesign& design, const std::string& prefix, const std::string& who) {
+  design.Validate(prefix, who);
   if (!(design.delta() > 0)) {
     throw std::invalid_argument(fmt::format(
-        "BlfGains::ForDesign: the design's bounds leave no barrier: delta = min(beta1 - alpha1, beta2 - alpha2) = {} "
-        "(beta1 = {}, alpha1 = {}, beta2 = {}, alpha2 = {}); the reference's bounds alpha1, alpha2 must lie below "
-        "beta1, beta2",
-        design.delta(), design.beta1, design.alpha1, design.beta2, design.alpha2));
+        "{}: the design's bounds leave no barrier: delta = min({p}beta1 - {p}alpha1, {p}beta2 - {p}alpha2) = {} "
+        "({p}beta1 = {}, {p}alpha1 = {}, {p}beta2 = {}, {p}alpha2 = {}); the reference's bounds alpha1, alpha2 must "
+        "lie below beta1, beta2",
+        who, design.delta(), design.beta1, design.alpha1, design.beta2, design.alpha2, fmt::arg("p", prefix)));
   }
   BlfGains gains;
   gains.alpha = design.alpha;

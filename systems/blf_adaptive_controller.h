@@ -24,9 +24,11 @@ struct BlfGains {
 
   /// The gains of `design`: its α and the κ = α δ /(1 + α) its bounds give (a κ set by hand and not
   /// updated after a change of β₁, β₂, α₁ or α₂ is a barrier the design does not have), with the paper's
-  /// matrices. Throws std::invalid_argument naming the field of a design that ConstraintDesign::Validate
-  /// refuses, or one whose δ = min(β₁ − α₁, β₂ − α₂) is not positive.
-  static BlfGains ForDesign(const ConstraintDesign& design);
+  /// matrices. Throws std::invalid_argument, from `who`, naming the field (`prefix` + its name, as
+  /// ConstraintDesign::Validate does) of a design that ConstraintDesign::Validate refuses, or saying that
+  /// δ = min(β₁ − α₁, β₂ − α₂) is not positive.
+  static BlfGains ForDesign(const ConstraintDesign& design, const std::string& prefix = "",
+                            const std::string& who = "BlfGains::ForDesign");
 };
 
 /// What BlfAdaptiveController throws when rᵀr reaches κ² during a simulation. The values are those of the

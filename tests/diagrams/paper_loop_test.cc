@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -307,11 +308,18 @@ TEST(ScenarioTest, TheInstalledUrdfFolderIsLookedInBeforeTheSourceTree) {
     fs::copy_file(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf", dir / "installed" / name,
                   fs::copy_options::overwrite_existing);
   }
-  // The variable and the working directory are restored however the test ends.
+  // The variable (as the caller had it) and the working directory are restored however the test ends.
   struct Restore {
     fs::path cwd = fs::current_path();
+    const char* before = std::getenv(Scenario::kUrdfDirVariable);
+    std::string value = before != nullptr ? before : "";
+    bool was_set = before != nullptr;
     ~Restore() {
-      ::unsetenv(Scenario::kUrdfDirVariable);
+      if (was_set) {
+        ::setenv(Scenario::kUrdfDirVariable, value.c_str(), 1);
+      } else {
+        ::unsetenv(Scenario::kUrdfDirVariable);
+      }
       fs::current_path(cwd);
     }
   } restore;
@@ -333,6 +341,10 @@ TEST(ScenarioTest, TheInstalledUrdfFolderIsLookedInBeforeTheSourceTree) {
   EXPECT_EQ(Scenario{}.ResolvedUrdf(), (dir / "installed" / "two_link_arm.urdf").string());
   EXPECT_EQ(resolved("mine.urdf"), (dir / "installed" / "mine.urdf").string());
   EXPECT_EQ(resolved("./models/urdf/mine.urdf"), (dir / "installed" / "mine.urdf").string());
+  // A relative folder is the working directory's, and the path found is absolute all the same.
+  ASSERT_EQ(::setenv(Scenario::kUrdfDirVariable, "../installed/", 1), 0);
+  EXPECT_EQ(resolved("mine.urdf"), (dir / "installed" / "mine.urdf").string());
+  ASSERT_EQ(::setenv(Scenario::kUrdfDirVariable, (dir / "installed").c_str(), 1), 0);
   // A bundled name the installed folder lacks falls through to the source tree; a name in neither names both.
   EXPECT_EQ(resolved("models/urdf/spatial_arm.urdf"), (fs::path(KAPPA_SOURCE_DIR) / "models/urdf/spatial_arm.urdf").string());
   EXPECT_THAT([&] { resolved("models/urdf/absent.urdf"); },
@@ -347,6 +359,23 @@ TEST(ScenarioTest, TheInstalledUrdfFolderIsLookedInBeforeTheSourceTree) {
   EXPECT_THAT([&] { resolved("mine.urdf"); }, ThrowsMessage<std::invalid_argument>(HasSubstr("(KAPPA_URDF_DIR is not set)")));
   fs::current_path(restore.cwd);
   fs::remove_all(dir);
+}
+
+// blf_gains() derives κ from the constraints, and names a bad one by its scenario field even when called
+// without Validate.
+TEST(ScenarioTest, BlfGainsNameTheScenariosFields) {
+  Scenario s;
+  EXPECT_NEAR(s.blf_gains().kappa, 0.5625, 1e-15);
+  s.design.beta1 = 3.0;
+  EXPECT_NEAR(s.blf_gains().kappa, 0.375, 1e-15);
+  s.design.alpha2 = s.design.beta2;
+  EXPECT_THAT([&] { s.blf_gains(); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("scenario: the design's bounds leave no barrier"),
+                                                         HasSubstr("constraints.alpha2 = 2.1"))));
+  s.design.alpha2 = 0.6;
+  s.design.tau_max = -1;
+  EXPECT_THAT([&] { s.blf_gains(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("scenario: 'constraints.tau_max' must be > 0")));
 }
 
 TEST(ScenarioTest, DtIsCheckedAgainstTheHorizonForFixedStepIntegratorsOnly) {
