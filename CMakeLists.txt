@@ -64,8 +64,8 @@ add_library(kappa_framework
 # Headers are included as "kappa/framework/simulator.h", "kappa/systems/saturation.h", …, in this tree and
 # installed, so that a project's own framework/, models/, systems/ or diagrams/ folder cannot stand in for
 # kappa's. In the tree, build/include/kappa/<folder> links to each source folder.
+file(MAKE_DIRECTORY "${PROJECT_BINARY_DIR}/include/kappa")
 foreach(folder framework models systems diagrams)
-  file(MAKE_DIRECTORY "${PROJECT_BINARY_DIR}/include/kappa")
   file(CREATE_LINK "${PROJECT_SOURCE_DIR}/${folder}" "${PROJECT_BINARY_DIR}/include/kappa/${folder}" SYMBOLIC)
 endforeach()
 target_include_directories(kappa_framework PUBLIC $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>

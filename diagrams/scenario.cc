@@ -206,7 +206,8 @@ std::string Scenario::ResolvedUrdf() const {
     const fs::path bundled_name = path.lexically_normal().lexically_relative("models/urdf");
     const bool is_bundled = !bundled_name.empty() && *bundled_name.begin() != "..";
     // Absolute, as every resolved path is (a relative folder is the working directory's).
-    const fs::path folder = fs::absolute(fs::path(installed), ec);
+    fs::path folder = fs::absolute(fs::path(installed), ec);
+    if (ec) folder = fs::path(installed);  // the working directory cannot be read: as given
     const fs::path candidate = (folder / (is_bundled ? bundled_name : path)).lexically_normal();
     if (fs::is_regular_file(candidate, ec)) return candidate.string();
     installed_place = fmt::format(", in {} ('{}')", kUrdfDirVariable, candidate.string());

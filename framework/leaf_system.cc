@@ -355,15 +355,18 @@ void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
     return out;
   };
   // Computes output i afresh (a cache entry stamped with the context's version is stale after Invalidate);
-  // false if it threw.
-  const auto compute = [&](int i, const OutputCalc& calc) {
+  // false if it threw, what it threw then in *thrown if given.
+  const auto compute = [&](int i, const OutputCalc& calc, std::string* thrown = nullptr) {
     context.Invalidate();
     try {
       calc.run(*this, context, i);
       return true;
+    } catch (const std::exception& e) {
+      if (thrown != nullptr) *thrown = e.what();
     } catch (...) {
-      return false;
+      if (thrown != nullptr) *thrown = "an exception of unknown type";
     }
+    return false;
   };
   for (int i = 0; i < num_output_ports(); ++i) {
     const OutputCalc& calc = output_calcs_[i];
@@ -418,8 +421,7 @@ void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
   // unchanged: one that reads the state anyway was reused at a stale value, silently (x = e^-t integrated
   // by rk4 at h = 0.1 drifted 5.6e-4 off, 1700 times rk4's own error). The same trial, with the state changed.
   // Typed (abstract) outputs are not compared: their values need not be comparable.
-  const Eigen::Index n = context.num_continuous_states();
-  if (n == 0) return;
+  if (context.num_continuous_states() == 0) return;
   const Eigen::VectorXd state = context.get_continuous_state();
   for (int i = 0; i < num_output_ports(); ++i) {
     const OutputCalc& calc = output_calcs_[static_cast<std::size_t>(i)];
@@ -440,17 +442,11 @@ void LeafSystem::CheckOutputsReadOnlyTheirDependencies(Context& context) const {
     int changed = -1;    // the first port of the group that came out otherwise there
     if (repeatable) {
       context.get_mutable_continuous_state() = (-2.0 * state.array() - 1.0).matrix();
-      context.Invalidate();
-      try {
-        calc.run(*this, context, i);
+      if (compute(i, calc, &thrown)) {
         const std::vector<Eigen::VectorXd> after = values(i, calc);
         for (std::size_t k = 0; k < after.size() && changed < 0; ++k) {
           if (after[k] != reference[k]) changed = i + static_cast<int>(k);
         }
-      } catch (const std::exception& e) {
-        thrown = e.what();
-      } catch (...) {
-        thrown = "an exception of unknown type";
       }
       context.get_mutable_continuous_state() = state;
     }

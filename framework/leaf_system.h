@@ -66,7 +66,10 @@ class LeafSystem : public System {
 
  private:
   struct OutputCalc;
-  OutputRunner Runner(int i) const { return output_calcs_[static_cast<std::size_t>(i)].independent_of_state ? &RunReused : output_calcs_[static_cast<std::size_t>(i)].run; }
+  OutputRunner Runner(int i) const {
+    const OutputCalc& calc = output_calcs_[static_cast<std::size_t>(i)];
+    return calc.independent_of_state ? &RunReused : calc.run;
+  }
   // The runners, one per kind of output (OutputCalc::run), each computing output i into its storage in the
   // context and checking it.
   static void RunReused(const LeafSystem& self, const Context& context, int i) {
@@ -161,7 +164,8 @@ class LeafSystem : public System {
   /// `i` itself. A diagram's sweep computes only these.
   int GetOutputGroupLeader(int i) const {
     get_output_port(i);
-    return output_calcs_[static_cast<std::size_t>(i)].kind == OutputCalc::Kind::kGroupMember ? output_calcs_[static_cast<std::size_t>(i)].first : i;
+    const OutputCalc& calc = output_calcs_[static_cast<std::size_t>(i)];
+    return calc.kind == OutputCalc::Kind::kGroupMember ? calc.first : i;
   }
   /// True when every entry is finite. On the bits: a double is NaN or ±Inf exactly when its 11 exponent
   /// bits are all ones. With SSE2 (every x86-64), two entries at a time: the exponent bits, kept by a mask,

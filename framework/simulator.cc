@@ -334,10 +334,9 @@ void Simulator::Initialize() {
   {
     const SegmentStart segment_start(*context_);
     RunSegmentStartEvents();
-    EvalAllOutputs();
-    // With every input current: an output reading an input it did not declare is refused here, where it
-    // would otherwise read stale values all run long.
-    for (size_t l = 0; l < leaves_.size(); ++l) leaves_[l]->CheckOutputsReadOnlyTheirDependencies(*leaf_contexts[l]);
+    // An output reading an input it did not declare is refused here, where it would otherwise read stale
+    // values all run long.
+    CheckLeafDependencies();
     EvalAllOutputs();
     for (size_t l = 0; l < leaves_.size(); ++l) {
       for (const auto& h : leaves_[l]->initialization_events()) {
@@ -760,11 +759,15 @@ void Simulator::RunStepEndEvents(double t) {
   }
 }
 
-void Simulator::CheckDependenciesAt(double t) {
-  EvalAllOutputs();  // every input current, as at Initialize
+void Simulator::CheckLeafDependencies() {
+  EvalAllOutputs();  // with every input current
   const auto& leaf_contexts = context_->leaf_contexts();
+  for (size_t l = 0; l < leaves_.size(); ++l) leaves_[l]->CheckOutputsReadOnlyTheirDependencies(*leaf_contexts[l]);
+}
+
+void Simulator::CheckDependenciesAt(double t) {
   try {
-    for (size_t l = 0; l < leaves_.size(); ++l) leaves_[l]->CheckOutputsReadOnlyTheirDependencies(*leaf_contexts[l]);
+    CheckLeafDependencies();
   } catch (const std::logic_error& e) {
     throw std::logic_error(fmt::format("at t = {}: {}", t, e.what()));
   }

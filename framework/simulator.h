@@ -165,7 +165,10 @@ class Simulator {
  private:
   /// Runs the events of a step's end from the phase step_end_ says, to the end (see StepEnd).
   void RunStepEndEvents(double t);
-  // The dependency check of Initialize, after a step at time t (set_dependency_check_every_step).
+  /// Every leaf's LeafSystem::CheckOutputsReadOnlyTheirDependencies, with the outputs brought up to date
+  /// first (left out of date after); Initialize runs it.
+  void CheckLeafDependencies();
+  /// The same after a step at time t (set_dependency_check_every_step), its message prefixed "at t = …: ".
   void CheckDependenciesAt(double t);
   /// LocateWitnessCrossing(locate_from_), then no crossing pending; returns the crossing's time, where the
   /// context and t_reached_ now stand.

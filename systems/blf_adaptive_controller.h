@@ -86,15 +86,15 @@ class BlfAdaptiveController final : public LeafSystem {
   const OutputPort<Eigen::VectorXd>& get_e_output() const { return *e_; }
   const OutputPort<Eigen::VectorXd>& get_barrier_output() const { return *barrier_; }
   const OutputPort<Eigen::VectorXd>& get_theta_hat_output() const { return *theta_hat_; }
+  const OutputPort<Eigen::VectorXd>& get_r1_output() const { return *r1_; }
+  const OutputPort<Eigen::VectorXd>& get_K_d_output() const { return *K_d_; }
+  const OutputPort<Eigen::VectorXd>& get_K_2_output() const { return *K_2_; }
 
   /// Sets θ̂ (m entries, the model's unknown parameters; zero by default) in `context`, this controller's
   /// own (in a diagram, `diagram->GetMutableSubsystemContext(*controller, root)`). Throws
   /// std::invalid_argument naming the controller for another system's context, another size or a
   /// non-finite entry, leaving the context as it was.
   void SetThetaHat(Context& context, const Eigen::Ref<const Eigen::VectorXd>& theta_hat) const;
-  const OutputPort<Eigen::VectorXd>& get_r1_output() const { return *r1_; }
-  const OutputPort<Eigen::VectorXd>& get_K_d_output() const { return *K_d_; }
-  const OutputPort<Eigen::VectorXd>& get_K_2_output() const { return *K_2_; }
 
   /// Offsets of θ̂, r₁, K_d, K₂ in the continuous state.
   int theta_hat_offset() const { return 0; }
