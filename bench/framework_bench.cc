@@ -115,16 +115,16 @@ Eigen::Matrix<double, 17, 1> PaperLoopByHand(const kappa::diagrams::Scenario& s,
   const double limit = s.design.tau_max / std::sqrt(2.0);
   const Eigen::Matrix2d K1 = s.blf_K1, Gd = s.blf_Gamma_d, G2 = s.blf_Gamma_2;
   const Eigen::Matrix3d G = s.blf_Gamma;
-  const auto& ref = s.reference;
+  const double a1 = s.reference.a[0], w1 = s.reference.w[0], a2 = s.reference.a[1], w2 = s.reference.w[1];
   auto f = [&](double t, const V& x) {
     const Eigen::Vector2d q = x.segment<2>(0), qd = x.segment<2>(2);
     const Eigen::Vector3d th = x.segment<3>(4);
     const Eigen::Vector2d r1 = x.segment<2>(7);
     const Eigen::Map<const Eigen::Matrix2d> K2(x.data() + 13);
-    const Eigen::Vector2d q_d(ref.a1 * std::sin(ref.w1 * t), ref.a2 * std::cos(ref.w2 * t));
-    const Eigen::Vector2d qdot_d(ref.a1 * ref.w1 * std::cos(ref.w1 * t), -ref.a2 * ref.w2 * std::sin(ref.w2 * t));
-    const Eigen::Vector2d qddot_d(-ref.a1 * ref.w1 * ref.w1 * std::sin(ref.w1 * t),
-                                  -ref.a2 * ref.w2 * ref.w2 * std::cos(ref.w2 * t));
+    const Eigen::Vector2d q_d(a1 * std::sin(w1 * t), a2 * std::cos(w2 * t));
+    const Eigen::Vector2d qdot_d(a1 * w1 * std::cos(w1 * t), -a2 * w2 * std::sin(w2 * t));
+    const Eigen::Vector2d qddot_d(-a1 * w1 * w1 * std::sin(w1 * t),
+                                  -a2 * w2 * w2 * std::cos(w2 * t));
     const double c2 = std::cos(q[1]), s2 = std::sin(q[1]);
     Eigen::Matrix2d M;
     M << p.p1 + 2 * p.p3 * c2, p.p2 + p.p3 * c2, p.p2 + p.p3 * c2, p.p2;

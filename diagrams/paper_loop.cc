@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <random>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -12,6 +13,7 @@
 
 #include "kappa/framework/atomic_file.h"
 #include "kappa/framework/diagram_builder.h"
+#include "kappa/models/simbody_manipulator.h"
 #include "kappa/models/two_link_arm.h"
 #include "kappa/systems/blf_adaptive_controller.h"
 #include "kappa/systems/classical_adaptive_controller.h"
@@ -41,35 +43,53 @@ std::vector<std::string> MatrixColumns(const std::string& name, int n) {
   return columns;
 }
 
-std::unique_ptr<System> MakePlant(const Scenario& s, const std::shared_ptr<const models::TwoLinkArm>& arm) {
-  if (s.plant == PlantKind::kAnalytic) return std::make_unique<systems::ManipulatorPlant>(arm);
-  std::unique_ptr<systems::SimbodyPlant> plant;
+// The scenario's URDF loaded by `load`: a gravity the scenario set is named with what the loader could not
+// compute with it, and a joint count other than the scenario's is refused naming both.
+template <class Load>
+auto LoadScenarioUrdf(const Scenario& s, const Load& load) {
+  decltype(load()) loaded;
   try {
-    plant = std::make_unique<systems::SimbodyPlant>(s.ResolvedUrdf(), s.gravity);
+    loaded = load();
   } catch (const std::invalid_argument& e) {
     // The loader names the URDF; a gravity the scenario set may be what it could not compute with.
     if (s.gravity == Scenario{}.gravity) throw;
     throw std::invalid_argument(fmt::format("{} (with 'plant.gravity' = [{}])", e.what(),
                                             fmt::join(s.gravity.data(), s.gravity.data() + 3, ", ")));
   }
-  if (plant->num_dofs() != 2) {
-    throw std::invalid_argument(fmt::format("plant URDF '{}' has {} movable joints; the paper's loop needs 2",
-                                            s.ResolvedUrdf(), plant->num_dofs()));
+  if (loaded->num_dofs() != s.num_joints()) {
+    throw std::invalid_argument(fmt::format(
+        "plant URDF '{}' has {} movable joints, but the scenario has {} (the size of 'initial.q'): give "
+        "initial.q {} entries, one per joint (the other joint-sized fields follow its size)",
+        s.ResolvedUrdf(), loaded->num_dofs(), s.num_joints(), loaded->num_dofs()));
   }
-  return plant;
+  return loaded;
+}
+
+std::unique_ptr<System> MakePlant(const Scenario& s) {
+  if (s.plant == PlantKind::kAnalytic) {
+    return std::make_unique<systems::ManipulatorPlant>(std::make_shared<const models::TwoLinkArm>());
+  }
+  return LoadScenarioUrdf(s, [&] { return std::make_unique<systems::SimbodyPlant>(s.ResolvedUrdf(), s.gravity); });
 }
 
 }  // namespace
 
+std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenario& s) {
+  if (s.num_joints() == 2) return std::make_shared<const models::TwoLinkArm>();
+  return LoadScenarioUrdf(
+      s, [&] { return std::make_shared<const models::SimbodyManipulator>(s.ResolvedUrdf(), s.gravity); });
+}
+
 PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr<System> plant) {
   s.Validate();
-  auto arm = std::make_shared<const models::TwoLinkArm>();
+  const int n = s.num_joints(), m = s.num_parameters();
+  const auto model = MakeControllerModel(s);
   PaperLoop loop;
   loop.controller_kind = kind;
   DiagramBuilder builder;
   auto* reference = builder.AddNamedSystem(
-      "reference", std::make_unique<systems::TrajectorySource>(2, s.reference.AsFunction()));
-  if (!plant) plant = MakePlant(s, arm);
+      "reference", std::make_unique<systems::TrajectorySource>(n, s.reference.AsFunction()));
+  if (!plant) plant = MakePlant(s);
   plant->set_name("plant");
   const System* p = builder.AddSystem(std::move(plant));
   loop.plant = p;
@@ -89,8 +109,8 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   std::vector<Logged> blf_states;
   if (kind == ControllerKind::kBlf) {
     auto* controller = builder.AddNamedSystem(
-        "controller", std::make_unique<systems::BlfAdaptiveController>(arm, s.blf_gains()));
-    auto* saturation = builder.AddNamedSystem("saturation", systems::Saturation::PaperInput(2, s.design.tau_max));
+        "controller", std::make_unique<systems::BlfAdaptiveController>(model, s.blf_gains()));
+    auto* saturation = builder.AddNamedSystem("saturation", systems::Saturation::PaperInput(n, s.design.tau_max));
     builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
     builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
     builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
@@ -104,12 +124,12 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     e = &controller->get_e_output();
     r = &controller->get_r_output();
     theta_hat = &controller->get_theta_hat_output();
-    blf_states = {{"r1", &controller->get_r1_output(), Columns("r1", 2)},
-                  {"K_d", &controller->get_K_d_output(), MatrixColumns("K_d", 2)},
-                  {"K_2", &controller->get_K_2_output(), MatrixColumns("K_2", 2)}};
+    blf_states = {{"r1", &controller->get_r1_output(), Columns("r1", n)},
+                  {"K_d", &controller->get_K_d_output(), MatrixColumns("K_d", n)},
+                  {"K_2", &controller->get_K_2_output(), MatrixColumns("K_2", n)}};
   } else {
     auto* controller = builder.AddNamedSystem(
-        "controller", std::make_unique<systems::ClassicalAdaptiveController>(arm, s.classical_gains()));
+        "controller", std::make_unique<systems::ClassicalAdaptiveController>(model, s.classical_gains()));
     builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
     builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
     builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
@@ -124,14 +144,14 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   }
 
   const double expected_step = s.log_period > 0 ? s.log_period : s.dt;
-  std::vector<Logged> logged{{"q", &q, Columns("q", 2)},
-                             {"qdot", &qdot, Columns("qdot", 2)},
-                             {"q_d", &reference->get_q_d_output(), Columns("q_d", 2)},
-                             {"qdot_d", &reference->get_qdot_d_output(), Columns("qdot_d", 2)},
-                             {"e", e, Columns("e", 2)},
-                             {"r", r, Columns("r", 2)},
-                             {"tau", tau, Columns("tau", 2)},
-                             {"theta_hat", theta_hat, Columns("theta_hat", 3)}};
+  std::vector<Logged> logged{{"q", &q, Columns("q", n)},
+                             {"qdot", &qdot, Columns("qdot", n)},
+                             {"q_d", &reference->get_q_d_output(), Columns("q_d", n)},
+                             {"qdot_d", &reference->get_qdot_d_output(), Columns("qdot_d", n)},
+                             {"e", e, Columns("e", n)},
+                             {"r", r, Columns("r", n)},
+                             {"tau", tau, Columns("tau", n)},
+                             {"theta_hat", theta_hat, Columns("theta_hat", m)}};
   logged.insert(logged.end(), blf_states.begin(), blf_states.end());
   for (const Logged& l : logged) {
     auto* logger = builder.AddNamedSystem(
@@ -142,7 +162,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   }
   auto monitor = [&](const char* name, const OutputPortBase& port, double bound, bool strict) {
     auto* m = builder.AddNamedSystem(fmt::format("monitor_{}", name),
-                                     std::make_unique<systems::NormMonitor>(2, bound, strict, false, name));
+                                     std::make_unique<systems::NormMonitor>(n, bound, strict, false, name));
     builder.Connect(port, m->get_input_port());
     return m;
   };
@@ -183,7 +203,7 @@ std::unique_ptr<Simulator> MakePaperLoopSimulator(const Scenario& s, const Paper
   simulator->set_integrator(MakeIntegrator(s.integrator, s.integrator_config()));
   simulator->set_witness_localization(s.witness_localization);
   Context& context = simulator->get_mutable_context();
-  Eigen::VectorXd x0(4);
+  Eigen::VectorXd x0(2 * s.num_joints());
   x0 << s.q0, s.qdot0;
   diagram.GetMutableSubsystemContext(*loop.plant, context).SetContinuousState(x0);
   Context& controller = diagram.GetMutableSubsystemContext(*loop.controller, context);
@@ -282,7 +302,7 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
                                           record(loop.limits_qdot), record(loop.limits_tau)};
   }
   // Both controllers keep θ̂ first in their state.
-  result.final_theta_hat = diagram.GetSubsystemContext(*loop.controller, context).get_continuous_state().head(3);
+  result.final_theta_hat = diagram.GetSubsystemContext(*loop.controller, context).get_continuous_state().head(s.num_parameters());
 
   // Every logger samples at the same events, so their logs line up row by row.
   std::vector<const systems::VectorLog*> logs;
@@ -307,7 +327,9 @@ RunResult RunPaperLoop(const Scenario& s, PaperLoop& loop, const std::function<v
     for (const systems::VectorLog* log : logs) {
       for (int i = 0; i < log->size; ++i) row.push_back(log->values[static_cast<size_t>(k) * log->size + i]);
     }
-    final_e2.emplace(row[0], row[e_column] * row[e_column] + row[e_column + 1] * row[e_column + 1]);
+    double e2 = 0;
+    for (int i = 0; i < s.num_joints(); ++i) e2 += row[e_column + i] * row[e_column + i];
+    final_e2.emplace(row[0], e2);
     result.rows.push_back(std::move(row));
   }
   // The final ‖e‖ is at end_time, as θ̂ is, also when the loggers' last sample is earlier (a horizon or a
@@ -350,8 +372,9 @@ bool PlantModelCheck::dynamics_match() const { return max_difference <= 1e-9 * s
 
 PlantModelCheck CheckPlantModel(const Scenario& s) {
   s.Validate();
-  const auto arm = std::make_shared<const models::TwoLinkArm>();
-  const std::unique_ptr<System> plant = MakePlant(s, arm);
+  const int n = s.num_joints();
+  const auto model = MakeControllerModel(s);
+  const std::unique_ptr<System> plant = MakePlant(s);
   PlantModelCheck check;
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) {
     const auto& joints = simbody->model().joints();
@@ -367,38 +390,53 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
   // The plant block's own derivative, [q̇; q̈] from its state [q; q̇] and input tau, as a diagram sees it.
   auto context = plant->CreateDefaultContext();
   const InputPortBase& tau_port = plant->GetInputPort("tau");
-  Eigen::VectorXd x(4), xdot(4);
-  Eigen::Vector2d model_qddot;
-  const auto grid = [](double bound, int points) {
-    // Inscribed square of the ball ‖v‖ < bound: entries within bound/√2, end points pulled in by 1e-9.
-    const double a = (1 - 1e-9) * bound / std::sqrt(2.0);
-    std::vector<double> values;
-    for (int i = 0; i < points; ++i) values.push_back(-a + 2 * a * i / (points - 1));
-    return values;
+  Eigen::VectorXd x(2 * n), xdot(2 * n), model_qddot(n);
+  const auto evaluate = [&](const Eigen::VectorXd& q, const Eigen::VectorXd& qdot, const Eigen::VectorXd& tau) {
+    x << q, qdot;
+    context->SetContinuousState(x);
+    context->FixInputPortValue(tau_port.get_index(), tau);
+    plant->CalcTimeDerivatives(*context, xdot);
+    model->CalcForwardDynamics(q, qdot, tau, model_qddot);
+    const double difference = (xdot.tail(n) - model_qddot).cwiseAbs().maxCoeff();
+    check.max_model_qddot = std::max(check.max_model_qddot, model_qddot.cwiseAbs().maxCoeff());
+    if (check.samples == 0 || difference > check.max_difference) {
+      check.max_difference = difference;
+      check.q = q;
+      check.qdot = qdot;
+      check.tau = tau;
+    }
+    ++check.samples;
   };
-  const auto qs = grid(s.design.beta1, 5), qdots = grid(s.design.beta2, 3), taus = grid(s.design.tau_max, 3);
-  for (double q1 : qs)
-    for (double q2 : qs)
-      for (double v1 : qdots)
-        for (double v2 : qdots)
-          for (double t1 : taus)
-            for (double t2 : taus) {
-              const Eigen::Vector2d q(q1, q2), qdot(v1, v2), tau(t1, t2);
-              x << q, qdot;
-              context->SetContinuousState(x);
-              context->FixInputPortValue(tau_port.get_index(), tau);
-              plant->CalcTimeDerivatives(*context, xdot);
-              arm->CalcForwardDynamics(q, qdot, tau, model_qddot);
-              const double difference = (xdot.tail<2>() - model_qddot).cwiseAbs().maxCoeff();
-              check.max_model_qddot = std::max(check.max_model_qddot, model_qddot.cwiseAbs().maxCoeff());
-              if (check.samples == 0 || difference > check.max_difference) {
-                check.max_difference = difference;
-                check.q = q;
-                check.qdot = qdot;
-                check.tau = tau;
-              }
-              ++check.samples;
-            }
+  // Inscribed cube of the ball ‖v‖ < bound: entries within bound/√n, end points pulled in by 1e-9.
+  const auto half_side = [n](double bound) { return (1 - 1e-9) * bound / std::sqrt(static_cast<double>(n)); };
+  if (n == 2) {
+    const auto grid = [&](double bound, int points) {
+      const double a = half_side(bound);
+      std::vector<double> values;
+      for (int i = 0; i < points; ++i) values.push_back(-a + 2 * a * i / (points - 1));
+      return values;
+    };
+    const auto qs = grid(s.design.beta1, 5), qdots = grid(s.design.beta2, 3), taus = grid(s.design.tau_max, 3);
+    for (double q1 : qs)
+      for (double q2 : qs)
+        for (double v1 : qdots)
+          for (double v2 : qdots)
+            for (double t1 : taus)
+              for (double t2 : taus) evaluate(Eigen::Vector2d(q1, q2), Eigen::Vector2d(v1, v2), Eigen::Vector2d(t1, t2));
+    return check;
+  }
+  // A grid grows as 5ⁿ 3ⁿ 3ⁿ: as many points as the two-joint grid, drawn uniformly, the same every run.
+  std::mt19937_64 generator(20261218);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const auto draw = [&](double bound) {
+    Eigen::VectorXd v(n);
+    for (int i = 0; i < n; ++i) v[i] = half_side(bound) * unit(generator);
+    return v;
+  };
+  for (int k = 0; k < 2025; ++k) {
+    const Eigen::VectorXd q = draw(s.design.beta1), qdot = draw(s.design.beta2), tau = draw(s.design.tau_max);
+    evaluate(q, qdot, tau);
+  }
   return check;
 }
 

@@ -10,6 +10,7 @@
 #include "kappa/diagrams/scenario.h"
 #include "kappa/framework/diagram.h"
 #include "kappa/framework/simulator.h"
+#include "kappa/models/manipulator_model.h"
 #include "kappa/models/urdf_loader.h"
 #include "kappa/systems/norm_monitor.h"
 #include "kappa/systems/range_monitor.h"
@@ -35,9 +36,9 @@ struct PaperLoop {
   std::unique_ptr<Diagram> diagram;
   const System* plant = nullptr;
   const System* controller = nullptr;
-  /// Loggers in CSV column order: q, qdot, q_d, qdot_d, e, r, tau (two columns each, name_1 and name_2),
-  /// theta_hat (θ̂ = [p3, fd1, fd2]: theta_hat_1..3), then for the BLF controller r1 (r1_1, r1_2), K_d and
-  /// K_2 (K_d_11, K_d_21, K_d_12, K_d_22: row and column, column-major).
+  /// Loggers in CSV column order: q, qdot, q_d, qdot_d, e, r, tau (n columns each, name_1 … name_n),
+  /// theta_hat (m = n + 1 columns, theta_hat_1 …: θ̂ = [p3, fd1, fd2] for the paper's arm), then for the BLF
+  /// controller r1 (r1_1 … r1_n), K_d and K_2 (K_d_11, K_d_21, …, K_d_nn: row and column, column-major).
   std::vector<const systems::VectorLogger*> loggers;
   const systems::NormMonitor* monitor_r = nullptr;
   const systems::NormMonitor* monitor_q = nullptr;
@@ -57,9 +58,18 @@ struct UrdfLimitsResult {
   systems::RangeRecord q, qdot, tau;
 };
 
+/// The model both controllers are designed on (docs/paper.md), one per call (a Simbody model is not
+/// thread-safe): for a scenario of 2 joints the paper's analytic arm, whatever the plant (θ = [p3, fd1, fd2]);
+/// for any other number, the plant URDF's models::SimbodyManipulator with the scenario's gravity (M(q)
+/// known; θ = [β, d₁, …, dₙ], a scale on the Coriolis and gravity forces and the joint dampings, true
+/// [1, the URDF's dampings]). Throws std::invalid_argument naming the URDF if it cannot be loaded or does
+/// not have the scenario's number of joints.
+std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenario& scenario);
+
 /// Builds the loop for `scenario` (validated first: throws std::invalid_argument naming the field). The
 /// plant is the scenario's (Simbody from its URDF, or the analytic arm); pass `plant` to use another block
-/// with ports "tau" → "q", "qdot". The controllers' known model is the paper's analytic arm.
+/// with ports "tau" → "q", "qdot" of the scenario's size. The controllers' known model is
+/// MakeControllerModel's.
 PaperLoop BuildPaperLoop(const Scenario& scenario, ControllerKind controller,
                          std::unique_ptr<System> plant = nullptr);
 
@@ -92,7 +102,8 @@ struct RunResult {
   double final_norm_e = 0, rms_norm_e = 0;
   double final_e_time = 0;  ///< s: when final_norm_e holds (end_time unless its outputs could not be computed)
   bool has_tracking = false;  ///< false when nothing was logged (a run refused at its start)
-  /// The controller's θ̂ = [p̂3, f̂d1, f̂d2] at end_time (a failed run: its last accepted step).
+  /// The controller's θ̂ (m = n + 1 entries; [p̂3, f̂d1, f̂d2] for the paper's arm) at end_time (a failed
+  /// run: its last accepted step).
   Eigen::VectorXd final_theta_hat;
   SimulatorStatistics stats;
   double wall_s = 0;          ///< s of wall-clock time in Initialize and AdvanceTo, a failed run's too
@@ -127,16 +138,18 @@ RunResult RunPaperLoop(const Scenario& scenario, PaperLoop& loop,
 /// into place. Throws std::runtime_error naming the file.
 void WriteRunCsv(const RunResult& result, const std::string& path);
 
-/// How the scenario's plant compares with the model both controllers are designed on, the paper's analytic
-/// arm (its M(q) and W(q, q̇) known, θ = [p3, fd1, fd2] estimated): q̈(q, q̇, τ) of the plant block and of
-/// the arm at every point of a grid over the constraint set (q, q̇, τ each within its bound's inscribed
-/// square: 5² × 3² × 3² = 2025 points). A URDF of another arm is a test of the controllers under model
-/// error, and the report says so.
+/// How the scenario's plant compares with the model both controllers are designed on (MakeControllerModel:
+/// for 2 joints the paper's analytic arm, its M(q) and W(q, q̇) known, θ = [p3, fd1, fd2] estimated), at its
+/// true θ: q̈(q, q̇, τ) of the plant block and of the model at points of the constraint set (q, q̇, τ each
+/// within its bound's inscribed cube). For 2 joints, a grid of 5² × 3² × 3² = 2025 points; for n joints,
+/// 2025 points drawn uniformly from the cubes by a fixed-seed generator (a grid grows as 5ⁿ 9ⁿ). For 2 joints,
+/// a URDF of another arm is a test of the controllers under model error, and the report says so; for n ≠ 2
+/// the model is the URDF's own, and the check confirms the two Simbody evaluations agree.
 struct PlantModelCheck {
   int samples = 0;
   double max_difference = 0;   ///< max over the grid of ‖q̈_plant − q̈_model‖∞ (rad/s² for revolute joints)
   double max_model_qddot = 0;  ///< max over the grid of ‖q̈_model‖∞: the scale of the difference
-  Eigen::Vector2d q = Eigen::Vector2d::Zero(), qdot = Eigen::Vector2d::Zero(), tau = Eigen::Vector2d::Zero();  ///< where it is largest
+  Eigen::VectorXd q, qdot, tau;  ///< where it is largest (n entries each)
   /// "name (type)" for each plant joint that is not revolute or continuous: the report's rad, rad/s and
   /// N·m are then m, m/s and N for it.
   std::vector<std::string> non_revolute_joints;
@@ -150,8 +163,8 @@ struct PlantModelCheck {
   /// The dynamics agree, every joint is revolute and none has friction the plant leaves out.
   bool matches() const { return dynamics_match() && non_revolute_joints.empty() && unmodeled_friction.empty(); }
 };
-/// Throws what BuildPaperLoop throws for the scenario's plant (a URDF that cannot be loaded or has other
-/// than 2 movable joints).
+/// Throws what BuildPaperLoop throws for the scenario's plant (a URDF that cannot be loaded or has another
+/// number of movable joints than the scenario).
 PlantModelCheck CheckPlantModel(const Scenario& scenario);
 
 }  // namespace kappa::diagrams

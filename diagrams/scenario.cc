@@ -1,5 +1,6 @@
 #include "kappa/diagrams/scenario.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -55,7 +56,46 @@ void RequireSpd(const char* field, const Eigen::MatrixXd& m, int size) {
 
 }  // namespace
 
+void Scenario::SetNumJoints(int n) {
+  if (n < 1 || n > kMaxJoints) {
+    throw std::invalid_argument(
+        fmt::format("scenario: SetNumJoints: an arm of 1 to {} joints, got {}", kMaxJoints, n));
+  }
+  const auto resize_vector = [](Eigen::VectorXd& v, int size) {
+    Eigen::VectorXd resized = Eigen::VectorXd::Zero(size);
+    const Eigen::Index kept = std::min<Eigen::Index>(v.size(), size);
+    resized.head(kept) = v.head(kept);
+    v = std::move(resized);
+  };
+  const auto resize_gain = [](Eigen::MatrixXd& m, int size, double multiple) {
+    if (m.rows() != size || m.cols() != size) m = multiple * Eigen::MatrixXd::Identity(size, size);
+  };
+  reference.Resize(n);
+  resize_gain(blf_K1, n, 10);
+  resize_gain(blf_Gamma, n + 1, 10);
+  resize_gain(blf_Gamma_d, n, 5);
+  resize_gain(blf_Gamma_2, n, 5);
+  resize_gain(classical_K1, n, 10);
+  resize_gain(classical_Gamma, n + 1, 100);
+  resize_vector(q0, n);
+  resize_vector(qdot0, n);
+  resize_vector(theta_hat0, n + 1);
+}
+
 void Scenario::Validate() const {
+  const int n = num_joints();
+  if (n < 1 || n > kMaxJoints) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'initial.q' must have 1 to {} entries (one per joint: its size is the arm's number of joints), "
+        "got {}",
+        kMaxJoints, n));
+  }
+  if (reference.a.size() != n || reference.w.size() != n) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'reference' has {} amplitudes a_i and {} frequencies w_i; the arm has {} joints (the size of "
+        "'initial.q'): one of each per joint",
+        reference.a.size(), reference.w.size(), n));
+  }
   try {
     reference.AsFunction();
   } catch (const std::invalid_argument& e) {
@@ -71,15 +111,16 @@ void Scenario::Validate() const {
         "scenario: need alpha1 < beta1 and alpha2 < beta2 (got alpha1 = {}, beta1 = {}, alpha2 = {}, beta2 = {})",
         design.alpha1, design.beta1, design.alpha2, design.beta2));
   }
-  RequireSpd("blf.K1", blf_K1, 2);
-  RequireSpd("blf.Gamma", blf_Gamma, 3);
-  RequireSpd("blf.Gamma_d", blf_Gamma_d, 2);
-  RequireSpd("blf.Gamma_2", blf_Gamma_2, 2);
-  RequireSpd("classical.K1", classical_K1, 2);
-  RequireSpd("classical.Gamma", classical_Gamma, 3);
-  RequireFiniteVector("initial.q", q0, 2);
-  RequireFiniteVector("initial.qdot", qdot0, 2);
-  RequireFiniteVector("initial.theta_hat", theta_hat0, 3);
+  const int m = num_parameters();
+  RequireSpd("blf.K1", blf_K1, n);
+  RequireSpd("blf.Gamma", blf_Gamma, m);
+  RequireSpd("blf.Gamma_d", blf_Gamma_d, n);
+  RequireSpd("blf.Gamma_2", blf_Gamma_2, n);
+  RequireSpd("classical.K1", classical_K1, n);
+  RequireSpd("classical.Gamma", classical_Gamma, m);
+  RequireFiniteVector("initial.q", q0, n);
+  RequireFiniteVector("initial.qdot", qdot0, n);
+  RequireFiniteVector("initial.theta_hat", theta_hat0, m);
   RequirePositive("simulation.t_final", t_final);
   RequirePositive("simulation.dt", dt);
   RequirePositive("simulation.rtol", rtol);
@@ -153,6 +194,12 @@ void Scenario::Validate() const {
   RequireFiniteVector("plant.gravity", gravity, 3);
   // The analytic arm turns about z in the x-y plane, as the paper's URDF does: gravity along z does no
   // work on it, and any other it cannot model.
+  if (plant == PlantKind::kAnalytic && n != 2) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'plant.model' 'analytic' is the paper's two-joint arm, but the scenario has {} joints (the size "
+        "of 'initial.q'): use 'plant.model' 'simbody' with a URDF of {} joints",
+        n, n));
+  }
   if (plant == PlantKind::kAnalytic && (gravity[0] != 0 || gravity[1] != 0)) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'plant.gravity' = [{}] has a component in the arm's plane, which 'plant.model' 'analytic' "
@@ -284,23 +331,26 @@ class Reader {
     return value.get<std::string>();
   }
 
-  Eigen::VectorXd Vector(const json& value, const std::string& path, int size) const {
-    if (!value.is_array()) Fail(path, fmt::format("must be an array of {} numbers, got {}", size, value.dump()));
-    if (static_cast<int>(value.size()) != size) Fail(path, fmt::format("must have {} entries, got {}", size, value.size()));
+  // `why`: what the size follows, appended to a size error (" (one per joint: …)").
+  Eigen::VectorXd Vector(const json& value, const std::string& path, int size, const std::string& why = "") const {
+    if (!value.is_array()) Fail(path, fmt::format("must be an array of {} numbers{}, got {}", size, why, value.dump()));
+    if (static_cast<int>(value.size()) != size) {
+      Fail(path, fmt::format("must have {} entries, got {}{}", size, value.size(), why));
+    }
     Eigen::VectorXd v(size);
     for (int i = 0; i < size; ++i) v[i] = Number(value[i], fmt::format("{}[{}]", path, i));
     return v;
   }
 
-  Eigen::MatrixXd Matrix(const json& value, const std::string& path, int size) const {
+  Eigen::MatrixXd Matrix(const json& value, const std::string& path, int size, const std::string& why = "") const {
     if (value.is_number()) return Number(value, path) * Eigen::MatrixXd::Identity(size, size);
-    if (value.is_array() && !value.empty() && value[0].is_number()) return Vector(value, path, size).asDiagonal();
+    if (value.is_array() && !value.empty() && value[0].is_number()) return Vector(value, path, size, why).asDiagonal();
     if (!value.is_array() || static_cast<int>(value.size()) != size) {
-      Fail(path, fmt::format("must be a number (times I), {} numbers (a diagonal) or {} rows of {}, got {}", size, size,
-                             size, value.dump()));
+      Fail(path, fmt::format("must be a number (times I), {} numbers (a diagonal) or {} rows of {}{}, got {}", size, size,
+                             size, why, value.dump()));
     }
     Eigen::MatrixXd m(size, size);
-    for (int i = 0; i < size; ++i) m.row(i) = Vector(value[i], fmt::format("{}[{}]", path, i), size).transpose();
+    for (int i = 0; i < size; ++i) m.row(i) = Vector(value[i], fmt::format("{}[{}]", path, i), size, why).transpose();
     return m;
   }
 
@@ -312,7 +362,9 @@ class Reader {
 
 std::string ScenarioToJson(const Scenario& s, int indent) {
   json j;
-  j["reference"] = {{"a1", s.reference.a1}, {"w1", s.reference.w1}, {"a2", s.reference.a2}, {"w2", s.reference.w2}};
+  j["reference"] = json::object();
+  for (Eigen::Index i = 0; i < s.reference.a.size(); ++i) j["reference"][fmt::format("a{}", i + 1)] = s.reference.a[i];
+  for (Eigen::Index i = 0; i < s.reference.w.size(); ++i) j["reference"][fmt::format("w{}", i + 1)] = s.reference.w[i];
   j["constraints"] = {{"alpha", s.design.alpha},   {"alpha1", s.design.alpha1}, {"alpha2", s.design.alpha2},
                       {"beta1", s.design.beta1},   {"beta2", s.design.beta2},   {"tau_max", s.design.tau_max}};
   j["blf"] = {{"K1", MatrixToJson(s.blf_K1)},
@@ -385,10 +437,43 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
   };
   auto field = [](const std::string& path) { return path.substr(path.find('.') + 1); };
 
-  section("reference", {"a1", "w1", "a2", "w2"}, [&](const json& v, const std::string& path) {
-    const std::map<std::string, double*> fields{{"a1", &s.reference.a1}, {"w1", &s.reference.w1},
-                                                {"a2", &s.reference.a2}, {"w2", &s.reference.w2}};
-    *fields.at(field(path)) = r.Number(v, path);
+  // The number of joints first: every joint-sized field is read at initial.q's size.
+  if (j.contains("initial") && j["initial"].is_object() && j["initial"].contains("q")) {
+    const json& q = j["initial"]["q"];
+    if (!q.is_array() || q.empty() || static_cast<int>(q.size()) > Scenario::kMaxJoints) {
+      r.Fail("initial.q", fmt::format("must be an array of 1 to {} numbers (one per joint: its size is the arm's "
+                                      "number of joints), got {}",
+                                      Scenario::kMaxJoints, q.dump()));
+    }
+    s.SetNumJoints(static_cast<int>(q.size()));
+  }
+  const int n = s.num_joints(), m = s.num_parameters();
+  // Only where the arm is not the paper's: its sizes are what a two-joint scenario always had.
+  const std::string per_joint = n == 2 ? "" : fmt::format(" (one per joint: the arm has {}, the size of initial.q)", n);
+  const std::string per_parameter =
+      n == 2 ? "" : fmt::format(" (one per parameter: m = n + 1 = {} for an arm of {} joints, the size of initial.q)", m, n);
+  std::map<std::string, double*> reference_fields;
+  for (int i = 0; i < n; ++i) {
+    reference_fields[fmt::format("a{}", i + 1)] = &s.reference.a[i];
+    reference_fields[fmt::format("w{}", i + 1)] = &s.reference.w[i];
+  }
+  if (j.contains("reference") && j["reference"].is_object()) {
+    // A joint the arm does not have: say why it is unknown.
+    for (auto it = j["reference"].begin(); it != j["reference"].end(); ++it) {
+      const std::string& key = it.key();
+      if (reference_fields.count(key) == 0 && key.size() >= 2 && (key[0] == 'a' || key[0] == 'w') &&
+          key.find_first_not_of("0123456789", 1) == std::string::npos) {
+        r.Fail("reference." + key,
+               fmt::format("the scenario has {} joints (the size of initial.q), so the reference's fields are "
+                           "a1 … a{}, w1 … w{}",
+                           n, n, n));
+      }
+    }
+  }
+  std::set<std::string> reference_keys;
+  for (const auto& [key, unused] : reference_fields) reference_keys.insert(key);
+  section("reference", reference_keys, [&](const json& v, const std::string& path) {
+    *reference_fields.at(field(path)) = r.Number(v, path);
   });
   section("constraints", {"alpha", "alpha1", "alpha2", "beta1", "beta2", "tau_max"},
           [&](const json& v, const std::string& path) {
@@ -399,20 +484,20 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
           });
   section("blf", {"K1", "Gamma", "Gamma_d", "Gamma_2"}, [&](const json& v, const std::string& path) {
     const std::string f = field(path);
-    if (f == "K1") s.blf_K1 = r.Matrix(v, path, 2);
-    if (f == "Gamma") s.blf_Gamma = r.Matrix(v, path, 3);
-    if (f == "Gamma_d") s.blf_Gamma_d = r.Matrix(v, path, 2);
-    if (f == "Gamma_2") s.blf_Gamma_2 = r.Matrix(v, path, 2);
+    if (f == "K1") s.blf_K1 = r.Matrix(v, path, n, per_joint);
+    if (f == "Gamma") s.blf_Gamma = r.Matrix(v, path, m, per_parameter);
+    if (f == "Gamma_d") s.blf_Gamma_d = r.Matrix(v, path, n, per_joint);
+    if (f == "Gamma_2") s.blf_Gamma_2 = r.Matrix(v, path, n, per_joint);
   });
   section("classical", {"K1", "Gamma"}, [&](const json& v, const std::string& path) {
-    if (field(path) == "K1") s.classical_K1 = r.Matrix(v, path, 2);
-    if (field(path) == "Gamma") s.classical_Gamma = r.Matrix(v, path, 3);
+    if (field(path) == "K1") s.classical_K1 = r.Matrix(v, path, n, per_joint);
+    if (field(path) == "Gamma") s.classical_Gamma = r.Matrix(v, path, m, per_parameter);
   });
   section("initial", {"q", "qdot", "theta_hat"}, [&](const json& v, const std::string& path) {
     const std::string f = field(path);
-    if (f == "q") s.q0 = r.Vector(v, path, 2);
-    if (f == "qdot") s.qdot0 = r.Vector(v, path, 2);
-    if (f == "theta_hat") s.theta_hat0 = r.Vector(v, path, 3);
+    if (f == "q") s.q0 = r.Vector(v, path, n);
+    if (f == "qdot") s.qdot0 = r.Vector(v, path, n, per_joint);
+    if (f == "theta_hat") s.theta_hat0 = r.Vector(v, path, m, per_parameter);
   });
   section("plant", {"model", "urdf", "gravity"}, [&](const json& v, const std::string& path) {
     if (field(path) == "urdf") {

@@ -19,6 +19,12 @@ enum class PlantKind { kSimbody, kAnalytic };
 /// values as defaults. Initial conditions and the horizon are not in the paper: the defaults
 /// q(0) = [0.2, 1.8] rad, q̇(0) = 0 satisfy Assumption 3 (‖e(0)‖ = 0.28 < κ, ‖ė(0)‖ = 0.5 < δ₂,
 /// ‖r(0)‖ = 0.40 < κ = 0.5625).
+///
+/// The paper's arm has n = 2 joints; another URDF arm of n = 1 … kMaxJoints joints runs the same loop
+/// (SetNumJoints). The number of joints is q0's size, and every joint-sized field follows it: the reference
+/// (n sinusoids), K1, Γ_d, Γ₂ (n×n), q̇(0), and the m = n + 1 parameters' Γ and θ̂(0). The controllers'
+/// known model (ControllerModel in paper_loop.h) is the paper's analytic arm for n = 2, θ = [p3, fd1, fd2],
+/// and the plant URDF's Simbody model otherwise, θ = [β, d₁, …, dₙ].
 struct Scenario {
   systems::SinusoidalReference reference;
   systems::ConstraintDesign design;  ///< alpha, alpha1, alpha2, beta1, beta2, tau_max
@@ -57,9 +63,22 @@ struct Scenario {
   /// t_final / dt (fixed step) or t_final / max_step (error control) at most this; logging every step, at
   /// most kMaxLogSamples. With a fixed step, log_period must be a whole multiple of dt.
   static constexpr double kMaxSteps = 1e10;
+  /// The most joints a scenario's arm may have (the controllers' fixed-capacity kernels).
+  static constexpr int kMaxJoints = 8;
 
-  /// Throws std::invalid_argument naming the field and the value for anything out of range: sizes,
-  /// NaN, non-positive bounds, gains or horizon, an unknown integrator, α outside (0, (√5−1)/2).
+  /// n, the arm's number of joints: q0's size.
+  int num_joints() const { return static_cast<int>(q0.size()); }
+  /// m = n + 1, the number of parameters the controllers estimate (θ̂'s size).
+  int num_parameters() const { return num_joints() + 1; }
+  /// Sizes every joint-sized field for an arm of n joints. Vectors keep their first entries and the new
+  /// ones are 0 (q0, q̇0, θ̂(0); the reference's new joints a_i = 0, w_i = 1: held at 0); a gain of another
+  /// size becomes its default multiple of I (K1 = 10 I, Γ = 10 I, Γ_d = Γ₂ = 5 I; the classical K1 = 10 I,
+  /// Γ = 100 I). Throws std::invalid_argument for n outside 1 … kMaxJoints.
+  void SetNumJoints(int n);
+
+  /// Throws std::invalid_argument naming the field and the value for anything out of range: sizes (each
+  /// joint-sized field against q0's), NaN, non-positive bounds, gains or horizon, an unknown integrator,
+  /// α outside (0, (√5−1)/2), the analytic plant (the paper's arm) for n ≠ 2.
   void Validate() const;
   /// The integrator settings this scenario asks for.
   IntegratorConfig integrator_config() const;
@@ -81,7 +100,9 @@ struct Scenario {
 
 /// The scenario as JSON, every field present (the schema ReadScenarioJson reads).
 std::string ScenarioToJson(const Scenario& scenario, int indent = 2);
-/// Reads a scenario: fields absent from `json` keep their defaults. Matrices may be given as a number
+/// Reads a scenario: fields absent from `json` keep their defaults. The number of joints is the size of
+/// initial.q (2 without it): the joint-sized fields are read at that size, and absent ones take
+/// SetNumJoints's defaults; the reference's fields are a1 … an, w1 … wn. Matrices may be given as a number
 /// (that multiple of I), a vector (a diagonal) or an array of rows. Throws std::invalid_argument naming
 /// `source`, the field path (e.g. "blf.Gamma[1][2]") and the offending value for malformed JSON, unknown
 /// keys, wrong types, wrong sizes and values that fail Validate(). With `validate` false, only the JSON and

@@ -1,5 +1,6 @@
 #include "kappa/systems/sources.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -146,35 +147,72 @@ void TrajectorySource::Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& q
   }
 }
 
+void SinusoidalReference::Resize(int n) {
+  const Eigen::Index old = std::min<Eigen::Index>(a.size(), w.size());
+  Eigen::VectorXd new_a = Eigen::VectorXd::Zero(n), new_w = Eigen::VectorXd::Ones(n);
+  const Eigen::Index kept = std::min<Eigen::Index>(old, n);
+  new_a.head(kept) = a.head(kept);
+  new_w.head(kept) = w.head(kept);
+  a = std::move(new_a);
+  w = std::move(new_w);
+}
+
 TrajectorySource::Function SinusoidalReference::AsFunction() const {
-  for (auto [name, value] : {std::pair{"a1", a1}, {"w1", w1}, {"a2", a2}, {"w2", w2}}) {
-    if (!std::isfinite(value)) {
-      throw std::invalid_argument(fmt::format("SinusoidalReference: field '{}' must be finite, got {}", name, value));
+  if (a.size() == 0) throw std::invalid_argument("SinusoidalReference: no joint (fields 'a' and 'w' are empty)");
+  if (a.size() != w.size()) {
+    throw std::invalid_argument(fmt::format(
+        "SinusoidalReference: {} amplitudes 'a' but {} frequencies 'w': give one of each per joint", a.size(), w.size()));
+  }
+  for (Eigen::Index i = 0; i < a.size(); ++i) {
+    for (auto [name, value] : {std::pair{"a", a[i]}, {"w", w[i]}}) {
+      if (!std::isfinite(value)) {
+        throw std::invalid_argument(
+            fmt::format("SinusoidalReference: field '{}{}' must be finite, got {}", name, i + 1, value));
+      }
+    }
+    // a·w² overflowing (a1 = 1e300, w1 = 1e10) made q̈_d infinite at every t, refused only later by the
+    // design check, naming no field.
+    if (!std::isfinite(a[i] * w[i] * w[i]) || !std::isfinite(a[i] * w[i])) {
+      throw std::invalid_argument(fmt::format(
+          "SinusoidalReference: fields 'a{0}' = {1} and 'w{0}' = {2} make the reference's derivatives overflow "
+          "(a{0}·w{0}² = {3})",
+          i + 1, a[i], w[i], a[i] * w[i] * w[i]));
     }
   }
-  // a·w² overflowing (a1 = 1e300, w1 = 1e10) made q̈_d infinite at every t, refused only later by the design
-  // check, naming no field.
-  for (auto [a, w, a_name, w_name] : {std::tuple{a1, w1, "a1", "w1"}, {a2, w2, "a2", "w2"}}) {
-    if (!std::isfinite(a * w * w) || !std::isfinite(a * w)) {
-      throw std::invalid_argument(fmt::format(
-          "SinusoidalReference: fields '{}' = {} and '{}' = {} make the reference's derivatives overflow ({}·{}² = {})",
-          a_name, a, w_name, w, a_name, w_name, a * w * w));
-    }
+  const int n = num_joints();
+  const auto wrong_size = [n](Eigen::Index size) {
+    // A TrajectorySource of another size would have it write past (or short of) its vectors.
+    return std::invalid_argument(fmt::format(
+        "SinusoidalReference: the reference is for {} joints; it was asked for {} (make the TrajectorySource of "
+        "size {})",
+        n, size, n));
+  };
+  if (n == 2) {
+    // The paper's arm, unrolled: this runs at every derivative evaluation of its loop.
+    const double a1 = a[0], w1 = w[0], a2 = a[1], w2 = w[1];
+    return [a1, w1, a2, w2, wrong_size](double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) {
+      if (q.size() != 2 || qdot.size() != 2 || qddot.size() != 2) throw wrong_size(q.size());
+      const double s1 = std::sin(w1 * t), c1 = std::cos(w1 * t);
+      const double s2 = std::sin(w2 * t), c2 = std::cos(w2 * t);
+      q << a1 * s1, a2 * c2;
+      qdot << a1 * w1 * c1, -a2 * w2 * s2;
+      qddot << -a1 * w1 * w1 * s1, -a2 * w2 * w2 * c2;
+    };
   }
-  const SinusoidalReference r = *this;
-  return [r](double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) {
-    if (q.size() != 2 || qdot.size() != 2 || qddot.size() != 2) {
-      // A TrajectorySource of another size would have it write past (or short of) its vectors.
-      throw std::invalid_argument(fmt::format(
-          "SinusoidalReference: the paper's reference is for 2 joints; it was asked for {} (make the "
-          "TrajectorySource of size 2)",
-          q.size()));
+  return [a = a, w = w, n, wrong_size](double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) {
+    if (q.size() != n || qdot.size() != n || qddot.size() != n) throw wrong_size(q.size());
+    for (int i = 0; i < n; ++i) {
+      const double s = std::sin(w[i] * t), c = std::cos(w[i] * t);
+      if (i % 2 == 0) {  // joints 1, 3, …: a sin(w t)
+        q[i] = a[i] * s;
+        qdot[i] = a[i] * w[i] * c;
+        qddot[i] = -a[i] * w[i] * w[i] * s;
+      } else {  // joints 2, 4, …: a cos(w t)
+        q[i] = a[i] * c;
+        qdot[i] = -a[i] * w[i] * s;
+        qddot[i] = -a[i] * w[i] * w[i] * c;
+      }
     }
-    const double s1 = std::sin(r.w1 * t), c1 = std::cos(r.w1 * t);
-    const double s2 = std::sin(r.w2 * t), c2 = std::cos(r.w2 * t);
-    q << r.a1 * s1, r.a2 * c2;
-    qdot << r.a1 * r.w1 * c1, -r.a2 * r.w2 * s2;
-    qddot << -r.a1 * r.w1 * r.w1 * s1, -r.a2 * r.w2 * r.w2 * c2;
   };
 }
 

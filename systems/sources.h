@@ -119,11 +119,19 @@ class TrajectorySource final : public LeafSystem {
   Function function_;
 };
 
-/// The paper's reference, q_d(t) = [a1 sin(w1 t), a2 cos(w2 t)] with a1 = 0.5, w1 = 1, a2 = 2, w2 = 1/4
-/// (rad, rad/s), and its exact derivatives.
+/// A sinusoid per joint, alternating sine and cosine as the paper's reference does: joint i (1-based) follows
+/// q_d,i(t) = a_i sin(w_i t) for odd i and a_i cos(w_i t) for even i (rad, rad/s), with exact derivatives.
+/// The defaults are the paper's two joints, q_d(t) = [a1 sin(w1 t), a2 cos(w2 t)] with a1 = 0.5, w1 = 1,
+/// a2 = 2, w2 = 1/4; an arm of n joints takes n of each (a joint with a_i = 0 is held at 0).
 struct SinusoidalReference {
-  double a1 = 0.5, w1 = 1.0, a2 = 2.0, w2 = 0.25;
-  /// Throws std::invalid_argument naming the fields if a value is not finite or a·w² overflows.
+  Eigen::VectorXd a = Eigen::Vector2d(0.5, 2.0);   ///< a_1 … a_n, rad
+  Eigen::VectorXd w = Eigen::Vector2d(1.0, 0.25);  ///< w_1 … w_n, rad/s
+  /// n, the number of joints (a's size).
+  int num_joints() const { return static_cast<int>(a.size()); }
+  /// Resizes a and w to n joints, keeping the first entries; new joints get a_i = 0, w_i = 1 (held at 0).
+  void Resize(int n);
+  /// Throws std::invalid_argument naming the fields ('a3', 1-based) if there is no joint, a and w differ in
+  /// size, a value is not finite or a·w² overflows. The function refuses vectors of another size than n.
   TrajectorySource::Function AsFunction() const;
 };
 

@@ -140,12 +140,36 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--q0", "'initial.q'"},               {"--qdot0", "'initial.qdot'"},
     {"--plant", "'plant.model'"}};
 
-// θ = [p3, fd1, fd2] of the paper's arm, which θ̂ estimates (the report's row and fig6).
-Eigen::VectorXd TrueTheta() { return kappa::models::TwoLinkArm().true_parameters(); }
+// θ of the controllers' model, which θ̂ estimates (the report's row and fig6): [p3, fd1, fd2] of the paper's
+// arm, or [β, d1, …, dn] of a URDF arm of n ≠ 2 joints.
+Eigen::VectorXd TrueTheta(const Scenario& s) { return kappa::diagrams::MakeControllerModel(s)->true_parameters(); }
 
-Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
+// The names of θ's entries, as the report writes them, and as fig6 labels them (matplotlib's fonts do not
+// render a combining hat).
+std::vector<std::string> ThetaNames(const Scenario& s, bool hats) {
+  if (s.num_joints() == 2) {
+    return hats ? std::vector<std::string>{"p̂₃", "f̂d₁", "f̂d₂"}
+                : std::vector<std::string>{"p₃ (kg·m²)", "fd₁ (N·m·s)", "fd₂ (N·m·s)"};
+  }
+  std::vector<std::string> names{hats ? "β̂" : "β (scale on C(q,q̇)q̇ + G(q))"};
+  for (int i = 1; i <= s.num_joints(); ++i) names.push_back(fmt::format(hats ? "d̂{}" : "d{} (damping)", i));
+  return names;
+}
+
+std::string JoinNumbers(const Eigen::VectorXd& v, const char* format = "{}") {
+  std::string text;
+  for (Eigen::Index i = 0; i < v.size(); ++i) text += (i ? ", " : "") + fmt::format(fmt::runtime(format), v[i]);
+  return text;
+}
+
+std::vector<double> Numbers(const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }
+
+// One number per joint of the scenario's arm, comma-separated.
+Eigen::VectorXd ParseJointVector(const std::string& option, const std::string& text, int n) {
   const auto bad = [&] {
-    return BadInput(fmt::format("{}: expected two comma-separated finite numbers, got '{}'", option, text));
+    return BadInput(fmt::format("{}: expected {} comma-separated finite numbers (one per joint of the scenario's "
+                                "arm), got '{}'",
+                                option, n, text));
   };
   std::vector<double> values;
   std::stringstream in(text);
@@ -162,8 +186,8 @@ Eigen::VectorXd ParsePair(const std::string& option, const std::string& text) {
     if (item.empty() || end == item.c_str() || *end != '\0' || overflow || !std::isfinite(v)) throw bad();
     values.push_back(v);
   }
-  if (values.size() != 2) throw bad();
-  return Eigen::Vector2d(values[0], values[1]);
+  if (static_cast<int>(values.size()) != n) throw bad();
+  return Eigen::Map<const Eigen::VectorXd>(values.data(), n);
 }
 
 void RequirePositive(const std::string& option, double value) {
@@ -249,17 +273,17 @@ std::string Decimals4(double x) { return std::abs(x) < 1e6 ? fmt::format("{:.4f}
 
 // One line on how the plant compares with the controllers' model, for stderr and report.md.
 std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
+  const std::string model = c.q.size() == 2 ? "the paper's analytic arm" : "the plant URDF's own Simbody model";
   if (c.dynamics_match()) {
-    return fmt::format("the plant's qddot matches the controllers' model (the paper's analytic arm) to {:.2g} over {} "
-                       "points of the constraint set",
-                       c.max_difference, c.samples);
+    return fmt::format("the plant's qddot matches the controllers' model ({}) to {:.2g} over {} points of the "
+                       "constraint set",
+                       model, c.max_difference, c.samples);
   }
-  return fmt::format("the plant's qddot differs from the controllers' model (the paper's analytic arm) by up to {:.4g} "
-                     "(against a largest qddot of {:.4g}) at q = [{:.4g}, {:.4g}], qdot = [{:.4g}, {:.4g}], tau = "
-                     "[{:.4g}, {:.4g}], over {} points of the constraint set: the runs test the controllers under "
-                     "model error",
-                     c.max_difference, c.max_model_qddot, c.q[0], c.q[1], c.qdot[0], c.qdot[1], c.tau[0], c.tau[1],
-                     c.samples);
+  return fmt::format("the plant's qddot differs from the controllers' model ({}) by up to {:.4g} (against a largest "
+                     "qddot of {:.4g}) at q = [{}], qdot = [{}], tau = [{}], over {} points of the constraint set: the "
+                     "runs test the controllers under model error",
+                     model, c.max_difference, c.max_model_qddot, JoinNumbers(c.q, "{:.4g}"),
+                     JoinNumbers(c.qdot, "{:.4g}"), JoinNumbers(c.tau, "{:.4g}"), c.samples);
 }
 
 // `interruption`: what a stop signal cut short, for a line at the top ("" if none).
@@ -278,8 +302,8 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                                    ? fmt::format("rtol {}, atol {}, max step {} s", s.rtol, s.atol, s.max_step)
                                    : fmt::format("dt {} s", s.dt);
   const std::string witnesses = s.witness_localization ? "" : ", witness localization off";
-  md += fmt::format("Plant: {} · integrator {} ({}{}) · horizon {} s · q(0) = [{}, {}] rad · q̇(0) = [{}, {}] rad/s\n\n",
-                    plant, s.integrator, settings, witnesses, s.t_final, s.q0[0], s.q0[1], s.qdot0[0], s.qdot0[1]);
+  md += fmt::format("Plant: {} · integrator {} ({}{}) · horizon {} s · q(0) = [{}] rad · q̇(0) = [{}] rad/s\n\n",
+                    plant, s.integrator, settings, witnesses, s.t_final, JoinNumbers(s.q0), JoinNumbers(s.qdot0));
   if (!interruption.empty()) md += "**Interrupted**: " + interruption + "\n\n";
   md += "## Constraints (maxima over every integrator step)\n\n";
   md += "| constraint | bound | BLF | held? | classical | held? |\n|---|---|---|---|---|---|\n";
@@ -356,13 +380,14 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   };
   md += fmt::format("| final ‖e‖ (rad) | {} | {} |\n", final_e(blf), final_e(classical));
   md += fmt::format("| RMS ‖e‖ over time, every step (rad) | {} | {} |\n", value(blf, &RunResult::rms_norm_e), value(classical, &RunResult::rms_norm_e));
-  const auto theta_hat = [](const RunResult* r) {
-    if (r == nullptr || r->final_theta_hat.size() != 3) return std::string("–");
-    return fmt::format("[{:.4g}, {:.4g}, {:.4g}]", r->final_theta_hat[0], r->final_theta_hat[1], r->final_theta_hat[2]);
+  const Eigen::VectorXd theta = TrueTheta(s);
+  const auto theta_hat = [&](const RunResult* r) {
+    if (r == nullptr || r->final_theta_hat.size() != theta.size()) return std::string("–");
+    return "[" + JoinNumbers(r->final_theta_hat, "{:.4g}") + "]";
   };
-  const Eigen::VectorXd theta = TrueTheta();
-  md += fmt::format("| θ̂ = [p̂₃, f̂d₁, f̂d₂] at the end (the analytic arm's θ = [{:g}, {:g}, {:g}]) | {} | {} |\n",
-                    theta[0], theta[1], theta[2], theta_hat(blf), theta_hat(classical));
+  md += fmt::format("| θ̂ = [{}] at the end ({} θ = [{}]) | {} | {} |\n", fmt::join(ThetaNames(s, true), ", "),
+                    s.num_joints() == 2 ? "the analytic arm's" : "the URDF's", JoinNumbers(theta, "{:g}"),
+                    theta_hat(blf), theta_hat(classical));
   md += "\n## Design checks (before simulating)\n\n";
   md += fmt::format("δ₁ = {:.4f}, δ₂ = {:.4f}, δ = {:.4f}, κ = αδ/(1+α) = {:.4f}\n\n", design.delta1, design.delta2,
                     design.delta, design.kappa);
@@ -559,12 +584,15 @@ int main(int argc, char** argv) {
   // The scenario's defaults, which a --scenario file replaces (--print-scenario prints them all).
   const Scenario defaults;
   app.add_option("--t-final", t_final, fmt::format("simulated horizon, s (default {:g})", defaults.t_final));
-  app.add_option("--q0", q0_text, fmt::format("initial joint angles 'a,b' (rad; default {:g},{:g})", defaults.q0[0], defaults.q0[1]));
+  app.add_option("--q0", q0_text,
+                 fmt::format("initial joint angles 'a,b,…', one per joint of the scenario's arm (rad; default {:g},{:g})",
+                             defaults.q0[0], defaults.q0[1]));
   app.add_option("--qdot0", qdot0_text,
-                 fmt::format("initial joint rates 'a,b' (rad/s; default {:g},{:g})", defaults.qdot0[0], defaults.qdot0[1]));
+                 fmt::format("initial joint rates 'a,b,…', one per joint (rad/s; default {:g},{:g})", defaults.qdot0[0],
+                             defaults.qdot0[1]));
   app.add_option("--plant", plant,
-                 fmt::format("simbody|analytic (default {}; another two-joint arm's URDF: 'plant.urdf' in a --scenario "
-                             "file)",
+                 fmt::format("simbody|analytic (default {}; another arm's URDF: 'plant.urdf' in a --scenario file, "
+                             "whose initial.q has one entry per joint)",
                              kappa::diagrams::ToString(defaults.plant)));
   app.add_option("--integrator", integrator, fmt::format("rk4|dopri5|bs3|euler (default {})", defaults.integrator));
   app.add_option("--dt", dt, fmt::format("fixed step, s (rk4, euler; default {:g})", defaults.dt));
@@ -632,8 +660,8 @@ int main(int argc, char** argv) {
       scenario.log_period = *log_period;
     }
     if (no_witness_localization) scenario.witness_localization = false;
-    if (!q0_text.empty()) scenario.q0 = ParsePair("--q0", q0_text);
-    if (!qdot0_text.empty()) scenario.qdot0 = ParsePair("--qdot0", qdot0_text);
+    if (!q0_text.empty()) scenario.q0 = ParseJointVector("--q0", q0_text, scenario.num_joints());
+    if (!qdot0_text.empty()) scenario.qdot0 = ParseJointVector("--qdot0", qdot0_text, scenario.num_joints());
     if (!plant.empty()) {
       try {
         scenario.plant = kappa::diagrams::ParsePlantKind(plant);
@@ -698,7 +726,7 @@ int main(int argc, char** argv) {
     // the output folder is touched.
     for (ControllerKind kind : kinds) loops.push_back(kappa::diagrams::BuildPaperLoop(scenario, kind));
     // The design check refuses some scenarios too (a horizon it cannot sample): before --out is touched.
-    kappa::systems::TrajectorySource reference(2, scenario.reference.AsFunction());
+    kappa::systems::TrajectorySource reference(scenario.num_joints(), scenario.reference.AsFunction());
     design = kappa::systems::CheckDesign(scenario.design, reference, scenario.q0, scenario.qdot0, scenario.t_final,
                                          kappa::systems::DesignSampleStep(scenario.t_final));
     plant_check = kappa::diagrams::CheckPlantModel(scenario);
@@ -855,9 +883,9 @@ int main(int argc, char** argv) {
                              {"samples", plant_check->samples},
                              {"max_qddot_difference", plant_check->max_difference},
                              {"max_model_qddot", plant_check->max_model_qddot},
-                             {"at", {{"q", {plant_check->q[0], plant_check->q[1]}},
-                                     {"qdot", {plant_check->qdot[0], plant_check->qdot[1]}},
-                                     {"tau", {plant_check->tau[0], plant_check->tau[1]}}}},
+                             {"at", {{"q", Numbers(plant_check->q)},
+                                     {"qdot", Numbers(plant_check->qdot)},
+                                     {"tau", Numbers(plant_check->tau)}}},
                              {"non_revolute_joints", plant_check->non_revolute_joints},
                              {"unmodeled_friction", plant_check->unmodeled_friction}};
     report["urdf_limits"] = nullptr;
@@ -884,9 +912,13 @@ int main(int argc, char** argv) {
         plot.push_back("--prismatic");
         plot.push_back(list);
       }
-      const Eigen::VectorXd theta = TrueTheta();
+      const Eigen::VectorXd theta = TrueTheta(scenario);
       plot.push_back("--theta");
-      plot.push_back(fmt::format("{:.17g},{:.17g},{:.17g}", theta[0], theta[1], theta[2]));
+      plot.push_back(JoinNumbers(theta, "{:.17g}"));
+      plot.push_back("--theta-names");
+      plot.push_back(fmt::format("{}", fmt::join(ThetaNames(scenario, false), ";")));
+      plot.push_back("--theta-source");
+      plot.push_back(scenario.num_joints() == 2 ? "analytic arm" : "URDF");
       for (const auto& r : runs) {
         const std::string name = kappa::diagrams::ToString(r.controller);
         plot.push_back("--" + name);

@@ -69,6 +69,9 @@ def main():
     p.add_argument("--beta2", type=float, required=True)
     p.add_argument("--tau-max", type=float, required=True)
     p.add_argument("--theta", help="the arm's true parameters, comma-separated (drawn on fig6)")
+    p.add_argument("--theta-names", help="fig6's axis labels, separated by ';' (default: the paper's p3, fd1, fd2 for "
+                   "3 estimates, theta1, theta2, ... otherwise)")
+    p.add_argument("--theta-source", default="analytic arm", help="whose parameters --theta are, for fig6's legend")
     p.add_argument("--prismatic", default="", help="1-based joints that are prismatic (units m, m/s, N)")
     for key in ("blf", "classical"):
         p.add_argument(f"--{key}-failed", metavar="T[,NORM_R]",
@@ -207,11 +210,16 @@ def main():
     fig, axes = plt.subplots(m, 1, figsize=(7, 2.2 * m), sharex=True)
     # Estimates of θ = [p₃, fd₁, fd₂] (the combining hat does not render in matplotlib's fonts).
     names = ["p₃ (kg·m²)", "fd₁ (N·m·s)", "fd₂ (N·m·s)"] if m == 3 else [f"θ{i + 1}" for i in range(m)]
+    if a.theta_names:
+        names = a.theta_names.split(";")
+        if len(names) != m:
+            raise ValueError(f"--theta-names has {len(names)} names, the logs have {m} estimates")
     for i, ax in enumerate(axes):
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "theta_hat")[i], color=col, ls=ls, label=l))
         if theta:
-            # The analytic arm's parameters: the true ones of the paper's URDF, not of another arm's.
-            ax.axhline(theta[i], color="k", ls=":", label=f"analytic arm {theta[i]:g}")
+            # The controllers' model's parameters: the analytic arm's are the true ones of the paper's URDF,
+            # not of another two-joint arm's.
+            ax.axhline(theta[i], color="k", ls=":", label=f"{a.theta_source} {theta[i]:g}")
         ax.set(ylabel=names[i])
     mark_ends(axes, axes[0])
     for ax in axes:

@@ -1047,7 +1047,7 @@ std::vector<ThrowRow> BlockRows() {
       Throws<IA>("gain_size_zero", {"Gain: the size must be >= 1, got 0"}, [] { systems::Gain(0, 1.0); }),
       Throws<IA>("gain_nan", {"Gain: the gain must be finite, got nan"}, [] { systems::Gain(2, kNaN); }),
       // It wrote past the vectors of a size-1 source.
-      Throws<IA>("sinusoidal_reference_wrong_size", {"SinusoidalReference: the paper's reference is for 2 joints; it was asked for 1"},
+      Throws<IA>("sinusoidal_reference_wrong_size", {"SinusoidalReference: the reference is for 2 joints; it was asked for 1"},
                  [] {
                    systems::TrajectorySource source(1, systems::SinusoidalReference{}.AsFunction());
                    Eigen::VectorXd q(1), qdot(1), qddot(1);
@@ -1130,7 +1130,7 @@ std::vector<ThrowRow> BlockRows() {
       }),
       Throws<IA>("sinusoid_nan_field", {"SinusoidalReference: field 'w2' must be finite, got nan"}, [] {
         systems::SinusoidalReference r;
-        r.w2 = kNaN;
+        r.w[1] = kNaN;
         r.AsFunction();
       }),
       // BLF controller gains.
@@ -1541,8 +1541,12 @@ std::vector<ThrowRow> ScenarioRows() {
       Throws<IA>("scenario_unknown_plant", {"plant.model", "unknown plant 'mujoco'"},
                  ScenarioText(R"({"plant": {"model": "mujoco"}})")),
       Throws<IA>("scenario_empty_urdf", {"'plant.urdf' is empty"}, ScenarioText(R"({"plant": {"urdf": ""}})")),
-      Throws<IA>("scenario_q0_wrong_size", {"initial.q: must have 2 entries, got 3"},
-                 ScenarioText(R"({"initial": {"q": [0, 1, 2]}})")),
+      Throws<IA>("scenario_q0_wrong_size", {"initial.q: must be an array of 1 to 8 numbers (one per joint"},
+                 ScenarioText(R"({"initial": {"q": [0, 1, 2, 3, 4, 5, 6, 7, 8]}})")),
+      Throws<IA>("scenario_qdot0_other_size_than_q0", {"initial.qdot: must have 3 entries, got 2 (one per joint: the arm has 3"},
+                 ScenarioText(R"({"initial": {"q": [0, 1, 2], "qdot": [0, 0]}})")),
+      Throws<IA>("scenario_reference_joint_the_arm_lacks", {"reference.a3: the scenario has 2 joints (the size of initial.q)"},
+                 ScenarioText(R"({"reference": {"a3": 0.5}})")),
       Throws<IA>("scenario_q0_string_entry", {"initial.q[1]: must be a number, got \"x\""},
                  ScenarioText(R"({"initial": {"q": [0, "x"]}})")),
       Throws<IA>("scenario_theta_hat_not_array", {"initial.theta_hat: must be an array of 3 numbers"},
@@ -1574,7 +1578,7 @@ std::vector<ThrowRow> ScenarioRows() {
         s.qdot0 = Eigen::Vector2d(kInf, 0);
         diagrams::BuildPaperLoop(s, diagrams::ControllerKind::kBlf);
       }),
-      Throws<IA>("paper_loop_urdf_with_three_joints", {"has 3 movable joints; the paper's loop needs 2"}, [] {
+      Throws<IA>("paper_loop_urdf_with_three_joints", {"has 3 movable joints, but the scenario has 2 (the size of 'initial.q'): give initial.q 3 entries"}, [] {
         diagrams::Scenario s;
         s.urdf = kUrdfDir + "/planar_three_link.urdf";
         diagrams::BuildPaperLoop(s, diagrams::ControllerKind::kBlf);
@@ -1757,14 +1761,14 @@ std::vector<ExampleRow> ExampleRows() {
       {"cli_t_final_inf", "--t-final inf --out {out}", 2, {"--t-final: must be > 0 and finite, got inf"}},
       {"cli_log_period_inf", "--log-period 1e999 --out {out}", 2,
        {"--log-period: must be >= 0 and finite (0 = every step), got inf"}},
-      {"cli_q0_one_number", "--q0 1 --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got '1'"}},
-      {"cli_q0_three_numbers", "--q0 1,2,3 --out {out}", 2, {"--q0: expected two comma-separated finite numbers"}},
-      {"cli_q0_text", "--q0 a,b --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got 'a,b'"}},
-      {"cli_q0_empty_entry", "--q0 1, --out {out}", 2, {"--q0: expected two"}},
-      {"cli_q0_trailing_junk", "--q0 1,2x --out {out}", 2, {"--q0: expected two"}},
-      {"cli_q0_trailing_comma", "--q0 0.1,1.9, --out {out}", 2, {"--q0: expected two comma-separated finite numbers, got '0.1,1.9,'"}},
-      {"cli_q0_overflow", "--q0 1e999,0 --out {out}", 2, {"--q0: expected two"}},
-      {"cli_qdot0_nan", "--qdot0 1,nan --out {out}", 2, {"--qdot0: expected two comma-separated finite numbers"}},
+      {"cli_q0_one_number", "--q0 1 --out {out}", 2, {"--q0: expected 2 comma-separated finite numbers (one per joint of the scenario's arm), got '1'"}},
+      {"cli_q0_three_numbers", "--q0 1,2,3 --out {out}", 2, {"--q0: expected 2 comma-separated finite numbers (one per joint of the scenario's arm)"}},
+      {"cli_q0_text", "--q0 a,b --out {out}", 2, {"--q0: expected 2 comma-separated finite numbers (one per joint of the scenario's arm), got 'a,b'"}},
+      {"cli_q0_empty_entry", "--q0 1, --out {out}", 2, {"--q0: expected 2 comma-separated"}},
+      {"cli_q0_trailing_junk", "--q0 1,2x --out {out}", 2, {"--q0: expected 2 comma-separated"}},
+      {"cli_q0_trailing_comma", "--q0 0.1,1.9, --out {out}", 2, {"--q0: expected 2 comma-separated finite numbers (one per joint of the scenario's arm), got '0.1,1.9,'"}},
+      {"cli_q0_overflow", "--q0 1e999,0 --out {out}", 2, {"--q0: expected 2 comma-separated"}},
+      {"cli_qdot0_nan", "--qdot0 1,nan --out {out}", 2, {"--qdot0: expected 2 comma-separated finite numbers (one per joint of the scenario's arm)"}},
       {"cli_plant_unknown", "--plant mujoco --out {out}", 2, {"--plant: unknown plant 'mujoco'"}},
       {"cli_integrator_unknown", "--integrator rk45 --out {out}", 2, {"--integrator: unknown integrator 'rk45'"}},
       {"cli_dt_negative", "--dt -1 --out {out}", 2, {"--dt: must be > 0, got -1"}},
@@ -1953,7 +1957,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 356u) << "update the count when adding rows";
+  EXPECT_EQ(count, 358u) << "update the count when adding rows";
 }
 
 }  // namespace

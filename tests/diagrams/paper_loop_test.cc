@@ -121,7 +121,7 @@ TEST(PaperLoopTest, AFailedRunsFinalErrorIsAtItsLastAcceptedStep) {
   const auto x = loop.diagram->GetSubsystemContext(*loop.plant, context).get_continuous_state();
   const double t = run.end_time;
   const kappa::systems::SinusoidalReference ref;
-  const Eigen::Vector2d e(x[0] - ref.a1 * std::sin(ref.w1 * t), x[1] - ref.a2 * std::cos(ref.w2 * t));
+  const Eigen::Vector2d e(x[0] - ref.a[0] * std::sin(ref.w[0] * t), x[1] - ref.a[1] * std::cos(ref.w[1] * t));
   EXPECT_NEAR(run.final_norm_e, e.norm(), 1e-15);
   for (int k = 0; k < 3; ++k) {
     EXPECT_EQ(run.final_theta_hat[k], loop.diagram->GetSubsystemContext(*loop.controller, context).get_continuous_state()[k]);
@@ -479,7 +479,15 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
       {R"({"blf": {"Gama": 1}})", "blf.Gama: unknown key"},
       {R"({"simulatoin": {}})", "simulatoin: unknown key"},
       {R"({"constraints": {"tau_max": "five"}})", "constraints.tau_max: must be a number, got \"five\""},
-      {R"({"initial": {"q": [0.1]}})", "initial.q: must have 2 entries, got 1"},
+      {R"({"initial": {"qdot": [0.1]}})", "initial.qdot: must have 2 entries, got 1"},
+      {R"({"initial": {"q": [0.1, 0.2, 0.3], "qdot": [0, 0]}})",
+       "initial.qdot: must have 3 entries, got 2 (one per joint: the arm has 3, the size of initial.q)"},
+      {R"({"initial": {"q": [0.1, 0.2, 0.3]}, "blf": {"Gamma": [1, 2, 3]}})",
+       "blf.Gamma: must have 4 entries, got 3 (one per parameter: m = n + 1 = 4 for an arm of 3 joints"},
+      {R"({"initial": {"q": []}})", "initial.q: must be an array of 1 to 8 numbers (one per joint"},
+      {R"({"initial": {"q": [1, 2, 3, 4, 5, 6, 7, 8, 9]}})", "initial.q: must be an array of 1 to 8 numbers"},
+      {R"({"reference": {"a3": 0.1}})", "reference.a3: the scenario has 2 joints (the size of initial.q), so the reference's fields are a1 … a2, w1 … w2"},
+      {R"({"initial": {"q": [0.1, 0.2, 0.3]}, "reference": {"w4": 1}})", "reference.w4: the scenario has 3 joints"},
       {R"({"initial": {"q": [0.1, "x"]}})", "initial.q[1]: must be a number"},
       {R"({"blf": {"Gamma": [[1, 0, 0], [0, 1, 0]]}})", "blf.Gamma: must be a number"},
       {R"({"blf": {"K1": [[1, 2], [2, 1]]}})", "'blf.K1' must be positive definite"},

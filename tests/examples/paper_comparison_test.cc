@@ -333,8 +333,8 @@ TEST(PaperComparisonOptionsTest, BadOptionsExitTwoWithAMessage) {
   const std::pair<const char*, const char*> cases[] = {
       {"--dt -1", "--dt: must be > 0, got -1"},
       {"--t-final abc", "--t-final"},
-      {"--q0 1", "--q0: expected two comma-separated finite numbers, got '1'"},
-      {"--qdot0 1,nan", "--qdot0: expected two comma-separated finite numbers"},
+      {"--q0 1", "--q0: expected 2 comma-separated finite numbers (one per joint of the scenario's arm), got '1'"},
+      {"--qdot0 1,nan", "--qdot0: expected 2 comma-separated finite numbers (one per joint of the scenario's arm)"},
       {"--plant mujoco", "--plant: unknown plant 'mujoco'"},
       {"--integrator rk45", "--integrator: unknown integrator 'rk45'"},
       {"--controller pid", "--controller: expected blf, classical or both, got 'pid'"},

@@ -301,10 +301,10 @@ TEST(SinusoidalReferenceTest, MatchesThePapersFormulas) {
 
 TEST(SinusoidalReferenceTest, OtherAmplitudesAndFrequencies) {
   SinusoidalReference reference;
-  reference.a1 = 1.5;
-  reference.w1 = 3.0;
-  reference.a2 = -0.7;
-  reference.w2 = 2.0;
+  reference.a[0] = 1.5;
+  reference.w[0] = 3.0;
+  reference.a[1] = -0.7;
+  reference.w[1] = 2.0;
   TrajectorySource source(2, reference.AsFunction());
   Eigen::VectorXd q(2), qd(2), qdd(2);
   const double t = 0.8;
@@ -319,7 +319,7 @@ TEST(SinusoidalReferenceTest, OtherAmplitudesAndFrequencies) {
 
 TEST(SinusoidalReferenceTest, DerivativesAgreeWithCentralDifferences) {
   SinusoidalReference reference;
-  reference.w2 = 0.7;  // the paper's values and a faster second joint
+  reference.w[1] = 0.7;  // the paper's values and a faster second joint
   for (const SinusoidalReference& ref : {SinusoidalReference{}, reference}) {
     TrajectorySource source(2, ref.AsFunction());
     Eigen::VectorXd q(2), qd(2), qdd(2), qp(2), qdp(2), qddp(2), qm(2), qdm(2), qddm(2);
@@ -337,12 +337,74 @@ TEST(SinusoidalReferenceTest, DerivativesAgreeWithCentralDifferences) {
 
 TEST(SinusoidalReferenceTest, RejectsNonFiniteFields) {
   SinusoidalReference reference;
-  reference.w2 = kInf;
+  reference.w[1] = kInf;
   EXPECT_THAT([&] { reference.AsFunction(); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("SinusoidalReference: field 'w2' must be finite, got inf")));
   reference = {};
-  reference.a1 = kNaN;
+  reference.a[0] = kNaN;
   EXPECT_THAT([&] { reference.AsFunction(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("field 'a1'")));
+}
+
+TEST(SinusoidalReferenceTest, MoreJointsAlternateSineAndCosine) {
+  SinusoidalReference reference;
+  reference.a = Vec({0.5, 2.0, 0.3, -0.4});
+  reference.w = Vec({1.0, 0.25, 0.7, 1.3});
+  TrajectorySource source(4, reference.AsFunction());
+  Eigen::VectorXd q(4), qd(4), qdd(4);
+  const double t = 1.9;
+  source.Evaluate(t, q, qd, qdd);
+  // Joints 1 and 3 a sin(w t), joints 2 and 4 a cos(w t); the first two as the paper's.
+  EXPECT_NEAR(q[0], 0.5 * std::sin(t), 1e-15);
+  EXPECT_NEAR(q[1], 2.0 * std::cos(0.25 * t), 1e-15);
+  EXPECT_NEAR(q[2], 0.3 * std::sin(0.7 * t), 1e-15);
+  EXPECT_NEAR(q[3], -0.4 * std::cos(1.3 * t), 1e-15);
+  EXPECT_NEAR(qd[2], 0.21 * std::cos(0.7 * t), 1e-15);
+  EXPECT_NEAR(qd[3], 0.52 * std::sin(1.3 * t), 1e-15);
+  EXPECT_NEAR(qdd[2], -0.147 * std::sin(0.7 * t), 1e-15);
+  EXPECT_NEAR(qdd[3], 0.676 * std::cos(1.3 * t), 1e-15);
+  // The first two joints give the bits the paper's two-joint reference gives.
+  TrajectorySource paper(2, SinusoidalReference{}.AsFunction());
+  Eigen::VectorXd p(2), pd(2), pdd(2);
+  paper.Evaluate(t, p, pd, pdd);
+  EXPECT_EQ(q.head(2), p);
+  EXPECT_EQ(qd.head(2), pd);
+  EXPECT_EQ(qdd.head(2), pdd);
+}
+
+TEST(SinusoidalReferenceTest, ResizeKeepsJointsAndHoldsNewOnesAtZero) {
+  SinusoidalReference reference;
+  reference.Resize(3);
+  EXPECT_EQ(reference.a, Vec({0.5, 2.0, 0.0}));
+  EXPECT_EQ(reference.w, Vec({1.0, 0.25, 1.0}));
+  TrajectorySource source(3, reference.AsFunction());
+  Eigen::VectorXd q(3), qd(3), qdd(3);
+  source.Evaluate(2.5, q, qd, qdd);
+  EXPECT_EQ(q[2], 0.0);
+  EXPECT_EQ(qd[2], 0.0);
+  EXPECT_EQ(qdd[2], 0.0);
+  reference.Resize(1);
+  EXPECT_EQ(reference.a, Vec({0.5}));
+  EXPECT_EQ(reference.num_joints(), 1);
+}
+
+TEST(SinusoidalReferenceTest, RejectsMismatchedSizesAndTheWrongSource) {
+  SinusoidalReference reference;
+  reference.w = Vec({1.0, 0.25, 0.5});
+  EXPECT_THAT([&] { reference.AsFunction(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("2 amplitudes 'a' but 3 frequencies 'w'")));
+  reference.a.resize(0);
+  reference.w.resize(0);
+  EXPECT_THAT([&] { reference.AsFunction(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("no joint")));
+  reference.Resize(3);
+  reference.a[2] = 1e300;
+  reference.w[2] = 1e10;
+  EXPECT_THAT([&] { reference.AsFunction(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("fields 'a3' = 1e+300 and 'w3' = 10000000000")));
+  reference.a[2] = 0.1;
+  TrajectorySource wrong(2, reference.AsFunction());
+  Eigen::VectorXd q(2), qd(2), qdd(2);
+  EXPECT_THAT([&] { wrong.Evaluate(0.0, q, qd, qdd); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("the reference is for 3 joints; it was asked for 2")));
 }
 
 // ---------------------------------------------------------------------------------------------------------
