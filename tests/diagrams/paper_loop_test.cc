@@ -703,5 +703,145 @@ TEST(PaperLoopTest, AStopRequestedDuringTheLastStepLeavesTheRunCompleted) {
   EXPECT_LT(interrupted.end_time, 0.01);
 }
 
+// ---------------------------------------------------------------------------------------------------------
+// Arms of other than two joints.
+
+const std::string kThreeLinkScenario =
+    std::string(KAPPA_SOURCE_DIR) + "/examples/paper_comparison/scenarios/planar_three_link.json";
+
+TEST(ScenarioTest, SetNumJointsSizesEveryJointSizedField) {
+  Scenario s;
+  s.SetNumJoints(3);
+  EXPECT_EQ(s.num_joints(), 3);
+  EXPECT_EQ(s.num_parameters(), 4);
+  EXPECT_EQ(s.reference.a, Eigen::Vector3d(0.5, 2.0, 0.0));
+  EXPECT_EQ(s.reference.w, Eigen::Vector3d(1.0, 0.25, 1.0));
+  EXPECT_EQ(s.blf_K1, 10 * Eigen::MatrixXd::Identity(3, 3));
+  EXPECT_EQ(s.blf_Gamma, 10 * Eigen::MatrixXd::Identity(4, 4));
+  EXPECT_EQ(s.blf_Gamma_d, 5 * Eigen::MatrixXd::Identity(3, 3));
+  EXPECT_EQ(s.blf_Gamma_2, 5 * Eigen::MatrixXd::Identity(3, 3));
+  EXPECT_EQ(s.classical_K1, 10 * Eigen::MatrixXd::Identity(3, 3));
+  EXPECT_EQ(s.classical_Gamma, 100 * Eigen::MatrixXd::Identity(4, 4));
+  EXPECT_EQ(s.q0, Eigen::Vector3d(0.2, 1.8, 0.0));
+  EXPECT_EQ(s.qdot0, Eigen::Vector3d::Zero());
+  EXPECT_EQ(s.theta_hat0, Eigen::Vector4d::Zero());
+  // A gain already of the size is kept; back at two joints the vectors keep their first entries.
+  s.blf_K1(2, 2) = 7;
+  s.q0[1] = 1.5;
+  s.SetNumJoints(3);
+  EXPECT_EQ(s.blf_K1(2, 2), 7);
+  s.SetNumJoints(2);
+  EXPECT_EQ(s.q0, Eigen::Vector2d(0.2, 1.5));
+  EXPECT_EQ(s.blf_K1, 10 * Eigen::MatrixXd::Identity(2, 2));
+  Scenario paper;
+  paper.SetNumJoints(2);
+  EXPECT_EQ(ScenarioToJson(paper), ScenarioToJson(Scenario{}));
+  for (int bad : {0, 9}) {
+    EXPECT_THAT([&] { paper.SetNumJoints(bad); },
+                ThrowsMessage<std::invalid_argument>(HasSubstr(fmt::format("an arm of 1 to 8 joints, got {}", bad))));
+  }
+}
+
+TEST(ScenarioTest, EveryJointSizedFieldMustMatchInitialQ) {
+  Scenario s;
+  s.q0 = Eigen::Vector3d(0.1, 0.2, 0.3);  // without SetNumJoints: the reference is still the paper's
+  EXPECT_THAT([&] { s.Validate(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr(
+                  "'reference' has 2 amplitudes a_i and 2 frequencies w_i; the arm has 3 joints (the size of 'initial.q')")));
+  s.reference.Resize(3);
+  EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("'blf.K1' must be 3x3, got 2x2")));
+  s.SetNumJoints(3);
+  s.theta_hat0 = Eigen::Vector3d::Zero();
+  EXPECT_THAT([&] { s.Validate(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("'initial.theta_hat' must have 4 entries, got 3")));
+  s.theta_hat0 = Eigen::Vector4d::Zero();
+  EXPECT_NO_THROW(s.Validate());
+  s.plant = PlantKind::kAnalytic;
+  EXPECT_THAT([&] { s.Validate(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr(
+                  "'plant.model' 'analytic' is the paper's two-joint arm, but the scenario has 3 joints")));
+}
+
+TEST(ScenarioTest, TheThreeLinkScenarioReadsAtItsSizeAndRoundTrips) {
+  const Scenario s = ReadScenarioFile(kThreeLinkScenario);
+  ASSERT_EQ(s.num_joints(), 3);
+  EXPECT_EQ(s.reference.a, Eigen::Vector3d(0.5, 0.6, 0.4));
+  EXPECT_EQ(s.reference.w, Eigen::Vector3d(1.0, 0.5, 1.0));
+  // Given as a number: that multiple of I at the parameters' size; absent: SetNumJoints's default.
+  EXPECT_EQ(s.blf_Gamma, Eigen::MatrixXd::Identity(4, 4));
+  EXPECT_EQ(s.blf_Gamma_d, 5 * Eigen::MatrixXd::Identity(3, 3));
+  EXPECT_EQ(s.gravity, Eigen::Vector3d(0, -9.81, 0));
+  const std::string json = ScenarioToJson(s);
+  EXPECT_THAT(json, HasSubstr("\"a3\": 0.4"));
+  EXPECT_THAT(json, HasSubstr("\"w3\": 1.0"));
+  EXPECT_EQ(ScenarioToJson(ReadScenarioJson(json, "roundtrip")), json);
+}
+
+TEST(PaperLoopTest, TheControllersModelIsThePapersArmForTwoJointsAndTheUrdfsOwnOtherwise) {
+  EXPECT_EQ(MakeControllerModel(Scenario{})->true_parameters(), models::TwoLinkArm().true_parameters());
+  const Scenario s = ReadScenarioFile(kThreeLinkScenario);
+  const auto model = MakeControllerModel(s);
+  ASSERT_EQ(model->num_dofs(), 3);
+  // θ = [β, d₁, d₂, d₃]: a unit scale on C(q, q̇)q̇ + G(q) and the URDF's dampings 0.5, 0.3, 0.2.
+  EXPECT_EQ(model->true_parameters(), Eigen::Vector4d(1.0, 0.5, 0.3, 0.2));
+  Scenario mismatched = s;
+  mismatched.urdf = std::string(KAPPA_SOURCE_DIR) + "/models/urdf/two_link_arm.urdf";
+  EXPECT_THAT([&] { BuildPaperLoop(mismatched, ControllerKind::kBlf); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr(
+                  "has 2 movable joints, but the scenario has 3 (the size of 'initial.q'): give initial.q 2 entries")));
+}
+
+// The planar three-link arm, its dampings and the gravity scale unknown: the classical controller's
+// filtered error leaves the barrier set in its first transient, the BLF controller's stays inside, as the
+// paper finds for its arm. Loggers and state have the arm's sizes.
+TEST(PaperLoopTest, AThreeLinkArmRunsTheLoopAndShowsThePapersVerdict) {
+  Scenario s = ReadScenarioFile(kThreeLinkScenario);
+  s.t_final = 2.0;
+  auto blf_loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  auto classical_loop = BuildPaperLoop(s, ControllerKind::kClassical);
+  // Controller θ̂ (4) + r₁ (3) + K_d (9) + K₂ (9), plant (6).
+  EXPECT_EQ(blf_loop.diagram->num_continuous_states(), 31);
+  EXPECT_EQ(classical_loop.diagram->num_continuous_states(), 10);
+  const RunResult blf = RunPaperLoop(s, blf_loop);
+  const RunResult classical = RunPaperLoop(s, classical_loop);
+  ASSERT_TRUE(blf.completed) << blf.failure;
+  ASSERT_TRUE(classical.completed) << classical.failure;
+  EXPECT_TRUE(blf.satisfied_r());
+  EXPECT_LT(blf.r.max_norm, s.design.kappa());
+  EXPECT_GT(classical.r.max_norm, s.design.kappa());
+  EXPECT_TRUE(blf.satisfied_tau());
+  EXPECT_EQ(blf.final_theta_hat.size(), 4);
+  for (const char* column : {"q_3", "qdot_3", "q_d_3", "tau_3", "theta_hat_4", "r1_3", "K_d_33", "K_2_33"}) {
+    EXPECT_NE(std::find(blf.columns.begin(), blf.columns.end(), column), blf.columns.end()) << column;
+  }
+  // t, then 7 logs of 3, θ̂ of 4, r₁ of 3, K_d and K₂ of 9.
+  EXPECT_EQ(blf.columns.size(), 1u + 7 * 3 + 4 + 3 + 9 + 9);
+  // The first row: the initial state and the reference at t = 0, q_d(0) = [0, a2, 0], q̇_d(0) = [a1 w1, 0, a3 w3].
+  const auto at = [&](const char* column) {
+    return blf.rows.front()[static_cast<size_t>(std::find(blf.columns.begin(), blf.columns.end(), column) - blf.columns.begin())];
+  };
+  EXPECT_EQ(at("q_3"), 0.1);
+  EXPECT_EQ(at("q_d_2"), 0.6);
+  EXPECT_EQ(at("q_d_3"), 0.0);
+  EXPECT_EQ(at("qdot_d_3"), 0.4);
+  // The tracking error shrinks from ‖e(0)‖ = ‖[0.1, -0.1, 0.1]‖.
+  EXPECT_LT(blf.final_norm_e, 0.1 * std::sqrt(3.0));
+}
+
+TEST(PlantModelCheckTest, AThreeLinkArmIsCheckedAgainstItsOwnUrdfInsideTheConstraintSet) {
+  const Scenario s = ReadScenarioFile(kThreeLinkScenario);
+  const PlantModelCheck check = CheckPlantModel(s);
+  EXPECT_EQ(check.samples, 2025);
+  EXPECT_TRUE(check.matches());
+  EXPECT_LE(check.max_difference, 1e-12 * check.max_model_qddot);
+  ASSERT_EQ(check.q.size(), 3);
+  // Drawn from the cubes inscribed in the bounds' balls.
+  EXPECT_LT(check.q.cwiseAbs().maxCoeff(), s.design.beta1 / std::sqrt(3.0));
+  EXPECT_LT(check.qdot.cwiseAbs().maxCoeff(), s.design.beta2 / std::sqrt(3.0));
+  EXPECT_LT(check.tau.cwiseAbs().maxCoeff(), s.design.tau_max / std::sqrt(3.0));
+  // The same points every time.
+  EXPECT_EQ(CheckPlantModel(s).q, check.q);
+}
+
 }  // namespace
 }  // namespace kappa::diagrams

@@ -230,6 +230,38 @@ TEST(PaperComparisonOptionsTest, AnotherArmsUrdfIsReportedAsAModelError) {
   fs::remove_all(dir);
 }
 
+// The bundled three-link scenario, end to end: every output at the arm's size, θ named as its model's.
+TEST(PaperComparisonOptionsTest, TheThreeLinkScenarioRunsWithOutputsOfItsSize) {
+  const fs::path dir = TempDir("three_link");
+  const Outcome run = Execute(fmt::format(
+      "--scenario {}/examples/paper_comparison/scenarios/planar_three_link.json --t-final 0.5 --q0 0.1,0.5,0.12 --out {}",
+      KAPPA_SOURCE_DIR, dir.string()));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, ::testing::Not(HasSubstr("drawing the figures failed")));
+  EXPECT_TRUE(fs::exists(dir / "fig6_estimates.png"));
+  const std::string md = ReadFile(dir / "report.md");
+  EXPECT_THAT(md, HasSubstr("q(0) = [0.1, 0.5, 0.12] rad · q̇(0) = [0.5, 0, 0.4] rad/s"));
+  EXPECT_THAT(md, HasSubstr("| θ̂ = [β̂, d̂1, d̂2, d̂3] at the end (the URDF's θ = [1, 0.5, 0.3, 0.2]) |"));
+  EXPECT_THAT(md, HasSubstr("matches the controllers' model (the plant URDF's own Simbody model)"));
+  const json report = json::parse(ReadFile(dir / "report.json"));
+  EXPECT_EQ(report["controllers"]["blf"]["final_theta_hat"].size(), 4u);
+  EXPECT_EQ(report["plant_check"]["at"]["q"].size(), 3u);
+  EXPECT_EQ(report["scenario"]["initial"]["q"], json::array({0.1, 0.5, 0.12}));
+  std::istringstream csv(ReadFile(dir / "blf.csv"));
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_THAT(header, HasSubstr(",q_1,q_2,q_3,qdot_1,"));
+  EXPECT_THAT(header, HasSubstr(",theta_hat_1,theta_hat_2,theta_hat_3,theta_hat_4,r1_1,"));
+  // --q0 takes one number per joint of the scenario's arm.
+  const Outcome two = Execute(fmt::format(
+      "--scenario {}/examples/paper_comparison/scenarios/planar_three_link.json --q0 0.1,0.5 --out {}",
+      KAPPA_SOURCE_DIR, (dir / "bad").string()));
+  EXPECT_EQ(two.exit_code, 2);
+  EXPECT_THAT(two.output, HasSubstr("--q0: expected 3 comma-separated finite numbers (one per joint of the scenario's "
+                                    "arm), got '0.1,0.5'"));
+  fs::remove_all(dir);
+}
+
 TEST_F(PaperComparisonTest, WritesCsvFiguresReportAndDiagram) {
   ASSERT_EQ(run_->exit_code, 0) << run_->output;
   std::ifstream csv(*out_ / "blf.csv");
