@@ -58,8 +58,8 @@ auto LoadScenarioUrdf(const Scenario& s, const Load& load) {
   }
   if (loaded->num_dofs() != s.num_joints()) {
     throw std::invalid_argument(fmt::format(
-        "plant URDF '{}' has {} movable joints, but the scenario has {} (the size of 'initial.q'): give "
-        "initial.q {} entries, one per joint (the other joint-sized fields follow its size)",
+        "plant URDF '{}' has {} movable joints, but the scenario has {} (the size of initial.q; without it, the "
+        "paper's 2): give initial.q {} entries, one per joint (the other joint-sized fields follow its size)",
         s.ResolvedUrdf(), loaded->num_dofs(), s.num_joints(), loaded->num_dofs()));
   }
   return loaded;
@@ -75,7 +75,13 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
 }  // namespace
 
 std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenario& s) {
-  if (s.num_joints() == 2) return std::make_shared<const models::TwoLinkArm>();
+  if (s.known_model == KnownModel::kAnalytic) {
+    if (s.num_joints() != 2) {
+      throw std::invalid_argument(fmt::format(
+          "the controllers' model 'analytic' is the paper's two-joint arm; the scenario has {} joints", s.num_joints()));
+    }
+    return std::make_shared<const models::TwoLinkArm>();
+  }
   return LoadScenarioUrdf(
       s, [&] { return std::make_shared<const models::SimbodyManipulator>(s.ResolvedUrdf(), s.gravity); });
 }
@@ -376,6 +382,7 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
   const auto model = MakeControllerModel(s);
   const std::unique_ptr<System> plant = MakePlant(s);
   PlantModelCheck check;
+  check.model = s.known_model;
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) {
     const auto& joints = simbody->model().joints();
     for (size_t i = 0; i < joints.size(); ++i) {

@@ -58,12 +58,12 @@ struct UrdfLimitsResult {
   systems::RangeRecord q, qdot, tau;
 };
 
-/// The model both controllers are designed on (docs/paper.md), one per call (a Simbody model is not
-/// thread-safe): for a scenario of 2 joints the paper's analytic arm, whatever the plant (θ = [p3, fd1, fd2]);
-/// for any other number, the plant URDF's models::SimbodyManipulator with the scenario's gravity (M(q)
-/// known; θ = [β, d₁, …, dₙ], a scale on the Coriolis and gravity forces and the joint dampings, true
-/// [1, the URDF's dampings]). Throws std::invalid_argument naming the URDF if it cannot be loaded or does
-/// not have the scenario's number of joints.
+/// The model both controllers are designed on (docs/paper.md), the scenario's `known_model`, one per call
+/// (a Simbody model is not thread-safe): the paper's analytic arm, whatever the plant (two joints; θ = [p3,
+/// fd1, fd2]), or the plant URDF's models::SimbodyManipulator with the scenario's gravity (M(q) known;
+/// θ = [β, d₁, …, dₙ], a scale on the Coriolis and gravity forces and the joint dampings, true [1, the
+/// URDF's dampings]). Throws std::invalid_argument naming the URDF if it cannot be loaded or does not have
+/// the scenario's number of joints.
 std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenario& scenario);
 
 /// Builds the loop for `scenario` (validated first: throws std::invalid_argument naming the field). The
@@ -139,13 +139,14 @@ RunResult RunPaperLoop(const Scenario& scenario, PaperLoop& loop,
 void WriteRunCsv(const RunResult& result, const std::string& path);
 
 /// How the scenario's plant compares with the model both controllers are designed on (MakeControllerModel:
-/// for 2 joints the paper's analytic arm, its M(q) and W(q, q̇) known, θ = [p3, fd1, fd2] estimated), at its
+/// by default the paper's analytic arm, its M(q) and W(q, q̇) known, θ = [p3, fd1, fd2] estimated), at its
 /// true θ: q̈(q, q̇, τ) of the plant block and of the model at points of the constraint set (q, q̇, τ each
 /// within its bound's inscribed cube). For 2 joints, a grid of 5² × 3² × 3² = 2025 points; for n joints,
 /// 2025 points drawn uniformly from the cubes by a fixed-seed generator (a grid grows as 5ⁿ 9ⁿ). For 2 joints,
-/// a URDF of another arm is a test of the controllers under model error, and the report says so; for n ≠ 2
-/// the model is the URDF's own, and the check confirms the two Simbody evaluations agree.
+/// a URDF of another arm is a test of the controllers under model error, and the report says so; with the
+/// URDF's own model there is none by construction, and the check confirms the plant block evaluates it.
 struct PlantModelCheck {
+  KnownModel model = KnownModel::kAnalytic;  ///< the controllers' model the plant was compared with
   int samples = 0;
   double max_difference = 0;   ///< max over the grid of ‖q̈_plant − q̈_model‖∞ (rad/s² for revolute joints)
   double max_model_qddot = 0;  ///< max over the grid of ‖q̈_model‖∞: the scale of the difference

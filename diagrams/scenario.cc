@@ -33,6 +33,15 @@ PlantKind ParsePlantKind(const std::string& name) {
   throw std::invalid_argument(fmt::format("unknown plant '{}' (known: simbody, analytic)", name));
 }
 
+std::string ToString(KnownModel model) { return model == KnownModel::kAnalytic ? "analytic" : "urdf"; }
+
+KnownModel ParseKnownModel(const std::string& name) {
+  if (name == "analytic") return KnownModel::kAnalytic;
+  if (name == "urdf") return KnownModel::kUrdf;
+  throw std::invalid_argument(fmt::format(
+      "unknown model '{}' (known: analytic, the paper's two-joint arm; urdf, the plant URDF's own)", name));
+}
+
 namespace {
 
 void RequirePositive(const char* field, double value) {
@@ -80,6 +89,7 @@ void Scenario::SetNumJoints(int n) {
   resize_vector(q0, n);
   resize_vector(qdot0, n);
   resize_vector(theta_hat0, n + 1);
+  if (n != 2) known_model = KnownModel::kUrdf;
 }
 
 void Scenario::Validate() const {
@@ -93,7 +103,7 @@ void Scenario::Validate() const {
   if (reference.a.size() != n || reference.w.size() != n) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'reference' has {} amplitudes a_i and {} frequencies w_i; the arm has {} joints (the size of "
-        "'initial.q'): one of each per joint",
+        "initial.q): one of each per joint",
         reference.a.size(), reference.w.size(), n));
   }
   try {
@@ -197,8 +207,14 @@ void Scenario::Validate() const {
   if (plant == PlantKind::kAnalytic && n != 2) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'plant.model' 'analytic' is the paper's two-joint arm, but the scenario has {} joints (the size "
-        "of 'initial.q'): use 'plant.model' 'simbody' with a URDF of {} joints",
+        "of initial.q): use 'plant.model' 'simbody' with a URDF of {} joints",
         n, n));
+  }
+  if (known_model == KnownModel::kAnalytic && n != 2) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'plant.known_model' 'analytic' is the paper's two-joint arm, but the scenario has {} joints (the "
+        "size of initial.q): use 'plant.known_model' 'urdf', the plant URDF's own model",
+        n));
   }
   if (plant == PlantKind::kAnalytic && (gravity[0] != 0 || gravity[1] != 0)) {
     throw std::invalid_argument(fmt::format(
@@ -373,7 +389,10 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
               {"Gamma_2", MatrixToJson(s.blf_Gamma_2)}};
   j["classical"] = {{"K1", MatrixToJson(s.classical_K1)}, {"Gamma", MatrixToJson(s.classical_Gamma)}};
   j["initial"] = {{"q", VectorToJson(s.q0)}, {"qdot", VectorToJson(s.qdot0)}, {"theta_hat", VectorToJson(s.theta_hat0)}};
-  j["plant"] = {{"model", ToString(s.plant)}, {"urdf", s.urdf}, {"gravity", VectorToJson(s.gravity)}};
+  j["plant"] = {{"model", ToString(s.plant)},
+                {"known_model", ToString(s.known_model)},
+                {"urdf", s.urdf},
+                {"gravity", VectorToJson(s.gravity)}};
   j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
                      {"rtol", s.rtol},       {"atol", s.atol},             {"max_step", s.max_step},
                      {"log_period", s.log_period}, {"witness_localization", s.witness_localization}};
@@ -448,10 +467,13 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
     s.SetNumJoints(static_cast<int>(q.size()));
   }
   const int n = s.num_joints(), m = s.num_parameters();
-  // Only where the arm is not the paper's: its sizes are what a two-joint scenario always had.
-  const std::string per_joint = n == 2 ? "" : fmt::format(" (one per joint: the arm has {}, the size of initial.q)", n);
+  // Where the number of joints comes from, for the messages of the fields whose size follows it.
+  const bool q_given = j.contains("initial") && j["initial"].is_object() && j["initial"].contains("q");
+  const std::string joints_from =
+      q_given ? "the size of initial.q" : "the paper's arm: initial.q is not given, and its size sets the number";
+  const std::string per_joint = fmt::format(" (one per joint: the arm has {}, {})", n, joints_from);
   const std::string per_parameter =
-      n == 2 ? "" : fmt::format(" (one per parameter: m = n + 1 = {} for an arm of {} joints, the size of initial.q)", m, n);
+      fmt::format(" (one per parameter: m = n + 1 = {} for an arm of {} joints, {})", m, n, joints_from);
   std::map<std::string, double*> reference_fields;
   for (int i = 0; i < n; ++i) {
     reference_fields[fmt::format("a{}", i + 1)] = &s.reference.a[i];
@@ -464,9 +486,24 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
       if (reference_fields.count(key) == 0 && key.size() >= 2 && (key[0] == 'a' || key[0] == 'w') &&
           key.find_first_not_of("0123456789", 1) == std::string::npos) {
         r.Fail("reference." + key,
-               fmt::format("the scenario has {} joints (the size of initial.q), so the reference's fields are "
-                           "a1 … a{}, w1 … w{}",
-                           n, n, n));
+               fmt::format("the scenario has {} joints ({}), so the reference's fields are {}", n, joints_from,
+                           n == 1 ? std::string("a1, w1") : fmt::format("a1 … a{0}, w1 … w{0}", n)));
+      }
+    }
+  }
+  // The defaults are the paper's two joints': another arm gives its own, every one of them.
+  if (n != 2) {
+    const json none = json::object();
+    const json& given = j.contains("reference") && j["reference"].is_object() ? j["reference"] : none;
+    for (int i = 1; i <= n; ++i) {
+      for (const char* letter : {"a", "w"}) {
+        const std::string key = fmt::format("{}{}", letter, i);
+        if (!given.contains(key)) {
+          r.Fail("reference." + key,
+                 fmt::format("missing: an arm of {} joints ({}) gives every a_i and w_i, a1 … a{} and w1 … w{} (the "
+                             "defaults are the paper's two joints')",
+                             n, joints_from, n, n));
+        }
       }
     }
   }
@@ -499,13 +536,22 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
     if (f == "qdot") s.qdot0 = r.Vector(v, path, n, per_joint);
     if (f == "theta_hat") s.theta_hat0 = r.Vector(v, path, m, per_parameter);
   });
-  section("plant", {"model", "urdf", "gravity"}, [&](const json& v, const std::string& path) {
+  section("plant", {"model", "known_model", "urdf", "gravity"}, [&](const json& v, const std::string& path) {
     if (field(path) == "urdf") {
       s.urdf = r.String(v, path);
       return;
     }
     if (field(path) == "gravity") {
       s.gravity = r.Vector(v, path, 3);
+      return;
+    }
+    if (field(path) == "known_model") {
+      const std::string name = r.String(v, path);
+      try {
+        s.known_model = ParseKnownModel(name);
+      } catch (const std::invalid_argument& e) {
+        r.Fail(path, e.what());
+      }
       return;
     }
     const std::string name = r.String(v, path);

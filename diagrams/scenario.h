@@ -15,6 +15,11 @@ namespace kappa::diagrams {
 /// Which plant block integrates the arm.
 enum class PlantKind { kSimbody, kAnalytic };
 
+/// The model both controllers are designed on (docs/paper.md; MakeControllerModel in paper_loop.h): the
+/// paper's analytic two-joint arm (M(q) known, θ = [p3, fd1, fd2] estimated), or the plant URDF's own Simbody
+/// model (M(q) known, θ = [β, d₁, …, dₙ]: a scale on its Coriolis and gravity forces, and its joint dampings).
+enum class KnownModel { kAnalytic, kUrdf };
+
 /// Everything the paper's comparison depends on (Section IV, docs/paper.md), with the paper's
 /// values as defaults. Initial conditions and the horizon are not in the paper: the defaults
 /// q(0) = [0.2, 1.8] rad, q̇(0) = 0 satisfy Assumption 3 (‖e(0)‖ = 0.28 < κ, ‖ė(0)‖ = 0.5 < δ₂,
@@ -23,8 +28,7 @@ enum class PlantKind { kSimbody, kAnalytic };
 /// The paper's arm has n = 2 joints; another URDF arm of n = 1 … kMaxJoints joints runs the same loop
 /// (SetNumJoints). The number of joints is q0's size, and every joint-sized field follows it: the reference
 /// (n sinusoids), K1, Γ_d, Γ₂ (n×n), q̇(0), and the m = n + 1 parameters' Γ and θ̂(0). The controllers'
-/// known model (ControllerModel in paper_loop.h) is the paper's analytic arm for n = 2, θ = [p3, fd1, fd2],
-/// and the plant URDF's Simbody model otherwise, θ = [β, d₁, …, dₙ].
+/// known model is the paper's analytic arm (two joints only) or the URDF's own (`known_model`).
 struct Scenario {
   systems::SinusoidalReference reference;
   systems::ConstraintDesign design;  ///< alpha, alpha1, alpha2, beta1, beta2, tau_max
@@ -38,6 +42,9 @@ struct Scenario {
   Eigen::VectorXd qdot0 = Eigen::Vector2d::Zero();
   Eigen::VectorXd theta_hat0 = Eigen::Vector3d::Zero();  ///< both controllers' θ̂(0)
   PlantKind plant = PlantKind::kSimbody;
+  /// The model the controllers know: the paper's arm by default, the URDF's for an arm of n ≠ 2 joints
+  /// (SetNumJoints sets it; the analytic arm is refused for n ≠ 2).
+  KnownModel known_model = KnownModel::kAnalytic;
   std::string urdf = "models/urdf/two_link_arm.urdf";  ///< relative: see ResolvedUrdf
   /// m/s², in the URDF's root frame: the Simbody plant's (models::UrdfModel::DefaultGravity()). The paper's
   /// arm turns about z, so this one does no work on it; the analytic arm, which turns about z too, has no
@@ -73,7 +80,8 @@ struct Scenario {
   /// Sizes every joint-sized field for an arm of n joints. Vectors keep their first entries and the new
   /// ones are 0 (q0, q̇0, θ̂(0); the reference's new joints a_i = 0, w_i = 1: held at 0); a gain of another
   /// size becomes its default multiple of I (K1 = 10 I, Γ = 10 I, Γ_d = Γ₂ = 5 I; the classical K1 = 10 I,
-  /// Γ = 100 I). Throws std::invalid_argument for n outside 1 … kMaxJoints.
+  /// Γ = 100 I). For n ≠ 2, known_model becomes kUrdf. Throws std::invalid_argument for n outside
+  /// 1 … kMaxJoints.
   void SetNumJoints(int n);
 
   /// Throws std::invalid_argument naming the field and the value for anything out of range: sizes (each
@@ -102,7 +110,8 @@ struct Scenario {
 std::string ScenarioToJson(const Scenario& scenario, int indent = 2);
 /// Reads a scenario: fields absent from `json` keep their defaults. The number of joints is the size of
 /// initial.q (2 without it): the joint-sized fields are read at that size, and absent ones take
-/// SetNumJoints's defaults; the reference's fields are a1 … an, w1 … wn. Matrices may be given as a number
+/// SetNumJoints's defaults; the reference's fields are a1 … an, w1 … wn, all required for n ≠ 2 (the
+/// defaults are the paper's two joints'). Matrices may be given as a number
 /// (that multiple of I), a vector (a diagonal) or an array of rows. Throws std::invalid_argument naming
 /// `source`, the field path (e.g. "blf.Gamma[1][2]") and the offending value for malformed JSON, unknown
 /// keys, wrong types, wrong sizes and values that fail Validate(). With `validate` false, only the JSON and
@@ -117,5 +126,8 @@ Scenario ReadScenarioFile(const std::string& path, bool validate = true);
 /// "simbody" / "analytic", and the inverse (throws std::invalid_argument for another name).
 std::string ToString(PlantKind kind);
 PlantKind ParsePlantKind(const std::string& name);
+/// "analytic" / "urdf", and the inverse (throws std::invalid_argument for another name).
+std::string ToString(KnownModel model);
+KnownModel ParseKnownModel(const std::string& name);
 
 }  // namespace kappa::diagrams

@@ -138,21 +138,27 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--rtol", "'simulation.rtol'"},       {"--atol", "'simulation.atol'"},
     {"--log-period", "'simulation.log_period'"}, {"--integrator", "'simulation.integrator'"},
     {"--q0", "'initial.q'"},               {"--qdot0", "'initial.qdot'"},
-    {"--plant", "'plant.model'"}};
+    {"--plant", "'plant.model'"},         {"--known-model", "'plant.known_model'"}};
 
 // θ of the controllers' model, which θ̂ estimates (the report's row and fig6): [p3, fd1, fd2] of the paper's
-// arm, or [β, d1, …, dn] of a URDF arm of n ≠ 2 joints.
+// arm, or [β, d1, …, dn] of the URDF's own model.
 Eigen::VectorXd TrueTheta(const Scenario& s) { return kappa::diagrams::MakeControllerModel(s)->true_parameters(); }
 
-// The names of θ's entries, as the report writes them, and as fig6 labels them (matplotlib's fonts do not
-// render a combining hat).
-std::vector<std::string> ThetaNames(const Scenario& s, bool hats) {
-  if (s.num_joints() == 2) {
+bool KnowsThePapersArm(const Scenario& s) { return s.known_model == kappa::diagrams::KnownModel::kAnalytic; }
+
+// The names of θ's entries: with hats as the report writes the estimates, or plain with units as fig6 labels
+// its axes (matplotlib's fonts render no combining hat). `prismatic`: 0-based coordinates whose damping is
+// in N·s/m.
+std::vector<std::string> ThetaNames(const Scenario& s, bool hats, const std::vector<int>& prismatic = {}) {
+  if (KnowsThePapersArm(s)) {
     return hats ? std::vector<std::string>{"p̂₃", "f̂d₁", "f̂d₂"}
                 : std::vector<std::string>{"p₃ (kg·m²)", "fd₁ (N·m·s)", "fd₂ (N·m·s)"};
   }
-  std::vector<std::string> names{hats ? "β̂" : "β (scale on C(q,q̇)q̇ + G(q))"};
-  for (int i = 1; i <= s.num_joints(); ++i) names.push_back(fmt::format(hats ? "d̂{}" : "d{} (damping)", i));
+  std::vector<std::string> names{hats ? "β̂" : "β (scale on Coriolis + gravity, 1)"};
+  for (int i = 1; i <= s.num_joints(); ++i) {
+    const bool slides = std::find(prismatic.begin(), prismatic.end(), i - 1) != prismatic.end();
+    names.push_back(hats ? fmt::format("d̂{}", i) : fmt::format("d{} ({})", i, slides ? "N·s/m" : "N·m·s"));
+  }
   return names;
 }
 
@@ -273,11 +279,13 @@ std::string Decimals4(double x) { return std::abs(x) < 1e6 ? fmt::format("{:.4f}
 
 // One line on how the plant compares with the controllers' model, for stderr and report.md.
 std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
-  const std::string model = c.q.size() == 2 ? "the paper's analytic arm" : "the plant URDF's own Simbody model";
+  const bool paper = c.model == kappa::diagrams::KnownModel::kAnalytic;
+  const std::string model = paper ? "the paper's analytic arm" : "the plant URDF's own Simbody model";
   if (c.dynamics_match()) {
     return fmt::format("the plant's qddot matches the controllers' model ({}) to {:.2g} over {} points of the "
-                       "constraint set",
-                       model, c.max_difference, c.samples);
+                       "constraint set{}",
+                       model, c.max_difference, c.samples,
+                       paper ? "" : " (no model error by construction: the runs test the estimation of θ alone)");
   }
   return fmt::format("the plant's qddot differs from the controllers' model ({}) by up to {:.4g} (against a largest "
                      "qddot of {:.4g}) at q = [{}], qdot = [{}], tau = [{}], over {} points of the constraint set: the "
@@ -386,7 +394,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
     return "[" + JoinNumbers(r->final_theta_hat, "{:.4g}") + "]";
   };
   md += fmt::format("| θ̂ = [{}] at the end ({} θ = [{}]) | {} | {} |\n", fmt::join(ThetaNames(s, true), ", "),
-                    s.num_joints() == 2 ? "the analytic arm's" : "the URDF's", JoinNumbers(theta, "{:g}"),
+                    KnowsThePapersArm(s) ? "the analytic arm's" : "the URDF's", JoinNumbers(theta, "{:g}"),
                     theta_hat(blf), theta_hat(classical));
   md += "\n## Design checks (before simulating)\n\n";
   md += fmt::format("δ₁ = {:.4f}, δ₂ = {:.4f}, δ = {:.4f}, κ = αδ/(1+α) = {:.4f}\n\n", design.delta1, design.delta2,
@@ -562,7 +570,7 @@ void RemoveDeadStaging(const fs::path& out) {
 int main(int argc, char** argv) {
   CLI::App app{"The paper's closed loop: BLF adaptive controller with input saturation vs classical adaptive control"};
   std::string out_dir = "results/paper";
-  std::string scenario_file, q0_text, qdot0_text, plant, integrator, controller = "both";
+  std::string scenario_file, q0_text, qdot0_text, plant, known_model, integrator, controller = "both";
   std::optional<double> t_final, dt, rtol, atol, log_period;
   bool print_scenario = false, no_plots = false, no_witness_localization = false;
   // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
@@ -594,6 +602,9 @@ int main(int argc, char** argv) {
                  fmt::format("simbody|analytic (default {}; another arm's URDF: 'plant.urdf' in a --scenario file, "
                              "whose initial.q has one entry per joint)",
                              kappa::diagrams::ToString(defaults.plant)));
+  app.add_option("--known-model", known_model,
+                 "the model the controllers know: analytic (the paper's two-joint arm, the default for two joints) or "
+                 "urdf (the plant URDF's own, theta = [beta, d1..dn]; the default for any other number)");
   app.add_option("--integrator", integrator, fmt::format("rk4|dopri5|bs3|euler (default {})", defaults.integrator));
   app.add_option("--dt", dt, fmt::format("fixed step, s (rk4, euler; default {:g})", defaults.dt));
   app.add_option("--rtol", rtol, fmt::format("relative tolerance (dopri5, bs3; default {:g})", defaults.rtol));
@@ -635,7 +646,8 @@ int main(int argc, char** argv) {
     // An option given an empty value ("--scenario $UNSET") was taken as not given: the defaults ran.
     const std::pair<const char*, const std::string*> texts[] = {{"--scenario", &scenario_file}, {"--q0", &q0_text},
                                                                 {"--qdot0", &qdot0_text},     {"--plant", &plant},
-                                                                {"--integrator", &integrator}, {"--out", &out_dir}};
+                                                                {"--integrator", &integrator}, {"--out", &out_dir},
+                                                                {"--known-model", &known_model}};
     for (const auto& [option, text] : texts) {
       if (app.count(option) > 0 && text->empty()) throw BadInput(fmt::format("{}: empty value", option));
     }
@@ -667,6 +679,13 @@ int main(int argc, char** argv) {
         scenario.plant = kappa::diagrams::ParsePlantKind(plant);
       } catch (const std::invalid_argument& e) {
         throw BadInput(fmt::format("--plant: {}", e.what()));
+      }
+    }
+    if (!known_model.empty()) {
+      try {
+        scenario.known_model = kappa::diagrams::ParseKnownModel(known_model);
+      } catch (const std::invalid_argument& e) {
+        throw BadInput(fmt::format("--known-model: {}", e.what()));
       }
     }
     if (!integrator.empty()) {
@@ -888,6 +907,10 @@ int main(int argc, char** argv) {
                                      {"tau", Numbers(plant_check->tau)}}},
                              {"non_revolute_joints", plant_check->non_revolute_joints},
                              {"unmodeled_friction", plant_check->unmodeled_friction}};
+    // What final_theta_hat estimates: its entries' names, and their true values in the controllers' model.
+    report["theta"] = {{"model", kappa::diagrams::ToString(scenario.known_model)},
+                       {"names", ThetaNames(scenario, false, plant_check->prismatic_coordinates)},
+                       {"true", Numbers(TrueTheta(scenario))}};
     report["urdf_limits"] = nullptr;
     for (const auto& r : runs) {
       if (r.urdf_limits) report["urdf_limits"] = UrdfLimitsJson(*r.urdf_limits);
@@ -916,9 +939,9 @@ int main(int argc, char** argv) {
       plot.push_back("--theta");
       plot.push_back(JoinNumbers(theta, "{:.17g}"));
       plot.push_back("--theta-names");
-      plot.push_back(fmt::format("{}", fmt::join(ThetaNames(scenario, false), ";")));
+      plot.push_back(fmt::format("{}", fmt::join(ThetaNames(scenario, false, plant_check->prismatic_coordinates), ";")));
       plot.push_back("--theta-source");
-      plot.push_back(scenario.num_joints() == 2 ? "analytic arm" : "URDF");
+      plot.push_back(KnowsThePapersArm(scenario) ? "analytic arm" : "URDF");
       for (const auto& r : runs) {
         const std::string name = kappa::diagrams::ToString(r.controller);
         plot.push_back("--" + name);

@@ -59,6 +59,13 @@ def save(fig, out, name):
     plt.close(fig)
 
 
+def stacked(rows, height):
+    """`rows` axes one above the other, sharing the time axis, as a list (one axis for a one-joint arm too:
+    plt.subplots returns a bare Axes for a single row, which the loops over joints cannot iterate)."""
+    fig, axes = plt.subplots(rows, 1, figsize=(7, height), sharex=True, squeeze=False)
+    return fig, list(axes[:, 0])
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--out", required=True)
@@ -142,7 +149,7 @@ def main():
     save(fig, a.out, "fig1_filtered_error.png")
 
     n = len(joints(next(iter(runs.values())), "q"))
-    fig, axes = plt.subplots(n, 1, figsize=(7, 2.6 * n), sharex=True)
+    fig, axes = stacked(n, 2.6 * n)
     for i, ax in enumerate(axes):
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "e")[i], color=col, ls=ls, label=l))
         ax.set(ylabel=f"e{i + 1} ({unit(i, 'rad', 'm')})")
@@ -153,7 +160,7 @@ def main():
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig2_tracking_error.png")
 
-    fig, axes = plt.subplots(n, 1, figsize=(7, 2.6 * n), sharex=True)
+    fig, axes = stacked(n, 2.6 * n)
     # The reference from the run that reached the latest time: the first run's stopped at its failure (or
     # was empty when it was refused at t = 0) while the other went on. By time, not rows: a run logging
     # every step near its failure has many rows over a short time.
@@ -168,7 +175,7 @@ def main():
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig3_position.png")
 
-    fig, axes = plt.subplots(n + 1, 1, figsize=(7, 2.6 * (n + 1)), sharex=True)
+    fig, axes = stacked(n + 1, 2.6 * (n + 1))
     for i in range(n):
         ax = axes[i]
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "qdot")[i], color=col, ls=ls, label=l))
@@ -184,7 +191,7 @@ def main():
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig4_velocity.png")
 
-    fig, axes = plt.subplots(n + 1, 1, figsize=(7, 2.6 * (n + 1)), sharex=True)
+    fig, axes = stacked(n + 1, 2.6 * (n + 1))
     limit = a.tau_max / math.sqrt(n)
     for i in range(n):
         ax = axes[i]
@@ -207,7 +214,7 @@ def main():
     theta = [float(v) for v in a.theta.split(",")] if a.theta else []
     if theta and len(theta) != m:
         raise ValueError(f"--theta has {len(theta)} values, the logs have {m} estimates")
-    fig, axes = plt.subplots(m, 1, figsize=(7, 2.2 * m), sharex=True)
+    fig, axes = stacked(m, 2.2 * m)
     # Estimates of θ = [p₃, fd₁, fd₂] (the combining hat does not render in matplotlib's fonts).
     names = ["p₃ (kg·m²)", "fd₁ (N·m·s)", "fd₂ (N·m·s)"] if m == 3 else [f"θ{i + 1}" for i in range(m)]
     if a.theta_names:

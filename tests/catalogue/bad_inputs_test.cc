@@ -1544,8 +1544,8 @@ std::vector<ThrowRow> ScenarioRows() {
       Throws<IA>("scenario_q0_wrong_size", {"initial.q: must be an array of 1 to 8 numbers (one per joint"},
                  ScenarioText(R"({"initial": {"q": [0, 1, 2, 3, 4, 5, 6, 7, 8]}})")),
       Throws<IA>("scenario_qdot0_other_size_than_q0", {"initial.qdot: must have 3 entries, got 2 (one per joint: the arm has 3"},
-                 ScenarioText(R"({"initial": {"q": [0, 1, 2], "qdot": [0, 0]}})")),
-      Throws<IA>("scenario_reference_joint_the_arm_lacks", {"reference.a3: the scenario has 2 joints (the size of initial.q)"},
+                 ScenarioText(R"({"reference": {"a1": 0.5, "w1": 1, "a2": 0.6, "w2": 0.5, "a3": 0.4, "w3": 1}, "initial": {"q": [0, 1, 2], "qdot": [0, 0]}})")),
+      Throws<IA>("scenario_reference_joint_the_arm_lacks", {"reference.a3: the scenario has 2 joints (the paper's arm: initial.q is not given"},
                  ScenarioText(R"({"reference": {"a3": 0.5}})")),
       Throws<IA>("scenario_q0_string_entry", {"initial.q[1]: must be a number, got \"x\""},
                  ScenarioText(R"({"initial": {"q": [0, "x"]}})")),
@@ -1578,7 +1578,7 @@ std::vector<ThrowRow> ScenarioRows() {
         s.qdot0 = Eigen::Vector2d(kInf, 0);
         diagrams::BuildPaperLoop(s, diagrams::ControllerKind::kBlf);
       }),
-      Throws<IA>("paper_loop_urdf_with_three_joints", {"has 3 movable joints, but the scenario has 2 (the size of 'initial.q'): give initial.q 3 entries"}, [] {
+      Throws<IA>("paper_loop_urdf_with_three_joints", {"has 3 movable joints, but the scenario has 2 (the size of initial.q; without it, the paper's 2): give initial.q 3 entries"}, [] {
         diagrams::Scenario s;
         s.urdf = kUrdfDir + "/planar_three_link.urdf";
         diagrams::BuildPaperLoop(s, diagrams::ControllerKind::kBlf);

@@ -480,14 +480,21 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
       {R"({"simulatoin": {}})", "simulatoin: unknown key"},
       {R"({"constraints": {"tau_max": "five"}})", "constraints.tau_max: must be a number, got \"five\""},
       {R"({"initial": {"qdot": [0.1]}})", "initial.qdot: must have 2 entries, got 1"},
-      {R"({"initial": {"q": [0.1, 0.2, 0.3], "qdot": [0, 0]}})",
+      {R"({"reference": {"a1": 0.5, "w1": 1, "a2": 0.6, "w2": 0.5, "a3": 0.4, "w3": 1}, "initial": {"q": [0.1, 0.2, 0.3], "qdot": [0, 0]}})",
        "initial.qdot: must have 3 entries, got 2 (one per joint: the arm has 3, the size of initial.q)"},
-      {R"({"initial": {"q": [0.1, 0.2, 0.3]}, "blf": {"Gamma": [1, 2, 3]}})",
+      {R"({"reference": {"a1": 0.5, "w1": 1, "a2": 0.6, "w2": 0.5, "a3": 0.4, "w3": 1}, "initial": {"q": [0.1, 0.2, 0.3]}, "blf": {"Gamma": [1, 2, 3]}})",
        "blf.Gamma: must have 4 entries, got 3 (one per parameter: m = n + 1 = 4 for an arm of 3 joints"},
       {R"({"initial": {"q": []}})", "initial.q: must be an array of 1 to 8 numbers (one per joint"},
       {R"({"initial": {"q": [1, 2, 3, 4, 5, 6, 7, 8, 9]}})", "initial.q: must be an array of 1 to 8 numbers"},
-      {R"({"reference": {"a3": 0.1}})", "reference.a3: the scenario has 2 joints (the size of initial.q), so the reference's fields are a1 … a2, w1 … w2"},
-      {R"({"initial": {"q": [0.1, 0.2, 0.3]}, "reference": {"w4": 1}})", "reference.w4: the scenario has 3 joints"},
+      {R"({"reference": {"a3": 0.1}})", "reference.a3: the scenario has 2 joints (the paper's arm: initial.q is not given, and its size sets the "
+       "number), so the reference's fields are a1 … a2, w1 … w2"},
+      {R"({"initial": {"q": [0.1, 0.2, 0.3]}, "reference": {"a1": 0.5, "w1": 1, "a2": 0.6, "w2": 0.5, "w3": 1}})",
+       "reference.a3: missing: an arm of 3 joints (the size of initial.q) gives every a_i and w_i, a1 … a3 and w1 … w3"},
+      {R"({"initial": {"q": [0.1]}})", "reference.a1: missing: an arm of 1 joints"},
+      {R"({"initial": {"theta_hat": [0, 0, 0, 0]}})",
+       "initial.theta_hat: must have 3 entries, got 4 (one per parameter: m = n + 1 = 3 for an arm of 2 joints, the "
+       "paper's arm: initial.q is not given, and its size sets the number)"},
+      {R"({"initial": {"q": [0.1, 0.2, 0.3]}, "reference": {"w4": 1}})", "reference.w4: the scenario has 3 joints (the size of initial.q)"},
       {R"({"initial": {"q": [0.1, "x"]}})", "initial.q[1]: must be a number"},
       {R"({"blf": {"Gamma": [[1, 0, 0], [0, 1, 0]]}})", "blf.Gamma: must be a number"},
       {R"({"blf": {"K1": [[1, 2], [2, 1]]}})", "'blf.K1' must be positive definite"},
@@ -747,7 +754,7 @@ TEST(ScenarioTest, EveryJointSizedFieldMustMatchInitialQ) {
   s.q0 = Eigen::Vector3d(0.1, 0.2, 0.3);  // without SetNumJoints: the reference is still the paper's
   EXPECT_THAT([&] { s.Validate(); },
               ThrowsMessage<std::invalid_argument>(HasSubstr(
-                  "'reference' has 2 amplitudes a_i and 2 frequencies w_i; the arm has 3 joints (the size of 'initial.q')")));
+                  "'reference' has 2 amplitudes a_i and 2 frequencies w_i; the arm has 3 joints (the size of initial.q)")));
   s.reference.Resize(3);
   EXPECT_THAT([&] { s.Validate(); }, ThrowsMessage<std::invalid_argument>(HasSubstr("'blf.K1' must be 3x3, got 2x2")));
   s.SetNumJoints(3);
@@ -788,7 +795,8 @@ TEST(PaperLoopTest, TheControllersModelIsThePapersArmForTwoJointsAndTheUrdfsOwnO
   mismatched.urdf = std::string(KAPPA_SOURCE_DIR) + "/models/urdf/two_link_arm.urdf";
   EXPECT_THAT([&] { BuildPaperLoop(mismatched, ControllerKind::kBlf); },
               ThrowsMessage<std::invalid_argument>(HasSubstr(
-                  "has 2 movable joints, but the scenario has 3 (the size of 'initial.q'): give initial.q 2 entries")));
+                  "has 2 movable joints, but the scenario has 3 (the size of initial.q; without it, the paper's 2): give "
+                  "initial.q 2 entries")));
 }
 
 // The planar three-link arm, its dampings and the gravity scale unknown: the classical controller's
@@ -826,6 +834,39 @@ TEST(PaperLoopTest, AThreeLinkArmRunsTheLoopAndShowsThePapersVerdict) {
   EXPECT_EQ(at("qdot_d_3"), 0.4);
   // The tracking error shrinks from ‖e(0)‖ = ‖[0.1, -0.1, 0.1]‖.
   EXPECT_LT(blf.final_norm_e, 0.1 * std::sqrt(3.0));
+}
+
+// The paper's arm in a vertical plane: with the analytic model gravity is a model error (above); known as
+// its own URDF, the controllers estimate θ = [β, d₁, d₂] of a model with gravity, and the plant check finds
+// none.
+TEST(PaperLoopTest, ATwoJointArmCanBeKnownByItsOwnUrdf) {
+  Scenario s;
+  s.gravity = Eigen::Vector3d(0, -9.81, 0);
+  s.known_model = KnownModel::kUrdf;
+  s.design.tau_max = 60;  // its gravity torques at q(0) are ~14 N·m
+  s.t_final = 2.0;
+  // θ = [a unit scale on C(q, q̇)q̇ + G(q), the URDF's dampings 5.3 and 1.1 N·m·s].
+  EXPECT_EQ(MakeControllerModel(s)->true_parameters(), Eigen::Vector3d(1.0, 5.3, 1.1));
+  const PlantModelCheck check = CheckPlantModel(s);
+  EXPECT_EQ(check.model, KnownModel::kUrdf);
+  EXPECT_TRUE(check.matches());
+  auto loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult run = RunPaperLoop(s, loop);
+  ASSERT_TRUE(run.completed) << run.failure;
+  EXPECT_TRUE(run.satisfied_r());
+  EXPECT_TRUE(run.satisfied_tau());
+  // JSON names it; the analytic arm is refused for another number of joints, and so is an unknown name.
+  EXPECT_EQ(ReadScenarioJson(ScenarioToJson(s), "roundtrip").known_model, KnownModel::kUrdf);
+  EXPECT_EQ(ReadScenarioJson(R"({"plant": {"known_model": "urdf"}})", "j").known_model, KnownModel::kUrdf);
+  EXPECT_EQ(ReadScenarioJson("{}", "j").known_model, KnownModel::kAnalytic);
+  EXPECT_EQ(ReadScenarioFile(kThreeLinkScenario).known_model, KnownModel::kUrdf);
+  EXPECT_THAT([&] { ReadScenarioJson(R"({"plant": {"known_model": "exact"}})", "j"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("plant.known_model: unknown model 'exact'")));
+  Scenario three = ReadScenarioFile(kThreeLinkScenario);
+  three.known_model = KnownModel::kAnalytic;
+  EXPECT_THAT([&] { three.Validate(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr(
+                  "'plant.known_model' 'analytic' is the paper's two-joint arm, but the scenario has 3 joints")));
 }
 
 TEST(PlantModelCheckTest, AThreeLinkArmIsCheckedAgainstItsOwnUrdfInsideTheConstraintSet) {

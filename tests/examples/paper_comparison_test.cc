@@ -75,6 +75,9 @@ TEST_F(PaperComparisonTest, ReportHasTheSchemaAndThePapersVerdicts) {
     }
     for (const char* key : {"r", "q", "qdot", "tau"}) EXPECT_TRUE(r["satisfied"][key].is_boolean()) << c << "." << key;
     ASSERT_EQ(r["final_theta_hat"].size(), 3u) << c;
+    EXPECT_EQ(report["theta"]["model"], "analytic");
+    EXPECT_EQ(report["theta"]["names"], json::array({"p₃ (kg·m²)", "fd₁ (N·m·s)", "fd₂ (N·m·s)"}));
+    ASSERT_EQ(report["theta"]["true"].size(), 3u);
     for (const auto& v : r["final_theta_hat"]) EXPECT_TRUE(v.is_number()) << c;
     EXPECT_TRUE(r["stats"]["steps"].is_number_integer());
     EXPECT_TRUE(r["stats"]["derivative_evaluations"].is_number_integer());
@@ -259,6 +262,42 @@ TEST(PaperComparisonOptionsTest, TheThreeLinkScenarioRunsWithOutputsOfItsSize) {
   EXPECT_EQ(two.exit_code, 2);
   EXPECT_THAT(two.output, HasSubstr("--q0: expected 3 comma-separated finite numbers (one per joint of the scenario's "
                                     "arm), got '0.1,0.5'"));
+  fs::remove_all(dir);
+}
+
+// One joint: every figure is drawn (a single row of axes is not a list in matplotlib), and report.json says
+// what θ̂ estimates.
+TEST(PaperComparisonOptionsTest, AOneJointArmGetsEveryFigure) {
+  const fs::path dir = TempDir("one_joint");
+  fs::create_directories(dir);
+  std::ofstream(dir / "pendulum.urdf") << R"(<?xml version="1.0"?>
+<robot name="pendulum">
+  <link name="world"/>
+  <joint name="j1" type="revolute">
+    <parent link="world"/><child link="l1"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="20" velocity="10"/><dynamics damping="0.3"/>
+  </joint>
+  <link name="l1">
+    <inertial><origin xyz="0.2 0 0"/><mass value="1.0"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial>
+  </link>
+</robot>)";
+  std::ofstream(dir / "s.json") << R"({"reference": {"a1": 0.5, "w1": 1.0},
+    "constraints": {"alpha1": 0.9, "alpha2": 0.75, "beta1": 2.0, "beta2": 1.5, "tau_max": 30.0},
+    "blf": {"Gamma": 1}, "classical": {"Gamma": 1},
+    "initial": {"q": [0.1], "qdot": [0.5]}, "plant": {"urdf": "pendulum.urdf", "gravity": [0, -9.81, 0]}})";
+  const Outcome run = Execute(fmt::format("--scenario {} --t-final 0.5 --out {}", (dir / "s.json").string(),
+                                          (dir / "out").string()));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  for (const char* figure : {"fig1_filtered_error.png", "fig2_tracking_error.png", "fig3_position.png",
+                             "fig4_velocity.png", "fig5_input.png", "fig6_estimates.png"}) {
+    EXPECT_TRUE(fs::exists(dir / "out" / figure)) << figure;
+  }
+  const json report = json::parse(ReadFile(dir / "out" / "report.json"));
+  EXPECT_EQ(report["theta"]["model"], "urdf");
+  EXPECT_EQ(report["theta"]["names"], json::array({"β (scale on Coriolis + gravity, 1)", "d1 (N·m·s)"}));
+  EXPECT_EQ(report["theta"]["true"], json::array({1.0, 0.3}));
+  EXPECT_EQ(report["controllers"]["blf"]["final_theta_hat"].size(), 2u);
   fs::remove_all(dir);
 }
 

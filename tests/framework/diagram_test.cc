@@ -615,6 +615,17 @@ TEST(DiagramTest, MessagesNameANestedLeafByItsPath) {
   EXPECT_EQ(alone.GetDescription(), "<unnamed kappa::(anonymous namespace)::Sensor>");
   Simulator simulator(alone);
   EXPECT_EQ(simulator.AdvanceTo(1.0).system, "<unnamed kappa::(anonymous namespace)::Sensor>");
+  // A class declared in a function (a test, a lambda) is named by its own name, not the function's scope.
+  struct LocalBlock : LeafSystem {
+    struct Inner : LeafSystem {};
+  };
+  const auto in_lambda = [] {
+    struct InLambda : LeafSystem {};
+    return InLambda().GetDescription();
+  };
+  EXPECT_EQ(LocalBlock().GetDescription(), "<unnamed LocalBlock>");
+  EXPECT_EQ(LocalBlock::Inner().GetDescription(), "<unnamed LocalBlock::Inner>");
+  EXPECT_EQ(in_lambda(), "<unnamed InLambda>");
 }
 
 TEST(DiagramTest, AlgebraicLoopThroughANestedDiagramIsFound) {
