@@ -42,6 +42,13 @@ void ThrowContextOfAnotherSystem(const PortBase& port, const Context& context) {
 }
 
 void ThrowInputHasNoValue(const InputPortBase& port) {
+  if (port.is_optional()) {
+    // Left unconnected on purpose, most likely: the block is what should not have read it.
+    throw std::logic_error(fmt::format(
+        "{} has no value: it is optional and nothing connects or fixes it; a block reads an optional input only "
+        "when HasValue(context) is true (or connect it, or fix it in the context)",
+        port.Describe()));
+  }
   throw std::logic_error(fmt::format("{} has no value: connect it in a diagram or fix it in the context",
                                      port.Describe()));
 }

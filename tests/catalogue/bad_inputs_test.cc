@@ -661,6 +661,22 @@ std::vector<ThrowRow> FrameworkRows() {
         auto context = p.CreateDefaultContext();
         p.EvalOutput(*context, 0);
       }),
+      Throws<LE>("eval_optional_input_without_value",
+                 {"input port 'force' of system 'osc' has no value: it is optional and nothing connects or fixes it; a "
+                  "block reads an optional input only when HasValue(context) is true"},
+                 [] {
+                   // A block that reads its optional input without asking HasValue first.
+                   struct ForgetsHasValue final : LeafSystem {
+                     ForgetsHasValue() {
+                       DeclareVectorInputPort("force", 1, /*optional=*/true);
+                       DeclareVectorOutputPort("y", 1, [this](const Context& c, Eigen::VectorXd* y) { *y = EvalVectorInput(c, 0); });
+                     }
+                   };
+                   ForgetsHasValue osc;
+                   osc.set_name("osc");
+                   auto context = osc.CreateDefaultContext();
+                   osc.EvalOutput(*context, 0);
+                 }),
       Throws<LE>("state_without_derivatives", {"declares 1 continuous states but does not override"}, [] {
         StateWithoutDerivatives s;
         auto context = s.CreateDefaultContext();
@@ -1957,7 +1973,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 358u) << "update the count when adding rows";
+  EXPECT_EQ(count, 359u) << "update the count when adding rows";
 }
 
 }  // namespace
