@@ -59,7 +59,8 @@ auto LoadScenarioUrdf(const Scenario& s, const Load& load) {
   if (loaded->num_dofs() != s.num_joints()) {
     throw std::invalid_argument(fmt::format(
         "plant URDF '{}' has {} movable joints, but the scenario has {} (the size of initial.q; without it, the "
-        "paper's 2): give initial.q {} entries, one per joint (the other joint-sized fields follow its size)",
+        "paper's 2): give initial.q {} entries, one per joint (the other joint-sized fields follow its size; in C++, "
+        "Scenario::SetNumJoints)",
         s.ResolvedUrdf(), loaded->num_dofs(), s.num_joints(), loaded->num_dofs()));
   }
   return loaded;
@@ -78,7 +79,9 @@ std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenar
   if (s.known_model == KnownModel::kAnalytic) {
     if (s.num_joints() != 2) {
       throw std::invalid_argument(fmt::format(
-          "the controllers' model 'analytic' is the paper's two-joint arm; the scenario has {} joints", s.num_joints()));
+          "the controllers' model 'analytic' is the paper's two-joint arm; the scenario has {} joints: set "
+          "'plant.known_model' to 'urdf', the model of '{}'",
+          s.num_joints(), s.urdf));
     }
     return std::make_shared<const models::TwoLinkArm>();
   }
@@ -383,6 +386,7 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
   const std::unique_ptr<System> plant = MakePlant(s);
   PlantModelCheck check;
   check.model = s.known_model;
+  check.same_model = s.known_model == KnownModel::kUrdf && s.plant == PlantKind::kSimbody;
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) {
     const auto& joints = simbody->model().joints();
     for (size_t i = 0; i < joints.size(); ++i) {
@@ -416,28 +420,42 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
   };
   // Inscribed cube of the ball ‖v‖ < bound: entries within bound/√n, end points pulled in by 1e-9.
   const auto half_side = [n](double bound) { return (1 - 1e-9) * bound / std::sqrt(static_cast<double>(n)); };
-  if (n == 2) {
+  if (n <= 2) {
+    // Every combination of 5 positions, 3 rates and 3 torques per joint.
     const auto grid = [&](double bound, int points) {
       const double a = half_side(bound);
       std::vector<double> values;
       for (int i = 0; i < points; ++i) values.push_back(-a + 2 * a * i / (points - 1));
       return values;
     };
-    const auto qs = grid(s.design.beta1, 5), qdots = grid(s.design.beta2, 3), taus = grid(s.design.tau_max, 3);
-    for (double q1 : qs)
-      for (double q2 : qs)
-        for (double v1 : qdots)
-          for (double v2 : qdots)
-            for (double t1 : taus)
-              for (double t2 : taus) evaluate(Eigen::Vector2d(q1, q2), Eigen::Vector2d(v1, v2), Eigen::Vector2d(t1, t2));
+    // Axes q_1 … q_n, q̇_1 … q̇_n, τ_1 … τ_n, the last varying fastest: point k's coordinates are k's digits
+    // in their mixed radix.
+    std::vector<std::vector<double>> axes(static_cast<size_t>(3 * n));
+    for (int i = 0; i < n; ++i) {
+      axes[static_cast<size_t>(i)] = grid(s.design.beta1, 5);
+      axes[static_cast<size_t>(n + i)] = grid(s.design.beta2, 3);
+      axes[static_cast<size_t>(2 * n + i)] = grid(s.design.tau_max, 3);
+    }
+    size_t points = 1;
+    for (const auto& axis : axes) points *= axis.size();
+    Eigen::VectorXd point(3 * n);
+    for (size_t k = 0; k < points; ++k) {
+      size_t rest = k;
+      for (size_t d = axes.size(); d-- > 0;) {
+        point[static_cast<Eigen::Index>(d)] = axes[d][rest % axes[d].size()];
+        rest /= axes[d].size();
+      }
+      evaluate(point.head(n), point.segment(n, n), point.tail(n));
+    }
     return check;
   }
-  // A grid grows as 5ⁿ 3ⁿ 3ⁿ: as many points as the two-joint grid, drawn uniformly, the same every run.
+  // A grid grows as 45ⁿ: as many points as the two-joint grid, drawn uniformly, the same every run and on
+  // every machine (mt19937_64 is specified to the bit; the standard's distributions are not).
   std::mt19937_64 generator(20261218);
-  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const auto unit = [&] { return static_cast<double>(generator() >> 11) * 0x1p-52 - 1.0; };  // [-1, 1)
   const auto draw = [&](double bound) {
     Eigen::VectorXd v(n);
-    for (int i = 0; i < n; ++i) v[i] = half_side(bound) * unit(generator);
+    for (int i = 0; i < n; ++i) v[i] = half_side(bound) * unit();
     return v;
   };
   for (int k = 0; k < 2025; ++k) {

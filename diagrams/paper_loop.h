@@ -141,12 +141,16 @@ void WriteRunCsv(const RunResult& result, const std::string& path);
 /// How the scenario's plant compares with the model both controllers are designed on (MakeControllerModel:
 /// by default the paper's analytic arm, its M(q) and W(q, q̇) known, θ = [p3, fd1, fd2] estimated), at its
 /// true θ: q̈(q, q̇, τ) of the plant block and of the model at points of the constraint set (q, q̇, τ each
-/// within its bound's inscribed cube). For 2 joints, a grid of 5² × 3² × 3² = 2025 points; for n joints,
-/// 2025 points drawn uniformly from the cubes by a fixed-seed generator (a grid grows as 5ⁿ 9ⁿ). For 2 joints,
+/// within its bound's inscribed cube). For 1 or 2 joints, a grid of 5ⁿ × 3ⁿ × 3ⁿ points (45, 2025); for
+/// more, 2025 points drawn uniformly from the cubes by a fixed-seed generator (the grid grows as 45ⁿ), the
+/// same points on every machine. For 2 joints,
 /// a URDF of another arm is a test of the controllers under model error, and the report says so; with the
 /// URDF's own model there is none by construction, and the check confirms the plant block evaluates it.
 struct PlantModelCheck {
   KnownModel model = KnownModel::kAnalytic;  ///< the controllers' model the plant was compared with
+  /// The plant is the Simbody plant of the URDF whose model the controllers know: no model error by
+  /// construction (the check then confirms that the plant block evaluates that model).
+  bool same_model = false;
   int samples = 0;
   double max_difference = 0;   ///< max over the grid of ‖q̈_plant − q̈_model‖∞ (rad/s² for revolute joints)
   double max_model_qddot = 0;  ///< max over the grid of ‖q̈_model‖∞: the scale of the difference

@@ -17,11 +17,16 @@
 #include <nlohmann/json.hpp>
 #include <utf8.h>
 
+#include "kappa/systems/adaptive_tracking.h"
+
 #ifndef KAPPA_SOURCE_DIR
 #define KAPPA_SOURCE_DIR "."
 #endif
 
 namespace kappa::diagrams {
+
+static_assert(Scenario::kMaxJoints == systems::internal::kMaxDofs,
+              "a scenario's arm is limited by the controllers' kernels");
 
 using nlohmann::json;
 
@@ -79,17 +84,19 @@ void Scenario::SetNumJoints(int n) {
   const auto resize_gain = [](Eigen::MatrixXd& m, int size, double multiple) {
     if (m.rows() != size || m.cols() != size) m = multiple * Eigen::MatrixXd::Identity(size, size);
   };
+  const int before = num_joints();
   reference.Resize(n);
-  resize_gain(blf_K1, n, 10);
-  resize_gain(blf_Gamma, n + 1, 10);
-  resize_gain(blf_Gamma_d, n, 5);
-  resize_gain(blf_Gamma_2, n, 5);
-  resize_gain(classical_K1, n, 10);
-  resize_gain(classical_Gamma, n + 1, 100);
+  resize_gain(blf_K1, n, kBlfK1);
+  resize_gain(blf_Gamma, n + 1, kBlfGamma);
+  resize_gain(blf_Gamma_d, n, kBlfGammaD);
+  resize_gain(blf_Gamma_2, n, kBlfGamma2);
+  resize_gain(classical_K1, n, kClassicalK1);
+  resize_gain(classical_Gamma, n + 1, kClassicalGamma);
   resize_vector(q0, n);
   resize_vector(qdot0, n);
   resize_vector(theta_hat0, n + 1);
   if (n != 2) known_model = KnownModel::kUrdf;
+  if (n == 2 && before != 2) known_model = KnownModel::kAnalytic;
 }
 
 void Scenario::Validate() const {
@@ -103,8 +110,8 @@ void Scenario::Validate() const {
   if (reference.a.size() != n || reference.w.size() != n) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'reference' has {} amplitudes a_i and {} frequencies w_i; the arm has {} joints (the size of "
-        "initial.q): one of each per joint",
-        reference.a.size(), reference.w.size(), n));
+        "initial.q): one of each per joint (Scenario::SetNumJoints({}) sizes every joint-sized field)",
+        reference.a.size(), reference.w.size(), n, n));
   }
   try {
     reference.AsFunction();
@@ -456,59 +463,65 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
   };
   auto field = [](const std::string& path) { return path.substr(path.find('.') + 1); };
 
-  // The number of joints first: every joint-sized field is read at initial.q's size.
-  if (j.contains("initial") && j["initial"].is_object() && j["initial"].contains("q")) {
+  // The number of joints first: every joint-sized field is read at initial.q's size. The sections it is
+  // read from are checked as the others are (an object of known keys), and q as a vector, so that their own
+  // mistakes are named before any that the joint count would imply.
+  if (j.contains("initial")) r.CheckKeys(j["initial"], "initial", {"q", "qdot", "theta_hat"});
+  const bool q_given = j.contains("initial") && j["initial"].contains("q");
+  if (q_given) {
     const json& q = j["initial"]["q"];
     if (!q.is_array() || q.empty() || static_cast<int>(q.size()) > Scenario::kMaxJoints) {
       r.Fail("initial.q", fmt::format("must be an array of 1 to {} numbers (one per joint: its size is the arm's "
                                       "number of joints), got {}",
                                       Scenario::kMaxJoints, q.dump()));
     }
+    r.Vector(q, "initial.q", static_cast<int>(q.size()));
     s.SetNumJoints(static_cast<int>(q.size()));
   }
   const int n = s.num_joints(), m = s.num_parameters();
   // Where the number of joints comes from, for the messages of the fields whose size follows it.
-  const bool q_given = j.contains("initial") && j["initial"].is_object() && j["initial"].contains("q");
   const std::string joints_from =
       q_given ? "the size of initial.q" : "the paper's arm: initial.q is not given, and its size sets the number";
   const std::string per_joint = fmt::format(" (one per joint: the arm has {}, {})", n, joints_from);
   const std::string per_parameter =
       fmt::format(" (one per parameter: m = n + 1 = {} for an arm of {} joints, {})", m, n, joints_from);
+  const std::string reference_names = n == 1 ? std::string("a1 and w1") : fmt::format("a1 … a{0} and w1 … w{0}", n);
   std::map<std::string, double*> reference_fields;
   for (int i = 0; i < n; ++i) {
     reference_fields[fmt::format("a{}", i + 1)] = &s.reference.a[i];
     reference_fields[fmt::format("w{}", i + 1)] = &s.reference.w[i];
   }
-  if (j.contains("reference") && j["reference"].is_object()) {
-    // A joint the arm does not have: say why it is unknown.
+  const bool reference_given = j.contains("reference");
+  if (reference_given) {
+    if (!j["reference"].is_object()) r.Fail("reference", fmt::format("must be an object, got {}", j["reference"].dump()));
+    // A joint the arm does not have: say why it is unknown (other unknown keys are named by the section).
     for (auto it = j["reference"].begin(); it != j["reference"].end(); ++it) {
       const std::string& key = it.key();
       if (reference_fields.count(key) == 0 && key.size() >= 2 && (key[0] == 'a' || key[0] == 'w') &&
           key.find_first_not_of("0123456789", 1) == std::string::npos) {
         r.Fail("reference." + key,
                fmt::format("the scenario has {} joints ({}), so the reference's fields are {}", n, joints_from,
-                           n == 1 ? std::string("a1, w1") : fmt::format("a1 … a{0}, w1 … w{0}", n)));
-      }
-    }
-  }
-  // The defaults are the paper's two joints': another arm gives its own, every one of them.
-  if (n != 2) {
-    const json none = json::object();
-    const json& given = j.contains("reference") && j["reference"].is_object() ? j["reference"] : none;
-    for (int i = 1; i <= n; ++i) {
-      for (const char* letter : {"a", "w"}) {
-        const std::string key = fmt::format("{}{}", letter, i);
-        if (!given.contains(key)) {
-          r.Fail("reference." + key,
-                 fmt::format("missing: an arm of {} joints ({}) gives every a_i and w_i, a1 … a{} and w1 … w{} (the "
-                             "defaults are the paper's two joints')",
-                             n, joints_from, n, n));
-        }
+                           reference_names));
       }
     }
   }
   std::set<std::string> reference_keys;
   for (const auto& [key, unused] : reference_fields) reference_keys.insert(key);
+  if (reference_given) r.CheckKeys(j["reference"], "reference", reference_keys);
+  // The defaults are the paper's two joints': another arm gives its own, every one of them.
+  if (n != 2) {
+    for (int i = 1; i <= n; ++i) {
+      for (const char* letter : {"a", "w"}) {
+        const std::string key = fmt::format("{}{}", letter, i);
+        if (!reference_given || !j["reference"].contains(key)) {
+          r.Fail("reference." + key,
+                 fmt::format("missing: an arm of {} joint{} ({}) gives every a_i and w_i, {} (the defaults are the "
+                             "paper's two joints')",
+                             n, n == 1 ? "" : "s", joints_from, reference_names));
+        }
+      }
+    }
+  }
   section("reference", reference_keys, [&](const json& v, const std::string& path) {
     *reference_fields.at(field(path)) = r.Number(v, path);
   });

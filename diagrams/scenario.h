@@ -30,14 +30,18 @@ enum class KnownModel { kAnalytic, kUrdf };
 /// (n sinusoids), K1, Γ_d, Γ₂ (n×n), q̇(0), and the m = n + 1 parameters' Γ and θ̂(0). The controllers'
 /// known model is the paper's analytic arm (two joints only) or the URDF's own (`known_model`).
 struct Scenario {
+  /// The paper's gains, each that multiple of I (SetNumJoints sizes them for another arm).
+  static constexpr double kBlfK1 = 10, kBlfGamma = 10, kBlfGammaD = 5, kBlfGamma2 = 5;
+  static constexpr double kClassicalK1 = 10, kClassicalGamma = 100;
+
   systems::SinusoidalReference reference;
   systems::ConstraintDesign design;  ///< alpha, alpha1, alpha2, beta1, beta2, tau_max
-  Eigen::MatrixXd blf_K1 = 10 * Eigen::MatrixXd::Identity(2, 2);
-  Eigen::MatrixXd blf_Gamma = 10 * Eigen::MatrixXd::Identity(3, 3);
-  Eigen::MatrixXd blf_Gamma_d = 5 * Eigen::MatrixXd::Identity(2, 2);
-  Eigen::MatrixXd blf_Gamma_2 = 5 * Eigen::MatrixXd::Identity(2, 2);
-  Eigen::MatrixXd classical_K1 = 10 * Eigen::MatrixXd::Identity(2, 2);
-  Eigen::MatrixXd classical_Gamma = 100 * Eigen::MatrixXd::Identity(3, 3);
+  Eigen::MatrixXd blf_K1 = kBlfK1 * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::MatrixXd blf_Gamma = kBlfGamma * Eigen::MatrixXd::Identity(3, 3);
+  Eigen::MatrixXd blf_Gamma_d = kBlfGammaD * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::MatrixXd blf_Gamma_2 = kBlfGamma2 * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::MatrixXd classical_K1 = kClassicalK1 * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::MatrixXd classical_Gamma = kClassicalGamma * Eigen::MatrixXd::Identity(3, 3);
   Eigen::VectorXd q0 = Eigen::Vector2d(0.2, 1.8);
   Eigen::VectorXd qdot0 = Eigen::Vector2d::Zero();
   Eigen::VectorXd theta_hat0 = Eigen::Vector3d::Zero();  ///< both controllers' θ̂(0)
@@ -70,7 +74,8 @@ struct Scenario {
   /// t_final / dt (fixed step) or t_final / max_step (error control) at most this; logging every step, at
   /// most kMaxLogSamples. With a fixed step, log_period must be a whole multiple of dt.
   static constexpr double kMaxSteps = 1e10;
-  /// The most joints a scenario's arm may have (the controllers' fixed-capacity kernels).
+  /// The most joints a scenario's arm may have (the controllers' fixed-capacity kernels, which hold up to
+  /// 8 joints and 16 parameters).
   static constexpr int kMaxJoints = 8;
 
   /// n, the arm's number of joints: q0's size.
@@ -80,8 +85,9 @@ struct Scenario {
   /// Sizes every joint-sized field for an arm of n joints. Vectors keep their first entries and the new
   /// ones are 0 (q0, q̇0, θ̂(0); the reference's new joints a_i = 0, w_i = 1: held at 0); a gain of another
   /// size becomes its default multiple of I (K1 = 10 I, Γ = 10 I, Γ_d = Γ₂ = 5 I; the classical K1 = 10 I,
-  /// Γ = 100 I). For n ≠ 2, known_model becomes kUrdf. Throws std::invalid_argument for n outside
-  /// 1 … kMaxJoints.
+  /// Γ = 100 I). known_model becomes kUrdf for n ≠ 2 (there is no analytic arm of that size), and kAnalytic
+  /// again when n becomes 2 from another size (as for a scenario made for two joints). Throws
+  /// std::invalid_argument for n outside 1 … kMaxJoints.
   void SetNumJoints(int n);
 
   /// Throws std::invalid_argument naming the field and the value for anything out of range: sizes (each

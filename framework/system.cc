@@ -89,34 +89,8 @@ void RethrowNamingSystem(const std::string& where) {
 
 System::~System() = default;
 
-namespace {
-// A type's name as a message shows it: a class declared inside a function ("main::{lambda()#13}::operator()()
-// const::Relay") by its own name and what follows it ("Relay"), the function's scope being noise in a path.
-std::string DescribedTypeName(const std::type_info& type) {
-  const std::string name = DemangledTypeName(type);
-  size_t start = 0;
-  int depth = 0;
-  for (size_t i = 0; i + 1 < name.size(); ++i) {
-    const char c = name[i];
-    if (c == '<' || c == '(' || c == '{' || c == '[') ++depth;
-    if (c == '>' || c == ')' || c == '}' || c == ']') --depth;
-    if (depth != 0 || c != ':' || name[i + 1] != ':') continue;
-    // A scope that closes a parameter list or a lambda ("...)::", "...} ::", "...) const::") is a function's.
-    const std::string before = name.substr(0, i);
-    const auto ends_with = [&](const char* tail) {
-      const std::string t(tail);
-      return before.size() >= t.size() && before.compare(before.size() - t.size(), t.size(), t) == 0;
-    };
-    const bool function = ends_with(")") || ends_with("}") || ends_with(") const") || ends_with(") &") || ends_with(") &&");
-    if (function && !ends_with("(anonymous namespace)")) start = i + 2;
-    ++i;
-  }
-  return name.substr(start);
-}
-}  // namespace
-
 std::string System::GetDescription() const {
-  std::string path = name_.empty() ? fmt::format("<unnamed {}>", DescribedTypeName(typeid(*this))) : name_;
+  std::string path = name_.empty() ? fmt::format("<unnamed {}>", WithoutFunctionScopes(DemangledTypeName(typeid(*this)))) : name_;
   for (const System* above = parent_; above != nullptr && above->parent_ != nullptr; above = above->parent_) {
     path = above->get_name() + "/" + path;
   }

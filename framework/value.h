@@ -11,6 +11,12 @@ namespace kappa {
 /// Human-readable (demangled) name of a C++ type, for error messages.
 std::string DemangledTypeName(const std::type_info& type);
 
+/// A demangled name without the scope of a function it is declared in, as a message shows a type: a class
+/// declared in a function ("main::{lambda()#13}::operator()() const::Relay", "run(int) &::Local::Inner",
+/// "main::Local") by its own name and what follows ("Relay", "Local::Inner", "Local"); a namespace's scope,
+/// "(anonymous namespace)" included, stays. Never throws but std::bad_alloc.
+std::string WithoutFunctionScopes(const std::string& demangled);
+
 /// A type-erased, copyable value: what an abstract port carries and what abstract state holds.
 class AbstractValue {
  public:

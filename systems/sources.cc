@@ -158,7 +158,7 @@ void SinusoidalReference::Resize(int n) {
 }
 
 TrajectorySource::Function SinusoidalReference::AsFunction() const {
-  if (a.size() == 0) throw std::invalid_argument("SinusoidalReference: no joint (fields 'a' and 'w' are empty)");
+  if (a.size() == 0) throw std::invalid_argument("SinusoidalReference: no joint (field 'a' is empty)");
   if (a.size() != w.size()) {
     throw std::invalid_argument(fmt::format(
         "SinusoidalReference: {} amplitudes 'a' but {} frequencies 'w': give one of each per joint", a.size(), w.size()));
@@ -188,7 +188,8 @@ TrajectorySource::Function SinusoidalReference::AsFunction() const {
         n, size, n));
   };
   if (n == 2) {
-    // The paper's arm, unrolled: this runs at every derivative evaluation of its loop.
+    // The paper's arm, unrolled (the same operations as the loop below, so the same bits): the loop cost the
+    // paper's closed loop 0.42M instructions more in bench/framework_bench (65.59M against 65.17M).
     const double a1 = a[0], w1 = w[0], a2 = a[1], w2 = w[1];
     return [a1, w1, a2, w2, wrong_size](double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) {
       if (q.size() != 2 || qdot.size() != 2 || qddot.size() != 2) throw wrong_size(q.size());

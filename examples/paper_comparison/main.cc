@@ -285,7 +285,7 @@ std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
     return fmt::format("the plant's qddot matches the controllers' model ({}) to {:.2g} over {} points of the "
                        "constraint set{}",
                        model, c.max_difference, c.samples,
-                       paper ? "" : " (no model error by construction: the runs test the estimation of θ alone)");
+                       c.same_model ? " (no model error by construction: the runs test the estimation of θ alone)" : "");
   }
   return fmt::format("the plant's qddot differs from the controllers' model ({}) by up to {:.4g} (against a largest "
                      "qddot of {:.4g}) at q = [{}], qdot = [{}], tau = [{}], over {} points of the constraint set: the "
@@ -294,10 +294,11 @@ std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
                      JoinNumbers(c.qdot, "{:.4g}"), JoinNumbers(c.tau, "{:.4g}"), c.samples);
 }
 
-// `interruption`: what a stop signal cut short, for a line at the top ("" if none).
+// `interruption`: what a stop signal cut short, for a line at the top ("" if none). `theta`: TrueTheta(s).
 std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                            const kappa::systems::DesignReport& design, const kappa::diagrams::PlantModelCheck& plant_check,
-                           const std::vector<RunResult>& runs, const std::string& interruption) {
+                           const Eigen::VectorXd& theta, const std::vector<RunResult>& runs,
+                           const std::string& interruption) {
   const RunResult* blf = nullptr;
   const RunResult* classical = nullptr;
   for (const auto& r : runs) (r.controller == ControllerKind::kBlf ? blf : classical) = &r;
@@ -388,7 +389,6 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   };
   md += fmt::format("| final ‖e‖ (rad) | {} | {} |\n", final_e(blf), final_e(classical));
   md += fmt::format("| RMS ‖e‖ over time, every step (rad) | {} | {} |\n", value(blf, &RunResult::rms_norm_e), value(classical, &RunResult::rms_norm_e));
-  const Eigen::VectorXd theta = TrueTheta(s);
   const auto theta_hat = [&](const RunResult* r) {
     if (r == nullptr || r->final_theta_hat.size() != theta.size()) return std::string("–");
     return "[" + JoinNumbers(r->final_theta_hat, "{:.4g}") + "]";
@@ -641,6 +641,7 @@ int main(int argc, char** argv) {
   std::vector<kappa::diagrams::PaperLoop> loops;
   std::optional<kappa::systems::DesignReport> design;
   std::optional<kappa::diagrams::PlantModelCheck> plant_check;
+  std::optional<Eigen::VectorXd> true_theta;  // of the controllers' model: what θ̂ estimates
   std::string urdf_resolved;  // empty for the analytic plant
   try {
     // An option given an empty value ("--scenario $UNSET") was taken as not given: the defaults ran.
@@ -749,6 +750,7 @@ int main(int argc, char** argv) {
     design = kappa::systems::CheckDesign(scenario.design, reference, scenario.q0, scenario.qdot0, scenario.t_final,
                                          kappa::systems::DesignSampleStep(scenario.t_final));
     plant_check = kappa::diagrams::CheckPlantModel(scenario);
+    true_theta = TrueTheta(scenario);
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
     return 2;
@@ -910,7 +912,7 @@ int main(int argc, char** argv) {
     // What final_theta_hat estimates: its entries' names, and their true values in the controllers' model.
     report["theta"] = {{"model", kappa::diagrams::ToString(scenario.known_model)},
                        {"names", ThetaNames(scenario, false, plant_check->prismatic_coordinates)},
-                       {"true", Numbers(TrueTheta(scenario))}};
+                       {"true", Numbers(*true_theta)}};
     report["urdf_limits"] = nullptr;
     for (const auto& r : runs) {
       if (r.urdf_limits) report["urdf_limits"] = UrdfLimitsJson(*r.urdf_limits);
@@ -918,7 +920,7 @@ int main(int argc, char** argv) {
     report["controllers"] = json::object();
     for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
     kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2, ' ', false, json::error_handler_t::replace) << "\n"; });
-    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, *plant_check, runs, interruption);
+    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, *plant_check, *true_theta, runs, interruption);
     kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << markdown; });
     kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
 
@@ -935,9 +937,8 @@ int main(int argc, char** argv) {
         plot.push_back("--prismatic");
         plot.push_back(list);
       }
-      const Eigen::VectorXd theta = TrueTheta(scenario);
       plot.push_back("--theta");
-      plot.push_back(JoinNumbers(theta, "{:.17g}"));
+      plot.push_back(JoinNumbers(*true_theta, "{:.17g}"));
       plot.push_back("--theta-names");
       plot.push_back(fmt::format("{}", fmt::join(ThetaNames(scenario, false, plant_check->prismatic_coordinates), ";")));
       plot.push_back("--theta-source");

@@ -1655,7 +1655,7 @@ std::vector<RunRow> RunRows() {
 
 struct ExampleRow {
   std::string name;
-  std::string args;  // "{out}": a fresh output folder; "{dir}": a folder holding `files`
+  std::string args;  // "{out}": a fresh output folder; "{dir}": a folder holding `files`; "{source}": kappa's tree
   int exit_code;     // 2: bad input; 1: a run failed
   std::vector<std::string> message;  // substrings of stdout + stderr
   std::map<std::string, std::string> files = {};
@@ -1801,6 +1801,12 @@ std::vector<ExampleRow> ExampleRows() {
       {"cli_q0_empty", "--q0 '' --out {out}", 2, {"--q0: empty value"}},
       {"cli_qdot0_empty", "--qdot0 '' --out {out}", 2, {"--qdot0: empty value"}},
       {"cli_plant_empty", "--plant '' --out {out}", 2, {"--plant: empty value"}},
+      {"cli_known_model_unknown", "--known-model exact --out {out}", 2,
+       {"--known-model: unknown model 'exact' (known: analytic, the paper's two-joint arm; urdf, the plant URDF's own)"}},
+      {"cli_known_model_empty", "--known-model '' --out {out}", 2, {"--known-model: empty value"}},
+      {"cli_known_model_analytic_for_three_joints", "--scenario {source}/examples/paper_comparison/scenarios/planar_three_link.json --known-model analytic --out {out}", 2,
+       {"'plant.known_model' 'analytic' is the paper's two-joint arm, but the scenario has 3 joints",
+        "(from --known-model)"}},
       {"cli_integrator_empty", "--integrator '' --out {out}", 2, {"--integrator: empty value"}},
       // A step option the integrator does not use was accepted and ignored.
       {"cli_dt_with_error_control", "--integrator dopri5 --dt 0.5 --out {out}", 2,
@@ -1936,7 +1942,8 @@ TEST_P(ExampleTest, ExitsWithTheCodeAndMessageAndLeavesNoPartialFile) {
   const fs::path out = root / "out";
   fs::create_directories(dir);
   for (const auto& [name, text] : row.files) std::ofstream(dir / name) << Replace(text, "{dir}", dir.string());
-  const std::string args = Replace(Replace(row.args, "{out}", out.string()), "{dir}", dir.string());
+  const std::string args =
+      Replace(Replace(Replace(row.args, "{out}", out.string()), "{dir}", dir.string()), "{source}", KAPPA_SOURCE_DIR);
   const Outcome run = Execute(args);
 
   EXPECT_EQ(run.exit_code, row.exit_code) << args << "\n" << run.output;
@@ -1973,7 +1980,7 @@ TEST(CatalogueTest, HasEveryRowOnce) {
   for (const auto& r : ExampleRows()) names.insert(r.name), ++count;
 #endif
   EXPECT_EQ(names.size(), count) << "two rows share a name";
-  EXPECT_EQ(count, 359u) << "update the count when adding rows";
+  EXPECT_EQ(count, 362u) << "update the count when adding rows";
 }
 
 }  // namespace

@@ -486,11 +486,19 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
        "blf.Gamma: must have 4 entries, got 3 (one per parameter: m = n + 1 = 4 for an arm of 3 joints"},
       {R"({"initial": {"q": []}})", "initial.q: must be an array of 1 to 8 numbers (one per joint"},
       {R"({"initial": {"q": [1, 2, 3, 4, 5, 6, 7, 8, 9]}})", "initial.q: must be an array of 1 to 8 numbers"},
+      // The sections the joint count is read from are checked before anything it implies.
+      {R"({"reference": null, "initial": {"q": [0, 0, 0]}})", "reference: must be an object, got null"},
+      {R"({"initial": {"q": ["x", "y", "z"]}})", "initial.q[0]: must be a number, got \"x\""},
+      {R"({"initial": null, "reference": {"a3": 1}})", "initial: must be an object, got null"},
+      {R"({"initial": {"q": [0, 0, 0], "qd": [0, 0, 0]}})", "initial.qd: unknown key"},
+      {R"({"initial": {"q": [0, 0, 0]}, "reference": {"amp1": 1}})", "reference.amp1: unknown key"},
+      {R"({"initial": {"q": [0]}, "reference": {"a1": 1}})",
+       "reference.w1: missing: an arm of 1 joint (the size of initial.q) gives every a_i and w_i, a1 and w1"},
       {R"({"reference": {"a3": 0.1}})", "reference.a3: the scenario has 2 joints (the paper's arm: initial.q is not given, and its size sets the "
-       "number), so the reference's fields are a1 … a2, w1 … w2"},
+       "number), so the reference's fields are a1 … a2 and w1 … w2"},
       {R"({"initial": {"q": [0.1, 0.2, 0.3]}, "reference": {"a1": 0.5, "w1": 1, "a2": 0.6, "w2": 0.5, "w3": 1}})",
        "reference.a3: missing: an arm of 3 joints (the size of initial.q) gives every a_i and w_i, a1 … a3 and w1 … w3"},
-      {R"({"initial": {"q": [0.1]}})", "reference.a1: missing: an arm of 1 joints"},
+      {R"({"initial": {"q": [0.1]}})", "reference.a1: missing: an arm of 1 joint (the size of initial.q)"},
       {R"({"initial": {"theta_hat": [0, 0, 0, 0]}})",
        "initial.theta_hat: must have 3 entries, got 4 (one per parameter: m = n + 1 = 3 for an arm of 2 joints, the "
        "paper's arm: initial.q is not given, and its size sets the number)"},
@@ -743,6 +751,16 @@ TEST(ScenarioTest, SetNumJointsSizesEveryJointSizedField) {
   Scenario paper;
   paper.SetNumJoints(2);
   EXPECT_EQ(ScenarioToJson(paper), ScenarioToJson(Scenario{}));
+  // The controllers' model follows: the URDF's for another size, the paper's arm again back at two joints,
+  // and a choice made for two joints is kept while they stay two.
+  Scenario sized;
+  sized.SetNumJoints(3);
+  EXPECT_EQ(sized.known_model, KnownModel::kUrdf);
+  sized.SetNumJoints(2);
+  EXPECT_EQ(sized.known_model, KnownModel::kAnalytic);
+  sized.known_model = KnownModel::kUrdf;
+  sized.SetNumJoints(2);
+  EXPECT_EQ(sized.known_model, KnownModel::kUrdf);
   for (int bad : {0, 9}) {
     EXPECT_THAT([&] { paper.SetNumJoints(bad); },
                 ThrowsMessage<std::invalid_argument>(HasSubstr(fmt::format("an arm of 1 to 8 joints, got {}", bad))));
@@ -820,7 +838,7 @@ TEST(PaperLoopTest, AThreeLinkArmRunsTheLoopAndShowsThePapersVerdict) {
   EXPECT_TRUE(blf.satisfied_tau());
   EXPECT_EQ(blf.final_theta_hat.size(), 4);
   for (const char* column : {"q_3", "qdot_3", "q_d_3", "tau_3", "theta_hat_4", "r1_3", "K_d_33", "K_2_33"}) {
-    EXPECT_NE(std::find(blf.columns.begin(), blf.columns.end(), column), blf.columns.end()) << column;
+    ASSERT_NE(std::find(blf.columns.begin(), blf.columns.end(), column), blf.columns.end()) << column;
   }
   // t, then 7 logs of 3, θ̂ of 4, r₁ of 3, K_d and K₂ of 9.
   EXPECT_EQ(blf.columns.size(), 1u + 7 * 3 + 4 + 3 + 9 + 9);
@@ -867,6 +885,45 @@ TEST(PaperLoopTest, ATwoJointArmCanBeKnownByItsOwnUrdf) {
   EXPECT_THAT([&] { three.Validate(); },
               ThrowsMessage<std::invalid_argument>(HasSubstr(
                   "'plant.known_model' 'analytic' is the paper's two-joint arm, but the scenario has 3 joints")));
+}
+
+// Known as a URDF but integrated by the analytic plant: the two are compared, not assumed equal. The
+// paper's URDF under gravity along z is the analytic arm, θ = [1, its dampings] matching fd₁ = 5.3, fd₂ = 1.1.
+TEST(PlantModelCheckTest, TheUrdfsModelAgainstTheAnalyticPlantIsCompared) {
+  Scenario s;
+  s.plant = PlantKind::kAnalytic;
+  s.known_model = KnownModel::kUrdf;
+  const PlantModelCheck check = CheckPlantModel(s);
+  EXPECT_EQ(check.model, KnownModel::kUrdf);
+  EXPECT_FALSE(check.same_model);
+  EXPECT_EQ(check.samples, 2025);
+  EXPECT_TRUE(check.dynamics_match());
+  EXPECT_GT(check.max_difference, 0.0);  // two different codes: rounding apart
+  EXPECT_TRUE(CheckPlantModel(ReadScenarioFile(kThreeLinkScenario)).same_model);
+  // Without Validate, the model itself refuses a size it does not have.
+  Scenario three = ReadScenarioFile(kThreeLinkScenario);
+  three.known_model = KnownModel::kAnalytic;
+  EXPECT_THAT([&] { MakeControllerModel(three); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr(
+                  "the controllers' model 'analytic' is the paper's two-joint arm; the scenario has 3 joints: set "
+                  "'plant.known_model' to 'urdf'")));
+}
+
+// One joint: every combination of 5 positions, 3 rates and 3 torques, on the grid's points.
+TEST(PlantModelCheckTest, AOneJointArmIsCheckedOnAGrid) {
+  Scenario s;
+  s.SetNumJoints(1);
+  s.urdf = std::string(KAPPA_SOURCE_DIR) + "/models/urdf/pendulum.urdf";
+  s.gravity = Eigen::Vector3d(0, -9.81, 0);
+  const PlantModelCheck check = CheckPlantModel(s);
+  EXPECT_EQ(check.samples, 45);
+  EXPECT_TRUE(check.same_model);
+  EXPECT_TRUE(check.matches());
+  ASSERT_EQ(check.q.size(), 1);
+  // On the grid: q ∈ {±a, ±a/2, 0} with a just inside β₁ (a 1-ball's inscribed cube is the ball).
+  const double a = (1 - 1e-9) * s.design.beta1;
+  const double q = std::abs(check.q[0]);
+  EXPECT_TRUE(q == 0 || q == a / 2 || q == a) << q;
 }
 
 TEST(PlantModelCheckTest, AThreeLinkArmIsCheckedAgainstItsOwnUrdfInsideTheConstraintSet) {

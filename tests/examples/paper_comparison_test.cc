@@ -270,22 +270,11 @@ TEST(PaperComparisonOptionsTest, TheThreeLinkScenarioRunsWithOutputsOfItsSize) {
 TEST(PaperComparisonOptionsTest, AOneJointArmGetsEveryFigure) {
   const fs::path dir = TempDir("one_joint");
   fs::create_directories(dir);
-  std::ofstream(dir / "pendulum.urdf") << R"(<?xml version="1.0"?>
-<robot name="pendulum">
-  <link name="world"/>
-  <joint name="j1" type="revolute">
-    <parent link="world"/><child link="l1"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-3" upper="3" effort="20" velocity="10"/><dynamics damping="0.3"/>
-  </joint>
-  <link name="l1">
-    <inertial><origin xyz="0.2 0 0"/><mass value="1.0"/>
-      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial>
-  </link>
-</robot>)";
   std::ofstream(dir / "s.json") << R"({"reference": {"a1": 0.5, "w1": 1.0},
     "constraints": {"alpha1": 0.9, "alpha2": 0.75, "beta1": 2.0, "beta2": 1.5, "tau_max": 30.0},
     "blf": {"Gamma": 1}, "classical": {"Gamma": 1},
-    "initial": {"q": [0.1], "qdot": [0.5]}, "plant": {"urdf": "pendulum.urdf", "gravity": [0, -9.81, 0]}})";
+    "initial": {"q": [0.1], "qdot": [0.5]},
+    "plant": {"urdf": "models/urdf/pendulum.urdf", "gravity": [0, -9.81, 0]}})";
   const Outcome run = Execute(fmt::format("--scenario {} --t-final 0.5 --out {}", (dir / "s.json").string(),
                                           (dir / "out").string()));
   ASSERT_EQ(run.exit_code, 0) << run.output;

@@ -626,6 +626,24 @@ TEST(DiagramTest, MessagesNameANestedLeafByItsPath) {
   EXPECT_EQ(LocalBlock().GetDescription(), "<unnamed LocalBlock>");
   EXPECT_EQ(LocalBlock::Inner().GetDescription(), "<unnamed LocalBlock::Inner>");
   EXPECT_EQ(in_lambda(), "<unnamed InLambda>");
+  // Names as the demangler prints them (a class local to main has no parameter list; operators are no brackets).
+  const std::pair<const char*, const char*> names[] = {
+      {"main::{lambda()#13}::operator()() const::Relay", "Relay"},
+      {"main::Local", "Local"},
+      {"main::Local::Inner", "Local::Inner"},
+      {"S::cref() const &::InCRef", "InCRef"},
+      {"S::run(int) const volatile &&::Local", "Local"},
+      {"Foo<int>::operator<(Foo<int> const&) const::Cmp", "Cmp"},
+      {"Bar::operator->() const::Arrow", "Arrow"},
+      {"kappa::(anonymous namespace)::Sensor", "kappa::(anonymous namespace)::Sensor"},
+      {"kappa::systems::Gain", "kappa::systems::Gain"},
+      {"Holder<std::function<void (int)>>", "Holder<std::function<void (int)>>"},
+      {"Holder<f()::Local>", "Holder<f()::Local>"},
+      {"", ""},
+      {"operator", "operator"},
+      {"x::", "x::"},
+  };
+  for (const auto& [demangled, shown] : names) EXPECT_EQ(WithoutFunctionScopes(demangled), shown) << demangled;
 }
 
 TEST(DiagramTest, AlgebraicLoopThroughANestedDiagramIsFound) {
