@@ -42,7 +42,6 @@
 #include "kappa/diagrams/paper_loop.h"
 #include "kappa/diagrams/scenario.h"
 #include "kappa/framework/atomic_file.h"
-#include "kappa/models/two_link_arm.h"
 #include "kappa/systems/design_check.h"
 
 namespace {
