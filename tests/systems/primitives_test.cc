@@ -362,13 +362,16 @@ TEST(SinusoidalReferenceTest, MoreJointsAlternateSineAndCosine) {
   EXPECT_NEAR(qd[3], 0.52 * std::sin(1.3 * t), 1e-15);
   EXPECT_NEAR(qdd[2], -0.147 * std::sin(0.7 * t), 1e-15);
   EXPECT_NEAR(qdd[3], 0.676 * std::cos(1.3 * t), 1e-15);
-  // The first two joints give the bits the paper's two-joint reference gives.
+  // The first two joints give the bits the paper's two-joint reference (its own unrolled path) gives.
   TrajectorySource paper(2, SinusoidalReference{}.AsFunction());
   Eigen::VectorXd p(2), pd(2), pdd(2);
-  paper.Evaluate(t, p, pd, pdd);
-  EXPECT_EQ(q.head(2), p);
-  EXPECT_EQ(qd.head(2), pd);
-  EXPECT_EQ(qdd.head(2), pdd);
+  for (double time = -3.0; time < 40.0; time += 0.37) {
+    source.Evaluate(time, q, qd, qdd);
+    paper.Evaluate(time, p, pd, pdd);
+    ASSERT_EQ(q.head(2), p) << time;
+    ASSERT_EQ(qd.head(2), pd) << time;
+    ASSERT_EQ(qdd.head(2), pdd) << time;
+  }
 }
 
 TEST(SinusoidalReferenceTest, ResizeKeepsJointsAndHoldsNewOnesAtZero) {
