@@ -63,7 +63,7 @@ struct UrdfLimitsResult {
 /// fd1, fd2]), or the plant URDF's models::SimbodyManipulator with the scenario's gravity (M(q) known;
 /// θ = [β, d₁, …, dₙ], a scale on the Coriolis and gravity forces and the joint dampings, true [1, the
 /// URDF's dampings]). Throws std::invalid_argument naming the URDF if it cannot be loaded or does not have
-/// the scenario's number of joints.
+/// the scenario's number of joints, and for the analytic arm with n ≠ 2 joints.
 std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenario& scenario);
 
 /// Builds the loop for `scenario` (validated first: throws std::invalid_argument naming the field). The
@@ -145,15 +145,16 @@ void WriteRunCsv(const RunResult& result, const std::string& path);
 /// more, 2025 points drawn uniformly from the cubes by a fixed-seed generator (the grid grows as 45ⁿ), the
 /// same points on every machine. For 2 joints,
 /// a URDF of another arm is a test of the controllers under model error, and the report says so; with the
-/// URDF's own model there is none by construction, and the check confirms the plant block evaluates it.
+/// URDF's own model and the Simbody plant there is none by construction (same_model), and the check confirms
+/// the plant block evaluates it.
 struct PlantModelCheck {
   KnownModel model = KnownModel::kAnalytic;  ///< the controllers' model the plant was compared with
   /// The plant is the Simbody plant of the URDF whose model the controllers know: no model error by
   /// construction (the check then confirms that the plant block evaluates that model).
   bool same_model = false;
   int samples = 0;
-  double max_difference = 0;   ///< max over the grid of ‖q̈_plant − q̈_model‖∞ (rad/s² for revolute joints)
-  double max_model_qddot = 0;  ///< max over the grid of ‖q̈_model‖∞: the scale of the difference
+  double max_difference = 0;   ///< max over the points of ‖q̈_plant − q̈_model‖∞ (rad/s² for revolute joints)
+  double max_model_qddot = 0;  ///< max over the points of ‖q̈_model‖∞: the scale of the difference
   Eigen::VectorXd q, qdot, tau;  ///< where it is largest (n entries each)
   /// "name (type)" for each plant joint that is not revolute or continuous: the report's rad, rad/s and
   /// N·m are then m, m/s and N for it.

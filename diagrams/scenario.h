@@ -121,8 +121,8 @@ std::string ScenarioToJson(const Scenario& scenario, int indent = 2);
 /// (that multiple of I), a vector (a diagonal) or an array of rows. Throws std::invalid_argument naming
 /// `source`, the field path (e.g. "blf.Gamma[1][2]") and the offending value for malformed JSON, unknown
 /// keys, wrong types, wrong sizes and values that fail Validate(). With `validate` false, only the JSON and
-/// the fields' types and sizes are checked: for a caller that changes fields (command-line options) and
-/// calls Validate() on the result.
+/// the fields' types, sizes and finiteness are checked (and, for n ≠ 2, that every a_i, w_i is given): for a
+/// caller that changes fields (command-line options) and calls Validate() on the result.
 Scenario ReadScenarioJson(const std::string& json, const std::string& source, bool validate = true);
 /// Reads a scenario file; throws std::invalid_argument naming the file if it cannot be read. A relative
 /// plant.urdf that exists next to the file becomes that file's absolute path, so that the scenario names

@@ -592,14 +592,16 @@ int main(int argc, char** argv) {
   const Scenario defaults;
   app.add_option("--t-final", t_final, fmt::format("simulated horizon, s (default {:g})", defaults.t_final));
   app.add_option("--q0", q0_text,
-                 fmt::format("initial joint angles 'a,b,…', one per joint of the scenario's arm (rad; default {:g},{:g})",
+                 fmt::format("initial joint angles 'a,b,…', one per joint of the scenario's arm (rad, m for a prismatic "
+                             "joint; default: the scenario's, {:g},{:g} for the paper's arm)",
                              defaults.q0[0], defaults.q0[1]));
   app.add_option("--qdot0", qdot0_text,
-                 fmt::format("initial joint rates 'a,b,…', one per joint (rad/s; default {:g},{:g})", defaults.qdot0[0],
-                             defaults.qdot0[1]));
+                 fmt::format("initial joint rates 'a,b,…', one per joint (rad/s, m/s; default: the scenario's, {:g},{:g} "
+                             "for the paper's arm)",
+                             defaults.qdot0[0], defaults.qdot0[1]));
   app.add_option("--plant", plant,
-                 fmt::format("simbody|analytic (default {}; another arm's URDF: 'plant.urdf' in a --scenario file, "
-                             "whose initial.q has one entry per joint)",
+                 fmt::format("simbody|analytic (default {}; analytic is the paper's two-joint arm only; another arm's "
+                             "URDF: 'plant.urdf' in a --scenario file, whose initial.q has one entry per joint)",
                              kappa::diagrams::ToString(defaults.plant)));
   app.add_option("--known-model", known_model,
                  "the model the controllers know: analytic (the paper's two-joint arm, the default for two joints) or "

@@ -592,7 +592,8 @@ TEST(PaperComparisonOptionsTest, HelpListsTheOptionsAndTheExitCodes) {
   EXPECT_THAT(run.output, HasSubstr(fmt::format("simulated horizon, s (default {:g})", scenario["simulation"]["t_final"].get<double>())));
   EXPECT_THAT(run.output, HasSubstr(fmt::format("(default {})", scenario["simulation"]["integrator"].get<std::string>())));
   EXPECT_THAT(run.output, HasSubstr(fmt::format("default {:g})", scenario["simulation"]["dt"].get<double>())));
-  EXPECT_THAT(run.output, HasSubstr(fmt::format("default {:g},{:g})", scenario["initial"]["q"][0].get<double>(),
+  EXPECT_THAT(run.output, HasSubstr(fmt::format("default: the scenario's, {:g},{:g} for the paper's arm)",
+                                                scenario["initial"]["q"][0].get<double>(),
                                                 scenario["initial"]["q"][1].get<double>())));
   EXPECT_THAT(run.output, HasSubstr("Exit codes: 0 every run completed; 1 a run failed"));
   EXPECT_THAT(run.output, HasSubstr("130 / 143 stopped by Ctrl-C / SIGTERM"));
