@@ -147,6 +147,18 @@ void TrajectorySource::Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& q
   }
 }
 
+void TrajectorySource::Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
+                                Eigen::Ref<Eigen::VectorXd> qddot) const {
+  if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) {
+    throw std::invalid_argument(fmt::format("TrajectorySource '{}': Evaluate needs vectors of size {}", GetDescription(), n_));
+  }
+  Eigen::VectorXd q_own(n_), qdot_own(n_), qddot_own(n_);
+  Evaluate(t, q_own, qdot_own, qddot_own);
+  q = q_own;
+  qdot = qdot_own;
+  qddot = qddot_own;
+}
+
 void SinusoidalReference::Resize(int n) {
   const Eigen::Index old = std::min<Eigen::Index>(a.size(), w.size());
   Eigen::VectorXd new_a = Eigen::VectorXd::Zero(n), new_w = Eigen::VectorXd::Ones(n);

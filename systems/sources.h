@@ -105,6 +105,10 @@ class TrajectorySource final : public LeafSystem {
   /// Evaluates the trajectory at time t (s) outside any diagram (design checks, plots). Throws
   /// std::invalid_argument naming the source unless the three vectors have size n, before and after.
   void Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) const;
+  /// The same into vectors of any storage: fixed-size (Eigen::Vector2d), a segment of a larger vector, a
+  /// Map. Evaluated into vectors of its own and copied (it allocates); throws like the other.
+  void Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
+                Eigen::Ref<Eigen::VectorXd> qddot) const;
 
   const OutputPort<Eigen::VectorXd>& get_q_d_output() const { return *q_; }
   const OutputPort<Eigen::VectorXd>& get_qdot_d_output() const { return *qdot_; }

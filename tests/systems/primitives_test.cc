@@ -374,6 +374,26 @@ TEST(SinusoidalReferenceTest, MoreJointsAlternateSineAndCosine) {
   }
 }
 
+// Fixed-size vectors and segments of a larger one take the same values as dynamic ones.
+TEST(SinusoidalReferenceTest, EvaluatesIntoVectorsOfAnyStorage) {
+  TrajectorySource source(2, SinusoidalReference{}.AsFunction());
+  Eigen::VectorXd q(2), qd(2), qdd(2);
+  source.Evaluate(1.3, q, qd, qdd);
+  Eigen::Vector2d q2, qd2, qdd2;
+  source.Evaluate(1.3, q2, qd2, qdd2);
+  EXPECT_EQ(Eigen::VectorXd(q2), q);
+  EXPECT_EQ(Eigen::VectorXd(qd2), qd);
+  EXPECT_EQ(Eigen::VectorXd(qdd2), qdd);
+  Eigen::VectorXd packed = Eigen::VectorXd::Zero(7);
+  source.Evaluate(1.3, packed.segment(1, 2), packed.segment(3, 2), packed.segment(5, 2));
+  EXPECT_EQ(packed[0], 0.0);
+  EXPECT_EQ(Eigen::VectorXd(packed.segment(1, 2)), q);
+  EXPECT_EQ(Eigen::VectorXd(packed.segment(5, 2)), qdd);
+  Eigen::Vector3d wrong;
+  EXPECT_THAT([&] { source.Evaluate(1.3, wrong, qd2, qdd2); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("Evaluate needs vectors of size 2")));
+}
+
 TEST(SinusoidalReferenceTest, ResizeKeepsJointsAndHoldsNewOnesAtZero) {
   SinusoidalReference reference;
   reference.Resize(3);
