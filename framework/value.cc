@@ -17,8 +17,7 @@ std::string DemangledTypeName(const std::type_info& type) {
   return status == 0 && name ? std::string(name.get()) : std::string(type.name());
 }
 
-std::string WithoutFunctionScopes(const std::string& demangled) {
-  const std::string& name = demangled;
+std::string WithoutFunctionScopes(const std::string& name) {
   const auto ends_with = [](const std::string& text, size_t end, const char* tail) {
     const size_t length = std::char_traits<char>::length(tail);
     return end >= length && text.compare(end - length, length, tail) == 0;

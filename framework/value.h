@@ -15,7 +15,7 @@ std::string DemangledTypeName(const std::type_info& type);
 /// declared in a function ("main::{lambda()#13}::operator()() const::Relay", "run(int) &::Local::Inner",
 /// "main::Local") by its own name and what follows ("Relay", "Local::Inner", "Local"); a namespace's scope,
 /// "(anonymous namespace)" included, stays. Never throws but std::bad_alloc.
-std::string WithoutFunctionScopes(const std::string& demangled);
+std::string WithoutFunctionScopes(const std::string& name);
 
 /// A type-erased, copyable value: what an abstract port carries and what abstract state holds.
 class AbstractValue {

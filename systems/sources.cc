@@ -135,10 +135,15 @@ void TrajectorySource::CalcOutputs(const Context& context, Eigen::VectorXd* cons
   function_(context.get_time(), *outputs[0], *outputs[1], *outputs[2]);
 }
 
+namespace {
+std::invalid_argument EvaluateSizeError(const TrajectorySource& source) {
+  return std::invalid_argument(
+      fmt::format("TrajectorySource '{}': Evaluate needs vectors of size {}", source.GetDescription(), source.size()));
+}
+}  // namespace
+
 void TrajectorySource::Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) const {
-  if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) {
-    throw std::invalid_argument(fmt::format("TrajectorySource '{}': Evaluate needs vectors of size {}", GetDescription(), n_));
-  }
+  if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) throw EvaluateSizeError(*this);
   function_(t, q, qdot, qddot);
   if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) {
     throw std::invalid_argument(fmt::format(
@@ -149,9 +154,7 @@ void TrajectorySource::Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& q
 
 void TrajectorySource::Evaluate(double t, Eigen::Ref<Eigen::VectorXd> q, Eigen::Ref<Eigen::VectorXd> qdot,
                                 Eigen::Ref<Eigen::VectorXd> qddot) const {
-  if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) {
-    throw std::invalid_argument(fmt::format("TrajectorySource '{}': Evaluate needs vectors of size {}", GetDescription(), n_));
-  }
+  if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) throw EvaluateSizeError(*this);
   Eigen::VectorXd q_own(n_), qdot_own(n_), qddot_own(n_);
   Evaluate(t, q_own, qdot_own, qddot_own);
   q = q_own;

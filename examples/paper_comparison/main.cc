@@ -161,13 +161,10 @@ std::vector<std::string> ThetaNames(const Scenario& s, bool hats, const std::vec
   return names;
 }
 
+// v's entries, each formatted by `format`, separated by ", ".
 std::string JoinNumbers(const Eigen::VectorXd& v, const char* format = "{}") {
-  std::string text;
-  for (Eigen::Index i = 0; i < v.size(); ++i) text += (i ? ", " : "") + fmt::format(fmt::runtime(format), v[i]);
-  return text;
+  return fmt::format(fmt::runtime(format), fmt::join(v.data(), v.data() + v.size(), ", "));
 }
-
-std::vector<double> Numbers(const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }
 
 // One number per joint of the scenario's arm, comma-separated.
 Eigen::VectorXd ParseJointVector(const std::string& option, const std::string& text, int n) {
@@ -905,15 +902,15 @@ int main(int argc, char** argv) {
                              {"samples", plant_check->samples},
                              {"max_qddot_difference", plant_check->max_difference},
                              {"max_model_qddot", plant_check->max_model_qddot},
-                             {"at", {{"q", Numbers(plant_check->q)},
-                                     {"qdot", Numbers(plant_check->qdot)},
-                                     {"tau", Numbers(plant_check->tau)}}},
+                             {"at", {{"q", VectorJson(plant_check->q)},
+                                     {"qdot", VectorJson(plant_check->qdot)},
+                                     {"tau", VectorJson(plant_check->tau)}}},
                              {"non_revolute_joints", plant_check->non_revolute_joints},
                              {"unmodeled_friction", plant_check->unmodeled_friction}};
     // What final_theta_hat estimates: its entries' names, and their true values in the controllers' model.
     report["theta"] = {{"model", kappa::diagrams::ToString(scenario.known_model)},
                        {"names", ThetaNames(scenario, false, plant_check->prismatic_coordinates)},
-                       {"true", Numbers(*true_theta)}};
+                       {"true", VectorJson(*true_theta)}};
     report["urdf_limits"] = nullptr;
     for (const auto& r : runs) {
       if (r.urdf_limits) report["urdf_limits"] = UrdfLimitsJson(*r.urdf_limits);
