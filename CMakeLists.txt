@@ -85,6 +85,8 @@ target_link_libraries(kappa_models PUBLIC kappa_framework)
 add_library(kappa_systems
   systems/sources.cc
   systems/primitives.cc
+  systems/linear_system.cc
+  systems/random_source.cc
   systems/saturation.cc
   systems/vector_logger.cc
   systems/norm_monitor.cc

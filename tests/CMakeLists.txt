@@ -34,6 +34,8 @@ kappa_add_test(framework_allocation_test SOURCES framework/allocation_test.cc LI
 kappa_add_test(systems_test
   SOURCES
     systems/primitives_test.cc
+    systems/linear_system_test.cc
+    systems/random_source_test.cc
     systems/saturation_test.cc
     systems/logger_monitor_test.cc
     systems/controllers_test.cc

@@ -12,9 +12,11 @@
 #include "kappa/framework/simulator.h"
 #include "kappa/models/two_link_arm.h"
 #include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/linear_system.h"
 #include "kappa/systems/manipulator_plant.h"
 #include "kappa/systems/norm_monitor.h"
 #include "kappa/systems/primitives.h"
+#include "kappa/systems/random_source.h"
 #include "kappa/systems/saturation.h"
 #include "kappa/systems/sources.h"
 #include "kappa/systems/vector_logger.h"
@@ -67,6 +69,31 @@ TEST(AllocationTest, AdvanceToAllocatesNothingWithStateEventsWitnessesAndALogger
     // cos(3t) crosses ±0.5 four times per period 2π/3: 10 times in 5 s.
     EXPECT_EQ(simulator.get_statistics().witness_triggers, 10) << method;
     EXPECT_EQ(simulator.get_statistics().discrete_updates, 501) << method;
+  }
+}
+
+// Sampled noise (its generator is abstract state, drawn into in place) through an actuator-like lag:
+// both allocate nothing per step or per draw, under rk4 and dopri5.
+TEST(AllocationTest, NoiseThroughALinearSystemAllocatesNothing) {
+  for (const char* method : {"rk4", "dopri5"}) {
+    DiagramBuilder builder;
+    auto* noise = builder.AddNamedSystem("noise", systems::RandomSource::Gaussian(2, 0.1, 0.01, 3));
+    auto* lag = builder.AddNamedSystem("lag", systems::LinearSystem::FirstOrderLag(2, 0.05));
+    auto* filter = builder.AddNamedSystem(
+        "filter", std::make_unique<systems::LinearSystem>(Eigen::Matrix2d(Eigen::Vector2d(-1.0, -2.0).asDiagonal()),
+                                                          Eigen::Matrix2d::Identity(), Eigen::Matrix2d::Identity(),
+                                                          Eigen::Matrix2d::Identity()));
+    builder.Connect(noise->get_output_port(), lag->get_input_port());
+    builder.Connect(lag->get_output_port(), filter->get_input_port());
+    auto diagram = builder.Build();
+    Simulator simulator(*diagram);
+    IntegratorConfig config;
+    config.fixed_step = 1e-3;
+    config.max_step = 1e-3;
+    simulator.set_integrator(MakeIntegrator(method, config));
+    simulator.Initialize();
+    EXPECT_EQ(CountAllocationsDuring(simulator, 2.0), 0) << method;
+    EXPECT_EQ(simulator.get_statistics().discrete_updates, 201) << method;
   }
 }
 

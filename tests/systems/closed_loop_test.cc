@@ -18,8 +18,11 @@
 #include "kappa/systems/blf_adaptive_controller.h"
 #include "kappa/systems/classical_adaptive_controller.h"
 #include "kappa/systems/design_check.h"
+#include "kappa/systems/linear_system.h"
 #include "kappa/systems/manipulator_plant.h"
 #include "kappa/systems/norm_monitor.h"
+#include "kappa/systems/primitives.h"
+#include "kappa/systems/random_source.h"
 #include "kappa/systems/saturation.h"
 #include "kappa/systems/sources.h"
 #include "kappa/systems/vector_logger.h"
@@ -339,6 +342,56 @@ TEST(ClosedLoopTest, BlfLoopKeepsEveryConstraintAndTracks) {
   // Tracking: the error left after 20 s is a small fraction of ‖e(0)‖.
   EXPECT_LT(run.final_e, 0.1 * kE0);
   EXPECT_LT(run.late_max_e, 0.15 * kE0);
+}
+
+// The BLF loop with what a bench adds: noise on the measured q (N(0, (1e-4 rad)²), drawn every ms) and an
+// actuator lag of 5 ms between the saturation and the plant. The lag has no feedthrough, so the loop is not
+// algebraic; the controller's tau input still takes the saturation's output, as the paper's. The applied
+// torque, a lag of a signal inside the saturation's box, stays inside it, so within tau_max; the controller
+// keeps its (measured) ||r|| under the barrier and tracks as without them.
+TEST(ClosedLoopTest, BlfLoopKeepsItsConstraintsWithSensorNoiseAndAnActuatorLag) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  DiagramBuilder builder;
+  auto* reference = builder.AddNamedSystem("reference", std::make_unique<TrajectorySource>(2, SinusoidalReference{}.AsFunction()));
+  auto* plant = builder.AddNamedSystem("plant", std::make_unique<ManipulatorPlant>(arm, kQ0, kQdot0));
+  auto* controller = builder.AddNamedSystem("controller", std::make_unique<BlfAdaptiveController>(arm));
+  auto* saturation = builder.AddNamedSystem("saturation", Saturation::PaperInput(2, kTauMax));
+  auto* lag = builder.AddNamedSystem("actuator", LinearSystem::FirstOrderLag(2, 0.005));
+  auto* noise = builder.AddNamedSystem("noise", RandomSource::Gaussian(2, 1e-4, 1e-3, 20261218));
+  auto* measured = builder.AddNamedSystem("measured_q", std::make_unique<Adder>(2, 2));
+  auto* r_monitor = builder.AddNamedSystem("r_monitor", std::make_unique<NormMonitor>(2, kKappa, true, false, "r"));
+  auto* tau_monitor = builder.AddNamedSystem("tau_monitor", std::make_unique<NormMonitor>(2, kTauMax, false, false, "tau"));
+  builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
+  builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
+  builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
+  builder.Connect(plant->get_q_output(), measured->get_input_port(0));
+  builder.Connect(noise->get_output_port(), measured->get_input_port(1));
+  builder.Connect(measured->get_output_port(), controller->get_q_input());
+  builder.Connect(plant->get_qdot_output(), controller->get_qdot_input());
+  builder.Connect(controller->get_v_output(), saturation->get_input_port());
+  builder.Connect(saturation->get_output_port(), controller->get_tau_input());
+  builder.Connect(saturation->get_output_port(), lag->get_input_port());
+  builder.Connect(lag->get_output_port(), plant->get_tau_input());
+  builder.Connect(lag->get_output_port(), tau_monitor->get_input_port());
+  builder.Connect(controller->get_r_output(), r_monitor->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = kStep;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  const SimulatorStatus status = simulator.AdvanceTo(kHorizon);
+  const Context& root = simulator.get_context();
+  EXPECT_FALSE(status.reached_termination());
+  const NormRecord r = r_monitor->GetRecord(diagram->GetSubsystemContext(*r_monitor, root));
+  const NormRecord tau = tau_monitor->GetRecord(diagram->GetSubsystemContext(*tau_monitor, root));
+  EXPECT_FALSE(r.violated()) << "first violation at t = " << r.first_violation;
+  EXPECT_LT(r.max_norm, kKappa);
+  EXPECT_FALSE(tau.violated());
+  EXPECT_LE(tau.max_norm, kTauMax);
+  const auto x = diagram->GetSubsystemContext(*plant, root).get_continuous_state();
+  const double final_e = (Eigen::Vector2d(x.head(2)) - ReferenceAt(kHorizon)).norm();
+  EXPECT_LT(final_e, 0.1 * kE0);
+  EXPECT_EQ(simulator.get_statistics().discrete_updates, static_cast<long>(kHorizon / 1e-3) + 1);
 }
 
 TEST(ClosedLoopTest, ClassicalLoopExceedsTheInputBound) {

@@ -1,0 +1,115 @@
+#include "kappa/systems/linear_system.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+namespace kappa::systems {
+
+namespace {
+
+constexpr const char* kBlock = "LinearSystem";
+
+std::string Shape(const Eigen::MatrixXd& m) { return fmt::format("{}x{}", m.rows(), m.cols()); }
+
+void RequireFinite(const char* what, const Eigen::MatrixXd& m) {
+  for (Eigen::Index j = 0; j < m.cols(); ++j) {
+    for (Eigen::Index i = 0; i < m.rows(); ++i) {
+      if (!std::isfinite(m(i, j))) {
+        throw std::invalid_argument(fmt::format("{}: {}({}, {}) is {}; every entry must be finite", kBlock, what, i, j, m(i, j)));
+      }
+    }
+  }
+}
+
+// The matrices checked before the block declares anything: a shape error names the matrix and both sizes.
+void CheckShapes(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::MatrixXd& C,
+                 const Eigen::MatrixXd& D, const Eigen::VectorXd& x0) {
+  if (A.rows() == 0 || A.rows() != A.cols()) {
+    throw std::invalid_argument(
+        fmt::format("{}: A must be square with at least one row (the state's size), got {}", kBlock, Shape(A)));
+  }
+  if (B.rows() != A.rows() || B.cols() == 0) {
+    throw std::invalid_argument(fmt::format(
+        "{}: B is {}; it needs A's {} rows and at least one column (the input's size)", kBlock, Shape(B), A.rows()));
+  }
+  if (C.cols() != A.rows() || C.rows() == 0) {
+    throw std::invalid_argument(fmt::format(
+        "{}: C is {}; it needs A's {} columns and at least one row (the output's size)", kBlock, Shape(C), A.rows()));
+  }
+  if (D.size() != 0 && (D.rows() != C.rows() || D.cols() != B.cols())) {
+    throw std::invalid_argument(fmt::format(
+        "{}: D is {}; it must be empty (no feedthrough) or {}x{} (C's rows by B's columns)", kBlock, Shape(D), C.rows(), B.cols()));
+  }
+  if (x0.size() != 0 && x0.size() != A.rows()) {
+    throw std::invalid_argument(fmt::format("{}: the initial state x0 has {} entries; A has {} rows (empty for zeros)",
+                                            kBlock, x0.size(), A.rows()));
+  }
+  RequireFinite("A", A);
+  RequireFinite("B", B);
+  RequireFinite("C", C);
+  RequireFinite("D", D);
+  RequireFinite("x0", x0);
+}
+
+}  // namespace
+
+LinearSystem::LinearSystem(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::MatrixXd& C,
+                           const Eigen::MatrixXd& D, const Eigen::VectorXd& x0) {
+  CheckShapes(A, B, C, D, x0);
+  A_ = A;
+  B_ = B;
+  C_ = C;
+  D_ = D.size() == 0 ? Eigen::MatrixXd::Zero(C.rows(), B.cols()) : D;
+  feedthrough_ = (D_.array() != 0.0).any();
+  small_ = A_.rows() <= 8 && B_.cols() <= 8 && C_.rows() <= 8;
+  const int n = static_cast<int>(A_.rows());
+  u_ = &DeclareVectorInputPort("u", static_cast<int>(B_.cols()));
+  DeclareContinuousState(x0.size() == 0 ? Eigen::VectorXd::Zero(n) : x0);
+  // Without feedthrough y reads the state alone: a loop through u is then not algebraic.
+  y_ = &DeclareVectorOutputPort<&LinearSystem::CalcOutput>(
+      "y", static_cast<int>(C_.rows()), feedthrough_ ? Dependencies(std::nullopt) : Dependencies(std::vector<int>{}));
+}
+
+std::unique_ptr<LinearSystem> LinearSystem::FirstOrderLag(int n, double time_constant, const Eigen::VectorXd& y0) {
+  if (n < 1) throw std::invalid_argument(fmt::format("{}::FirstOrderLag: the size must be >= 1, got {}", kBlock, n));
+  if (!(time_constant > 0) || !std::isfinite(time_constant) || !std::isfinite(1.0 / time_constant)) {
+    throw std::invalid_argument(fmt::format(
+        "{}::FirstOrderLag: the time constant must be positive and finite with a finite inverse, got {}", kBlock,
+        time_constant));
+  }
+  if (y0.size() != 0 && y0.size() != n) {
+    throw std::invalid_argument(fmt::format(
+        "{}::FirstOrderLag: the initial output y0 has {} entries for a lag of size {} (empty for zeros)", kBlock, y0.size(), n));
+  }
+  const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n, n);
+  return std::make_unique<LinearSystem>(-I / time_constant, I / time_constant, I, Eigen::MatrixXd(), y0);
+}
+
+void LinearSystem::CalcOutput(const Context& context, Eigen::VectorXd* y) const {
+  const auto x = context.get_continuous_state();
+  if (small_) {
+    y->noalias() = C_.lazyProduct(x);
+    if (feedthrough_) y->noalias() += D_.lazyProduct(EvalInput(context, *u_));
+  } else {
+    y->noalias() = C_ * x;
+    if (feedthrough_) y->noalias() += D_ * EvalInput(context, *u_);
+  }
+}
+
+void LinearSystem::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
+  const auto x = context.get_continuous_state();
+  const Eigen::VectorXd& u = EvalInput(context, *u_);
+  if (small_) {
+    derivatives.noalias() = A_.lazyProduct(x);
+    derivatives.noalias() += B_.lazyProduct(u);
+  } else {
+    derivatives.noalias() = A_ * x;
+    derivatives.noalias() += B_ * u;
+  }
+}
+
+}  // namespace kappa::systems

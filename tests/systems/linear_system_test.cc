@@ -1,0 +1,199 @@
+#include "kappa/systems/linear_system.h"
+
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <stdexcept>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/integrators.h"
+#include "kappa/framework/simulator.h"
+#include "kappa/systems/primitives.h"
+#include "kappa/systems/sources.h"
+#include "kappa/systems/vector_logger.h"
+#include "tests/support/vectors.h"
+
+namespace kappa::systems {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
+using test_support::Vec;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+Eigen::MatrixXd Rows(std::initializer_list<std::initializer_list<double>> rows) {
+  Eigen::MatrixXd m(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(rows.begin()->size()));
+  Eigen::Index i = 0;
+  for (const auto& row : rows) {
+    Eigen::Index j = 0;
+    for (double v : row) m(i, j++) = v;
+    ++i;
+  }
+  return m;
+}
+
+// A 2-state, 3-input, 1-output system with small integers: every product is exact.
+//   A = [1 2; 3 4], B = [1 0 2; 0 1 -1], C = [2 -1], D = [0 0 3]
+//   at x = (1, -1), u = (2, 5, 1):  ẋ = (1 - 2 + 2 + 2, 3 - 4 + 5 - 1) = (3, 3),  y = 2 + 1 + 3 = 6.
+TEST(LinearSystemTest, OutputAndDerivativesOfAMimoSystem) {
+  LinearSystem lti(Rows({{1, 2}, {3, 4}}), Rows({{1, 0, 2}, {0, 1, -1}}), Rows({{2, -1}}), Rows({{0, 0, 3}}));
+  EXPECT_EQ(lti.get_input_port().size(), 3);
+  EXPECT_EQ(lti.get_output_port().size(), 1);
+  EXPECT_EQ(lti.num_continuous_states(), 2);
+  EXPECT_TRUE(lti.has_direct_feedthrough());
+  EXPECT_TRUE(lti.HasDirectFeedthrough(0, 0));
+  auto context = lti.CreateDefaultContext();
+  EXPECT_EQ(context->get_continuous_state(), Eigen::VectorXd::Zero(2));
+  context->SetContinuousState(Vec({1.0, -1.0}));
+  context->FixInputPortValue(0, Vec({2.0, 5.0, 1.0}));
+  Eigen::VectorXd xdot(2);
+  lti.CalcTimeDerivatives(*context, xdot);
+  EXPECT_EQ(xdot, Vec({3.0, 3.0}));
+  EXPECT_EQ(lti.get_output_port().Eval(*context), Vec({6.0}));
+}
+
+// Without D, y = C x reads no input: it is computed with the input never given a value, and the system
+// declares no feedthrough.
+TEST(LinearSystemTest, AStrictlyProperSystemsOutputNeedsNoInput) {
+  LinearSystem lti(Rows({{0, 1}, {-2, -3}}), Rows({{0}, {1}}), Rows({{1, 0}, {0, 1}, {1, 1}}), Eigen::MatrixXd(), Vec({0.5, -2.0}));
+  EXPECT_FALSE(lti.has_direct_feedthrough());
+  EXPECT_FALSE(lti.HasDirectFeedthrough(0, 0));
+  EXPECT_EQ(lti.D(), Eigen::MatrixXd::Zero(3, 1));
+  auto context = lti.CreateDefaultContext();
+  EXPECT_EQ(lti.get_output_port().Eval(*context), Vec({0.5, -2.0, -1.5}));
+  // An all-zero D given explicitly is no feedthrough either.
+  LinearSystem zero_d(Rows({{-1}}), Rows({{1}}), Rows({{1}}), Rows({{0}}));
+  EXPECT_FALSE(zero_d.HasDirectFeedthrough(0, 0));
+}
+
+double SimulateLag(const Eigen::VectorXd& y0, double T, double t_final, const char* method) {
+  DiagramBuilder builder;
+  auto* one = builder.AddNamedSystem("one", std::make_unique<ConstantSource>(Vec({1.0})));
+  auto* lag = builder.AddNamedSystem("lag", LinearSystem::FirstOrderLag(1, T, y0));
+  builder.Connect(one->get_output_port(), lag->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 1e-3;
+  config.rtol = 1e-11;
+  config.atol = 1e-13;
+  simulator.set_integrator(MakeIntegrator(method, config));
+  simulator.AdvanceTo(t_final);
+  return diagram->GetSubsystemContext(*lag, simulator.get_context()).get_continuous_state()[0];
+}
+
+// T ẏ = 1 − y from y0: y(t) = 1 + (y0 − 1) e^(−t/T).
+TEST(LinearSystemTest, FirstOrderLagFollowsItsStepResponse) {
+  const double T = 0.2;
+  for (double t : {0.1, 0.5, 1.0}) {
+    EXPECT_NEAR(SimulateLag(Eigen::VectorXd(), T, t, "rk4"), 1 - std::exp(-t / T), 1e-11) << t;
+    EXPECT_NEAR(SimulateLag(Vec({3.0}), T, t, "rk4"), 1 + 2 * std::exp(-t / T), 1e-11) << t;
+    EXPECT_NEAR(SimulateLag(Vec({3.0}), T, t, "dopri5"), 1 + 2 * std::exp(-t / T), 1e-9) << t;
+  }
+  const auto lag = LinearSystem::FirstOrderLag(2, 0.5);
+  EXPECT_EQ(lag->A(), -2 * Eigen::MatrixXd::Identity(2, 2));
+  EXPECT_EQ(lag->B(), 2 * Eigen::MatrixXd::Identity(2, 2));
+  EXPECT_EQ(lag->C(), Eigen::MatrixXd::Identity(2, 2));
+  EXPECT_FALSE(lag->has_direct_feedthrough());
+}
+
+// ẍ = −ω² x from x(0) = 1, ẋ(0) = 0, output (x, ẋ): (cos ωt, −ω sin ωt).
+TEST(LinearSystemTest, HarmonicOscillatorMatchesItsSolution) {
+  const double w = 3.0;
+  DiagramBuilder builder;
+  auto* zero = builder.AddNamedSystem("zero", std::make_unique<ConstantSource>(Vec({0.0})));
+  auto* oscillator = builder.AddNamedSystem(
+      "oscillator", std::make_unique<LinearSystem>(Rows({{0, 1}, {-w * w, 0}}), Rows({{0}, {1}}),
+                                                   Eigen::MatrixXd::Identity(2, 2), Eigen::MatrixXd(), Vec({1.0, 0.0})));
+  auto* log = builder.AddNamedSystem("log", std::make_unique<VectorLogger>(2, 0.25));
+  builder.Connect(zero->get_output_port(), oscillator->get_input_port());
+  builder.Connect(oscillator->get_output_port(), log->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 1e-3;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  simulator.AdvanceTo(2.0);
+  const auto& samples = log->GetLog(diagram->GetSubsystemContext(*log, simulator.get_context()));
+  ASSERT_EQ(samples.num_samples(), 9);
+  for (int k = 0; k < samples.num_samples(); ++k) {
+    const double t = samples.times[static_cast<size_t>(k)];
+    EXPECT_NEAR(samples.sample(k)[0], std::cos(w * t), 1e-10) << t;
+    EXPECT_NEAR(samples.sample(k)[1], -w * std::sin(w * t), 1e-10) << t;
+  }
+}
+
+// Fed back through a gain: with feedthrough the loop is algebraic and refused, port by port; without it
+// the loop runs, T ẏ = −y − y: y = y0 e^(−2t/T).
+TEST(LinearSystemTest, OnlyFeedthroughMakesAFeedbackLoopAlgebraic) {
+  {
+    DiagramBuilder builder;
+    auto* lti = builder.AddNamedSystem("lti", std::make_unique<LinearSystem>(Rows({{-1}}), Rows({{1}}), Rows({{1}}), Rows({{0.5}})));
+    auto* gain = builder.AddNamedSystem("gain", std::make_unique<Gain>(1, -1.0));
+    builder.Connect(lti->get_output_port(), gain->get_input_port());
+    builder.Connect(gain->get_output_port(), lti->get_input_port());
+    EXPECT_THAT([&] { builder.Build(); },
+                ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("algebraic loop"), HasSubstr("'lti' output 'y'"),
+                                                           HasSubstr("'gain' input 'u'"))));
+  }
+  DiagramBuilder builder;
+  auto* lag = builder.AddNamedSystem("lag", LinearSystem::FirstOrderLag(1, 1.0, Vec({2.0})));
+  auto* gain = builder.AddNamedSystem("gain", std::make_unique<Gain>(1, -1.0));
+  builder.Connect(lag->get_output_port(), gain->get_input_port());
+  builder.Connect(gain->get_output_port(), lag->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(1.0);
+  EXPECT_NEAR(diagram->GetSubsystemContext(*lag, simulator.get_context()).get_continuous_state()[0], 2 * std::exp(-2.0), 1e-11);
+}
+
+TEST(LinearSystemTest, ConstructorErrorsNameTheMatrixAndItsSizes) {
+  const Eigen::MatrixXd I2 = Eigen::MatrixXd::Identity(2, 2);
+  const Eigen::MatrixXd B = Rows({{1}, {0}});
+  const Eigen::MatrixXd C = Rows({{1, 0}});
+  using E = std::invalid_argument;
+  EXPECT_THAT([&] { LinearSystem s(Eigen::MatrixXd(0, 0), Eigen::MatrixXd(0, 1), Eigen::MatrixXd(1, 0)); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: A must be square with at least one row (the state's size), got 0x0")));
+  EXPECT_THAT([&] { LinearSystem s(Rows({{1, 2}}), B, C); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: A must be square with at least one row (the state's size), got 1x2")));
+  EXPECT_THAT([&] { LinearSystem s(I2, Rows({{1}}), C); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: B is 1x1; it needs A's 2 rows and at least one column")));
+  EXPECT_THAT([&] { LinearSystem s(I2, Eigen::MatrixXd(2, 0), C); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: B is 2x0; it needs A's 2 rows and at least one column")));
+  EXPECT_THAT([&] { LinearSystem s(I2, B, Rows({{1, 0, 0}})); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: C is 1x3; it needs A's 2 columns and at least one row")));
+  EXPECT_THAT([&] { LinearSystem s(I2, B, C, Rows({{1, 2}})); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: D is 1x2; it must be empty (no feedthrough) or 1x1 (C's rows by B's columns)")));
+  EXPECT_THAT([&] { LinearSystem s(I2, B, C, Eigen::MatrixXd(), Vec({1.0, 2.0, 3.0})); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: the initial state x0 has 3 entries; A has 2 rows (empty for zeros)")));
+  EXPECT_THAT([&] { LinearSystem s(Rows({{1, 0}, {0, kNaN}}), B, C); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: A(1, 1) is nan; every entry must be finite")));
+  EXPECT_THAT([&] { LinearSystem s(I2, Rows({{1}, {-kInf}}), C); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: B(1, 0) is -inf; every entry must be finite")));
+  EXPECT_THAT([&] { LinearSystem s(I2, B, Rows({{kInf, 0}})); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: C(0, 0) is inf; every entry must be finite")));
+  EXPECT_THAT([&] { LinearSystem s(I2, B, C, Rows({{kNaN}})); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: D(0, 0) is nan; every entry must be finite")));
+  EXPECT_THAT([&] { LinearSystem s(I2, B, C, Eigen::MatrixXd(), Vec({0.0, kInf})); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem: x0(1, 0) is inf; every entry must be finite")));
+
+  EXPECT_THAT([] { LinearSystem::FirstOrderLag(0, 1.0); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem::FirstOrderLag: the size must be >= 1, got 0")));
+  for (double T : {0.0, -1.0, kNaN, kInf, 1e-320}) {
+    EXPECT_THAT([T] { LinearSystem::FirstOrderLag(1, T); },
+                ThrowsMessage<E>(HasSubstr("LinearSystem::FirstOrderLag: the time constant must be positive and finite "
+                                           "with a finite inverse, got")))
+        << T;
+  }
+  EXPECT_THAT([] { LinearSystem::FirstOrderLag(2, 1.0, Vec({1.0})); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem::FirstOrderLag: the initial output y0 has 1 entries for a lag of size 2")));
+}
+
+}  // namespace
+}  // namespace kappa::systems
