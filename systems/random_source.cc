@@ -84,8 +84,8 @@ RandomSource::RandomSource(Distribution distribution, Eigen::VectorXd a, Eigen::
                            double offset, std::uint64_t seed)
     : distribution_(distribution), a_(std::move(a)), b_(std::move(b)), period_(period), offset_(offset), seed_(seed) {
   const int n = static_cast<int>(a_.size());
-  const int held = DeclareDiscreteState(Eigen::VectorXd::Zero(n));
-  const int engine = DeclareAbstractState(std::mt19937_64(seed));
+  const int held = held_ = DeclareDiscreteState(Eigen::VectorXd::Zero(n));
+  const int engine = engine_ = DeclareAbstractState(std::mt19937_64(seed));
   y_ = &DeclareVectorOutputPort(
       "y", n, [held](const Context& c, Eigen::VectorXd* y) { *y = c.get_discrete_state(held); }, std::vector<int>{});
   DeclareOutputIndependentOfContinuousState(*y_);
@@ -98,6 +98,12 @@ RandomSource::RandomSource(Distribution distribution, Eigen::VectorXd a, Eigen::
     }
     return EventStatus::Succeeded();
   });
+}
+
+void RandomSource::SetSeed(Context& context, std::uint64_t seed) const {
+  RequireOwnContext(context, kBlock, "SetSeed");
+  context.get_mutable_abstract_state<std::mt19937_64>(engine_).seed(seed);
+  context.get_mutable_discrete_state(held_).setZero();
 }
 
 double RandomSource::UnitUniform(std::mt19937_64& engine) {

@@ -18,8 +18,9 @@ namespace kappa::systems {
 /// into doubles by kappa's own arithmetic (UnitUniform, StandardNormal below) rather than by std::
 /// distributions, whose algorithms differ between standard libraries: one seed gives the same noise on every
 /// one (only std::log comes from the C library). The generator is the block's abstract state: every new
-/// context starts from the seed, so a run repeated from a fresh context repeats its noise, and a copied
-/// context goes on as the original would. Give each source of a diagram its own seed.
+/// context starts from the seed, so a run repeated from a fresh context repeats its noise (SetSeed restarts
+/// it in a context), and a copied context goes on as the original would. Give each source of a diagram its
+/// own seed.
 class RandomSource final : public LeafSystem {
  public:
   enum class Distribution { kGaussian, kUniform };
@@ -43,7 +44,15 @@ class RandomSource final : public LeafSystem {
   Distribution distribution() const { return distribution_; }
   double period() const { return period_; }
   double offset() const { return offset_; }
+  /// The seed every new context starts from.
   std::uint64_t seed() const { return seed_; }
+
+  /// Restarts the noise in `context` (this source's own, within a diagram's) from `seed`, as a new context
+  /// of a source of that seed: the generator reseeded and y back to 0 until the next draw. For runs
+  /// repeated in one context (Simulator::Initialize() keeps the generator where the last run left it, so
+  /// the noise goes on), e.g. a Monte Carlo study with a seed per run. Throws std::invalid_argument if
+  /// `context` is not this source's.
+  void SetSeed(Context& context, std::uint64_t seed) const;
 
   /// A double uniform on [0, 1): the engine's next 64 bits, of which the top 53 scaled by 2^−53.
   static double UnitUniform(std::mt19937_64& engine);
@@ -60,6 +69,7 @@ class RandomSource final : public LeafSystem {
   Eigen::VectorXd a_, b_;
   double period_, offset_;
   std::uint64_t seed_;
+  int held_ = 0, engine_ = 0;  // discrete and abstract state indices
   const OutputPort<Eigen::VectorXd>* y_ = nullptr;
 };
 

@@ -199,6 +199,42 @@ TEST(RandomSourceTest, SeedsAndOffset) {
   for (Eigen::Index k = 0; k < fixed.samples.cols(); ++k) EXPECT_EQ(fixed.samples.col(k), Vec({0.1, -7.0}));
 }
 
+// Runs repeated in one context (a Monte Carlo study): Initialize() alone goes on with the generator where the
+// last run left it; SetSeed restarts it as a new context of that seed would.
+TEST(RandomSourceTest, SetSeedRestartsTheNoiseInAContext) {
+  const auto source = [](std::uint64_t seed) { return RandomSource::Gaussian(2, 1.0, 0.1, seed); };
+  DiagramBuilder builder;
+  auto* noise = builder.AddNamedSystem("noise", source(1));
+  auto* log = builder.AddNamedSystem("log", std::make_unique<VectorLogger>(2, 0.1));
+  builder.Connect(noise->get_output_port(), log->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  Context& root = simulator.get_mutable_context();
+  Context& noise_context = diagram->GetMutableSubsystemContext(*noise, root);
+  Context& log_context = diagram->GetMutableSubsystemContext(*log, root);
+  const auto run_again = [&] {
+    root.SetTime(0.0);
+    log->ClearLog(log_context);
+    simulator.Initialize();
+    simulator.AdvanceTo(1.0);
+    return log->GetSamples(log_context);
+  };
+  simulator.AdvanceTo(1.0);
+  const Eigen::MatrixXd first = log->GetSamples(log_context);
+  ASSERT_EQ(first.cols(), 11);
+  EXPECT_EQ(first, Record(source(1), 1.0).samples);
+  // Initialize alone: the 11 draws after the first 11 of seed 1.
+  EXPECT_EQ(run_again(), Record(source(1), 2.1).samples.rightCols(11));
+  noise->SetSeed(noise_context, 5);
+  EXPECT_EQ(noise_context.get_discrete_state(0), Eigen::VectorXd::Zero(2));
+  EXPECT_EQ(run_again(), Record(source(5), 1.0).samples);
+  noise->SetSeed(noise_context, 1);
+  EXPECT_EQ(run_again(), first);
+  EXPECT_EQ(noise->seed(), 1u);  // the block's own seed is unchanged
+  EXPECT_THAT([&] { noise->SetSeed(log_context, 2); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("RandomSource 'noise': SetSeed was given the context of system 'log'")));
+}
+
 TEST(RandomSourceTest, FactoryErrorsNameTheFieldAndValue) {
   using E = std::invalid_argument;
   EXPECT_THAT([] { RandomSource::Gaussian(0, 1.0, 0.1, 1); },
