@@ -25,6 +25,14 @@ void RequireFinite(const char* what, const Eigen::MatrixXd& m) {
   }
 }
 
+void RequireFinite(const char* who, const char* what, const Eigen::VectorXd& v) {
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) {
+      throw std::invalid_argument(fmt::format("{}: {}[{}] is {}; every entry must be finite", who, what, i, v[i]));
+    }
+  }
+}
+
 // The matrices checked before the block declares anything: a shape error names the matrix and both sizes.
 void CheckShapes(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::MatrixXd& C,
                  const Eigen::MatrixXd& D, const Eigen::VectorXd& x0) {
@@ -52,7 +60,7 @@ void CheckShapes(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen
   RequireFinite("B", B);
   RequireFinite("C", C);
   RequireFinite("D", D);
-  RequireFinite("x0", x0);
+  RequireFinite(kBlock, "x0", x0);
 }
 
 }  // namespace
@@ -85,6 +93,7 @@ std::unique_ptr<LinearSystem> LinearSystem::FirstOrderLag(int n, double time_con
     throw std::invalid_argument(fmt::format(
         "{}::FirstOrderLag: the initial output y0 has {} entries for a lag of size {} (empty for zeros)", kBlock, y0.size(), n));
   }
+  RequireFinite("LinearSystem::FirstOrderLag", "the initial output y0", y0);
   const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n, n);
   return std::make_unique<LinearSystem>(-I / time_constant, I / time_constant, I, Eigen::MatrixXd(), y0);
 }

@@ -98,6 +98,13 @@ RandomSource::RandomSource(Distribution distribution, Eigen::VectorXd a, Eigen::
     }
     return EventStatus::Succeeded();
   });
+  // A segment that starts before the first draw (a run restarted, the clock moved back) holds 0 again, as
+  // the header says: otherwise y held the last run's last draw until the first draw of this one. It runs
+  // before the periodic events due at the segment's start, so a draw due then is not undone.
+  DeclareSegmentStartEvent([this, held](Context& c) {
+    if (c.get_time() < offset_) c.get_mutable_discrete_state(held).setZero();
+    return EventStatus::Succeeded();
+  });
 }
 
 void RandomSource::SetSeed(Context& context, std::uint64_t seed) const {

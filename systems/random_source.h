@@ -11,7 +11,7 @@
 namespace kappa::systems {
 
 /// Sampled noise: n independent random values, drawn at t = offset + k·period and held until the next draw
-/// (output "y", no inputs; 0 before the first draw). Gaussian, y_i ~ N(mean_i, stddev_i²), or uniform on
+/// (output "y", no inputs; 0 before the first draw, in every segment that starts before it). Gaussian, y_i ~ N(mean_i, stddev_i²), or uniform on
 /// [lower_i, upper_i]. For measurement noise add it to a signal with an Adder; for a disturbance, to a torque.
 ///
 /// The draws come from a std::mt19937_64 seeded with `seed`, which the standard specifies to the bit, turned
@@ -19,8 +19,7 @@ namespace kappa::systems {
 /// distributions, whose algorithms differ between standard libraries: one seed gives the same noise on every
 /// one (only std::log comes from the C library). The generator is the block's abstract state: every new
 /// context starts from the seed, so a run repeated from a fresh context repeats its noise (SetSeed restarts
-/// it in a context), and a copied context goes on as the original would. Give each source of a diagram its
-/// own seed.
+/// it in a context). Give each source of a diagram its own seed.
 class RandomSource final : public LeafSystem {
  public:
   enum class Distribution { kGaussian, kUniform };

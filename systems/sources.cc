@@ -146,7 +146,8 @@ void TrajectorySource::Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& q
   if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) throw EvaluateSizeError(*this);
   function_(t, q, qdot, qddot);
   if (q.size() != n_ || qdot.size() != n_ || qddot.size() != n_) {
-    throw std::invalid_argument(fmt::format(
+    // The function's fault, not the caller's: a runtime_error, as the outputs' check throws for the same.
+    throw std::runtime_error(fmt::format(
         "TrajectorySource '{}': the trajectory function resized its vectors to {}, {} and {} (size {} expected)",
         GetDescription(), q.size(), qdot.size(), qddot.size(), n_));
   }

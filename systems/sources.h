@@ -103,7 +103,8 @@ class TrajectorySource final : public LeafSystem {
 
   int size() const { return n_; }
   /// Evaluates the trajectory at time t (s) outside any diagram (design checks, plots). Throws
-  /// std::invalid_argument naming the source unless the three vectors have size n, before and after.
+  /// std::invalid_argument naming the source unless the three vectors given have size n, and
+  /// std::runtime_error (as the outputs' check does) if the trajectory function resized them.
   void Evaluate(double t, Eigen::VectorXd& q, Eigen::VectorXd& qdot, Eigen::VectorXd& qddot) const;
   /// The same into vectors of any storage: fixed-size (Eigen::Vector2d), a segment of a larger vector, a
   /// Map. Evaluated into vectors of its own and copied (it allocates); throws like the other.

@@ -386,11 +386,13 @@ TEST(ClosedLoopTest, BlfLoopKeepsItsConstraintsWithSensorNoiseAndAnActuatorLag) 
   const NormRecord tau = tau_monitor->GetRecord(diagram->GetSubsystemContext(*tau_monitor, root));
   EXPECT_FALSE(r.violated()) << "first violation at t = " << r.first_violation;
   EXPECT_LT(r.max_norm, kKappa);
+  EXPECT_NEAR(r.max_norm, 0.3986, 5e-5);  // the README's figure
   EXPECT_FALSE(tau.violated());
   EXPECT_LE(tau.max_norm, kTauMax);
   const auto x = diagram->GetSubsystemContext(*plant, root).get_continuous_state();
   const double final_e = (Eigen::Vector2d(x.head(2)) - ReferenceAt(kHorizon)).norm();
   EXPECT_LT(final_e, 0.1 * kE0);
+  EXPECT_NEAR(final_e, 0.0135, 5e-5);  // the README's figure
   EXPECT_EQ(simulator.get_statistics().discrete_updates, static_cast<long>(kHorizon / 1e-3) + 1);
 }
 

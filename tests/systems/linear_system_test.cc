@@ -129,6 +129,41 @@ TEST(LinearSystemTest, HarmonicOscillatorMatchesItsSolution) {
   }
 }
 
+// Past 8 states the products take Eigen's general path: 10 decoupled lags ẋ_i = −λ_i x_i + u_i with
+// feedthrough y_i = x_i + d_i u_i, u = 1: x_i = e^(−λ_i t) x0_i + (1 − e^(−λ_i t)) / λ_i.
+TEST(LinearSystemTest, ALargeSystemMatchesItsSolution) {
+  const int n = 10;
+  Eigen::VectorXd lambda(n), d(n), x0(n);
+  for (int i = 0; i < n; ++i) {
+    lambda[i] = 0.5 + i;
+    d[i] = 0.1 * i;
+    x0[i] = 1.0 - 0.2 * i;
+  }
+  DiagramBuilder builder;
+  auto* one = builder.AddNamedSystem("one", std::make_unique<ConstantSource>(Eigen::VectorXd::Ones(n)));
+  auto* lti = builder.AddNamedSystem(
+      "lti", std::make_unique<LinearSystem>(Eigen::MatrixXd((-lambda).asDiagonal()), Eigen::MatrixXd::Identity(n, n),
+                                            Eigen::MatrixXd::Identity(n, n), Eigen::MatrixXd(d.asDiagonal()), x0));
+  auto* log = builder.AddNamedSystem("log", std::make_unique<VectorLogger>(n, 0.5));
+  builder.Connect(one->get_output_port(), lti->get_input_port());
+  builder.Connect(lti->get_output_port(), log->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.fixed_step = 1e-3;
+  simulator.set_integrator(MakeIntegrator("rk4", config));
+  simulator.AdvanceTo(1.0);
+  const auto& samples = log->GetLog(diagram->GetSubsystemContext(*log, simulator.get_context()));
+  ASSERT_EQ(samples.num_samples(), 3);
+  for (int k = 0; k < samples.num_samples(); ++k) {
+    const double t = samples.times[static_cast<size_t>(k)];
+    for (int i = 0; i < n; ++i) {
+      const double x = std::exp(-lambda[i] * t) * x0[i] + (1 - std::exp(-lambda[i] * t)) / lambda[i];
+      EXPECT_NEAR(samples.sample(k)[i], x + d[i], 1e-11) << "t = " << t << ", i = " << i;
+    }
+  }
+}
+
 // Fed back through a gain: with feedthrough the loop is algebraic and refused, port by port; without it
 // the loop runs, T ẏ = −y − y: y = y0 e^(−2t/T).
 TEST(LinearSystemTest, OnlyFeedthroughMakesAFeedbackLoopAlgebraic) {
@@ -181,7 +216,7 @@ TEST(LinearSystemTest, ConstructorErrorsNameTheMatrixAndItsSizes) {
   EXPECT_THAT([&] { LinearSystem s(I2, B, C, Rows({{kNaN}})); },
               ThrowsMessage<E>(HasSubstr("LinearSystem: D(0, 0) is nan; every entry must be finite")));
   EXPECT_THAT([&] { LinearSystem s(I2, B, C, Eigen::MatrixXd(), Vec({0.0, kInf})); },
-              ThrowsMessage<E>(HasSubstr("LinearSystem: x0(1, 0) is inf; every entry must be finite")));
+              ThrowsMessage<E>(HasSubstr("LinearSystem: x0[1] is inf; every entry must be finite")));
 
   EXPECT_THAT([] { LinearSystem::FirstOrderLag(0, 1.0); },
               ThrowsMessage<E>(HasSubstr("LinearSystem::FirstOrderLag: the size must be >= 1, got 0")));
@@ -193,6 +228,8 @@ TEST(LinearSystemTest, ConstructorErrorsNameTheMatrixAndItsSizes) {
   }
   EXPECT_THAT([] { LinearSystem::FirstOrderLag(2, 1.0, Vec({1.0})); },
               ThrowsMessage<E>(HasSubstr("LinearSystem::FirstOrderLag: the initial output y0 has 1 entries for a lag of size 2")));
+  EXPECT_THAT([] { LinearSystem::FirstOrderLag(1, 1.0, Vec({kNaN})); },
+              ThrowsMessage<E>(HasSubstr("LinearSystem::FirstOrderLag: the initial output y0[0] is nan; every entry must be finite")));
 }
 
 }  // namespace

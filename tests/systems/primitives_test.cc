@@ -137,8 +137,9 @@ TEST(FunctionSourceTest, AFunctionThatWritesAnotherSizeIsRefusedNamingTheOutput)
   EXPECT_THAT([&] { trajectory.get_q_d_output().Eval(*trajectory_context); },
               ThrowsMessage<std::runtime_error>(HasSubstr("system 'reference' output port 'q_d' has 3 entries")));
   Eigen::VectorXd q(2), qd(2), qdd(2);
+  // The function's fault either way: the same type as the output's refusal above.
   EXPECT_THAT([&] { trajectory.Evaluate(0.0, q, qd, qdd); },
-              ThrowsMessage<std::invalid_argument>(HasSubstr(
+              ThrowsMessage<std::runtime_error>(HasSubstr(
                   "TrajectorySource 'reference': the trajectory function resized its vectors to 3, 2 and 2 (size 2 expected)")));
 }
 

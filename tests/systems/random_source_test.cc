@@ -235,6 +235,32 @@ TEST(RandomSourceTest, SetSeedRestartsTheNoiseInAContext) {
               ThrowsMessage<std::invalid_argument>(HasSubstr("RandomSource 'noise': SetSeed was given the context of system 'log'")));
 }
 
+// Before the first draw y is 0 in every segment: a run restarted in its context, or the clock moved back,
+// does not hold the last run's last draw until its first.
+TEST(RandomSourceTest, ASegmentStartedBeforeTheFirstDrawHoldsZero) {
+  DiagramBuilder builder;
+  auto* noise = builder.AddNamedSystem("noise", RandomSource::Uniform(Vec({2.0}), Vec({5.0}), 0.1, 4, 0.3));
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  Context& root = simulator.get_mutable_context();
+  const auto y = [&] { return noise->get_output_port().Eval(diagram->GetSubsystemContext(*noise, simulator.get_context()))[0]; };
+  simulator.AdvanceTo(0.55);
+  EXPECT_GE(y(), 2.0);
+  root.SetTime(0.0);
+  simulator.Initialize();
+  simulator.AdvanceTo(0.2);
+  EXPECT_EQ(y(), 0.0);
+  simulator.AdvanceTo(0.35);
+  EXPECT_GE(y(), 2.0);
+  root.SetTime(0.1);  // the clock moved back, without Initialize
+  simulator.AdvanceTo(0.25);
+  EXPECT_EQ(y(), 0.0);
+  // A segment that starts on a draw time keeps that draw.
+  root.SetTime(0.3);
+  simulator.AdvanceTo(0.32);
+  EXPECT_GE(y(), 2.0);
+}
+
 TEST(RandomSourceTest, FactoryErrorsNameTheFieldAndValue) {
   using E = std::invalid_argument;
   EXPECT_THAT([] { RandomSource::Gaussian(0, 1.0, 0.1, 1); },
