@@ -56,4 +56,45 @@ class LinearSystem final : public LeafSystem {
   const OutputPort<Eigen::VectorXd>* y_ = nullptr;
 };
 
+/// The discrete-time counterpart, updated at t_k = offset + k·period:
+///
+///     x ← A x + B u(t_k)  at each t_k,   y(t) = C x + D u(t)  with the x held at t.
+///
+/// (after the update at t_k, x holds x[k+1] of the recursion x[k+1] = A x[k] + B u[k] from x[0] = x0.) Same
+/// ports, shapes and messages as LinearSystem, its state discrete: a digital filter or controller. Without
+/// feedthrough (D = 0 or empty) y depends on no input and is reused across a step's stages.
+class DiscreteLinearSystem final : public LeafSystem {
+ public:
+  /// Throws std::invalid_argument as LinearSystem does (naming DiscreteLinearSystem), and for a period that is
+  /// not positive and finite or an offset that is negative or not finite.
+  DiscreteLinearSystem(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::MatrixXd& C,
+                       const Eigen::MatrixXd& D, double period, double offset = 0.0,
+                       const Eigen::VectorXd& x0 = Eigen::VectorXd());
+
+  const InputPort<Eigen::VectorXd>& get_input_port() const { return *u_; }
+  using System::get_input_port;  // get_input_port(i) too
+  const OutputPort<Eigen::VectorXd>& get_output_port() const { return *y_; }
+  using System::get_output_port;  // get_output_port(i) too
+
+  const Eigen::MatrixXd& A() const { return A_; }
+  const Eigen::MatrixXd& B() const { return B_; }
+  const Eigen::MatrixXd& C() const { return C_; }
+  const Eigen::MatrixXd& D() const { return D_; }
+  bool has_direct_feedthrough() const { return feedthrough_; }
+  double period() const { return period_; }
+  double offset() const { return offset_; }
+  /// The index of x among the block's discrete-state groups (Context::get_discrete_state).
+  int state_index() const { return state_; }
+
+ private:
+  void CalcOutput(const Context& context, Eigen::VectorXd* y) const;
+
+  Eigen::MatrixXd A_, B_, C_, D_;
+  bool feedthrough_ = false;
+  double period_, offset_;
+  int state_ = 0, scratch_ = 0;
+  const InputPort<Eigen::VectorXd>* u_ = nullptr;
+  const OutputPort<Eigen::VectorXd>* y_ = nullptr;
+};
+
 }  // namespace kappa::systems

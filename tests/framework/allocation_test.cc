@@ -72,8 +72,8 @@ TEST(AllocationTest, AdvanceToAllocatesNothingWithStateEventsWitnessesAndALogger
   }
 }
 
-// Sampled noise (its generator is abstract state, drawn into in place) through an actuator-like lag:
-// both allocate nothing per step or per draw, under rk4 and dopri5.
+// Sampled noise (its generator is abstract state, drawn into in place) through an actuator-like lag, a
+// feedthrough system and a digital filter: none allocates per step or per update, under rk4 and dopri5.
 TEST(AllocationTest, NoiseThroughALinearSystemAllocatesNothing) {
   for (const char* method : {"rk4", "dopri5"}) {
     DiagramBuilder builder;
@@ -83,8 +83,14 @@ TEST(AllocationTest, NoiseThroughALinearSystemAllocatesNothing) {
         "filter", std::make_unique<systems::LinearSystem>(Eigen::Matrix2d(Eigen::Vector2d(-1.0, -2.0).asDiagonal()),
                                                           Eigen::Matrix2d::Identity(), Eigen::Matrix2d::Identity(),
                                                           Eigen::Matrix2d::Identity()));
+    // A digital filter of 10 states: Eigen's general products in its update.
+    auto* digital = builder.AddNamedSystem(
+        "digital", std::make_unique<systems::DiscreteLinearSystem>(0.5 * Eigen::MatrixXd::Identity(10, 10),
+                                                                   Eigen::MatrixXd::Ones(10, 2), Eigen::MatrixXd::Ones(1, 10),
+                                                                   Eigen::MatrixXd::Ones(1, 2), 0.02));
     builder.Connect(noise->get_output_port(), lag->get_input_port());
     builder.Connect(lag->get_output_port(), filter->get_input_port());
+    builder.Connect(filter->get_output_port(), digital->get_input_port());
     auto diagram = builder.Build();
     Simulator simulator(*diagram);
     IntegratorConfig config;
@@ -93,7 +99,7 @@ TEST(AllocationTest, NoiseThroughALinearSystemAllocatesNothing) {
     simulator.set_integrator(MakeIntegrator(method, config));
     simulator.Initialize();
     EXPECT_EQ(CountAllocationsDuring(simulator, 2.0), 0) << method;
-    EXPECT_EQ(simulator.get_statistics().discrete_updates, 201) << method;
+    EXPECT_EQ(simulator.get_statistics().discrete_updates, 201 + 101) << method;
   }
 }
 

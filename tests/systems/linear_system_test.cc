@@ -232,5 +232,88 @@ TEST(LinearSystemTest, ConstructorErrorsNameTheMatrixAndItsSizes) {
               ThrowsMessage<E>(HasSubstr("LinearSystem::FirstOrderLag: the initial output y0[0] is nan; every entry must be finite")));
 }
 
+// ---------------------------------------------------------------------------------------------------------
+// DiscreteLinearSystem
+
+// x ← x/2 + u at t_k = 0.1 k from x0 = 1 with u = 1: x[k] = 2 − 2^−k, exact in binary; y = 2x. A logger at the
+// period records after the update at t_k, so y(t_k) = 2 x[k + 1].
+TEST(DiscreteLinearSystemTest, FollowsItsRecursion) {
+  DiagramBuilder builder;
+  auto* one = builder.AddNamedSystem("one", std::make_unique<ConstantSource>(Vec({1.0})));
+  auto* filter = builder.AddNamedSystem(
+      "filter", std::make_unique<DiscreteLinearSystem>(Rows({{0.5}}), Rows({{1}}), Rows({{2}}), Eigen::MatrixXd(), 0.1, 0.0, Vec({1.0})));
+  auto* log = builder.AddNamedSystem("log", std::make_unique<VectorLogger>(1, 0.1));
+  builder.Connect(one->get_output_port(), filter->get_input_port());
+  builder.Connect(filter->get_output_port(), log->get_input_port());
+  auto diagram = builder.Build();
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(1.0);
+  EXPECT_EQ(simulator.get_statistics().discrete_updates, 11);
+  const auto& samples = log->GetLog(diagram->GetSubsystemContext(*log, simulator.get_context()));
+  ASSERT_EQ(samples.num_samples(), 11);
+  for (int k = 0; k < 11; ++k) {
+    EXPECT_EQ(samples.times[static_cast<size_t>(k)], k * 0.1);
+    EXPECT_EQ(samples.sample(k)[0], 2 * (2 - std::ldexp(1.0, -(k + 1)))) << k;
+  }
+  EXPECT_FALSE(filter->has_direct_feedthrough());
+  EXPECT_EQ(diagram->GetSubsystemContext(*filter, simulator.get_context()).get_discrete_state(filter->state_index()),
+            Vec({2 - std::ldexp(1.0, -11)}));
+}
+
+// The MIMO example of LinearSystemTest in discrete time, C = [2 1]: y = C x0 + D u = 2 − 1 + 3 = 4 until the
+// update at the offset 0.5, from x = (1, −1) with u = (2, 5, 1), gives x = A x + B u = (3, 3) and y = 6 + 3 + 3
+// = 12.
+TEST(DiscreteLinearSystemTest, OutputWithFeedthroughAndOneUpdate) {
+  DiagramBuilder builder;
+  auto* u = builder.AddNamedSystem("u", std::make_unique<ConstantSource>(Vec({2.0, 5.0, 1.0})));
+  auto* lti = builder.AddNamedSystem(
+      "lti", std::make_unique<DiscreteLinearSystem>(Rows({{1, 2}, {3, 4}}), Rows({{1, 0, 2}, {0, 1, -1}}), Rows({{2, 1}}),
+                                                    Rows({{0, 0, 3}}), 1.0, 0.5, Vec({1.0, -1.0})));
+  auto* log = builder.AddNamedSystem("log", std::make_unique<VectorLogger>(1, 0.25));
+  builder.Connect(u->get_output_port(), lti->get_input_port());
+  builder.Connect(lti->get_output_port(), log->get_input_port());
+  auto diagram = builder.Build();
+  EXPECT_TRUE(lti->HasDirectFeedthrough(0, 0));
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(0.75);
+  const auto& samples = log->GetLog(diagram->GetSubsystemContext(*log, simulator.get_context()));
+  ASSERT_EQ(samples.num_samples(), 4);
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(samples.sample(k)[0], k < 2 ? 4.0 : 12.0) << k;
+  EXPECT_EQ(diagram->GetSubsystemContext(*lti, simulator.get_context()).get_discrete_state(lti->state_index()), Vec({3.0, 3.0}));
+}
+
+TEST(DiscreteLinearSystemTest, OnlyFeedthroughMakesAFeedbackLoopAlgebraic) {
+  const auto loop = [](const Eigen::MatrixXd& D) {
+    DiagramBuilder builder;
+    auto* lti = builder.AddNamedSystem("lti", std::make_unique<DiscreteLinearSystem>(Rows({{0.5}}), Rows({{1}}), Rows({{1}}), D, 0.1));
+    auto* gain = builder.AddNamedSystem("gain", std::make_unique<Gain>(1, -1.0));
+    builder.Connect(lti->get_output_port(), gain->get_input_port());
+    builder.Connect(gain->get_output_port(), lti->get_input_port());
+    return builder.Build();
+  };
+  EXPECT_THAT([&] { loop(Rows({{1}})); }, ThrowsMessage<std::invalid_argument>(HasSubstr("algebraic loop")));
+  // x ← x/2 − x = −x/2 from 0 stays 0; built and run.
+  auto diagram = loop(Eigen::MatrixXd());
+  Simulator simulator(*diagram);
+  simulator.AdvanceTo(0.5);
+  EXPECT_EQ(simulator.get_statistics().discrete_updates, 6);
+}
+
+TEST(DiscreteLinearSystemTest, ConstructorErrors) {
+  using E = std::invalid_argument;
+  const Eigen::MatrixXd one = Rows({{1}});
+  EXPECT_THAT([&] { DiscreteLinearSystem s(one, Rows({{1}, {2}}), one, Eigen::MatrixXd(), 0.1); },
+              ThrowsMessage<E>(HasSubstr("DiscreteLinearSystem: B is 2x1; it needs A's 1 rows")));
+  EXPECT_THAT([&] { DiscreteLinearSystem s(one, one, one, Rows({{kNaN}}), 0.1); },
+              ThrowsMessage<E>(HasSubstr("DiscreteLinearSystem: D(0, 0) is nan; every entry must be finite")));
+  for (double period : {0.0, -0.1, kNaN, kInf}) {
+    EXPECT_THAT([&] { DiscreteLinearSystem s(one, one, one, Eigen::MatrixXd(), period); },
+                ThrowsMessage<E>(HasSubstr("DiscreteLinearSystem: the period must be positive and finite, got")))
+        << period;
+  }
+  EXPECT_THAT([&] { DiscreteLinearSystem s(one, one, one, Eigen::MatrixXd(), 0.1, -1.0); },
+              ThrowsMessage<E>(HasSubstr("DiscreteLinearSystem: the offset must be >= 0 and finite, got -1")));
+}
+
 }  // namespace
 }  // namespace kappa::systems
