@@ -7,6 +7,7 @@
 #include <optional>
 #include <random>
 #include <stdexcept>
+#include <vector>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -17,7 +18,10 @@
 #include "kappa/models/two_link_arm.h"
 #include "kappa/systems/blf_adaptive_controller.h"
 #include "kappa/systems/classical_adaptive_controller.h"
+#include "kappa/systems/linear_system.h"
 #include "kappa/systems/manipulator_plant.h"
+#include "kappa/systems/primitives.h"
+#include "kappa/systems/random_source.h"
 #include "kappa/systems/saturation.h"
 #include "kappa/systems/simbody_plant.h"
 #include "kappa/systems/sources.h"
@@ -104,6 +108,36 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   loop.plant = p;
   const OutputPortBase& q = p->GetOutputPort("q");
   const OutputPortBase& qdot = p->GetOutputPort("qdot");
+  // What the controllers measure: the plant's q and q̇, plus the scenario's sensor noise if it has any (one
+  // source of 2n entries, q's then q̇'s; without noise no block at all, the paper's loop exactly).
+  const OutputPortBase* q_measured = &q;
+  const OutputPortBase* qdot_measured = &qdot;
+  if (s.q_noise > 0 || s.qdot_noise > 0) {
+    Eigen::VectorXd stddev(2 * n);
+    stddev << Eigen::VectorXd::Constant(n, s.q_noise), Eigen::VectorXd::Constant(n, s.qdot_noise);
+    auto* noise = builder.AddNamedSystem(
+        "sensor_noise", systems::RandomSource::Gaussian(Eigen::VectorXd::Zero(2 * n), stddev, s.noise_period, s.noise_seed));
+    auto* split = builder.AddNamedSystem("sensor_noise_split", std::make_unique<systems::Demultiplexer>(std::vector<int>{n, n}));
+    auto* q_sensor = builder.AddNamedSystem("q_sensor", std::make_unique<systems::Adder>(n, 2));
+    auto* qdot_sensor = builder.AddNamedSystem("qdot_sensor", std::make_unique<systems::Adder>(n, 2));
+    builder.Connect(noise->get_output_port(), split->get_input_port());
+    builder.Connect(q, q_sensor->get_input_port(0));
+    builder.Connect(split->get_output_port(0), q_sensor->get_input_port(1));
+    builder.Connect(qdot, qdot_sensor->get_input_port(0));
+    builder.Connect(split->get_output_port(1), qdot_sensor->get_input_port(1));
+    q_measured = &q_sensor->get_output_port();
+    qdot_measured = &qdot_sensor->get_output_port();
+  }
+  // Where the controllers' torque goes: the plant's tau, or the actuators' lag before it, whose output is then
+  // the torque logged and monitored.
+  const InputPortBase* torque_in = &p->GetInputPort("tau");
+  const OutputPortBase* applied = nullptr;
+  if (s.actuator_time_constant > 0) {
+    auto* lag = builder.AddNamedSystem("actuator", systems::LinearSystem::FirstOrderLag(n, s.actuator_time_constant));
+    builder.Connect(lag->get_output_port(), p->GetInputPort("tau"));
+    torque_in = &lag->get_input_port();
+    applied = &lag->get_output_port();
+  }
 
   const OutputPortBase* tau = nullptr;
   const OutputPortBase* e = nullptr;
@@ -123,13 +157,13 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
     builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
     builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
-    builder.Connect(q, controller->get_q_input());
-    builder.Connect(qdot, controller->get_qdot_input());
+    builder.Connect(*q_measured, controller->get_q_input());
+    builder.Connect(*qdot_measured, controller->get_qdot_input());
     builder.Connect(controller->get_v_output(), saturation->get_input_port());
-    builder.Connect(saturation->get_output_port(), p->GetInputPort("tau"));
+    builder.Connect(saturation->get_output_port(), *torque_in);
     builder.Connect(saturation->get_output_port(), controller->get_tau_input());
     loop.controller = controller;
-    tau = &saturation->get_output_port();
+    tau = applied != nullptr ? applied : &saturation->get_output_port();
     e = &controller->get_e_output();
     r = &controller->get_r_output();
     theta_hat = &controller->get_theta_hat_output();
@@ -142,11 +176,11 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     builder.Connect(reference->get_q_d_output(), controller->get_q_d_input());
     builder.Connect(reference->get_qdot_d_output(), controller->get_qdot_d_input());
     builder.Connect(reference->get_qddot_d_output(), controller->get_qddot_d_input());
-    builder.Connect(q, controller->get_q_input());
-    builder.Connect(qdot, controller->get_qdot_input());
-    builder.Connect(controller->get_tau_output(), p->GetInputPort("tau"));
+    builder.Connect(*q_measured, controller->get_q_input());
+    builder.Connect(*qdot_measured, controller->get_qdot_input());
+    builder.Connect(controller->get_tau_output(), *torque_in);
     loop.controller = controller;
-    tau = &controller->get_tau_output();
+    tau = applied != nullptr ? applied : &controller->get_tau_output();
     e = &controller->get_e_output();
     r = &controller->get_r_output();
     theta_hat = &controller->get_theta_hat_output();

@@ -6,10 +6,12 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -62,6 +64,13 @@ void RequireFiniteVector(const char* field, const Eigen::VectorXd& v, int size) 
   for (Eigen::Index i = 0; i < v.size(); ++i) {
     if (!std::isfinite(v[i])) throw std::invalid_argument(fmt::format("scenario: '{}[{}]' is {}", field, i, v[i]));
   }
+}
+
+// period = k·dt for a whole k >= 1, within rounding of k·dt (0.3 = 3 × 0.1 to 6e-17), not within a relative
+// 1e-9 of it, which passed 100.0000001 s with dt 1e-4 and left a 1e-7 s sliver of a step in every period.
+bool IsWholeMultiple(double period, double dt) {
+  const double multiple = std::round(period / dt);
+  return multiple >= 1 && std::abs(period - multiple * dt) <= 1e-12 * std::max(1.0, period);
 }
 
 void RequireSpd(const char* field, const Eigen::MatrixXd& m, int size) {
@@ -191,10 +200,7 @@ void Scenario::Validate() const {
   // Logging happens at exact times k·log_period: between the steps of a fixed-step integrator, it cut them
   // short (log_period 1.5 ms with dt 1 ms took 400 steps in 0.3 s), so the run did not take the dt reported.
   if (fixed && log_period > 0) {
-    // Within rounding of k·dt (0.3 = 3 × 0.1 to 6e-17), not within a relative 1e-9 of it, which passed
-    // 100.0000001 s with dt 1e-4 and left a 1e-7 s sliver of a step in every period.
-    const double multiple = std::round(log_period / dt);
-    if (!(multiple >= 1) || std::abs(log_period - multiple * dt) > 1e-12 * std::max(1.0, log_period)) {
+    if (!IsWholeMultiple(log_period, dt)) {
       throw std::invalid_argument(fmt::format(
           "scenario: 'simulation.log_period' ({} s) must be a whole multiple of 'simulation.dt' ({} s) with the "
           "fixed-step integrator '{}': logging between steps would cut them short; use 0 to log every step",
@@ -206,6 +212,45 @@ void Scenario::Validate() const {
         "scenario: 'simulation.log_period' = {} s over 'simulation.t_final' = {} s would log {:.3g} samples per "
         "logger; at most {:.0e} (~3 GB of logs in memory)",
         log_period, t_final, t_final / log_period, kMaxLogSamples));
+  }
+  // Sensor noise and the actuators' lag (not in the paper: off by default).
+  for (const auto& [field, value] : {std::pair<const char*, double>{"sensors.q_noise", q_noise}, {"sensors.qdot_noise", qdot_noise}}) {
+    if (!(value >= 0) || !std::isfinite(value)) {
+      throw std::invalid_argument(fmt::format(
+          "scenario: '{}' must be >= 0 and finite (a standard deviation; 0 = no noise), got {}", field, value));
+    }
+  }
+  RequirePositive("sensors.noise_period", noise_period);
+  if ((q_noise > 0 || qdot_noise > 0) && t_final / noise_period > kMaxSteps) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'sensors.noise_period' = {} s over 'simulation.t_final' = {} s is {:.3g} draws; at most {:.0e}",
+        noise_period, t_final, t_final / noise_period, kMaxSteps));
+  }
+  if (fixed && (q_noise > 0 || qdot_noise > 0)) {
+    // Draws happen at exact times k·noise_period: between a fixed-step integrator's steps they would cut
+    // them short, as logging would.
+    if (!IsWholeMultiple(noise_period, dt)) {
+      throw std::invalid_argument(fmt::format(
+          "scenario: 'sensors.noise_period' ({} s) must be a whole multiple of 'simulation.dt' ({} s) with the "
+          "fixed-step integrator '{}': draws between steps would cut them short",
+          noise_period, dt, integrator));
+    }
+  }
+  if (!(actuator_time_constant >= 0) || !std::isfinite(actuator_time_constant)) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'actuator.time_constant' must be >= 0 and finite (s; 0 = an ideal actuator), got {}",
+        actuator_time_constant));
+  }
+  if (actuator_time_constant > 0 && !std::isfinite(1 / actuator_time_constant)) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'actuator.time_constant' = {} s is too small (its inverse is not finite)", actuator_time_constant));
+  }
+  if (fixed && actuator_time_constant > 0 && actuator_time_constant < dt) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'actuator.time_constant' ({} s) must be at least 'simulation.dt' ({} s) with the fixed-step "
+        "integrator '{}': a shorter lag is not resolved by the step (and is unstable below about dt / 2.8 under "
+        "rk4); take a smaller dt, an error-controlled integrator, or 0 for an ideal actuator",
+        actuator_time_constant, dt, integrator));
   }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
   RequireFiniteVector("plant.gravity", gravity, 3);
@@ -344,6 +389,14 @@ class Reader {
     return x;
   }
 
+  std::uint64_t Unsigned(const json& value, const std::string& path) const {
+    if (!value.is_number_unsigned()) {
+      Fail(path, fmt::format("must be a whole number from 0 to {}, got {}", std::numeric_limits<std::uint64_t>::max(),
+                             value.dump()));
+    }
+    return value.get<std::uint64_t>();
+  }
+
   bool Bool(const json& value, const std::string& path) const {
     if (!value.is_boolean()) Fail(path, fmt::format("must be true or false, got {}", value.dump()));
     return value.get<bool>();
@@ -403,6 +456,11 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
   j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
                      {"rtol", s.rtol},       {"atol", s.atol},             {"max_step", s.max_step},
                      {"log_period", s.log_period}, {"witness_localization", s.witness_localization}};
+  j["sensors"] = {{"q_noise", s.q_noise},
+                  {"qdot_noise", s.qdot_noise},
+                  {"noise_period", s.noise_period},
+                  {"noise_seed", s.noise_seed}};
+  j["actuator"] = {{"time_constant", s.actuator_time_constant}};
   // A path is bytes, JSON is UTF-8: a URDF under a folder named in Latin-1 made dump() throw (and lost a
   // finished run's report). Such bytes print as U+FFFD.
   return j.dump(indent, ' ', false, json::error_handler_t::replace);
@@ -454,7 +512,7 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
   }
   Reader r(source);
   Scenario s;
-  r.CheckKeys(j, "", {"reference", "constraints", "blf", "classical", "initial", "plant", "simulation"});
+  r.CheckKeys(j, "", {"reference", "constraints", "blf", "classical", "initial", "plant", "simulation", "sensors", "actuator"});
   auto section = [&](const char* name, const std::set<std::string>& keys,
                      const std::function<void(const json&, const std::string&)>& read) {
     if (!j.contains(name)) return;
@@ -590,6 +648,19 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
                                                         {"max_step", &s.max_step}, {"log_period", &s.log_period}};
             *fields.at(f) = r.Number(v, path);
           });
+  section("sensors", {"q_noise", "qdot_noise", "noise_period", "noise_seed"}, [&](const json& v, const std::string& path) {
+    const std::string f = field(path);
+    if (f == "noise_seed") {
+      s.noise_seed = r.Unsigned(v, path);
+      return;
+    }
+    const std::map<std::string, double*> fields{
+        {"q_noise", &s.q_noise}, {"qdot_noise", &s.qdot_noise}, {"noise_period", &s.noise_period}};
+    *fields.at(f) = r.Number(v, path);
+  });
+  section("actuator", {"time_constant"}, [&](const json& v, const std::string& path) {
+    s.actuator_time_constant = r.Number(v, path);
+  });
   if (!validate) return s;
   try {
     s.Validate();

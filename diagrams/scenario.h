@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include <Eigen/Core>
@@ -67,6 +68,20 @@ struct Scenario {
   /// Steps end at the saturation's corners and the other witnesses' crossings, located in time (true), or
   /// only on the integrator's own steps (false: the same steps as a plain RK4 loop, for comparisons).
   bool witness_localization = true;
+  /// Sensor noise (not in the paper; off by default): Gaussian noise of these standard deviations on each
+  /// joint's measured q (rad; m for a prismatic joint) and q̇ (rad/s; m/s), drawn every noise_period s from
+  /// noise_seed and held (systems::RandomSource; one seed, one noise on every standard library). The
+  /// controllers see the measured signals; the logs and the bounds' monitors the plant's own q and q̇. Both 0:
+  /// no noise blocks, the paper's loop exactly.
+  double q_noise = 0, qdot_noise = 0;
+  double noise_period = 1e-3;  ///< s; with a fixed-step integrator, a whole multiple of dt
+  std::uint64_t noise_seed = 1;
+  /// The actuators' lag (s; not in the paper, 0 = ideal): T τ̇ = τ_c − τ per joint between the controller's
+  /// torque τ_c (the BLF's saturation output) and the torque τ the plant receives
+  /// (systems::LinearSystem::FirstOrderLag, from τ = 0). The logged and monitored τ is the plant's. With a
+  /// fixed-step integrator, at least dt (a shorter lag is not resolved by the step, and is unstable below
+  /// about dt / 2.8 under rk4).
+  double actuator_time_constant = 0;
   /// paper_comparison keeps ~0.8 kB per sample in memory (both runs' loggers and their rows, measured) and
   /// writes ~0.9 kB of CSV: 4e6 samples take ~3 GB and ~3.5 GB. (1e8 passed, and runs that needed ~80 GB on
   /// a 24 GB machine were accepted.)

@@ -16,17 +16,20 @@
 
 #include <atomic>
 #include <cerrno>
+#include <charconv>
 #include <csignal>
 #include <cctype>
 #include <cfloat>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -309,6 +312,18 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   const std::string witnesses = s.witness_localization ? "" : ", witness localization off";
   md += fmt::format("Plant: {} · integrator {} ({}{}) · horizon {} s · q(0) = [{}] rad · q̇(0) = [{}] rad/s\n\n",
                     plant, s.integrator, settings, witnesses, s.t_final, JoinNumbers(s.q0), JoinNumbers(s.qdot0));
+  // Not in the paper: said whenever on, since every number below is then of that loop.
+  if (s.q_noise > 0 || s.qdot_noise > 0) {
+    md += fmt::format("Sensor noise (not in the paper): Gaussian, σ = {} on each measured q and {} on each q̇, drawn "
+                      "every {} s (seed {}); the controllers see the measured signals, the constraints below are of "
+                      "the plant's own q and q̇ (e and r are the controllers', from the measured ones).\n\n",
+                      s.q_noise, s.qdot_noise, s.noise_period, s.noise_seed);
+  }
+  if (s.actuator_time_constant > 0) {
+    md += fmt::format("Actuator lag (not in the paper): T = {} s per joint between the controller's torque and the "
+                      "plant; τ below is the torque the plant receives.\n\n",
+                      s.actuator_time_constant);
+  }
   if (!interruption.empty()) md += "**Interrupted**: " + interruption + "\n\n";
   md += "## Constraints (maxima over every integrator step)\n\n";
   md += "| constraint | bound | BLF | held? | classical | held? |\n|---|---|---|---|---|---|\n";
@@ -567,7 +582,8 @@ int main(int argc, char** argv) {
   CLI::App app{"The paper's closed loop: BLF adaptive controller with input saturation vs classical adaptive control"};
   std::string out_dir = "results/paper";
   std::string scenario_file, q0_text, qdot0_text, plant, known_model, integrator, controller = "both";
-  std::optional<double> t_final, dt, rtol, atol, log_period;
+  std::optional<double> t_final, dt, rtol, atol, log_period, q_noise, qdot_noise, noise_period, actuator_lag;
+  std::string noise_seed;  // digits, parsed below (CLI11 wrapped -1 to 18446744073709551615)
   bool print_scenario = false, no_plots = false, no_witness_localization = false;
   // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
   // made a folder named --no-plots and drew the plots. A path rarely starts with '-' on purpose.
@@ -610,6 +626,20 @@ int main(int argc, char** argv) {
   app.add_option("--log-period", log_period,
                  fmt::format("logging period, s (0: every step; a multiple of --dt for rk4, euler; default {:g})",
                              defaults.log_period));
+  app.add_option("--q-noise", q_noise,
+                 "sensor noise: the standard deviation of Gaussian noise on each measured joint angle (rad; not in the "
+                 "paper; default 0, none)");
+  app.add_option("--qdot-noise", qdot_noise,
+                 "sensor noise: the same on each measured joint rate (rad/s; default 0, none)");
+  app.add_option("--noise-period", noise_period,
+                 fmt::format("how often the sensor noise is drawn, s (held between draws; a multiple of --dt for rk4, "
+                             "euler; default {:g})",
+                             defaults.noise_period));
+  app.add_option("--noise-seed", noise_seed,
+                 fmt::format("the sensor noise's seed (the same noise on every machine; default {})", defaults.noise_seed));
+  app.add_option("--actuator-lag", actuator_lag,
+                 "the actuators' time constant T, s: T dtau/dt = tau_c - tau between the controller and the plant (not "
+                 "in the paper; default 0, ideal; at least --dt for rk4, euler)");
   app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
   app.add_flag("--no-witness-localization", no_witness_localization,
                "end steps only on the integrator's own times, not also at the saturation's corners (the same steps as "
@@ -646,7 +676,7 @@ int main(int argc, char** argv) {
     const std::pair<const char*, const std::string*> texts[] = {{"--scenario", &scenario_file}, {"--q0", &q0_text},
                                                                 {"--qdot0", &qdot0_text},     {"--plant", &plant},
                                                                 {"--integrator", &integrator}, {"--out", &out_dir},
-                                                                {"--known-model", &known_model}};
+                                                                {"--known-model", &known_model}, {"--noise-seed", &noise_seed}};
     for (const auto& [option, text] : texts) {
       if (app.count(option) > 0 && text->empty()) throw BadInput(fmt::format("{}: empty value", option));
     }
@@ -671,6 +701,31 @@ int main(int argc, char** argv) {
       scenario.log_period = *log_period;
     }
     if (no_witness_localization) scenario.witness_localization = false;
+    const std::pair<const char*, std::pair<std::optional<double>*, double*>> at_least_zero[] = {
+        {"--q-noise", {&q_noise, &scenario.q_noise}},
+        {"--qdot-noise", {&qdot_noise, &scenario.qdot_noise}},
+        {"--actuator-lag", {&actuator_lag, &scenario.actuator_time_constant}}};
+    for (const auto& [option, target] : at_least_zero) {
+      if (!*target.first) continue;
+      if (!(**target.first >= 0) || !std::isfinite(**target.first)) {
+        throw BadInput(fmt::format("{}: must be >= 0 and finite (0 = none), got {}", option, **target.first));
+      }
+      *target.second = **target.first;
+    }
+    if (noise_period) {
+      RequirePositive("--noise-period", *noise_period);
+      scenario.noise_period = *noise_period;
+    }
+    if (!noise_seed.empty()) {
+      std::uint64_t seed = 0;
+      const char* end = noise_seed.data() + noise_seed.size();
+      const auto [stop, error] = std::from_chars(noise_seed.data(), end, seed);
+      if (noise_seed.find_first_not_of("0123456789") != std::string::npos || error != std::errc() || stop != end) {
+        throw BadInput(fmt::format("--noise-seed: must be a whole number from 0 to {}, got '{}'",
+                                   std::numeric_limits<std::uint64_t>::max(), noise_seed));
+      }
+      scenario.noise_seed = seed;
+    }
     if (!q0_text.empty()) scenario.q0 = ParseJointVector("--q0", q0_text, scenario.num_joints());
     if (!qdot0_text.empty()) scenario.qdot0 = ParseJointVector("--qdot0", qdot0_text, scenario.num_joints());
     if (!plant.empty()) {

@@ -444,6 +444,73 @@ TEST(ScenarioTest, JsonRoundTripKeepsEveryField) {
   EXPECT_EQ(ScenarioToJson(back), ScenarioToJson(s));
 }
 
+// Sensor noise and an actuator lag (not in the paper): read, printed and read back; off by default, and a
+// noise period or lag that only matters when on is not checked against dt then.
+TEST(ScenarioTest, SensorNoiseAndActuatorLagRoundTrip) {
+  const Scenario defaults;
+  EXPECT_EQ(defaults.q_noise, 0.0);
+  EXPECT_EQ(defaults.qdot_noise, 0.0);
+  EXPECT_EQ(defaults.actuator_time_constant, 0.0);
+  const Scenario s = ReadScenarioJson(
+      R"({"sensors": {"q_noise": 1e-4, "qdot_noise": 2e-3, "noise_period": 0.002, "noise_seed": 18446744073709551615},
+          "actuator": {"time_constant": 0.005}})",
+      "noise.json");
+  EXPECT_EQ(s.q_noise, 1e-4);
+  EXPECT_EQ(s.qdot_noise, 2e-3);
+  EXPECT_EQ(s.noise_period, 0.002);
+  EXPECT_EQ(s.noise_seed, 18446744073709551615u);
+  EXPECT_EQ(s.actuator_time_constant, 0.005);
+  const Scenario back = ReadScenarioJson(ScenarioToJson(s), "roundtrip");
+  EXPECT_EQ(back.noise_seed, s.noise_seed);
+  EXPECT_EQ(ScenarioToJson(back), ScenarioToJson(s));
+  EXPECT_THAT(ScenarioToJson(defaults), AllOf(HasSubstr("\"sensors\""), HasSubstr("\"actuator\"")));
+  // A period that is no multiple of dt is of no concern without noise.
+  EXPECT_NO_THROW(ReadScenarioJson(R"({"sensors": {"noise_period": 0.0015}})", "quiet.json"));
+}
+
+// Off, the loop has no noise or lag block (the paper's loop, as before); on, the controllers see q + noise
+// and the plant gets the lag's torque, which is what is logged and monitored: it starts at 0 whatever the
+// controller asks, and never exceeds the saturation's bound.
+TEST(PaperLoopTest, SensorNoiseAndAnActuatorLagAreInTheLoopOnlyWhenAsked) {
+  Scenario s = Short(2.0);
+  auto plain = BuildPaperLoop(s, ControllerKind::kBlf);
+  for (const char* name : {"sensor_noise", "actuator", "q_sensor"}) {
+    EXPECT_THROW(plain.diagram->GetSubsystemByName(name), std::invalid_argument) << name;
+  }
+  EXPECT_EQ(plain.diagram->num_continuous_states(), 17);
+  const RunResult plain_run = RunPaperLoop(s, plain);
+  ASSERT_TRUE(plain_run.completed) << plain_run.failure;
+
+  s.q_noise = 1e-4;
+  s.qdot_noise = 1e-3;
+  s.actuator_time_constant = 0.005;
+  auto noisy = BuildPaperLoop(s, ControllerKind::kBlf);
+  for (const char* name : {"sensor_noise", "sensor_noise_split", "q_sensor", "qdot_sensor", "actuator"}) {
+    EXPECT_NO_THROW(noisy.diagram->GetSubsystemByName(name)) << name;
+  }
+  EXPECT_EQ(noisy.diagram->num_continuous_states(), 17 + 2);  // the lag's two torques
+  const RunResult run = RunPaperLoop(s, noisy);
+  ASSERT_TRUE(run.completed) << run.failure;
+  EXPECT_TRUE(run.satisfied_r() && run.satisfied_q() && run.satisfied_qdot() && run.satisfied_tau());
+  EXPECT_LE(run.tau.max_norm, s.design.tau_max);
+  const auto column = [&](const RunResult& r, const std::string& name) {
+    const auto it = std::find(r.columns.begin(), r.columns.end(), name);
+    EXPECT_NE(it, r.columns.end()) << name;
+    return static_cast<size_t>(it - r.columns.begin());
+  };
+  // τ at t = 0: the lag's, 0; without it the saturation's, not 0.
+  EXPECT_EQ(run.rows.front()[column(run, "tau_1")], 0.0);
+  EXPECT_NE(plain_run.rows.front()[column(plain_run, "tau_1")], 0.0);
+  // The logged q is the plant's: at t = 0 both runs log q(0) exactly, while the controllers' e already
+  // differ (one of them saw noise).
+  EXPECT_EQ(run.rows.front()[column(run, "q_1")], s.q0[0]);
+  EXPECT_NE(run.rows.front()[column(run, "e_1")], plain_run.rows.front()[column(plain_run, "e_1")]);
+  // Small noise and a short lag change the tracking little.
+  EXPECT_NEAR(run.final_norm_e, plain_run.final_norm_e, 0.02);
+  EXPECT_NE(run.final_norm_e, plain_run.final_norm_e);
+  EXPECT_EQ(run.stats.discrete_updates, plain_run.stats.discrete_updates + 2001);  // a draw every ms, 0 … 2 s
+}
+
 // The BLF loop from its default start leaves τ₁'s saturation once in the first second (at t = 0.394 s):
 // located, that is a step of its own; without localization the steps are rk4's 1 ms alone, as in a loop
 // written by hand, and the run differs from the located one by the corner's smearing only.
@@ -517,6 +584,23 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
       {R"({"simulation": {"dt": NaN}})", "malformed JSON"},
       {R"({"simulation": )", "malformed JSON"},
       {R"([1, 2])", "(top level): must be an object"},
+      {R"({"sensors": {"q_noise": -1e-4}})", "'sensors.q_noise' must be >= 0 and finite (a standard deviation; 0 = no noise), got -0.0001"},
+      {R"({"sensors": {"qdot_noise": "big"}})", "sensors.qdot_noise: must be a number, got \"big\""},
+      {R"({"sensors": {"noise_period": 0}})", "'sensors.noise_period' must be > 0 and finite, got 0"},
+      {R"({"sensors": {"noise_seed": -1}})", "sensors.noise_seed: must be a whole number from 0 to 18446744073709551615, got -1"},
+      {R"({"sensors": {"noise_seed": 1.5}})", "sensors.noise_seed: must be a whole number from 0 to 18446744073709551615, got 1.5"},
+      {R"({"sensors": {"sigma": 1}})", "sensors.sigma: unknown key (known here: noise_period, noise_seed, q_noise, qdot_noise)"},
+      {R"({"sensors": {"q_noise": 1e-4, "noise_period": 0.0015}})",
+       "'sensors.noise_period' (0.0015 s) must be a whole multiple of 'simulation.dt' (0.001 s) with the fixed-step "
+       "integrator 'rk4'"},
+      {R"({"sensors": {"q_noise": 1e-4, "noise_period": 1e-12}, "simulation": {"integrator": "dopri5"}})",
+       "'sensors.noise_period' = 1e-12 s over 'simulation.t_final' = 30 s is 3e+13 draws; at most 1e+10"},
+      {R"({"actuator": {"time_constant": -0.01}})", "'actuator.time_constant' must be >= 0 and finite (s; 0 = an ideal actuator), got -0.01"},
+      {R"({"actuator": {"time_constant": 0.0005}})",
+       "'actuator.time_constant' (0.0005 s) must be at least 'simulation.dt' (0.001 s) with the fixed-step integrator 'rk4'"},
+      {R"({"actuator": {"time_constant": 1e-320}, "simulation": {"integrator": "dopri5"}})",
+       "'actuator.time_constant' = 1e-320 s is too small (its inverse is not finite)"},
+      {R"({"actuator": {"lag": 0.01}})", "actuator.lag: unknown key (known here: time_constant)"},
   };
   for (const auto& [text, message] : cases) {
     // C++17 lambdas cannot capture a structured binding (GCC allows it, clang does not): copy it first.

@@ -401,6 +401,14 @@ TEST(PaperComparisonOptionsTest, BadOptionsExitTwoWithAMessage) {
       {"--scenario /nonexistent.json", "'/nonexistent.json' cannot be read"},
       {"--no-such-option", "no-such-option"},
       {"--out /proc/kappa", "--out: cannot create folder '/proc/kappa'"},
+      {"--q-noise -1", "--q-noise: must be >= 0 and finite (0 = none), got -1"},
+      {"--qdot-noise inf", "--qdot-noise: must be >= 0 and finite (0 = none), got inf"},
+      {"--noise-period 0", "--noise-period: must be > 0, got 0"},
+      {"--noise-seed -1", "--noise-seed: must be a whole number from 0 to 18446744073709551615, got '-1'"},
+      {"--noise-seed 18446744073709551616", "--noise-seed: must be a whole number from 0 to 18446744073709551615"},
+      {"--actuator-lag -0.1", "--actuator-lag: must be >= 0 and finite (0 = none), got -0.1"},
+      {"--actuator-lag 0.0002", "'actuator.time_constant' (0.0002 s) must be at least 'simulation.dt' (0.001 s)"},
+      {"--q-noise 1e-4 --noise-period 0.0015", "'sensors.noise_period' (0.0015 s) must be a whole multiple of 'simulation.dt'"},
   };
   for (const auto& [args, message] : cases) {
     const Outcome run = Execute(args);
@@ -739,6 +747,43 @@ TEST(PaperComparisonOutputTest, WitnessLocalizationCanBeTurnedOffAndTheReportSay
   EXPECT_THAT(md, HasSubstr("1000 steps, 4000 derivative evaluations, 0 witness crossings"));
   const json report = json::parse(ReadFile(out / "report.json"));
   EXPECT_EQ(report["scenario"]["simulation"]["witness_localization"], false);
+  fs::remove_all(out);
+}
+
+// Sensor noise and an actuator lag from the command line: into the scenario the report records, said in the
+// report's first lines (every number then is of that loop); without them, not a word.
+TEST(PaperComparisonOutputTest, SensorNoiseAndAnActuatorLagReachTheScenarioAndTheReportSaysSo) {
+  const fs::path out = TempDir("noise_lag");
+  const Outcome run = Execute("--plant analytic --no-plots --t-final 0.5 --q-noise 1e-4 --qdot-noise 2e-3 --noise-period "
+                              "0.002 --noise-seed 42 --actuator-lag 0.005 --out " + out.string());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string md = ReadFile(out / "report.md");
+  EXPECT_THAT(md, HasSubstr("Sensor noise (not in the paper): Gaussian, σ = 0.0001 on each measured q and 0.002 on each "
+                            "q̇, drawn every 0.002 s (seed 42)"));
+  EXPECT_THAT(md, HasSubstr("Actuator lag (not in the paper): T = 0.005 s per joint"));
+  const json report = json::parse(ReadFile(out / "report.json"));
+  EXPECT_EQ(report["scenario"]["sensors"]["q_noise"], 1e-4);
+  EXPECT_EQ(report["scenario"]["sensors"]["qdot_noise"], 2e-3);
+  EXPECT_EQ(report["scenario"]["sensors"]["noise_period"], 0.002);
+  EXPECT_EQ(report["scenario"]["sensors"]["noise_seed"], 42u);
+  EXPECT_EQ(report["scenario"]["actuator"]["time_constant"], 0.005);
+  // The logged τ is the lag's: 0 at t = 0.
+  const std::string csv = ReadFile(out / "blf.csv");
+  const auto header_end = csv.find('\n');
+  const std::string header = csv.substr(0, header_end);
+  const std::string first_row = csv.substr(header_end + 1, csv.find('\n', header_end + 1) - header_end - 1);
+  std::vector<std::string> names, values;
+  std::stringstream hs(header), rs(first_row);
+  for (std::string cell; std::getline(hs, cell, ',');) names.push_back(cell);
+  for (std::string cell; std::getline(rs, cell, ',');) values.push_back(cell);
+  ASSERT_EQ(names.size(), values.size());
+  const auto tau_1 = std::find(names.begin(), names.end(), "tau_1");
+  ASSERT_NE(tau_1, names.end());
+  EXPECT_EQ(std::stod(values[static_cast<size_t>(tau_1 - names.begin())]), 0.0);
+  const Outcome plain = Execute("--plant analytic --no-plots --t-final 0.1 --out " + out.string());
+  ASSERT_EQ(plain.exit_code, 0) << plain.output;
+  EXPECT_THAT(ReadFile(out / "report.md"),
+              ::testing::AllOf(::testing::Not(HasSubstr("Sensor noise")), ::testing::Not(HasSubstr("Actuator lag"))));
   fs::remove_all(out);
 }
 
