@@ -140,7 +140,10 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--rtol", "'simulation.rtol'"},       {"--atol", "'simulation.atol'"},
     {"--log-period", "'simulation.log_period'"}, {"--integrator", "'simulation.integrator'"},
     {"--q0", "'initial.q'"},               {"--qdot0", "'initial.qdot'"},
-    {"--plant", "'plant.model'"},         {"--known-model", "'plant.known_model'"}};
+    {"--plant", "'plant.model'"},         {"--known-model", "'plant.known_model'"},
+    {"--q-noise", "'sensors.q_noise'"},   {"--qdot-noise", "'sensors.qdot_noise'"},
+    {"--noise-period", "'sensors.noise_period'"}, {"--noise-seed", "'sensors.noise_seed'"},
+    {"--actuator-lag", "'actuator.time_constant'"}};
 
 // θ of the controllers' model, which θ̂ estimates (the report's row and fig6): [p3, fd1, fd2] of the paper's
 // arm, or [β, d1, …, dn] of the URDF's own model.
@@ -315,8 +318,9 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   // Not in the paper: said whenever on, since every number below is then of that loop.
   if (s.q_noise > 0 || s.qdot_noise > 0) {
     md += fmt::format("Sensor noise (not in the paper): Gaussian, σ = {} on each measured q and {} on each q̇, drawn "
-                      "every {} s (seed {}); the controllers see the measured signals, the constraints below are of "
-                      "the plant's own q and q̇ (e and r are the controllers', from the measured ones).\n\n",
+                      "every {} s (seed {}); the controllers see the measured signals. The ‖q‖ and ‖q̇‖ bounds below are "
+                      "on the plant's own q and q̇; e, r and the ‖r‖ bound are the controllers', from the measured "
+                      "signals; the design checks are of the noise-free start.\n\n",
                       s.q_noise, s.qdot_noise, s.noise_period, s.noise_seed);
   }
   if (s.actuator_time_constant > 0) {
@@ -701,16 +705,21 @@ int main(int argc, char** argv) {
       scenario.log_period = *log_period;
     }
     if (no_witness_localization) scenario.witness_localization = false;
-    const std::pair<const char*, std::pair<std::optional<double>*, double*>> at_least_zero[] = {
-        {"--q-noise", {&q_noise, &scenario.q_noise}},
-        {"--qdot-noise", {&qdot_noise, &scenario.qdot_noise}},
-        {"--actuator-lag", {&actuator_lag, &scenario.actuator_time_constant}}};
-    for (const auto& [option, target] : at_least_zero) {
-      if (!*target.first) continue;
-      if (!(**target.first >= 0) || !std::isfinite(**target.first)) {
-        throw BadInput(fmt::format("{}: must be >= 0 and finite (0 = none), got {}", option, **target.first));
+    struct AtLeastZero {
+      const char* option;
+      std::optional<double>* value;
+      double* field;
+      const char* zero;  // what 0 means
+    };
+    const AtLeastZero at_least_zero[] = {{"--q-noise", &q_noise, &scenario.q_noise, "no noise"},
+                                         {"--qdot-noise", &qdot_noise, &scenario.qdot_noise, "no noise"},
+                                         {"--actuator-lag", &actuator_lag, &scenario.actuator_time_constant, "an ideal actuator"}};
+    for (const AtLeastZero& o : at_least_zero) {
+      if (!*o.value) continue;
+      if (!(**o.value >= 0) || !std::isfinite(**o.value)) {
+        throw BadInput(fmt::format("{}: must be >= 0 and finite (0 = {}), got {}", o.option, o.zero, **o.value));
       }
-      *target.second = **target.first;
+      *o.field = **o.value;
     }
     if (noise_period) {
       RequirePositive("--noise-period", *noise_period);
@@ -996,6 +1005,8 @@ int main(int argc, char** argv) {
       plot.push_back(fmt::format("{}", fmt::join(ThetaNames(scenario, false, plant_check->prismatic_coordinates), ";")));
       plot.push_back("--theta-source");
       plot.push_back(KnowsThePapersArm(scenario) ? "analytic arm" : "URDF");
+      // With sensor noise the logged e is the controllers' measured one, not q − q_d of the logged q.
+      if (scenario.q_noise > 0) plot.push_back("--measured-e");
       for (const auto& r : runs) {
         const std::string name = kappa::diagrams::ToString(r.controller);
         plot.push_back("--" + name);

@@ -80,6 +80,8 @@ def main():
                    "3 estimates, theta1, theta2, ... otherwise)")
     p.add_argument("--theta-source", default="analytic arm", help="whose parameters --theta are, for fig6's legend")
     p.add_argument("--prismatic", default="", help="1-based joints that are prismatic (units m, m/s, N)")
+    p.add_argument("--measured-e", action="store_true",
+                   help="e is the controllers' measured error (sensor noise on q), not q − q_d of the logged q")
     for key in ("blf", "classical"):
         p.add_argument(f"--{key}-failed", metavar="T[,NORM_R]",
                        help=f"the {key} run failed at T (a barrier breach: where, with its ||r||); marked on every figure")
@@ -154,7 +156,8 @@ def main():
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "e")[i], color=col, ls=ls, label=l))
         ax.set(ylabel=f"e{i + 1} ({unit(i, 'rad', 'm')})")
         ax.axhline(0, color="0.6", lw=0.5)
-    axes[0].set_title("Fig. 2 — tracking error e = q − q_d")
+    axes[0].set_title("Fig. 2 — tracking error e = q − q_d\nas the controllers measure it (sensor noise on q)"
+                      if a.measured_e else "Fig. 2 — tracking error e = q − q_d")
     axes[-1].set(xlabel="time (s)")
     mark_ends(axes, axes[0])
     axes[0].legend(fontsize=8)

@@ -401,14 +401,16 @@ TEST(PaperComparisonOptionsTest, BadOptionsExitTwoWithAMessage) {
       {"--scenario /nonexistent.json", "'/nonexistent.json' cannot be read"},
       {"--no-such-option", "no-such-option"},
       {"--out /proc/kappa", "--out: cannot create folder '/proc/kappa'"},
-      {"--q-noise -1", "--q-noise: must be >= 0 and finite (0 = none), got -1"},
-      {"--qdot-noise inf", "--qdot-noise: must be >= 0 and finite (0 = none), got inf"},
+      {"--q-noise -1", "--q-noise: must be >= 0 and finite (0 = no noise), got -1"},
+      {"--qdot-noise inf", "--qdot-noise: must be >= 0 and finite (0 = no noise), got inf"},
       {"--noise-period 0", "--noise-period: must be > 0, got 0"},
       {"--noise-seed -1", "--noise-seed: must be a whole number from 0 to 18446744073709551615, got '-1'"},
       {"--noise-seed 18446744073709551616", "--noise-seed: must be a whole number from 0 to 18446744073709551615"},
-      {"--actuator-lag -0.1", "--actuator-lag: must be >= 0 and finite (0 = none), got -0.1"},
+      {"--actuator-lag -0.1", "--actuator-lag: must be >= 0 and finite (0 = an ideal actuator), got -0.1"},
       {"--actuator-lag 0.0002", "'actuator.time_constant' (0.0002 s) must be at least 'simulation.dt' (0.001 s)"},
+      {"--actuator-lag 0.0002", "(from --actuator-lag; also settable: --dt)"},
       {"--q-noise 1e-4 --noise-period 0.0015", "'sensors.noise_period' (0.0015 s) must be a whole multiple of 'simulation.dt'"},
+      {"--q-noise 1e-4 --noise-period 0.0015", "from --noise-period"},
   };
   for (const auto& [args, message] : cases) {
     const Outcome run = Execute(args);
@@ -751,12 +753,14 @@ TEST(PaperComparisonOutputTest, WitnessLocalizationCanBeTurnedOffAndTheReportSay
 }
 
 // Sensor noise and an actuator lag from the command line: into the scenario the report records, said in the
-// report's first lines (every number then is of that loop); without them, not a word.
+// report's first lines (every number then is of that loop), and the figures drawn; without them, not a word.
 TEST(PaperComparisonOutputTest, SensorNoiseAndAnActuatorLagReachTheScenarioAndTheReportSaysSo) {
   const fs::path out = TempDir("noise_lag");
-  const Outcome run = Execute("--plant analytic --no-plots --t-final 0.5 --q-noise 1e-4 --qdot-noise 2e-3 --noise-period "
+  // With the figures: fig2 is then labelled the controllers' measured e (the script's --measured-e).
+  const Outcome run = Execute("--plant analytic --t-final 0.5 --q-noise 1e-4 --qdot-noise 2e-3 --noise-period "
                               "0.002 --noise-seed 42 --actuator-lag 0.005 --out " + out.string());
   ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_TRUE(fs::is_regular_file(out / "fig2_tracking_error.png"));
   const std::string md = ReadFile(out / "report.md");
   EXPECT_THAT(md, HasSubstr("Sensor noise (not in the paper): Gaussian, σ = 0.0001 on each measured q and 0.002 on each "
                             "q̇, drawn every 0.002 s (seed 42)"));
