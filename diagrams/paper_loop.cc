@@ -140,6 +140,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   }
 
   const OutputPortBase* tau = nullptr;
+  const OutputPortBase* commanded = nullptr;  // the controller's torque, when a lag stands between it and tau
   const OutputPortBase* e = nullptr;
   const OutputPortBase* r = nullptr;
   const OutputPortBase* theta_hat = nullptr;
@@ -164,6 +165,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     builder.Connect(saturation->get_output_port(), controller->get_tau_input());
     loop.controller = controller;
     tau = applied != nullptr ? applied : &saturation->get_output_port();
+    if (applied != nullptr) commanded = &saturation->get_output_port();
     e = &controller->get_e_output();
     r = &controller->get_r_output();
     theta_hat = &controller->get_theta_hat_output();
@@ -181,6 +183,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     builder.Connect(controller->get_tau_output(), *torque_in);
     loop.controller = controller;
     tau = applied != nullptr ? applied : &controller->get_tau_output();
+    if (applied != nullptr) commanded = &controller->get_tau_output();
     e = &controller->get_e_output();
     r = &controller->get_r_output();
     theta_hat = &controller->get_theta_hat_output();
@@ -196,6 +199,9 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
                              {"tau", tau, Columns("tau", n)},
                              {"theta_hat", theta_hat, Columns("theta_hat", m)}};
   logged.insert(logged.end(), blf_states.begin(), blf_states.end());
+  // With a lag, the torque the controller commands too (the BLF's saturation output), which the lag delays:
+  // last, so that every other column keeps its place.
+  if (commanded != nullptr) logged.push_back({"tau_c", commanded, Columns("tau_c", n)});
   for (const Logged& l : logged) {
     auto* logger = builder.AddNamedSystem(
         fmt::format("log_{}", l.name),

@@ -196,9 +196,13 @@ def main():
 
     fig, axes = stacked(n + 1, 2.6 * (n + 1))
     limit = a.tau_max / math.sqrt(n)
+    # With an actuator lag, the torque the controller commanded too (tau_c), faint behind the plant's.
+    lagged = any("tau_c_1" in cols for cols in runs.values())
     for i in range(n):
         ax = axes[i]
         each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "tau")[i], color=col, ls=ls, label=l))
+        each(lambda c, l, col, ls: ax.plot(c["t"], joints(c, "tau_c")[i], color=col, ls=ls, lw=0.7, alpha=0.45,
+                                           label=f"{l}, commanded") if "tau_c_1" in c else None)
         for s in (1, -1):
             ax.axhline(s * limit, color="0.4", ls=":", lw=0.8)
         ax.set(ylabel=f"τ{i + 1} ({unit(i, 'N·m', 'N')})")
@@ -207,7 +211,8 @@ def main():
     ax.axhline(a.tau_max, color="k", ls=":", label=f"τ_max = {a.tau_max}")
     ax.set(ylabel=f"‖τ‖ ({norm_unit('N·m', 'N')})", xlabel="time (s)")
     ax.legend(fontsize=8)
-    axes[0].set_title(f"Fig. 5 — control input (per joint ±τ_max/√n = ±{limit:.3f})")
+    axes[0].set_title(f"Fig. 5 — control input (per joint ±τ_max/√n = ±{limit:.3f})"
+                      + ("\nthe plant's τ after the actuator lag; faint: the commanded τ_c" if lagged else ""))
     mark_ends(axes, axes[0])
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig5_input.png")

@@ -498,9 +498,27 @@ TEST(PaperLoopTest, SensorNoiseAndAnActuatorLagAreInTheLoopOnlyWhenAsked) {
     EXPECT_NE(it, r.columns.end()) << name;
     return static_cast<size_t>(it - r.columns.begin());
   };
-  // τ at t = 0: the lag's, 0; without it the saturation's, not 0.
+  // τ at t = 0: the lag's, 0; without it the saturation's, not 0. With the lag the commanded torque is logged
+  // too, last (every other column keeps its place).
   EXPECT_EQ(run.rows.front()[column(run, "tau_1")], 0.0);
   EXPECT_NE(plain_run.rows.front()[column(plain_run, "tau_1")], 0.0);
+  EXPECT_EQ(run.columns.back(), "tau_c_2");
+  EXPECT_EQ(std::vector<std::string>(run.columns.begin(), run.columns.end() - 2), plain_run.columns);
+  EXPECT_EQ(std::count(plain_run.columns.begin(), plain_run.columns.end(), "tau_c_1"), 0);
+  EXPECT_NE(run.rows.front()[column(run, "tau_c_1")], 0.0);
+  // A lag of a signal stays within its range: each applied τ_i within the commanded τ_c,i's extremes.
+  for (const char* joint : {"1", "2"}) {
+    double lo = 0, hi = 0, applied_lo = 0, applied_hi = 0;  // τ(0) = 0
+    for (const auto& row : run.rows) {
+      lo = std::min(lo, row[column(run, std::string("tau_c_") + joint)]);
+      hi = std::max(hi, row[column(run, std::string("tau_c_") + joint)]);
+      applied_lo = std::min(applied_lo, row[column(run, std::string("tau_") + joint)]);
+      applied_hi = std::max(applied_hi, row[column(run, std::string("tau_") + joint)]);
+    }
+    EXPECT_GE(applied_lo, lo) << joint;
+    EXPECT_LE(applied_hi, hi) << joint;
+    EXPECT_GT(applied_hi - applied_lo, 0.5 * (hi - lo)) << joint;  // and follows it
+  }
   // The logged q is the plant's: at t = 0 both runs log q(0) exactly, while the controllers' e already
   // differ (one of them saw noise).
   EXPECT_EQ(run.rows.front()[column(run, "q_1")], s.q0[0]);
