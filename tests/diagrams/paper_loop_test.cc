@@ -529,6 +529,29 @@ TEST(PaperLoopTest, SensorNoiseAndAnActuatorLagAreInTheLoopOnlyWhenAsked) {
   EXPECT_EQ(run.stats.discrete_updates, plain_run.stats.discrete_updates + 2001);  // a draw every ms, 0 … 2 s
 }
 
+// The README's noise limit: the paper's laws have no robust modification, so noise on q̇ makes the estimates
+// drift. At σ_q̇ = 0.04 rad/s (σ_q = 1e-3 rad) the BLF run completes; at 0.05 rad/s f̂d₁ drifts far past the
+// arm's 5.3 and the run breaches the barrier near 16 s, while the classical controller completes.
+TEST(PaperLoopTest, NoiseOnQdotMakesTheBlfEstimatesDriftUntilTheBarrierBreaks) {
+  Scenario s = Short(30.0);
+  s.q_noise = 1e-3;
+  s.qdot_noise = 0.04;
+  auto quiet = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult held = RunPaperLoop(s, quiet);
+  EXPECT_TRUE(held.completed) << held.failure;
+  EXPECT_LT(held.r.max_norm, s.design.kappa());
+  s.qdot_noise = 0.05;
+  auto noisy = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult drifted = RunPaperLoop(s, noisy);
+  EXPECT_FALSE(drifted.completed);
+  ASSERT_TRUE(drifted.barrier_breach.has_value()) << drifted.failure;
+  EXPECT_GT(drifted.barrier_breach->time, 15.0);
+  EXPECT_LT(drifted.barrier_breach->time, 17.5);
+  EXPECT_GT(drifted.final_theta_hat[1], 20.0);  // f̂d₁; the arm's fd1 is 5.3
+  auto classical = BuildPaperLoop(s, ControllerKind::kClassical);
+  EXPECT_TRUE(RunPaperLoop(s, classical).completed);
+}
+
 // The BLF loop from its default start leaves τ₁'s saturation once in the first second (at t = 0.394 s):
 // located, that is a step of its own; without localization the steps are rk4's 1 ms alone, as in a loop
 // written by hand, and the run differs from the located one by the corner's smearing only.
