@@ -11,8 +11,9 @@
 namespace kappa::systems {
 
 /// Sampled noise: n independent random values, drawn at t = offset + k·period and held until the next draw
-/// (output "y", no inputs; 0 before the first draw, in every segment that starts before it). Gaussian, y_i ~ N(mean_i, stddev_i²), or uniform on
-/// [lower_i, upper_i]. For measurement noise add it to a signal with an Adder; for a disturbance, to a torque.
+/// (output "y", no inputs; 0 before the first draw, in every segment that starts before it). Gaussian,
+/// y_i ~ N(mean_i, stddev_i²), or uniform on [lower_i, upper_i]. For measurement noise add it to a signal with
+/// an Adder; for a disturbance, to a torque.
 ///
 /// The draws come from a std::mt19937_64 seeded with `seed`, which the standard specifies to the bit, turned
 /// into doubles by kappa's own arithmetic (UnitUniform, StandardNormal below) rather than by std::
