@@ -144,6 +144,12 @@ void Scenario::Validate() const {
   RequireSpd("blf.Gamma_2", blf_Gamma_2, n);
   RequireSpd("classical.K1", classical_K1, n);
   RequireSpd("classical.Gamma", classical_Gamma, m);
+  for (const auto& [field, value] : {std::pair<const char*, double>{"blf.sigma", blf_sigma}, {"classical.sigma", classical_sigma}}) {
+    if (!(value >= 0) || !std::isfinite(value)) {
+      throw std::invalid_argument(fmt::format(
+          "scenario: '{}' must be >= 0 and finite (a sigma-modification's leak; 0 = the paper's law), got {}", field, value));
+    }
+  }
   RequireFiniteVector("initial.q", q0, n);
   RequireFiniteVector("initial.qdot", qdot0, n);
   RequireFiniteVector("initial.theta_hat", theta_hat0, m);
@@ -294,6 +300,7 @@ systems::BlfGains Scenario::blf_gains() const {
   gains.Gamma = blf_Gamma;
   gains.Gamma_d = blf_Gamma_d;
   gains.Gamma_2 = blf_Gamma_2;
+  gains.sigma = blf_sigma;
   return gains;
 }
 
@@ -302,6 +309,7 @@ systems::ClassicalGains Scenario::classical_gains() const {
   gains.alpha = design.alpha;
   gains.K1 = classical_K1;
   gains.Gamma = classical_Gamma;
+  gains.sigma = classical_sigma;
   return gains;
 }
 
@@ -446,8 +454,9 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
   j["blf"] = {{"K1", MatrixToJson(s.blf_K1)},
               {"Gamma", MatrixToJson(s.blf_Gamma)},
               {"Gamma_d", MatrixToJson(s.blf_Gamma_d)},
-              {"Gamma_2", MatrixToJson(s.blf_Gamma_2)}};
-  j["classical"] = {{"K1", MatrixToJson(s.classical_K1)}, {"Gamma", MatrixToJson(s.classical_Gamma)}};
+              {"Gamma_2", MatrixToJson(s.blf_Gamma_2)},
+              {"sigma", s.blf_sigma}};
+  j["classical"] = {{"K1", MatrixToJson(s.classical_K1)}, {"Gamma", MatrixToJson(s.classical_Gamma)}, {"sigma", s.classical_sigma}};
   j["initial"] = {{"q", VectorToJson(s.q0)}, {"qdot", VectorToJson(s.qdot0)}, {"theta_hat", VectorToJson(s.theta_hat0)}};
   j["plant"] = {{"model", ToString(s.plant)},
                 {"known_model", ToString(s.known_model)},
@@ -590,14 +599,16 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
                                                         {"beta2", &s.design.beta2},   {"tau_max", &s.design.tau_max}};
             *fields.at(field(path)) = r.Number(v, path);
           });
-  section("blf", {"K1", "Gamma", "Gamma_d", "Gamma_2"}, [&](const json& v, const std::string& path) {
+  section("blf", {"K1", "Gamma", "Gamma_d", "Gamma_2", "sigma"}, [&](const json& v, const std::string& path) {
     const std::string f = field(path);
+    if (f == "sigma") s.blf_sigma = r.Number(v, path);
     if (f == "K1") s.blf_K1 = r.Matrix(v, path, n, per_joint);
     if (f == "Gamma") s.blf_Gamma = r.Matrix(v, path, m, per_parameter);
     if (f == "Gamma_d") s.blf_Gamma_d = r.Matrix(v, path, n, per_joint);
     if (f == "Gamma_2") s.blf_Gamma_2 = r.Matrix(v, path, n, per_joint);
   });
-  section("classical", {"K1", "Gamma"}, [&](const json& v, const std::string& path) {
+  section("classical", {"K1", "Gamma", "sigma"}, [&](const json& v, const std::string& path) {
+    if (field(path) == "sigma") s.classical_sigma = r.Number(v, path);
     if (field(path) == "K1") s.classical_K1 = r.Matrix(v, path, n, per_joint);
     if (field(path) == "Gamma") s.classical_Gamma = r.Matrix(v, path, m, per_parameter);
   });

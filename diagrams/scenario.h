@@ -43,6 +43,9 @@ struct Scenario {
   Eigen::MatrixXd blf_Gamma_2 = kBlfGamma2 * Eigen::MatrixXd::Identity(2, 2);
   Eigen::MatrixXd classical_K1 = kClassicalK1 * Eigen::MatrixXd::Identity(2, 2);
   Eigen::MatrixXd classical_Gamma = kClassicalGamma * Eigen::MatrixXd::Identity(3, 3);
+  /// Each controller's σ-modification of its estimate (not in the paper; 0, the default, is the paper's law):
+  /// θ̂̇ gains −σ Γ θ̂, which bounds the estimates' drift under sensor noise (BlfGains::sigma).
+  double blf_sigma = 0, classical_sigma = 0;
   Eigen::VectorXd q0 = Eigen::Vector2d(0.2, 1.8);
   Eigen::VectorXd qdot0 = Eigen::Vector2d::Zero();
   Eigen::VectorXd theta_hat0 = Eigen::Vector3d::Zero();  ///< both controllers' θ̂(0)

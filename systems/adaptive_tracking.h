@@ -35,6 +35,14 @@ inline void RequireSupportedModel(const char* block, const models::ManipulatorMo
 /// Writes θ̂ (the first m entries of `self`'s continuous state) in `context`, `self`'s own context. Throws
 /// std::invalid_argument naming `block`, the system and the values for a context of another system, a θ̂ of
 /// another size or a non-finite entry; the context is then unchanged.
+// The σ-modification's leak rate (not in the paper; 0 is the paper's law): >= 0 and finite.
+inline void RequireSigma(const char* block, double sigma) {
+  if (!(sigma >= 0) || !std::isfinite(sigma)) {
+    throw std::invalid_argument(
+        fmt::format("{}: parameter 'sigma' must be >= 0 and finite (0 = the paper's law), got {}", block, sigma));
+  }
+}
+
 inline void SetThetaHat(const char* block, const LeafSystem& self, int m, Context& context,
                         const Eigen::Ref<const Eigen::VectorXd>& theta_hat) {
   const std::string who = fmt::format("{} '{}'", block, self.GetDescription());

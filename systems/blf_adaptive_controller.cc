@@ -126,6 +126,7 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   RequireSpdMatrix(kBlock, "Gamma", gains_.Gamma, m_);
   RequireSpdMatrix(kBlock, "Gamma_d", gains_.Gamma_d, n_);
   RequireSpdMatrix(kBlock, "Gamma_2", gains_.Gamma_2, n_);
+  internal::RequireSigma(kBlock, gains_.sigma);
 
   q_ = &DeclareVectorInputPort("q", n_);
   qdot_ = &DeclareVectorInputPort("qdot", n_);
@@ -144,6 +145,8 @@ BlfAdaptiveController::BlfAdaptiveController(std::shared_ptr<const models::Manip
   Gamma_ = DeclareNumericParameter("Gamma", Flatten(gains_.Gamma), SpdValidator("Gamma", m_));
   Gamma_d_ = DeclareNumericParameter("Gamma_d", Flatten(gains_.Gamma_d), SpdValidator("Gamma_d", n_));
   Gamma_2_ = DeclareNumericParameter("Gamma_2", Flatten(gains_.Gamma_2), SpdValidator("Gamma_2", n_));
+  sigma_ = DeclareNumericParameter("sigma", Eigen::VectorXd::Constant(1, gains_.sigma),
+                                   [](const Eigen::VectorXd& v) { internal::RequireSigma(kBlock, v[0]); });
 
   const std::vector<int> reference_and_state{0, 1, 2, 3, 4};
   // The output calls the kernel of the model's size directly.
@@ -251,7 +254,14 @@ void BlfAdaptiveController::CalcDerivativesFor(const Context& c, Eigen::Ref<Eige
 
   // θ̂̇ = Γ Yᵀ (r/b + r_d),  ṙ₁ = −K₁ r₁ + K₂ Δτ,  K̇_d = −Γ_d (r/b + r_d) Δτᵀ,  K̇₂ = −Γ₂ r Δτᵀ / b.
   const typename S::VecM YT_weighted = terms.RegressorTransposeTimes(weighted);
-  internal::Segment<M>(xdot, theta_hat_offset(), m_).noalias() = Gamma.lazyProduct(YT_weighted);
+  // With a σ-modification (not in the paper): θ̂̇ = Γ (Yᵀ (r/b + r_d) − σ θ̂).
+  const double sigma = EvalNumericParameter(c, sigma_)[0];
+  if (sigma == 0) {
+    internal::Segment<M>(xdot, theta_hat_offset(), m_).noalias() = Gamma.lazyProduct(YT_weighted);
+  } else {
+    const typename S::VecM leaked = YT_weighted - sigma * internal::Segment<M>(x, theta_hat_offset(), m_);
+    internal::Segment<M>(xdot, theta_hat_offset(), m_).noalias() = Gamma.lazyProduct(leaked);
+  }
   typename S::VecN r1_dot = -K1.lazyProduct(r1);
   r1_dot.noalias() += K2.lazyProduct(delta_tau);
   internal::Segment<N>(xdot, r1_offset(), n_) = r1_dot;

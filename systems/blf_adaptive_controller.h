@@ -21,6 +21,9 @@ struct BlfGains {
   Eigen::MatrixXd Gamma;   ///< m×m, symmetric positive definite
   Eigen::MatrixXd Gamma_d; ///< n×n, symmetric positive definite
   Eigen::MatrixXd Gamma_2; ///< n×n, symmetric positive definite
+  /// σ-modification of the estimate (not in the paper): θ̂̇ gains −σ Γ θ̂, a leak that bounds θ̂'s drift
+  /// under noise at the price of a bias. 0, the default, is the paper's law. >= 0 and finite.
+  double sigma = 0;
 
   /// The gains of `design`: its α and the κ = α δ /(1 + α) its bounds give (a κ set by hand and not
   /// updated after a change of β₁, β₂, α₁ or α₂ is a barrier the design does not have), with the paper's
@@ -53,11 +56,11 @@ class BarrierBreach : public std::runtime_error {
 /// saturated torque back is no algebraic loop), "r" (n), "e" (n), "barrier" (1: κ² − rᵀr), and copies of
 /// the adaptive state to log: "theta_hat" (m), "r1" (n), "K_d" (n², column-major), "K_2" (n², column-major).
 /// State: θ̂ (m), r₁ (n), K_d (n×n, column-major), K₂ (n×n), all starting at zero.
-/// Numeric parameters: "alpha", "kappa", "K1", "Gamma", "Gamma_d", "Gamma_2" (matrices column-major).
+/// Numeric parameters: "alpha", "kappa", "K1", "Gamma", "Gamma_d", "Gamma_2" (matrices column-major), "sigma".
 ///
 ///   v = W θ̂ + h₀ + M (q̈_d − α ė − K₁ r)         (= g⁻¹(−Yθ̂ − f₀ − K₁ r))
 ///   Δτ = τ − v,  r_d = r − r₁,  b = κ² − rᵀr
-///   θ̂̇ = Γ Yᵀ r / b + Γ Yᵀ r_d,   ṙ₁ = −K₁ r₁ + K₂ Δτ
+///   θ̂̇ = Γ Yᵀ r / b + Γ Yᵀ r_d  (− σ Γ θ̂ with a σ-modification, not in the paper),   ṙ₁ = −K₁ r₁ + K₂ Δτ
 ///   K̇_d = −(Γ_d r Δτᵀ / b + Γ_d r_d Δτᵀ),   K̇₂ = −Γ₂ r Δτᵀ / b
 ///
 /// The laws are undefined for rᵀr ≥ κ²: a simulation whose initial r lies outside the barrier set refuses
@@ -115,7 +118,7 @@ class BlfAdaptiveController final : public LeafSystem {
   BlfGains gains_;
   int n_, m_;
   int terms_;  // cache entry: the TrackingTerms and v of the last output sweep
-  int alpha_, kappa_, K1_, Gamma_, Gamma_d_, Gamma_2_;  // parameter indices
+  int alpha_, kappa_, K1_, Gamma_, Gamma_d_, Gamma_2_, sigma_;  // parameter indices
   const InputPort<Eigen::VectorXd>* q_;
   const InputPort<Eigen::VectorXd>* qdot_;
   const InputPort<Eigen::VectorXd>* q_d_;

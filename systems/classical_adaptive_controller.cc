@@ -39,6 +39,7 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
   // read as an n×n one (or past its end).
   RequireSpdMatrix(kBlock, "K1", gains_.K1, n_);
   RequireSpdMatrix(kBlock, "Gamma", gains_.Gamma, m_);
+  internal::RequireSigma(kBlock, gains_.sigma);
 
   q_ = &DeclareVectorInputPort("q", n_);
   qdot_ = &DeclareVectorInputPort("qdot", n_);
@@ -58,6 +59,8 @@ ClassicalAdaptiveController::ClassicalAdaptiveController(std::shared_ptr<const m
   Gamma_ = DeclareNumericParameter("Gamma", Flatten(gains_.Gamma), [m](const Eigen::VectorXd& v) {
     RequireSpdMatrix(kBlock, "Gamma", Eigen::Map<const Eigen::MatrixXd>(v.data(), m, m), m);
   });
+  sigma_ = DeclareNumericParameter("sigma", Eigen::VectorXd::Constant(1, gains_.sigma),
+                                   [](const Eigen::VectorXd& v) { internal::RequireSigma(kBlock, v[0]); });
 
   tau_ = &DeclareVectorOutputPort<&ClassicalAdaptiveController::CalcTau>("tau", n_);
   r_ = &DeclareVectorOutputPort(
@@ -92,9 +95,16 @@ void ClassicalAdaptiveController::DoCalcTimeDerivatives(const Context& c, Eigen:
   Terms terms;
   terms.Compute(*model_, alpha, EvalInput(c, *q_), EvalInput(c, *qdot_), EvalInput(c, *q_d_), EvalInput(c, *qdot_d_), EvalInput(c, *qddot_d_), K1,
                 c.get_continuous_state());
-  // θ̂̇ = Γ Yᵀ r.
+  // θ̂̇ = Γ Yᵀ r, or Γ (Yᵀ r − σ θ̂) with a σ-modification (not in the paper).
   const auto YT_r = terms.RegressorTransposeTimes(terms.r);
-  xdot.noalias() = Gamma.lazyProduct(YT_r);
+  const double sigma = EvalNumericParameter(c, sigma_)[0];
+  if (sigma == 0) {
+    xdot.noalias() = Gamma.lazyProduct(YT_r);
+  } else {
+    auto leaked = YT_r;  // of fixed capacity: nothing allocated
+    leaked -= sigma * c.get_continuous_state();
+    xdot.noalias() = Gamma.lazyProduct(leaked);
+  }
 }
 
 }  // namespace kappa::systems

@@ -14,12 +14,15 @@ struct ClassicalGains {
   double alpha = 0.6;     ///< filtered-error gain (> 0)
   Eigen::MatrixXd K1;     ///< n×n, symmetric positive definite
   Eigen::MatrixXd Gamma;  ///< m×m, symmetric positive definite
+  /// σ-modification (not in the paper): θ̂̇ = Γ (Yᵀ r − σ θ̂). 0, the default, is the paper's law.
+  double sigma = 0;
 };
 
 /// The classical (unconstrained) adaptive controller the paper compares against:
-///   τ = W θ̂ + h₀ + M (q̈_d − α ė − K₁ r)  (= g⁻¹(−Yθ̂ − f₀ − K₁ r)),   θ̂̇ = Γ Yᵀ r,  with no saturation.
+///   τ = W θ̂ + h₀ + M (q̈_d − α ė − K₁ r)  (= g⁻¹(−Yθ̂ − f₀ − K₁ r)),   θ̂̇ = Γ Yᵀ r,  with no saturation
+///   (θ̂̇ = Γ (Yᵀ r − σ θ̂) with a σ-modification, not in the paper).
 /// Inputs "q", "qdot", "q_d", "qdot_d", "qddot_d" (n). Outputs "tau" (n), "r" (n), "e" (n), "theta_hat" (m).
-/// State θ̂ (m, starting at zero). Numeric parameters "alpha", "K1", "Gamma".
+/// State θ̂ (m, starting at zero). Numeric parameters "alpha", "K1", "Gamma", "sigma".
 class ClassicalAdaptiveController final : public LeafSystem {
  public:
   /// Throws std::invalid_argument naming the parameter and the value for a null model, a model of more than 8
@@ -53,7 +56,7 @@ class ClassicalAdaptiveController final : public LeafSystem {
   std::shared_ptr<const models::ManipulatorModel> model_;
   ClassicalGains gains_;
   int n_, m_;
-  int alpha_, K1_, Gamma_;
+  int alpha_, K1_, Gamma_, sigma_;
   const InputPort<Eigen::VectorXd>* q_;
   const InputPort<Eigen::VectorXd>* qdot_;
   const InputPort<Eigen::VectorXd>* q_d_;

@@ -143,7 +143,7 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--plant", "'plant.model'"},         {"--known-model", "'plant.known_model'"},
     {"--q-noise", "'sensors.q_noise'"},   {"--qdot-noise", "'sensors.qdot_noise'"},
     {"--noise-period", "'sensors.noise_period'"}, {"--noise-seed", "'sensors.noise_seed'"},
-    {"--actuator-lag", "'actuator.time_constant'"}};
+    {"--actuator-lag", "'actuator.time_constant'"}, {"--sigma", "sigma'"}};
 
 // θ of the controllers' model, which θ̂ estimates (the report's row and fig6): [p3, fd1, fd2] of the paper's
 // arm, or [β, d1, …, dn] of the URDF's own model.
@@ -322,6 +322,10 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                       "on the plant's own q and q̇; e, r and the ‖r‖ bound are the controllers', from the measured "
                       "signals; the design checks are of the noise-free start.\n\n",
                       s.q_noise, s.qdot_noise, s.noise_period, s.noise_seed);
+  }
+  if (s.blf_sigma > 0 || s.classical_sigma > 0) {
+    md += fmt::format("σ-modification (not in the paper): θ̂̇ gains −σ Γ θ̂, σ = {} (BLF) and {} (classical).\n\n",
+                      s.blf_sigma, s.classical_sigma);
   }
   if (s.actuator_time_constant > 0) {
     md += fmt::format("Actuator lag (not in the paper): T = {} s per joint between the controller's torque and the "
@@ -586,7 +590,7 @@ int main(int argc, char** argv) {
   CLI::App app{"The paper's closed loop: BLF adaptive controller with input saturation vs classical adaptive control"};
   std::string out_dir = "results/paper";
   std::string scenario_file, q0_text, qdot0_text, plant, known_model, integrator, controller = "both";
-  std::optional<double> t_final, dt, rtol, atol, log_period, q_noise, qdot_noise, noise_period, actuator_lag;
+  std::optional<double> t_final, dt, rtol, atol, log_period, q_noise, qdot_noise, noise_period, actuator_lag, sigma;
   std::string noise_seed;  // digits, parsed below (CLI11 wrapped -1 to 18446744073709551615)
   bool print_scenario = false, no_plots = false, no_witness_localization = false;
   // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
@@ -644,6 +648,10 @@ int main(int argc, char** argv) {
   app.add_option("--actuator-lag", actuator_lag,
                  "the actuators' time constant T, s: T dtau/dt = tau_c - tau between the controller and the plant (not "
                  "in the paper; default 0, ideal; at least --dt for rk4, euler)");
+  app.add_option("--sigma", sigma,
+                 "both controllers' sigma-modification of their estimates: dtheta_hat/dt gains -sigma Gamma theta_hat, "
+                 "which bounds the drift sensor noise drives (not in the paper; default 0, the paper's laws; "
+                 "'blf.sigma' and 'classical.sigma' apart in a --scenario file)");
   app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
   app.add_flag("--no-witness-localization", no_witness_localization,
                "end steps only on the integrator's own times, not also at the saturation's corners (the same steps as "
@@ -720,6 +728,12 @@ int main(int argc, char** argv) {
         throw BadInput(fmt::format("{}: must be >= 0 and finite (0 = {}), got {}", o.option, o.zero, **o.value));
       }
       *o.field = **o.value;
+    }
+    if (sigma) {
+      if (!(*sigma >= 0) || !std::isfinite(*sigma)) {
+        throw BadInput(fmt::format("--sigma: must be >= 0 and finite (0 = the paper's laws), got {}", *sigma));
+      }
+      scenario.blf_sigma = scenario.classical_sigma = *sigma;
     }
     if (noise_period) {
       RequirePositive("--noise-period", *noise_period);

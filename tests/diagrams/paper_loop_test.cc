@@ -464,6 +464,12 @@ TEST(ScenarioTest, SensorNoiseAndActuatorLagRoundTrip) {
   EXPECT_EQ(back.noise_seed, s.noise_seed);
   EXPECT_EQ(ScenarioToJson(back), ScenarioToJson(s));
   EXPECT_THAT(ScenarioToJson(defaults), AllOf(HasSubstr("\"sensors\""), HasSubstr("\"actuator\"")));
+  // The σ-modifications, each controller's, into their gains.
+  const Scenario leaky = ReadScenarioJson(R"({"blf": {"sigma": 0.1}, "classical": {"sigma": 0.02}})", "sigma.json");
+  EXPECT_EQ(leaky.blf_gains().sigma, 0.1);
+  EXPECT_EQ(leaky.classical_gains().sigma, 0.02);
+  EXPECT_EQ(defaults.blf_gains().sigma, 0.0);
+  EXPECT_EQ(ReadScenarioJson(ScenarioToJson(leaky), "roundtrip").classical_sigma, 0.02);
   // A period that is no multiple of dt is of no concern without noise.
   EXPECT_NO_THROW(ReadScenarioJson(R"({"sensors": {"noise_period": 0.0015}})", "quiet.json"));
 }
@@ -550,6 +556,14 @@ TEST(PaperLoopTest, NoiseOnQdotMakesTheBlfEstimatesDriftUntilTheBarrierBreaks) {
   EXPECT_GT(drifted.final_theta_hat[1], 20.0);  // f̂d₁; the arm's fd1 is 5.3
   auto classical = BuildPaperLoop(s, ControllerKind::kClassical);
   EXPECT_TRUE(RunPaperLoop(s, classical).completed);
+  // A σ-modification (not in the paper) bounds the drift: at σ = 0.1 the same noise leaves the run inside its
+  // barrier, at the price of a bias (f̂d₁ is pulled toward 0, far below the arm's 5.3).
+  s.blf_sigma = 0.1;
+  auto leaky = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult bounded = RunPaperLoop(s, leaky);
+  EXPECT_TRUE(bounded.completed) << bounded.failure;
+  EXPECT_LT(bounded.r.max_norm, s.design.kappa());
+  EXPECT_LT(bounded.final_theta_hat[1], 2.0);
 }
 
 // The BLF loop from its default start leaves τ₁'s saturation once in the first second (at t = 0.394 s):
@@ -642,6 +656,8 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
       {R"({"actuator": {"time_constant": 1e-320}, "simulation": {"integrator": "dopri5"}})",
        "'actuator.time_constant' = 1e-320 s is too small (its inverse is not finite)"},
       {R"({"actuator": {"lag": 0.01}})", "actuator.lag: unknown key (known here: time_constant)"},
+      {R"({"blf": {"sigma": -0.1}})", "'blf.sigma' must be >= 0 and finite (a sigma-modification's leak; 0 = the paper's law), got -0.1"},
+      {R"({"classical": {"sigma": "x"}})", "classical.sigma: must be a number, got \"x\""},
   };
   for (const auto& [text, message] : cases) {
     // C++17 lambdas cannot capture a structured binding (GCC allows it, clang does not): copy it first.

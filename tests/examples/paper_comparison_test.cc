@@ -411,6 +411,7 @@ TEST(PaperComparisonOptionsTest, BadOptionsExitTwoWithAMessage) {
       {"--actuator-lag 0.0002", "(from --actuator-lag; also settable: --dt)"},
       {"--q-noise 1e-4 --noise-period 0.0015", "'sensors.noise_period' (0.0015 s) must be a whole multiple of 'simulation.dt'"},
       {"--q-noise 1e-4 --noise-period 0.0015", "from --noise-period"},
+      {"--sigma -1", "--sigma: must be >= 0 and finite (0 = the paper's laws), got -1"},
   };
   for (const auto& [args, message] : cases) {
     const Outcome run = Execute(args);
@@ -765,6 +766,7 @@ TEST(PaperComparisonOutputTest, SensorNoiseAndAnActuatorLagReachTheScenarioAndTh
   EXPECT_THAT(md, HasSubstr("Sensor noise (not in the paper): Gaussian, σ = 0.0001 on each measured q and 0.002 on each "
                             "q̇, drawn every 0.002 s (seed 42)"));
   EXPECT_THAT(md, HasSubstr("Actuator lag (not in the paper): T = 0.005 s per joint"));
+  EXPECT_THAT(md, ::testing::Not(HasSubstr("σ-modification")));
   const json report = json::parse(ReadFile(out / "report.json"));
   EXPECT_EQ(report["scenario"]["sensors"]["q_noise"], 1e-4);
   EXPECT_EQ(report["scenario"]["sensors"]["qdot_noise"], 2e-3);
@@ -784,6 +786,10 @@ TEST(PaperComparisonOutputTest, SensorNoiseAndAnActuatorLagReachTheScenarioAndTh
   const auto tau_1 = std::find(names.begin(), names.end(), "tau_1");
   ASSERT_NE(tau_1, names.end());
   EXPECT_EQ(std::stod(values[static_cast<size_t>(tau_1 - names.begin())]), 0.0);
+  const Outcome leaky = Execute("--plant analytic --no-plots --t-final 0.1 --sigma 0.1 --out " + out.string());
+  ASSERT_EQ(leaky.exit_code, 0) << leaky.output;
+  EXPECT_THAT(ReadFile(out / "report.md"), HasSubstr("σ-modification (not in the paper): θ̂̇ gains −σ Γ θ̂, σ = 0.1 (BLF) and 0.1 (classical)"));
+  EXPECT_EQ(json::parse(ReadFile(out / "report.json"))["scenario"]["blf"]["sigma"], 0.1);
   const Outcome plain = Execute("--plant analytic --no-plots --t-final 0.1 --out " + out.string());
   ASSERT_EQ(plain.exit_code, 0) << plain.output;
   EXPECT_THAT(ReadFile(out / "report.md"),

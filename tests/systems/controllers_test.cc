@@ -661,6 +661,67 @@ TEST(ClassicalAdaptiveControllerTest, OutputsAndDerivativesMatchThePapersLaws) {
   }
 }
 
+// The σ-modification (not in the paper): θ̂̇ = Γ (Yᵀ (r/b + r_d) − σ θ̂) for the BLF law, Γ (Yᵀ r − σ θ̂) for the
+// classical one; σ = 0 is the paper's law, and the other states' laws do not change. Written out as above.
+TEST(AdaptiveControllersTest, SigmaModificationLeaksTheEstimate) {
+  const PaperArm arm;
+  const Signals s = TestSignals();
+  const Vec3 theta_hat(0.1, 2.0, 0.5);
+  BlfGains gains = TestBlfGains();
+  gains.sigma = 0.25;
+  BlfAdaptiveController blf(std::make_shared<models::TwoLinkArm>(), gains);
+  auto context = blf.CreateDefaultContext();
+  FixBlfInputs(blf, *context, s);
+  const Vec2 r1(0.01, -0.02);
+  const Mat2 Kd = (Mat2() << 0.2, -0.1, 0.3, 0.05).finished();
+  const Mat2 K2 = (Mat2() << 0.3, 0.1, -0.2, 0.4).finished();
+  Eigen::VectorXd x(13);
+  x << theta_hat, r1, Flat(Kd), Flat(K2);
+  context->SetContinuousState(x);
+  const PaperTerms t = Terms(arm, gains.alpha, s);
+  const double b = gains.kappa * gains.kappa - t.r.dot(t.r);
+  const Vec3 leaked = gains.Gamma * (t.Y.transpose() * t.r / b + t.Y.transpose() * (t.r - r1) - 0.25 * theta_hat);
+  Eigen::VectorXd with_sigma(13), without(13);
+  blf.CalcTimeDerivatives(*context, with_sigma);
+  ExpectNear(with_sigma.head(3), leaked, 1e-11, "theta_hat_dot with sigma");
+  context->SetNumericParameter(blf.GetNumericParameterIndex("sigma"), Eigen::VectorXd::Constant(1, 0.0));
+  blf.CalcTimeDerivatives(*context, without);
+  ExpectNear(with_sigma.head(3) - without.head(3), -0.25 * (gains.Gamma * theta_hat), 1e-12, "the leak");
+  EXPECT_EQ(with_sigma.tail(10), without.tail(10));
+
+  ClassicalGains classical_gains;
+  classical_gains.sigma = 0.5;
+  ClassicalAdaptiveController classical(std::make_shared<models::TwoLinkArm>(), classical_gains);
+  auto classical_context = classical.CreateDefaultContext();
+  const Vec2* values[] = {&s.q, &s.qdot, &s.q_d, &s.qdot_d, &s.qddot_d};
+  for (int i = 0; i < 5; ++i) classical_context->FixInputPortValue(i, *values[i]);
+  classical_context->SetContinuousState(theta_hat);
+  const PaperTerms tc = Terms(arm, 0.6, s);
+  Eigen::VectorXd xdot(3);
+  classical.CalcTimeDerivatives(*classical_context, xdot);
+  ExpectNear(xdot, Vec3(100.0 * (tc.Y.transpose() * tc.r - 0.5 * theta_hat)), 1e-10, "classical theta_hat_dot with sigma");
+
+  using E = std::invalid_argument;
+  for (double bad : {-0.1, kNaN, std::numeric_limits<double>::infinity()}) {
+    BlfGains bad_blf;
+    bad_blf.sigma = bad;
+    EXPECT_THAT([&] { BlfAdaptiveController c(std::make_shared<models::TwoLinkArm>(), bad_blf); },
+                ThrowsMessage<E>(HasSubstr("BlfAdaptiveController: parameter 'sigma' must be >= 0 and finite (0 = the "
+                                           "paper's law), got")))
+        << bad;
+    ClassicalGains bad_classical;
+    bad_classical.sigma = bad;
+    EXPECT_THAT([&] { ClassicalAdaptiveController c(std::make_shared<models::TwoLinkArm>(), bad_classical); },
+                ThrowsMessage<E>(HasSubstr("ClassicalAdaptiveController: parameter 'sigma' must be >= 0 and finite")))
+        << bad;
+    // In a context: the framework's own finiteness check names NaN and inf first, the block's the rest.
+    EXPECT_THAT([&] { context->SetNumericParameter(blf.GetNumericParameterIndex("sigma"), Eigen::VectorXd::Constant(1, bad)); },
+                ThrowsMessage<E>(AllOf(HasSubstr("parameter 'sigma'"),
+                                       HasSubstr(std::isfinite(bad) ? "must be >= 0 and finite" : "must be finite"))))
+        << bad;
+  }
+}
+
 TEST(ClassicalAdaptiveControllerTest, ConstructorRejectsBadParameters) {
   auto arm = std::make_shared<models::TwoLinkArm>();
   auto make = [&](auto modify) {
