@@ -7,8 +7,11 @@ the BLF run breached its barrier, and when, how far its estimate of fd1 (the arm
 the classical run, which has no barrier, did. The paper's laws have no robust modification: the scan finds
 where the drift noise drives takes the BLF run through its barrier.
 
-    examples/paper_comparison/noise_scan.py [build/examples/paper_comparison]
+    examples/paper_comparison/noise_scan.py [build/examples/paper_comparison] [--sigma S]
+
+--sigma gives both controllers a σ-modification (not in the paper: θ̂̇ gains −σ Γ θ̂), to see it bound the drift.
 """
+import argparse
 import json
 import subprocess
 import sys
@@ -20,9 +23,10 @@ SEEDS = (1, 2, 3)
 FD1 = 5.3                                            # the analytic arm's fd1 (N·m·s)
 
 
-def run(binary, out, qdot_noise, seed):
+def run(binary, out, qdot_noise, seed, sigma):
     done = subprocess.run([binary, "--plant", "analytic", "--no-plots", "--t-final", "30", "--q-noise", f"{Q_NOISE:g}",
-                           "--qdot-noise", f"{qdot_noise:g}", "--noise-seed", str(seed), "--out", out],
+                           "--qdot-noise", f"{qdot_noise:g}", "--noise-seed", str(seed), "--sigma", f"{sigma:g}",
+                           "--out", out],
                           capture_output=True, text=True)
     if done.returncode not in (0, 1):
         sys.exit(f"noise_scan: paper_comparison exited {done.returncode}:\n{done.stderr}")
@@ -31,8 +35,12 @@ def run(binary, out, qdot_noise, seed):
 
 
 def main():
-    binary = sys.argv[1] if len(sys.argv) > 1 else "build/examples/paper_comparison"
-    print(f"sensor noise: {Q_NOISE:g} rad on q; analytic arm, 30 s, rk4 at 1 ms; fd1 = {FD1}")
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("binary", nargs="?", default="build/examples/paper_comparison")
+    p.add_argument("--sigma", type=float, default=0.0, help="both controllers' σ-modification (default 0: the paper's laws)")
+    a = p.parse_args()
+    binary, sigma = a.binary, a.sigma
+    print(f"sensor noise: {Q_NOISE:g} rad on q; analytic arm, 30 s, rk4 at 1 ms; fd1 = {FD1}; σ-modification {sigma:g}")
     print("| σ on q̇ (rad/s) | seed | BLF | BLF max ‖r‖ | BLF f̂d1 at its end | classical | classical max ‖r‖ |")
     print("|---|---|---|---|---|---|---|")
     limit = None
@@ -40,7 +48,7 @@ def main():
         for qdot_noise in QDOT_NOISES:
             breached = 0
             for seed in SEEDS:
-                c = run(binary, out, qdot_noise, seed)
+                c = run(binary, out, qdot_noise, seed, sigma)
                 blf, classical = c["blf"], c["classical"]
                 breach = blf.get("barrier_breach")
                 verdict = f"breach at t = {breach['t']:.3f} s" if breach else ("completed" if blf["completed"] else "failed")
