@@ -164,8 +164,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     builder.Connect(saturation->get_output_port(), *torque_in);
     builder.Connect(saturation->get_output_port(), controller->get_tau_input());
     loop.controller = controller;
-    tau = applied != nullptr ? applied : &saturation->get_output_port();
-    if (applied != nullptr) commanded = &saturation->get_output_port();
+    tau = &saturation->get_output_port();
     e = &controller->get_e_output();
     r = &controller->get_r_output();
     theta_hat = &controller->get_theta_hat_output();
@@ -182,13 +181,17 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     builder.Connect(*qdot_measured, controller->get_qdot_input());
     builder.Connect(controller->get_tau_output(), *torque_in);
     loop.controller = controller;
-    tau = applied != nullptr ? applied : &controller->get_tau_output();
-    if (applied != nullptr) commanded = &controller->get_tau_output();
+    tau = &controller->get_tau_output();
     e = &controller->get_e_output();
     r = &controller->get_r_output();
     theta_hat = &controller->get_theta_hat_output();
   }
 
+  // With a lag the controller's torque is the commanded one, and the plant's (logged and monitored as tau) the lag's.
+  if (applied != nullptr) {
+    commanded = tau;
+    tau = applied;
+  }
   const double expected_step = s.log_period > 0 ? s.log_period : s.dt;
   std::vector<Logged> logged{{"q", &q, Columns("q", n)},
                              {"qdot", &qdot, Columns("qdot", n)},
