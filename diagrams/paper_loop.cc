@@ -74,7 +74,55 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
   if (s.plant == PlantKind::kAnalytic) {
     return std::make_unique<systems::ManipulatorPlant>(std::make_shared<const models::TwoLinkArm>());
   }
-  return LoadScenarioUrdf(s, [&] { return std::make_unique<systems::SimbodyPlant>(s.ResolvedUrdf(), s.gravity); });
+  return LoadScenarioUrdf(s, [&] {
+    return std::make_unique<systems::SimbodyPlant>(
+        models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity).WithFrictionVelocity(s.friction_velocity));
+  });
+}
+
+// A fixed step must resolve the regularized friction's slope F / v_s at q̇ = 0 (models::UrdfModel::
+// friction_velocity): an explicit method beyond its real stability bound there chatters across every
+// reversal or blows up. The rate depends on M(q): it is taken at q(0) and at 64 configurations drawn within
+// the joints' limits (±π where a joint has none), the same on every machine.
+void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
+  constexpr double kPi = 3.14159265358979323846;
+  const models::UrdfModel& urdf = plant.model();
+  const auto& joints = urdf.joints();
+  double largest_friction = 0;
+  for (const auto& joint : joints) largest_friction = std::max(largest_friction, joint.friction);
+  if (largest_friction == 0 || s.error_controlled()) return;
+  // Real stability bounds of the fixed-step methods: Euler |1 + z| <= 1, RK4's polynomial to z = -2.785.
+  const double bound = s.integrator == "euler" ? 2.0 : 2.785;
+  models::SimbodyDynamics dynamics(urdf);
+  const int n = urdf.num_dofs();
+  std::mt19937_64 generator(20261219);
+  Eigen::VectorXd q = s.q0, worst_q = s.q0;
+  double worst = -1;
+  for (int k = 0; k <= 64; ++k) {
+    if (k > 0) {
+      for (int i = 0; i < n; ++i) {
+        const double unit = static_cast<double>(generator() >> 11) * 0x1p-53;  // [0, 1)
+        const double lower = std::isfinite(joints[i].lower) ? joints[i].lower : -kPi;
+        const double upper = std::isfinite(joints[i].upper) ? joints[i].upper : kPi;
+        q[i] = lower + unit * (upper - lower);
+      }
+    }
+    const double rate = dynamics.CalcFrictionRate(q);
+    if (rate > worst) {
+      worst = rate;
+      worst_q = q;
+    }
+  }
+  if (s.dt * worst <= bound) return;
+  throw std::invalid_argument(fmt::format(
+      "scenario: 'plant.friction_velocity' = {} rad/s is too small for '{}' at 'simulation.dt' = {} s: the URDF '{}' "
+      "gives <dynamics friction> up to {} N·m, whose slope F / v_s at qdot = 0 makes the plant stiff, with a rate "
+      "of {:.4g} 1/s at q = [{:.4g}], and {} is unstable above {:.4g} / dt = {:.4g} 1/s; raise "
+      "'plant.friction_velocity' to at least {:.3g}, take a dt of at most {:.3g} s, or take an error-controlled "
+      "integrator (dopri5)",
+      s.friction_velocity, s.integrator, s.dt, urdf.source(), largest_friction, worst,
+      fmt::join(worst_q.data(), worst_q.data() + n, ", "), s.integrator, bound, bound / s.dt,
+      s.friction_velocity * s.dt * worst / bound, bound / worst));
 }
 
 }  // namespace
@@ -89,8 +137,10 @@ std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenar
     }
     return std::make_shared<const models::TwoLinkArm>();
   }
-  return LoadScenarioUrdf(
-      s, [&] { return std::make_shared<const models::SimbodyManipulator>(s.ResolvedUrdf(), s.gravity); });
+  return LoadScenarioUrdf(s, [&] {
+    return std::make_shared<const models::SimbodyManipulator>(
+        models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity).WithFrictionVelocity(s.friction_velocity));
+  });
 }
 
 PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr<System> plant) {
@@ -106,6 +156,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   plant->set_name("plant");
   const System* p = builder.AddSystem(std::move(plant));
   loop.plant = p;
+  if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) CheckFrictionStep(s, *simbody);
   const OutputPortBase& q = p->GetOutputPort("q");
   const OutputPortBase& qdot = p->GetOutputPort("qdot");
   // What the controllers measure: the plant's q and q̇, plus the scenario's sensor noise if it has any (one
@@ -430,6 +481,7 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
   PlantModelCheck check;
   check.model = s.known_model;
   check.same_model = s.known_model == KnownModel::kUrdf && s.plant == PlantKind::kSimbody;
+  check.friction_velocity = s.friction_velocity;
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) {
     const auto& joints = simbody->model().joints();
     for (size_t i = 0; i < joints.size(); ++i) {
@@ -438,7 +490,7 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
       if (joint.type != "revolute" && joint.type != "continuous") {
         check.non_revolute_joints.push_back(fmt::format("{} ({})", joint.name, joint.type));
       }
-      if (joint.friction > 0) check.unmodeled_friction.push_back(fmt::format("{} (friction {:g})", joint.name, joint.friction));
+      if (joint.friction > 0) check.friction_joints.push_back(fmt::format("{} (friction {:g})", joint.name, joint.friction));
     }
   }
   // The plant block's own derivative, [q̇; q̈] from its state [q; q̇] and input tau, as a diagram sees it.

@@ -163,13 +163,15 @@ struct PlantModelCheck {
   std::vector<std::string> non_revolute_joints;
   /// The coordinates (0-based) of prismatic joints, whose units are m, m/s and N.
   std::vector<int> prismatic_coordinates;
-  /// "name (friction f)" for each plant joint whose URDF gives `<dynamics friction>` > 0: the plant does not
-  /// model it, so the runs are of a frictionless arm that the file does not describe.
-  std::vector<std::string> unmodeled_friction;
+  /// "name (friction f)" for each plant joint whose URDF gives `<dynamics friction>` f > 0: the Simbody plant
+  /// applies it as −f tanh(q̇ / v_s), v_s = friction_velocity. The URDF's own model knows it (its h₀); the
+  /// paper's does not, and the difference is then part of max_difference.
+  std::vector<std::string> friction_joints;
+  double friction_velocity = 0;  ///< v_s, rad/s (m/s), the scenario's plant.friction_velocity
   /// The dynamics agree to 1e-9 relative to the scale (at least 1).
   bool dynamics_match() const;
-  /// The dynamics agree, every joint is revolute and none has friction the plant leaves out.
-  bool matches() const { return dynamics_match() && non_revolute_joints.empty() && unmodeled_friction.empty(); }
+  /// The dynamics agree and every joint is revolute.
+  bool matches() const { return dynamics_match() && non_revolute_joints.empty(); }
 };
 /// Throws what BuildPaperLoop throws for the scenario's plant (a URDF that cannot be loaded or has another
 /// number of movable joints than the scenario).

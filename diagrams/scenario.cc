@@ -260,6 +260,12 @@ void Scenario::Validate() const {
   }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
   RequireFiniteVector("plant.gravity", gravity, 3);
+  if (!(friction_velocity > 0) || !std::isfinite(friction_velocity)) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'plant.friction_velocity' must be > 0 and finite (rad/s: Coulomb friction is applied as "
+        "-F tanh(qdot / v_s)), got {}",
+        friction_velocity));
+  }
   // The analytic arm turns about z in the x-y plane, as the paper's URDF does: gravity along z does no
   // work on it, and any other it cannot model.
   if (plant == PlantKind::kAnalytic && n != 2) {
@@ -461,7 +467,8 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
   j["plant"] = {{"model", ToString(s.plant)},
                 {"known_model", ToString(s.known_model)},
                 {"urdf", s.urdf},
-                {"gravity", VectorToJson(s.gravity)}};
+                {"gravity", VectorToJson(s.gravity)},
+                {"friction_velocity", s.friction_velocity}};
   j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
                      {"rtol", s.rtol},       {"atol", s.atol},             {"max_step", s.max_step},
                      {"log_period", s.log_period}, {"witness_localization", s.witness_localization}};
@@ -618,7 +625,11 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
     if (f == "qdot") s.qdot0 = r.Vector(v, path, n, per_joint);
     if (f == "theta_hat") s.theta_hat0 = r.Vector(v, path, m, per_parameter);
   });
-  section("plant", {"model", "known_model", "urdf", "gravity"}, [&](const json& v, const std::string& path) {
+  section("plant", {"model", "known_model", "urdf", "gravity", "friction_velocity"}, [&](const json& v, const std::string& path) {
+    if (field(path) == "friction_velocity") {
+      s.friction_velocity = r.Number(v, path);
+      return;
+    }
     if (field(path) == "urdf") {
       s.urdf = r.String(v, path);
       return;

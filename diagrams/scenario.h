@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 
 #include "kappa/framework/integrators.h"
+#include "kappa/models/urdf_loader.h"
 #include "kappa/systems/blf_adaptive_controller.h"
 #include "kappa/systems/classical_adaptive_controller.h"
 #include "kappa/systems/design_check.h"
@@ -58,6 +59,11 @@ struct Scenario {
   /// arm turns about z, so this one does no work on it; the analytic arm, which turns about z too, has no
   /// gravity term and refuses a gravity with an x or y component.
   Eigen::Vector3d gravity = Eigen::Vector3d(0, 0, -9.81);
+  /// rad/s (m/s for a prismatic joint): the speed over which the Simbody plant regularizes each joint's
+  /// Coulomb friction F (the URDF's `<dynamics friction>`) as −F tanh(q̇ / v_s)
+  /// (models::UrdfModel::friction_velocity(), whose default this is). Unused without friction. With a
+  /// fixed-step integrator, BuildPaperLoop refuses a v_s so small that the step cannot resolve it.
+  double friction_velocity = models::UrdfModel::kDefaultFrictionVelocity;
   /// Where a relative `urdf` is looked for first (not part of the JSON): set by ReadScenarioFile when the
   /// URDF next to the file has an absolute path that is not UTF-8, so that `urdf` can stay as written.
   std::string urdf_base_dir;

@@ -85,8 +85,17 @@ std::unique_ptr<SimbodyDynamics::Workspace> SimbodyDynamics::MakeWorkspace(const
 }
 
 SimbodyDynamics::SimbodyDynamics(UrdfModel model)
-    : model_(std::move(model)), n_(model_.num_dofs()), dampings_(n_), work_(MakeWorkspace(model_)) {
-  for (int i = 0; i < n_; ++i) dampings_[i] = model_.joints()[i].damping;
+    : model_(std::move(model)),
+      n_(model_.num_dofs()),
+      dampings_(n_),
+      frictions_(n_),
+      friction_velocity_(model_.friction_velocity()),
+      work_(MakeWorkspace(model_)) {
+  for (int i = 0; i < n_; ++i) {
+    dampings_[i] = model_.joints()[i].damping;
+    frictions_[i] = model_.joints()[i].friction;
+    has_friction_ = has_friction_ || frictions_[i] > 0;
+  }
   if (n_ == 0) {
     // Simbody's operators index coordinate 0 of an empty vector (SimTK::Exception::IndexOutOfRange).
     throw std::invalid_argument(fmt::format(
@@ -196,6 +205,10 @@ void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, cons
     w.SetVelocities(qdot);
     sys.system.realize(w.state, sb::Stage::Velocity);
     for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i] - w.dampings[i] * qdot[i];
+    // Without friction, not a term of zeros: the same bits, and no tanh, as before friction was modeled.
+    if (has_friction_) {
+      for (int i = 0; i < n_; ++i) w.mobility_forces[i] -= FrictionForce(i, qdot[i]);
+    }
     // residual = M·0 + C q̇ − (gravity + τ − D q̇) = −M q̈, so q̈ = −M⁻¹ residual.
     sys.matter.calcResidualForceIgnoringConstraints(w.state, w.mobility_forces, sys.gravity.getBodyForces(w.state),
                                                     w.empty, w.residual);
@@ -237,6 +250,10 @@ void SimbodyDynamics::CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::
     w.SetPositions(q.data());
     w.SetVelocities(qdot.data());
     for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i];
+    // Simbody has no Coulomb force element: friction goes in with τ (the dampers are Simbody's own).
+    if (has_friction_) {
+      for (int i = 0; i < n_; ++i) w.mobility_forces[i] -= FrictionForce(i, qdot[i]);
+    }
     sys.applied_forces.setAllMobilityForces(w.state, w.mobility_forces);
     sys.system.realize(w.state, sb::Stage::Acceleration);
   } catch (const sb::Exception::Base& e) {
@@ -244,6 +261,34 @@ void SimbodyDynamics::CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::
   }
   const sb::Vector& udot = w.state.getUDot();
   for (int i = 0; i < n_; ++i) qddot[i] = udot[i];
+}
+
+void SimbodyDynamics::CalcFriction(const Eigen::Ref<const Eigen::VectorXd>& qdot, Eigen::Ref<Eigen::VectorXd> f) const {
+  CheckSize("CalcFriction", "qdot", qdot.size());
+  CheckSize("CalcFriction", "f", f.size());
+  CheckFinite("CalcFriction", "qdot", qdot);
+  for (int i = 0; i < n_; ++i) f[i] = FrictionForce(i, qdot[i]);
+}
+
+double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q) {
+  if (!has_friction_) {
+    CheckSize("CalcFrictionRate", "q", q.size());
+    CheckFinite("CalcFrictionRate", "q", q);
+    return 0;
+  }
+  Eigen::MatrixXd M(n_, n_);
+  CalcMassMatrix(q, M);
+  // M is symmetric positive definite (checked at q = 0; elsewhere the solver reports it): the generalized
+  // problem's eigenvalues are real, the largest last.
+  const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(
+      Eigen::MatrixXd((frictions_ / friction_velocity_).asDiagonal()), M, Eigen::EigenvaluesOnly);
+  if (eigen.info() != Eigen::Success) {
+    std::string at;
+    for (int i = 0; i < n_; ++i) at += fmt::format("{}{}", i ? ", " : "", q[i]);
+    throw std::runtime_error(fmt::format("URDF '{}': the mass matrix is not positive definite at q = [{}]",
+                                         model_.source(), at));
+  }
+  return eigen.eigenvalues()[n_ - 1];
 }
 
 void SimbodyDynamics::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M) {
@@ -341,7 +386,7 @@ void SimbodyManipulator::CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>
   CheckSize("CalcKnownForces", "q", q.rows(), 1, n, 1);
   CheckSize("CalcKnownForces", "qdot", qdot.rows(), 1, n, 1);
   CheckSize("CalcKnownForces", "h", h.rows(), 1, n, 1);
-  h.setZero();
+  dynamics_.CalcFriction(qdot, h);
 }
 
 void SimbodyManipulator::CalcForceRegressor(const Eigen::Ref<const Eigen::VectorXd>& q,

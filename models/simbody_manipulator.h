@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cmath>
 #include <memory>
 #include <string>
 #include <vector>
@@ -45,8 +46,20 @@ class SimbodyDynamics {
   int num_dofs() const { return n_; }
   /// Joint damping D (n), in the units of τ / q̇.
   const Eigen::VectorXd& dampings() const { return dampings_; }
+  /// Coulomb friction F (n, units of τ: the URDF's `<dynamics friction>`), regularized over
+  /// friction_velocity() v_s (UrdfModel::friction_velocity(), which the model carried).
+  const Eigen::VectorXd& frictions() const { return frictions_; }
+  double friction_velocity() const { return friction_velocity_; }
+  /// f_i = F_i tanh(q̇_i / v_s) (n, units of τ): the friction force each joint feels is −f. Throws
+  /// std::invalid_argument if a size is wrong or an entry of q̇ is not finite.
+  void CalcFriction(const Eigen::Ref<const Eigen::VectorXd>& qdot, Eigen::Ref<Eigen::VectorXd> f) const;
+  /// The largest rate λ (1/s) of the friction's regularized slope at q̇ = 0 and configuration q: the largest
+  /// λ with diag(F / v_s) x = λ M(q) x, i.e. ∂q̈/∂q̇ of the friction alone has eigenvalues −λ there. An explicit
+  /// method of fixed step h is stable through a reversal only for h λ below its real stability bound (2.78 for
+  /// RK4, 2 for Euler). 0 without friction. Throws like CalcMassMatrix.
+  double CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q);
 
-  /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇) through Simbody's O(n) operators: realize(Velocity), inverse
+  /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇ − f(q̇)), f the Coulomb friction (CalcFriction), through Simbody's O(n) operators: realize(Velocity), inverse
   /// dynamics with q̈ = 0 under gravity and τ − D q̇ (calcResidualForceIgnoringConstraints), then the
   /// articulated-body M⁻¹ operator (multiplyByMInv). bench/simbody_bench.cc measured this as the cheapest
   /// Simbody sequence: 5-8 µs on the two-link arm, against 1.05-1.4× that for a full
@@ -93,15 +106,23 @@ class SimbodyDynamics {
   /// Refuses a NaN or infinite entry of q, q̇ or τ (Simbody throws its own exception type on a NaN q).
   void CheckFinite(const char* method, const char* argument, const Eigen::Ref<const Eigen::VectorXd>& v) const;
 
+  /// F_i tanh(q̇_i / v_s).
+  double FrictionForce(int i, double qdot) const { return frictions_[i] * std::tanh(qdot / friction_velocity_); }
+
   UrdfModel model_;
   int n_ = 0;
   Eigen::VectorXd dampings_;
+  Eigen::VectorXd frictions_;
+  double friction_velocity_;
+  bool has_friction_ = false;
   std::unique_ptr<Workspace> work_;
 };
 
 /// A ManipulatorModel of a fixed-base arm read from a URDF and evaluated by Simbody.
 ///
-/// Split of M(q) q̈ + h₀ + W θ = τ: M(q) is known (Simbody's calcM); h₀ = 0; the unknown parameters are
+/// Split of M(q) q̈ + h₀ + W θ = τ: M(q) is known (Simbody's calcM); h₀ is the joints' Coulomb friction
+/// F tanh(q̇ / v_s) (SimbodyDynamics::CalcFriction; 0 for a URDF without `<dynamics friction>`), known as the
+/// file gives it; the unknown parameters are
 /// θ = [β, d₁, …, dₙ] (m = n + 1) with force regressor W = [b(q, q̇), diag(q̇)], where b = C(q, q̇) q̇ + G(q)
 /// (see SimbodyDynamics) and β a scale on it. The true θ is [1, the URDF's joint dampings]
 /// (0 for a joint without `<dynamics>`).
@@ -123,7 +144,7 @@ class SimbodyManipulator final : public ManipulatorModel {
 
   /// Throws std::invalid_argument if a size is wrong (this applies to every Calc method below).
   void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M) const override;
-  /// Sets `h` to zero.
+  /// h = F tanh(q̇ / v_s), the joints' Coulomb friction (zero without `<dynamics friction>`).
   void CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                        Eigen::Ref<Eigen::VectorXd> h) const override;
   /// W = [b(q, q̇), diag(q̇)] (n×(n+1)).

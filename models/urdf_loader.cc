@@ -751,6 +751,18 @@ int UrdfModel::num_dofs() const { return static_cast<int>(impl_->joints.size());
 const std::vector<UrdfJoint>& UrdfModel::joints() const { return impl_->joints; }
 const Eigen::Vector3d& UrdfModel::gravity() const { return impl_->gravity_vector; }
 
+UrdfModel UrdfModel::WithFrictionVelocity(double v) const {
+  if (!(v > 0) || !std::isfinite(v)) {
+    throw std::invalid_argument(fmt::format(
+        "URDF '{}': the friction velocity v_s = {} must be > 0 and finite (Coulomb friction is applied as "
+        "-F tanh(qdot / v_s))",
+        source(), v));
+  }
+  UrdfModel copy = *this;
+  copy.friction_velocity_ = v;
+  return copy;
+}
+
 JointLimits UrdfModel::joint_limits() const {
   const int n = num_dofs();
   JointLimits limits{Eigen::VectorXd(n), Eigen::VectorXd(n), Eigen::VectorXd(n), Eigen::VectorXd(n)};

@@ -20,8 +20,9 @@ struct UrdfJoint {
   /// Viscous damping from `<dynamics damping>`, N·m·s/rad (revolute, continuous) or N·s/m (prismatic);
   /// 0 when the joint has no `<dynamics>`.
   double damping = 0;
-  /// Coulomb friction from `<dynamics friction>`, N·m or N: read so that callers can say it is there, but
-  /// not modeled (the plant's joints are frictionless but for `damping`).
+  /// Coulomb friction from `<dynamics friction>`, N·m or N: the joint feels −friction · tanh(q̇ / v_s), with v_s
+  /// the model's UrdfModel::friction_velocity() (SimbodyDynamics applies it; 0 when the joint has no
+  /// `<dynamics>`).
   double friction = 0;
   /// Position limits from `<limit lower upper>`, rad or m: −∞ / +∞ for a continuous joint and for a bound
   /// the file leaves out (the URDF specification's default of 0 would pin the joint; Drake reads it so too),
@@ -62,7 +63,7 @@ struct JointLimits {
 /// simulation reports naming the plant and the state entry. Inertias
 /// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits are read (`joint_limits()`; an
 /// upper bound below the lower one, or a negative velocity or effort limit, is refused) but not enforced;
-/// `<dynamics friction>` is read (UrdfJoint::friction) but not modeled; visuals and collisions are ignored.
+/// `<dynamics friction>` is Coulomb friction, regularized (see friction_velocity()); visuals and collisions are ignored.
 /// Floating, planar and mimic joints, and closed loops, are refused. The file must be UTF-8 text (as URDF
 /// files are; a byte that is not, even in a comment of a file declaring another encoding, is refused naming
 /// its line and column).
@@ -107,6 +108,19 @@ class UrdfModel {
   /// Gravitational acceleration in the Ground frame, m/s².
   const Eigen::Vector3d& gravity() const;
 
+  /// v_s of every joint's Coulomb friction F (`<dynamics friction>`) unless a model asks for another: 0.01 rad/s
+  /// (m/s for a prismatic joint).
+  static constexpr double kDefaultFrictionVelocity = 1e-2;
+  /// The speed v_s (rad/s, or m/s for a prismatic joint) over which each joint's Coulomb friction F is
+  /// regularized: the joint feels −F tanh(q̇ / v_s), which is ∓F within 0.5% once |q̇| > 3 v_s. The law is smooth,
+  /// so error control and RK4's order of accuracy hold through a reversal; the price is that a joint held by
+  /// friction does not stick but creeps, at q̇ = v_s atanh(τ / F) under a net force |τ| < F, and that the
+  /// dynamics are stiff near q̇ = 0 (a rate of F / v_s times M(q)⁻¹), which a fixed step must resolve.
+  double friction_velocity() const { return friction_velocity_; }
+  /// This model (the same Simbody system, shared) with friction_velocity() = `v`. Throws std::invalid_argument
+  /// naming the model and the value unless v is finite and > 0.
+  UrdfModel WithFrictionVelocity(double v) const;
+
   /// The Simbody objects; defined in models/urdf_loader_internal.h, which only Simbody-compiled sources
   /// (built with NDEBUG undefined) may include.
   struct Impl;
@@ -117,6 +131,7 @@ class UrdfModel {
   explicit UrdfModel(std::shared_ptr<const Impl> impl);
 
   std::shared_ptr<const Impl> impl_;
+  double friction_velocity_ = kDefaultFrictionVelocity;
 };
 
 }  // namespace kappa::models

@@ -143,7 +143,8 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--plant", "'plant.model'"},         {"--known-model", "'plant.known_model'"},
     {"--q-noise", "'sensors.q_noise'"},   {"--qdot-noise", "'sensors.qdot_noise'"},
     {"--noise-period", "'sensors.noise_period'"}, {"--noise-seed", "'sensors.noise_seed'"},
-    {"--actuator-lag", "'actuator.time_constant'"}, {"--sigma", "sigma'"}};
+    {"--actuator-lag", "'actuator.time_constant'"}, {"--sigma", "sigma'"},
+    {"--friction-velocity", "'plant.friction_velocity'"}};
 
 // θ of the controllers' model, which θ̂ estimates (the report's row and fig6): [p3, fd1, fd2] of the paper's
 // arm, or [β, d1, …, dn] of the URDF's own model.
@@ -296,6 +297,13 @@ std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
                      JoinNumbers(c.qdot, "{:.4g}"), JoinNumbers(c.tau, "{:.4g}"), c.samples);
 }
 
+// Whether the controllers' model knows the plant's Coulomb friction.
+std::string FrictionKnowledge(const kappa::diagrams::PlantModelCheck& c) {
+  return c.model == kappa::diagrams::KnownModel::kUrdf
+             ? "the controllers' model (the URDF's) knows it, as its known forces h0"
+             : "the controllers' model (the paper's arm) leaves it out: model error, part of the difference above";
+}
+
 // `interruption`: what a stop signal cut short, for a line at the top ("" if none). `theta`: TrueTheta(s).
 std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                            const kappa::systems::DesignReport& design, const kappa::diagrams::PlantModelCheck& plant_check,
@@ -432,10 +440,10 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
     md += fmt::format("Joint {} is not revolute: its entries of q, q̇ and τ are in m, m/s and N, not rad, rad/s and N·m.\n",
                       joint);
   }
-  for (const auto& joint : plant_check.unmodeled_friction) {
-    md += fmt::format("**Not modeled**: joint {} has `<dynamics friction>`, which the plant leaves out: the runs are of "
-                      "the arm without it.\n",
-                      joint);
+  for (const auto& joint : plant_check.friction_joints) {
+    md += fmt::format("Joint {} has Coulomb friction (`<dynamics friction>`), which the plant applies as −F tanh(q̇ / "
+                      "v_s) with v_s = {:g} rad/s (`plant.friction_velocity`); {}.\n",
+                      joint, plant_check.friction_velocity, FrictionKnowledge(plant_check));
   }
   md += "\n## Runs\n\n";
   for (const auto& r : runs) {
@@ -590,7 +598,8 @@ int main(int argc, char** argv) {
   CLI::App app{"The paper's closed loop: BLF adaptive controller with input saturation vs classical adaptive control"};
   std::string out_dir = "results/paper";
   std::string scenario_file, q0_text, qdot0_text, plant, known_model, integrator, controller = "both";
-  std::optional<double> t_final, dt, rtol, atol, log_period, q_noise, qdot_noise, noise_period, actuator_lag, sigma;
+  std::optional<double> t_final, dt, rtol, atol, log_period, q_noise, qdot_noise, noise_period, actuator_lag, sigma,
+      friction_velocity;
   std::string noise_seed;  // digits, parsed below (CLI11 wrapped -1 to 18446744073709551615)
   bool print_scenario = false, no_plots = false, no_witness_localization = false;
   // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
@@ -627,6 +636,11 @@ int main(int argc, char** argv) {
   app.add_option("--known-model", known_model,
                  "the model the controllers know: analytic (the paper's two-joint arm, the default for two joints) or "
                  "urdf (the plant URDF's own, theta = [beta, d1..dn]; the default for any other number)");
+  app.add_option("--friction-velocity", friction_velocity,
+                 fmt::format("v_s, rad/s: the Simbody plant applies each joint's <dynamics friction> F as -F tanh(qdot "
+                             "/ v_s) (default {:g}; unused without friction; rk4 and euler refuse one their --dt cannot "
+                             "resolve)",
+                             defaults.friction_velocity));
   app.add_option("--integrator", integrator, fmt::format("rk4|dopri5|bs3|euler (default {})", defaults.integrator));
   app.add_option("--dt", dt, fmt::format("fixed step, s (rk4, euler; default {:g})", defaults.dt));
   app.add_option("--rtol", rtol, fmt::format("relative tolerance (dopri5, bs3; default {:g})", defaults.rtol));
@@ -699,7 +713,8 @@ int main(int argc, char** argv) {
         {"--t-final", {&t_final, &scenario.t_final}},
         {"--dt", {&dt, &scenario.dt}},
         {"--rtol", {&rtol, &scenario.rtol}},
-        {"--atol", {&atol, &scenario.atol}}};
+        {"--atol", {&atol, &scenario.atol}},
+        {"--friction-velocity", {&friction_velocity, &scenario.friction_velocity}}};
     for (const auto& [option, target] : numbers) {
       if (!*target.first) continue;
       RequirePositive(option, **target.first);
@@ -776,12 +791,11 @@ int main(int argc, char** argv) {
     if (controller == "blf" || controller == "both") kinds.push_back(ControllerKind::kBlf);
     if (controller == "classical" || controller == "both") kinds.push_back(ControllerKind::kClassical);
     if (kinds.empty()) throw BadInput(fmt::format("--controller: expected blf, classical or both, got '{}'", controller));
-    try {
-      scenario.Validate();
-    } catch (const std::invalid_argument& e) {
-      // The library names the scenario's fields; the program adds the options that gave them ("from") and
-      // those that could change the others ("also settable"). One list of both read as if the user had
-      // given options they never did.
+    // The library names the scenario's fields; the program adds the options that gave them ("from") and
+    // those that could change the others ("also settable"). One list of both read as if the user had given
+    // options they never did. For what Validate refuses, and what building the loops does (a friction
+    // velocity the step cannot resolve).
+    const auto scenario_error = [&](const std::invalid_argument& e) {
       std::vector<std::string> given, settable;
       bool options = false;
       for (const auto& [option, field] : kScenarioOptions) {
@@ -797,9 +811,14 @@ int main(int argc, char** argv) {
         hint += fmt::format("{}settable: {}", given.empty() ? "" : "; also ", fmt::join(settable, ", "));
       }
       if (!hint.empty()) hint = " (" + hint + ")";
-      if (scenario_file.empty()) throw BadInput(fmt::format("{}{}", e.what(), hint));
-      throw BadInput(fmt::format("scenario '{}'{}: {}{}", scenario_file, options ? " with the command-line options" : "",
-                                 e.what(), hint));
+      if (scenario_file.empty()) return BadInput(fmt::format("{}{}", e.what(), hint));
+      return BadInput(fmt::format("scenario '{}'{}: {}{}", scenario_file, options ? " with the command-line options" : "",
+                                  e.what(), hint));
+    };
+    try {
+      scenario.Validate();
+    } catch (const std::invalid_argument& e) {
+      throw scenario_error(e);
     }
     // A step option the integrator does not use was accepted and ignored (and --dt then printed in the report).
     const bool error_controlled = scenario.error_controlled();
@@ -820,7 +839,14 @@ int main(int argc, char** argv) {
     if (scenario.plant == kappa::diagrams::PlantKind::kSimbody) urdf_resolved = scenario.ResolvedUrdf();
     // Building the loops loads the scenario's URDF: a missing or malformed one is bad input, refused before
     // the output folder is touched.
-    for (ControllerKind kind : kinds) loops.push_back(kappa::diagrams::BuildPaperLoop(scenario, kind));
+    for (ControllerKind kind : kinds) {
+      try {
+        loops.push_back(kappa::diagrams::BuildPaperLoop(scenario, kind));
+      } catch (const std::invalid_argument& e) {
+        if (std::string_view(e.what()).find("'plant.friction_velocity'") == std::string_view::npos) throw;
+        throw scenario_error(e);
+      }
+    }
     // The design check refuses some scenarios too (a horizon it cannot sample): before --out is touched.
     kappa::systems::TrajectorySource reference(scenario.num_joints(), scenario.reference.AsFunction());
     design = kappa::systems::CheckDesign(scenario.design, reference, scenario.q0, scenario.qdot0, scenario.t_final,
@@ -874,10 +900,10 @@ int main(int argc, char** argv) {
                                "are in m, m/s and N, not rad, rad/s and N m\n",
                                joint);
     }
-    for (const auto& joint : plant_check->unmodeled_friction) {
-      std::cerr << fmt::format("paper_comparison: plant check warning: joint {} has <dynamics friction>, which the "
-                               "plant does not model: the runs are of the arm without it\n",
-                               joint);
+    for (const auto& joint : plant_check->friction_joints) {
+      std::cerr << fmt::format("paper_comparison: plant check: joint {} has Coulomb friction, applied as -F tanh(qdot "
+                               "/ v_s) with v_s = {:g} rad/s; {}\n",
+                               joint, plant_check->friction_velocity, FrictionKnowledge(*plant_check));
     }
 
     std::vector<RunResult> runs;
@@ -984,7 +1010,8 @@ int main(int argc, char** argv) {
                                      {"qdot", VectorJson(plant_check->qdot)},
                                      {"tau", VectorJson(plant_check->tau)}}},
                              {"non_revolute_joints", plant_check->non_revolute_joints},
-                             {"unmodeled_friction", plant_check->unmodeled_friction}};
+                             {"friction_joints", plant_check->friction_joints},
+                             {"friction_velocity", plant_check->friction_velocity}};
     // What final_theta_hat estimates: its entries' names, and their true values in the controllers' model.
     report["theta"] = {{"model", kappa::diagrams::ToString(scenario.known_model)},
                        {"names", ThetaNames(scenario, false, plant_check->prismatic_coordinates)},

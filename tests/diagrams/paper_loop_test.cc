@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <regex>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -19,6 +20,7 @@
 #include <gtest/gtest.h>
 
 #include "kappa/diagrams/scenario.h"
+#include "kappa/models/simbody_manipulator.h"
 #include "kappa/models/two_link_arm.h"
 #include "kappa/models/urdf_loader.h"
 #include "kappa/systems/blf_adaptive_controller.h"
@@ -738,6 +740,60 @@ TEST(PlantModelCheckTest, NonRevoluteJointsAreNamed) {
   const PlantModelCheck check = CheckPlantModel(s);
   EXPECT_EQ(check.non_revolute_joints, std::vector<std::string>{"elbow (prismatic)"});
   EXPECT_FALSE(check.dynamics_match());
+  fs::remove_all(dir);
+}
+
+// A fixed step must resolve the friction's regularized slope F / v_s at q̇ = 0: rk4 and euler refuse a
+// friction velocity whose rate (the largest λ of diag(F / v_s) x = λ M(q) x, over q(0) and configurations
+// drawn within the joints' limits) puts dt λ past their stability bound, naming the field, the rate and the
+// smallest v_s that passes; that v_s builds, and an error-controlled integrator takes any.
+TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / fmt::format("kappa_friction_step_{}", ::getpid());
+  fs::create_directories(dir);
+  std::ifstream in(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string damping = R"(<dynamics damping="5.3"/>)";
+  ASSERT_NE(text.find(damping), std::string::npos);
+  text.replace(text.find(damping), damping.size(), R"(<dynamics damping="5.3" friction="3"/>)");
+  std::ofstream(dir / "friction.urdf") << text;
+  Scenario s = Short(0.01);
+  s.plant = PlantKind::kSimbody;
+  s.urdf = (dir / "friction.urdf").string();
+  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << "the default v_s = 0.01 at dt = 1 ms";
+
+  // The worst rate is at least q(0)'s, which is F / v_s over the shoulder's share of M(q0)⁻¹.
+  models::SimbodyDynamics dynamics(models::UrdfModel::FromFile(s.urdf).WithFrictionVelocity(1e-5));
+  const double rate_at_q0 = dynamics.CalcFrictionRate(s.q0);
+  ASSERT_GT(1e-3 * rate_at_q0, 2.785);
+  s.friction_velocity = 1e-5;
+  std::string message;
+  try {
+    BuildPaperLoop(s, ControllerKind::kBlf);
+    ADD_FAILURE() << "rk4 took v_s = 1e-5";
+  } catch (const std::invalid_argument& e) {
+    message = e.what();
+  }
+  EXPECT_THAT(message, AllOf(HasSubstr("'plant.friction_velocity' = 1e-05 rad/s is too small for 'rk4' at "
+                                       "'simulation.dt' = 0.001 s"),
+                             HasSubstr("gives <dynamics friction> up to 3 N·m"),
+                             HasSubstr("rk4 is unstable above 2.785 / dt = 2785 1/s"),
+                             HasSubstr("or take an error-controlled integrator (dopri5)")));
+  std::smatch rate, least;
+  ASSERT_TRUE(std::regex_search(message, rate, std::regex("with a rate of ([0-9.e+]+) 1/s"))) << message;
+  EXPECT_GE(std::stod(rate[1]), rate_at_q0 * (1 - 1e-4));
+  ASSERT_TRUE(std::regex_search(message, least, std::regex("to at least ([0-9.e+-]+),"))) << message;
+  const double smallest = std::stod(least[1]);
+  EXPECT_NEAR(smallest, 1e-5 * 1e-3 * std::stod(rate[1]) / 2.785, 2e-3 * smallest);
+  s.friction_velocity = smallest * 1.01;  // the printed value is rounded to 3 digits
+  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf));
+  // Euler's bound is 2: the same v_s is too small for it.
+  s.integrator = "euler";
+  EXPECT_THAT([&] { BuildPaperLoop(s, ControllerKind::kBlf); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("euler is unstable above 2 / dt")));
+  s.integrator = "dopri5";
+  s.friction_velocity = 1e-5;
+  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kClassical));
   fs::remove_all(dir);
 }
 

@@ -171,9 +171,10 @@ TEST_F(PaperComparisonTest, ReportsTheUrdfsJointLimits) {
                                           tau_1))));
 }
 
-// The plant leaves <dynamics friction> out: a URDF that gives it describes another arm than the one run, and
-// the program says so (a user review: the plant check said "matches" and the runs were frictionless).
-TEST(PaperComparisonOptionsTest, FrictionTheUrdfGivesIsReportedAsNotModeled) {
+// <dynamics friction> is Coulomb friction on the plant's joint: the program says how it is applied and whether
+// the controllers' model knows it (the paper's does not: model error, which the plant check measures; the
+// URDF's own does, as its known forces). Until 2026-12-19 the plant left it out, and said so.
+TEST(PaperComparisonOptionsTest, FrictionTheUrdfGivesIsAppliedAndReported) {
   const fs::path dir = TempDir("friction");
   fs::create_directories(dir);
   std::string urdf = ReadFile(fs::path(KAPPA_SOURCE_DIR) / "models/urdf/two_link_arm.urdf");
@@ -182,15 +183,43 @@ TEST(PaperComparisonOptionsTest, FrictionTheUrdfGivesIsReportedAsNotModeled) {
   urdf.replace(urdf.find(damping), damping.size(), R"(<dynamics damping="5.3" friction="3"/>)");
   std::ofstream(dir / "friction.urdf") << urdf;
   std::ofstream(dir / "s.json") << R"({"plant": {"urdf": "friction.urdf"}})";
-  const Outcome run = Execute(fmt::format("--scenario {} --t-final 0.01 --no-plots --out {}", (dir / "s.json").string(),
-                                          (dir / "out").string()));
+  const Outcome run = Execute(fmt::format("--scenario {} --t-final 0.01 --friction-velocity 0.05 --no-plots --out {}",
+                                          (dir / "s.json").string(), (dir / "out").string()));
   ASSERT_EQ(run.exit_code, 0) << run.output;
-  EXPECT_THAT(run.output, HasSubstr("plant check warning: joint shoulder (friction 3) has <dynamics friction>, which "
-                                    "the plant does not model"));
+  EXPECT_THAT(run.output, HasSubstr("plant check: joint shoulder (friction 3) has Coulomb friction, applied as -F "
+                                    "tanh(qdot / v_s) with v_s = 0.05 rad/s; the controllers' model (the paper's arm) "
+                                    "leaves it out"));
   const json report = json::parse(ReadFile(dir / "out" / "report.json"));
+  // 3 N·m of friction against the paper's frictionless model: q̈ differs by up to 3 / det-scaled inertia.
   EXPECT_FALSE(report["plant_check"]["matches"].get<bool>());
-  EXPECT_EQ(report["plant_check"]["unmodeled_friction"], json::array({"shoulder (friction 3)"}));
-  EXPECT_THAT(ReadFile(dir / "out" / "report.md"), HasSubstr("**Not modeled**: joint shoulder (friction 3)"));
+  EXPECT_GT(report["plant_check"]["max_qddot_difference"].get<double>(), 1.0);
+  EXPECT_EQ(report["plant_check"]["friction_joints"], json::array({"shoulder (friction 3)"}));
+  EXPECT_EQ(report["plant_check"]["friction_velocity"].get<double>(), 0.05);
+  EXPECT_EQ(report["scenario"]["plant"]["friction_velocity"].get<double>(), 0.05);
+  EXPECT_THAT(ReadFile(dir / "out" / "report.md"),
+              HasSubstr("Joint shoulder (friction 3) has Coulomb friction (`<dynamics friction>`), which the plant "
+                        "applies as −F tanh(q̇ / v_s) with v_s = 0.05 rad/s"));
+
+  // The URDF's own model knows the friction (h0): no model error.
+  const Outcome known = Execute(fmt::format("--scenario {} --known-model urdf --t-final 0.01 --no-plots --out {}",
+                                            (dir / "s.json").string(), (dir / "known").string()));
+  ASSERT_EQ(known.exit_code, 0) << known.output;
+  EXPECT_THAT(known.output, HasSubstr("the controllers' model (the URDF's) knows it, as its known forces h0"));
+  const json known_report = json::parse(ReadFile(dir / "known" / "report.json"));
+  EXPECT_TRUE(known_report["plant_check"]["matches"].get<bool>()) << known_report["plant_check"].dump();
+
+  // A v_s the fixed step cannot resolve is refused before anything is written, naming the option's field.
+  const Outcome stiff = Execute(fmt::format("--scenario {} --friction-velocity 1e-6 --no-plots --out {}",
+                                            (dir / "s.json").string(), (dir / "stiff").string()));
+  EXPECT_EQ(stiff.exit_code, 2) << stiff.output;
+  EXPECT_THAT(stiff.output, AllOf(HasSubstr("'plant.friction_velocity' = 1e-06 rad/s is too small for 'rk4'"),
+                                  HasSubstr("--friction-velocity")));
+  EXPECT_FALSE(fs::exists(dir / "stiff" / "report.json"));
+  for (const char* bad : {"0", "-1", "inf", "nan"}) {
+    const Outcome refused = Execute(fmt::format("--friction-velocity {} --no-plots --out {}", bad, (dir / "bad").string()));
+    EXPECT_EQ(refused.exit_code, 2) << bad << ": " << refused.output;
+    EXPECT_THAT(refused.output, HasSubstr("--friction-velocity")) << bad;
+  }
   fs::remove_all(dir);
 }
 

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <functional>
 #include <iterator>
+#include <limits>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -509,6 +510,116 @@ TEST(SimbodyManipulatorTest, RealizingRefusesANonFiniteTorqueNamingTheJoint) {
                                                          HasSubstr("'tau' entry 1 (joint 'elbow') is nan, not finite"))));
   EXPECT_THAT([&] { dynamics.CalcAccelerationByRealizing(ok, ok, VectorXd::Constant(2, INFINITY), out); },
               ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'tau' entry 0 (joint 'shoulder') is inf")));
+}
+
+
+// One pin about z carrying mass 2 at 0.3 m (izz 0.04 about its centre): I = 0.04 + 2 * 0.3^2 = 0.22 kg m^2,
+// gravity along the axis (no torque), and <dynamics damping friction>.
+std::string FrictionPin(double damping, double friction) {
+  return fmt::format(R"(<robot name="pin"><link name="world"/>
+      <joint name="hinge" type="continuous"><parent link="world"/><child link="body"/><axis xyz="0 0 1"/>
+      <dynamics damping="{}" friction="{}"/></joint>
+      <link name="body"><inertial><origin xyz="0.3 0 0"/><mass value="2"/>
+      <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link></robot>)",
+                     damping, friction);
+}
+
+// The paper's arm with Coulomb friction on both joints (the file gives damping only).
+UrdfModel PaperArmWithFriction(double shoulder, double elbow) {
+  std::ifstream in(kUrdfDir + "/two_link_arm.urdf");
+  std::string urdf((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  for (const auto& [damping, friction] : {std::pair{"5.3", shoulder}, {"1.1", elbow}}) {
+    const std::string tag = fmt::format(R"(<dynamics damping="{}"/>)", damping);
+    const auto at = urdf.find(tag);
+    EXPECT_NE(at, std::string::npos) << tag;
+    urdf.replace(at, tag.size(), fmt::format(R"(<dynamics damping="{}" friction="{}"/>)", damping, friction));
+  }
+  return UrdfModel::FromString(urdf, "friction_arm.urdf");
+}
+
+// <dynamics friction> F is applied as -F tanh(qdot / v_s) with the damping, on both of Simbody's paths: the
+// pin's q̈ written out from its inertia.
+TEST(SimbodyManipulatorTest, CoulombFrictionIsRegularizedOverTheFrictionVelocity) {
+  const double I = 0.22, d = 0.5, F = 0.7, v_s = 0.02;
+  const UrdfModel loaded = UrdfModel::FromString(FrictionPin(d, F), "pin.urdf");
+  EXPECT_EQ(loaded.friction_velocity(), UrdfModel::kDefaultFrictionVelocity);
+  EXPECT_EQ(UrdfModel::kDefaultFrictionVelocity, 0.01);
+  const UrdfModel model = loaded.WithFrictionVelocity(v_s);
+  EXPECT_EQ(model.friction_velocity(), v_s);
+  EXPECT_EQ(loaded.friction_velocity(), 0.01);  // a copy: the original keeps its own
+  EXPECT_EQ(model.impl(), loaded.impl());        // sharing one Simbody system
+  SimbodyDynamics dynamics(model);
+  EXPECT_EQ(dynamics.frictions(), VectorXd::Constant(1, F));
+  EXPECT_EQ(dynamics.friction_velocity(), v_s);
+  VectorXd qddot(1), realized(1), f(1);
+  for (const double qdot : {-2.0, -0.03, -1e-3, 0.0, 4e-3, 0.02, 0.5}) {
+    for (const double tau : {0.0, 0.3, -1.5}) {
+      const VectorXd q = VectorXd::Constant(1, 0.4), u = VectorXd::Constant(1, qdot), t = VectorXd::Constant(1, tau);
+      const double expected = (tau - d * qdot - F * std::tanh(qdot / v_s)) / I;
+      dynamics.CalcAcceleration(q, u, t, qddot);
+      dynamics.CalcAccelerationByRealizing(q, u, t, realized);
+      EXPECT_NEAR(qddot[0], expected, 1e-12 * std::max(1.0, std::abs(expected))) << qdot << ", " << tau;
+      EXPECT_NEAR(realized[0], expected, 1e-12 * std::max(1.0, std::abs(expected))) << qdot << ", " << tau;
+    }
+    dynamics.CalcFriction(VectorXd::Constant(1, qdot), f);
+    EXPECT_NEAR(f[0], F * std::tanh(qdot / v_s), 1e-15);
+  }
+  // Sliding fast, the full F (to rounding); at rest, none.
+  dynamics.CalcFriction(VectorXd::Constant(1, -1.0), f);
+  EXPECT_EQ(f[0], -F);
+  dynamics.CalcFriction(VectorXd::Zero(1), f);
+  EXPECT_EQ(f[0], 0.0);
+
+  for (const double bad : {0.0, -1e-3, std::numeric_limits<double>::infinity(), std::nan("")}) {
+    EXPECT_THAT([&] { (void)loaded.WithFrictionVelocity(bad); },
+                ::testing::ThrowsMessage<std::invalid_argument>(AllOf(
+                    HasSubstr("URDF 'pin.urdf'"), HasSubstr(fmt::format("friction velocity v_s = {} must be > 0", bad)))));
+  }
+  EXPECT_THAT([&] { dynamics.CalcFriction(VectorXd::Zero(2), f); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'qdot' has size 2, expected 1")));
+  EXPECT_THAT([&] { dynamics.CalcFriction(VectorXd::Constant(1, NAN), f); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'qdot' entry 0 (joint 'hinge') is nan")));
+}
+
+// The URDF's own model knows the friction: its h0, so that M q̈ + h0 + W θ = τ still holds with the plant's q̈.
+TEST(SimbodyManipulatorTest, TheUrdfModelKnowsItsFrictionAsKnownForces) {
+  const SimbodyManipulator arm(PaperArmWithFriction(3.0, 0.5).WithFrictionVelocity(0.05));
+  std::mt19937 rng(11);
+  MatrixXd M(2, 2), W(2, 3);
+  VectorXd h(2), qddot(2);
+  for (int k = 0; k < 100; ++k) {
+    const VectorXd q = Uniform(rng, 2, M_PI), qdot = Uniform(rng, 2, k < 50 ? 0.1 : 3.0), tau = Uniform(rng, 2, 5.0);
+    arm.CalcMassMatrix(q, M);
+    arm.CalcKnownForces(q, qdot, h);
+    arm.CalcForceRegressor(q, qdot, W);
+    arm.CalcForwardDynamics(q, qdot, tau, qddot);
+    EXPECT_NEAR(h[0], 3.0 * std::tanh(qdot[0] / 0.05), 1e-15);
+    EXPECT_NEAR(h[1], 0.5 * std::tanh(qdot[1] / 0.05), 1e-15);
+    EXPECT_LT((M * qddot + h + W * arm.true_parameters() - tau).cwiseAbs().maxCoeff(), 1e-10) << k;
+  }
+}
+
+// The friction's stiffness at q̇ = 0: the largest λ of diag(F / v_s) x = λ M(q) x, checked against the
+// eigenvalues of M⁻¹ diag(F / v_s) by Eigen's general (non-symmetric) solver, and F / (v_s I) for one pin.
+TEST(SimbodyManipulatorTest, FrictionRateIsTheLargestEigenvalueOfTheRegularizedSlope) {
+  SimbodyDynamics pin(UrdfModel::FromString(FrictionPin(0.5, 0.7), "pin.urdf").WithFrictionVelocity(0.02));
+  EXPECT_NEAR(pin.CalcFrictionRate(VectorXd::Constant(1, 1.0)), 0.7 / (0.02 * 0.22), 1e-9);
+  SimbodyDynamics arm(PaperArmWithFriction(3.0, 0.5));
+  std::mt19937 rng(5);
+  MatrixXd M(2, 2);
+  for (int k = 0; k < 20; ++k) {
+    const VectorXd q = Uniform(rng, 2, M_PI);
+    arm.CalcMassMatrix(q, M);
+    const Eigen::Vector2d slope(3.0 / 0.01, 0.5 / 0.01);
+    const Eigen::EigenSolver<MatrixXd> general(M.inverse() * slope.asDiagonal());
+    const double largest = general.eigenvalues().real().maxCoeff();
+    EXPECT_NEAR(arm.CalcFrictionRate(q), largest, 1e-9 * largest) << q.transpose();
+  }
+  // Without friction the rate is 0 (and q still checked).
+  SimbodyDynamics frictionless(UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf"));
+  EXPECT_EQ(frictionless.CalcFrictionRate(VectorXd::Zero(2)), 0.0);
+  EXPECT_THAT([&] { frictionless.CalcFrictionRate(VectorXd::Zero(3)); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'q' has size 3, expected 2")));
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <random>
 #include <stdexcept>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -122,6 +123,65 @@ TEST(SimbodyPlantTest, RangeMonitorsReportARunPastTheUrdfsJointLimits) {
   EXPECT_EQ(tau.first_entry, 0);
   EXPECT_EQ(tau.max_excess, 1.0);
   EXPECT_EQ(tau.min[1], -5.0);
+}
+
+// One pin about z, I = 0.22 kg m^2 about it (mass 2 at 0.3 m, izz 0.04), gravity along the axis, Coulomb
+// friction F = 0.7 N m and no damping.
+models::UrdfModel FrictionPin() {
+  return models::UrdfModel::FromString(R"(<robot name="pin"><link name="world"/>
+      <joint name="hinge" type="continuous"><parent link="world"/><child link="body"/><axis xyz="0 0 1"/>
+      <dynamics friction="0.7"/></joint>
+      <link name="body"><inertial><origin xyz="0.3 0 0"/><mass value="2"/>
+      <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link></robot>)",
+                                       "pin.urdf");
+}
+
+// The pin's rate under torque tau from qdot0, simulated by dopri5 at tight tolerances, at each of `times`.
+std::vector<double> PinRates(double v_s, double qdot0, double tau, const std::vector<double>& times) {
+  DiagramBuilder b;
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(FrictionPin().WithFrictionVelocity(v_s),
+                                                                         Eigen::VectorXd::Zero(1),
+                                                                         Eigen::VectorXd::Constant(1, qdot0)));
+  auto* torque = b.AddNamedSystem("torque", std::make_unique<ConstantSource>(Eigen::VectorXd::Constant(1, tau)));
+  b.Connect(torque->get_output_port(), plant->get_tau_input());
+  auto diagram = b.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.rtol = 1e-11;
+  config.atol = 1e-13;
+  simulator.set_integrator(MakeIntegrator("dopri5", config));
+  std::vector<double> rates;
+  for (const double t : times) {
+    simulator.AdvanceTo(t);
+    rates.push_back(simulator.get_context().get_continuous_state()[1]);
+  }
+  return rates;
+}
+
+// Sliding to a stop: I q̈ = −F tanh(q̇ / v_s) integrates in closed form, v_s ln sinh(q̇ / v_s) falling at F / I,
+// so q̇(t) = v_s asinh(sinh(q̇0 / v_s) exp(−F t / (I v_s))): while |q̇| ≫ v_s the rate falls at F / I exactly as
+// under unregularized friction, and it stops within a few v_s I / F (3 ms) of t = I q̇0 / F = 0.314 s.
+TEST(SimbodyPlantTest, CoulombFrictionStopsASlidingJointAsItsClosedFormSays) {
+  const double I = 0.22, F = 0.7, v_s = 0.01, qdot0 = 1.0;
+  const std::vector<double> times{0.05, 0.1, 0.2, 0.3, 0.31, 0.32, 0.35, 0.5};
+  const std::vector<double> rates = PinRates(v_s, qdot0, 0.0, times);
+  for (size_t k = 0; k < times.size(); ++k) {
+    const double expected = v_s * std::asinh(std::sinh(qdot0 / v_s) * std::exp(-F * times[k] / (I * v_s)));
+    EXPECT_NEAR(rates[k], expected, 1e-8) << "t = " << times[k];
+  }
+  // While sliding, the deceleration is F / I: hard Coulomb friction's line, to e^(−2 q̇ / v_s).
+  EXPECT_NEAR(rates[1], qdot0 - F * 0.1 / I, 1e-9);
+  EXPECT_LT(std::abs(rates.back()), 1e-12) << "stopped";
+}
+
+// Under a net torque below F the joint does not stick but creeps, at q̇ = v_s atanh(τ / F): the price of the
+// smooth law, which the friction velocity sets (UrdfModel::friction_velocity).
+TEST(SimbodyPlantTest, BelowItsFrictionAJointCreepsAtTheRegularizedRate) {
+  for (const double v_s : {1e-2, 1e-3}) {
+    const std::vector<double> rates = PinRates(v_s, 0.0, 0.35, {0.5, 1.0});
+    EXPECT_NEAR(rates[0], v_s * std::atanh(0.35 / 0.7), 1e-10 * v_s) << v_s;
+    EXPECT_NEAR(rates[1], rates[0], 1e-12) << v_s;
+  }
 }
 
 TEST(SimbodyPlantTest, BadInputsAreNamed) {
