@@ -12,6 +12,7 @@
 #include "kappa/framework/simulator.h"
 #include "kappa/models/two_link_arm.h"
 #include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/classical_adaptive_controller.h"
 #include "kappa/systems/linear_system.h"
 #include "kappa/systems/manipulator_plant.h"
 #include "kappa/systems/norm_monitor.h"
@@ -32,8 +33,14 @@ void* operator new(std::size_t size) {
   if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
   throw std::bad_alloc();
 }
+// GCC 12 inlines these into callers and then, seeing malloc's block freed by what it still takes for
+// operator delete's pair, warns of a mismatch that is not there (-Wmismatched-new-delete, at these lines).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpragmas"
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void operator delete(void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#pragma GCC diagnostic pop
 
 namespace kappa {
 namespace {
@@ -135,6 +142,52 @@ TEST(AllocationTest, PaperClosedLoopAllocatesNothing) {
   // The monitor's handler at Initialize, at each step end (2000, ~500, ~500) and at the two segment starts.
   EXPECT_GE(simulator.get_statistics().publishes, 1 + 2000 + 1 + 500 + 1 + 500);
   EXPECT_LE(simulator.get_statistics().publishes, 1 + 2000 + 1 + 501 + 1 + 501);
+}
+
+// Both controllers with their σ-modification (the leak's branch of θ̂̇), the classical one unsaturated as in
+// the paper: nothing allocated either.
+TEST(AllocationTest, BothControllersWithTheSigmaModificationAllocateNothing) {
+  auto arm = std::make_shared<models::TwoLinkArm>();
+  systems::BlfGains blf_gains;
+  blf_gains.sigma = 0.1;
+  systems::ClassicalGains classical_gains;
+  classical_gains.sigma = 0.1;
+  DiagramBuilder builder;
+  auto* reference = builder.AddNamedSystem(
+      "reference", std::make_unique<systems::TrajectorySource>(2, systems::SinusoidalReference{}.AsFunction()));
+  auto* blf = builder.AddNamedSystem("blf", std::make_unique<systems::BlfAdaptiveController>(arm, blf_gains));
+  auto* classical =
+      builder.AddNamedSystem("classical", std::make_unique<systems::ClassicalAdaptiveController>(arm, classical_gains));
+  auto* saturation = builder.AddNamedSystem("saturation", systems::Saturation::PaperInput(2, 5.0));
+  auto* blf_plant = builder.AddNamedSystem(
+      "blf_plant", std::make_unique<systems::ManipulatorPlant>(arm, Eigen::Vector2d(0.2, 1.8), Eigen::Vector2d::Zero()));
+  auto* classical_plant = builder.AddNamedSystem(
+      "classical_plant", std::make_unique<systems::ManipulatorPlant>(arm, Eigen::Vector2d(0.2, 1.8), Eigen::Vector2d::Zero()));
+  builder.Connect(reference->get_q_d_output(), blf->get_q_d_input());
+  builder.Connect(reference->get_qdot_d_output(), blf->get_qdot_d_input());
+  builder.Connect(reference->get_qddot_d_output(), blf->get_qddot_d_input());
+  builder.Connect(blf_plant->get_q_output(), blf->get_q_input());
+  builder.Connect(blf_plant->get_qdot_output(), blf->get_qdot_input());
+  builder.Connect(blf->get_v_output(), saturation->get_input_port());
+  builder.Connect(saturation->get_output_port(), blf_plant->get_tau_input());
+  builder.Connect(saturation->get_output_port(), blf->get_tau_input());
+  builder.Connect(reference->get_q_d_output(), classical->get_q_d_input());
+  builder.Connect(reference->get_qdot_d_output(), classical->get_qdot_d_input());
+  builder.Connect(reference->get_qddot_d_output(), classical->get_qddot_d_input());
+  builder.Connect(classical_plant->get_q_output(), classical->get_q_input());
+  builder.Connect(classical_plant->get_qdot_output(), classical->get_qdot_input());
+  builder.Connect(classical->get_tau_output(), classical_plant->get_tau_input());
+  auto diagram = builder.Build();
+  for (const char* method : {"rk4", "dopri5"}) {
+    Simulator simulator(*diagram);
+    simulator.set_integrator(MakeIntegrator(method));
+    simulator.Initialize();
+    EXPECT_EQ(CountAllocationsDuring(simulator, 2.0), 0) << method;
+    // The leak ran: both estimates moved (from θ̂(0) = 0), which a σ of 0 or not would both do; what the
+    // branch changes is pinned by the controllers' own tests.
+    const auto& context = simulator.get_context();
+    EXPECT_GT(classical->get_theta_hat_output().Eval(diagram->GetSubsystemContext(*classical, context)).norm(), 0.0) << method;
+  }
 }
 
 }  // namespace
