@@ -7,6 +7,7 @@
 #include <optional>
 #include <random>
 #include <stdexcept>
+#include <string_view>
 #include <vector>
 
 #include <fmt/format.h>
@@ -56,6 +57,9 @@ auto LoadScenarioUrdf(const Scenario& s, const Load& load) {
     loaded = load();
   } catch (const std::invalid_argument& e) {
     // The loader names the URDF; a gravity the scenario set may be what it could not compute with.
+    if (std::string_view(e.what()).find("the friction velocity v_s") != std::string_view::npos) {
+      throw std::invalid_argument(fmt::format("{} (the scenario's 'plant.friction_velocity')", e.what()));
+    }
     if (s.gravity == Scenario{}.gravity) throw;
     throw std::invalid_argument(fmt::format("{} (with 'plant.gravity' = [{}])", e.what(),
                                             fmt::join(s.gravity.data(), s.gravity.data() + 3, ", ")));
@@ -80,10 +84,12 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
   });
 }
 
-// A fixed step must resolve the regularized friction's slope F / v_s at q̇ = 0 (models::UrdfModel::
-// friction_velocity): an explicit method beyond its real stability bound there chatters across every
-// reversal or blows up. The rate depends on M(q): it is taken at q(0) and at 64 configurations drawn within
-// the joints' limits (±π where a joint has none), the same on every machine.
+// A fixed step must resolve the joints' slope D + F / v_s at q̇ = 0 (models::UrdfModel::friction_velocity): an
+// explicit method near its real stability bound there chatters across every reversal, and beyond it blows up.
+// The rate depends on M(q): it is taken at q(0), at q = 0 (a straight arm, where M is often smallest) and at 64
+// configurations drawn within the joints' limits (±π where a joint has none), the same on every machine. A
+// step is refused past 90% of the bound, which leaves the fast mode damped (at the bound itself nothing decays),
+// and the sampling may miss a worse configuration by about as much.
 void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
   constexpr double kPi = 3.14159265358979323846;
   const models::UrdfModel& urdf = plant.model();
@@ -93,36 +99,65 @@ void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
   if (largest_friction == 0 || s.error_controlled()) return;
   // Real stability bounds of the fixed-step methods: Euler |1 + z| <= 1, RK4's polynomial to z = -2.785.
   const double bound = s.integrator == "euler" ? 2.0 : 2.785;
+  const double allowed = 0.9 * bound / s.dt;  // 1/s
   models::SimbodyDynamics dynamics(urdf);
   const int n = urdf.num_dofs();
+  const double v_s = plant.model().friction_velocity();
+  std::vector<Eigen::VectorXd> configurations{s.q0, Eigen::VectorXd::Zero(n)};
   std::mt19937_64 generator(20261219);
-  Eigen::VectorXd q = s.q0, worst_q = s.q0;
-  double worst = -1;
-  for (int k = 0; k <= 64; ++k) {
-    if (k > 0) {
-      for (int i = 0; i < n; ++i) {
-        const double unit = static_cast<double>(generator() >> 11) * 0x1p-53;  // [0, 1)
-        const double lower = std::isfinite(joints[i].lower) ? joints[i].lower : -kPi;
-        const double upper = std::isfinite(joints[i].upper) ? joints[i].upper : kPi;
-        q[i] = lower + unit * (upper - lower);
+  for (int k = 0; k < 64; ++k) {
+    Eigen::VectorXd q(n);
+    for (int i = 0; i < n; ++i) {
+      const double unit = static_cast<double>(generator() >> 11) * 0x1p-53;  // [0, 1)
+      const double lower = std::isfinite(joints[i].lower) ? joints[i].lower : -kPi;
+      const double upper = std::isfinite(joints[i].upper) ? joints[i].upper : kPi;
+      q[i] = lower + unit * (upper - lower);
+    }
+    configurations.push_back(q);
+  }
+  // The largest rate over the configurations at friction velocity v, and where.
+  const auto worst = [&](double v, Eigen::VectorXd* at) {
+    double largest = 0;
+    for (const Eigen::VectorXd& q : configurations) {
+      const double rate = dynamics.CalcFrictionRate(q, v);
+      if (rate > largest) {
+        largest = rate;
+        if (at != nullptr) *at = q;
       }
     }
-    const double rate = dynamics.CalcFrictionRate(q);
-    if (rate > worst) {
-      worst = rate;
-      worst_q = q;
+    return largest;
+  };
+  Eigen::VectorXd worst_q = s.q0;
+  const double rate = worst(v_s, &worst_q);
+  if (rate <= allowed) return;
+  // Three significant digits, rounded so that the suggestion passes.
+  const auto three_digits = [](double x, bool up) {
+    const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
+    return (up ? std::ceil(x / unit) : std::floor(x / unit)) * unit;
+  };
+  std::string remedy;
+  const double damping_alone = worst(1e300, nullptr);  // F / v_s → 0
+  if (damping_alone < allowed) {
+    // The rate falls as v_s grows: bisect (in log v) for the smallest v_s that passes, then round it up.
+    double low = v_s, high = v_s;
+    while (worst(high, nullptr) > allowed) high *= 2;
+    for (int turn = 0; turn < 60 && high > low * (1 + 1e-6); ++turn) {
+      const double middle = std::sqrt(low * high);
+      (worst(middle, nullptr) > allowed ? low : high) = middle;
     }
+    double suggestion = three_digits(high, true);
+    if (worst(suggestion, nullptr) > allowed) suggestion = three_digits(high * 1.01, true);
+    remedy = fmt::format("raise 'plant.friction_velocity' to at least {:.3g}, ", suggestion);
   }
-  if (s.dt * worst <= bound) return;
   throw std::invalid_argument(fmt::format(
-      "scenario: 'plant.friction_velocity' = {} rad/s is too small for '{}' at 'simulation.dt' = {} s: the URDF '{}' "
-      "gives <dynamics friction> up to {} N·m, whose slope F / v_s at qdot = 0 makes the plant stiff, with a rate "
-      "of {:.4g} 1/s at q = [{:.4g}], and {} is unstable above {:.4g} / dt = {:.4g} 1/s; raise "
-      "'plant.friction_velocity' to at least {:.3g}, take a dt of at most {:.3g} s, or take an error-controlled "
-      "integrator (dopri5)",
-      s.friction_velocity, s.integrator, s.dt, urdf.source(), largest_friction, worst,
-      fmt::join(worst_q.data(), worst_q.data() + n, ", "), s.integrator, bound, bound / s.dt,
-      s.friction_velocity * s.dt * worst / bound, bound / worst));
+      "scenario: 'plant.friction_velocity' = {} (rad/s; m/s for a prismatic joint) is too small for '{}' at "
+      "'simulation.dt' = {} s: the URDF '{}' gives <dynamics friction> up to {} (N·m, or N), whose slope F / v_s at "
+      "qdot = 0 (with the damping) makes the plant stiff, with a rate of {:.4g} 1/s at q = [{:.4g}], and {} needs "
+      "at most {:.4g} 1/s there (90% of its stability bound {} / dt); {}take a dt of at most {:.3g} s, or an "
+      "error-controlled integrator (dopri5, whose steps the same stiffness keeps small)",
+      v_s, s.integrator, s.dt, urdf.source(), largest_friction, rate,
+      fmt::join(worst_q.data(), worst_q.data() + n, ", "), s.integrator, allowed, bound, remedy,
+      three_digits(0.9 * bound / rate, false)));
 }
 
 }  // namespace

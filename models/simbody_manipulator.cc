@@ -271,24 +271,27 @@ void SimbodyDynamics::CalcFriction(const Eigen::Ref<const Eigen::VectorXd>& qdot
 }
 
 double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q) {
-  if (!has_friction_) {
-    CheckSize("CalcFrictionRate", "q", q.size());
-    CheckFinite("CalcFrictionRate", "q", q);
-    return 0;
+  return CalcFrictionRate(q, friction_velocity_);
+}
+
+double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q, double friction_velocity) {
+  if (!(friction_velocity > 0)) {
+    throw std::invalid_argument(fmt::format("SimbodyDynamics({})::CalcFrictionRate: friction_velocity {} must be > 0",
+                                            model_.robot_name(), friction_velocity));
   }
   Eigen::MatrixXd M(n_, n_);
   CalcMassMatrix(q, M);
-  // M is symmetric positive definite (checked at q = 0; elsewhere the solver reports it): the generalized
-  // problem's eigenvalues are real, the largest last.
-  const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(
-      Eigen::MatrixXd((frictions_ / friction_velocity_).asDiagonal()), M, Eigen::EigenvaluesOnly);
-  if (eigen.info() != Eigen::Success) {
+  // Eigen's generalized solver factors M without checking the factorization: check it here.
+  if (Eigen::LLT<Eigen::MatrixXd>(M).info() != Eigen::Success) {
     std::string at;
     for (int i = 0; i < n_; ++i) at += fmt::format("{}{}", i ? ", " : "", q[i]);
     throw std::runtime_error(fmt::format("URDF '{}': the mass matrix is not positive definite at q = [{}]",
                                          model_.source(), at));
   }
-  return eigen.eigenvalues()[n_ - 1];
+  const Eigen::VectorXd slope = dampings_ + frictions_ / friction_velocity;
+  const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(Eigen::MatrixXd(slope.asDiagonal()), M,
+                                                                        Eigen::EigenvaluesOnly);
+  return eigen.eigenvalues()[n_ - 1];  // ascending
 }
 
 void SimbodyDynamics::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M) {

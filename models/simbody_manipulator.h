@@ -53,11 +53,14 @@ class SimbodyDynamics {
   /// f_i = F_i tanh(q̇_i / v_s) (n, units of τ): the friction force each joint feels is −f. Throws
   /// std::invalid_argument if a size is wrong or an entry of q̇ is not finite.
   void CalcFriction(const Eigen::Ref<const Eigen::VectorXd>& qdot, Eigen::Ref<Eigen::VectorXd> f) const;
-  /// The largest rate λ (1/s) of the friction's regularized slope at q̇ = 0 and configuration q: the largest
-  /// λ with diag(F / v_s) x = λ M(q) x, i.e. ∂q̈/∂q̇ of the friction alone has eigenvalues −λ there. An explicit
-  /// method of fixed step h is stable through a reversal only for h λ below its real stability bound (2.78 for
-  /// RK4, 2 for Euler). 0 without friction. Throws like CalcMassMatrix.
+  /// The largest rate λ (1/s) of the joint forces' slope at q̇ = 0 and configuration q, damping included: the
+  /// largest λ with diag(D + F / v_s) x = λ M(q) x, i.e. ∂q̈/∂q̇ of damping and regularized friction has
+  /// eigenvalues −λ there. An explicit method of fixed step h is stable through a reversal only for h λ below
+  /// its real stability bound (2.785 for RK4, 2 for Euler). `friction_velocity` replaces v_s (> 0); the first
+  /// overload takes the model's. Throws like CalcMassMatrix, and std::runtime_error naming q if M(q) is not
+  /// positive definite.
   double CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q);
+  double CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q, double friction_velocity);
 
   /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇ − f(q̇)), f the Coulomb friction (CalcFriction), through Simbody's O(n) operators: realize(Velocity), inverse
   /// dynamics with q̈ = 0 under gravity and τ − D q̇ (calcResidualForceIgnoringConstraints), then the

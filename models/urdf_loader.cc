@@ -758,6 +758,14 @@ UrdfModel UrdfModel::WithFrictionVelocity(double v) const {
         "-F tanh(qdot / v_s))",
         source(), v));
   }
+  for (const UrdfJoint& joint : joints()) {
+    if (!std::isfinite(joint.friction / v)) {
+      throw std::invalid_argument(fmt::format(
+          "URDF '{}': the friction velocity v_s = {} is too small: joint '{}''s <dynamics friction> {} / v_s "
+          "overflows",
+          source(), v, joint.name, joint.friction));
+    }
+  }
   UrdfModel copy = *this;
   copy.friction_velocity_ = v;
   return copy;

@@ -762,7 +762,7 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
   s.urdf = (dir / "friction.urdf").string();
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << "the default v_s = 0.01 at dt = 1 ms";
 
-  // The worst rate is at least q(0)'s, which is F / v_s over the shoulder's share of M(q0)⁻¹.
+  // The worst rate is at least q(0)'s.
   models::SimbodyDynamics dynamics(models::UrdfModel::FromFile(s.urdf).WithFrictionVelocity(1e-5));
   const double rate_at_q0 = dynamics.CalcFrictionRate(s.q0);
   ASSERT_GT(1e-3 * rate_at_q0, 2.785);
@@ -774,23 +774,34 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
   } catch (const std::invalid_argument& e) {
     message = e.what();
   }
-  EXPECT_THAT(message, AllOf(HasSubstr("'plant.friction_velocity' = 1e-05 rad/s is too small for 'rk4' at "
-                                       "'simulation.dt' = 0.001 s"),
-                             HasSubstr("gives <dynamics friction> up to 3 N·m"),
-                             HasSubstr("rk4 is unstable above 2.785 / dt = 2785 1/s"),
-                             HasSubstr("or take an error-controlled integrator (dopri5)")));
-  std::smatch rate, least;
+  EXPECT_THAT(message, AllOf(HasSubstr("'plant.friction_velocity' = 1e-05 (rad/s; m/s for a prismatic joint) is "
+                                       "too small for 'rk4' at 'simulation.dt' = 0.001 s"),
+                             HasSubstr("gives <dynamics friction> up to 3 (N·m, or N)"),
+                             HasSubstr("rk4 needs at most 2507 1/s there (90% of its stability bound 2.785 / dt)"),
+                             HasSubstr("or an error-controlled integrator (dopri5")));
+  std::smatch rate, least, dt;
   ASSERT_TRUE(std::regex_search(message, rate, std::regex("with a rate of ([0-9.e+]+) 1/s"))) << message;
   EXPECT_GE(std::stod(rate[1]), rate_at_q0 * (1 - 1e-4));
   ASSERT_TRUE(std::regex_search(message, least, std::regex("to at least ([0-9.e+-]+),"))) << message;
+  ASSERT_TRUE(std::regex_search(message, dt, std::regex("a dt of at most ([0-9.e+-]+) s"))) << message;
+  // The suggestions pass as printed (rounded up, and down), and are within a rounding of the least that does.
   const double smallest = std::stod(least[1]);
-  EXPECT_NEAR(smallest, 1e-5 * 1e-3 * std::stod(rate[1]) / 2.785, 2e-3 * smallest);
-  s.friction_velocity = smallest * 1.01;  // the printed value is rounded to 3 digits
-  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf));
-  // Euler's bound is 2: the same v_s is too small for it.
+  s.friction_velocity = smallest;
+  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << smallest;
+  s.friction_velocity = 0.95 * smallest;
+  EXPECT_THROW(BuildPaperLoop(s, ControllerKind::kBlf), std::invalid_argument) << smallest;
+  s.friction_velocity = 1e-5;
+  s.dt = std::stod(dt[1]);
+  s.log_period = 0;
+  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << s.dt;
+  s.dt = 1e-3;
+  s.log_period = Scenario{}.log_period;
+  // Euler's bound is 2.
+  s.friction_velocity = smallest;
   s.integrator = "euler";
   EXPECT_THAT([&] { BuildPaperLoop(s, ControllerKind::kBlf); },
-              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("euler is unstable above 2 / dt")));
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("euler needs at most 1800 1/s there (90% of its stability bound 2 / dt)")));
   s.integrator = "dopri5";
   s.friction_velocity = 1e-5;
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kClassical));

@@ -212,7 +212,7 @@ TEST(PaperComparisonOptionsTest, FrictionTheUrdfGivesIsAppliedAndReported) {
   const Outcome stiff = Execute(fmt::format("--scenario {} --friction-velocity 1e-6 --no-plots --out {}",
                                             (dir / "s.json").string(), (dir / "stiff").string()));
   EXPECT_EQ(stiff.exit_code, 2) << stiff.output;
-  EXPECT_THAT(stiff.output, AllOf(HasSubstr("'plant.friction_velocity' = 1e-06 rad/s is too small for 'rk4'"),
+  EXPECT_THAT(stiff.output, AllOf(HasSubstr("'plant.friction_velocity' = 1e-06 (rad/s; m/s for a prismatic joint) is too small for 'rk4'"),
                                   HasSubstr("--friction-velocity")));
   EXPECT_FALSE(fs::exists(dir / "stiff" / "report.json"));
   for (const char* bad : {"0", "-1", "inf", "nan"}) {

@@ -599,27 +599,34 @@ TEST(SimbodyManipulatorTest, TheUrdfModelKnowsItsFrictionAsKnownForces) {
   }
 }
 
-// The friction's stiffness at q̇ = 0: the largest λ of diag(F / v_s) x = λ M(q) x, checked against the
-// eigenvalues of M⁻¹ diag(F / v_s) by Eigen's general (non-symmetric) solver, and F / (v_s I) for one pin.
-TEST(SimbodyManipulatorTest, FrictionRateIsTheLargestEigenvalueOfTheRegularizedSlope) {
+// The joints' stiffness at q̇ = 0: the largest λ of diag(D + F / v_s) x = λ M(q) x, checked against the
+// eigenvalues of M⁻¹ diag(D + F / v_s) by Eigen's general (non-symmetric) solver, and (D + F / v_s) / I for a pin.
+TEST(SimbodyManipulatorTest, FrictionRateIsTheLargestEigenvalueOfTheJointsSlope) {
   SimbodyDynamics pin(UrdfModel::FromString(FrictionPin(0.5, 0.7), "pin.urdf").WithFrictionVelocity(0.02));
-  EXPECT_NEAR(pin.CalcFrictionRate(VectorXd::Constant(1, 1.0)), 0.7 / (0.02 * 0.22), 1e-9);
+  EXPECT_NEAR(pin.CalcFrictionRate(VectorXd::Constant(1, 1.0)), (0.5 + 0.7 / 0.02) / 0.22, 1e-9);
+  EXPECT_NEAR(pin.CalcFrictionRate(VectorXd::Constant(1, 1.0), 0.07), (0.5 + 0.7 / 0.07) / 0.22, 1e-9);
   SimbodyDynamics arm(PaperArmWithFriction(3.0, 0.5));
+  SimbodyDynamics frictionless(UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf"));
   std::mt19937 rng(5);
   MatrixXd M(2, 2);
   for (int k = 0; k < 20; ++k) {
     const VectorXd q = Uniform(rng, 2, M_PI);
     arm.CalcMassMatrix(q, M);
-    const Eigen::Vector2d slope(3.0 / 0.01, 0.5 / 0.01);
-    const Eigen::EigenSolver<MatrixXd> general(M.inverse() * slope.asDiagonal());
-    const double largest = general.eigenvalues().real().maxCoeff();
-    EXPECT_NEAR(arm.CalcFrictionRate(q), largest, 1e-9 * largest) << q.transpose();
+    for (const auto& [dynamics, slope] : {std::pair{&arm, Eigen::Vector2d(5.3 + 3.0 / 0.01, 1.1 + 0.5 / 0.01)},
+                                          {&frictionless, Eigen::Vector2d(5.3, 1.1)}}) {
+      const Eigen::EigenSolver<MatrixXd> general(M.inverse() * slope.asDiagonal());
+      const double largest = general.eigenvalues().real().maxCoeff();
+      EXPECT_NEAR(dynamics->CalcFrictionRate(q), largest, 1e-9 * largest) << q.transpose();
+    }
   }
-  // Without friction the rate is 0 (and q still checked).
-  SimbodyDynamics frictionless(UrdfModel::FromFile(kUrdfDir + "/two_link_arm.urdf"));
-  EXPECT_EQ(frictionless.CalcFrictionRate(VectorXd::Zero(2)), 0.0);
   EXPECT_THAT([&] { frictionless.CalcFrictionRate(VectorXd::Zero(3)); },
               ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("'q' has size 3, expected 2")));
+  EXPECT_THAT([&] { frictionless.CalcFrictionRate(VectorXd::Zero(2), 0.0); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("friction_velocity 0 must be > 0")));
+  // A v_s so small that F / v_s overflows is refused naming the joint (it was blamed on M(q)).
+  EXPECT_THAT([] { (void)UrdfModel::FromString(FrictionPin(0.5, 0.7), "pin.urdf").WithFrictionVelocity(1e-320); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("v_s = 1e-320 is too small: joint 'hinge''s <dynamics friction> 0.7 / v_s overflows")));
 }
 
 }  // namespace
