@@ -214,19 +214,32 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     q_measured = &q_sensor->get_output_port();
     qdot_measured = &qdot_sensor->get_output_port();
   }
-  // Where the controllers' torque goes: the plant's tau, or the actuators' lag before it, whose output is then
-  // the torque logged and monitored.
+  // Where the controllers' torque goes: the plant's tau, or the actuators before it (a lag, then the motors'
+  // effort limits), whose output is then the torque logged and monitored.
   const InputPortBase* torque_in = &p->GetInputPort("tau");
   const OutputPortBase* applied = nullptr;
+  if (s.actuator_effort_limits) {
+    const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p);
+    if (simbody == nullptr) {
+      throw std::invalid_argument(fmt::format(
+          "scenario: 'actuator.effort_limits' clamps the plant's torque to its URDF's <limit effort>, and the plant "
+          "block '{}' is not a SimbodyPlant", p->GetDescription()));
+    }
+    const Eigen::VectorXd effort = simbody->model().joint_limits().effort;
+    auto* clamp = builder.AddNamedSystem("effort_limits", systems::Saturation::Box(-effort, effort));
+    builder.Connect(clamp->get_output_port(), *torque_in);
+    torque_in = &clamp->get_input_port();
+    applied = &clamp->get_output_port();
+  }
   if (s.actuator_time_constant > 0) {
     auto* lag = builder.AddNamedSystem("actuator", systems::LinearSystem::FirstOrderLag(n, s.actuator_time_constant));
-    builder.Connect(lag->get_output_port(), p->GetInputPort("tau"));
+    builder.Connect(lag->get_output_port(), *torque_in);
     torque_in = &lag->get_input_port();
-    applied = &lag->get_output_port();
+    if (applied == nullptr) applied = &lag->get_output_port();
   }
 
   const OutputPortBase* tau = nullptr;
-  const OutputPortBase* commanded = nullptr;  // the controller's torque, when a lag stands between it and tau
+  const OutputPortBase* commanded = nullptr;  // the controller's torque, when actuators stand between it and tau
   const OutputPortBase* e = nullptr;
   const OutputPortBase* r = nullptr;
   const OutputPortBase* theta_hat = nullptr;
@@ -273,7 +286,8 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
     theta_hat = &controller->get_theta_hat_output();
   }
 
-  // With a lag the controller's torque is the commanded one, and the plant's (logged and monitored as tau) the lag's.
+  // With actuators the controller's torque is the commanded one, and the plant's (logged and monitored as tau)
+  // theirs.
   if (applied != nullptr) {
     commanded = tau;
     tau = applied;
@@ -288,8 +302,8 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
                              {"tau", tau, Columns("tau", n)},
                              {"theta_hat", theta_hat, Columns("theta_hat", m)}};
   logged.insert(logged.end(), blf_states.begin(), blf_states.end());
-  // With a lag, the torque the controller commands too (the BLF's saturation output), which the lag delays:
-  // last, so that every other column keeps its place.
+  // With actuators, the torque the controller commands too (the BLF's saturation output), which a lag delays
+  // and effort limits clamp: last, so that every other column keeps its place.
   if (commanded != nullptr) logged.push_back({"tau_c", commanded, Columns("tau_c", n)});
   for (const Logged& l : logged) {
     auto* logger = builder.AddNamedSystem(

@@ -258,6 +258,11 @@ void Scenario::Validate() const {
         "rk4); take a smaller dt, an error-controlled integrator, or 0 for an ideal actuator",
         actuator_time_constant, dt, integrator));
   }
+  if (actuator_effort_limits && plant == PlantKind::kAnalytic) {
+    throw std::invalid_argument(
+        "scenario: 'actuator.effort_limits' clamps the plant's torque to its URDF's <limit effort>, and 'plant.model' "
+        "'analytic' has no URDF: use 'plant.model' 'simbody'");
+  }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
   RequireFiniteVector("plant.gravity", gravity, 3);
   if (!(friction_velocity > 0) || !std::isfinite(friction_velocity)) {
@@ -476,7 +481,7 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
                   {"qdot_noise", s.qdot_noise},
                   {"noise_period", s.noise_period},
                   {"noise_seed", s.noise_seed}};
-  j["actuator"] = {{"time_constant", s.actuator_time_constant}};
+  j["actuator"] = {{"time_constant", s.actuator_time_constant}, {"effort_limits", s.actuator_effort_limits}};
   // A path is bytes, JSON is UTF-8: a URDF under a folder named in Latin-1 made dump() throw (and lost a
   // finished run's report). Such bytes print as U+FFFD.
   return j.dump(indent, ' ', false, json::error_handler_t::replace);
@@ -680,7 +685,11 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
         {"q_noise", &s.q_noise}, {"qdot_noise", &s.qdot_noise}, {"noise_period", &s.noise_period}};
     *fields.at(f) = r.Number(v, path);
   });
-  section("actuator", {"time_constant"}, [&](const json& v, const std::string& path) {
+  section("actuator", {"time_constant", "effort_limits"}, [&](const json& v, const std::string& path) {
+    if (field(path) == "effort_limits") {
+      s.actuator_effort_limits = r.Bool(v, path);
+      return;
+    }
     s.actuator_time_constant = r.Number(v, path);
   });
   if (!validate) return s;

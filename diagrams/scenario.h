@@ -91,6 +91,12 @@ struct Scenario {
   /// fixed-step integrator, at least dt (a shorter lag is not resolved by the step, and is unstable below
   /// about dt / 2.8 under rk4).
   double actuator_time_constant = 0;
+  /// The actuators' torque limits (not in the paper; off by default): the torque the Simbody plant receives
+  /// is clamped to its URDF's `<limit effort>` per joint, ±effort (a joint without one is not clamped), after
+  /// the lag if there is one, as a motor's limit would (a systems::Saturation box, its corners located by its
+  /// witnesses). The logged and monitored τ is then the plant's, and the controller's torque is logged as τ_c.
+  /// The analytic plant has no URDF: refused with it.
+  bool actuator_effort_limits = false;
   /// paper_comparison keeps ~0.8 kB per sample in memory (both runs' loggers and their rows, measured) and
   /// writes ~0.9 kB of CSV: 4e6 samples take ~3 GB and ~3.5 GB. (1e8 passed, and runs that needed ~80 GB on
   /// a 24 GB machine were accepted.)

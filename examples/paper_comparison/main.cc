@@ -144,7 +144,7 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--q-noise", "'sensors.q_noise'"},   {"--qdot-noise", "'sensors.qdot_noise'"},
     {"--noise-period", "'sensors.noise_period'"}, {"--noise-seed", "'sensors.noise_seed'"},
     {"--actuator-lag", "'actuator.time_constant'"}, {"--sigma", "sigma'"},
-    {"--friction-velocity", "'plant.friction_velocity'"}};
+    {"--friction-velocity", "'plant.friction_velocity'"}, {"--effort-limits", "'actuator.effort_limits'"}};
 
 // θ of the controllers' model, which θ̂ estimates (the report's row and fig6): [p3, fd1, fd2] of the paper's
 // arm, or [β, d1, …, dn] of the URDF's own model.
@@ -340,6 +340,10 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                       "plant; τ below is the torque the plant receives.\n\n",
                       s.actuator_time_constant);
   }
+  if (s.actuator_effort_limits) {
+    md += "Effort limits (not in the paper): the torque the plant receives is clamped to the URDF's `<limit "
+          "effort>` per joint, after any lag; τ below is the plant's, and the CSVs' τ_c the controller's.\n\n";
+  }
   if (!interruption.empty()) md += "**Interrupted**: " + interruption + "\n\n";
   md += "## Constraints (maxima over every integrator step)\n\n";
   md += "| constraint | bound | BLF | held? | classical | held? |\n|---|---|---|---|---|---|\n";
@@ -376,8 +380,9 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   const RunResult* with_limits = blf != nullptr && blf->urdf_limits ? blf : classical != nullptr && classical->urdf_limits ? classical : nullptr;
   if (with_limits != nullptr) {
     const auto& u = *with_limits->urdf_limits;
-    md += "\n**The URDF's joint limits** (`<limit>`; the plant does not enforce them, monitors watch them at every "
-          "step):\n\n| limit | bound | BLF | classical |\n|---|---|---|---|\n";
+    md += fmt::format("\n**The URDF's joint limits** (`<limit>`; the plant does not enforce them{}, monitors watch "
+                      "them at every step):\n\n| limit | bound | BLF | classical |\n|---|---|---|---|\n",
+                      s.actuator_effort_limits ? " but for the effort limits, which clamp its torque" : "");
     const auto bound = [&](const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
       std::string text;
       for (size_t i = 0; i < u.joints.size(); ++i) {
@@ -601,7 +606,7 @@ int main(int argc, char** argv) {
   std::optional<double> t_final, dt, rtol, atol, log_period, q_noise, qdot_noise, noise_period, actuator_lag, sigma,
       friction_velocity;
   std::string noise_seed;  // digits, parsed below (CLI11 wrapped -1 to 18446744073709551615)
-  bool print_scenario = false, no_plots = false, no_witness_localization = false;
+  bool print_scenario = false, no_plots = false, no_witness_localization = false, effort_limits = false;
   // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
   // made a folder named --no-plots and drew the plots. A path rarely starts with '-' on purpose.
   const auto path_value = [](const char* what) {
@@ -666,6 +671,9 @@ int main(int argc, char** argv) {
                  "both controllers' sigma-modification of their estimates: dtheta_hat/dt gains -sigma Gamma theta_hat, "
                  "which bounds the drift sensor noise drives (not in the paper; default 0, the paper's laws; "
                  "'blf.sigma' and 'classical.sigma' apart in a --scenario file)");
+  app.add_flag("--effort-limits", effort_limits,
+               "clamp the torque the plant receives to its URDF's <limit effort> per joint, as motors would (not in "
+               "the paper; the Simbody plant only; 'actuator.effort_limits' in a --scenario file)");
   app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
   app.add_flag("--no-witness-localization", no_witness_localization,
                "end steps only on the integrator's own times, not also at the saturation's corners (the same steps as "
@@ -728,6 +736,7 @@ int main(int argc, char** argv) {
       scenario.log_period = *log_period;
     }
     if (no_witness_localization) scenario.witness_localization = false;
+    if (effort_limits) scenario.actuator_effort_limits = true;
     struct AtLeastZero {
       const char* option;
       std::optional<double>* value;

@@ -537,6 +537,71 @@ TEST(PaperLoopTest, SensorNoiseAndAnActuatorLagAreInTheLoopOnlyWhenAsked) {
   EXPECT_EQ(run.stats.discrete_updates, plain_run.stats.discrete_updates + 2001);  // a draw every ms, 0 … 2 s
 }
 
+// The motors' effort limits (the URDF's <limit effort>, 5 N·m per joint on the paper's arm) clamp what the
+// plant receives: the classical controller, which asks for up to 13.96 N·m, then drives the arm with at most
+// 5 N·m per joint, and its torque is logged as tau_c; the BLF's saturation (±3.54 N·m) never reaches them, so
+// its run is the same step for step. The analytic plant, with no URDF, is refused.
+TEST(PaperLoopTest, EffortLimitsClampTheTorqueThePlantReceives) {
+  Scenario s = Short(1.0);
+  s.plant = PlantKind::kSimbody;
+  s.log_period = 0;
+  const auto column = [](const RunResult& r, const std::string& name) {
+    const auto it = std::find(r.columns.begin(), r.columns.end(), name);
+    EXPECT_NE(it, r.columns.end()) << name;
+    return static_cast<size_t>(it - r.columns.begin());
+  };
+  auto free_loop = BuildPaperLoop(s, ControllerKind::kClassical);
+  const RunResult free_run = RunPaperLoop(s, free_loop);
+  ASSERT_TRUE(free_run.completed) << free_run.failure;
+  EXPECT_GT(free_run.tau.max_norm, 10.0);
+  s.actuator_effort_limits = true;
+  auto clamped_loop = BuildPaperLoop(s, ControllerKind::kClassical);
+  EXPECT_NO_THROW(clamped_loop.diagram->GetSubsystemByName("effort_limits"));
+  const RunResult clamped = RunPaperLoop(s, clamped_loop);
+  ASSERT_TRUE(clamped.completed) << clamped.failure;
+  double largest_applied = 0, largest_commanded = 0;
+  for (const auto& row : clamped.rows) {
+    for (const char* joint : {"1", "2"}) {
+      largest_applied = std::max(largest_applied, std::abs(row[column(clamped, std::string("tau_") + joint)]));
+      largest_commanded = std::max(largest_commanded, std::abs(row[column(clamped, std::string("tau_c_") + joint)]));
+    }
+  }
+  EXPECT_EQ(largest_applied, 5.0);  // reached, exactly, and never passed
+  EXPECT_GT(largest_commanded, 5.0);
+  EXPECT_LE(clamped.tau.max_norm, 5.0 * std::sqrt(2.0) * (1 + 1e-15));
+  ASSERT_TRUE(clamped.urdf_limits.has_value());
+  EXPECT_FALSE(clamped.urdf_limits->tau.violated());
+  ASSERT_TRUE(free_run.urdf_limits.has_value());
+  EXPECT_TRUE(free_run.urdf_limits->tau.violated());
+  EXPECT_EQ(clamped.columns.back(), "tau_c_2");
+  EXPECT_GT(clamped.stats.witness_triggers, 0);  // the clamp's corners, located
+
+  s.actuator_effort_limits = false;
+  auto blf_loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult blf = RunPaperLoop(s, blf_loop);
+  s.actuator_effort_limits = true;
+  auto blf_clamped_loop = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult blf_clamped = RunPaperLoop(s, blf_clamped_loop);
+  ASSERT_TRUE(blf.completed && blf_clamped.completed);
+  ASSERT_EQ(blf.rows.size(), blf_clamped.rows.size());
+  for (size_t k = 0; k < blf.rows.size(); ++k) {
+    for (const char* name : {"q_1", "q_2", "tau_1", "tau_2", "theta_hat_1"}) {
+      ASSERT_EQ(blf.rows[k][column(blf, name)], blf_clamped.rows[k][column(blf_clamped, name)]) << name << " row " << k;
+    }
+  }
+
+  s.plant = PlantKind::kAnalytic;
+  EXPECT_THAT([&] { s.Validate(); }, ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr(
+                                         "'actuator.effort_limits' clamps the plant's torque to its URDF's <limit "
+                                         "effort>, and 'plant.model' 'analytic' has no URDF")));
+  const Scenario read = ReadScenarioJson(R"({"actuator": {"effort_limits": true}})", "effort.json");
+  EXPECT_TRUE(read.actuator_effort_limits);
+  EXPECT_TRUE(ReadScenarioJson(ScenarioToJson(read), "roundtrip").actuator_effort_limits);
+  EXPECT_FALSE(Scenario{}.actuator_effort_limits);
+  EXPECT_THAT([] { ReadScenarioJson(R"({"actuator": {"effort_limits": "yes"}})", "effort.json"); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("actuator.effort_limits")));
+}
+
 // The README's noise limit: the paper's laws have no robust modification, so noise on q̇ makes the estimates
 // drift. At σ_q̇ = 0.04 rad/s (σ_q = 1e-3 rad) the BLF run completes; at 0.05 rad/s f̂d₁ drifts far past the
 // arm's 5.3 and the run breaches the barrier near 16 s, while the classical controller completes.
@@ -657,7 +722,7 @@ TEST(ScenarioTest, BadFilesNameTheFieldAndTheValue) {
        "'actuator.time_constant' (0.0005 s) must be at least 'simulation.dt' (0.001 s) with the fixed-step integrator 'rk4'"},
       {R"({"actuator": {"time_constant": 1e-320}, "simulation": {"integrator": "dopri5"}})",
        "'actuator.time_constant' = 1e-320 s is too small (its inverse is not finite)"},
-      {R"({"actuator": {"lag": 0.01}})", "actuator.lag: unknown key (known here: time_constant)"},
+      {R"({"actuator": {"lag": 0.01}})", "actuator.lag: unknown key (known here: effort_limits, time_constant)"},
       {R"({"blf": {"sigma": -0.1}})", "'blf.sigma' must be >= 0 and finite (a sigma-modification's leak; 0 = the paper's law), got -0.1"},
       {R"({"classical": {"sigma": "x"}})", "classical.sigma: must be a number, got \"x\""},
   };

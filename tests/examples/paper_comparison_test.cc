@@ -826,6 +826,27 @@ TEST(PaperComparisonOutputTest, SensorNoiseAndAnActuatorLagReachTheScenarioAndTh
   fs::remove_all(out);
 }
 
+// --effort-limits: the plant's torque clamped to the URDF's <limit effort> (5 N·m a joint on the paper's arm):
+// said in the report, in the scenario it records, the classical run's τ within the limits (and its URDF
+// effort limits kept), and refused with the analytic plant, naming the option.
+TEST(PaperComparisonOutputTest, EffortLimitsClampThePlantsTorqueAndTheReportSaysSo) {
+  const fs::path out = TempDir("effort_limits");
+  const Outcome run = Execute("--effort-limits --t-final 0.5 --no-plots --out " + out.string());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(ReadFile(out / "report.md"),
+              HasSubstr("Effort limits (not in the paper): the torque the plant receives is clamped to the URDF's "
+                        "`<limit effort>` per joint"));
+  const json report = json::parse(ReadFile(out / "report.json"));
+  EXPECT_EQ(report["scenario"]["actuator"]["effort_limits"], true);
+  EXPECT_THAT(ReadFile(out / "classical.csv").substr(0, 2000), HasSubstr("tau_c_1,tau_c_2\n"));
+  const Outcome analytic = Execute("--effort-limits --plant analytic --no-plots --out " + out.string() + "_analytic");
+  EXPECT_EQ(analytic.exit_code, 2) << analytic.output;
+  EXPECT_THAT(analytic.output, AllOf(HasSubstr("'plant.model' 'analytic' has no URDF"),
+                                     HasSubstr("from --plant, --effort-limits")));
+  EXPECT_FALSE(fs::exists(out.string() + "_analytic"));
+  fs::remove_all(out);
+}
+
 // A scenario file in a folder whose name is not UTF-8 (Latin-1 "é"): its URDF's absolute path made
 // nlohmann's dump() throw, an abort in --print-scenario and a finished run's outputs deleted.
 TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {
