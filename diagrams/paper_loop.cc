@@ -80,29 +80,18 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
   }
   return LoadScenarioUrdf(s, [&] {
     return std::make_unique<systems::SimbodyPlant>(
-        models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity).WithFrictionVelocity(s.friction_velocity));
+        models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity)
+            .WithFrictionVelocity(s.friction_velocity)
+            .WithJointStops(s.stop_stiffness, s.stop_dissipation));
   });
 }
 
-// A fixed step must resolve the joints' slope D + F / v_s at q̇ = 0 (models::UrdfModel::friction_velocity): an
-// explicit method near its real stability bound there chatters across every reversal, and beyond it blows up.
-// The rate depends on M(q): it is taken at q(0), at q = 0 (a straight arm, where M is often smallest) and at 64
-// configurations drawn within the joints' limits (±π where a joint has none), the same on every machine. A
-// step is refused past 90% of the bound, which leaves the fast mode damped (at the bound itself nothing decays),
-// and the sampling may miss a worse configuration by about as much.
-void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
+// q(0), q = 0 (a straight arm, where M is often smallest) and 64 configurations drawn within the joints'
+// limits (±π where a joint has none), the same on every machine: where the step checks below take M(q).
+std::vector<Eigen::VectorXd> SampleConfigurations(const Scenario& s, const models::UrdfModel& urdf) {
   constexpr double kPi = 3.14159265358979323846;
-  const models::UrdfModel& urdf = plant.model();
   const auto& joints = urdf.joints();
-  double largest_friction = 0;
-  for (const auto& joint : joints) largest_friction = std::max(largest_friction, joint.friction);
-  if (largest_friction == 0 || s.error_controlled()) return;
-  // Real stability bounds of the fixed-step methods: Euler |1 + z| <= 1, RK4's polynomial to z = -2.785.
-  const double bound = s.integrator == "euler" ? 2.0 : 2.785;
-  const double allowed = 0.9 * bound / s.dt;  // 1/s
-  models::SimbodyDynamics dynamics(urdf);
   const int n = urdf.num_dofs();
-  const double v_s = plant.model().friction_velocity();
   std::vector<Eigen::VectorXd> configurations{s.q0, Eigen::VectorXd::Zero(n)};
   std::mt19937_64 generator(20261219);
   for (int k = 0; k < 64; ++k) {
@@ -115,6 +104,28 @@ void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
     }
     configurations.push_back(q);
   }
+  return configurations;
+}
+
+// A fixed step must resolve the joints' slope D + F / v_s at q̇ = 0 (models::UrdfModel::friction_velocity): an
+// explicit method near its real stability bound there chatters across every reversal, and beyond it blows up.
+// The rate depends on M(q): it is taken at q(0), at q = 0 (a straight arm, where M is often smallest) and at 64
+// configurations drawn within the joints' limits (±π where a joint has none), the same on every machine. A
+// step is refused past 90% of the bound, which leaves the fast mode damped (at the bound itself nothing decays),
+// and the sampling may miss a worse configuration by about as much.
+void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
+  const models::UrdfModel& urdf = plant.model();
+  const auto& joints = urdf.joints();
+  double largest_friction = 0;
+  for (const auto& joint : joints) largest_friction = std::max(largest_friction, joint.friction);
+  if (largest_friction == 0 || s.error_controlled()) return;
+  // Real stability bounds of the fixed-step methods: Euler |1 + z| <= 1, RK4's polynomial to z = -2.785.
+  const double bound = s.integrator == "euler" ? 2.0 : 2.785;
+  const double allowed = 0.9 * bound / s.dt;  // 1/s
+  models::SimbodyDynamics dynamics(urdf);
+  const int n = urdf.num_dofs();
+  const double v_s = plant.model().friction_velocity();
+  const std::vector<Eigen::VectorXd> configurations = SampleConfigurations(s, urdf);
   // The largest rate over the configurations at friction velocity v, and where.
   const auto worst = [&](double v, Eigen::VectorXd* at) {
     double largest = 0;
@@ -160,6 +171,41 @@ void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
       three_digits(0.9 * bound / rate, false)));
 }
 
+// RK4 follows an undamped oscillation of frequency ω stably for dt ω up to 2√2 (its stability region's reach
+// along the imaginary axis): a joint in contact with its stop oscillates at up to CalcStopFrequency, taken at
+// the configurations CheckFrictionStep takes (q(0), q = 0 and 64 drawn within the limits), and refused past
+// 90% of the bound. (Euler, which follows none, is refused by Scenario::Validate.)
+void CheckStopStep(const Scenario& s, const systems::SimbodyPlant& plant) {
+  const models::UrdfModel& urdf = plant.model();
+  if (urdf.stop_stiffness() == 0 || s.error_controlled()) return;
+  models::SimbodyDynamics dynamics(urdf);
+  if (!dynamics.has_joint_stops()) return;
+  const double bound = 2 * std::sqrt(2.0), allowed = 0.9 * bound / s.dt;  // rad/s
+  Eigen::VectorXd worst_q = s.q0;
+  double worst = 0;
+  for (const Eigen::VectorXd& q : SampleConfigurations(s, urdf)) {
+    const double omega = dynamics.CalcStopFrequency(q);
+    if (omega > worst) {
+      worst = omega;
+      worst_q = q;
+    }
+  }
+  if (worst <= allowed) return;
+  // ω grows as √k: the stiffness that passes is k (allowed / ω)², rounded down to three digits.
+  const auto three_digits_down = [](double x) {
+    const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
+    return std::floor(x / unit) * unit;
+  };
+  throw std::invalid_argument(fmt::format(
+      "scenario: 'plant.stop_stiffness' = {} (N·m/rad, or N/m) is too stiff for '{}' at 'simulation.dt' = {} s: a "
+      "joint in contact with its stop oscillates at up to {:.4g} rad/s (at q = [{:.4g}]), and {} follows at most "
+      "{:.4g} rad/s (90% of its bound 2.83 / dt); lower 'plant.stop_stiffness' to at most {:.3g}, take a dt of at "
+      "most {:.3g} s, or an error-controlled integrator (dopri5)",
+      urdf.stop_stiffness(), s.integrator, s.dt, worst, fmt::join(worst_q.data(), worst_q.data() + worst_q.size(), ", "),
+      s.integrator, allowed, three_digits_down(urdf.stop_stiffness() * (allowed / worst) * (allowed / worst)),
+      three_digits_down(0.9 * bound / worst)));
+}
+
 }  // namespace
 
 std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenario& s) {
@@ -191,7 +237,10 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   plant->set_name("plant");
   const System* p = builder.AddSystem(std::move(plant));
   loop.plant = p;
-  if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) CheckFrictionStep(s, *simbody);
+  if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) {
+    CheckFrictionStep(s, *simbody);
+    CheckStopStep(s, *simbody);
+  }
   const OutputPortBase& q = p->GetOutputPort("q");
   const OutputPortBase& qdot = p->GetOutputPort("qdot");
   // What the controllers measure: the plant's q and q̇, plus the scenario's sensor noise if it has any (one

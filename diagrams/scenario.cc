@@ -265,6 +265,29 @@ void Scenario::Validate() const {
   }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
   RequireFiniteVector("plant.gravity", gravity, 3);
+  for (const auto& [field, value] : {std::pair{"plant.stop_stiffness", stop_stiffness},
+                                     {"plant.stop_dissipation", stop_dissipation}}) {
+    if (!(value >= 0) || !std::isfinite(value)) {
+      throw std::invalid_argument(fmt::format("scenario: '{}' must be >= 0 and finite (0 = no joint stops), got {}",
+                                              field, value));
+    }
+  }
+  if (stop_dissipation > 0 && stop_stiffness == 0) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'plant.stop_dissipation' = {} acts only in a stop, and 'plant.stop_stiffness' is 0 (no stops)",
+        stop_dissipation));
+  }
+  if (stop_stiffness > 0 && plant == PlantKind::kAnalytic) {
+    throw std::invalid_argument(
+        "scenario: 'plant.stop_stiffness' gives the plant joint stops at its URDF's <limit>s, and 'plant.model' "
+        "'analytic' has no URDF: use 'plant.model' 'simbody'");
+  }
+  if (stop_stiffness > 0 && integrator == "euler") {
+    throw std::invalid_argument(
+        "scenario: 'plant.stop_stiffness' > 0 makes a joint in contact with its stop oscillate, and 'euler' amplifies "
+        "every undamped oscillation (its stability region leaves out the imaginary axis): use rk4 or an "
+        "error-controlled integrator");
+  }
   if (!(friction_velocity > 0) || !std::isfinite(friction_velocity)) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'plant.friction_velocity' must be > 0 and finite (rad/s: Coulomb friction is applied as "
@@ -473,7 +496,9 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
                 {"known_model", ToString(s.known_model)},
                 {"urdf", s.urdf},
                 {"gravity", VectorToJson(s.gravity)},
-                {"friction_velocity", s.friction_velocity}};
+                {"friction_velocity", s.friction_velocity},
+                {"stop_stiffness", s.stop_stiffness},
+                {"stop_dissipation", s.stop_dissipation}};
   j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
                      {"rtol", s.rtol},       {"atol", s.atol},             {"max_step", s.max_step},
                      {"log_period", s.log_period}, {"witness_localization", s.witness_localization}};
@@ -630,9 +655,18 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
     if (f == "qdot") s.qdot0 = r.Vector(v, path, n, per_joint);
     if (f == "theta_hat") s.theta_hat0 = r.Vector(v, path, m, per_parameter);
   });
-  section("plant", {"model", "known_model", "urdf", "gravity", "friction_velocity"}, [&](const json& v, const std::string& path) {
+  section("plant", {"model", "known_model", "urdf", "gravity", "friction_velocity", "stop_stiffness", "stop_dissipation"},
+          [&](const json& v, const std::string& path) {
     if (field(path) == "friction_velocity") {
       s.friction_velocity = r.Number(v, path);
+      return;
+    }
+    if (field(path) == "stop_stiffness") {
+      s.stop_stiffness = r.Number(v, path);
+      return;
+    }
+    if (field(path) == "stop_dissipation") {
+      s.stop_dissipation = r.Number(v, path);
       return;
     }
     if (field(path) == "urdf") {

@@ -64,6 +64,12 @@ struct Scenario {
   /// (models::UrdfModel::friction_velocity(), whose default this is). Unused without friction. With a
   /// fixed-step integrator, BuildPaperLoop refuses a v_s so small that the step cannot resolve it.
   double friction_velocity = models::UrdfModel::kDefaultFrictionVelocity;
+  /// Joint stops (not in the paper; off at 0): the Simbody plant pushes a joint back past its URDF's position
+  /// `<limit>` with −k x (1 + d q̇) (models::UrdfModel::WithJointStops), k = stop_stiffness (N·m/rad), d =
+  /// stop_dissipation (s/rad). The controllers' model leaves them out. With rk4, BuildPaperLoop refuses a k whose
+  /// contact oscillation the step cannot follow; euler cannot follow one at all.
+  double stop_stiffness = 0;
+  double stop_dissipation = 0;
   /// Where a relative `urdf` is looked for first (not part of the JSON): set by ReadScenarioFile when the
   /// URDF next to the file has an absolute path that is not UTF-8, so that `urdf` can stay as written.
   std::string urdf_base_dir;

@@ -90,11 +90,20 @@ SimbodyDynamics::SimbodyDynamics(UrdfModel model)
       dampings_(n_),
       frictions_(n_),
       friction_velocity_(model_.friction_velocity()),
+      stop_stiffness_(model_.stop_stiffness()),
+      stop_dissipation_(model_.stop_dissipation()),
+      lower_(Eigen::VectorXd::Constant(n_, -std::numeric_limits<double>::infinity())),
+      upper_(Eigen::VectorXd::Constant(n_, std::numeric_limits<double>::infinity())),
       work_(MakeWorkspace(model_)) {
   for (int i = 0; i < n_; ++i) {
     dampings_[i] = model_.joints()[i].damping;
     frictions_[i] = model_.joints()[i].friction;
     has_friction_ = has_friction_ || frictions_[i] > 0;
+    if (stop_stiffness_ > 0) {
+      lower_[i] = model_.joints()[i].lower;
+      upper_[i] = model_.joints()[i].upper;
+      has_stops_ = has_stops_ || std::isfinite(lower_[i]) || std::isfinite(upper_[i]);
+    }
   }
   if (n_ == 0) {
     // Simbody's operators index coordinate 0 of an empty vector (SimTK::Exception::IndexOutOfRange).
@@ -209,6 +218,9 @@ void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, cons
     if (has_friction_) {
       for (int i = 0; i < n_; ++i) w.mobility_forces[i] -= FrictionForce(i, qdot[i]);
     }
+    if (has_stops_) {
+      for (int i = 0; i < n_; ++i) w.mobility_forces[i] += StopForce(i, q[i], qdot[i]);
+    }
     // residual = M·0 + C q̇ − (gravity + τ − D q̇) = −M q̈, so q̈ = −M⁻¹ residual.
     sys.matter.calcResidualForceIgnoringConstraints(w.state, w.mobility_forces, sys.gravity.getBodyForces(w.state),
                                                     w.empty, w.residual);
@@ -254,6 +266,9 @@ void SimbodyDynamics::CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::
     if (has_friction_) {
       for (int i = 0; i < n_; ++i) w.mobility_forces[i] -= FrictionForce(i, qdot[i]);
     }
+    if (has_stops_) {
+      for (int i = 0; i < n_; ++i) w.mobility_forces[i] += StopForce(i, q[i], qdot[i]);
+    }
     sys.applied_forces.setAllMobilityForces(w.state, w.mobility_forces);
     sys.system.realize(w.state, sb::Stage::Acceleration);
   } catch (const sb::Exception::Base& e) {
@@ -274,11 +289,7 @@ double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>
   return CalcFrictionRate(q, friction_velocity_);
 }
 
-double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q, double friction_velocity) {
-  if (!(friction_velocity > 0)) {
-    throw std::invalid_argument(fmt::format("SimbodyDynamics({})::CalcFrictionRate: friction_velocity {} must be > 0",
-                                            model_.robot_name(), friction_velocity));
-  }
+Eigen::MatrixXd SimbodyDynamics::PositiveDefiniteMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q) {
   Eigen::MatrixXd M(n_, n_);
   CalcMassMatrix(q, M);
   // Eigen's generalized solver factors M without checking the factorization: check it here.
@@ -288,10 +299,39 @@ double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>
     throw std::runtime_error(fmt::format("URDF '{}': the mass matrix is not positive definite at q = [{}]",
                                          model_.source(), at));
   }
+  return M;
+}
+
+double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q, double friction_velocity) {
+  if (!(friction_velocity > 0)) {
+    throw std::invalid_argument(fmt::format("SimbodyDynamics({})::CalcFrictionRate: friction_velocity {} must be > 0",
+                                            model_.robot_name(), friction_velocity));
+  }
+  const Eigen::MatrixXd M = PositiveDefiniteMassMatrix(q);
   const Eigen::VectorXd slope = dampings_ + frictions_ / friction_velocity;
   const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(Eigen::MatrixXd(slope.asDiagonal()), M,
                                                                         Eigen::EigenvaluesOnly);
   return eigen.eigenvalues()[n_ - 1];  // ascending
+}
+
+double SimbodyDynamics::CalcStopFrequency(const Eigen::Ref<const Eigen::VectorXd>& q) {
+  const Eigen::MatrixXd M = PositiveDefiniteMassMatrix(q);
+  if (!has_stops_) return 0;
+  Eigen::VectorXd k(n_);
+  for (int i = 0; i < n_; ++i) k[i] = std::isfinite(lower_[i]) || std::isfinite(upper_[i]) ? stop_stiffness_ : 0.0;
+  const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(Eigen::MatrixXd(k.asDiagonal()), M,
+                                                                        Eigen::EigenvaluesOnly);
+  return std::sqrt(std::max(0.0, eigen.eigenvalues()[n_ - 1]));
+}
+
+void SimbodyDynamics::CalcJointStops(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                     const Eigen::Ref<const Eigen::VectorXd>& qdot, Eigen::Ref<Eigen::VectorXd> f) const {
+  CheckSize("CalcJointStops", "q", q.size());
+  CheckSize("CalcJointStops", "qdot", qdot.size());
+  CheckSize("CalcJointStops", "f", f.size());
+  CheckFinite("CalcJointStops", "q", q);
+  CheckFinite("CalcJointStops", "qdot", qdot);
+  for (int i = 0; i < n_; ++i) f[i] = StopForce(i, q[i], qdot[i]);
 }
 
 void SimbodyDynamics::CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M) {
@@ -367,7 +407,8 @@ SimbodyManipulator::SimbodyManipulator(const std::string& urdf_path, const Eigen
     : SimbodyManipulator(UrdfModel::FromFile(urdf_path, gravity)) {}
 
 SimbodyManipulator::SimbodyManipulator(UrdfModel model)
-    : dynamics_(std::move(model)), theta_(dynamics_.num_dofs() + 1) {
+    // The model of the free arm a controller knows: joint stops are a plant's (UrdfModel::WithJointStops).
+    : dynamics_(model.WithJointStops(0, 0)), theta_(dynamics_.num_dofs() + 1) {
   theta_[0] = 1.0;
   theta_.tail(dynamics_.num_dofs()) = dynamics_.dampings();
 }

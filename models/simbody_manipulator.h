@@ -1,5 +1,6 @@
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -61,8 +62,21 @@ class SimbodyDynamics {
   /// positive definite.
   double CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q);
   double CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q, double friction_velocity);
+  /// True when the model carries joint stops (UrdfModel::stop_stiffness() > 0) and some joint has a finite
+  /// position limit for them to act at.
+  bool has_joint_stops() const { return has_stops_; }
+  /// The stops' generalized forces f (n, units of τ; UrdfModel::WithJointStops gives the law): 0 within the
+  /// limits and without stops. Throws std::invalid_argument if a size is wrong or an entry is not finite.
+  void CalcJointStops(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
+                      Eigen::Ref<Eigen::VectorXd> f) const;
+  /// The stops' largest angular frequency ω (rad/s) in configuration q: √λ for the largest λ of
+  /// diag(k) x = λ M(q) x over the joints that have a stop (every stop in contact at once, dissipation left
+  /// out). An explicit method of fixed step h follows the contact's oscillation stably only for h ω below its
+  /// imaginary-axis bound (2.83 for RK4; none for Euler). 0 without stops. Throws like CalcFrictionRate.
+  double CalcStopFrequency(const Eigen::Ref<const Eigen::VectorXd>& q);
 
-  /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇ − f(q̇)), f the Coulomb friction (CalcFriction), through Simbody's O(n) operators: realize(Velocity), inverse
+  /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇ − f(q̇) + s(q, q̇)), f the Coulomb friction (CalcFriction) and s
+  /// the joint stops' forces (CalcJointStops), through Simbody's O(n) operators: realize(Velocity), inverse
   /// dynamics with q̈ = 0 under gravity and τ − D q̇ (calcResidualForceIgnoringConstraints), then the
   /// articulated-body M⁻¹ operator (multiplyByMInv). bench/simbody_bench.cc measured this as the cheapest
   /// Simbody sequence: 5-8 µs on the two-link arm, against 1.05-1.4× that for a full
@@ -111,6 +125,14 @@ class SimbodyDynamics {
 
   /// F_i tanh(q̇_i / v_s).
   double FrictionForce(int i, double qdot) const { return frictions_[i] * std::tanh(qdot / friction_velocity_); }
+  /// The stop's generalized force on joint i (see UrdfModel::WithJointStops).
+  double StopForce(int i, double q, double qdot) const {
+    if (q > upper_[i]) return std::min(0.0, -stop_stiffness_ * (q - upper_[i]) * (1 + stop_dissipation_ * qdot));
+    if (q < lower_[i]) return std::max(0.0, -stop_stiffness_ * (q - lower_[i]) * (1 - stop_dissipation_ * qdot));
+    return 0.0;
+  }
+  /// M(q), refused with std::runtime_error naming q unless positive definite.
+  Eigen::MatrixXd PositiveDefiniteMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q);
 
   UrdfModel model_;
   int n_ = 0;
@@ -118,6 +140,10 @@ class SimbodyDynamics {
   Eigen::VectorXd frictions_;
   double friction_velocity_;
   bool has_friction_ = false;
+  double stop_stiffness_;
+  double stop_dissipation_;
+  Eigen::VectorXd lower_, upper_;  ///< where the stops act: the limits, or ∓∞ without stops
+  bool has_stops_ = false;
   std::unique_ptr<Workspace> work_;
 };
 
@@ -128,7 +154,8 @@ class SimbodyDynamics {
 /// file gives it; the unknown parameters are
 /// θ = [β, d₁, …, dₙ] (m = n + 1) with force regressor W = [b(q, q̇), diag(q̇)], where b = C(q, q̇) q̇ + G(q)
 /// (see SimbodyDynamics) and β a scale on it. The true θ is [1, the URDF's joint dampings]
-/// (0 for a joint without `<dynamics>`).
+/// (0 for a joint without `<dynamics>`). The model of the free arm: the model's joint stops, if it has any, are
+/// left out (UrdfModel::WithJointStops; they are a plant's).
 ///
 /// Not thread-safe: every method, const included, uses one internal SimTK::State.
 class SimbodyManipulator final : public ManipulatorModel {

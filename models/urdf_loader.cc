@@ -771,6 +771,19 @@ UrdfModel UrdfModel::WithFrictionVelocity(double v) const {
   return copy;
 }
 
+UrdfModel UrdfModel::WithJointStops(double stiffness, double dissipation) const {
+  for (const auto& [name, value] : {std::pair{"stiffness", stiffness}, {"dissipation", dissipation}}) {
+    if (!(value >= 0) || !std::isfinite(value)) {
+      throw std::invalid_argument(
+          fmt::format("URDF '{}': the joint stops' {} {} must be >= 0 and finite", source(), name, value));
+    }
+  }
+  UrdfModel copy = *this;
+  copy.stop_stiffness_ = stiffness;
+  copy.stop_dissipation_ = dissipation;
+  return copy;
+}
+
 JointLimits UrdfModel::joint_limits() const {
   const int n = num_dofs();
   JointLimits limits{Eigen::VectorXd(n), Eigen::VectorXd(n), Eigen::VectorXd(n), Eigen::VectorXd(n)};

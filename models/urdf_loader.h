@@ -72,7 +72,8 @@ struct JointLimits {
 /// of their joints (not urdfdom's order, which sorts by name). `joints()` lists the movable joints in that
 /// order; coordinate i of q, q̇ and τ belongs to `joints()[i]`.
 ///
-/// A UrdfModel is an immutable, cheaply copyable handle (copies share one system). Loading is serialized
+/// A UrdfModel is an immutable, cheaply copyable handle (copies share one system; WithFrictionVelocity and
+/// WithJointStops make copies that differ in those settings alone). Loading is serialized
 /// by a process-wide lock because urdfdom reports through console_bridge's global output handler.
 class UrdfModel {
  public:
@@ -121,6 +122,19 @@ class UrdfModel {
   /// naming the model and the value unless v is finite and > 0.
   UrdfModel WithFrictionVelocity(double v) const;
 
+  /// Joint stops: with stiffness k > 0, each joint with a finite position limit (`<limit lower upper>`) is pushed
+  /// back past it by a compliant stop, Hunt and Crossley's f = min(0, −k x (1 + d q̇)) for x = q − upper > 0 and
+  /// f = max(0, −k x (1 − d q̇)) for x = q − lower < 0 (Simbody's Force::MobilityLinearStop law: no force at
+  /// first touch, dissipation d while in contact, never a pull). 0, the default, leaves the limits unenforced.
+  /// k in N·m/rad (N/m for a prismatic joint), d in s/rad (s/m). A plant's: SimbodyManipulator, the model a
+  /// controller knows, leaves them out. The contact oscillates at about √(k / M) rad/s, which a fixed step must
+  /// resolve.
+  double stop_stiffness() const { return stop_stiffness_; }
+  double stop_dissipation() const { return stop_dissipation_; }
+  /// This model (the same Simbody system, shared) with joint stops of stiffness k and dissipation d. Throws
+  /// std::invalid_argument naming the model and the value unless both are >= 0 and finite.
+  UrdfModel WithJointStops(double stiffness, double dissipation) const;
+
   /// The Simbody objects; defined in models/urdf_loader_internal.h, which only Simbody-compiled sources
   /// (built with NDEBUG undefined) may include.
   struct Impl;
@@ -132,6 +146,8 @@ class UrdfModel {
 
   std::shared_ptr<const Impl> impl_;
   double friction_velocity_ = kDefaultFrictionVelocity;
+  double stop_stiffness_ = 0;
+  double stop_dissipation_ = 0;
 };
 
 }  // namespace kappa::models

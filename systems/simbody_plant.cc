@@ -41,6 +41,19 @@ SimbodyPlant::SimbodyPlant(models::UrdfModel model, const Eigen::VectorXd& q0, c
   DeclareContinuousState(x0, JointStateNames(n_));
   q_ = &DeclareStateOutputPort("q", 0, n_);
   qdot_ = &DeclareStateOutputPort("qdot", n_, n_);
+  // A stop's force has a corner where the joint meets its limit: the simulator ends a step there.
+  const models::UrdfModel& urdf = dynamics_->model();
+  if (urdf.stop_stiffness() > 0) {
+    for (int i = 0; i < n_; ++i) {
+      const models::UrdfJoint& joint = urdf.joints()[static_cast<size_t>(i)];
+      for (const auto& [side, bound] : {std::pair{"upper", joint.upper}, {"lower", joint.lower}}) {
+        if (!std::isfinite(bound)) continue;
+        DeclareWitnessFunction(fmt::format("q[{}] = {} limit of '{}'", i, side, joint.name),
+                               WitnessDirection::kCrossesZero,
+                               [i, bound = bound](const Context& c) { return c.get_continuous_state()[i] - bound; });
+      }
+    }
+  }
 }
 
 SimbodyPlant::~SimbodyPlant() = default;

@@ -18,6 +18,10 @@ namespace kappa::systems {
 /// derivative evaluation writes it into one SimTK::State owned by this block (never copied) and asks
 /// Simbody for q̈ (models::SimbodyDynamics::CalcAcceleration).
 ///
+/// The model's joint stops (models::UrdfModel::WithJointStops), if it has any, push a joint back past its
+/// `<limit>`s; each stop's corner, where the joint meets its limit, is a witness function, so that steps end
+/// there. Its Coulomb friction is regularized over the model's friction velocity.
+///
 /// Not thread-safe: the Simbody state is shared by every context of this block.
 class SimbodyPlant final : public LeafSystem {
  public:

@@ -14,6 +14,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <charconv>
@@ -144,7 +145,8 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--q-noise", "'sensors.q_noise'"},   {"--qdot-noise", "'sensors.qdot_noise'"},
     {"--noise-period", "'sensors.noise_period'"}, {"--noise-seed", "'sensors.noise_seed'"},
     {"--actuator-lag", "'actuator.time_constant'"}, {"--sigma", "sigma'"},
-    {"--friction-velocity", "'plant.friction_velocity'"}, {"--effort-limits", "'actuator.effort_limits'"}};
+    {"--friction-velocity", "'plant.friction_velocity'"}, {"--effort-limits", "'actuator.effort_limits'"},
+    {"--stop-stiffness", "'plant.stop_stiffness'"}, {"--stop-dissipation", "'plant.stop_dissipation'"}};
 
 // θ of the controllers' model, which θ̂ estimates (the report's row and fig6): [p3, fd1, fd2] of the paper's
 // arm, or [β, d1, …, dn] of the URDF's own model.
@@ -340,6 +342,12 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                       "plant; τ below is the torque the plant receives.\n\n",
                       s.actuator_time_constant);
   }
+  if (s.stop_stiffness > 0) {
+    md += fmt::format("Joint stops (not in the paper): the plant pushes a joint back past its URDF's position `<limit>` "
+                      "with −k x (1 + d q̇), k = {} N·m/rad, d = {} s/rad (Hunt and Crossley); the controllers' model "
+                      "leaves them out.\n\n",
+                      s.stop_stiffness, s.stop_dissipation);
+  }
   if (s.actuator_effort_limits) {
     md += "Effort limits (not in the paper): the torque the plant receives is clamped to the URDF's `<limit "
           "effort>` per joint, after any lag; τ below is the plant's, and the CSVs' τ_c the controller's.\n\n";
@@ -380,9 +388,13 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   const RunResult* with_limits = blf != nullptr && blf->urdf_limits ? blf : classical != nullptr && classical->urdf_limits ? classical : nullptr;
   if (with_limits != nullptr) {
     const auto& u = *with_limits->urdf_limits;
-    md += fmt::format("\n**The URDF's joint limits** (`<limit>`; the plant does not enforce them{}, monitors watch "
-                      "them at every step):\n\n| limit | bound | BLF | classical |\n|---|---|---|---|\n",
-                      s.actuator_effort_limits ? " but for the effort limits, which clamp its torque" : "");
+    md += fmt::format("\n**The URDF's joint limits** (`<limit>`; the plant {}, monitors watch them at every step):\n\n"
+                      "| limit | bound | BLF | classical |\n|---|---|---|---|\n",
+                      s.stop_stiffness > 0 && s.actuator_effort_limits
+                          ? "stops joints past the position limits and clamps its torque to the effort limits"
+                      : s.stop_stiffness > 0     ? "stops joints past the position limits, a little past them"
+                      : s.actuator_effort_limits ? "clamps its torque to the effort limits and enforces no others"
+                                                 : "does not enforce them");
     const auto bound = [&](const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
       std::string text;
       for (size_t i = 0; i < u.joints.size(); ++i) {
@@ -604,7 +616,7 @@ int main(int argc, char** argv) {
   std::string out_dir = "results/paper";
   std::string scenario_file, q0_text, qdot0_text, plant, known_model, integrator, controller = "both";
   std::optional<double> t_final, dt, rtol, atol, log_period, q_noise, qdot_noise, noise_period, actuator_lag, sigma,
-      friction_velocity;
+      friction_velocity, stop_stiffness, stop_dissipation;
   std::string noise_seed;  // digits, parsed below (CLI11 wrapped -1 to 18446744073709551615)
   bool print_scenario = false, no_plots = false, no_witness_localization = false, effort_limits = false;
   // CLI11 takes the token after an option as its value even when it is another option: `--out --no-plots`
@@ -671,6 +683,12 @@ int main(int argc, char** argv) {
                  "both controllers' sigma-modification of their estimates: dtheta_hat/dt gains -sigma Gamma theta_hat, "
                  "which bounds the drift sensor noise drives (not in the paper; default 0, the paper's laws; "
                  "'blf.sigma' and 'classical.sigma' apart in a --scenario file)");
+  app.add_option("--stop-stiffness", stop_stiffness,
+                 "joint stops at the URDF's position <limit>s: the Simbody plant pushes a joint back past one with "
+                 "-k x (1 + d qdot), k this stiffness, N m/rad (not in the paper; default 0, none; rk4 refuses a k its "
+                 "--dt cannot follow, euler any)");
+  app.add_option("--stop-dissipation", stop_dissipation,
+                 "the joint stops' dissipation d, s/rad (Hunt and Crossley's: no force at first touch; default 0)");
   app.add_flag("--effort-limits", effort_limits,
                "clamp the torque the plant receives to its URDF's <limit effort> per joint, as motors would (not in "
                "the paper; the Simbody plant only; 'actuator.effort_limits' in a --scenario file)");
@@ -745,7 +763,9 @@ int main(int argc, char** argv) {
     };
     const AtLeastZero at_least_zero[] = {{"--q-noise", &q_noise, &scenario.q_noise, "no noise"},
                                          {"--qdot-noise", &qdot_noise, &scenario.qdot_noise, "no noise"},
-                                         {"--actuator-lag", &actuator_lag, &scenario.actuator_time_constant, "an ideal actuator"}};
+                                         {"--actuator-lag", &actuator_lag, &scenario.actuator_time_constant, "an ideal actuator"},
+                                         {"--stop-stiffness", &stop_stiffness, &scenario.stop_stiffness, "no joint stops"},
+                                         {"--stop-dissipation", &stop_dissipation, &scenario.stop_dissipation, "none"}};
     for (const AtLeastZero& o : at_least_zero) {
       if (!*o.value) continue;
       if (!(**o.value >= 0) || !std::isfinite(**o.value)) {
@@ -852,7 +872,11 @@ int main(int argc, char** argv) {
       try {
         loops.push_back(kappa::diagrams::BuildPaperLoop(scenario, kind));
       } catch (const std::invalid_argument& e) {
-        if (std::string_view(e.what()).find("'plant.friction_velocity'") == std::string_view::npos) throw;
+        // What the plant's step checks refuse names a field an option sets: hint at it, as for Validate.
+        const auto names_a_field = [&](const auto& entry) {
+          return std::string_view(e.what()).find(entry.second) != std::string_view::npos;
+        };
+        if (std::none_of(std::begin(kScenarioOptions), std::end(kScenarioOptions), names_a_field)) throw;
         throw scenario_error(e);
       }
     }

@@ -602,6 +602,71 @@ TEST(PaperLoopTest, EffortLimitsClampTheTorqueThePlantReceives) {
               ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("actuator.effort_limits")));
 }
 
+// Joint stops: into the scenario and its JSON, refused where they cannot act or be integrated (the analytic
+// plant has no URDF; euler follows no oscillation; a dissipation without a stiffness), and with rk4 refused
+// when the contact's oscillation is faster than the step can follow, naming a stiffness and a dt that pass.
+// The paper's runs never reach the arm's ±π limits: with stops their logs are the same.
+TEST(PaperLoopTest, JointStopsAreInTheScenarioAndTheStepMustFollowThem) {
+  Scenario s = Short(0.5);
+  s.plant = PlantKind::kSimbody;
+  const Scenario read = ReadScenarioJson(R"({"plant": {"stop_stiffness": 1e4, "stop_dissipation": 0.5}})", "stops.json");
+  EXPECT_EQ(read.stop_stiffness, 1e4);
+  EXPECT_EQ(read.stop_dissipation, 0.5);
+  EXPECT_EQ(ScenarioToJson(ReadScenarioJson(ScenarioToJson(read), "roundtrip")), ScenarioToJson(read));
+  EXPECT_EQ(Scenario{}.stop_stiffness, 0.0);
+  const auto refused = [](Scenario bad, const std::string& expected) {
+    EXPECT_THAT([&] { bad.Validate(); }, ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr(expected)));
+  };
+  Scenario bad = s;
+  bad.stop_stiffness = -1;
+  refused(bad, "'plant.stop_stiffness' must be >= 0 and finite (0 = no joint stops), got -1");
+  bad.stop_stiffness = 0;
+  bad.stop_dissipation = 1;
+  refused(bad, "'plant.stop_dissipation' = 1 acts only in a stop, and 'plant.stop_stiffness' is 0");
+  bad = s;
+  bad.stop_stiffness = 1e4;
+  bad.plant = PlantKind::kAnalytic;
+  refused(bad, "'plant.model' 'analytic' has no URDF");
+  bad.plant = PlantKind::kSimbody;
+  bad.integrator = "euler";
+  refused(bad, "'euler' amplifies every undamped oscillation");
+
+  s.log_period = 0;
+  auto free_loop = BuildPaperLoop(s, ControllerKind::kClassical);
+  const RunResult free_run = RunPaperLoop(s, free_loop);
+  s.stop_stiffness = 1e4;
+  s.stop_dissipation = 1;
+  auto stopped_loop = BuildPaperLoop(s, ControllerKind::kClassical);
+  const RunResult stopped = RunPaperLoop(s, stopped_loop);
+  ASSERT_TRUE(free_run.completed && stopped.completed);
+  EXPECT_EQ(free_run.rows, stopped.rows);
+
+  s.stop_stiffness = 1e8;
+  std::string message;
+  try {
+    BuildPaperLoop(s, ControllerKind::kBlf);
+    ADD_FAILURE() << "rk4 took k = 1e8";
+  } catch (const std::invalid_argument& e) {
+    message = e.what();
+  }
+  EXPECT_THAT(message, AllOf(HasSubstr("'plant.stop_stiffness' = 100000000 (N·m/rad, or N/m) is too stiff for 'rk4' "
+                                       "at 'simulation.dt' = 0.001 s"),
+                             HasSubstr("rk4 follows at most 2546 rad/s (90% of its bound 2.83 / dt)")));
+  std::smatch stiffness, dt;
+  ASSERT_TRUE(std::regex_search(message, stiffness, std::regex("to at most ([0-9.e+-]+),"))) << message;
+  ASSERT_TRUE(std::regex_search(message, dt, std::regex("a dt of at most ([0-9.e+-]+) s"))) << message;
+  s.stop_stiffness = std::stod(stiffness[1]);
+  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << s.stop_stiffness;
+  s.stop_stiffness = 1.1 * std::stod(stiffness[1]);
+  EXPECT_THROW(BuildPaperLoop(s, ControllerKind::kBlf), std::invalid_argument);
+  s.stop_stiffness = 1e8;
+  s.dt = std::stod(dt[1]);
+  s.t_final = 10 * s.dt;
+  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << s.dt;
+  s.integrator = "dopri5";
+  EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf));
+}
+
 // The README's noise limit: the paper's laws have no robust modification, so noise on q̇ makes the estimates
 // drift. At σ_q̇ = 0.04 rad/s (σ_q = 1e-3 rad) the BLF run completes; at 0.05 rad/s f̂d₁ drifts far past the
 // arm's 5.3 and the run breaches the barrier near 16 s, while the classical controller completes.

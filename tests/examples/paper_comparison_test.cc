@@ -847,6 +847,29 @@ TEST(PaperComparisonOutputTest, EffortLimitsClampThePlantsTorqueAndTheReportSays
   fs::remove_all(out);
 }
 
+// --stop-stiffness, --stop-dissipation: the report says the plant has joint stops, the scenario records them,
+// and a stiffness the step cannot follow is refused naming the option.
+TEST(PaperComparisonOutputTest, JointStopsReachTheScenarioAndTheReport) {
+  const fs::path out = TempDir("joint_stops");
+  const Outcome run = Execute("--stop-stiffness 1e4 --stop-dissipation 0.5 --t-final 0.2 --no-plots --out " + out.string());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string md = ReadFile(out / "report.md");
+  EXPECT_THAT(md, HasSubstr("Joint stops (not in the paper): the plant pushes a joint back past its URDF's position "
+                            "`<limit>` with −k x (1 + d q̇), k = 10000 N·m/rad, d = 0.5 s/rad"));
+  EXPECT_THAT(md, HasSubstr("(`<limit>`; the plant stops joints past the position limits, a little past them"));
+  const json report = json::parse(ReadFile(out / "report.json"));
+  EXPECT_EQ(report["scenario"]["plant"]["stop_stiffness"], 1e4);
+  EXPECT_EQ(report["scenario"]["plant"]["stop_dissipation"], 0.5);
+  const Outcome stiff = Execute("--stop-stiffness 1e8 --no-plots --out " + out.string() + "_stiff");
+  EXPECT_EQ(stiff.exit_code, 2) << stiff.output;
+  EXPECT_THAT(stiff.output, AllOf(HasSubstr("'plant.stop_stiffness' = 100000000"), HasSubstr("(from --stop-stiffness")));
+  EXPECT_FALSE(fs::exists(out.string() + "_stiff"));
+  const Outcome negative = Execute("--stop-stiffness -1 --no-plots --out " + out.string() + "_bad");
+  EXPECT_EQ(negative.exit_code, 2);
+  EXPECT_THAT(negative.output, HasSubstr("--stop-stiffness: must be >= 0 and finite (0 = no joint stops), got -1"));
+  fs::remove_all(out);
+}
+
 // A scenario file in a folder whose name is not UTF-8 (Latin-1 "é"): its URDF's absolute path made
 // nlohmann's dump() throw, an abort in --print-scenario and a finished run's outputs deleted.
 TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {

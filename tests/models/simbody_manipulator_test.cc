@@ -629,5 +629,64 @@ TEST(SimbodyManipulatorTest, FrictionRateIsTheLargestEigenvalueOfTheJointsSlope)
                   HasSubstr("v_s = 1e-320 is too small: joint 'hinge''s <dynamics friction> 0.7 / v_s overflows")));
 }
 
+// A pin about z (I = 0.22 kg m^2, as FrictionPin) limited to [-0.5, 0.5] rad.
+std::string LimitedPin() {
+  return R"(<robot name="pin"><link name="world"/>
+      <joint name="hinge" type="revolute"><parent link="world"/><child link="body"/><axis xyz="0 0 1"/>
+      <limit lower="-0.5" upper="0.5" effort="10" velocity="10"/></joint>
+      <link name="body"><inertial><origin xyz="0.3 0 0"/><mass value="2"/>
+      <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link></robot>)";
+}
+
+// Joint stops push back past a limit with Hunt and Crossley's −k x (1 + d q̇), never pulling, on both of
+// Simbody's paths; within the limits, and without stops, nothing.
+TEST(SimbodyManipulatorTest, JointStopsPushBackPastTheLimitsAndNeverPull) {
+  const double I = 0.22, k = 400, d = 0.5;
+  const UrdfModel loaded = UrdfModel::FromString(LimitedPin(), "pin.urdf");
+  EXPECT_EQ(loaded.stop_stiffness(), 0.0);
+  const UrdfModel model = loaded.WithJointStops(k, d);
+  EXPECT_EQ(model.stop_stiffness(), k);
+  EXPECT_EQ(model.stop_dissipation(), d);
+  SimbodyDynamics dynamics(model);
+  EXPECT_TRUE(dynamics.has_joint_stops());
+  EXPECT_FALSE(SimbodyDynamics(loaded).has_joint_stops());
+  EXPECT_FALSE(SimbodyDynamics(UrdfModel::FromString(FrictionPin(0, 0), "c.urdf").WithJointStops(k, d)).has_joint_stops())
+      << "a continuous joint has no limit to stop at";
+  struct Case {
+    double q, qdot, force;
+  };
+  const Case cases[] = {
+      {0.6, 0.3, -k * 0.1 * (1 + d * 0.3)},       // past the upper limit, going further: pushed back, harder
+      {0.6, -1.0, -k * 0.1 * (1 - d * 1.0)},      // leaving: less
+      {0.6, -5.0, 0.0},                           // leaving fast: the law would pull; it does not
+      {-0.55, -0.2, k * 0.05 * (1 + d * 0.2)},    // past the lower limit
+      {-0.55, 3.0, 0.0},                          // leaving it fast
+      {0.5, 2.0, 0.0},                            // touching: no force yet
+      {0.1, 1.0, 0.0},                            // inside
+  };
+  VectorXd qddot(1), realized(1), f(1);
+  for (const Case& c : cases) {
+    const VectorXd q = VectorXd::Constant(1, c.q), u = VectorXd::Constant(1, c.qdot), tau = VectorXd::Constant(1, 0.7);
+    dynamics.CalcJointStops(q, u, f);
+    EXPECT_NEAR(f[0], c.force, 1e-12) << c.q << ", " << c.qdot;
+    dynamics.CalcAcceleration(q, u, tau, qddot);
+    dynamics.CalcAccelerationByRealizing(q, u, tau, realized);
+    EXPECT_NEAR(qddot[0], (0.7 + c.force) / I, 1e-11) << c.q << ", " << c.qdot;
+    EXPECT_NEAR(realized[0], (0.7 + c.force) / I, 1e-11) << c.q << ", " << c.qdot;
+  }
+  // The contact's frequency: √(k / I) for one pin; 0 without stops.
+  EXPECT_NEAR(dynamics.CalcStopFrequency(VectorXd::Zero(1)), std::sqrt(k / I), 1e-9);
+  EXPECT_EQ(SimbodyDynamics(loaded).CalcStopFrequency(VectorXd::Zero(1)), 0.0);
+  // The model a controller knows is the free arm's: no stops in its q̈.
+  const SimbodyManipulator known(model);
+  known.CalcForwardDynamics(VectorXd::Constant(1, 0.6), VectorXd::Constant(1, 0.3), VectorXd::Constant(1, 0.7), qddot);
+  EXPECT_NEAR(qddot[0], 0.7 / I, 1e-12);
+  for (const auto& [stiffness, dissipation] : {std::pair{-1.0, 0.0}, {1.0, -0.1}, {std::nan(""), 0.0}, {1.0, INFINITY}}) {
+    EXPECT_THAT([&] { (void)loaded.WithJointStops(stiffness, dissipation); },
+                ::testing::ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("URDF 'pin.urdf': the joint stops'"),
+                                                                      HasSubstr("must be >= 0 and finite"))));
+  }
+}
+
 }  // namespace
 }  // namespace kappa::models

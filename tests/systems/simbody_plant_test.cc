@@ -136,24 +136,40 @@ models::UrdfModel FrictionPin() {
                                        "pin.urdf");
 }
 
-// The pin's rate under torque tau from qdot0, simulated by dopri5 at tight tolerances, at each of `times`.
-std::vector<double> PinRates(double v_s, double qdot0, double tau, const std::vector<double>& times) {
+// A one-joint plant of `model` from q = 0 at rate qdot0 under a constant torque tau, simulated by `method`
+// (rk4 at 1 ms, or error control at tight tolerances): its state [q, q̇] at each of `times`, and the statistics.
+struct PinRun {
+  std::vector<Eigen::Vector2d> states;
+  SimulatorStatistics stats;
+};
+PinRun SimulatePin(models::UrdfModel model, double qdot0, double tau, const std::vector<double>& times,
+                   const char* method = "dopri5") {
   DiagramBuilder b;
-  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(FrictionPin().WithFrictionVelocity(v_s),
-                                                                         Eigen::VectorXd::Zero(1),
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(std::move(model), Eigen::VectorXd::Zero(1),
                                                                          Eigen::VectorXd::Constant(1, qdot0)));
   auto* torque = b.AddNamedSystem("torque", std::make_unique<ConstantSource>(Eigen::VectorXd::Constant(1, tau)));
   b.Connect(torque->get_output_port(), plant->get_tau_input());
   auto diagram = b.Build();
   Simulator simulator(*diagram);
   IntegratorConfig config;
+  config.fixed_step = 1e-3;
   config.rtol = 1e-11;
   config.atol = 1e-13;
-  simulator.set_integrator(MakeIntegrator("dopri5", config));
-  std::vector<double> rates;
+  simulator.set_integrator(MakeIntegrator(method, config));
+  PinRun run;
   for (const double t : times) {
     simulator.AdvanceTo(t);
-    rates.push_back(simulator.get_context().get_continuous_state()[1]);
+    run.states.emplace_back(simulator.get_context().get_continuous_state());
+  }
+  run.stats = simulator.get_statistics();
+  return run;
+}
+
+// The friction pin's rate under torque tau from qdot0 at each of `times`.
+std::vector<double> PinRates(double v_s, double qdot0, double tau, const std::vector<double>& times) {
+  std::vector<double> rates;
+  for (const Eigen::Vector2d& x : SimulatePin(FrictionPin().WithFrictionVelocity(v_s), qdot0, tau, times).states) {
+    rates.push_back(x[1]);
   }
   return rates;
 }
@@ -181,6 +197,59 @@ TEST(SimbodyPlantTest, BelowItsFrictionAJointCreepsAtTheRegularizedRate) {
     const std::vector<double> rates = PinRates(v_s, 0.0, 0.35, {0.5, 1.0});
     EXPECT_NEAR(rates[0], v_s * std::atanh(0.35 / 0.7), 1e-10 * v_s) << v_s;
     EXPECT_NEAR(rates[1], rates[0], 1e-12) << v_s;
+  }
+}
+
+// A pin about z (I = 0.22 kg m^2) limited to [-0.5, 0.5] rad, with joint stops of stiffness k, dissipation d.
+models::UrdfModel StoppedPin(double k, double d) {
+  return models::UrdfModel::FromString(R"(<robot name="pin"><link name="world"/>
+      <joint name="hinge" type="revolute"><parent link="world"/><child link="body"/><axis xyz="0 0 1"/>
+      <limit lower="-0.5" upper="0.5" effort="10" velocity="10"/></joint>
+      <link name="body"><inertial><origin xyz="0.3 0 0"/><mass value="2"/>
+      <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link></robot>)",
+                                       "pin.urdf")
+      .WithJointStops(k, d);
+}
+
+// The stopped pin's final [q, q̇] and statistics.
+struct PinEnd {
+  double q, qdot;
+  SimulatorStatistics stats;
+};
+PinEnd RunStoppedPin(double k, double d, double qdot0, double tau, double t_final, const char* method) {
+  const PinRun run = SimulatePin(StoppedPin(k, d), qdot0, tau, {t_final}, method);
+  return {run.states.back()[0], run.states.back()[1], run.stats};
+}
+
+// An elastic stop (d = 0) returns the joint at the speed it came: from q = 0 at 1 rad/s, it touches the limit
+// 0.5 at t = 0.5 s (a witness ends a step there), stays in contact half a period π / ω, ω = √(k / I), and
+// leaves at −1 rad/s, so that q(1 s) = π / ω exactly in closed form.
+TEST(SimbodyPlantTest, AnElasticJointStopReturnsTheJointAtItsSpeed) {
+  const double k = 1000, I = 0.22, omega = std::sqrt(k / I);
+  for (const char* method : {"dopri5", "rk4"}) {
+    const PinEnd run = RunStoppedPin(k, 0, 1.0, 0, 1.0, method);
+    const double tolerance = std::string(method) == "rk4" ? 1e-5 : 1e-8;
+    EXPECT_NEAR(run.qdot, -1.0, tolerance) << method;
+    EXPECT_NEAR(run.q, M_PI / omega, tolerance) << method;
+    EXPECT_GE(run.stats.witness_triggers, 2) << method << ": touching and leaving";
+  }
+}
+
+// With dissipation the joint leaves slower, the more so the larger d; pushed into the stop by a steady torque
+// τ it comes to rest at x = τ / k past the limit, whatever d.
+TEST(SimbodyPlantTest, ADissipativeJointStopAbsorbsTheImpactAndHoldsASteadyPush) {
+  const double k = 1000;
+  const double lossless = -RunStoppedPin(k, 0.0, 1.0, 0, 1.0, "dopri5").qdot;
+  const double some = -RunStoppedPin(k, 0.2, 1.0, 0, 1.0, "dopri5").qdot;
+  const double more = -RunStoppedPin(k, 1.0, 1.0, 0, 1.0, "dopri5").qdot;
+  EXPECT_NEAR(lossless, 1.0, 1e-8);
+  EXPECT_LT(some, 1.0);
+  EXPECT_LT(more, some);
+  EXPECT_GT(more, 0.0);
+  for (const double d : {2.0, 5.0}) {
+    const PinEnd held = RunStoppedPin(k, d, 0.0, 3.0, 5.0, "dopri5");
+    EXPECT_NEAR(held.q, 0.5 + 3.0 / k, 1e-9) << d;
+    EXPECT_NEAR(held.qdot, 0.0, 1e-9) << d;
   }
 }
 
