@@ -86,13 +86,16 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
   });
 }
 
-// q(0), q = 0 (a straight arm, where M is often smallest) and 64 configurations drawn within the joints'
-// limits (±π where a joint has none), the same on every machine: where the step checks below take M(q).
+// q(0), q = 0 (a straight arm, where M is often smallest; each joint clamped into its limits) and 64
+// configurations drawn within the joints' limits (±π where a joint has none), the same on every machine:
+// where the step checks below take M(q).
 std::vector<Eigen::VectorXd> SampleConfigurations(const Scenario& s, const models::UrdfModel& urdf) {
   constexpr double kPi = 3.14159265358979323846;
   const auto& joints = urdf.joints();
   const int n = urdf.num_dofs();
-  std::vector<Eigen::VectorXd> configurations{s.q0, Eigen::VectorXd::Zero(n)};
+  Eigen::VectorXd straight = Eigen::VectorXd::Zero(n);
+  for (int i = 0; i < n; ++i) straight[i] = std::clamp(0.0, joints[i].lower, joints[i].upper);
+  std::vector<Eigen::VectorXd> configurations{s.q0, straight};
   std::mt19937_64 generator(20261219);
   for (int k = 0; k < 64; ++k) {
     Eigen::VectorXd q(n);
@@ -113,6 +116,10 @@ std::vector<Eigen::VectorXd> SampleConfigurations(const Scenario& s, const model
 // configurations drawn within the joints' limits (±π where a joint has none), the same on every machine. A
 // step is refused past 90% of the bound, which leaves the fast mode damped (at the bound itself nothing decays),
 // and the sampling may miss a worse configuration by about as much.
+// The largest dt / N (N whole) at most `largest`: a step that every period the scenario gives as a multiple of
+// dt (log_period, noise_period) is a multiple of too.
+double DividingStep(double dt, double largest) { return dt / std::ceil(dt / largest * (1 + 1e-12)); }
+
 void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
   const models::UrdfModel& urdf = plant.model();
   const auto& joints = urdf.joints();
@@ -164,17 +171,20 @@ void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
       "scenario: 'plant.friction_velocity' = {} (rad/s; m/s for a prismatic joint) is too small for '{}' at "
       "'simulation.dt' = {} s: the URDF '{}' gives <dynamics friction> up to {} (N·m, or N), whose slope F / v_s at "
       "qdot = 0 (with the damping) makes the plant stiff, with a rate of {:.4g} 1/s at q = [{:.4g}], and {} needs "
-      "at most {:.4g} 1/s there (90% of its stability bound {} / dt); {}take a dt of at most {:.3g} s, or an "
-      "error-controlled integrator (dopri5, whose steps the same stiffness keeps small)",
+      "at most {:.4g} 1/s there (90% of its stability bound {} / dt); {}take a dt of {} s (dt / {:g}: the periods "
+      "that are multiples of dt stay so), or an error-controlled integrator (dopri5, whose steps the same "
+      "stiffness keeps small)",
       v_s, s.integrator, s.dt, urdf.source(), largest_friction, rate,
       fmt::join(worst_q.data(), worst_q.data() + n, ", "), s.integrator, allowed, bound, remedy,
-      three_digits(0.9 * bound / rate, false)));
+      DividingStep(s.dt, 0.9 * bound / rate), s.dt / DividingStep(s.dt, 0.9 * bound / rate)));
 }
 
 // RK4 follows an undamped oscillation of frequency ω stably for dt ω up to 2√2 (its stability region's reach
 // along the imaginary axis): a joint in contact with its stop oscillates at up to CalcStopFrequency, taken at
 // the configurations CheckFrictionStep takes (q(0), q = 0 and 64 drawn within the limits), and refused past
-// 90% of the bound. (Euler, which follows none, is refused by Scenario::Validate.)
+// 90% of the bound. (Euler, which follows none, is refused by Scenario::Validate.) A necessary condition
+// only: the stop's damping k d x / M grows with the penetration x, which no check before the run knows (a
+// large d chatters under rk4), and the closed loop has rates of its own.
 void CheckStopStep(const Scenario& s, const systems::SimbodyPlant& plant) {
   const models::UrdfModel& urdf = plant.model();
   if (urdf.stop_stiffness() == 0 || s.error_controlled()) return;
@@ -191,6 +201,12 @@ void CheckStopStep(const Scenario& s, const systems::SimbodyPlant& plant) {
     }
   }
   if (worst <= allowed) return;
+  if (!std::isfinite(worst)) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'plant.stop_stiffness' = {} (N·m/rad, or N/m) is too large to compute with: a joint in contact "
+        "with its stop would oscillate at a frequency beyond the double range",
+        urdf.stop_stiffness()));
+  }
   // ω grows as √k: the stiffness that passes is k (allowed / ω)², rounded down to three digits.
   const auto three_digits_down = [](double x) {
     const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
@@ -199,11 +215,11 @@ void CheckStopStep(const Scenario& s, const systems::SimbodyPlant& plant) {
   throw std::invalid_argument(fmt::format(
       "scenario: 'plant.stop_stiffness' = {} (N·m/rad, or N/m) is too stiff for '{}' at 'simulation.dt' = {} s: a "
       "joint in contact with its stop oscillates at up to {:.4g} rad/s (at q = [{:.4g}]), and {} follows at most "
-      "{:.4g} rad/s (90% of its bound 2.83 / dt); lower 'plant.stop_stiffness' to at most {:.3g}, take a dt of at "
-      "most {:.3g} s, or an error-controlled integrator (dopri5)",
+      "{:.4g} rad/s (90% of its bound 2.83 / dt); lower 'plant.stop_stiffness' to at most {:.3g}, take a dt of {} s "
+      "(dt / {:g}: the periods that are multiples of dt stay so), or an error-controlled integrator (dopri5)",
       urdf.stop_stiffness(), s.integrator, s.dt, worst, fmt::join(worst_q.data(), worst_q.data() + worst_q.size(), ", "),
       s.integrator, allowed, three_digits_down(urdf.stop_stiffness() * (allowed / worst) * (allowed / worst)),
-      three_digits_down(0.9 * bound / worst)));
+      DividingStep(s.dt, 0.9 * bound / worst), s.dt / DividingStep(s.dt, 0.9 * bound / worst)));
 }
 
 }  // namespace

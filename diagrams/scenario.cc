@@ -11,6 +11,7 @@
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -265,11 +266,11 @@ void Scenario::Validate() const {
   }
   if (urdf.empty()) throw std::invalid_argument("scenario: 'plant.urdf' is empty");
   RequireFiniteVector("plant.gravity", gravity, 3);
-  for (const auto& [field, value] : {std::pair{"plant.stop_stiffness", stop_stiffness},
-                                     {"plant.stop_dissipation", stop_dissipation}}) {
+  for (const auto& [field, value, zero] : {std::tuple{"plant.stop_stiffness", stop_stiffness, "no joint stops"},
+                                            {"plant.stop_dissipation", stop_dissipation, "elastic stops"}}) {
     if (!(value >= 0) || !std::isfinite(value)) {
-      throw std::invalid_argument(fmt::format("scenario: '{}' must be >= 0 and finite (0 = no joint stops), got {}",
-                                              field, value));
+      throw std::invalid_argument(
+          fmt::format("scenario: '{}' must be >= 0 and finite (0 = {}), got {}", field, zero, value));
     }
   }
   if (stop_dissipation > 0 && stop_stiffness == 0) {

@@ -321,7 +321,10 @@ double SimbodyDynamics::CalcStopFrequency(const Eigen::Ref<const Eigen::VectorXd
   for (int i = 0; i < n_; ++i) k[i] = std::isfinite(lower_[i]) || std::isfinite(upper_[i]) ? stop_stiffness_ : 0.0;
   const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(Eigen::MatrixXd(k.asDiagonal()), M,
                                                                         Eigen::EigenvaluesOnly);
-  return std::sqrt(std::max(0.0, eigen.eigenvalues()[n_ - 1]));
+  const double largest = eigen.eigenvalues()[n_ - 1];
+  // A stiffness near the double range overflows the solver (NaN): too stiff for any step.
+  if (!std::isfinite(largest)) return std::numeric_limits<double>::infinity();
+  return std::sqrt(std::max(0.0, largest));
 }
 
 void SimbodyDynamics::CalcJointStops(const Eigen::Ref<const Eigen::VectorXd>& q,

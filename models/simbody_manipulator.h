@@ -72,7 +72,8 @@ class SimbodyDynamics {
   /// The stops' largest angular frequency ω (rad/s) in configuration q: √λ for the largest λ of
   /// diag(k) x = λ M(q) x over the joints that have a stop (every stop in contact at once, dissipation left
   /// out). An explicit method of fixed step h follows the contact's oscillation stably only for h ω below its
-  /// imaginary-axis bound (2.83 for RK4; none for Euler). 0 without stops. Throws like CalcFrictionRate.
+  /// imaginary-axis bound (2.83 for RK4; none for Euler). 0 without stops, +∞ for a stiffness the solver
+  /// overflows on. Throws like CalcFrictionRate.
   double CalcStopFrequency(const Eigen::Ref<const Eigen::VectorXd>& q);
 
   /// Forward dynamics q̈ = M⁻¹ (τ − b − D q̇ − f(q̇) + s(q, q̇)), f the Coulomb friction (CalcFriction) and s

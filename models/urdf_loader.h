@@ -38,7 +38,9 @@ struct UrdfJoint {
 };
 
 /// The `<limit>`s of a model's movable joints as vectors in coordinate order (see UrdfJoint). The plant
-/// does not enforce them; a systems::RangeMonitor on q, q̇ or τ reports a run that leaves them.
+/// enforces the position limits only with joint stops (UrdfModel::WithJointStops) and the effort limits only
+/// through a clamp of one's own (a systems::Saturation box; the paper's loop's actuator.effort_limits); a
+/// systems::RangeMonitor on q, q̇ or τ reports a run that leaves them.
 struct JointLimits {
   Eigen::VectorXd lower, upper;  ///< position, rad or m
   Eigen::VectorXd velocity;      ///< |q̇_i| bound, rad/s or m/s
@@ -62,7 +64,8 @@ struct JointLimits {
 /// elsewhere (a gimbal carrying a thin rod, at ±90°) gives non-finite accelerations there, which a
 /// simulation reports naming the plant and the state entry. Inertias
 /// are checked relative to their own size (positive semi-definite, triangle inequality), however small. Joint limits are read (`joint_limits()`; an
-/// upper bound below the lower one, or a negative velocity or effort limit, is refused) but not enforced;
+/// upper bound below the lower one, or a negative velocity or effort limit, is refused), the position limits
+/// enforced only by joint stops (WithJointStops);
 /// `<dynamics friction>` is Coulomb friction, regularized (see friction_velocity()); visuals and collisions are ignored.
 /// Floating, planar and mimic joints, and closed loops, are refused. The file must be UTF-8 text (as URDF
 /// files are; a byte that is not, even in a comment of a file declaring another encoding, is refused naming
@@ -128,7 +131,9 @@ class UrdfModel {
   /// first touch, dissipation d while in contact, never a pull). 0, the default, leaves the limits unenforced.
   /// k in N·m/rad (N/m for a prismatic joint), d in s/rad (s/m). A plant's: SimbodyManipulator, the model a
   /// controller knows, leaves them out. The contact oscillates at about √(k / M) rad/s, which a fixed step must
-  /// resolve.
+  /// resolve; its damping, k d x / M at penetration x, grows with the push, and a large d (k d x well over
+  /// 1 / dt) chatters under a fixed step. The law has a second corner where a joint leaves fast (1 + d q̇ = 0),
+  /// which no witness marks.
   double stop_stiffness() const { return stop_stiffness_; }
   double stop_dissipation() const { return stop_dissipation_; }
   /// This model (the same Simbody system, shared) with joint stops of stiffness k and dissipation d. Throws

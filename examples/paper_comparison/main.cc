@@ -350,7 +350,8 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   }
   if (s.actuator_effort_limits) {
     md += "Effort limits (not in the paper): the torque the plant receives is clamped to the URDF's `<limit "
-          "effort>` per joint, after any lag; τ below is the plant's, and the CSVs' τ_c the controller's.\n\n";
+          "effort>` per joint (a joint without one is not clamped), after any lag; τ below is the plant's, and the "
+          "CSVs' τ_c the controller's.\n\n";
   }
   if (!interruption.empty()) md += "**Interrupted**: " + interruption + "\n\n";
   md += "## Constraints (maxima over every integrator step)\n\n";
@@ -392,7 +393,8 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                       "| limit | bound | BLF | classical |\n|---|---|---|---|\n",
                       s.stop_stiffness > 0 && s.actuator_effort_limits
                           ? "stops joints past the position limits and clamps its torque to the effort limits"
-                      : s.stop_stiffness > 0     ? "stops joints past the position limits, a little past them"
+                      : s.stop_stiffness > 0     ? "holds joints at the position limits with compliant stops (a "
+                                                   "little past them) and enforces no others"
                       : s.actuator_effort_limits ? "clamps its torque to the effort limits and enforces no others"
                                                  : "does not enforce them");
     const auto bound = [&](const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
@@ -461,6 +463,10 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
     md += fmt::format("Joint {} has Coulomb friction (`<dynamics friction>`), which the plant applies as −F tanh(q̇ / "
                       "v_s) with v_s = {:g} rad/s (`plant.friction_velocity`); {}.\n",
                       joint, plant_check.friction_velocity, FrictionKnowledge(plant_check));
+  }
+  if (s.stop_stiffness > 0) {
+    md += "The plant's joint stops act past the URDF's position limits, where the controllers' model (the free arm) "
+          "has none: where the check's points lie past a limit, that is part of the difference above.\n";
   }
   md += "\n## Runs\n\n";
   for (const auto& r : runs) {
@@ -765,7 +771,7 @@ int main(int argc, char** argv) {
                                          {"--qdot-noise", &qdot_noise, &scenario.qdot_noise, "no noise"},
                                          {"--actuator-lag", &actuator_lag, &scenario.actuator_time_constant, "an ideal actuator"},
                                          {"--stop-stiffness", &stop_stiffness, &scenario.stop_stiffness, "no joint stops"},
-                                         {"--stop-dissipation", &stop_dissipation, &scenario.stop_dissipation, "none"}};
+                                         {"--stop-dissipation", &stop_dissipation, &scenario.stop_dissipation, "elastic stops"}};
     for (const AtLeastZero& o : at_least_zero) {
       if (!*o.value) continue;
       if (!(**o.value >= 0) || !std::isfinite(**o.value)) {

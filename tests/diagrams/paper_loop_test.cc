@@ -654,15 +654,21 @@ TEST(PaperLoopTest, JointStopsAreInTheScenarioAndTheStepMustFollowThem) {
                              HasSubstr("rk4 follows at most 2546 rad/s (90% of its bound 2.83 / dt)")));
   std::smatch stiffness, dt;
   ASSERT_TRUE(std::regex_search(message, stiffness, std::regex("to at most ([0-9.e+-]+),"))) << message;
-  ASSERT_TRUE(std::regex_search(message, dt, std::regex("a dt of at most ([0-9.e+-]+) s"))) << message;
+  ASSERT_TRUE(std::regex_search(message, dt, std::regex("a dt of ([0-9.e+-]+) s \\(dt / "))) << message;
   s.stop_stiffness = std::stod(stiffness[1]);
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << s.stop_stiffness;
   s.stop_stiffness = 1.1 * std::stod(stiffness[1]);
   EXPECT_THROW(BuildPaperLoop(s, ControllerKind::kBlf), std::invalid_argument);
   s.stop_stiffness = 1e8;
   s.dt = std::stod(dt[1]);
-  s.t_final = 10 * s.dt;
+  s.log_period = 0.01;  // the refused dt's multiple, and the suggested one's
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << s.dt;
+  // A stiffness the eigensolver overflows on is refused too (it slipped through as a frequency of 0).
+  s.dt = 1e-3;
+  s.stop_stiffness = 5e307;
+  EXPECT_THAT([&] { BuildPaperLoop(s, ControllerKind::kBlf); },
+              ::testing::ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("'plant.stop_stiffness' = 5e+307 (N·m/rad, or N/m) is too large to compute with")));
   s.integrator = "dopri5";
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf));
 }
@@ -913,8 +919,9 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
   ASSERT_TRUE(std::regex_search(message, rate, std::regex("with a rate of ([0-9.e+]+) 1/s"))) << message;
   EXPECT_GE(std::stod(rate[1]), rate_at_q0 * (1 - 1e-4));
   ASSERT_TRUE(std::regex_search(message, least, std::regex("to at least ([0-9.e+-]+),"))) << message;
-  ASSERT_TRUE(std::regex_search(message, dt, std::regex("a dt of at most ([0-9.e+-]+) s"))) << message;
-  // The suggestions pass as printed (rounded up, and down), and are within a rounding of the least that does.
+  ASSERT_TRUE(std::regex_search(message, dt, std::regex("a dt of ([0-9.e+-]+) s \\(dt / "))) << message;
+  // The suggestions pass as printed (v_s rounded up; dt a whole fraction of the refused one, so that the
+  // logging period stays a multiple of it), and v_s is within a rounding of the least that does.
   const double smallest = std::stod(least[1]);
   s.friction_velocity = smallest;
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << smallest;
@@ -922,10 +929,8 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
   EXPECT_THROW(BuildPaperLoop(s, ControllerKind::kBlf), std::invalid_argument) << smallest;
   s.friction_velocity = 1e-5;
   s.dt = std::stod(dt[1]);
-  s.log_period = 0;
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf)) << s.dt;
   s.dt = 1e-3;
-  s.log_period = Scenario{}.log_period;
   // Euler's bound is 2.
   s.friction_velocity = smallest;
   s.integrator = "euler";

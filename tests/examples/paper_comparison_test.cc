@@ -856,7 +856,8 @@ TEST(PaperComparisonOutputTest, JointStopsReachTheScenarioAndTheReport) {
   const std::string md = ReadFile(out / "report.md");
   EXPECT_THAT(md, HasSubstr("Joint stops (not in the paper): the plant pushes a joint back past its URDF's position "
                             "`<limit>` with −k x (1 + d q̇), k = 10000 N·m/rad, d = 0.5 s/rad"));
-  EXPECT_THAT(md, HasSubstr("(`<limit>`; the plant stops joints past the position limits, a little past them"));
+  EXPECT_THAT(md, HasSubstr("(`<limit>`; the plant holds joints at the position limits with compliant stops (a little "
+                            "past them) and enforces no others"));
   const json report = json::parse(ReadFile(out / "report.json"));
   EXPECT_EQ(report["scenario"]["plant"]["stop_stiffness"], 1e4);
   EXPECT_EQ(report["scenario"]["plant"]["stop_dissipation"], 0.5);
