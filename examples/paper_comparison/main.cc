@@ -738,6 +738,18 @@ int main(int argc, char** argv) {
     for (const auto& [option, text] : texts) {
       if (app.count(option) > 0 && text->empty()) throw BadInput(fmt::format("{}: empty value", option));
     }
+    // The same for a number: CLI11 leaves an optional unset for "" ("--dt ''" ran with the default dt).
+    const std::pair<const char*, const std::optional<double>*> numbers_given[] = {
+        {"--t-final", &t_final},         {"--dt", &dt},
+        {"--rtol", &rtol},               {"--atol", &atol},
+        {"--log-period", &log_period},   {"--q-noise", &q_noise},
+        {"--qdot-noise", &qdot_noise},   {"--noise-period", &noise_period},
+        {"--actuator-lag", &actuator_lag}, {"--sigma", &sigma},
+        {"--friction-velocity", &friction_velocity}, {"--stop-stiffness", &stop_stiffness},
+        {"--stop-dissipation", &stop_dissipation}};
+    for (const auto& [option, value] : numbers_given) {
+      if (app.count(option) > 0 && !value->has_value()) throw BadInput(fmt::format("{}: empty value", option));
+    }
     // Validated once the options are applied: a file may need them ("t_final": 0.0005 with --dt 1e-4 was
     // refused for the default dt before --dt could apply).
     if (!scenario_file.empty()) scenario = kappa::diagrams::ReadScenarioFile(scenario_file, /*validate=*/false);

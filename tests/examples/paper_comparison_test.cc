@@ -871,6 +871,16 @@ TEST(PaperComparisonOutputTest, JointStopsReachTheScenarioAndTheReport) {
   fs::remove_all(out);
 }
 
+// An empty number ("--dt ''", as from an unset shell variable) is refused like an empty text: it ran with the
+// default before.
+TEST(PaperComparisonOptionsTest, AnEmptyNumberIsRefused) {
+  for (const char* option : {"--dt", "--t-final", "--sigma", "--friction-velocity", "--stop-stiffness", "--q-noise"}) {
+    const Outcome run = Execute(fmt::format("{} '' --no-plots --out {}", option, TempDir("empty_number").string()));
+    EXPECT_EQ(run.exit_code, 2) << option << ": " << run.output;
+    EXPECT_THAT(run.output, HasSubstr(fmt::format("{}: empty value", option))) << option;
+  }
+}
+
 // A scenario file in a folder whose name is not UTF-8 (Latin-1 "é"): its URDF's absolute path made
 // nlohmann's dump() throw, an abort in --print-scenario and a finished run's outputs deleted.
 TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {
