@@ -196,7 +196,8 @@ def main():
 
     fig, axes = stacked(n + 1, 2.6 * (n + 1))
     limit = a.tau_max / math.sqrt(n)
-    # With an actuator lag, the torque the controller commanded too (tau_c), faint behind the plant's.
+    # With actuators (a lag, effort limits), the torque the controller commanded too (tau_c), faint behind the
+    # plant's.
     lagged = any("tau_c_1" in cols for cols in runs.values())
     for i in range(n):
         ax = axes[i]
@@ -212,7 +213,7 @@ def main():
     ax.set(ylabel=f"‖τ‖ ({norm_unit('N·m', 'N')})", xlabel="time (s)")
     ax.legend(fontsize=8)
     axes[0].set_title(f"Fig. 5 — control input (per joint ±τ_max/√n = ±{limit:.3f})"
-                      + ("\nthe plant's τ after the actuator lag; faint: the commanded τ_c" if lagged else ""))
+                      + ("\nthe plant's τ after the actuators; faint: the commanded τ_c" if lagged else ""))
     mark_ends(axes, axes[0])
     axes[0].legend(fontsize=8)
     save(fig, a.out, "fig5_input.png")
