@@ -681,8 +681,9 @@ TEST(SimbodyManipulatorTest, JointStopsPushBackPastTheLimitsAndNeverPull) {
   const SimbodyManipulator known(model);
   known.CalcForwardDynamics(VectorXd::Constant(1, 0.6), VectorXd::Constant(1, 0.3), VectorXd::Constant(1, 0.7), qddot);
   EXPECT_NEAR(qddot[0], 0.7 / I, 1e-12);
-  for (const auto& [stiffness, dissipation] : {std::pair{-1.0, 0.0}, {1.0, -0.1}, {std::nan(""), 0.0}, {1.0, INFINITY}}) {
-    EXPECT_THAT([&] { (void)loaded.WithJointStops(stiffness, dissipation); },
+  for (const auto& bad : {std::pair{-1.0, 0.0}, {1.0, -0.1}, {std::nan(""), 0.0}, {1.0, INFINITY}}) {
+    // (A structured binding cannot be captured by a lambda in C++17.)
+    EXPECT_THAT([&] { (void)loaded.WithJointStops(bad.first, bad.second); },
                 ::testing::ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("URDF 'pin.urdf': the joint stops'"),
                                                                       HasSubstr("must be >= 0 and finite"))));
   }
