@@ -285,9 +285,9 @@ void Scenario::Validate() const {
   }
   if (stop_stiffness > 0 && integrator == "euler") {
     throw std::invalid_argument(
-        "scenario: 'plant.stop_stiffness' > 0 makes a joint in contact with its stop oscillate, and 'euler' amplifies "
-        "every undamped oscillation (its stability region leaves out the imaginary axis): use rk4 or an "
-        "error-controlled integrator");
+        "scenario: 'plant.stop_stiffness' > 0 makes a joint in contact with its stop oscillate, and "
+        "'simulation.integrator' 'euler' amplifies every undamped oscillation (its stability region leaves out the "
+        "imaginary axis): use rk4 or an error-controlled integrator");
   }
   if (!(friction_velocity > 0) || !std::isfinite(friction_velocity)) {
     throw std::invalid_argument(fmt::format(

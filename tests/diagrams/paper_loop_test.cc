@@ -629,7 +629,7 @@ TEST(PaperLoopTest, JointStopsAreInTheScenarioAndTheStepMustFollowThem) {
   refused(bad, "'plant.model' 'analytic' has no URDF");
   bad.plant = PlantKind::kSimbody;
   bad.integrator = "euler";
-  refused(bad, "'euler' amplifies every undamped oscillation");
+  refused(bad, "'simulation.integrator' 'euler' amplifies every undamped oscillation");
 
   s.log_period = 0;
   auto free_loop = BuildPaperLoop(s, ControllerKind::kClassical);
