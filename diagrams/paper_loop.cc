@@ -7,7 +7,6 @@
 #include <optional>
 #include <random>
 #include <stdexcept>
-#include <string_view>
 #include <vector>
 
 #include <fmt/format.h>
@@ -57,9 +56,6 @@ auto LoadScenarioUrdf(const Scenario& s, const Load& load) {
     loaded = load();
   } catch (const std::invalid_argument& e) {
     // The loader names the URDF; a gravity the scenario set may be what it could not compute with.
-    if (std::string_view(e.what()).find("the friction velocity v_s") != std::string_view::npos) {
-      throw std::invalid_argument(fmt::format("{} (the scenario's 'plant.friction_velocity')", e.what()));
-    }
     if (s.gravity == Scenario{}.gravity) throw;
     throw std::invalid_argument(fmt::format("{} (with 'plant.gravity' = [{}])", e.what(),
                                             fmt::join(s.gravity.data(), s.gravity.data() + 3, ", ")));
@@ -79,147 +75,149 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
     return std::make_unique<systems::ManipulatorPlant>(std::make_shared<const models::TwoLinkArm>());
   }
   return LoadScenarioUrdf(s, [&] {
-    return std::make_unique<systems::SimbodyPlant>(
-        models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity)
-            .WithFrictionVelocity(s.friction_velocity)
-            .WithJointStops(s.stop_stiffness, s.stop_dissipation));
+    models::UrdfModel urdf = models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity);
+    try {
+      urdf = urdf.WithFrictionVelocity(s.friction_velocity);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(fmt::format("{} (the scenario's 'plant.friction_velocity')", e.what()));
+    }
+    return std::make_unique<systems::SimbodyPlant>(urdf.WithJointStops(s.stop_stiffness, s.stop_dissipation));
   });
 }
 
-// q(0), q = 0 (a straight arm, where M is often smallest; each joint clamped into its limits) and 64
-// configurations drawn within the joints' limits (±π where a joint has none), the same on every machine:
-// where the step checks below take M(q).
+// Where the fixed-step check takes M(q): q(0) (when it has the plant's size), q = 0 clamped into each joint's
+// limits (a straight arm, where M is often smallest), and 64 configurations drawn uniformly within the limits
+// (over 2π from a one-sided limit, ±π where there is none), the same on every machine.
 std::vector<Eigen::VectorXd> SampleConfigurations(const Scenario& s, const models::UrdfModel& urdf) {
   constexpr double kPi = 3.14159265358979323846;
   const auto& joints = urdf.joints();
   const int n = urdf.num_dofs();
-  Eigen::VectorXd straight = Eigen::VectorXd::Zero(n);
+  std::vector<Eigen::VectorXd> configurations;
+  if (s.q0.size() == n) configurations.push_back(s.q0);
+  Eigen::VectorXd straight(n);
   for (int i = 0; i < n; ++i) straight[i] = std::clamp(0.0, joints[i].lower, joints[i].upper);
-  std::vector<Eigen::VectorXd> configurations{s.q0, straight};
+  configurations.push_back(straight);
   std::mt19937_64 generator(20261219);
   for (int k = 0; k < 64; ++k) {
     Eigen::VectorXd q(n);
     for (int i = 0; i < n; ++i) {
-      const double unit = static_cast<double>(generator() >> 11) * 0x1p-53;  // [0, 1)
-      const double lower = std::isfinite(joints[i].lower) ? joints[i].lower : -kPi;
-      const double upper = std::isfinite(joints[i].upper) ? joints[i].upper : kPi;
-      q[i] = lower + unit * (upper - lower);
+      const bool has_lower = std::isfinite(joints[i].lower), has_upper = std::isfinite(joints[i].upper);
+      const double lower = has_lower ? joints[i].lower : has_upper ? joints[i].upper - 2 * kPi : -kPi;
+      const double upper = has_upper ? joints[i].upper : lower + 2 * kPi;
+      q[i] = lower + systems::RandomSource::UnitUniform(generator) * (upper - lower);
     }
     configurations.push_back(q);
   }
   return configurations;
 }
 
-// A fixed step must resolve the joints' slope D + F / v_s at q̇ = 0 (models::UrdfModel::friction_velocity): an
-// explicit method near its real stability bound there chatters across every reversal, and beyond it blows up.
-// The rate depends on M(q): it is taken at q(0), at q = 0 (a straight arm, where M is often smallest) and at 64
-// configurations drawn within the joints' limits (±π where a joint has none), the same on every machine. A
-// step is refused past 90% of the bound, which leaves the fast mode damped (at the bound itself nothing decays),
-// and the sampling may miss a worse configuration by about as much.
-// The largest dt / N (N whole) at most `largest`: a step that every period the scenario gives as a multiple of
-// dt (log_period, noise_period) is a multiple of too.
-double DividingStep(double dt, double largest) { return dt / std::ceil(dt / largest * (1 + 1e-12)); }
+// x to three significant digits, rounded up or down (so that a suggested value passes).
+double ThreeDigits(double x, bool up) {
+  const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
+  return (up ? std::ceil(x / unit) : std::floor(x / unit)) * unit;
+}
 
-void CheckFrictionStep(const Scenario& s, const systems::SimbodyPlant& plant) {
+// A fixed step must follow the plant's fastest rates, which the Simbody plant's joint forces set (an explicit
+// method near its stability bound chatters, and beyond it blows up):
+//  - the slope D + F / v_s of damping and regularized friction at q̇ = 0, a real rate
+//    (SimbodyDynamics::CalcFrictionRate), against the method's real bound (2.785 for RK4, 2 for Euler);
+//  - a joint stop's contact, an oscillation at up to CalcStopFrequency, against RK4's imaginary bound 2√2
+//    (Euler, which follows no oscillation, is refused with stops by Scenario::Validate).
+// Each is taken at SampleConfigurations' M(q) and refused past 90% of its bound, which leaves the fast mode
+// damped (at the bound itself nothing decays). A necessary condition only: a configuration between the
+// samples may be worse, a stop's damping k d x / M grows with a penetration x no check before the run knows
+// (a large d chatters under rk4), a damped mode's complex rate is bounded on each axis apart, and the closed
+// loop has rates of its own. The refusal names the value that passes (rounded so that it does) and a step
+// dt / N, N whole, so that every period that is a multiple of dt stays one.
+void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
+  if (s.error_controlled()) return;
   const models::UrdfModel& urdf = plant.model();
-  const auto& joints = urdf.joints();
-  double largest_friction = 0;
-  for (const auto& joint : joints) largest_friction = std::max(largest_friction, joint.friction);
-  if (largest_friction == 0 || s.error_controlled()) return;
-  // Real stability bounds of the fixed-step methods: Euler |1 + z| <= 1, RK4's polynomial to z = -2.785.
-  const double bound = s.integrator == "euler" ? 2.0 : 2.785;
-  const double allowed = 0.9 * bound / s.dt;  // 1/s
   models::SimbodyDynamics dynamics(urdf);
   const int n = urdf.num_dofs();
-  const double v_s = plant.model().friction_velocity();
   const std::vector<Eigen::VectorXd> configurations = SampleConfigurations(s, urdf);
-  // The largest rate over the configurations at friction velocity v, and where.
-  const auto worst = [&](double v, Eigen::VectorXd* at) {
+  // The largest of `rate(q)` over the configurations, and where.
+  const auto worst = [&](const auto& rate, Eigen::VectorXd* at) {
     double largest = 0;
     for (const Eigen::VectorXd& q : configurations) {
-      const double rate = dynamics.CalcFrictionRate(q, v);
-      if (rate > largest) {
-        largest = rate;
+      const double value = rate(q);
+      if (!(value <= largest)) {  // NaN too
+        largest = value;
         if (at != nullptr) *at = q;
       }
     }
     return largest;
   };
-  Eigen::VectorXd worst_q = s.q0;
-  const double rate = worst(v_s, &worst_q);
-  if (rate <= allowed) return;
-  // Three significant digits, rounded so that the suggestion passes.
-  const auto three_digits = [](double x, bool up) {
-    const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
-    return (up ? std::ceil(x / unit) : std::floor(x / unit)) * unit;
+  const auto where = [&](const Eigen::VectorXd& q) { return fmt::format("{:.4g}", fmt::join(q.data(), q.data() + n, ", ")); };
+  const auto smaller_step = [&](double largest, const std::string& what) {
+    const long long N = static_cast<long long>(std::ceil(s.dt / largest * (1 + 1e-12)));
+    return fmt::format("take a dt of {} s (dt / {}, which keeps the periods that are multiples of dt so){}", s.dt / N, N,
+                       what);
   };
-  std::string remedy;
-  const double damping_alone = worst(1e300, nullptr);  // F / v_s → 0
-  if (damping_alone < allowed) {
+
+  // Damping and friction.
+  const double real_bound = s.integrator == "euler" ? 2.0 : 2.785;
+  const double real_allowed = 0.9 * real_bound / s.dt;  // 1/s
+  const double v_s = urdf.friction_velocity();
+  double largest_friction = 0;
+  for (const auto& joint : urdf.joints()) largest_friction = std::max(largest_friction, joint.friction);
+  Eigen::VectorXd worst_q = configurations.front();
+  const double rate = worst([&](const Eigen::VectorXd& q) { return dynamics.CalcFrictionRate(q, v_s); }, &worst_q);
+  if (!(rate <= real_allowed)) {
+    // Without friction (F / v_s → 0) the damping's rate alone.
+    const double damping_alone =
+        worst([&](const Eigen::VectorXd& q) { return dynamics.CalcFrictionRate(q, std::numeric_limits<double>::max()); },
+              nullptr);
+    if (largest_friction == 0 || damping_alone > real_allowed) {
+      throw std::invalid_argument(fmt::format(
+          "scenario: the URDF '{}' damps its joints (<dynamics damping>) so strongly that the plant's rate reaches "
+          "{:.4g} 1/s at q = [{}], and '{}' at 'simulation.dt' = {} s follows at most {:.4g} 1/s (90% of its "
+          "stability bound {} / dt); {}, or take an error-controlled integrator (dopri5)",
+          urdf.source(), damping_alone, where(worst_q), s.integrator, s.dt, real_allowed, real_bound,
+          smaller_step(0.9 * real_bound / damping_alone, "")));
+    }
     // The rate falls as v_s grows: bisect (in log v) for the smallest v_s that passes, then round it up.
+    const auto rate_at = [&](double v) {
+      return worst([&](const Eigen::VectorXd& q) { return dynamics.CalcFrictionRate(q, v); }, nullptr);
+    };
     double low = v_s, high = v_s;
-    while (worst(high, nullptr) > allowed) high *= 2;
+    while (rate_at(high) > real_allowed) high *= 2;
     for (int turn = 0; turn < 60 && high > low * (1 + 1e-6); ++turn) {
       const double middle = std::sqrt(low * high);
-      (worst(middle, nullptr) > allowed ? low : high) = middle;
+      (rate_at(middle) > real_allowed ? low : high) = middle;
     }
-    double suggestion = three_digits(high, true);
-    if (worst(suggestion, nullptr) > allowed) suggestion = three_digits(high * 1.01, true);
-    remedy = fmt::format("raise 'plant.friction_velocity' to at least {:.3g}, ", suggestion);
+    double suggestion = ThreeDigits(high, true);
+    if (rate_at(suggestion) > real_allowed) suggestion = ThreeDigits(high * 1.01, true);
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'plant.friction_velocity' = {} (rad/s; m/s for a prismatic joint) is too small for '{}' at "
+        "'simulation.dt' = {} s: the URDF '{}' gives <dynamics friction> up to {} (N·m, or N), whose slope F / v_s at "
+        "qdot = 0 (with the damping) makes the plant stiff, with a rate of {:.4g} 1/s at q = [{}], and {} needs "
+        "at most {:.4g} 1/s there (90% of its stability bound {} / dt); raise 'plant.friction_velocity' to at least "
+        "{:.3g}, {}",
+        v_s, s.integrator, s.dt, urdf.source(), largest_friction, rate, where(worst_q), s.integrator, real_allowed,
+        real_bound, suggestion,
+        smaller_step(0.9 * real_bound / rate, ", or take an error-controlled integrator (dopri5, whose steps the "
+                                              "same stiffness keeps small)")));
   }
-  throw std::invalid_argument(fmt::format(
-      "scenario: 'plant.friction_velocity' = {} (rad/s; m/s for a prismatic joint) is too small for '{}' at "
-      "'simulation.dt' = {} s: the URDF '{}' gives <dynamics friction> up to {} (N·m, or N), whose slope F / v_s at "
-      "qdot = 0 (with the damping) makes the plant stiff, with a rate of {:.4g} 1/s at q = [{:.4g}], and {} needs "
-      "at most {:.4g} 1/s there (90% of its stability bound {} / dt); {}take a dt of {} s (dt / {:g}: the periods "
-      "that are multiples of dt stay so), or an error-controlled integrator (dopri5, whose steps the same "
-      "stiffness keeps small)",
-      v_s, s.integrator, s.dt, urdf.source(), largest_friction, rate,
-      fmt::join(worst_q.data(), worst_q.data() + n, ", "), s.integrator, allowed, bound, remedy,
-      DividingStep(s.dt, 0.9 * bound / rate), s.dt / DividingStep(s.dt, 0.9 * bound / rate)));
-}
 
-// RK4 follows an undamped oscillation of frequency ω stably for dt ω up to 2√2 (its stability region's reach
-// along the imaginary axis): a joint in contact with its stop oscillates at up to CalcStopFrequency, taken at
-// the configurations CheckFrictionStep takes (q(0), q = 0 and 64 drawn within the limits), and refused past
-// 90% of the bound. (Euler, which follows none, is refused by Scenario::Validate.) A necessary condition
-// only: the stop's damping k d x / M grows with the penetration x, which no check before the run knows (a
-// large d chatters under rk4), and the closed loop has rates of its own.
-void CheckStopStep(const Scenario& s, const systems::SimbodyPlant& plant) {
-  const models::UrdfModel& urdf = plant.model();
-  if (urdf.stop_stiffness() == 0 || s.error_controlled()) return;
-  models::SimbodyDynamics dynamics(urdf);
+  // Joint stops.
   if (!dynamics.has_joint_stops()) return;
-  const double bound = 2 * std::sqrt(2.0), allowed = 0.9 * bound / s.dt;  // rad/s
-  Eigen::VectorXd worst_q = s.q0;
-  double worst = 0;
-  for (const Eigen::VectorXd& q : SampleConfigurations(s, urdf)) {
-    const double omega = dynamics.CalcStopFrequency(q);
-    if (omega > worst) {
-      worst = omega;
-      worst_q = q;
-    }
-  }
-  if (worst <= allowed) return;
-  if (!std::isfinite(worst)) {
+  const double imaginary_bound = 2 * std::sqrt(2.0), allowed = 0.9 * imaginary_bound / s.dt;  // rad/s
+  const double omega = worst([&](const Eigen::VectorXd& q) { return dynamics.CalcStopFrequency(q); }, &worst_q);
+  if (omega <= allowed) return;
+  if (!std::isfinite(omega)) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'plant.stop_stiffness' = {} (N·m/rad, or N/m) is too large to compute with: a joint in contact "
         "with its stop would oscillate at a frequency beyond the double range",
         urdf.stop_stiffness()));
   }
-  // ω grows as √k: the stiffness that passes is k (allowed / ω)², rounded down to three digits.
-  const auto three_digits_down = [](double x) {
-    const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
-    return std::floor(x / unit) * unit;
-  };
+  // ω grows as √k: the stiffness that passes is k (allowed / ω)², rounded down.
   throw std::invalid_argument(fmt::format(
       "scenario: 'plant.stop_stiffness' = {} (N·m/rad, or N/m) is too stiff for '{}' at 'simulation.dt' = {} s: a "
-      "joint in contact with its stop oscillates at up to {:.4g} rad/s (at q = [{:.4g}]), and {} follows at most "
-      "{:.4g} rad/s (90% of its bound 2.83 / dt); lower 'plant.stop_stiffness' to at most {:.3g}, take a dt of {} s "
-      "(dt / {:g}: the periods that are multiples of dt stay so), or an error-controlled integrator (dopri5)",
-      urdf.stop_stiffness(), s.integrator, s.dt, worst, fmt::join(worst_q.data(), worst_q.data() + worst_q.size(), ", "),
-      s.integrator, allowed, three_digits_down(urdf.stop_stiffness() * (allowed / worst) * (allowed / worst)),
-      DividingStep(s.dt, 0.9 * bound / worst), s.dt / DividingStep(s.dt, 0.9 * bound / worst)));
+      "joint in contact with its stop oscillates at up to {:.4g} rad/s (at q = [{}]), and {} follows at most "
+      "{:.4g} rad/s (90% of its bound 2.83 / dt); lower 'plant.stop_stiffness' to at most {:.3g}, {}",
+      urdf.stop_stiffness(), s.integrator, s.dt, omega, where(worst_q), s.integrator, allowed,
+      ThreeDigits(urdf.stop_stiffness() * (allowed / omega) * (allowed / omega), false),
+      smaller_step(0.9 * imaginary_bound / omega, ", or take an error-controlled integrator (dopri5)")));
 }
 
 }  // namespace
@@ -254,8 +252,12 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   const System* p = builder.AddSystem(std::move(plant));
   loop.plant = p;
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) {
-    CheckFrictionStep(s, *simbody);
-    CheckStopStep(s, *simbody);
+    CheckFixedStep(s, *simbody);
+  } else if (s.stop_stiffness > 0) {
+    throw std::invalid_argument(fmt::format(
+        "scenario: 'plant.stop_stiffness' gives the plant joint stops at its URDF's <limit>s, and the plant block "
+        "'{}' is not a SimbodyPlant",
+        p->GetDescription()));
   }
   const OutputPortBase& q = p->GetOutputPort("q");
   const OutputPortBase& qdot = p->GetOutputPort("qdot");

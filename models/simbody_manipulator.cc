@@ -294,18 +294,20 @@ Eigen::MatrixXd SimbodyDynamics::PositiveDefiniteMassMatrix(const Eigen::Ref<con
   CalcMassMatrix(q, M);
   // Eigen's generalized solver factors M without checking the factorization: check it here.
   if (Eigen::LLT<Eigen::MatrixXd>(M).info() != Eigen::Success) {
-    std::string at;
+    std::string at;  // (fmt::join of doubles set off a false -Wstringop-overflow in GCC 12 here)
     for (int i = 0; i < n_; ++i) at += fmt::format("{}{}", i ? ", " : "", q[i]);
-    throw std::runtime_error(fmt::format("URDF '{}': the mass matrix is not positive definite at q = [{}]",
-                                         model_.source(), at));
+    throw std::runtime_error(fmt::format("SimbodyDynamics({}): the mass matrix M(q) is not positive definite at q = [{}]",
+                                         model_.robot_name(), at));
   }
   return M;
 }
 
 double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q, double friction_velocity) {
-  if (!(friction_velocity > 0)) {
-    throw std::invalid_argument(fmt::format("SimbodyDynamics({})::CalcFrictionRate: friction_velocity {} must be > 0",
-                                            model_.robot_name(), friction_velocity));
+  if (!(friction_velocity > 0) || !std::isfinite(friction_velocity) ||
+      !std::isfinite(frictions_.maxCoeff() / friction_velocity)) {
+    throw std::invalid_argument(fmt::format(
+        "SimbodyDynamics({})::CalcFrictionRate: friction_velocity {} must be > 0 and finite, and F / v_s finite",
+        model_.robot_name(), friction_velocity));
   }
   const Eigen::MatrixXd M = PositiveDefiniteMassMatrix(q);
   const Eigen::VectorXd slope = dampings_ + frictions_ / friction_velocity;
@@ -315,8 +317,10 @@ double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>
 }
 
 double SimbodyDynamics::CalcStopFrequency(const Eigen::Ref<const Eigen::VectorXd>& q) {
-  const Eigen::MatrixXd M = PositiveDefiniteMassMatrix(q);
+  CheckSize("CalcStopFrequency", "q", q.size());
+  CheckFinite("CalcStopFrequency", "q", q);
   if (!has_stops_) return 0;
+  const Eigen::MatrixXd M = PositiveDefiniteMassMatrix(q);
   Eigen::VectorXd k(n_);
   for (int i = 0; i < n_; ++i) k[i] = std::isfinite(lower_[i]) || std::isfinite(upper_[i]) ? stop_stiffness_ : 0.0;
   const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(Eigen::MatrixXd(k.asDiagonal()), M,

@@ -175,7 +175,8 @@ class SimbodyManipulator final : public ManipulatorModel {
 
   /// Throws std::invalid_argument if a size is wrong (this applies to every Calc method below).
   void CalcMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::Ref<Eigen::MatrixXd> M) const override;
-  /// h = F tanh(q̇ / v_s), the joints' Coulomb friction (zero without `<dynamics friction>`).
+  /// h = F tanh(q̇ / v_s), the joints' Coulomb friction (zero without `<dynamics friction>`). Also throws
+  /// std::invalid_argument (from SimbodyDynamics::CalcFriction) for a NaN or infinite q̇.
   void CalcKnownForces(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                        Eigen::Ref<Eigen::VectorXd> h) const override;
   /// W = [b(q, q̇), diag(q̇)] (n×(n+1)).

@@ -118,11 +118,12 @@ class UrdfModel {
   /// The speed v_s (rad/s, or m/s for a prismatic joint) over which each joint's Coulomb friction F is
   /// regularized: the joint feels −F tanh(q̇ / v_s), which is ∓F within 0.5% once |q̇| > 3 v_s. The law is smooth,
   /// so error control and RK4's order of accuracy hold through a reversal; the price is that a joint held by
-  /// friction does not stick but creeps, at q̇ = v_s atanh(τ / F) under a net force |τ| < F, and that the
+  /// friction does not stick but creeps, at the q̇ that solves D q̇ + F tanh(q̇ / v_s) = τ under a net force
+  /// |τ| < F (v_s atanh(τ / F) without damping D), and that the
   /// dynamics are stiff near q̇ = 0 (a rate of F / v_s times M(q)⁻¹), which a fixed step must resolve.
   double friction_velocity() const { return friction_velocity_; }
   /// This model (the same Simbody system, shared) with friction_velocity() = `v`. Throws std::invalid_argument
-  /// naming the model and the value unless v is finite and > 0.
+  /// naming the model and the value unless v is finite and > 0, and naming the joint if some F / v overflows.
   UrdfModel WithFrictionVelocity(double v) const;
 
   /// Joint stops: with stiffness k > 0, each joint with a finite position limit (`<limit lower upper>`) is pushed

@@ -344,8 +344,8 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   }
   if (s.stop_stiffness > 0) {
     md += fmt::format("Joint stops (not in the paper): the plant pushes a joint back past its URDF's position `<limit>` "
-                      "with −k x (1 + d q̇), k = {} N·m/rad, d = {} s/rad (Hunt and Crossley); the controllers' model "
-                      "leaves them out.\n\n",
+                      "with −k x (1 + d q̇), k = {} N·m/rad, d = {} s/rad (N/m and s/m for a prismatic joint; Hunt and "
+                      "Crossley); the controllers' model leaves them out.\n\n",
                       s.stop_stiffness, s.stop_dissipation);
   }
   if (s.actuator_effort_limits) {
@@ -461,7 +461,7 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   }
   for (const auto& joint : plant_check.friction_joints) {
     md += fmt::format("Joint {} has Coulomb friction (`<dynamics friction>`), which the plant applies as −F tanh(q̇ / "
-                      "v_s) with v_s = {:g} rad/s (`plant.friction_velocity`); {}.\n",
+                      "v_s) with v_s = {:g} rad/s (m/s for a prismatic joint; `plant.friction_velocity`); {}.\n",
                       joint, plant_check.friction_velocity, FrictionKnowledge(plant_check));
   }
   if (s.stop_stiffness > 0) {
@@ -700,8 +700,9 @@ int main(int argc, char** argv) {
                "the paper; the Simbody plant only; 'actuator.effort_limits' in a --scenario file)");
   app.add_option("--controller", controller, "blf|classical|both")->capture_default_str();
   app.add_flag("--no-witness-localization", no_witness_localization,
-               "end steps only on the integrator's own times, not also at the saturation's corners (the same steps as "
-               "a plain fixed-step loop; 'simulation.witness_localization' in a --scenario file)");
+               "end steps only on the integrator's own times, not also at the saturations' corners and the joint stops' "
+               "limits (the same steps as a plain fixed-step loop; 'simulation.witness_localization' in a --scenario "
+               "file)");
   app.add_flag("--print-scenario", print_scenario, "print the scenario as JSON and exit");
   app.add_flag("--no-plots", no_plots, "skip the figures and the diagram picture");
   app.footer(
@@ -730,25 +731,12 @@ int main(int argc, char** argv) {
   std::optional<Eigen::VectorXd> true_theta;  // of the controllers' model: what θ̂ estimates
   std::string urdf_resolved;  // empty for the analytic plant
   try {
-    // An option given an empty value ("--scenario $UNSET") was taken as not given: the defaults ran.
-    const std::pair<const char*, const std::string*> texts[] = {{"--scenario", &scenario_file}, {"--q0", &q0_text},
-                                                                {"--qdot0", &qdot0_text},     {"--plant", &plant},
-                                                                {"--integrator", &integrator}, {"--out", &out_dir},
-                                                                {"--known-model", &known_model}, {"--noise-seed", &noise_seed}};
-    for (const auto& [option, text] : texts) {
-      if (app.count(option) > 0 && text->empty()) throw BadInput(fmt::format("{}: empty value", option));
-    }
-    // The same for a number: CLI11 leaves an optional unset for "" ("--dt ''" ran with the default dt).
-    const std::pair<const char*, const std::optional<double>*> numbers_given[] = {
-        {"--t-final", &t_final},         {"--dt", &dt},
-        {"--rtol", &rtol},               {"--atol", &atol},
-        {"--log-period", &log_period},   {"--q-noise", &q_noise},
-        {"--qdot-noise", &qdot_noise},   {"--noise-period", &noise_period},
-        {"--actuator-lag", &actuator_lag}, {"--sigma", &sigma},
-        {"--friction-velocity", &friction_velocity}, {"--stop-stiffness", &stop_stiffness},
-        {"--stop-dissipation", &stop_dissipation}};
-    for (const auto& [option, value] : numbers_given) {
-      if (app.count(option) > 0 && !value->has_value()) throw BadInput(fmt::format("{}: empty value", option));
+    // An option given an empty value ("--scenario $UNSET", "--dt ''") was taken as not given: the defaults
+    // ran. CLI11 counts such an option but keeps no result for it (a flag's result is "true").
+    for (const CLI::Option* option : app.get_options()) {
+      const auto& results = option->results();
+      const bool empty = results.empty() || std::any_of(results.begin(), results.end(), [](const std::string& r) { return r.empty(); });
+      if (option->count() > 0 && empty) throw BadInput(fmt::format("{}: empty value", option->get_name()));
     }
     // Validated once the options are applied: a file may need them ("t_final": 0.0005 with --dt 1e-4 was
     // refused for the default dt before --dt could apply).
@@ -953,7 +941,7 @@ int main(int argc, char** argv) {
     }
     for (const auto& joint : plant_check->friction_joints) {
       std::cerr << fmt::format("paper_comparison: plant check: joint {} has Coulomb friction, applied as -F tanh(qdot "
-                               "/ v_s) with v_s = {:g} rad/s; {}\n",
+                               "/ v_s) with v_s = {:g} rad/s (m/s for a prismatic joint); {}\n",
                                joint, plant_check->friction_velocity, FrictionKnowledge(*plant_check));
     }
 

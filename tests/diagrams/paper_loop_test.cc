@@ -673,6 +673,64 @@ TEST(PaperLoopTest, JointStopsAreInTheScenarioAndTheStepMustFollowThem) {
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kBlf));
 }
 
+// The step checks' suggestions against closed forms, on one pin of inertia I = 0.22 kg m^2 about its axis
+// (damping D = 0.5, friction F = 0.7, limits ±0.5): its rate (D + F / v_s) / I is under 90% of RK4's real bound
+// 2.785 / dt for v_s ≥ F / (0.9 · 2.785 / dt · I − D), and its stop's frequency √(k / I) under 90% of 2√2 / dt
+// for k ≤ I (0.9 · 2√2 / dt)². Each suggestion is that value rounded to three digits the way that passes.
+TEST(PaperLoopTest, TheStepChecksSuggestTheClosedFormsLimits) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / fmt::format("kappa_pin_step_{}", ::getpid());
+  fs::create_directories(dir);
+  std::ofstream(dir / "pin.urdf") << R"(<robot name="pin"><link name="world"/>
+      <joint name="hinge" type="revolute"><parent link="world"/><child link="body"/><axis xyz="0 0 1"/>
+      <limit lower="-0.5" upper="0.5" effort="10" velocity="10"/><dynamics damping="0.5" friction="0.7"/></joint>
+      <link name="body"><inertial><origin xyz="0.3 0 0"/><mass value="2"/>
+      <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link></robot>)";
+  Scenario s = Short(0.1);
+  s.SetNumJoints(1);
+  s.plant = PlantKind::kSimbody;
+  s.urdf = (dir / "pin.urdf").string();
+  s.q0 = Eigen::VectorXd::Zero(1);
+  const double I = 0.22, D = 0.5, F = 0.7;
+  const auto message = [&] {
+    try {
+      BuildPaperLoop(s, ControllerKind::kClassical);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("(built)");
+  };
+  const auto number_after = [](const std::string& text, const std::string& before) {
+    std::smatch match;
+    EXPECT_TRUE(std::regex_search(text, match, std::regex(before + "([0-9.e+-]+)"))) << text;
+    return match.size() > 1 ? std::stod(match[1]) : 0.0;
+  };
+  s.friction_velocity = 1e-4;
+  const double v_min = F / (0.9 * 2.785 / s.dt * I - D);
+  const double v_suggested = number_after(message(), "raise 'plant.friction_velocity' to at least ");
+  EXPECT_GE(v_suggested, v_min);
+  EXPECT_LE(v_suggested, v_min * 1.01);
+  EXPECT_NEAR(number_after(message(), "with a rate of "), (D + F / 1e-4) / I, 1e-3 * (D + F / 1e-4) / I);
+  s.friction_velocity = 1e-2;
+  s.stop_stiffness = 1e7;
+  const double k_max = I * std::pow(0.9 * 2 * std::sqrt(2.0) / s.dt, 2);
+  const double k_suggested = number_after(message(), "lower 'plant.stop_stiffness' to at most ");
+  EXPECT_LE(k_suggested, k_max);
+  EXPECT_GE(k_suggested, k_max * 0.99);
+  EXPECT_NEAR(number_after(message(), "oscillates at up to "), std::sqrt(1e7 / I), 1e-3 * std::sqrt(1e7 / I));
+  // A damping alone too fast for the step is blamed on the damping (with friction or without), not on v_s.
+  std::ofstream(dir / "pin.urdf", std::ios::trunc) << R"(<robot name="pin"><link name="world"/>
+      <joint name="hinge" type="revolute"><parent link="world"/><child link="body"/><axis xyz="0 0 1"/>
+      <limit lower="-0.5" upper="0.5" effort="10" velocity="10"/><dynamics damping="800"/></joint>
+      <link name="body"><inertial><origin xyz="0.3 0 0"/><mass value="2"/>
+      <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link></robot>)";
+  s.stop_stiffness = 0;
+  EXPECT_THAT(message(), AllOf(HasSubstr("damps its joints (<dynamics damping>) so strongly that the plant's rate "
+                                         "reaches 3636 1/s"),
+                               HasSubstr("take a dt of 0.0005 s (dt / 2")));
+  fs::remove_all(dir);
+}
+
 // The README's noise limit: the paper's laws have no robust modification, so noise on q̇ makes the estimates
 // drift. At σ_q̇ = 0.04 rad/s (σ_q = 1e-3 rad) the BLF run completes; at 0.05 rad/s f̂d₁ drifts far past the
 // arm's 5.3 and the run breaches the barrier near 16 s, while the classical controller completes.
@@ -914,7 +972,7 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
                                        "too small for 'rk4' at 'simulation.dt' = 0.001 s"),
                              HasSubstr("gives <dynamics friction> up to 3 (N·m, or N)"),
                              HasSubstr("rk4 needs at most 2507 1/s there (90% of its stability bound 2.785 / dt)"),
-                             HasSubstr("or an error-controlled integrator (dopri5")));
+                             HasSubstr("or take an error-controlled integrator (dopri5")));
   std::smatch rate, least, dt;
   ASSERT_TRUE(std::regex_search(message, rate, std::regex("with a rate of ([0-9.e+]+) 1/s"))) << message;
   EXPECT_GE(std::stod(rate[1]), rate_at_q0 * (1 - 1e-4));

@@ -187,18 +187,19 @@ TEST(PaperComparisonOptionsTest, FrictionTheUrdfGivesIsAppliedAndReported) {
                                           (dir / "s.json").string(), (dir / "out").string()));
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_THAT(run.output, HasSubstr("plant check: joint shoulder (friction 3) has Coulomb friction, applied as -F "
-                                    "tanh(qdot / v_s) with v_s = 0.05 rad/s; the controllers' model (the paper's arm) "
+                                    "tanh(qdot / v_s) with v_s = 0.05 rad/s (m/s for a prismatic joint); the controllers' model (the paper's arm) "
                                     "leaves it out"));
   const json report = json::parse(ReadFile(dir / "out" / "report.json"));
-  // 3 N·m of friction against the paper's frictionless model: q̈ differs by up to 3 / det-scaled inertia.
+  // 3 N·m of friction against the paper's frictionless model: the shoulder's q̈ differs by 3 (M⁻¹)₁₁ ≥ 3 / 3.96
+  // (M₁₁ ≤ p1 + 2 p3 = 3.96) wherever q̇₁ is far from 0, as at the grid's ±β₂ / √2 corners.
   EXPECT_FALSE(report["plant_check"]["matches"].get<bool>());
-  EXPECT_GT(report["plant_check"]["max_qddot_difference"].get<double>(), 1.0);
+  EXPECT_GT(report["plant_check"]["max_qddot_difference"].get<double>(), 0.75);
   EXPECT_EQ(report["plant_check"]["friction_joints"], json::array({"shoulder (friction 3)"}));
   EXPECT_EQ(report["plant_check"]["friction_velocity"].get<double>(), 0.05);
   EXPECT_EQ(report["scenario"]["plant"]["friction_velocity"].get<double>(), 0.05);
   EXPECT_THAT(ReadFile(dir / "out" / "report.md"),
               HasSubstr("Joint shoulder (friction 3) has Coulomb friction (`<dynamics friction>`), which the plant "
-                        "applies as −F tanh(q̇ / v_s) with v_s = 0.05 rad/s"));
+                        "applies as −F tanh(q̇ / v_s) with v_s = 0.05 rad/s (m/s for a prismatic joint"));
 
   // The URDF's own model knows the friction (h0): no model error.
   const Outcome known = Execute(fmt::format("--scenario {} --known-model urdf --t-final 0.01 --no-plots --out {}",
@@ -855,7 +856,7 @@ TEST(PaperComparisonOutputTest, JointStopsReachTheScenarioAndTheReport) {
   ASSERT_EQ(run.exit_code, 0) << run.output;
   const std::string md = ReadFile(out / "report.md");
   EXPECT_THAT(md, HasSubstr("Joint stops (not in the paper): the plant pushes a joint back past its URDF's position "
-                            "`<limit>` with −k x (1 + d q̇), k = 10000 N·m/rad, d = 0.5 s/rad"));
+                            "`<limit>` with −k x (1 + d q̇), k = 10000 N·m/rad, d = 0.5 s/rad (N/m and s/m for a prismatic joint"));
   EXPECT_THAT(md, HasSubstr("(`<limit>`; the plant holds joints at the position limits with compliant stops (a little "
                             "past them) and enforces no others"));
   const json report = json::parse(ReadFile(out / "report.json"));
@@ -871,10 +872,11 @@ TEST(PaperComparisonOutputTest, JointStopsReachTheScenarioAndTheReport) {
   fs::remove_all(out);
 }
 
-// An empty number ("--dt ''", as from an unset shell variable) is refused like an empty text: it ran with the
-// default before.
+// An empty value ("--dt ''", as from an unset shell variable) is refused, a number's as a text's: a number's
+// ran with the default before.
 TEST(PaperComparisonOptionsTest, AnEmptyNumberIsRefused) {
-  for (const char* option : {"--dt", "--t-final", "--sigma", "--friction-velocity", "--stop-stiffness", "--q-noise"}) {
+  for (const char* option :
+       {"--dt", "--t-final", "--sigma", "--friction-velocity", "--stop-stiffness", "--q-noise", "--q0", "--scenario"}) {
     const Outcome run = Execute(fmt::format("{} '' --no-plots --out {}", option, TempDir("empty_number").string()));
     EXPECT_EQ(run.exit_code, 2) << option << ": " << run.output;
     EXPECT_THAT(run.output, HasSubstr(fmt::format("{}: empty value", option))) << option;

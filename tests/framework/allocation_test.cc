@@ -183,10 +183,11 @@ TEST(AllocationTest, BothControllersWithTheSigmaModificationAllocateNothing) {
     simulator.set_integrator(MakeIntegrator(method));
     simulator.Initialize();
     EXPECT_EQ(CountAllocationsDuring(simulator, 2.0), 0) << method;
-    // The leak ran: both estimates moved (from θ̂(0) = 0), which a σ of 0 or not would both do; what the
-    // branch changes is pinned by the controllers' own tests.
+    // Both laws ran (their estimates moved from θ̂(0) = 0); what the leak's branch computes is pinned by the
+    // controllers' own tests, this one is about allocations.
     const auto& context = simulator.get_context();
     EXPECT_GT(classical->get_theta_hat_output().Eval(diagram->GetSubsystemContext(*classical, context)).norm(), 0.0) << method;
+    EXPECT_GT(blf->get_theta_hat_output().Eval(diagram->GetSubsystemContext(*blf, context)).norm(), 0.0) << method;
   }
 }
 

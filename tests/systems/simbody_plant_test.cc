@@ -235,17 +235,24 @@ TEST(SimbodyPlantTest, AnElasticJointStopReturnsTheJointAtItsSpeed) {
   }
 }
 
-// With dissipation the joint leaves slower, the more so the larger d; pushed into the stop by a steady torque
-// τ it comes to rest at x = τ / k past the limit, whatever d.
+// With dissipation the joint leaves slower, the more so the larger d: to first order in d v the stop
+// dissipates k d ∫ x ẋ² dt = (2/3) I d v³ over the half period (x = (v / ω) sin ωt), so the restitution is
+// e ≈ 1 − (2/3) d v. Pushed into the stop by a steady torque τ, the joint comes to rest at x = τ / k past the
+// limit, whatever d.
 TEST(SimbodyPlantTest, ADissipativeJointStopAbsorbsTheImpactAndHoldsASteadyPush) {
   const double k = 1000;
   const double lossless = -RunStoppedPin(k, 0.0, 1.0, 0, 1.0, "dopri5").qdot;
-  const double some = -RunStoppedPin(k, 0.2, 1.0, 0, 1.0, "dopri5").qdot;
-  const double more = -RunStoppedPin(k, 1.0, 1.0, 0, 1.0, "dopri5").qdot;
   EXPECT_NEAR(lossless, 1.0, 1e-8);
-  EXPECT_LT(some, 1.0);
-  EXPECT_LT(more, some);
-  EXPECT_GT(more, 0.0);
+  double previous = lossless;
+  for (const double d : {0.02, 0.05, 0.2, 1.0}) {
+    const double e = -RunStoppedPin(k, d, 1.0, 0, 1.0, "dopri5").qdot;  // impact at 1 rad/s
+    EXPECT_LT(e, previous) << d;
+    EXPECT_GT(e, 0.0) << d;
+    if (d <= 0.2) {
+      EXPECT_NEAR(e, 1 - 2.0 / 3.0 * d, 0.5 * d * d) << d;  // first order, with a second-order error
+    }
+    previous = e;
+  }
   for (const double d : {2.0, 5.0}) {
     const PinEnd held = RunStoppedPin(k, d, 0.0, 3.0, 5.0, "dopri5");
     EXPECT_NEAR(held.q, 0.5 + 3.0 / k, 1e-9) << d;
