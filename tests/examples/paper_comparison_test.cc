@@ -883,6 +883,24 @@ TEST(PaperComparisonOptionsTest, AnEmptyNumberIsRefused) {
   }
 }
 
+// The bundled scenario of the plant's additions (friction in the URDF, joint stops, effort limits, the URDF's
+// own model, a σ-modification) runs, and its report says each.
+TEST(PaperComparisonOutputTest, TheFrictionStopsAndEffortScenarioRuns) {
+  const fs::path out = TempDir("friction_stops_effort");
+  const Outcome run = Execute(fmt::format(
+      "--scenario {}/examples/paper_comparison/scenarios/friction_stops_effort.json --t-final 0.5 --no-plots --out {}",
+      KAPPA_SOURCE_DIR, out.string()));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string md = ReadFile(out / "report.md");
+  for (const char* line : {"Joint stops (not in the paper)", "Effort limits (not in the paper)",
+                           "Joint shoulder (friction 0.5) has Coulomb friction", "σ-modification (not in the paper)",
+                           "the controllers' model (the URDF's) knows it, as its known forces h0"}) {
+    EXPECT_THAT(md, HasSubstr(line));
+  }
+  EXPECT_EQ(json::parse(ReadFile(out / "report.json"))["plant_check"]["matches"], true);
+  fs::remove_all(out);
+}
+
 // A scenario file in a folder whose name is not UTF-8 (Latin-1 "é"): its URDF's absolute path made
 // nlohmann's dump() throw, an abort in --print-scenario and a finished run's outputs deleted.
 TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {
