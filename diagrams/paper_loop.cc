@@ -70,18 +70,24 @@ auto LoadScenarioUrdf(const Scenario& s, const Load& load) {
   return loaded;
 }
 
+// The scenario's URDF with its friction velocity, for the plant and the controllers' model alike (an F / v_s
+// that overflows is named as the scenario's field).
+models::UrdfModel LoadUrdf(const Scenario& s) {
+  const models::UrdfModel urdf = models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity);
+  try {
+    return urdf.WithFrictionVelocity(s.friction_velocity);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(fmt::format("{} (the scenario's 'plant.friction_velocity')", e.what()));
+  }
+}
+
 std::unique_ptr<System> MakePlant(const Scenario& s) {
   if (s.plant == PlantKind::kAnalytic) {
     return std::make_unique<systems::ManipulatorPlant>(std::make_shared<const models::TwoLinkArm>());
   }
   return LoadScenarioUrdf(s, [&] {
-    models::UrdfModel urdf = models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity);
-    try {
-      urdf = urdf.WithFrictionVelocity(s.friction_velocity);
-    } catch (const std::invalid_argument& e) {
-      throw std::invalid_argument(fmt::format("{} (the scenario's 'plant.friction_velocity')", e.what()));
-    }
-    return std::make_unique<systems::SimbodyPlant>(urdf.WithJointStops(s.stop_stiffness, s.stop_dissipation));
+    return std::make_unique<systems::SimbodyPlant>(
+        LoadUrdf(s).WithJointStops(s.stop_stiffness, s.stop_dissipation));
   });
 }
 
@@ -232,10 +238,7 @@ std::shared_ptr<const models::ManipulatorModel> MakeControllerModel(const Scenar
     }
     return std::make_shared<const models::TwoLinkArm>();
   }
-  return LoadScenarioUrdf(s, [&] {
-    return std::make_shared<const models::SimbodyManipulator>(
-        models::UrdfModel::FromFile(s.ResolvedUrdf(), s.gravity).WithFrictionVelocity(s.friction_velocity));
-  });
+  return LoadScenarioUrdf(s, [&] { return std::make_shared<const models::SimbodyManipulator>(LoadUrdf(s)); });
 }
 
 PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr<System> plant) {
@@ -251,7 +254,8 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   plant->set_name("plant");
   const System* p = builder.AddSystem(std::move(plant));
   loop.plant = p;
-  if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) {
+  const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p);  // null for another plant block
+  if (simbody != nullptr) {
     CheckFixedStep(s, *simbody);
   } else if (s.stop_stiffness > 0) {
     throw std::invalid_argument(fmt::format(
@@ -286,7 +290,6 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   const InputPortBase* torque_in = &p->GetInputPort("tau");
   const OutputPortBase* applied = nullptr;
   if (s.actuator_effort_limits) {
-    const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p);
     if (simbody == nullptr) {
       throw std::invalid_argument(fmt::format(
           "scenario: 'actuator.effort_limits' clamps the plant's torque to its URDF's <limit effort>, and the plant "
@@ -391,7 +394,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   loop.monitor_tau = monitor("tau", *tau, s.design.tau_max, false);
   // No bound on e: it records ‖e‖'s RMS at every step (the logs' samples made it depend on --log-period).
   loop.monitor_e = monitor("e", *e, std::numeric_limits<double>::infinity(), false);
-  if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p)) {
+  if (simbody != nullptr) {
     const models::JointLimits limits = simbody->model().joint_limits();
     auto range = [&](const char* name, const OutputPortBase& port, const Eigen::VectorXd& lower,
                      const Eigen::VectorXd& upper) {

@@ -39,8 +39,8 @@ struct PaperLoop {
   /// Loggers in CSV column order: q, qdot, q_d, qdot_d, e, r, tau (n columns each, name_1 … name_n),
   /// theta_hat (m = n + 1 columns, theta_hat_1 …: θ̂ = [p3, fd1, fd2] for the paper's arm), then for the BLF
   /// controller r1 (r1_1 … r1_n), K_d and K_2 (K_d_11, K_d_21, …, K_d_nn: row and column, column-major), and
-  /// with an actuator lag last the torque the controller commands, tau_c (tau is then the lag's output, the
-  /// plant's torque).
+  /// with actuators (a lag, effort limits) last the torque the controller commands, tau_c (tau is then their
+  /// output, the plant's torque).
   std::vector<const systems::VectorLogger*> loggers;
   const systems::NormMonitor* monitor_r = nullptr;
   const systems::NormMonitor* monitor_q = nullptr;

@@ -658,16 +658,11 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
   });
   section("plant", {"model", "known_model", "urdf", "gravity", "friction_velocity", "stop_stiffness", "stop_dissipation"},
           [&](const json& v, const std::string& path) {
-    if (field(path) == "friction_velocity") {
-      s.friction_velocity = r.Number(v, path);
-      return;
-    }
-    if (field(path) == "stop_stiffness") {
-      s.stop_stiffness = r.Number(v, path);
-      return;
-    }
-    if (field(path) == "stop_dissipation") {
-      s.stop_dissipation = r.Number(v, path);
+    const std::map<std::string, double*> numbers{{"friction_velocity", &s.friction_velocity},
+                                                 {"stop_stiffness", &s.stop_stiffness},
+                                                 {"stop_dissipation", &s.stop_dissipation}};
+    if (const auto number = numbers.find(field(path)); number != numbers.end()) {
+      *number->second = r.Number(v, path);
       return;
     }
     if (field(path) == "urdf") {

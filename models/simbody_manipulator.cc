@@ -206,6 +206,17 @@ void SimbodyDynamics::CheckFinite(const char* method, const char* argument,
 // configuration where an inertia comes out NaN) reaches the caller as std::runtime_error naming the model
 // and the method. The handlers cost nothing until something throws.
 
+template <class Forces>
+void SimbodyDynamics::AddJointForces(const double* q, const double* qdot, Forces& forces) const {
+  // Without friction or stops, not a term of zeros: the same bits, and no tanh, as before they were modeled.
+  if (has_friction_) {
+    for (int i = 0; i < n_; ++i) forces[i] -= FrictionForce(i, qdot[i]);
+  }
+  if (has_stops_) {
+    for (int i = 0; i < n_; ++i) forces[i] += StopForce(i, q[i], qdot[i]);
+  }
+}
+
 void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, const double* tau, double* qddot) {
   Workspace& w = *work_;
   const UrdfModel::Impl& sys = w.system;
@@ -214,13 +225,7 @@ void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, cons
     w.SetVelocities(qdot);
     sys.system.realize(w.state, sb::Stage::Velocity);
     for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i] - w.dampings[i] * qdot[i];
-    // Without friction, not a term of zeros: the same bits, and no tanh, as before friction was modeled.
-    if (has_friction_) {
-      for (int i = 0; i < n_; ++i) w.mobility_forces[i] -= FrictionForce(i, qdot[i]);
-    }
-    if (has_stops_) {
-      for (int i = 0; i < n_; ++i) w.mobility_forces[i] += StopForce(i, q[i], qdot[i]);
-    }
+    AddJointForces(q, qdot, w.mobility_forces);
     // residual = M·0 + C q̇ − (gravity + τ − D q̇) = −M q̈, so q̈ = −M⁻¹ residual.
     sys.matter.calcResidualForceIgnoringConstraints(w.state, w.mobility_forces, sys.gravity.getBodyForces(w.state),
                                                     w.empty, w.residual);
@@ -263,12 +268,7 @@ void SimbodyDynamics::CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::
     w.SetVelocities(qdot.data());
     for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i];
     // Simbody has no Coulomb force element: friction goes in with τ (the dampers are Simbody's own).
-    if (has_friction_) {
-      for (int i = 0; i < n_; ++i) w.mobility_forces[i] -= FrictionForce(i, qdot[i]);
-    }
-    if (has_stops_) {
-      for (int i = 0; i < n_; ++i) w.mobility_forces[i] += StopForce(i, q[i], qdot[i]);
-    }
+    AddJointForces(q.data(), qdot.data(), w.mobility_forces);
     sys.applied_forces.setAllMobilityForces(w.state, w.mobility_forces);
     sys.system.realize(w.state, sb::Stage::Acceleration);
   } catch (const sb::Exception::Base& e) {

@@ -132,6 +132,10 @@ class SimbodyDynamics {
     if (q < lower_[i]) return std::max(0.0, -stop_stiffness_ * (q - lower_[i]) * (1 - stop_dissipation_ * qdot));
     return 0.0;
   }
+  /// forces −= friction, += stops (n entries, forces[i]), as both forward-dynamics paths apply them (defined,
+  /// and used, in the .cc with a SimTK::Vector).
+  template <class Forces>
+  void AddJointForces(const double* q, const double* qdot, Forces& forces) const;
   /// M(q), refused with std::runtime_error naming q unless positive definite.
   Eigen::MatrixXd PositiveDefiniteMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q);
 

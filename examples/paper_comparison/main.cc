@@ -828,8 +828,8 @@ int main(int argc, char** argv) {
     if (kinds.empty()) throw BadInput(fmt::format("--controller: expected blf, classical or both, got '{}'", controller));
     // The library names the scenario's fields; the program adds the options that gave them ("from") and
     // those that could change the others ("also settable"). One list of both read as if the user had given
-    // options they never did. For what Validate refuses, and what building the loops does (a friction
-    // velocity the step cannot resolve).
+    // options they never did. For what Validate refuses, and what building the loops does (the plant's
+    // fixed-step check: a friction velocity, stop stiffness or damping the step cannot follow).
     const auto scenario_error = [&](const std::invalid_argument& e) {
       std::vector<std::string> given, settable;
       bool options = false;

@@ -40,6 +40,17 @@ Scenario Short(double t_final) {
   return s;
 }
 
+// What BuildPaperLoop refuses `s` with (std::invalid_argument); a failure of the test if it builds.
+std::string Refusal(const Scenario& s, ControllerKind kind = ControllerKind::kBlf) {
+  try {
+    BuildPaperLoop(s, kind);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "BuildPaperLoop took the scenario";
+  return "(built)";
+}
+
 TEST(PaperLoopTest, BothLoopsBuildWithTheExpectedBlocks) {
   const Scenario s = Short(1.0);
   auto blf = BuildPaperLoop(s, ControllerKind::kBlf);
@@ -642,13 +653,7 @@ TEST(PaperLoopTest, JointStopsAreInTheScenarioAndTheStepMustFollowThem) {
   EXPECT_EQ(free_run.rows, stopped.rows);
 
   s.stop_stiffness = 1e8;
-  std::string message;
-  try {
-    BuildPaperLoop(s, ControllerKind::kBlf);
-    ADD_FAILURE() << "rk4 took k = 1e8";
-  } catch (const std::invalid_argument& e) {
-    message = e.what();
-  }
+  const std::string message = Refusal(s);
   EXPECT_THAT(message, AllOf(HasSubstr("'plant.stop_stiffness' = 100000000 (N·m/rad, or N/m) is too stiff for 'rk4' "
                                        "at 'simulation.dt' = 0.001 s"),
                              HasSubstr("rk4 follows at most 2546 rad/s (90% of its bound 2.83 / dt)")));
@@ -692,14 +697,7 @@ TEST(PaperLoopTest, TheStepChecksSuggestTheClosedFormsLimits) {
   s.urdf = (dir / "pin.urdf").string();
   s.q0 = Eigen::VectorXd::Zero(1);
   const double I = 0.22, D = 0.5, F = 0.7;
-  const auto message = [&] {
-    try {
-      BuildPaperLoop(s, ControllerKind::kClassical);
-    } catch (const std::invalid_argument& e) {
-      return std::string(e.what());
-    }
-    return std::string("(built)");
-  };
+  const auto message = [&] { return Refusal(s, ControllerKind::kClassical); };
   const auto number_after = [](const std::string& text, const std::string& before) {
     std::smatch match;
     EXPECT_TRUE(std::regex_search(text, match, std::regex(before + "([0-9.e+-]+)"))) << text;
@@ -711,6 +709,11 @@ TEST(PaperLoopTest, TheStepChecksSuggestTheClosedFormsLimits) {
   EXPECT_GE(v_suggested, v_min);
   EXPECT_LE(v_suggested, v_min * 1.01);
   EXPECT_NEAR(number_after(message(), "with a rate of "), (D + F / 1e-4) / I, 1e-3 * (D + F / 1e-4) / I);
+  // An F / v_s that overflows is named as the scenario's field also where the controllers' model (the URDF's,
+  // built first) meets it.
+  s.friction_velocity = 1e-320;
+  EXPECT_THAT(Refusal(s), AllOf(HasSubstr("joint 'hinge''s <dynamics friction> 0.7 / v_s overflows"),
+                                HasSubstr("(the scenario's 'plant.friction_velocity')")));
   s.friction_velocity = 1e-2;
   s.stop_stiffness = 1e7;
   const double k_max = I * std::pow(0.9 * 2 * std::sqrt(2.0) / s.dt, 2);
@@ -961,13 +964,7 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
   const double rate_at_q0 = dynamics.CalcFrictionRate(s.q0);
   ASSERT_GT(1e-3 * rate_at_q0, 2.785);
   s.friction_velocity = 1e-5;
-  std::string message;
-  try {
-    BuildPaperLoop(s, ControllerKind::kBlf);
-    ADD_FAILURE() << "rk4 took v_s = 1e-5";
-  } catch (const std::invalid_argument& e) {
-    message = e.what();
-  }
+  const std::string message = Refusal(s);
   EXPECT_THAT(message, AllOf(HasSubstr("'plant.friction_velocity' = 1e-05 (rad/s; m/s for a prismatic joint) is "
                                        "too small for 'rk4' at 'simulation.dt' = 0.001 s"),
                              HasSubstr("gives <dynamics friction> up to 3 (N·m, or N)"),
