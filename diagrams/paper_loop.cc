@@ -91,32 +91,6 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
   });
 }
 
-// Where the fixed-step check takes M(q): q(0) (when it has the plant's size), q = 0 clamped into each joint's
-// limits (a straight arm, where M is often smallest), and 64 configurations drawn uniformly within the limits
-// (over 2π from a one-sided limit, ±π where there is none), the same on every machine.
-std::vector<Eigen::VectorXd> SampleConfigurations(const Scenario& s, const models::UrdfModel& urdf) {
-  constexpr double kPi = 3.14159265358979323846;
-  const auto& joints = urdf.joints();
-  const int n = urdf.num_dofs();
-  std::vector<Eigen::VectorXd> configurations;
-  if (s.q0.size() == n) configurations.push_back(s.q0);
-  Eigen::VectorXd straight(n);
-  for (int i = 0; i < n; ++i) straight[i] = std::clamp(0.0, joints[i].lower, joints[i].upper);
-  configurations.push_back(straight);
-  std::mt19937_64 generator(20261219);
-  for (int k = 0; k < 64; ++k) {
-    Eigen::VectorXd q(n);
-    for (int i = 0; i < n; ++i) {
-      const bool has_lower = std::isfinite(joints[i].lower), has_upper = std::isfinite(joints[i].upper);
-      const double lower = has_lower ? joints[i].lower : has_upper ? joints[i].upper - 2 * kPi : -kPi;
-      const double upper = has_upper ? joints[i].upper : lower + 2 * kPi;
-      q[i] = lower + systems::RandomSource::UnitUniform(generator) * (upper - lower);
-    }
-    configurations.push_back(q);
-  }
-  return configurations;
-}
-
 // x to three significant digits, rounded up or down (so that a suggested value passes).
 double ThreeDigits(double x, bool up) {
   const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
@@ -127,20 +101,24 @@ double ThreeDigits(double x, bool up) {
 // method near its stability bound chatters, and beyond it blows up):
 //  - the slope D + F / v_s of damping and regularized friction at q̇ = 0, a real rate
 //    (SimbodyDynamics::CalcFrictionRate), against the method's real bound (2.785 for RK4, 2 for Euler);
-//  - a joint stop's contact, an oscillation at up to CalcStopFrequency, against RK4's imaginary bound 2√2
-//    (Euler, which follows no oscillation, is refused with stops by Scenario::Validate).
-// Each is taken at SampleConfigurations' M(q) and refused past 90% of its bound, which leaves the fast mode
-// damped (at the bound itself nothing decays). A necessary condition only: a configuration between the
+//  - a joint stop's contact, an oscillation at up to CalcStopFrequency, against the imaginary bound (2√2
+//    for RK4; Euler, which follows no oscillation, is refused with stops by Scenario::Validate).
+// These are the rates SimbodyPlant declares, which the simulator checks a fixed step against for any
+// diagram (LeafSystem::DeclareFastestRate), at the same configurations (SimbodyPlant::RateConfigurations)
+// and margin (90% of the bound, which leaves the fast mode damped; at the bound itself nothing decays). Here
+// the check runs before the diagram is built, on a plant made from the scenario, naming the scenario's
+// fields and the values that pass (rounded so that they do): v_s, k, and a step dt / N, N whole, so that
+// every period that is a multiple of dt stays one. A necessary condition only: a configuration between the
 // samples may be worse, a stop's damping k d x / M grows with a penetration x no check before the run knows
 // (a large d chatters under rk4), a damped mode's complex rate is bounded on each axis apart, and the closed
-// loop has rates of its own. The refusal names the value that passes (rounded so that it does) and a step
-// dt / N, N whole, so that every period that is a multiple of dt stays one.
+// loop has rates of its own.
 void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
   if (s.error_controlled()) return;
   const models::UrdfModel& urdf = plant.model();
   models::SimbodyDynamics dynamics(urdf);
   const int n = urdf.num_dofs();
-  const std::vector<Eigen::VectorXd> configurations = SampleConfigurations(s, urdf);
+  const std::vector<Eigen::VectorXd> configurations = systems::SimbodyPlant::RateConfigurations(urdf, s.q0);
+  const auto integrator = MakeIntegrator(s.integrator, s.integrator_config());
   // The largest of `rate(q)` over the configurations, and where.
   const auto worst = [&](const auto& rate, Eigen::VectorXd* at) {
     double largest = 0;
@@ -161,7 +139,7 @@ void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
   };
 
   // Damping and friction.
-  const double real_bound = s.integrator == "euler" ? 2.0 : 2.785;
+  const double real_bound = integrator->real_stability_bound();
   const double real_allowed = 0.9 * real_bound / s.dt;  // 1/s
   const double v_s = urdf.friction_velocity();
   double largest_friction = 0;
@@ -177,7 +155,7 @@ void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
       throw std::invalid_argument(fmt::format(
           "scenario: the URDF '{}' damps its joints (<dynamics damping>) so strongly that the plant's rate reaches "
           "{:.4g} 1/s at q = [{}], and '{}' at 'simulation.dt' = {} s follows at most {:.4g} 1/s (90% of its "
-          "stability bound {} / dt); {}, or take an error-controlled integrator (dopri5)",
+          "stability bound {:.4g} / dt); {}, or take an error-controlled integrator (dopri5)",
           urdf.source(), damping_alone, where(worst_q), s.integrator, s.dt, real_allowed, real_bound,
           smaller_step(0.9 * real_bound / damping_alone, "")));
     }
@@ -197,7 +175,7 @@ void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
         "scenario: 'plant.friction_velocity' = {} (rad/s; m/s for a prismatic joint) is too small for '{}' at "
         "'simulation.dt' = {} s: the URDF '{}' gives <dynamics friction> up to {} (N·m, or N), whose slope F / v_s at "
         "qdot = 0 (with the damping) makes the plant stiff, with a rate of {:.4g} 1/s at q = [{}], and {} needs "
-        "at most {:.4g} 1/s there (90% of its stability bound {} / dt); raise 'plant.friction_velocity' to at least "
+        "at most {:.4g} 1/s there (90% of its stability bound {:.4g} / dt); raise 'plant.friction_velocity' to at least "
         "{:.3g}, {}",
         v_s, s.integrator, s.dt, urdf.source(), largest_friction, rate, where(worst_q), s.integrator, real_allowed,
         real_bound, suggestion,
@@ -207,7 +185,7 @@ void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
 
   // Joint stops.
   if (!dynamics.has_joint_stops()) return;
-  const double imaginary_bound = 2 * std::sqrt(2.0), allowed = 0.9 * imaginary_bound / s.dt;  // rad/s
+  const double imaginary_bound = integrator->imaginary_stability_bound(), allowed = 0.9 * imaginary_bound / s.dt;  // rad/s
   const double omega = worst([&](const Eigen::VectorXd& q) { return dynamics.CalcStopFrequency(q); }, &worst_q);
   if (omega <= allowed) return;
   if (!std::isfinite(omega)) {
@@ -220,8 +198,8 @@ void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
   throw std::invalid_argument(fmt::format(
       "scenario: 'plant.stop_stiffness' = {} (N·m/rad, or N/m) is too stiff for '{}' at 'simulation.dt' = {} s: a "
       "joint in contact with its stop oscillates at up to {:.4g} rad/s (at q = [{}]), and {} follows at most "
-      "{:.4g} rad/s (90% of its bound 2.83 / dt); lower 'plant.stop_stiffness' to at most {:.3g}, {}",
-      urdf.stop_stiffness(), s.integrator, s.dt, omega, where(worst_q), s.integrator, allowed,
+      "{:.4g} rad/s (90% of its bound {:.3g} / dt); lower 'plant.stop_stiffness' to at most {:.3g}, {}",
+      urdf.stop_stiffness(), s.integrator, s.dt, omega, where(worst_q), s.integrator, allowed, imaginary_bound,
       ThreeDigits(urdf.stop_stiffness() * (allowed / omega) * (allowed / omega), false),
       smaller_step(0.9 * imaginary_bound / omega, ", or take an error-controlled integrator (dopri5)")));
 }
@@ -250,13 +228,15 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   DiagramBuilder builder;
   auto* reference = builder.AddNamedSystem(
       "reference", std::make_unique<systems::TrajectorySource>(n, s.reference.AsFunction()));
+  // A plant of the caller's own is checked by the simulator against the rates it declares, by its name.
+  const bool plant_from_scenario = !plant;
   if (!plant) plant = MakePlant(s);
   plant->set_name("plant");
   const System* p = builder.AddSystem(std::move(plant));
   loop.plant = p;
   const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p);  // null for another plant block
   if (simbody != nullptr) {
-    CheckFixedStep(s, *simbody);
+    if (plant_from_scenario) CheckFixedStep(s, *simbody);
   } else if (s.stop_stiffness > 0) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'plant.stop_stiffness' gives the plant joint stops at its URDF's <limit>s, and the plant block "

@@ -85,4 +85,16 @@ struct WitnessDeclaration {
   PublishHandler handler;  ///< may be empty: the step boundary alone is what is wanted
 };
 
+/// The kind of a fast rate of a block's dynamics (see LeafSystem::DeclareFastestRate): a decay σ (1/s;
+/// eigenvalues −σ of the linearized dynamics, such as a strong damping or a regularized friction's slope),
+/// or an oscillation ω (rad/s; eigenvalues ±iω, such as a stiff contact).
+enum class RateKind { kDecay, kOscillation };
+
+/// A block's fastest rate of one kind, a function of its context, that a fixed step must follow.
+struct FastestRateDeclaration {
+  std::string name;  ///< what sets it, for messages ("joint-stop contact")
+  RateKind kind;
+  std::function<double(const Context&)> rate;
+};
+
 }  // namespace kappa

@@ -2,9 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
+#include <limits>
 #include <numeric>
 #include <stdexcept>
 #include <tuple>
+#include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -85,6 +89,42 @@ void RequirePositiveFinite(const std::string& method, const char* field, double 
   }
 }
 
+// The stability polynomial's bounds along the negative real axis and the imaginary axis (see
+// real_stability_bound): R(z) = Σ_k c_k z^k, c_0 = 1, c_k = bᵀ A^(k−1) 𝟙 (A is strictly lower, so R has
+// degree at most s). Each axis is scanned out from 0 in steps of 1e-2 to the first |R| > 1 (|R|² past 1 by
+// more than rounding), and that step bisected; no explicit method is stable past 2 s² on either axis.
+std::pair<double, double> StabilityBounds(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) {
+  const Eigen::Index s = b.size();
+  std::vector<double> c{1.0};
+  Eigen::VectorXd power = Eigen::VectorXd::Ones(s);
+  for (Eigen::Index k = 1; k <= s; ++k) {
+    c.push_back(b.dot(power));
+    power = (a * power).eval();
+  }
+  const auto stable_at = [&](std::complex<double> z) {
+    std::complex<double> r = 0;
+    for (auto k = c.rbegin(); k != c.rend(); ++k) r = r * z + *k;
+    return std::norm(r) <= 1 + 1e-12;
+  };
+  const auto bound_along = [&](std::complex<double> direction) {
+    constexpr double kStep = 1e-2;
+    const double limit = 2.0 * static_cast<double>(s * s) + 1;
+    double good = 0, bad = kStep;
+    while (stable_at(bad * direction)) {
+      if (bad > limit) return std::numeric_limits<double>::infinity();  // R constant: b = 0
+      good = bad;
+      bad += kStep;
+    }
+    if (good == 0) return 0.0;
+    while (bad - good > 1e-11) {
+      const double middle = (good + bad) / 2;
+      (stable_at(middle * direction) ? good : bad) = middle;
+    }
+    return good;
+  };
+  return {bound_along({-1.0, 0.0}), bound_along({0.0, 1.0})};
+}
+
 }  // namespace
 
 RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConfig& config) : tableau_(std::move(tableau)), config_(config) {
@@ -124,6 +164,7 @@ RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConf
   solution_weights_ = MakeWeights(solution);
   // The error estimate is a difference of solutions, not a state: its weights need no exact sum.
   error_weights_ = MakeWeights(error, /*as_fractions=*/false);
+  std::tie(real_bound_, imaginary_bound_) = StabilityBounds(tableau_.a, tableau_.b);
   // First same as last: the last stage is evaluated at the solution, so it starts the next step.
   fsal_ = s > 1 && tableau_.c[s - 1] == 1.0 && tableau_.a.row(s - 1).head(s - 1).transpose() == tableau_.b.head(s - 1) &&
           tableau_.b[s - 1] == 0.0;

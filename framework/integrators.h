@@ -48,6 +48,13 @@ class RungeKuttaIntegrator {
 
   const std::string& name() const { return tableau_.name; }
   bool is_error_controlled() const { return tableau_.embedded_order > 0; }
+  /// The method's linear stability on ẋ = λ x, from its stability polynomial R(z) = 1 + Σ_k (bᵀ A^(k−1) 𝟙) z^k
+  /// (z = h λ): the largest y such that |R| <= 1 all along (0, y] of the negative real axis (a decay rate σ,
+  /// λ = −σ, is followed stably for h σ below it: 2 for euler, 2.785 for rk4) or of the imaginary axis (an
+  /// oscillation ω, λ = ±iω: 0 for euler, which follows none, 2√2 for rk4). Resolved to 1e-10; an interval
+  /// shorter than 1e-2 counts as none (0). Computed once, from the tableau.
+  double real_stability_bound() const { return real_bound_; }
+  double imaginary_stability_bound() const { return imaginary_bound_; }
   const IntegratorConfig& config() const { return config_; }
 
   /// Allocates scratch for a state of size n and sets the right-hand side. The stages' states are
@@ -104,6 +111,7 @@ class RungeKuttaIntegrator {
 
   Tableau tableau_;
   IntegratorConfig config_;
+  double real_bound_ = 0, imaginary_bound_ = 0;
   static constexpr int kMaxStages = 16;
   bool fsal_ = false;
   // The tableau's nonzero weights: per stage (a), of the solution (b), of the error estimate (b − b̂).

@@ -321,6 +321,11 @@ void LeafSystem::DeclareWitnessFunction(std::string name, WitnessDirection direc
   witnesses_.push_back({std::move(name), direction, std::move(function), std::move(handler)});
 }
 
+void LeafSystem::DeclareFastestRate(std::string name, RateKind kind, std::function<double(const Context&)> rate) {
+  RequireFunction(static_cast<bool>(rate), fmt::format("fastest rate '{}'", name));
+  fastest_rates_.push_back({std::move(name), kind, std::move(rate)});
+}
+
 const Eigen::VectorXd& LeafSystem::EvalVectorInput(const Context& context, int i) const {
   const AbstractValue* value = context.input_value(i);
   if (value == nullptr) ThrowInputHasNoValue(get_input_port(i));

@@ -234,6 +234,7 @@ class LeafSystem : public System {
   const std::vector<PublishHandler>& segment_start_events() const { return segment_start_events_; }
   const std::vector<WitnessDeclaration>& witness_functions() const { return witnesses_; }
   const std::vector<PublishHandler>& initialization_events() const { return initialization_events_; }
+  const std::vector<FastestRateDeclaration>& fastest_rates() const { return fastest_rates_; }
   /// Name of continuous-state entry `i` (e.g. "theta_hat[1]") for messages; "x[i]" if none was given.
   /// Throws std::out_of_range naming the system for an entry that does not exist.
   std::string GetContinuousStateName(int i) const;
@@ -401,6 +402,18 @@ class LeafSystem : public System {
   void DeclareWitnessFunction(std::string name, WitnessDirection direction,
                               std::function<double(const Context&)> function, PublishHandler handler = {});
 
+  /// Declares the fastest rate of this block's dynamics of one kind, as a function of its context (see
+  /// RateKind): a decay in 1/s, an oscillation in rad/s. When the integrator takes fixed steps h,
+  /// Simulator::Initialize (and set_integrator mid-run) evaluates it at the context as it is and refuses a
+  /// run whose h · rate exceeds 90% of the method's stability bound on that axis
+  /// (RungeKuttaIntegrator::real_stability_bound, imaginary_stability_bound), naming this system, `name`,
+  /// the rate and the longest step that passes: an explicit method past its bound blows up, and near it
+  /// chatters. The function may give the largest rate over the states the block expects to reach rather
+  /// than at the context's own (a plant's over its configurations). It must return a number >= 0 (+∞ for one
+  /// beyond the double range, which no fixed step follows).
+  /// A necessary condition only: the rates of a loop closed around the block are not the block's own.
+  void DeclareFastestRate(std::string name, RateKind kind, std::function<double(const Context&)> rate);
+
   /// Every Declare* method that takes a function (an output's, an event handler, a witness function) throws
   /// std::invalid_argument "system '<name>': the function of <what> is empty" for an empty one.
   void RequireFunction(bool given, const std::string& what) const;
@@ -505,6 +518,7 @@ class LeafSystem : public System {
   std::vector<PublishHandler> segment_start_events_;
   std::vector<PublishHandler> initialization_events_;
   std::vector<WitnessDeclaration> witnesses_;
+  std::vector<FastestRateDeclaration> fastest_rates_;
 };
 
 }  // namespace kappa

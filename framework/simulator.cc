@@ -54,6 +54,7 @@ Simulator::Simulator(const System& system, std::unique_ptr<Context> context)
 void Simulator::set_integrator(std::unique_ptr<RungeKuttaIntegrator> integrator) {
   if (!integrator) throw std::invalid_argument("Simulator::set_integrator: the integrator is null");
   if (initialized_) {
+    CheckFixedStep(*integrator);  // before anything changes: a refused integrator leaves the run as it was
     // Mid-run: the events and statistics of the run so far stay; the new integrator takes over from here.
     evaluations_done_ += integrator_->num_derivative_evaluations() - evaluations_at_start_;
     rejections_done_ += integrator_->num_rejected_steps() - rejections_at_start_;
@@ -84,6 +85,61 @@ void Simulator::StartIntegrator() {
       context_->get_mutable_continuous_state().data());
   evaluations_at_start_ = integrator_->num_derivative_evaluations();
   rejections_at_start_ = integrator_->num_rejected_steps();
+}
+
+namespace {
+// x to three significant digits, rounded down (a suggested step that passes as printed).
+double ThreeDigitsDown(double x) {
+  const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
+  return std::floor(x / unit) * unit;
+}
+}  // namespace
+
+void Simulator::CheckFixedStep(const RungeKuttaIntegrator& integrator) const {
+  if (!fixed_step_check_ || integrator.is_error_controlled()) return;
+  const double h = integrator.config().fixed_step;
+  const auto& leaf_contexts = context_->leaf_contexts();
+  for (size_t l = 0; l < leaves_.size(); ++l) {
+    for (const FastestRateDeclaration& declaration : leaves_[l]->fastest_rates()) {
+      const bool decay = declaration.kind == RateKind::kDecay;
+      const char* kind = decay ? "a decay rate" : "an oscillation";
+      const char* unit = decay ? "1/s" : "rad/s";
+      const std::string who = fmt::format("Simulator: system '{}'", leaves_[l]->GetDescription());
+      double rate;
+      try {
+        rate = declaration.rate(*leaf_contexts[l]);
+      } catch (...) {
+        internal::RethrowNamingSystem(fmt::format("system '{}' failed computing its fastest rate '{}' at t = {}",
+                                                  leaves_[l]->GetDescription(), declaration.name,
+                                                  context_->get_time()));
+      }
+      if (!(rate >= 0)) {
+        throw std::invalid_argument(fmt::format("{}: its fastest rate '{}' ({}) is {} at t = {}; it must be >= 0",
+                                                who, declaration.name, decay ? "a decay" : "an oscillation", rate, context_->get_time()));
+      }
+      const double bound = decay ? integrator.real_stability_bound() : integrator.imaginary_stability_bound();
+      const double allowed = 0.9 * bound / h;
+      if (rate <= allowed) continue;
+      const std::string ways =
+          "an error-controlled integrator (dopri5), or turn this check off (Simulator::set_fixed_step_check)";
+      if (std::isinf(rate)) {
+        throw std::invalid_argument(fmt::format(
+            "{} declares {} '{}' beyond the double range, which '{}' follows at no fixed step; take {}", who, kind,
+            declaration.name, integrator.name(), ways));
+      }
+      if (bound == 0) {
+        throw std::invalid_argument(fmt::format(
+            "{} declares {} '{}' of {:.4g} {}, and '{}' follows none at any fixed step (its stability region leaves "
+            "out the {} axis); take another method (rk4), {}",
+            who, kind, declaration.name, rate, unit, integrator.name(), decay ? "real" : "imaginary", ways));
+      }
+      throw std::invalid_argument(fmt::format(
+          "{} declares {} '{}' of {:.4g} {}, and '{}' at its fixed step of {} s follows at most {:.4g} {} (90% of "
+          "its stability bound {:.4g} / h); take a fixed step of at most {:.3g} s, {}",
+          who, kind, declaration.name, rate, unit, integrator.name(), h, allowed, unit, bound,
+          ThreeDigitsDown(0.9 * bound / rate), ways));
+    }
+  }
 }
 
 void Simulator::CollectWitnesses() {
@@ -304,6 +360,7 @@ void Simulator::Initialize() {
     CheckDiscreteState(static_cast<int>(l));
   }
   CheckContinuousState();
+  CheckFixedStep(*integrator_);
 
   const double t0 = context_->get_time();
   periodic_.clear();

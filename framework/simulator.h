@@ -121,6 +121,11 @@ class Simulator {
   /// Off by default.
   void set_dependency_check_every_step(bool enabled) { dependency_check_every_step_ = enabled; }
 
+  /// Turns off (or back on: the default) the refusal of a fixed step too long for a block's declared fastest
+  /// rates (LeafSystem::DeclareFastestRate), which Initialize and a mid-run set_integrator run: for a study
+  /// of the instability itself. Takes effect at the next of those.
+  void set_fixed_step_check(bool enabled) { fixed_step_check_ = enabled; }
+
   /// Called with the root context after every step, once its events have run (progress reports, checks of
   /// the whole diagram); not at Initialize or at a segment's start (see AdvanceTo). A ReachedTermination status stops the run with system kMonitorName; a Failed one
   /// throws std::runtime_error with its message. An empty function removes the monitor.
@@ -221,6 +226,10 @@ class Simulator {
   /// its declared size (an update handler resized it) or holds a NaN or Inf.
   void CheckDiscreteState(int leaf) const;
   void StartIntegrator();
+  /// For a fixed-step `integrator`: throws std::invalid_argument naming the leaf, its rate and the longest
+  /// step that passes if a leaf's declared fastest rate, at the context as it is, exceeds 90% of the
+  /// method's stability bound on its axis over the step (see LeafSystem::DeclareFastestRate).
+  void CheckFixedStep(const RungeKuttaIntegrator& integrator) const;
   void CollectWitnesses();
   /// Sets each periodic event's next time to the first offset + k·period >= t0 (within rounding).
   void SchedulePeriodicEvents(double t0);
@@ -236,6 +245,7 @@ class Simulator {
   double witness_tolerance_ = 1e-10;
   bool locate_witnesses_ = true;
   bool dependency_check_every_step_ = false;
+  bool fixed_step_check_ = true;
   bool initialized_ = false;
   std::vector<const LeafSystem*> leaves_;
   std::vector<PeriodicEvent> periodic_;

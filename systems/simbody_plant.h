@@ -22,6 +22,10 @@ namespace kappa::systems {
 /// `<limit>`s; each stop's corner, where the joint meets its limit, is a witness function, so that steps end
 /// there. Its Coulomb friction is regularized over the model's friction velocity.
 ///
+/// It declares its fastest rates (LeafSystem::DeclareFastestRate), which the simulator checks a fixed step
+/// against: with damping or Coulomb friction, the decay rate CalcFastestDecayRate; with joint stops, the
+/// oscillation CalcFastestOscillation. Both take the largest over RateConfigurations of the context's q.
+///
 /// Not thread-safe: the Simbody state is shared by every context of this block.
 class SimbodyPlant final : public LeafSystem {
  public:
@@ -37,6 +41,18 @@ class SimbodyPlant final : public LeafSystem {
   const models::UrdfModel& model() const { return dynamics_->model(); }
   std::vector<std::string> joint_names() const { return dynamics_->model().joint_names(); }
 
+  /// Where the fastest rates are taken: q0 (when it has the model's n entries), q = 0 clamped into each
+  /// joint's limits (a straight arm, where M(q) is often smallest), and 64 configurations drawn uniformly
+  /// within the limits (over 2π from a one-sided limit, ±π where there is none), the same on every machine.
+  /// Necessarily a sample: a configuration between them may be worse.
+  static std::vector<Eigen::VectorXd> RateConfigurations(const models::UrdfModel& model, const Eigen::VectorXd& q0);
+  /// The largest decay rate (1/s) of damping and regularized Coulomb friction at q̇ = 0
+  /// (models::SimbodyDynamics::CalcFrictionRate) over RateConfigurations(model(), q); 0 without either.
+  double CalcFastestDecayRate(const Eigen::VectorXd& q) const;
+  /// The joint stops' largest contact frequency (rad/s; models::SimbodyDynamics::CalcStopFrequency) over
+  /// RateConfigurations(model(), q); 0 without stops, +∞ for a stiffness beyond the double range.
+  double CalcFastestOscillation(const Eigen::VectorXd& q) const;
+
   const InputPort<Eigen::VectorXd>& get_tau_input() const { return *tau_; }
   const OutputPort<Eigen::VectorXd>& get_q_output() const { return *q_; }
   const OutputPort<Eigen::VectorXd>& get_qdot_output() const { return *qdot_; }
@@ -45,6 +61,8 @@ class SimbodyPlant final : public LeafSystem {
   void DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;
 
   std::unique_ptr<models::SimbodyDynamics> dynamics_;
+  // The largest rate over RateConfigurations but q0 (the model's alone), computed on first use; -1 before.
+  mutable double sampled_decay_ = -1, sampled_oscillation_ = -1;
   int n_;
   const InputPort<Eigen::VectorXd>* tau_;
   const OutputPort<Eigen::VectorXd>* q_;

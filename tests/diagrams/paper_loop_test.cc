@@ -24,6 +24,7 @@
 #include "kappa/models/two_link_arm.h"
 #include "kappa/models/urdf_loader.h"
 #include "kappa/systems/blf_adaptive_controller.h"
+#include "kappa/systems/simbody_plant.h"
 #include "kappa/systems/sources.h"
 
 namespace kappa::diagrams {
@@ -995,6 +996,26 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
   s.integrator = "dopri5";
   s.friction_velocity = 1e-5;
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kClassical));
+
+  // A plant of the caller's own, with its own v_s (the scenario's is the passing default): not the
+  // scenario's fields to blame. The simulator refuses it by the rate the plant declares, naming the block,
+  // at the same bound; a v_s that passes here passes there.
+  s.integrator = "rk4";
+  s.friction_velocity = models::UrdfModel::kDefaultFrictionVelocity;
+  const auto own_plant = [&](double v_s) {
+    return std::make_unique<systems::SimbodyPlant>(models::UrdfModel::FromFile(s.urdf).WithFrictionVelocity(v_s));
+  };
+  auto own = BuildPaperLoop(s, ControllerKind::kBlf, own_plant(1e-5));
+  const RunResult refused = RunPaperLoop(s, own);
+  EXPECT_FALSE(refused.completed);
+  EXPECT_THAT(refused.failure,
+              AllOf(HasSubstr("system 'plant' declares a decay rate 'damping and Coulomb friction at qdot = 0' of"),
+                    HasSubstr("'rk4' at its fixed step of 0.001 s follows at most 2507 1/s"),
+                    ::testing::Not(HasSubstr("plant.friction_velocity"))));
+  auto passing = BuildPaperLoop(s, ControllerKind::kBlf, own_plant(smallest));
+  EXPECT_NO_THROW(MakePaperLoopSimulator(s, passing)->Initialize());
+  auto failing = BuildPaperLoop(s, ControllerKind::kBlf, own_plant(0.95 * smallest));
+  EXPECT_THROW(MakePaperLoopSimulator(s, failing)->Initialize(), std::invalid_argument);
   fs::remove_all(dir);
 }
 

@@ -93,6 +93,87 @@ TEST(IntegratorsTest, FixedStepsEndOnTheGridOfTheirStep) {
 // A tableau of one's own: irrational weights take the plain sums (no fraction to find), and a row of seven
 // or more terms the general one. Each converges at its order on ẋ = −x, and the eight-stage row of 1/8s
 // still sums to 1 exactly.
+// Heun's method (second order, two stages): R(z) = 1 + z + z²/2, stable on the real axis to 2 and nowhere on
+// the imaginary axis (|R(iy)|² = 1 + y⁴/4).
+RungeKuttaIntegrator::Tableau Heun() {
+  RungeKuttaIntegrator::Tableau heun{"heun", 2, 0, Eigen::MatrixXd::Zero(2, 2), Eigen::VectorXd(2), {}, Eigen::VectorXd(2)};
+  heun.a(1, 0) = 1;
+  heun.b << 0.5, 0.5;
+  heun.c << 0, 1;
+  return heun;
+}
+
+// The stability bounds against their closed forms: R(−y) = −1 at the real bound (rk4: y³ − 4y² + 12y − 24 = 0;
+// the third-order polynomial of bs3: y³ − 3y² + 6y − 12 = 0), and |R(iy)|² − 1 = y⁶ (y² − 8) / 576 for rk4,
+// y⁴ (y² − 3) / 36 for bs3, which follow oscillations to 2√2 and √3.
+TEST(IntegratorsTest, StabilityBoundsAreThoseOfTheTableausPolynomials) {
+  const auto root = [](double a, double b, double c) {  // y³ + a y² + b y + c = 0 by Newton from 3
+    double y = 3;
+    for (int i = 0; i < 50; ++i) y -= (((y + a) * y + b) * y + c) / ((3 * y + 2 * a) * y + b);
+    return y;
+  };
+  struct Expected {
+    std::string method;
+    double real, imaginary;
+  };
+  for (const Expected& e : {Expected{"euler", 2.0, 0.0}, Expected{"rk4", root(-4, 12, -24), 2 * std::sqrt(2.0)},
+                            Expected{"bs3", root(-3, 6, -12), std::sqrt(3.0)}}) {
+    const auto integrator = MakeIntegrator(e.method);
+    EXPECT_NEAR(integrator->real_stability_bound(), e.real, 1e-9) << e.method;
+    EXPECT_NEAR(integrator->imaginary_stability_bound(), e.imaginary, 1e-9) << e.method;
+  }
+  EXPECT_NEAR(MakeIntegrator("rk4")->real_stability_bound(), 2.785293563405, 1e-9);
+  const RungeKuttaIntegrator heun(Heun(), {});
+  EXPECT_NEAR(heun.real_stability_bound(), 2.0, 1e-9);
+  EXPECT_EQ(heun.imaginary_stability_bound(), 0.0);
+}
+
+// The bounds are what the steps do: on ẋ = −σ x and on an oscillation at ω, steps of h σ (or h ω) just
+// inside a method's bound shrink the state, and just outside it grow it (every built-in method, the
+// error-controlled ones by RawStep, which takes the propagated solution without error control).
+TEST(IntegratorsTest, StepsInsideAStabilityBoundShrinkTheStateAndOutsideItGrowIt) {
+  const auto growth = [](RungeKuttaIntegrator& integrator, const Eigen::Matrix2d& A, double h) {
+    integrator.Initialize(2, [A](double, const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* xdot) {
+      *xdot = A * x;
+    });
+    Eigen::VectorXd x = Eigen::Vector2d(1, 0), next(2);
+    for (int k = 0; k < 400; ++k) {
+      integrator.RawStep(0, x, h, next);
+      x.swap(next);
+    }
+    return x.norm();
+  };
+  const double h = 1e-2;
+  for (const std::string& method : IntegratorNames()) {
+    const auto integrator = MakeIntegrator(method);
+    for (const bool oscillation : {false, true}) {
+      const double bound =
+          oscillation ? integrator->imaginary_stability_bound() : integrator->real_stability_bound();
+      if (bound == 0) continue;
+      for (const double factor : {0.98, 1.02}) {
+        const double rate = factor * bound / h;
+        Eigen::Matrix2d A;
+        if (oscillation) {
+          A << 0, rate, -rate, 0;
+        } else {
+          A << -rate, 0, 0, -rate;
+        }
+        const double norm = growth(*integrator, A, h);
+        if (factor < 1) {
+          EXPECT_LT(norm, 1.0) << method << (oscillation ? " oscillation" : " decay");
+        } else {
+          EXPECT_GT(norm, 1.0) << method << (oscillation ? " oscillation" : " decay");
+        }
+      }
+    }
+  }
+  // Euler follows no oscillation: it grows it at any step.
+  const auto euler = MakeIntegrator("euler");
+  Eigen::Matrix2d A;
+  A << 0, 1, -1, 0;
+  EXPECT_GT(growth(*euler, A, 1e-3), 1.0);
+}
+
 TEST(IntegratorsTest, TableausOfOnesOwnWithIrrationalWeightsOrLongRows) {
   // Second order, c₂ = α = 1/√2: a₂₁ = α, b = (1 − 1/(2α), 1/(2α)).
   const double alpha = 1 / std::sqrt(2.0);

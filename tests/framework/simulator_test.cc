@@ -1997,5 +1997,143 @@ TEST(SimulatorTest, AHandlerOfAStatelessBlockChangingItsOutputRestartsTheCarried
   }
 }
 
+
+// ẋ = −σ x, declaring σ as its fastest decay rate (the rate function reads `*rate`, so a test can make it
+// NaN, infinite or throwing), or with `oscillation` an oscillator at ω = σ declaring that.
+class DeclaredRate final : public LeafSystem {
+ public:
+  DeclaredRate(double rate, bool oscillation = false) : rate_(rate), oscillation_(oscillation) {
+    DeclareContinuousState(Eigen::Vector2d(1, 0));
+    DeclareFastestRate(oscillation ? "its spring" : "its damper",
+                       oscillation ? RateKind::kOscillation : RateKind::kDecay, [this](const Context&) {
+                         if (std::isnan(rate_) && throws_) throw std::runtime_error("no rate today");
+                         return rate_;
+                       });
+  }
+  void set_rate(double rate, bool throws = false) {
+    rate_ = rate;
+    throws_ = throws;
+  }
+
+ private:
+  void DoCalcTimeDerivatives(const Context& c, Eigen::Ref<Eigen::VectorXd> d) const override {
+    const auto x = c.get_continuous_state();
+    if (oscillation_) {
+      d << rate_ * x[1], -rate_ * x[0];
+    } else {
+      d = -rate_ * x;
+    }
+  }
+  double rate_;
+  bool oscillation_;
+  bool throws_ = false;
+};
+
+std::unique_ptr<RungeKuttaIntegrator> FixedStep(const std::string& method, double h) {
+  IntegratorConfig config;
+  config.fixed_step = h;
+  return MakeIntegrator(method, config);
+}
+
+// A fixed step longer than 90% of the method's stability bound over a block's declared rate is refused at
+// Initialize, naming the block (by its path), the rate and a step that passes; the step it names does.
+TEST(SimulatorTest, AFixedStepTooLongForADeclaredRateIsRefusedWithAStepThatPasses) {
+  const double h = 1e-3, bound = MakeIntegrator("rk4")->real_stability_bound();  // 2.785
+  DiagramBuilder inner;
+  inner.AddNamedSystem("stiff", std::make_unique<DeclaredRate>(0.95 * bound / h));
+  DiagramBuilder outer;
+  outer.AddNamedSystem("arm", inner.Build());
+  auto diagram = outer.Build();
+  Simulator refused(*diagram);
+  refused.set_integrator(FixedStep("rk4", h));
+  EXPECT_THAT([&] { refused.Initialize(); },
+              ThrowsMessage<std::invalid_argument>(AllOf(
+                  HasSubstr("Simulator: system 'arm/stiff' declares a decay rate 'its damper' of 2646 1/s"),
+                  HasSubstr("'rk4' at its fixed step of 0.001 s follows at most 2507 1/s (90% of its stability "
+                            "bound 2.785 / h)"),
+                  HasSubstr("take a fixed step of at most 0.000947 s"), HasSubstr("dopri5"),
+                  HasSubstr("Simulator::set_fixed_step_check"))));
+  Simulator suggested(*diagram);
+  suggested.set_integrator(FixedStep("rk4", 0.000947));
+  EXPECT_NO_THROW(suggested.AdvanceTo(0.1));
+  Simulator inside(*diagram);
+  inside.set_integrator(FixedStep("rk4", 0.00095));  // just past the suggestion: 90.05%
+  EXPECT_THROW(inside.Initialize(), std::invalid_argument);
+  // Error control follows the rate with its own steps; the check can be turned off.
+  Simulator adaptive(*diagram);
+  adaptive.set_integrator(MakeIntegrator("dopri5"));
+  EXPECT_NO_THROW(adaptive.AdvanceTo(0.01));
+  Simulator unchecked(*diagram);
+  unchecked.set_integrator(FixedStep("rk4", h));
+  unchecked.set_fixed_step_check(false);
+  unchecked.AdvanceTo(0.1);  // within the bound itself: stable still, with little margin
+  EXPECT_LT(std::abs(unchecked.get_context().get_continuous_state()[0]), 1.0);
+}
+
+// An oscillation against the imaginary bound (rk4's 2√2); Euler, stable nowhere on that axis, follows none.
+TEST(SimulatorTest, ADeclaredOscillationIsCheckedAgainstTheImaginaryBound) {
+  const double h = 1e-3;
+  DeclaredRate spring(2000, /*oscillation=*/true);  // h ω = 2 < 0.9 · 2√2 = 2.55
+  Simulator rk4(spring);
+  rk4.set_integrator(FixedStep("rk4", h));
+  EXPECT_NO_THROW(rk4.Initialize());
+  spring.set_rate(2600);
+  EXPECT_THAT([&] { rk4.Initialize(); },
+              ThrowsMessage<std::invalid_argument>(AllOf(HasSubstr("declares an oscillation 'its spring' of 2600 rad/s"),
+                                                         HasSubstr("follows at most 2546 rad/s"),
+                                                         HasSubstr("bound 2.828 / h"),
+                                                         HasSubstr("at most 0.000979 s"))));
+  spring.set_rate(1);
+  Simulator euler(spring);
+  euler.set_integrator(FixedStep("euler", h));
+  EXPECT_THAT([&] { euler.Initialize(); },
+              ThrowsMessage<std::invalid_argument>(AllOf(
+                  HasSubstr("declares an oscillation 'its spring' of 1 rad/s, and 'euler' follows none at any fixed "
+                            "step (its stability region leaves out the imaginary axis)"),
+                  HasSubstr("rk4"))));
+}
+
+// A mid-run set_integrator is checked before it replaces anything: refused, the run goes on as it was.
+TEST(SimulatorTest, AMidRunIntegratorTooCoarseForADeclaredRateLeavesTheRunAsItWas) {
+  DeclaredRate damper(100);
+  Simulator simulator(damper);
+  simulator.set_integrator(FixedStep("rk4", 1e-3));
+  simulator.AdvanceTo(0.01);
+  const Eigen::VectorXd x = simulator.get_context().get_continuous_state();
+  const long steps = simulator.get_statistics().steps;
+  EXPECT_THAT([&] { simulator.set_integrator(FixedStep("rk4", 0.03)); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("at most 0.025 s")));
+  EXPECT_EQ(simulator.get_integrator().config().fixed_step, 1e-3);
+  EXPECT_EQ(simulator.get_context().get_continuous_state(), x);
+  simulator.AdvanceTo(0.02);
+  EXPECT_EQ(simulator.get_statistics().steps, steps + 10);
+  // Twenty rk4 steps of z = h λ = −0.1 each: R(z)^20, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24.
+  const double z = -0.1, R = 1 + z + z * z / 2 + z * z * z / 6 + z * z * z * z / 24;
+  EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::pow(R, 20), 1e-14);
+}
+
+// A rate that is NaN, negative or thrown is named; an infinite one is too fast for any fixed step.
+TEST(SimulatorTest, ABadDeclaredRateIsNamed) {
+  DeclaredRate damper(1);
+  Simulator simulator(damper);
+  damper.set_rate(std::nan(""));
+  EXPECT_THAT([&] { simulator.Initialize(); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("its fastest rate 'its damper' (a decay) is nan at t = 0; "
+                                                             "it must be >= 0")));
+  damper.set_rate(-1);
+  EXPECT_THROW(simulator.Initialize(), std::invalid_argument);
+  damper.set_rate(std::nan(""), /*throws=*/true);
+  EXPECT_THAT([&] { simulator.Initialize(); },
+              ThrowsMessage<std::runtime_error>(
+                  HasSubstr("failed computing its fastest rate 'its damper' at t = 0: no rate today")));
+  damper.set_rate(std::numeric_limits<double>::infinity());
+  EXPECT_THAT([&] { simulator.Initialize(); },
+              ThrowsMessage<std::invalid_argument>(
+                  HasSubstr("declares a decay rate 'its damper' beyond the double range, which 'rk4' follows at no "
+                            "fixed step")));
+  damper.set_rate(0);
+  EXPECT_NO_THROW(simulator.Initialize());
+}
+
 }  // namespace
 }  // namespace kappa

@@ -221,6 +221,57 @@ PinEnd RunStoppedPin(double k, double d, double qdot0, double tau, double t_fina
   return {run.states.back()[0], run.states.back()[1], run.stats};
 }
 
+// The plant declares its fastest rates (LeafSystem::DeclareFastestRate) for the simulator's fixed-step check:
+// for the friction pin the decay F / (v_s I) (Coulomb friction's slope at q̇ = 0, over the pin's inertia,
+// the same in every configuration), for a pin with stops the contact frequency √(k / I); none without
+// damping, friction or stops. Under rk4 at 1 ms, v_s = 1e-4 (a rate of 3.18e4 1/s, past 90% of 2.785 / h) is
+// refused by the simulator, naming the plant and the step that passes.
+TEST(SimbodyPlantTest, ItDeclaresTheFastestRatesOfItsFrictionAndStopsForTheFixedStepCheck) {
+  const double I = 0.22, F = 0.7;
+  for (const double v_s : {1e-2, 1e-4}) {
+    const SimbodyPlant plant(FrictionPin().WithFrictionVelocity(v_s));
+    ASSERT_EQ(plant.fastest_rates().size(), 1u);
+    EXPECT_EQ(plant.fastest_rates()[0].name, "damping and Coulomb friction at qdot = 0");
+    EXPECT_EQ(plant.fastest_rates()[0].kind, RateKind::kDecay);
+    auto context = plant.CreateDefaultContext();
+    EXPECT_NEAR(plant.fastest_rates()[0].rate(*context), F / (v_s * I), 1e-9 * F / (v_s * I)) << v_s;
+    EXPECT_NEAR(plant.CalcFastestDecayRate(Eigen::VectorXd::Constant(1, 2.0)), F / (v_s * I), 1e-9 * F / (v_s * I));
+    EXPECT_EQ(plant.CalcFastestOscillation(Eigen::VectorXd::Zero(1)), 0.0);
+  }
+  const double k = 1e4;
+  const SimbodyPlant stopped(StoppedPin(k, 0.5));
+  ASSERT_EQ(stopped.fastest_rates().size(), 1u);
+  EXPECT_EQ(stopped.fastest_rates()[0].name, "joint-stop contact");
+  EXPECT_EQ(stopped.fastest_rates()[0].kind, RateKind::kOscillation);
+  EXPECT_NEAR(stopped.fastest_rates()[0].rate(*stopped.CreateDefaultContext()), std::sqrt(k / I), 1e-9 * std::sqrt(k / I));
+  EXPECT_TRUE(SimbodyPlant(StoppedPin(0, 0)).fastest_rates().empty());
+
+  EXPECT_THAT([&] { SimulatePin(FrictionPin().WithFrictionVelocity(1e-4), 0, 0, {0.01}, "rk4"); },
+              ::testing::ThrowsMessage<std::invalid_argument>(AllOf(
+                  HasSubstr("system 'plant' declares a decay rate 'damping and Coulomb friction at qdot = 0' of "
+                            "3.182e+04 1/s"),
+                  HasSubstr("take a fixed step of at most 7.87e-05 s"))));
+  EXPECT_NO_THROW(SimulatePin(FrictionPin().WithFrictionVelocity(1e-2), 0, 0, {0.01}, "rk4"));
+}
+
+// The configurations the rates are taken at: q0 first (when it has n entries), then the straight arm
+// clamped into the limits, then 64 within them, the same sample every time.
+TEST(SimbodyPlantTest, TheRatesConfigurationsLieWithinTheLimitsAndRepeat) {
+  const models::UrdfModel pin = StoppedPin(1e3, 0);
+  const auto with_q0 = SimbodyPlant::RateConfigurations(pin, Eigen::VectorXd::Constant(1, 0.25));
+  const auto without = SimbodyPlant::RateConfigurations(pin, {});
+  ASSERT_EQ(with_q0.size(), 66u);
+  ASSERT_EQ(without.size(), 65u);
+  EXPECT_EQ(with_q0[0][0], 0.25);
+  EXPECT_EQ(with_q0[1][0], 0.0);
+  for (size_t k = 0; k < without.size(); ++k) {
+    EXPECT_EQ(without[k], with_q0[k + 1]);
+    EXPECT_GE(without[k][0], -0.5);
+    EXPECT_LE(without[k][0], 0.5);
+  }
+  EXPECT_EQ(SimbodyPlant::RateConfigurations(pin, {}), without);
+}
+
 // An elastic stop (d = 0) returns the joint at the speed it came: from q = 0 at 1 rad/s, it touches the limit
 // 0.5 at t = 0.5 s (a witness ends a step there), stays in contact half a period π / ω, ω = √(k / I), and
 // leaves at −1 rad/s, so that q(1 s) = π / ω exactly in closed form.
