@@ -90,11 +90,17 @@ SimbodyDynamics::SimbodyDynamics(UrdfModel model)
       dampings_(n_),
       frictions_(n_),
       friction_velocity_(model_.friction_velocity()),
+      stick_slip_(model_.friction_law() == UrdfModel::FrictionLaw::kStickSlip),
       stop_stiffness_(model_.stop_stiffness()),
       stop_dissipation_(model_.stop_dissipation()),
       lower_(Eigen::VectorXd::Constant(n_, -std::numeric_limits<double>::infinity())),
       upper_(Eigen::VectorXd::Constant(n_, std::numeric_limits<double>::infinity())),
       work_(MakeWorkspace(model_)) {
+  stick_M_.resize(n_, n_);
+  stick_A_.resize(n_, n_);
+  stick_llt_ = Eigen::LLT<Eigen::MatrixXd>(n_);
+  stick_g_.resize(n_);
+  stick_x_.resize(n_);
   for (int i = 0; i < n_; ++i) {
     dampings_[i] = model_.joints()[i].damping;
     frictions_[i] = model_.joints()[i].friction;
@@ -236,6 +242,60 @@ void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, cons
   for (int i = 0; i < n_; ++i) qddot[i] = -w.udot[i];
 }
 
+void SimbodyDynamics::CalcStickSlipAcceleration(const double* q, const double* qdot, const double* tau,
+                                                const signed char* modes, double* qddot, double* holding) {
+  // The free pass: every other force, the sliding joints' friction, none at the stuck ones.
+  const bool law = stick_slip_;
+  stick_slip_ = true;
+  modes_ = modes;
+  struct Restore {
+    SimbodyDynamics& self;
+    bool law;
+    ~Restore() {
+      self.stick_slip_ = law;
+      self.modes_ = nullptr;
+    }
+  } restore{*this, law};
+  CalcAcceleration(q, qdot, tau, qddot);
+  bool any_stuck = false;
+  for (int i = 0; i < n_; ++i) {
+    holding[i] = 0;
+    any_stuck = any_stuck || (frictions_[i] > 0 && modes[i] == 0);
+  }
+  if (!any_stuck) return;
+  // g = M q̈_free; then M_FF q̈_F = g_F with q̈_S = 0, solved as one system whose stuck rows and columns are
+  // unit (block-diagonal, so its solution is exactly 0 there), and h_S = g_S − (M q̈)_S.
+  CalcMassMatrix(Eigen::Map<const Eigen::VectorXd>(q, n_), stick_M_);
+  stick_g_.noalias() = stick_M_ * Eigen::Map<const Eigen::VectorXd>(qddot, n_);
+  stick_A_ = stick_M_;
+  stick_x_ = stick_g_;
+  for (int i = 0; i < n_; ++i) {
+    if (frictions_[i] > 0 && modes[i] == 0) {
+      stick_A_.row(i).setZero();
+      stick_A_.col(i).setZero();
+      stick_A_(i, i) = 1;
+      stick_x_[i] = 0;
+    }
+  }
+  stick_llt_.compute(stick_A_);
+  if (stick_llt_.info() != Eigen::Success) {
+    std::string at;
+    for (int i = 0; i < n_; ++i) at += fmt::format("{}{}", i ? ", " : "", q[i]);
+    throw std::runtime_error(fmt::format(
+        "SimbodyDynamics({}): the mass matrix of the joints not stuck is not positive definite at q = [{}]",
+        model_.robot_name(), at));
+  }
+  stick_llt_.solveInPlace(stick_x_);
+  for (int i = 0; i < n_; ++i) {
+    const bool stuck = frictions_[i] > 0 && modes[i] == 0;
+    if (stuck) stick_x_[i] = 0;
+    qddot[i] = stick_x_[i];
+  }
+  for (int i = 0; i < n_; ++i) {
+    if (frictions_[i] > 0 && modes[i] == 0) holding[i] = stick_g_[i] - stick_M_.row(i).dot(stick_x_);
+  }
+}
+
 void SimbodyDynamics::CalcAcceleration(const Eigen::Ref<const Eigen::VectorXd>& q,
                                        const Eigen::Ref<const Eigen::VectorXd>& qdot,
                                        const Eigen::Ref<const Eigen::VectorXd>& tau,
@@ -310,7 +370,8 @@ double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>
         model_.robot_name(), friction_velocity));
   }
   const Eigen::MatrixXd M = PositiveDefiniteMassMatrix(q);
-  const Eigen::VectorXd slope = dampings_ + frictions_ / friction_velocity;
+  // Stick–slip friction has no slope: the damping's rate alone.
+  const Eigen::VectorXd slope = stick_slip_ ? dampings_ : Eigen::VectorXd(dampings_ + frictions_ / friction_velocity);
   const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(Eigen::MatrixXd(slope.asDiagonal()), M,
                                                                         Eigen::EigenvaluesOnly);
   return eigen.eigenvalues()[n_ - 1];  // ascending

@@ -90,6 +90,20 @@ class SimbodyDynamics {
   /// throws on such a value on as std::runtime_error naming the model; so do all the methods here.)
   void CalcAcceleration(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& qdot,
                         const Eigen::Ref<const Eigen::VectorXd>& tau, Eigen::Ref<Eigen::VectorXd> qddot);
+  /// True for a model of stick–slip friction (UrdfModel::FrictionLaw::kStickSlip), whose sliding law
+  /// −F sign(q̇) CalcAcceleration applies (0 at q̇ = 0), and whose modes CalcStickSlipAcceleration takes.
+  bool stick_slip() const { return stick_slip_; }
+  /// Stick–slip friction: q̈ with each joint that has friction F_i > 0 either sliding, `modes[i]` = +1 or −1
+  /// (friction −F_i modes[i], whatever q̇_i), or stuck, `modes[i]` = 0 (q̈_i = 0 exactly, held by the friction
+  /// force it takes, written to holding[i]: the joint would start moving toward its sign, and stays stuck while
+  /// |holding[i]| <= F_i). The stuck joints' forces are solved together with the free joints' q̈: with
+  /// M q̈ = g − h (g every other generalized force), q̈_S = 0 on the stuck set S gives
+  /// q̈_F = M_FF⁻¹ g_F and h_S = g_S − M_SF q̈_F. holding[i] is 0 for the other joints, and so is the mode
+  /// of a joint without friction, which is free whatever it says. For a model of either law (the modes then
+  /// replace its own). Each pointer addresses n values; sizes are not checked. Throws like CalcAcceleration,
+  /// and std::runtime_error naming q if the free joints' M_FF is not positive definite.
+  void CalcStickSlipAcceleration(const double* q, const double* qdot, const double* tau, const signed char* modes,
+                                 double* qddot, double* holding);
   /// The same q̈ through Simbody's force elements (Force::Gravity, the MobilityLinearDampers, τ through a
   /// Force::DiscreteForces) and a full realize(Stage::Acceleration). 1.05-1.4× slower than
   /// CalcAcceleration but allocates less (2 blocks per call); a cross-check of CalcAcceleration and the
@@ -124,8 +138,12 @@ class SimbodyDynamics {
   /// Refuses a NaN or infinite entry of q, q̇ or τ (Simbody throws its own exception type on a NaN q).
   void CheckFinite(const char* method, const char* argument, const Eigen::Ref<const Eigen::VectorXd>& v) const;
 
-  /// F_i tanh(q̇_i / v_s).
-  double FrictionForce(int i, double qdot) const { return frictions_[i] * std::tanh(qdot / friction_velocity_); }
+  /// F_i tanh(q̇_i / v_s); stick–slip: F_i times the joint's mode while CalcStickSlipAcceleration sets modes_,
+  /// else F_i sign(q̇_i).
+  double FrictionForce(int i, double qdot) const {
+    if (!stick_slip_) return frictions_[i] * std::tanh(qdot / friction_velocity_);
+    return frictions_[i] * (modes_ != nullptr ? modes_[i] : (qdot > 0) - (qdot < 0));
+  }
   /// The stop's generalized force on joint i (see UrdfModel::WithJointStops).
   double StopForce(int i, double q, double qdot) const {
     if (q > upper_[i]) return std::min(0.0, -stop_stiffness_ * (q - upper_[i]) * (1 + stop_dissipation_ * qdot));
@@ -145,6 +163,13 @@ class SimbodyDynamics {
   Eigen::VectorXd frictions_;
   double friction_velocity_;
   bool has_friction_ = false;
+  bool stick_slip_ = false;
+  const signed char* modes_ = nullptr;  ///< the modes of the CalcStickSlipAcceleration running, else null
+  // CalcStickSlipAcceleration's scratch (n, n×n): M, the system with the stuck rows and columns made unit, its
+  // factor, g = M q̈ of the free pass, the solution.
+  Eigen::MatrixXd stick_M_, stick_A_;
+  Eigen::LLT<Eigen::MatrixXd> stick_llt_;
+  Eigen::VectorXd stick_g_, stick_x_;
   double stop_stiffness_;
   double stop_dissipation_;
   Eigen::VectorXd lower_, upper_;  ///< where the stops act: the limits, or ∓∞ without stops

@@ -126,6 +126,26 @@ class UrdfModel {
   /// naming the model and the value unless v is finite and > 0, and naming the joint if some F / v overflows.
   UrdfModel WithFrictionVelocity(double v) const;
 
+  /// How a plant applies each joint's Coulomb friction F (`<dynamics friction>`).
+  enum class FrictionLaw {
+    /// −F tanh(q̇ / v_s), over friction_velocity() (the default): smooth, so a joint held by friction creeps,
+    /// and stiff near q̇ = 0.
+    kSmooth,
+    /// Stick–slip (a hybrid Coulomb law): a sliding joint feels −F sign(q̇), exactly; one whose q̇ reaches 0
+    /// sticks (q̇ = 0, q̈ = 0 exactly) while the friction force that holds it, solved from the dynamics with
+    /// the other joints, stays within ±F, and breaks free, toward that force, once it would exceed F (static
+    /// and kinetic friction equal). SimbodyPlant switches between these modes at witness crossings; the law
+    /// adds no stiffness. SimbodyDynamics::CalcAcceleration applies the sliding law, −F sign(q̇) (0 at q̇ = 0).
+    kStickSlip,
+  };
+  FrictionLaw friction_law() const { return friction_law_; }
+  /// This model (the same Simbody system, shared) with friction_law() = `law`.
+  UrdfModel WithFrictionLaw(FrictionLaw law) const {
+    UrdfModel copy = *this;
+    copy.friction_law_ = law;
+    return copy;
+  }
+
   /// Joint stops: with stiffness k > 0, each joint with a finite position limit (`<limit lower upper>`) is pushed
   /// back past it by a compliant stop, Hunt and Crossley's f = min(0, −k x (1 + d q̇)) for x = q − upper > 0 and
   /// f = max(0, −k x (1 − d q̇)) for x = q − lower < 0 (Simbody's Force::MobilityLinearStop law: no force at
@@ -152,6 +172,7 @@ class UrdfModel {
 
   std::shared_ptr<const Impl> impl_;
   double friction_velocity_ = kDefaultFrictionVelocity;
+  FrictionLaw friction_law_ = FrictionLaw::kSmooth;
   double stop_stiffness_ = 0;
   double stop_dissipation_ = 0;
 };

@@ -45,6 +45,7 @@ SimbodyPlant::SimbodyPlant(models::UrdfModel model, const Eigen::VectorXd& q0, c
   DeclareContinuousState(x0, JointStateNames(n_));
   q_ = &DeclareStateOutputPort("q", 0, n_);
   qdot_ = &DeclareStateOutputPort("qdot", n_, n_);
+  if (dynamics_->stick_slip() && !dynamics_->frictions().isZero(0)) DeclareStickSlip(qdot_init);
   // The fast rates a fixed step must follow, where there are any.
   if (!dynamics_->dampings().isZero(0) || !dynamics_->frictions().isZero(0)) {
     DeclareFastestRate("damping and Coulomb friction at qdot = 0", RateKind::kDecay, [this](const Context& c) {
@@ -121,9 +122,115 @@ double SimbodyPlant::CalcFastestOscillation(const Eigen::VectorXd& q) const {
                      [this](const Eigen::VectorXd& at) { return dynamics_->CalcStopFrequency(at); });
 }
 
+void SimbodyPlant::DeclareStickSlip(const Eigen::VectorXd& qdot0) {
+  stick_slip_ = true;
+  const Eigen::VectorXd& friction = dynamics_->frictions();
+  // Until settled: sliding with a nonzero initial q̇, stuck at rest.
+  std::vector<signed char> modes(static_cast<size_t>(n_), 1);
+  for (int i = 0; i < n_; ++i) {
+    if (friction[i] > 0) modes[i] = static_cast<signed char>((qdot0[i] > 0) - (qdot0[i] < 0));
+  }
+  modes_ = DeclareAbstractState(modes);
+  stick_slip_cache_ = DeclareCacheEntry(StickSlip{~0ul, Eigen::VectorXd::Zero(n_), Eigen::VectorXd::Zero(n_)});
+  DeclareSegmentStartEvent([this](Context& c) {
+    SettleFrictionModes(c);
+    return EventStatus::Succeeded();
+  });
+  for (int i = 0; i < n_; ++i) {
+    if (!(friction[i] > 0)) continue;
+    const std::string& joint = dynamics_->model().joints()[static_cast<size_t>(i)].name;
+    // Sliding: s q̇ falls to 0. The joint is stopped there (q̇ = 0, the crossing's rounding) and the modes settled.
+    DeclareWitnessFunction(
+        fmt::format("q̇[{}] of '{}' reaches 0 sliding", i, joint), WitnessDirection::kPositiveThenNonPositive,
+        [this, i](const Context& c) {
+          const signed char mode = GetFrictionModes(c)[static_cast<size_t>(i)];
+          return mode == 0 ? 1.0 : mode * c.get_continuous_state()[n_ + i];
+        },
+        [this, i](Context& c) {
+          c.get_mutable_continuous_state()[n_ + i] = 0;
+          c.get_mutable_abstract_state<std::vector<signed char>>(modes_)[static_cast<size_t>(i)] = 0;
+          Settle(c);
+          return EventStatus::Succeeded();
+        });
+    // Stuck: F − |h| falls to 0, and the modes are settled (which releases it).
+    DeclareWitnessFunction(
+        fmt::format("'{}' breaks free of its friction", joint), WitnessDirection::kPositiveThenNonPositive,
+        [this, i, F = friction[i]](const Context& c) {
+          if (GetFrictionModes(c)[static_cast<size_t>(i)] != 0) return 1.0;
+          return F - std::abs(EvalStickSlip(c).holding[i]);
+        },
+        [this](Context& c) {
+          Settle(c);
+          return EventStatus::Succeeded();
+        });
+  }
+}
+
+const std::vector<signed char>& SimbodyPlant::GetFrictionModes(const Context& context) const {
+  static const std::vector<signed char> none;
+  if (!stick_slip_) return none;
+  return context.get_abstract_state<std::vector<signed char>>(modes_);
+}
+
+const SimbodyPlant::StickSlip& SimbodyPlant::EvalStickSlip(const Context& context) const {
+  auto& entry = context.get_cache_entry<StickSlip>(stick_slip_cache_);
+  if (entry.version != context.version()) {
+    entry.version = ~0ul;  // a throw below leaves nothing stale
+    const auto x = context.get_continuous_state();
+    dynamics_->CalcStickSlipAcceleration(x.data(), x.data() + n_, EvalInput(context, *tau_).data(),
+                                         GetFrictionModes(context).data(), entry.qddot.data(), entry.holding.data());
+    entry.version = context.version();
+  }
+  return entry;
+}
+
+void SimbodyPlant::SettleFrictionModes(Context& context) const {
+  if (!stick_slip_) return;
+  RequireOwnContext(context, "SimbodyPlant", "SettleFrictionModes");
+  const auto qdot = context.get_continuous_state().tail(n_);
+  auto& modes = context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
+  for (int i = 0; i < n_; ++i) {
+    if (dynamics_->frictions()[i] > 0) modes[i] = static_cast<signed char>((qdot[i] > 0) - (qdot[i] < 0));
+  }
+  Settle(context);
+}
+
+void SimbodyPlant::Settle(Context& context) const {
+  const Eigen::VectorXd& friction = dynamics_->frictions();
+  // Each turn switches one joint; a joint stuck and released again within one settling is left sliding.
+  for (int turn = 0; turn < 4 * n_; ++turn) {
+    const StickSlip& now = EvalStickSlip(context);
+    const auto qdot = context.get_continuous_state().tail(n_);
+    const std::vector<signed char>& modes = GetFrictionModes(context);
+    int release = -1, stick = -1;
+    double most = 0;
+    for (int i = 0; i < n_; ++i) {
+      if (!(friction[i] > 0)) continue;
+      if (modes[i] == 0 && std::abs(now.holding[i]) - friction[i] > most) {
+        most = std::abs(now.holding[i]) - friction[i];
+        release = i;
+      }
+      // At rest and sliding, but accelerating against its friction's direction: its friction would hold it.
+      if (modes[i] != 0 && qdot[i] == 0 && now.qddot[i] * modes[i] < 0 && stick < 0) stick = i;
+    }
+    auto& mutable_modes = context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
+    if (release >= 0) {
+      mutable_modes[static_cast<size_t>(release)] = static_cast<signed char>(now.holding[release] > 0 ? 1 : -1);
+    } else if (stick >= 0) {
+      mutable_modes[static_cast<size_t>(stick)] = 0;
+    } else {
+      return;
+    }
+  }
+}
+
 void SimbodyPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   const auto x = context.get_continuous_state();
   derivatives.head(n_) = x.tail(n_);
+  if (stick_slip_) {
+    derivatives.tail(n_) = EvalStickSlip(context).qddot;
+    return;
+  }
   dynamics_->CalcAcceleration(x.data(), x.data() + n_, EvalInput(context, *tau_).data(), derivatives.data() + n_);
 }
 

@@ -22,6 +22,13 @@ namespace kappa::systems {
 /// `<limit>`s; each stop's corner, where the joint meets its limit, is a witness function, so that steps end
 /// there. Its Coulomb friction is regularized over the model's friction velocity.
 ///
+/// With stick–slip friction (models::UrdfModel::FrictionLaw::kStickSlip) each joint that has friction is in a
+/// mode, kept as abstract state: sliding one way or the other (friction ∓F exactly) or stuck (q̇ = 0 held,
+/// the friction force solved from the dynamics). Two witnesses per such joint switch the modes: its q̇
+/// reaching 0 while sliding (it sticks, or slides back if its friction cannot hold it), and the force that
+/// holds it reaching ±F while stuck (it breaks free toward that force). After every switch, and at each
+/// segment's start, SettleFrictionModes makes the modes agree with the dynamics.
+///
 /// It declares its fastest rates (LeafSystem::DeclareFastestRate), which the simulator checks a fixed step
 /// against: with damping or Coulomb friction, the decay rate CalcFastestDecayRate; with joint stops, the
 /// oscillation CalcFastestOscillation. Both take the largest over RateConfigurations of the context's q.
@@ -41,6 +48,16 @@ class SimbodyPlant final : public LeafSystem {
   const models::UrdfModel& model() const { return dynamics_->model(); }
   std::vector<std::string> joint_names() const { return dynamics_->model().joint_names(); }
 
+  /// Stick–slip friction only (else a no-op): sets every friction joint's mode from the context's state and
+  /// input, as the simulator does at each segment's start: sliding in the direction of a nonzero q̇; at
+  /// q̇ = 0, stuck while the friction force that holds it, solved with the other joints, is within ±F, and
+  /// otherwise sliding toward that force (the joint most over its friction released first, each time the rest
+  /// solved again). For a context of one's own evaluated without a simulator.
+  void SettleFrictionModes(Context& context) const;
+  /// The friction joints' modes in `context` (n entries, stick–slip friction only; else empty): +1 or −1
+  /// sliding that way, 0 stuck (and 1 for a joint without friction, which is free).
+  const std::vector<signed char>& GetFrictionModes(const Context& context) const;
+
   /// Where the fastest rates are taken: q0 (when it has the model's n entries), q = 0 clamped into each
   /// joint's limits (a straight arm, where M(q) is often smallest), and 64 configurations drawn uniformly
   /// within the limits (over 2π from a one-sided limit, ±π where there is none), the same on every machine.
@@ -59,10 +76,22 @@ class SimbodyPlant final : public LeafSystem {
 
  private:
   void DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const override;
+  // Stick–slip: q̈ and the stuck joints' holding forces at the context, computed once per context version.
+  struct StickSlip {
+    unsigned long version = ~0ul;
+    Eigen::VectorXd qddot, holding;
+  };
+  const StickSlip& EvalStickSlip(const Context& context) const;
+  // The modes made to agree with the dynamics (see SettleFrictionModes), from those in the context.
+  void Settle(Context& context) const;
+  void DeclareStickSlip(const Eigen::VectorXd& qdot0);
 
   std::unique_ptr<models::SimbodyDynamics> dynamics_;
   // The largest rate over RateConfigurations but q0 (the model's alone), computed on first use; -1 before.
   mutable double sampled_decay_ = -1, sampled_oscillation_ = -1;
+  bool stick_slip_ = false;  // the model's law is stick–slip and some joint has friction
+  int modes_ = -1;           // abstract state: std::vector<signed char>
+  int stick_slip_cache_ = -1;
   int n_;
   const InputPort<Eigen::VectorXd>* tau_;
   const OutputPort<Eigen::VectorXd>* q_;

@@ -5,6 +5,7 @@
 #include <functional>
 #include <iterator>
 #include <limits>
+#include <vector>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -601,6 +602,49 @@ TEST(SimbodyManipulatorTest, TheUrdfModelKnowsItsFrictionAsKnownForces) {
 
 // The joints' stiffness at q̇ = 0: the largest λ of diag(D + F / v_s) x = λ M(q) x, checked against the
 // eigenvalues of M⁻¹ diag(D + F / v_s) by Eigen's general (non-symmetric) solver, and (D + F / v_s) / I for a pin.
+// Stick–slip on the paper's arm (F = 3 and 0.5 N m): in every mode, the stuck joints' holding forces, applied
+// as torques through the sliding law's own q̈ (CalcAcceleration, Simbody's O(n) path, where q̇ = 0 at a stuck
+// joint means no friction), give q̈ = 0 at the stuck joints and the free joints' q̈ that the stuck solve
+// gave; a sliding joint feels ∓F whatever its q̇; and the law adds no stiffness (the damping's rate alone).
+TEST(SimbodyManipulatorTest, StickSlipHoldingForcesKeepTheStuckJointsStill) {
+  const UrdfModel model = PaperArmWithFriction(3.0, 0.5).WithFrictionLaw(UrdfModel::FrictionLaw::kStickSlip);
+  SimbodyDynamics dynamics(model);
+  SimbodyDynamics smooth(PaperArmWithFriction(3.0, 0.5));
+  ASSERT_TRUE(dynamics.stick_slip());
+  std::mt19937 rng(5);
+  VectorXd qddot(2), holding(2), check(2);
+  for (int k = 0; k < 60; ++k) {
+    const std::vector<signed char> modes{static_cast<signed char>(k % 3 - 1), static_cast<signed char>((k / 3) % 3 - 1)};
+    const VectorXd q = Uniform(rng, 2, M_PI), tau = Uniform(rng, 2, 5.0);
+    VectorXd qdot = Uniform(rng, 2, 2.0);
+    for (int i = 0; i < 2; ++i) {
+      if (modes[i] == 0) qdot[i] = 0;  // a stuck joint is at rest
+    }
+    dynamics.CalcStickSlipAcceleration(q.data(), qdot.data(), tau.data(), modes.data(), qddot.data(), holding.data());
+    // The sliding joints' friction as the modes give it, whatever q̇ says, and the stuck ones' holding forces.
+    VectorXd applied = tau;
+    for (int i = 0; i < 2; ++i) {
+      const double F = i == 0 ? 3.0 : 0.5;
+      if (modes[i] == 0) {
+        applied[i] -= holding[i];
+      } else {
+        applied[i] -= F * modes[i] - F * ((qdot[i] > 0) - (qdot[i] < 0));  // CalcAcceleration applies F sign(q̇)
+        EXPECT_EQ(holding[i], 0.0);
+      }
+    }
+    dynamics.CalcAcceleration(q, qdot, applied, check);
+    for (int i = 0; i < 2; ++i) {
+      if (modes[i] == 0) {
+        EXPECT_EQ(qddot[i], 0.0) << k;
+      }
+      EXPECT_NEAR(check[i], qddot[i], 1e-10 * (1 + std::abs(qddot[i]))) << k << " joint " << i;
+    }
+  }
+  const VectorXd q = VectorXd::Constant(2, 0.3);
+  EXPECT_NEAR(dynamics.CalcFrictionRate(q), smooth.CalcFrictionRate(q, std::numeric_limits<double>::max()), 1e-12);
+  EXPECT_GT(smooth.CalcFrictionRate(q), 10 * dynamics.CalcFrictionRate(q));
+}
+
 TEST(SimbodyManipulatorTest, FrictionRateIsTheLargestEigenvalueOfTheJointsSlope) {
   SimbodyDynamics pin(UrdfModel::FromString(FrictionPin(0.5, 0.7), "pin.urdf").WithFrictionVelocity(0.02));
   EXPECT_NEAR(pin.CalcFrictionRate(VectorXd::Constant(1, 1.0)), (0.5 + 0.7 / 0.02) / 0.22, 1e-9);

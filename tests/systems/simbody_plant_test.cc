@@ -142,12 +142,13 @@ struct PinRun {
   std::vector<Eigen::Vector2d> states;
   SimulatorStatistics stats;
 };
-PinRun SimulatePin(models::UrdfModel model, double qdot0, double tau, const std::vector<double>& times,
-                   const char* method = "dopri5") {
+// The same under a torque tau(t).
+PinRun SimulatePinUnder(models::UrdfModel model, double qdot0, FunctionSource::Function tau,
+                        const std::vector<double>& times, const char* method = "dopri5") {
   DiagramBuilder b;
   auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(std::move(model), Eigen::VectorXd::Zero(1),
                                                                          Eigen::VectorXd::Constant(1, qdot0)));
-  auto* torque = b.AddNamedSystem("torque", std::make_unique<ConstantSource>(Eigen::VectorXd::Constant(1, tau)));
+  auto* torque = b.AddNamedSystem("torque", std::make_unique<FunctionSource>(1, std::move(tau)));
   b.Connect(torque->get_output_port(), plant->get_tau_input());
   auto diagram = b.Build();
   Simulator simulator(*diagram);
@@ -163,6 +164,10 @@ PinRun SimulatePin(models::UrdfModel model, double qdot0, double tau, const std:
   }
   run.stats = simulator.get_statistics();
   return run;
+}
+PinRun SimulatePin(models::UrdfModel model, double qdot0, double tau, const std::vector<double>& times,
+                   const char* method = "dopri5") {
+  return SimulatePinUnder(std::move(model), qdot0, [tau](double, Eigen::VectorXd& y) { y[0] = tau; }, times, method);
 }
 
 // The friction pin's rate under torque tau from qdot0 at each of `times`.
@@ -270,6 +275,83 @@ TEST(SimbodyPlantTest, TheRatesConfigurationsLieWithinTheLimitsAndRepeat) {
     EXPECT_LE(without[k][0], 0.5);
   }
   EXPECT_EQ(SimbodyPlant::RateConfigurations(pin, {}), without);
+}
+
+// Stick–slip friction on the friction pin (F = 0.7 N m, I = 0.22 kg m^2, no damping), where each phase is a
+// constant or linear torque and so a polynomial in t that rk4 integrates exactly: the closed forms hold to
+// rounding and the witnesses' 1e-10 s, under rk4 at 1 ms (the law adds no stiffness) and dopri5.
+models::UrdfModel StickSlipPin() { return FrictionPin().WithFrictionLaw(models::UrdfModel::FrictionLaw::kStickSlip); }
+
+// Sliding from 1 rad/s with no torque: decelerates at F / I, stops at t = I q̇0 / F = 0.3143 s at
+// q* = I q̇0² / (2 F), and stays there exactly: no creep.
+TEST(SimbodyPlantTest, StickSlipFrictionStopsASlidingJointAndHoldsItExactly) {
+  const double I = 0.22, F = 0.7, q_stop = I / (2 * F);
+  for (const char* method : {"rk4", "dopri5"}) {
+    const PinRun run = SimulatePin(StickSlipPin(), 1.0, 0.0, {0.2, 0.5, 2.0}, method);
+    EXPECT_NEAR(run.states[0][1], 1 - F / I * 0.2, 1e-12) << method;
+    EXPECT_NEAR(run.states[0][0], 0.2 - F / (2 * I) * 0.04, 1e-12) << method;
+    EXPECT_NEAR(run.states[1][0], q_stop, 1e-12) << method;
+    EXPECT_EQ(run.states[1][1], 0.0) << method << ": stuck";
+    EXPECT_EQ(run.states[2], run.states[1]) << method << ": held, exactly";
+    EXPECT_EQ(run.stats.witness_triggers, 1) << method;
+  }
+  // Held at rest under a torque below F: no motion at all (the smooth law creeps at v_s atanh(τ / F)).
+  const PinRun held = SimulatePin(StickSlipPin(), 0.0, 0.35, {1.0}, "rk4");
+  EXPECT_EQ(held.states[0], Eigen::Vector2d::Zero());
+}
+
+// A torque ramp τ = c t from rest: stuck until τ reaches F at t0 = F / c, then I q̈ = c t − F, so
+// q̇ = c (t − t0)² / (2 I) and q = c (t − t0)³ / (6 I).
+TEST(SimbodyPlantTest, StickSlipFrictionBreaksFreeWhenTheTorqueReachesIt) {
+  const double I = 0.22, F = 0.7, c = 1.0, t0 = F / c;
+  for (const char* method : {"rk4", "dopri5"}) {
+    const PinRun run = SimulatePinUnder(StickSlipPin(), 0.0, [c](double t, Eigen::VectorXd& y) { y[0] = c * t; },
+                                        {0.5, 1.0, 1.5}, method);
+    EXPECT_EQ(run.states[0], Eigen::Vector2d::Zero()) << method;
+    for (size_t k = 1; k < 3; ++k) {
+      const double dt = (k == 1 ? 1.0 : 1.5) - t0;
+      EXPECT_NEAR(run.states[k][1], c * dt * dt / (2 * I), 1e-9) << method;
+      EXPECT_NEAR(run.states[k][0], c * dt * dt * dt / (6 * I), 1e-9) << method;
+    }
+    EXPECT_EQ(run.stats.witness_triggers, 1) << method;
+  }
+}
+
+// Pushed back by a torque larger than F: the joint decelerates at (τ + F) / I to rest at t1 = I q̇0 / (τ + F),
+// where its friction cannot hold it, and slides back at (τ − F) / I, friction now the other way.
+TEST(SimbodyPlantTest, StickSlipFrictionReversesAJointItCannotHold) {
+  const double I = 0.22, F = 0.7, tau = 1.0, t1 = I / (tau + F), q1 = I / (2 * (tau + F));
+  for (const char* method : {"rk4", "dopri5"}) {
+    const PinRun run = SimulatePin(StickSlipPin(), 1.0, -tau, {0.1, 0.5}, method);
+    EXPECT_NEAR(run.states[0][1], 1 - (tau + F) / I * 0.1, 1e-12) << method;
+    const double back = 0.5 - t1;
+    EXPECT_NEAR(run.states[1][1], -(tau - F) / I * back, 1e-9) << method;
+    EXPECT_NEAR(run.states[1][0], q1 - (tau - F) / (2 * I) * back * back, 1e-9) << method;
+    EXPECT_EQ(run.stats.witness_triggers, 1) << method;
+  }
+}
+
+// The modes, settled from the state and input as at a segment's start: stuck at rest under a torque within
+// F, sliding toward a larger one, and with the direction of a nonzero q̇.
+TEST(SimbodyPlantTest, StickSlipModesSettleFromTheStateAndTheTorque) {
+  const SimbodyPlant plant(StickSlipPin());
+  auto context = plant.CreateDefaultContext();
+  const auto modes_under = [&](double qdot, double tau) {
+    context->get_mutable_continuous_state() << 0.0, qdot;
+    context->FixInputPortValue(plant.get_tau_input().get_index(), Eigen::VectorXd::Constant(1, tau));
+    plant.SettleFrictionModes(*context);
+    return static_cast<int>(plant.GetFrictionModes(*context)[0]);
+  };
+  EXPECT_EQ(modes_under(0, 0.35), 0);
+  EXPECT_EQ(modes_under(0, -0.7 * (1 - 1e-9)), 0) << "just within F";
+  EXPECT_EQ(modes_under(0, 0.7 * (1 + 1e-9)), 1);
+  EXPECT_EQ(modes_under(0, -0.7 * (1 + 1e-9)), -1);
+  EXPECT_EQ(modes_under(-2, 5), -1);
+  EXPECT_TRUE(SimbodyPlant(FrictionPin()).GetFrictionModes(*context).empty()) << "the smooth law has none";
+  // Without friction there is nothing to switch: no witness, no mode.
+  EXPECT_TRUE(SimbodyPlant(StoppedPin(0, 0).WithFrictionLaw(models::UrdfModel::FrictionLaw::kStickSlip))
+                  .witness_functions()
+                  .empty());
 }
 
 // An elastic stop (d = 0) returns the joint at the speed it came: from q = 0 at 1 rad/s, it touches the limit
