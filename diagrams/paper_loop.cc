@@ -91,12 +91,6 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
   });
 }
 
-// x to three significant digits, rounded up or down (so that a suggested value passes).
-double ThreeDigits(double x, bool up) {
-  const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
-  return (up ? std::ceil(x / unit) : std::floor(x / unit)) * unit;
-}
-
 // A fixed step must follow the plant's fastest rates, which the Simbody plant's joint forces set (an explicit
 // method near its stability bound chatters, and beyond it blows up):
 //  - the slope D + F / v_s of damping and regularized friction at q̇ = 0, a real rate
@@ -107,7 +101,8 @@ double ThreeDigits(double x, bool up) {
 // diagram (LeafSystem::DeclareFastestRate), at the same configurations (SimbodyPlant::RateConfigurations)
 // and margin (90% of the bound, which leaves the fast mode damped; at the bound itself nothing decays). Here
 // the check runs before the diagram is built, on a plant made from the scenario, naming the scenario's
-// fields and the values that pass (rounded so that they do): v_s, k, and a step dt / N, N whole, so that
+// fields (a plant of the caller's own gets the simulator's check instead, naming the block) and the values
+// that pass as printed: v_s, k, and a step dt / N, N whole, so that
 // every period that is a multiple of dt stays one. A necessary condition only: a configuration between the
 // samples may be worse, a stop's damping k d x / M grows with a penetration x no check before the run knows
 // (a large d chatters under rk4), a damped mode's complex rate is bounded on each axis apart, and the closed
@@ -169,14 +164,13 @@ void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
       const double middle = std::sqrt(low * high);
       (rate_at(middle) > real_allowed ? low : high) = middle;
     }
-    double suggestion = ThreeDigits(high, true);
-    if (rate_at(suggestion) > real_allowed) suggestion = ThreeDigits(high * 1.01, true);
+    const std::string suggestion = ThreeDigitsPassing(high, true, [&](double v) { return rate_at(v) <= real_allowed; });
     throw std::invalid_argument(fmt::format(
         "scenario: 'plant.friction_velocity' = {} (rad/s; m/s for a prismatic joint) is too small for '{}' at "
         "'simulation.dt' = {} s: the URDF '{}' gives <dynamics friction> up to {} (N·m, or N), whose slope F / v_s at "
         "qdot = 0 (with the damping) makes the plant stiff, with a rate of {:.4g} 1/s at q = [{}], and {} needs "
         "at most {:.4g} 1/s there (90% of its stability bound {:.4g} / dt); raise 'plant.friction_velocity' to at least "
-        "{:.3g}, {}",
+        "{}, {}",
         v_s, s.integrator, s.dt, urdf.source(), largest_friction, rate, where(worst_q), s.integrator, real_allowed,
         real_bound, suggestion,
         smaller_step(0.9 * real_bound / rate, ", or take an error-controlled integrator (dopri5, whose steps the "
@@ -194,13 +188,18 @@ void CheckFixedStep(const Scenario& s, const systems::SimbodyPlant& plant) {
         "with its stop would oscillate at a frequency beyond the double range",
         urdf.stop_stiffness()));
   }
-  // ω grows as √k: the stiffness that passes is k (allowed / ω)², rounded down.
+  // ω grows as √k: the stiffness that passes is k (allowed / ω)², rounded down to one that does.
+  const std::string stiffness = ThreeDigitsPassing(
+      urdf.stop_stiffness() * (allowed / omega) * (allowed / omega), false, [&](double k) {
+        models::SimbodyDynamics trial(urdf.WithJointStops(k, urdf.stop_dissipation()));
+        return worst([&](const Eigen::VectorXd& q) { return trial.CalcStopFrequency(q); }, nullptr) <= allowed;
+      });
   throw std::invalid_argument(fmt::format(
       "scenario: 'plant.stop_stiffness' = {} (N·m/rad, or N/m) is too stiff for '{}' at 'simulation.dt' = {} s: a "
       "joint in contact with its stop oscillates at up to {:.4g} rad/s (at q = [{}]), and {} follows at most "
-      "{:.4g} rad/s (90% of its bound {:.3g} / dt); lower 'plant.stop_stiffness' to at most {:.3g}, {}",
+      "{:.4g} rad/s (90% of its bound {:.3g} / dt); lower 'plant.stop_stiffness' to at most {}, {}",
       urdf.stop_stiffness(), s.integrator, s.dt, omega, where(worst_q), s.integrator, allowed, imaginary_bound,
-      ThreeDigits(urdf.stop_stiffness() * (allowed / omega) * (allowed / omega), false),
+      stiffness,
       smaller_step(0.9 * imaginary_bound / omega, ", or take an error-controlled integrator (dopri5)")));
 }
 
@@ -228,7 +227,7 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   DiagramBuilder builder;
   auto* reference = builder.AddNamedSystem(
       "reference", std::make_unique<systems::TrajectorySource>(n, s.reference.AsFunction()));
-  // A plant of the caller's own is checked by the simulator against the rates it declares, by its name.
+  // A plant made here is checked naming the scenario's fields; a plant of the caller's own, naming the block.
   const bool plant_from_scenario = !plant;
   if (!plant) plant = MakePlant(s);
   plant->set_name("plant");
@@ -236,7 +235,15 @@ PaperLoop BuildPaperLoop(const Scenario& s, ControllerKind kind, std::unique_ptr
   loop.plant = p;
   const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(p);  // null for another plant block
   if (simbody != nullptr) {
-    if (plant_from_scenario) CheckFixedStep(s, *simbody);
+    if (plant_from_scenario) {
+      CheckFixedStep(s, *simbody);
+    } else {
+      // A plant of the caller's own: the simulator's check of the rates it declares, here at q(0), so that a
+      // configuration it refuses is refused before anything runs, naming the block.
+      auto context = simbody->CreateDefaultContext();
+      if (s.q0.size() == simbody->num_dofs()) context->get_mutable_continuous_state().head(s.q0.size()) = s.q0;
+      Simulator::CheckFixedStep(*simbody, *context, *MakeIntegrator(s.integrator, s.integrator_config()));
+    }
   } else if (s.stop_stiffness > 0) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'plant.stop_stiffness' gives the plant joint stops at its URDF's <limit>s, and the plant block "

@@ -1,8 +1,8 @@
 #include "kappa/framework/integrators.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <cmath>
-#include <complex>
 #include <limits>
 #include <numeric>
 #include <stdexcept>
@@ -10,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include <Eigen/Eigenvalues>
 #include <fmt/format.h>
 
 namespace kappa {
@@ -89,11 +90,66 @@ void RequirePositiveFinite(const std::string& method, const char* field, double 
   }
 }
 
+// The first v > 0 where the polynomial E(v) = Σ_m e[m] v^m (e[0] = 0) turns positive, from below: +∞ if it never
+// does, 0 if it is positive right after 0. Each e[m] carries `scale[m]`, the sum of the magnitudes of the terms it
+// was summed from: a coefficient within rounding of that (a cancellation the method's order makes exact, such
+// as rk4's |R(iy)|² − 1 losing its y² and y⁴ terms) counts as 0. The sign right after 0 is the lowest nonzero
+// coefficient's; the crossings are E's positive real roots (the eigenvalues of its companion matrix, each
+// refined by bisection on E itself), and a root E only touches (an even one) is passed.
+double FirstPositiveCrossing(std::vector<double> e, const std::vector<double>& scale) {
+  constexpr double kRounding = 64 * std::numeric_limits<double>::epsilon();
+  for (size_t m = 0; m < e.size(); ++m) {
+    if (std::abs(e[m]) <= kRounding * scale[m]) e[m] = 0;
+  }
+  size_t low = 1;
+  while (low < e.size() && e[low] == 0) ++low;
+  if (low >= e.size()) return std::numeric_limits<double>::infinity();  // |R| = 1 all along the axis
+  if (e[low] > 0) return 0.0;
+  size_t high = e.size() - 1;
+  while (e[high] == 0) --high;
+  const auto E = [&](double v) {
+    double sum = 0;
+    for (size_t m = high + 1; m-- > 1;) sum = (sum + e[m]) * v;
+    return sum;
+  };
+  // E(v) / v^low = Σ_k g_k v^k, k = 0 … high − low, g_0 < 0: its roots are E's positive ones.
+  const int degree = static_cast<int>(high - low);
+  if (degree == 0) return std::numeric_limits<double>::infinity();  // E = e_low v^low < 0 for every v > 0
+  Eigen::MatrixXd companion = Eigen::MatrixXd::Zero(degree, degree);
+  for (int k = 0; k < degree; ++k) companion(0, k) = -e[high - 1 - static_cast<size_t>(k)] / e[high];
+  for (int k = 1; k < degree; ++k) companion(k, k - 1) = 1;
+  const Eigen::VectorXcd roots = Eigen::EigenSolver<Eigen::MatrixXd>(companion, false).eigenvalues();
+  std::vector<double> candidates;
+  for (Eigen::Index k = 0; k < roots.size(); ++k) {
+    const double re = roots[k].real();
+    if (re > 0 && std::abs(roots[k].imag()) <= 1e-6 * re) candidates.push_back(re);
+  }
+  std::sort(candidates.begin(), candidates.end());
+  // Between two sign changes of E lies a crossing: walk out from 0 (E < 0 there) through the candidates.
+  double below = 0;  // E < 0 just after here
+  for (size_t k = 0; k < candidates.size(); ++k) {
+    const double next = k + 1 < candidates.size() ? candidates[k + 1] : 2 * candidates[k] + 1;
+    const double after = (candidates[k] + next) / 2;
+    if (!(E(after) > 0)) {
+      below = after;
+      continue;
+    }
+    // E < 0 at `below`, > 0 at `after`: bisect to the crossing (to the last bits).
+    double lo = below, hi = after;
+    for (int turn = 0; turn < 200 && hi - lo > 4 * std::numeric_limits<double>::epsilon() * hi; ++turn) {
+      const double middle = (lo + hi) / 2;
+      (E(middle) > 0 ? hi : lo) = middle;
+    }
+    return lo;
+  }
+  return std::numeric_limits<double>::infinity();
+}
+
 // The stability polynomial's bounds along the negative real axis and the imaginary axis (see
 // real_stability_bound): R(z) = Σ_k c_k z^k, c_0 = 1, c_k = bᵀ A^(k−1) 𝟙 (A is strictly lower, so R has
-// degree at most s). Each axis is scanned out from 0 in steps of 1e-2 to the first |R| > 1 (|R|² past 1 by
-// more than rounding), and that step bisected; no explicit method is stable past 2 s² on either axis.
-std::pair<double, double> StabilityBounds(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) {
+// degree at most s). Real axis: the first y > 0 with R(−y)² − 1 > 0; imaginary axis: the first u = y² > 0 with
+// |R(iy)|² − 1 = (Σ_j (−1)^j c_2j u^j)² + u (Σ_j (−1)^j c_(2j+1) u^j)² − 1 > 0 (FirstPositiveCrossing), y = √u.
+std::pair<double, double> BoundsOf(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) {
   const Eigen::Index s = b.size();
   std::vector<double> c{1.0};
   Eigen::VectorXd power = Eigen::VectorXd::Ones(s);
@@ -101,28 +157,35 @@ std::pair<double, double> StabilityBounds(const Eigen::MatrixXd& a, const Eigen:
     c.push_back(b.dot(power));
     power = (a * power).eval();
   }
-  const auto stable_at = [&](std::complex<double> z) {
-    std::complex<double> r = 0;
-    for (auto k = c.rbegin(); k != c.rend(); ++k) r = r * z + *k;
-    return std::norm(r) <= 1 + 1e-12;
-  };
-  const auto bound_along = [&](std::complex<double> direction) {
-    constexpr double kStep = 1e-2;
-    const double limit = 2.0 * static_cast<double>(s * s) + 1;
-    double good = 0, bad = kStep;
-    while (stable_at(bad * direction)) {
-      if (bad > limit) return std::numeric_limits<double>::infinity();  // R constant: b = 0
-      good = bad;
-      bad += kStep;
+  const size_t d = c.size() - 1;
+  // Real axis: R(−y) = Σ_k (−1)^k c_k y^k, squared.
+  std::vector<double> real(2 * d + 1, 0.0), real_scale(2 * d + 1, 0.0);
+  for (size_t i = 0; i <= d; ++i) {
+    for (size_t j = 0; j <= d; ++j) {
+      const double term = ((i + j) % 2 ? -1 : 1) * c[i] * c[j];
+      real[i + j] += term;
+      real_scale[i + j] += std::abs(term);
     }
-    if (good == 0) return 0.0;
-    while (bad - good > 1e-11) {
-      const double middle = (good + bad) / 2;
-      (stable_at(middle * direction) ? good : bad) = middle;
+  }
+  real[0] = 0;  // c_0² − 1
+  // Imaginary axis, in u = y²: even part A(u) = Σ_j (−1)^j c_2j u^j, odd part B(u) = Σ_j (−1)^j c_(2j+1) u^j.
+  std::vector<double> even, odd;
+  for (size_t k = 0; k <= d; ++k) (k % 2 ? odd : even).push_back((k / 2) % 2 ? -c[k] : c[k]);
+  std::vector<double> imaginary(d + 2, 0.0), imaginary_scale(d + 2, 0.0);
+  for (size_t i = 0; i < even.size(); ++i) {
+    for (size_t j = 0; j < even.size(); ++j) {
+      imaginary[i + j] += even[i] * even[j];
+      imaginary_scale[i + j] += std::abs(even[i] * even[j]);
     }
-    return good;
-  };
-  return {bound_along({-1.0, 0.0}), bound_along({0.0, 1.0})};
+  }
+  for (size_t i = 0; i < odd.size(); ++i) {
+    for (size_t j = 0; j < odd.size(); ++j) {
+      imaginary[i + j + 1] += odd[i] * odd[j];
+      imaginary_scale[i + j + 1] += std::abs(odd[i] * odd[j]);
+    }
+  }
+  imaginary[0] = 0;
+  return {FirstPositiveCrossing(real, real_scale), std::sqrt(FirstPositiveCrossing(imaginary, imaginary_scale))};
 }
 
 }  // namespace
@@ -164,10 +227,14 @@ RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConf
   solution_weights_ = MakeWeights(solution);
   // The error estimate is a difference of solutions, not a state: its weights need no exact sum.
   error_weights_ = MakeWeights(error, /*as_fractions=*/false);
-  std::tie(real_bound_, imaginary_bound_) = StabilityBounds(tableau_.a, tableau_.b);
   // First same as last: the last stage is evaluated at the solution, so it starts the next step.
   fsal_ = s > 1 && tableau_.c[s - 1] == 1.0 && tableau_.a.row(s - 1).head(s - 1).transpose() == tableau_.b.head(s - 1) &&
           tableau_.b[s - 1] == 0.0;
+}
+
+const std::pair<double, double>& RungeKuttaIntegrator::StabilityBounds() const {
+  if (!stability_bounds_) stability_bounds_ = BoundsOf(tableau_.a, tableau_.b);
+  return *stability_bounds_;
 }
 
 void RungeKuttaIntegrator::CheckTableau() const {
@@ -530,6 +597,17 @@ double RungeKuttaIntegrator::Step(double& t, Eigen::VectorXd& x, double t_limit)
 }
 
 std::vector<std::string> IntegratorNames() { return {"euler", "rk4", "bs3", "dopri5"}; }
+
+std::string ThreeDigitsPassing(double x, bool up, const std::function<bool(double)>& passes) {
+  const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
+  double digits = up ? std::ceil(x / unit) : std::floor(x / unit);
+  std::string text;
+  for (int turn = 0; turn < 100 && digits > 0; ++turn, digits += up ? 1 : -1) {
+    text = fmt::format("{:.3g}", digits * unit);
+    if (passes(std::strtod(text.c_str(), nullptr))) break;
+  }
+  return text;
+}
 
 std::unique_ptr<RungeKuttaIntegrator> MakeIntegrator(const std::string& name, const IntegratorConfig& config) {
   if (name == "euler") return std::make_unique<RungeKuttaIntegrator>(Euler(), config);

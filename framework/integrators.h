@@ -4,7 +4,9 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -51,10 +53,11 @@ class RungeKuttaIntegrator {
   /// The method's linear stability on ẋ = λ x, from its stability polynomial R(z) = 1 + Σ_k (bᵀ A^(k−1) 𝟙) z^k
   /// (z = h λ): the largest y such that |R| <= 1 all along (0, y] of the negative real axis (a decay rate σ,
   /// λ = −σ, is followed stably for h σ below it: 2 for euler, 2.785 for rk4) or of the imaginary axis (an
-  /// oscillation ω, λ = ±iω: 0 for euler, which follows none, 2√2 for rk4). Resolved to 1e-10; an interval
-  /// shorter than 1e-2 counts as none (0). Computed once, from the tableau.
-  double real_stability_bound() const { return real_bound_; }
-  double imaginary_stability_bound() const { return imaginary_bound_; }
+  /// oscillation ω, λ = ±iω: 0 for euler, which follows none, 2√2 for rk4): the first positive root of
+  /// |R|² − 1 where it turns positive, to the last bits; +∞ where |R| <= 1 along the whole axis (a tableau
+  /// with b = 0). Computed once, from the tableau.
+  double real_stability_bound() const { return StabilityBounds().first; }
+  double imaginary_stability_bound() const { return StabilityBounds().second; }
   const IntegratorConfig& config() const { return config_; }
 
   /// Allocates scratch for a state of size n and sets the right-hand side. The stages' states are
@@ -111,7 +114,10 @@ class RungeKuttaIntegrator {
 
   Tableau tableau_;
   IntegratorConfig config_;
-  double real_bound_ = 0, imaginary_bound_ = 0;
+  // {real, imaginary} stability bounds, computed on first use (a root-finding the integrators of a simulator
+  // that checks no rate never need).
+  const std::pair<double, double>& StabilityBounds() const;
+  mutable std::optional<std::pair<double, double>> stability_bounds_;
   static constexpr int kMaxStages = 16;
   bool fsal_ = false;
   // The tableau's nonzero weights: per stage (a), of the solution (b), of the error estimate (b − b̂).
@@ -135,6 +141,11 @@ class RungeKuttaIntegrator {
 /// The distance from |t| to the next larger double: the finest step by which time can move at t (2.4e-7 s
 /// at t = 1.7e9 s).
 inline double TimeSpacing(double t) { return std::nextafter(std::abs(t), INFINITY) - std::abs(t); }
+
+/// A value to suggest in a message: x to three significant digits, as fmt's {:.3g} prints it, moved a last digit
+/// at a time down (or, with `up`, up) until `passes` holds of the value printed (which is what a user types
+/// back). Gives up after 100 digits and returns the last tried. x must be finite and > 0.
+std::string ThreeDigitsPassing(double x, bool up, const std::function<bool(double)>& passes);
 
 /// The integrators by name: "euler" (1), "rk4" (4), "bs3" (Bogacki–Shampine 3(2)), "dopri5"
 /// (Dormand–Prince 5(4)). Throws std::invalid_argument listing the names for an unknown one.

@@ -87,57 +87,66 @@ void Simulator::StartIntegrator() {
   rejections_at_start_ = integrator_->num_rejected_steps();
 }
 
-namespace {
-// x to three significant digits, rounded down (a suggested step that passes as printed).
-double ThreeDigitsDown(double x) {
-  const double unit = std::pow(10.0, std::floor(std::log10(x)) - 2);
-  return std::floor(x / unit) * unit;
-}
-}  // namespace
-
 void Simulator::CheckFixedStep(const RungeKuttaIntegrator& integrator) const {
-  if (!fixed_step_check_ || integrator.is_error_controlled()) return;
+  if (fixed_step_check_) CheckFixedStep(system_, *context_, integrator);
+}
+
+void Simulator::CheckFixedStep(const System& system, const Context& context, const RungeKuttaIntegrator& integrator) {
+  if (integrator.is_error_controlled()) return;
+  std::vector<const LeafSystem*> leaves;
+  if (system.is_diagram()) {
+    for (const auto& leaf : static_cast<const Diagram&>(system).leaves()) leaves.push_back(leaf.system);
+  } else {
+    leaves.push_back(&static_cast<const LeafSystem&>(system));
+  }
   const double h = integrator.config().fixed_step;
-  const auto& leaf_contexts = context_->leaf_contexts();
-  for (size_t l = 0; l < leaves_.size(); ++l) {
-    for (const FastestRateDeclaration& declaration : leaves_[l]->fastest_rates()) {
+  const auto& leaf_contexts = context.leaf_contexts();
+  for (size_t l = 0; l < leaves.size(); ++l) {
+    for (const FastestRateDeclaration& declaration : leaves[l]->fastest_rates()) {
       const bool decay = declaration.kind == RateKind::kDecay;
       const char* kind = decay ? "a decay rate" : "an oscillation";
       const char* unit = decay ? "1/s" : "rad/s";
-      const std::string who = fmt::format("Simulator: system '{}'", leaves_[l]->GetDescription());
+      const std::string who = fmt::format("Simulator: system '{}'", leaves[l]->GetDescription());
       double rate;
       try {
         rate = declaration.rate(*leaf_contexts[l]);
       } catch (...) {
-        internal::RethrowNamingSystem(fmt::format("system '{}' failed computing its fastest rate '{}' at t = {}",
-                                                  leaves_[l]->GetDescription(), declaration.name,
-                                                  context_->get_time()));
+        internal::RethrowNamingSystem(
+            fmt::format("{} failed computing its fastest rate '{}' at t = {}", who, declaration.name, context.get_time()));
       }
       if (!(rate >= 0)) {
-        throw std::invalid_argument(fmt::format("{}: its fastest rate '{}' ({}) is {} at t = {}; it must be >= 0",
-                                                who, declaration.name, decay ? "a decay" : "an oscillation", rate, context_->get_time()));
+        throw std::logic_error(fmt::format("{}: its fastest rate '{}' ({}) is {} at t = {}; it must be >= 0", who,
+                                           declaration.name, decay ? "a decay" : "an oscillation", rate,
+                                           context.get_time()));
       }
       const double bound = decay ? integrator.real_stability_bound() : integrator.imaginary_stability_bound();
       const double allowed = 0.9 * bound / h;
       if (rate <= allowed) continue;
-      const std::string ways =
-          "an error-controlled integrator (dopri5), or turn this check off (Simulator::set_fixed_step_check)";
+      const std::string off = "or turn this check off (Simulator::set_fixed_step_check)";
       if (std::isinf(rate)) {
         throw std::invalid_argument(fmt::format(
-            "{} declares {} '{}' beyond the double range, which '{}' follows at no fixed step; take {}", who, kind,
-            declaration.name, integrator.name(), ways));
+            "{} declares {} '{}' beyond the double range, which no explicit integrator follows at any step: the "
+            "block's dynamics cannot be simulated as they stand (make its rate finite), {}",
+            who, kind, declaration.name, off));
       }
+      const std::string ways = "an error-controlled integrator (dopri5), " + off;
       if (bound == 0) {
         throw std::invalid_argument(fmt::format(
             "{} declares {} '{}' of {:.4g} {}, and '{}' follows none at any fixed step (its stability region leaves "
-            "out the {} axis); take another method (rk4), {}",
-            who, kind, declaration.name, rate, unit, integrator.name(), decay ? "real" : "imaginary", ways));
+            "out the {} axis next to 0); take another method (rk4), {}",
+            who, kind, declaration.name, rate, unit, integrator.name(), decay ? "negative real" : "imaginary", ways));
       }
+      // Digits enough that the rate and what is allowed do not print alike.
+      int digits = 4;
+      while (digits < 17 && fmt::format("{:.{}g}", rate, digits) == fmt::format("{:.{}g}", allowed, digits)) ++digits;
+      const std::string step = ThreeDigitsPassing(0.9 * bound / rate, false, [&](double step) {
+        return rate <= 0.9 * bound / step;
+      });
       throw std::invalid_argument(fmt::format(
-          "{} declares {} '{}' of {:.4g} {}, and '{}' at its fixed step of {} s follows at most {:.4g} {} (90% of "
-          "its stability bound {:.4g} / h); take a fixed step of at most {:.3g} s, {}",
-          who, kind, declaration.name, rate, unit, integrator.name(), h, allowed, unit, bound,
-          ThreeDigitsDown(0.9 * bound / rate), ways));
+          "{} declares {} '{}' of {:.{}g} {}, and '{}' at its fixed step of {} s follows at most {:.{}g} {} (90% of "
+          "its stability bound {:.4g} / h); take a fixed step of at most {} s, {}",
+          who, kind, declaration.name, rate, digits, unit, integrator.name(), h, allowed, digits, unit, bound, step,
+          ways));
     }
   }
 }

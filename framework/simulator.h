@@ -126,6 +126,14 @@ class Simulator {
   /// of the instability itself. Takes effect at the next of those.
   void set_fixed_step_check(bool enabled) { fixed_step_check_ = enabled; }
 
+  /// The check Initialize runs (set_fixed_step_check), for `system` at its root context `context` with the
+  /// fixed-step `integrator` (nothing for an error-controlled one): throws std::invalid_argument naming a leaf
+  /// whose declared fastest rate (LeafSystem::DeclareFastestRate) exceeds 90% of the method's stability bound
+  /// on its axis over the step, with the rate and a step that passes (as printed), and std::logic_error for a
+  /// rate that is NaN or negative. For a builder of diagrams that would refuse a configuration before its
+  /// simulation starts.
+  static void CheckFixedStep(const System& system, const Context& context, const RungeKuttaIntegrator& integrator);
+
   /// Called with the root context after every step, once its events have run (progress reports, checks of
   /// the whole diagram); not at Initialize or at a segment's start (see AdvanceTo). A ReachedTermination status stops the run with system kMonitorName; a Failed one
   /// throws std::runtime_error with its message. An empty function removes the monitor.

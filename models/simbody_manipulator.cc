@@ -374,7 +374,9 @@ double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>
   const Eigen::VectorXd slope = stick_slip_ ? dampings_ : Eigen::VectorXd(dampings_ + frictions_ / friction_velocity);
   const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> eigen(Eigen::MatrixXd(slope.asDiagonal()), M,
                                                                         Eigen::EigenvaluesOnly);
-  return eigen.eigenvalues()[n_ - 1];  // ascending
+  const double largest = eigen.eigenvalues()[n_ - 1];  // ascending
+  // A slope near the double range overflows the solver (NaN): too stiff for any step.
+  return std::isfinite(largest) ? largest : std::numeric_limits<double>::infinity();
 }
 
 double SimbodyDynamics::CalcStopFrequency(const Eigen::Ref<const Eigen::VectorXd>& q) {

@@ -58,7 +58,8 @@ class SimbodyDynamics {
   /// largest λ with diag(D + F / v_s) x = λ M(q) x, i.e. ∂q̈/∂q̇ of damping and regularized friction has
   /// eigenvalues −λ there. An explicit method of fixed step h is stable through a reversal only for h λ below
   /// its real stability bound (2.785 for RK4, 2 for Euler). `friction_velocity` replaces v_s (> 0); the first
-  /// overload takes the model's. Throws like CalcMassMatrix, and std::runtime_error naming q if M(q) is not
+  /// overload takes the model's; +∞ for a slope the solver overflows on. Stick–slip friction has no slope:
+  /// the damping's rate alone. Throws like CalcMassMatrix, and std::runtime_error naming q if M(q) is not
   /// positive definite.
   double CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q);
   double CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q, double friction_velocity);

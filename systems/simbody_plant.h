@@ -61,7 +61,9 @@ class SimbodyPlant final : public LeafSystem {
   /// Where the fastest rates are taken: q0 (when it has the model's n entries), q = 0 clamped into each
   /// joint's limits (a straight arm, where M(q) is often smallest), and 64 configurations drawn uniformly
   /// within the limits (over 2π from a one-sided limit, ±π where there is none), the same on every machine.
-  /// Necessarily a sample: a configuration between them may be worse.
+  /// Necessarily a sample: a configuration between them may be worse. An M(q) that is not positive definite
+  /// at one of them (even off any trajectory) makes the rates throw, naming q, and so every fixed-step run
+  /// of a diagram with this plant is refused (the check off, Simulator::set_fixed_step_check, it runs).
   static std::vector<Eigen::VectorXd> RateConfigurations(const models::UrdfModel& model, const Eigen::VectorXd& q0);
   /// The largest decay rate (1/s) of damping and regularized Coulomb friction at q̇ = 0
   /// (models::SimbodyDynamics::CalcFrictionRate) over RateConfigurations(model(), q); 0 without either.

@@ -998,24 +998,31 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
   EXPECT_NO_THROW(BuildPaperLoop(s, ControllerKind::kClassical));
 
   // A plant of the caller's own, with its own v_s (the scenario's is the passing default): not the
-  // scenario's fields to blame. The simulator refuses it by the rate the plant declares, naming the block,
-  // at the same bound; a v_s that passes here passes there.
+  // scenario's fields to blame. BuildPaperLoop runs the simulator's check of the rates the plant declares,
+  // naming the block, at the same bound; a v_s that passes here passes there, and so does the simulation.
   s.integrator = "rk4";
   s.friction_velocity = models::UrdfModel::kDefaultFrictionVelocity;
   const auto own_plant = [&](double v_s) {
     return std::make_unique<systems::SimbodyPlant>(models::UrdfModel::FromFile(s.urdf).WithFrictionVelocity(v_s));
   };
-  auto own = BuildPaperLoop(s, ControllerKind::kBlf, own_plant(1e-5));
-  const RunResult refused = RunPaperLoop(s, own);
-  EXPECT_FALSE(refused.completed);
-  EXPECT_THAT(refused.failure,
-              AllOf(HasSubstr("system 'plant' declares a decay rate 'damping and Coulomb friction at qdot = 0' of"),
-                    HasSubstr("'rk4' at its fixed step of 0.001 s follows at most 2507 1/s"),
-                    ::testing::Not(HasSubstr("plant.friction_velocity"))));
+  EXPECT_THAT([&] { BuildPaperLoop(s, ControllerKind::kBlf, own_plant(1e-5)); },
+              ThrowsMessage<std::invalid_argument>(
+                  AllOf(HasSubstr("Simulator: system 'plant' declares a decay rate 'damping and Coulomb friction at "
+                                  "qdot = 0' of"),
+                        HasSubstr("'rk4' at its fixed step of 0.001 s follows at most 2507 1/s"),
+                        ::testing::Not(HasSubstr("plant.friction_velocity")))));
   auto passing = BuildPaperLoop(s, ControllerKind::kBlf, own_plant(smallest));
   EXPECT_NO_THROW(MakePaperLoopSimulator(s, passing)->Initialize());
-  auto failing = BuildPaperLoop(s, ControllerKind::kBlf, own_plant(0.95 * smallest));
-  EXPECT_THROW(MakePaperLoopSimulator(s, failing)->Initialize(), std::invalid_argument);
+  EXPECT_THROW(BuildPaperLoop(s, ControllerKind::kBlf, own_plant(0.95 * smallest)), std::invalid_argument);
+  // Its stops under euler, which follows no oscillation: refused by the block too.
+  s.integrator = "euler";
+  EXPECT_THAT([&] {
+    BuildPaperLoop(s, ControllerKind::kBlf,
+                   std::make_unique<systems::SimbodyPlant>(models::UrdfModel::FromFile(s.urdf).WithJointStops(100, 0)));
+  },
+              ThrowsMessage<std::invalid_argument>(
+                  AllOf(HasSubstr("Simulator: system 'plant' declares an oscillation 'joint-stop contact' of "),
+                        HasSubstr("'euler' follows none at any fixed step"))));
   fs::remove_all(dir);
 }
 

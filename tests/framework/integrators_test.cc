@@ -1,6 +1,9 @@
 #include "kappa/framework/integrators.h"
 
 #include <cmath>
+#include <cstdlib>
+#include <limits>
+#include <string>
 #include <stdexcept>
 
 #include <gmock/gmock.h>
@@ -90,9 +93,6 @@ TEST(IntegratorsTest, FixedStepsEndOnTheGridOfTheirStep) {
   }
 }
 
-// A tableau of one's own: irrational weights take the plain sums (no fraction to find), and a row of seven
-// or more terms the general one. Each converges at its order on ẋ = −x, and the eight-stage row of 1/8s
-// still sums to 1 exactly.
 // Heun's method (second order, two stages): R(z) = 1 + z + z²/2, stable on the real axis to 2 and nowhere on
 // the imaginary axis (|R(iy)|² = 1 + y⁴/4).
 RungeKuttaIntegrator::Tableau Heun() {
@@ -122,10 +122,78 @@ TEST(IntegratorsTest, StabilityBoundsAreThoseOfTheTableausPolynomials) {
     EXPECT_NEAR(integrator->real_stability_bound(), e.real, 1e-9) << e.method;
     EXPECT_NEAR(integrator->imaginary_stability_bound(), e.imaginary, 1e-9) << e.method;
   }
-  EXPECT_NEAR(MakeIntegrator("rk4")->real_stability_bound(), 2.785293563405, 1e-9);
+  EXPECT_NEAR(MakeIntegrator("rk4")->real_stability_bound(), 2.785293563405, 1e-12);
+  EXPECT_NEAR(MakeIntegrator("rk4")->imaginary_stability_bound(), 2 * std::sqrt(2.0), 1e-12);
+  // dopri5's propagated solution: |R(iy)|² − 1 = y⁶ (y⁶ − 25 y⁴ + 225 y² − 200) / 360000, whose one positive
+  // root in u = y² is the cubic's; its real bound 3.3066 (to R(−y) = −1).
+  const auto dopri5 = MakeIntegrator("dopri5");
+  const double u = [] {
+    double u = 1;
+    for (int i = 0; i < 50; ++i) u -= (((u - 25) * u + 225) * u - 200) / ((3 * u - 50) * u + 225);
+    return u;
+  }();
+  EXPECT_NEAR(dopri5->imaginary_stability_bound(), std::sqrt(u), 1e-12);
+  EXPECT_NEAR(dopri5->real_stability_bound(), 3.306567892635, 1e-11);
   const RungeKuttaIntegrator heun(Heun(), {});
-  EXPECT_NEAR(heun.real_stability_bound(), 2.0, 1e-9);
+  EXPECT_NEAR(heun.real_stability_bound(), 2.0, 1e-12);
   EXPECT_EQ(heun.imaginary_stability_bound(), 0.0);
+}
+
+// Tableaux of one's own that a scan of the axis would misjudge: a one-stage method of weight 1/2
+// (R = 1 + z/2: stable to 4, not everywhere), b = 0 (R = 1: stable along both axes), R = 1 + z + z²/2 + z³/8
+// (|R(iy)|² = 1 + y⁶/64: unstable on the whole imaginary axis, however near 0), and a four-stage chain whose R
+// is (1 + z/16)⁴-like but for an unstable gap of width 4e-3 at y = 4.684 on the real axis.
+TEST(IntegratorsTest, StabilityBoundsOfTableausOfOnesOwnAreExact) {
+  const auto tableau = [](Eigen::MatrixXd a, Eigen::VectorXd b) {
+    Eigen::VectorXd c = a.rowwise().sum();
+    return RungeKuttaIntegrator::Tableau{"own", 1, 0, std::move(a), std::move(b), {}, std::move(c)};
+  };
+  const RungeKuttaIntegrator half(tableau(Eigen::MatrixXd::Zero(1, 1), Eigen::VectorXd::Constant(1, 0.5)), {});
+  EXPECT_NEAR(half.real_stability_bound(), 4.0, 1e-12);
+  EXPECT_EQ(half.imaginary_stability_bound(), 0.0);
+  const RungeKuttaIntegrator none(tableau(Eigen::MatrixXd::Zero(1, 1), Eigen::VectorXd::Zero(1)), {});
+  EXPECT_EQ(none.real_stability_bound(), std::numeric_limits<double>::infinity());
+  EXPECT_EQ(none.imaginary_stability_bound(), std::numeric_limits<double>::infinity());
+  // c₁ = Σb = 1, c₂ = bᵀ A 𝟙 = 1/2, c₃ = bᵀ A² 𝟙 = 1/8: a chain a(i, i−1) = 1/2, b = (1/4, 1/4, 1/2).
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(3, 3);
+  a(1, 0) = 0.5;
+  a(2, 1) = 0.5;
+  const RungeKuttaIntegrator eighth(tableau(a, Eigen::Vector3d(0.25, 0.25, 0.5)), {});
+  EXPECT_EQ(eighth.imaginary_stability_bound(), 0.0);
+  Eigen::MatrixXd chain = Eigen::MatrixXd::Zero(4, 4);
+  for (int i = 1; i < 4; ++i) chain(i, i - 1) = 0.5;
+  const RungeKuttaIntegrator gap(tableau(chain, Eigen::Vector4d(0.68750002, 0.28124998, 31.0 / 1024, 1.0 / 1024)), {});
+  EXPECT_NEAR(gap.real_stability_bound(), 4.6844, 1e-3);
+  // Its R(−y) at the bound is −1, and just past it |R| > 1.
+  const auto R = [](double y) {
+    const double c[5] = {1, 0.68750002 + 0.28124998 + 31.0 / 1024 + 1.0 / 1024,
+                         0.5 * (0.28124998 + 31.0 / 1024 + 1.0 / 1024), 0.25 * (31.0 / 1024 + 1.0 / 1024),
+                         0.125 / 1024};
+    double r = 0;
+    for (int k = 4; k >= 0; --k) r = r * -y + c[k];
+    return r;
+  };
+  const double y = gap.real_stability_bound();
+  EXPECT_NEAR(std::abs(R(y)), 1.0, 1e-12);
+  EXPECT_GT(std::abs(R(y * (1 + 1e-9))), 1.0);
+  for (double v = 0.01; v < y; v += 0.01) EXPECT_LE(std::abs(R(v)), 1.0) << v;
+}
+
+// A suggested value passes as it is printed, however near a three-digit decimal the exact limit lies.
+TEST(IntegratorsTest, ThreeDigitsPassingSuggestsAValueThatPassesAsPrinted) {
+  for (int k = 100; k < 1000; ++k) {
+    for (const double nudge : {-1e-15, 0.0, 1e-15}) {
+      const double limit = k * 1e-5 * (1 + nudge);
+      const std::string down = ThreeDigitsPassing(limit, false, [&](double x) { return x <= limit; });
+      EXPECT_LE(std::strtod(down.c_str(), nullptr), limit) << down;
+      EXPECT_GE(std::strtod(down.c_str(), nullptr), limit * (1 - 2e-2)) << down;
+      const std::string up = ThreeDigitsPassing(limit, true, [&](double x) { return x >= limit; });
+      EXPECT_GE(std::strtod(up.c_str(), nullptr), limit) << up;
+      EXPECT_LE(std::strtod(up.c_str(), nullptr), limit * (1 + 2e-2)) << up;
+    }
+  }
+  EXPECT_EQ(ThreeDigitsPassing(0.0009473, false, [](double x) { return x <= 0.0009473; }), "0.000947");
+  EXPECT_EQ(ThreeDigitsPassing(2.5e-4, false, [](double x) { return x < 2.5e-4; }), "0.000249");
 }
 
 // The bounds are what the steps do: on ẋ = −σ x and on an oscillation at ω, steps of h σ (or h ω) just
@@ -174,6 +242,9 @@ TEST(IntegratorsTest, StepsInsideAStabilityBoundShrinkTheStateAndOutsideItGrowIt
   EXPECT_GT(growth(*euler, A, 1e-3), 1.0);
 }
 
+// A tableau of one's own: irrational weights take the plain sums (no fraction to find), and a row of seven
+// or more terms the general one. Each converges at its order on ẋ = −x, and the eight-stage row of 1/8s
+// still sums to 1 exactly.
 TEST(IntegratorsTest, TableausOfOnesOwnWithIrrationalWeightsOrLongRows) {
   // Second order, c₂ = α = 1/√2: a₂₁ = α, b = (1 − 1/(2α), 1/(2α)).
   const double alpha = 1 / std::sqrt(2.0);

@@ -2089,7 +2089,7 @@ TEST(SimulatorTest, ADeclaredOscillationIsCheckedAgainstTheImaginaryBound) {
   EXPECT_THAT([&] { euler.Initialize(); },
               ThrowsMessage<std::invalid_argument>(AllOf(
                   HasSubstr("declares an oscillation 'its spring' of 1 rad/s, and 'euler' follows none at any fixed "
-                            "step (its stability region leaves out the imaginary axis)"),
+                            "step (its stability region leaves out the imaginary axis next to 0)"),
                   HasSubstr("rk4"))));
 }
 
@@ -2110,27 +2110,53 @@ TEST(SimulatorTest, AMidRunIntegratorTooCoarseForADeclaredRateLeavesTheRunAsItWa
   // Twenty rk4 steps of z = h λ = −0.1 each: R(z)^20, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24.
   const double z = -0.1, R = 1 + z + z * z / 2 + z * z * z / 6 + z * z * z * z / 24;
   EXPECT_NEAR(simulator.get_context().get_continuous_state()[0], std::pow(R, 20), 1e-14);
+  // With the check off, the same integrator is taken.
+  simulator.set_fixed_step_check(false);
+  simulator.set_integrator(FixedStep("rk4", 0.03));
+  EXPECT_EQ(simulator.get_integrator().config().fixed_step, 0.03);
+}
+
+// A rate just past what is allowed is printed with the digits that tell the two apart.
+TEST(SimulatorTest, ARefusedRateAndTheAllowedOnePrintApart) {
+  const double bound = MakeIntegrator("rk4")->real_stability_bound();
+  DeclaredRate damper(0.9 * bound / 1e-3 * (1 + 1e-7));
+  Simulator simulator(damper);
+  try {
+    simulator.Initialize();
+    ADD_FAILURE() << "taken";
+  } catch (const std::invalid_argument& e) {
+    const std::string message = e.what();
+    const auto number_after = [&](const std::string& what) {
+      const auto at = message.find(what);
+      EXPECT_NE(at, std::string::npos) << message;
+      return message.substr(at + what.size(), message.find(' ', at + what.size()) - at - what.size());
+    };
+    EXPECT_NE(number_after("'its damper' of "), number_after("follows at most ")) << message;
+    const double step = std::stod(number_after("take a fixed step of at most "));
+    EXPECT_LE(0.9 * bound / 1e-3 * (1 + 1e-7), 0.9 * bound / step);
+  }
 }
 
 // A rate that is NaN, negative or thrown is named; an infinite one is too fast for any fixed step.
 TEST(SimulatorTest, ABadDeclaredRateIsNamed) {
   DeclaredRate damper(1);
+  damper.set_name("damper");
   Simulator simulator(damper);
   damper.set_rate(std::nan(""));
   EXPECT_THAT([&] { simulator.Initialize(); },
-              ThrowsMessage<std::invalid_argument>(HasSubstr("its fastest rate 'its damper' (a decay) is nan at t = 0; "
-                                                             "it must be >= 0")));
+              ThrowsMessage<std::logic_error>(HasSubstr("its fastest rate 'its damper' (a decay) is nan at t = 0; "
+                                                        "it must be >= 0")));
   damper.set_rate(-1);
-  EXPECT_THROW(simulator.Initialize(), std::invalid_argument);
+  EXPECT_THROW(simulator.Initialize(), std::logic_error);
   damper.set_rate(std::nan(""), /*throws=*/true);
   EXPECT_THAT([&] { simulator.Initialize(); },
-              ThrowsMessage<std::runtime_error>(
-                  HasSubstr("failed computing its fastest rate 'its damper' at t = 0: no rate today")));
+              ThrowsMessage<std::runtime_error>(HasSubstr(
+                  "Simulator: system 'damper' failed computing its fastest rate 'its damper' at t = 0: no rate today")));
   damper.set_rate(std::numeric_limits<double>::infinity());
   EXPECT_THAT([&] { simulator.Initialize(); },
               ThrowsMessage<std::invalid_argument>(
-                  HasSubstr("declares a decay rate 'its damper' beyond the double range, which 'rk4' follows at no "
-                            "fixed step")));
+                  HasSubstr("declares a decay rate 'its damper' beyond the double range, which no explicit "
+                            "integrator follows at any step")));
   damper.set_rate(0);
   EXPECT_NO_THROW(simulator.Initialize());
 }

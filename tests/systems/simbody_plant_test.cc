@@ -257,6 +257,22 @@ TEST(SimbodyPlantTest, ItDeclaresTheFastestRatesOfItsFrictionAndStopsForTheFixed
                             "3.182e+04 1/s"),
                   HasSubstr("take a fixed step of at most 7.87e-05 s"))));
   EXPECT_NO_THROW(SimulatePin(FrictionPin().WithFrictionVelocity(1e-2), 0, 0, {0.01}, "rk4"));
+
+  // Damping and stops together: both rates. On the paper's arm, whose M(q) changes with q₂, the rate at a
+  // context is at least that at its own q, and the sample's part does not depend on which context asks.
+  const SimbodyPlant arm(models::UrdfModel::FromFile(kArm).WithJointStops(1e4, 0));
+  ASSERT_EQ(arm.fastest_rates().size(), 2u);
+  models::SimbodyDynamics dynamics(arm.model());
+  auto first = arm.CreateDefaultContext(), second = arm.CreateDefaultContext();
+  first->get_mutable_continuous_state().head(2) << 0.3, 0.0;
+  second->get_mutable_continuous_state().head(2) << 0.3, 3.1;
+  const double sampled = arm.CalcFastestDecayRate(Eigen::VectorXd());
+  for (auto* c : {first.get(), second.get()}) {
+    const Eigen::VectorXd q = c->get_continuous_state().head(2);
+    EXPECT_EQ(arm.fastest_rates()[0].rate(*c), std::max(sampled, dynamics.CalcFrictionRate(q)));
+    EXPECT_GE(arm.fastest_rates()[1].rate(*c), dynamics.CalcStopFrequency(q));
+  }
+  EXPECT_EQ(arm.CalcFastestDecayRate(Eigen::VectorXd()), sampled);
 }
 
 // The configurations the rates are taken at: q0 first (when it has n entries), then the straight arm
