@@ -87,7 +87,7 @@ std::unique_ptr<System> MakePlant(const Scenario& s) {
   }
   return LoadScenarioUrdf(s, [&] {
     return std::make_unique<systems::SimbodyPlant>(
-        LoadUrdf(s).WithJointStops(s.stop_stiffness, s.stop_dissipation));
+        LoadUrdf(s).WithJointStops(s.stop_stiffness, s.stop_dissipation).WithFrictionLaw(s.friction_law));
   });
 }
 
@@ -588,6 +588,7 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
   check.model = s.known_model;
   check.same_model = s.known_model == KnownModel::kUrdf && s.plant == PlantKind::kSimbody;
   check.friction_velocity = s.friction_velocity;
+  check.friction_law = s.friction_law;
   if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) {
     const auto& joints = simbody->model().joints();
     for (size_t i = 0; i < joints.size(); ++i) {
@@ -607,6 +608,8 @@ PlantModelCheck CheckPlantModel(const Scenario& s) {
     x << q, qdot;
     context->SetContinuousState(x);
     context->FixInputPortValue(tau_port.get_index(), tau);
+    // Stick–slip friction's modes, as a simulation starting there would have them.
+    if (const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(plant.get())) simbody->SettleFrictionModes(*context);
     plant->CalcTimeDerivatives(*context, xdot);
     model->CalcForwardDynamics(q, qdot, tau, model_qddot);
     const double difference = (xdot.tail(n) - model_qddot).cwiseAbs().maxCoeff();

@@ -164,10 +164,14 @@ struct PlantModelCheck {
   /// The coordinates (0-based) of prismatic joints, whose units are m, m/s and N.
   std::vector<int> prismatic_coordinates;
   /// "name (friction f)" for each plant joint whose URDF gives `<dynamics friction>` f > 0: the Simbody plant
-  /// applies it as −f tanh(q̇ / v_s), v_s = friction_velocity. The URDF's own model knows it (its h₀); the
+  /// applies it as −f tanh(q̇ / v_s), v_s = friction_velocity, or by stick–slip (friction_law). The URDF's own
+  /// model knows it, smooth (its h₀); the
   /// paper's does not, and the difference is then part of max_difference.
   std::vector<std::string> friction_joints;
   double friction_velocity = 0;  ///< v_s, rad/s (m/s), the scenario's plant.friction_velocity
+  /// The plant's friction law (the scenario's plant.friction_law): with stick–slip, the check takes each
+  /// point's modes as the simulator settles them (sliding with q̇'s sign; stuck at q̇ = 0 while F holds).
+  models::UrdfModel::FrictionLaw friction_law = models::UrdfModel::FrictionLaw::kSmooth;
   /// The dynamics agree to 1e-9 relative to the scale (at least 1).
   bool dynamics_match() const;
   /// The dynamics agree and every joint is revolute.

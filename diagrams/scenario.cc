@@ -50,6 +50,19 @@ KnownModel ParseKnownModel(const std::string& name) {
       "unknown model '{}' (known: analytic, the paper's two-joint arm; urdf, the plant URDF's own)", name));
 }
 
+std::string ToString(models::UrdfModel::FrictionLaw law) {
+  return law == models::UrdfModel::FrictionLaw::kSmooth ? "smooth" : "stick_slip";
+}
+
+models::UrdfModel::FrictionLaw ParseFrictionLaw(const std::string& name) {
+  if (name == "smooth") return models::UrdfModel::FrictionLaw::kSmooth;
+  if (name == "stick_slip") return models::UrdfModel::FrictionLaw::kStickSlip;
+  throw std::invalid_argument(fmt::format(
+      "unknown friction law '{}' (known: smooth, -F tanh(qdot / v_s); stick_slip, a joint that stops sticks until "
+      "its friction cannot hold it)",
+      name));
+}
+
 namespace {
 
 void RequirePositive(const char* field, double value) {
@@ -289,6 +302,11 @@ void Scenario::Validate() const {
         "'simulation.integrator' 'euler' amplifies every undamped oscillation (its stability region leaves out the "
         "imaginary axis): use rk4 or an error-controlled integrator");
   }
+  if (friction_law == models::UrdfModel::FrictionLaw::kStickSlip && plant == PlantKind::kAnalytic) {
+    throw std::invalid_argument(
+        "scenario: 'plant.friction_law' 'stick_slip' applies its URDF's <dynamics friction>, and 'plant.model' "
+        "'analytic' has no URDF: use 'plant.model' 'simbody'");
+  }
   if (!(friction_velocity > 0) || !std::isfinite(friction_velocity)) {
     throw std::invalid_argument(fmt::format(
         "scenario: 'plant.friction_velocity' must be > 0 and finite (rad/s: Coulomb friction is applied as "
@@ -498,6 +516,7 @@ std::string ScenarioToJson(const Scenario& s, int indent) {
                 {"urdf", s.urdf},
                 {"gravity", VectorToJson(s.gravity)},
                 {"friction_velocity", s.friction_velocity},
+                {"friction_law", ToString(s.friction_law)},
                 {"stop_stiffness", s.stop_stiffness},
                 {"stop_dissipation", s.stop_dissipation}};
   j["simulation"] = {{"t_final", s.t_final}, {"integrator", s.integrator}, {"dt", s.dt},
@@ -656,7 +675,9 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
     if (f == "qdot") s.qdot0 = r.Vector(v, path, n, per_joint);
     if (f == "theta_hat") s.theta_hat0 = r.Vector(v, path, m, per_parameter);
   });
-  section("plant", {"model", "known_model", "urdf", "gravity", "friction_velocity", "stop_stiffness", "stop_dissipation"},
+  section("plant",
+          {"model", "known_model", "urdf", "gravity", "friction_velocity", "friction_law", "stop_stiffness",
+           "stop_dissipation"},
           [&](const json& v, const std::string& path) {
     const std::map<std::string, double*> numbers{{"friction_velocity", &s.friction_velocity},
                                                  {"stop_stiffness", &s.stop_stiffness},
@@ -673,20 +694,21 @@ Scenario ReadScenarioJson(const std::string& text, const std::string& source, bo
       s.gravity = r.Vector(v, path, 3);
       return;
     }
-    if (field(path) == "known_model") {
+    // A name, parsed by `parse` into *target; its error named with the field's path.
+    const auto named = [&](auto parse, auto* target) {
       const std::string name = r.String(v, path);
       try {
-        s.known_model = ParseKnownModel(name);
+        *target = parse(name);
       } catch (const std::invalid_argument& e) {
         r.Fail(path, e.what());
       }
-      return;
-    }
-    const std::string name = r.String(v, path);
-    try {
-      s.plant = ParsePlantKind(name);
-    } catch (const std::invalid_argument& e) {
-      r.Fail(path, e.what());
+    };
+    if (field(path) == "friction_law") {
+      named(ParseFrictionLaw, &s.friction_law);
+    } else if (field(path) == "known_model") {
+      named(ParseKnownModel, &s.known_model);
+    } else {
+      named(ParsePlantKind, &s.plant);
     }
   });
   section("simulation", {"t_final", "integrator", "dt", "rtol", "atol", "max_step", "log_period", "witness_localization"},

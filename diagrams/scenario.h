@@ -64,6 +64,10 @@ struct Scenario {
   /// (models::UrdfModel::friction_velocity(), whose default this is). Unused without friction. With a
   /// fixed-step integrator, BuildPaperLoop refuses a v_s so small that the step cannot resolve it.
   double friction_velocity = models::UrdfModel::kDefaultFrictionVelocity;
+  /// How the Simbody plant applies the Coulomb friction: "smooth" (−F tanh(q̇ / v_s), the default) or
+  /// "stick_slip" (a joint that stops sticks exactly and breaks free at ±F: models::UrdfModel::FrictionLaw).
+  /// The controllers' model (the URDF's own) keeps the smooth law over friction_velocity either way.
+  models::UrdfModel::FrictionLaw friction_law = models::UrdfModel::FrictionLaw::kSmooth;
   /// Joint stops (not in the paper; off at 0): the Simbody plant pushes a joint back past its URDF's position
   /// `<limit>` with −k x (1 + d q̇) (models::UrdfModel::WithJointStops), k = stop_stiffness (N·m/rad), d =
   /// stop_dissipation (s/rad). The controllers' model leaves them out. With rk4, BuildPaperLoop refuses a k whose
@@ -171,5 +175,8 @@ PlantKind ParsePlantKind(const std::string& name);
 /// "analytic" / "urdf", and the inverse (throws std::invalid_argument for another name).
 std::string ToString(KnownModel model);
 KnownModel ParseKnownModel(const std::string& name);
+/// "smooth" / "stick_slip", and the inverse (throws std::invalid_argument for another name).
+std::string ToString(models::UrdfModel::FrictionLaw law);
+models::UrdfModel::FrictionLaw ParseFrictionLaw(const std::string& name);
 
 }  // namespace kappa::diagrams

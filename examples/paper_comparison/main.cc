@@ -145,7 +145,8 @@ constexpr std::pair<const char*, std::string_view> kScenarioOptions[] = {
     {"--q-noise", "'sensors.q_noise'"},   {"--qdot-noise", "'sensors.qdot_noise'"},
     {"--noise-period", "'sensors.noise_period'"}, {"--noise-seed", "'sensors.noise_seed'"},
     {"--actuator-lag", "'actuator.time_constant'"}, {"--sigma", "sigma'"},
-    {"--friction-velocity", "'plant.friction_velocity'"}, {"--effort-limits", "'actuator.effort_limits'"},
+    {"--friction-velocity", "'plant.friction_velocity'"}, {"--friction-law", "'plant.friction_law'"},
+    {"--effort-limits", "'actuator.effort_limits'"},
     {"--stop-stiffness", "'plant.stop_stiffness'"}, {"--stop-dissipation", "'plant.stop_dissipation'"}};
 
 // θ of the controllers' model, which θ̂ estimates (the report's row and fig6): [p3, fd1, fd2] of the paper's
@@ -300,10 +301,27 @@ std::string PlantCheckText(const kappa::diagrams::PlantModelCheck& c) {
 }
 
 // Whether the controllers' model knows the plant's Coulomb friction.
+// How the plant applies the friction, for the report (`markdown`: with the scenario's fields) and the console:
+// `smooth` is the smooth law's formula, `qdot` the rate's name.
+std::string FrictionLawText(const kappa::diagrams::PlantModelCheck& c, bool markdown) {
+  const char* qdot = markdown ? "q̇" : "qdot";
+  if (c.friction_law == kappa::models::UrdfModel::FrictionLaw::kStickSlip) {
+    return fmt::format("by stick-slip{}: {}F sign({}) while sliding, and a joint whose {} reaches 0 sticks until the "
+                       "force holding it reaches F",
+                       markdown ? " (`plant.friction_law`)" : "", markdown ? "−" : "-", qdot, qdot);
+  }
+  return fmt::format("as {}F tanh({} / v_s) with v_s = {:g} rad/s (m/s for a prismatic joint{})", markdown ? "−" : "-",
+                     qdot, c.friction_velocity, markdown ? "; `plant.friction_velocity`" : "");
+}
+
 std::string FrictionKnowledge(const kappa::diagrams::PlantModelCheck& c) {
-  return c.model == kappa::diagrams::KnownModel::kUrdf
-             ? "the controllers' model (the URDF's) knows it, as its known forces h0"
-             : "the controllers' model (the paper's arm) leaves it out: model error, part of the difference above";
+  if (c.model != kappa::diagrams::KnownModel::kUrdf) {
+    return "the controllers' model (the paper's arm) leaves it out: model error, part of the difference above";
+  }
+  return c.friction_law == kappa::models::UrdfModel::FrictionLaw::kStickSlip
+             ? "the controllers' model (the URDF's) knows it smoothed, as its known forces h0 = F tanh(qdot / v_s): "
+               "near qdot = 0 and where a joint sticks, model error, part of the difference above"
+             : "the controllers' model (the URDF's) knows it, as its known forces h0";
 }
 
 // `interruption`: what a stop signal cut short, for a line at the top ("" if none). `theta`: TrueTheta(s).
@@ -460,9 +478,8 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                       joint);
   }
   for (const auto& joint : plant_check.friction_joints) {
-    md += fmt::format("Joint {} has Coulomb friction (`<dynamics friction>`), which the plant applies as −F tanh(q̇ / "
-                      "v_s) with v_s = {:g} rad/s (m/s for a prismatic joint; `plant.friction_velocity`); {}.\n",
-                      joint, plant_check.friction_velocity, FrictionKnowledge(plant_check));
+    md += fmt::format("Joint {} has Coulomb friction (`<dynamics friction>`), which the plant applies {}; {}.\n", joint,
+                      FrictionLawText(plant_check, true), FrictionKnowledge(plant_check));
   }
   if (s.stop_stiffness > 0) {
     md += "The plant's joint stops act past the URDF's position limits, where the controllers' model (the free arm) "
@@ -620,7 +637,7 @@ void RemoveDeadStaging(const fs::path& out) {
 int main(int argc, char** argv) {
   CLI::App app{"The paper's closed loop: BLF adaptive controller with input saturation vs classical adaptive control"};
   std::string out_dir = "results/paper";
-  std::string scenario_file, q0_text, qdot0_text, plant, known_model, integrator, controller = "both";
+  std::string scenario_file, q0_text, qdot0_text, plant, known_model, friction_law, integrator, controller = "both";
   std::optional<double> t_final, dt, rtol, atol, log_period, q_noise, qdot_noise, noise_period, actuator_lag, sigma,
       friction_velocity, stop_stiffness, stop_dissipation;
   std::string noise_seed;  // digits, parsed below (CLI11 wrapped -1 to 18446744073709551615)
@@ -664,6 +681,10 @@ int main(int argc, char** argv) {
                              "/ v_s) (default {:g}; unused without friction; rk4 and euler refuse one their --dt cannot "
                              "resolve)",
                              defaults.friction_velocity));
+  app.add_option("--friction-law", friction_law,
+                 "smooth|stick_slip: how the Simbody plant applies <dynamics friction> F: smooth, -F tanh(qdot / v_s) "
+                 "(the default); stick_slip, -F sign(qdot) while sliding, and a joint that stops sticks, exactly, until "
+                 "the force holding it reaches F (no stiffness; the controllers' model keeps the smooth law)");
   app.add_option("--integrator", integrator, fmt::format("rk4|dopri5|bs3|euler (default {})", defaults.integrator));
   app.add_option("--dt", dt, fmt::format("fixed step, s (rk4, euler; default {:g})", defaults.dt));
   app.add_option("--rtol", rtol, fmt::format("relative tolerance (dopri5, bs3; default {:g})", defaults.rtol));
@@ -815,6 +836,13 @@ int main(int argc, char** argv) {
         throw BadInput(fmt::format("--known-model: {}", e.what()));
       }
     }
+    if (!friction_law.empty()) {
+      try {
+        scenario.friction_law = kappa::diagrams::ParseFrictionLaw(friction_law);
+      } catch (const std::invalid_argument& e) {
+        throw BadInput(fmt::format("--friction-law: {}", e.what()));
+      }
+    }
     if (!integrator.empty()) {
       try {
         kappa::MakeIntegrator(integrator);
@@ -940,9 +968,8 @@ int main(int argc, char** argv) {
                                joint);
     }
     for (const auto& joint : plant_check->friction_joints) {
-      std::cerr << fmt::format("paper_comparison: plant check: joint {} has Coulomb friction, applied as -F tanh(qdot "
-                               "/ v_s) with v_s = {:g} rad/s (m/s for a prismatic joint); {}\n",
-                               joint, plant_check->friction_velocity, FrictionKnowledge(*plant_check));
+      std::cerr << fmt::format("paper_comparison: plant check: joint {} has Coulomb friction, applied {}; {}\n", joint,
+                               FrictionLawText(*plant_check, false), FrictionKnowledge(*plant_check));
     }
 
     std::vector<RunResult> runs;
@@ -1050,7 +1077,8 @@ int main(int argc, char** argv) {
                                      {"tau", VectorJson(plant_check->tau)}}},
                              {"non_revolute_joints", plant_check->non_revolute_joints},
                              {"friction_joints", plant_check->friction_joints},
-                             {"friction_velocity", plant_check->friction_velocity}};
+                             {"friction_velocity", plant_check->friction_velocity},
+                             {"friction_law", kappa::diagrams::ToString(plant_check->friction_law)}};
     // What final_theta_hat estimates: its entries' names, and their true values in the controllers' model.
     report["theta"] = {{"model", kappa::diagrams::ToString(scenario.known_model)},
                        {"names", ThetaNames(scenario, false, plant_check->prismatic_coordinates)},

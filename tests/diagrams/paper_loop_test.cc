@@ -1023,6 +1023,14 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
               ThrowsMessage<std::invalid_argument>(
                   AllOf(HasSubstr("Simulator: system 'plant' declares an oscillation 'joint-stop contact' of "),
                         HasSubstr("'euler' follows none at any fixed step"))));
+  // Stick-slip friction adds no stiffness: the v_s that rk4 refused is no matter to it, and the run is of the
+  // plant's own law (the same steps as without friction but for the witnesses of its stops and releases).
+  s.integrator = "rk4";
+  s.friction_velocity = 1e-5;
+  s.friction_law = models::UrdfModel::FrictionLaw::kStickSlip;
+  auto sticky = BuildPaperLoop(s, ControllerKind::kBlf);
+  const RunResult sticky_run = RunPaperLoop(s, sticky);
+  EXPECT_TRUE(sticky_run.completed) << sticky_run.failure;
   fs::remove_all(dir);
 }
 
@@ -1306,6 +1314,14 @@ TEST(PaperLoopTest, ATwoJointArmCanBeKnownByItsOwnUrdf) {
   EXPECT_EQ(ReadScenarioFile(kThreeLinkScenario).known_model, KnownModel::kUrdf);
   EXPECT_THAT([&] { ReadScenarioJson(R"({"plant": {"known_model": "exact"}})", "j"); },
               ThrowsMessage<std::invalid_argument>(HasSubstr("plant.known_model: unknown model 'exact'")));
+  // The friction law likewise (it is the plant's: the controllers' model keeps the smooth law).
+  using Law = models::UrdfModel::FrictionLaw;
+  Scenario sticky = s;
+  sticky.friction_law = Law::kStickSlip;
+  EXPECT_EQ(ReadScenarioJson(ScenarioToJson(sticky), "roundtrip").friction_law, Law::kStickSlip);
+  EXPECT_EQ(ReadScenarioJson("{}", "j").friction_law, Law::kSmooth);
+  EXPECT_THAT([&] { ReadScenarioJson(R"({"plant": {"friction_law": "sticky"}})", "j"); },
+              ThrowsMessage<std::invalid_argument>(HasSubstr("plant.friction_law: unknown friction law 'sticky'")));
   Scenario three = ReadScenarioFile(kThreeLinkScenario);
   three.known_model = KnownModel::kAnalytic;
   EXPECT_THAT([&] { three.Validate(); },

@@ -221,6 +221,27 @@ TEST(PaperComparisonOptionsTest, FrictionTheUrdfGivesIsAppliedAndReported) {
     EXPECT_EQ(refused.exit_code, 2) << bad << ": " << refused.output;
     EXPECT_THAT(refused.output, HasSubstr("--friction-velocity")) << bad;
   }
+
+  // Stick-slip friction adds no stiffness: the v_s refused above is no matter to it (the controllers' model,
+  // the URDF's own, keeps the smooth law over v_s, which the plant check then sees as model error).
+  const Outcome stick = Execute(fmt::format(
+      "--scenario {} --friction-law stick_slip --friction-velocity 1e-6 --t-final 0.01 --no-plots --out {}",
+      (dir / "s.json").string(), (dir / "stick").string()));
+  ASSERT_EQ(stick.exit_code, 0) << stick.output;
+  EXPECT_THAT(stick.output, HasSubstr("plant check: joint shoulder (friction 3) has Coulomb friction, applied by "
+                                      "stick-slip: -F sign(qdot) while sliding, and a joint whose qdot reaches 0 "
+                                      "sticks until the force holding it reaches F"));
+  const json stick_report = json::parse(ReadFile(dir / "stick" / "report.json"));
+  EXPECT_EQ(stick_report["plant_check"]["friction_law"], "stick_slip");
+  EXPECT_EQ(stick_report["scenario"]["plant"]["friction_law"], "stick_slip");
+  EXPECT_THAT(ReadFile(dir / "stick" / "report.md"), HasSubstr("which the plant applies by stick-slip (`plant.friction_law`)"));
+  const Outcome unknown = Execute(fmt::format("--friction-law sticky --no-plots --out {}", (dir / "bad").string()));
+  EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
+  EXPECT_THAT(unknown.output, HasSubstr("--friction-law: unknown friction law 'sticky' (known: smooth"));
+  const Outcome analytic = Execute(fmt::format("--plant analytic --friction-law stick_slip --no-plots --out {}",
+                                               (dir / "bad").string()));
+  EXPECT_EQ(analytic.exit_code, 2) << analytic.output;
+  EXPECT_THAT(analytic.output, HasSubstr("'plant.friction_law' 'stick_slip'"));
   fs::remove_all(dir);
 }
 
