@@ -95,9 +95,9 @@ class SimbodyDynamics {
   /// −F sign(q̇) CalcAcceleration applies (0 at q̇ = 0), and whose modes CalcStickSlipAcceleration takes.
   bool stick_slip() const { return stick_slip_; }
   /// Stick–slip friction: q̈ with each joint that has friction F_i > 0 either sliding, `modes[i]` = +1 or −1
-  /// (friction −F_i modes[i], whatever q̇_i), or stuck, `modes[i]` = 0 (q̈_i = 0 exactly, held by the friction
-  /// force it takes, written to holding[i]: the joint would start moving toward its sign, and stays stuck while
-  /// |holding[i]| <= F_i). The stuck joints' forces are solved together with the free joints' q̈: with
+  /// (friction −F_i modes[i], whatever q̇_i), or stuck, `modes[i]` = 0 (q̈_i = 0 exactly). holding[i] is the
+  /// generalized force the stuck joint's friction must cancel (the friction it feels is −holding[i]): the
+  /// joint would start moving toward its sign, and its friction holds it while |holding[i]| < F_i. The stuck joints' forces are solved together with the free joints' q̈: with
   /// M q̈ = g − h (g every other generalized force), q̈_S = 0 on the stuck set S gives
   /// q̈_F = M_FF⁻¹ g_F and h_S = g_S − M_SF q̈_F. holding[i] is 0 for the other joints, and so is the mode
   /// of a joint without friction, which is free whatever it says. For a model of either law (the modes then

@@ -48,7 +48,9 @@ SimbodyPlant::SimbodyPlant(models::UrdfModel model, const Eigen::VectorXd& q0, c
   if (dynamics_->stick_slip() && !dynamics_->frictions().isZero(0)) DeclareStickSlip(qdot_init);
   // The fast rates a fixed step must follow, where there are any.
   if (!dynamics_->dampings().isZero(0) || !dynamics_->frictions().isZero(0)) {
-    DeclareFastestRate("damping and Coulomb friction at qdot = 0", RateKind::kDecay, [this](const Context& c) {
+    // (Stick–slip friction adds no rate: the damping's alone.)
+    DeclareFastestRate(dynamics_->stick_slip() ? "damping" : "damping and Coulomb friction at qdot = 0",
+                       RateKind::kDecay, [this](const Context& c) {
       return CalcFastestDecayRate(c.get_continuous_state().head(n_));
     });
   }
@@ -122,6 +124,12 @@ double SimbodyPlant::CalcFastestOscillation(const Eigen::VectorXd& q) const {
                      [this](const Eigen::VectorXd& at) { return dynamics_->CalcStopFrequency(at); });
 }
 
+namespace {
+// How far past 0 a sliding joint's s q̇ must fall to count as reversed (rad/s, or m/s): its witness crosses
+// there, not at 0, so that a joint just released (q̇ = 0 exactly) that turns back is still caught.
+constexpr double kReversal = 1e-12;
+}  // namespace
+
 void SimbodyPlant::DeclareStickSlip(const Eigen::VectorXd& qdot0) {
   stick_slip_ = true;
   const Eigen::VectorXd& friction = dynamics_->frictions();
@@ -131,20 +139,27 @@ void SimbodyPlant::DeclareStickSlip(const Eigen::VectorXd& qdot0) {
     if (friction[i] > 0) modes[i] = static_cast<signed char>((qdot0[i] > 0) - (qdot0[i] < 0));
   }
   modes_ = DeclareAbstractState(modes);
-  stick_slip_cache_ = DeclareCacheEntry(StickSlip{~0ul, Eigen::VectorXd::Zero(n_), Eigen::VectorXd::Zero(n_)});
+  stick_slip_cache_ = DeclareCacheEntry(StickSlip{~0ul, Eigen::VectorXd::Zero(n_), Eigen::VectorXd::Zero(n_), modes});
   DeclareSegmentStartEvent([this](Context& c) {
     SettleFrictionModes(c);
+    return EventStatus::Succeeded();
+  });
+  // After every step's events (and at Initialize and each segment's start, after the periodic events there):
+  // an input that jumped at an event (a step, a sample, noise), which no witness sees cross, may leave a
+  // joint held past F; the modes are settled again then. Nothing is written while they agree.
+  DeclarePerStepPublishEvent([this](Context& c) {
+    if (!FrictionModesAgree(c)) SettleFrictionModes(c);
     return EventStatus::Succeeded();
   });
   for (int i = 0; i < n_; ++i) {
     if (!(friction[i] > 0)) continue;
     const std::string& joint = dynamics_->model().joints()[static_cast<size_t>(i)].name;
-    // Sliding: s q̇ falls to 0. The joint is stopped there (q̇ = 0, the crossing's rounding) and the modes settled.
+    // Sliding: s q̇ falls through −kReversal. The joint is stopped there (q̇ = 0) and the modes settled.
     DeclareWitnessFunction(
         fmt::format("q̇[{}] of '{}' reaches 0 sliding", i, joint), WitnessDirection::kPositiveThenNonPositive,
         [this, i](const Context& c) {
           const signed char mode = GetFrictionModes(c)[static_cast<size_t>(i)];
-          return mode == 0 ? 1.0 : mode * c.get_continuous_state()[n_ + i];
+          return mode == 0 ? 1.0 : mode * c.get_continuous_state()[n_ + i] + kReversal;
         },
         [this, i](Context& c) {
           c.get_mutable_continuous_state()[n_ + i] = 0;
@@ -152,7 +167,7 @@ void SimbodyPlant::DeclareStickSlip(const Eigen::VectorXd& qdot0) {
           Settle(c);
           return EventStatus::Succeeded();
         });
-    // Stuck: F − |h| falls to 0, and the modes are settled (which releases it).
+    // Stuck: F − |h| falls to 0 (its step ends where |h| >= F), and the modes are settled, which releases it.
     DeclareWitnessFunction(
         fmt::format("'{}' breaks free of its friction", joint), WitnessDirection::kPositiveThenNonPositive,
         [this, i, F = friction[i]](const Context& c) {
@@ -177,11 +192,47 @@ const SimbodyPlant::StickSlip& SimbodyPlant::EvalStickSlip(const Context& contex
   if (entry.version != context.version()) {
     entry.version = ~0ul;  // a throw below leaves nothing stale
     const auto x = context.get_continuous_state();
-    dynamics_->CalcStickSlipAcceleration(x.data(), x.data() + n_, EvalInput(context, *tau_).data(),
-                                         GetFrictionModes(context).data(), entry.qddot.data(), entry.holding.data());
+    // A joint moving is never stuck: modes set for another state (a context whose state was written without
+    // SettleFrictionModes) slide it with its q̇'s sign instead.
+    const std::vector<signed char>& modes = GetFrictionModes(context);
+    const signed char* used = modes.data();
+    for (int i = 0; i < n_; ++i) {
+      if (modes[i] == 0 && x[n_ + i] != 0) {
+        entry.modes = modes;
+        for (int j = 0; j < n_; ++j) {
+          if (entry.modes[j] == 0 && x[n_ + j] != 0) entry.modes[j] = static_cast<signed char>(x[n_ + j] > 0 ? 1 : -1);
+        }
+        used = entry.modes.data();
+        break;
+      }
+    }
+    dynamics_->CalcStickSlipAcceleration(x.data(), x.data() + n_, EvalInput(context, *tau_).data(), used,
+                                         entry.qddot.data(), entry.holding.data());
     entry.version = context.version();
   }
   return entry;
+}
+
+bool SimbodyPlant::FrictionModesAgree(const Context& context) const {
+  const Eigen::VectorXd& friction = dynamics_->frictions();
+  const auto qdot = context.get_continuous_state().tail(n_);
+  const std::vector<signed char>& modes = GetFrictionModes(context);
+  bool any_stuck = false;
+  for (int i = 0; i < n_; ++i) {
+    if (!(friction[i] > 0)) continue;
+    if (modes[i] == 0) {
+      if (qdot[i] != 0) return false;
+      any_stuck = true;
+    } else if (modes[i] * qdot[i] < -kReversal) {
+      return false;
+    }
+  }
+  if (!any_stuck) return true;
+  const StickSlip& now = EvalStickSlip(context);
+  for (int i = 0; i < n_; ++i) {
+    if (friction[i] > 0 && modes[i] == 0 && std::abs(now.holding[i]) >= friction[i]) return false;
+  }
+  return true;
 }
 
 void SimbodyPlant::SettleFrictionModes(Context& context) const {
@@ -197,31 +248,43 @@ void SimbodyPlant::SettleFrictionModes(Context& context) const {
 
 void SimbodyPlant::Settle(Context& context) const {
   const Eigen::VectorXd& friction = dynamics_->frictions();
-  // Each turn switches one joint; a joint stuck and released again within one settling is left sliding.
-  for (int turn = 0; turn < 4 * n_; ++turn) {
-    const StickSlip& now = EvalStickSlip(context);
-    const auto qdot = context.get_continuous_state().tail(n_);
-    const std::vector<signed char>& modes = GetFrictionModes(context);
-    int release = -1, stick = -1;
-    double most = 0;
-    for (int i = 0; i < n_; ++i) {
+  // One joint switched per turn, the lowest-numbered that disagrees (a rule of least index: "the one most
+  // past F first" repeated a set of modes on five- and seven-joint arms). Within the cap, a review's 15,000
+  // random arms of 2 to 7 joints all settled, in at most 107 switches.
+  const int cap = 64 + 16 * n_ * n_;
+  auto& modes = context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
+  for (int turn = 0; turn < cap; ++turn) {
+    bool switched = false;
+    for (int i = 0; i < n_ && !switched; ++i) {
       if (!(friction[i] > 0)) continue;
-      if (modes[i] == 0 && std::abs(now.holding[i]) - friction[i] > most) {
-        most = std::abs(now.holding[i]) - friction[i];
-        release = i;
+      const StickSlip& now = EvalStickSlip(context);
+      if (modes[i] == 0) {
+        if (std::abs(now.holding[i]) >= friction[i]) {
+          // Held at |h| >= F: free toward h. At |h| = F too: a witness crossing of F − |h| ends its step where
+          // that is <= 0, maybe exactly 0, and a joint left stuck there would see no crossing again.
+          modes[i] = static_cast<signed char>(now.holding[i] > 0 ? 1 : -1);
+          context.get_mutable_abstract_state<std::vector<signed char>>(modes_);  // (invalidates the cache)
+          switched = true;
+        }
+      } else if (context.get_continuous_state()[n_ + i] == 0 && now.qddot[i] * modes[i] < 0) {
+        // At rest and sliding, but accelerating against its friction's direction: stuck, if its friction holds
+        // it there (|h| < F, the one test of both ways: at |h| = F, where q̈ rounds either way, it slides on).
+        const signed char sliding = modes[i];
+        modes[i] = 0;
+        context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
+        if (std::abs(EvalStickSlip(context).holding[i]) < friction[i]) {
+          switched = true;
+        } else {
+          modes[i] = sliding;
+          context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
+        }
       }
-      // At rest and sliding, but accelerating against its friction's direction: its friction would hold it.
-      if (modes[i] != 0 && qdot[i] == 0 && now.qddot[i] * modes[i] < 0 && stick < 0) stick = i;
     }
-    auto& mutable_modes = context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
-    if (release >= 0) {
-      mutable_modes[static_cast<size_t>(release)] = static_cast<signed char>(now.holding[release] > 0 ? 1 : -1);
-    } else if (stick >= 0) {
-      mutable_modes[static_cast<size_t>(stick)] = 0;
-    } else {
-      return;
-    }
+    if (!switched) return;
   }
+  throw std::runtime_error(fmt::format(
+      "SimbodyPlant '{}': the stick-slip friction modes did not settle in {} switches at t = {} (URDF '{}')",
+      GetDescription(), cap, context.get_time(), dynamics_->model().source()));
 }
 
 void SimbodyPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {

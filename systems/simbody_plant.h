@@ -26,8 +26,11 @@ namespace kappa::systems {
 /// mode, kept as abstract state: sliding one way or the other (friction ∓F exactly) or stuck (q̇ = 0 held,
 /// the friction force solved from the dynamics). Two witnesses per such joint switch the modes: its q̇
 /// reaching 0 while sliding (it sticks, or slides back if its friction cannot hold it), and the force that
-/// holds it reaching ±F while stuck (it breaks free toward that force). After every switch, and at each
-/// segment's start, SettleFrictionModes makes the modes agree with the dynamics.
+/// holds it reaching ±F while stuck (it breaks free toward that force). After every switch, at each
+/// segment's start, and after each step's events (an input that jumps at an event, such as a step or a
+/// sample, crosses no witness), SettleFrictionModes makes the modes agree with the dynamics. A witness is
+/// seen at step ends only: with error control, whose steps grow long while a joint is stuck, bound
+/// IntegratorConfig::max_step below the shortest time the torque spends past ±F.
 ///
 /// It declares its fastest rates (LeafSystem::DeclareFastestRate), which the simulator checks a fixed step
 /// against: with damping or Coulomb friction, the decay rate CalcFastestDecayRate; with joint stops, the
@@ -50,9 +53,11 @@ class SimbodyPlant final : public LeafSystem {
 
   /// Stick–slip friction only (else a no-op): sets every friction joint's mode from the context's state and
   /// input, as the simulator does at each segment's start: sliding in the direction of a nonzero q̇; at
-  /// q̇ = 0, stuck while the friction force that holds it, solved with the other joints, is within ±F, and
-  /// otherwise sliding toward that force (the joint most over its friction released first, each time the rest
-  /// solved again). For a context of one's own evaluated without a simulator.
+  /// q̇ = 0, stuck while the friction force that holds it, solved with the other joints, is inside ±F, and
+  /// otherwise (from |h| = F on) sliding toward that force (the joint most over its friction released first, each time the rest
+  /// solved again). For a context of one's own evaluated without a simulator: its modes are the plant's
+  /// initial ones (from its q̇0) until settled, though a joint whose q̇ is not 0 is never taken as stuck.
+  /// Throws std::runtime_error naming the plant if the modes do not settle (a cap of 64 + 16 n² switches).
   void SettleFrictionModes(Context& context) const;
   /// The friction joints' modes in `context` (n entries, stick–slip friction only; else empty): +1 or −1
   /// sliding that way, 0 stuck (and 1 for a joint without friction, which is free).
@@ -82,7 +87,11 @@ class SimbodyPlant final : public LeafSystem {
   struct StickSlip {
     unsigned long version = ~0ul;
     Eigen::VectorXd qddot, holding;
+    std::vector<signed char> modes;  // scratch: the modes used when the context's disagree with q̇
   };
+  // Whether the modes agree with the state and input: no stuck joint moving or held at |h| >= F, no sliding
+  // joint moving against its mode.
+  bool FrictionModesAgree(const Context& context) const;
   const StickSlip& EvalStickSlip(const Context& context) const;
   // The modes made to agree with the dynamics (see SettleFrictionModes), from those in the context.
   void Settle(Context& context) const;

@@ -1,9 +1,16 @@
 #include "kappa/systems/simbody_plant.h"
 
+#include <array>
 #include <cmath>
+#include <fstream>
+#include <functional>
+#include <iterator>
 #include <random>
 #include <stdexcept>
+#include <string>
 #include <vector>
+
+#include <fmt/format.h>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -12,6 +19,7 @@
 #include "kappa/framework/diagram_builder.h"
 #include "kappa/framework/simulator.h"
 #include "kappa/models/two_link_arm.h"
+#include "kappa/systems/random_source.h"
 #include "kappa/systems/range_monitor.h"
 #include "kappa/systems/sources.h"
 
@@ -22,6 +30,11 @@ using ::testing::AllOf;
 using ::testing::HasSubstr;
 
 const std::string kArm = std::string(KAPPA_URDF_DIR) + "/two_link_arm.urdf";
+
+std::string ReadText(const std::string& path) {
+  std::ifstream in(path);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
 
 TEST(SimbodyPlantTest, PortsStateAndFeedthrough) {
   SimbodyPlant plant(kArm);
@@ -345,6 +358,255 @@ TEST(SimbodyPlantTest, StickSlipFrictionReversesAJointItCannotHold) {
     EXPECT_NEAR(run.states[1][0], q1 - (tau - F) / (2 * I) * back * back, 1e-9) << method;
     EXPECT_EQ(run.stats.witness_triggers, 1) << method;
   }
+}
+
+// Two joints, one stuck: the paper's arm (which turns about z: no gravity work) with Coulomb friction F₁ at the
+// shoulder only, from rest under τ = (0, c t). While the shoulder is held, the elbow turns about a fixed axis,
+// p₂ q̈₂ + fd₂ q̇₂ = c t, so with k = fd₂ / p₂: q̈₂ = (c / fd₂)(1 − e^(−k t)), q̇₂ = (c / fd₂)(t − (1 − e^(−k t)) / k),
+// q₂ = q₂₀ + (c / fd₂)(t² / 2 − t / k + (1 − e^(−k t)) / k²); and the friction holding the shoulder, from the
+// analytic arm's row 1 with q̈₁ = q̇₁ = 0, is h₁ = −(p₂ + p₃ cos q₂) q̈₂ + p₃ sin q₂ q̇₂². The shoulder breaks
+// free, toward h₁, at the first t with |h₁(t)| = F₁, found here by bisection on those closed forms alone.
+TEST(SimbodyPlantTest, StickSlipHoldsOneJointWhileTheOtherMovesAndReleasesItWhenTheAnalyticArmSays) {
+  const models::TwoLinkArm::Parameters p;
+  const double c = 4.0, q10 = 0.2, q20 = 1.8, k = p.fd2 / p.p2;
+  const auto elbow = [&](double t) {  // q₂, q̇₂, q̈₂
+    const double rise = 1 - std::exp(-k * t);
+    return std::array<double, 3>{q20 + c / p.fd2 * (t * t / 2 - t / k + rise / (k * k)), c / p.fd2 * (t - rise / k),
+                                 c / p.fd2 * rise};
+  };
+  const auto holding = [&](double t) {
+    const auto [q2, qdot2, qddot2] = elbow(t);
+    return -(p.p2 + p.p3 * std::cos(q2)) * qddot2 + p.p3 * std::sin(q2) * qdot2 * qdot2;
+  };
+  // |h₁| grows from 0 at t = 0 to 0.314 N m at 0.2 s: F₁ = 0.25 N m is reached first at about 0.12 s.
+  const double F1 = 0.25;
+  double t_free = 0.5;
+  for (double t = 1e-3; t < 0.5; t += 1e-3) {
+    if (std::abs(holding(t)) >= F1) {
+      t_free = t;
+      break;
+    }
+  }
+  double lo = t_free - 1e-3, hi = t_free;
+  while (hi - lo > 1e-14) (std::abs(holding((lo + hi) / 2)) >= F1 ? hi : lo) = (lo + hi) / 2;
+  t_free = hi;
+  ASSERT_GT(t_free, 0.1);
+  std::string urdf = ReadText(kArm);
+  const std::string shoulder = R"(<dynamics damping="5.3"/>)";
+  ASSERT_NE(urdf.find(shoulder), std::string::npos);
+  urdf.replace(urdf.find(shoulder), shoulder.size(), fmt::format(R"(<dynamics damping="5.3" friction="{:.17g}"/>)", F1));
+  const auto model = models::UrdfModel::FromString(urdf, "arm.urdf").WithFrictionLaw(models::UrdfModel::FrictionLaw::kStickSlip);
+  for (const char* method : {"rk4", "dopri5"}) {
+    DiagramBuilder b;
+    auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(model, Eigen::Vector2d(q10, q20)));
+    auto* torque = b.AddNamedSystem(
+        "torque", std::make_unique<FunctionSource>(2, [c](double t, Eigen::VectorXd& y) { y << 0, c * t; }));
+    b.Connect(torque->get_output_port(), plant->get_tau_input());
+    auto diagram = b.Build();
+    Simulator simulator(*diagram);
+    IntegratorConfig config;
+    config.rtol = 1e-12;
+    config.atol = 1e-14;
+    simulator.set_integrator(MakeIntegrator(method, config));
+    for (const double t : {0.05, t_free - 1e-6}) {
+      simulator.AdvanceTo(t);
+      const Eigen::VectorXd x = simulator.get_context().get_continuous_state();
+      EXPECT_EQ(x[0], q10) << method << " t = " << t << ": held";
+      EXPECT_EQ(x[2], 0.0) << method << " t = " << t;
+      EXPECT_NEAR(x[1], elbow(t)[0], 1e-9) << method << " t = " << t;
+      EXPECT_NEAR(x[3], elbow(t)[1], 1e-9) << method << " t = " << t;
+    }
+    EXPECT_EQ(simulator.get_statistics().witness_triggers, 0) << method;
+    simulator.AdvanceTo(t_free + 1e-6);
+    const Eigen::VectorXd x = simulator.get_context().get_continuous_state();
+    const double toward = holding(t_free) > 0 ? 1 : -1;
+    EXPECT_GT(toward * x[2], 0.0) << method << ": free, moving toward h1";
+    EXPECT_EQ(plant->GetFrictionModes(diagram->GetSubsystemContext(*plant, simulator.get_context()))[0], toward);
+    EXPECT_EQ(simulator.get_statistics().witness_triggers, 1) << method;
+  }
+}
+
+// The stick-slip pin (F = 0.7 N m, I = 0.22 kg m^2) from rest under the torque of `source` (its output 0),
+// simulated by `method` (rk4 at 1 ms; error control at tight tolerances, its steps bounded by 10 ms). After
+// every step, the modes are checked against the state and torque from the outside: a stuck joint at rest and
+// held within F, a sliding one not moving against its friction. Returns [q, q̇] at each of `times`.
+struct StickSlipRun {
+  std::vector<Eigen::Vector2d> states;
+  SimulatorStatistics stats;
+  int disagreements = 0;
+};
+StickSlipRun SimulateStickSlipPin(std::unique_ptr<System> source, const std::vector<double>& times, const char* method) {
+  DiagramBuilder b;
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(StickSlipPin()));
+  auto* torque = b.AddNamedSystem("torque", std::move(source));
+  b.Connect(torque->get_output_port(0), plant->get_tau_input());
+  auto diagram = b.Build();
+  Simulator simulator(*diagram);
+  IntegratorConfig config;
+  config.rtol = 1e-12;
+  config.atol = 1e-14;
+  config.max_step = 1e-2;
+  simulator.set_integrator(MakeIntegrator(method, config));
+  StickSlipRun run;
+  simulator.set_monitor([&](const Context& root) {
+    const Context& c = diagram->GetSubsystemContext(*plant, root);
+    const double qdot = c.get_continuous_state()[1];
+    const double tau = plant->get_tau_input().Eval(c)[0];
+    const signed char mode = plant->GetFrictionModes(c)[0];
+    const bool agrees = mode == 0 ? qdot == 0 && std::abs(tau) < 0.7 : mode * qdot >= -1e-12;
+    run.disagreements += agrees ? 0 : 1;
+    return EventStatus::Succeeded();
+  });
+  for (const double t : times) {
+    simulator.AdvanceTo(t);
+    run.states.emplace_back(simulator.get_context().get_continuous_state().tail(2));
+  }
+  run.stats = simulator.get_statistics();
+  return run;
+}
+
+// A torque that steps from 0.35 to 1 N m at 0.5 s, at an event that no witness sees: the joint, held until
+// then, breaks free at the step (the modes are settled after each step's events) and accelerates at
+// (1 − F) / I: q(2 s) = (0.3 / 0.22) 1.5² / 2.
+TEST(SimbodyPlantTest, StickSlipFrictionReleasesAJointWhenItsTorqueJumpsPastIt) {
+  for (const char* method : {"rk4", "dopri5"}) {
+    const StickSlipRun run = SimulateStickSlipPin(std::make_unique<StepSource>(0.5, 0.35, 1.0), {0.5, 2.0}, method);
+    EXPECT_EQ(run.states[0], Eigen::Vector2d::Zero()) << method;
+    EXPECT_NEAR(run.states[1][0], 0.3 / 0.22 * 1.5 * 1.5 / 2, 1e-12) << method;
+    EXPECT_NEAR(run.states[1][1], 0.3 / 0.22 * 1.5, 1e-12) << method;
+    EXPECT_EQ(run.disagreements, 0) << method;
+  }
+  // Noise sampled every 5 ms about 0.6 N m, up to 0.8: each sample past F frees the joint at once, and it
+  // sticks again once it stops. Every step's modes agree with the state and the torque.
+  for (const char* method : {"rk4", "dopri5"}) {
+    const StickSlipRun run = SimulateStickSlipPin(
+        RandomSource::Uniform(Eigen::VectorXd::Constant(1, 0.4), Eigen::VectorXd::Constant(1, 0.8), 5e-3, 3), {2.0},
+        method);
+    EXPECT_EQ(run.disagreements, 0) << method;
+    EXPECT_GT(run.states[0][0], 0.0) << method << ": it moved";
+    EXPECT_GT(run.stats.witness_triggers, 10) << method << ": and stopped, again and again";
+  }
+}
+
+// Repeated stick and slip under τ = A sin ωt, A = 1 > F: against an integration of the same hybrid law event by
+// event in closed form (sliding with s = ±1: I q̈ = A sin ωt − F s, integrated exactly; stops where q̇ = 0, found by
+// bisection; stuck while |A sin ωt| < F).
+TEST(SimbodyPlantTest, StickSlipUnderASineTorqueFollowsTheEventByEventClosedForm) {
+  const double I = 0.22, F = 0.7, A = 1.0, w = 2 * M_PI, t_end = 3.0;
+  // The closed form: phases from (t0, q0, v0) with mode s.
+  double t0 = 0, q0 = 0, v0 = 0;
+  int s = 0, switches = 0;
+  const auto v_at = [&](double t) { return v0 + (A / w * (std::cos(w * t0) - std::cos(w * t)) - F * s * (t - t0)) / I; };
+  const auto q_at = [&](double t) {
+    return q0 + v0 * (t - t0) +
+           (A / w * (std::cos(w * t0) * (t - t0) - (std::sin(w * t) - std::sin(w * t0)) / w) - F * s * (t - t0) * (t - t0) / 2) / I;
+  };
+  // The first t in (t0, t_end] where f turns non-positive from positive (bisection after a scan of 1e-4 s).
+  const auto first = [&](const std::function<double(double)>& f) {
+    for (double t = t0 + 1e-4; t <= t_end; t += 1e-4) {
+      if (f(t) <= 0) {
+        double lo = t - 1e-4, hi = t;
+        while (hi - lo > 1e-15) (f((lo + hi) / 2) <= 0 ? hi : lo) = (lo + hi) / 2;
+        return hi;
+      }
+    }
+    return t_end + 1;
+  };
+  while (true) {
+    if (s == 0) {
+      const double t = first([&](double t) { return F - std::abs(A * std::sin(w * t)); });
+      if (t > t_end) break;
+      t0 = t;
+      s = std::sin(w * t) > 0 ? 1 : -1;
+    } else {
+      const double t = first([&](double t) { return s * v_at(t); });
+      if (t > t_end) break;
+      q0 = q_at(t);
+      v0 = 0;
+      t0 = t;
+      const double push = A * std::sin(w * t);
+      s = std::abs(push) < F ? 0 : (push > 0 ? 1 : -1);
+    }
+    ++switches;
+  }
+  const double q_end = s == 0 ? q0 : q_at(t_end), v_end = s == 0 ? 0.0 : v_at(t_end);
+  ASSERT_GT(switches, 8);
+  for (const char* method : {"rk4", "dopri5"}) {
+    const StickSlipRun run = SimulateStickSlipPin(
+        std::make_unique<FunctionSource>(1, [&](double t, Eigen::VectorXd& y) { y[0] = A * std::sin(w * t); }), {t_end},
+        method);
+    EXPECT_NEAR(run.states[0][0], q_end, 1e-8) << method;
+    EXPECT_NEAR(run.states[0][1], v_end, 1e-8) << method;
+    EXPECT_EQ(run.disagreements, 0) << method;
+  }
+}
+
+// The paper's arm with friction at both joints (two_link_arm_friction.urdf: 0.5 and 0.1 N m) under sine
+// torques that stop and free each joint many times: after every step the modes agree with the state and with
+// the holding forces an independent SimbodyDynamics computes, and the kinetic energy's change is the work
+// τ·q̇ less the damping's D q̇² and the sliding friction's F |q̇| (the arm turns about z: gravity does no work),
+// integrated by trapezoids over the steps.
+TEST(SimbodyPlantTest, StickSlipOnTwoJointsKeepsItsModesConsistentAndItsEnergyBalance) {
+  const auto model = models::UrdfModel::FromFile(std::string(KAPPA_URDF_DIR) + "/two_link_arm_friction.urdf")
+                         .WithFrictionLaw(models::UrdfModel::FrictionLaw::kStickSlip);
+  models::SimbodyDynamics check(model);
+  const Eigen::Vector2d F = check.frictions(), D = check.dampings();
+  ASSERT_GT(F.minCoeff(), 0.0);
+  DiagramBuilder b;
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(model, Eigen::Vector2d(0.2, 1.8)));
+  auto* torque = b.AddNamedSystem("torque", std::make_unique<FunctionSource>(2, [](double t, Eigen::VectorXd& y) {
+    y << 0.8 * std::sin(3 * t), 0.15 * std::sin(7 * t + 1);
+  }));
+  b.Connect(torque->get_output_port(), plant->get_tau_input());
+  auto diagram = b.Build();
+  Simulator simulator(*diagram);
+  int disagreements = 0, stuck_steps = 0;
+  double work = 0, friction_work = 0, t_last = 0, power_last = 0, friction_last = 0;
+  const auto friction_power = [&](const Context& c) {
+    return (F.array() * c.get_continuous_state().tail(2).array().abs()).sum();
+  };
+  const auto power = [&](const Context& c) {
+    const Eigen::Vector2d qdot = c.get_continuous_state().tail(2);
+    const Eigen::Vector2d tau = plant->get_tau_input().Eval(c);
+    return tau.dot(qdot) - (D.array() * qdot.array().square()).sum() - friction_power(c);
+  };
+  const auto energy = [&](const Context& c) {
+    return check.CalcKineticEnergy(c.get_continuous_state().head(2), c.get_continuous_state().tail(2));
+  };
+  const Context& c0 = diagram->GetSubsystemContext(*plant, simulator.get_context());
+  simulator.Initialize();
+  const double e0 = energy(c0);
+  power_last = power(c0);
+  friction_last = friction_power(c0);
+  simulator.set_monitor([&](const Context& root) {
+    const Context& c = diagram->GetSubsystemContext(*plant, root);
+    const Eigen::VectorXd x = c.get_continuous_state();
+    const Eigen::VectorXd tau = plant->get_tau_input().Eval(c);
+    const std::vector<signed char>& modes = plant->GetFrictionModes(c);
+    Eigen::Vector2d qddot, holding;
+    check.CalcStickSlipAcceleration(x.data(), x.data() + 2, tau.data(), modes.data(), qddot.data(), holding.data());
+    for (int i = 0; i < 2; ++i) {
+      const bool agrees = modes[i] == 0 ? x[2 + i] == 0 && std::abs(holding[i]) < F[i] : modes[i] * x[2 + i] >= -1e-12;
+      disagreements += agrees ? 0 : 1;
+      stuck_steps += modes[i] == 0 ? 1 : 0;
+    }
+    const double p_now = power(c), f_now = friction_power(c);
+    work += (c.get_time() - t_last) * (p_now + power_last) / 2;
+    friction_work += (c.get_time() - t_last) * (f_now + friction_last) / 2;
+    t_last = c.get_time();
+    power_last = p_now;
+    friction_last = f_now;
+    return EventStatus::Succeeded();
+  });
+  simulator.AdvanceTo(10.0);
+  EXPECT_EQ(disagreements, 0);
+  EXPECT_GT(stuck_steps, 500) << "the joints stuck for a while";
+  EXPECT_GT(simulator.get_statistics().witness_triggers, 10);
+  // The friction dissipates 0.06 J, so that friction of the wrong sign for even 1e-4 of it would show: the
+  // balance holds to the trapezoids' error, 1e-6 J.
+  const double e1 = energy(c0);
+  EXPECT_GT(friction_work, 0.05);
+  EXPECT_NEAR(e1 - e0, work, 1e-6);
 }
 
 // The modes, settled from the state and input as at a segment's start: stuck at rest under a torque within
