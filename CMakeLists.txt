@@ -58,6 +58,7 @@ add_library(kappa_framework
   framework/context.cc
   framework/diagram.cc
   framework/diagram_builder.cc
+  framework/linearization.cc
   framework/integrators.cc
   framework/simulator.cc
 )

@@ -14,6 +14,7 @@
 
 #include "kappa/framework/atomic_file.h"
 #include "kappa/framework/diagram_builder.h"
+#include "kappa/framework/linearization.h"
 #include "kappa/models/simbody_manipulator.h"
 #include "kappa/models/two_link_arm.h"
 #include "kappa/systems/blf_adaptive_controller.h"
@@ -578,6 +579,60 @@ void WriteRunCsv(const RunResult& result, const std::string& path) {
 }
 
 bool PlantModelCheck::dynamics_match() const { return max_difference <= 1e-9 * std::max(1.0, max_model_qddot); }
+
+LoopModes LinearizePaperLoop(const Scenario& s, const PaperLoop& loop) {
+  LoopModes result;
+  const auto* simbody = dynamic_cast<const systems::SimbodyPlant*>(loop.plant);
+  if (simbody != nullptr && simbody->model().friction_law() == models::UrdfModel::FrictionLaw::kStickSlip) {
+    const auto& joints = simbody->model().joints();
+    for (int i = 0; i < simbody->num_dofs(); ++i) {
+      if (joints[static_cast<size_t>(i)].friction > 0 && s.qdot0[i] == 0) {
+        result.why_not = fmt::format(
+            "joint '{}' starts at rest under stick-slip friction, which has no derivative there",
+            joints[static_cast<size_t>(i)].name);
+        return result;
+      }
+    }
+  }
+  const auto simulator = MakePaperLoopSimulator(s, loop);
+  const RungeKuttaIntegrator& integrator = simulator->get_integrator();
+  std::vector<LinearizedMode> modes;
+  try {
+    modes = CalcLinearizedModes(*loop.diagram, simulator->get_mutable_context(), integrator);
+  } catch (const std::exception& e) {
+    result.why_not = fmt::format("the loop's dynamics could not be evaluated there: {}", e.what());
+    return result;
+  }
+  result.computed = true;
+  result.size = static_cast<int>(modes.size());
+  if (modes.empty()) return result;
+  result.fastest = modes.front().eigenvalue;
+  bool first = true;
+  for (const LinearizedMode& mode : modes) {
+    if (mode.eigenvalue.real() > 0) continue;
+    if (first || mode.amplification > result.worst_amplification) {
+      result.worst = mode.eigenvalue;
+      result.worst_amplification = mode.amplification;
+      first = false;
+    }
+  }
+  if (result.amplified()) {
+    // The largest amplification at step h, over the modes that decay; below it every one is damped. Found by
+    // bisection on h from dt down (|R| is near 1 for a small h λ: every explicit method is stable there).
+    const auto amplifies = [&](double h) {
+      for (const LinearizedMode& mode : modes) {
+        if (mode.eigenvalue.real() <= 0 && std::abs(integrator.StabilityFunction(h * mode.eigenvalue)) > 1 + 1e-6) {
+          return true;
+        }
+      }
+      return false;
+    };
+    double lo = 0, hi = s.dt;
+    for (int turn = 0; turn < 100 && hi - lo > 1e-12 * hi; ++turn) (amplifies((lo + hi) / 2) ? hi : lo) = (lo + hi) / 2;
+    if (lo > 0) result.stable_step = ThreeDigitsPassing(lo, false, [&](double h) { return !amplifies(h); });
+  }
+  return result;
+}
 
 PlantModelCheck CheckPlantModel(const Scenario& s) {
   s.Validate();

@@ -1,7 +1,9 @@
 #pragma once
 
 #include <atomic>
+#include <complex>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -180,5 +182,27 @@ struct PlantModelCheck {
 /// Throws what BuildPaperLoop throws for the scenario's plant (a URDF that cannot be loaded or has another
 /// number of movable joints than the scenario).
 PlantModelCheck CheckPlantModel(const Scenario& scenario);
+
+/// The closed loop linearized at its initial state (MakePaperLoopSimulator's context, before any event; see
+/// CalcLinearizedModes): the fastest mode, and among the modes that do not grow in truth (Re λ <= 0) the one
+/// the scenario's fixed step amplifies most, |R(h λ)|. Above 1 (by more than 1e-6: a mode neutral to rounding
+/// is not one) that mode grows step by step where the loop's own dynamics let it decay, a step too long for
+/// the loop's gains. A diagnostic at one state only: the loop is nonlinear (the barrier, the saturation, the
+/// adaptation) and its rates move along a run.
+struct LoopModes {
+  /// False, with `why_not` saying so, where a linearization means nothing (stick–slip friction on a joint at
+  /// rest, which has no derivative there) or cannot be had (the dynamics throw at the initial state).
+  bool computed = false;
+  std::string why_not;
+  int size = 0;                         ///< the number of modes (the loop's continuous states)
+  std::complex<double> fastest;         ///< 1/s: the largest |λ|
+  std::complex<double> worst;           ///< 1/s: the most amplified of those with Re λ <= 0
+  double worst_amplification = std::numeric_limits<double>::quiet_NaN();  ///< its |R(h λ)|; NaN under error control
+  /// When amplified(): the longest fixed step, as printed to three digits, that amplifies none of the modes
+  /// with Re λ <= 0 (each |R(h λ)| <= 1 + 1e-6); empty otherwise.
+  std::string stable_step;
+  bool amplified() const { return worst_amplification > 1 + 1e-6; }
+};
+LoopModes LinearizePaperLoop(const Scenario& scenario, const PaperLoop& loop);
 
 }  // namespace kappa::diagrams

@@ -149,7 +149,8 @@ double FirstPositiveCrossing(std::vector<double> e, const std::vector<double>& s
 // real_stability_bound): R(z) = Σ_k c_k z^k, c_0 = 1, c_k = bᵀ A^(k−1) 𝟙 (A is strictly lower, so R has
 // degree at most s). Real axis: the first y > 0 with R(−y)² − 1 > 0; imaginary axis: the first u = y² > 0 with
 // |R(iy)|² − 1 = (Σ_j (−1)^j c_2j u^j)² + u (Σ_j (−1)^j c_(2j+1) u^j)² − 1 > 0 (FirstPositiveCrossing), y = √u.
-std::pair<double, double> BoundsOf(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) {
+// R(z)'s coefficients c_0 = 1, c_k = bᵀ A^(k−1) 𝟙 (k = 1 … s).
+std::vector<double> StabilityCoefficients(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) {
   const Eigen::Index s = b.size();
   std::vector<double> c{1.0};
   Eigen::VectorXd power = Eigen::VectorXd::Ones(s);
@@ -157,6 +158,10 @@ std::pair<double, double> BoundsOf(const Eigen::MatrixXd& a, const Eigen::Vector
     c.push_back(b.dot(power));
     power = (a * power).eval();
   }
+  return c;
+}
+
+std::pair<double, double> BoundsOf(const std::vector<double>& c) {
   const size_t d = c.size() - 1;
   // Real axis: R(−y) = Σ_k (−1)^k c_k y^k, squared.
   std::vector<double> real(2 * d + 1, 0.0), real_scale(2 * d + 1, 0.0);
@@ -227,14 +232,21 @@ RungeKuttaIntegrator::RungeKuttaIntegrator(Tableau tableau, const IntegratorConf
   solution_weights_ = MakeWeights(solution);
   // The error estimate is a difference of solutions, not a state: its weights need no exact sum.
   error_weights_ = MakeWeights(error, /*as_fractions=*/false);
+  stability_coefficients_ = StabilityCoefficients(tableau_.a, tableau_.b);
   // First same as last: the last stage is evaluated at the solution, so it starts the next step.
   fsal_ = s > 1 && tableau_.c[s - 1] == 1.0 && tableau_.a.row(s - 1).head(s - 1).transpose() == tableau_.b.head(s - 1) &&
           tableau_.b[s - 1] == 0.0;
 }
 
 const std::pair<double, double>& RungeKuttaIntegrator::StabilityBounds() const {
-  if (!stability_bounds_) stability_bounds_ = BoundsOf(tableau_.a, tableau_.b);
+  if (!stability_bounds_) stability_bounds_ = BoundsOf(stability_coefficients_);
   return *stability_bounds_;
+}
+
+std::complex<double> RungeKuttaIntegrator::StabilityFunction(std::complex<double> z) const {
+  std::complex<double> r = 0;
+  for (auto k = stability_coefficients_.rbegin(); k != stability_coefficients_.rend(); ++k) r = r * z + *k;
+  return r;
 }
 
 void RungeKuttaIntegrator::CheckTableau() const {

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cmath>
+#include <complex>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -56,6 +57,9 @@ class RungeKuttaIntegrator {
   /// oscillation ω, λ = ±iω: 0 for euler, which follows none, 2√2 for rk4): the first positive root of
   /// |R|² − 1 where it turns positive, to the last bits; +∞ where |R| <= 1 along the whole axis (a tableau
   /// with b = 0). Computed once, from the tableau.
+  /// The stability function R(z) = 1 + Σ_k (bᵀ A^(k−1) 𝟙) z^k of the propagated solution: a step of h
+  /// multiplies a mode e^(λ t) of a linear system by R(h λ).
+  std::complex<double> StabilityFunction(std::complex<double> z) const;
   double real_stability_bound() const { return StabilityBounds().first; }
   double imaginary_stability_bound() const { return StabilityBounds().second; }
   const IntegratorConfig& config() const { return config_; }
@@ -118,6 +122,7 @@ class RungeKuttaIntegrator {
   // that checks no rate never need).
   const std::pair<double, double>& StabilityBounds() const;
   mutable std::optional<std::pair<double, double>> stability_bounds_;
+  std::vector<double> stability_coefficients_;  // c_k of R(z), from the tableau
   static constexpr int kMaxStages = 16;
   bool fsal_ = false;
   // The tableau's nonzero weights: per stage (a), of the solution (b), of the error estimate (b − b̂).

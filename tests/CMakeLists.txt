@@ -23,6 +23,7 @@ kappa_add_test(framework_test
     framework/context_test.cc
     framework/diagram_test.cc
     framework/integrators_test.cc
+    framework/linearization_test.cc
     framework/misuse_test.cc
     framework/output_reuse_test.cc
     framework/simulator_test.cc

@@ -23,6 +23,7 @@
 #include <cfloat>
 #include <chrono>
 #include <cmath>
+#include <complex>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -324,9 +325,34 @@ std::string FrictionKnowledge(const kappa::diagrams::PlantModelCheck& c) {
              : "the controllers' model (the URDF's) knows it, as its known forces h0";
 }
 
+// The closed loop's linearization at t = 0 (LinearizePaperLoop), in a sentence for the report (`markdown`) or
+// the console.
+using Linearization = std::pair<ControllerKind, kappa::diagrams::LoopModes>;
+std::string LinearizationText(const Scenario& s, const Linearization& l, bool markdown) {
+  const kappa::diagrams::LoopModes& m = l.second;
+  const char* lambda = markdown ? "λ" : "lambda";
+  const std::string loop = fmt::format("the {} loop at t = 0", kappa::diagrams::ToString(l.first));
+  if (!m.computed) return fmt::format("{}: not computed ({})", loop, m.why_not);
+  const auto value = [](std::complex<double> z) {
+    if (z.imag() == 0) return fmt::format("{:.4g}", z.real());
+    return fmt::format("{:.4g} {} {:.4g}i", z.real(), z.imag() < 0 ? '-' : '+', std::abs(z.imag()));
+  };
+  std::string text = fmt::format("{}: {} modes, the fastest {} = {} 1/s", loop, m.size, lambda, value(m.fastest));
+  if (std::isnan(m.worst_amplification)) return text + fmt::format("; {} adapts its steps to them", s.integrator);
+  if (!m.amplified()) {
+    return text + fmt::format("; {} at dt = {} s amplifies none of the modes that decay (largest |R(h {})| = {:.6g})", s.integrator,
+                              s.dt, lambda, m.worst_amplification);
+  }
+  return text + fmt::format("; the mode {} = {} 1/s decays, but {} at dt = {} s multiplies it by {:.4g} each step: the "
+                            "run will blow up where the loop would not; take a dt of at most {} s ({}), or dopri5",
+                            lambda, value(m.worst), s.integrator, s.dt, m.worst_amplification, m.stable_step,
+                            markdown ? "`--dt`" : "--dt");
+}
+
 // `interruption`: what a stop signal cut short, for a line at the top ("" if none). `theta`: TrueTheta(s).
 std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
                            const kappa::systems::DesignReport& design, const kappa::diagrams::PlantModelCheck& plant_check,
+                           const std::vector<Linearization>& linearizations,
                            const Eigen::VectorXd& theta, const std::vector<RunResult>& runs,
                            const std::string& interruption) {
   const RunResult* blf = nullptr;
@@ -484,6 +510,14 @@ std::string ReportMarkdown(const Scenario& s, const std::string& urdf_resolved,
   if (s.stop_stiffness > 0) {
     md += "The plant's joint stops act past the URDF's position limits, where the controllers' model (the free arm) "
           "has none: where the check's points lie past a limit, that is part of the difference above.\n";
+  }
+  md += "\n## The closed loops linearized (before simulating)\n\n";
+  md += "The modes λ of ∂ẋ/∂x at the initial state and the factor |R(h λ)| by which a fixed step multiplies each: "
+        "a diagnostic at one state of a nonlinear loop.\n\n";
+  for (const auto& l : linearizations) {
+    std::string line = LinearizationText(s, l, true);
+    line[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(line[0])));
+    md += fmt::format("- {}{}.\n", l.second.amplified() ? "**Amplified**: " : "", line);
   }
   md += "\n## Runs\n\n";
   for (const auto& r : runs) {
@@ -749,6 +783,7 @@ int main(int argc, char** argv) {
   std::vector<kappa::diagrams::PaperLoop> loops;
   std::optional<kappa::systems::DesignReport> design;
   std::optional<kappa::diagrams::PlantModelCheck> plant_check;
+  std::vector<Linearization> linearizations;
   std::optional<Eigen::VectorXd> true_theta;  // of the controllers' model: what θ̂ estimates
   std::string urdf_resolved;  // empty for the analytic plant
   try {
@@ -919,6 +954,9 @@ int main(int argc, char** argv) {
     design = kappa::systems::CheckDesign(scenario.design, reference, scenario.q0, scenario.qdot0, scenario.t_final,
                                          kappa::systems::DesignSampleStep(scenario.t_final));
     plant_check = kappa::diagrams::CheckPlantModel(scenario);
+    for (size_t k = 0; k < loops.size(); ++k) {
+      linearizations.emplace_back(kinds[k], kappa::diagrams::LinearizePaperLoop(scenario, loops[k]));
+    }
     true_theta = TrueTheta(scenario);
   } catch (const std::exception& e) {
     std::cerr << "paper_comparison: error: " << e.what() << "\n";
@@ -970,6 +1008,10 @@ int main(int argc, char** argv) {
     for (const auto& joint : plant_check->friction_joints) {
       std::cerr << fmt::format("paper_comparison: plant check: joint {} has Coulomb friction, applied {}; {}\n", joint,
                                FrictionLawText(*plant_check, false), FrictionKnowledge(*plant_check));
+    }
+    for (const auto& l : linearizations) {
+      std::cerr << fmt::format("paper_comparison: linearization{}: {}\n", l.second.amplified() ? " warning" : "",
+                               LinearizationText(scenario, l, false));
     }
 
     std::vector<RunResult> runs;
@@ -1068,6 +1110,19 @@ int main(int argc, char** argv) {
     for (const auto& c : design->checks) {
       report["design"]["checks"].push_back({{"name", c.name}, {"value", c.value}, {"bound", c.bound}, {"ok", c.ok}});
     }
+    report["linearization"] = json::object();
+    for (const auto& [kind, m] : linearizations) {
+      const auto pair = [](std::complex<double> z) { return json::array({z.real(), z.imag()}); };
+      json entry = {{"computed", m.computed}, {"why_not", m.why_not}, {"modes", m.size}};
+      if (m.computed) {
+        entry["fastest"] = pair(m.fastest);
+        entry["worst"] = pair(m.worst);
+        entry["amplification"] = std::isnan(m.worst_amplification) ? json(nullptr) : json(m.worst_amplification);
+        entry["amplified"] = m.amplified();
+        entry["stable_step"] = m.stable_step;
+      }
+      report["linearization"][kappa::diagrams::ToString(kind)] = entry;
+    }
     report["plant_check"] = {{"matches", plant_check->matches()},
                              {"samples", plant_check->samples},
                              {"max_qddot_difference", plant_check->max_difference},
@@ -1090,7 +1145,8 @@ int main(int argc, char** argv) {
     report["controllers"] = json::object();
     for (const auto& r : runs) report["controllers"][kappa::diagrams::ToString(r.controller)] = ControllerJson(r);
     kappa::WriteFileAtomically(path("report.json"), [&](std::ostream& o) { o << report.dump(2, ' ', false, json::error_handler_t::replace) << "\n"; });
-    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, *plant_check, *true_theta, runs, interruption);
+    const std::string markdown = ReportMarkdown(scenario, urdf_resolved, *design, *plant_check, linearizations, *true_theta, runs,
+                                               interruption);
     kappa::WriteFileAtomically(path("report.md"), [&](std::ostream& o) { o << markdown; });
     kappa::WriteFileAtomically(path("diagram.dot"), [&](std::ostream& o) { o << dot; });
 

@@ -1034,6 +1034,55 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
   fs::remove_all(dir);
 }
 
+// The loop linearized at its initial state: the paper's loops amplify none of their decaying modes at dt = 1 ms.
+// The classical controller with K₁ = 10⁴ I has a mode near −K₁ (ṙ ≈ −K₁ r), which rk4 at 1 ms multiplies by
+// about 290 each step: the run blows up at once. The step the linearization names (the largest that damps
+// every decaying mode) runs; one 1% longer is amplified again. Stick-slip at rest has no linearization.
+TEST(PaperLoopTest, TheLinearizationFlagsAStepTooLongForTheLoopsGains) {
+  Scenario s = Short(0.1);
+  for (const auto kind : {ControllerKind::kBlf, ControllerKind::kClassical}) {
+    auto loop = BuildPaperLoop(s, kind);
+    const LoopModes modes = LinearizePaperLoop(s, loop);
+    ASSERT_TRUE(modes.computed) << modes.why_not;
+    EXPECT_EQ(modes.size, kind == ControllerKind::kBlf ? 17 : 7);
+    EXPECT_FALSE(modes.amplified()) << modes.worst_amplification;
+    EXPECT_TRUE(modes.stable_step.empty());
+  }
+  s.classical_K1 = 1e4 * Eigen::MatrixXd::Identity(2, 2);
+  s.log_period = 0;
+  auto stiff = BuildPaperLoop(s, ControllerKind::kClassical);
+  const LoopModes modes = LinearizePaperLoop(s, stiff);
+  ASSERT_TRUE(modes.amplified());
+  EXPECT_NEAR(modes.worst.real(), -1e4, 0.01e4);
+  EXPECT_NEAR(modes.worst_amplification, std::abs(MakeIntegrator("rk4")->StabilityFunction(1e-3 * modes.worst)), 1e-12);
+  EXPECT_GT(modes.worst_amplification, 100);
+  EXPECT_FALSE(RunPaperLoop(s, stiff).completed);
+  const double step = std::stod(modes.stable_step);
+  EXPECT_GT(step, 2.5e-4);
+  s.dt = step;
+  auto passing = BuildPaperLoop(s, ControllerKind::kClassical);
+  EXPECT_FALSE(LinearizePaperLoop(s, passing).amplified());
+  const RunResult run = RunPaperLoop(s, passing);
+  EXPECT_TRUE(run.completed) << run.failure;
+  s.dt = 1.01 * step;
+  auto longer = BuildPaperLoop(s, ControllerKind::kClassical);
+  EXPECT_TRUE(LinearizePaperLoop(s, longer).amplified());
+  s.integrator = "dopri5";
+  auto adaptive = BuildPaperLoop(s, ControllerKind::kClassical);
+  const LoopModes adapted = LinearizePaperLoop(s, adaptive);
+  EXPECT_TRUE(std::isnan(adapted.worst_amplification));
+  EXPECT_FALSE(adapted.amplified());
+
+  Scenario sticky = Short(0.1);
+  sticky.plant = PlantKind::kSimbody;
+  sticky.urdf = "models/urdf/two_link_arm_friction.urdf";
+  sticky.friction_law = models::UrdfModel::FrictionLaw::kStickSlip;
+  auto sticky_loop = BuildPaperLoop(sticky, ControllerKind::kBlf);
+  const LoopModes none = LinearizePaperLoop(sticky, sticky_loop);
+  EXPECT_FALSE(none.computed);
+  EXPECT_THAT(none.why_not, HasSubstr("joint 'shoulder' starts at rest under stick-slip friction"));
+}
+
 // From a second mutation review: each test below fails on a mutant of the code that every other test passed.
 // A horizon of one fixed step is a valid run: dt = t_final is not "dt exceeds t_final".
 TEST(ScenarioTest, DtEqualToTheHorizonIsOneStep) {

@@ -245,6 +245,37 @@ TEST(PaperComparisonOptionsTest, FrictionTheUrdfGivesIsAppliedAndReported) {
   fs::remove_all(dir);
 }
 
+// The closed loops linearized before the runs: reported for each; a step too long for the loop's gains is
+// named as a warning with the step that is not, which then runs.
+TEST(PaperComparisonOptionsTest, TheLinearizationWarnsOfAStepTooLongForTheLoopsGains) {
+  const fs::path dir = TempDir("linearization");
+  fs::create_directories(dir);
+  const Outcome plain = Execute(fmt::format("--t-final 0.01 --no-plots --out {}", (dir / "plain").string()));
+  ASSERT_EQ(plain.exit_code, 0) << plain.output;
+  EXPECT_THAT(plain.output, HasSubstr("paper_comparison: linearization: the blf loop at t = 0: 17 modes, the fastest "
+                                      "lambda = "));
+  const json report = json::parse(ReadFile(dir / "plain" / "report.json"));
+  EXPECT_EQ(report["linearization"]["classical"]["modes"], 7);
+  EXPECT_EQ(report["linearization"]["classical"]["amplified"], false);
+  EXPECT_THAT(ReadFile(dir / "plain" / "report.md"), HasSubstr("## The closed loops linearized (before simulating)"));
+
+  std::ofstream(dir / "stiff.json") << R"({"classical": {"K1": [[10000, 0], [0, 10000]]}})";
+  const Outcome stiff = Execute(fmt::format("--scenario {} --controller classical --t-final 0.01 --no-plots --out {}",
+                                            (dir / "stiff.json").string(), (dir / "stiff").string()));
+  EXPECT_EQ(stiff.exit_code, 1) << stiff.output;  // the run blows up, as warned
+  EXPECT_THAT(stiff.output, HasSubstr("paper_comparison: linearization warning: the classical loop at t = 0"));
+  const json stiff_report = json::parse(ReadFile(dir / "stiff" / "report.json"));
+  EXPECT_EQ(stiff_report["linearization"]["classical"]["amplified"], true);
+  const std::string step = stiff_report["linearization"]["classical"]["stable_step"];
+  EXPECT_THAT(stiff.output, HasSubstr(fmt::format("take a dt of at most {} s (--dt), or dopri5", step)));
+  const Outcome taken = Execute(fmt::format("--scenario {} --controller classical --t-final 0.01 --dt {} --log-period 0 "
+                                            "--no-plots --out {}",
+                                            (dir / "stiff.json").string(), step, (dir / "taken").string()));
+  EXPECT_EQ(taken.exit_code, 0) << taken.output;
+  EXPECT_THAT(taken.output, ::testing::Not(HasSubstr("linearization warning")));
+  fs::remove_all(dir);
+}
+
 TEST(PaperComparisonOptionsTest, TheAnalyticPlantHasNoUrdfLimits) {
   const fs::path dir = TempDir("analytic_limits");
   const Outcome run = Execute(fmt::format("--plant analytic --t-final 0.01 --no-plots --out {}", dir.string()));
