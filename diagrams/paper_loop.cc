@@ -605,31 +605,41 @@ LoopModes LinearizePaperLoop(const Scenario& s, const PaperLoop& loop) {
   }
   result.computed = true;
   result.size = static_cast<int>(modes.size());
+  result.error_controlled = integrator.is_error_controlled();
   if (modes.empty()) return result;
   result.fastest = modes.front().eigenvalue;
-  bool first = true;
+  if (result.error_controlled) return result;
+  // How much more a step of h multiplies a mode by than the loop's own flow over h, e^(h λ), does, where
+  // that grows it: |R(h λ)| / max(1, |e^(h λ)|). Above 1 the step grows the mode where the loop would not (or
+  // faster than it would).
+  const auto excess = [&](const LinearizedMode& mode, double h) {
+    const std::complex<double> z = h * mode.eigenvalue;
+    return std::abs(integrator.StabilityFunction(z)) / std::max(1.0, std::exp(z.real()));
+  };
+  result.worst_excess = 0;
   for (const LinearizedMode& mode : modes) {
-    if (mode.eigenvalue.real() > 0) continue;
-    if (first || mode.amplification > result.worst_amplification) {
+    const double e = excess(mode, s.dt);
+    if (e > result.worst_excess) {
+      result.worst_excess = e;
       result.worst = mode.eigenvalue;
       result.worst_amplification = mode.amplification;
-      first = false;
     }
   }
   if (result.amplified()) {
-    // The largest amplification at step h, over the modes that decay; below it every one is damped. Found by
-    // bisection on h from dt down (|R| is near 1 for a small h λ: every explicit method is stable there).
     const auto amplifies = [&](double h) {
-      for (const LinearizedMode& mode : modes) {
-        if (mode.eigenvalue.real() <= 0 && std::abs(integrator.StabilityFunction(h * mode.eigenvalue)) > 1 + 1e-6) {
-          return true;
-        }
-      }
-      return false;
+      return std::any_of(modes.begin(), modes.end(), [&](const LinearizedMode& mode) { return excess(mode, h) > 1 + 1e-6; });
     };
+    // The longest step that amplifies none, by bisection from dt down (a small h λ is inside every explicit
+    // method's region), then the whole fraction dt / N at or below it, so that every period that is a
+    // multiple of dt stays one (the scenario refuses a log_period or noise_period that dt does not divide).
     double lo = 0, hi = s.dt;
-    for (int turn = 0; turn < 100 && hi - lo > 1e-12 * hi; ++turn) (amplifies((lo + hi) / 2) ? hi : lo) = (lo + hi) / 2;
-    if (lo > 0) result.stable_step = ThreeDigitsPassing(lo, false, [&](double h) { return !amplifies(h); });
+    for (int turn = 0; turn < 200 && hi - lo > 1e-12 * hi; ++turn) (amplifies((lo + hi) / 2) ? hi : lo) = (lo + hi) / 2;
+    if (lo > 0) {
+      long long N = static_cast<long long>(std::ceil(s.dt / lo));
+      while (amplifies(s.dt / static_cast<double>(N)) && N < (1LL << 40)) ++N;
+      result.stable_step = s.dt / static_cast<double>(N);
+      result.stable_step_fraction = N;
+    }
   }
   return result;
 }

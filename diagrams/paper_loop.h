@@ -184,24 +184,28 @@ struct PlantModelCheck {
 PlantModelCheck CheckPlantModel(const Scenario& scenario);
 
 /// The closed loop linearized at its initial state (MakePaperLoopSimulator's context, before any event; see
-/// CalcLinearizedModes): the fastest mode, and among the modes that do not grow in truth (Re λ <= 0) the one
-/// the scenario's fixed step amplifies most, |R(h λ)|. Above 1 (by more than 1e-6: a mode neutral to rounding
-/// is not one) that mode grows step by step where the loop's own dynamics let it decay, a step too long for
-/// the loop's gains. A diagnostic at one state only: the loop is nonlinear (the barrier, the saturation, the
-/// adaptation) and its rates move along a run.
+/// CalcLinearizedModes): its fastest mode and, under a fixed step h, the mode the step amplifies most beyond
+/// the loop's own flow: the largest |R(h λ)| / max(1, |e^(h λ)|). Above 1 (by more than 1e-6: rounding is not
+/// a mode) the step grows that mode where the loop lets it decay, or faster than the loop grows it: a step
+/// too long for the loop's gains. A diagnostic at one state only: the loop is nonlinear (the barrier, the
+/// saturation, the adaptation) and its rates move along a run.
 struct LoopModes {
   /// False, with `why_not` saying so, where a linearization means nothing (stick–slip friction on a joint at
   /// rest, which has no derivative there) or cannot be had (the dynamics throw at the initial state).
   bool computed = false;
   std::string why_not;
-  int size = 0;                         ///< the number of modes (the loop's continuous states)
-  std::complex<double> fastest;         ///< 1/s: the largest |λ|
-  std::complex<double> worst;           ///< 1/s: the most amplified of those with Re λ <= 0
-  double worst_amplification = std::numeric_limits<double>::quiet_NaN();  ///< its |R(h λ)|; NaN under error control
-  /// When amplified(): the longest fixed step, as printed to three digits, that amplifies none of the modes
-  /// with Re λ <= 0 (each |R(h λ)| <= 1 + 1e-6); empty otherwise.
-  std::string stable_step;
-  bool amplified() const { return worst_amplification > 1 + 1e-6; }
+  int size = 0;                   ///< the number of modes (the loop's continuous states)
+  bool error_controlled = false;  ///< the scenario's integrator adapts its steps: no amplification to judge
+  std::complex<double> fastest;   ///< 1/s: the largest |λ|
+  /// Under a fixed step: the mode of the largest excess, its |R(h λ)|, and that excess (0 with no modes).
+  std::complex<double> worst;
+  double worst_amplification = std::numeric_limits<double>::quiet_NaN();
+  double worst_excess = 0;
+  /// When amplified(): the longest step dt / N (N whole, stable_step_fraction) that amplifies no mode; NaN
+  /// otherwise (and if none was found).
+  double stable_step = std::numeric_limits<double>::quiet_NaN();
+  long long stable_step_fraction = 0;
+  bool amplified() const { return worst_excess > 1 + 1e-6; }
 };
 LoopModes LinearizePaperLoop(const Scenario& scenario, const PaperLoop& loop);
 

@@ -302,6 +302,12 @@ void Scenario::Validate() const {
         "'simulation.integrator' 'euler' amplifies every undamped oscillation (its stability region leaves out the "
         "imaginary axis): use rk4 or an error-controlled integrator");
   }
+  if (friction_law == models::UrdfModel::FrictionLaw::kStickSlip && !witness_localization) {
+    throw std::invalid_argument(
+        "scenario: 'plant.friction_law' 'stick_slip' switches a joint between sliding and stuck where a witness "
+        "crosses, and 'simulation.witness_localization' is false: turn localization on (without it a joint stops "
+        "only at a step's end)");
+  }
   if (friction_law == models::UrdfModel::FrictionLaw::kStickSlip && plant == PlantKind::kAnalytic) {
     throw std::invalid_argument(
         "scenario: 'plant.friction_law' 'stick_slip' applies its URDF's <dynamics friction>, and 'plant.model' "

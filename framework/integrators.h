@@ -57,11 +57,11 @@ class RungeKuttaIntegrator {
   /// oscillation ω, λ = ±iω: 0 for euler, which follows none, 2√2 for rk4): the first positive root of
   /// |R|² − 1 where it turns positive, to the last bits; +∞ where |R| <= 1 along the whole axis (a tableau
   /// with b = 0). Computed once, from the tableau.
+  double real_stability_bound() const { return StabilityBounds().first; }
+  double imaginary_stability_bound() const { return StabilityBounds().second; }
   /// The stability function R(z) = 1 + Σ_k (bᵀ A^(k−1) 𝟙) z^k of the propagated solution: a step of h
   /// multiplies a mode e^(λ t) of a linear system by R(h λ).
   std::complex<double> StabilityFunction(std::complex<double> z) const;
-  double real_stability_bound() const { return StabilityBounds().first; }
-  double imaginary_stability_bound() const { return StabilityBounds().second; }
   const IntegratorConfig& config() const { return config_; }
 
   /// Allocates scratch for a state of size n and sets the right-hand side. The stages' states are

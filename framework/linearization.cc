@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #include <Eigen/Eigenvalues>
 
@@ -41,7 +43,12 @@ std::vector<LinearizedMode> CalcLinearizedModes(const System& system, Context& c
   const Eigen::MatrixXd A = CalcStateJacobian(system, context);
   std::vector<LinearizedMode> modes;
   if (A.size() == 0) return modes;
-  const Eigen::VectorXcd eigenvalues = Eigen::EigenSolver<Eigen::MatrixXd>(A, false).eigenvalues();
+  const Eigen::EigenSolver<Eigen::MatrixXd> solver(A, false);
+  if (solver.info() != Eigen::Success) {
+    throw std::runtime_error("CalcLinearizedModes: the eigenvalues of the state Jacobian of system '" +
+                             system.GetDescription() + "' did not converge");
+  }
+  const Eigen::VectorXcd eigenvalues = solver.eigenvalues();
   const double h = integrator.config().fixed_step;
   for (Eigen::Index k = 0; k < eigenvalues.size(); ++k) {
     LinearizedMode mode;

@@ -33,7 +33,8 @@ struct LinearizedMode {
 };
 
 /// The modes of CalcStateJacobian(system, context), fastest (largest |λ|) first, with their amplifications
-/// under `integrator`.
+/// under `integrator`. Throws as CalcStateJacobian does, and std::runtime_error naming the system if the
+/// eigenvalues do not converge (a Jacobian with a NaN or infinite entry).
 std::vector<LinearizedMode> CalcLinearizedModes(const System& system, Context& context,
                                                 const RungeKuttaIntegrator& integrator);
 

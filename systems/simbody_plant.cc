@@ -148,7 +148,20 @@ void SimbodyPlant::DeclareStickSlip(const Eigen::VectorXd& qdot0) {
   // an input that jumped at an event (a step, a sample, noise), which no witness sees cross, may leave a
   // joint held past F; the modes are settled again then. Nothing is written while they agree.
   DeclarePerStepPublishEvent([this](Context& c) {
-    if (!FrictionModesAgree(c)) SettleFrictionModes(c);
+    if (FrictionModesAgree(c)) return EventStatus::Succeeded();
+    // A sliding joint past its reversal here crossed it unseen (witness localization off): stopped, as its
+    // witness would have stopped it, before the modes are settled.
+    auto x = c.get_mutable_continuous_state();
+    auto& modes = c.get_mutable_abstract_state<std::vector<signed char>>(modes_);
+    for (int i = 0; i < n_; ++i) {
+      if (modes[i] != 0 && modes[i] * x[n_ + i] < -kReversal && dynamics_->frictions()[i] > 0) {
+        x[n_ + i] = 0;
+        modes[i] = 0;
+      } else if (modes[i] == 0 && x[n_ + i] != 0) {
+        modes[i] = static_cast<signed char>(x[n_ + i] > 0 ? 1 : -1);
+      }
+    }
+    Settle(c);
     return EventStatus::Succeeded();
   });
   for (int i = 0; i < n_; ++i) {
@@ -269,13 +282,17 @@ void SimbodyPlant::Settle(Context& context) const {
       } else if (context.get_continuous_state()[n_ + i] == 0 && now.qddot[i] * modes[i] < 0) {
         // At rest and sliding, but accelerating against its friction's direction: stuck, if its friction holds
         // it there (|h| < F, the one test of both ways: at |h| = F, where q̈ rounds either way, it slides on).
+        // Otherwise it slides toward h, which is the other way than it was (q̈ against the mode and |h| >= F
+        // mean h against it), unless h rounds to the old mode's side at |h| = F: then no switch.
         const signed char sliding = modes[i];
         modes[i] = 0;
         context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
-        if (std::abs(EvalStickSlip(context).holding[i]) < friction[i]) {
+        const double h = EvalStickSlip(context).holding[i];
+        if (std::abs(h) < friction[i]) {
           switched = true;
         } else {
-          modes[i] = sliding;
+          modes[i] = static_cast<signed char>(h > 0 ? 1 : -1);
+          switched = modes[i] != sliding;
           context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
         }
       }

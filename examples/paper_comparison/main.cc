@@ -338,15 +338,20 @@ std::string LinearizationText(const Scenario& s, const Linearization& l, bool ma
     return fmt::format("{:.4g} {} {:.4g}i", z.real(), z.imag() < 0 ? '-' : '+', std::abs(z.imag()));
   };
   std::string text = fmt::format("{}: {} modes, the fastest {} = {} 1/s", loop, m.size, lambda, value(m.fastest));
-  if (std::isnan(m.worst_amplification)) return text + fmt::format("; {} adapts its steps to them", s.integrator);
+  if (m.error_controlled) return text + fmt::format("; {} adapts its steps to them", s.integrator);
   if (!m.amplified()) {
-    return text + fmt::format("; {} at dt = {} s amplifies none of the modes that decay (largest |R(h {})| = {:.6g})", s.integrator,
-                              s.dt, lambda, m.worst_amplification);
+    return text + fmt::format("; {} at dt = {} s amplifies none beyond the loop's own flow (largest |R(h {})| = {:.6g})",
+                              s.integrator, s.dt, lambda, m.worst_amplification);
   }
-  return text + fmt::format("; the mode {} = {} 1/s decays, but {} at dt = {} s multiplies it by {:.4g} each step: the "
-                            "run will blow up where the loop would not; take a dt of at most {} s ({}), or dopri5",
-                            lambda, value(m.worst), s.integrator, s.dt, m.worst_amplification, m.stable_step,
-                            markdown ? "`--dt`" : "--dt");
+  const std::string instead =
+      std::isnan(m.stable_step)
+          ? std::string("take a smaller dt")
+          : fmt::format("take a dt of {} s (dt / {}, which keeps the periods that are multiples of dt so)", m.stable_step,
+                        m.stable_step_fraction);
+  return text + fmt::format("; but {} at dt = {} s multiplies the mode {} = {} 1/s by {:.4g} each step, {:.4g} times what "
+                            "the loop's own flow does: the run may grow it without bound; {} ({}), or {}",
+                            s.integrator, s.dt, lambda, value(m.worst), m.worst_amplification, m.worst_excess, instead,
+                            markdown ? "`--dt`" : "--dt", markdown ? "`--integrator dopri5`" : "--integrator dopri5");
 }
 
 // `interruption`: what a stop signal cut short, for a line at the top ("" if none). `theta`: TrueTheta(s).
@@ -1113,13 +1118,17 @@ int main(int argc, char** argv) {
     report["linearization"] = json::object();
     for (const auto& [kind, m] : linearizations) {
       const auto pair = [](std::complex<double> z) { return json::array({z.real(), z.imag()}); };
+      const auto number = [](double x) { return std::isnan(x) ? json(nullptr) : json(x); };
       json entry = {{"computed", m.computed}, {"why_not", m.why_not}, {"modes", m.size}};
       if (m.computed) {
-        entry["fastest"] = pair(m.fastest);
-        entry["worst"] = pair(m.worst);
-        entry["amplification"] = std::isnan(m.worst_amplification) ? json(nullptr) : json(m.worst_amplification);
+        entry["error_controlled"] = m.error_controlled;
+        entry["fastest"] = m.size > 0 ? pair(m.fastest) : json(nullptr);
+        const bool judged = !m.error_controlled && m.size > 0;
+        entry["worst"] = judged ? pair(m.worst) : json(nullptr);
+        entry["amplification"] = judged ? number(m.worst_amplification) : json(nullptr);
+        entry["excess"] = judged ? json(m.worst_excess) : json(nullptr);
         entry["amplified"] = m.amplified();
-        entry["stable_step"] = m.stable_step;
+        entry["stable_step"] = number(m.stable_step);
       }
       report["linearization"][kappa::diagrams::ToString(kind)] = entry;
     }

@@ -1036,8 +1036,8 @@ TEST(PaperLoopTest, AFrictionVelocityTheFixedStepCannotResolveIsRefused) {
 
 // The loop linearized at its initial state: the paper's loops amplify none of their decaying modes at dt = 1 ms.
 // The classical controller with K₁ = 10⁴ I has a mode near −K₁ (ṙ ≈ −K₁ r), which rk4 at 1 ms multiplies by
-// about 290 each step: the run blows up at once. The step the linearization names (the largest that damps
-// every decaying mode) runs; one 1% longer is amplified again. Stick-slip at rest has no linearization.
+// about 290 each step: the run blows up at once. The step the linearization names (the longest dt / N that
+// amplifies no mode) runs with the scenario's logging period; dt / (N − 1) is amplified again. Stick-slip at rest has no linearization.
 TEST(PaperLoopTest, TheLinearizationFlagsAStepTooLongForTheLoopsGains) {
   Scenario s = Short(0.1);
   for (const auto kind : {ControllerKind::kBlf, ControllerKind::kClassical}) {
@@ -1046,10 +1046,9 @@ TEST(PaperLoopTest, TheLinearizationFlagsAStepTooLongForTheLoopsGains) {
     ASSERT_TRUE(modes.computed) << modes.why_not;
     EXPECT_EQ(modes.size, kind == ControllerKind::kBlf ? 17 : 7);
     EXPECT_FALSE(modes.amplified()) << modes.worst_amplification;
-    EXPECT_TRUE(modes.stable_step.empty());
+    EXPECT_TRUE(std::isnan(modes.stable_step));
   }
   s.classical_K1 = 1e4 * Eigen::MatrixXd::Identity(2, 2);
-  s.log_period = 0;
   auto stiff = BuildPaperLoop(s, ControllerKind::kClassical);
   const LoopModes modes = LinearizePaperLoop(s, stiff);
   ASSERT_TRUE(modes.amplified());
@@ -1057,19 +1056,26 @@ TEST(PaperLoopTest, TheLinearizationFlagsAStepTooLongForTheLoopsGains) {
   EXPECT_NEAR(modes.worst_amplification, std::abs(MakeIntegrator("rk4")->StabilityFunction(1e-3 * modes.worst)), 1e-12);
   EXPECT_GT(modes.worst_amplification, 100);
   EXPECT_FALSE(RunPaperLoop(s, stiff).completed);
-  const double step = std::stod(modes.stable_step);
-  EXPECT_GT(step, 2.5e-4);
+  // The step named is dt / N, N whole: the logging period (a multiple of dt) stays a multiple of it.
+  const double step = modes.stable_step;
+  // The longest step that damps the mode is 0.278 ms (h λ at rk4's bound 2.785): 1 ms / 4.
+  EXPECT_EQ(modes.stable_step_fraction, 4);
+  EXPECT_EQ(step, 1e-3 / 4);
+  s.log_period = 0.01;
   s.dt = step;
+  EXPECT_NO_THROW(s.Validate());
   auto passing = BuildPaperLoop(s, ControllerKind::kClassical);
   EXPECT_FALSE(LinearizePaperLoop(s, passing).amplified());
   const RunResult run = RunPaperLoop(s, passing);
   EXPECT_TRUE(run.completed) << run.failure;
-  s.dt = 1.01 * step;
+  s.log_period = 0;
+  s.dt = 1e-3 / static_cast<double>(modes.stable_step_fraction - 1);  // the next longer whole fraction
   auto longer = BuildPaperLoop(s, ControllerKind::kClassical);
   EXPECT_TRUE(LinearizePaperLoop(s, longer).amplified());
   s.integrator = "dopri5";
   auto adaptive = BuildPaperLoop(s, ControllerKind::kClassical);
   const LoopModes adapted = LinearizePaperLoop(s, adaptive);
+  EXPECT_TRUE(adapted.error_controlled);
   EXPECT_TRUE(std::isnan(adapted.worst_amplification));
   EXPECT_FALSE(adapted.amplified());
 

@@ -266,11 +266,13 @@ TEST(PaperComparisonOptionsTest, TheLinearizationWarnsOfAStepTooLongForTheLoopsG
   EXPECT_THAT(stiff.output, HasSubstr("paper_comparison: linearization warning: the classical loop at t = 0"));
   const json stiff_report = json::parse(ReadFile(dir / "stiff" / "report.json"));
   EXPECT_EQ(stiff_report["linearization"]["classical"]["amplified"], true);
-  const std::string step = stiff_report["linearization"]["classical"]["stable_step"];
-  EXPECT_THAT(stiff.output, HasSubstr(fmt::format("take a dt of at most {} s (--dt), or dopri5", step)));
-  const Outcome taken = Execute(fmt::format("--scenario {} --controller classical --t-final 0.01 --dt {} --log-period 0 "
-                                            "--no-plots --out {}",
-                                            (dir / "stiff.json").string(), step, (dir / "taken").string()));
+  const double step = stiff_report["linearization"]["classical"]["stable_step"];
+  EXPECT_THAT(stiff.output, HasSubstr(fmt::format("take a dt of {} s (dt / ", step)));
+  EXPECT_THAT(stiff.output, HasSubstr("(--dt), or --integrator dopri5"));
+  // The step as printed, typed back with the default logging period: it runs.
+  const std::string printed = fmt::format("{}", step);
+  const Outcome taken = Execute(fmt::format("--scenario {} --controller classical --t-final 0.01 --dt {} --no-plots --out {}",
+                                            (dir / "stiff.json").string(), printed, (dir / "taken").string()));
   EXPECT_EQ(taken.exit_code, 0) << taken.output;
   EXPECT_THAT(taken.output, ::testing::Not(HasSubstr("linearization warning")));
   fs::remove_all(dir);

@@ -609,6 +609,63 @@ TEST(SimbodyPlantTest, StickSlipOnTwoJointsKeepsItsModesConsistentAndItsEnergyBa
   EXPECT_NEAR(e1 - e0, work, 1e-6);
 }
 
+// Settled at rest on the paper's arm with friction (0.5 and 0.1 N m), over random configurations and torques:
+// every stuck joint is held within F by the holding force an independent SimbodyDynamics computes, and every
+// sliding one accelerates with its mode (a review found [1, 1] with q̈₀ = −0.345 at the state below, the
+// tentative stick having restored the mode it had instead of the one toward h).
+TEST(SimbodyPlantTest, StickSlipModesSettledAtRestAgreeWithTheDynamics) {
+  const auto model = models::UrdfModel::FromFile(std::string(KAPPA_URDF_DIR) + "/two_link_arm_friction.urdf")
+                         .WithFrictionLaw(models::UrdfModel::FrictionLaw::kStickSlip);
+  const SimbodyPlant plant(model);
+  models::SimbodyDynamics check(model);
+  auto context = plant.CreateDefaultContext();
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> angle(-M_PI, M_PI), torque(-0.8, 0.8);
+  int disagreements = 0, stuck = 0, sliding = 0;
+  for (int k = 0; k < 2000; ++k) {
+    const Eigen::Vector2d q = k == 0 ? Eigen::Vector2d(-0.188, -0.411) : Eigen::Vector2d(angle(rng), angle(rng));
+    const Eigen::Vector2d tau = k == 0 ? Eigen::Vector2d(0.51432, 0.595863) : Eigen::Vector2d(torque(rng), torque(rng));
+    context->get_mutable_continuous_state() << q, 0, 0;
+    context->FixInputPortValue(plant.get_tau_input().get_index(), tau);
+    plant.SettleFrictionModes(*context);
+    const std::vector<signed char>& modes = plant.GetFrictionModes(*context);
+    const Eigen::Vector2d qdot = Eigen::Vector2d::Zero();
+    Eigen::Vector2d qddot, holding;
+    check.CalcStickSlipAcceleration(q.data(), qdot.data(), tau.data(), modes.data(), qddot.data(), holding.data());
+    for (int i = 0; i < 2; ++i) {
+      const bool agrees = modes[i] == 0 ? std::abs(holding[i]) < check.frictions()[i] : qddot[i] * modes[i] >= 0;
+      disagreements += agrees ? 0 : 1;
+      (modes[i] == 0 ? stuck : sliding) += 1;
+    }
+  }
+  EXPECT_EQ(disagreements, 0);
+  EXPECT_GT(stuck, 100);
+  EXPECT_GT(sliding, 100);
+}
+
+// With witness localization off no witness ends a step at a stop: the per-step settling stops the joint at
+// the end of the step that carried it past rest, within a step of the closed form's q*, and holds it there
+// (the modes used to flip at every step instead). The paper's scenarios refuse the combination.
+TEST(SimbodyPlantTest, StickSlipWithoutWitnessLocalizationStopsAtAStepsEnd) {
+  DiagramBuilder b;
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(StickSlipPin(), Eigen::VectorXd::Zero(1),
+                                                                         Eigen::VectorXd::Constant(1, 1.0)));
+  auto* torque = b.AddNamedSystem("torque", std::make_unique<ConstantSource>(Eigen::VectorXd::Zero(1)));
+  b.Connect(torque->get_output_port(), plant->get_tau_input());
+  auto diagram = b.Build();
+  Simulator simulator(*diagram);
+  simulator.set_witness_localization(false);
+  simulator.AdvanceTo(2.0);
+  const Eigen::VectorXd x = simulator.get_context().get_continuous_state();
+  EXPECT_EQ(x[1], 0.0);
+  EXPECT_NEAR(x[0], 0.22 / (2 * 0.7), 1e-6);  // a step of 1 ms past rest at 3.18 rad/s², q off by ~(1e-3)² F / I
+  diagrams::Scenario s;
+  s.friction_law = models::UrdfModel::FrictionLaw::kStickSlip;
+  s.witness_localization = false;
+  EXPECT_THAT([&] { s.Validate(); }, ::testing::ThrowsMessage<std::invalid_argument>(
+                                         HasSubstr("'plant.friction_law' 'stick_slip' switches a joint")));
+}
+
 // The modes, settled from the state and input as at a segment's start: stuck at rest under a torque within
 // F, sliding toward a larger one, and with the direction of a nonzero q̇.
 TEST(SimbodyPlantTest, StickSlipModesSettleFromTheStateAndTheTorque) {
