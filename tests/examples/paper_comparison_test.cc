@@ -955,6 +955,24 @@ TEST(PaperComparisonOutputTest, TheFrictionStopsAndEffortScenarioRuns) {
   fs::remove_all(out);
 }
 
+// The bundled stick-slip scenario (the friction arm, the paper's model) runs, and its report says how the
+// friction is applied and why the loops are not linearized.
+TEST(PaperComparisonOutputTest, TheStickSlipScenarioRuns) {
+  const fs::path out = TempDir("stick_slip");
+  const Outcome run = Execute(fmt::format(
+      "--scenario {}/examples/paper_comparison/scenarios/stick_slip.json --t-final 0.5 --no-plots --out {}",
+      KAPPA_SOURCE_DIR, out.string()));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string md = ReadFile(out / "report.md");
+  EXPECT_THAT(md, HasSubstr("Joint shoulder (friction 0.5) has Coulomb friction (`<dynamics friction>`), which the plant "
+                            "applies by stick-slip"));
+  EXPECT_THAT(md, HasSubstr("not computed (joint 'shoulder' starts at rest under stick-slip friction"));
+  const json report = json::parse(ReadFile(out / "report.json"));
+  EXPECT_EQ(report["scenario"]["plant"]["friction_law"], "stick_slip");
+  EXPECT_EQ(report["linearization"]["blf"]["computed"], false);
+  fs::remove_all(out);
+}
+
 // A scenario file in a folder whose name is not UTF-8 (Latin-1 "é"): its URDF's absolute path made
 // nlohmann's dump() throw, an abort in --print-scenario and a finished run's outputs deleted.
 TEST(PaperComparisonOutputTest, APathThatIsNotUtf8IsReportedNotFatal) {
