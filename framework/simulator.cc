@@ -87,18 +87,23 @@ void Simulator::StartIntegrator() {
   rejections_at_start_ = integrator_->num_rejected_steps();
 }
 
+namespace {
+// The leaves of `system` in the order of its root context's leaf contexts: itself, if it is a leaf.
+std::vector<const LeafSystem*> LeavesOf(const System& system) {
+  if (!system.is_diagram()) return {&static_cast<const LeafSystem&>(system)};
+  std::vector<const LeafSystem*> leaves;
+  for (const auto& leaf : static_cast<const Diagram&>(system).leaves()) leaves.push_back(leaf.system);
+  return leaves;
+}
+}  // namespace
+
 void Simulator::CheckFixedStep(const RungeKuttaIntegrator& integrator) const {
   if (fixed_step_check_) CheckFixedStep(system_, *context_, integrator);
 }
 
 void Simulator::CheckFixedStep(const System& system, const Context& context, const RungeKuttaIntegrator& integrator) {
   if (integrator.is_error_controlled()) return;
-  std::vector<const LeafSystem*> leaves;
-  if (system.is_diagram()) {
-    for (const auto& leaf : static_cast<const Diagram&>(system).leaves()) leaves.push_back(leaf.system);
-  } else {
-    leaves.push_back(&static_cast<const LeafSystem&>(system));
-  }
+  const std::vector<const LeafSystem*> leaves = LeavesOf(system);
   const double h = integrator.config().fixed_step;
   const auto& leaf_contexts = context.leaf_contexts();
   for (size_t l = 0; l < leaves.size(); ++l) {
@@ -350,12 +355,7 @@ void Simulator::Initialize() {
   // Until this call succeeds: one that throws (an initialization event refusing the state) must not leave a
   // run initialized before it, or the next AdvanceTo would go on from the state just refused.
   initialized_ = false;
-  leaves_.clear();
-  if (system_.is_diagram()) {
-    for (const auto& leaf : static_cast<const Diagram&>(system_).leaves()) leaves_.push_back(leaf.system);
-  } else {
-    leaves_.push_back(&static_cast<const LeafSystem&>(system_));
-  }
+  leaves_ = LeavesOf(system_);
   for (int i = 0; i < system_.num_input_ports(); ++i) {
     const InputPortBase& port = system_.get_input_port(i);
     if (!port.is_optional() && !port.HasValue(*context_)) {

@@ -213,10 +213,11 @@ void SimbodyDynamics::CheckFinite(const char* method, const char* argument,
 // and the method. The handlers cost nothing until something throws.
 
 template <class Forces>
-void SimbodyDynamics::AddJointForces(const double* q, const double* qdot, Forces& forces) const {
+void SimbodyDynamics::AddJointForces(const double* q, const double* qdot, const signed char* modes,
+                                     Forces& forces) const {
   // Without friction or stops, not a term of zeros: the same bits, and no tanh, as before they were modeled.
   if (has_friction_) {
-    for (int i = 0; i < n_; ++i) forces[i] -= FrictionForce(i, qdot[i]);
+    for (int i = 0; i < n_; ++i) forces[i] -= FrictionForce(i, qdot[i], modes);
   }
   if (has_stops_) {
     for (int i = 0; i < n_; ++i) forces[i] += StopForce(i, q[i], qdot[i]);
@@ -224,6 +225,11 @@ void SimbodyDynamics::AddJointForces(const double* q, const double* qdot, Forces
 }
 
 void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, const double* tau, double* qddot) {
+  CalcAccelerationWithModes(q, qdot, tau, nullptr, qddot);
+}
+
+void SimbodyDynamics::CalcAccelerationWithModes(const double* q, const double* qdot, const double* tau,
+                                                const signed char* modes, double* qddot) {
   Workspace& w = *work_;
   const UrdfModel::Impl& sys = w.system;
   try {
@@ -231,7 +237,7 @@ void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, cons
     w.SetVelocities(qdot);
     sys.system.realize(w.state, sb::Stage::Velocity);
     for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i] - w.dampings[i] * qdot[i];
-    AddJointForces(q, qdot, w.mobility_forces);
+    AddJointForces(q, qdot, modes, w.mobility_forces);
     // residual = M·0 + C q̇ − (gravity + τ − D q̇) = −M q̈, so q̈ = −M⁻¹ residual.
     sys.matter.calcResidualForceIgnoringConstraints(w.state, w.mobility_forces, sys.gravity.getBodyForces(w.state),
                                                     w.empty, w.residual);
@@ -244,19 +250,8 @@ void SimbodyDynamics::CalcAcceleration(const double* q, const double* qdot, cons
 
 void SimbodyDynamics::CalcStickSlipAcceleration(const double* q, const double* qdot, const double* tau,
                                                 const signed char* modes, double* qddot, double* holding) {
-  // The free pass: every other force, the sliding joints' friction, none at the stuck ones.
-  const bool law = stick_slip_;
-  stick_slip_ = true;
-  modes_ = modes;
-  struct Restore {
-    SimbodyDynamics& self;
-    bool law;
-    ~Restore() {
-      self.stick_slip_ = law;
-      self.modes_ = nullptr;
-    }
-  } restore{*this, law};
-  CalcAcceleration(q, qdot, tau, qddot);
+  // The free pass: every other force, the sliding joints' friction, none at the stuck ones (mode 0).
+  CalcAccelerationWithModes(q, qdot, tau, modes, qddot);
   bool any_stuck = false;
   for (int i = 0; i < n_; ++i) {
     holding[i] = 0;
@@ -328,7 +323,7 @@ void SimbodyDynamics::CalcAccelerationByRealizing(const Eigen::Ref<const Eigen::
     w.SetVelocities(qdot.data());
     for (int i = 0; i < n_; ++i) w.mobility_forces[i] = tau[i];
     // Simbody has no Coulomb force element: friction goes in with τ (the dampers are Simbody's own).
-    AddJointForces(q.data(), qdot.data(), w.mobility_forces);
+    AddJointForces(q.data(), qdot.data(), nullptr, w.mobility_forces);
     sys.applied_forces.setAllMobilityForces(w.state, w.mobility_forces);
     sys.system.realize(w.state, sb::Stage::Acceleration);
   } catch (const sb::Exception::Base& e) {
@@ -342,7 +337,7 @@ void SimbodyDynamics::CalcFriction(const Eigen::Ref<const Eigen::VectorXd>& qdot
   CheckSize("CalcFriction", "qdot", qdot.size());
   CheckSize("CalcFriction", "f", f.size());
   CheckFinite("CalcFriction", "qdot", qdot);
-  for (int i = 0; i < n_; ++i) f[i] = FrictionForce(i, qdot[i]);
+  for (int i = 0; i < n_; ++i) f[i] = FrictionForce(i, qdot[i], nullptr);
 }
 
 double SimbodyDynamics::CalcFrictionRate(const Eigen::Ref<const Eigen::VectorXd>& q) {

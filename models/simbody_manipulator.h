@@ -139,11 +139,12 @@ class SimbodyDynamics {
   /// Refuses a NaN or infinite entry of q, q̇ or τ (Simbody throws its own exception type on a NaN q).
   void CheckFinite(const char* method, const char* argument, const Eigen::Ref<const Eigen::VectorXd>& v) const;
 
-  /// F_i tanh(q̇_i / v_s); stick–slip: F_i times the joint's mode while CalcStickSlipAcceleration sets modes_,
-  /// else F_i sign(q̇_i).
-  double FrictionForce(int i, double qdot) const {
+  /// F_i times the joint's mode where `modes` is given (CalcStickSlipAcceleration's), else F_i sign(q̇_i) for
+  /// stick–slip friction and F_i tanh(q̇_i / v_s) for the smooth law.
+  double FrictionForce(int i, double qdot, const signed char* modes) const {
+    if (modes != nullptr) return frictions_[i] * modes[i];
     if (!stick_slip_) return frictions_[i] * std::tanh(qdot / friction_velocity_);
-    return frictions_[i] * (modes_ != nullptr ? modes_[i] : (qdot > 0) - (qdot < 0));
+    return frictions_[i] * ((qdot > 0) - (qdot < 0));
   }
   /// The stop's generalized force on joint i (see UrdfModel::WithJointStops).
   double StopForce(int i, double q, double qdot) const {
@@ -151,10 +152,13 @@ class SimbodyDynamics {
     if (q < lower_[i]) return std::max(0.0, -stop_stiffness_ * (q - lower_[i]) * (1 - stop_dissipation_ * qdot));
     return 0.0;
   }
-  /// forces −= friction, += stops (n entries, forces[i]), as both forward-dynamics paths apply them (defined,
-  /// and used, in the .cc with a SimTK::Vector).
+  /// forces −= friction (FrictionForce with `modes`), += stops (n entries, forces[i]), as both forward-dynamics
+  /// paths apply them (defined, and used, in the .cc with a SimTK::Vector).
   template <class Forces>
-  void AddJointForces(const double* q, const double* qdot, Forces& forces) const;
+  void AddJointForces(const double* q, const double* qdot, const signed char* modes, Forces& forces) const;
+  /// CalcAcceleration with the friction FrictionForce gives for `modes` (null: the model's law).
+  void CalcAccelerationWithModes(const double* q, const double* qdot, const double* tau, const signed char* modes,
+                                 double* qddot);
   /// M(q), refused with std::runtime_error naming q unless positive definite.
   Eigen::MatrixXd PositiveDefiniteMassMatrix(const Eigen::Ref<const Eigen::VectorXd>& q);
 
@@ -165,7 +169,6 @@ class SimbodyDynamics {
   double friction_velocity_;
   bool has_friction_ = false;
   bool stick_slip_ = false;
-  const signed char* modes_ = nullptr;  ///< the modes of the CalcStickSlipAcceleration running, else null
   // CalcStickSlipAcceleration's scratch (n, n×n): M, the system with the stuck rows and columns made unit, its
   // factor, g = M q̈ of the free pass, the solution.
   Eigen::MatrixXd stick_M_, stick_A_;

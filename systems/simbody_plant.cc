@@ -131,7 +131,6 @@ constexpr double kReversal = 1e-12;
 }  // namespace
 
 void SimbodyPlant::DeclareStickSlip(const Eigen::VectorXd& qdot0) {
-  stick_slip_ = true;
   const Eigen::VectorXd& friction = dynamics_->frictions();
   // Until settled: sliding with a nonzero initial q̇, stuck at rest.
   std::vector<signed char> modes(static_cast<size_t>(n_), 1);
@@ -196,7 +195,7 @@ void SimbodyPlant::DeclareStickSlip(const Eigen::VectorXd& qdot0) {
 
 const std::vector<signed char>& SimbodyPlant::GetFrictionModes(const Context& context) const {
   static const std::vector<signed char> none;
-  if (!stick_slip_) return none;
+  if (!stick_slip()) return none;
   return context.get_abstract_state<std::vector<signed char>>(modes_);
 }
 
@@ -249,7 +248,7 @@ bool SimbodyPlant::FrictionModesAgree(const Context& context) const {
 }
 
 void SimbodyPlant::SettleFrictionModes(Context& context) const {
-  if (!stick_slip_) return;
+  if (!stick_slip()) return;
   RequireOwnContext(context, "SimbodyPlant", "SettleFrictionModes");
   const auto qdot = context.get_continuous_state().tail(n_);
   auto& modes = context.get_mutable_abstract_state<std::vector<signed char>>(modes_);
@@ -307,7 +306,7 @@ void SimbodyPlant::Settle(Context& context) const {
 void SimbodyPlant::DoCalcTimeDerivatives(const Context& context, Eigen::Ref<Eigen::VectorXd> derivatives) const {
   const auto x = context.get_continuous_state();
   derivatives.head(n_) = x.tail(n_);
-  if (stick_slip_) {
+  if (stick_slip()) {
     derivatives.tail(n_) = EvalStickSlip(context).qddot;
     return;
   }

@@ -100,8 +100,8 @@ class SimbodyPlant final : public LeafSystem {
   std::unique_ptr<models::SimbodyDynamics> dynamics_;
   // The largest rate over RateConfigurations but q0 (the model's alone), computed on first use; -1 before.
   mutable double sampled_decay_ = -1, sampled_oscillation_ = -1;
-  bool stick_slip_ = false;  // the model's law is stick–slip and some joint has friction
-  int modes_ = -1;           // abstract state: std::vector<signed char>
+  int modes_ = -1;  // abstract state: std::vector<signed char>; -1 unless stick–slip friction acts on a joint
+  bool stick_slip() const { return modes_ >= 0; }
   int stick_slip_cache_ = -1;
   int n_;
   const InputPort<Eigen::VectorXd>* tau_;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -1053,7 +1054,9 @@ TEST(PaperLoopTest, TheLinearizationFlagsAStepTooLongForTheLoopsGains) {
   const LoopModes modes = LinearizePaperLoop(s, stiff);
   ASSERT_TRUE(modes.amplified());
   EXPECT_NEAR(modes.worst.real(), -1e4, 0.01e4);
-  EXPECT_NEAR(modes.worst_amplification, std::abs(MakeIntegrator("rk4")->StabilityFunction(1e-3 * modes.worst)), 1e-12);
+  // rk4's R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 at z = h λ.
+  const std::complex<double> z = 1e-3 * modes.worst;
+  EXPECT_NEAR(modes.worst_amplification, std::abs(1.0 + z + z * z / 2.0 + z * z * z / 6.0 + z * z * z * z / 24.0), 1e-12);
   EXPECT_GT(modes.worst_amplification, 100);
   EXPECT_FALSE(RunPaperLoop(s, stiff).completed);
   // The step named is dt / N, N whole: the logging period (a multiple of dt) stays a multiple of it.

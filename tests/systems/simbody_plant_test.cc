@@ -149,6 +149,20 @@ models::UrdfModel FrictionPin() {
                                        "pin.urdf");
 }
 
+// A SimbodyPlant of `model` from (q0, q̇0) (empty: zeros) driven by `torque`'s output 0, as a diagram.
+struct PlantUnder {
+  std::unique_ptr<Diagram> diagram;
+  const SimbodyPlant* plant;
+};
+PlantUnder BuildPlantUnder(models::UrdfModel model, std::unique_ptr<System> torque, const Eigen::VectorXd& q0 = {},
+                           const Eigen::VectorXd& qdot0 = {}) {
+  DiagramBuilder b;
+  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(std::move(model), q0, qdot0));
+  auto* source = b.AddNamedSystem("torque", std::move(torque));
+  b.Connect(source->get_output_port(0), plant->get_tau_input());
+  return {b.Build(), plant};
+}
+
 // A one-joint plant of `model` from q = 0 at rate qdot0 under a constant torque tau, simulated by `method`
 // (rk4 at 1 ms, or error control at tight tolerances): its state [q, q̇] at each of `times`, and the statistics.
 struct PinRun {
@@ -158,13 +172,9 @@ struct PinRun {
 // The same under a torque tau(t).
 PinRun SimulatePinUnder(models::UrdfModel model, double qdot0, FunctionSource::Function tau,
                         const std::vector<double>& times, const char* method = "dopri5") {
-  DiagramBuilder b;
-  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(std::move(model), Eigen::VectorXd::Zero(1),
-                                                                         Eigen::VectorXd::Constant(1, qdot0)));
-  auto* torque = b.AddNamedSystem("torque", std::make_unique<FunctionSource>(1, std::move(tau)));
-  b.Connect(torque->get_output_port(), plant->get_tau_input());
-  auto diagram = b.Build();
-  Simulator simulator(*diagram);
+  const PlantUnder pin = BuildPlantUnder(std::move(model), std::make_unique<FunctionSource>(1, std::move(tau)),
+                                         Eigen::VectorXd::Zero(1), Eigen::VectorXd::Constant(1, qdot0));
+  Simulator simulator(*pin.diagram);
   IntegratorConfig config;
   config.fixed_step = 1e-3;
   config.rtol = 1e-11;
@@ -397,12 +407,12 @@ TEST(SimbodyPlantTest, StickSlipHoldsOneJointWhileTheOtherMovesAndReleasesItWhen
   urdf.replace(urdf.find(shoulder), shoulder.size(), fmt::format(R"(<dynamics damping="5.3" friction="{:.17g}"/>)", F1));
   const auto model = models::UrdfModel::FromString(urdf, "arm.urdf").WithFrictionLaw(models::UrdfModel::FrictionLaw::kStickSlip);
   for (const char* method : {"rk4", "dopri5"}) {
-    DiagramBuilder b;
-    auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(model, Eigen::Vector2d(q10, q20)));
-    auto* torque = b.AddNamedSystem(
-        "torque", std::make_unique<FunctionSource>(2, [c](double t, Eigen::VectorXd& y) { y << 0, c * t; }));
-    b.Connect(torque->get_output_port(), plant->get_tau_input());
-    auto diagram = b.Build();
+    // Named copies, not structured bindings: C++17 lambdas cannot capture those (clang refuses).
+    const PlantUnder built = BuildPlantUnder(
+        model, std::make_unique<FunctionSource>(2, [c](double t, Eigen::VectorXd& y) { y << 0, c * t; }),
+        Eigen::Vector2d(q10, q20));
+    const Diagram* diagram = built.diagram.get();
+    const SimbodyPlant* plant = built.plant;
     Simulator simulator(*diagram);
     IntegratorConfig config;
     config.rtol = 1e-12;
@@ -436,11 +446,10 @@ struct StickSlipRun {
   int disagreements = 0;
 };
 StickSlipRun SimulateStickSlipPin(std::unique_ptr<System> source, const std::vector<double>& times, const char* method) {
-  DiagramBuilder b;
-  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(StickSlipPin()));
-  auto* torque = b.AddNamedSystem("torque", std::move(source));
-  b.Connect(torque->get_output_port(0), plant->get_tau_input());
-  auto diagram = b.Build();
+  // Named copies, not structured bindings: C++17 lambdas cannot capture those (clang refuses).
+  const PlantUnder built = BuildPlantUnder(StickSlipPin(), std::move(source));
+  const Diagram* diagram = built.diagram.get();
+  const SimbodyPlant* plant = built.plant;
   Simulator simulator(*diagram);
   IntegratorConfig config;
   config.rtol = 1e-12;
@@ -552,13 +561,12 @@ TEST(SimbodyPlantTest, StickSlipOnTwoJointsKeepsItsModesConsistentAndItsEnergyBa
   models::SimbodyDynamics check(model);
   const Eigen::Vector2d F = check.frictions(), D = check.dampings();
   ASSERT_GT(F.minCoeff(), 0.0);
-  DiagramBuilder b;
-  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(model, Eigen::Vector2d(0.2, 1.8)));
-  auto* torque = b.AddNamedSystem("torque", std::make_unique<FunctionSource>(2, [](double t, Eigen::VectorXd& y) {
+  // Named copies, not structured bindings: C++17 lambdas cannot capture those (clang refuses).
+  const PlantUnder built = BuildPlantUnder(model, std::make_unique<FunctionSource>(2, [](double t, Eigen::VectorXd& y) {
     y << 0.8 * std::sin(3 * t), 0.15 * std::sin(7 * t + 1);
-  }));
-  b.Connect(torque->get_output_port(), plant->get_tau_input());
-  auto diagram = b.Build();
+  }), Eigen::Vector2d(0.2, 1.8));
+  const Diagram* diagram = built.diagram.get();
+  const SimbodyPlant* plant = built.plant;
   Simulator simulator(*diagram);
   int disagreements = 0, stuck_steps = 0;
   double work = 0, friction_work = 0, t_last = 0, power_last = 0, friction_last = 0;
@@ -647,13 +655,9 @@ TEST(SimbodyPlantTest, StickSlipModesSettledAtRestAgreeWithTheDynamics) {
 // the end of the step that carried it past rest, within a step of the closed form's q*, and holds it there
 // (the modes used to flip at every step instead). The paper's scenarios refuse the combination.
 TEST(SimbodyPlantTest, StickSlipWithoutWitnessLocalizationStopsAtAStepsEnd) {
-  DiagramBuilder b;
-  auto* plant = b.AddNamedSystem("plant", std::make_unique<SimbodyPlant>(StickSlipPin(), Eigen::VectorXd::Zero(1),
-                                                                         Eigen::VectorXd::Constant(1, 1.0)));
-  auto* torque = b.AddNamedSystem("torque", std::make_unique<ConstantSource>(Eigen::VectorXd::Zero(1)));
-  b.Connect(torque->get_output_port(), plant->get_tau_input());
-  auto diagram = b.Build();
-  Simulator simulator(*diagram);
+  const PlantUnder pin = BuildPlantUnder(StickSlipPin(), std::make_unique<ConstantSource>(Eigen::VectorXd::Zero(1)),
+                                         Eigen::VectorXd::Zero(1), Eigen::VectorXd::Constant(1, 1.0));
+  Simulator simulator(*pin.diagram);
   simulator.set_witness_localization(false);
   simulator.AdvanceTo(2.0);
   const Eigen::VectorXd x = simulator.get_context().get_continuous_state();
